@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import re
 
+from ._shared.errors import InputError
+
 __all__ = ["parse_quantity", "parse_length", "parse_frequency", "parse_time", "parse_voltage",
            "parse_shape"]
 
@@ -44,13 +46,13 @@ def parse_quantity(text, kind):
         return float(text)
     m = _NUM.match(str(text))
     if not m:
-        raise ValueError(f"cannot read {text!r} as a {kind}; write e.g. "
+        raise InputError(f"cannot read {text!r} as a {kind}; write e.g. "
                          f"'5{next(iter(units))}' (units: {', '.join(units)})")
     value, unit = float(m.group(1)), (m.group(2) or "")
     if not unit:
         return value
     if unit not in units:
-        raise ValueError(f"unknown {kind} unit {unit!r} in {text!r}; use one of {', '.join(units)}")
+        raise InputError(f"unknown {kind} unit {unit!r} in {text!r}; use one of {', '.join(units)}")
     return value * units[unit]
 
 
@@ -84,5 +86,5 @@ def parse_shape(text):
     if len(dims) == 1:
         dims = dims * 2
     if len(dims) != 2 or min(dims) < 1:
-        raise ValueError(f"cannot read {text!r} as an image shape; write ROWSxCOLS, e.g. 512x512")
+        raise InputError(f"cannot read {text!r} as an image shape; write ROWSxCOLS, e.g. 512x512")
     return dims

@@ -22,7 +22,7 @@ import time
 import numpy as np
 
 from ..control import MPCConfig, design_controller
-from ..control.fgm_kernel import fgm_batch
+from ..control._fgm_kernel import fgm_batch
 from ..control.reference_solvers import OSQPBoxSolver, solve_daqp
 from ..sim.closed_loop import run_arrays, simulate
 from ..sim.packing import initial_state, pack_loop

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._shared.errors import InputError
 from ..io.level import level
 from ..plan.patterns import mupaths, random_pixels
 from ..recon.api import BASELINES, METHODS, reconstruct
@@ -100,7 +101,7 @@ def discover_images(paths):
                                 if q.is_file() and q.suffix.lower() in IMAGE_EXTENSIONS))
         elif p.is_file():
             if p.suffix.lower() not in IMAGE_EXTENSIONS:
-                raise ValueError(f"{p}: the benchmark reads height maps ({', '.join(IMAGE_EXTENSIONS)})")
+                raise InputError(f"{p}: the benchmark reads height maps ({', '.join(IMAGE_EXTENSIONS)})")
             found.append(p)
         else:
             raise FileNotFoundError(f"no such image file or directory: {p}")
@@ -127,14 +128,14 @@ def _load(path):
         try:
             from ..io.specimen import read_specimen
         except ImportError:   # pragma: no cover - the readers ship with afmscan.io
-            raise ValueError(f"{path}: only .npy height maps can be read here") from None
+            raise InputError(f"{path}: only .npy height maps can be read here") from None
         spec = read_specimen(path)
         return np.asarray(spec.z_m, dtype=np.float64), tuple(float(v) for v in spec.pixel_size_m)
     z = np.load(path, allow_pickle=False)
     if z.ndim != 2 or min(z.shape) < 8:
-        raise ValueError(f"{path}: expected a 2-D height map of at least 8x8, got {z.shape}")
+        raise InputError(f"{path}: expected a 2-D height map of at least 8x8, got {z.shape}")
     if not np.all(np.isfinite(z)):
-        raise ValueError(f"{path}: the height map has NaN or infinite pixels")
+        raise InputError(f"{path}: the height map has NaN or infinite pixels")
     meta = _index_entry(path)
     px = meta.get("pixel_size_m")
     return np.asarray(z, dtype=np.float64), (tuple(float(v) for v in px) if px else None)
@@ -229,7 +230,7 @@ def _pattern(shape, case):
         return random_pixels(shape, case["fraction"], case["seed"])
     if case["pattern"] == "mupath":
         return mupaths(shape, case["fraction"], case["mupath_px"], case["seed"])[0]
-    raise ValueError(f"unknown pattern {case['pattern']!r}; use {', '.join(PATTERNS)}")
+    raise InputError(f"unknown pattern {case['pattern']!r}; use {', '.join(PATTERNS)}")
 
 
 def run_case(z, case, keep=False):
@@ -319,27 +320,27 @@ def run_recon_bench(image_paths, *, fractions=(0.1, 0.15, 0.2, 0.3), patterns=PA
     fractions = [float(f) for f in fractions]
     for f in fractions:
         if not (0 < f <= 1):
-            raise ValueError(f"fractions must be in (0, 1], got {f:g}")
+            raise InputError(f"fractions must be in (0, 1], got {f:g}")
     patterns = list(patterns)
     for p in patterns:
         if p not in PATTERNS:
-            raise ValueError(f"unknown pattern {p!r}; use {', '.join(PATTERNS)}")
+            raise InputError(f"unknown pattern {p!r}; use {', '.join(PATTERNS)}")
     methods = list(METHODS) if methods is None else list(methods)
     for m in methods:
         if m not in METHODS:
-            raise ValueError(f"unknown method {m!r}; use one of {', '.join(METHODS)}")
+            raise InputError(f"unknown method {m!r}; use one of {', '.join(METHODS)}")
     if _REFERENCE not in methods:
         methods.append(_REFERENCE)
     sizes = [int(s) for s in sizes]
     if not sizes or any(s < 8 for s in sizes):
-        raise ValueError("sizes must be integers >= 8")
+        raise InputError("sizes must be integers >= 8")
     if int(workers) < 1:
-        raise ValueError(f"workers must be >= 1, got {workers}")
+        raise InputError(f"workers must be >= 1, got {workers}")
     if not image_paths:
-        raise ValueError("no images to benchmark: pass --images DIR or FILES")
+        raise InputError("no images to benchmark: pass --images DIR or FILES")
     images, skipped = prepare_images(image_paths, sizes)
     if not images:
-        raise ValueError("none of the images can be used at the requested sizes: "
+        raise InputError("none of the images can be used at the requested sizes: "
                          + "; ".join(f"{s['name']} at {s['size']}: {s['reason']}" for s in skipped))
     cases = make_cases(images, fractions, patterns, methods, mupath_px=mupath_px, seed=seed)
     keep_size = min(im["size"] for im in images)
@@ -392,7 +393,7 @@ def _run_dask(cases, by_key, scheduler, workers, progress, keep_size, keep_fract
         try:
             client = Client(scheduler, timeout="10s")
         except (OSError, TimeoutError, ValueError) as exc:
-            raise ValueError(f"cannot connect to the dask scheduler at {scheduler}: "
+            raise InputError(f"cannot connect to the dask scheduler at {scheduler}: "
                              f"{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}") from None
     try:
         client.run(_warmup)
@@ -723,27 +724,28 @@ def write_outputs(result, out_dir, *, overwrite=False):
     -------
     list of pathlib.Path
     """
-    from ..io.writers import _atomic
+    from .._shared.fileio import write_text
+    from ..viz.save import save_figure
 
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
-        raise ValueError(f"{out} exists and is not a directory")
+        raise InputError(f"{out} exists and is not a directory")
     names = ["results.csv", "results.json", "results.md", "quality_vs_fraction.png",
              "examples.png"]
     if not overwrite:
         clash = [n for n in names if (out / n).exists()]
         if clash:
-            raise ValueError(f"{out / clash[0]} exists; use --force to overwrite")
+            raise InputError(f"{out / clash[0]} exists; use --force to overwrite")
     out.mkdir(parents=True, exist_ok=True)
     written = []
     text = {"results.csv": _csv(result["rows"]),
             "results.json": json.dumps(result_to_json(result), indent=1, allow_nan=False) + "\n",
             "results.md": _markdown(result)}
     for n, t in text.items():
-        written.append(_atomic(out / n, lambda f, t=t: f.write(t.encode("utf-8")), True))
+        written.append(write_text(out / n, t, overwrite=True))
     figs = {"quality_vs_fraction.png": _figure_quality(result),
             "examples.png": _figure_examples(result)}
     for n, fig in figs.items():
         if fig is not None:
-            written.append(_atomic(out / n, lambda f, fig=fig: fig.savefig(f, format="png"), True))
+            written.append(Path(save_figure(fig, out / n, dpi=100, overwrite=True)))
     return written

@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 from scipy import linalg
 
+from .._shared.errors import InputError
+
 __all__ = ["terminal_cost", "condense", "linear_gain"]
 
 
@@ -31,10 +33,10 @@ def terminal_cost(At, Bt, Q, R):
     try:
         P = linalg.solve_discrete_are(At, Bt, Q, R)
     except (linalg.LinAlgError, ValueError) as exc:
-        raise ValueError(f"the discrete Riccati equation has no stabilising solution for this "
+        raise InputError(f"the discrete Riccati equation has no stabilising solution for this "
                          f"tuning ({exc}); increase the state weight or R") from None
     if not np.all(np.isfinite(P)):
-        raise ValueError("the discrete Riccati equation has no finite solution for this tuning")
+        raise InputError("the discrete Riccati equation has no finite solution for this tuning")
     return 0.5 * (P + P.T)
 
 
@@ -66,7 +68,7 @@ def condense(At, Bt, Q, R, Qp, N):
     """
     n, m = Bt.shape
     if N < 1:
-        raise ValueError("the horizon N must be at least 1")
+        raise InputError("the horizon N must be at least 1")
     Omega = np.zeros((N * n, n))
     Gamma = np.zeros((N * n, N * m))
     Ak = np.eye(n)

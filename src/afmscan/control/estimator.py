@@ -23,6 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import linalg
 
+from .._shared.errors import InputError
+
 __all__ = ["EstimatorConfig", "AxisEstimator", "design_estimator"]
 
 
@@ -54,7 +56,7 @@ class EstimatorConfig:
     def __post_init__(self):
         for k in ("input_noise_V", "disturbance_step_V", "sensor_noise_V", "innovation_gate_V"):
             if not getattr(self, k) > 0:
-                raise ValueError(f"estimator {k} must be positive")
+                raise InputError(f"estimator {k} must be positive")
 
 
 @dataclass(frozen=True)
@@ -107,10 +109,10 @@ def design_estimator(axis, config: EstimatorConfig | None = None) -> AxisEstimat
     try:
         P = linalg.solve_discrete_are(Ao.T, Co.T, W + 1e-14 * np.eye(n + 1), V)
     except (linalg.LinAlgError, ValueError) as exc:
-        raise ValueError(f"no stabilising estimator gain for axis {axis.name!r}: {exc}") from None
+        raise InputError(f"no stabilising estimator gain for axis {axis.name!r}: {exc}") from None
     M = (P @ Co.T / (Co @ P @ Co.T + V)[0, 0])[:, 0]
     E = (np.eye(n + 1) - np.outer(M, Co[0])) @ Ao
     rho = float(np.max(np.abs(np.linalg.eigvals(E))))
     if not rho < 1:
-        raise ValueError(f"estimator for axis {axis.name!r} is not stable (spectral radius {rho:.4f})")
+        raise InputError(f"estimator for axis {axis.name!r} is not stable (spectral radius {rho:.4f})")
     return AxisEstimator(Ao, Bo, Co, M, rho)

@@ -1,16 +1,31 @@
-"""The Fast Gradient Method of Algorithm 1 (plain numpy reference implementation).
+"""The Fast Gradient Method of Algorithm 1: its offline constants and its solvers.
 
-The closed-loop simulator runs the numba twin in :mod:`afmscan.control.fgm_kernel`;
-tests check that both agree and that both converge to the exact QP solution.
+* :func:`fgm_constants` — the one place the step constants ``1/L`` and
+  ``beta = (sqrt(L) - sqrt(mu)) / (sqrt(L) + sqrt(mu))`` are computed;
+* :func:`fgm_data` — everything Algorithm 1 precomputes for a Hessian ``H``;
+* :func:`fgm_solve` — Algorithm 1 on one QP in plain numpy (the reference, from
+  :mod:`afmscan.control._fgm_numpy`);
+* :func:`fgm_solve_batch` — many QPs in one call, by the numba kernel
+  (:mod:`afmscan.control._fgm_kernel`) or its numpy twin.
+
+The closed-loop simulator calls the numba kernel every sample; tests check the kernel
+against its twin and both against the exact QP solution.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["FGMData", "fgm_data", "fgm_solve", "shift_warm_start"]
+from .._shared.errors import InputError
+from ._fgm_numpy import fgm_solve, shift_warm_start
+
+__all__ = ["FGMData", "fgm_constants", "fgm_data", "fgm_solve", "fgm_solve_batch", "shift_warm_start",
+           "BACKENDS"]
+
+BACKENDS = ("numba", "numpy")
 
 
 @dataclass(frozen=True)
@@ -26,7 +41,7 @@ class FGMData:
     beta : float
         Fixed momentum ``(sqrt(L) - sqrt(mu)) / (sqrt(L) + sqrt(mu))``.
     L, mu : float
-        Largest and smallest eigenvalue of ``H``.
+        Largest and smallest eigenvalue of ``H`` (or bounds on them).
     """
 
     M: np.ndarray
@@ -40,72 +55,81 @@ class FGMData:
         return self.L / self.mu
 
 
-def fgm_data(H):
-    """Precompute ``I - H/L``, ``1/L`` and ``beta`` from the eigenvalues of ``H``.
+def fgm_constants(L, mu):
+    """Algorithm 1's step constants from the eigenvalue bounds ``L >= lambda_max(H)``,
+    ``0 < mu <= lambda_min(H)``.
+
+    Returns
+    -------
+    inv_L, beta : float
+        ``1 / L`` and the fixed momentum ``(sqrt(L) - sqrt(mu)) / (sqrt(L) + sqrt(mu))``.
+
+    References
+    ----------
+    Braker & Pao, Algorithm 1 ("Require" line); Jerez et al. (2014).
+    """
+    L, mu = float(L), float(mu)
+    if not (mu > 0 and L >= mu and math.isfinite(L)):
+        raise InputError(f"the FGM needs 0 < mu <= L < inf, got L = {L:.3g}, mu = {mu:.3g}")
+    return 1.0 / L, (math.sqrt(L) - math.sqrt(mu)) / (math.sqrt(L) + math.sqrt(mu))
+
+
+def fgm_data(H, L=None, mu=None):
+    """Precompute ``I - H/L``, ``1/L`` and ``beta`` for a Hessian ``H``.
+
+    Parameters
+    ----------
+    H : ndarray (n, n)
+        Symmetric positive definite.
+    L, mu : float, optional
+        Eigenvalue bounds to use instead of ``H``'s own extreme eigenvalues (e.g. those of a
+        larger block-diagonal Hessian that ``H`` is one block of).
 
     Raises
     ------
-    ValueError
+    InputError
         If ``H`` is not symmetric positive definite.
     """
     H = np.asarray(H, float)
     if H.ndim != 2 or H.shape[0] != H.shape[1] or not np.allclose(H, H.T, rtol=1e-10, atol=0):
-        raise ValueError("H must be a symmetric square matrix")
+        raise InputError("H must be a symmetric square matrix")
     w = np.linalg.eigvalsh(H)
-    L, mu = float(w[-1]), float(w[0])
-    if mu <= 0:
-        raise ValueError("H must be positive definite for the FGM (smallest eigenvalue "
-                         f"{mu:.3g})")
-    beta = (np.sqrt(L) - np.sqrt(mu)) / (np.sqrt(L) + np.sqrt(mu))
-    M = np.eye(H.shape[0]) - H / L
+    if w[0] <= 0:
+        raise InputError("H must be positive definite for the FGM (smallest eigenvalue "
+                         f"{w[0]:.3g})")
+    L = float(w[-1]) if L is None else float(L)
+    mu = float(w[0]) if mu is None else float(mu)
+    inv_L, beta = fgm_constants(L, mu)
+    M = np.eye(H.shape[0]) - H * inv_L
     M.setflags(write=False)
-    return FGMData(M, 1.0 / L, float(beta), L, mu)
+    return FGMData(M, inv_L, beta, L, mu)
 
 
-def fgm_solve(data: FGMData, q, lb, ub, U0, J_max=20, tol=0.0):
-    """Solve ``min 1/2 U'HU + q'U  s.t.  lb <= U <= ub`` by Algorithm 1.
+def fgm_solve_batch(data: FGMData, Q, du_max, U0, J_max=20, tol=0.0, backend="numba"):
+    """Solve ``min 1/2 U'HU + q'U  s.t. |U| <= du_max`` for every row ``q`` of ``Q``.
 
     Parameters
     ----------
     data : FGMData
-        From :func:`fgm_data`.
-    q : ndarray
-        Linear term, ``Phi xi_e`` in eq. (6a).
-    lb, ub : ndarray or float
-        Box bounds (``-du_max``, ``du_max``).
-    U0 : ndarray
-        Initial iterate (projected onto the box first).
+    Q, U0 : ndarray (n_qp, n)
+        Linear terms and initial iterates (projected onto the box first).
+    du_max : float
     J_max : int
-        Iterations (Algorithm 1 runs exactly ``J_max`` when ``tol`` is 0).
     tol : float
-        Optional early exit when ``max |U_{j+1} - U_j| <= tol``.
+        Early exit when no move changes by more than ``tol`` (0: exactly ``J_max``).
+    backend : {"numba", "numpy"}
 
     Returns
     -------
-    U : ndarray
-        The last iterate ``Delta U_{J}``.
-    iterations : int
-
-    References
-    ----------
-    Braker & Pao, Algorithm 1; Jerez et al. (2014).
+    U : ndarray (n_qp, n)
+    iterations : ndarray of int (n_qp,)
     """
-    f = data.inv_L * np.asarray(q, float)
-    U = np.clip(np.asarray(U0, float), lb, ub)
-    v = U.copy()
-    j = 0
-    for j in range(1, int(J_max) + 1):
-        t = data.M @ v - f
-        U_new = np.clip(t, lb, ub)
-        v = (1.0 + data.beta) * U_new - data.beta * U
-        step = np.max(np.abs(U_new - U)) if tol > 0 else np.inf
-        U = U_new
-        if step <= tol:
-            break
-    return U, j
-
-
-def shift_warm_start(U, m):
-    """Warm start for the next sample: drop the first move, repeat the last."""
-    U = np.asarray(U)
-    return np.concatenate([U[m:], U[-m:]])
+    if backend not in BACKENDS:
+        raise InputError(f"unknown backend {backend!r}; use one of {', '.join(BACKENDS)}")
+    if backend == "numba":
+        from ._fgm_kernel import fgm_batch
+    else:
+        from ._fgm_numpy import fgm_batch
+    return fgm_batch(np.ascontiguousarray(data.M), float(data.inv_L), float(data.beta),
+                     np.ascontiguousarray(Q, float), float(du_max), np.ascontiguousarray(U0, float),
+                     int(J_max), float(tol))

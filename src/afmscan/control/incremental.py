@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._shared.errors import InputError
+
 __all__ = ["incremental_form", "steady_state_map"]
 
 
@@ -66,6 +68,6 @@ def steady_state_map(At, Bt, Ct):
     try:
         sol = np.linalg.solve(M, rhs)
     except np.linalg.LinAlgError:
-        raise ValueError("eq. (4) has no unique solution: the stage model has a zero DC gain "
+        raise InputError("eq. (4) has no unique solution: the stage model has a zero DC gain "
                          "or an integrator") from None
     return sol[:n], sol[n:]

@@ -32,6 +32,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import linalg, signal
 
+from .._shared.errors import InputError
+
 __all__ = ["PoleTargets", "InverseOptimalResult", "invariant_zeros", "target_poles", "place_gain",
            "inverse_optimal_weights", "lqr_gain", "design_axis", "inverse_optimal_design",
            "require_feasible", "mpc_state_weight", "modes_Hz"]
@@ -61,11 +63,11 @@ class PoleTargets:
 
     def __post_init__(self):
         if not 0 < self.zeta < 1:
-            raise ValueError("target damping zeta must be in (0, 1)")
+            raise InputError("target damping zeta must be in (0, 1)")
         if not self.freq_scale > 0:
-            raise ValueError("freq_scale must be positive")
+            raise InputError("freq_scale must be positive")
         if self.dominant_Hz < 0 or self.cancel_below_Hz < 0:
-            raise ValueError("dominant_Hz and cancel_below_Hz must not be negative")
+            raise InputError("dominant_Hz and cancel_below_Hz must not be negative")
 
 
 @dataclass(frozen=True)
@@ -187,7 +189,7 @@ def place_gain(A, B, poles):
     try:
         res = signal.place_poles(np.asarray(A, float), np.asarray(B, float), poles)
     except (ValueError, np.linalg.LinAlgError) as exc:
-        raise ValueError(f"pole placement failed: {exc}") from None
+        raise InputError(f"pole placement failed: {exc}") from None
     return np.asarray(res.gain_matrix)
 
 
@@ -332,7 +334,7 @@ def require_feasible(results):
     """Raise ``ValueError`` if the inverse problem of some axis has no solution."""
     for name, r in results.items():
         if not r.feasible:
-            raise ValueError(f"inverse optimal control: no Q >= 0 makes the designed gain of axis "
+            raise InputError(f"inverse optimal control: no Q >= 0 makes the designed gain of axis "
                              f"{name!r} LQR-optimal with R = {r.R:g} ({r.status}); not all pole "
                              f"locations are reachable by LQR: ask for less damping or a smaller "
                              f"frequency increase")
@@ -352,9 +354,9 @@ def mpc_state_weight(axis, Q_axis, input_state_weight=0.0):
     n = axis.order
     Q_axis = np.asarray(Q_axis, float)
     if Q_axis.shape != (n, n):
-        raise ValueError(f"axis {axis.name!r}: Q must be {n} x {n}, got {Q_axis.shape}")
+        raise InputError(f"axis {axis.name!r}: Q must be {n} x {n}, got {Q_axis.shape}")
     if input_state_weight < 0:
-        raise ValueError("the input-state weight must not be negative")
+        raise InputError("the input-state weight must not be negative")
     nt = n + axis.delay_samples + 1
     Q = np.zeros((nt, nt))
     Q[:n, :n] = 0.5 * (Q_axis + Q_axis.T)

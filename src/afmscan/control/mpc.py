@@ -16,6 +16,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from .._shared.errors import InputError
 from ..stage.axis import delay_block
 from .condensed import condense, linear_gain, terminal_cost
 from .estimator import AxisEstimator, EstimatorConfig, design_estimator
@@ -23,9 +24,11 @@ from .fgm import FGMData, fgm_data
 from .incremental import incremental_form, steady_state_map
 
 __all__ = ["MPCConfig", "AxisController", "StageController", "design_controller", "axis_weights",
-           "design_axis_controller", "WEIGHTINGS"]
+           "design_axis_controller", "design_controller_with_weights", "WEIGHTINGS", "DEFAULT_GAMMA"]
 
 WEIGHTINGS = ("inverse-optimal", "output")
+#: ``R = gamma I`` of each weighting's default tuning (:meth:`MPCConfig.for_weighting`).
+DEFAULT_GAMMA = {"inverse-optimal": 30.0, "output": 0.06}
 
 
 @dataclass(frozen=True)
@@ -73,17 +76,25 @@ class MPCConfig:
 
     def __post_init__(self):
         if int(self.horizon) < 1:
-            raise ValueError("horizon must be at least 1")
+            raise InputError("horizon must be at least 1")
         if self.weighting not in WEIGHTINGS:
-            raise ValueError(f"unknown weighting {self.weighting!r}; use one of {', '.join(WEIGHTINGS)}")
+            raise InputError(f"unknown weighting {self.weighting!r}; use one of {', '.join(WEIGHTINGS)}")
         if not self.gamma > 0:
-            raise ValueError("gamma (R = gamma I) must be positive")
+            raise InputError("gamma (R = gamma I) must be positive")
         if self.q_output < 0 or self.q_state < 0 or (self.q_output == 0 and self.q_state == 0):
-            raise ValueError("q_output and q_state must be non-negative and not both zero")
+            raise InputError("q_output and q_state must be non-negative and not both zero")
         if int(self.J_max) < 1:
-            raise ValueError("J_max must be at least 1")
+            raise InputError("J_max must be at least 1")
         if self.fgm_tol_V < 0:
-            raise ValueError("fgm_tol_V must not be negative")
+            raise InputError("fgm_tol_V must not be negative")
+
+    @classmethod
+    def for_weighting(cls, weighting="inverse-optimal", gamma=None, **fields):
+        """The default tuning of a weighting; ``gamma=None`` takes that weighting's
+        :data:`DEFAULT_GAMMA`. Other fields (``horizon``, ``J_max``, ...) pass through."""
+        if weighting not in WEIGHTINGS:
+            raise InputError(f"unknown weighting {weighting!r}; use one of {', '.join(WEIGHTINGS)}")
+        return cls(weighting=weighting, gamma=DEFAULT_GAMMA[weighting] if gamma is None else gamma, **fields)
 
 
 @dataclass(frozen=True)
@@ -156,7 +167,7 @@ class StageController:
         for a in self.axes:
             if a.name == name:
                 return a
-        raise ValueError(f"unknown axis {name!r}")
+        raise InputError(f"unknown axis {name!r}")
 
     def mimo_qp(self):
         """The paper's single QP: ``H`` (N m x N m) and ``Phi`` (N m x n_s~) of eq. (6).
@@ -239,24 +250,24 @@ def design_axis_controller(axis, Q, R, config, du_max_V):
     At, Bt, Ct = incremental_form(A, B, C)
     N_xi, N_u = steady_state_map(At, Bt, Ct)
     if np.max(np.abs(N_u)) > 1e-9:
-        raise ValueError(f"axis {axis.name!r}: eq. (4) gives a non-zero N_u")
+        raise InputError(f"axis {axis.name!r}: eq. (4) gives a non-zero N_u")
     Q = np.array(Q, float)
     R = np.atleast_2d(np.array(R, float))
     nt = At.shape[0]
     if Q.shape != (nt, nt):
-        raise ValueError(f"axis {axis.name!r}: the state weight must be {nt} x {nt} (axis states, "
+        raise InputError(f"axis {axis.name!r}: the state weight must be {nt} x {nt} (axis states, "
                          f"delay register, input state), got {Q.shape}")
     if R.shape != (1, 1) or not R[0, 0] > 0:
-        raise ValueError(f"axis {axis.name!r}: R must be a positive scalar")
+        raise InputError(f"axis {axis.name!r}: R must be a positive scalar")
     Q = 0.5 * (Q + Q.T)
     if np.linalg.eigvalsh(Q)[0] < -1e-9 * max(1.0, np.abs(Q).max()):
-        raise ValueError(f"axis {axis.name!r}: the state weight Q is not positive semidefinite")
+        raise InputError(f"axis {axis.name!r}: the state weight Q is not positive semidefinite")
     Qp = terminal_cost(At, Bt, Q, R)
     H, Phi = condense(At, Bt, Q, R, Qp, int(config.horizon))
     K = linear_gain(H, Phi, 1)
     rho = np.max(np.abs(np.linalg.eigvals(At - Bt @ K)))
     if not rho < 1:
-        raise ValueError(f"axis {axis.name!r}: the unconstrained law (7) is not stabilising "
+        raise InputError(f"axis {axis.name!r}: the unconstrained law (7) is not stabilising "
                          f"(spectral radius {rho:.4f}); change the tuning")
     est = design_estimator(axis, config.estimator)
     for M_ in (At, Bt, Ct, N_xi, Q, R, Qp, H, Phi, K):
@@ -269,13 +280,7 @@ def _shared_fgm_constants(axes):
     """Give every axis the L, mu and beta of the block-diagonal MIMO Hessian (Algorithm 1)."""
     L = max(a.fgm.L for a in axes)
     mu = min(a.fgm.mu for a in axes)
-    beta = (np.sqrt(L) - np.sqrt(mu)) / (np.sqrt(L) + np.sqrt(mu))
-    out = []
-    for a in axes:
-        M = np.eye(a.H.shape[0]) - a.H / L
-        M.setflags(write=False)
-        out.append(replace(a, fgm=FGMData(M, 1.0 / L, float(beta), L, mu)))
-    return tuple(out)
+    return tuple(replace(a, fgm=fgm_data(a.H, L, mu)) for a in axes)
 
 
 def design_controller(model, config: MPCConfig | None = None) -> StageController:
@@ -301,6 +306,35 @@ def design_controller(model, config: MPCConfig | None = None) -> StageController
     Braker & Pao, Sections III and IV.
     """
     cfg = config or MPCConfig()
-    axes = _shared_fgm_constants([design_axis_controller(a, *axis_weights(a, cfg), cfg, model.du_max_V)
-                                  for a in model.axes])
-    return StageController(model, cfg, axes)
+    weights = [axis_weights(a, cfg) for a in model.axes]
+    return design_controller_with_weights(model, [Q for Q, _ in weights], [R for _, R in weights], cfg)
+
+
+def design_controller_with_weights(model, Q_axes, R_axes, config: MPCConfig | None = None):
+    """The MPC of :func:`design_controller` with explicit per-axis weights.
+
+    Parameters
+    ----------
+    model : StageModel
+    Q_axes : sequence or dict of ndarray
+        Per axis (in model order, or by axis name) the stage weight of its incremental
+        state (``n_i + n_d + 1`` square: own states, delay register, input state).
+    R_axes : sequence or dict of float
+        Per axis the weight of ``Delta u``.
+    config : MPCConfig, optional
+        Horizon, J_max, warm start and estimator. Its ``weighting``, ``gamma``,
+        ``q_output`` and ``q_state`` are ignored (the explicit weights replace them;
+        ``AxisController.Q`` and ``.R`` hold the weights used).
+
+    Returns
+    -------
+    StageController
+    """
+    cfg = config or MPCConfig()
+
+    def pick(x, k, a):
+        return x[a.name] if isinstance(x, dict) else x[k]
+
+    axes = [design_axis_controller(a, pick(Q_axes, k, a), pick(R_axes, k, a), cfg, model.du_max_V)
+            for k, a in enumerate(model.axes)]
+    return StageController(model, cfg, _shared_fgm_constants(axes))

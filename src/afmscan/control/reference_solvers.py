@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._shared.errors import InputError
+
 __all__ = ["solve_daqp", "solve_cvxpy", "OSQPBoxSolver"]
 
 
@@ -16,7 +18,7 @@ def solve_daqp(H, q, du_max):
     try:
         import daqp
     except ImportError:  # pragma: no cover - only without the test extra
-        raise ValueError("the DAQP reference solver needs 'pip install daqp'") from None
+        raise InputError("the DAQP reference solver needs 'pip install daqp'") from None
     n = H.shape[0]
     ub = np.full(n, float(du_max))
     x, fval, exitflag, info = daqp.solve(np.array(H, float, order="C"), np.array(q, float),  # writable copies

@@ -11,15 +11,17 @@ import warnings
 
 import numpy as np
 
+from .._shared.errors import InputError
+
 __all__ = ["level_plane", "align_rows_median", "level"]
 
 
 def _check(z):
     z = np.asarray(z, dtype=np.float64)
     if z.ndim != 2 or min(z.shape) < 2:
-        raise ValueError(f"a height map must be 2-D and at least 2x2, got shape {z.shape}")
+        raise InputError(f"a height map must be 2-D and at least 2x2, got shape {z.shape}")
     if not np.any(np.isfinite(z)):
-        raise ValueError("the height map has no finite values")
+        raise InputError("the height map has no finite values")
     return z
 
 

@@ -22,7 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .specimen import (Specimen, check_file_size, check_heights, check_shape, length_factor,
+from .._shared.errors import InputError
+from .._shared.validate import check_shape
+from .specimen import (Specimen, check_file_size, check_heights, length_factor,
                        override_size, physical_size)
 
 __all__ = ["read_gwy", "read_gsf", "gwy_channels", "GSF_MAGIC"]
@@ -57,33 +59,33 @@ def read_gwy(path, size_m=None, channel=None):
     check_file_size(p)
     with open(p, "rb") as fh:
         if fh.read(4) != b"GWYP":
-            raise ValueError(f"{p.name}: not a Gwyddion .gwy file (no GWYP magic); expected a file "
+            raise InputError(f"{p.name}: not a Gwyddion .gwy file (no GWYP magic); expected a file "
                              f"saved by Gwyddion or gwyfile")
     try:
         container = gwyfile.load(str(p))
         chans = gwy_channels(container)
     except Exception as exc:  # gwyfile fails with assorted errors on bad input
-        raise ValueError(f"{p.name}: corrupt or truncated .gwy file ({type(exc).__name__}"
+        raise InputError(f"{p.name}: corrupt or truncated .gwy file ({type(exc).__name__}"
                          + (f": {str(exc).splitlines()[0]}" if str(exc) else "") + ")") from None
     if not chans:
-        raise ValueError(f"{p.name}: no image data field (/N/data) in this .gwy file")
+        raise InputError(f"{p.name}: no image data field (/N/data) in this .gwy file")
     if channel is None:
         num, title, df = chans[0]
     else:
         want = str(channel).strip().lower()
         hits = [c for c in chans if c[1].lower() == want or str(c[0]) == want]
         if not hits:
-            raise ValueError(f"{p.name}: no channel {channel!r}; channels are "
+            raise InputError(f"{p.name}: no channel {channel!r}; channels are "
                              + ", ".join(f"{t!r} (/{n}/data)" for n, t, _ in chans))
         num, title, df = hits[0]
     try:
         xres, yres = int(df["xres"]), int(df["yres"])
     except (KeyError, TypeError, ValueError):
-        raise ValueError(f"{p.name}: data field /{num}/data has no valid xres/yres") from None
-    check_shape(yres, xres, f"{p.name} /{num}/data")
+        raise InputError(f"{p.name}: data field /{num}/data has no valid xres/yres") from None
+    check_shape((yres, xres), f"{p.name} /{num}/data")
     raw = np.asarray(df.get("data", np.zeros(0)))
     if raw.size != xres * yres:
-        raise ValueError(f"{p.name}: data field /{num}/data holds {raw.size} values, not "
+        raise InputError(f"{p.name}: data field /{num}/data holds {raw.size} values, not "
                          f"xres x yres = {xres} x {yres}: corrupt file")
     meta = {"format": "gwy", "field": f"/{num}/data", "title": title,
             "channels": [t for _, t, _ in chans]}
@@ -98,7 +100,7 @@ def read_gwy(path, size_m=None, channel=None):
     xreal, yreal = df.get("xreal"), df.get("yreal")
     if xreal is None or yreal is None:
         if size_m is None:
-            raise ValueError(f"{p.name}: data field /{num}/data has no xreal/yreal; give the "
+            raise InputError(f"{p.name}: data field /{num}/data has no xreal/yreal; give the "
                              f"physical size (size_m)")
         xs, ys = physical_size(size_m, (yres, xres))
         meta["size_from"] = "argument"
@@ -114,11 +116,11 @@ def _gsf_header(p):
     with open(p, "rb") as fh:
         head = fh.read(_MAX_GSF_HEADER)
     if not head.startswith(GSF_MAGIC):
-        raise ValueError(f"{p.name}: not a Gwyddion Simple Field file (first line must be "
+        raise InputError(f"{p.name}: not a Gwyddion Simple Field file (first line must be "
                          f"'Gwyddion Simple Field 1.0')")
     end = head.find(b"\0")
     if end < 0:
-        raise ValueError(f"{p.name}: truncated .gsf (no NUL padding after the header)")
+        raise InputError(f"{p.name}: truncated .gsf (no NUL padding after the header)")
     text = head[:end].decode("utf-8", errors="replace")
     fields = {}
     for line in text.splitlines()[1:]:
@@ -126,13 +128,13 @@ def _gsf_header(p):
         if not line:
             continue
         if "=" not in line:
-            raise ValueError(f"{p.name}: malformed .gsf header line {line[:40]!r} (expected 'Key = Value')")
+            raise InputError(f"{p.name}: malformed .gsf header line {line[:40]!r} (expected 'Key = Value')")
         k, v = line.split("=", 1)
         fields[k.strip()] = v.strip()
     data_start = end + (4 - end % 4)  # 1..4 NULs to a multiple of 4
     pad = head[end:data_start]
     if len(pad) < data_start - end or pad.strip(b"\0"):
-        raise ValueError(f"{p.name}: corrupt .gsf (header padding is not 1-4 NUL bytes to a multiple of 4)")
+        raise InputError(f"{p.name}: corrupt .gsf (header padding is not 1-4 NUL bytes to a multiple of 4)")
     return fields, data_start
 
 
@@ -142,25 +144,25 @@ def read_gsf(path, size_m=None, channel=None):
     size = check_file_size(p)
     fields, start = _gsf_header(p)
     if channel not in (None, fields.get("Title"), "height"):
-        raise ValueError(f"{p.name}: a .gsf file holds one channel ({fields.get('Title', 'untitled')!r}); "
+        raise InputError(f"{p.name}: a .gsf file holds one channel ({fields.get('Title', 'untitled')!r}); "
                          f"give no channel")
 
     def num(key, kind=float, required=False):
         if key not in fields:
             if required:
-                raise ValueError(f"{p.name}: .gsf header lacks {key}; it needs XRes and YRes")
+                raise InputError(f"{p.name}: .gsf header lacks {key}; it needs XRes and YRes")
             return None
         try:
             return kind(fields[key])
         except ValueError:
-            raise ValueError(f"{p.name}: .gsf header {key} = {fields[key]!r} is not a number") from None
+            raise InputError(f"{p.name}: .gsf header {key} = {fields[key]!r} is not a number") from None
 
     xres, yres = num("XRes", int, True), num("YRes", int, True)
-    check_shape(yres, xres, p.name)
+    check_shape((yres, xres), p.name)
     need = 4 * xres * yres
     if size - start != need:
         what = "truncated" if size - start < need else "corrupt"
-        raise ValueError(f"{p.name}: {what} .gsf: {size - start} data bytes after the header, "
+        raise InputError(f"{p.name}: {what} .gsf: {size - start} data bytes after the header, "
                          f"XRes x YRes = {xres} x {yres} needs {need}")
     z_unit, xy_unit = fields.get("ZUnits"), fields.get("XYUnits")
     title = fields.get("Title", "height")
@@ -174,7 +176,7 @@ def read_gsf(path, size_m=None, channel=None):
     xreal, yreal = num("XReal"), num("YReal")
     if xreal is None or yreal is None:
         if size_m is None:
-            raise ValueError(f"{p.name}: .gsf header lacks XReal/YReal; give the physical size (size_m)")
+            raise InputError(f"{p.name}: .gsf header lacks XReal/YReal; give the physical size (size_m)")
         xs, ys = physical_size(size_m, (yres, xres))
         meta["size_from"] = "argument"
     else:

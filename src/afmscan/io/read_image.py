@@ -35,8 +35,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .specimen import (DEFAULT_Z_RANGE_M, MAX_PIXELS, Specimen, check_file_size, check_heights,
-                       check_shape, length_factor, physical_size)
+from .._shared.errors import InputError
+from .._shared.validate import MAX_PIXELS, check_shape
+from .specimen import (DEFAULT_Z_RANGE_M, Specimen, check_file_size, check_heights,
+                       length_factor, physical_size)
 
 __all__ = ["read_png", "read_tiff", "read_npy", "REC601", "NPY_MAX_PTP_M"]
 
@@ -52,21 +54,21 @@ def _to_height_units(v, channel, name):
     """Image values (rows, cols[, samples]) -> one float64 plane, per ``channel``."""
     ch = (channel or "luminance").lower()
     if ch not in _COLOURS:
-        raise ValueError(f"{name}: unknown channel {channel!r} for an image; use one of "
+        raise InputError(f"{name}: unknown channel {channel!r} for an image; use one of "
                          + ", ".join(_COLOURS))
     v = np.asarray(v)
     if v.ndim == 2:
         if ch != "luminance":
-            raise ValueError(f"{name}: channel {channel!r} needs a colour image; this one is grey "
+            raise InputError(f"{name}: channel {channel!r} needs a colour image; this one is grey "
                              f"(use 'luminance' or no channel)")
         return v.astype(np.float64), "grey"
     samples = v.shape[2]
     if samples in (1, 2):  # grey, grey + alpha
         if ch != "luminance":
-            raise ValueError(f"{name}: channel {channel!r} needs a colour image; this one is grey")
+            raise InputError(f"{name}: channel {channel!r} needs a colour image; this one is grey")
         return v[..., 0].astype(np.float64), "grey"
     if samples not in (3, 4):
-        raise ValueError(f"{name}: {samples} samples per pixel; expected grey, RGB or RGBA")
+        raise InputError(f"{name}: {samples} samples per pixel; expected grey, RGB or RGBA")
     rgb = v[..., :3].astype(np.float64)
     if ch == "luminance":
         is_grey = bool(np.array_equal(v[..., 0], v[..., 1]) and np.array_equal(v[..., 1], v[..., 2]))
@@ -83,7 +85,7 @@ def _image_specimen(p, plane, full_scale, size_m, z_range_m, channel, meta, gwy_
         try:
             zmin, zmax = float(gwy_keys["Gwy::ZMin"]) * f, float(gwy_keys["Gwy::ZMax"]) * f
         except ValueError:
-            raise ValueError(f"{p.name}: Gwy::ZMin/Gwy::ZMax are not numbers "
+            raise InputError(f"{p.name}: Gwy::ZMin/Gwy::ZMax are not numbers "
                              f"({gwy_keys['Gwy::ZMin']!r}, {gwy_keys['Gwy::ZMax']!r})") from None
         z = zmin + plane / full_scale * (zmax - zmin)
         meta["z_from"] = "Gwy::ZMin/ZMax"
@@ -99,7 +101,7 @@ def _image_specimen(p, plane, full_scale, size_m, z_range_m, channel, meta, gwy_
         try:
             xs, ys = float(gwy_keys["Gwy::XReal"]) * f, float(gwy_keys["Gwy::YReal"]) * f
         except ValueError:
-            raise ValueError(f"{p.name}: Gwy::XReal/Gwy::YReal are not numbers") from None
+            raise InputError(f"{p.name}: Gwy::XReal/Gwy::YReal are not numbers") from None
         meta["size_from"] = "Gwy::XReal/YReal"
         if size_m is not None:
             meta["size_m_ignored"] = size_m if np.ndim(size_m) == 0 else list(np.ravel(size_m))
@@ -115,25 +117,25 @@ def _image_specimen(p, plane, full_scale, size_m, z_range_m, channel, meta, gwy_
 def _png_chunks(data, name):
     """Yield (type, payload) of each chunk, checking structure and CRCs."""
     if data[:8] != _PNG_SIG:
-        raise ValueError(f"{name}: not a PNG file (bad signature); expected a PNG image")
+        raise InputError(f"{name}: not a PNG file (bad signature); expected a PNG image")
     pos = 8
     while pos < len(data):
         if pos + 8 > len(data):
-            raise ValueError(f"{name}: truncated PNG (chunk header cut off at byte {pos})")
+            raise InputError(f"{name}: truncated PNG (chunk header cut off at byte {pos})")
         length, ctype = struct.unpack(">I4s", data[pos:pos + 8])
         end = pos + 12 + length
         if end > len(data):
-            raise ValueError(f"{name}: truncated PNG ({ctype.decode('latin1')!r} chunk needs "
+            raise InputError(f"{name}: truncated PNG ({ctype.decode('latin1')!r} chunk needs "
                              f"{length} bytes, file ends first)")
         payload = data[pos + 8:pos + 8 + length]
         crc = struct.unpack(">I", data[end - 4:end])[0]
         if zlib.crc32(ctype + payload) & 0xFFFFFFFF != crc:
-            raise ValueError(f"{name}: corrupt PNG (CRC mismatch in {ctype.decode('latin1')!r} chunk)")
+            raise InputError(f"{name}: corrupt PNG (CRC mismatch in {ctype.decode('latin1')!r} chunk)")
         yield ctype, payload
         if ctype == b"IEND":
             return
         pos = end
-    raise ValueError(f"{name}: truncated PNG (no IEND chunk)")
+    raise InputError(f"{name}: truncated PNG (no IEND chunk)")
 
 
 def _png_header(p):
@@ -141,12 +143,12 @@ def _png_header(p):
     with open(p, "rb") as fh:
         head = fh.read(33)
     if head[:8] != _PNG_SIG:
-        raise ValueError(f"{p.name}: not a PNG file (bad signature); expected a PNG image")
+        raise InputError(f"{p.name}: not a PNG file (bad signature); expected a PNG image")
     if len(head) < 33 or head[12:16] != b"IHDR":
-        raise ValueError(f"{p.name}: truncated or corrupt PNG (no IHDR header)")
+        raise InputError(f"{p.name}: truncated or corrupt PNG (no IHDR header)")
     w, h, depth, ctype, _comp, _filt, interlace = struct.unpack(">IIBBBBB", head[16:29])
     if depth not in (1, 2, 4, 8, 16) or ctype not in (0, 2, 3, 4, 6):
-        raise ValueError(f"{p.name}: corrupt PNG header (bit depth {depth}, colour type {ctype})")
+        raise InputError(f"{p.name}: corrupt PNG header (bit depth {depth}, colour type {ctype})")
     return w, h, depth, ctype, interlace
 
 
@@ -176,7 +178,7 @@ def _unfilter(rows, bpp):
                     pred = a if (pa <= pb and pa <= pc) else (b if pb <= pc else c)
                 cur[i] = (line[i] + pred) & 0xFF
         else:
-            raise ValueError(f"corrupt PNG (unknown row filter {f} in row {y})")
+            raise InputError(f"corrupt PNG (unknown row filter {f} in row {y})")
         out[y] = cur
         prev = cur
     return out
@@ -189,18 +191,18 @@ def _decode_png16(p, w, h, ctype):
     try:
         raw = zlib.decompress(idat)
     except zlib.error as exc:
-        raise ValueError(f"{p.name}: corrupt or truncated PNG image data ({exc})") from None
+        raise InputError(f"{p.name}: corrupt or truncated PNG image data ({exc})") from None
     samples = {0: 1, 2: 3, 4: 2, 6: 4}[ctype]
     bpp = 2 * samples
     stride = w * bpp
     need = h * (stride + 1)
     if len(raw) < need:
-        raise ValueError(f"{p.name}: truncated PNG image data ({len(raw)} of {need} bytes)")
+        raise InputError(f"{p.name}: truncated PNG image data ({len(raw)} of {need} bytes)")
     rows = np.frombuffer(raw, np.uint8, count=need).reshape(h, stride + 1)
     try:
         out = _unfilter(rows, bpp)
     except ValueError as exc:
-        raise ValueError(f"{p.name}: {exc}") from None
+        raise InputError(f"{p.name}: {exc}") from None
     return out.view(">u2").reshape(h, w, samples).astype(np.uint16)
 
 
@@ -211,11 +213,11 @@ def read_png(path, size_m=None, z_range_m=None, channel=None):
     p = Path(path)
     check_file_size(p)
     w, h, depth, ctype, interlace = _png_header(p)
-    check_shape(h, w, p.name)
+    check_shape((h, w), p.name)
     meta = {"format": "png", "bit_depth": depth, "colour_type": ctype}
     if depth == 16 and ctype in (2, 4, 6):
         if interlace:
-            raise ValueError(f"{p.name}: interlaced 16-bit colour PNGs are not supported; save it "
+            raise InputError(f"{p.name}: interlaced 16-bit colour PNGs are not supported; save it "
                              f"non-interlaced or as 16-bit greyscale")
         arr = _decode_png16(p, w, h, ctype)
         gwy_keys = {}
@@ -236,7 +238,7 @@ def read_png(path, size_m=None, z_range_m=None, channel=None):
                     im = im.convert("RGBA")
                 arr = np.asarray(im)
         except (OSError, SyntaxError, ValueError, zlib.error) as exc:
-            raise ValueError(f"{p.name}: corrupt or truncated PNG ({str(exc).splitlines()[0]})") from None
+            raise InputError(f"{p.name}: corrupt or truncated PNG ({str(exc).splitlines()[0]})") from None
         full = 1.0 if arr.dtype == np.bool_ else (65535.0 if depth == 16 else 255.0)
     gwy_keys = {k: v for k, v in gwy_keys.items() if k.startswith("Gwy::")}
     plane, kind = _to_height_units(arr, channel, p.name)
@@ -270,14 +272,14 @@ def read_tiff(path, size_m=None, z_range_m=None, channel=None):
         log.setLevel(level)
     with tf:
         if not n_pages:
-            raise ValueError(f"{p.name}: corrupt TIFF (no readable image in it)")
+            raise InputError(f"{p.name}: corrupt TIFF (no readable image in it)")
         page = tf.pages[0]
         shape = page.shape
         if len(shape) < 2 or len(shape) > 3:
-            raise ValueError(f"{p.name}: TIFF image of shape {shape}; expected rows x columns [x samples]")
+            raise InputError(f"{p.name}: TIFF image of shape {shape}; expected rows x columns [x samples]")
         planar = len(shape) == 3 and shape[0] in (3, 4) and shape[2] not in (1, 2, 3, 4)
         rows, cols = (shape[1], shape[2]) if planar else (shape[0], shape[1])
-        check_shape(rows, cols, p.name)
+        check_shape((rows, cols), p.name)
         try:
             arr = page.asarray()
             cmap = page.colormap if int(page.photometric) == 3 else None
@@ -293,13 +295,13 @@ def read_tiff(path, size_m=None, z_range_m=None, channel=None):
         full = 1.0
     elif np.issubdtype(arr.dtype, np.integer):
         if np.issubdtype(arr.dtype, np.signedinteger):
-            raise ValueError(f"{p.name}: signed-integer TIFF ({arr.dtype}) has no defined full scale; "
+            raise InputError(f"{p.name}: signed-integer TIFF ({arr.dtype}) has no defined full scale; "
                              f"save unsigned 8/16-bit, or floating point")
         full = float(np.iinfo(arr.dtype).max)
     elif np.issubdtype(arr.dtype, np.floating):
         full = None
     else:
-        raise ValueError(f"{p.name}: TIFF samples of type {arr.dtype}; expected unsigned integers or floats")
+        raise InputError(f"{p.name}: TIFF samples of type {arr.dtype}; expected unsigned integers or floats")
     plane, kind = _to_height_units(arr, channel, p.name)
     meta["colour"] = kind
     if full is None:
@@ -325,15 +327,15 @@ def _npy_header(p):
             offset = fh.tell()
     except Exception as exc:
         why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise ValueError(f"{p.name}: not a valid .npy file ({why}); save heights with "
+        raise InputError(f"{p.name}: not a valid .npy file ({why}); save heights with "
                          f"np.save(path, z_m)") from None
     if dtype.hasobject or dtype.fields is not None:
-        raise ValueError(f"{p.name}: .npy holds {dtype} (objects or records), not plain heights; "
+        raise InputError(f"{p.name}: .npy holds {dtype} (objects or records), not plain heights; "
                          f"save a float array with np.save(path, z_m)")
     need = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
     have = p.stat().st_size - offset
     if have < need and len(shape) == 2 and 0 < shape[0] * shape[1] <= MAX_PIXELS:
-        raise ValueError(f"{p.name}: truncated .npy: {have} data bytes, shape {tuple(shape)} of {dtype} "
+        raise InputError(f"{p.name}: truncated .npy: {have} data bytes, shape {tuple(shape)} of {dtype} "
                          f"needs {need}")
     return tuple(shape), dtype
 
@@ -342,25 +344,25 @@ def read_npy(path, size_m=None, channel=None):
     """Read a 2-D ``.npy`` of heights in metres (size from ``size_m`` or the 5 um default)."""
     p = Path(path)
     if channel not in (None, "height"):
-        raise ValueError(f"{p.name}: an .npy file holds one channel; give no channel")
+        raise InputError(f"{p.name}: an .npy file holds one channel; give no channel")
     shape, dtype = _npy_header(p)
     if len(shape) != 2:
-        raise ValueError(f"{p.name}: array has shape {shape}; expected a 2-D height map "
+        raise InputError(f"{p.name}: array has shape {shape}; expected a 2-D height map "
                          f"(rows x columns) in metres")
-    check_shape(*shape, p.name)
+    check_shape(shape, p.name)
     if not np.issubdtype(dtype, np.floating):
-        raise ValueError(f"{p.name}: array of dtype {dtype}; expected floating-point heights in metres")
+        raise InputError(f"{p.name}: array of dtype {dtype}; expected floating-point heights in metres")
     try:
         arr = np.load(p, mmap_mode="r", allow_pickle=False)
     except Exception as exc:
-        raise ValueError(f"{p.name}: corrupt or truncated .npy file ({type(exc).__name__}: "
+        raise InputError(f"{p.name}: corrupt or truncated .npy file ({type(exc).__name__}: "
                          f"{str(exc).splitlines()[0] if str(exc) else ''})") from None
     z = np.array(arr, dtype=np.float64)
     del arr
     check_heights(z, p.name)
     ptp = float(z.max() - z.min())
     if ptp > NPY_MAX_PTP_M:
-        raise ValueError(f"{p.name}: heights span {ptp:.4g} (> 1 mm): .npy heights must be in metres "
+        raise InputError(f"{p.name}: heights span {ptp:.4g} (> 1 mm): .npy heights must be in metres "
                          f"(nanometres saved by mistake? divide by 1e9)")
     xs, ys = physical_size(size_m, z.shape)
     meta = {"format": "npy", "size_from": "default" if size_m is None else "argument"}

@@ -20,7 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .specimen import (Specimen, check_file_size, check_heights, check_shape, is_length_unit, length_factor,
+from .._shared.errors import InputError
+from .._shared.validate import check_shape
+from .specimen import (Specimen, check_file_size, check_heights, is_length_unit, length_factor,
                        override_size)
 
 __all__ = ["read_mi", "mi_header"]
@@ -41,14 +43,14 @@ def mi_header(p):
         head = fh.read(_MAX_HEADER)
     if not head.startswith(b"fileType      Image"):
         if head.startswith(b"fileType      Spectroscopy"):
-            raise ValueError(f"{p.name}: a PicoView spectroscopy file, not an image; give an image .mi file")
-        raise ValueError(f"{p.name}: not a PicoView image file (first line must be 'fileType Image')")
+            raise InputError(f"{p.name}: a PicoView spectroscopy file, not an image; give an image .mi file")
+        raise InputError(f"{p.name}: not a PicoView image file (first line must be 'fileType Image')")
     glob, buffers, cur = {}, [], None
     pos = 0
     while True:
         nl = head.find(b"\n", pos)
         if nl < 0:
-            raise ValueError(f"{p.name}: truncated .mi header (no 'data' line before the end of "
+            raise InputError(f"{p.name}: truncated .mi header (no 'data' line before the end of "
                              f"{'the first 4 MiB' if len(head) == _MAX_HEADER else 'the file'})")
         line = head[pos:nl].rstrip(b"\r").decode("latin1")
         pos = nl + 1
@@ -56,7 +58,7 @@ def mi_header(p):
         if key == "data":
             mode = {"ASCII": "ascii", "BINARY": "binary", "": "binary"}.get(value.upper())
             if mode is None:
-                raise ValueError(f"{p.name}: unknown .mi data mode {value!r}; expected ASCII or BINARY")
+                raise InputError(f"{p.name}: unknown .mi data mode {value!r}; expected ASCII or BINARY")
             break
         if key == "bufferLabel":
             cur = {"label": value}
@@ -66,7 +68,7 @@ def mi_header(p):
             continue
         (glob if cur is None else cur).setdefault(key, value)
     if not buffers:
-        raise ValueError(f"{p.name}: .mi header names no buffers (bufferLabel)")
+        raise InputError(f"{p.name}: .mi header names no buffers (bufferLabel)")
     labels = [b["label"] for b in buffers]
     for b in buffers:
         b["unit"] = b.get("bufferUnit", "")
@@ -89,35 +91,35 @@ def read_mi(path, size_m=None, channel=None):
         try:
             return kind(float(glob[key])) if kind is int else kind(glob[key])
         except KeyError:
-            raise ValueError(f"{p.name}: .mi header lacks {key}") from None
+            raise InputError(f"{p.name}: .mi header lacks {key}") from None
         except ValueError:
-            raise ValueError(f"{p.name}: .mi header {key} = {glob[key]!r} is not a number") from None
+            raise InputError(f"{p.name}: .mi header {key} = {glob[key]!r} is not a number") from None
 
     xres, yres = gnum("xPixels", int), gnum("yPixels", int)
-    check_shape(yres, xres, p.name)
+    check_shape((yres, xres), p.name)
     names = [b["name"] for b in buffers]
     if channel is None:
         idx = next((i for i, b in enumerate(buffers) if b["label"].lower() in _HEIGHT_LABELS), None)
         if idx is None:
             idx = next((i for i, b in enumerate(buffers) if is_length_unit(b["unit"])), None)
         if idx is None:
-            raise ValueError(f"{p.name}: no height buffer (Topography, or any in a length unit) among "
+            raise InputError(f"{p.name}: no height buffer (Topography, or any in a length unit) among "
                              + ", ".join(repr(n) for n in names))
     else:
         want = str(channel).strip().lower()
         idx = next((i for i, n in enumerate(names) if n.lower() == want), None)
         if idx is None:
-            raise ValueError(f"{p.name}: no buffer {channel!r}; buffers are " + ", ".join(repr(n) for n in names))
+            raise InputError(f"{p.name}: no buffer {channel!r}; buffers are " + ", ".join(repr(n) for n in names))
     buf = buffers[idx]
     zf = length_factor(buf["unit"], f"{p.name} buffer {buf['name']!r}")
     if not np.isfinite(buf["range"]) or buf["range"] <= 0:
-        raise ValueError(f"{p.name}: buffer {buf['name']!r} has no valid bufferRange "
+        raise InputError(f"{p.name}: buffer {buf['name']!r} has no valid bufferRange "
                          f"({buf.get('bufferRange')!r}); cannot scale its heights")
     n_px = xres * yres
     if mode == "binary":
         need = 2 * n_px * len(buffers)
         if size - start < need:
-            raise ValueError(f"{p.name}: truncated .mi: {size - start} data bytes, {len(buffers)} buffers "
+            raise InputError(f"{p.name}: truncated .mi: {size - start} data bytes, {len(buffers)} buffers "
                              f"of {xres} x {yres} int16 need {need}")
         raw = np.fromfile(p, dtype="<i2", count=n_px, offset=start + 2 * n_px * idx)
     else:
@@ -126,12 +128,12 @@ def read_mi(path, size_m=None, channel=None):
             tokens = fh.read().split()
         need = n_px * len(buffers)
         if len(tokens) < need:
-            raise ValueError(f"{p.name}: truncated .mi: {len(tokens)} ASCII values, {len(buffers)} buffers "
+            raise InputError(f"{p.name}: truncated .mi: {len(tokens)} ASCII values, {len(buffers)} buffers "
                              f"of {xres} x {yres} need {need}")
         try:
             raw = np.array(tokens[n_px * idx:n_px * (idx + 1)]).astype(np.int64)
         except ValueError:
-            raise ValueError(f"{p.name}: corrupt .mi: non-integer values in the ASCII data of buffer "
+            raise InputError(f"{p.name}: corrupt .mi: non-integer values in the ASCII data of buffer "
                              f"{buf['name']!r}") from None
     z = raw.astype(np.float64).reshape(yres, xres)[::-1] * (buf["range"] / 32768.0 * zf)
     check_heights(z, f"{p.name} buffer {buf['name']!r}")

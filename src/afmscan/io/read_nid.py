@@ -26,7 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .specimen import (Specimen, check_file_size, check_heights, check_shape, is_length_unit, length_factor,
+from .._shared.errors import InputError
+from .._shared.validate import check_shape
+from .specimen import (Specimen, check_file_size, check_heights, is_length_unit, length_factor,
                        override_size)
 
 __all__ = ["read_nid", "nid_header"]
@@ -45,11 +47,11 @@ def _parse_ini(text, name):
             cur = sections.setdefault(line[1:-1], {})
             continue
         if cur is None:
-            raise ValueError(f"{name}: corrupt .nid header (text before the first [section])")
+            raise InputError(f"{name}: corrupt .nid header (text before the first [section])")
         if line.startswith("--"):
             continue
         if "=" not in line:
-            raise ValueError(f"{name}: corrupt .nid header line {line[:40]!r} (expected key=value)")
+            raise InputError(f"{name}: corrupt .nid header line {line[:40]!r} (expected key=value)")
         k, v = line.split("=", 1)
         cur[k.strip()] = v.strip()
     return sections
@@ -66,37 +68,37 @@ def nid_header(p):
     with open(p, "rb") as fh:
         head = fh.read(_MAX_HEADER)
     if not head.startswith(b"[DataSet]"):
-        raise ValueError(f"{p.name}: not a Nanosurf .nid file (must start with [DataSet])")
+        raise InputError(f"{p.name}: not a Nanosurf .nid file (must start with [DataSet])")
     end = head.find(b"#!")
     if end < 0:
-        raise ValueError(f"{p.name}: truncated .nid (no '#!' data marker after the header)")
+        raise InputError(f"{p.name}: truncated .nid (no '#!' data marker after the header)")
     sections = _parse_ini(head[:end].decode("utf-8", errors="replace"), p.name)
     ds = sections.get("DataSet", {})
     try:
         n_groups = int(ds.get("GroupCount", "0"))
     except ValueError:
-        raise ValueError(f"{p.name}: corrupt .nid header (GroupCount = {ds.get('GroupCount')!r})") from None
+        raise InputError(f"{p.name}: corrupt .nid header (GroupCount = {ds.get('GroupCount')!r})") from None
     blocks, offset = [], 0
     for i in range(n_groups):
         try:
             n_ch = int(ds.get(f"Gr{i}-Count", "0"))
         except ValueError:
-            raise ValueError(f"{p.name}: corrupt .nid header (Gr{i}-Count)") from None
+            raise InputError(f"{p.name}: corrupt .nid header (Gr{i}-Count)") from None
         for j in range(n_ch):
             sec_name = ds.get(f"Gr{i}-Ch{j}")
             if sec_name is None:
                 continue
             sec = sections.get(sec_name)
             if sec is None:
-                raise ValueError(f"{p.name}: corrupt .nid header (Gr{i}-Ch{j} names missing section "
+                raise InputError(f"{p.name}: corrupt .nid header (Gr{i}-Ch{j} names missing section "
                                  f"[{sec_name}])")
             try:
                 b = {"section": sec_name, "points": int(sec["Points"]), "lines": int(sec["Lines"]),
                      "bits": int(sec.get("SaveBits", "16"))}
             except (KeyError, ValueError):
-                raise ValueError(f"{p.name}: corrupt .nid section [{sec_name}] (Points/Lines/SaveBits)") from None
+                raise InputError(f"{p.name}: corrupt .nid section [{sec_name}] (Points/Lines/SaveBits)") from None
             if b["bits"] not in (8, 16, 32) or b["points"] < 0 or b["lines"] < 0:
-                raise ValueError(f"{p.name}: .nid section [{sec_name}] has SaveBits {b['bits']}, "
+                raise InputError(f"{p.name}: .nid section [{sec_name}] has SaveBits {b['bits']}, "
                                  f"Points {b['points']}, Lines {b['lines']}; supported: 8/16/32 bits")
             b["signed"] = sec.get("SaveSign", "Signed").lower() != "unsigned"
             b["order"] = "<" if sec.get("SaveOrder", "Intel").lower() == "intel" else ">"
@@ -109,7 +111,7 @@ def nid_header(p):
             offset += b["points"] * b["lines"] * b["bits"] // 8
             blocks.append(b)
     if not blocks:
-        raise ValueError(f"{p.name}: .nid header lists no data channels ([DataSet] Gr*-Ch*)")
+        raise InputError(f"{p.name}: .nid header lists no data channels ([DataSet] Gr*-Ch*)")
     return sections, blocks, end + 2
 
 
@@ -124,7 +126,7 @@ def _select(blocks, channel, name):
         hit = next((b for b in fwd if is_length_unit(b.get("Dim2Unit", ""))), None)
         if hit:
             return hit
-        raise ValueError(f"{name}: no height channel (Topography, Z-Axis or a length unit) among "
+        raise InputError(f"{name}: no height channel (Topography, Z-Axis or a length unit) among "
                          + ", ".join(repr(n) for n in names))
     want = str(channel).strip().lower()
     hit = next((b for b in blocks if b["name"].lower() == want), None)
@@ -133,7 +135,7 @@ def _select(blocks, channel, name):
         short.sort(key=lambda b: "forward" not in b["frame"].lower())
         hit = short[0] if short else None
     if hit is None:
-        raise ValueError(f"{name}: no channel {channel!r}; channels are " + ", ".join(repr(n) for n in names))
+        raise InputError(f"{name}: no channel {channel!r}; channels are " + ", ".join(repr(n) for n in names))
     return hit
 
 
@@ -144,12 +146,12 @@ def read_nid(path, size_m=None, channel=None):
     sections, blocks, start = nid_header(p)
     b = _select(blocks, channel, p.name)
     rows, cols = b["lines"], b["points"]
-    check_shape(rows, cols, f"{p.name} channel {b['name']!r}")
+    check_shape((rows, cols), f"{p.name} channel {b['name']!r}")
     if b["mode"].lower() != "binary":
-        raise ValueError(f"{p.name}: channel {b['name']!r} has SaveMode {b['mode']!r}; only Binary is supported")
+        raise InputError(f"{p.name}: channel {b['name']!r} has SaveMode {b['mode']!r}; only Binary is supported")
     need = sum(x["points"] * x["lines"] * x["bits"] // 8 for x in blocks)
     if size - start < need:
-        raise ValueError(f"{p.name}: truncated .nid: {size - start} data bytes after '#!', the "
+        raise InputError(f"{p.name}: truncated .nid: {size - start} data bytes after '#!', the "
                          f"{len(blocks)} channels of the header need {need}")
 
     def fnum(key, default=None):
@@ -157,7 +159,7 @@ def read_nid(path, size_m=None, channel=None):
         try:
             return float(v)
         except (TypeError, ValueError):
-            raise ValueError(f"{p.name}: channel {b['name']!r} has no valid {key} ({v!r})") from None
+            raise InputError(f"{p.name}: channel {b['name']!r} has no valid {key} ({v!r})") from None
 
     zf = length_factor(b.get("Dim2Unit", ""), f"{p.name} channel {b['name']!r}")
     z_range, z_min = fnum("Dim2Range"), fnum("Dim2Min")

@@ -20,16 +20,14 @@ from pathlib import Path
 
 import numpy as np
 
+from .._shared.errors import InputError
+from .._shared.validate import MAX_PIXELS, MIN_SIDE, check_shape
+
 __all__ = [
     "Specimen", "read_specimen", "specimen_from_array", "save_specimen", "SUPPORTED_EXTENSIONS",
     "MAX_PIXELS", "MIN_SIDE", "MAX_FILE_BYTES", "DEFAULT_WIDTH_M", "DEFAULT_Z_RANGE_M",
 ]
 
-#: Largest accepted image, in pixels (4096 x 4096 = 16.8 Mpx, 128 MiB as float64). Readers check
-#: the size given by the file's header before they allocate the data.
-MAX_PIXELS = 4096 * 4096
-#: Smallest accepted number of rows and of columns (1 x N line scans are not images).
-MIN_SIDE = 2
 #: Largest accepted file on disk (1 GiB): checked before a file is read into memory.
 MAX_FILE_BYTES = 1 << 30
 #: Width assumed for PNG/TIFF/NPY files, which carry no physical size (height from the aspect
@@ -63,32 +61,11 @@ def _fmt_len(v):
     return f"{v:.3g} m"
 
 
-def check_shape(rows, cols, what="image"):
-    """Refuse a pixel grid that is too small, too large or not 2-D, before anything is allocated.
-
-    Raises
-    ------
-    ValueError
-        One line naming the shape and the accepted range.
-    """
-    try:
-        rows, cols = int(rows), int(cols)
-    except (TypeError, ValueError):
-        raise ValueError(f"{what}: pixel counts {rows!r} x {cols!r} are not integers") from None
-    if rows < MIN_SIDE or cols < MIN_SIDE:
-        raise ValueError(f"{what} is {rows} x {cols} pixels (rows x columns): a specimen needs at least "
-                         f"{MIN_SIDE} rows and {MIN_SIDE} columns (1 x N line scans are not images)")
-    if rows * cols > MAX_PIXELS:
-        raise ValueError(f"{what} is {rows} x {cols} pixels ({rows * cols / 1e6:.1f} Mpx), above the limit "
-                         f"of {MAX_PIXELS / 1e6:.1f} Mpx (4096 x 4096); crop or downsample it first")
-    return rows, cols
-
-
 def check_file_size(path, limit=MAX_FILE_BYTES):
     """Refuse a file larger than ``limit`` bytes before reading it into memory."""
     size = Path(path).stat().st_size
     if size > limit:
-        raise ValueError(f"{Path(path).name}: file is {size / 2**20:.0f} MiB, above the limit of "
+        raise InputError(f"{Path(path).name}: file is {size / 2**20:.0f} MiB, above the limit of "
                          f"{limit / 2**20:.0f} MiB for this format")
     return size
 
@@ -99,11 +76,11 @@ def check_heights(z, what="image"):
     if not finite.all():
         n_nan = int(np.isnan(z).sum())
         n_inf = int(z.size - finite.sum() - n_nan)
-        raise ValueError(f"{what} has {n_nan} NaN and {n_inf} infinite height values (of {z.size}); "
+        raise InputError(f"{what} has {n_nan} NaN and {n_inf} infinite height values (of {z.size}); "
                          f"all heights must be finite numbers: fill or crop the missing data first")
     lo, hi = float(z.min()), float(z.max())
     if hi - lo <= 1e-15 * max(1.0, abs(hi)) or hi == lo:
-        raise ValueError(f"{what} is constant (every height is {lo:.6g} m): a specimen needs some "
+        raise InputError(f"{what} is constant (every height is {lo:.6g} m): a specimen needs some "
                          f"topography to image")
 
 
@@ -111,9 +88,9 @@ def _positive(value, name):
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a positive length in metres, got {value!r}") from None
+        raise InputError(f"{name} must be a positive length in metres, got {value!r}") from None
     if not (math.isfinite(v) and v > 0):
-        raise ValueError(f"{name} must be a positive finite length in metres, got {value!r}")
+        raise InputError(f"{name} must be a positive finite length in metres, got {value!r}")
     return v
 
 
@@ -132,7 +109,7 @@ def physical_size(size_m, shape, default_width_m=DEFAULT_WIDTH_M):
         return w, w * rows / cols
     vals = list(np.ravel(np.asarray(size_m, dtype=object)))
     if len(vals) != 2:
-        raise ValueError(f"size_m must be a width or a (width, height) pair in metres, got {size_m!r}")
+        raise InputError(f"size_m must be a width or a (width, height) pair in metres, got {size_m!r}")
     return _positive(vals[0], "size_m width"), _positive(vals[1], "size_m height")
 
 
@@ -170,12 +147,12 @@ class Specimen:
     def __post_init__(self):
         z = np.asarray(self.z_m)
         if z.ndim != 2:
-            raise ValueError(f"heights must be a 2-D array (rows x columns), got {z.ndim}-D "
+            raise InputError(f"heights must be a 2-D array (rows x columns), got {z.ndim}-D "
                              f"shape {z.shape}")
         if not (np.issubdtype(z.dtype, np.floating) or np.issubdtype(z.dtype, np.integer)) \
                 or z.dtype == np.bool_:
-            raise ValueError(f"heights must be real numbers in metres, got dtype {z.dtype}")
-        check_shape(*z.shape, what="height map")
+            raise InputError(f"heights must be real numbers in metres, got dtype {z.dtype}")
+        check_shape(z.shape, "height map")
         z = np.array(z, dtype=np.float64, order="C", copy=True)
         check_heights(z, "height map")
         z.setflags(write=False)
@@ -224,8 +201,8 @@ class Specimen:
         from skimage.transform import resize
 
         if np.ndim(shape) != 1 or len(shape) != 2:
-            raise ValueError(f"shape must be (rows, cols), got {shape!r}")
-        rows, cols = check_shape(*shape, what="resampled grid")
+            raise InputError(f"shape must be (rows, cols), got {shape!r}")
+        rows, cols = check_shape(shape, "resampled grid")
         if (rows, cols) == self.shape:
             return self
         anti_alias = rows < self.shape[0] or cols < self.shape[1]
@@ -291,21 +268,21 @@ def read_specimen(path, size_m=None, z_range_m=None, channel=None):
     p = Path(path)
     ext = p.suffix.lower()
     if not p.exists():
-        raise ValueError(f"{p}: no such file")
+        raise InputError(f"{p}: no such file")
     if p.is_dir():
-        raise ValueError(f"{p} is a directory, not a specimen file")
+        raise InputError(f"{p} is a directory, not a specimen file")
     if ext not in _READERS:
-        raise ValueError(f"{p.name}: unsupported extension {ext or '(none)'!r}; use one of "
+        raise InputError(f"{p.name}: unsupported extension {ext or '(none)'!r}; use one of "
                          + ", ".join(SUPPORTED_EXTENSIONS))
     if z_range_m is not None:
         if ext not in _UNITLESS_Z:
-            raise ValueError(f"{p.name}: z_range_m applies only to PNG/TIFF images (which carry no "
+            raise InputError(f"{p.name}: z_range_m applies only to PNG/TIFF images (which carry no "
                              f"height unit); {ext} files give heights in physical units")
         z_range_m = _positive(z_range_m, "z_range_m")
     if size_m is not None:
         physical_size(size_m, (1, 1))  # validates the value early
     if p.stat().st_size == 0:
-        raise ValueError(f"{p.name}: file is empty")
+        raise InputError(f"{p.name}: file is empty")
     import importlib
 
     mod_name, fn_name = _READERS[ext]
@@ -348,7 +325,7 @@ def length_factor(unit, what):
     try:
         return parse_length("1" + u)
     except ValueError:
-        raise ValueError(f"{what} has unit {u!r}, not a length; afmscan needs heights and sizes in "
+        raise InputError(f"{what} has unit {u!r}, not a length; afmscan needs heights and sizes in "
                          f"a length unit (m, mm, um, nm, pm)") from None
 
 
@@ -400,9 +377,9 @@ def save_specimen(spec, path, overwrite=False, title=None):
     p = Path(path)
     ext = p.suffix.lower()
     if ext not in SAVE_EXTENSIONS:
-        raise ValueError(f"cannot write {p.name}: use a file name ending in " + ", ".join(SAVE_EXTENSIONS))
+        raise InputError(f"cannot write {p.name}: use a file name ending in " + ", ".join(SAVE_EXTENSIONS))
     if p.exists() and not overwrite:
-        raise ValueError(f"{p} exists; not overwriting it (give overwrite=True / --force)")
+        raise InputError(f"{p} exists; not overwriting it (give overwrite=True / --force)")
     title = title or spec.channel
     try:
         if ext == ".npy":
@@ -414,4 +391,4 @@ def save_specimen(spec, path, overwrite=False, title=None):
         data = height_png_bytes(spec)
         return writers._atomic(p, lambda f: f.write(data), overwrite)
     except FileExistsError as exc:
-        raise ValueError(f"{exc}; give overwrite=True / --force") from None
+        raise InputError(f"{exc}; give overwrite=True / --force") from None

@@ -1,60 +1,37 @@
 """Atomic writers for height maps: ``.npy``, ``.png``, Gwyddion ``.gwy`` and ``.gsf``.
 
-Every writer writes to a temporary file in the target directory and renames it over the
-target with :func:`os.replace`, so a reader never sees a half-written file and an
-interrupted run leaves nothing behind. Existing files are kept unless ``overwrite=True``.
+Every writer goes through :func:`afmscan._shared.fileio.atomic_open` (a unique temporary
+file in the target folder, then one rename), so a reader never sees a half-written file and
+an interrupted run leaves nothing behind. Existing files are kept unless ``overwrite=True``.
 Heights and lateral sizes are in metres.
 """
 
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from .._shared.errors import InputError
+from .._shared.fileio import atomic_open
+
 __all__ = ["write_npy", "write_png", "write_gwy", "write_gsf", "write_image", "WRITERS"]
 
 
-def _umask():
-    old = os.umask(0)
-    os.umask(old)
-    return old
-
-
 def _atomic(path, write, overwrite):
-    """Call ``write(binary_file)`` on a temporary file, then rename it to ``path``."""
-    path = Path(path)
-    if path.exists() and not overwrite:
-        raise FileExistsError(f"{path} exists; not overwriting it")
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise FileNotFoundError(f"no such directory: {parent}")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    return path
+    """Call ``write(binary_file)`` on a temporary file, then publish it as ``path``."""
+    with atomic_open(path, "wb", overwrite=overwrite) as f:
+        write(f)
+    return Path(path)
 
 
 def _height_map(z):
     z = np.asarray(z)
     if z.ndim != 2 or min(z.shape) < 1:
-        raise ValueError(f"a height map must be a 2-D array, got shape {z.shape}")
+        raise InputError(f"a height map must be a 2-D array, got shape {z.shape}")
     if not np.issubdtype(z.dtype, np.number):
-        raise ValueError(f"a height map must be numeric, got dtype {z.dtype}")
+        raise InputError(f"a height map must be numeric, got dtype {z.dtype}")
     return z
 
 
@@ -62,9 +39,9 @@ def _lateral(xreal_m, yreal_m):
     try:
         x, y = float(xreal_m), float(yreal_m)
     except (TypeError, ValueError):
-        raise ValueError(f"lateral sizes must be numbers in metres, got {xreal_m!r}, {yreal_m!r}") from None
+        raise InputError(f"lateral sizes must be numbers in metres, got {xreal_m!r}, {yreal_m!r}") from None
     if not (x > 0 and y > 0 and math.isfinite(x) and math.isfinite(y)):
-        raise ValueError(f"lateral sizes must be positive and finite (metres), got {x!r}, {y!r}")
+        raise InputError(f"lateral sizes must be positive and finite (metres), got {x!r}, {y!r}")
     return x, y
 
 
@@ -258,13 +235,13 @@ def write_image(path, z, *, pixel_size_m=None, title=None, overwrite=False):
     ext = Path(path).suffix.lower()
     kind = WRITERS.get(ext)
     if kind is None:
-        raise ValueError(f"cannot write {path}: use a .npy, .png, .gwy or .gsf file name")
+        raise InputError(f"cannot write {path}: use a .npy, .png, .gwy or .gsf file name")
     if kind == "npy":
         return write_npy(path, z, overwrite=overwrite)
     if kind == "png":
         return write_png(path, z, pixel_size_m, title, overwrite=overwrite)
     if pixel_size_m is None:
-        raise ValueError(f"{ext} files store the physical size: give the pixel size")
+        raise InputError(f"{ext} files store the physical size: give the pixel size")
     dy, dx = (pixel_size_m, pixel_size_m) if np.ndim(pixel_size_m) == 0 else pixel_size_m
     h, w = np.shape(z)[:2]
     if kind == "gwy":

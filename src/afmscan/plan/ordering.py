@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .ordering_kernel import greedy_order_kernel, two_opt_kernel
+from .._shared.errors import InputError
+from ._ordering_kernel import greedy_order, two_opt
 
-__all__ = ["ORDERINGS", "travel_m", "order_targets", "greedy_order_numpy", "two_opt_numpy"]
+__all__ = ["ORDERINGS", "travel_m", "order_targets"]
 
 ORDERINGS = ("serpentine", "greedy", "greedy+2opt")
 
@@ -30,41 +31,6 @@ def _serpentine(starts, band):
     b = np.floor(y / band + 1e-9).astype(np.int64)
     key_x = np.where(b % 2 == 0, x, -x)
     return np.lexsort((y, key_x, b))
-
-
-def greedy_order_numpy(starts, ends, origin):
-    """Plain-numpy twin of :func:`~afmscan.plan.ordering_kernel.greedy_order_kernel`."""
-    n = len(starts)
-    left = np.ones(n, bool)
-    order = np.empty(n, np.int64)
-    cur = np.asarray(origin, float)
-    for k in range(n):
-        d = np.where(left, np.sum((starts - cur) ** 2, axis=1), np.inf)
-        j = int(np.argmin(d))
-        order[k] = j
-        left[j] = False
-        cur = ends[j]
-    return order
-
-
-def two_opt_numpy(points, order, max_passes=50):
-    """Full 2-opt on an open tour (all pairs; for tests and small instances)."""
-    order = list(order)
-    n = len(order)
-
-    def d(a, b):
-        return float(np.hypot(*(points[a] - points[b])))
-    for _ in range(max_passes):
-        improved = False
-        for i in range(n - 2):
-            for j in range(i + 2, n - 1):
-                a, b, c, e = order[i], order[i + 1], order[j], order[j + 1]
-                if d(a, b) + d(c, e) - d(a, c) - d(b, e) > 1e-12:
-                    order[i + 1:j + 1] = order[i + 1:j + 1][::-1]
-                    improved = True
-        if not improved:
-            break
-    return np.array(order)
 
 
 def order_targets(starts_m, ends_m, method="greedy+2opt", origin_m=(0.0, 0.0), band_m=None,
@@ -91,25 +57,25 @@ def order_targets(starts_m, ends_m, method="greedy+2opt", origin_m=(0.0, 0.0), b
     starts = np.ascontiguousarray(starts_m, float)
     ends = np.ascontiguousarray(ends_m, float)
     if starts.ndim != 2 or starts.shape[1] != 2 or starts.shape != ends.shape:
-        raise ValueError("starts_m and ends_m must both have shape (n, 2)")
+        raise InputError("starts_m and ends_m must both have shape (n, 2)")
     n = len(starts)
     if n == 0:
         return np.zeros(0, np.int64)
     if method not in ORDERINGS:
-        raise ValueError(f"unknown ordering {method!r}; use one of {', '.join(ORDERINGS)}")
+        raise InputError(f"unknown ordering {method!r}; use one of {', '.join(ORDERINGS)}")
     origin = np.asarray(origin_m, float)
     if method == "serpentine":
         if band_m is None:
             span = np.ptp(starts, axis=0)
             band_m = max(float(np.sqrt(max(span[0], 1e-12) * max(span[1], 1e-12) / n)), 1e-12)
         return _serpentine(starts, band_m)
-    order = greedy_order_kernel(starts, ends, origin)
+    order = greedy_order(starts, ends, origin)
     if method == "greedy" or n < 4:
         return order
     mids = 0.5 * (starts + ends)
     k = min(neighbours, n - 1)
     _, nb_idx = cKDTree(mids).query(mids, k=k + 1)
-    improved, _ = two_opt_kernel(mids, order, np.ascontiguousarray(nb_idx[:, 1:], dtype=np.int64), max_passes)
+    improved, _ = two_opt(mids, order, np.ascontiguousarray(nb_idx[:, 1:], dtype=np.int64), max_passes)
     if travel_m(starts, ends, improved, origin) < travel_m(starts, ends, order, origin):
         return improved
     return order

@@ -8,27 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._shared.errors import InputError
+from .._shared.validate import check_fraction, check_shape
+
 __all__ = ["random_pixels", "mupaths", "mask_to_indices"]
-
-
-def _check_shape(shape):
-    try:
-        h, w = (int(s) for s in shape)
-    except (TypeError, ValueError):
-        raise ValueError(f"shape must be two positive integers (rows, cols), got {shape!r}") from None
-    if h <= 0 or w <= 0 or (h, w) != tuple(shape):
-        raise ValueError(f"shape must be two positive integers (rows, cols), got {shape!r}")
-    return h, w
-
-
-def _check_fraction(fraction):
-    try:
-        f = float(fraction)
-    except (TypeError, ValueError):
-        raise ValueError(f"fraction must be a number in (0, 1], got {fraction!r}") from None
-    if not (0.0 < f <= 1.0):
-        raise ValueError(f"fraction must be in (0, 1], got {fraction!r}")
-    return f
 
 
 def random_pixels(shape, fraction, seed=None):
@@ -59,8 +42,8 @@ def random_pixels(shape, fraction, seed=None):
     .. [1] S. B. Andersson and L. Y. Pao, "Non-raster sampling in atomic force microscopy:
        a compressed sensing approach", Proc. American Control Conference, 2012.
     """
-    h, w = _check_shape(shape)
-    f = _check_fraction(fraction)
+    h, w = check_shape(shape)
+    f = check_fraction(fraction)
     rng = np.random.default_rng(seed)
     n = min(h * w, max(1, int(round(f * h * w))))
     mask = np.zeros(h * w, dtype=bool)
@@ -110,17 +93,17 @@ def mupaths(shape, fraction, length_px, seed=None):
     .. [2] B. Maxwell and S. B. Andersson, "A compressed sensing measurement matrix for
        atomic force microscopy", Proc. American Control Conference, 2014.
     """
-    h, w = _check_shape(shape)
-    f = _check_fraction(fraction)
+    h, w = check_shape(shape)
+    f = check_fraction(fraction)
     if isinstance(length_px, (bool, np.bool_)) or int(length_px) != length_px:
-        raise ValueError(f"length_px must be an integer number of pixels, got {length_px!r}")
+        raise InputError(f"length_px must be an integer number of pixels, got {length_px!r}")
     L = int(length_px)
     if not (1 <= L <= w):
-        raise ValueError(f"length_px must be between 1 and the row length {w}, got {L}")
+        raise InputError(f"length_px must be between 1 and the row length {w}, got {L}")
     per_row = w // L
     n_seg = max(1, int(round(f * h * w / L)))
     if n_seg > per_row * h:
-        raise ValueError(f"fraction {f:g} is out of reach for {L} px μ-paths on {h}x{w} "
+        raise InputError(f"fraction {f:g} is out of reach for {L} px μ-paths on {h}x{w} "
                          f"(at most {per_row * h * L / (h * w):.3f} without overlap)")
     rng = np.random.default_rng(seed)
     # rows: n_seg distinct "slots" among rows x per_row (uniform over rows with room left)
@@ -154,5 +137,5 @@ def mask_to_indices(mask):
     """
     mask = np.asarray(mask)
     if mask.ndim != 2 or mask.dtype != bool:
-        raise ValueError("mask must be a 2-D boolean array")
+        raise InputError("mask must be a 2-D boolean array")
     return np.nonzero(mask)

@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import csv
-import os
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._shared.errors import InputError
+from .._shared.fileio import atomic_open
 from .ordering import ORDERINGS, order_targets, travel_m
-from .patterns import _check_fraction, _check_shape, mupaths, random_pixels
+from .._shared.validate import check_fraction, check_shape
+from .patterns import mupaths, random_pixels
 
 __all__ = ["PATTERNS", "ScanPlan", "plan_scan", "save_plan_csv"]
 
@@ -116,7 +118,7 @@ def _segments_from_pattern(shape, pattern, fraction, seed, mupath_px):
         mask = np.zeros(shape, bool)
         mask[rows] = True
     else:
-        raise ValueError(f"unknown pattern {pattern!r}; use one of {', '.join(PATTERNS)}")
+        raise InputError(f"unknown pattern {pattern!r}; use one of {', '.join(PATTERNS)}")
     return np.asarray(segs, np.int64).reshape(-1, 3), mask
 
 
@@ -149,20 +151,20 @@ def plan_scan(shape, size_m, pattern="mupath", fraction=0.1, seed=0, mupath_leng
     -------
     ScanPlan
     """
-    h, w = _check_shape(shape)
+    h, w = check_shape(shape)
     if np.isscalar(size_m):
         size_m = (float(size_m), float(size_m) * h / w)
     size_m = tuple(float(s) for s in size_m)
     if len(size_m) != 2 or not all(np.isfinite(s) and s > 0 for s in size_m):
-        raise ValueError(f"the image size must be positive lengths, got {size_m!r}")
+        raise InputError(f"the image size must be positive lengths, got {size_m!r}")
     if pattern != "raster":
-        fraction = _check_fraction(fraction)
+        fraction = check_fraction(fraction)
     if ordering not in ORDERINGS + ("best",):
-        raise ValueError(f"unknown ordering {ordering!r}; use best or one of {', '.join(ORDERINGS)}")
+        raise InputError(f"unknown ordering {ordering!r}; use best or one of {', '.join(ORDERINGS)}")
     dx = size_m[0] / w
     mupath_px = max(1, int(round(mupath_length_m / dx)))
     if pattern == "mupath" and not (mupath_length_m > 0):
-        raise ValueError("the μ-path length must be positive")
+        raise InputError("the μ-path length must be positive")
     segs, mask = _segments_from_pattern((h, w), pattern, fraction, seed, mupath_px)
     dy = size_m[1] / h
     starts = np.column_stack([segs[:, 1] * dx, segs[:, 0] * dy]).astype(float)
@@ -185,13 +187,8 @@ def plan_scan(shape, size_m, pattern="mupath", fraction=0.1, seed=0, mupath_leng
 def save_plan_csv(plan: ScanPlan, path, force=False):
     """Write the ordered targets as CSV (atomically): index, row, col_start, length_px,
     x_start_m, y_start_m, x_end_m, y_end_m."""
-    path = os.fspath(path)
-    if os.path.exists(path) and not force:
-        raise ValueError(f"{path} exists; use --force to overwrite it")
-    tmp = path + ".part"
-    with open(tmp, "w", newline="") as fh:
+    with atomic_open(path, "w", overwrite=force, newline="") as fh:
         wtr = csv.writer(fh)
         wtr.writerow(["index", "row", "col_start", "length_px", "x_start_m", "y_start_m", "x_end_m", "y_end_m"])
         for i, (seg, s, e) in enumerate(zip(plan.segments, plan.starts_m, plan.ends_m)):
             wtr.writerow([i, *map(int, seg), *(repr(float(v)) for v in (*s, *e))])
-    os.replace(tmp, path)

@@ -11,9 +11,8 @@ from .dct_bp import bp_dct
 from .metrics import image_metrics
 from .noise import estimate_noise
 from .operators import Samples, sample_set
-from .samples_io import read_samples
 from .tv import bp_tv, tv_reconstruct
 
 __all__ = ["reconstruct", "METHODS", "DEFAULT_METHOD", "BASELINES", "describe_methods",
            "bp_dct", "tv_reconstruct", "bp_tv", "biharmonic", "linear", "image_metrics",
-           "estimate_noise", "Samples", "sample_set", "read_samples"]
+           "estimate_noise", "Samples", "sample_set"]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from functools import partial
 
+from .._shared.errors import InputError
 from .baselines import biharmonic, linear
 from .dct_bp import bp_dct
 from .tv import bp_tv, tv_reconstruct
@@ -49,7 +50,7 @@ def get_method(method):
     try:
         fn, fixed, _ = METHODS[method]
     except (KeyError, TypeError):
-        raise ValueError(f"unknown method {method!r}; use one of {', '.join(METHODS)}") from None
+        raise InputError(f"unknown method {method!r}; use one of {', '.join(METHODS)}") from None
     return partial(fn, **fixed) if fixed else fn
 
 

@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 
+from .._shared.errors import InputError
 from .noise import _default_weight, _scale
 from .operators import dct2, frequency_weights, idct2, sample_set
 
@@ -25,11 +26,11 @@ __all__ = ["bp_dct"]
 
 def _check_iters(n_iter, n_stages, tol):
     if int(n_iter) != n_iter or n_iter < 1:
-        raise ValueError(f"n_iter must be a positive integer, got {n_iter!r}")
+        raise InputError(f"n_iter must be a positive integer, got {n_iter!r}")
     if int(n_stages) != n_stages or not (1 <= n_stages <= n_iter):
-        raise ValueError(f"n_stages must be an integer between 1 and n_iter, got {n_stages!r}")
+        raise InputError(f"n_stages must be an integer between 1 and n_iter, got {n_stages!r}")
     if not (tol >= 0):
-        raise ValueError(f"tol must be >= 0, got {tol!r}")
+        raise InputError(f"tol must be >= 0, got {tol!r}")
 
 
 def _fista(y_idx, idx, shape, lam, w, n_iter, n_stages, tol, dtype):
@@ -128,7 +129,7 @@ def bp_dct(values, rows, cols, shape, *, lam=None, noise_m=None, weights="unifor
     offset, scale = _scale(s)
     lam_n = _default_weight(s, scale, noise_m) if lam is None else float(lam)
     if not (lam_n > 0):
-        raise ValueError(f"lam must be > 0, got {lam!r}")
+        raise InputError(f"lam must be > 0, got {lam!r}")
     w = frequency_weights(s.shape, weights, dtype=dtype)
     y_idx = ((s.values - offset) / scale).astype(dtype)
     x = _fista(y_idx, s.index, s.shape, lam_n, w, int(n_iter), int(n_stages), float(tol), dtype)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._shared.errors import InputError
+
 __all__ = ["image_metrics"]
 
 
@@ -40,16 +42,16 @@ def image_metrics(ref, est):
     ref = np.asarray(ref, dtype=np.float64)
     est = np.asarray(est, dtype=np.float64)
     if ref.ndim != 2 or ref.shape != est.shape:
-        raise ValueError(f"images must be 2-D and the same shape, got {ref.shape} and {est.shape}")
+        raise InputError(f"images must be 2-D and the same shape, got {ref.shape} and {est.shape}")
     if min(ref.shape) < 7:
-        raise ValueError(f"images must be at least 7x7 for SSIM, got {ref.shape}")
+        raise InputError(f"images must be at least 7x7 for SSIM, got {ref.shape}")
     if not (np.all(np.isfinite(ref)) and np.all(np.isfinite(est))):
-        raise ValueError("images must be finite")
+        raise InputError("images must be finite")
     r = ref - ref.mean()
     e = est - est.mean()
     data_range = float(r.max() - r.min())
     if data_range <= 0:
-        raise ValueError("the reference image is constant: PSNR and SSIM are undefined")
+        raise InputError("the reference image is constant: PSNR and SSIM are undefined")
     mse = float(np.mean((r - e) ** 2))
     psnr = float("inf") if mse == 0 else float(peak_signal_noise_ratio(r, e, data_range=data_range))
     ssim = float(structural_similarity(r, e, data_range=data_range))

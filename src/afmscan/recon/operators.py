@@ -21,6 +21,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import fft
 
+from .._shared.errors import InputError
+from .._shared.validate import check_shape
+
 __all__ = ["Samples", "sample_set", "dct2", "idct2", "gradient", "gradient_adjoint",
            "laplacian_eigenvalues", "frequency_weights"]
 
@@ -84,16 +87,6 @@ class Samples:
         return z.reshape(self.shape)
 
 
-def _check_shape(shape):
-    try:
-        h, w = (int(s) for s in shape)
-    except (TypeError, ValueError):
-        raise ValueError(f"shape must be two positive integers (rows, cols), got {shape!r}") from None
-    if h < 2 or w < 2:
-        raise ValueError(f"shape must be at least 2x2 pixels, got {shape!r}")
-    return h, w
-
-
 def sample_set(values, rows, cols, shape):
     """Merge measurements at (possibly fractional) pixel positions onto the grid.
 
@@ -120,24 +113,24 @@ def sample_set(values, rows, cols, shape):
         For mismatched lengths, no samples, non-finite values or positions, or
         positions outside the grid.
     """
-    h, w = _check_shape(shape)
+    h, w = check_shape(shape)
     v = np.asarray(values, dtype=np.float64).reshape(-1)
     r = np.asarray(rows, dtype=np.float64).reshape(-1)
     c = np.asarray(cols, dtype=np.float64).reshape(-1)
     if not (v.size == r.size == c.size):
-        raise ValueError(f"values, rows and cols differ in length ({v.size}, {r.size}, {c.size})")
+        raise InputError(f"values, rows and cols differ in length ({v.size}, {r.size}, {c.size})")
     if v.size == 0:
-        raise ValueError("no samples given")
+        raise InputError("no samples given")
     if not np.all(np.isfinite(v)):
-        raise ValueError(f"{int(np.count_nonzero(~np.isfinite(v)))} sample values are NaN or infinite")
+        raise InputError(f"{int(np.count_nonzero(~np.isfinite(v)))} sample values are NaN or infinite")
     if not (np.all(np.isfinite(r)) and np.all(np.isfinite(c))):
-        raise ValueError("sample positions must be finite")
+        raise InputError("sample positions must be finite")
     # a position belongs to the pixel it rounds to: up to half a pixel beyond the outer
     # pixel centres is still inside the image (a stage at pixel 0 reads a little negative)
     bad = (r < -0.5) | (r >= h - 0.5) | (c < -0.5) | (c >= w - 0.5)
     if bad.any():
         k = int(np.flatnonzero(bad)[0])
-        raise ValueError(f"{int(bad.sum())} sample positions lie outside the {h}x{w} grid "
+        raise InputError(f"{int(bad.sum())} sample positions lie outside the {h}x{w} grid "
                          f"(first: row {r[k]:g}, col {c[k]:g})")
     ri = np.floor(r + 0.5).astype(np.int64)
     ci = np.floor(c + 0.5).astype(np.int64)
@@ -183,7 +176,7 @@ def gradient(x, direction="both"):
     if direction == "vertical":
         return (gy,)
     if direction != "both":
-        raise ValueError(f"direction must be 'both' or 'vertical', got {direction!r}")
+        raise InputError(f"direction must be 'both' or 'vertical', got {direction!r}")
     gx = np.zeros_like(x)
     np.subtract(x[:, 1:], x[:, :-1], out=gx[:, :-1])
     return gy, gx
@@ -240,7 +233,7 @@ def laplacian_eigenvalues(shape, direction="both", dtype=np.float64):
     if direction == "vertical":
         return np.repeat(ey[:, None], w, axis=1).astype(dtype)
     if direction != "both":
-        raise ValueError(f"direction must be 'both' or 'vertical', got {direction!r}")
+        raise InputError(f"direction must be 'both' or 'vertical', got {direction!r}")
     ex = 4.0 * np.sin(np.pi * np.arange(w) / (2.0 * w)) ** 2
     return (ey[:, None] + ex[None, :]).astype(dtype)
 
@@ -274,6 +267,6 @@ def frequency_weights(shape, kind="frequency", dtype=np.float64):
     elif kind == "frequency":
         w = np.sqrt(laplacian_eigenvalues(shape, "both") / 4.0).astype(dtype)
     else:
-        raise ValueError(f"weights must be 'frequency' or 'uniform', got {kind!r}")
+        raise InputError(f"weights must be 'frequency' or 'uniform', got {kind!r}")
     w[0, 0] = 0.0
     return w

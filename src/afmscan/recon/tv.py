@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._shared.errors import InputError
 from ._admm import RHO_SCALE, admm
 from .noise import _default_weight, _scale
 from .operators import frequency_weights, sample_set
@@ -30,16 +31,16 @@ def _direction(mode):
     try:
         return _MODES[mode]
     except KeyError:
-        raise ValueError(f"mode must be 'isotropic' or 'vertical', got {mode!r}") from None
+        raise InputError(f"mode must be 'isotropic' or 'vertical', got {mode!r}") from None
 
 
 def _check(n_iter, tol, rho):
     if int(n_iter) != n_iter or n_iter < 1:
-        raise ValueError(f"n_iter must be a positive integer, got {n_iter!r}")
+        raise InputError(f"n_iter must be a positive integer, got {n_iter!r}")
     if not (tol >= 0):
-        raise ValueError(f"tol must be >= 0, got {tol!r}")
+        raise InputError(f"tol must be >= 0, got {tol!r}")
     if rho is not None and (len(rho) != 3 or not all(r > 0 for r in rho)):
-        raise ValueError(f"rho must be three positive numbers, got {rho!r}")
+        raise InputError(f"rho must be three positive numbers, got {rho!r}")
 
 
 def _solve(values, rows, cols, shape, *, mode, lam, noise_m, tv_ratio, lam_dct_on, weights,
@@ -47,14 +48,14 @@ def _solve(values, rows, cols, shape, *, mode, lam, noise_m, tv_ratio, lam_dct_o
     direction = _direction(mode)
     _check(n_iter, tol, rho)
     if not (tv_ratio > 0):
-        raise ValueError(f"tv_ratio must be > 0, got {tv_ratio!r}")
+        raise InputError(f"tv_ratio must be > 0, got {tv_ratio!r}")
     s = sample_set(values, rows, cols, shape)
     if s.is_complete:
         return s.image()
     offset, scale = _scale(s)
     lam_n = _default_weight(s, scale, noise_m) if lam is None else float(lam)
     if not (lam_n > 0):
-        raise ValueError(f"lam must be > 0, got {lam!r}")
+        raise InputError(f"lam must be > 0, got {lam!r}")
     w = frequency_weights(s.shape, weights, dtype=dtype) if lam_dct_on else None
     y_idx = ((s.values - offset) / scale).astype(dtype)
     if rho is None:

@@ -1,1 +1,2 @@
-"""Closed-loop simulation of the stage (truth plant, estimator, MPC) and figures of merit."""
+"""The simulated microscope: the closed loop (stage + MPC), setpoint steps, the sub-sampled
+scan state machine, the raster, the z loop, time prediction and synthetic specimens."""

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._shared.errors import InputError
 from ..stage.disturbance_stream import DisturbanceStream
 from .packing import LoopArrays, LoopState, initial_state, pack_loop
 
@@ -71,12 +72,12 @@ class ClosedLoopResult:
 
 def _kernel(backend):
     if backend == "numba":
-        from .loop_kernel import run_block
+        from ._loop_kernel import run_block
         return run_block
     if backend == "numpy":
-        from .loop_numpy import run_block_numpy
-        return run_block_numpy
-    raise ValueError(f"unknown backend {backend!r}; use one of {', '.join(BACKENDS)}")
+        from ._loop_numpy import run_block
+        return run_block
+    raise InputError(f"unknown backend {backend!r}; use one of {', '.join(BACKENDS)}")
 
 
 def run_arrays(arrays: LoopArrays, state: LoopState, r_V, drift_V, noise_V, backend="numba",
@@ -112,7 +113,7 @@ def run_arrays(arrays: LoopArrays, state: LoopState, r_V, drift_V, noise_V, back
     extra = {}
     if qp_solver is not None:
         if backend != "numpy":
-            raise ValueError("an exact qp_solver runs on the numpy backend only")
+            raise InputError("an exact qp_solver runs on the numpy backend only")
         extra["qp_solver"] = qp_solver
     n_done = _kernel(backend)(
         a.n_ctrl, a.nd_ctrl, a.Ae, a.Be, a.Ce, a.Me, a.gate, a.Nxi, a.Phi, a.Mfgm, a.invL, a.beta, a.K,
@@ -166,9 +167,9 @@ def simulate(controller, truth, setpoints_m, kind="mpc", seed=0, disturb=True, b
     r_m = np.atleast_2d(np.asarray(setpoints_m, float))
     m = controller.model.n_inputs
     if r_m.ndim != 2 or r_m.shape[1] != m:
-        raise ValueError(f"setpoints_m must have shape (n_samples, {m})")
+        raise InputError(f"setpoints_m must have shape (n_samples, {m})")
     if not np.all(np.isfinite(r_m)):
-        raise ValueError("setpoints must be finite")
+        raise InputError("setpoints must be finite")
     m_per_V = controller.model.sensor_m_per_V
     r_V = r_m / m_per_V
     n = r_V.shape[0]

@@ -10,6 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._shared.errors import InputError
+
 __all__ = ["LoopArrays", "LoopState", "pack_loop", "initial_state"]
 
 CONTROLLER_MPC = 0
@@ -81,11 +83,11 @@ def pack_loop(controller, truth, kind="mpc") -> LoopArrays:
         The FGM-solved MPC, or the saturated linear law of eq. (7).
     """
     if kind not in ("mpc", "linear"):
-        raise ValueError(f"unknown controller {kind!r}; use 'mpc' or 'linear'")
+        raise InputError(f"unknown controller {kind!r}; use 'mpc' or 'linear'")
     axes = controller.axes
     m = len(axes)
     if truth.linear.n_inputs != m:
-        raise ValueError("truth plant and controller have different numbers of axes")
+        raise InputError("truth plant and controller have different numbers of axes")
     N = controller.config.horizon
     ne = max(a.order + 1 for a in axes)
     nt = max(a.n_states for a in axes)

@@ -25,13 +25,16 @@ import os
 
 import numpy as np
 
+from .._shared.errors import InputError
+from .._shared.fileio import atomic_open
+
 __all__ = ["save_qp_log", "qp_log_arrays"]
 
 
 def qp_log_arrays(controller, result):
     """Map a run's per-axis QP log to the MIMO ordering (see module docstring)."""
     if result.qp is None:
-        raise ValueError("the run was simulated without log_qp=True")
+        raise InputError("the run was simulated without log_qp=True")
     H, Phi, index = controller.mimo_qp()
     n = len(result.t_s)
     m = len(controller.axes)
@@ -49,14 +52,13 @@ def qp_log_arrays(controller, result):
             "beta": np.array(f.beta), "xi_e": xi_e, "U0": U0, "U": U, "t_s": result.t_s}
 
 
-def save_qp_log(path, controller, result):
+def save_qp_log(path, controller, result, overwrite=False):
     """Write :func:`qp_log_arrays` to ``path`` (``.npz``), atomically."""
     path = os.fspath(path)
     if not path.endswith(".npz"):
-        raise ValueError(f"the QP log is an .npz file, got {path!r}")
+        raise InputError(f"the QP log is an .npz file, got {path!r}")
     if result.kind != "mpc":
-        raise ValueError("--save-qp needs the MPC controller (the linear law solves no QP)")
+        raise InputError("--save-qp needs the MPC controller (the linear law solves no QP)")
     arrays = qp_log_arrays(controller, result)
-    tmp = path[:-4] + ".part.npz"
-    np.savez(tmp, **arrays)
-    os.replace(tmp, path)
+    with atomic_open(path, "wb", overwrite=overwrite) as fh:
+        np.savez(fh, **arrays)

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import ndimage
 
+from .._shared.errors import InputError
 from .closed_loop import run_arrays
 from ..stage.disturbance_stream import DisturbanceStream
 from .packing import initial_state, pack_loop
@@ -27,7 +28,7 @@ __all__ = ["RasterResult", "simulate_raster", "raster_time_s"]
 def raster_time_s(rows, line_rate_Hz):
     """Time of a full raster: one line per period."""
     if not line_rate_Hz > 0:
-        raise ValueError("the line rate must be positive")
+        raise InputError("the line rate must be positive")
     return rows / line_rate_Hz
 
 
@@ -95,14 +96,14 @@ def simulate_raster(specimen_z_m, size_m, controller, truth, line_rate_Hz=1.0, k
     z = np.asarray(specimen_z_m, float)
     h, w = z.shape
     if not line_rate_Hz > 0:
-        raise ValueError("the line rate must be positive")
+        raise InputError("the line rate must be positive")
     model = controller.model
     Ts, m_per_V = model.Ts_s, model.sensor_m_per_V
     dx, dy = size_m[0] / w, size_m[1] / h
     n_line = int(round(1.0 / line_rate_Hz / Ts))
     n_tr = n_line // 2
     if n_tr < 2:
-        raise ValueError(f"line rate {line_rate_Hz:g} Hz leaves fewer than 2 samples per trace")
+        raise InputError(f"line rate {line_rate_Hz:g} Hz leaves fewer than 2 samples per trace")
     arrays = pack_loop(controller, truth, kind)
     state = initial_state(arrays)
     stream = DisturbanceStream(truth, seed, True)

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import ndimage
 
+from .._shared.errors import InputError
 from .closed_loop import run_arrays
 from ..stage.disturbance_stream import DisturbanceStream
 from .packing import initial_state, pack_loop
@@ -60,15 +61,15 @@ class ScanTiming:
         for k in ("settle_bound_m", "move_timeout_s", "approach_speed_m_per_s", "retract_speed_m_per_s",
                   "line_rate_Hz", "z_bandwidth_Hz"):
             if not getattr(self, k) > 0:
-                raise ValueError(f"{k} must be positive")
+                raise InputError(f"{k} must be positive")
         for k in ("lift_height_m", "z_settle_s", "height_noise_m_rms"):
             if getattr(self, k) < 0:
-                raise ValueError(f"{k} must not be negative")
+                raise InputError(f"{k} must not be negative")
         for k in ("settle_hold_samples", "point_dwell_samples"):
             if int(getattr(self, k)) < 1:
-                raise ValueError(f"{k} must be at least 1")
+                raise InputError(f"{k} must be at least 1")
         if int(self.prescan_samples) < 0:
-            raise ValueError("prescan_samples must not be negative")
+            raise InputError("prescan_samples must not be negative")
 
     @property
     def engage_s(self):
@@ -158,9 +159,9 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
     tm = timing or ScanTiming()
     z = np.asarray(specimen_z_m, float)
     if z.shape != tuple(plan.shape):
-        raise ValueError(f"specimen grid {z.shape} does not match the plan's {tuple(plan.shape)}")
+        raise InputError(f"specimen grid {z.shape} does not match the plan's {tuple(plan.shape)}")
     if not np.all(np.isfinite(z)):
-        raise ValueError("the specimen has NaN or infinite heights")
+        raise InputError("the specimen has NaN or infinite heights")
     model = controller.model
     Ts = model.Ts_s
     m_per_V = model.sensor_m_per_V
@@ -169,7 +170,7 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
     centre = plan.centre_m
     reach = model.u_max_V * min(model.dc_gains().values()) * m_per_V
     if max(plan.size_m) > 2 * reach:
-        raise ValueError(f"the image ({max(plan.size_m) * 1e6:g} um) is larger than the stage's "
+        raise InputError(f"the image ({max(plan.size_m) * 1e6:g} um) is larger than the stage's "
                          f"reachable travel ({2 * reach * 1e6:.1f} um, +-{reach * 1e6:.1f} um about its centre)")
     arrays = pack_loop(controller, truth, kind)
     state = initial_state(arrays)

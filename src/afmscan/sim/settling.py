@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._shared.errors import InputError
+
 __all__ = ["settle_time_relative", "settle_time_absolute", "overshoot", "is_stable"]
 
 
@@ -33,7 +35,7 @@ def settle_time_relative(t_s, y, target, start, fraction=0.01):
     """
     band = fraction * abs(target - start)
     if band <= 0:
-        raise ValueError("the step has zero size")
+        raise InputError("the step has zero size")
     outside = np.nonzero(np.abs(np.asarray(y) - target) > band)[0]
     if outside.size == 0:
         return float(t_s[0])

@@ -37,7 +37,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from ..io.specimen import Specimen, check_shape, physical_size
+from .._shared.errors import InputError
+from .._shared.validate import check_shape
+from ..io.specimen import Specimen, physical_size
 
 __all__ = ["Artefacts", "KINDS", "DEFAULT_SIZE_M", "make_specimen", "cs20ng_grating", "line_grating",
            "dna_strands", "particles", "apply_artefacts", "tip_dilate"]
@@ -64,7 +66,7 @@ DEFAULT_SIZE_M = {"grating": 5e-6, "lines": 5e-6, "dna": 1e-6, "particles": 2e-6
 
 
 def _grid(shape, size_m):
-    rows, cols = check_shape(*shape, what="specimen grid")
+    rows, cols = check_shape(shape, "specimen grid")
     xs, ys = physical_size(size_m, (rows, cols))
     return rows, cols, xs, ys
 
@@ -97,9 +99,9 @@ def cs20ng_grating(shape=(512, 512), size_m=5e-6, *, pitch_m=500e-9, feature_m=2
     tops ``+depth_m``).
     """
     if pattern not in ("holes", "pillars", "chessboard"):
-        raise ValueError(f"pattern must be 'holes', 'pillars' or 'chessboard', got {pattern!r}")
+        raise InputError(f"pattern must be 'holes', 'pillars' or 'chessboard', got {pattern!r}")
     if not (0 < feature_m < pitch_m):
-        raise ValueError(f"feature_m must be between 0 and pitch_m ({pitch_m!r}), got {feature_m!r}")
+        raise InputError(f"feature_m must be between 0 and pitch_m ({pitch_m!r}), got {feature_m!r}")
     rows, cols, xs, ys = _grid(shape, size_m)
     start = (pitch_m - feature_m) / 2
     cx = _periodic_coverage(np.linspace(0, xs, cols + 1), pitch_m, start, feature_m)
@@ -122,9 +124,9 @@ def line_grating(shape=(512, 512), size_m=5e-6, *, pitch_m=1e-6, duty=0.5, heigh
                  orientation="vertical", seed=0, artefacts=False):
     """1-D grating of rectangular ridges (``vertical``: ridges along y, profile along x)."""
     if orientation not in ("vertical", "horizontal"):
-        raise ValueError(f"orientation must be 'vertical' or 'horizontal', got {orientation!r}")
+        raise InputError(f"orientation must be 'vertical' or 'horizontal', got {orientation!r}")
     if not (0 < duty < 1):
-        raise ValueError(f"duty must be between 0 and 1, got {duty!r}")
+        raise InputError(f"duty must be between 0 and 1, got {duty!r}")
     rows, cols, xs, ys = _grid(shape, size_m)
     w = duty * pitch_m
     if orientation == "vertical":
@@ -283,6 +285,48 @@ def make_specimen(kind, shape=(512, 512), size_m=None, seed=0, artefacts=False, 
     square pixels); ``params`` go to the generator.
     """
     if kind not in KINDS:
-        raise ValueError(f"unknown specimen kind {kind!r}; use one of {', '.join(KINDS)}")
+        raise InputError(f"unknown specimen kind {kind!r}; use one of {', '.join(KINDS)}")
     return KINDS[kind](shape, DEFAULT_SIZE_M[kind] if size_m is None else size_m, seed=seed,
                        artefacts=artefacts, **params)
+
+
+def write_sample(kind, out, shape=(512, 512), size_m=None, seed=0, artefacts=False, preview=None, force=False):
+    """``afmscan sample``: generate a synthetic specimen and write it (and a preview figure).
+
+    Parameters
+    ----------
+    kind : {"grating", "lines", "dna", "particles"}
+    out : str
+        ``.png`` (16-bit heights with Gwyddion keys), ``.npy`` (metres, no size), ``.gwy``, ``.gsf``.
+    preview : str, optional
+        A PNG figure (colour map, colour bar, scale bar).
+    force : bool
+        Replace existing files.
+
+    Returns
+    -------
+    spec : Specimen
+    facts : dict
+    """
+    import os
+
+    from .._shared.fileio import check_output
+    from ..io.specimen import SAVE_EXTENSIONS, save_specimen
+    from ..io.writers import write_png
+
+    if os.path.splitext(out)[1].lower() not in SAVE_EXTENSIONS:
+        raise InputError(f"--out {out}: use a file name ending in " + ", ".join(SAVE_EXTENSIONS))
+    for path, opt in ((out, "--out"), (preview, "--preview")):
+        if path:
+            check_output(path, overwrite=force, name=opt)
+    if preview and os.path.abspath(preview) == os.path.abspath(out):
+        raise InputError("--preview must be a different file from --out")
+    spec = make_specimen(kind, shape, size_m, seed, artefacts)
+    save_specimen(spec, out, overwrite=force)
+    facts = {"kind": kind, "out": out, "shape": list(spec.shape), "x_size_m": spec.x_size_m,
+             "y_size_m": spec.y_size_m, "pixel_size_m": list(spec.pixel_size_m), "z_min_m": float(spec.z_m.min()),
+             "z_max_m": float(spec.z_m.max()), "seed": seed, "artefacts": artefacts}
+    if preview:
+        write_png(preview, spec.z_m, spec.pixel_size_m, f"{kind} (seed {seed})", overwrite=force)
+        facts["preview"] = preview
+    return spec, facts

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._shared.errors import InputError
 from .closed_loop import simulate
 from .settling import is_stable, overshoot, settle_time_absolute, settle_time_relative
 
@@ -13,17 +14,17 @@ __all__ = ["step_setpoints", "step_response", "step_report"]
 def step_setpoints(model, amplitude_m, axes=("x", "y"), duration_s=0.03):
     """Setpoints of a step of ``amplitude_m`` at t = 0 on the named axes (others stay at 0)."""
     if not np.isfinite(amplitude_m) or amplitude_m == 0:
-        raise ValueError("the step amplitude must be a non-zero length")
+        raise InputError("the step amplitude must be a non-zero length")
     travel = model.u_max_V * min(model.dc_gains().values()) * model.sensor_m_per_V
     if abs(amplitude_m) > travel:
-        raise ValueError(f"a {amplitude_m * 1e6:g} um step exceeds the stage's reachable travel "
+        raise InputError(f"a {amplitude_m * 1e6:g} um step exceeds the stage's reachable travel "
                          f"({travel * 1e6:.1f} um at +-{model.u_max_V:g} V)")
     if not duration_s > 0:
-        raise ValueError("the duration must be positive")
+        raise InputError("the duration must be positive")
     names = model.axis_names
     for a in axes:
         if a not in names:
-            raise ValueError(f"unknown axis {a!r}; axes are {', '.join(names)}")
+            raise InputError(f"unknown axis {a!r}; axes are {', '.join(names)}")
     n = int(round(duration_s / model.Ts_s))
     r = np.zeros((n, len(names)))
     for a in axes:

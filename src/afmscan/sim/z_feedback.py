@@ -13,6 +13,8 @@ from __future__ import annotations
 import numpy as np
 from scipy import signal
 
+from .._shared.errors import InputError
+
 __all__ = ["z_follow"]
 
 
@@ -31,7 +33,7 @@ def z_follow(heights_m, Ts_s, z_bandwidth_Hz):
     if z_bandwidth_Hz is None or not np.isfinite(z_bandwidth_Hz) or h.size == 0:
         return h
     if not z_bandwidth_Hz > 0:
-        raise ValueError("the z bandwidth must be positive")
+        raise InputError("the z bandwidth must be positive")
     a = 1.0 - np.exp(-2 * np.pi * z_bandwidth_Hz * Ts_s)
     out, _ = signal.lfilter([a], [1.0, a - 1.0], h, zi=[(1.0 - a) * h[0]])
     return out

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._shared.errors import InputError
 from .realization import zpk_to_balanced_ss
 
 __all__ = ["AxisModel", "delay_block", "axis_from_zpk", "axis_modes", "first_resonance_Hz", "dc_gain"]
@@ -75,11 +76,11 @@ class AxisModel:
         A, B, C = _frozen(self.A), _frozen(self.B), _frozen(self.C)
         n = A.shape[0]
         if A.shape != (n, n) or B.shape != (n, 1) or C.shape != (1, n):
-            raise ValueError(f"axis {self.name!r}: inconsistent A, B, C shapes {A.shape}, {B.shape}, {C.shape}")
+            raise InputError(f"axis {self.name!r}: inconsistent A, B, C shapes {A.shape}, {B.shape}, {C.shape}")
         if int(self.delay_samples) < 1:
-            raise ValueError("delay_samples must be at least 1 (the shift register of eq. 1)")
+            raise InputError("delay_samples must be at least 1 (the shift register of eq. 1)")
         if not self.Ts_s > 0:
-            raise ValueError("Ts_s must be positive")
+            raise InputError("Ts_s must be positive")
         object.__setattr__(self, "A", A)
         object.__setattr__(self, "B", B)
         object.__setattr__(self, "C", C)

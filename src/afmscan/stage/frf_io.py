@@ -16,7 +16,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["MeasuredFRF", "load_frf", "save_frf_csv", "save_frf_json", "save_frf", "relative_error_stats"]
+from .._shared.errors import InputError
+from .._shared.fileio import atomic_open
+
+__all__ = ["MeasuredFRF", "load_frf", "save_frf_csv", "save_frf_json", "save_frf", "relative_error_stats",
+           "fit_to_measured"]
 
 
 @dataclass(frozen=True)
@@ -49,7 +53,7 @@ def load_frf(path, channel="G_uz2stage") -> MeasuredFRF:
     """
     path = os.fspath(path)
     if not os.path.exists(path):
-        raise ValueError(f"FRF file not found: {path}")
+        raise InputError(f"FRF file not found: {path}")
     ext = os.path.splitext(path)[1].lower()
     try:
         if ext == ".json":
@@ -57,7 +61,7 @@ def load_frf(path, channel="G_uz2stage") -> MeasuredFRF:
                 d = json.load(fh)
             if channel not in d:
                 chans = [k for k, v in d.items() if isinstance(v, dict) and "re" in v]
-                raise ValueError(f"FRF file {path} has no channel {channel!r}; it has {', '.join(chans)}")
+                raise InputError(f"FRF file {path} has no channel {channel!r}; it has {', '.join(chans)}")
             f = np.asarray(d["freqs_Hz"], float)
             G = np.asarray(d[channel]["re"], float) + 1j * np.asarray(d[channel]["im"], float)
             Ts = float(d["Ts"]) if "Ts" in d else None
@@ -69,27 +73,25 @@ def load_frf(path, channel="G_uz2stage") -> MeasuredFRF:
             Ts = None
             channel = os.path.basename(path)
         else:
-            raise ValueError(f"unsupported FRF file type {ext!r}; use .json or .csv")
+            raise InputError(f"unsupported FRF file type {ext!r}; use .json or .csv")
     except (KeyError, TypeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"malformed FRF file {path}: {exc}") from None
+        raise InputError(f"malformed FRF file {path}: {exc}") from None
     if f.shape != G.shape or f.size < 2 or not np.all(np.isfinite(f)) or not np.all(np.isfinite(G)):
-        raise ValueError(f"FRF file {path}: frequencies and responses must be finite and of equal length")
+        raise InputError(f"FRF file {path}: frequencies and responses must be finite and of equal length")
     return MeasuredFRF(f, G, Ts, channel)
 
 
-def save_frf_csv(frf: MeasuredFRF, path):
+def save_frf_csv(frf: MeasuredFRF, path, overwrite=False):
     """Write ``frf`` as a ``freq_Hz,re,im`` CSV (atomically)."""
     path = os.fspath(path)
-    tmp = path + ".part"
-    with open(tmp, "w", newline="") as fh:
+    with atomic_open(path, "w", overwrite=overwrite, newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["freq_Hz", "re", "im"])
         for f, g in zip(frf.freqs_Hz, frf.response):
             w.writerow([repr(float(f)), repr(float(g.real)), repr(float(g.imag))])
-    os.replace(tmp, path)
 
 
-def save_frf_json(frf: MeasuredFRF, path, channel="G_uz2stage", description=""):
+def save_frf_json(frf: MeasuredFRF, path, channel="G_uz2stage", description="", overwrite=False):
     """Write ``frf`` in the shared JSON layout (atomically), readable by :func:`load_frf`.
 
     Parameters
@@ -104,27 +106,31 @@ def save_frf_json(frf: MeasuredFRF, path, channel="G_uz2stage", description=""):
     """
     path = os.fspath(path)
     if not path.lower().endswith(".json"):
-        raise ValueError(f"JSON FRF files end in .json, got {path!r}")
+        raise InputError(f"JSON FRF files end in .json, got {path!r}")
     d = {"description": description or frf.channel,
          "freqs_Hz": [float(v) for v in frf.freqs_Hz],
          channel: {"re": [float(v) for v in np.real(frf.response)],
                    "im": [float(v) for v in np.imag(frf.response)]}}
     if frf.Ts_s is not None:
         d["Ts"] = float(frf.Ts_s)
-    tmp = path + ".part"
-    with open(tmp, "w") as fh:
+    with atomic_open(path, "w", overwrite=overwrite) as fh:
         json.dump(d, fh)
-    os.replace(tmp, path)
 
 
-def save_frf(frf: MeasuredFRF, path):
+def save_frf(frf: MeasuredFRF, path, overwrite=False):
     """Write ``frf`` as JSON or CSV according to the extension of ``path``."""
     ext = os.path.splitext(os.fspath(path))[1].lower()
     if ext == ".json":
-        return save_frf_json(frf, path)
+        return save_frf_json(frf, path, overwrite=overwrite)
     if ext == ".csv":
-        return save_frf_csv(frf, path)
-    raise ValueError(f"unsupported FRF file type {ext!r}; use .json or .csv")
+        return save_frf_csv(frf, path, overwrite=overwrite)
+    raise InputError(f"unsupported FRF file type {ext!r}; use .json or .csv")
+
+
+def fit_to_measured(axis, frf: MeasuredFRF, band_Hz=(10.0, 5000.0)):
+    """Relative error of an axis model's frequency response against a measured FRF
+    (:func:`relative_error_stats` over ``band_Hz``)."""
+    return relative_error_stats(axis.frequency_response(frf.freqs_Hz), frf.response, frf.freqs_Hz, band_Hz)
 
 
 def relative_error_stats(G_model, G_meas, freqs_Hz, band_Hz=(10.0, 5000.0)):
@@ -138,7 +144,7 @@ def relative_error_stats(G_model, G_meas, freqs_Hz, band_Hz=(10.0, 5000.0)):
     f = np.asarray(freqs_Hz, float)
     sel = (f >= band_Hz[0]) & (f <= band_Hz[1])
     if not np.any(sel):
-        raise ValueError(f"no FRF points inside {band_Hz[0]}-{band_Hz[1]} Hz")
+        raise InputError(f"no FRF points inside {band_Hz[0]}-{band_Hz[1]} Hz")
     e = np.abs(np.asarray(G_model)[sel] - np.asarray(G_meas)[sel]) / np.abs(np.asarray(G_meas)[sel])
     return {"median_rel_error": float(np.median(e)), "max_rel_error": float(np.max(e)),
             "band_Hz": [float(band_Hz[0]), float(band_Hz[1])], "n_points": int(sel.sum())}

@@ -42,6 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import linalg, optimize
 
+from .._shared.errors import InputError
 from .axis import AxisModel, axis_modes, dc_gain
 from .axis import _readonly as _ro
 from .frf_io import MeasuredFRF, relative_error_stats
@@ -176,17 +177,17 @@ def _check_frf(freqs_Hz, response, Ts_s):
     f = np.asarray(freqs_Hz, float)
     G = np.asarray(response, complex)
     if f.ndim != 1 or f.shape != G.shape or f.size < 4:
-        raise ValueError("the FRF needs matching 1-D frequency and response arrays of at least 4 points")
+        raise InputError("the FRF needs matching 1-D frequency and response arrays of at least 4 points")
     if not (np.all(np.isfinite(f)) and np.all(np.isfinite(G))):
-        raise ValueError("the FRF contains NaN or infinite values")
+        raise InputError("the FRF contains NaN or infinite values")
     if not (Ts_s is not None and np.isfinite(Ts_s) and Ts_s > 0):
-        raise ValueError("a positive sample period Ts_s is needed (the FRF file does not give one)")
+        raise InputError("a positive sample period Ts_s is needed (the FRF file does not give one)")
     if np.any(np.diff(f) <= 0) or f[0] <= 0:
-        raise ValueError("FRF frequencies must be positive and strictly increasing")
+        raise InputError("FRF frequencies must be positive and strictly increasing")
     if f[-1] > 0.5 / Ts_s * (1 + 1e-9):
-        raise ValueError(f"FRF frequencies go above Nyquist ({0.5 / Ts_s:g} Hz for Ts = {Ts_s:g} s)")
+        raise InputError(f"FRF frequencies go above Nyquist ({0.5 / Ts_s:g} Hz for Ts = {Ts_s:g} s)")
     if np.any(G == 0):
-        raise ValueError("the FRF has exact zeros; relative errors are undefined there")
+        raise InputError("the FRF has exact zeros; relative errors are undefined there")
     return f, G
 
 
@@ -212,7 +213,7 @@ def remove_delay(freqs_Hz, response, delay_samples, Ts_s):
     Braker & Pao, Section II ("this amount of delay is first removed").
     """
     if int(delay_samples) != delay_samples or delay_samples < 0:
-        raise ValueError(f"delay_samples must be a non-negative integer, got {delay_samples!r}")
+        raise InputError(f"delay_samples must be a non-negative integer, got {delay_samples!r}")
     f = np.asarray(freqs_Hz, float)
     return np.asarray(response, complex) * np.exp(2j * np.pi * f * Ts_s * int(delay_samples))
 
@@ -251,7 +252,7 @@ def impulse_from_frf(freqs_Hz, response, Ts_s, n_samples=8192):
     f, G = _check_frf(freqs_Hz, response, Ts_s)
     N = int(n_samples)
     if N < 16 or N % 2:
-        raise ValueError(f"n_samples must be an even integer >= 16, got {n_samples!r}")
+        raise InputError(f"n_samples must be an even integer >= 16, got {n_samples!r}")
     fg = np.arange(N // 2 + 1) / (N * Ts_s)
     logmag = np.interp(fg, f, np.log(np.abs(G)))
     phase = np.unwrap(np.angle(G))
@@ -294,22 +295,22 @@ def era(markov, order, n_rows=None, n_cols=None):
     """
     h = np.asarray(markov, float).ravel()
     if not np.all(np.isfinite(h)):
-        raise ValueError("the impulse response contains NaN or infinite values")
+        raise InputError("the impulse response contains NaN or infinite values")
     avail = h.size - 2
     r = int(n_rows) if n_rows is not None else min(500, avail // 2)
     c = int(n_cols) if n_cols is not None else min(500, avail // 2)
     if r < 1 or c < 1 or r + c - 1 > avail:
-        raise ValueError(f"a {r}x{c} Hankel matrix needs at least {r + c + 1} impulse samples, "
+        raise InputError(f"a {r}x{c} Hankel matrix needs at least {r + c + 1} impulse samples, "
                          f"got {h.size}")
     n = int(order)
     if n < 1 or n > min(r, c):
-        raise ValueError(f"order must be between 1 and {min(r, c)} (the Hankel size), got {order!r}")
+        raise InputError(f"order must be between 1 and {min(r, c)} (the Hankel size), got {order!r}")
     idx = np.arange(r)[:, None] + np.arange(c)[None, :]
     H0 = h[1 + idx]
     H1 = h[2 + idx]
     U, s, Vt = linalg.svd(H0, full_matrices=False)
     if s[n - 1] <= s[0] * 1e-14:
-        raise ValueError(f"the Hankel matrix has rank below {n}: choose a lower order")
+        raise InputError(f"the Hankel matrix has rank below {n}: choose a lower order")
     sq = np.sqrt(s[:n])
     Un, Vn = U[:, :n], Vt[:n].T
     A = (Un.T @ H1 @ Vn) / sq[:, None] / sq[None, :]
@@ -340,9 +341,9 @@ def suggest_order(singular_values, rel_tol=0.02, max_order=40):
     """
     s = np.asarray(singular_values, float)
     if s.ndim != 1 or s.size < 2 or not s[0] > 0:
-        raise ValueError("need at least two singular values, the first positive")
+        raise InputError("need at least two singular values, the first positive")
     if not 0 < rel_tol < 1:
-        raise ValueError("rel_tol must be in (0, 1)")
+        raise InputError("rel_tol must be in (0, 1)")
     below = np.nonzero(s[1:] / s[0] < rel_tol)[0]
     n = int(below[0]) + 1 if below.size else s.size
     return int(min(n, max_order, s.size))
@@ -510,7 +511,7 @@ def refine_modal_fit(A, B, C, freqs_Hz, response, Ts_s, delay_samples, band_Hz=D
     lam = stabilize(np.linalg.eigvals(np.asarray(A, float)))
     real, cplx = _split_poles(lam)
     if len(real) + 2 * len(cplx) != np.asarray(A).shape[0]:
-        raise ValueError("could not pair the poles of A into real poles and conjugate pairs")
+        raise InputError("could not pair the poles of A into real poles and conjugate pairs")
     z = np.exp(2j * np.pi * f * Ts_s)
     w = _fit_weights(f, G, band_Hz, out_of_band_weight)
     nr, nc = len(real), len(cplx)
@@ -519,9 +520,9 @@ def refine_modal_fit(A, B, C, freqs_Hz, response, Ts_s, delay_samples, band_Hz=D
         return _residues(*_unpack(x, nr, nc), z, nd, G, w)[1]
 
     if loss not in ("cauchy", "soft_l1", "huber", "arctan", "linear"):
-        raise ValueError(f"unknown loss {loss!r}")
+        raise InputError(f"unknown loss {loss!r}")
     if not f_scale > 0:
-        raise ValueError("f_scale must be positive")
+        raise InputError("f_scale must be positive")
     x0 = _pack(real, cplx)
     sol = optimize.least_squares(resid, x0, method="trf", x_scale="jac", max_nfev=int(max_nfev))
     x = sol.x if np.sum(sol.fun ** 2) <= np.sum(resid(x0) ** 2) else x0
@@ -595,20 +596,20 @@ def identify_axis(frf, order=12, delay_samples=10, *, Ts_s=None, name="x", band_
     Braker & Pao, Section II and eq. (1); Juang & Pappa 1985.
     """
     if not isinstance(frf, MeasuredFRF):
-        raise ValueError("frf must be a MeasuredFRF (see afmscan.stage.frf_io.load_frf)")
+        raise InputError("frf must be a MeasuredFRF (see afmscan.stage.frf_io.load_frf)")
     Ts = float(Ts_s) if Ts_s is not None else frf.Ts_s
     f, G = _check_frf(frf.freqs_Hz, frf.response, Ts)
     if int(delay_samples) != delay_samples or delay_samples < 1:
-        raise ValueError(f"delay_samples must be an integer >= 1 (the shift register of eq. 1), "
+        raise InputError(f"delay_samples must be an integer >= 1 (the shift register of eq. 1), "
                          f"got {delay_samples!r}")
     nd = int(delay_samples)
     if not (order == "auto" or (isinstance(order, (int, np.integer)) and order >= 1)):
-        raise ValueError(f"order must be a positive integer or 'auto', got {order!r}")
+        raise InputError(f"order must be a positive integer or 'auto', got {order!r}")
     b0, b1 = (float(v) for v in band_Hz)
     if not 0 <= b0 < b1:
-        raise ValueError(f"band_Hz must be (low, high) with 0 <= low < high, got {band_Hz!r}")
+        raise InputError(f"band_Hz must be (low, high) with 0 <= low < high, got {band_Hz!r}")
     if not np.any((f >= b0) & (f <= b1)):
-        raise ValueError(f"no FRF points inside the band {b0:g}-{b1:g} Hz")
+        raise InputError(f"no FRF points inside the band {b0:g}-{b1:g} Hz")
     band = (b0, b1)
 
     H = remove_delay(f, G, nd, Ts)
@@ -648,9 +649,9 @@ def with_axis(model, axis):
     StageModel
     """
     if not isinstance(model, StageModel) or not isinstance(axis, AxisModel):
-        raise ValueError("with_axis needs a StageModel and an AxisModel")
+        raise InputError("with_axis needs a StageModel and an AxisModel")
     if axis.Ts_s != model.Ts_s:
-        raise ValueError(f"the axis has Ts = {axis.Ts_s:g} s but the model {model.Ts_s:g} s")
+        raise InputError(f"the axis has Ts = {axis.Ts_s:g} s but the model {model.Ts_s:g} s")
     axes = [axis if a.name == axis.name else a for a in model.axes]
     if axis.name not in model.axis_names:
         axes.append(axis)

@@ -33,6 +33,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._shared.errors import InputError
+from .._shared.fileio import atomic_open
 from .axis import AxisModel, dc_gain, delay_block, first_resonance_Hz
 
 __all__ = ["StageModel", "assemble_stage", "save_model", "load_model", "delay_block", "check_usable"]
@@ -65,15 +67,15 @@ class StageModel:
     def __post_init__(self):
         axes = tuple(self.axes)
         if not axes or not all(isinstance(a, AxisModel) for a in axes):
-            raise ValueError("a stage model needs at least one AxisModel")
+            raise InputError("a stage model needs at least one AxisModel")
         if len({a.Ts_s for a in axes}) != 1:
-            raise ValueError("all axes must share one sample period")
+            raise InputError("all axes must share one sample period")
         if len({a.name for a in axes}) != len(axes):
-            raise ValueError("axis names must be unique")
+            raise InputError("axis names must be unique")
         for name, v in (("du_max_V", self.du_max_V), ("u_max_V", self.u_max_V),
                         ("sensor_m_per_V", self.sensor_m_per_V)):
             if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be a positive number, got {v!r}")
+                raise InputError(f"{name} must be a positive number, got {v!r}")
         object.__setattr__(self, "axes", axes)
         A, B, C = self._assemble()
         for name, m in (("A", A), ("B", B), ("C", C)):
@@ -149,7 +151,7 @@ class StageModel:
         if isinstance(name_or_index, str):
             names = self.axis_names
             if name_or_index not in names:
-                raise ValueError(f"unknown axis {name_or_index!r}; axes are {', '.join(names)}")
+                raise InputError(f"unknown axis {name_or_index!r}; axes are {', '.join(names)}")
             return names.index(name_or_index)
         return int(name_or_index)
 
@@ -189,14 +191,17 @@ def assemble_stage(axes, du_max_V, u_max_V=10.0, sensor_m_per_V=5e-6):
     return StageModel(tuple(axes), float(du_max_V), float(u_max_V), float(sensor_m_per_V))
 
 
-def save_model(model: StageModel, path):
-    """Write ``model`` to ``path`` (``.npz``) atomically; see the module docstring for keys."""
+def save_model(model: StageModel, path, overwrite=False):
+    """Write ``model`` to ``path`` (``.npz``) atomically; see the module docstring for keys.
+
+    An existing file is replaced only with ``overwrite``.
+    """
     path = os.fspath(path)
     if not path.endswith(".npz"):
-        raise ValueError(f"model files are .npz, got {path!r}")
-    tmp = path + ".part.npz"
-    np.savez(
-        tmp,
+        raise InputError(f"model files are .npz, got {path!r}")
+    with atomic_open(path, "wb", overwrite=overwrite) as fh:
+        np.savez(
+            fh,
         format=np.array(FORMAT), format_version=np.array(FORMAT_VERSION),
         A=model.A, B=model.B, C=model.C, D=model.D, Ts=np.array(model.Ts_s),
         orders=np.array([a.order for a in model.axes]),
@@ -204,8 +209,7 @@ def save_model(model: StageModel, path):
         axis_names=np.array(model.axis_names),
         du_max_V=np.array(model.du_max_V), u_max_V=np.array(model.u_max_V),
         sensor_m_per_V=np.array(model.sensor_m_per_V),
-    )
-    os.replace(tmp, path)
+        )
 
 
 def _split_axis(A, B, C, start, n, nd, k, name):
@@ -216,14 +220,14 @@ def _split_axis(A, B, C, start, n, nd, k, name):
     B_i = A_blk[:n, n:n + 1]
     A_ref, B_ref = delay_block(A_i, B_i, nd)
     if not np.allclose(A_blk, A_ref, rtol=0, atol=1e-12) or not np.allclose(B[blk, k:k + 1], B_ref, atol=1e-12):
-        raise ValueError(f"axis {name!r}: A/B do not have the delay-register structure of eq. (1)")
+        raise InputError(f"axis {name!r}: A/B do not have the delay-register structure of eq. (1)")
     mask = np.ones(A.shape[0], bool)
     mask[blk] = False
     if np.any(A[blk][:, mask]) or np.any(A[mask][:, blk]):
-        raise ValueError(f"axis {name!r} is coupled to another axis; afmscan models decoupled axes")
+        raise InputError(f"axis {name!r} is coupled to another axis; afmscan models decoupled axes")
     C_i = C[k:k + 1, start:start + n]
     if np.any(C[k, start + n:start + n + nd]):
-        raise ValueError(f"axis {name!r}: C must not read the delay register")
+        raise InputError(f"axis {name!r}: C must not read the delay register")
     return A_i, B_i, C_i
 
 
@@ -241,14 +245,14 @@ def check_usable(model: StageModel, source="the stage model"):
     for a in model.axes:
         rho = float(np.max(np.abs(np.linalg.eigvals(a.A))))
         if not rho < 1.0:
-            raise ValueError(f"{source}: axis {a.name!r} is unstable in open loop (largest |pole| "
+            raise InputError(f"{source}: axis {a.name!r} is unstable in open loop (largest |pole| "
                              f"{rho:.4f}); afmscan needs a stable stage model (all |poles| < 1)")
         if not np.any(a.B) or not np.any(a.C):
-            raise ValueError(f"{source}: axis {a.name!r} has {'no input (B = 0)' if not np.any(a.B) else 'no output (C = 0)'}"
+            raise InputError(f"{source}: axis {a.name!r} has {'no input (B = 0)' if not np.any(a.B) else 'no output (C = 0)'}"
                              f", so no controller can move it")
         g = float(dc_gain(a.A, a.B, a.C)[0, 0])
         if abs(g) < 1e-6:
-            raise ValueError(f"{source}: axis {a.name!r} has a zero DC gain ({g:.2g} V/V), so it cannot "
+            raise InputError(f"{source}: axis {a.name!r} has a zero DC gain ({g:.2g} V/V), so it cannot "
                              f"hold a setpoint")
     return model
 
@@ -266,13 +270,13 @@ def load_model(path) -> StageModel:
     try:
         data = np.load(path, allow_pickle=False)
     except FileNotFoundError:
-        raise ValueError(f"model file not found: {path}") from None
+        raise InputError(f"model file not found: {path}") from None
     except Exception as exc:  # zipfile/pickle errors: not a model file
-        raise ValueError(f"cannot read model file {path}: {exc}") from None
+        raise InputError(f"cannot read model file {path}: {exc}") from None
     with data:
         missing = [k for k in ("A", "B", "C", "Ts", "orders", "delay_samples") if k not in data]
         if missing:
-            raise ValueError(f"model file {path} lacks keys {', '.join(missing)}")
+            raise InputError(f"model file {path} lacks keys {', '.join(missing)}")
         A, B, C = (np.asarray(data[k], float) for k in ("A", "B", "C"))
         Ts = float(data["Ts"])
         orders = [int(v) for v in np.atleast_1d(data["orders"])]
@@ -287,13 +291,13 @@ def load_model(path) -> StageModel:
     n = sum(orders) + sum(delays)
     m = len(orders)
     if len(delays) != m or len(names) != m:
-        raise ValueError(f"model file {path}: orders, delay_samples and axis_names disagree in length")
+        raise InputError(f"model file {path}: orders, delay_samples and axis_names disagree in length")
     if A.shape != (n, n) or B.shape != (n, m) or C.shape != (m, n):
-        raise ValueError(
+        raise InputError(
             f"model file {path}: expected A {n}x{n}, B {n}x{m}, C {m}x{n} for orders {orders} "
             f"and delays {delays}, got A {A.shape[0]}x{A.shape[1]}, B {B.shape}, C {C.shape}")
     if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B)) and np.all(np.isfinite(C))):
-        raise ValueError(f"model file {path} contains NaN or infinite values")
+        raise InputError(f"model file {path} contains NaN or infinite values")
     axes = []
     start = 0
     for k, (n_i, nd, name) in enumerate(zip(orders, delays, names)):
@@ -301,3 +305,12 @@ def load_model(path) -> StageModel:
         axes.append(AxisModel(name, A_i, B_i, C_i, nd, Ts))
         start += n_i + nd
     return check_usable(StageModel(tuple(axes), du_max, u_max, m_per_V), f"model file {path}")
+
+
+def load_stage(path=None) -> StageModel:
+    """The stage model in the file ``path`` (:func:`load_model`), or the built-in NPXY100A."""
+    if path:
+        return load_model(path)
+    from .npxy100a import npxy100a
+
+    return npxy100a()

@@ -16,6 +16,8 @@ from __future__ import annotations
 import numpy as np
 from scipy import linalg
 
+from .._shared.errors import InputError
+
 __all__ = ["modal_realization", "balanced_realization", "zpk_to_balanced_ss"]
 
 
@@ -26,7 +28,7 @@ def _pair_conjugates(poles, tol=1e-9):
     cplx = [p for p in poles if p.imag > tol * max(1.0, abs(p))]
     n_neg = sum(1 for p in poles if p.imag < -tol * max(1.0, abs(p)))
     if n_neg != len(cplx):
-        raise ValueError("complex poles must come in conjugate pairs")
+        raise InputError("complex poles must come in conjugate pairs")
     return np.array(real), np.array(cplx)
 
 
@@ -50,9 +52,9 @@ def modal_realization(zeros, poles, gain):
     zeros = np.asarray(zeros, dtype=complex)
     poles = np.asarray(poles, dtype=complex)
     if len(zeros) >= len(poles):
-        raise ValueError("the transfer function must be strictly proper")
+        raise InputError("the transfer function must be strictly proper")
     if len(np.unique(np.round(poles, 12))) != len(poles):
-        raise ValueError("poles must be distinct for a modal realisation")
+        raise InputError("poles must be distinct for a modal realisation")
 
     def residue(p):
         others = poles[np.abs(poles - p) > 0]
@@ -115,14 +117,14 @@ def balanced_realization(A, B, C):
     B = np.asarray(B, float)
     C = np.asarray(C, float)
     if np.max(np.abs(linalg.eigvals(A))) >= 1.0:
-        raise ValueError("balanced realisation needs a stable system (all |poles| < 1)")
+        raise InputError("balanced realisation needs a stable system (all |poles| < 1)")
     Wc = linalg.solve_discrete_lyapunov(A, B @ B.T)
     Wo = linalg.solve_discrete_lyapunov(A.T, C.T @ C)
     Lc = _psd_sqrt_factor(Wc)
     Lo = _psd_sqrt_factor(Wo)
     U, s, Vt = linalg.svd(Lo.T @ Lc)
     if np.any(s <= 0):
-        raise ValueError("system is not minimal: a Hankel singular value is zero")
+        raise InputError("system is not minimal: a Hankel singular value is zero")
     s_isqrt = 1.0 / np.sqrt(s)
     T = Lc @ Vt.T * s_isqrt          # x = T xb
     Ti = (s_isqrt[:, None] * U.T) @ Lo.T

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
+from .._shared.errors import InputError
 from .axis import AxisModel
 from .axis import _readonly as _ro
 from .frf_io import MeasuredFRF
@@ -96,14 +97,14 @@ def sweep_frequencies(Ts_s, f_min_Hz=10.0, f_max_Hz=None, n_points=200):
         Frequencies in Hz, increasing.
     """
     if not Ts_s > 0:
-        raise ValueError("Ts_s must be positive")
+        raise InputError("Ts_s must be positive")
     nyq = 0.5 / Ts_s
     f_max = 0.98 * nyq if f_max_Hz is None else float(f_max_Hz)
     if not 0 < f_min_Hz < f_max < nyq:
-        raise ValueError(f"need 0 < f_min_Hz < f_max_Hz < Nyquist ({nyq:g} Hz), "
+        raise InputError(f"need 0 < f_min_Hz < f_max_Hz < Nyquist ({nyq:g} Hz), "
                          f"got {f_min_Hz:g} and {f_max:g} Hz")
     if int(n_points) < 2:
-        raise ValueError("n_points must be at least 2")
+        raise InputError("n_points must be at least 2")
     return np.geomspace(float(f_min_Hz), f_max, int(n_points))
 
 
@@ -137,7 +138,7 @@ def _modal_form(A, B, C):
     """Eigenvalues and per-mode gains ``c_i b_i`` of a diagonalisable system."""
     lam, V = np.linalg.eig(np.asarray(A, float))
     if np.linalg.cond(V) > 1e10:
-        raise ValueError("the system is (nearly) defective: cannot simulate it in modal form")
+        raise InputError("the system is (nearly) defective: cannot simulate it in modal form")
     b = np.linalg.solve(V, np.asarray(B, float)[:, 0])
     c = np.asarray(C, float)[0] @ V
     keep = lam.imag >= 0
@@ -166,7 +167,7 @@ def _resolve_plant(plant, axis):
     """(linear AxisModel, TruthPlant or None, column index, du_max, u_max) of ``plant``."""
     def pick(model):
         if axis is not None and not isinstance(axis, str) and not 0 <= int(axis) < model.n_inputs:
-            raise ValueError(f"axis index {axis} out of range; the plant has {model.n_inputs} axes")
+            raise InputError(f"axis index {axis} out of range; the plant has {model.n_inputs} axes")
         ax = model.axis(axis if axis is not None else 0)
         return ax, model.axis_names.index(ax.name)
 
@@ -178,7 +179,7 @@ def _resolve_plant(plant, axis):
         return ax, None, k, plant.du_max_V, plant.u_max_V
     if isinstance(plant, AxisModel):
         return plant, None, 0, DU_MAX_V, U_MAX_V
-    raise ValueError("plant must be a TruthPlant, a StageModel or an AxisModel")
+    raise InputError("plant must be a TruthPlant, a StageModel or an AxisModel")
 
 
 def swept_sine_frf(plant, freqs_Hz=None, *, axis=None, amplitude_V=1.0, settle_s=0.1,
@@ -237,23 +238,23 @@ def swept_sine_frf(plant, freqs_Hz=None, *, axis=None, amplitude_V=1.0, settle_s
     nyq = 0.5 / Ts
     f_req = sweep_frequencies(Ts) if freqs_Hz is None else np.atleast_1d(np.asarray(freqs_Hz, float))
     if f_req.ndim != 1 or f_req.size < 1 or not np.all(np.isfinite(f_req)):
-        raise ValueError("freqs_Hz must be a non-empty 1-D array of finite frequencies")
+        raise InputError("freqs_Hz must be a non-empty 1-D array of finite frequencies")
     if np.any(f_req <= 0) or np.any(f_req >= nyq):
-        raise ValueError(f"every frequency must lie strictly between 0 and Nyquist ({nyq:g} Hz)")
+        raise InputError(f"every frequency must lie strictly between 0 and Nyquist ({nyq:g} Hz)")
     if not (np.isfinite(amplitude_V) and 0 < amplitude_V <= u_max):
-        raise ValueError(f"amplitude_V must be in (0, {u_max:g}] V (the amplifier saturates at "
+        raise InputError(f"amplitude_V must be in (0, {u_max:g}] V (the amplifier saturates at "
                          f"+-{u_max:g} V), got {amplitude_V!r}")
     if not 0 < slew_margin <= 1:
-        raise ValueError("slew_margin must be in (0, 1]")
+        raise InputError("slew_margin must be in (0, 1]")
     if not (settle_s >= 0 and window_s > 0) or int(min_periods) < 1:
-        raise ValueError("settle_s must be >= 0, window_s > 0 and min_periods >= 1")
+        raise InputError("settle_s must be >= 0, window_s > 0 and min_periods >= 1")
 
     # whole periods p in whole samples M: f = p / (M Ts)
     p = np.maximum(int(min_periods), np.ceil(f_req * window_s - 1e-9)).astype(int)
     M = np.maximum(np.round(p / (f_req * Ts)).astype(int), 2 * p + 1)
     f = p / (M * Ts)
     if np.any(f >= nyq):
-        raise ValueError("a frequency is too close to Nyquist to be measured")
+        raise InputError("a frequency is too close to Nyquist to be measured")
     S = np.maximum(np.ceil(settle_s / Ts), np.ceil(3.0 / (f * Ts))).astype(int)
     a = np.minimum(float(amplitude_V), slew_margin * du_max / (2.0 * np.sin(np.pi * f * Ts)))
 
@@ -281,7 +282,7 @@ def swept_sine_frf(plant, freqs_Hz=None, *, axis=None, amplitude_V=1.0, settle_s
         w = slice(S[i], S[i] + M[i])
         G[i] = first_fourier_coefficient(y[w], f[i], Ts) / first_fourier_coefficient(u[w], f[i], Ts)
     if max_du > du_max or max_u > u_max:
-        raise ValueError(f"the excitation reaches the amplifier limits (|du| {max_du:.4g} V, "
+        raise InputError(f"the excitation reaches the amplifier limits (|du| {max_du:.4g} V, "
                          f"|u| {max_u:.4g} V); lower amplitude_V or slew_margin")
     frf = MeasuredFRF(_ro(f), _ro(G), Ts, "G_uz2stage")
     return SweptSineResult(frf, _ro(a), _ro(M), _ro(p), _ro(S), max_du, max_u, n_total * Ts,

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._shared.errors import InputError
 from .axis import AxisModel, dc_gain
 from .disturbance_stream import DisturbanceStream
 from .model import StageModel, assemble_stage
@@ -83,15 +84,15 @@ class TruthConfig:
     def __post_init__(self):
         for name in ("creep_time_constant_s", "u_max_V", "du_max_V"):
             if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be positive")
+                raise InputError(f"{name} must be positive")
         for name in ("sensor_noise_m_rms", "drift_random_walk_m_per_sqrt_s", "creep_fraction",
                      "dropout_rate_per_s", "dropout_duration_s", "spike_rate_per_s", "spike_m"):
             if getattr(self, name) < 0:
-                raise ValueError(f"{name} must not be negative")
+                raise InputError(f"{name} must not be negative")
         if self.gain_error <= -1:
-            raise ValueError("gain_error must be greater than -1")
+            raise InputError("gain_error must be greater than -1")
         if int(self.extra_delay_samples) < 0:
-            raise ValueError("extra_delay_samples must not be negative")
+            raise InputError("extra_delay_samples must not be negative")
 
 
 @dataclass(frozen=True)
@@ -256,7 +257,7 @@ def simulate_open_loop(truth: TruthPlant, u_cmd_V, seed=0, disturb=True):
     n, m = u_cmd.shape
     lin = truth.linear
     if m != lin.n_inputs:
-        raise ValueError(f"u_cmd_V must have {lin.n_inputs} columns, got {m}")
+        raise InputError(f"u_cmd_V must have {lin.n_inputs} columns, got {m}")
     rng = np.random.default_rng(seed)
     if disturb:
         drift, noise = truth.disturbances(n, rng)

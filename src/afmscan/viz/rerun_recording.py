@@ -18,9 +18,9 @@ simulation, so long runs stay small.
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
+
+from .._shared.fileio import atomic_path
 
 __all__ = ["write_recording", "ENTITY_PATHS"]
 
@@ -63,7 +63,7 @@ def _depth(z):
 
 
 def write_recording(path, specimen_z_m, plan, scan, reconstruction_m, report_md, raster_m=None,
-                    du_max_V=None, sensor_m_per_V=5e-6, recording_id=None, max_points=20_000):
+                    du_max_V=None, sensor_m_per_V=5e-6, recording_id=None, max_points=20_000, overwrite=False):
     """Write the run's ``.rrd`` atomically (``afmscan.imaging.write_outputs`` opens a viewer on it).
 
     Parameters
@@ -86,11 +86,19 @@ def write_recording(path, specimen_z_m, plan, scan, reconstruction_m, report_md,
         Reproducible id (e.g. from the seed).
     max_points : int
         Largest number of samples per time series (the trajectory is decimated further).
+    overwrite : bool
+        Replace an existing file.
     """
+    with atomic_path(path, overwrite=overwrite) as tmp:
+        _record(tmp, specimen_z_m, plan, scan, reconstruction_m, report_md, raster_m, du_max_V,
+                sensor_m_per_V, recording_id, max_points)
+    return path
+
+
+def _record(tmp, specimen_z_m, plan, scan, reconstruction_m, report_md, raster_m, du_max_V, sensor_m_per_V,
+            recording_id, max_points):
     import rerun as rr
 
-    path = os.fspath(path)
-    tmp = path[:-4] + ".part.rrd" if path.endswith(".rrd") else path + ".part"
     rec = rr.RecordingStream("afmscan", recording_id=recording_id or "afmscan-run")
     rec.save(tmp, default_blueprint=_blueprint(raster_m is not None))
     dy, dx = plan.pixel_size_m
@@ -147,4 +155,3 @@ def write_recording(path, specimen_z_m, plan, scan, reconstruction_m, report_md,
     rec.log("/report", rr.TextDocument(report_md, media_type=rr.MediaType.MARKDOWN), static=True)
     rec.flush()
     rec.disconnect()
-    os.replace(tmp, path)

@@ -1,24 +1,27 @@
-"""Writing matplotlib figures atomically (a temporary name, then a rename)."""
+"""Writing matplotlib figures whole or not at all (through the one atomic writer)."""
 
 from __future__ import annotations
 
 import os
 
+from .._shared.fileio import atomic_open
+
 __all__ = ["save_figure"]
 
 
-def save_figure(fig, path, dpi=120):
-    """Save ``fig`` to ``path`` whole or not at all, close it, and return the path."""
+def save_figure(fig, path, dpi=120, overwrite=False):
+    """Save ``fig`` to ``path`` atomically, close it, and return the path.
+
+    The format follows the extension (PNG when there is none); ``overwrite=False`` refuses
+    an existing file.
+    """
     import matplotlib.pyplot as plt
 
     path = os.fspath(path)
-    root, ext = os.path.splitext(path)
-    tmp = root + ".part" + (ext or ".png")
+    fmt = os.path.splitext(path)[1].lstrip(".").lower() or "png"
     try:
-        fig.savefig(tmp, dpi=dpi)
-        os.replace(tmp, path)
+        with atomic_open(path, "wb", overwrite=overwrite) as fh:
+            fig.savefig(fh, dpi=dpi, format=fmt)
     finally:
         plt.close(fig)
-        if os.path.exists(tmp):
-            os.remove(tmp)
     return path

@@ -36,7 +36,7 @@ def _zeros_poles_s(axis):
 
 
 def plot_stage_frf(path, model, truth=None, measured=None, f_range_Hz=(1.0, 12500.0),
-                   error_band_Hz=None, model_label="model"):
+                   error_band_Hz=None, model_label="model", overwrite=False):
     """Write a magnitude/phase figure per axis: model, truth plant and measurement.
 
     With ``error_band_Hz`` a third row shows the model's relative error against the
@@ -114,5 +114,5 @@ def plot_stage_frf(path, model, truth=None, measured=None, f_range_Hz=(1.0, 1250
         ph.grid(True, which="both", alpha=0.3)
         mag.legend(loc="lower left", fontsize=8)
     fig.tight_layout()
-    save_figure(fig, path, dpi=120)
+    save_figure(fig, path, dpi=120, overwrite=overwrite)
     return path

@@ -9,7 +9,7 @@ from .save import save_figure
 __all__ = ["plot_step"]
 
 
-def plot_step(path, results, amplitude_m, axes, du_max_V, rel_fraction=0.01):
+def plot_step(path, results, amplitude_m, axes, du_max_V, rel_fraction=0.01, overwrite=False):
     """Output and input against time for each stepped axis and controller.
 
     Parameters
@@ -55,5 +55,5 @@ def plot_step(path, results, amplitude_m, axes, du_max_V, rel_fraction=0.01):
             ax[r, j].grid(True, alpha=0.3)
         ax[0, j].legend(fontsize=8, loc="lower right")
     fig.tight_layout()
-    save_figure(fig, path, dpi=110)
+    save_figure(fig, path, dpi=110, overwrite=overwrite)
     return path

@@ -1,0 +1,160 @@
+"""``afmscan bench ...``: benchmarks that print figures, with ratios against peers run in the same process."""
+
+from __future__ import annotations
+
+import os
+
+import click
+
+from ._app import bench, print_json
+from .options import frequency, json_option, load_stage, model_option, mpc_config, mpc_options, number_list
+
+
+@bench.command("control")
+@model_option
+@click.option("--blocks", type=int, default=100, show_default=True,
+              help="Timed closed-loop blocks of --block samples.")
+@click.option("--block", type=int, default=1000, show_default=True)
+@click.option("--cvxpy-qps", type=int, default=200, show_default=True, help="QPs solved by CVXPY.")
+@click.option("--seed", type=int, default=0, show_default=True)
+@json_option
+def bench_control_cmd(model_path, blocks, block, cvxpy_qps, seed, as_json):
+    """Closed-loop sample cost; FGM against DAQP, OSQP and CVXPY on the same QPs."""
+    from .._shared.errors import InputError
+    from ..bench.control_bench import bench_control
+
+    if blocks < 1 or block < 1 or cvxpy_qps < 1:
+        raise InputError("--blocks, --block and --cvxpy-qps must be positive")
+    model = load_stage(model_path)
+    r = bench_control(model, seed=seed, block=block, n_blocks=blocks, n_cvxpy=cvxpy_qps,
+                      progress=lambda msg: click.echo(f"bench control: {msg}", err=True))
+    if as_json:
+        print_json(r)
+        return
+    click.echo(f"closed-loop sample (MPC, FGM J={r['J_max']}): median {r['closed_loop_sample_us']:.2f} us, "
+               f"p99 {r['closed_loop_sample_p99_us']:.2f} us ({r['real_time_factor']:.1f}x real time); "
+               f"linear law {r['closed_loop_linear_sample_us']:.2f} us")
+    click.echo(f"per QP ({r['n_qp']} QPs of {r['qp_size']} variables, {r['qp_active_fraction']:.0%} with "
+               f"active bounds, kappa {r['kappa']:.0f}):")
+    click.echo(f"  FGM in loop {r['fgm_solve_us']:.2f} us (two axis blocks {r['fgm_two_axis_blocks_solve_us']:.2f} us, "
+               f"per Python call {r['fgm_python_call_us']:.2f} us), max rel. error {r['fgm_error_vs_exact']:.2e}")
+    for name in ("daqp", "osqp", "cvxpy"):
+        ratio = r[f"{name}_over_fgm"] if name != "daqp" else r["daqp_over_fgm_blocks"]
+        err = "exact reference" if name == "daqp" else f"max rel. error {r[name + '_error_vs_exact']:.2e}"
+        click.echo(f"  {name.upper():5s} {r[name + '_solve_us']:9.2f} us  ({ratio:.1f}x the FGM), {err}")
+    for k, v in r["targets"].items():
+        click.echo(f"  target {k}: {'PASS' if v else 'MISS'}")
+
+
+@bench.command("scan")
+@model_option
+@click.option("--pattern", type=click.Choice(["random", "mupath", "lines"]), default="mupath", show_default=True)
+@click.option("--fraction", type=float, default=0.1, show_default=True)
+@click.option("--line-rate", default="1Hz", callback=frequency, show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True)
+@json_option
+def bench_scan_cmd(model_path, pattern, fraction, line_rate, seed, as_json):
+    """The hardware μ-path case (512 px, 5 um, 10 %, 1 Hz): breakdown, speed-up, wall time."""
+    from ..bench.scan_bench import bench_scan
+
+    r = bench_scan(load_stage(model_path), fraction=fraction, line_rate_Hz=line_rate, seed=seed, pattern=pattern)
+    if as_json:
+        print_json(r)
+        return
+    t = r["times_s"]
+    click.echo(f"{r['case']}: {r['n_targets']} targets, ordering {r['ordering']}, travel {r['travel_m'] * 1e6:.0f} um")
+    click.echo("  " + ", ".join(f"{k} {v:.2f} s" for k, v in t.items()))
+    click.echo(f"  raster {r['raster_time_s']:.0f} s -> x{r['speed_up']:.1f}; the instrument: {r['hardware_total_s']:.0f} s "
+               f"vs {r['hardware_raster_s']:.0f} s (simulated/instrument = {r['vs_hardware']:.2f})")
+    click.echo(f"  wall time: plan {r['plan_wall_s']:.1f} s, simulation {r['simulation_wall_s']:.1f} s")
+    for k, v in r["targets"].items():
+        click.echo(f"  target {k}: {'PASS' if v else 'MISS'}")
+
+
+@bench.command("recon")
+@click.option("--images", multiple=True,
+              help="Height maps: directories or files (.npy metres, .gwy, .gsf, .png, .tif, .mi, .nid; "
+                   "repeat or comma-separate); default ../shared/data/afm, else samples/.")
+@click.option("--fractions", default="0.1,0.15,0.2,0.3", show_default=True)
+@click.option("--patterns", default="random,mupath", show_default=True)
+@click.option("--methods", default=None, help="Comma-separated methods (default: all).")
+@click.option("--sizes", default="256,512", show_default=True,
+              help="Image sizes N: native size, or 2x bicubic upsampling of N/2 maps.")
+@click.option("--mupath-px", type=int, default=None,
+              help="μ-path length in pixels (default round(51 N / 512): 500 nm at 512 px over 5 um).")
+@click.option("--out", "out_dir", default="afmscan-out/bench-recon", show_default=True,
+              type=click.Path(file_okay=False), help="Directory for the CSV, JSON, Markdown and figures.")
+@click.option("--scheduler", default=None,
+              help="dask scheduler ADDRESS, or 'synchronous' to run in this process "
+                   "(default: a local cluster of --workers processes, 1 thread each).")
+@click.option("--workers", type=int, default=2, show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--force", is_flag=True, help="Overwrite existing result files in --out.")
+@click.option("--json", "as_json", is_flag=True, help="Print the summary and rows as JSON.")
+def bench_recon_cmd(images, fractions, patterns, methods, sizes, mupath_px, out_dir, scheduler, workers,
+                    seed, force, as_json):
+    """Reconstruction quality and time: CS methods against biharmonic and linear baselines."""
+    from .._shared.errors import InputError
+    from ..bench.recon_bench import (default_image_paths, discover_images, format_summary,
+                                    run_recon_bench, write_outputs, result_to_json)
+
+    paths = [p for spec in images for p in str(spec).split(",") if p.strip()] if images \
+        else default_image_paths()
+    if not paths:
+        raise InputError("no images found (../shared/data/afm, samples/): pass --images DIR or FILES")
+    files = discover_images(paths)
+    if mupath_px is not None and mupath_px < 1:
+        raise InputError(f"--mupath-px must be >= 1, got {mupath_px}")
+    names = ["results.csv", "results.json", "results.md", "quality_vs_fraction.png", "examples.png"]
+    if not force and any(os.path.exists(os.path.join(out_dir, n)) for n in names):
+        raise InputError(f"{out_dir} already holds benchmark results; use --force to overwrite them")
+    step = {"next": 0}
+
+    def progress(done, total):
+        if done >= step["next"] or done == total:
+            click.echo(f"bench recon: {done}/{total} cases", err=True)
+            step["next"] = done + max(1, total // 10)
+
+    result = run_recon_bench(
+        files, fractions=number_list(fractions, float, "--fractions"),
+        patterns=number_list(patterns, str, "--patterns"),
+        methods=number_list(methods, str, "--methods") if methods else None,
+        sizes=number_list(sizes, int, "--sizes"), mupath_px=mupath_px, seed=seed, scheduler=scheduler,
+        workers=workers, progress=progress)
+    written = write_outputs(result, out_dir, overwrite=force)
+    if as_json:
+        print_json({**result_to_json(result), "written": [str(p) for p in written]})
+        return
+    click.echo(format_summary(result))
+    click.echo(f"wrote {', '.join(str(p) for p in written)}")
+
+
+@bench.command("faults")
+@model_option
+@mpc_options
+@click.option("--no-margins", is_flag=True, help="Skip the mismatch-margin search.")
+@click.option("--seed", type=int, default=0, show_default=True)
+@json_option
+def bench_faults_cmd(model_path, horizon, weighting, gamma, j_max, no_margins, seed, as_json):
+    """Faults in the simulated hardware, and the model mismatch the MPC tolerates."""
+    from ..control import design_controller
+    from ..studies.faults import fault_study
+
+    ctrl = design_controller(load_stage(model_path), mpc_config(horizon, weighting, gamma, j_max))
+    r = fault_study(ctrl, seed=seed, margins=not no_margins)
+    r["weighting"], r["gamma"] = weighting, ctrl.config.gamma
+    if as_json:
+        print_json(r)
+        return
+    ms = lambda t: "never" if t is None else f"{t * 1e3:.2f}"  # noqa: E731
+    click.echo(f"{weighting} weighting, R = {ctrl.config.gamma:g} I; 5 um step, then a 64 px μ-path scan")
+    click.echo(f"{'case':32s} {'settle 20 nm x / y [ms]':24s} {'stable':7s} {'scan [s]':9s} lost")
+    for name, c in r["cases"].items():
+        t = c["step_settle_time_abs_s"]
+        click.echo(f"{name:32s} {ms(t['x']) + ' / ' + ms(t['y']):24s} {str(c['step_stable']):7s} "
+                   f"{c['scan_total_s']:<9.2f} {len(c['scan_lost_targets'])}")
+    if r["margins"]:
+        mg = r["margins"]
+        click.echo(f"tolerated: gain {mg['gain_error']['down']:+.0%} .. {mg['gain_error']['up']:+.0%}, "
+                   f"resonances {mg['resonance_shift']['down']:+.0%} .. {mg['resonance_shift']['up']:+.0%}, "
+                   f"extra delay up to {mg['extra_delay_samples']} samples")

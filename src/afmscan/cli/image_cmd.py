@@ -1,0 +1,76 @@
+"""``afmscan image``: the main job (plan, scan on the stage, reconstruct, compare, write)."""
+
+from __future__ import annotations
+
+import os
+
+import click
+
+from ._app import main, print_json
+from .options import frequency, length, load_stage, model_option, shape
+
+
+@main.command("image")
+@click.argument("specimen", type=click.Path(dir_okay=False))
+@click.option("--size", default=None, callback=length,
+              help="Image width where the file has no physical size (PNG/TIFF/NPY; default 5um).")
+@click.option("--z-range", default=None, callback=length,
+              help="Height range of an 8/16-bit PNG/TIFF (default 100nm).")
+@click.option("--pattern", type=click.Choice(["mupath", "random", "lines", "raster"]), default="mupath",
+              show_default=True)
+@click.option("--fraction", type=float, default=0.1, show_default=True, help="Sampled fraction.")
+@click.option("--controller", type=click.Choice(["mpc", "linear"]), default="mpc", show_default=True)
+@click.option("--recon", default=None, help="Reconstruction method (default: the library's; see "
+                                             "'afmscan reconstruct --help').")
+@click.option("--line-rate", default="1Hz", callback=frequency, show_default=True,
+              help="Raster line rate: sets the μ-path scan speed and the reference raster time.")
+@click.option("--shape", "grid", default=None, callback=shape,
+              help="Simulate on this pixel grid (default: the file's).")
+@click.option("--level", "levelling", type=click.Choice(["plane", "plane+rows", "none"]), default="plane",
+              show_default=True, help="Levelling before the scan; plane+rows adds Gwyddion's median-of-rows "
+                                      "alignment for raw data with line offsets (it distorts 50 %-duty gratings).")
+@click.option("--seed", type=int, default=0, show_default=True)
+@model_option
+@click.option("--out", "out_dir", type=click.Path(file_okay=False), default=None,
+              help="Output folder (default afmscan-out/<specimen name>/).")
+@click.option("--rrd", "rrd_path", type=click.Path(dir_okay=False), default=None,
+              help="Also copy the Rerun recording here (it is always written as OUT/run.rrd).")
+@click.option("--no-rrd", is_flag=True, help="Do not write a Rerun recording.")
+@click.option("--spawn", is_flag=True, help="Open the Rerun viewer (needs a display).")
+@click.option("--no-raster", is_flag=True, help="Skip the equal-time raster.")
+@click.option("--force", is_flag=True, help="Replace an existing output folder.")
+@click.option("--progress/--no-progress", default=True, show_default=True)
+@click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
+def image_cmd(specimen, size, z_range, pattern, fraction, controller, recon, line_rate, grid, levelling, seed,
+              model_path, out_dir, rrd_path, no_rrd, spawn, no_raster, force, progress, as_json):
+    """Image SPECIMEN by sub-sampling on the simulated stage: plan, scan, reconstruct, compare."""
+    from ..imaging import image_file
+
+    run, written, out_dir = image_file(
+        specimen, out_dir, size_m=size, z_range_m=z_range, pattern=pattern, fraction=fraction,
+        controller=controller, recon=recon, line_rate_Hz=line_rate, seed=seed, shape=grid,
+        model=load_stage(model_path), equal_time_raster=not no_raster, levelling=levelling, rrd=not no_rrd,
+        rrd_path=rrd_path, force=force, spawn=spawn, progress=progress and not as_json)
+    if as_json:
+        print_json({**run.report, "out_dir": out_dir})
+        return
+    r = run.report
+    t = r["times_s"]
+    rc = r["reconstruction"]
+    stem = os.path.splitext(os.path.basename(specimen))[0] or "specimen"
+    click.echo(f"{stem}: {r['sampling']['pattern']} {r['sampling']['fraction']:.1%} of "
+               f"{r['specimen']['shape'][0]}x{r['specimen']['shape'][1]} px over "
+               f"{r['specimen']['size_m'][0] * 1e6:.3g} um, {r['sampling']['n_targets']} targets")
+    click.echo(f"  time {t['total']:.2f} s (" + ", ".join(f"{k} {t[k]:.2f}" for k in
+                                                          ("move", "engage", "prescan", "scan", "tipup"))
+               + f"); full raster {r['raster_time_s']:.0f} s -> x{r['speed_up']:.1f}")
+    click.echo(f"  reconstruction ({rc['method']}): PSNR {rc['psnr_db']:.2f} dB, SSIM {rc['ssim']:.3f}")
+    et = r["equal_time_raster"]
+    if et:
+        click.echo(f"  raster in the same time ({et['line_rate_Hz']:.2f} Hz): PSNR {et['psnr_db']:.2f} dB, "
+                   f"SSIM {et['ssim']:.3f}")
+    if r["lost_targets"]:
+        click.echo(f"  WARNING: {len(r['lost_targets'])} targets never settled and were not measured")
+    click.echo(f"  wrote {out_dir}/ ({', '.join(sorted(k for k in written if '.' in k))})")
+    if "viewer" in written:
+        click.echo(f"  {written['viewer']}")

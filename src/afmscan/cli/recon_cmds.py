@@ -1,0 +1,49 @@
+"""``afmscan reconstruct``: rebuild a full image from a user's sub-sampled heights."""
+
+from __future__ import annotations
+
+import click
+
+from ._app import main, print_json
+from .options import length, shape
+
+
+@main.command("reconstruct")
+@click.argument("samples", type=click.Path(dir_okay=False), required=False)
+@click.option("--shape", "grid", default=None, callback=shape,
+              help="Output pixels ROWSxCOLS (e.g. 512x512); required for CSV, default the mask's for NPZ.")
+@click.option("--method", default=None, help="Reconstruction method (default wbp); see --list-methods.")
+@click.option("--out", "out", required=False, type=click.Path(dir_okay=False),
+              help="Output image: .npy (metres), .png, .gwy or .gsf.")
+@click.option("--pixel-size", default=None, callback=length,
+              help="Pixel size (e.g. 10nm): PNG scale bar; required for .gwy/.gsf.")
+@click.option("--lam", type=float, default=None,
+              help="Regularisation weight as a fraction of the height range (default: noise / range).")
+@click.option("--noise", default=None, callback=length, help="Known height noise (e.g. 0.2nm).")
+@click.option("--force", is_flag=True, help="Overwrite --out if it exists.")
+@click.option("--list-methods", is_flag=True, help="List the methods and exit.")
+@click.option("--json", "as_json", is_flag=True, help="Print the facts as JSON.")
+def reconstruct_cmd(samples, grid, method, out, pixel_size, lam, noise, force, list_methods, as_json):
+    """Rebuild a full image from sub-sampled heights.
+
+    SAMPLES is a CSV with columns row, col (pixel units, fractional allowed) and height
+    (metres); other columns are ignored. Or an .npz with 'mask' (bool HxW) and 'values'
+    (HxW, or 1-D in row-major mask order).
+    """
+    from .._shared.errors import InputError
+    from ..imaging.reconstruct_job import reconstruct_file
+    from ..recon import describe_methods
+
+    if list_methods:
+        for name, desc in describe_methods().items():
+            click.echo(f"{name:<11} {desc}")
+        return
+    if not samples:
+        raise InputError("give the SAMPLES file (CSV row,col,height or NPZ mask,values)")
+    facts = reconstruct_file(samples, out, grid, method, pixel_size, lam, noise, force)
+    if as_json:
+        print_json(facts)
+        return
+    click.echo(f"reconstructed {facts['shape'][0]}x{facts['shape'][1]} from {facts['n_samples']} samples "
+               f"({facts['fraction']:.1%} of the pixels) with {facts['method']} in {facts['time_s']:.2f} s; "
+               f"wrote {out}")

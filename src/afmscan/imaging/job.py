@@ -1,0 +1,61 @@
+"""``afmscan image`` as one library call: check the outputs, read the specimen, run, write."""
+
+from __future__ import annotations
+
+import os
+
+from .._shared.validate import check_fraction
+from .outputs import check_outputs, write_outputs
+from .run import image_specimen
+
+__all__ = ["image_file", "default_out_dir"]
+
+
+def default_out_dir(specimen_path):
+    """``afmscan-out/<specimen file name without extension>``."""
+    stem = os.path.splitext(os.path.basename(os.fspath(specimen_path)))[0] or "specimen"
+    return os.path.join("afmscan-out", stem)
+
+
+def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, pattern="mupath", fraction=0.1,
+               controller="mpc", recon=None, line_rate_Hz=1.0, seed=0, shape=None, model=None,
+               equal_time_raster=True, levelling="plane", rrd=True, rrd_path=None, force=False, spawn=False,
+               progress=False):
+    """Image the specimen in a file and write the run's folder.
+
+    Every argument is checked, and every output path, before the specimen is read or
+    anything is simulated; see :func:`afmscan.imaging.image_specimen` for the run itself
+    and :func:`afmscan.imaging.write_outputs` for the files.
+
+    Parameters
+    ----------
+    specimen_path : str
+        A height map in any format :func:`afmscan.io.specimen.read_specimen` reads.
+    out_dir : str, optional
+        Default :func:`default_out_dir`.
+    size_m, z_range_m : float, optional
+        For files without a physical size / height unit (PNG, TIFF, NPY).
+    recon : str, optional
+        Reconstruction method (default: the library's).
+
+    Returns
+    -------
+    run : ImagingRun
+    written : dict
+        Paths written.
+    out_dir : str
+        The absolute output folder.
+    """
+    from ..io.specimen import read_specimen
+    from ..recon.api import DEFAULT_METHOD, get_method
+
+    recon = recon or DEFAULT_METHOD
+    get_method(recon)                                   # fail early on a bad name
+    if pattern != "raster":
+        check_fraction(fraction, "--fraction")
+    out_dir = check_outputs(out_dir or default_out_dir(specimen_path), rrd_path, force)
+    spec = read_specimen(specimen_path, size_m=size_m, z_range_m=z_range_m)
+    run = image_specimen(spec, pattern, fraction, controller, recon, line_rate_Hz, seed, shape, model,
+                         equal_time_raster=equal_time_raster, levelling=levelling, progress=progress)
+    written = write_outputs(run, out_dir, rrd=rrd, rrd_path=rrd_path, force=force, spawn=spawn)
+    return run, written, out_dir

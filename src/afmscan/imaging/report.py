@@ -1,0 +1,70 @@
+"""The imaging report in Markdown (``report.md``, the Rerun document) and the versions it records."""
+
+from __future__ import annotations
+
+import os
+import platform
+
+from ..sim.scan import STATES
+
+__all__ = ["report_markdown", "versions"]
+
+
+def versions():
+    """Versions of afmscan and the packages that decide its results (without importing them)."""
+    from importlib import metadata
+
+    out = {"python": platform.python_version()}
+    for name, dist in (("afmscan", "afmscan"), ("numpy", "numpy"), ("scipy", "scipy"),
+                       ("rerun-sdk", "rerun-sdk")):
+        try:
+            out[name] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[name] = "unknown"
+    return {k: out[k] for k in ("afmscan", "python", "numpy", "scipy", "rerun-sdk")}
+
+
+def report_markdown(report):
+    """The report as Markdown (what ``report.md`` and the Rerun document show)."""
+    r = report
+    t = r["times_s"]
+    sp = r["specimen"]
+    rc = r["reconstruction"]
+    lines = [
+        f"# afmscan imaging run: {os.path.basename(str(sp['source']))}",
+        "",
+        f"Specimen {sp['shape'][0]}×{sp['shape'][1]} px over {sp['size_m'][0] * 1e6:.3g} × "
+        f"{sp['size_m'][1] * 1e6:.3g} µm, height range {sp['z_range_m'] * 1e9:.1f} nm (levelled: {sp['levelled']}).",
+        "",
+        "## Sampling",
+        f"- pattern **{r['sampling']['pattern']}**, fraction {r['sampling']['fraction']:.3f}, "
+        f"{r['sampling']['n_targets']} targets, {r['sampling']['n_samples']} samples",
+        f"- ordering {r['sampling']['ordering']}, travel {r['sampling']['travel_m'] * 1e6:.1f} µm",
+        "",
+        "## Time",
+        "| state | seconds | share |",
+        "|---|---|---|",
+    ]
+    for k in STATES:
+        lines.append(f"| {k} | {t[k]:.3f} | {r['time_shares'].get(k, 0):.1%} |")
+    lines += [f"| **total** | **{t['total']:.3f}** | |", "",
+              f"Full raster at {r['line_rate_Hz']:g} Hz: {r['raster_time_s']:.1f} s, so the sub-sampled "
+              f"scan is **{r['speed_up']:.1f}× faster**.", "",
+              "## Image quality (against the specimen; means removed, range of the specimen)",
+              "| image | PSNR [dB] | SSIM | relative error |", "|---|---|---|---|",
+              f"| reconstruction ({rc['method']}) | {rc['psnr_db']:.2f} | {rc['ssim']:.3f} | {rc['rel_error']:.3f} |"]
+    et = r["equal_time_raster"]
+    if et:
+        lines.append(f"| raster in the same time ({et['line_rate_Hz']:.2f} Hz) | {et['psnr_db']:.2f} | "
+                     f"{et['ssim']:.3f} | {et['rel_error']:.3f} |")
+    c = r["controller"]
+    lines += ["", "## Controller",
+              f"- {c['kind']}, N = {c['horizon']}, R = {c['gamma']:g} I, J_max = {c['J_max']}, κ(H) = {c['kappa']:.0f}, "
+              f"Δu_max = {c['du_max_V']} V/sample"]
+    if "constraint_active_fraction" in c:
+        lines.append(f"- constraints active in {c['constraint_active_fraction']:.2%} of samples; median move "
+                     f"{c['move_time_median_s'] * 1e3:.2f} ms (max {c['move_time_max_s'] * 1e3:.2f} ms); "
+                     f"lost targets: {c['n_lost']}")
+    v = r["versions"]
+    lines += ["", f"Seed {r['seed']}; " + ", ".join(f"{k} {val}" for k, val in v.items()) + "."]
+    return "\n".join(lines) + "\n"

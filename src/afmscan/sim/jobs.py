@@ -1,0 +1,77 @@
+"""``afmscan plan`` and ``afmscan scan`` as library calls: a plan with its predicted
+times, and a simulated scan of a specimen with its time breakdown."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+
+from ..plan.planner import plan_scan
+from .predict import predict_times
+from .raster import raster_time_s
+from .scan import ScanTiming, simulate_scan
+
+__all__ = ["plan_job", "scan_job"]
+
+
+def plan_job(model, shape, size_m, pattern="mupath", fraction=0.1, mupath_length_m=500e-9, ordering="best",
+             line_rate_Hz=1.0, seed=0, config=None):
+    """Plan a sub-sampled scan and predict its time per state under the MPC.
+
+    Returns
+    -------
+    plan : ScanPlan
+    summary : dict
+        :meth:`ScanPlan.summary` with ``times_s`` (predicted), ``raster_time_s``,
+        ``speed_up`` and ``line_rate_Hz``.
+    """
+    from ..control import design_controller
+    from ..stage.truth import truth_plant
+
+    plan = plan_scan(shape, size_m, pattern, fraction, seed, mupath_length_m, ordering)
+    ctrl = design_controller(model, config)
+    timing = replace(ScanTiming(), line_rate_Hz=line_rate_Hz)
+    out = plan.summary()
+    out["times_s"] = predict_times(plan, ctrl, truth_plant(model), timing)
+    out["raster_time_s"] = raster_time_s(plan.shape[0], line_rate_Hz)
+    out["speed_up"] = out["raster_time_s"] / out["times_s"]["total"]
+    out["line_rate_Hz"] = line_rate_Hz
+    return plan, out
+
+
+def scan_job(model, specimen, shape, pattern="mupath", fraction=0.1, mupath_length_m=500e-9, ordering="best",
+             line_rate_Hz=1.0, seed=0, controller="mpc", config=None, progress=False):
+    """Plan and simulate the sub-sampled scan of a specimen on the closed-loop stage.
+
+    Parameters
+    ----------
+    model : StageModel
+    specimen : Specimen
+        Resampled to ``shape``; its physical size is the image size.
+    shape : (int, int)
+
+    Returns
+    -------
+    plan : ScanPlan
+    result : ScanResult
+    summary : dict
+        Times per state and their shares, raster time, speed-up, lost targets, stats and
+        the wall time of the simulation.
+    """
+    from ..control import design_controller
+    from ..stage.truth import truth_plant
+
+    spec = specimen.resampled(shape)
+    plan = plan_scan(shape, (spec.x_size_m, spec.y_size_m), pattern, fraction, seed, mupath_length_m, ordering)
+    ctrl = design_controller(model, config)
+    timing = replace(ScanTiming(), line_rate_Hz=line_rate_Hz)
+    t0 = time.perf_counter()
+    res = simulate_scan(plan, spec.z_m, ctrl, truth_plant(model), timing, controller, seed, progress=progress)
+    wall = time.perf_counter() - t0
+    raster = raster_time_s(shape[0], line_rate_Hz)
+    out = {**plan.summary(), "specimen": spec.source, "controller": controller, "times_s": res.times_s,
+           "time_shares": {k: v / res.times_s["total"] for k, v in res.times_s.items() if k != "total"},
+           "raster_time_s": raster, "speed_up": raster / res.times_s["total"], "line_rate_Hz": line_rate_Hz,
+           "n_samples": int(len(res.samples["row"])), "lost_targets": res.lost_targets.tolist(),
+           "stats": res.stats, "wall_time_s": wall}
+    return plan, res, out

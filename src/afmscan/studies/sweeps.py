@@ -1,0 +1,158 @@
+"""Parameter sweeps through dask.distributed, with a result cache keyed by the parameters.
+
+:class:`SweepRunner` runs ``fn(case)`` for every ``case`` (a JSON-able dict) and returns
+the results in order. Each result is stored as ``<cache>/<key>.json`` where ``key`` hashes
+the case together with ``key_extra`` (the model fingerprint, the kind of job, a version),
+so a re-run skips finished cases and a changed model or code version recomputes.
+
+Schedulers:
+
+``None`` / ``"local"``
+    A ``LocalCluster`` of processes (default 2 workers x 1 thread: this machine has two
+    cores shared with others), started and closed by the runner.
+``"synchronous"``
+    In this process, one case after the other (tests, debugging).
+an address (``tcp://host:8786`` or ``host:8786``)
+    An existing dask scheduler.
+
+Progress goes to stderr (tqdm), one tick per finished case.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import sys
+
+from .._shared.errors import InputError
+from .._shared.fileio import atomic_open
+from .._shared.jsonutil import json_default as _json_default
+
+__all__ = ["SweepRunner", "default_cache_dir", "case_key"]
+
+
+def default_cache_dir():
+    """``$XDG_CACHE_HOME/afmscan`` or ``~/.cache/afmscan``."""
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "afmscan")
+
+
+
+
+def case_key(case, key_extra=None):
+    """Stable hash of a case and its context (sorted JSON)."""
+    blob = json.dumps({"case": case, "extra": key_extra or {}}, sort_keys=True, default=_json_default)
+    return hashlib.sha256(blob.encode()).hexdigest()[:24]
+
+
+class SweepRunner:
+    """Run a sweep with caching (see module docstring).
+
+    Parameters
+    ----------
+    cache_dir : str, optional
+        Default :func:`default_cache_dir`; results go to its ``sweeps`` subfolder.
+    scheduler : str, optional
+        ``None``/``"local"``, ``"synchronous"`` or a scheduler address.
+    n_workers, threads_per_worker : int
+        Size of the local cluster.
+    progress : bool
+        Progress bar on stderr.
+    use_cache : bool
+        Read finished results from the cache (they are always written).
+
+    Attributes
+    ----------
+    last_stats : dict
+        ``cached``, ``computed``, ``cache_dir`` and ``scheduler`` of the last call.
+    """
+
+    def __init__(self, cache_dir=None, scheduler=None, n_workers=2, threads_per_worker=1, progress=True,
+                 use_cache=True):
+        self.cache_dir = os.path.join(os.fspath(cache_dir or default_cache_dir()), "sweeps")
+        self.scheduler = scheduler
+        self.n_workers = int(n_workers)
+        self.threads_per_worker = int(threads_per_worker)
+        if self.n_workers < 1 or self.threads_per_worker < 1:
+            raise InputError("the local cluster needs at least one worker and one thread")
+        self.progress = bool(progress)
+        self.use_cache = bool(use_cache)
+        self.last_stats = {}
+
+    # -- cache -------------------------------------------------------------------------
+    def _path(self, key):
+        return os.path.join(self.cache_dir, key + ".json")
+
+    def _load(self, key, case):
+        if not self.use_cache:
+            return None
+        try:
+            with open(self._path(key)) as fh:
+                rec = json.load(fh)
+        except (OSError, ValueError):
+            return None
+        if rec.get("key") != key or "result" not in rec:
+            return None
+        return rec["result"]
+
+    def _store(self, key, case, key_extra, result):
+        os.makedirs(self.cache_dir, exist_ok=True)
+        rec = {"key": key, "case": case, "extra": key_extra or {}, "result": result}
+        with atomic_open(self._path(key), "w", overwrite=True) as fh:
+            json.dump(rec, fh, default=_json_default)
+        # round trip through JSON so that cached and fresh results look the same
+        return json.loads(json.dumps(result, default=_json_default))
+
+    # -- run ---------------------------------------------------------------------------
+    def __call__(self, fn, cases, key_extra=None):
+        cases = list(cases)
+        keys = [case_key(c, key_extra) for c in cases]
+        results = [self._load(k, c) for k, c in zip(keys, cases)]
+        pending = [i for i, r in enumerate(results) if r is None]
+        sched = self.scheduler or "local"
+        self.last_stats = {"cases": len(cases), "cached": len(cases) - len(pending), "computed": len(pending),
+                           "cache_dir": self.cache_dir, "scheduler": sched}
+        if not pending:
+            return results
+        bar = self._bar(len(pending))
+        try:
+            if sched == "synchronous":
+                for i in pending:
+                    results[i] = self._store(keys[i], cases[i], key_extra, fn(cases[i]))
+                    bar.update(1)
+            else:
+                self._run_dask(fn, cases, keys, pending, results, key_extra, sched, bar)
+        finally:
+            bar.close()
+        return results
+
+    def _bar(self, total):
+        from tqdm import tqdm
+
+        return tqdm(total=total, file=sys.stderr, disable=not self.progress, desc="sweep", unit="case",
+                    leave=False)
+
+    def _run_dask(self, fn, cases, keys, pending, results, key_extra, sched, bar):
+        from distributed import Client, LocalCluster, as_completed
+
+        cluster = None
+        if sched == "local":
+            cluster = LocalCluster(n_workers=self.n_workers, threads_per_worker=self.threads_per_worker,
+                                   processes=True, dashboard_address=":0", silence_logs=40)
+            client = Client(cluster)
+        else:
+            try:
+                client = Client(sched, timeout="10s")
+            except (OSError, TimeoutError) as exc:
+                raise InputError(f"cannot reach the dask scheduler at {sched!r}: {exc}") from None
+        try:
+            futures = {client.submit(fn, cases[i], pure=False): i for i in pending}
+            for fut in as_completed(futures):
+                i = futures[fut]
+                results[i] = self._store(keys[i], cases[i], key_extra, fut.result())
+                bar.update(1)
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()

@@ -1,0 +1,68 @@
+"""Table I rendered for people and spreadsheets: Markdown and CSV of :func:`afmscan.studies.tuning.tune_table` rows."""
+
+from __future__ import annotations
+
+__all__ = ["table_markdown", "table_csv", "write_table_files"]
+
+
+def _fmt_ms(t):
+    return "-" if t is None else f"{t * 1e3:.2f}"
+
+
+def table_markdown(rows, axes=("x", "y")):
+    """Table I as Markdown: N, gamma, settle times (exact QP and FGM J_max) per axis, kappa."""
+    J = rows[0].get("J_max", 20) if rows else 20
+    head = ("| N | γ | settle x [ms] | settle y [ms] | FGM J=%d x | FGM J=%d y | κ(H) | κ precond. |" % (J, J))
+    lines = [head, "|" + "---|" * 8]
+    for r in rows:
+        st = r.get("settle_time_s", {})
+        ok = r.get("settled", {})
+        fg = r.get("fgm", {})
+        cell = lambda d, okd, a: _fmt_ms(d.get(a)) if okd.get(a, False) else "–"  # noqa: E731
+        kap = "-" if r.get("kappa") is None else f"{r['kappa']:.0f}"
+        kp = "-" if r.get("kappa_preconditioned") is None else f"{r['kappa_preconditioned']:.0f}"
+        lines.append(f"| {r['N']} | {r['gamma']:g} | {cell(st, ok, axes[0])} | {cell(st, ok, axes[1])} | "
+                     f"{cell(fg.get('settle_time_s', {}), fg.get('settled', {}), axes[0])} | "
+                     f"{cell(fg.get('settle_time_s', {}), fg.get('settled', {}), axes[1])} | {kap} | {kp} |")
+    return "\n".join(lines) + "\n"
+
+
+def table_csv(rows, axes=("x", "y")):
+    """Table I as CSV (times in seconds, empty when the axis does not settle)."""
+    cols = (["N", "gamma", "weighting"] + [f"settle_{a}_s" for a in axes] + [f"fgm_settle_{a}_s" for a in axes]
+            + ["kappa", "kappa_preconditioned", "status"])
+    out = [",".join(cols)]
+    for r in rows:
+        st, ok = r.get("settle_time_s", {}), r.get("settled", {})
+        fg = r.get("fgm", {})
+        vals = [str(r["N"]), repr(r["gamma"]), r.get("weighting", "")]
+        vals += ["" if not ok.get(a) else repr(st[a]) for a in axes]
+        vals += ["" if not fg.get("settled", {}).get(a) else repr(fg["settle_time_s"][a]) for a in axes]
+        vals += ["" if r.get("kappa") is None else repr(r["kappa"]),
+                 "" if r.get("kappa_preconditioned") is None else repr(r["kappa_preconditioned"]),
+                 r.get("status", "")]
+        out.append(",".join(vals))
+    return "\n".join(out) + "\n"
+
+
+def write_table_files(res, out_dir, axes=("x", "y"), overwrite=False):
+    """Write ``tune-<weighting>.md``, ``.csv`` and ``.json`` of a Table I result into ``out_dir``.
+
+    Returns
+    -------
+    dict
+        ``{"md": path, "csv": path, "json": path}``.
+    """
+    import json
+    import os
+
+    from .._shared.fileio import check_output, write_text
+    from .._shared.jsonutil import json_default
+
+    os.makedirs(out_dir, exist_ok=True)
+    base = os.path.join(out_dir, f"tune-{res['weighting']}")
+    texts = {"md": table_markdown(res["rows"], axes), "csv": table_csv(res["rows"], axes),
+             "json": json.dumps(res, indent=2, default=json_default, allow_nan=False)}
+    for ext in texts:
+        check_output(f"{base}.{ext}", overwrite=overwrite, name="--out")
+    return {ext: str(write_text(f"{base}.{ext}", text, overwrite=overwrite)) for ext, text in texts.items()}

@@ -1,0 +1,46 @@
+"""The closed-loop kernel (numba) against its numpy twin, sample for sample."""
+
+import numpy as np
+import pytest
+
+from afmscan.sim.closed_loop import simulate
+
+
+def _step(n, amp_m, axes=(0, 1)):
+    r = np.zeros((n, 2))
+    r[:, list(axes)] = amp_m
+    return r
+
+
+@pytest.mark.parametrize("kind", ["mpc", "linear"])
+def test_numba_kernel_matches_numpy_twin(setup, kind):
+    ctrl, truth = setup
+    r = _step(300, 6e-6)
+    a = simulate(ctrl, truth, r, kind=kind, seed=3, backend="numba", log_qp=True)
+    b = simulate(ctrl, truth, r, kind=kind, seed=3, backend="numpy", log_qp=True)
+    scale = np.max(np.abs(b.y_V))
+    np.testing.assert_allclose(a.y_V, b.y_V, rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(a.u_V, b.u_V, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(a.iterations, b.iterations)
+    np.testing.assert_allclose(a.qp["xi"], b.qp["xi"], rtol=0, atol=1e-9)
+    if kind == "mpc":
+        np.testing.assert_allclose(a.qp["U"], b.qp["U"], rtol=0, atol=1e-9)
+        assert a.active.any()
+
+
+def test_settling_stop_matches_twin(setup):
+    """A settling move stops after the hold, at the same sample in both backends."""
+    from afmscan.sim.closed_loop import run_arrays
+    from afmscan.sim.packing import initial_state, pack_loop
+
+    ctrl, truth = setup
+    arrays = pack_loop(ctrl, truth, "mpc")
+    r = np.full((1000, 2), 1.0)     # 5 um on both axes, in sensor volts
+    rng = np.random.default_rng(0)
+    drift, noise = np.zeros((1000, 2)), rng.standard_normal((1000, 2)) * 2e-4
+    bound = np.full(2, 20e-9 / ctrl.model.sensor_m_per_V)
+    out = [run_arrays(arrays, initial_state(arrays), r, drift, noise, backend=b, stop_bound_V=bound,
+                      stop_hold=20) for b in ("numba", "numpy")]
+    assert out[0]["n_done"] == out[1]["n_done"] < 1000
+    y = out[0]["y"]
+    assert np.all(np.abs(y[-20:] - 1.0) <= bound[0]) and len(y) == out[0]["n_done"]

@@ -1,0 +1,141 @@
+"""Fixed-point FGM (formats, accuracy against float), bounds, preconditioner, hardware budget."""
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from afmscan.cli import main
+from afmscan.control import MPCConfig, design_controller
+from afmscan.studies.fgm_bounds import (certified_contraction, certified_iterations, fgm_rate, precondition,
+                                        richter_error_bound)
+from afmscan.studies.fgm_accuracy import fgm_accuracy, fgm_float_history
+from afmscan.studies.fixed_point import (QFormat, fgm_fixed, qformat_for, round_shift)
+from afmscan.studies.hardware_budget import HardwareConfig, budget_for_controller, dsp_per_multiplier
+
+
+def test_round_shift_and_formats():
+    x = np.array([5, 6, 7, -5, -6, -7, 8, -8], np.int64)
+    assert round_shift(x, 2).tolist() == [1, 2, 2, -1, -1, -2, 2, -2]   # round half up
+    assert round_shift(x, 0).tolist() == x.tolist()
+    assert round_shift(x, -1).tolist() == (2 * x).tolist()
+    f = qformat_for(1.0, 16)
+    assert (f.int_bits, f.frac) == (1, 14)
+    assert qformat_for(0.49, 16).int_bits == 0
+    q = QFormat(8, 4)
+    assert q.to_int([100.0, -100.0, 0.03]).tolist() == [127, -128, 0]
+    with pytest.raises(ValueError):
+        qformat_for(1e6, 8)
+
+
+def test_fixed_point_converges_to_float_as_word_size_grows(setup, fixed_design):
+    ctrl, qps = setup
+    xi = qps["xi_e"][qps["index"]]
+    q = xi @ qps["Phi"].T
+    du = qps["du_max"]
+    J = 60
+    fl = fgm_float_history(qps["H"], q, qps["U0"], -du, du, J, qps["L"], qps["mu"])
+    errs = []
+    for W in (12, 16, 20, 24, 28, 32):
+        fp = fixed_design(qps, ctrl, W)
+        h = fgm_fixed(fp, fp.quantize_state(xi), fp.quantize_iterate(qps["U0"]), J)
+        errs.append(np.max(np.abs(fp.to_volts(h) - fl)))
+    assert all(b < a for a, b in zip(errs, errs[1:])), errs
+    assert errs[-1] < 1e-6 * du and errs[0] > 1e3 * errs[-1]
+
+
+def test_richter_bound_is_above_the_measured_error(setup):
+    _, qps = setup
+    H, du = qps["H"], qps["du_max"]
+    xi = qps["xi_e"][qps["index"]]
+    q = xi @ qps["Phi"].T
+    rng = np.random.default_rng(1)
+    starts = {"warm": qps["U0"], "cold": np.zeros_like(qps["U0"]),
+              "random": rng.uniform(-du, du, qps["U0"].shape)}
+    for U0 in starts.values():
+        J = 80
+        h = fgm_float_history(H, q, U0, -du, du, J, qps["L"], qps["mu"])
+        err = np.linalg.norm(h - qps["U_star"][:, None, :], axis=2)
+        bound = richter_error_bound(H, q, U0, qps["U_star"], J, qps["L"], qps["mu"])
+        assert np.all(bound >= err * (1 - 1e-9) - 1e-12)
+    # the data-free certificate: ||U_J - U*|| <= c(kappa, J) ||U_0 - U*||, any start
+    kappa = qps["L"] / qps["mu"]
+    for J in (5, 20, 60):
+        c = certified_contraction(kappa, J)
+        h = fgm_float_history(H, q, starts["random"], -du, du, J, qps["L"], qps["mu"])
+        e0 = np.linalg.norm(starts["random"] - qps["U_star"], axis=1)
+        eJ = np.linalg.norm(h[:, -1] - qps["U_star"], axis=1)
+        assert np.all(eJ <= c * e0 + 1e-12)
+
+
+def test_certified_iterations_inverts_the_certificate():
+    for kappa in (3.0, 30.0, 300.0):
+        J = certified_iterations(kappa, 1e-3)
+        assert certified_contraction(kappa, J) <= 1e-3 < certified_contraction(kappa, J - 1)
+    assert certified_iterations(30.0, 1e-3) < certified_iterations(300.0, 1e-3)
+    assert np.all(np.diff(fgm_rate(100.0, np.arange(50))) < 0)
+
+
+def test_preconditioner_lowers_kappa(stage_model, setup):
+    rng = np.random.default_rng(0)
+    A = rng.standard_normal((10, 10))
+    H0 = A @ A.T + 10 * np.eye(10)
+    D0 = np.logspace(0, 3, 10)
+    H = H0 * np.outer(D0, D0)                    # badly scaled variables
+    for m in ("jacobi", "ruiz", "sdp"):
+        p = precondition(H, m)
+        assert p.kappa_after < p.kappa_before / 100
+        np.testing.assert_allclose(p.H, H * np.outer(p.D, p.D))
+    p = precondition(H, "sdp")
+    assert p.kappa_after <= precondition(H, "jacobi").kappa_after * (1 + 1e-6)
+    # on the stage's MIMO Hessian the optimal diagonal never raises kappa
+    ctrl, qps = setup
+    p = precondition(qps["H"], "sdp")
+    assert p.kappa_after <= p.kappa_before * (1 + 1e-9)
+    _, ub = p.transform(qps["Phi"], qps["du_max"])
+    # the scaled QP (W = U / D, bounds du_max / D) has the same solution
+    q = qps["xi_e"][qps["index"][3]] @ qps["Phi"].T
+    hist = fgm_float_history(p.H, (p.D * q)[None], np.zeros((1, len(q))), -ub, ub, 3000)
+    np.testing.assert_allclose(hist[0, -1] * p.D, qps["U_star"][3], atol=1e-8)
+
+
+def test_fgm_accuracy_reports_bits_and_bounds(setup):
+    ctrl, qps = setup
+    r = fgm_accuracy(qps, (12, 24, 32), J=30, controller=ctrl, J_check=20)
+    assert r["bits_needed"] in (24, 32)
+    assert not r["at_J_check"]["ok"]["12"]
+    assert all(b >= f for b, f in zip(r["richter_bound"]["max"], r["float"]["max"]))
+    assert len(r["fixed"]["24"]["max"]) == 31
+
+
+def test_hardware_budget():
+    assert [dsp_per_multiplier(w) for w in (16, 18, 19, 25, 32, 35, 36)] == [1, 1, 4, 4, 4, 4, 9]
+    from afmscan.stage import npxy100a
+
+    ctrl = design_controller(npxy100a(), MPCConfig(horizon=12))
+    b = budget_for_controller(ctrl, 32, 20)
+    assert b["macs"] == 24 and b["dsp_slices"] == 96 and b["dsp_fit"]      # the paper's 96 slices
+    assert b["cycles_per_iteration"] == (24 + 1 + 4) + 1 + (2 + 4)
+    assert b["fits_period"] and b["max_J_in_period"] >= 20
+    assert budget_for_controller(ctrl, 18, 20)["dsp_slices"] == 24
+    slow = budget_for_controller(ctrl, 32, 20, HardwareConfig(clock_Hz=10e6))
+    assert not slow["fits_period"] and slow["max_J_in_period"] < 20
+    with pytest.raises(ValueError):
+        HardwareConfig(clock_Hz=0)
+
+
+def test_cli_fgm_study_json(tmp_path):
+    plot = tmp_path / "fig4.png"
+    r = CliRunner().invoke(main, ["fgm-study", "--word-sizes", "16,32", "--iterations", "25", "--states", "4",
+                                  "--weights", "1", "--horizon", "6", "--window", "3ms", "--plot", str(plot),
+                                  "--json"])
+    assert r.exit_code == 0, r.output
+    d = json.loads(r.output)
+    p = d["panels"][0]
+    for key in ("kappa", "float", "fixed", "richter_bound", "bits_needed", "at_J_check", "iterations"):
+        assert key in p
+    assert set(p["fixed"]) == {"16", "32"} and len(p["float"]["max"]) == 26
+    assert d["hardware"]["32"]["dsp_slices"] == 12 * 4 and plot.is_file()
+    bad = CliRunner().invoke(main, ["fgm-study", "--word-sizes", "40"])
+    assert bad.exit_code == 2
