@@ -47,3 +47,64 @@ def test_fgm_with_many_iterations_matches_the_exact_solver(qp):
     U, _ = fgm_solve(d, q, -du, du, U0, J_max=J)
     exact = solve_daqp(H, q, du)
     assert np.max(np.abs(U - exact)) <= 1e-8 * max(1.0, np.abs(exact).max())
+
+
+@st.composite
+def axis_pair_qps(draw, N):
+    """Two axes' QPs with shared L, mu (as the stage's MIMO constants), a few per draw."""
+    seed = draw(st.integers(0, 2**31 - 1))
+    rng = np.random.default_rng(seed)
+    Hs = []
+    for _ in range(2):
+        Qo, _ = np.linalg.qr(rng.standard_normal((N, N)))
+        w = np.geomspace(1.0, draw(st.floats(1.0, 300.0)), N)
+        Hs.append(0.5 * ((Qo * w) @ Qo.T + ((Qo * w) @ Qo.T).T))
+    L = max(np.linalg.eigvalsh(H)[-1] for H in Hs)
+    mu = min(np.linalg.eigvalsh(H)[0] for H in Hs)
+    datas = [fgm_data(H, L, mu) for H in Hs]
+    du = np.array([draw(st.floats(0.01, 1.0)), draw(st.floats(0.01, 1.0))])
+    Q = rng.standard_normal((3, 2, N)) * draw(st.floats(0.01, 10.0))
+    U0 = rng.uniform(-2, 2, (3, 2, N)) * du[None, :, None]
+    return datas, Q, du, U0
+
+
+@FAST
+@given(st.data(), st.integers(1, 40))
+def test_unrolled_two_axis_fgm_matches_the_generic_loop_and_the_twin(data, J):
+    """Every unrolled horizon (and one that is not) gives the generic loop's and the numpy
+    twin's iterates, axis by axis."""
+    from afmscan.control._fgm_kernel import fgm_pair_generic
+    from afmscan.control._fgm_unrolled import HORIZONS
+    from afmscan.control.fgm import fgm_solve_axes_batch
+
+    for N in HORIZONS + (5,):
+        datas, Q, du, U0 = data.draw(axis_pair_qps(N))
+        U = fgm_solve_axes_batch(datas, Q, du, U0, J)
+        Un = fgm_solve_axes_batch(datas, Q, du, U0, J, backend="numpy")
+        M = np.stack([d.M for d in datas])
+        invL = np.array([d.inv_L for d in datas])
+        beta = np.array([d.beta for d in datas])
+        for k in range(len(Q)):
+            Ug = np.clip(U0[k], -du[:, None], du[:, None])
+            fgm_pair_generic(M, invL, beta, Q[k], du, Ug, J)
+            scale = max(1.0, np.abs(Q[k]).max())
+            np.testing.assert_allclose(U[k], Ug, rtol=0, atol=1e-12 * scale)
+            np.testing.assert_allclose(U[k], Un[k], rtol=0, atol=1e-12 * scale)
+        assert np.all(np.abs(U) <= du[None, :, None] * (1 + 1e-12))
+
+
+def test_generated_module_is_current():
+    """The committed _fgm_unrolled.py is what the generator writes, and the closed-loop kernel
+    calls every horizon it has."""
+    import inspect
+    import pathlib
+
+    from afmscan.control import _fgm_unrolled
+    from afmscan.control._fgm_codegen import UNROLLED_HORIZONS, generate_source
+    from afmscan.sim import _loop_kernel
+
+    assert pathlib.Path(_fgm_unrolled.__file__).read_text(encoding="utf-8") == generate_source()
+    assert _fgm_unrolled.HORIZONS == UNROLLED_HORIZONS == _loop_kernel.UNROLLED
+    src = inspect.getsource(_loop_kernel.run_block.py_func)
+    for N in UNROLLED_HORIZONS:
+        assert f"fgm_pair_{N}(" in src and f"N == {N}" in src

@@ -8,15 +8,16 @@ from afmscan.control.inverse_optimal import (PoleTargets, design_axis, inverse_o
                                              require_feasible, target_poles)
 
 
-@pytest.fixture(scope="module")
-def x_design(stage_model):
-    return design_axis(stage_model.axis("x"), PoleTargets())
+@pytest.fixture(scope="module", params=["x", "y"])
+def axis_design(request, stage_model):
+    """The inverse-optimal design of each axis (the default weighting's Q)."""
+    ax = stage_model.axis(request.param)
+    return ax, design_axis(ax, PoleTargets())
 
 
-def test_lmi_solution_satisfies_the_inverse_optimal_equations(stage_model, x_design):
-    ax = stage_model.axis("x")
+def test_lmi_solution_satisfies_the_inverse_optimal_equations(axis_design):
+    ax, r = axis_design
     A, B = np.asarray(ax.A), np.asarray(ax.B)
-    r = x_design
     assert r.feasible, r.status
     K, Q, P = r.K, r.Q, r.P
     Acl = A - B @ K
@@ -24,7 +25,9 @@ def test_lmi_solution_satisfies_the_inverse_optimal_equations(stage_model, x_des
     bell = Acl.T @ P @ Acl - P + K.T @ K + Q
     assert np.linalg.norm(bell) <= 1e-7 * np.linalg.norm(P)
     assert np.linalg.norm(B.T @ P @ A - (1.0 + B.T @ P @ B) * K) <= 1e-6 * np.linalg.norm(K)
-    assert np.linalg.eigvalsh(Q)[0] >= -1e-12 and np.linalg.eigvalsh(P)[0] > 0
+    # positive semidefinite to the resolution of eigvalsh (a few eps ||Q||; ||Q|| is 1e4-1e5)
+    assert np.linalg.eigvalsh(Q)[0] >= -10 * np.finfo(float).eps * np.linalg.norm(Q, 2)
+    assert np.linalg.eigvalsh(P)[0] > 0
     # detectability certificate: Q > A'P1A - P1
     assert np.linalg.eigvalsh(Q - (A.T @ r.P1 @ A - r.P1))[0] > 0
     # the LQR gain of (A, B, Q, R = 1) reproduces K
@@ -33,21 +36,29 @@ def test_lmi_solution_satisfies_the_inverse_optimal_equations(stage_model, x_des
     assert r.gain_rel_error < 1e-4
 
 
-def test_target_poles_damp_raise_and_cancel(stage_model, x_design):
-    ax = stage_model.axis("x")
+def test_target_poles_damp_raise_and_cancel(axis_design):
+    ax, r = axis_design
+    t = PoleTargets()
     Ts = ax.Ts_s
-    cl = np.linalg.eigvals(np.asarray(ax.A) - np.asarray(ax.B) @ x_design.K)
+    A, B, C = (np.asarray(m) for m in (ax.A, ax.B, ax.C))
+    cl = np.linalg.eigvals(A - B @ r.K)
+    np.testing.assert_allclose(np.sort_complex(cl), np.sort_complex(r.target_poles), atol=1e-6)
     s = np.log(cl.astype(complex)) / Ts
     zeta = -s.real / np.abs(s)
-    assert zeta.min() >= 0.7 - 1e-6                    # every resonance damped to zeta 0.7
-    # the 24 Hz real pole sits on the 29 Hz real zero (cancellation)
-    z = invariant_zeros(np.asarray(ax.A), np.asarray(ax.B), np.asarray(ax.C))
-    zr = z[(np.abs(z.imag) < 1e-9) & (z.real > 0.99)].real
+    assert zeta.min() >= t.zeta - 1e-6                 # every resonance damped to zeta 0.7
+    # the low real pole sits on the real zero below 1 (cancellation)
+    z = invariant_zeros(A, B, C)
+    zr = z[(np.abs(z.imag) < 1e-9) & (z.real > 0.99) & (z.real < 1)].real
     assert zr.size == 1
     assert np.min(np.abs(cl - zr[0])) < 1e-8
-    # the dominant resonance (365 Hz) was raised by 1.5
+    # every open-loop resonance below dominant_Hz is raised by freq_scale
+    so = np.log(np.linalg.eigvals(A).astype(complex)) / Ts
+    fo = np.abs(so[so.imag > 1e-6]) / (2 * np.pi)
     f = np.abs(s) / (2 * np.pi)
-    assert np.any(np.abs(f - 1.5 * 365.4) < 5)
+    dom = fo[fo < t.dominant_Hz]
+    assert dom.size >= 1
+    for f0 in dom:
+        assert np.min(np.abs(f - t.freq_scale * f0)) < 1e-3 * f0
 
 
 def test_an_lqr_gain_is_recovered_from_its_inverse_problem(stage_model):

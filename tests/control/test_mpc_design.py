@@ -9,6 +9,7 @@ from afmscan.control.reference_solvers import OSQPBoxSolver, solve_cvxpy, solve_
 
 @pytest.fixture(scope="module")
 def ctrl(stage_model):
+    """The default design."""
     return design_controller(stage_model)
 
 
@@ -50,17 +51,42 @@ def test_terminal_cost_solves_riccati(ctrl):
     assert np.max(np.abs(res)) < 1e-8 * np.max(np.abs(P))
 
 
-def test_kappa_reported(ctrl):
-    """kappa(H) of the default design (inverse-optimal Q, R = 30): about 5 900 (cf. Table I)."""
-    assert 1e3 < ctrl.kappa < 1e4
+def test_kappa_follows_from_the_tuning(ctrl):
+    """kappa(H) = L / mu of the condensed Hessian, in the bracket the tuning's claims imply:
+    at least the ratio of H's extreme diagonal entries (lambda_max >= max H_ii, lambda_min <=
+    min H_ii), at most 1 + lambda_max(2 Gamma'QGamma) / (2 gamma) (H = 2 Gamma'QGamma + 2 gamma I),
+    and small enough that J_max iterations certify a contraction of the initial error (the
+    default's rationale, MPCConfig.J_max)."""
+    from afmscan.studies.fgm_bounds import certified_contraction
+
+    H, _, _ = ctrl.mimo_qp()
+    w = np.linalg.eigvalsh(H)
+    assert ctrl.kappa == pytest.approx(w[-1] / w[0], rel=1e-9)
+    gamma = ctrl.config.gamma
+    d = np.diag(H)
+    G = H - 2 * gamma * np.eye(len(H))                    # 2 Gamma' Qbar Gamma, positive semidefinite
+    assert np.linalg.eigvalsh(G)[0] >= -1e-9 * np.abs(G).max()
+    assert d.max() / d.min() <= ctrl.kappa <= 1 + np.linalg.eigvalsh(G)[-1] / (2 * gamma) + 1e-9
+    assert certified_contraction(ctrl.kappa, ctrl.config.J_max) < 1
     for a in ctrl.axes:
         w = np.linalg.eigvalsh(a.H)
         assert a.kappa == pytest.approx(w[-1] / w[0])
+        assert a.kappa <= ctrl.kappa * (1 + 1e-12)      # the MIMO constants cover every block
+
+
+def test_kappa_grows_with_the_horizon_at_the_default_gamma(stage_model, ctrl):
+    """Why the default horizon is short: the same law (K does not depend on N, the terminal
+    cost being the Riccati solution) at a growing kappa."""
+    other = design_controller(stage_model, MPCConfig(horizon=12))
+    assert other.kappa > 5 * ctrl.kappa
+    for a, b in zip(ctrl.axes, other.axes):
+        np.testing.assert_allclose(a.K, b.K, rtol=1e-6, atol=1e-9 * np.abs(a.K).max())
 
 
 def test_mimo_qp_is_block_structured(ctrl):
     H, Phi, index = ctrl.mimo_qp()
-    assert H.shape == (24, 24) and Phi.shape == (24, 50)
+    N = ctrl.config.horizon
+    assert H.shape == (2 * N, 2 * N) and Phi.shape == (2 * N, 50)
     w = np.linalg.eigvalsh(H)
     assert w[-1] / w[0] == pytest.approx(ctrl.kappa, rel=1e-9)
     # x moves (even positions) do not couple to y moves
@@ -68,21 +94,22 @@ def test_mimo_qp_is_block_structured(ctrl):
     assert not Phi[0::2][:, index[1]].any()
 
 
-def _random_states(ctrl, n, seed=1):
+def _random_states(ctrl, n, seed=1, scale=6.0):
     rng = np.random.default_rng(seed)
     a = ctrl.axis("x")
-    # error states of the size a 5 um step produces (constraints active and inactive)
-    return [a.N_xi * s for s in rng.uniform(-2, 2, n)] + [rng.standard_normal(a.n_states) * 0.05
-                                                          for _ in range(n)]
+    # error states of steps up to scale x 5 um (constraints active and inactive) and noise
+    return [a.N_xi * s for s in rng.uniform(-scale, scale, n)] + [rng.standard_normal(a.n_states) * 0.05
+                                                                  for _ in range(n)]
 
 
 def test_fgm_converges_to_exact_solution(ctrl):
     a = ctrl.axis("x")
+    N = ctrl.config.horizon
     n_active = 0
     for xi in _random_states(ctrl, 10):
         q = a.Phi @ xi
         exact = solve_daqp(a.H, q, a.du_max_V)
-        U, its = fgm_solve(a.fgm, q, -a.du_max_V, a.du_max_V, np.zeros(12), J_max=2000)
+        U, its = fgm_solve(a.fgm, q, -a.du_max_V, a.du_max_V, np.zeros(N), J_max=2000)
         assert np.max(np.abs(U - exact)) <= 1e-8
         assert np.all(np.abs(U) <= a.du_max_V)
         n_active += np.any(np.abs(exact) >= a.du_max_V * (1 - 1e-9))
@@ -100,17 +127,21 @@ def test_reference_solvers_agree(ctrl):
         np.testing.assert_allclose(solve_cvxpy(a.H, q, a.du_max_V), exact, atol=1e-6)
 
 
-def test_fgm_error_falls_with_iterations(ctrl):
-    """Fig. 4's shape: the error to the exact solution falls with J (cold start)."""
-    a = ctrl.axis("x")
-    xi = a.N_xi * 1.0       # a 5 um step: constraints active
-    q = a.Phi @ xi
+@pytest.mark.parametrize("tuning, Js", [("default", (1, 2, 5, 10, 40)), ("paper-contrast", (5, 20, 80, 320, 2500))])
+def test_fgm_error_falls_with_iterations(stage_model, tuning, Js):
+    """Fig. 4's shape: the error to the exact solution falls with J (cold start, a 25 um step's
+    first QP: constraints active), at a rate set by kappa."""
+    c = design_controller(stage_model, MPCConfig.named(tuning))
+    a = c.axis("x")
+    q = a.Phi @ (a.N_xi * 5.0)
     exact = solve_daqp(a.H, q, a.du_max_V)
-    errs = [np.linalg.norm(fgm_solve(a.fgm, q, -a.du_max_V, a.du_max_V, np.zeros(12), J_max=J)[0] - exact)
-            for J in (5, 20, 80, 320, 2500)]
-    print("FGM cold-start error at J = 5, 20, 80, 320, 2500:", ", ".join(f"{e:.2e}" for e in errs))
-    assert errs[0] > errs[1] > errs[2] > errs[3] > errs[4]
-    assert errs[4] < 1e-9
+    assert np.any(np.abs(exact) >= a.du_max_V * (1 - 1e-9))
+    N = c.config.horizon
+    errs = [np.linalg.norm(fgm_solve(a.fgm, q, -a.du_max_V, a.du_max_V, np.zeros(N), J_max=J)[0] - exact)
+            for J in Js]
+    print(f"{tuning}: FGM cold-start error at J = {Js}:", ", ".join(f"{e:.2e}" for e in errs))
+    assert all(e2 < e1 or e1 < 1e-12 for e1, e2 in zip(errs, errs[1:]))   # down to rounding
+    assert errs[0] > 1e-3 and errs[-1] < 1e-9
 
 
 def test_fgm_data_rejects_indefinite():

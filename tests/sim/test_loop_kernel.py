@@ -15,7 +15,7 @@ def _step(n, amp_m, axes=(0, 1)):
 @pytest.mark.parametrize("kind", ["mpc", "linear"])
 def test_numba_kernel_matches_numpy_twin(setup, kind):
     ctrl, truth = setup
-    r = _step(300, 6e-6)
+    r = _step(300, 12e-6)
     a = simulate(ctrl, truth, r, kind=kind, seed=3, backend="numba", log_qp=True)
     b = simulate(ctrl, truth, r, kind=kind, seed=3, backend="numpy", log_qp=True)
     scale = np.max(np.abs(b.y_V))

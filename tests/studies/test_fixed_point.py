@@ -127,7 +127,8 @@ def test_hardware_budget():
 
 def test_cli_fgm_study_json(tmp_path):
     plot = tmp_path / "fig4.png"
-    r = CliRunner().invoke(main, ["fgm-study", "--word-sizes", "16,32", "--iterations", "25", "--states", "4",
+    r = CliRunner().invoke(main, ["fgm-study", "--weighting", "output", "--word-sizes", "16,32", "--iterations", "25",
+                                  "--states", "4",
                                   "--weights", "1", "--horizon", "6", "--window", "3ms", "--plot", str(plot),
                                   "--json"])
     assert r.exit_code == 0, r.output
@@ -139,3 +140,26 @@ def test_cli_fgm_study_json(tmp_path):
     assert d["hardware"]["32"]["dsp_slices"] == 12 * 4 and plot.is_file()
     bad = CliRunner().invoke(main, ["fgm-study", "--word-sizes", "40"])
     assert bad.exit_code == 2
+
+
+def test_bits_needed_at_the_default_tuning_is_exact(stage_model):
+    """The default tuning's fixed-point FGM needs exactly 20 bits (5 um step) and 21 (8 um: a
+    larger state range, one bit less of resolution) for 1e-3 du_max at J = 40, over any seed.
+
+    Judged at J = 40, where float Algorithm 1 itself meets the tolerance: at J = 20 float's
+    error (1.2e-3 V on the worst QP) is above it, and the criterion degenerates to "within
+    10 % of float", whose threshold word size flips with the sampled QPs (20-22 bits)."""
+    from afmscan.control import MPCConfig
+    from afmscan.stage.truth import truth_plant
+    from afmscan.studies.fgm_accuracy import fgm_accuracy, trajectory_qps
+
+    ctrl = design_controller(stage_model, MPCConfig())
+    truth = truth_plant(stage_model)
+    for amp, bits in ((5e-6, 20), (8e-6, 21)):
+        for seed in (0, 3):
+            qps = trajectory_qps(ctrl, truth, amp, 0.03, seed, n_states=25, window_s=0.01)
+            r = fgm_accuracy(qps, (18, 19, 20, 21, 22, 24, 32), J=40, controller=ctrl, J_check=40)
+            assert r["float_meets_tolerance"]
+            assert r["bits_needed"] == bits, (amp, seed, r["at_J_check"])
+    r20 = fgm_accuracy(qps, (24, 32), J=20, controller=ctrl, J_check=20)
+    assert not r20["float_meets_tolerance"]

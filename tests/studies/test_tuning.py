@@ -96,7 +96,8 @@ def test_tiny_local_dask_cluster(tmp_path):
 
 def test_cli_tune_json_keys_and_cache(tmp_path):
     cli = CliRunner()
-    args = ["tune", "--horizons", "6", "--weights", "0.5,2", "--duration", "8ms", "--scheduler", "synchronous",
+    args = ["tune", "--weighting", "output", "--horizons", "6", "--weights", "0.5,2", "--duration", "8ms",
+            "--scheduler", "synchronous",
             "--cache", str(tmp_path / "cache"), "--out", str(tmp_path / "out"), "--quiet", "--json"]
     r = cli.invoke(main, args)
     assert r.exit_code == 0, r.output

@@ -1,18 +1,32 @@
-"""Control benchmark: the cost of a closed-loop sample, and FGM against exact QP solvers.
+"""Control benchmark: the cost of a closed-loop sample, and the FGM against exact QP solvers
+on the same QPs, with the FGM's accuracy beside its speed.
 
 Everything is measured in one run on this machine, so the ratios are what to read; the
 absolute figures move with the machine and its load.
 
-* ``closed_loop_sample_us``: wall time of one 40 us sample of the full loop (truth plant,
-  estimator, error state, FGM J = 20 on both axes, amplifier), measured over blocks of
-  ``block`` samples in one compiled call each, median and 99th percentile over blocks.
-* Per-solve times on the *same* sequence of QPs, logged from a closed-loop run over a
-  sequence of random steps (so that many QPs have active constraints), all for the paper's
-  24-variable MIMO QP: the FGM inside one compiled loop (how the closed loop runs it), the
-  FGM called once per QP from Python, DAQP (exact, dual active set), OSQP (set up once,
-  warm started, default termination checks) and CVXPY (parametrised, Clarabel) on a subset.
-* Each solver's largest relative error ``||U - U*|| / max(||U*||, du_max)`` against the exact
-  optimum ``U*`` (DAQP; checked against CVXPY at tight tolerance).
+* ``closed_loop``: wall time of one 40 us sample of the full loop (truth plant, estimator,
+  error state, FGM on both axes, amplifier), over blocks of ``block`` samples in one
+  compiled call each: median, 10th and 99th percentile over the blocks; the same loop
+  with the saturated linear law beside it.
+* Two QP sets, each the QPs a closed loop of the FGM itself logged (every sample, from the
+  step on):
+
+  ``step_8um``
+      an 8 um step on both axes, 30 ms: the issue's target set (at the default tuning
+      these QPs have no active bound: the constraints bind only from 8.57 um);
+  ``random_steps``
+      ten random targets within +-25 um, 10 ms each: steps up to 50 um, so that the
+      slew bounds are active on the first moves of every step.
+
+  On each set: the FGM's solution error and cost gap against DAQP
+  (:mod:`afmscan.studies.qp_accuracy`: p50 / p99 / max, and on the active QPs), and the
+  time per QP of the FGM (both axes, as the closed loop runs them, in one compiled call)
+  against DAQP: the wall time of one call from Python (what this figure always was), and
+  DAQP's own C timer, without Python's overhead, on the MIMO QP and on the two axis QPs,
+  with the factorisation of ``H`` that its Python interface redoes on every call and
+  without it (as a controller that factors ``H`` once would run it). The speed ratio is
+  claimed only where the accuracy targets hold on the same QPs.
+* OSQP (set up once, warm started) and CVXPY (parametrised, Clarabel) on the random-step set.
 """
 
 from __future__ import annotations
@@ -22,18 +36,23 @@ import time
 import numpy as np
 
 from ..control import MPCConfig, design_controller
-from ..control._fgm_kernel import fgm_batch
+from ..control.fgm import fgm_solve_axes_batch
 from ..control.reference_solvers import OSQPBoxSolver, solve_daqp
 from ..sim.closed_loop import run_arrays, simulate
 from ..sim.packing import initial_state, pack_loop
-from ..sim.qp_log import qp_log_arrays
+from ..sim.step import step_setpoints
 from ..stage.truth import truth_plant
+from ..studies.qp_accuracy import qp_accuracy
 
-__all__ = ["random_step_setpoints", "bench_control"]
+__all__ = ["random_step_setpoints", "bench_control", "TARGETS"]
+
+#: The issue's targets (on the ``step_8um`` set and the closed-loop sample).
+TARGETS = {"closed_loop_sample_us": 1.0, "p99_error": 1e-2, "p99_cost_gap": 1e-3, "daqp_over_fgm": 10.0}
 
 
 def random_step_setpoints(model, n_steps=10, dwell_s=0.01, max_m=8e-6, seed=0):
-    """A sequence of random step targets (both axes), each held for ``dwell_s``."""
+    """A sequence of random step targets (both axes, uniform within ``+-max_m``), each held
+    for ``dwell_s``."""
     rng = np.random.default_rng(seed)
     n = int(round(dwell_s / model.Ts_s))
     targets = rng.uniform(-max_m, max_m, (n_steps, model.n_inputs))
@@ -49,9 +68,93 @@ def _timed(fn, repeat):
     return np.array(out)
 
 
-def _rel_err(U, U_star, du_max):
-    return float(np.max(np.linalg.norm(U - U_star, axis=1) /
-                        np.maximum(np.linalg.norm(U_star, axis=1), du_max)))
+def _closed_loop(model, ctrl, truth, block, n_blocks, seed):
+    r_m = random_step_setpoints(model, n_steps=max(1, block * n_blocks // 250), dwell_s=250 * model.Ts_s,
+                                seed=seed)[: block * n_blocks]
+    r_V = r_m / model.sensor_m_per_V
+    drift, noise = truth.disturbances(len(r_V), np.random.default_rng(seed))
+    out = {}
+    for kind in ("mpc", "linear"):
+        arrays = pack_loop(ctrl, truth, kind)
+        state = initial_state(arrays)
+        run_arrays(arrays, state.copy(), r_V[:block], drift[:block], noise[:block])   # compile / load
+        times = []
+        for b in range(n_blocks):
+            sl = slice(b * block, (b + 1) * block)
+            t0 = time.perf_counter()
+            run_arrays(arrays, state, r_V[sl], drift[sl], noise[sl])
+            times.append((time.perf_counter() - t0) / block)
+        t = np.array(times) * 1e6
+        out[kind] = {"median_us": float(np.median(t)), "p10_us": float(np.percentile(t, 10)),
+                     "p99_us": float(np.percentile(t, 99))}
+    out["block_samples"] = int(block)
+    out["n_blocks"] = int(n_blocks)
+    out["real_time_factor"] = model.Ts_s * 1e6 / out["mpc"]["median_us"]
+    return out
+
+
+def _qp_set(ctrl, truth, setpoints_m, seed, say, name):
+    """Accuracy and per-QP times of the FGM and DAQP on the QPs of one closed-loop run."""
+    model = ctrl.model
+    m = len(ctrl.axes)
+    N = ctrl.config.horizon
+    J = ctrl.config.J_max
+    du = model.du_max_V
+    say(f"{name}: logging the closed loop's QPs, exact solutions (DAQP)")
+    run = simulate(ctrl, truth, setpoints_m, seed=seed, log_qp=True)
+    acc, arr = qp_accuracy(ctrl, run)
+    H, q_all, U0, U_loop = arr["H"], arr["q"], arr["U0"], arr["U"]
+    n_qp = len(q_all)
+    # per axis, the way the closed loop holds them: (n_qp, m, N)
+    q_axes = np.ascontiguousarray(np.stack([q_all[:, k::m] for k in range(m)], axis=1))
+    U0_axes = np.ascontiguousarray(np.stack([U0[:, k::m] for k in range(m)], axis=1))
+    datas = [a.fgm for a in ctrl.axes]
+
+    say(f"{name}: FGM")
+    fgm_solve_axes_batch(datas, q_axes[:2], du, U0_axes[:2], J)                   # compile / load
+    U_axes = fgm_solve_axes_batch(datas, q_axes, du, U0_axes, J)
+    t_fgm = _timed(lambda: fgm_solve_axes_batch(datas, q_axes, du, U0_axes, J), 20)
+    U_fgm = np.zeros_like(U_loop)
+    for k in range(m):
+        U_fgm[:, k::m] = U_axes[:, k]
+
+    say(f"{name}: DAQP")
+    Hc = np.array(H, order="C")
+    blocks = [np.array(a.H, order="C") for a in ctrl.axes]
+    c_mimo, c_axes, s_mimo, s_axes, iters = [], [], [], [], []
+    for i in range(n_qp):
+        _, info = solve_daqp(Hc, q_all[i], du, return_info=True)
+        c_mimo.append(info["solve_time"] + info["setup_time"])
+        s_mimo.append(info["solve_time"])
+        iters.append(info["iterations"])
+        tot = sol = 0.0
+        for k, Hb in enumerate(blocks):
+            _, info = solve_daqp(Hb, q_axes[i, k], du, return_info=True)
+            tot += info["solve_time"] + info["setup_time"]
+            sol += info["solve_time"]
+        c_axes.append(tot)
+        s_axes.append(sol)
+    t_py = _timed(lambda: [solve_daqp(Hc, q, du) for q in q_all], 3)
+    fgm_us = float(t_fgm.min() / n_qp * 1e6)
+    med = lambda x: float(np.median(x) * 1e6)  # noqa: E731
+    daqp = {"python_call_us": float(t_py.min() / n_qp * 1e6),
+            "mimo_setup_solve_us": med(c_mimo), "axes_setup_solve_us": med(c_axes),
+            "mimo_solve_us": med(s_mimo), "axes_solve_us": med(s_axes),
+            "iterations_median": float(np.median(iters)), "iterations_max": int(np.max(iters))}
+    ok = acc["error"]["p99"] <= TARGETS["p99_error"] and acc["cost_gap"]["p99"] <= TARGETS["p99_cost_gap"]
+    return {
+        "n_qp": int(n_qp), "qp_size": int(N * m), "n_active": acc["n_active"],
+        "accuracy": {k: acc[k] for k in ("error", "cost_gap", "error_active", "cost_gap_active",
+                                         "max_move_error_V", "max_first_move_error_V")},
+        "accuracy_targets_met": bool(ok),
+        "fgm_us": fgm_us, "daqp": daqp,
+        # DAQP from Python per QP (the figure afmscan always quoted), and on DAQP's own C timer:
+        # with the factorisation of H it redoes on every call, and without it (H factored once)
+        "daqp_python_over_fgm": daqp["python_call_us"] / fgm_us,
+        "daqp_setup_solve_over_fgm": min(daqp["mimo_setup_solve_us"], daqp["axes_setup_solve_us"]) / fgm_us,
+        "daqp_solve_over_fgm": min(daqp["mimo_solve_us"], daqp["axes_solve_us"]) / fgm_us,
+        "fgm_replay_vs_loop_max_abs": float(np.max(np.abs(U_fgm - U_loop))),
+    }, arr
 
 
 def bench_control(model, config=None, seed=0, block=1000, n_blocks=100, n_cvxpy=200, progress=None):
@@ -61,6 +164,7 @@ def bench_control(model, config=None, seed=0, block=1000, n_blocks=100, n_cvxpy=
     ----------
     model : StageModel
     config : MPCConfig, optional
+        Default: the library's default tuning.
     seed : int
     block, n_blocks : int
         Closed-loop samples per timed block and number of blocks.
@@ -77,83 +181,38 @@ def bench_control(model, config=None, seed=0, block=1000, n_blocks=100, n_cvxpy=
     cfg = config or MPCConfig()
     ctrl = design_controller(model, cfg)
     truth = truth_plant(model)
-    m = model.n_inputs
-
-    # 1. closed-loop sample cost
-    say("closed loop: compiling and timing")
-    r_m = random_step_setpoints(model, n_steps=max(1, block * n_blocks // 250), dwell_s=250 * model.Ts_s,
-                                seed=seed)[: block * n_blocks]
-    r_V = r_m / model.sensor_m_per_V
-    drift, noise = truth.disturbances(len(r_V), np.random.default_rng(seed))
-    result = {}
-    for kind in ("mpc", "linear"):
-        arrays = pack_loop(ctrl, truth, kind)
-        state = initial_state(arrays)
-        run_arrays(arrays, state.copy(), r_V[:block], drift[:block], noise[:block])   # compile
-        times = []
-        for b in range(n_blocks):
-            sl = slice(b * block, (b + 1) * block)
-            t0 = time.perf_counter()
-            run_arrays(arrays, state, r_V[sl], drift[sl], noise[sl])
-            times.append((time.perf_counter() - t0) / block)
-        times = np.array(times) * 1e6
-        key = "closed_loop_sample_us" if kind == "mpc" else "closed_loop_linear_sample_us"
-        result[key] = float(np.median(times))
-        result[key.replace("_us", "_p99_us")] = float(np.percentile(times, 99))
-    result["real_time_factor"] = model.Ts_s * 1e6 / result["closed_loop_sample_us"]
-
-    # 2. the QP sequence of a closed-loop run
-    say("logging the QPs of a closed-loop run")
-    r_q = random_step_setpoints(model, n_steps=10, dwell_s=0.01, seed=seed + 1)
-    run = simulate(ctrl, truth, r_q, seed=seed, log_qp=True)
-    qp = qp_log_arrays(ctrl, run)
-    H, Phi, U0, U_loop = qp["H"], qp["Phi"], qp["U0"], qp["U"]
-    n_qp = len(r_q)
-    N = cfg.horizon
-    q_all = qp["xi_e"] @ Phi.T
     du = model.du_max_V
-    f = ctrl.axes[0].fgm
-    Mf = np.eye(N * m) - H / f.L
 
-    say("exact solutions (DAQP)")
-    U_exact = np.array([solve_daqp(H, q, du) for q in q_all])
-    t_daqp = _timed(lambda: [solve_daqp(H, q, du) for q in q_all], 3).min() / n_qp
+    say("closed loop: compiling and timing")
+    result = {"config": {"horizon": cfg.horizon, "weighting": cfg.weighting, "gamma": cfg.gamma,
+                         "J_max": cfg.J_max, "warm_start": cfg.warm_start},
+              "kappa": float(ctrl.kappa), "closed_loop": _closed_loop(model, ctrl, truth, block, n_blocks, seed)}
 
-    say("FGM")
-    fgm_batch(Mf, f.inv_L, f.beta, q_all[:2], du, U0[:2], cfg.J_max, 0.0)       # compile
-    U_fgm, _ = fgm_batch(Mf, f.inv_L, f.beta, q_all, du, U0, cfg.J_max, 0.0)
-    t_fgm = _timed(lambda: fgm_batch(Mf, f.inv_L, f.beta, q_all, du, U0, cfg.J_max, 0.0), 20).min() / n_qp
-    # per-axis blocks (as the closed loop runs them): two 12-variable solves
-    blocks = []
-    for k, a in enumerate(ctrl.axes):
-        blocks.append((np.ascontiguousarray(a.fgm.M), np.ascontiguousarray(q_all[:, k::m]),
-                       np.ascontiguousarray(U0[:, k::m])))
+    sets = {}
+    sets["step_8um"], _ = _qp_set(ctrl, truth, step_setpoints(model, 8e-6, model.axis_names, 0.03), seed, say,
+                                  "8 um step")
+    r_rand = random_step_setpoints(model, n_steps=10, dwell_s=0.01, max_m=25e-6, seed=seed + 1)
+    sets["random_steps"], arr = _qp_set(ctrl, truth, r_rand, seed, say, "random steps")
+    result["qp_sets"] = sets
 
-    def per_axis():
-        return [fgm_batch(Mb, f.inv_L, f.beta, qb, du, Ub, cfg.J_max, 0.0) for Mb, qb, Ub in blocks]
-    per_axis()
-    t_fgm_axes = _timed(per_axis, 20).min() / n_qp
-    U_axes = np.zeros_like(U_fgm)
-    for k, (Ub, _) in enumerate(per_axis()):
-        U_axes[:, k::m] = Ub
+    # other exact solvers on the random-step set
+    H, q_all, U_exact = arr["H"], arr["q"], arr["U_star"]
+    n_qp = len(q_all)
 
-    def fgm_calls():
-        for i in range(n_qp):
-            fgm_batch(Mf, f.inv_L, f.beta, q_all[i:i + 1], du, U0[i:i + 1], cfg.J_max, 0.0)
-    t_fgm_call = _timed(fgm_calls, 3).min() / n_qp
+    def rel_err(U, Us):
+        return float(np.max(np.linalg.norm(U - Us, axis=1) / np.maximum(np.linalg.norm(Us, axis=1), du)))
 
     say("OSQP (warm started)")
     osqp = OSQPBoxSolver(H, du)
     U_osqp = np.array([osqp.solve(q) for q in q_all])
     t_osqp = _timed(lambda: [osqp.solve(q) for q in q_all], 2).min() / n_qp
-
     say(f"CVXPY on {min(n_cvxpy, n_qp)} QPs")
     import cvxpy as cp
 
     n_cv = min(n_cvxpy, n_qp)
     pick = np.linspace(0, n_qp - 1, n_cv).astype(int)
-    Uv = cp.Variable(N * m)
-    qpar = cp.Parameter(N * m)
+    Uv = cp.Variable(H.shape[0])
+    qpar = cp.Parameter(H.shape[0])
     prob = cp.Problem(cp.Minimize(0.5 * cp.quad_form(Uv, cp.psd_wrap(H)) + qpar @ Uv), [cp.abs(Uv) <= du])
     U_cvx = []
     t0 = time.perf_counter()
@@ -162,35 +221,19 @@ def bench_control(model, config=None, seed=0, block=1000, n_blocks=100, n_cvxpy=
         prob.solve(solver="CLARABEL")
         U_cvx.append(np.array(Uv.value))
     t_cvx = (time.perf_counter() - t0) / n_cv
-
-    active = np.any(np.abs(U_exact) >= du * (1 - 1e-9), axis=1)
-    result.update({
-        "n_qp": int(n_qp),
-        "qp_size": int(N * m),
-        "qp_active_fraction": float(active.mean()),
-        "kappa": float(ctrl.kappa),
-        "J_max": int(cfg.J_max),
-        "fgm_solve_us": t_fgm * 1e6,
-        "fgm_two_axis_blocks_solve_us": t_fgm_axes * 1e6,
-        "fgm_python_call_us": t_fgm_call * 1e6,
-        "daqp_solve_us": t_daqp * 1e6,
-        "osqp_solve_us": t_osqp * 1e6,
-        "cvxpy_solve_us": t_cvx * 1e6,
-        "daqp_over_fgm": t_daqp / t_fgm,
-        "daqp_over_fgm_blocks": t_daqp / t_fgm_axes,
-        "daqp_over_fgm_python_call": t_daqp / t_fgm_call,
-        "osqp_over_fgm": t_osqp / t_fgm,
-        "cvxpy_over_fgm": t_cvx / t_fgm,
-        "fgm_error_vs_exact": _rel_err(U_fgm, U_exact, du),
-        "fgm_error_vs_exact_median": float(np.median(np.linalg.norm(U_fgm - U_exact, axis=1) /
-                                                     np.maximum(np.linalg.norm(U_exact, axis=1), du))),
-        "fgm_blocks_vs_mimo_max_abs": float(np.max(np.abs(U_axes - U_fgm))),
-        "fgm_replay_vs_loop_max_abs": float(np.max(np.abs(U_fgm - U_loop))),
-        "osqp_error_vs_exact": _rel_err(U_osqp, U_exact, du),
-        "cvxpy_error_vs_exact": _rel_err(np.array(U_cvx), U_exact[pick], du),
-    })
+    result["other_solvers_random_steps"] = {
+        "osqp_us": t_osqp * 1e6, "osqp_max_error": rel_err(U_osqp, U_exact),
+        "cvxpy_us": t_cvx * 1e6, "cvxpy_max_error": rel_err(np.array(U_cvx), U_exact[pick]),
+    }
+    s8 = sets["step_8um"]
     result["targets"] = {
-        "closed_loop_sample_le_2us": bool(result["closed_loop_sample_us"] <= 2.0),
-        "fgm_ge_5x_faster_than_daqp": bool(result["daqp_over_fgm_blocks"] >= 5.0),
+        "closed_loop_sample_le_1us": bool(result["closed_loop"]["mpc"]["median_us"] <= TARGETS["closed_loop_sample_us"]),
+        "step_8um_p99_error_le_1e-2": bool(s8["accuracy"]["error"]["p99"] <= TARGETS["p99_error"]),
+        "step_8um_p99_cost_gap_le_1e-3": bool(s8["accuracy"]["cost_gap"]["p99"] <= TARGETS["p99_cost_gap"]),
+        # the speed ratio counts only at the accuracy targets, on the same QPs
+        "fgm_ge_10x_faster_than_daqp_python_call_at_that_accuracy": bool(
+            s8["accuracy_targets_met"] and s8["daqp_python_over_fgm"] >= TARGETS["daqp_over_fgm"]),
+        "fgm_ge_10x_faster_than_daqp_own_timer_at_that_accuracy": bool(
+            s8["accuracy_targets_met"] and s8["daqp_setup_solve_over_fgm"] >= TARGETS["daqp_over_fgm"]),
     }
     return result

@@ -33,10 +33,11 @@ def grating_specimen(shape=(512, 512), size_m=5e-6, pitch_m=500e-9, depth_m=20e-
 
 
 def bench_scan(model, specimen_z_m=None, shape=(512, 512), size_m=5e-6, fraction=0.1, line_rate_Hz=1.0,
-               seed=0, pattern="mupath", ordering="best"):
-    """Run the benchmark case; returns its figures (times per state, wall time, ratios)."""
+               seed=0, pattern="mupath", ordering="best", config=None):
+    """Run the benchmark case; returns its figures (times per state, wall time, ratios).
+    ``config`` is the MPC tuning (default: the library's)."""
     z = grating_specimen(shape, size_m) if specimen_z_m is None else specimen_z_m
-    ctrl = design_controller(model)
+    ctrl = design_controller(model, config)
     truth = truth_plant(model)
     t0 = time.perf_counter()
     plan = plan_scan(shape, size_m, pattern, fraction, seed, ordering=ordering)

@@ -12,52 +12,73 @@ from .options import frequency, json_option, load_stage, model_option, mpc_confi
 
 @bench.command("control")
 @model_option
+@mpc_options
 @click.option("--blocks", type=int, default=100, show_default=True,
               help="Timed closed-loop blocks of --block samples.")
 @click.option("--block", type=int, default=1000, show_default=True)
 @click.option("--cvxpy-qps", type=int, default=200, show_default=True, help="QPs solved by CVXPY.")
 @click.option("--seed", type=int, default=0, show_default=True)
 @json_option
-def bench_control_cmd(model_path, blocks, block, cvxpy_qps, seed, as_json):
-    """Closed-loop sample cost; FGM against DAQP, OSQP and CVXPY on the same QPs."""
+def bench_control_cmd(model_path, tuning, horizon, weighting, gamma, j_max, blocks, block, cvxpy_qps, seed, as_json):
+    """Closed-loop sample cost; FGM accuracy and speed against DAQP (and OSQP, CVXPY) on the same QPs."""
     from .._shared.errors import InputError
     from ..bench.control_bench import bench_control
 
     if blocks < 1 or block < 1 or cvxpy_qps < 1:
         raise InputError("--blocks, --block and --cvxpy-qps must be positive")
     model = load_stage(model_path)
-    r = bench_control(model, seed=seed, block=block, n_blocks=blocks, n_cvxpy=cvxpy_qps,
+    r = bench_control(model, mpc_config(tuning, horizon, weighting, gamma, j_max), seed=seed, block=block,
+                      n_blocks=blocks, n_cvxpy=cvxpy_qps,
                       progress=lambda msg: click.echo(f"bench control: {msg}", err=True))
     if as_json:
         print_json(r)
         return
-    click.echo(f"closed-loop sample (MPC, FGM J={r['J_max']}): median {r['closed_loop_sample_us']:.2f} us, "
-               f"p99 {r['closed_loop_sample_p99_us']:.2f} us ({r['real_time_factor']:.1f}x real time); "
-               f"linear law {r['closed_loop_linear_sample_us']:.2f} us")
-    click.echo(f"per QP ({r['n_qp']} QPs of {r['qp_size']} variables, {r['qp_active_fraction']:.0%} with "
-               f"active bounds, kappa {r['kappa']:.0f}):")
-    click.echo(f"  FGM in loop {r['fgm_solve_us']:.2f} us (two axis blocks {r['fgm_two_axis_blocks_solve_us']:.2f} us, "
-               f"per Python call {r['fgm_python_call_us']:.2f} us), max rel. error {r['fgm_error_vs_exact']:.2e}")
-    for name in ("daqp", "osqp", "cvxpy"):
-        ratio = r[f"{name}_over_fgm"] if name != "daqp" else r["daqp_over_fgm_blocks"]
-        err = "exact reference" if name == "daqp" else f"max rel. error {r[name + '_error_vs_exact']:.2e}"
-        click.echo(f"  {name.upper():5s} {r[name + '_solve_us']:9.2f} us  ({ratio:.1f}x the FGM), {err}")
+    c, cl = r["config"], r["closed_loop"]
+    click.echo(f"tuning: N = {c['horizon']}, {c['weighting']}, R = {c['gamma']:g} I, J = {c['J_max']}; "
+               f"kappa(H) {r['kappa']:.1f}")
+    click.echo(f"closed-loop sample (two axes, estimator, truth plant, FGM): median {cl['mpc']['median_us']:.3f} us "
+               f"(p10 {cl['mpc']['p10_us']:.3f}, p99 {cl['mpc']['p99_us']:.3f}; {cl['real_time_factor']:.0f}x real "
+               f"time); linear law {cl['linear']['median_us']:.3f} us")
+
+    def f3(d):
+        return "-" if d is None else f"{d['p50']:.2e} / {d['p99']:.2e} / {d['max']:.2e}"
+
+    for name, s in r["qp_sets"].items():
+        a = s["accuracy"]
+        click.echo(f"{name}: {s['n_qp']} QPs of {s['qp_size']} variables, {s['n_active']} with an active bound")
+        click.echo(f"  FGM vs DAQP, p50 / p99 / max: error {f3(a['error'])}, cost gap {f3(a['cost_gap'])}")
+        if s["n_active"]:
+            click.echo(f"  on the active QPs: error {f3(a['error_active'])}")
+        d = s["daqp"]
+        note = "" if s["accuracy_targets_met"] else " (NOT at the accuracy targets: no speed claim)"
+        click.echo(f"  per QP: FGM {s['fgm_us']:.3f} us; DAQP per call from Python {d['python_call_us']:.2f} us "
+                   f"({s['daqp_python_over_fgm']:.1f}x the FGM){note}")
+        click.echo(f"    DAQP's own timer: factor H + solve {d['mimo_setup_solve_us']:.2f} us MIMO, "
+                   f"{d['axes_setup_solve_us']:.2f} us as two axis QPs ({s['daqp_setup_solve_over_fgm']:.1f}x the FGM); "
+                   f"solve only (H factored once) {d['mimo_solve_us']:.3f} / {d['axes_solve_us']:.3f} us "
+                   f"({s['daqp_solve_over_fgm']:.2f}x); DAQP iterations median {d['iterations_median']:.0f}, "
+                   f"max {d['iterations_max']}")
+    o = r["other_solvers_random_steps"]
+    click.echo(f"random steps, other solvers: OSQP {o['osqp_us']:.1f} us (max error {o['osqp_max_error']:.1e}), "
+               f"CVXPY {o['cvxpy_us']:.0f} us (max error {o['cvxpy_max_error']:.1e})")
     for k, v in r["targets"].items():
         click.echo(f"  target {k}: {'PASS' if v else 'MISS'}")
 
 
 @bench.command("scan")
 @model_option
+@mpc_options
 @click.option("--pattern", type=click.Choice(["random", "mupath", "lines"]), default="mupath", show_default=True)
 @click.option("--fraction", type=float, default=0.1, show_default=True)
 @click.option("--line-rate", default="1Hz", callback=frequency, show_default=True)
 @click.option("--seed", type=int, default=0, show_default=True)
 @json_option
-def bench_scan_cmd(model_path, pattern, fraction, line_rate, seed, as_json):
+def bench_scan_cmd(model_path, tuning, horizon, weighting, gamma, j_max, pattern, fraction, line_rate, seed, as_json):
     """The hardware μ-path case (512 px, 5 um, 10 %, 1 Hz): breakdown, speed-up, wall time."""
     from ..bench.scan_bench import bench_scan
 
-    r = bench_scan(load_stage(model_path), fraction=fraction, line_rate_Hz=line_rate, seed=seed, pattern=pattern)
+    r = bench_scan(load_stage(model_path), fraction=fraction, line_rate_Hz=line_rate, seed=seed, pattern=pattern,
+                   config=mpc_config(tuning, horizon, weighting, gamma, j_max))
     if as_json:
         print_json(r)
         return
@@ -135,19 +156,22 @@ def bench_recon_cmd(images, fractions, patterns, methods, sizes, mupath_px, out_
 @click.option("--no-margins", is_flag=True, help="Skip the mismatch-margin search.")
 @click.option("--seed", type=int, default=0, show_default=True)
 @json_option
-def bench_faults_cmd(model_path, horizon, weighting, gamma, j_max, no_margins, seed, as_json):
+def bench_faults_cmd(model_path, tuning, horizon, weighting, gamma, j_max, no_margins, seed, as_json):
     """Faults in the simulated hardware, and the model mismatch the MPC tolerates."""
     from ..control import design_controller
     from ..studies.faults import fault_study
 
-    ctrl = design_controller(load_stage(model_path), mpc_config(horizon, weighting, gamma, j_max))
+    ctrl = design_controller(load_stage(model_path), mpc_config(tuning, horizon, weighting, gamma, j_max))
     r = fault_study(ctrl, seed=seed, margins=not no_margins)
-    r["weighting"], r["gamma"] = weighting, ctrl.config.gamma
+    weighting = ctrl.config.weighting
+    r["weighting"], r["gamma"], r["horizon"], r["J_max"] = weighting, ctrl.config.gamma, ctrl.config.horizon, \
+        ctrl.config.J_max
     if as_json:
         print_json(r)
         return
     ms = lambda t: "never" if t is None else f"{t * 1e3:.2f}"  # noqa: E731
-    click.echo(f"{weighting} weighting, R = {ctrl.config.gamma:g} I; 5 um step, then a 64 px μ-path scan")
+    click.echo(f"{weighting} weighting, N = {ctrl.config.horizon}, R = {ctrl.config.gamma:g} I, J = {ctrl.config.J_max}; "
+               f"5 um step, then a 64 px μ-path scan")
     click.echo(f"{'case':32s} {'settle 20 nm x / y [ms]':24s} {'stable':7s} {'scan [s]':9s} lost")
     for name, c in r["cases"].items():
         t = c["step_settle_time_abs_s"]

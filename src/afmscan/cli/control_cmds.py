@@ -31,8 +31,8 @@ def _ms(t):
                    "and report the thresholds where constraints start to matter.")
 @force_option
 @json_option
-def step_cmd(amplitude, controller, axis_sel, duration, horizon, weighting, gamma, j_max, seed, model_path, plot,
-             save_qp, sweep, force, as_json):
+def step_cmd(amplitude, controller, axis_sel, duration, tuning, horizon, weighting, gamma, j_max, seed, model_path,
+             plot, save_qp, sweep, force, as_json):
     """Simulate a setpoint step on the truth plant under MPC or the saturated linear law."""
     from .._shared.fileio import check_output
     from ..control import design_controller
@@ -43,7 +43,7 @@ def step_cmd(amplitude, controller, axis_sel, duration, horizon, weighting, gamm
         if path:
             check_output(path, overwrite=force, name=opt)
     model = load_stage(model_path)
-    ctrl = design_controller(model, mpc_config(horizon, weighting, gamma, j_max))
+    ctrl = design_controller(model, mpc_config(tuning, horizon, weighting, gamma, j_max))
     truth = truth_plant(model)
     axes = model.axis_names if axis_sel == "both" else (axis_sel,)
     if sweep:
@@ -65,9 +65,12 @@ def step_cmd(amplitude, controller, axis_sel, duration, horizon, weighting, gamm
                    f"saturated linear law fails from "
                    + ("-" if fails is None else f"{fails * 1e6:g} um") + " while the MPC settles")
         return
-    res = step_response(ctrl, truth, amplitude, axes, duration, controller, seed,
-                        log_qp=bool(save_qp) and controller == "mpc")
+    res = step_response(ctrl, truth, amplitude, axes, duration, controller, seed, log_qp=controller == "mpc")
     report = step_report(res, ctrl, amplitude, axes, noise_m_rms=truth.config.sensor_noise_m_rms)
+    if controller == "mpc":
+        from ..studies.qp_accuracy import fgm_vs_exact
+
+        report["fgm_vs_exact"] = fgm_vs_exact(ctrl, truth, res, amplitude, axes, seed)
     if save_qp:
         from ..sim.qp_log import save_qp_log
 
@@ -96,5 +99,12 @@ def step_cmd(amplitude, controller, axis_sel, duration, horizon, weighting, gamm
                    f"{fmt(report['settle_time_abs_s'][a])}, overshoot {report['overshoot'][a]:.1%}, "
                    f"peak du {report['peak_du_V'][a]:.3f} V")
     click.echo(f"  constraints active in {report['constraint_active_fraction']:.1%} of samples")
+    if "fgm_vs_exact" in report:
+        fe = report["fgm_vs_exact"]
+        q, qt = fe["qp"], fe["qp_transient"]
+        click.echo(f"  FGM (J = {ctrl.config.J_max}) vs exact QP: solution error p50 / p99 / max "
+                   f"{q['error']['p50']:.1e} / {q['error']['p99']:.1e} / {q['error']['max']:.1e} over {q['n_qp']} QPs "
+                   f"({qt['error']['max']:.1e} max over the {fe['transient_s'] * 1e3:.2f} ms transient); "
+                   f"output within {fe['max_output_deviation_rel']:.1e} of the step of the exact loop's")
     if report["relative_band_below_noise"]:
         click.echo("  note: the 1 % band is narrower than 3x the sensor noise; read the 20 nm figure")

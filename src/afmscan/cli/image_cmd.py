@@ -7,7 +7,7 @@ import os
 import click
 
 from ._app import main, print_json
-from .options import frequency, length, load_stage, model_option, shape
+from .options import frequency, length, load_stage, model_option, mpc_config, mpc_options, shape
 
 
 @main.command("image")
@@ -20,6 +20,7 @@ from .options import frequency, length, load_stage, model_option, shape
               show_default=True)
 @click.option("--fraction", type=float, default=0.1, show_default=True, help="Sampled fraction.")
 @click.option("--controller", type=click.Choice(["mpc", "linear"]), default="mpc", show_default=True)
+@mpc_options
 @click.option("--recon", default=None, help="Reconstruction method (default: the library's; see "
                                              "'afmscan reconstruct --help').")
 @click.option("--line-rate", default="1Hz", callback=frequency, show_default=True,
@@ -41,7 +42,7 @@ from .options import frequency, length, load_stage, model_option, shape
 @click.option("--force", is_flag=True, help="Replace an existing output folder.")
 @click.option("--progress/--no-progress", default=True, show_default=True)
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
-def image_cmd(specimen, size, z_range, pattern, fraction, controller, recon, line_rate, grid, levelling, seed,
+def image_cmd(specimen, size, z_range, pattern, fraction, controller, tuning, horizon, weighting, gamma, j_max, recon, line_rate, grid, levelling, seed,
               model_path, out_dir, rrd_path, no_rrd, spawn, no_raster, force, progress, as_json):
     """Image SPECIMEN by sub-sampling on the simulated stage: plan, scan, reconstruct, compare."""
     from ..imaging import image_file
@@ -50,7 +51,8 @@ def image_cmd(specimen, size, z_range, pattern, fraction, controller, recon, lin
         specimen, out_dir, size_m=size, z_range_m=z_range, pattern=pattern, fraction=fraction,
         controller=controller, recon=recon, line_rate_Hz=line_rate, seed=seed, shape=grid,
         model=load_stage(model_path), equal_time_raster=not no_raster, levelling=levelling, rrd=not no_rrd,
-        rrd_path=rrd_path, force=force, spawn=spawn, progress=progress and not as_json)
+        rrd_path=rrd_path, force=force, spawn=spawn, progress=progress and not as_json,
+        mpc=mpc_config(tuning, horizon, weighting, gamma, j_max))
     if as_json:
         print_json({**run.report, "out_dir": out_dir})
         return

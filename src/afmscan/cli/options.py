@@ -62,26 +62,31 @@ def load_stage(model_path):
 
 
 def mpc_options(f):
-    """``--horizon --weighting --gamma --j-max``: the MPC tuning (library defaults)."""
+    """``--tuning --horizon --weighting --gamma --j-max``: the MPC tuning (library defaults)."""
     for opt in reversed([
-        click.option("--horizon", type=int, default=None, help="MPC horizon N (default: the library's, 12)."),
-        click.option("--weighting", type=click.Choice(["inverse-optimal", "output"]), default="inverse-optimal",
-                     show_default=True,
-                     help="State weight: the paper's inverse-optimal Q (eq. 8), or C'C on the output."),
+        # the names are the library's (control.mpc.TUNINGS, which checks them); not imported here
+        # so that --help stays fast
+        click.option("--tuning", default=None, metavar="NAME",
+                     help="A named tuning: default, paper-table1 (the paper's N = 12, R = 5000 I) or paper-contrast "
+                          "(the Figs. 5-7 contrast; see docs/control.md). The options below change it."),
+        click.option("--horizon", type=int, default=None, help="MPC horizon N (default: the tuning's; 4)."),
+        click.option("--weighting", type=click.Choice(["inverse-optimal", "output"]), default=None,
+                     help="State weight: the paper's inverse-optimal Q (eq. 8, the default), or C'C on the output "
+                          "(then gamma defaults to that weighting's)."),
         click.option("--gamma", type=float, default=None,
-                     help="R = gamma I (default: the weighting's default tuning, see docs/control.md)."),
-        click.option("--j-max", "j_max", type=int, default=None, help="FGM iterations (default 20)."),
+                     help="R = gamma I (default: the tuning's; 1500, see docs/control.md)."),
+        click.option("--j-max", "j_max", type=int, default=None,
+                     help="FGM iterations (default: the tuning's; 20)."),
     ]):
         f = opt(f)
     return f
 
 
-def mpc_config(horizon, weighting, gamma, j_max):
-    """The :class:`~afmscan.control.MPCConfig` of the MPC options (unset ones: library defaults)."""
+def mpc_config(tuning, horizon, weighting, gamma, j_max):
+    """The :class:`~afmscan.control.MPCConfig` of the MPC options (unset ones: the tuning's)."""
     from ..control import MPCConfig
 
-    fields = {k: v for k, v in (("horizon", horizon), ("J_max", j_max)) if v is not None}
-    return MPCConfig.for_weighting(weighting, gamma, **fields)
+    return MPCConfig.named(tuning, weighting=weighting, gamma=gamma, horizon=horizon, J_max=j_max)
 
 
 def plan_options(f):

@@ -5,17 +5,18 @@ from __future__ import annotations
 import click
 
 from ._app import main, print_json
-from .options import json_option, length, load_stage, model_option, plan_options
+from .options import json_option, length, load_stage, model_option, mpc_config, mpc_options, plan_options
 
 
 @main.command("plan")
 @plan_options
+@mpc_options
 @model_option
 @click.option("--save", type=click.Path(dir_okay=False), default=None, help="Write the ordered targets as CSV.")
 @click.option("--force", is_flag=True, help="Overwrite --save if it exists.")
 @json_option
-def plan_cmd(shape, size, pattern, fraction, mupath_length, ordering, line_rate, seed, model_path, save,
-             force, as_json):
+def plan_cmd(shape, size, pattern, fraction, mupath_length, ordering, line_rate, seed, tuning, horizon, weighting,
+             gamma, j_max, model_path, save, force, as_json):
     """Plan a sub-sampled scan: targets, visit order, travel and predicted time per state."""
     from .._shared.fileio import check_output
     from ..plan.planner import save_plan_csv
@@ -24,7 +25,7 @@ def plan_cmd(shape, size, pattern, fraction, mupath_length, ordering, line_rate,
     if save:
         check_output(save, overwrite=force, name="--save")
     plan, out = plan_job(load_stage(model_path), shape, size, pattern, fraction, mupath_length, ordering,
-                         line_rate, seed)
+                         line_rate, seed, mpc_config(tuning, horizon, weighting, gamma, j_max))
     if save:
         save_plan_csv(plan, save, force)
         out["saved_to"] = save
@@ -45,6 +46,7 @@ def plan_cmd(shape, size, pattern, fraction, mupath_length, ordering, line_rate,
 @plan_options
 @click.option("--z-range", default=None, callback=length, help="Height range of an 8/16-bit image (PNG/TIFF).")
 @click.option("--controller", type=click.Choice(["mpc", "linear"]), default="mpc", show_default=True)
+@mpc_options
 @model_option
 @click.option("--samples", type=click.Path(dir_okay=False), default=None,
               help="Write the measured samples (with actual positions) as CSV.")
@@ -52,7 +54,7 @@ def plan_cmd(shape, size, pattern, fraction, mupath_length, ordering, line_rate,
 @click.option("--progress/--no-progress", default=True, show_default=True, help="Progress bar on stderr.")
 @json_option
 def scan_cmd(specimen, shape, size, pattern, fraction, mupath_length, ordering, line_rate, seed, z_range,
-             controller, model_path, samples, force, progress, as_json):
+             controller, tuning, horizon, weighting, gamma, j_max, model_path, samples, force, progress, as_json):
     """Simulate the sub-sampled scan of a specimen on the closed-loop stage."""
     from .._shared.fileio import check_output
     from ..io.samples import write_samples_csv
@@ -61,9 +63,10 @@ def scan_cmd(specimen, shape, size, pattern, fraction, mupath_length, ordering, 
 
     if samples:
         check_output(samples, overwrite=force, name="--samples")
+    config = mpc_config(tuning, horizon, weighting, gamma, j_max)
     spec = read_specimen(specimen, size_m=size, z_range_m=z_range)
     plan, res, out = scan_job(load_stage(model_path), spec, shape, pattern, fraction, mupath_length, ordering,
-                              line_rate, seed, controller, progress=progress and not as_json)
+                              line_rate, seed, controller, config, progress=progress and not as_json)
     out["specimen"] = specimen
     if samples:
         write_samples_csv(samples, res.samples, force)

@@ -8,8 +8,8 @@ from ._app import main, print_json
 from .options import force_option, json_option, length, load_stage, model_option, number_list, time
 
 _weighting_option = click.option(
-    "--weighting", type=click.Choice(["output", "inverse-optimal"]), default="output", show_default=True,
-    help="State weight: C'C per axis, or the paper's inverse-optimal Q (eq. 8).")
+    "--weighting", type=click.Choice(["inverse-optimal", "output"]), default="inverse-optimal", show_default=True,
+    help="State weight: the paper's inverse-optimal Q (eq. 8, the controller's default), or C'C per axis.")
 _zeta_option = click.option("--zeta", type=float, default=0.7, show_default=True,
                             help="Inverse-optimal design: damping of the target closed-loop poles.")
 _fscale_option = click.option("--freq-scale", type=float, default=1.5, show_default=True,
@@ -31,9 +31,11 @@ def _input_state_weight(text):
 
 
 @main.command("tune")
-@click.option("--horizons", default="12,18,24", show_default=True, help="Horizons N (comma-separated).")
+@click.option("--horizons", default=None,
+              help="Horizons N (comma-separated; default 4,8,12,24: the default tuning's and the paper's).")
 @click.option("--weights", default=None,
-              help="gamma values of R = gamma I (default 0.03..10 for output, 1..10000 for inverse-optimal).")
+              help="gamma values of R = gamma I (default 1..10000 for inverse-optimal, with the default tuning's "
+                   "1500 and paper-contrast's 30; 0.03..10 for output).")
 @_weighting_option
 @_zeta_option
 @_fscale_option
@@ -71,7 +73,7 @@ def tune_cmd(horizons, weights, weighting, zeta, freq_scale, input_state_weight,
     from ..studies.tables import table_markdown, write_table_files
     from ..studies.tuning import run_tune
 
-    hs = number_list(horizons, int, "--horizons")
+    hs = number_list(horizons, int, "--horizons") if horizons else None
     gs = number_list(weights, float, "--weights") if weights else None
     if j_max < 1:
         raise InputError("--j-max must be at least 1")
@@ -109,9 +111,9 @@ def tune_cmd(horizons, weights, weighting, zeta, freq_scale, input_state_weight,
 @main.command("fgm-study", short_help="The paper's Fig. 4: FGM error against iterations, float and fixed point.")
 @click.option("--word-sizes", default="16,20,24,28,32", show_default=True, help="Fixed-point word sizes (bits).")
 @click.option("--iterations", type=int, default=100, show_default=True, help="Largest FGM iteration count J.")
-@click.option("--horizon", type=int, default=12, show_default=True, help="Horizon N.")
+@click.option("--horizon", type=int, default=None, help="Horizon N (default: the default tuning's, 4).")
 @click.option("--weights", default=None,
-              help="gamma values, one panel each (default 0.06,1 for output; 100,1000,5000 for inverse-optimal).")
+              help="gamma values, one panel each (default 30,1500,5000 for inverse-optimal; 0.06,1 for output).")
 @_weighting_option
 @_zeta_option
 @_fscale_option
@@ -162,7 +164,7 @@ def fgm_study_cmd(word_sizes, iterations, horizon, weights, weighting, zeta, fre
     if plot:
         from ..viz.fgm_study_figure import plot_fgm_study
 
-        plot_fgm_study(plot, [(f"N = {horizon}, γ = {p['gamma']:g} ({weighting})", p) for p in out["panels"]],
+        plot_fgm_study(plot, [(f"N = {out['horizon']}, γ = {p['gamma']:g} ({weighting})", p) for p in out["panels"]],
                        overwrite=force)
         out["plot"] = plot
     if as_json:

@@ -1,6 +1,8 @@
 """Numba kernels of the FGM (Algorithm 1); the plain-numpy twin is :mod:`afmscan.control._fgm_numpy`.
 
-``fgm_inplace`` is the solver the closed-loop kernel calls every sample;
+``fgm_inplace`` is the generic solver (any ``N``, optional early exit); the closed-loop
+kernel calls it for horizons without an unrolled two-axis version
+(:mod:`afmscan.control._fgm_unrolled`), whose reference is ``fgm_pair_generic``.
 ``fgm_batch`` solves a sequence of QPs in one compiled call (for benchmarks and for
 replaying a logged run).
 """
@@ -10,7 +12,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-__all__ = ["fgm_inplace", "warm_start_inplace", "fgm_batch", "FASTMATH_FLAGS"]
+__all__ = ["fgm_inplace", "warm_start_inplace", "fgm_batch", "fgm_pair_generic", "FASTMATH_FLAGS"]
 
 # Let LLVM reassociate sums (SIMD dot products) and fuse multiply-adds; no assumptions
 # about NaN or infinity, so comparisons and clipping keep their IEEE meaning.
@@ -124,3 +126,16 @@ def fgm_batch(Mf, invL, beta, Q, du_max, U0, J_max, tol):
         for i in range(N):
             U[k, i] = Ui[i]
     return U, its
+
+
+@nb.njit(cache=True, fastmath=_FAST)
+def fgm_pair_generic(M, invL, beta, q, du, U, J):
+    """Algorithm 1 on every axis, ``J`` iterations, in place on ``U`` (m, N) (the reference of
+    the unrolled :func:`afmscan.control._fgm_unrolled.fgm_pair`, with its arguments)."""
+    m, N = U.shape
+    v = np.empty(N)
+    t = np.empty(N)
+    t2 = np.empty(N)
+    f = np.empty(N)
+    for a in range(m):
+        fgm_inplace(M[a], invL[a], beta[a], q[a], du[a], U[a], J, 0.0, N, v, t, t2, f)

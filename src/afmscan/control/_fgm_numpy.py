@@ -1,13 +1,15 @@
 """Plain-numpy twin of :mod:`afmscan.control._fgm_kernel` (the same functions, readable).
 
-``fgm_solve`` is Algorithm 1 line by line; ``fgm_batch`` has the kernel's signature.
+``fgm_solve`` is Algorithm 1 line by line; ``fgm_batch`` has the kernel's signature, and
+``fgm_pair_batch`` that of the unrolled two-axis kernel
+(:func:`afmscan.control._fgm_unrolled.fgm_pair_batch`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["fgm_solve", "shift_warm_start", "fgm_batch"]
+__all__ = ["fgm_solve", "shift_warm_start", "fgm_batch", "fgm_pair_batch"]
 
 
 def fgm_solve(data, q, lb, ub, U0, J_max=20, tol=0.0):
@@ -70,3 +72,18 @@ def fgm_batch(Mf, invL, beta, Q, du_max, U0, J_max, tol):
     for k in range(n_qp):
         U[k], its[k] = fgm_solve(data, Q[k], -du_max, du_max, U0[k], J_max, tol)
     return U, its
+
+
+def fgm_pair_batch(M, invL, beta, Q, du, U0, J):
+    """Twin of :func:`afmscan.control._fgm_unrolled.fgm_pair_batch`: per axis ``a``, Algorithm 1
+    with ``M[a]``, ``invL[a]``, ``beta[a]`` and bound ``du[a]`` on ``Q[:, a]`` from ``U0[:, a]``."""
+    from .fgm import FGMData
+
+    Q = np.asarray(Q, float)
+    n_qp, m, N = Q.shape
+    U = np.empty((n_qp, m, N))
+    for a in range(m):
+        data = FGMData(np.asarray(M[a]), float(invL[a]), float(beta[a]), 1.0 / float(invL[a]), np.nan)
+        for k in range(n_qp):
+            U[k, a], _ = fgm_solve(data, Q[k, a], -du[a], du[a], U0[k][a], J)
+    return U

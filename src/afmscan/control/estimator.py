@@ -68,9 +68,16 @@ class AxisEstimator:
     Ao, Bo, Co : ndarray
         Augmented model, shapes (n+1, n+1), (n+1, 1), (1, n+1).
     M : ndarray, shape (n+1,)
-        Filter gain.
+        Filter gain, ``P Co' / (Co P Co' + V)``.
     spectral_radius : float
         Of the estimator error dynamics ``(I - M Co) Ao``.
+    P : ndarray, shape (n+1, n+1)
+        A priori error covariance: the stabilising solution of the filter Riccati equation
+        ``P = Ao P Ao' - Ao P Co' (Co P Co' + V)^{-1} Co P Ao' + W`` (``W`` regularised by
+        ``1e-14 I``, see :func:`design_estimator`).
+    W, V : ndarray
+        Process (input noise on the axis, random walk of the disturbance) and measurement
+        noise covariances of the design.
     """
 
     Ao: np.ndarray
@@ -78,6 +85,9 @@ class AxisEstimator:
     Co: np.ndarray
     M: np.ndarray
     spectral_radius: float
+    P: np.ndarray
+    W: np.ndarray
+    V: np.ndarray
 
 
 def design_estimator(axis, config: EstimatorConfig | None = None) -> AxisEstimator:
@@ -105,9 +115,12 @@ def design_estimator(axis, config: EstimatorConfig | None = None) -> AxisEstimat
     W = np.zeros((n + 1, n + 1))
     W[:n, :n] = cfg.input_noise_V ** 2 * (axis.B @ axis.B.T)
     W[n, n] = cfg.disturbance_step_V ** 2
+    # W is rank 2 (one input, one disturbance); 1e-14 I (about 4e-9 of the solution) keeps
+    # the Riccati solver well posed
+    W = W + 1e-14 * np.eye(n + 1)
     V = np.array([[cfg.sensor_noise_V ** 2]])
     try:
-        P = linalg.solve_discrete_are(Ao.T, Co.T, W + 1e-14 * np.eye(n + 1), V)
+        P = linalg.solve_discrete_are(Ao.T, Co.T, W, V)
     except (linalg.LinAlgError, ValueError) as exc:
         raise InputError(f"no stabilising estimator gain for axis {axis.name!r}: {exc}") from None
     M = (P @ Co.T / (Co @ P @ Co.T + V)[0, 0])[:, 0]
@@ -115,4 +128,4 @@ def design_estimator(axis, config: EstimatorConfig | None = None) -> AxisEstimat
     rho = float(np.max(np.abs(np.linalg.eigvals(E))))
     if not rho < 1:
         raise InputError(f"estimator for axis {axis.name!r} is not stable (spectral radius {rho:.4f})")
-    return AxisEstimator(Ao, Bo, Co, M, rho)
+    return AxisEstimator(Ao, Bo, Co, M, rho, P, W, V)

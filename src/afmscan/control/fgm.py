@@ -6,7 +6,9 @@
 * :func:`fgm_solve` — Algorithm 1 on one QP in plain numpy (the reference, from
   :mod:`afmscan.control._fgm_numpy`);
 * :func:`fgm_solve_batch` — many QPs in one call, by the numba kernel
-  (:mod:`afmscan.control._fgm_kernel`) or its numpy twin.
+  (:mod:`afmscan.control._fgm_kernel`) or its numpy twin;
+* :func:`fgm_solve_axes_batch` — many two-axis QPs, the way the closed loop solves them (the
+  unrolled kernel of :mod:`afmscan.control._fgm_unrolled` where the horizon has one).
 
 The closed-loop simulator calls the numba kernel every sample; tests check the kernel
 against its twin and both against the exact QP solution.
@@ -22,8 +24,8 @@ import numpy as np
 from .._shared.errors import InputError
 from ._fgm_numpy import fgm_solve, shift_warm_start
 
-__all__ = ["FGMData", "fgm_constants", "fgm_data", "fgm_solve", "fgm_solve_batch", "shift_warm_start",
-           "BACKENDS"]
+__all__ = ["FGMData", "fgm_constants", "fgm_data", "fgm_solve", "fgm_solve_batch", "fgm_solve_axes_batch",
+           "shift_warm_start", "BACKENDS"]
 
 BACKENDS = ("numba", "numpy")
 
@@ -133,3 +135,38 @@ def fgm_solve_batch(data: FGMData, Q, du_max, U0, J_max=20, tol=0.0, backend="nu
     return fgm_batch(np.ascontiguousarray(data.M), float(data.inv_L), float(data.beta),
                      np.ascontiguousarray(Q, float), float(du_max), np.ascontiguousarray(U0, float),
                      int(J_max), float(tol))
+
+
+def fgm_solve_axes_batch(datas, Q, du_max, U0, J_max=20, backend="numba"):
+    """Solve two-axis QPs the way the closed loop does: per axis ``a`` and QP ``k``,
+    ``min 1/2 U'H_a U + Q[k, a]'U  s.t. |U| <= du_max``, exactly ``J_max`` iterations.
+
+    Parameters
+    ----------
+    datas : sequence of FGMData
+        One per axis (same ``N``).
+    Q, U0 : ndarray (n_qp, m, N)
+        Linear terms and initial iterates (projected onto the box first).
+    du_max : float or sequence of float
+        Bound, or one per axis.
+    J_max : int
+    backend : {"numba", "numpy"}
+
+    Returns
+    -------
+    U : ndarray (n_qp, m, N)
+    """
+    if backend not in BACKENDS:
+        raise InputError(f"unknown backend {backend!r}; use one of {', '.join(BACKENDS)}")
+    Q = np.ascontiguousarray(Q, float)
+    if Q.ndim != 3 or Q.shape[1] != len(datas) or np.shape(U0) != Q.shape:
+        raise InputError("Q and U0 must be (n_qp, n_axes, N) with one FGMData per axis")
+    M = np.ascontiguousarray(np.stack([d.M for d in datas]))
+    invL = np.array([d.inv_L for d in datas])
+    beta = np.array([d.beta for d in datas])
+    du = np.broadcast_to(np.asarray(du_max, float), (len(datas),)).copy()
+    if backend == "numba":
+        from ._fgm_unrolled import fgm_pair_batch
+    else:
+        from ._fgm_numpy import fgm_pair_batch
+    return fgm_pair_batch(M, invL, beta, Q, du, np.ascontiguousarray(U0, float), int(J_max))

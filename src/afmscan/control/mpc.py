@@ -28,7 +28,7 @@ __all__ = ["MPCConfig", "AxisController", "StageController", "design_controller"
 
 WEIGHTINGS = ("inverse-optimal", "output")
 #: ``R = gamma I`` of each weighting's default tuning (:meth:`MPCConfig.for_weighting`).
-DEFAULT_GAMMA = {"inverse-optimal": 30.0, "output": 0.06}
+DEFAULT_GAMMA = {"inverse-optimal": 1500.0, "output": 0.06}
 
 
 @dataclass(frozen=True)
@@ -38,22 +38,31 @@ class MPCConfig:
     Attributes
     ----------
     horizon : int
-        ``N``, the number of future moves (default 12).
+        ``N``, the number of future moves (default 4). The terminal cost is the Riccati
+        solution, so the unconstrained MPC is the LQR law for every ``N``; ``N`` changes the
+        loop only while a slew bound is active, which at the default gamma happens in at
+        most 2 % of the samples of any step the stage can make (docs/control.md), while
+        kappa(H) grows with ``N`` (16.6 at N = 4, 79 at 8, 165 at 12) and with it the FGM
+        iterations a converged QP needs (20 at N = 4, 30 at 8, 40 at 12).
     weighting : {"inverse-optimal", "output"}
         How the state weight is chosen (see :func:`axis_weights`). The default is the
         paper's: damp the resonances rather than cancel them, which keeps the loop stable
         when the real resonances differ from the model's (``output`` settles faster on
         the exact model but tolerates no resonance shift; ``afmscan bench faults``).
     gamma : float
-        ``R = gamma I``. Default 30 with the inverse-optimal weighting: kappa(H) = 5 900, the
-        saturated linear law fails from 7.5 um steps while the MPC settles them in 5.5 ms
-        (docs/control.md). With ``weighting="output"``, 0.06 is the comparable choice.
+        ``R = gamma I``. Default 1500 with the inverse-optimal weighting (the fastest row of
+        Table I: an 8 um step settles within 1 % in 3.64 / 4.56 ms, x / y; kappa(H) = 16.6 at
+        N = 4). With ``weighting="output"``, 0.06 is the comparable choice
+        (:data:`DEFAULT_GAMMA`).
     q_output : float
         ``weighting="output"`` only: weight of the output error, ``q_output C_i' C_i``.
     q_state : float
         ``weighting="output"`` only: weight ``q_state I`` on the axis' balanced states.
     J_max : int
-        FGM iterations per sample (default 20).
+        FGM iterations per sample (default 20, the paper's). At the default tuning 20
+        iterations solve the QPs of an 8 um step to a p99 relative error of 1.2e-3 (max
+        4.3e-3) against the exact solution, and certify a contraction of 0.27 of the initial
+        error from any start (``afmscan bench control``, docs/control.md).
     fgm_tol_V : float
         Early exit of the FGM when no move changes by more than this between iterations.
         0 (the default) runs exactly ``J_max`` iterations as Algorithm 1 does.
@@ -64,9 +73,9 @@ class MPCConfig:
         Noise intensities of the disturbance estimator.
     """
 
-    horizon: int = 12
+    horizon: int = 4
     weighting: str = "inverse-optimal"
-    gamma: float = 30.0
+    gamma: float = 1500.0
     q_output: float = 1.0
     q_state: float = 0.0
     J_max: int = 20
@@ -95,6 +104,64 @@ class MPCConfig:
         if weighting not in WEIGHTINGS:
             raise InputError(f"unknown weighting {weighting!r}; use one of {', '.join(WEIGHTINGS)}")
         return cls(weighting=weighting, gamma=DEFAULT_GAMMA[weighting] if gamma is None else gamma, **fields)
+
+    @classmethod
+    def named(cls, name="default", weighting=None, gamma=None, **fields):
+        """A named tuning of :data:`TUNINGS`, with optional changes.
+
+        Parameters
+        ----------
+        name : str
+            One of :data:`TUNINGS` (``None``: ``"default"``).
+        weighting : str, optional
+            Another weighting than the tuning's; ``gamma`` then defaults to that weighting's
+            :data:`DEFAULT_GAMMA`.
+        gamma : float, optional
+        **fields
+            Other fields to change (``horizon``, ``J_max``, ...); ``None`` values are ignored.
+
+        Raises
+        ------
+        InputError
+            For an unknown name.
+        """
+        name = "default" if name is None else name
+        if name not in TUNINGS:
+            raise InputError(f"unknown tuning {name!r}; use one of {', '.join(TUNINGS)}")
+        base = TUNINGS[name]
+        changes = {k: v for k, v in fields.items() if v is not None}
+        if weighting is not None and weighting != base.weighting:
+            if weighting not in WEIGHTINGS:
+                raise InputError(f"unknown weighting {weighting!r}; use one of {', '.join(WEIGHTINGS)}")
+            changes.update(weighting=weighting, gamma=DEFAULT_GAMMA[weighting])
+        if gamma is not None:
+            changes["gamma"] = gamma
+        return replace(base, **changes)
+
+
+#: Named tunings (``MPCConfig.named(name)``, ``--tuning NAME``). See :data:`TUNING_NOTES` for
+#: where each one's numbers come from; docs/control.md has the measurements.
+TUNINGS = {
+    "default": MPCConfig(),
+    "paper-table1": MPCConfig(horizon=12, gamma=5000.0, J_max=20),
+    "paper-contrast": MPCConfig(horizon=12, gamma=30.0, J_max=1715),
+}
+
+#: Why each named tuning has its numbers.
+TUNING_NOTES = {
+    "default": "Section V's rule applied: the fastest gamma of Table I (1500; 8 um settles in 3.64 / 4.56 ms) at "
+               "the shortest horizon whose kappa(H) (16.6) lets J = 20 iterations solve the closed loop's QPs "
+               "(p99 relative error 1.2e-3 on an 8 um step, certified contraction 0.27). N does not change the "
+               "unconstrained law (the terminal cost is the Riccati solution).",
+    "paper-table1": "The paper's own choice of Table I, N = 12 and R = 5000 I with J = 20 (kappa 56 with this "
+                    "stage's inverse-optimal Q, against the paper's 381): converged too (p99 error 4.0e-3), "
+                    "settles in 5.72 / 6.96 ms.",
+    "paper-contrast": "The tuning of the paper's Figs. 5-7 contrast: N = 12, R = 30 I (kappa 5 900), where the "
+                      "saturated linear law fails from 7.2 um while the MPC settles every step to 30 um. J = 1715 is "
+                      "the certificate's (studies.fgm_bounds.certified_iterations_for_error: relative error "
+                      "<= 1e-2 from any start in the box); J = 20 would leave the QPs unsolved (p99 error 0.51). "
+                      "Not real time: the FPGA of the paper fits J <= 37 in the 40 us sample.",
+}
 
 
 @dataclass(frozen=True)

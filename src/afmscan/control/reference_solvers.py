@@ -13,8 +13,13 @@ from .._shared.errors import InputError
 __all__ = ["solve_daqp", "solve_cvxpy", "OSQPBoxSolver"]
 
 
-def solve_daqp(H, q, du_max):
-    """Exact solution by DAQP (dual active set). Requires the ``daqp`` package."""
+def solve_daqp(H, q, du_max, return_info=False):
+    """Exact solution by DAQP (dual active set). Requires the ``daqp`` package.
+
+    With ``return_info`` also DAQP's own report: ``solve_time`` and ``setup_time`` (seconds,
+    measured inside the C library, so without Python's call overhead; the setup factors
+    ``H`` on every call) and ``iterations``.
+    """
     try:
         import daqp
     except ImportError:  # pragma: no cover - only without the test extra
@@ -25,7 +30,7 @@ def solve_daqp(H, q, du_max):
                                          np.zeros((0, n)), ub, -ub, np.zeros(n, dtype=np.intc))
     if exitflag < 1:
         raise RuntimeError(f"DAQP failed with exit flag {exitflag}")
-    return np.asarray(x)
+    return (np.asarray(x), info) if return_info else np.asarray(x)
 
 
 def solve_cvxpy(H, q, du_max):

@@ -20,7 +20,7 @@ def default_out_dir(specimen_path):
 def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, pattern="mupath", fraction=0.1,
                controller="mpc", recon=None, line_rate_Hz=1.0, seed=0, shape=None, model=None,
                equal_time_raster=True, levelling="plane", rrd=True, rrd_path=None, force=False, spawn=False,
-               progress=False):
+               progress=False, mpc=None):
     """Image the specimen in a file and write the run's folder.
 
     Every argument is checked, and every output path, before the specimen is read or
@@ -37,6 +37,8 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
         For files without a physical size / height unit (PNG, TIFF, NPY).
     recon : str, optional
         Reconstruction method (default: the library's).
+    mpc : MPCConfig, optional
+        The controller's tuning (default: the library's default tuning).
 
     Returns
     -------
@@ -56,6 +58,6 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
     out_dir = check_outputs(out_dir or default_out_dir(specimen_path), rrd_path, force)
     spec = read_specimen(specimen_path, size_m=size_m, z_range_m=z_range_m)
     run = image_specimen(spec, pattern, fraction, controller, recon, line_rate_Hz, seed, shape, model,
-                         equal_time_raster=equal_time_raster, levelling=levelling, progress=progress)
+                         mpc=mpc, equal_time_raster=equal_time_raster, levelling=levelling, progress=progress)
     written = write_outputs(run, out_dir, rrd=rrd, rrd_path=rrd_path, force=force, spawn=spawn)
     return run, written, out_dir

@@ -1,7 +1,10 @@
 """Plain-numpy twin of :func:`afmscan.sim._loop_kernel.run_block` (same arguments, same results).
 
 Slow (Python per sample); used by tests to check the compiled kernel, and readable as
-the specification of one closed-loop sample.
+the specification of one closed-loop sample. It runs in the design's own coordinates
+(dense truth plant and estimator, the error state ``xi_e`` formed and multiplied by
+``Phi``), and ignores the kernel's modal and folded arrays: agreeing with it checks the
+kernel and those arrays at once.
 """
 
 from __future__ import annotations
@@ -16,6 +19,8 @@ __all__ = ["run_block"]
 def run_block(
     n_ctrl, nd_ctrl, Ae, Be, Ce, Me, gate, Nxi, Phi, Mfgm, invL, beta, K, du_max,
     n_true, nd_true, At, Bt, Ct, du_amp, u_amp, controller, J_max, tol, warm,
+    em_pairs, em_A2, em_Ad, em_A, em_B, em_C, em_M, tm_pairs, tm_A2, tm_Ad, tm_A, tm_B, tm_C,
+    Phi_z, Phi_r, Phi_u, PhiN, K_z, K_r, K_u, KN, T_est,
     xhat_pred, reg_cmd, reg_pos, u_prev, U, x_true, reg_true, reg_true_pos, u_app_prev,
     r, drift, noise, sensor_gain,
     log_y, log_u, log_du, log_dhat, log_active, log_iters,
@@ -43,7 +48,8 @@ def run_block(
             xhat = xhat_pred[a, :ne] + Me[a, :ne] * innov
             dhat = xhat[n]
             r_e = r[k, a] - dhat
-            reg = np.roll(reg_cmd[a, :nd], -reg_pos[a])       # oldest first
+            p = reg_pos[a]
+            reg = reg_cmd[a, p:p + nd]                        # the register, oldest first
             xi = np.concatenate([xhat[:n], reg, [u_prev[a]]]) - Nxi[a, :nt] * r_e
             if log_qp:
                 log_xi[k, a, :nt] = xi
@@ -72,9 +78,8 @@ def run_block(
             x_true[a, :ntr] = At[a, :ntr, :ntr] @ x_true[a, :ntr] + Bt[a, :ntr] * reg_true[a, pt]
             reg_true[a, pt] = ua + drift[k, a]
             reg_true_pos[a] = (pt + 1) % nd_true[a]
-            p = reg_pos[a]
             xhat_pred[a, :ne] = Ae[a, :ne, :ne] @ xhat + Be[a, :ne] * reg_cmd[a, p]
-            reg_cmd[a, p] = u
+            reg_cmd[a, p] = reg_cmd[a, p + nd] = u
             reg_pos[a] = (p + 1) % nd
             u_prev[a] = u
             log_y[k, a], log_u[k, a], log_du[k, a] = y, u, du

@@ -13,12 +13,15 @@ dependency.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from scipy import linalg
 
 from .._shared.errors import InputError
 
-__all__ = ["modal_realization", "balanced_realization", "zpk_to_balanced_ss"]
+__all__ = ["modal_realization", "balanced_realization", "zpk_to_balanced_ss", "BlockDiagonalForm",
+           "block_diagonal_form"]
 
 
 def _pair_conjugates(poles, tol=1e-9):
@@ -147,3 +150,90 @@ def zpk_to_balanced_ss(zeros, poles, gain):
     A, B, C = modal_realization(zeros, poles, gain)
     Ab, Bb, Cb, _ = balanced_realization(A, B, C)
     return Ab, Bb, Cb
+
+
+@dataclass(frozen=True)
+class BlockDiagonalForm:
+    """A state-space system in real modal coordinates: ``x = T z``.
+
+    Attributes
+    ----------
+    T, T_inv : ndarray (n, n)
+        The change of coordinates and its inverse.
+    A : ndarray (n, n)
+        ``T^{-1} A T``: one 2 x 2 block per complex pair (states ``2p, 2p + 1`` for
+        ``p < n_pairs``), then one 1 x 1 block per real pole; all other entries exactly zero.
+        With ``n_pairs = -1`` the form is the original, dense ``A`` (see
+        :func:`block_diagonal_form`).
+    B, C : ndarray
+        ``T^{-1} B`` (n, m) and ``C T`` (p, n).
+    n_pairs : int
+        Number of 2 x 2 blocks, or -1 for the dense fallback.
+    cond_T : float
+        Condition number of ``T``.
+    """
+
+    T: np.ndarray
+    T_inv: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    n_pairs: int
+    cond_T: float
+
+    @property
+    def modal(self):
+        return self.n_pairs >= 0
+
+
+def block_diagonal_form(A, B, C, max_cond=1e6):
+    """Real modal (1 x 1 / 2 x 2 block-diagonal) coordinates of ``(A, B, C)``.
+
+    A simulation step then costs about 2 multiply-adds per state instead of ``n``. Each
+    conjugate pair ``lambda = a + ib`` with eigenvector ``v`` contributes the real basis
+    ``[Re v, Im v]`` (block ``[[a, b], [-b, a]]``); columns are scaled to unit norm.
+
+    Parameters
+    ----------
+    A, B, C : ndarray
+        Discrete system, shapes (n, n), (n, m), (p, n).
+    max_cond : float
+        When the eigenvector basis is worse conditioned than this (nearly repeated or
+        defective poles), the system is returned unchanged (``T = I``, ``n_pairs = -1``):
+        such a basis would cost more accuracy than the structure saves.
+
+    Returns
+    -------
+    BlockDiagonalForm
+    """
+    A, B, C = (np.atleast_2d(np.asarray(M_, float)) for M_ in (A, B, C))
+    n = A.shape[0]
+    w, V = np.linalg.eig(A)
+    tol = 1e-12 * max(1.0, float(np.max(np.abs(w)))) if n else 0.0
+    pairs = [k for k in range(n) if w[k].imag > tol]
+    reals = [k for k in range(n) if abs(w[k].imag) <= tol]
+    cols = []
+    for k in sorted(pairs, key=lambda k: (-abs(w[k]), w[k].imag)):
+        cols += [V[:, k].real, V[:, k].imag]
+    for k in sorted(reals, key=lambda k: -w[k].real):
+        cols.append(V[:, k].real)
+    dense = BlockDiagonalForm(np.eye(n), np.eye(n), A.copy(), B.copy(), C.copy(), -1, 1.0)
+    if len(cols) != n:                                   # unpaired complex eigenvalues: numerically defective
+        return dense
+    T = np.column_stack(cols) if n else np.zeros((0, 0))
+    T = T / np.linalg.norm(T, axis=0)
+    cond = float(np.linalg.cond(T)) if n else 1.0
+    if not np.isfinite(cond) or cond > max_cond:
+        return dense
+    T_inv = np.linalg.inv(T)
+    Am = T_inv @ A @ T
+    keep = np.zeros((n, n), bool)
+    n_pairs = len(pairs)
+    for p in range(n_pairs):
+        keep[2 * p:2 * p + 2, 2 * p:2 * p + 2] = True
+    keep[np.arange(2 * n_pairs, n), np.arange(2 * n_pairs, n)] = True
+    off = np.abs(Am[~keep]).max(initial=0.0)
+    if off > 1e-9 * max(1.0, np.abs(A).max()):           # not block diagonal after all: keep the original
+        return dense
+    Am[~keep] = 0.0
+    return BlockDiagonalForm(T, T_inv, Am, T_inv @ B, C @ T, n_pairs, cond)

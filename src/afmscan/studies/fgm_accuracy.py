@@ -26,7 +26,8 @@ from .fgm_bounds import (PRECONDITIONERS, certified_contraction, certified_itera
                          richter_error_bound)
 from .fixed_point import design_fixed_point, fgm_fixed, state_scaling
 
-__all__ = ["trajectory_qps", "fgm_float_history", "fgm_accuracy", "conditioning_report", "fgm_study"]
+__all__ = ["trajectory_qps", "fgm_float_history", "fgm_accuracy", "conditioning_report", "fgm_study",
+           "DEFAULT_STUDY_GAMMAS"]
 
 
 def trajectory_qps(controller, truth, amplitude_m=5e-6, duration_s=0.03, seed=0, n_states=25,
@@ -212,7 +213,13 @@ def _f_int(fp, Z):
     return round_shift(round_shift(prod, fp.sh_Phi).sum(axis=2), fp.guard)
 
 
-def fgm_study(model, weighting="output", gammas=None, horizon=12, word_sizes=(16, 20, 24, 28, 32), iterations=100,
+#: The gamma panels of ``afmscan fgm-study`` per weighting (the inverse-optimal ones hold the
+#: default tuning's 1500 and the "paper-contrast" 30).
+DEFAULT_STUDY_GAMMAS = {"output": (0.06, 1.0), "inverse-optimal": (30.0, 1500.0, 5000.0)}
+
+
+def fgm_study(model, weighting="inverse-optimal", gammas=None, horizon=None, word_sizes=(16, 20, 24, 28, 32),
+              iterations=100,
               zeta=0.7, freq_scale=1.5, input_state_weight=0.0, amplitude_m=5e-6, n_states=25, window_s=0.01,
               start="warm", scaling="steady-state", precond="none", J_check=20, tol=1e-3, hardware=None, seed=0):
     """``afmscan fgm-study``: the paper's Fig. 4 for each ``R = gamma I``, and the FPGA budget.
@@ -226,7 +233,9 @@ def fgm_study(model, weighting="output", gammas=None, horizon=12, word_sizes=(16
     Parameters
     ----------
     gammas : sequence of float, optional
-        Default ``(0.06, 1)`` for ``output``, ``(100, 1000, 5000)`` for ``inverse-optimal``.
+        Default :data:`DEFAULT_STUDY_GAMMAS` of the weighting.
+    horizon : int, optional
+        Default: the default tuning's (:class:`~afmscan.control.MPCConfig`).
     hardware : HardwareConfig, optional
         Its sample period is set to the model's.
 
@@ -249,10 +258,13 @@ def fgm_study(model, weighting="output", gammas=None, horizon=12, word_sizes=(16
         raise InputError("word sizes must be between 2 and 32 bits")
     if iterations < 1 or not 1 <= J_check <= iterations:
         raise InputError("need --iterations >= --j-check >= 1")
+    if weighting not in DEFAULT_STUDY_GAMMAS:
+        raise InputError(f"unknown weighting {weighting!r}; use one of {', '.join(DEFAULT_STUDY_GAMMAS)}")
+    horizon = MPCConfig().horizon if horizon is None else int(horizon)
     if n_states < 1 or horizon < 1:
         raise InputError("--states and --horizon must be positive")
     if gammas is None:
-        gammas = [0.06, 1.0] if weighting == "output" else [100.0, 1000.0, 5000.0]
+        gammas = list(DEFAULT_STUDY_GAMMAS[weighting])
     hw = replace(hardware or HardwareConfig(), sample_period_s=model.Ts_s)
     truth = truth_plant(model)
     inv = inverse_design(model, weighting, zeta, freq_scale)

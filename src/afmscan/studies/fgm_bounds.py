@@ -41,6 +41,7 @@ import numpy as np
 from .._shared.errors import InputError
 
 __all__ = ["fgm_rate", "richter_error_bound", "certified_contraction", "certified_iterations",
+           "certified_iterations_for_error",
            "PreconditionResult", "precondition", "PRECONDITIONERS", "condition_number"]
 
 PRECONDITIONERS = ("none", "jacobi", "ruiz", "axis", "sdp")
@@ -125,6 +126,30 @@ def certified_iterations(kappa, eps, j_max=10 ** 7):
         if J > j_max:
             return None
     return int(J)
+
+
+def certified_iterations_for_error(kappa, n_variables, error=1e-2):
+    """Iterations that certify a relative solution error ``||U_J - U*|| / max(||U*||, du_max) <= error``
+    from any start in the box (the accuracy measure of :mod:`afmscan.studies.qp_accuracy`).
+
+    Both ``U_0`` and ``U*`` lie in the box, so ``||U_0 - U*|| <= 2 du_max sqrt(n)``, and a
+    contraction ``eps = error / (2 sqrt(n))`` suffices (:func:`certified_iterations`).
+
+    Parameters
+    ----------
+    kappa : float
+        Condition number of the (MIMO) Hessian.
+    n_variables : int
+        Size of the QP (``N m``).
+    error : float
+
+    Returns
+    -------
+    int or None
+    """
+    if int(n_variables) < 1 or not error > 0:
+        raise InputError("need n_variables >= 1 and error > 0")
+    return certified_iterations(kappa, float(error) / (2.0 * math.sqrt(int(n_variables))))
 
 
 @dataclass(frozen=True)

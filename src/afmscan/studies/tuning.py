@@ -31,12 +31,16 @@ import numpy as np
 from .._shared.errors import InputError
 from ..control.mpc import WEIGHTINGS, MPCConfig, axis_weights, design_controller_with_weights
 
-__all__ = ["DEFAULT_GAMMAS", "axis_state_weights", "simulate_exact", "tune_case", "tune_cases", "tune_table",
+__all__ = ["DEFAULT_GAMMAS", "DEFAULT_HORIZONS", "axis_state_weights", "simulate_exact", "tune_case", "tune_cases", "tune_table",
            "inverse_design", "run_tune",
            "model_fingerprint", "summarize_table"]
 
-DEFAULT_GAMMAS = {"output": (0.03, 0.1, 0.3, 1.0, 3.0, 10.0),
-                  "inverse-optimal": (1.0, 100.0, 1000.0, 2500.0, 5000.0, 10000.0)}
+#: The gamma grid of ``afmscan tune`` per weighting; the inverse-optimal grid holds the default
+#: tuning's 1500 and the 30 of the "paper-contrast" tuning (control.mpc.TUNINGS).
+DEFAULT_GAMMAS = {"output": (0.03, 0.06, 0.1, 0.3, 1.0, 3.0, 10.0),
+                  "inverse-optimal": (1.0, 30.0, 100.0, 1000.0, 1500.0, 2500.0, 5000.0, 10000.0)}
+#: The horizons of ``afmscan tune``: the default tuning's 4, and the paper's 12 to 24.
+DEFAULT_HORIZONS = (4, 8, 12, 24)
 
 
 def axis_state_weights(model, weighting="output", gamma=1.0, inverse=None, input_state_weight=0.0):
@@ -311,15 +315,15 @@ def inverse_design(model, weighting, zeta=0.7, freq_scale=1.5):
     return require_feasible(inverse_optimal_design(model, PoleTargets(zeta=zeta, freq_scale=freq_scale)))
 
 
-def run_tune(model, horizons, gammas=None, weighting="output", zeta=0.7, freq_scale=1.5, input_state_weight=0.0,
-             runner=None, **kw):
+def run_tune(model, horizons=None, gammas=None, weighting="inverse-optimal", zeta=0.7, freq_scale=1.5,
+             input_state_weight=0.0, runner=None, **kw):
     """``afmscan tune``: Table I for a weighting, with its inverse-optimal design summarised.
 
     Parameters
     ----------
     model : StageModel
     horizons, gammas : sequences
-        ``gammas`` default :data:`DEFAULT_GAMMAS` of the weighting.
+        Default :data:`DEFAULT_HORIZONS` and :data:`DEFAULT_GAMMAS` of the weighting.
     zeta, freq_scale : float
         Pole targets of the inverse-optimal design (:class:`~afmscan.control.inverse_optimal.PoleTargets`).
     input_state_weight : "R" or float
@@ -334,6 +338,9 @@ def run_tune(model, horizons, gammas=None, weighting="output", zeta=0.7, freq_sc
     """
     from ..stage.truth import truth_plant
 
+    if weighting not in WEIGHTINGS:
+        raise InputError(f"unknown weighting {weighting!r}; use one of {', '.join(WEIGHTINGS)}")
+    horizons = list(DEFAULT_HORIZONS) if horizons is None else list(horizons)
     gammas = list(DEFAULT_GAMMAS[weighting]) if gammas is None else list(gammas)
     truth = truth_plant(model)
     inv = inverse_design(model, weighting, zeta, freq_scale)
