@@ -44,3 +44,42 @@ def test_settling_stop_matches_twin(setup):
     assert out[0]["n_done"] == out[1]["n_done"] < 1000
     y = out[0]["y"]
     assert np.all(np.abs(y[-20:] - 1.0) <= bound[0]) and len(y) == out[0]["n_done"]
+
+
+def test_dense_fallback_of_the_kernel_matches_the_modal_path(setup):
+    """A model with nearly repeated poles runs its truth plant and estimator dense in the
+    kernel (block_diagonal_form's fallback): the same loop as the modal path."""
+    from dataclasses import replace
+
+    from afmscan.sim.closed_loop import run_arrays
+    from afmscan.sim.packing import initial_state, pack_loop
+
+    ctrl, truth = setup
+    arrays = pack_loop(ctrl, truth, "mpc")
+    dense = replace(arrays, em_pairs=np.full_like(arrays.em_pairs, -1), tm_pairs=np.full_like(arrays.tm_pairs, -1))
+    r = np.zeros((400, 2))
+    r[:, :] = 2.0                                        # 10 um on both axes, sensor volts
+    rng = np.random.default_rng(1)
+    drift, noise = rng.standard_normal((400, 2)) * 1e-4, rng.standard_normal((400, 2)) * 2e-4
+    a = run_arrays(arrays, initial_state(arrays), r, drift, noise)
+    b = run_arrays(dense, initial_state(dense), r, drift, noise)
+    np.testing.assert_allclose(a["y"], b["y"], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(a["u"], b["u"], rtol=0, atol=1e-12)
+
+
+def test_kernel_matches_twin_on_other_truth_plants_and_tunings(stage_model):
+    """Faults (resonance shift, extra delay) and a horizon without an unrolled FGM."""
+    from afmscan.control import MPCConfig, design_controller
+    from afmscan.stage.truth import TruthConfig, truth_plant
+
+    for cfg, tc in ((MPCConfig(horizon=7, J_max=15), TruthConfig(resonance_shift=0.1, extra_delay_samples=3)),
+                    (MPCConfig(horizon=6, gamma=300.0), TruthConfig(gain_error=-0.2)),
+                    (MPCConfig(weighting="output", gamma=0.3, fgm_tol_V=1e-6), TruthConfig())):
+        ctrl = design_controller(stage_model, cfg)
+        truth = truth_plant(stage_model, tc)
+        r = _step(200, 15e-6)
+        a = simulate(ctrl, truth, r, seed=4, backend="numba", log_qp=True)
+        b = simulate(ctrl, truth, r, seed=4, backend="numpy", log_qp=True)
+        np.testing.assert_allclose(a.y_V, b.y_V, rtol=0, atol=1e-9 * np.max(np.abs(b.y_V)))
+        np.testing.assert_allclose(a.qp["U"], b.qp["U"], rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(a.iterations, b.iterations)

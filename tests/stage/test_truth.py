@@ -57,3 +57,25 @@ def test_seeded_reproducibility(stage_model):
 def test_bad_config_rejected():
     with pytest.raises(ValueError, match="du_max_V"):
         TruthConfig(du_max_V=0)
+
+
+def test_resonance_shift_moves_poles_and_zeros_together(stage_model):
+    """A resonance shift stretches the axis' response in frequency: poles and zeros both move
+    by about 1 + shift, the DC gain stays."""
+    from afmscan.control.inverse_optimal import invariant_zeros
+
+    def freqs(cfg):
+        a = truth_plant(stage_model, cfg).linear.axis("x")
+        p = np.linalg.eigvals(a.A)
+        z = invariant_zeros(a.A, a.B, a.C)
+        z = z[np.abs(z) > 0.5]                            # the zeros of the dynamics, not of the sampling
+        hz = lambda r: np.sort(np.abs(np.log(r.astype(complex)) / a.Ts_s) / (2 * np.pi))  # noqa: E731
+        return hz(p), hz(z), truth_plant(stage_model, cfg).linear.dc_gains()["x"]
+
+    base = dict(hf_modes=(), creep_fraction=0.0)
+    p0, z0, g0 = freqs(TruthConfig(**base))
+    p1, z1, g1 = freqs(TruthConfig(resonance_shift=0.1, **base))
+    np.testing.assert_allclose(p1, 1.1 * p0, rtol=1e-9)
+    lo = z0 < 2000.0                                      # the zeros of the modelled band
+    np.testing.assert_allclose(z1[:lo.sum()], 1.1 * z0[lo], rtol=1e-4)
+    assert g1 == pytest.approx(g0, rel=1e-9)

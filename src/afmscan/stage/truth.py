@@ -48,7 +48,8 @@ class TruthConfig:
     hf_modes : tuple of (f_pole_Hz, zeta_pole, f_zero_Hz, zeta_zero)
         Unmodelled pole/zero pairs multiplied onto each axis (unit DC gain each).
     resonance_shift : float
-        Relative shift of every modelled resonance (0.1 moves them 10 % up); 0 by default.
+        Relative shift of the modelled dynamics in frequency (0.1 moves every pole and, with
+        them, every zero about 10 % up; the DC gain stays); 0 by default.
     creep_fraction, creep_time_constant_s : float
         Slow creep path: extra DC gain fraction and its time constant.
     drift_rate_m_per_s, drift_random_walk_m_per_sqrt_s : float
@@ -144,8 +145,11 @@ def _axis_truth(axis: AxisModel, cfg: TruthConfig):
     Ts = axis.Ts_s
     A, B, C = axis.A, axis.B, axis.C
     if cfg.resonance_shift:
-        # move every pole (and, through the similarity of the balanced form, the zeros
-        # stay): scale the s-plane poles of the modal decomposition
+        # scale every s-plane pole of the modal decomposition by 1 + shift, keeping the modal
+        # residues (B and C in the eigenvector basis). The zeros do not stay: they move with the
+        # poles, by the same factor in continuous time (sum r_i / (s - (1 + c) p_i) is the
+        # original response at s / (1 + c), scaled), so the whole response is stretched in
+        # frequency; the DC gain is restored below
         w, V = np.linalg.eig(A)
         s = np.log(w.astype(complex)) / Ts
         w2 = np.exp(s * (1.0 + cfg.resonance_shift) * Ts)
