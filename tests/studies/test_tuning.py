@@ -58,6 +58,12 @@ def test_kappa_trend_on_a_small_sweep(stage_model, truth):
     for r in rows:
         assert set(r["settle_time_s"]) == {"x", "y"}
         assert r["kappa_preconditioned"] <= r["kappa"] * (1 + 1e-6)
+        e = r["fgm"]["qp_error"]
+        assert 0 <= e["p50"] <= e["p99"] <= e["max"]
+        assert r["fgm"]["converged"] == (e["p99"] <= 1e-2 and r["fgm"]["qp_cost_gap"]["p99"] <= 1e-3)
+    # the FGM's J = 20 error grows with kappa at fixed gamma (N 6 -> 10)
+    err = {(r["N"], r["gamma"]): r["fgm"]["qp_error"]["p99"] for r in rows}
+    assert err[(6, 0.3)] < err[(10, 0.3)]
     md = table_markdown(rows)
     assert md.count("\n") == 2 + len(rows)
     assert table_csv(rows).splitlines()[0].startswith("N,gamma,weighting,settle_x_s")

@@ -43,7 +43,7 @@ import numba as nb
 import numpy as np
 
 from ._fgm_kernel import FASTMATH_FLAGS as _FAST
-from ._fgm_kernel import fgm_pair_generic
+from ._fgm_kernel import fgm_inplace
 
 __all__ = [{names}]
 
@@ -91,7 +91,9 @@ def _batch(hs):
     for k, n in enumerate(hs):
         chain += [f"        {'if' if k == 0 else 'elif'} pair and N == {n}:",
                   f"            fgm_pair_{n}(M, invL, beta, Q[k], du, Uk, J)"]
-    chain += ["        else:", "            fgm_pair_generic(M, invL, beta, Q[k], du, Uk, J)"]
+    chain += ["        else:",
+              "            for a in range(m):",
+              "                fgm_inplace(M[a], invL[a], beta[a], Q[k, a], du[a], Uk[a], J, 0.0, N, v, t, t2, f)"]
     return _BATCH.replace("        CHAIN", "\n".join(chain))
 
 
@@ -102,12 +104,17 @@ def fgm_pair_batch(M, invL, beta, Q, du, U0, J):
     The initial iterates are projected onto the box first. The unrolled function of the
     horizon is called directly (as the closed-loop kernel does; a dispatching function in
     between costs numba's reference counting of its array arguments); other horizons, or
-    another number of axes, run :func:`~afmscan.control._fgm_kernel.fgm_pair_generic`.
+    another number of axes, run the generic loop per axis (what
+    :func:`~afmscan.control._fgm_kernel.fgm_pair_generic` does, with its scratch allocated once).
     """
     n_qp, m, N = Q.shape
     pair = m == 2
     U = np.empty((n_qp, m, N))
     Uk = np.empty((m, N))
+    v = np.empty(N)
+    t = np.empty(N)
+    t2 = np.empty(N)
+    f = np.empty(N)
     for k in range(n_qp):
         for a in range(m):
             for i in range(N):

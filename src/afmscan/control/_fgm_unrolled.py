@@ -17,7 +17,7 @@ import numba as nb
 import numpy as np
 
 from ._fgm_kernel import FASTMATH_FLAGS as _FAST
-from ._fgm_kernel import fgm_pair_generic
+from ._fgm_kernel import fgm_inplace
 
 __all__ = ["fgm_pair_batch", "HORIZONS", "fgm_pair_4", "fgm_pair_6", "fgm_pair_8"]
 
@@ -492,12 +492,17 @@ def fgm_pair_batch(M, invL, beta, Q, du, U0, J):
     The initial iterates are projected onto the box first. The unrolled function of the
     horizon is called directly (as the closed-loop kernel does; a dispatching function in
     between costs numba's reference counting of its array arguments); other horizons, or
-    another number of axes, run :func:`~afmscan.control._fgm_kernel.fgm_pair_generic`.
+    another number of axes, run the generic loop per axis (what
+    :func:`~afmscan.control._fgm_kernel.fgm_pair_generic` does, with its scratch allocated once).
     """
     n_qp, m, N = Q.shape
     pair = m == 2
     U = np.empty((n_qp, m, N))
     Uk = np.empty((m, N))
+    v = np.empty(N)
+    t = np.empty(N)
+    t2 = np.empty(N)
+    f = np.empty(N)
     for k in range(n_qp):
         for a in range(m):
             for i in range(N):
@@ -509,7 +514,8 @@ def fgm_pair_batch(M, invL, beta, Q, du, U0, J):
         elif pair and N == 8:
             fgm_pair_8(M, invL, beta, Q[k], du, Uk, J)
         else:
-            fgm_pair_generic(M, invL, beta, Q[k], du, Uk, J)
+            for a in range(m):
+                fgm_inplace(M[a], invL[a], beta[a], Q[k, a], du[a], Uk[a], J, 0.0, N, v, t, t2, f)
         for a in range(m):
             for i in range(N):
                 U[k, a, i] = Uk[a, i]

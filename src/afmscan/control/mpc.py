@@ -2,7 +2,7 @@
 
 The axes of the stage are decoupled, so with the decision vector ordered by axis the
 condensed Hessian ``H`` and ``Phi`` of eq. (6) are block diagonal: afmscan designs one
-``N``-variable QP per axis (two 12-variable FGMs cost half of one 24-variable FGM) and
+``N``-variable QP per axis (two N-variable FGMs cost half of one 2N-variable FGM) and
 exports the paper's single MIMO QP (decision vector ordered by time, state ordered as in
 eq. 3c) for outside checks with :meth:`StageController.mimo_qp`.
 
@@ -184,7 +184,7 @@ class AxisController:
     fgm : FGMData
         Algorithm 1's constants. ``L`` and ``mu`` are those of the whole (block-diagonal)
         MIMO Hessian, so running the per-axis blocks is exactly Algorithm 1 on the paper's
-        single 24-variable QP.
+        single 2N-variable QP.
     estimator : AxisEstimator
     du_max_V : float
     """

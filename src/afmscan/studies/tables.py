@@ -9,11 +9,19 @@ def _fmt_ms(t):
     return "-" if t is None else f"{t * 1e3:.2f}"
 
 
+def _err(fg):
+    e = fg.get("qp_error")
+    return "-" if not e else f"{e['p99']:.1e}"
+
+
 def table_markdown(rows, axes=("x", "y")):
-    """Table I as Markdown: N, gamma, settle times (exact QP and FGM J_max) per axis, kappa."""
+    """Table I as Markdown: N, gamma, settle times (exact QP and FGM J_max) per axis, the FGM's
+    p99 solution error on its loop's QPs (bold when converged: p99 error <= 1e-2 and p99 cost
+    gap <= 1e-3), kappa."""
     J = rows[0].get("J_max", 20) if rows else 20
-    head = ("| N | γ | settle x [ms] | settle y [ms] | FGM J=%d x | FGM J=%d y | κ(H) | κ precond. |" % (J, J))
-    lines = [head, "|" + "---|" * 8]
+    head = ("| N | γ | settle x [ms] | settle y [ms] | FGM J=%d x | FGM J=%d y | FGM J=%d p99 error | κ(H) "
+            "| κ precond. |" % (J, J, J))
+    lines = [head, "|" + "---|" * 9]
     for r in rows:
         st = r.get("settle_time_s", {})
         ok = r.get("settled", {})
@@ -21,23 +29,30 @@ def table_markdown(rows, axes=("x", "y")):
         cell = lambda d, okd, a: _fmt_ms(d.get(a)) if okd.get(a, False) else "–"  # noqa: E731
         kap = "-" if r.get("kappa") is None else f"{r['kappa']:.0f}"
         kp = "-" if r.get("kappa_preconditioned") is None else f"{r['kappa_preconditioned']:.0f}"
+        err = _err(fg)
+        if fg.get("converged"):
+            err = f"**{err}**"
         lines.append(f"| {r['N']} | {r['gamma']:g} | {cell(st, ok, axes[0])} | {cell(st, ok, axes[1])} | "
                      f"{cell(fg.get('settle_time_s', {}), fg.get('settled', {}), axes[0])} | "
-                     f"{cell(fg.get('settle_time_s', {}), fg.get('settled', {}), axes[1])} | {kap} | {kp} |")
+                     f"{cell(fg.get('settle_time_s', {}), fg.get('settled', {}), axes[1])} | {err} | {kap} | {kp} |")
     return "\n".join(lines) + "\n"
 
 
 def table_csv(rows, axes=("x", "y")):
     """Table I as CSV (times in seconds, empty when the axis does not settle)."""
     cols = (["N", "gamma", "weighting"] + [f"settle_{a}_s" for a in axes] + [f"fgm_settle_{a}_s" for a in axes]
-            + ["kappa", "kappa_preconditioned", "status"])
+            + ["fgm_qp_error_p50", "fgm_qp_error_p99", "fgm_qp_error_max", "fgm_qp_cost_gap_p99", "fgm_converged",
+               "kappa", "kappa_preconditioned", "status"])
     out = [",".join(cols)]
     for r in rows:
         st, ok = r.get("settle_time_s", {}), r.get("settled", {})
         fg = r.get("fgm", {})
+        e, g = fg.get("qp_error") or {}, fg.get("qp_cost_gap") or {}
         vals = [str(r["N"]), repr(r["gamma"]), r.get("weighting", "")]
         vals += ["" if not ok.get(a) else repr(st[a]) for a in axes]
         vals += ["" if not fg.get("settled", {}).get(a) else repr(fg["settle_time_s"][a]) for a in axes]
+        vals += [repr(e[k]) if k in e else "" for k in ("p50", "p99", "max")]
+        vals += [repr(g["p99"]) if "p99" in g else "", str(fg["converged"]) if "converged" in fg else ""]
         vals += ["" if r.get("kappa") is None else repr(r["kappa"]),
                  "" if r.get("kappa_preconditioned") is None else repr(r["kappa_preconditioned"]),
                  r.get("status", "")]

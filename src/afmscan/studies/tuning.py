@@ -162,7 +162,9 @@ def tune_case(model, truth, params, Q_axes=None):
     dict
         ``N``, ``gamma``, ``weighting``, ``kappa`` (MIMO Hessian), ``kappa_axes``,
         ``kappa_preconditioned``, ``settle_time_s`` {axis: s or None} with the exact QP,
-        ``settled``, ``stable``, ``overshoot``, ``fgm`` (the same at J_max), ``status``.
+        ``settled``, ``stable``, ``overshoot``, ``fgm`` (the same at J_max, with the solution
+        error and cost gap of the FGM's QPs against DAQP, :mod:`afmscan.studies.qp_accuracy`,
+        and ``converged``: p99 error <= 1e-2 and p99 cost gap <= 1e-3), ``status``.
     """
     from ..sim.step import step_response, step_setpoints
     from .fgm_bounds import precondition
@@ -210,8 +212,16 @@ def tune_case(model, truth, params, Q_axes=None):
     else:
         raise InputError(f"unknown reference solver {reference!r}; use 'daqp' or 'fgm'")
     row.update(_report(exact, ctrl, amp, axes))
-    fg = step_response(ctrl, truth, amp, axes, dur, seed=seed)
+    fg = step_response(ctrl, truth, amp, axes, dur, seed=seed, log_qp=True)
     row["fgm"] = _report(fg, ctrl, amp, axes)
+    # Section V's rule: do J_max iterations solve the QPs this loop poses?
+    from .qp_accuracy import qp_accuracy
+
+    acc, _ = qp_accuracy(ctrl, fg)
+    row["fgm"]["qp_error"] = acc["error"]
+    row["fgm"]["qp_cost_gap"] = acc["cost_gap"]
+    row["fgm"]["qp_n_active"] = acc["n_active"]
+    row["fgm"]["converged"] = bool(acc["error"]["p99"] <= 1e-2 and acc["cost_gap"]["p99"] <= 1e-3)
     row["status"] = "ok" if all(row["settled"].values()) else "not settled"
     return row
 
@@ -270,7 +280,7 @@ def tune_table(model, truth, horizons, gammas, weighting="output", inverse=None,
     if runner is None:
         rows = [fn(c) for c in cases]
     else:
-        rows = runner(fn, cases, key_extra={"model": fp, "kind": "tune-case", "version": 2})
+        rows = runner(fn, cases, key_extra={"model": fp, "kind": "tune-case", "version": 3})
     return {"weighting": weighting, "model_fingerprint": fp, "rows": rows, "summary": summarize_table(rows)}
 
 
