@@ -112,6 +112,12 @@ CASES = [
                                              "--shape", "8x8", "--out", str(t / "r.npy")], "outside"),
     ("NaN sample heights", lambda t: ["reconstruct", str(_csv(t, "s.csv", "row,col,height\n1,2,nan\n2,2,1e-9\n")),
                                       "--shape", "8x8", "--out", str(t / "r.npy")], "NaN"),
+    ("unknown export target", lambda t: ["export", "--target", "vhdl", "--out", str(t / "e")], "target"),
+    ("export into an existing folder", lambda t: (t / "e").mkdir() or ["export", "--out", str(t / "e")], "--force"),
+    ("fixed-point word too small for the tables", lambda t: ["export", "--out", str(t / "e"), "--fixed", "Q2.10"],
+     "too small"),
+    ("fixed-point word over 32 bits", lambda t: ["export", "--out", str(t / "e"), "--fixed", "Q3.40"], "32"),
+    ("malformed Q-format", lambda t: ["export", "--out", str(t / "e"), "--fixed", "3.28"], "Qm.n"),
     ("FRF file without the channel", lambda t: ["identify", str(_write(t, "f.json", b'{"freqs_Hz": [1, 2]}'))],
      "channel"),
 ]

@@ -109,8 +109,17 @@ def render_c_sources(t, version=None):
     if fx is None:
         axis_fgm_fields = ("    const double *Phit;     /* Phi, N x nt, by columns */\n"
                            "    const double *Mt;       /* I - H/L, N x N, by columns */\n")
+        if t.tol_V > 0:          # the early exit of MPCConfig.fgm_tol_V
+            early = dict(
+                tol_decl=f"static const double FGM_TOL_V = {c_double(t.tol_V)};  /* early exit when no move "
+                         f"changes by more */\n",
+                step_decl="            double step = 0.0;\n",
+                step_update="                if (fabs(un - w[i]) > step)\n                    step = fabs(un - w[i]);\n",
+                step_test="            if (step <= FGM_TOL_V)\n                break;\n")
+        else:                    # exactly J_max iterations, as Algorithm 1
+            early = dict(tol_decl="", step_decl="", step_update="", step_test="")
         fgm = _template("fgm_float.c.in").substitute(
-            inv_L=c_double(t.inv_L), beta=c_double(t.beta), b1=c_double(1.0 + t.beta), tol=c_double(t.tol_V))
+            early, inv_L=c_double(t.inv_L), beta=c_double(t.beta), b1=c_double(1.0 + t.beta))
         fixed_api = ""
         fgm_note = ("In double precision; U0 and U in control V.")
     else:
