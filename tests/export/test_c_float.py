@@ -142,3 +142,33 @@ def test_verify_without_a_compiler_is_one_line(tmp_path, monkeypatch):
     err = r.stderr.strip().splitlines()
     assert len(err) == 1 and "C compiler" in err[0]
     assert not (tmp_path / "v").exists()
+
+
+def test_gate_off_exports(tmp_path, cc, build, stage_model):
+    """An innovation gate of inf (the gate off) is a valid design: HUGE_VAL in C, text in JSON."""
+    from afmscan.control import MPCConfig, design_controller
+    from afmscan.control.estimator import EstimatorConfig
+
+    ctrl = design_controller(stage_model, MPCConfig(horizon=6, weighting="output", gamma=0.06, J_max=5,
+                                                    estimator=EstimatorConfig(innovation_gate_V=float("inf"))))
+    files, t = render_export(ctrl)
+    assert "HUGE_VAL" in files["afmscan_mpc.c"]
+    assert json.loads(files["tables.json"])["axes"][0]["estimator"]["innovation_gate_V"] is None
+    exe = build(files, tmp_path / "b", cc)
+    from afmscan.export.verify import closed_loop_log
+
+    log = closed_loop_log(ctrl, np.repeat(np.array([[20e-6, -20e-6]]), 100, axis=0))
+    y = log["y"].copy()
+    y[40:45] = 0.0                                              # a dropout the gate would have held out
+    from afmscan.sim.closed_loop import run_arrays
+    from afmscan.sim.packing import initial_state, pack_loop
+    from afmscan.stage.truth import truth_plant
+
+    # afmscan's loop on the same measurements: replay them through a truth plant whose sensor
+    # reads what we feed (gain 0 and the measured value as noise)
+    arrays = pack_loop(ctrl, truth_plant(stage_model), "mpc")
+    ref = run_arrays(arrays, initial_state(arrays), log["r"], np.zeros_like(y), y, backend="numpy",
+                     sensor_gain=np.zeros_like(y))
+    out, _ = run_replay(exe, "step", np.hstack([y, log["r"]]))
+    assert np.max(np.abs(out[:, :2] - ref["u"])) <= TOL * t.du_max_V
+    assert np.max(np.abs(np.diff(ref["dhat"][39:46], axis=0))) > 0.1          # not gated: dhat jumps

@@ -128,6 +128,15 @@ def _finite(name, x):
     return x
 
 
+def _json_safe(d):
+    """Non-finite numbers (an innovation gate of ``inf``: the gate off) as text, for JSON."""
+    if isinstance(d, dict):
+        return {k: _json_safe(v) for k, v in d.items()}
+    if isinstance(d, float) and not math.isfinite(d):
+        return repr(d)
+    return d
+
+
 def controller_tables(controller, fixed=None) -> ControllerTables:
     """Gather the tables of ``controller`` (a ``StageController``) for export.
 
@@ -160,7 +169,7 @@ def controller_tables(controller, fixed=None) -> ControllerTables:
             np.asarray(index[k], np.int64)))
     f = controller.axes[0].fgm
     model = controller.model
-    info = {"mpc_config": asdict(cfg), "model": {
+    info = {"mpc_config": _json_safe(asdict(cfg)), "model": {
         "axis_names": list(model.axis_names), "orders": list(model.orders), "Ts_s": model.Ts_s,
         "du_max_V": model.du_max_V, "u_max_V": model.u_max_V, "sensor_m_per_V": model.sensor_m_per_V}}
     du = {float(a.du_max_V) for a in controller.axes}
