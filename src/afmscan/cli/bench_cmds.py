@@ -158,3 +158,39 @@ def bench_faults_cmd(model_path, horizon, weighting, gamma, j_max, no_margins, s
         click.echo(f"tolerated: gain {mg['gain_error']['down']:+.0%} .. {mg['gain_error']['up']:+.0%}, "
                    f"resonances {mg['resonance_shift']['down']:+.0%} .. {mg['resonance_shift']['up']:+.0%}, "
                    f"extra delay up to {mg['extra_delay_samples']} samples")
+
+
+@bench.command("export")
+@model_option
+@mpc_options
+@click.option("--rounds", type=int, default=5, show_default=True, help="Repeated measurements (medians).")
+@click.option("--repeat", type=int, default=40, show_default=True, help="Passes over the logged samples per timing.")
+@json_option
+def bench_export_cmd(model_path, horizon, weighting, gamma, j_max, rounds, repeat, as_json):
+    """The exported C controller (float, Q3.28) against afmscan's numba kernels: errors and time per call."""
+    from .._shared.validate import check_int
+    from ..bench.export_bench import bench_export
+    from ..control import design_controller
+
+    check_int(rounds, "--rounds", minimum=1, maximum=100)
+    check_int(repeat, "--repeat", minimum=1, maximum=10_000)
+    ctrl = design_controller(load_stage(model_path), mpc_config(horizon, weighting, gamma, j_max))
+    r = bench_export(ctrl, rounds, repeat, progress=lambda msg: click.echo(f"bench export: {msg}", err=True))
+    if as_json:
+        print_json(r)
+        return
+    ops = r["operations"]
+    click.echo(f"multiply-adds per sample: {ops['total']} (estimator {ops['estimator']}, error state "
+               f"{ops['error_state']}, FGM {ops['fgm']} at J = {ops['J_max']}; the dense MIMO FGM would need "
+               f"{ops['fgm_dense_mimo']})")
+    for key in ("float", "Q3.28"):
+        c, t = r[key]["checks"], r[key]["timing_median"]
+        click.echo(f"{key}: " + ", ".join(f"{k} {v:.3g}" for k, v in c.items()
+                                          if isinstance(v, (int, float)) and ("error" in k or "mismatch" in k)))
+        click.echo(f"  C FGM {t['c_fgm_us']:.2f} us vs numba {t['numba_fgm_batch_us']:.2f} us "
+                   f"(x{t['fgm_ratio_c_over_numba']:.2f}); C step {t['c_step_us']:.2f} us vs numba closed-loop "
+                   f"sample {t['numba_closed_loop_sample_us']:.2f} us (x{t['step_ratio_c_over_numba_loop']:.2f}); "
+                   f"-O3 -march=native: FGM {r[key]['native_us']['fgm']:.2f} us, step {r[key]['native_us']['step']:.2f} us")
+        ins = r[key].get("instructions_per_call_O2")
+        if ins:
+            click.echo(f"  instructions per call (-O2, callgrind): FGM {ins['fgm']:.0f}, step {ins['step']:.0f}")
