@@ -1,9 +1,11 @@
+import os
 import pathlib
 
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-SHARED = ROOT.parent / "shared"
+# ../shared beside the clone (CI, /work/main); AFMSCAN_SHARED points elsewhere (a helper's clone)
+SHARED = pathlib.Path(os.environ.get("AFMSCAN_SHARED", ROOT.parent / "shared"))
 SHARED_DATA = SHARED / "data"
 
 

@@ -32,6 +32,8 @@ def _one_line(exc):
     msg = str(exc).strip()
     if isinstance(exc, OSError) and exc.filename is not None and str(exc.filename) not in msg:
         msg = f"{exc.filename}: {exc.strerror or msg}"
+    elif isinstance(exc, OSError) and exc.filename is None and exc.strerror:
+        msg = f"cannot write or read: {exc.strerror} (errno {exc.errno})"
     return msg.splitlines()[0] if msg else type(exc).__name__
 
 
@@ -45,8 +47,10 @@ class _Main(click.Group):
     """Click group that turns expected errors into one-line messages with exit code 2."""
 
     def invoke(self, ctx):
+        from .._shared import budget
         from .._shared.errors import InputError
 
+        saved_env = {k: os.environ.get(k) for k in (budget.MEMORY_ENV, budget.TIME_ENV)}
         old = signal.getsignal(signal.SIGTERM)
         try:
             signal.signal(signal.SIGTERM, _on_sigterm)
@@ -76,6 +80,11 @@ class _Main(click.Group):
         finally:
             if old is not None:
                 signal.signal(signal.SIGTERM, old)
+            for k, v in saved_env.items():        # --max-memory/--max-time hold for this run only
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
 
 
 def print_json(obj):
@@ -87,12 +96,23 @@ def print_json(obj):
 
 @click.group(cls=_Main, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="afmscan")
-def main():
+@click.option("--max-memory", default=None, metavar="SIZE",
+              help="Memory budget of one request (e.g. 8GiB; default 4GiB or AFMSCAN_MAX_MEMORY): larger "
+                   "requests are refused before they start.")
+@click.option("--max-time", default=None, metavar="DURATION",
+              help="Time budget of one request (e.g. 2h; default 1h or AFMSCAN_MAX_TIME).")
+def main(max_memory, max_time):
     """afmscan: how fast can this stage image this sample, and how good is the image?
 
     Simulates sub-sampled AFM imaging on an MPC-controlled piezo stage (Braker & Pao)
     and reconstructs the image by compressed sensing.
     """
+    from .._shared import budget
+
+    if max_memory is not None:
+        os.environ[budget.MEMORY_ENV] = str(budget.parse_bytes(max_memory, "--max-memory"))
+    if max_time is not None:
+        os.environ[budget.TIME_ENV] = str(budget.parse_seconds(max_time, "--max-time"))
 
 
 @main.group("bench")
