@@ -80,8 +80,10 @@ def test_gwy_unit_conversion_and_channel(tmp_path):
     s = read_specimen(tmp_path / "a.gwy", channel="height")
     np.testing.assert_allclose(s.z_m, z_nm * 1e-9)
     assert (s.x_size_m, s.y_size_m) == pytest.approx((2e-6, 1.5e-6))
+    # the default is the first height channel (a length unit), as for .mi and .nid, not /0/data
+    assert read_specimen(tmp_path / "a.gwy").channel == "Height"
     with pytest.raises(ValueError, match="not a length") as e:
-        read_specimen(tmp_path / "a.gwy")         # first field is in volts
+        read_specimen(tmp_path / "a.gwy", channel="Phase")         # a field in volts
     _one_line(e)
     with pytest.raises(ValueError, match="no channel 'Amplitude'.*'Phase'.*'Height'") as e:
         read_specimen(tmp_path / "a.gwy", channel="Amplitude")
@@ -289,7 +291,12 @@ def test_missing_file_directory_extension_empty(tmp_path):
     with pytest.raises(ValueError, match="is a directory"):
         read_specimen(tmp_path)
     (tmp_path / "x.bmp").write_bytes(b"BM....")
-    with pytest.raises(ValueError, match=r"unsupported extension '\.bmp'; use one of \.png.*\.nid") as e:
+    # not a native extension: Gwyddion's converter is asked (formats extra), or the extra is named
+    from afmscan.io.read_gwyddion import gwyddion_available
+
+    want = (r"x\.bmp: neither afmscan's readers \(\.png.*\.nid\) nor Gwyddion's" if gwyddion_available()
+            else r"x\.bmp: afmscan reads \.png.*\.nid natively.*pip install 'afmscan\[formats\]'")
+    with pytest.raises(ValueError, match=want) as e:
         read_specimen(tmp_path / "x.bmp")
     _one_line(e)
     (tmp_path / "e.gsf").write_bytes(b"")

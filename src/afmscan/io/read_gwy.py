@@ -1,7 +1,7 @@
 """Readers for Gwyddion's own formats: native ``.gwy`` (through gwyfile) and Simple Field ``.gsf``.
 
 ``.gwy``
-    The data field ``/N/data`` with the lowest ``N``, or the one whose ``/N/data/title`` is
+    Decoded by :mod:`afmscan.io.gwy_container` (bounded and linear-time) into gwyfile's objects. The data field ``/N/data`` with the lowest ``N``, or the one whose ``/N/data/title`` is
     ``channel`` (case-insensitive; a number selects ``N``). Physical size from the field's
     ``xreal``/``yreal`` in ``si_unit_xy``; heights in ``si_unit_z`` converted to metres (``nm``,
     ``um``... are scaled; a non-length unit such as ``V`` is refused; a missing unit is taken as
@@ -24,7 +24,7 @@ import numpy as np
 
 from .._shared.errors import InputError
 from .._shared.validate import check_shape
-from .specimen import (Specimen, check_file_size, check_heights, length_factor,
+from .specimen import (Specimen, check_file_size, check_heights, is_length_unit, length_factor,
                        override_size, physical_size)
 
 __all__ = ["read_gwy", "read_gsf", "gwy_channels", "GSF_MAGIC"]
@@ -51,41 +51,74 @@ def gwy_channels(container):
     return sorted(out, key=lambda t: t[0])
 
 
-def read_gwy(path, size_m=None, channel=None):
-    """Read one data field of a Gwyddion ``.gwy`` file as a :class:`Specimen`."""
-    import gwyfile
+_HEIGHT_WORDS = ("topography", "height", "z")
+
+
+def _is_heightish(title):
+    words = re.split(r"[^a-z0-9]+", title.lower())
+    return any(w in _HEIGHT_WORDS for w in words) or title.lower().startswith(("topography", "height"))
+
+
+def gwy_channel_info(chans):
+    """``[{name, field, shape, size, xy_unit, z_unit, height}, ...]`` of :func:`gwy_channels`' fields."""
+    out = []
+    for n, title, df in chans:
+        z_unit, xy_unit = _unit(df, "si_unit_z") or "", _unit(df, "si_unit_xy") or ""
+        try:
+            shape = [int(df["yres"]), int(df["xres"])]
+        except (KeyError, TypeError, ValueError):
+            shape = None
+        size = [df.get("xreal"), df.get("yreal")]
+        out.append({"name": title, "field": f"/{n}/data", "shape": shape,
+                    "size": None if None in size else [float(v) for v in size],
+                    "xy_unit": xy_unit, "z_unit": z_unit, "height": z_unit == "" or is_length_unit(z_unit)})
+    return out
+
+
+def select_gwy_channel(chans, channel, name):
+    """``(number, title, datafield)``: the one titled ``channel`` (or numbered), else the first
+    height channel (a length unit, a Topography/Height/Z title first)."""
+    if channel is None:
+        info = gwy_channel_info(chans)
+        for ok in (lambda i, t: info[i]["height"] and _is_heightish(t), lambda i, t: info[i]["height"]):
+            hit = next((c for i, c in enumerate(chans) if ok(i, c[1])), None)
+            if hit is not None:
+                return hit
+        raise InputError(f"{name}: no height channel (one in a length unit) among "
+                         + ", ".join(f"{c['name']!r} ({c['z_unit'] or 'no unit'})" for c in info))
+    want = str(channel).strip().lower()
+    hits = [c for c in chans if c[1].lower() == want or str(c[0]) == want]
+    if not hits:
+        raise InputError(f"{name}: no channel {channel!r}; channels are "
+                         + ", ".join(f"{t!r} (/{n}/data)" for n, t, _ in chans))
+    return hits[0]
+
+
+def read_gwy(path, size_m=None, channel=None, name=None):
+    """Read one data field of a Gwyddion ``.gwy`` file as a :class:`Specimen`.
+
+    ``name`` names the file in messages (default: the file name).
+    """
+    from .gwy_container import read_gwy_container
 
     p = Path(path)
-    check_file_size(p)
-    with open(p, "rb") as fh:
-        if fh.read(4) != b"GWYP":
-            raise InputError(f"{p.name}: not a Gwyddion .gwy file (no GWYP magic); expected a file "
-                             f"saved by Gwyddion or gwyfile")
+    fname = name or p.name
+    container = read_gwy_container(p, name=fname)          # bounded, linear; gwyfile's objects
     try:
-        container = gwyfile.load(str(p))
         chans = gwy_channels(container)
-    except Exception as exc:  # gwyfile fails with assorted errors on bad input
-        raise InputError(f"{p.name}: corrupt or truncated .gwy file ({type(exc).__name__}"
-                         + (f": {str(exc).splitlines()[0]}" if str(exc) else "") + ")") from None
+    except Exception as exc:  # a malformed container (e.g. a title that is an object)
+        raise InputError(f"{fname}: corrupt .gwy file ({type(exc).__name__})") from None
     if not chans:
-        raise InputError(f"{p.name}: no image data field (/N/data) in this .gwy file")
-    if channel is None:
-        num, title, df = chans[0]
-    else:
-        want = str(channel).strip().lower()
-        hits = [c for c in chans if c[1].lower() == want or str(c[0]) == want]
-        if not hits:
-            raise InputError(f"{p.name}: no channel {channel!r}; channels are "
-                             + ", ".join(f"{t!r} (/{n}/data)" for n, t, _ in chans))
-        num, title, df = hits[0]
+        raise InputError(f"{fname}: no image data field (/N/data) in this .gwy file")
+    num, title, df = select_gwy_channel(chans, channel, fname)
     try:
         xres, yres = int(df["xres"]), int(df["yres"])
     except (KeyError, TypeError, ValueError):
-        raise InputError(f"{p.name}: data field /{num}/data has no valid xres/yres") from None
-    check_shape((yres, xres), f"{p.name} /{num}/data")
+        raise InputError(f"{fname}: data field /{num}/data has no valid xres/yres") from None
+    check_shape((yres, xres), f"{fname} /{num}/data")
     raw = np.asarray(df.get("data", np.zeros(0)))
     if raw.size != xres * yres:
-        raise InputError(f"{p.name}: data field /{num}/data holds {raw.size} values, not "
+        raise InputError(f"{fname}: data field /{num}/data holds {raw.size} values, not "
                          f"xres x yres = {xres} x {yres}: corrupt file")
     meta = {"format": "gwy", "field": f"/{num}/data", "title": title,
             "channels": [t for _, t, _ in chans]}
@@ -93,19 +126,19 @@ def read_gwy(path, size_m=None, channel=None):
     xy_unit = _unit(df, "si_unit_xy")
     meta["z_unit"] = z_unit if z_unit else "(none: metres assumed)"
     meta["xy_unit"] = xy_unit if xy_unit else "(none: metres assumed)"
-    zf = length_factor(z_unit, f"{p.name} channel {title!r}")
-    xyf = length_factor(xy_unit, f"{p.name} lateral size")
+    zf = length_factor(z_unit, f"{fname} channel {title!r}")
+    xyf = length_factor(xy_unit, f"{fname} lateral size")
     z = np.array(raw, dtype=np.float64).reshape(yres, xres) * zf
-    check_heights(z, f"{p.name} channel {title!r}")
+    check_heights(z, f"{fname} channel {title!r}")
     xreal, yreal = df.get("xreal"), df.get("yreal")
     if xreal is None or yreal is None:
         if size_m is None:
-            raise InputError(f"{p.name}: data field /{num}/data has no xreal/yreal; give the "
+            raise InputError(f"{fname}: data field /{num}/data has no xreal/yreal; give the "
                              f"physical size (size_m)")
         xs, ys = physical_size(size_m, (yres, xres))
         meta["size_from"] = "argument"
     else:
-        xs, ys = override_size(p, size_m, float(xreal) * xyf, float(yreal) * xyf, (yres, xres), meta)
+        xs, ys = override_size(fname, size_m, float(xreal) * xyf, float(yreal) * xyf, (yres, xres), meta)
     for k in ("xoff", "yoff"):
         if df.get(k) is not None:
             meta[k + "_m"] = float(df[k]) * xyf

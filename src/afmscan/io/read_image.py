@@ -1,7 +1,9 @@
 """Readers for files without height units or physical size: PNG, TIFF and NPY.
 
 PNG/TIFF
-    8- or 16-bit (also 1/2/4-bit PNG), grey, grey + alpha, RGB, RGBA or palette. Colour is turned
+    8- or 16-bit (also 1/2/4-bit PNG), grey, grey + alpha, RGB, RGBA or palette, decoded by Pillow
+    (16-bit colour PNGs, which Pillow truncates to 8 bits, by imagecodecs from the ``formats`` extra);
+    TIFF by tifffile. Colour is turned
     into luminance with the **Rec. 601** weights ``Y = 0.299 R + 0.587 G + 0.114 B`` (what PIL's
     ``convert("L")`` and most image tools use; a false-colour height image cannot be inverted this
     way: export heights in grey). Alpha is ignored. ``channel`` may pick ``"red"``, ``"green"`` or
@@ -35,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._shared.budget import check_budget
 from .._shared.errors import InputError
 from .._shared.validate import MAX_PIXELS, check_shape
 from .specimen import (DEFAULT_Z_RANGE_M, Specimen, check_file_size, check_heights,
@@ -152,58 +155,23 @@ def _png_header(p):
     return w, h, depth, ctype, interlace
 
 
-def _unfilter(rows, bpp):
-    """Undo PNG row filters (rows: (height, 1 + stride) uint8) -> (height, stride) uint8."""
-    h, n = rows.shape[0], rows.shape[1] - 1
-    out = np.zeros((h, n), np.uint8)
-    prev = np.zeros(n, np.int32)
-    for y in range(h):
-        f, line = rows[y, 0], rows[y, 1:].astype(np.int32)
-        if f == 0:
-            cur = line
-        elif f == 1:
-            cur = (np.cumsum(line.reshape(-1, bpp), axis=0) & 0xFF).ravel()
-        elif f == 2:
-            cur = (line + prev) & 0xFF
-        elif f in (3, 4):
-            cur = np.zeros(n, np.int32)
-            for i in range(n):  # sequential by nature (rare path: 16-bit colour PNG only)
-                a = cur[i - bpp] if i >= bpp else 0
-                b = prev[i]
-                if f == 3:
-                    pred = (a + b) >> 1
-                else:
-                    c = prev[i - bpp] if i >= bpp else 0
-                    pa, pb, pc = abs(b - c), abs(a - c), abs(a + b - 2 * c)
-                    pred = a if (pa <= pb and pa <= pc) else (b if pb <= pc else c)
-                cur[i] = (line[i] + pred) & 0xFF
-        else:
-            raise InputError(f"corrupt PNG (unknown row filter {f} in row {y})")
-        out[y] = cur
-        prev = cur
-    return out
-
-
-def _decode_png16(p, w, h, ctype):
-    """Decode a non-interlaced 16-bit grey+alpha/RGB/RGBA PNG (which PIL truncates to 8 bits)."""
-    data = p.read_bytes()
-    idat = b"".join(payload for t, payload in _png_chunks(data, p.name) if t == b"IDAT")
+def _decode_png16_colour(p, w, h, ctype):
+    """A 16-bit grey+alpha/RGB/RGBA PNG, which Pillow truncates to 8 bits, through imagecodecs
+    (libpng; in the ``formats`` extra). The output size is the header's, checked before."""
     try:
-        raw = zlib.decompress(idat)
-    except zlib.error as exc:
-        raise InputError(f"{p.name}: corrupt or truncated PNG image data ({exc})") from None
-    samples = {0: 1, 2: 3, 4: 2, 6: 4}[ctype]
-    bpp = 2 * samples
-    stride = w * bpp
-    need = h * (stride + 1)
-    if len(raw) < need:
-        raise InputError(f"{p.name}: truncated PNG image data ({len(raw)} of {need} bytes)")
-    rows = np.frombuffer(raw, np.uint8, count=need).reshape(h, stride + 1)
+        import imagecodecs
+    except ImportError:
+        raise InputError(f"{p.name}: a 16-bit colour PNG (Pillow reads it only as 8 bits); install the "
+                         f"formats extra (pip install 'afmscan[formats]') or save it as 16-bit greyscale") from None
     try:
-        out = _unfilter(rows, bpp)
-    except ValueError as exc:
-        raise InputError(f"{p.name}: {exc}") from None
-    return out.view(">u2").reshape(h, w, samples).astype(np.uint16)
+        arr = imagecodecs.png_decode(p.read_bytes())
+    except Exception as exc:   # imagecodecs raises its own PngError and others on corrupt data
+        raise InputError(f"{p.name}: corrupt or truncated PNG image data ({type(exc).__name__})") from None
+    samples = {2: 3, 4: 2, 6: 4}[ctype]
+    if arr.shape[:2] != (h, w) or arr.dtype != np.uint16:
+        raise InputError(f"{p.name}: corrupt PNG (decoded {arr.shape} {arr.dtype}, the header says {h} x {w} "
+                         f"x {samples} 16-bit)")
+    return arr.reshape(h, w, -1)
 
 
 def read_png(path, size_m=None, z_range_m=None, channel=None):
@@ -214,12 +182,13 @@ def read_png(path, size_m=None, z_range_m=None, channel=None):
     check_file_size(p)
     w, h, depth, ctype, interlace = _png_header(p)
     check_shape((h, w), p.name)
+    samples = {0: 1, 2: 3, 3: 4, 4: 2, 6: 4}[ctype]
+    # decoded samples (2 bytes) + their float64 copies and the height plane (Pillow and imagecodecs
+    # decode into exactly the header's size, so this bounds a decompression bomb)
+    check_budget(h * w * (samples * 10 + 24), 0, f"{p.name} ({w} x {h} px, {samples} samples of {depth} bits)")
     meta = {"format": "png", "bit_depth": depth, "colour_type": ctype}
     if depth == 16 and ctype in (2, 4, 6):
-        if interlace:
-            raise InputError(f"{p.name}: interlaced 16-bit colour PNGs are not supported; save it "
-                             f"non-interlaced or as 16-bit greyscale")
-        arr = _decode_png16(p, w, h, ctype)
+        arr = _decode_png16_colour(p, w, h, ctype)
         gwy_keys = {}
         for t, payload in _png_chunks(p.read_bytes(), p.name):
             if t == b"tEXt" and b"\0" in payload:
@@ -258,7 +227,7 @@ def read_tiff(path, size_m=None, z_range_m=None, channel=None):
 
     def bad(exc):
         why = f"{type(exc).__name__}: {str(exc).splitlines()[0]}" if str(exc) else type(exc).__name__
-        return ValueError(f"{p.name}: corrupt or truncated TIFF ({why})")
+        return InputError(f"{p.name}: corrupt or truncated TIFF ({why})")
 
     log = logging.getLogger("tifffile")
     level = log.level
@@ -280,6 +249,13 @@ def read_tiff(path, size_m=None, z_range_m=None, channel=None):
         planar = len(shape) == 3 and shape[0] in (3, 4) and shape[2] not in (1, 2, 3, 4)
         rows, cols = (shape[1], shape[2]) if planar else (shape[0], shape[1])
         check_shape((rows, cols), p.name)
+        n_samples = int(np.prod(shape, dtype=np.int64)) // (rows * cols)
+        if n_samples > 4:
+            raise InputError(f"{p.name}: TIFF image of shape {shape} has {n_samples} samples per pixel; expected "
+                             f"grey, RGB or RGBA")
+        # the decoded page (tifffile decodes into the header's shape) and its float64 copies
+        check_budget(rows * cols * (n_samples * (getattr(page.dtype, "itemsize", 8) + 16) + 24), 0,
+                     f"{p.name} ({cols} x {rows} px, {n_samples} samples of {page.dtype})")
         try:
             arr = page.asarray()
             cmap = page.colormap if int(page.photometric) == 3 else None

@@ -4,11 +4,15 @@ Layout (as read by Gwyddion's ``mifile`` module, which this follows): an ASCII h
 whose first 14 characters are the key and the rest the value (``fileType Image``, ``xPixels``,
 ``yPixels``, ``xLength``, ``yLength`` in metres...); each ``bufferLabel`` line opens a buffer
 whose own keys follow (``trace``, ``bufferUnit``, ``bufferRange``); the line ``data ASCII``
-(one integer per line) or ``data BINARY`` (little-endian int16) ends the header, and the buffers
-follow one after the other, ``yPixels`` lines of ``xPixels`` values each.
+(one integer per line), ``data BINARY`` (little-endian int16) or ``data BINARY_32``
+(little-endian int32) ends the header, and the buffers follow one after the other, ``yPixels``
+lines of ``xPixels`` values each.
 
-Heights: ``raw / 32768 * bufferRange`` in ``bufferUnit`` (``um`` for Topography), converted to
-metres. The stored lines run from the bottom of the image up; like Gwyddion, the rows are flipped
+Heights: ``raw / 2**15 * bufferRange`` (int16 and ASCII) or ``raw / 2**31 * bufferRange``
+(``BINARY_32``) in ``bufferUnit`` (``um`` for Topography), converted to metres: full scale is
+``bufferRange``, as in Gwyddion's ``mifile`` (which agrees for BINARY and BINARY_32) and Magni's
+reader. (The Gwyddion converter bundled with gwyddionpy 0.1 scales ASCII files 1.379 times
+larger than its own BINARY reading of the same numbers; afmscan keeps one scale for all modes.) The stored lines run from the bottom of the image up; like Gwyddion, the rows are flipped
 so that row 0 is the top. Default channel: the first ``Topography`` buffer (trace); ``channel``
 selects another by its label (``"Topography (retrace)"`` for a retrace buffer of the same label).
 Buffers whose unit is not a length (``Raw Defl``, ``Sum``, ``Deflection`` are in V) are refused.
@@ -20,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._shared.budget import check_budget
 from .._shared.errors import InputError
 from .._shared.validate import check_shape
 from .specimen import (Specimen, check_file_size, check_heights, is_length_unit, length_factor,
@@ -30,13 +35,18 @@ __all__ = ["read_mi", "mi_header"]
 _KEY_LEN = 14
 _MAX_HEADER = 4 << 20
 _HEIGHT_LABELS = ("topography", "height", "z")
+#: ``data`` line value -> (mode, bytes per value, full-scale count)
+_MODES = {"ASCII": ("ascii", None, 2.0 ** 15), "BINARY": ("binary", 2, 2.0 ** 15), "": ("binary", 2, 2.0 ** 15),
+          "BINARY_32": ("binary_32", 4, 2.0 ** 31)}
+#: memory of the ASCII parse per byte of text (a list of small bytes objects): for the budget
+_ASCII_BYTES_PER_CHAR = 8
 
 
 def mi_header(p):
     """``(globals, buffers, data_offset, mode)`` of a PicoView image file.
 
     ``buffers`` is a list of dicts (``label``, ``name``, ``unit``, ``range``, ``trace`` and the
-    buffer's other keys); ``mode`` is ``"ascii"`` or ``"binary"``.
+    buffer's other keys); ``mode`` is ``"ascii"``, ``"binary"`` (int16) or ``"binary_32"``.
     """
     p = Path(p)
     with open(p, "rb") as fh:
@@ -56,9 +66,10 @@ def mi_header(p):
         pos = nl + 1
         key, value = line[:_KEY_LEN].strip(), line[_KEY_LEN:].strip()
         if key == "data":
-            mode = {"ASCII": "ascii", "BINARY": "binary", "": "binary"}.get(value.upper())
-            if mode is None:
-                raise InputError(f"{p.name}: unknown .mi data mode {value!r}; expected ASCII or BINARY")
+            if value.upper() not in _MODES:
+                raise InputError(f"{p.name}: unknown .mi data mode {value!r}; afmscan reads ASCII, BINARY "
+                                 f"and BINARY_32")
+            mode = _MODES[value.upper()][0]
             break
         if key == "bufferLabel":
             cur = {"label": value}
@@ -89,11 +100,17 @@ def read_mi(path, size_m=None, channel=None):
 
     def gnum(key, kind=float):
         try:
-            return kind(float(glob[key])) if kind is int else kind(glob[key])
+            v = float(glob[key])
+            if kind is int:
+                if v != int(v):
+                    raise ValueError
+                return int(v)
+            return v
         except KeyError:
             raise InputError(f"{p.name}: .mi header lacks {key}") from None
-        except ValueError:
-            raise InputError(f"{p.name}: .mi header {key} = {glob[key]!r} is not a number") from None
+        except (ValueError, OverflowError):
+            what = "a whole number" if kind is int else "a finite number"
+            raise InputError(f"{p.name}: .mi header {key} = {glob[key]!r} is not {what}") from None
 
     xres, yres = gnum("xPixels", int), gnum("yPixels", int)
     check_shape((yres, xres), p.name)
@@ -116,13 +133,15 @@ def read_mi(path, size_m=None, channel=None):
         raise InputError(f"{p.name}: buffer {buf['name']!r} has no valid bufferRange "
                          f"({buf.get('bufferRange')!r}); cannot scale its heights")
     n_px = xres * yres
-    if mode == "binary":
-        need = 2 * n_px * len(buffers)
+    _, width, full_scale = next(v for v in _MODES.values() if v[0] == mode)
+    if mode != "ascii":
+        need = width * n_px * len(buffers)
         if size - start < need:
             raise InputError(f"{p.name}: truncated .mi: {size - start} data bytes, {len(buffers)} buffers "
-                             f"of {xres} x {yres} int16 need {need}")
-        raw = np.fromfile(p, dtype="<i2", count=n_px, offset=start + 2 * n_px * idx)
+                             f"of {xres} x {yres} int{8 * width} need {need}")
+        raw = np.fromfile(p, dtype=f"<i{width}", count=n_px, offset=start + width * n_px * idx)
     else:
+        check_budget((size - start) * _ASCII_BYTES_PER_CHAR, 0, f"{p.name} ({size - start} bytes of ASCII data)")
         with open(p, "rb") as fh:
             fh.seek(start)
             tokens = fh.read().split()
@@ -132,10 +151,10 @@ def read_mi(path, size_m=None, channel=None):
                              f"of {xres} x {yres} need {need}")
         try:
             raw = np.array(tokens[n_px * idx:n_px * (idx + 1)]).astype(np.int64)
-        except ValueError:
+        except (ValueError, OverflowError):
             raise InputError(f"{p.name}: corrupt .mi: non-integer values in the ASCII data of buffer "
                              f"{buf['name']!r}") from None
-    z = raw.astype(np.float64).reshape(yres, xres)[::-1] * (buf["range"] / 32768.0 * zf)
+    z = raw.astype(np.float64).reshape(yres, xres)[::-1] * (buf["range"] / full_scale * zf)
     check_heights(z, f"{p.name} buffer {buf['name']!r}")
     meta = {"format": "mi", "data_mode": mode, "buffers": names, "buffer_unit": buf["unit"],
             "buffer_range": buf["range"], "trace": buf["trace"], "rows_flipped": True,

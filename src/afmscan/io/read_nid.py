@@ -22,6 +22,7 @@ are refused.
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -78,38 +79,48 @@ def nid_header(p):
         n_groups = int(ds.get("GroupCount", "0"))
     except ValueError:
         raise InputError(f"{p.name}: corrupt .nid header (GroupCount = {ds.get('GroupCount')!r})") from None
+    # walk the Gr{i}-Ch{j} keys that exist, in (group, channel) order, instead of looping over the
+    # counts: a hostile GroupCount of 1e9 in an 8 KB file then costs nothing
+    present = {}
+    for key, value in ds.items():
+        m = re.fullmatch(r"Gr(\d+)-Ch(\d+)", key)
+        if m:
+            present[(int(m.group(1)), int(m.group(2)))] = value
+    counts = {}
     blocks, offset = [], 0
-    for i in range(n_groups):
-        try:
-            n_ch = int(ds.get(f"Gr{i}-Count", "0"))
-        except ValueError:
-            raise InputError(f"{p.name}: corrupt .nid header (Gr{i}-Count)") from None
-        for j in range(n_ch):
-            sec_name = ds.get(f"Gr{i}-Ch{j}")
-            if sec_name is None:
-                continue
-            sec = sections.get(sec_name)
-            if sec is None:
-                raise InputError(f"{p.name}: corrupt .nid header (Gr{i}-Ch{j} names missing section "
-                                 f"[{sec_name}])")
+    for (i, j) in sorted(present):
+        if i >= n_groups:
+            continue
+        if i not in counts:
             try:
-                b = {"section": sec_name, "points": int(sec["Points"]), "lines": int(sec["Lines"]),
-                     "bits": int(sec.get("SaveBits", "16"))}
-            except (KeyError, ValueError):
-                raise InputError(f"{p.name}: corrupt .nid section [{sec_name}] (Points/Lines/SaveBits)") from None
-            if b["bits"] not in (8, 16, 32) or b["points"] < 0 or b["lines"] < 0:
-                raise InputError(f"{p.name}: .nid section [{sec_name}] has SaveBits {b['bits']}, "
-                                 f"Points {b['points']}, Lines {b['lines']}; supported: 8/16/32 bits")
-            b["signed"] = sec.get("SaveSign", "Signed").lower() != "unsigned"
-            b["order"] = "<" if sec.get("SaveOrder", "Intel").lower() == "intel" else ">"
-            b["mode"] = sec.get("SaveMode", "Binary")
-            frame = sec.get("Frame", ds.get(f"Gr{i}-Name", f"group {i}"))
-            b["name"] = f"{frame}/{sec.get('Dim2Name', f'channel {j}')}"
-            b["frame"], b["dim2name"] = frame, sec.get("Dim2Name", f"channel {j}")
-            b.update({k: sec[k] for k in sec if k.startswith("Dim")})
-            b["offset"] = offset
-            offset += b["points"] * b["lines"] * b["bits"] // 8
-            blocks.append(b)
+                counts[i] = int(ds.get(f"Gr{i}-Count", "0"))
+            except ValueError:
+                raise InputError(f"{p.name}: corrupt .nid header (Gr{i}-Count)") from None
+        if j >= counts[i]:
+            continue
+        sec_name = present[(i, j)]
+        sec = sections.get(sec_name)
+        if sec is None:
+            raise InputError(f"{p.name}: corrupt .nid header (Gr{i}-Ch{j} names missing section "
+                             f"[{sec_name}])")
+        try:
+            b = {"section": sec_name, "points": int(sec["Points"]), "lines": int(sec["Lines"]),
+                 "bits": int(sec.get("SaveBits", "16"))}
+        except (KeyError, ValueError):
+            raise InputError(f"{p.name}: corrupt .nid section [{sec_name}] (Points/Lines/SaveBits)") from None
+        if b["bits"] not in (8, 16, 32) or b["points"] < 0 or b["lines"] < 0:
+            raise InputError(f"{p.name}: .nid section [{sec_name}] has SaveBits {b['bits']}, "
+                             f"Points {b['points']}, Lines {b['lines']}; supported: 8/16/32 bits")
+        b["signed"] = sec.get("SaveSign", "Signed").lower() != "unsigned"
+        b["order"] = "<" if sec.get("SaveOrder", "Intel").lower() == "intel" else ">"
+        b["mode"] = sec.get("SaveMode", "Binary")
+        frame = sec.get("Frame", ds.get(f"Gr{i}-Name", f"group {i}"))
+        b["name"] = f"{frame}/{sec.get('Dim2Name', f'channel {j}')}"
+        b["frame"], b["dim2name"] = frame, sec.get("Dim2Name", f"channel {j}")
+        b.update({k: sec[k] for k in sec if k.startswith("Dim")})
+        b["offset"] = offset
+        offset += b["points"] * b["lines"] * b["bits"] // 8
+        blocks.append(b)
     if not blocks:
         raise InputError(f"{p.name}: .nid header lists no data channels ([DataSet] Gr*-Ch*)")
     return sections, blocks, end + 2

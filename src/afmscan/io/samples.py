@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import csv
+import io
 import os
 
 import numpy as np
@@ -16,7 +17,8 @@ import numpy as np
 from .._shared.errors import InputError
 from .._shared.fileio import atomic_open
 
-__all__ = ["SAMPLE_COLUMNS", "CSV_COLUMNS", "write_samples_csv", "read_samples"]
+__all__ = ["SAMPLE_COLUMNS", "CSV_COLUMNS", "write_samples_csv", "write_samples_xyz", "samples_xyz",
+           "read_samples"]
 
 #: ``row``/``col``: measured position (pixel units, fractional); ``height``: metres;
 #: ``true_*``: where the stage really was; ``planned_*``: the pixel the plan asked for;
@@ -50,20 +52,74 @@ def write_samples_csv(path, samples, force=False):
             w.writerow([f"{v:.10g}" if k not in ("target",) else str(int(v)) for k, v in zip(SAMPLE_COLUMNS, rec)])
 
 
-def _read_csv(path):
-    with open(path, newline="", encoding="utf-8-sig") as f:
-        reader = csv.reader(f)
+#: Bytes of memory one CSV sample costs while it is parsed (a list of three floats), for the budget.
+_CSV_BYTES_PER_ROW = 120
+#: Longest CSV field accepted (a number is at most a few dozen characters).
+_CSV_MAX_FIELD = 1 << 16
+
+
+def samples_xyz(samples, pixel_size_m):
+    """The ``(n, 3)`` array ``x, y, z`` in metres of a scan's measured samples.
+
+    ``x = (col + 0.5) dx`` and ``y = (row + 0.5) dy`` from the measured (fractional) pixel
+    position, with the origin at the top-left corner of the image and y growing downwards
+    (Gwyddion's data-field coordinates, row 0 at the top), so that rasterising the points in
+    Gwyddion puts them back on the image's pixels; ``z = height_m``.
+    """
+    dy, dx = (pixel_size_m, pixel_size_m) if np.ndim(pixel_size_m) == 0 else pixel_size_m
+    row = np.asarray(samples["row"], float)
+    col = np.asarray(samples["col"], float)
+    return np.column_stack([(col + 0.5) * float(dx), (row + 0.5) * float(dy),
+                            np.asarray(samples["height_m"], float)])
+
+
+def write_samples_xyz(path, samples, pixel_size_m, force=False):
+    """Write a scan's samples as Gwyddion XYZ text (``x y z`` in metres per line), atomically.
+
+    Gwyddion imports it with File > Open, "XYZ data" (then rasterises the points onto a grid);
+    see :func:`samples_xyz` for the coordinates. Two ``#`` comment lines head the file.
+    """
+    xyz = samples_xyz(samples, pixel_size_m)
+    with atomic_open(path, "w", overwrite=force, newline="\n") as fh:
+        fh.write("# afmscan samples: x y z in metres at the measured positions (origin: top-left corner, "
+                 "y downwards)\n")
+        fh.write(f"# {len(xyz)} points\n")
+        np.savetxt(fh, xyz, fmt="%.9e", delimiter=" ")
+
+
+def _read_csv(path, channel=None):
+    import os as _os
+
+    from .._shared.budget import check_budget
+
+    height_col = (channel or "height").strip().lower()
+    size = _os.path.getsize(path)
+    # a row is at least "r,c,h\n" (6 bytes)
+    check_budget(size / 6 * _CSV_BYTES_PER_ROW, 0, f"{path} ({size} bytes, up to {size // 6} samples)")
+    raw = open(path, "rb").read()
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw[:exc.start].count(b"\n") + 1
+        raise InputError(f"{path}, line {line}: not UTF-8 text (byte 0x{raw[exc.start]:02x}); save the "
+                         f"samples as a UTF-8 or ASCII CSV") from None
+    del raw
+    old_limit = csv.field_size_limit(_CSV_MAX_FIELD)
+    lineno = 1
+    try:
+        reader = csv.reader(io.StringIO(text, newline=""))
         try:
             header = next(reader)
         except StopIteration:
             raise InputError(f"{path}: empty file, expected a header with columns "
-                             f"{', '.join(CSV_COLUMNS)}") from None
+                             f"row, col, {height_col}") from None
         names = [h.strip().lower() for h in header]
-        missing = [c for c in CSV_COLUMNS if c not in names]
+        need = ("row", "col", height_col)
+        missing = [c for c in need if c not in names]
         if missing:
             raise InputError(f"{path}: missing column(s) {', '.join(missing)} "
                              f"(found: {', '.join(names) or 'none'})")
-        use = [names.index(c) for c in CSV_COLUMNS]
+        use = [names.index(c) for c in need]
         data = []
         for lineno, rec in enumerate(reader, start=2):
             if not rec or all(not x.strip() for x in rec):
@@ -71,25 +127,70 @@ def _read_csv(path):
             try:
                 data.append([float(rec[i]) for i in use])
             except (IndexError, ValueError):
-                raise InputError(f"{path}, line {lineno}: cannot read row, col and height "
+                raise InputError(f"{path}, line {lineno}: cannot read row, col and {height_col} "
                                  f"as numbers") from None
+    except csv.Error as exc:
+        raise InputError(f"{path}, line {reader.line_num}: not a valid CSV ({exc}); a field is at most "
+                         f"{_CSV_MAX_FIELD} characters") from None
+    finally:
+        csv.field_size_limit(old_limit)
     if not data:
         raise InputError(f"{path}: no samples after the header")
     arr = np.asarray(data, dtype=np.float64)
     return arr[:, 2], arr[:, 0], arr[:, 1], None
 
 
-def _read_npz(path):
+def _npz_member_header(zf, member, path):
+    """(shape, dtype) of one array of an .npz from its .npy header, before decompressing it."""
+    try:
+        with zf.open(member) as fh:
+            version = np.lib.format.read_magic(fh)
+            reader = np.lib.format.read_array_header_1_0 if version == (1, 0) else \
+                np.lib.format.read_array_header_2_0
+            shape, _fortran, dtype = reader(fh)
+    except Exception as exc:
+        raise InputError(f"{path}: array {member!r} is not a valid .npy member ({type(exc).__name__})") from None
+    return tuple(shape), dtype
+
+
+def _read_npz(path, channel=None):
+    import zipfile
+
+    from .._shared.budget import check_budget
+    from .._shared.validate import check_shape
+
+    values_key = channel or "values"
+    try:
+        zf = zipfile.ZipFile(path)
+    except (zipfile.BadZipFile, OSError, ValueError) as exc:
+        raise InputError(f"{path}: not a readable .npz file ({type(exc).__name__})") from None
+    with zf:
+        files = [n[:-4] for n in zf.namelist() if n.endswith(".npy")]
+        if "mask" not in files or values_key not in files:
+            raise InputError(f"{path}: an .npz needs arrays 'mask' and {values_key!r} "
+                             f"(found: {', '.join(files) or 'none'})")
+        # sizes from the headers first: a small zipped file can inflate to gigabytes
+        total = 0
+        for key in ("mask", values_key):
+            shape, dtype = _npz_member_header(zf, key + ".npy", path)
+            if dtype.hasobject:
+                raise InputError(f"{path}: {key!r} holds Python objects; save plain arrays")
+            if key == "mask":
+                if len(shape) != 2:
+                    raise InputError(f"{path}: 'mask' must be a 2-D boolean array, got shape {shape}")
+                check_shape(shape, f"{path} 'mask'")
+            total += int(np.prod(shape, dtype=np.float64)) * (dtype.itemsize + 8)
+        check_budget(total * 2, 0, f"{path} (mask and {values_key!r} of {total} bytes decoded)")
     try:
         z = np.load(path, allow_pickle=False)
     except Exception as exc:
         raise InputError(f"{path}: not a readable .npz file ({type(exc).__name__})") from None
     with z:
-        if "mask" not in z.files or "values" not in z.files:
-            raise InputError(f"{path}: an .npz needs arrays 'mask' and 'values' "
-                             f"(found: {', '.join(z.files) or 'none'})")
-        mask = np.asarray(z["mask"])
-        vals = np.asarray(z["values"], dtype=np.float64)
+        try:
+            mask = np.asarray(z["mask"])
+            vals = np.asarray(z[values_key], dtype=np.float64)
+        except (ValueError, TypeError, OSError, EOFError, zipfile.BadZipFile) as exc:
+            raise InputError(f"{path}: corrupt .npz member ({type(exc).__name__})") from None
     if mask.ndim != 2 or mask.dtype != bool:
         raise InputError(f"{path}: 'mask' must be a 2-D boolean array, got {mask.dtype} {mask.shape}")
     rows, cols = np.nonzero(mask)
@@ -98,16 +199,19 @@ def _read_npz(path):
     elif vals.ndim == 1 and vals.size == rows.size:
         pass
     else:
-        raise InputError(f"{path}: 'values' must be shaped like 'mask' {mask.shape} or be 1-D "
+        raise InputError(f"{path}: {values_key!r} must be shaped like 'mask' {mask.shape} or be 1-D "
                          f"with one value per True pixel ({rows.size}), got {vals.shape}")
     return vals, rows.astype(np.float64), cols.astype(np.float64), mask.shape
 
 
-def read_samples(path):
+def read_samples(path, channel=None):
     """Read measured heights and where they were taken.
 
     Parameters
     ----------
+    channel : str, optional
+        The CSV column (default ``height``) or the NPZ array (default ``values``) that holds
+        the heights, e.g. a second channel recorded beside the first.
     path : str or os.PathLike
         ``.csv`` with a header naming the columns ``row``, ``col`` (pixel units, fractional
         allowed) and ``height`` (metres), in any order; other columns are ignored.
@@ -135,7 +239,7 @@ def read_samples(path):
         raise FileNotFoundError(f"no such samples file: {path}")
     ext = os.path.splitext(path)[1].lower()
     if ext == ".csv":
-        return _read_csv(path)
+        return _read_csv(path, channel)
     if ext == ".npz":
-        return _read_npz(path)
+        return _read_npz(path, channel)
     raise InputError(f"{path}: samples must be a .csv (row, col, height) or .npz (mask, values) file")

@@ -7,7 +7,8 @@ physical area of ``x_size_m`` (width) by ``y_size_m`` (height). Pixels may be no
 
 ``read_specimen`` dispatches on the file extension to one reader per format
 (``read_image``: PNG/TIFF/NPY; ``read_gwy``: Gwyddion ``.gwy`` and ``.gsf``; ``read_mi``:
-Agilent/Keysight PicoView ``.mi``; ``read_nid``: Nanosurf ``.nid``). Every reader refuses bad
+Agilent/Keysight PicoView ``.mi``; ``read_nid``: Nanosurf ``.nid``); every other extension goes
+to ``read_gwyddion`` (gwyddionpy and Gwyddion's converter, the ``formats`` extra). Every reader refuses bad
 input with a one-line ``ValueError`` naming the problem and what would be valid; the limits are
 the module constants below. See ``docs/formats.md``.
 """
@@ -239,7 +240,10 @@ def read_specimen(path, size_m=None, z_range_m=None, channel=None):
     Parameters
     ----------
     path : str or Path
-        ``.png``, ``.tif``/``.tiff``, ``.npy``, ``.gwy``, ``.gsf``, ``.mi`` or ``.nid``.
+        ``.png``, ``.tif``/``.tiff``, ``.npy``, ``.gwy``, ``.gsf``, ``.mi`` or ``.nid`` (native
+        readers), or any other format Gwyddion reads (``.jpk``, ``.stp``, ``.spm``, ``.ibw``...)
+        through gwyddionpy when the ``formats`` extra is installed
+        (:mod:`afmscan.io.read_gwyddion`).
     size_m : float or (float, float), optional
         Physical width (height from the aspect ratio: square pixels) or ``(width, height)`` in
         metres, for files that carry no physical size (PNG/TIFF/NPY; default
@@ -253,7 +257,8 @@ def read_specimen(path, size_m=None, z_range_m=None, channel=None):
     channel : str, optional
         Channel to read: ``.gwy`` data field title, ``.mi`` buffer label, ``.nid`` channel
         (``"Topography"`` or ``"Scan backward/Topography"``), PNG/TIFF colour
-        (``"luminance"``, ``"red"``, ``"green"``, ``"blue"``). Default: the height channel.
+        (``"luminance"``, ``"red"``, ``"green"``, ``"blue"``), the channel title Gwyddion gives
+        for other formats (``afmscan info FILE`` lists them). Default: the height channel.
 
     Returns
     -------
@@ -271,9 +276,14 @@ def read_specimen(path, size_m=None, z_range_m=None, channel=None):
         raise InputError(f"{p}: no such file")
     if p.is_dir():
         raise InputError(f"{p} is a directory, not a specimen file")
-    if ext not in _READERS:
-        raise InputError(f"{p.name}: unsupported extension {ext or '(none)'!r}; use one of "
-                         + ", ".join(SUPPORTED_EXTENSIONS))
+    native = ext in _READERS
+    if not native:
+        from .read_gwyddion import gwyddion_available
+
+        if not gwyddion_available():
+            raise InputError(f"{p.name}: afmscan reads {', '.join(SUPPORTED_EXTENSIONS)} natively; for "
+                             f"{ext or 'a file without extension'} (and the other formats Gwyddion reads) install "
+                             f"the formats extra: pip install 'afmscan[formats]'")
     if z_range_m is not None:
         if ext not in _UNITLESS_Z:
             raise InputError(f"{p.name}: z_range_m applies only to PNG/TIFF images (which carry no "
@@ -285,7 +295,7 @@ def read_specimen(path, size_m=None, z_range_m=None, channel=None):
         raise InputError(f"{p.name}: file is empty")
     import importlib
 
-    mod_name, fn_name = _READERS[ext]
+    mod_name, fn_name = _READERS[ext] if native else ("read_gwyddion", "read_gwyddion")
     reader = getattr(importlib.import_module(f"{__package__}.{mod_name}"), fn_name)
     kwargs = {"size_m": size_m, "channel": channel}
     if ext in _UNITLESS_Z:
