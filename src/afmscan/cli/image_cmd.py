@@ -16,6 +16,8 @@ from .options import frequency, length, load_stage, model_option, shape
               help="Image width where the file has no physical size (PNG/TIFF/NPY; default 5um).")
 @click.option("--z-range", default=None, callback=length,
               help="Height range of an 8/16-bit PNG/TIFF (default 100nm).")
+@click.option("--channel", default=None,
+              help="Channel of the file to image (default: its height channel; 'afmscan info FILE' lists them).")
 @click.option("--pattern", type=click.Choice(["mupath", "random", "lines", "raster"]), default="mupath",
               show_default=True)
 @click.option("--fraction", type=float, default=0.1, show_default=True, help="Sampled fraction.")
@@ -41,13 +43,13 @@ from .options import frequency, length, load_stage, model_option, shape
 @click.option("--force", is_flag=True, help="Replace an existing output folder.")
 @click.option("--progress/--no-progress", default=True, show_default=True)
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
-def image_cmd(specimen, size, z_range, pattern, fraction, controller, recon, line_rate, grid, levelling, seed,
+def image_cmd(specimen, size, z_range, channel, pattern, fraction, controller, recon, line_rate, grid, levelling, seed,
               model_path, out_dir, rrd_path, no_rrd, spawn, no_raster, force, progress, as_json):
     """Image SPECIMEN by sub-sampling on the simulated stage: plan, scan, reconstruct, compare."""
     from ..imaging import image_file
 
     run, written, out_dir = image_file(
-        specimen, out_dir, size_m=size, z_range_m=z_range, pattern=pattern, fraction=fraction,
+        specimen, out_dir, size_m=size, z_range_m=z_range, channel=channel, pattern=pattern, fraction=fraction,
         controller=controller, recon=recon, line_rate_Hz=line_rate, seed=seed, shape=grid,
         model=load_stage(model_path), equal_time_raster=not no_raster, levelling=levelling, rrd=not no_rrd,
         rrd_path=rrd_path, force=force, spawn=spawn, progress=progress and not as_json)

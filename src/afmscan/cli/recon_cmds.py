@@ -20,10 +20,12 @@ from .options import length, shape
 @click.option("--lam", type=float, default=None,
               help="Regularisation weight as a fraction of the height range (default: noise / range).")
 @click.option("--noise", default=None, callback=length, help="Known height noise (e.g. 0.2nm).")
+@click.option("--channel", default=None,
+              help="CSV column (default height) or NPZ array (default values) holding the heights.")
 @click.option("--force", is_flag=True, help="Overwrite --out if it exists.")
 @click.option("--list-methods", is_flag=True, help="List the methods and exit.")
 @click.option("--json", "as_json", is_flag=True, help="Print the facts as JSON.")
-def reconstruct_cmd(samples, grid, method, out, pixel_size, lam, noise, force, list_methods, as_json):
+def reconstruct_cmd(samples, grid, method, out, pixel_size, lam, noise, channel, force, list_methods, as_json):
     """Rebuild a full image from sub-sampled heights.
 
     SAMPLES is a CSV with columns row, col (pixel units, fractional allowed) and height
@@ -40,7 +42,7 @@ def reconstruct_cmd(samples, grid, method, out, pixel_size, lam, noise, force, l
         return
     if not samples:
         raise InputError("give the SAMPLES file (CSV row,col,height or NPZ mask,values)")
-    facts = reconstruct_file(samples, out, grid, method, pixel_size, lam, noise, force)
+    facts = reconstruct_file(samples, out, grid, method, pixel_size, lam, noise, force, channel=channel)
     if as_json:
         print_json(facts)
         return

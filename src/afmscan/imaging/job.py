@@ -20,7 +20,7 @@ def default_out_dir(specimen_path):
 def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, pattern="mupath", fraction=0.1,
                controller="mpc", recon=None, line_rate_Hz=1.0, seed=0, shape=None, model=None,
                equal_time_raster=True, levelling="plane", rrd=True, rrd_path=None, force=False, spawn=False,
-               progress=False):
+               progress=False, channel=None):
     """Image the specimen in a file and write the run's folder.
 
     Every argument is checked, and every output path, before the specimen is read or
@@ -35,6 +35,8 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
         Default :func:`default_out_dir`.
     size_m, z_range_m : float, optional
         For files without a physical size / height unit (PNG, TIFF, NPY).
+    channel : str, optional
+        Channel of the file (default: its height channel).
     recon : str, optional
         Reconstruction method (default: the library's).
 
@@ -54,7 +56,7 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
     if pattern != "raster":
         check_fraction(fraction, "--fraction")
     out_dir = check_outputs(out_dir or default_out_dir(specimen_path), rrd_path, force)
-    spec = read_specimen(specimen_path, size_m=size_m, z_range_m=z_range_m)
+    spec = read_specimen(specimen_path, size_m=size_m, z_range_m=z_range_m, channel=channel)
     run = image_specimen(spec, pattern, fraction, controller, recon, line_rate_Hz, seed, shape, model,
                          equal_time_raster=equal_time_raster, levelling=levelling, progress=progress)
     written = write_outputs(run, out_dir, rrd=rrd, rrd_path=rrd_path, force=force, spawn=spawn)

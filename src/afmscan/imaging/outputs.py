@@ -12,8 +12,41 @@ from .run import ImagingRun
 
 __all__ = ["write_outputs", "check_outputs", "OUTPUT_FILES"]
 
-OUTPUT_FILES = ("reconstruction.png", "reconstruction.npy", "reconstruction.gwy", "samples.csv",
+OUTPUT_FILES = ("reconstruction.png", "reconstruction.npy", "reconstruction.gwy", "samples.csv", "samples.xyz",
                 "report.json", "report.md", "run.rrd")
+
+#: Free space an output folder needs before a run starts (the smallest run's files, with room to spare).
+MIN_FREE_BYTES = 32 << 20
+
+
+def _free_bytes(folder):
+    import shutil
+
+    try:
+        return shutil.disk_usage(folder).free
+    except OSError:
+        return None
+
+
+def _check_free(folder, need, what):
+    from .._shared.errors import InputError
+
+    free = _free_bytes(folder)
+    if free is not None and free < need:
+        raise InputError(f"{what}: {free / 2**20:.1f} MiB free on its file system, the outputs need about "
+                         f"{need / 2**20:.0f} MiB; free some space or choose another --out")
+
+
+def estimate_output_bytes(run):
+    """Bytes the files of ``run`` take (an upper estimate: images, samples as text, the recording)."""
+    px = int(run.reconstruction_m.size)
+    n = len(run.scan.samples["row"])
+    traj = len(run.scan.trajectory.get("t_s", ())) if isinstance(run.scan.trajectory, dict) else 0
+    return (4 * 8 * px          # .npy, .gwy, the recording's images (float32 x 3)
+            + (1 << 20)         # the PNG figure, report.md/.json
+            + n * (160 + 60)    # samples.csv and samples.xyz as text
+            + traj * 120        # the recording's time series
+            + (4 << 20))
 
 
 def check_outputs(out_dir, rrd_path=None, force=False):
@@ -29,6 +62,7 @@ def check_outputs(out_dir, rrd_path=None, force=False):
     if not os.path.isdir(parent):
         os.makedirs(parent, exist_ok=True)
     check_output(out_dir, overwrite=force, kind="folder", name="--out")
+    _check_free(parent, MIN_FREE_BYTES, f"--out {out_dir}")
     if rrd_path is not None:
         check_output(rrd_path, overwrite=force, name="--rrd")
     return out_dir
@@ -46,10 +80,13 @@ def write_outputs(run: ImagingRun, out_dir, rrd=True, rrd_path=None, force=False
     dict
         Paths written, and a viewer message if ``spawn`` could not open one.
     """
-    from ..io.samples import write_samples_csv
+    from ..io.samples import write_samples_csv, write_samples_xyz
     from ..io.writers import write_gwy, write_npy, write_png
 
     out_dir = check_outputs(out_dir, rrd_path, force)
+    need = estimate_output_bytes(run)
+    # the whole folder before a byte is written: a full disk is one line, not a half-written recording
+    _check_free(os.path.dirname(out_dir), need * (2 if rrd and rrd_path is not None else 1), f"--out {out_dir}")
     written = {}
     viewer_msg = None
     with atomic_dir(out_dir, overwrite=force) as tmp:
@@ -62,6 +99,7 @@ def write_outputs(run: ImagingRun, out_dir, rrd=True, rrd_path=None, force=False
         write_npy(p(tmp, "reconstruction.npy"), z)
         write_gwy(p(tmp, "reconstruction.gwy"), z, run.size_m[0], run.size_m[1], title="Height (reconstruction)")
         write_samples_csv(p(tmp, "samples.csv"), run.scan.samples)
+        write_samples_xyz(p(tmp, "samples.xyz"), run.scan.samples, (dy, dx))
         md = report_markdown(run.report)
         with atomic_open(p(tmp, "report.md"), "w") as fh:
             fh.write(md)

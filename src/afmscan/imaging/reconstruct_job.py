@@ -15,7 +15,7 @@ __all__ = ["reconstruct_file"]
 
 
 def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=None, lam=None, noise_m=None,
-                     force=False):
+                     force=False, channel=None):
     """Rebuild a full image from the heights in ``samples_path`` and write it to ``out``.
 
     Parameters
@@ -35,6 +35,8 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
         compressed-sensing methods only.
     force : bool
         Replace an existing ``out``.
+    channel : str, optional
+        The CSV column (default ``height``) or NPZ array (default ``values``) of the heights.
 
     Returns
     -------
@@ -64,7 +66,7 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
             params["noise_m"] = noise_m
     elif lam is not None or noise_m is not None:
         raise InputError(f"--lam and --noise do not apply to the {method} baseline")
-    values, rows, cols, file_shape = read_samples(samples_path)
+    values, rows, cols, file_shape = read_samples(samples_path, channel)
     if shape is not None:
         shape = check_shape(shape, "--shape")
         if file_shape is not None and tuple(file_shape) != tuple(shape):

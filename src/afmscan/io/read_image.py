@@ -259,8 +259,12 @@ def read_tiff(path, size_m=None, z_range_m=None, channel=None):
         try:
             arr = page.asarray()
             cmap = page.colormap if int(page.photometric) == 3 else None
+            description = page.description or ""
         except Exception as exc:
             raise bad(exc) from None
+    own = _afmscan_tiff_keys(description)
+    if own is not None and arr.ndim == 2 and np.issubdtype(arr.dtype, np.floating):
+        return _own_tiff_specimen(p, arr, own, size_m, z_range_m, channel)
     if planar and arr.ndim == 3:
         arr = np.moveaxis(arr, 0, -1)
     meta = {"format": "tiff", "dtype": str(arr.dtype)}
@@ -287,6 +291,41 @@ def read_tiff(path, size_m=None, z_range_m=None, channel=None):
         plane = plane - lo
         meta["float_min_max"] = [lo, lo + full]
     return _image_specimen(p, plane, full, size_m, z_range_m, channel, meta)
+
+
+#: ImageDescription key of the float TIFFs afmscan writes (heights in metres, with the size)
+TIFF_KEY = "afmscan_height_map"
+
+
+def _afmscan_tiff_keys(description):
+    import json
+
+    if TIFF_KEY not in description:
+        return None
+    try:
+        d = json.loads(description)
+    except ValueError:
+        return None
+    return d if isinstance(d, dict) and d.get(TIFF_KEY) == 1 else None
+
+
+def _own_tiff_specimen(p, arr, keys, size_m, z_range_m, channel):
+    """A float TIFF written by :func:`afmscan.io.writers.write_tiff`: heights and size as stored."""
+    try:
+        zf = length_factor(str(keys.get("z_unit", "m")), f"{p.name} z_unit")
+        xs, ys = float(keys["x_size_m"]), float(keys["y_size_m"])
+    except (KeyError, TypeError, ValueError):
+        raise InputError(f"{p.name}: corrupt afmscan TIFF description (needs x_size_m, y_size_m)") from None
+    if channel not in (None, "height", keys.get("channel")):
+        raise InputError(f"{p.name}: this TIFF holds one channel ({keys.get('channel', 'height')!r}); give no channel")
+    z = arr.astype(np.float64) * zf
+    check_heights(z, p.name)
+    meta = {"format": "tiff", "dtype": str(arr.dtype), "z_from": "afmscan description", "size_from": "file"}
+    if size_m is not None:
+        meta["size_m_ignored"] = size_m if np.ndim(size_m) == 0 else list(np.ravel(size_m))
+    if z_range_m is not None:
+        meta["z_range_m_ignored"] = z_range_m
+    return Specimen(z, xs, ys, str(p), str(keys.get("channel", "height")), meta)
 
 
 # ----------------------------------------------------------------------------------------- NPY

@@ -340,7 +340,7 @@ def length_factor(unit, what):
 
 
 #: extensions :func:`save_specimen` writes
-SAVE_EXTENSIONS = (".png", ".npy", ".gwy", ".gsf")
+SAVE_EXTENSIONS = (".png", ".npy", ".gwy", ".gsf", ".tif", ".tiff")
 
 
 def height_png_bytes(spec):
@@ -371,7 +371,8 @@ def height_png_bytes(spec):
 
 
 def save_specimen(spec, path, overwrite=False, title=None):
-    """Write ``spec`` to ``.npy`` (heights in metres only), ``.gwy``, ``.gsf`` or ``.png``, atomically.
+    """Write ``spec`` to ``.npy`` (heights in metres only), ``.gwy``, ``.gsf``, ``.tif`` (float32 metres,
+    with the size) or ``.png`` (16-bit, with Gwyddion's scale keys), atomically.
 
     ``.npy``/``.gwy``/``.gsf`` use ``afmscan.io.writers``; ``.png`` is a 16-bit height image
     (:func:`height_png_bytes`), not a rendered figure (``writers.write_png`` makes those).
@@ -398,6 +399,8 @@ def save_specimen(spec, path, overwrite=False, title=None):
             return writers.write_gwy(p, spec.z_m, spec.x_size_m, spec.y_size_m, title, overwrite=overwrite)
         if ext == ".gsf":
             return writers.write_gsf(p, spec.z_m, spec.x_size_m, spec.y_size_m, title, overwrite=overwrite)
+        if ext in (".tif", ".tiff"):
+            return writers.write_tiff(p, spec.z_m, spec.x_size_m, spec.y_size_m, title, overwrite=overwrite)
         data = height_png_bytes(spec)
         return writers._atomic(p, lambda f: f.write(data), overwrite)
     except FileExistsError as exc:

@@ -16,7 +16,7 @@ import numpy as np
 from .._shared.errors import InputError
 from .._shared.fileio import atomic_open
 
-__all__ = ["write_npy", "write_png", "write_gwy", "write_gsf", "write_image", "WRITERS"]
+__all__ = ["write_npy", "write_png", "write_gwy", "write_gsf", "write_tiff", "write_image", "WRITERS"]
 
 
 def _atomic(path, write, overwrite):
@@ -205,8 +205,48 @@ def write_gsf(path, z, xreal_m, yreal_m, title=None, *, overwrite=False):
     return _atomic(path, _write, overwrite)
 
 
+def write_tiff(path, z, xreal_m, yreal_m, title=None, *, overwrite=False):
+    """Write a height map as a float32 TIFF in metres (tifffile), atomically.
+
+    The ImageDescription holds ``{"afmscan_height_map": 1, "z_unit": "m", "x_size_m": ...,
+    "y_size_m": ..., "channel": ...}`` (JSON), from which :func:`afmscan.io.read_specimen`
+    takes the heights and size back unchanged; other programs (ImageJ, Fiji, Python) see a
+    plain 32-bit float image of heights in metres. The resolution tags give the pixels per
+    centimetre.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    z : array_like, shape (rows, cols)
+        Heights in metres.
+    xreal_m, yreal_m : float
+        Physical width and height of the whole image in metres.
+    title : str, optional
+    overwrite : bool
+    """
+    import json
+
+    import tifffile
+
+    z = np.ascontiguousarray(_height_map(z), dtype="<f4")
+    x, y = _lateral(xreal_m, yreal_m)
+    h, w = z.shape
+    desc = json.dumps({"afmscan_height_map": 1, "z_unit": "m", "x_size_m": x, "y_size_m": y,
+                       "channel": str(title or "height")})
+
+    def _write(f):
+        import io
+
+        buf = io.BytesIO()      # tifffile wants a named file or a buffer, not a bare descriptor
+        tifffile.imwrite(buf, z, description=desc, metadata=None, resolution=(w / (x * 100), h / (y * 100)),
+                         resolutionunit="CENTIMETER")
+        f.write(buf.getvalue())
+
+    return _atomic(path, _write, overwrite)
+
+
 #: extension -> writer, for :func:`write_image`
-WRITERS = {".npy": "npy", ".png": "png", ".gwy": "gwy", ".gsf": "gsf"}
+WRITERS = {".npy": "npy", ".png": "png", ".gwy": "gwy", ".gsf": "gsf", ".tif": "tif", ".tiff": "tif"}
 
 
 def write_image(path, z, *, pixel_size_m=None, title=None, overwrite=False):
@@ -235,16 +275,19 @@ def write_image(path, z, *, pixel_size_m=None, title=None, overwrite=False):
     ext = Path(path).suffix.lower()
     kind = WRITERS.get(ext)
     if kind is None:
-        raise InputError(f"cannot write {path}: use a .npy, .png, .gwy or .gsf file name")
+        raise InputError(f"cannot write {path}: use a .npy, .png, .gwy, .gsf or .tif file name")
     if kind == "npy":
         return write_npy(path, z, overwrite=overwrite)
     if kind == "png":
         return write_png(path, z, pixel_size_m, title, overwrite=overwrite)
     if pixel_size_m is None:
         raise InputError(f"{ext} files store the physical size: give the pixel size")
+    # .tif as written here stores it too
     dy, dx = (pixel_size_m, pixel_size_m) if np.ndim(pixel_size_m) == 0 else pixel_size_m
     h, w = np.shape(z)[:2]
     if kind == "gwy":
         return write_gwy(path, z, w * float(dx), h * float(dy), title or "Height",
                          overwrite=overwrite)
+    if kind == "tif":
+        return write_tiff(path, z, w * float(dx), h * float(dy), title, overwrite=overwrite)
     return write_gsf(path, z, w * float(dx), h * float(dy), title, overwrite=overwrite)
