@@ -140,47 +140,20 @@ def _read_csv(path, channel=None):
     return arr[:, 2], arr[:, 0], arr[:, 1], None
 
 
-def _npz_member_header(zf, member, path):
-    """(shape, dtype) of one array of an .npz from its .npy header, before decompressing it."""
-    try:
-        with zf.open(member) as fh:
-            version = np.lib.format.read_magic(fh)
-            reader = np.lib.format.read_array_header_1_0 if version == (1, 0) else \
-                np.lib.format.read_array_header_2_0
-            shape, _fortran, dtype = reader(fh)
-    except Exception as exc:
-        raise InputError(f"{path}: array {member!r} is not a valid .npy member ({type(exc).__name__})") from None
-    return tuple(shape), dtype
-
-
 def _read_npz(path, channel=None):
     import zipfile
 
-    from .._shared.budget import check_budget
+    from .._shared.npz import check_npz_budget
     from .._shared.validate import check_shape
 
     values_key = channel or "values"
-    try:
-        zf = zipfile.ZipFile(path)
-    except (zipfile.BadZipFile, OSError, ValueError) as exc:
-        raise InputError(f"{path}: not a readable .npz file ({type(exc).__name__})") from None
-    with zf:
-        files = [n[:-4] for n in zf.namelist() if n.endswith(".npy")]
-        if "mask" not in files or values_key not in files:
-            raise InputError(f"{path}: an .npz needs arrays 'mask' and {values_key!r} "
-                             f"(found: {', '.join(files) or 'none'})")
-        # sizes from the headers first: a small zipped file can inflate to gigabytes
-        total = 0
-        for key in ("mask", values_key):
-            shape, dtype = _npz_member_header(zf, key + ".npy", path)
-            if dtype.hasobject:
-                raise InputError(f"{path}: {key!r} holds Python objects; save plain arrays")
-            if key == "mask":
-                if len(shape) != 2:
-                    raise InputError(f"{path}: 'mask' must be a 2-D boolean array, got shape {shape}")
-                check_shape(shape, f"{path} 'mask'")
-            total += int(np.prod(shape, dtype=np.float64)) * (dtype.itemsize + 8)
-        check_budget(total * 2, 0, f"{path} (mask and {values_key!r} of {total} bytes decoded)")
+    heads = check_npz_budget(path)          # sizes from the headers: a small zip can inflate to gigabytes
+    if "mask" not in heads or values_key not in heads:
+        raise InputError(f"{path}: an .npz needs arrays 'mask' and {values_key!r} "
+                         f"(found: {', '.join(heads) or 'none'})")
+    if len(heads["mask"][0]) != 2:
+        raise InputError(f"{path}: 'mask' must be a 2-D boolean array, got shape {heads['mask'][0]}")
+    check_shape(heads["mask"][0], f"{path} 'mask'")
     try:
         z = np.load(path, allow_pickle=False)
     except Exception as exc:

@@ -51,34 +51,113 @@ def load_frf(path, channel="G_uz2stage") -> MeasuredFRF:
     ValueError
         If the file is missing, malformed, or lacks ``channel``.
     """
+    from .._shared.budget import check_budget
+
     path = os.fspath(path)
     if not os.path.exists(path):
         raise InputError(f"FRF file not found: {path}")
+    if os.path.isdir(path):
+        raise InputError(f"FRF file {path} is a directory")
     ext = os.path.splitext(path)[1].lower()
+    if ext not in (".json", ".csv"):
+        raise InputError(f"unsupported FRF file type {ext!r}; use .json or .csv")
+    size = os.path.getsize(path)
+    # parsed text costs ~ 30x its size in Python objects (lists of floats)
+    check_budget(30 * size, 0, f"FRF file {path} ({size / 2**20:.0f} MiB)")
+    with open(path, "rb") as fh:
+        raw = fh.read()
     try:
-        if ext == ".json":
-            with open(path) as fh:
-                d = json.load(fh)
-            if channel not in d:
-                chans = [k for k, v in d.items() if isinstance(v, dict) and "re" in v]
-                raise InputError(f"FRF file {path} has no channel {channel!r}; it has {', '.join(chans)}")
-            f = np.asarray(d["freqs_Hz"], float)
-            G = np.asarray(d[channel]["re"], float) + 1j * np.asarray(d[channel]["im"], float)
-            Ts = float(d["Ts"]) if "Ts" in d else None
-        elif ext == ".csv":
-            with open(path, newline="") as fh:
-                rows = list(csv.DictReader(fh))
-            f = np.array([float(r["freq_Hz"]) for r in rows])
-            G = np.array([float(r["re"]) + 1j * float(r["im"]) for r in rows])
-            Ts = None
-            channel = os.path.basename(path)
-        else:
-            raise InputError(f"unsupported FRF file type {ext!r}; use .json or .csv")
-    except (KeyError, TypeError, json.JSONDecodeError) as exc:
-        raise InputError(f"malformed FRF file {path}: {exc}") from None
-    if f.shape != G.shape or f.size < 2 or not np.all(np.isfinite(f)) or not np.all(np.isfinite(G)):
-        raise InputError(f"FRF file {path}: frequencies and responses must be finite and of equal length")
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw[:exc.start].count(b"\n") + 1
+        raise InputError(f"FRF file {path}, line {line}: not UTF-8 text (byte 0x{raw[exc.start]:02x})") from None
+    del raw
+    if ext == ".json":
+        f, G, Ts = _frf_from_json(text, path, channel)
+    else:
+        f, G = _frf_from_csv(text, path)
+        Ts = None
+        channel = os.path.basename(path)
+    if f.size < 2:
+        raise InputError(f"FRF file {path}: needs at least 2 frequencies, has {f.size}")
+    if f.shape != G.shape:
+        raise InputError(f"FRF file {path}: {f.size} frequencies but {G.size} responses; they must pair up")
+    if not np.all(np.isfinite(f)) or not np.all(np.isfinite(G)):
+        raise InputError(f"FRF file {path}: frequencies and responses must be finite numbers")
     return MeasuredFRF(f, G, Ts, channel)
+
+
+def _numbers(v, what, path):
+    """A 1-D float array from a JSON list of numbers (one line naming ``what`` otherwise)."""
+    if not isinstance(v, list) or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
+        raise InputError(f"FRF file {path}: {what} must be a list of numbers")
+    return np.asarray(v, float)
+
+
+def _frf_from_json(text, path, channel):
+    try:
+        d = json.loads(text)
+    except RecursionError:
+        raise InputError(f"FRF file {path}: JSON nested too deeply to be an FRF") from None
+    except ValueError as exc:       # JSONDecodeError
+        raise InputError(f"FRF file {path}: not valid JSON ({exc})") from None
+    if not isinstance(d, dict):
+        raise InputError(f"FRF file {path}: expected a JSON object with 'freqs_Hz' and channels, got a "
+                         f"{type(d).__name__}")
+    if channel not in d:
+        chans = [k for k, v in d.items() if isinstance(v, dict) and "re" in v]
+        raise InputError(f"FRF file {path} has no channel {channel!r}; it has "
+                         + (", ".join(chans) if chans else "no channels (objects with 're' and 'im')"))
+    if "freqs_Hz" not in d:
+        raise InputError(f"FRF file {path} has no 'freqs_Hz' list")
+    ch = d[channel]
+    if not isinstance(ch, dict) or "re" not in ch or "im" not in ch:
+        raise InputError(f"FRF file {path}: channel {channel!r} must be an object with 're' and 'im' lists")
+    f = _numbers(d["freqs_Hz"], "'freqs_Hz'", path)
+    re_, im_ = _numbers(ch["re"], f"{channel!r} 're'", path), _numbers(ch["im"], f"{channel!r} 'im'", path)
+    if re_.shape != im_.shape or re_.shape != f.shape:
+        raise InputError(f"FRF file {path}: 'freqs_Hz' has {f.size} values, {channel!r} 're' {re_.size} and "
+                         f"'im' {im_.size}; they must have one value per frequency")
+    Ts = None
+    if "Ts" in d:
+        try:
+            Ts = float(d["Ts"])
+        except (TypeError, ValueError):
+            raise InputError(f"FRF file {path}: 'Ts' must be a number (seconds), got {d['Ts']!r}") from None
+    return f, re_ + 1j * im_, Ts
+
+
+def _frf_from_csv(text, path):
+    import io
+
+    old = csv.field_size_limit(1 << 16)
+    try:
+        reader = csv.DictReader(io.StringIO(text, newline=""))
+        need = ("freq_Hz", "re", "im")
+        if reader.fieldnames is None or any(k not in reader.fieldnames for k in need):
+            raise InputError(f"FRF file {path}: a CSV FRF needs the columns freq_Hz, re, im (found: "
+                             f"{', '.join(reader.fieldnames or []) or 'none'})")
+        f, G = [], []
+        for r in reader:
+            try:
+                f.append(float(r["freq_Hz"]))
+                G.append(float(r["re"]) + 1j * float(r["im"]))
+            except (TypeError, ValueError):
+                bad = next((f"{k} = {r[k]!r}" for k in need if not _is_number(r.get(k))), "a missing value")
+                raise InputError(f"FRF file {path}, line {reader.line_num}: {bad} is not a number") from None
+    except csv.Error as exc:
+        raise InputError(f"FRF file {path}: not a valid CSV ({exc})") from None
+    finally:
+        csv.field_size_limit(old)
+    return np.asarray(f), np.asarray(G)
+
+
+def _is_number(v):
+    try:
+        float(v)
+        return True
+    except (TypeError, ValueError):
+        return False
 
 
 def save_frf_csv(frf: MeasuredFRF, path, overwrite=False):

@@ -266,28 +266,49 @@ def load_model(path) -> StageModel:
         If the file is missing keys, has inconsistent dimensions, or is not of the form
         of eq. (1).
     """
+    from .._shared.npz import check_npz_budget
+
     path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise InputError(f"model file not found: {path}")
+    check_npz_budget(path)                      # array sizes from the headers, before decompressing
     try:
         data = np.load(path, allow_pickle=False)
-    except FileNotFoundError:
-        raise InputError(f"model file not found: {path}") from None
     except Exception as exc:  # zipfile/pickle errors: not a model file
-        raise InputError(f"cannot read model file {path}: {exc}") from None
+        raise InputError(f"cannot read model file {path}: {type(exc).__name__}: {exc}") from None
     with data:
         missing = [k for k in ("A", "B", "C", "Ts", "orders", "delay_samples") if k not in data]
         if missing:
             raise InputError(f"model file {path} lacks keys {', '.join(missing)}")
-        A, B, C = (np.asarray(data[k], float) for k in ("A", "B", "C"))
-        Ts = float(data["Ts"])
-        orders = [int(v) for v in np.atleast_1d(data["orders"])]
-        delays = [int(v) for v in np.atleast_1d(data["delay_samples"])]
-        if len(delays) == 1 and len(orders) > 1:
-            delays = delays * len(orders)
-        names = [str(v) for v in np.atleast_1d(data["axis_names"])] if "axis_names" in data else \
-            ["x", "y", "z"][:len(orders)]
-        du_max = float(data["du_max_V"]) if "du_max_V" in data else 0.198
-        u_max = float(data["u_max_V"]) if "u_max_V" in data else 10.0
-        m_per_V = float(data["sensor_m_per_V"]) if "sensor_m_per_V" in data else 5e-6
+        key = "A"
+        try:
+            mats = []
+            for key in ("A", "B", "C"):
+                mats.append(np.asarray(data[key], float))
+            A, B, C = mats
+            key = "Ts"
+            Ts = float(data["Ts"])
+            key = "orders"
+            orders = [int(v) for v in np.atleast_1d(data["orders"])]
+            key = "delay_samples"
+            delays = [int(v) for v in np.atleast_1d(data["delay_samples"])]
+            if len(delays) == 1 and len(orders) > 1:
+                delays = delays * len(orders)
+            key = "axis_names"
+            names = [str(v) for v in np.atleast_1d(data["axis_names"])] if "axis_names" in data else \
+                ["x", "y", "z"][:len(orders)]
+            extra = {}
+            for key, default in (("du_max_V", 0.198), ("u_max_V", 10.0), ("sensor_m_per_V", 5e-6)):
+                extra[key] = float(data[key]) if key in data else default
+            du_max, u_max, m_per_V = extra["du_max_V"], extra["u_max_V"], extra["sensor_m_per_V"]
+        except (TypeError, ValueError, IndexError, OverflowError) as exc:
+            raise InputError(f"model file {path}: {key!r} is not a number or array of numbers of the right "
+                             f"kind ({type(exc).__name__})") from None
+    if A.ndim != 2 or B.ndim != 2 or C.ndim != 2:
+        raise InputError(f"model file {path}: A, B and C must be matrices, got {A.ndim}-D, {B.ndim}-D and "
+                         f"{C.ndim}-D arrays")
+    if any(o < 1 for o in orders) or any(d < 0 for d in delays):
+        raise InputError(f"model file {path}: orders must be >= 1 and delays >= 0, got {orders} and {delays}")
     n = sum(orders) + sum(delays)
     m = len(orders)
     if len(delays) != m or len(names) != m:
