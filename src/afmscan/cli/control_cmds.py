@@ -42,8 +42,16 @@ def step_cmd(amplitude, controller, axis_sel, duration, horizon, weighting, gamm
     for path, opt in ((plot, "--plot"), (save_qp, "--save-qp")):
         if path:
             check_output(path, overwrite=force, name=opt)
+    from ..control.controller_budget import check_controller_budget
+    from ..sim.sim_budget import check_samples
+
     model = load_stage(model_path)
-    ctrl = design_controller(model, mpc_config(horizon, weighting, gamma, j_max))
+    cfg = mpc_config(horizon, weighting, gamma, j_max)
+    check_controller_budget(model, cfg.horizon)
+    n_sweep = len([a for a in (sweep or "").split(",") if a.strip()])
+    check_samples(duration, model.Ts_s, "--duration",
+                  passes=2 * n_sweep if sweep else (2 if plot else 1))
+    ctrl = design_controller(model, cfg)
     truth = truth_plant(model)
     axes = model.axis_names if axis_sel == "both" else (axis_sel,)
     if sweep:

@@ -68,7 +68,7 @@ def tune_cmd(horizons, weights, weighting, zeta, freq_scale, input_state_weight,
     from .._shared.errors import InputError
     from .._shared.fileio import check_output
     from ..studies.sweeps import SweepRunner
-    from ..studies.tables import table_markdown, write_table_files
+    from ..studies.tables import check_table_outputs, table_markdown, write_table_files
     from ..studies.tuning import run_tune
 
     hs = number_list(horizons, int, "--horizons")
@@ -78,6 +78,8 @@ def tune_cmd(horizons, weights, weighting, zeta, freq_scale, input_state_weight,
     isw = _input_state_weight(input_state_weight)
     if plot:
         check_output(plot, overwrite=force, name="--plot")
+    if out:
+        check_table_outputs(out, weighting, overwrite=force)
     model = load_stage(model_path)
     runner = SweepRunner(cache_dir, scheduler, n_workers=workers, progress=not quiet, use_cache=not no_cache)
     res = run_tune(model, hs, gs, weighting, zeta, freq_scale, isw, runner, amplitude_m=amplitude,

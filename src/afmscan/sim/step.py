@@ -40,6 +40,10 @@ def step_response(controller, truth, amplitude_m, axes=("x", "y"), duration_s=0.
     -------
     ClosedLoopResult
     """
+    from .sim_budget import BYTES_PER_SAMPLE, BYTES_PER_SAMPLE_QP_LOG, check_samples
+
+    check_samples(duration_s, controller.model.Ts_s, "--duration",
+                  bytes_per_sample=BYTES_PER_SAMPLE_QP_LOG if log_qp else BYTES_PER_SAMPLE)
     r = step_setpoints(controller.model, amplitude_m, axes, duration_s)
     return simulate(controller, truth, r, kind=kind, seed=seed, disturb=disturb, log_qp=log_qp)
 

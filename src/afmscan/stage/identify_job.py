@@ -61,6 +61,21 @@ def _order(order):
         raise InputError(f"--order must be a positive integer or 'auto', got {order!r}") from None
 
 
+def _check_size(order, delay_samples):
+    """The identified axis has order + delay states; its matrices (A, B, C, the MPC built on it later)
+    grow with their square: refuse sizes over the memory budget before the fit."""
+    from .._shared.budget import check_budget
+
+    try:
+        d = int(delay_samples)
+    except (TypeError, ValueError, OverflowError):
+        return                           # identify_axis reports a bad delay in its own words
+    n = (int(order) if isinstance(order, int) else 0) + max(d, 0)
+    # A of the axis and of the stage (n^2 float64 each) and the condensed MPC later (~260 B x n x N^2
+    # at N = 12: 37 kB x n): the model alone must leave room for that
+    check_budget(16.0 * n * n + 40e3 * n, 0, f"--order {order} --delay {delay_samples} ({n} states)")
+
+
 def identify_job(base, frf_path=None, *, simulate=False, axis="x", seed=0, order=None, delay_samples=None,
                  channel="G_uz2stage", Ts_s=None, band_Hz=DEFAULT_BAND_HZ, refine=True, merge_path=None):
     """Identify one axis from a measured FRF file, or from a swept sine on ``base``'s truth plant.
@@ -105,10 +120,11 @@ def identify_job(base, frf_path=None, *, simulate=False, axis="x", seed=0, order
     if simulate:
         ref = base.axis(axis)
         truth = truth_plant(base)
-        sweep = swept_sine_frf(truth, axis=axis, seed=seed)
-        frf = sweep.frf
         order = ref.order if order is None else order
         delay_samples = ref.delay_samples if delay_samples is None else delay_samples
+        _check_size(order, delay_samples)        # before the sweep is simulated
+        sweep = swept_sine_frf(truth, axis=axis, seed=seed)
+        frf = sweep.frf
         source = {"simulated": True, "axis": axis, "seed": seed,
                   "n_frequencies": int(frf.freqs_Hz.size), "f_min_Hz": float(frf.freqs_Hz[0]),
                   "f_max_Hz": float(frf.freqs_Hz[-1]), "duration_s": sweep.duration_s,
@@ -123,6 +139,7 @@ def identify_job(base, frf_path=None, *, simulate=False, axis="x", seed=0, order
         delay_samples = DELAY_SAMPLES if delay_samples is None else delay_samples
         source = {"simulated": False, "file": frf_path, "channel": channel,
                   "Ts_from": "file" if (Ts_file and not Ts_s) else ("--ts" if Ts_s else "default 40 us")}
+    _check_size(order, delay_samples)
     ident = identify_axis(frf, order, delay_samples, name=axis, band_Hz=band_Hz, refine=refine)
     report = ident.summary()
     report["source"] = source

@@ -212,6 +212,25 @@ def _f_int(fp, Z):
     return round_shift(round_shift(prod, fp.sh_Phi).sum(axis=2), fp.guard)
 
 
+#: Measured here (shared machine, fgm_study with 5 word sizes): per FGM iteration and sampled QP,
+#: about 1.1 kB of results and 0.1 ms for two gammas; per gamma rounded up:
+_STUDY_BYTES = 700
+_STUDY_SECONDS = 8e-5
+
+
+def _check_study_budget(model, horizon, iterations, n_states, window_s, n_gammas, n_words):
+    """Refuse --iterations/--states/--horizon/--window whose study would not fit the budget."""
+    from .._shared.budget import check_budget
+    from ..control.controller_budget import check_controller_budget
+    from ..sim.sim_budget import check_samples
+
+    check_controller_budget(model, horizon)
+    check_samples(max(0.03, float(window_s)), model.Ts_s, "--window")
+    work = float(iterations) * float(n_states) * n_gammas * max(1, n_words) / 5
+    check_budget(_STUDY_BYTES * work, _STUDY_SECONDS * work,
+                 f"--iterations {iterations} x --states {n_states} x {n_gammas} gamma(s)")
+
+
 def fgm_study(model, weighting="output", gammas=None, horizon=12, word_sizes=(16, 20, 24, 28, 32), iterations=100,
               zeta=0.7, freq_scale=1.5, input_state_weight=0.0, amplitude_m=5e-6, n_states=25, window_s=0.01,
               start="warm", scaling="steady-state", precond="none", J_check=20, tol=1e-3, hardware=None, seed=0):
@@ -253,6 +272,7 @@ def fgm_study(model, weighting="output", gammas=None, horizon=12, word_sizes=(16
         raise InputError("--states and --horizon must be positive")
     if gammas is None:
         gammas = [0.06, 1.0] if weighting == "output" else [100.0, 1000.0, 5000.0]
+    _check_study_budget(model, horizon, iterations, n_states, window_s, len(gammas), len(Ws))
     hw = replace(hardware or HardwareConfig(), sample_period_s=model.Ts_s)
     truth = truth_plant(model)
     inv = inverse_design(model, weighting, zeta, freq_scale)

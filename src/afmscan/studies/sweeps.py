@@ -40,6 +40,17 @@ def default_cache_dir():
 
 
 
+def _digest(result):
+    """SHA-256 of a result's canonical JSON: a cache entry whose result does not match is recomputed."""
+    import hashlib
+
+    try:
+        text = json.dumps(result, sort_keys=True, default=_json_default, allow_nan=True)
+    except (TypeError, ValueError, RecursionError):
+        return None
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
 def case_key(case, key_extra=None):
     """Stable hash of a case and its context (sorted JSON)."""
     blob = json.dumps({"case": case, "extra": key_extra or {}}, sort_keys=True, default=_json_default)
@@ -87,18 +98,22 @@ class SweepRunner:
     def _load(self, key, case):
         if not self.use_cache:
             return None
+        # a damaged entry (truncated, edited, not JSON, not ours) is recomputed, never trusted
         try:
-            with open(self._path(key)) as fh:
+            with open(self._path(key), encoding="utf-8") as fh:
                 rec = json.load(fh)
-        except (OSError, ValueError):
+        except (OSError, ValueError, RecursionError):
             return None
-        if rec.get("key") != key or "result" not in rec:
+        if not isinstance(rec, dict) or rec.get("key") != key or "result" not in rec:
+            return None
+        if rec.get("sha256") != _digest(rec["result"]):
             return None
         return rec["result"]
 
     def _store(self, key, case, key_extra, result):
         os.makedirs(self.cache_dir, exist_ok=True)
-        rec = {"key": key, "case": case, "extra": key_extra or {}, "result": result}
+        result = json.loads(json.dumps(result, default=_json_default))
+        rec = {"key": key, "case": case, "extra": key_extra or {}, "result": result, "sha256": _digest(result)}
         with atomic_open(self._path(key), "w", overwrite=True) as fh:
             json.dump(rec, fh, default=_json_default)
         # round trip through JSON so that cached and fresh results look the same
@@ -106,6 +121,14 @@ class SweepRunner:
 
     # -- run ---------------------------------------------------------------------------
     def __call__(self, fn, cases, key_extra=None):
+        from .._shared.errors import InputError
+
+        try:                                   # the cache must be writable before any case runs
+            os.makedirs(self.cache_dir, exist_ok=True)
+        except OSError as exc:
+            raise InputError(f"--cache {self.cache_dir}: cannot create the result cache ({exc.strerror})") from None
+        if not os.access(self.cache_dir, os.W_OK | os.X_OK):
+            raise InputError(f"--cache {self.cache_dir}: the result cache is not writable")
         cases = list(cases)
         keys = [case_key(c, key_extra) for c in cases]
         results = [self._load(k, c) for k, c in zip(keys, cases)]

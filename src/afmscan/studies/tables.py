@@ -45,6 +45,35 @@ def table_csv(rows, axes=("x", "y")):
     return "\n".join(out) + "\n"
 
 
+def check_table_outputs(out_dir, weighting, overwrite=False):
+    """Refuse a ``tune --out`` folder that cannot take the table files, before any case runs.
+
+    The folder may exist (then it must be a writable folder, and its ``tune-<weighting>.*``
+    files are replaced only with ``overwrite``) or not (then its parent must be a writable folder).
+    """
+    import os
+
+    from .._shared.errors import InputError
+    from .._shared.fileio import check_output
+
+    out_dir = os.fspath(out_dir)
+    if os.path.islink(out_dir) and not os.path.exists(out_dir):
+        raise InputError(f"--out {out_dir} is a dangling symbolic link; remove it or choose another folder")
+    if os.path.exists(out_dir):
+        if not os.path.isdir(out_dir):
+            raise InputError(f"--out {out_dir} is a file; give a folder")
+        if not os.access(out_dir, os.W_OK | os.X_OK):
+            raise InputError(f"--out {out_dir}: the folder is not writable")
+        for ext in ("md", "csv", "json"):
+            check_output(os.path.join(out_dir, f"tune-{weighting}.{ext}"), overwrite=overwrite, name="--out")
+    else:
+        parent = os.path.dirname(os.path.abspath(out_dir))
+        if not os.path.isdir(parent):
+            raise InputError(f"--out {out_dir}: the folder {parent} does not exist")
+        if not os.access(parent, os.W_OK | os.X_OK):
+            raise InputError(f"--out {out_dir}: the folder {parent} is not writable")
+
+
 def write_table_files(res, out_dir, axes=("x", "y"), overwrite=False):
     """Write ``tune-<weighting>.md``, ``.csv`` and ``.json`` of a Table I result into ``out_dir``.
 

@@ -334,7 +334,13 @@ def run_tune(model, horizons, gammas=None, weighting="output", zeta=0.7, freq_sc
     """
     from ..stage.truth import truth_plant
 
+    from ..control.controller_budget import check_controller_budget
+    from ..sim.sim_budget import check_samples
+
     gammas = list(DEFAULT_GAMMAS[weighting]) if gammas is None else list(gammas)
+    for n in horizons:                   # every option that sizes the work, before any case runs
+        check_controller_budget(model, n)
+    check_samples(kw.get("duration_s", 0.03), model.Ts_s, "--duration", passes=2 * len(horizons) * len(gammas))
     truth = truth_plant(model)
     inv = inverse_design(model, weighting, zeta, freq_scale)
     res = tune_table(model, truth, horizons, gammas, weighting, inv, runner,

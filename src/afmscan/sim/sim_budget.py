@@ -1,0 +1,48 @@
+"""What a closed-loop simulation of n samples costs, checked against the budget before it runs.
+
+Measured here (shared 2-core machine) with :func:`afmscan.sim.step.step_response`: about 430
+bytes per simulated sample (1.1 kB with the QP log of ``step --save-qp``) and 5-7 us per sample;
+the scan loop keeps its logs per move or μ-path and a decimated trajectory, so its peak memory is
+set by its longest single segment. The constants round these up.
+"""
+
+from __future__ import annotations
+
+import math
+
+from .._shared.budget import check_budget
+from .._shared.errors import InputError
+
+__all__ = ["check_samples", "check_scan_budget", "BYTES_PER_SAMPLE", "BYTES_PER_SAMPLE_QP_LOG",
+           "SECONDS_PER_SAMPLE"]
+
+#: bytes of logs per simulated sample (measured 430)
+BYTES_PER_SAMPLE = 600
+#: bytes per sample when every QP is logged (measured 1130)
+BYTES_PER_SAMPLE_QP_LOG = 1500
+#: seconds per simulated sample (measured 5-7 us for steps, 2 us in the scan kernel)
+SECONDS_PER_SAMPLE = 1e-5
+
+
+def check_samples(duration_s, Ts_s, name="--duration", passes=1, bytes_per_sample=BYTES_PER_SAMPLE):
+    """Refuse a simulation of ``duration_s`` at ``Ts_s`` (``passes`` times) over the budget.
+
+    ``name`` is the option (or argument) that set the duration. Returns the number of samples
+    of one pass.
+    """
+    try:
+        d = float(duration_s)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a duration in seconds, got {duration_s!r}") from None
+    if not (math.isfinite(d) and d > 0):
+        raise InputError(f"{name} must be positive and finite, got {d:g} s")
+    n = d / float(Ts_s)
+    check_budget(n * bytes_per_sample, n * passes * SECONDS_PER_SAMPLE,
+                 f"{name} {d:g} s ({n:.3g} samples of {float(Ts_s) * 1e6:g} us"
+                 + (f", {passes} runs" if passes > 1 else "") + ")")
+    return int(round(n))
+
+
+def check_scan_budget(n_samples_total, n_samples_longest, what):
+    """Refuse a scan whose simulated samples (all, and in its longest segment) are over the budget."""
+    check_budget(float(n_samples_longest) * BYTES_PER_SAMPLE, float(n_samples_total) * SECONDS_PER_SAMPLE, what)
