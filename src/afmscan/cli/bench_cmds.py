@@ -16,7 +16,7 @@ from .options import frequency, json_option, load_stage, model_option, mpc_confi
               help="Timed closed-loop blocks of --block samples.")
 @click.option("--block", type=int, default=1000, show_default=True)
 @click.option("--cvxpy-qps", type=int, default=200, show_default=True, help="QPs solved by CVXPY.")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
 @json_option
 def bench_control_cmd(model_path, blocks, block, cvxpy_qps, seed, as_json):
     """Closed-loop sample cost; FGM against DAQP, OSQP and CVXPY on the same QPs."""
@@ -51,7 +51,7 @@ def bench_control_cmd(model_path, blocks, block, cvxpy_qps, seed, as_json):
 @click.option("--pattern", type=click.Choice(["random", "mupath", "lines"]), default="mupath", show_default=True)
 @click.option("--fraction", type=float, default=0.1, show_default=True)
 @click.option("--line-rate", default="1Hz", callback=frequency, show_default=True)
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
 @json_option
 def bench_scan_cmd(model_path, pattern, fraction, line_rate, seed, as_json):
     """The hardware μ-path case (512 px, 5 um, 10 %, 1 Hz): breakdown, speed-up, wall time."""
@@ -88,7 +88,7 @@ def bench_scan_cmd(model_path, pattern, fraction, line_rate, seed, as_json):
               help="dask scheduler ADDRESS, or 'synchronous' to run in this process "
                    "(default: a local cluster of --workers processes, 1 thread each).")
 @click.option("--workers", type=int, default=2, show_default=True)
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
 @click.option("--force", is_flag=True, help="Overwrite existing result files in --out.")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary and rows as JSON.")
 def bench_recon_cmd(images, fractions, patterns, methods, sizes, mupath_px, out_dir, scheduler, workers,
@@ -133,7 +133,7 @@ def bench_recon_cmd(images, fractions, patterns, methods, sizes, mupath_px, out_
 @model_option
 @mpc_options
 @click.option("--no-margins", is_flag=True, help="Skip the mismatch-margin search.")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
 @json_option
 def bench_faults_cmd(model_path, horizon, weighting, gamma, j_max, no_margins, seed, as_json):
     """Faults in the simulated hardware, and the model mismatch the MPC tolerates."""

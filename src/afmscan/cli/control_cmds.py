@@ -20,7 +20,7 @@ def _ms(t):
 @click.option("--axis", "axis_sel", type=click.Choice(["x", "y", "both"]), default="both", show_default=True)
 @click.option("--duration", default="30ms", callback=time, show_default=True, help="Simulated time.")
 @mpc_options
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of noise and drift.")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of noise and drift.")
 @model_option
 @click.option("--plot", type=click.Path(dir_okay=False), default=None,
               help="Figure of output, u and du against time (paper Figs. 5-7), both controllers.")

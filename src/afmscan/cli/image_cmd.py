@@ -31,7 +31,7 @@ from .options import frequency, length, load_stage, model_option, shape
 @click.option("--level", "levelling", type=click.Choice(["plane", "plane+rows", "none"]), default="plane",
               show_default=True, help="Levelling before the scan; plane+rows adds Gwyddion's median-of-rows "
                                       "alignment for raw data with line offsets (it distorts 50 %-duty gratings).")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
 @model_option
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), default=None,
               help="Output folder (default afmscan-out/<specimen name>/).")

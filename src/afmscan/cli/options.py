@@ -97,7 +97,7 @@ def plan_options(f):
                      default="best", show_default=True),
         click.option("--line-rate", default="1Hz", callback=frequency, show_default=True,
                      help="Raster line rate that sets the μ-path scan speed (2 x width x rate)."),
-        click.option("--seed", type=int, default=0, show_default=True),
+        click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True),
     ]):
         f = opt(f)
     return f

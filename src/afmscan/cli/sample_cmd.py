@@ -16,7 +16,7 @@ from .options import length, shape
 @click.option("--size", default=None, callback=length,
               help="Width of the area (height from the shape: square pixels). "
                    "Default: grating/lines 5um, dna 1um, particles 2um.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the random geometry and noise.")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of the random geometry and noise.")
 @click.option("--artefacts", is_flag=True,
               help="Add AFM artefacts: 10 nm parabolic tip (grey dilation), 1/0.5 mrad tilt, scan-line noise.")
 @click.option("--out", required=True, type=click.Path(dir_okay=False),

@@ -70,7 +70,7 @@ def model_cmd(model_path, as_json, plot, save, measured, force):
               help="Measure the FRF first by swept sines on the truth plant of the stage model.")
 @click.option("--axis", default="x", show_default=True,
               help="Name of the identified axis; with --simulate, the axis that is swept.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the truth plant's drift and noise.")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of the truth plant's drift and noise.")
 @model_option
 @click.option("--order", default=None,
               help="Order of the delay-free part, or 'auto' (from the Hankel singular values). "

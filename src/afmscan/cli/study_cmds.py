@@ -46,7 +46,7 @@ def _input_state_weight(text):
               help="Exact closed loop: DAQP every sample, or the numba loop with FGM J = 1000.")
 @click.option("--precondition", "precond", type=click.Choice(["sdp", "jacobi", "ruiz", "axis", "none"]),
               default="sdp", show_default=True, help="Diagonal preconditioner whose kappa is reported.")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
 @model_option
 @click.option("--out", type=click.Path(file_okay=False), default=None,
               help="Directory for tune-<weighting>.json, .md and .csv (Table I).")
@@ -139,7 +139,7 @@ def tune_cmd(horizons, weights, weighting, zeta, freq_scale, input_state_weight,
               help="Cycles of pipeline overhead per sequential MAC pass.")
 @click.option("--io-time", default="0us", callback=time, show_default=True,
               help="Converter/I/O time that the 40 us sample must also hold.")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
 @model_option
 @click.option("--plot", type=click.Path(dir_okay=False), default=None, help="Fig. 4 style figure.")
 @force_option

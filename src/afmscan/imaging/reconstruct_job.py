@@ -9,7 +9,7 @@ import numpy as np
 
 from .._shared.errors import InputError
 from .._shared.fileio import check_output
-from .._shared.validate import check_shape
+from .._shared.validate import check_positive, check_shape
 
 __all__ = ["reconstruct_file"]
 
@@ -58,6 +58,12 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
     if ext in (".gwy", ".gsf") and pixel_size_m is None:
         raise InputError(f"{ext} files store the physical size: give --pixel-size (e.g. 10nm)")
     check_output(out, overwrite=force, name="--out")
+    if noise_m is not None:
+        noise_m = check_positive(noise_m, "--noise", "m", allow_zero=True)
+    if lam is not None:
+        lam = check_positive(lam, "--lam", allow_zero=True)
+    if pixel_size_m is not None:
+        pixel_size_m = check_positive(pixel_size_m, "--pixel-size", "m")
     params = {}
     if method not in BASELINES:
         if lam is not None:

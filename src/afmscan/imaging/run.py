@@ -32,6 +32,9 @@ from .report import versions
 
 __all__ = ["ImagingRun", "image_specimen", "LEVELLING"]
 
+#: Fewest pixels a sub-sampled scan must measure for a reconstruction.
+MIN_SAMPLES = 3
+
 LEVELLING = {
     "plane+rows": lambda z: align_rows_median(level_plane(z)),
     "plane": level_plane,
@@ -90,8 +93,16 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
     -------
     ImagingRun
     """
+    from .._shared.validate import check_shape
+    from ..sim.sim_budget import check_line_rate
+
     t_wall = time.perf_counter()
     model = model or npxy100a()
+    rows0, cols0 = check_shape(shape, "--shape") if shape is not None else specimen.z_m.shape
+    if pattern != "raster" and fraction * rows0 * cols0 < MIN_SAMPLES:
+        raise InputError(f"--fraction {fraction:g} of {rows0} x {cols0} px samples about {fraction * rows0 * cols0:.1f} "
+                         f"pixels; a reconstruction needs at least {MIN_SAMPLES}: use a larger --shape or --fraction")
+    check_line_rate(line_rate_Hz, cols0, model.Ts_s)
     spec = specimen.resampled(shape) if shape is not None and tuple(shape) != specimen.z_m.shape else specimen
     if levelling not in LEVELLING:
         raise InputError(f"unknown levelling {levelling!r}; use one of {', '.join(LEVELLING)}")

@@ -10,7 +10,7 @@ import numpy as np
 from .._shared.errors import InputError
 from .._shared.fileio import atomic_open
 from .ordering import ORDERINGS, order_targets, travel_m
-from .._shared.validate import check_fraction, check_shape
+from .._shared.validate import check_fraction, check_int, check_shape
 from .patterns import mupaths, random_pixels
 
 __all__ = ["PATTERNS", "ScanPlan", "plan_scan", "save_plan_csv"]
@@ -122,6 +122,10 @@ def _segments_from_pattern(shape, pattern, fraction, seed, mupath_px):
     return np.asarray(segs, np.int64).reshape(-1, 3), mask
 
 
+#: Smallest pixel accepted (1 pm): below that a size was surely given in the wrong unit.
+MIN_PIXEL_M = 1e-12
+
+
 def plan_scan(shape, size_m, pattern="mupath", fraction=0.1, seed=0, mupath_length_m=500e-9,
               ordering="best", compare_orderings=True):
     """Plan a sub-sampled scan.
@@ -152,6 +156,7 @@ def plan_scan(shape, size_m, pattern="mupath", fraction=0.1, seed=0, mupath_leng
     ScanPlan
     """
     h, w = check_shape(shape)
+    seed = check_int(seed, "seed", minimum=0)
     if np.isscalar(size_m):
         size_m = (float(size_m), float(size_m) * h / w)
     size_m = tuple(float(s) for s in size_m)
@@ -162,9 +167,17 @@ def plan_scan(shape, size_m, pattern="mupath", fraction=0.1, seed=0, mupath_leng
     if ordering not in ORDERINGS + ("best",):
         raise InputError(f"unknown ordering {ordering!r}; use best or one of {', '.join(ORDERINGS)}")
     dx = size_m[0] / w
-    mupath_px = max(1, int(round(mupath_length_m / dx)))
-    if pattern == "mupath" and not (mupath_length_m > 0):
-        raise InputError("the μ-path length must be positive")
+    dy0 = size_m[1] / h
+    if min(dx, dy0) < MIN_PIXEL_M:
+        raise InputError(f"--size {size_m[0]:g} x {size_m[1]:g} m over {w} x {h} px gives pixels of "
+                         f"{dx:.3g} x {dy0:.3g} m, below {MIN_PIXEL_M:g} m: give the image width with its unit, "
+                         f"e.g. --size 5um")
+    if pattern == "mupath" and not (np.isfinite(mupath_length_m) and mupath_length_m > 0):
+        raise InputError(f"--mupath-length must be a positive length, got {mupath_length_m!r} m")
+    mupath_px = max(1, int(round(mupath_length_m / dx))) if pattern == "mupath" else 1
+    if mupath_px > w:
+        raise InputError(f"--mupath-length {mupath_length_m:g} m is {mupath_px} pixels of {dx:.3g} m (--size "
+                         f"{size_m[0]:g} m over {w} px); a μ-path fits in one row: at most {w * dx:.3g} m")
     segs, mask = _segments_from_pattern((h, w), pattern, fraction, seed, mupath_px)
     dy = size_m[1] / h
     starts = np.column_stack([segs[:, 1] * dx, segs[:, 0] * dy]).astype(float)

@@ -28,7 +28,10 @@ def plan_job(model, shape, size_m, pattern="mupath", fraction=0.1, mupath_length
     from ..control import design_controller
     from ..stage.truth import truth_plant
 
+    from .sim_budget import check_line_rate
+
     plan = plan_scan(shape, size_m, pattern, fraction, seed, mupath_length_m, ordering)
+    check_line_rate(line_rate_Hz, plan.shape[1], model.Ts_s)
     ctrl = design_controller(model, config)
     timing = replace(ScanTiming(), line_rate_Hz=line_rate_Hz)
     out = plan.summary()

@@ -100,6 +100,11 @@ def simulate_raster(specimen_z_m, size_m, controller, truth, line_rate_Hz=1.0, k
     model = controller.model
     Ts, m_per_V = model.Ts_s, model.sensor_m_per_V
     dx, dy = size_m[0] / w, size_m[1] / h
+    from .sim_budget import check_line_rate, check_scan_budget
+
+    check_line_rate(line_rate_Hz, w, Ts, "the raster line rate")
+    check_scan_budget(h / line_rate_Hz / Ts, 1.0 / line_rate_Hz / Ts,
+                      f"a raster of {h} lines at {line_rate_Hz:g} Hz ({h / line_rate_Hz:.3g} s simulated)")
     n_line = int(round(1.0 / line_rate_Hz / Ts))
     n_tr = n_line // 2
     if n_tr < 2:

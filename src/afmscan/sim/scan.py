@@ -172,6 +172,12 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
     if max(plan.size_m) > 2 * reach:
         raise InputError(f"the image ({max(plan.size_m) * 1e6:g} um) is larger than the stage's "
                          f"reachable travel ({2 * reach * 1e6:.1f} um, +-{reach * 1e6:.1f} um about its centre)")
+    from .sim_budget import check_line_rate, check_scan_budget, scan_sample_counts
+
+    check_line_rate(tm.line_rate_Hz, plan.shape[1], Ts)
+    n_all, n_long = scan_sample_counts(plan, tm, Ts)
+    check_scan_budget(n_all, n_long, f"a {plan.pattern} scan of {plan.n_targets} targets at --line-rate "
+                                     f"{tm.line_rate_Hz:g} Hz ({n_all * Ts:.3g} s simulated)")
     arrays = pack_loop(controller, truth, kind)
     state = initial_state(arrays)
     stream = DisturbanceStream(truth, seed, disturb)

@@ -13,7 +13,7 @@ import math
 from .._shared.budget import check_budget
 from .._shared.errors import InputError
 
-__all__ = ["check_samples", "check_scan_budget", "BYTES_PER_SAMPLE", "BYTES_PER_SAMPLE_QP_LOG",
+__all__ = ["check_samples", "check_scan_budget", "check_line_rate", "max_line_rate_Hz", "BYTES_PER_SAMPLE", "BYTES_PER_SAMPLE_QP_LOG",
            "SECONDS_PER_SAMPLE"]
 
 #: bytes of logs per simulated sample (measured 430)
@@ -46,3 +46,43 @@ def check_samples(duration_s, Ts_s, name="--duration", passes=1, bytes_per_sampl
 def check_scan_budget(n_samples_total, n_samples_longest, what):
     """Refuse a scan whose simulated samples (all, and in its longest segment) are over the budget."""
     check_budget(float(n_samples_longest) * BYTES_PER_SAMPLE, float(n_samples_total) * SECONDS_PER_SAMPLE, what)
+
+
+def max_line_rate_Hz(cols, Ts_s):
+    """Fastest raster line rate at which the tip moves at most one pixel per sample: ``1 / (2 cols Ts)``.
+
+    A μ-path (and a raster line) runs at ``2 W f``; above this rate a pixel gets no sample of
+    its own, the scan degenerates to a few samples per path and its figures mean nothing.
+    """
+    return 1.0 / (2.0 * int(cols) * float(Ts_s))
+
+
+def check_line_rate(line_rate_Hz, cols, Ts_s, name="--line-rate"):
+    """Refuse a line rate that is not positive and finite, or faster than :func:`max_line_rate_Hz`."""
+    try:
+        f = float(line_rate_Hz)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a frequency, got {line_rate_Hz!r}") from None
+    if not (math.isfinite(f) and f > 0):
+        raise InputError(f"{name} must be positive and finite, got {f:g} Hz")
+    fmax = max_line_rate_Hz(cols, Ts_s)
+    if f > fmax:
+        raise InputError(f"{name} {f:g} Hz moves the tip {f / fmax:.3g} pixels per {float(Ts_s) * 1e6:g} us sample; "
+                         f"at most 1, i.e. {name} <= {fmax:.3g} Hz for {int(cols)} columns")
+    return f
+
+
+def scan_sample_counts(plan, timing, Ts_s):
+    """``(total, longest)`` simulated samples of a scan: every target's move (at most its timeout),
+    engage, pre-scan, scan and tip-up, and the longest single μ-path."""
+    import numpy as np
+
+    dx = plan.pixel_size_m[1]
+    speed = timing.scan_speed_m_per_s(plan.size_m[0])
+    per_target = (timing.move_timeout_s + timing.engage_s + timing.tipup_s) / Ts_s + timing.prescan_samples \
+        + timing.point_dwell_samples
+    seg = plan.segments[:, 2] if plan.n_targets else np.zeros(1)
+    scan_samples = (seg - 1).clip(min=0) * dx / speed / Ts_s
+    total = plan.n_targets * per_target + float(np.sum(scan_samples))
+    longest = max(timing.move_timeout_s / Ts_s, float(np.max(scan_samples)) if scan_samples.size else 0.0)
+    return total, longest
