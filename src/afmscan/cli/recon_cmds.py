@@ -14,9 +14,9 @@ from .options import length, shape
               help="Output pixels ROWSxCOLS (e.g. 512x512); required for CSV, default the mask's for NPZ.")
 @click.option("--method", default=None, help="Reconstruction method (default wbp); see --list-methods.")
 @click.option("--out", "out", required=False, type=click.Path(dir_okay=False),
-              help="Output image: .npy (metres), .png, .gwy or .gsf.")
+              help="Output image: .npy (metres), .png, .gwy, .gsf or .tif (float32 metres).")
 @click.option("--pixel-size", default=None, callback=length,
-              help="Pixel size (e.g. 10nm): PNG scale bar; required for .gwy/.gsf.")
+              help="Pixel size (e.g. 10nm): PNG scale bar; required for .gwy/.gsf/.tif.")
 @click.option("--lam", type=float, default=None,
               help="Regularisation weight as a fraction of the height range (default: noise / range).")
 @click.option("--noise", default=None, callback=length, help="Known height noise (e.g. 0.2nm).")

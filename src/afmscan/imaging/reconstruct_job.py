@@ -51,11 +51,11 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
     if method not in METHODS:
         raise InputError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
     if not out:
-        raise InputError("give the output file with --out FILE.npy|.png|.gwy|.gsf")
+        raise InputError("give the output file with --out FILE.npy|.png|.gwy|.gsf|.tif")
     ext = os.path.splitext(out)[1].lower()
     if ext not in WRITERS:
-        raise InputError(f"cannot write {out}: use a .npy, .png, .gwy or .gsf file name")
-    if ext in (".gwy", ".gsf") and pixel_size_m is None:
+        raise InputError(f"cannot write {out}: use a .npy, .png, .gwy, .gsf or .tif file name")
+    if ext in (".gwy", ".gsf", ".tif", ".tiff") and pixel_size_m is None:
         raise InputError(f"{ext} files store the physical size: give --pixel-size (e.g. 10nm)")
     check_output(out, overwrite=force, name="--out")
     if noise_m is not None:

@@ -48,13 +48,20 @@ def check_scan_budget(n_samples_total, n_samples_longest, what):
     check_budget(float(n_samples_longest) * BYTES_PER_SAMPLE, float(n_samples_total) * SECONDS_PER_SAMPLE, what)
 
 
-def max_line_rate_Hz(cols, Ts_s):
-    """Fastest raster line rate at which the tip moves at most one pixel per sample: ``1 / (2 cols Ts)``.
+#: Most pixels the tip may cross per sample (a raster trace then still has half a sample per pixel).
+MAX_PIXELS_PER_SAMPLE = 2.0
 
-    A μ-path (and a raster line) runs at ``2 W f``; above this rate a pixel gets no sample of
-    its own, the scan degenerates to a few samples per path and its figures mean nothing.
+
+def max_line_rate_Hz(cols, Ts_s):
+    """Fastest line rate at which the tip crosses at most :data:`MAX_PIXELS_PER_SAMPLE` pixels per
+    sample: ``MAX_PIXELS_PER_SAMPLE / (2 cols Ts)``.
+
+    A μ-path (and a raster line) runs at ``2 W f``. Faster, most pixels get no sample of their
+    own (at ``--line-rate 1e6Hz`` a 500 nm μ-path is 2 samples), the scan degenerates and its
+    figures mean nothing; up to this rate the stage's tracking error is what limits the image,
+    which is what a fast raster is simulated for.
     """
-    return 1.0 / (2.0 * int(cols) * float(Ts_s))
+    return MAX_PIXELS_PER_SAMPLE / (2.0 * int(cols) * float(Ts_s))
 
 
 def check_line_rate(line_rate_Hz, cols, Ts_s, name="--line-rate"):
@@ -67,8 +74,8 @@ def check_line_rate(line_rate_Hz, cols, Ts_s, name="--line-rate"):
         raise InputError(f"{name} must be positive and finite, got {f:g} Hz")
     fmax = max_line_rate_Hz(cols, Ts_s)
     if f > fmax:
-        raise InputError(f"{name} {f:g} Hz moves the tip {f / fmax:.3g} pixels per {float(Ts_s) * 1e6:g} us sample; "
-                         f"at most 1, i.e. {name} <= {fmax:.3g} Hz for {int(cols)} columns")
+        raise InputError(f"{name} {f:g} Hz moves the tip {f / fmax * MAX_PIXELS_PER_SAMPLE:.3g} pixels per {float(Ts_s) * 1e6:g} us sample; "
+                         f"at most {MAX_PIXELS_PER_SAMPLE:g}, i.e. {name} <= {fmax:.3g} Hz for {int(cols)} columns")
     return f
 
 
