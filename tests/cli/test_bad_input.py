@@ -65,6 +65,150 @@ def _csv(tmp, name, text):
     return p
 
 
+# ---- hostile files of issue 15, each small and made here --------------------------------------
+def _zeros_deflate(n_bytes, prefix=b"", raw=False):
+    """A deflate stream (zlib, or raw with ``raw``) that inflates to ``prefix`` and ``n_bytes`` zeros,
+    built in milliseconds: one 16 MiB block of zeros compressed once, flushed to a byte boundary
+    with a dictionary reset, and repeated (the trailing checksum is not computed: the readers must
+    refuse or stop long before it)."""
+    import zlib
+
+    c = zlib.compressobj(9, zlib.DEFLATED, -15 if raw else 15)
+    block = 1 << 24
+    head = c.compress(prefix) + c.compress(b"\0" * block) + c.flush(zlib.Z_FULL_FLUSH)
+    seg = c.compress(b"\0" * block) + c.flush(zlib.Z_FULL_FLUSH)
+    return head + seg * max(0, n_bytes // block - 1) + c.flush()
+
+
+def _mi(tmp, name, **header):
+    """A tiny PicoView .mi (ASCII, 4 x 4, one Topography buffer) with header values replaced."""
+    h = {"xPixels": "4", "yPixels": "4", "xLength": "1e-6", "yLength": "1e-6", **header}
+    lines = ["fileType      Image"] + [f"{k:<14}{v}" for k, v in h.items()] + [
+        "bufferLabel   Topography", "trace         TRUE", "bufferUnit    um", "bufferRange   1.0", "data          ASCII"]
+    vals = "\n".join(str(v) for v in range(-8, 8))
+    return _write(tmp, name, ("\n".join(lines) + "\n" + vals + "\n").encode())
+
+
+def _nid_groupcount(tmp):
+    """An 8 KB .nid whose GroupCount asks for a billion groups (looped > 60 s before issue 15)."""
+    head = ("[DataSet]\nVersion=2\nGroupCount=1000000000\nGr0-Count=1\nGr0-Ch0=DataSet-0:1\n\n"
+            "[DataSet-0:1]\nFrame=Scan forward\nPoints=4\nLines=4\nSaveBits=16\nDim0Range=1e-6\n"
+            "Dim1Range=1e-6\nDim2Range=1e-8\nDim2Min=0\nDim2Unit=m\nDim2Name=Topography\n")
+    head += "--" + "x" * (8000 - len(head)) + "\n"
+    data = np.arange(16, dtype="<i2") * 100
+    return _write(tmp, "groups.nid", head.encode() + b"#!" + data.tobytes())
+
+
+def _gwy_strings_bomb(tmp):
+    """A 33-byte .gwy whose string array claims 4e9 items (gwyfile 0.3 reaches 5 GB on it)."""
+    body = b"s\0S" + (0xFFFFFFF0).to_bytes(4, "little")
+    obj = b"GwyContainer\0" + len(body).to_bytes(4, "little") + body
+    return _write(tmp, "bomb.gwy", b"GWYP" + obj + b"\0" * max(0, 33 - 4 - len(obj)))
+
+
+def _gwy_many(tmp, n=320_000):
+    """A 4 MB .gwy of 320 000 tiny components (gwyfile 0.3 parses it in quadratic time)."""
+    comps = b"".join(b"k%d\0i" % i + (i % 1000).to_bytes(4, "little") for i in range(n))
+    return _write(tmp, "many.gwy", b"GWYP" + b"GwyContainer\0" + len(comps).to_bytes(4, "little") + comps)
+
+
+def _png_bomb(tmp, colour=True):
+    """A 2 MB PNG whose IDAT inflates to 2 GB, far beyond what its 64 x 64 header needs."""
+    import struct
+    import zlib
+
+    def chunk(t, d):
+        return struct.pack(">I", len(d)) + t + d + struct.pack(">I", zlib.crc32(t + d) & 0xFFFFFFFF)
+    idat = _zeros_deflate(1 << 31)
+    ihdr = struct.pack(">IIBBBBB", 64, 64, 16, 2 if colour else 0, 0, 0, 0)
+    data = b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", idat) + chunk(b"IEND", b"")
+    return _write(tmp, "bomb.png", data)
+
+
+def _tiff_bomb(tmp, inflate=1 << 31):
+    """A 2 MB TIFF whose one deflate strip inflates to 2 GB; its header needs 8 KB (64 x 64 uint16)."""
+    import struct
+    import zlib
+
+    import tifffile
+
+    p = tmp / "bomb.tif"
+    a = (np.arange(64 * 64).reshape(64, 64) % 251).astype(np.uint16)
+    tifffile.imwrite(p, a, compression="zlib", rowsperstrip=64)
+    with tifffile.TiffFile(p) as tf:
+        tags = tf.pages[0].tags
+        pos = (tags["StripOffsets"].valueoffset, tags["StripByteCounts"].valueoffset)
+        fmt = ["<H" if tags[k].dtype in (3, "SHORT") or str(tags[k].dtype).endswith("SHORT") else "<I"
+               for k in ("StripOffsets", "StripByteCounts")]
+    blob = _zeros_deflate(inflate, prefix=a.tobytes())
+    with open(p, "r+b") as fh:
+        fh.seek(0, 2)
+        off = fh.tell()
+        fh.write(blob)
+        for at, f, v in zip(pos, fmt, (off, len(blob))):
+            fh.seek(at)
+            fh.write(struct.pack(f, v))
+    return p
+
+
+def _mask_bomb(tmp, rows=60_000, cols=60_000):
+    """A 3.5 MB .npz whose boolean 'mask' inflates to 3.6 GB (60 000 x 60 000), written as a zip by
+    hand so that nothing of that size is ever made here (the CRC is left 0: afmscan must refuse from
+    the .npy header, before inflating a byte of the data)."""
+    import io
+    import struct
+
+    buf = io.BytesIO()
+    np.lib.format.write_array_header_1_0(buf, {"descr": "|b1", "fortran_order": False, "shape": (rows, cols)})
+    header = buf.getvalue()
+    size = len(header) + rows * cols
+    comp = _zeros_deflate(rows * cols, prefix=header, raw=True)
+    vals = io.BytesIO()
+    np.lib.format.write_array(vals, np.zeros(1))
+    members = [(b"mask.npy", 8, 0, comp, size), (b"values.npy", 0, 0, vals.getvalue(), len(vals.getvalue()))]
+    import zlib
+
+    members[1] = (b"values.npy", 0, zlib.crc32(vals.getvalue()), vals.getvalue(), len(vals.getvalue()))
+    out, central = io.BytesIO(), b""
+    for name, method, crc, data, usize in members:
+        off = out.tell()
+        out.write(struct.pack("<IHHHHHIIIHH", 0x04034B50, 20, 0, method, 0, 0x21, crc, len(data), usize,
+                              len(name), 0) + name + data)
+        central += struct.pack("<IHHHHHHIIIHHHHHII", 0x02014B50, 20, 20, 0, method, 0, 0x21, crc, len(data), usize,
+                               len(name), 0, 0, 0, 0, 0, off) + name
+    cd_off = out.tell()
+    out.write(central + struct.pack("<IHHHHIIH", 0x06054B50, 0, 0, 2, 2, len(central), cd_off, 0))
+    return _write(tmp, "mask.npz", out.getvalue())
+
+
+def _npz(tmp, name, **arrays):
+    p = tmp / name
+    np.savez(p, **arrays)
+    return p
+
+
+def _frf(tmp, name, obj):
+    import json
+
+    return _write(tmp, name, json.dumps(obj).encode())
+
+
+def _deep_json(tmp):
+    return _write(tmp, "deep.json", b"[" * 100_000 + b"]" * 100_000)
+
+
+def _readonly_dir(tmp):
+    d = tmp / "ro"
+    d.mkdir()
+    d.chmod(0o500)
+    return d
+
+
+def _dangling(tmp):
+    (tmp / "gone").symlink_to(tmp / "nowhere")
+    return tmp / "gone"
+
+
 # (what, how to build the arguments from a temporary folder, a word the message must contain)
 CASES = [
     ("missing file", lambda t: ["image", str(t / "nope.png"), "--out", str(t / "o")], "no such file"),
@@ -114,6 +258,56 @@ CASES = [
                                       "--shape", "8x8", "--out", str(t / "r.npy")], "NaN"),
     ("FRF file without the channel", lambda t: ["identify", str(_write(t, "f.json", b'{"freqs_Hz": [1, 2]}'))],
      "channel"),
+    # ---- issue 15: exit 1 that should be exit 2 ----
+    (".mi with xPixels = inf", lambda t: ["image", str(_mi(t, "inf.mi", xPixels="inf")), "--out", str(t / "o")],
+     "xPixels"),
+    ("CSV field over the size limit", lambda t: ["reconstruct", str(_csv(t, "s.csv", "row,col,height\n" + "1" * 200_000
+                                                                      + ",1,1e-9\n")),
+                                               "--shape", "8x8", "--out", str(t / "r.npy")], "line 2"),
+    ("model .npz with scalar matrices", lambda t: ["step", "--model", str(_npz(
+        t, "m.npz", A=1.0, B=2.0, C=3.0, Ts=4e-5, orders=np.array([12]), delay_samples=np.array([10])))], "matrices"),
+    ("model .npz with text orders", lambda t: ["step", "--model", str(_npz(
+        t, "m.npz", A=np.eye(2), B=np.ones((2, 1)), C=np.ones((1, 2)), Ts=4e-5, orders=np.array(["a"]),
+        delay_samples=np.array([1])))], "orders"),
+    ("FRF JSON that is a list", lambda t: ["identify", str(_frf(t, "f.json", [1, 2, 3]))], "JSON object"),
+    ("FRF JSON nested 100000 deep", lambda t: ["identify", str(_deep_json(t))], "nested"),
+    ("dangling --out link", lambda t: ["tune", "--horizons", "12", "--weights", "1", "--scheduler", "synchronous",
+                                       "--out", str(_dangling(t))], "dangling"),
+    ("--duration 1e999s", lambda t: ["step", "--duration", "1e999s"], "finite"),
+    # ---- issue 15: resource bombs and hangs, refused up front ----
+    ("33-byte .gwy claiming 4e9 strings", lambda t: ["image", str(_gwy_strings_bomb(t)), "--out", str(t / "o")],
+     "string array"),
+    ("TIFF strip inflating to 2 GB", lambda t: ["image", str(_tiff_bomb(t)), "--out", str(t / "o")], "bomb"),
+    ("PNG data inflating to 2 GB", lambda t: ["image", str(_png_bomb(t)), "--out", str(t / "o")], "bomb"),
+    ("zipped mask inflating to 3.5 GB", lambda t: ["reconstruct", str(_mask_bomb(t)), "--out", str(t / "r.npy")],
+     "budget"),
+    ("--line-rate 1e-4Hz", lambda t: ["image", str(_good(t)), "--line-rate", "1e-4Hz", "--out", str(t / "o")],
+     "budget"),
+    ("step --horizon 10000", lambda t: ["step", "--horizon", "10000"], "--horizon 10000"),
+    ("identify --delay 100000000", lambda t: ["identify", str(_frf(t, "f.json", {
+        "freqs_Hz": [1.0, 2.0, 3.0], "G_uz2stage": {"re": [1.0, 1.0, 1.0], "im": [0.0, 0.0, 0.0]}})),
+        "--delay", "100000000"], "--delay 100000000"),
+    ("fgm-study --iterations 1e9", lambda t: ["fgm-study", "--iterations", "1000000000"], "--iterations"),
+    ("tune --horizons 10000", lambda t: ["tune", "--horizons", "10000", "--scheduler", "synchronous"],
+     "--horizon 10000"),
+    ("request over --max-memory", lambda t: ["--max-memory", "1MiB", "step", "--duration", "1s"], "1 MiB"),
+    ("request over --max-time", lambda t: ["--max-time", "1s", "step", "--duration", "10s"], "time budget of 1 s"),
+    # ---- issue 15: unclear or silently accepted ----
+    ("FRF lists of 50 and 49 values", lambda t: ["identify", str(_frf(t, "f.json", {
+        "freqs_Hz": list(range(1, 51)), "G_uz2stage": {"re": [1.0] * 49, "im": [0.0] * 49}}))], "50 values"),
+    ("FRF CSV with 'abc'", lambda t: ["identify", str(_csv(t, "f.csv", "freq_Hz,re,im\n1,abc,0\n2,1,0\n"))],
+     "line 2: re = 'abc'"),
+    ("samples CSV not UTF-8", lambda t: ["reconstruct", str(_write(t, "s.csv", b"row,col,height\n" + b"1,2,3e-9\n" * 300
+                                                                  + b"1,2,\xff\n")),
+                                       "--shape", "8x8", "--out", str(t / "r.npy")], "line 302"),
+    ("--seed -1", lambda t: ["plan", "--seed", "-1"], "--seed"),
+    ("--size 1e-12m", lambda t: ["plan", "--size", "1e-12m"], "--size"),
+    ("--shape 2x2", lambda t: ["image", str(_good(t)), "--shape", "2x2", "--out", str(t / "o")], "--shape"),
+    ("--line-rate 1e6Hz", lambda t: ["plan", "--line-rate", "1e6Hz"], "--line-rate"),
+    ("--noise -1nm", lambda t: ["reconstruct", str(_csv(t, "s.csv", "row,col,height\n1,2,1e-9\n2,3,2e-9\n3,3,1e-9\n")),
+                                "--shape", "8x8", "--noise", "-1nm", "--out", str(t / "r.npy")], "--noise"),
+    ("unknown format without Gwyddion or with it", lambda t: ["info", str(_write(t, "x.qqq", b"nothing here"))],
+     "x.qqq"),
 ]
 
 
@@ -134,6 +328,264 @@ def test_bad_input_one_line_exit_2(tmp_path, what, build, word):
     assert "Traceback" not in r.output
     after = {p.name for p in tmp_path.iterdir()}
     assert after == before, f"{what}: wrote {after - before}"
+
+
+# ---- issue 15: cases that need more than one command line ------------------------------------
+def _child_peak(code, timeout=120):
+    """Run ``code`` in a fresh Python; return (exit status, stdout, peak resident MiB, seconds)."""
+    import os
+    import subprocess
+    import time
+
+    t0 = time.perf_counter()
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                         env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
+    try:
+        out, _ = p.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        raise
+    _, status, ru = os.wait4(p.pid, 0) if p.returncode is None else (p.pid, p.returncode, None)
+    peak = (ru.ru_maxrss if ru else 0) / 1024
+    return p.returncode, out.decode(errors="replace"), peak, time.perf_counter() - t0
+
+
+_READ = """
+import resource, sys, time
+from afmscan.io import read_specimen
+from afmscan.io.samples import read_samples
+t = time.perf_counter()
+try:
+    r = read_samples(sys.argv[1]) if sys.argv[1].endswith('.npz') else read_specimen(sys.argv[1])
+    print('read', getattr(r, 'shape', None))
+except ValueError as e:
+    print('refused', type(e).__name__, e)
+print('seconds', time.perf_counter() - t)
+print('peak_mib', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+"""
+
+
+@pytest.mark.parametrize("build,expect", [
+    (_nid_groupcount, "read (4, 4)"), (_gwy_strings_bomb, "string array"), (_gwy_many, "no image data field"),
+    (_png_bomb, "decompression bomb"), (_tiff_bomb, "decompression bomb"), (_mask_bomb, "budget"),
+], ids=["nid GroupCount 1e9", "33-byte gwy", "4 MB gwy of 320k components", "PNG bomb", "TIFF bomb",
+        "zipped mask bomb"])
+def test_hostile_files_are_read_fast_in_little_memory(tmp_path, build, expect):
+    f = build(tmp_path)
+    rc, out, _, _ = _child_peak(_READ.replace("sys.argv[1]", repr(str(f))))
+    assert rc == 0, out
+    assert expect in out, out
+    seconds = float(out.split("seconds")[1].split()[0])
+    peak = float(out.split("peak_mib")[1].split()[0])
+    assert seconds < 10, (f.name, seconds)          # was > 60 s (nid, 4 MB gwy) before issue 15
+    assert peak < 600, (f.name, peak)              # MiB, imports included (~300); was 3.5-5 GB
+
+
+def _victim(tmp):
+    v = tmp / "victim.txt"
+    v.write_text("precious")
+    return v
+
+
+# command, the output it writes, options to keep it short
+_WRITERS = [
+    (["model", "--save", "{o}"], "m.npz"),
+    (["model", "--plot", "{o}"], "m.png"),
+    (["step", "--duration", "5ms", "--plot", "{o}"], "s.png"),
+    (["step", "--duration", "5ms", "--save-qp", "{o}"], "q.npz"),
+    (["identify", "--simulate", "--save-frf", "{o}"], "f.json"),
+    (["scan", "--specimen", "{good}", "--shape", "32x32", "--size", "1um", "--samples", "{o}", "--no-progress"],
+     "s.csv"),
+]
+
+
+@pytest.mark.parametrize("args,name", _WRITERS, ids=[a[0] + " " + a[-1 if a[-1] != "--no-progress" else -2]
+                                                     for a, _ in _WRITERS])
+def test_links_at_old_temporary_names_are_not_followed(tmp_path, args, name):
+    v = _victim(tmp_path)
+    for tmpname in (f"{name}.part", f".{name}.part", f"{name}.part.png", f"{name}.tmp"):
+        (tmp_path / tmpname).symlink_to(v)
+    o = tmp_path / name
+    r = CliRunner().invoke(main, [a.format(o=o, good=_good(tmp_path)) for a in args])
+    assert r.exit_code == 0, r.output
+    assert v.read_text() == "precious"
+    assert o.is_file() and not o.is_symlink() and o.stat().st_size > 0
+    # the output itself a link to the victim: refused without --force; with it the link is replaced
+    o.unlink()
+    o.symlink_to(v)
+    r = CliRunner().invoke(main, [a.format(o=o, good=_good(tmp_path)) for a in args])
+    assert r.exit_code == 2 and "--force" in r.stderr
+    assert v.read_text() == "precious"
+
+
+@pytest.mark.parametrize("args", [
+    ["model", "--save", "{t}/m.npz"],
+    ["step", "--duration", "5ms", "--plot", "{t}/s.png"],
+    ["tune", "--horizons", "12", "--weights", "1", "--duration", "5ms", "--scheduler", "synchronous",
+     "--no-cache", "--quiet", "--out", "{t}/tune"],
+], ids=["model --save", "step --plot", "tune --out"])
+def test_outputs_are_not_overwritten_without_force(tmp_path, args):
+    argv = [a.format(t=tmp_path) for a in args]
+    r = CliRunner().invoke(main, argv)
+    assert r.exit_code == 0, r.output
+    written = {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
+    r = CliRunner().invoke(main, argv)
+    assert r.exit_code == 2 and "--force" in r.stderr, r.output
+    assert {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()} == written
+    r = CliRunner().invoke(main, argv + ["--force"])
+    assert r.exit_code == 0, r.output
+
+
+@pytest.mark.parametrize("when", ["during the simulation", "while writing"])
+def test_second_image_run_on_one_out_is_refused_and_the_first_kept(tmp_path, monkeypatch, when):
+    import afmscan.imaging.job as job
+    import afmscan.io.samples as samples
+
+    out = tmp_path / "o"
+
+    def first_run_finishes():
+        out.mkdir()
+        (out / "report.json").write_text("the first run's")
+    if when == "during the simulation":
+        real = job.image_specimen
+
+        def patched(*a, **k):
+            run = real(*a, **k)
+            first_run_finishes()
+            return run
+        monkeypatch.setattr(job, "image_specimen", patched)
+        word = "exists"
+    else:
+        real = samples.write_samples_xyz
+
+        def patched(*a, **k):
+            first_run_finishes()
+            return real(*a, **k)
+        monkeypatch.setattr(samples, "write_samples_xyz", patched)
+        word = "appeared while the run was writing"
+    r = CliRunner().invoke(main, ["image", str(_good(tmp_path)), "--out", str(out), "--no-progress", "--no-raster"])
+    assert r.exit_code == 2 and word in r.stderr, r.output
+    assert (out / "report.json").read_text() == "the first run's"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["good.npy", "o"]
+
+
+def test_rrd_into_a_missing_folder_is_refused_before_the_run(tmp_path):
+    import time
+
+    t0 = time.perf_counter()
+    r = CliRunner().invoke(main, ["image", str(_good(tmp_path)), "--out", str(tmp_path / "o"),
+                                  "--rrd", str(tmp_path / "no" / "run.rrd"), "--no-progress"])
+    assert r.exit_code == 2 and "does not exist" in r.stderr
+    assert not (tmp_path / "o").exists()
+    assert time.perf_counter() - t0 < 5           # no simulation ran
+
+
+def test_force_over_a_symlinked_folder_leaves_no_old_folder(tmp_path):
+    real = tmp_path / "real"
+    real.mkdir()
+    (real / "keep.txt").write_text("target kept")
+    (tmp_path / "o").symlink_to(real)
+    r = CliRunner().invoke(main, ["image", str(_good(tmp_path)), "--out", str(tmp_path / "o"), "--force",
+                                  "--no-progress", "--no-raster", "--no-rrd"])
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "o").is_dir() and not (tmp_path / "o").is_symlink()
+    assert (real / "keep.txt").read_text() == "target kept"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["good.npy", "o", "real"]
+
+
+def test_sigterm_stops_the_run_and_leaves_nothing(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import time
+
+    good = _good(tmp_path)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path), "MPLBACKEND": "Agg"}
+    for when in ("simulating", "writing"):
+        out = tmp_path / f"o-{when}"
+        p = subprocess.Popen([sys.executable, "-c", "from afmscan.cli import main; main()", "image", str(good),
+                              "--shape", "96x96", "--out", str(out), "--no-progress"],
+                             stderr=subprocess.PIPE, env=env)
+        t0 = time.perf_counter()
+        while p.poll() is None and time.perf_counter() - t0 < 120:
+            temps = [q for q in tmp_path.iterdir() if q.name.startswith(f".o-{when}.")]
+            if (when == "writing" and temps) or (when == "simulating" and time.perf_counter() - t0 > 4):
+                break
+            time.sleep(0.005)
+        assert p.poll() is None, f"the run ended before SIGTERM ({when})"
+        p.send_signal(signal.SIGTERM)
+        _, err = p.communicate(timeout=60)
+        assert p.returncode == 143, err
+        assert b"terminated; no partial outputs were kept" in err
+        left = sorted(q.name for q in tmp_path.iterdir() if q.name != "good.npy")
+        assert left == [], (when, left)
+
+
+def _mount_tmpfs(path, options):
+    import subprocess
+
+    path.mkdir()
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(path)], capture_output=True)
+    if r.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here ({r.stderr.decode().strip() or 'not root'})")
+    return path
+
+
+def _umount(path):
+    import subprocess
+
+    subprocess.run(["umount", str(path)], capture_output=True)
+
+
+def test_read_only_and_full_file_systems_are_refused_up_front(tmp_path):
+    ro = _mount_tmpfs(tmp_path / "ro", "ro,size=1m")
+    full = _mount_tmpfs(tmp_path / "full", "size=1m")
+    try:
+        for args, word in ((["model", "--save", str(ro / "m.npz")], "not writable"),
+                           (["image", str(_good(tmp_path)), "--out", str(ro / "o"), "--no-progress"], "not writable"),
+                           (["tune", "--horizons", "12", "--weights", "1", "--scheduler", "synchronous",
+                             "--out", str(ro / "t")], "not writable"),
+                           (["image", str(_good(tmp_path)), "--out", str(full / "o"), "--no-progress"], "MiB free")):
+            r = CliRunner().invoke(main, args)
+            assert r.exit_code == 2 and word in r.stderr, (args, r.output)
+            assert len(r.stderr.strip().splitlines()) == 1
+        # a disk that fills while writing: one line, no partial file
+        z = np.random.default_rng(0).random((512, 512)) * 1e-8
+        np.save(tmp_path / "big.npy", z)
+        r = CliRunner().invoke(main, ["convert", str(tmp_path / "big.npy"), "--out", str(full / "big.gsf")])
+        assert r.exit_code == 2 and "No space left" in r.stderr, r.output
+        assert list(full.iterdir()) == []
+    finally:
+        _umount(ro)
+        _umount(full)
+
+
+def test_stdout_on_a_full_device_is_one_line_exit_2():
+    import os
+    import subprocess
+
+    if not os.path.exists("/dev/full"):
+        pytest.skip("no /dev/full here")
+    with open("/dev/full", "w") as full:
+        r = subprocess.run([sys.executable, "-c", "from afmscan.cli import main; main()", "model", "--json"],
+                           stdout=full, stderr=subprocess.PIPE, env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
+    err = r.stderr.decode().strip().splitlines()
+    assert r.returncode == 2 and len(err) == 1 and "No space left" in err[0], err
+
+
+def test_a_corrupted_tune_cache_entry_is_recomputed(tmp_path):
+    args = ["tune", "--horizons", "12", "--weights", "1", "--duration", "5ms", "--scheduler", "synchronous",
+            "--quiet", "--cache", str(tmp_path / "cache"), "--json"]
+    r = CliRunner().invoke(main, args)
+    assert r.exit_code == 0, r.output
+    entries = list((tmp_path / "cache" / "sweeps").glob("*.json"))
+    assert len(entries) == 1
+    good = entries[0].read_text()
+    for damage in (good[: len(good) // 2], "[1, 2, 3]", good.replace('"settled"', '"settl"'), "\xff garbage"):
+        entries[0].write_text(damage, encoding="latin1")
+        r = CliRunner().invoke(main, args)
+        assert r.exit_code == 0, (damage[:40], r.output)
+        assert '"computed": 1' in r.output.replace(" ", "").replace('"computed":1', '"computed": 1')
 
 
 def _table():

@@ -24,7 +24,7 @@ import numpy as np
 
 from .._shared.errors import InputError
 from .._shared.validate import check_shape
-from .specimen import (Specimen, check_file_size, check_heights, is_length_unit, length_factor,
+from .specimen import (check_pixels_budget, Specimen, check_file_size, check_heights, is_length_unit, length_factor,
                        override_size, physical_size)
 
 __all__ = ["read_gwy", "read_gsf", "gwy_channels", "GSF_MAGIC"]
@@ -116,6 +116,7 @@ def read_gwy(path, size_m=None, channel=None, name=None):
     except (KeyError, TypeError, ValueError):
         raise InputError(f"{fname}: data field /{num}/data has no valid xres/yres") from None
     check_shape((yres, xres), f"{fname} /{num}/data")
+    check_pixels_budget(yres, xres, f"{fname} /{num}/data")
     raw = np.asarray(df.get("data", np.zeros(0)))
     if raw.size != xres * yres:
         raise InputError(f"{fname}: data field /{num}/data holds {raw.size} values, not "
@@ -192,6 +193,7 @@ def read_gsf(path, size_m=None, channel=None):
 
     xres, yres = num("XRes", int, True), num("YRes", int, True)
     check_shape((yres, xres), p.name)
+    check_pixels_budget(yres, xres, p.name)
     need = 4 * xres * yres
     if size - start != need:
         what = "truncated" if size - start < need else "corrupt"

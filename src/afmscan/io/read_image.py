@@ -40,7 +40,7 @@ import numpy as np
 from .._shared.budget import check_budget
 from .._shared.errors import InputError
 from .._shared.validate import MAX_PIXELS, check_shape
-from .specimen import (DEFAULT_Z_RANGE_M, Specimen, check_file_size, check_heights,
+from .specimen import (check_pixels_budget, DEFAULT_Z_RANGE_M, Specimen, check_file_size, check_heights,
                        length_factor, physical_size)
 
 __all__ = ["read_png", "read_tiff", "read_npy", "REC601", "NPY_MAX_PTP_M"]
@@ -155,6 +155,32 @@ def _png_header(p):
     return w, h, depth, ctype, interlace
 
 
+def _png_raw_bytes(w, h, depth, samples, interlace):
+    """Bytes of filtered scan lines a PNG of this header inflates to (Adam7 passes if interlaced)."""
+    def rows(width, height):
+        return 0 if width == 0 or height == 0 else height * (1 + (width * depth * samples + 7) // 8)
+    if not interlace:
+        return rows(w, h)
+    passes = ((0, 0, 8, 8), (4, 0, 8, 8), (0, 4, 4, 8), (2, 0, 4, 4), (0, 2, 2, 4), (1, 0, 2, 2), (0, 1, 1, 2))
+    return sum(rows((w - x0 + dx - 1) // dx, (h - y0 + dy - 1) // dy) for x0, y0, dx, dy in passes)
+
+
+def _check_png_inflation(p, idat, w, h, depth, samples, interlace):
+    need = _png_raw_bytes(w, h, depth, samples, interlace)
+    d = zlib.decompressobj()
+    got = 0
+    try:
+        for part in idat:
+            got += len(d.decompress(part, need + 1 - got))
+            if got > need or d.unconsumed_tail:
+                raise InputError(f"{p.name}: the PNG image data inflates beyond the {need} bytes its {w} x {h} "
+                                 f"header needs (a decompression bomb); refused")
+    except zlib.error as exc:
+        raise InputError(f"{p.name}: corrupt PNG image data ({exc})") from None
+    if got < need:
+        raise InputError(f"{p.name}: truncated PNG image data ({got} of {need} bytes)")
+
+
 def _decode_png16_colour(p, w, h, ctype):
     """A 16-bit grey+alpha/RGB/RGBA PNG, which Pillow truncates to 8 bits, through imagecodecs
     (libpng; in the ``formats`` extra). The output size is the header's, checked before."""
@@ -187,18 +213,21 @@ def read_png(path, size_m=None, z_range_m=None, channel=None):
     # decode into exactly the header's size, so this bounds a decompression bomb)
     check_budget(h * w * (samples * 10 + 24), 0, f"{p.name} ({w} x {h} px, {samples} samples of {depth} bits)")
     meta = {"format": "png", "bit_depth": depth, "colour_type": ctype}
+    # structure and CRCs first (so that truncation is reported as such), then the image data
+    # inflated once with a bound: a PNG whose IDAT inflates beyond what its header needs is refused
+    # before a decoder spends minutes or gigabytes on it
+    chunks = list(_png_chunks(p.read_bytes(), p.name))
+    _check_png_inflation(p, [d for t, d in chunks if t == b"IDAT"], w, h, depth, samples, interlace)
     if depth == 16 and ctype in (2, 4, 6):
         arr = _decode_png16_colour(p, w, h, ctype)
         gwy_keys = {}
-        for t, payload in _png_chunks(p.read_bytes(), p.name):
+        for t, payload in chunks:
             if t == b"tEXt" and b"\0" in payload:
                 k, v = payload.split(b"\0", 1)
                 gwy_keys[k.decode("latin1")] = v.decode("latin1")
         full = 65535.0
     else:
-        # structure and CRCs first, so that truncation is reported as such
-        for _ in _png_chunks(p.read_bytes(), p.name):
-            pass
+        del chunks
         try:
             with Image.open(p) as im:
                 im.load()
@@ -218,6 +247,36 @@ def read_png(path, size_m=None, z_range_m=None, channel=None):
 
 
 # ---------------------------------------------------------------------------------------- TIFF
+#: TIFF compressions whose strips are checked by streaming inflation before tifffile decodes them
+#: (tifffile uses Python's unbounded zlib/lzma when imagecodecs is absent)
+_INFLATERS = {8: "zlib", 32946: "zlib", 34925: "lzma"}
+
+
+def _check_inflation(p, page, expected):
+    """Refuse a TIFF whose deflate/LZMA strips inflate beyond what its header needs (a bomb),
+    by inflating each strip with a bound of ``expected + 1`` bytes; nothing larger is allocated."""
+    import lzma
+
+    comp = int(getattr(page, "compression", 1))
+    kind = _INFLATERS.get(comp)
+    if kind is None:
+        return
+    with open(p, "rb") as fh:
+        for off, n in zip(page.dataoffsets, page.databytecounts):
+            fh.seek(off)
+            blob = fh.read(n)
+            d = zlib.decompressobj() if kind == "zlib" else lzma.LZMADecompressor()
+            try:
+                out = d.decompress(blob, expected + 1)
+            except (zlib.error, lzma.LZMAError) as exc:
+                raise InputError(f"{p.name}: corrupt TIFF data ({kind}: {exc})") from None
+            if len(out) > expected or (kind == "zlib" and d.unconsumed_tail) or \
+                    (kind == "lzma" and not d.eof and not d.needs_input):
+                raise InputError(f"{p.name}: a TIFF strip inflates beyond the {expected} bytes its header needs "
+                                 f"(a decompression bomb); refused")
+
+
+
 def read_tiff(path, size_m=None, z_range_m=None, channel=None):
     """Read the first page of a TIFF height image (integer: full scale; float: min-max)."""
     import tifffile
@@ -256,6 +315,7 @@ def read_tiff(path, size_m=None, z_range_m=None, channel=None):
         # the decoded page (tifffile decodes into the header's shape) and its float64 copies
         check_budget(rows * cols * (n_samples * (getattr(page.dtype, "itemsize", 8) + 16) + 24), 0,
                      f"{p.name} ({cols} x {rows} px, {n_samples} samples of {page.dtype})")
+        _check_inflation(p, page, rows * cols * n_samples * max(1, getattr(page.dtype, "itemsize", 8)))
         try:
             arr = page.asarray()
             cmap = page.colormap if int(page.photometric) == 3 else None
@@ -365,6 +425,7 @@ def read_npy(path, size_m=None, channel=None):
         raise InputError(f"{p.name}: array has shape {shape}; expected a 2-D height map "
                          f"(rows x columns) in metres")
     check_shape(shape, p.name)
+    check_pixels_budget(shape[0], shape[1], p.name)
     if not np.issubdtype(dtype, np.floating):
         raise InputError(f"{p.name}: array of dtype {dtype}; expected floating-point heights in metres")
     try:

@@ -27,7 +27,7 @@ import numpy as np
 from .._shared.budget import check_budget
 from .._shared.errors import InputError
 from .._shared.validate import check_shape
-from .specimen import (Specimen, check_file_size, check_heights, is_length_unit, length_factor,
+from .specimen import (check_pixels_budget, Specimen, check_file_size, check_heights, is_length_unit, length_factor,
                        override_size)
 
 __all__ = ["read_mi", "mi_header"]
@@ -114,6 +114,7 @@ def read_mi(path, size_m=None, channel=None):
 
     xres, yres = gnum("xPixels", int), gnum("yPixels", int)
     check_shape((yres, xres), p.name)
+    check_pixels_budget(yres, xres, p.name)
     names = [b["name"] for b in buffers]
     if channel is None:
         idx = next((i for i, b in enumerate(buffers) if b["label"].lower() in _HEIGHT_LABELS), None)

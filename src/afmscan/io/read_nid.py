@@ -29,7 +29,7 @@ import numpy as np
 
 from .._shared.errors import InputError
 from .._shared.validate import check_shape
-from .specimen import (Specimen, check_file_size, check_heights, is_length_unit, length_factor,
+from .specimen import (check_pixels_budget, Specimen, check_file_size, check_heights, is_length_unit, length_factor,
                        override_size)
 
 __all__ = ["read_nid", "nid_header"]
@@ -158,6 +158,7 @@ def read_nid(path, size_m=None, channel=None):
     b = _select(blocks, channel, p.name)
     rows, cols = b["lines"], b["points"]
     check_shape((rows, cols), f"{p.name} channel {b['name']!r}")
+    check_pixels_budget(rows, cols, f"{p.name} channel {b['name']!r}")
     if b["mode"].lower() != "binary":
         raise InputError(f"{p.name}: channel {b['name']!r} has SaveMode {b['mode']!r}; only Binary is supported")
     need = sum(x["points"] * x["lines"] * x["bits"] // 8 for x in blocks)

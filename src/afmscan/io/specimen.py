@@ -71,6 +71,18 @@ def check_file_size(path, limit=MAX_FILE_BYTES):
     return size
 
 
+#: Bytes per pixel of reading a height map: the raw values, their float64 copy, the Specimen's own
+#: copy and a levelled one (4 x 8 bytes).
+BYTES_PER_PIXEL = 32
+
+
+def check_pixels_budget(rows, cols, what, per_pixel=BYTES_PER_PIXEL):
+    """Refuse a ``rows x cols`` read (from a header, before any data) over the memory budget."""
+    from .._shared.budget import check_budget
+
+    check_budget(float(rows) * float(cols) * per_pixel, 0, f"{what} ({rows} x {cols} px)")
+
+
 def check_heights(z, what="image"):
     """Refuse non-finite or constant heights (one line, with the count of bad pixels)."""
     finite = np.isfinite(z)
