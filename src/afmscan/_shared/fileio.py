@@ -82,6 +82,8 @@ def check_output(path, *, overwrite=False, kind="file", name=None):
     if p.exists():
         if kind == "file" and p.is_dir():
             raise InputError(f"{what} is a folder; give a file name")
+        if kind == "file" and not p.is_file():     # a device, FIFO or socket: never replaced, even with --force
+            raise InputError(f"{what} is not a regular file (a device, pipe or socket); give a file name")
         if kind == "folder" and not p.is_dir():
             raise InputError(f"{what} is a file; give a folder name")
         if not overwrite:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 
+from .._shared.errors import InputError
 from .._shared.validate import check_fraction
 from .outputs import check_outputs, write_outputs
 from .run import image_specimen
@@ -51,6 +52,8 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
     from ..io.specimen import read_specimen
     from ..recon.api import DEFAULT_METHOD, get_method
 
+    if out_dir is not None and not str(out_dir).strip():
+        raise InputError("--out is empty; give a folder name (or leave --out out for afmscan-out/<name>/)")
     recon = recon or DEFAULT_METHOD
     get_method(recon)                                   # fail early on a bad name
     if pattern != "raster":

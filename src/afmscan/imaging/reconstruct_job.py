@@ -82,6 +82,9 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
         shape = tuple(file_shape)
     else:
         raise InputError("give the output size with --shape ROWSxCOLS (e.g. 512x512)")
+    from .recon_budget import check_recon_budget
+
+    check_recon_budget(shape, method, f"--method {method} on --shape {shape[0]}x{shape[1]}")
     s = sample_set(values, rows, cols, shape)       # checks NaN and bounds
     t0 = time.perf_counter()
     z = reconstruct(values, rows, cols, shape, method=method, **params)

@@ -103,6 +103,9 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
         raise InputError(f"--fraction {fraction:g} of {rows0} x {cols0} px samples about {fraction * rows0 * cols0:.1f} "
                          f"pixels; a reconstruction needs at least {MIN_SAMPLES}: use a larger --shape or --fraction")
     check_line_rate(line_rate_Hz, cols0, model.Ts_s)
+    from .recon_budget import check_recon_budget
+
+    check_recon_budget((rows0, cols0), recon, f"--recon {recon} on {rows0} x {cols0} px")
     spec = specimen.resampled(shape) if shape is not None and tuple(shape) != specimen.z_m.shape else specimen
     if levelling not in LEVELLING:
         raise InputError(f"unknown levelling {levelling!r}; use one of {', '.join(LEVELLING)}")

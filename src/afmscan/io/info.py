@@ -31,6 +31,8 @@ def _check_file(p):
         raise InputError(f"{p}: no such file")
     if p.is_dir():
         raise InputError(f"{p} is a directory, not a height-map file")
+    if not p.is_file():
+        raise InputError(f"{p} is not a regular file (a device, pipe or socket); give a height-map file")
     if p.stat().st_size == 0:
         raise InputError(f"{p.name}: file is empty")
 

@@ -208,8 +208,10 @@ def read_samples(path, channel=None):
         For an unknown extension, missing columns or keys, or unreadable numbers.
     """
     path = os.fspath(path)
-    if not os.path.isfile(path):
+    if not os.path.exists(path):
         raise FileNotFoundError(f"no such samples file: {path}")
+    if not os.path.isfile(path):
+        raise InputError(f"samples file {path} is not a regular file (a folder, device, pipe or socket)")
     ext = os.path.splitext(path)[1].lower()
     if ext == ".csv":
         return _read_csv(path, channel)

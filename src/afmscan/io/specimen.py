@@ -288,6 +288,8 @@ def read_specimen(path, size_m=None, z_range_m=None, channel=None):
         raise InputError(f"{p}: no such file")
     if p.is_dir():
         raise InputError(f"{p} is a directory, not a specimen file")
+    if not p.is_file():
+        raise InputError(f"{p} is not a regular file (a device, pipe or socket); give a height-map file")
     native = ext in _READERS
     if not native:
         from .read_gwyddion import gwyddion_available

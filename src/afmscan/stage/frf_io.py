@@ -56,8 +56,8 @@ def load_frf(path, channel="G_uz2stage") -> MeasuredFRF:
     path = os.fspath(path)
     if not os.path.exists(path):
         raise InputError(f"FRF file not found: {path}")
-    if os.path.isdir(path):
-        raise InputError(f"FRF file {path} is a directory")
+    if not os.path.isfile(path):
+        raise InputError(f"FRF file {path} is not a regular file (a folder, device, pipe or socket)")
     ext = os.path.splitext(path)[1].lower()
     if ext not in (".json", ".csv"):
         raise InputError(f"unsupported FRF file type {ext!r}; use .json or .csv")
@@ -122,8 +122,10 @@ def _frf_from_json(text, path, channel):
     if "Ts" in d:
         try:
             Ts = float(d["Ts"])
+            if not (np.isfinite(Ts) and Ts > 0):
+                raise ValueError
         except (TypeError, ValueError):
-            raise InputError(f"FRF file {path}: 'Ts' must be a number (seconds), got {d['Ts']!r}") from None
+            raise InputError(f"FRF file {path}: 'Ts' must be a positive number of seconds, got {d['Ts']!r}") from None
     return f, re_ + 1j * im_, Ts
 
 

@@ -115,6 +115,12 @@ def identify_job(base, frf_path=None, *, simulate=False, axis="x", seed=0, order
 
     if simulate == bool(frf_path):
         raise InputError("give either an FRF file or --simulate (not both)")
+    if Ts_s is not None:
+        from .._shared.validate import check_positive
+
+        Ts_s = check_positive(Ts_s, "--ts", "s")
+        if simulate:
+            raise InputError("--ts is the sample period of an FRF file; with --simulate the stage model's is used")
     order = _order(order)
     truth = ref = None
     if simulate:

@@ -1,0 +1,31 @@
+"""What a reconstruction of a given grid costs, checked against the budget before it runs.
+
+Measured here (shared 2-core machine, one thread, 10 % random samples) with
+:func:`afmscan.recon.api.reconstruct`: 2-9 us per pixel for the compressed-sensing methods at
+128^2-256^2 (15 us per pixel for ``wbp`` at 4096^2: growing about as pixels^0.3), 1.3-2 us for
+``linear``, 34-46 us for ``biharmonic`` and growing about as pixels^0.5; peak memory 50-90 bytes
+per pixel (700 for ``biharmonic``). The constants round these up.
+
+:func:`afmscan.recon.api.reconstruct` should call :func:`check_recon_budget` itself (one line at
+its top); until then ``image`` and ``reconstruct`` call it before they start.
+"""
+
+from __future__ import annotations
+
+from .._shared.budget import check_budget
+
+__all__ = ["check_recon_budget"]
+
+_REF_PX = 256 * 256
+#: method -> (seconds per pixel at 256^2, growth exponent over 256^2, bytes per pixel)
+_COST = {"linear": (3e-6, 0.3, 150), "biharmonic": (6e-5, 0.5, 1000)}
+_CS = (1.2e-5, 0.3, 200)
+
+
+def check_recon_budget(shape, method, what=None):
+    """Refuse a reconstruction of ``shape`` by ``method`` over the memory or time budget."""
+    rows, cols = (int(v) for v in shape)
+    px = float(rows) * cols
+    c, e, b = _COST.get(method, _CS)
+    seconds = px * c * max(1.0, px / _REF_PX) ** e
+    check_budget(px * b, seconds, what or f"a {method} reconstruction of {rows} x {cols} px")
