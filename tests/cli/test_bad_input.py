@@ -209,6 +209,18 @@ def _dangling(tmp):
     return tmp / "gone"
 
 
+def _gsf_file(tmp, name, header, data=b""):
+    h = b"Gwyddion Simple Field 1.0\n" + header
+    return _write(tmp, name, h + b"\0" * (4 - len(h) % 4) + data)
+
+
+def _fifo(tmp, name):
+    import os
+
+    os.mkfifo(tmp / name)
+    return tmp / name
+
+
 # (what, how to build the arguments from a temporary folder, a word the message must contain)
 CASES = [
     ("missing file", lambda t: ["image", str(t / "nope.png"), "--out", str(t / "o")], "no such file"),
@@ -308,6 +320,43 @@ CASES = [
                                 "--shape", "8x8", "--noise", "-1nm", "--out", str(t / "r.npy")], "--noise"),
     ("unknown format without Gwyddion or with it", lambda t: ["info", str(_write(t, "x.qqq", b"nothing here"))],
      "x.qqq"),
+    # ---- the second hostile pass (inputs other than the issue's) ----
+    (".gsf with XRes = 1e9", lambda t: ["image", str(_gsf_file(t, "big.gsf", b"XRes = 1000000000\nYRes = 2\n")),
+                                        "--out", str(t / "o")], "1000000000 pixels"),
+    (".gsf with XReal = nan", lambda t: ["image", str(_gsf_file(t, "nan.gsf", b"XRes = 2\nYRes = 2\nXReal = nan\n"
+                                                                b"YReal = 1e-6\n", np.arange(4, dtype="<f4").tobytes())),
+                                         "--out", str(t / "o")], "nan"),
+    (".npy of 0 x 5", lambda t: ["image", str(_npy(t, "e.npy", np.zeros((0, 5)))), "--out", str(t / "o")], "0 x 5"),
+    ("samples at NaN positions", lambda t: ["reconstruct", str(_csv(t, "s.csv", "row,col,height\nnan,1,1e-9\n1,1,1e-9\n"
+                                                                        "2,2,1e-9\n")), "--shape", "8x8",
+                                            "--out", str(t / "r.npy")], "finite"),
+    ("samples 1e300 pixels away", lambda t: ["reconstruct", str(_csv(t, "s.csv", "row,col,height\n1e300,1,1e-9\n"
+                                                                         "1,1,1e-9\n2,2,1e-9\n")), "--shape", "8x8",
+                                             "--out", str(t / "r.npy")], "outside"),
+    ("NPZ values that are text", lambda t: ["reconstruct", str(_npz(t, "v.npz", mask=np.eye(4, dtype=bool),
+                                                                   values=np.array(list("abcd")))),
+                                            "--out", str(t / "r.npy")], "v.npz"),
+    ("FRF frequencies as text", lambda t: ["identify", str(_frf(t, "f.json", {"freqs_Hz": ["1", "2"], "G_uz2stage": {
+        "re": [1, 1], "im": [0, 0]}}))], "list of numbers"),
+    ("FRF with Ts = -1", lambda t: ["identify", str(_frf(t, "f.json", {"freqs_Hz": [1, 2, 3, 4], "Ts": -1,
+                                                                       "G_uz2stage": {"re": [1] * 4, "im": [0] * 4}}))],
+     "'Ts'"),
+    ("--ts 0s", lambda t: ["identify", "--simulate", "--ts", "0s"], "--ts"),
+    ("--order 100000", lambda t: ["identify", "--simulate", "--order", "100000"], "--order 100000"),
+    ("biharmonic on 4096 x 4096", lambda t: ["reconstruct", str(_csv(t, "s.csv", "row,col,height\n1,1,1e-9\n2,2,2e-9\n"
+                                                                          "3,1,1e-9\n")), "--shape", "4096x4096",
+                                             "--method", "biharmonic", "--out", str(t / "r.npy")], "budget"),
+    ("FRF file that is a pipe", lambda t: ["identify", str(_fifo(t, "f.json"))], "not a regular file"),
+    ("--out a pipe, with --force", lambda t: ["convert", str(_good(t)), "--out", str(_fifo(t, "p.npy")), "--force"],
+     "not a regular file"),
+    ("specimen that is a pipe", lambda t: ["info", str(_fifo(t, "p.gwy"))], "not a regular file"),
+    ("file name of 300 characters", lambda t: ["convert", str(_good(t)), "--out", str(t / ("x" * 300 + ".npy"))],
+     "too long"),
+    ("--max-time 0.001s", lambda t: ["--max-time", "0.001s", "image", str(_good(t)), "--out", str(t / "o")],
+     "time budget"),
+    ("--samples into a missing folder", lambda t: ["scan", "--specimen", str(_good(t)), "--shape", "32x32",
+                                                   "--samples", str(t / "no" / "s.csv")], "does not exist"),
+    ("--out ''", lambda t: ["image", str(_good(t)), "--out", ""], "empty"),
 ]
 
 
