@@ -329,13 +329,13 @@ CASES = [
     (".npy of 0 x 5", lambda t: ["image", str(_npy(t, "e.npy", np.zeros((0, 5)))), "--out", str(t / "o")], "0 x 5"),
     ("samples at NaN positions", lambda t: ["reconstruct", str(_csv(t, "s.csv", "row,col,height\nnan,1,1e-9\n1,1,1e-9\n"
                                                                         "2,2,1e-9\n")), "--shape", "8x8",
-                                            "--out", str(t / "r.npy")], "finite"),
+                                            "--out", str(t / "r.npy")], "line 2: row and col must be finite"),
     ("samples 1e300 pixels away", lambda t: ["reconstruct", str(_csv(t, "s.csv", "row,col,height\n1e300,1,1e-9\n"
                                                                          "1,1,1e-9\n2,2,1e-9\n")), "--shape", "8x8",
                                              "--out", str(t / "r.npy")], "outside"),
     ("NPZ values that are text", lambda t: ["reconstruct", str(_npz(t, "v.npz", mask=np.eye(4, dtype=bool),
                                                                    values=np.array(list("abcd")))),
-                                            "--out", str(t / "r.npy")], "v.npz"),
+                                            "--out", str(t / "r.npy")], "not heights"),
     ("FRF frequencies as text", lambda t: ["identify", str(_frf(t, "f.json", {"freqs_Hz": ["1", "2"], "G_uz2stage": {
         "re": [1, 1], "im": [0, 0]}}))], "list of numbers"),
     ("FRF with Ts = -1", lambda t: ["identify", str(_frf(t, "f.json", {"freqs_Hz": [1, 2, 3, 4], "Ts": -1,
@@ -644,7 +644,8 @@ def _table():
     for what, build, _ in CASES:
         with tempfile.TemporaryDirectory() as d:
             t = pathlib.Path(d)
-            command = build(t)[0]
+            args = build(t)
+            command = " ".join(args[:3]) if args[0].startswith("--max-") else args[0]
         with tempfile.TemporaryDirectory() as d:
             r, _ = _run(pathlib.Path(d), build)
             msg = r.stderr.strip().replace(d + "/", "").replace("|", "\\|")

@@ -125,10 +125,14 @@ def _read_csv(path, channel=None):
             if not rec or all(not x.strip() for x in rec):
                 continue
             try:
-                data.append([float(rec[i]) for i in use])
+                vals = [float(rec[i]) for i in use]
             except (IndexError, ValueError):
                 raise InputError(f"{path}, line {lineno}: cannot read row, col and {height_col} "
                                  f"as numbers") from None
+            if not (np.isfinite(vals[0]) and np.isfinite(vals[1])):
+                raise InputError(f"{path}, line {lineno}: row and col must be finite pixel positions, got "
+                                 f"{rec[use[0]]!r}, {rec[use[1]]!r}")
+            data.append(vals)
     except csv.Error as exc:
         raise InputError(f"{path}, line {reader.line_num}: not a valid CSV ({exc}); a field is at most "
                          f"{_CSV_MAX_FIELD} characters") from None
@@ -161,9 +165,12 @@ def _read_npz(path, channel=None):
     with z:
         try:
             mask = np.asarray(z["mask"])
-            vals = np.asarray(z[values_key], dtype=np.float64)
+            raw = np.asarray(z[values_key])
         except (ValueError, TypeError, OSError, EOFError, zipfile.BadZipFile) as exc:
             raise InputError(f"{path}: corrupt .npz member ({type(exc).__name__})") from None
+    if not (np.issubdtype(raw.dtype, np.floating) or np.issubdtype(raw.dtype, np.integer)):
+        raise InputError(f"{path}: {values_key!r} holds {raw.dtype} values, not heights in metres (numbers)")
+    vals = raw.astype(np.float64)
     if mask.ndim != 2 or mask.dtype != bool:
         raise InputError(f"{path}: 'mask' must be a 2-D boolean array, got {mask.dtype} {mask.shape}")
     rows, cols = np.nonzero(mask)
