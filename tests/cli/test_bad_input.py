@@ -445,6 +445,7 @@ _WRITERS = [
     (["identify", "--simulate", "--save-frf", "{o}"], "f.json"),
     (["scan", "--specimen", "{good}", "--shape", "32x32", "--size", "1um", "--samples", "{o}", "--no-progress"],
      "s.csv"),
+    (["image", "{good}", "--out", "{o}.dir", "--no-progress", "--no-raster", "--rrd", "{o}"], "run.rrd"),
 ]
 
 
@@ -465,6 +466,20 @@ def test_links_at_old_temporary_names_are_not_followed(tmp_path, args, name):
     r = CliRunner().invoke(main, [a.format(o=o, good=_good(tmp_path)) for a in args])
     assert r.exit_code == 2 and "--force" in r.stderr
     assert v.read_text() == "precious"
+
+
+def test_links_in_a_tune_out_folder_are_not_followed(tmp_path):
+    v = _victim(tmp_path)
+    out = tmp_path / "tune"
+    out.mkdir()
+    for ext in ("md", "csv", "json"):
+        for tmpname in (f"tune-output.{ext}.part", f".tune-output.{ext}.part", f"tune-output.{ext}.tmp"):
+            (out / tmpname).symlink_to(v)
+    r = CliRunner().invoke(main, ["tune", "--horizons", "12", "--weights", "1", "--duration", "5ms", "--scheduler",
+                                  "synchronous", "--no-cache", "--quiet", "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    assert v.read_text() == "precious"
+    assert all((out / f"tune-output.{ext}").is_file() for ext in ("md", "csv", "json"))
 
 
 @pytest.mark.parametrize("args", [
