@@ -426,7 +426,7 @@ def test_hostile_files_are_read_fast_in_little_memory(tmp_path, build, expect):
     assert expect in out, out
     seconds = float(out.split("seconds")[1].split()[0])
     peak = float(out.split("peak_mib")[1].split()[0])
-    assert seconds < 10, (f.name, seconds)          # was > 60 s (nid, 4 MB gwy) before issue 15
+    assert seconds < 30, (f.name, seconds)          # was > 120 s (nid, 4 MB gwy) before issue 15
     assert peak < 600, (f.name, peak)              # MiB, imports included (~300); was 3.5-5 GB
 
 

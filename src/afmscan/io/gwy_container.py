@@ -81,16 +81,28 @@ class _Walk:
         stop = p + size
         if stop > end:
             raise self.bad(f"object {type_name!r} claims {size} bytes, {end - p} are left", pos)
-        comps, codes = OrderedDict(), {}
-        while p < stop:
-            cname, p = self.cstring(p, stop, "component name")
+        comps, codes = {}, {}
+        d, find, decode_value = self.data, self.data.find, self.value
+        n = 0
+        while p < stop:                      # the hot loop: one component per turn, inlined for speed
+            nul = find(b"\0", p, min(stop, p + _MAX_NAME))
+            if nul < 0:
+                raise self.bad("unterminated component name", p)
+            try:
+                cname = d[p:nul].decode("utf-8")
+            except UnicodeDecodeError:
+                raise self.bad("component name is not UTF-8", p) from None
+            p = nul + 1
             if p >= stop:
                 raise self.bad(f"component {cname!r} has no type", p)
-            code = chr(self.data[p])
-            value, p = self.value(code, p + 1, stop, depth, cname)
-            comps[cname] = value
+            code = chr(d[p])
+            comps[cname], p = decode_value(code, p + 1, stop, depth, cname)
             codes[cname] = code
-            self.count()
+            n += 1
+            if n & 0xFFFF == 0:
+                self.count(0x10000)
+        self.count(n & 0xFFFF)
+        comps = comps if type_name == "GwyContainer" else OrderedDict(comps)   # gwyfile wants one
         cls = _gwyddion_types.get(type_name)
         try:
             if cls is None:
