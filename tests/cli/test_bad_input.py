@@ -281,6 +281,9 @@ CASES = [
     ("model .npz with text orders", lambda t: ["step", "--model", str(_npz(
         t, "m.npz", A=np.eye(2), B=np.ones((2, 1)), C=np.ones((1, 2)), Ts=4e-5, orders=np.array(["a"]),
         delay_samples=np.array([1])))], "orders"),
+    ("model .npz with Ts of two values", lambda t: ["step", "--model", str(_npz(
+        t, "m.npz", A=np.eye(2), B=np.ones((2, 1)), C=np.ones((1, 2)), Ts=np.array([4e-5, 1.0]), orders=np.array([1]),
+        delay_samples=np.array([1])))], "'Ts'"),
     ("FRF JSON that is a list", lambda t: ["identify", str(_frf(t, "f.json", [1, 2, 3]))], "JSON object"),
     ("FRF JSON nested 100000 deep", lambda t: ["identify", str(_deep_json(t))], "nested"),
     ("dangling --out link", lambda t: ["tune", "--horizons", "12", "--weights", "1", "--scheduler", "synchronous",
