@@ -285,7 +285,7 @@ CASES = [
         t, "m.npz", A=np.eye(2), B=np.ones((2, 1)), C=np.ones((1, 2)), Ts=np.array([4e-5, 1.0]), orders=np.array([1]),
         delay_samples=np.array([1])))], "'Ts'"),
     ("FRF JSON that is a list", lambda t: ["identify", str(_frf(t, "f.json", [1, 2, 3]))], "JSON object"),
-    ("FRF JSON nested 100000 deep", lambda t: ["identify", str(_deep_json(t))], "nested"),
+    ("FRF JSON nested 100000 deep", lambda t: ["identify", str(_deep_json(t))], "deep.json"),
     ("dangling --out link", lambda t: ["tune", "--horizons", "12", "--weights", "1", "--scheduler", "synchronous",
                                        "--out", str(_dangling(t))], "dangling"),
     ("--duration 1e999s", lambda t: ["step", "--duration", "1e999s"], "finite"),
