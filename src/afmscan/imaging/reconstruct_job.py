@@ -9,13 +9,13 @@ import numpy as np
 
 from .._shared.errors import InputError
 from .._shared.fileio import check_output
-from .._shared.validate import check_shape
+from .._shared.validate import check_positive, check_shape
 
 __all__ = ["reconstruct_file"]
 
 
 def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=None, lam=None, noise_m=None,
-                     force=False):
+                     force=False, channel=None):
     """Rebuild a full image from the heights in ``samples_path`` and write it to ``out``.
 
     Parameters
@@ -35,6 +35,8 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
         compressed-sensing methods only.
     force : bool
         Replace an existing ``out``.
+    channel : str, optional
+        The CSV column (default ``height``) or NPZ array (default ``values``) of the heights.
 
     Returns
     -------
@@ -49,13 +51,19 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
     if method not in METHODS:
         raise InputError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
     if not out:
-        raise InputError("give the output file with --out FILE.npy|.png|.gwy|.gsf")
+        raise InputError("give the output file with --out FILE.npy|.png|.gwy|.gsf|.tif")
     ext = os.path.splitext(out)[1].lower()
     if ext not in WRITERS:
-        raise InputError(f"cannot write {out}: use a .npy, .png, .gwy or .gsf file name")
-    if ext in (".gwy", ".gsf") and pixel_size_m is None:
+        raise InputError(f"cannot write {out}: use a .npy, .png, .gwy, .gsf or .tif file name")
+    if ext in (".gwy", ".gsf", ".tif", ".tiff") and pixel_size_m is None:
         raise InputError(f"{ext} files store the physical size: give --pixel-size (e.g. 10nm)")
     check_output(out, overwrite=force, name="--out")
+    if noise_m is not None:
+        noise_m = check_positive(noise_m, "--noise", "m", allow_zero=True)
+    if lam is not None:
+        lam = check_positive(lam, "--lam", allow_zero=True)
+    if pixel_size_m is not None:
+        pixel_size_m = check_positive(pixel_size_m, "--pixel-size", "m")
     params = {}
     if method not in BASELINES:
         if lam is not None:
@@ -64,7 +72,7 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
             params["noise_m"] = noise_m
     elif lam is not None or noise_m is not None:
         raise InputError(f"--lam and --noise do not apply to the {method} baseline")
-    values, rows, cols, file_shape = read_samples(samples_path)
+    values, rows, cols, file_shape = read_samples(samples_path, channel)
     if shape is not None:
         shape = check_shape(shape, "--shape")
         if file_shape is not None and tuple(file_shape) != tuple(shape):
@@ -74,6 +82,9 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
         shape = tuple(file_shape)
     else:
         raise InputError("give the output size with --shape ROWSxCOLS (e.g. 512x512)")
+    from .recon_budget import check_recon_budget
+
+    check_recon_budget(shape, method, f"--method {method} on --shape {shape[0]}x{shape[1]}")
     s = sample_set(values, rows, cols, shape)       # checks NaN and bounds
     t0 = time.perf_counter()
     z = reconstruct(values, rows, cols, shape, method=method, **params)

@@ -7,7 +7,8 @@ physical area of ``x_size_m`` (width) by ``y_size_m`` (height). Pixels may be no
 
 ``read_specimen`` dispatches on the file extension to one reader per format
 (``read_image``: PNG/TIFF/NPY; ``read_gwy``: Gwyddion ``.gwy`` and ``.gsf``; ``read_mi``:
-Agilent/Keysight PicoView ``.mi``; ``read_nid``: Nanosurf ``.nid``). Every reader refuses bad
+Agilent/Keysight PicoView ``.mi``; ``read_nid``: Nanosurf ``.nid``); every other extension goes
+to ``read_gwyddion`` (gwyddionpy and Gwyddion's converter, the ``formats`` extra). Every reader refuses bad
 input with a one-line ``ValueError`` naming the problem and what would be valid; the limits are
 the module constants below. See ``docs/formats.md``.
 """
@@ -68,6 +69,18 @@ def check_file_size(path, limit=MAX_FILE_BYTES):
         raise InputError(f"{Path(path).name}: file is {size / 2**20:.0f} MiB, above the limit of "
                          f"{limit / 2**20:.0f} MiB for this format")
     return size
+
+
+#: Bytes per pixel of reading a height map: the raw values, their float64 copy, the Specimen's own
+#: copy and a levelled one (4 x 8 bytes).
+BYTES_PER_PIXEL = 32
+
+
+def check_pixels_budget(rows, cols, what, per_pixel=BYTES_PER_PIXEL):
+    """Refuse a ``rows x cols`` read (from a header, before any data) over the memory budget."""
+    from .._shared.budget import check_budget
+
+    check_budget(float(rows) * float(cols) * per_pixel, 0, f"{what} ({rows} x {cols} px)")
 
 
 def check_heights(z, what="image"):
@@ -239,7 +252,10 @@ def read_specimen(path, size_m=None, z_range_m=None, channel=None):
     Parameters
     ----------
     path : str or Path
-        ``.png``, ``.tif``/``.tiff``, ``.npy``, ``.gwy``, ``.gsf``, ``.mi`` or ``.nid``.
+        ``.png``, ``.tif``/``.tiff``, ``.npy``, ``.gwy``, ``.gsf``, ``.mi`` or ``.nid`` (native
+        readers), or any other format Gwyddion reads (``.jpk``, ``.stp``, ``.spm``, ``.ibw``...)
+        through gwyddionpy when the ``formats`` extra is installed
+        (:mod:`afmscan.io.read_gwyddion`).
     size_m : float or (float, float), optional
         Physical width (height from the aspect ratio: square pixels) or ``(width, height)`` in
         metres, for files that carry no physical size (PNG/TIFF/NPY; default
@@ -253,7 +269,8 @@ def read_specimen(path, size_m=None, z_range_m=None, channel=None):
     channel : str, optional
         Channel to read: ``.gwy`` data field title, ``.mi`` buffer label, ``.nid`` channel
         (``"Topography"`` or ``"Scan backward/Topography"``), PNG/TIFF colour
-        (``"luminance"``, ``"red"``, ``"green"``, ``"blue"``). Default: the height channel.
+        (``"luminance"``, ``"red"``, ``"green"``, ``"blue"``), the channel title Gwyddion gives
+        for other formats (``afmscan info FILE`` lists them). Default: the height channel.
 
     Returns
     -------
@@ -271,9 +288,16 @@ def read_specimen(path, size_m=None, z_range_m=None, channel=None):
         raise InputError(f"{p}: no such file")
     if p.is_dir():
         raise InputError(f"{p} is a directory, not a specimen file")
-    if ext not in _READERS:
-        raise InputError(f"{p.name}: unsupported extension {ext or '(none)'!r}; use one of "
-                         + ", ".join(SUPPORTED_EXTENSIONS))
+    if not p.is_file():
+        raise InputError(f"{p} is not a regular file (a device, pipe or socket); give a height-map file")
+    native = ext in _READERS
+    if not native:
+        from .read_gwyddion import gwyddion_available
+
+        if not gwyddion_available():
+            raise InputError(f"{p.name}: afmscan reads {', '.join(SUPPORTED_EXTENSIONS)} natively; for "
+                             f"{ext or 'a file without extension'} (and the other formats Gwyddion reads) install "
+                             f"the formats extra: pip install 'afmscan[formats]'")
     if z_range_m is not None:
         if ext not in _UNITLESS_Z:
             raise InputError(f"{p.name}: z_range_m applies only to PNG/TIFF images (which carry no "
@@ -285,7 +309,7 @@ def read_specimen(path, size_m=None, z_range_m=None, channel=None):
         raise InputError(f"{p.name}: file is empty")
     import importlib
 
-    mod_name, fn_name = _READERS[ext]
+    mod_name, fn_name = _READERS[ext] if native else ("read_gwyddion", "read_gwyddion")
     reader = getattr(importlib.import_module(f"{__package__}.{mod_name}"), fn_name)
     kwargs = {"size_m": size_m, "channel": channel}
     if ext in _UNITLESS_Z:
@@ -330,7 +354,7 @@ def length_factor(unit, what):
 
 
 #: extensions :func:`save_specimen` writes
-SAVE_EXTENSIONS = (".png", ".npy", ".gwy", ".gsf")
+SAVE_EXTENSIONS = (".png", ".npy", ".gwy", ".gsf", ".tif", ".tiff")
 
 
 def height_png_bytes(spec):
@@ -361,7 +385,8 @@ def height_png_bytes(spec):
 
 
 def save_specimen(spec, path, overwrite=False, title=None):
-    """Write ``spec`` to ``.npy`` (heights in metres only), ``.gwy``, ``.gsf`` or ``.png``, atomically.
+    """Write ``spec`` to ``.npy`` (heights in metres only), ``.gwy``, ``.gsf``, ``.tif`` (float32 metres,
+    with the size) or ``.png`` (16-bit, with Gwyddion's scale keys), atomically.
 
     ``.npy``/``.gwy``/``.gsf`` use ``afmscan.io.writers``; ``.png`` is a 16-bit height image
     (:func:`height_png_bytes`), not a rendered figure (``writers.write_png`` makes those).
@@ -388,6 +413,8 @@ def save_specimen(spec, path, overwrite=False, title=None):
             return writers.write_gwy(p, spec.z_m, spec.x_size_m, spec.y_size_m, title, overwrite=overwrite)
         if ext == ".gsf":
             return writers.write_gsf(p, spec.z_m, spec.x_size_m, spec.y_size_m, title, overwrite=overwrite)
+        if ext in (".tif", ".tiff"):
+            return writers.write_tiff(p, spec.z_m, spec.x_size_m, spec.y_size_m, title, overwrite=overwrite)
         data = height_png_bytes(spec)
         return writers._atomic(p, lambda f: f.write(data), overwrite)
     except FileExistsError as exc:
