@@ -105,3 +105,18 @@ def test_bench_control_small():
     assert sr["accuracy"]["error_active"]["max"] <= 1e-2
     assert d["other_solvers_random_steps"]["osqp_max_error"] < 1e-5
     assert set(d["targets"]) >= {"closed_loop_sample_le_1us", "step_8um_p99_error_le_1e-2"}
+
+
+def test_the_time_budget_counts_the_tuning_and_the_exact_twin():
+    """A long step at paper-contrast (J = 1715: about 200 us a sample) is refused before it runs,
+    where the default's cheap FGM loop alone would fit; the exact-QP twin of a single step
+    (about 0.2 ms a sample in Python) is counted too."""
+    from afmscan.sim.sim_budget import seconds_per_sample
+    from afmscan.control import MPCConfig
+
+    assert seconds_per_sample(MPCConfig.named("paper-contrast")) > 20 * seconds_per_sample(MPCConfig())
+    r = CliRunner().invoke(main, ["--max-time", "30s", "step", "--tuning", "paper-contrast", "--duration", "4s",
+                                  "--sweep", "1um"])
+    assert r.exit_code == 2 and "time budget" in r.output, r.output
+    r = CliRunner().invoke(main, ["--max-time", "30s", "step", "--duration", "10s"])
+    assert r.exit_code == 2 and "time budget" in r.output, r.output

@@ -20,7 +20,7 @@ def _ms(t):
 @click.option("--axis", "axis_sel", type=click.Choice(["x", "y", "both"]), default="both", show_default=True)
 @click.option("--duration", default="30ms", callback=time, show_default=True, help="Simulated time.")
 @mpc_options
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of noise and drift.")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of noise and drift.")
 @model_option
 @click.option("--plot", type=click.Path(dir_okay=False), default=None,
               help="Figure of output, u and du against time (paper Figs. 5-7), both controllers.")
@@ -42,8 +42,22 @@ def step_cmd(amplitude, controller, axis_sel, duration, tuning, horizon, weighti
     for path, opt in ((plot, "--plot"), (save_qp, "--save-qp")):
         if path:
             check_output(path, overwrite=force, name=opt)
+    from ..control.controller_budget import check_controller_budget
+    from ..sim.sim_budget import check_samples, seconds_per_sample
+
     model = load_stage(model_path)
-    ctrl = design_controller(model, mpc_config(tuning, horizon, weighting, gamma, j_max))
+    cfg = mpc_config(tuning, horizon, weighting, gamma, j_max)
+    check_controller_budget(model, cfg.horizon)
+    n_sweep = len([a for a in (sweep or "").split(",") if a.strip()])
+    # per sample: the FGM's run(s) (a sweep and a plot run the linear law too, at less cost), and for
+    # a single MPC step its exact-QP twin (fgm_vs_exact)
+    from ..studies.qp_accuracy import EXACT_SECONDS_PER_SAMPLE
+
+    runs = 2 * n_sweep if sweep else (2 if plot else 1)
+    exact = EXACT_SECONDS_PER_SAMPLE if (controller == "mpc" and not sweep) else 0.0
+    check_samples(duration, model.Ts_s, "--duration", passes=runs,
+                  sample_seconds=seconds_per_sample(cfg) + exact / runs)
+    ctrl = design_controller(model, cfg)
     truth = truth_plant(model)
     axes = model.axis_names if axis_sel == "both" else (axis_sel,)
     if sweep:

@@ -1,7 +1,9 @@
 """Readers for files without height units or physical size: PNG, TIFF and NPY.
 
 PNG/TIFF
-    8- or 16-bit (also 1/2/4-bit PNG), grey, grey + alpha, RGB, RGBA or palette. Colour is turned
+    8- or 16-bit (also 1/2/4-bit PNG), grey, grey + alpha, RGB, RGBA or palette, decoded by Pillow
+    (16-bit colour PNGs, which Pillow truncates to 8 bits, by imagecodecs from the ``formats`` extra);
+    TIFF by tifffile. Colour is turned
     into luminance with the **Rec. 601** weights ``Y = 0.299 R + 0.587 G + 0.114 B`` (what PIL's
     ``convert("L")`` and most image tools use; a false-colour height image cannot be inverted this
     way: export heights in grey). Alpha is ignored. ``channel`` may pick ``"red"``, ``"green"`` or
@@ -35,9 +37,10 @@ from pathlib import Path
 
 import numpy as np
 
+from .._shared.budget import check_budget
 from .._shared.errors import InputError
 from .._shared.validate import MAX_PIXELS, check_shape
-from .specimen import (DEFAULT_Z_RANGE_M, Specimen, check_file_size, check_heights,
+from .specimen import (check_pixels_budget, DEFAULT_Z_RANGE_M, Specimen, check_file_size, check_heights,
                        length_factor, physical_size)
 
 __all__ = ["read_png", "read_tiff", "read_npy", "REC601", "NPY_MAX_PTP_M"]
@@ -152,58 +155,49 @@ def _png_header(p):
     return w, h, depth, ctype, interlace
 
 
-def _unfilter(rows, bpp):
-    """Undo PNG row filters (rows: (height, 1 + stride) uint8) -> (height, stride) uint8."""
-    h, n = rows.shape[0], rows.shape[1] - 1
-    out = np.zeros((h, n), np.uint8)
-    prev = np.zeros(n, np.int32)
-    for y in range(h):
-        f, line = rows[y, 0], rows[y, 1:].astype(np.int32)
-        if f == 0:
-            cur = line
-        elif f == 1:
-            cur = (np.cumsum(line.reshape(-1, bpp), axis=0) & 0xFF).ravel()
-        elif f == 2:
-            cur = (line + prev) & 0xFF
-        elif f in (3, 4):
-            cur = np.zeros(n, np.int32)
-            for i in range(n):  # sequential by nature (rare path: 16-bit colour PNG only)
-                a = cur[i - bpp] if i >= bpp else 0
-                b = prev[i]
-                if f == 3:
-                    pred = (a + b) >> 1
-                else:
-                    c = prev[i - bpp] if i >= bpp else 0
-                    pa, pb, pc = abs(b - c), abs(a - c), abs(a + b - 2 * c)
-                    pred = a if (pa <= pb and pa <= pc) else (b if pb <= pc else c)
-                cur[i] = (line[i] + pred) & 0xFF
-        else:
-            raise InputError(f"corrupt PNG (unknown row filter {f} in row {y})")
-        out[y] = cur
-        prev = cur
-    return out
+def _png_raw_bytes(w, h, depth, samples, interlace):
+    """Bytes of filtered scan lines a PNG of this header inflates to (Adam7 passes if interlaced)."""
+    def rows(width, height):
+        return 0 if width == 0 or height == 0 else height * (1 + (width * depth * samples + 7) // 8)
+    if not interlace:
+        return rows(w, h)
+    passes = ((0, 0, 8, 8), (4, 0, 8, 8), (0, 4, 4, 8), (2, 0, 4, 4), (0, 2, 2, 4), (1, 0, 2, 2), (0, 1, 1, 2))
+    return sum(rows((w - x0 + dx - 1) // dx, (h - y0 + dy - 1) // dy) for x0, y0, dx, dy in passes)
 
 
-def _decode_png16(p, w, h, ctype):
-    """Decode a non-interlaced 16-bit grey+alpha/RGB/RGBA PNG (which PIL truncates to 8 bits)."""
-    data = p.read_bytes()
-    idat = b"".join(payload for t, payload in _png_chunks(data, p.name) if t == b"IDAT")
+def _check_png_inflation(p, idat, w, h, depth, samples, interlace):
+    need = _png_raw_bytes(w, h, depth, samples, interlace)
+    d = zlib.decompressobj()
+    got = 0
     try:
-        raw = zlib.decompress(idat)
+        for part in idat:
+            got += len(d.decompress(part, need + 1 - got))
+            if got > need or d.unconsumed_tail:
+                raise InputError(f"{p.name}: the PNG image data inflates beyond the {need} bytes its {w} x {h} "
+                                 f"header needs (a decompression bomb); refused")
     except zlib.error as exc:
-        raise InputError(f"{p.name}: corrupt or truncated PNG image data ({exc})") from None
-    samples = {0: 1, 2: 3, 4: 2, 6: 4}[ctype]
-    bpp = 2 * samples
-    stride = w * bpp
-    need = h * (stride + 1)
-    if len(raw) < need:
-        raise InputError(f"{p.name}: truncated PNG image data ({len(raw)} of {need} bytes)")
-    rows = np.frombuffer(raw, np.uint8, count=need).reshape(h, stride + 1)
+        raise InputError(f"{p.name}: corrupt PNG image data ({exc})") from None
+    if got < need:
+        raise InputError(f"{p.name}: truncated PNG image data ({got} of {need} bytes)")
+
+
+def _decode_png16_colour(p, w, h, ctype):
+    """A 16-bit grey+alpha/RGB/RGBA PNG, which Pillow truncates to 8 bits, through imagecodecs
+    (libpng; in the ``formats`` extra). The output size is the header's, checked before."""
     try:
-        out = _unfilter(rows, bpp)
-    except ValueError as exc:
-        raise InputError(f"{p.name}: {exc}") from None
-    return out.view(">u2").reshape(h, w, samples).astype(np.uint16)
+        import imagecodecs
+    except ImportError:
+        raise InputError(f"{p.name}: a 16-bit colour PNG (Pillow reads it only as 8 bits); install the "
+                         f"formats extra (pip install 'afmscan[formats]') or save it as 16-bit greyscale") from None
+    try:
+        arr = imagecodecs.png_decode(p.read_bytes())
+    except Exception as exc:   # imagecodecs raises its own PngError and others on corrupt data
+        raise InputError(f"{p.name}: corrupt or truncated PNG image data ({type(exc).__name__})") from None
+    samples = {2: 3, 4: 2, 6: 4}[ctype]
+    if arr.shape[:2] != (h, w) or arr.dtype != np.uint16:
+        raise InputError(f"{p.name}: corrupt PNG (decoded {arr.shape} {arr.dtype}, the header says {h} x {w} "
+                         f"x {samples} 16-bit)")
+    return arr.reshape(h, w, -1)
 
 
 def read_png(path, size_m=None, z_range_m=None, channel=None):
@@ -214,22 +208,26 @@ def read_png(path, size_m=None, z_range_m=None, channel=None):
     check_file_size(p)
     w, h, depth, ctype, interlace = _png_header(p)
     check_shape((h, w), p.name)
+    samples = {0: 1, 2: 3, 3: 4, 4: 2, 6: 4}[ctype]
+    # decoded samples (2 bytes) + their float64 copies and the height plane (Pillow and imagecodecs
+    # decode into exactly the header's size, so this bounds a decompression bomb)
+    check_budget(h * w * (samples * 10 + 24), 0, f"{p.name} ({w} x {h} px, {samples} samples of {depth} bits)")
     meta = {"format": "png", "bit_depth": depth, "colour_type": ctype}
+    # structure and CRCs first (so that truncation is reported as such), then the image data
+    # inflated once with a bound: a PNG whose IDAT inflates beyond what its header needs is refused
+    # before a decoder spends minutes or gigabytes on it
+    chunks = list(_png_chunks(p.read_bytes(), p.name))
+    _check_png_inflation(p, [d for t, d in chunks if t == b"IDAT"], w, h, depth, samples, interlace)
     if depth == 16 and ctype in (2, 4, 6):
-        if interlace:
-            raise InputError(f"{p.name}: interlaced 16-bit colour PNGs are not supported; save it "
-                             f"non-interlaced or as 16-bit greyscale")
-        arr = _decode_png16(p, w, h, ctype)
+        arr = _decode_png16_colour(p, w, h, ctype)
         gwy_keys = {}
-        for t, payload in _png_chunks(p.read_bytes(), p.name):
+        for t, payload in chunks:
             if t == b"tEXt" and b"\0" in payload:
                 k, v = payload.split(b"\0", 1)
                 gwy_keys[k.decode("latin1")] = v.decode("latin1")
         full = 65535.0
     else:
-        # structure and CRCs first, so that truncation is reported as such
-        for _ in _png_chunks(p.read_bytes(), p.name):
-            pass
+        del chunks
         try:
             with Image.open(p) as im:
                 im.load()
@@ -249,6 +247,36 @@ def read_png(path, size_m=None, z_range_m=None, channel=None):
 
 
 # ---------------------------------------------------------------------------------------- TIFF
+#: TIFF compressions whose strips are checked by streaming inflation before tifffile decodes them
+#: (tifffile uses Python's unbounded zlib/lzma when imagecodecs is absent)
+_INFLATERS = {8: "zlib", 32946: "zlib", 34925: "lzma"}
+
+
+def _check_inflation(p, page, expected):
+    """Refuse a TIFF whose deflate/LZMA strips inflate beyond what its header needs (a bomb),
+    by inflating each strip with a bound of ``expected + 1`` bytes; nothing larger is allocated."""
+    import lzma
+
+    comp = int(getattr(page, "compression", 1))
+    kind = _INFLATERS.get(comp)
+    if kind is None:
+        return
+    with open(p, "rb") as fh:
+        for off, n in zip(page.dataoffsets, page.databytecounts):
+            fh.seek(off)
+            blob = fh.read(n)
+            d = zlib.decompressobj() if kind == "zlib" else lzma.LZMADecompressor()
+            try:
+                out = d.decompress(blob, expected + 1)
+            except (zlib.error, lzma.LZMAError) as exc:
+                raise InputError(f"{p.name}: corrupt TIFF data ({kind}: {exc})") from None
+            if len(out) > expected or (kind == "zlib" and d.unconsumed_tail) or \
+                    (kind == "lzma" and not d.eof and not d.needs_input):
+                raise InputError(f"{p.name}: a TIFF strip inflates beyond the {expected} bytes its header needs "
+                                 f"(a decompression bomb); refused")
+
+
+
 def read_tiff(path, size_m=None, z_range_m=None, channel=None):
     """Read the first page of a TIFF height image (integer: full scale; float: min-max)."""
     import tifffile
@@ -258,7 +286,7 @@ def read_tiff(path, size_m=None, z_range_m=None, channel=None):
 
     def bad(exc):
         why = f"{type(exc).__name__}: {str(exc).splitlines()[0]}" if str(exc) else type(exc).__name__
-        return ValueError(f"{p.name}: corrupt or truncated TIFF ({why})")
+        return InputError(f"{p.name}: corrupt or truncated TIFF ({why})")
 
     log = logging.getLogger("tifffile")
     level = log.level
@@ -280,11 +308,23 @@ def read_tiff(path, size_m=None, z_range_m=None, channel=None):
         planar = len(shape) == 3 and shape[0] in (3, 4) and shape[2] not in (1, 2, 3, 4)
         rows, cols = (shape[1], shape[2]) if planar else (shape[0], shape[1])
         check_shape((rows, cols), p.name)
+        n_samples = int(np.prod(shape, dtype=np.int64)) // (rows * cols)
+        if n_samples > 4:
+            raise InputError(f"{p.name}: TIFF image of shape {shape} has {n_samples} samples per pixel; expected "
+                             f"grey, RGB or RGBA")
+        # the decoded page (tifffile decodes into the header's shape) and its float64 copies
+        check_budget(rows * cols * (n_samples * (getattr(page.dtype, "itemsize", 8) + 16) + 24), 0,
+                     f"{p.name} ({cols} x {rows} px, {n_samples} samples of {page.dtype})")
+        _check_inflation(p, page, rows * cols * n_samples * max(1, getattr(page.dtype, "itemsize", 8)))
         try:
             arr = page.asarray()
             cmap = page.colormap if int(page.photometric) == 3 else None
+            description = page.description or ""
         except Exception as exc:
             raise bad(exc) from None
+    own = _afmscan_tiff_keys(description)
+    if own is not None and arr.ndim == 2 and np.issubdtype(arr.dtype, np.floating):
+        return _own_tiff_specimen(p, arr, own, size_m, z_range_m, channel)
     if planar and arr.ndim == 3:
         arr = np.moveaxis(arr, 0, -1)
     meta = {"format": "tiff", "dtype": str(arr.dtype)}
@@ -311,6 +351,41 @@ def read_tiff(path, size_m=None, z_range_m=None, channel=None):
         plane = plane - lo
         meta["float_min_max"] = [lo, lo + full]
     return _image_specimen(p, plane, full, size_m, z_range_m, channel, meta)
+
+
+#: ImageDescription key of the float TIFFs afmscan writes (heights in metres, with the size)
+TIFF_KEY = "afmscan_height_map"
+
+
+def _afmscan_tiff_keys(description):
+    import json
+
+    if TIFF_KEY not in description:
+        return None
+    try:
+        d = json.loads(description)
+    except ValueError:
+        return None
+    return d if isinstance(d, dict) and d.get(TIFF_KEY) == 1 else None
+
+
+def _own_tiff_specimen(p, arr, keys, size_m, z_range_m, channel):
+    """A float TIFF written by :func:`afmscan.io.writers.write_tiff`: heights and size as stored."""
+    try:
+        zf = length_factor(str(keys.get("z_unit", "m")), f"{p.name} z_unit")
+        xs, ys = float(keys["x_size_m"]), float(keys["y_size_m"])
+    except (KeyError, TypeError, ValueError):
+        raise InputError(f"{p.name}: corrupt afmscan TIFF description (needs x_size_m, y_size_m)") from None
+    if channel not in (None, "height", keys.get("channel")):
+        raise InputError(f"{p.name}: this TIFF holds one channel ({keys.get('channel', 'height')!r}); give no channel")
+    z = arr.astype(np.float64) * zf
+    check_heights(z, p.name)
+    meta = {"format": "tiff", "dtype": str(arr.dtype), "z_from": "afmscan description", "size_from": "file"}
+    if size_m is not None:
+        meta["size_m_ignored"] = size_m if np.ndim(size_m) == 0 else list(np.ravel(size_m))
+    if z_range_m is not None:
+        meta["z_range_m_ignored"] = z_range_m
+    return Specimen(z, xs, ys, str(p), str(keys.get("channel", "height")), meta)
 
 
 # ----------------------------------------------------------------------------------------- NPY
@@ -350,6 +425,7 @@ def read_npy(path, size_m=None, channel=None):
         raise InputError(f"{p.name}: array has shape {shape}; expected a 2-D height map "
                          f"(rows x columns) in metres")
     check_shape(shape, p.name)
+    check_pixels_budget(shape[0], shape[1], p.name)
     if not np.issubdtype(dtype, np.floating):
         raise InputError(f"{p.name}: array of dtype {dtype}; expected floating-point heights in metres")
     try:

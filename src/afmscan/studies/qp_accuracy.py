@@ -30,10 +30,13 @@ import numpy as np
 from .._shared.errors import InputError
 
 __all__ = ["solution_metrics", "summarize_metrics", "exact_solutions", "qp_accuracy", "step_qp_accuracy",
-           "fgm_vs_exact", "PERCENTILES"]
+           "fgm_vs_exact", "PERCENTILES", "EXACT_SECONDS_PER_SAMPLE"]
 
 #: The percentiles reported (``max`` is the 100th).
 PERCENTILES = (50, 99, 100)
+#: Budgeted seconds per sample of :func:`fgm_vs_exact`: the exact closed loop (DAQP from Python
+#: every sample, measured 175-190 us) and DAQP on every logged QP (10-20 us), rounded up.
+EXACT_SECONDS_PER_SAMPLE = 3e-4
 
 
 def exact_solutions(H, Q, du_max):

@@ -350,8 +350,16 @@ def run_tune(model, horizons=None, gammas=None, weighting="inverse-optimal", zet
 
     if weighting not in WEIGHTINGS:
         raise InputError(f"unknown weighting {weighting!r}; use one of {', '.join(WEIGHTINGS)}")
+    from ..control.controller_budget import check_controller_budget
+    from ..sim.sim_budget import check_samples, seconds_per_sample
+
     horizons = list(DEFAULT_HORIZONS) if horizons is None else list(horizons)
     gammas = list(DEFAULT_GAMMAS[weighting]) if gammas is None else list(gammas)
+    for n in horizons:                   # every option that sizes the work, before any case runs
+        check_controller_budget(model, n)
+    worst = MPCConfig(horizon=max(int(n) for n in horizons), J_max=int(kw.get("J_max", 20)))
+    check_samples(kw.get("duration_s", 0.03), model.Ts_s, "--duration", passes=2 * len(horizons) * len(gammas),
+                  sample_seconds=seconds_per_sample(worst))
     truth = truth_plant(model)
     inv = inverse_design(model, weighting, zeta, freq_scale)
     res = tune_table(model, truth, horizons, gammas, weighting, inv, runner,
