@@ -43,7 +43,7 @@ def _verification(checks, fixed):
         lines += ["", "Time per call (CPU time; a machine shared with other jobs, so read the ratios):", "",
                   "| | C (this folder) | numba peer | C / numba |", "|---|---|---|---|",
                   f"| FGM, one QP (both axes) | {tm['c_fgm_us']:.2f} us | {tm['numba_fgm_batch_us']:.2f} us "
-                  f"(`fgm_batch`, float, q = Phi xi precomputed) | {tm['fgm_ratio_c_over_numba']:.2f} |"]
+                  f"(the closed loop's FGM, float, q = Phi xi precomputed) | {tm['fgm_ratio_c_over_numba']:.2f} |"]
         if "numba_fixed_kernel_us" in tm:
             lines.append(f"| FGM, one QP, fixed point | {tm['c_fgm_us']:.2f} us | {tm['numba_fixed_kernel_us']:.2f} us "
                          f"(afmscan's integer kernel, dense MIMO QP) | {tm['fgm_ratio_c_over_numba_fixed']:.2f} |")

@@ -18,7 +18,9 @@
     far its ``u`` is from the float loop's);
 
   and times, in one run, the C functions (CPU time, ``clock()``) against their numba peers:
-  ``afmscan_fgm`` per QP against :func:`afmscan.control._fgm_kernel.fgm_batch` on the same
+  ``afmscan_fgm`` per QP against the closed loop's own FGM
+  (:func:`afmscan.control.fgm.fgm_solve_axes_batch`; per axis
+  :func:`afmscan.control._fgm_kernel.fgm_batch` with an early exit) on the same
   QPs (``q = Phi xi`` computed beforehand for numba, by the C inside), and ``afmscan_step``
   per sample against the numba closed loop's per-sample cost (which also simulates the
   truth plant and amplifier).
@@ -147,6 +149,7 @@ def _numba_fixed_timing(fixed, log, J, repeat):
 
 def _numba_timings(controller, log, repeat):
     from ..control._fgm_kernel import fgm_batch
+    from ..control.fgm import fgm_solve_axes_batch
     from ..sim.closed_loop import run_arrays
     from ..sim.packing import initial_state, pack_loop
     from ..stage.disturbance_stream import DisturbanceStream
@@ -161,9 +164,18 @@ def _numba_timings(controller, log, repeat):
         Q = np.ascontiguousarray(log["xi_e"][:, index[k]] @ a.Phi.T)
         U0 = np.ascontiguousarray(log["U0"][:, k::m])
         per_axis.append((np.ascontiguousarray(a.fgm.M), a.fgm.inv_L, a.fgm.beta, Q, a.du_max_V, U0))
-    for args in per_axis:                                   # compile
-        fgm_batch(*args, cfg.J_max, cfg.fgm_tol_V)
-    fgm_s = _cpu_time(lambda: [fgm_batch(*args, cfg.J_max, cfg.fgm_tol_V) for args in per_axis], repeat) / n
+    if cfg.fgm_tol_V == 0 and m == 2:
+        # what the closed loop runs: both axes at once (unrolled where the horizon has a kernel)
+        Q = np.ascontiguousarray(np.stack([p[3] for p in per_axis], axis=1))
+        U0 = np.ascontiguousarray(np.stack([p[5] for p in per_axis], axis=1))
+        datas = [a.fgm for a in controller.axes]
+        du = [a.du_max_V for a in controller.axes]
+        fgm_solve_axes_batch(datas, Q[:2], du, U0[:2], cfg.J_max)                 # compile
+        fgm_s = _cpu_time(lambda: fgm_solve_axes_batch(datas, Q, du, U0, cfg.J_max), repeat) / n
+    else:
+        for args in per_axis:                               # compile
+            fgm_batch(*args, cfg.J_max, cfg.fgm_tol_V)
+        fgm_s = _cpu_time(lambda: [fgm_batch(*args, cfg.J_max, cfg.fgm_tol_V) for args in per_axis], repeat) / n
     truth = truth_plant(controller.model)
     arrays = pack_loop(controller, truth, "mpc")
     stream = DisturbanceStream(truth, 0, True)
