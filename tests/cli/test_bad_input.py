@@ -95,7 +95,7 @@ CASES = [
     ("negative size", lambda t: ["image", str(_good(t)), "--size", "-5um", "--out", str(t / "o")], "size"),
     ("zero size", lambda t: ["plan", "--size", "0um"], "size"),
     ("unknown unit", lambda t: ["image", str(_good(t)), "--size", "5parsec", "--out", str(t / "o")], "parsec"),
-    ("unknown pattern", lambda t: ["image", str(_good(t)), "--pattern", "spiral", "--out", str(t / "o")], "spiral"),
+    ("unknown pattern", lambda t: ["image", str(_good(t)), "--pattern", "hilbert", "--out", str(t / "o")], "hilbert"),
     ("unknown method", lambda t: ["image", str(_good(t)), "--recon", "magic", "--out", str(t / "o")], "magic"),
     ("bad shape", lambda t: ["plan", "--shape", "axb"], "shape"),
     ("model of wrong dimensions", lambda t: ["step", "--model", str(_bad_model(t, "dims"))], "expected A"),

@@ -7,7 +7,7 @@ import os
 import click
 
 from ._app import main, print_json
-from .options import frequency, length, load_stage, model_option, shape
+from .options import PATTERN_CHOICES, frequency, length, load_stage, model_option, shape, time
 
 
 @main.command("image")
@@ -16,14 +16,18 @@ from .options import frequency, length, load_stage, model_option, shape
               help="Image width where the file has no physical size (PNG/TIFF/NPY; default 5um).")
 @click.option("--z-range", default=None, callback=length,
               help="Height range of an 8/16-bit PNG/TIFF (default 100nm).")
-@click.option("--pattern", type=click.Choice(["mupath", "random", "lines", "raster"]), default="mupath",
-              show_default=True)
-@click.option("--fraction", type=float, default=0.1, show_default=True, help="Sampled fraction.")
+@click.option("--pattern", type=click.Choice(PATTERN_CHOICES), default="mupath", show_default=True,
+              help="Target pattern (random, mupath, lines, raster) or continuous path (spiral, square-spiral, "
+                   "lissajous, rosette, cycloid, zigzag, rotated-lines); see docs/patterns.md.")
+@click.option("--fraction", type=float, default=0.1, show_default=True,
+              help="Share of the grid's pixels the pattern visits.")
 @click.option("--controller", type=click.Choice(["mpc", "linear"]), default="mpc", show_default=True)
 @click.option("--recon", default=None, help="Reconstruction method (default: the library's; see "
                                              "'afmscan reconstruct --help').")
 @click.option("--line-rate", default="1Hz", callback=frequency, show_default=True,
-              help="Raster line rate: sets the μ-path scan speed and the reference raster time.")
+              help="Raster line rate: sets the scan speed (tip speed 2 x width x rate) and the reference raster time.")
+@click.option("--frame-time", default=None, callback=time,
+              help="Duration of a continuous path (or raster frame) instead of --line-rate.")
 @click.option("--shape", "grid", default=None, callback=shape,
               help="Simulate on this pixel grid (default: the file's).")
 @click.option("--level", "levelling", type=click.Choice(["plane", "plane+rows", "none"]), default="plane",
@@ -41,14 +45,14 @@ from .options import frequency, length, load_stage, model_option, shape
 @click.option("--force", is_flag=True, help="Replace an existing output folder.")
 @click.option("--progress/--no-progress", default=True, show_default=True)
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
-def image_cmd(specimen, size, z_range, pattern, fraction, controller, recon, line_rate, grid, levelling, seed,
-              model_path, out_dir, rrd_path, no_rrd, spawn, no_raster, force, progress, as_json):
+def image_cmd(specimen, size, z_range, pattern, fraction, controller, recon, line_rate, frame_time, grid, levelling,
+              seed, model_path, out_dir, rrd_path, no_rrd, spawn, no_raster, force, progress, as_json):
     """Image SPECIMEN by sub-sampling on the simulated stage: plan, scan, reconstruct, compare."""
     from ..imaging import image_file
 
     run, written, out_dir = image_file(
         specimen, out_dir, size_m=size, z_range_m=z_range, pattern=pattern, fraction=fraction,
-        controller=controller, recon=recon, line_rate_Hz=line_rate, seed=seed, shape=grid,
+        controller=controller, recon=recon, line_rate_Hz=line_rate, frame_time_s=frame_time, seed=seed, shape=grid,
         model=load_stage(model_path), equal_time_raster=not no_raster, levelling=levelling, rrd=not no_rrd,
         rrd_path=rrd_path, force=force, spawn=spawn, progress=progress and not as_json)
     if as_json:
@@ -58,13 +62,19 @@ def image_cmd(specimen, size, z_range, pattern, fraction, controller, recon, lin
     t = r["times_s"]
     rc = r["reconstruction"]
     stem = os.path.splitext(os.path.basename(specimen))[0] or "specimen"
+    pth = r.get("path")
+    what = (f"path {pth['length_m'] * 1e6:.0f} um at {pth['speed_m_per_s'] * 1e6:.3g} um/s" if pth
+            else f"{r['sampling']['n_targets']} targets")
     click.echo(f"{stem}: {r['sampling']['pattern']} {r['sampling']['fraction']:.1%} of "
                f"{r['specimen']['shape'][0]}x{r['specimen']['shape'][1]} px over "
-               f"{r['specimen']['size_m'][0] * 1e6:.3g} um, {r['sampling']['n_targets']} targets")
+               f"{r['specimen']['size_m'][0] * 1e6:.3g} um, {what}")
     click.echo(f"  time {t['total']:.2f} s (" + ", ".join(f"{k} {t[k]:.2f}" for k in
                                                           ("move", "engage", "prescan", "scan", "tipup"))
                + f"); full raster {r['raster_time_s']:.0f} s -> x{r['speed_up']:.1f}")
     click.echo(f"  reconstruction ({rc['method']}): PSNR {rc['psnr_db']:.2f} dB, SSIM {rc['ssim']:.3f}")
+    tr = r.get("tracking") or {}
+    if pth and tr.get("rms_m") is not None:
+        click.echo(f"  tracking error RMS {tr['rms_m'] * 1e9:.1f} nm, max {tr['max_m'] * 1e9:.1f} nm")
     et = r["equal_time_raster"]
     if et:
         click.echo(f"  raster in the same time ({et['line_rate_Hz']:.2f} Hz): PSNR {et['psnr_db']:.2f} dB, "

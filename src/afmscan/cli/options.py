@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import click
 
-__all__ = ["length", "time", "frequency", "shape", "model_option", "load_stage", "number_list",
+__all__ = ["PATTERN_CHOICES", "length", "time", "frequency", "shape", "model_option", "load_stage", "number_list",
            "mpc_options", "mpc_config", "plan_options", "force_option", "json_option"]
 
 
@@ -23,6 +23,11 @@ def _unit_callback(parser_name):
             raise click.BadParameter(str(exc)) from None
     return callback
 
+
+#: Every pattern name, spelled here so that ``--help`` needs no import of the planner (a test
+#: checks it equals :data:`afmscan.plan.planner.PATTERNS`).
+PATTERN_CHOICES = ("random", "mupath", "lines", "raster", "spiral", "square-spiral", "lissajous", "rosette",
+                   "cycloid", "zigzag", "rotated-lines")
 
 length = _unit_callback("parse_length")
 time = _unit_callback("parse_time")
@@ -89,14 +94,14 @@ def plan_options(f):
     for opt in reversed([
         click.option("--shape", default="512x512", callback=shape, show_default=True, help="Pixels, ROWSxCOLS."),
         click.option("--size", default="5um", callback=length, show_default=True, help="Image width."),
-        click.option("--pattern", type=click.Choice(["random", "mupath", "lines", "raster"]), default="mupath",
-                     show_default=True),
+        click.option("--pattern", type=click.Choice(PATTERN_CHOICES), default="mupath", show_default=True,
+                     help="Target pattern (random, mupath, lines, raster) or continuous path (docs/patterns.md)."),
         click.option("--fraction", type=float, default=0.1, show_default=True, help="Sampled fraction."),
         click.option("--mupath-length", default="500nm", callback=length, show_default=True),
         click.option("--ordering", type=click.Choice(["best", "serpentine", "greedy", "greedy+2opt"]),
                      default="best", show_default=True),
         click.option("--line-rate", default="1Hz", callback=frequency, show_default=True,
-                     help="Raster line rate that sets the μ-path scan speed (2 x width x rate)."),
+                     help="Raster line rate that sets the scan speed of μ-paths, lines and paths (2 x width x rate)."),
         click.option("--seed", type=int, default=0, show_default=True),
     ]):
         f = opt(f)

@@ -31,10 +31,16 @@ def plan_cmd(shape, size, pattern, fraction, mupath_length, ordering, line_rate,
     if as_json:
         print_json(out)
         return
-    click.echo(f"{pattern} plan on {shape[0]}x{shape[1]} px over {size * 1e6:g} um: {out['n_targets']} targets, "
-               f"fraction {out['fraction']:.4f}, travel {out['travel_m'] * 1e6:.1f} um ({out['ordering']})")
-    click.echo("  travel by ordering: " + ", ".join(f"{k} {v * 1e6:.1f} um"
-                                                   for k, v in out["travel_by_ordering_m"].items()))
+    if out.get("kind") == "continuous path":
+        prm = ", ".join(f"{k} {v:.4g}" for k, v in out["parameters"].items())
+        click.echo(f"{pattern} path on {shape[0]}x{shape[1]} px over {size * 1e6:g} um: fraction "
+                   f"{out['fraction']:.4f}, length {out['length_m'] * 1e6:.1f} um at {out['speed_m_per_s'] * 1e6:.3g} "
+                   f"um/s (peak {out['peak_speed_m_per_s'] * 1e6:.3g} um/s), {out['duration_s']:.2f} s; {prm}")
+    else:
+        click.echo(f"{pattern} plan on {shape[0]}x{shape[1]} px over {size * 1e6:g} um: {out['n_targets']} targets, "
+                   f"fraction {out['fraction']:.4f}, travel {out['travel_m'] * 1e6:.1f} um ({out['ordering']})")
+        click.echo("  travel by ordering: " + ", ".join(f"{k} {v * 1e6:.1f} um"
+                                                       for k, v in out["travel_by_ordering_m"].items()))
     click.echo("  predicted: " + ", ".join(f"{k} {v:.2f} s" for k, v in out["times_s"].items())
                + f"; raster at {line_rate:g} Hz {out['raster_time_s']:.0f} s (x{out['speed_up']:.1f})")
 
@@ -72,7 +78,9 @@ def scan_cmd(specimen, shape, size, pattern, fraction, mupath_length, ordering, 
         print_json(out)
         return
     t = res.times_s
-    click.echo(f"scanned {plan.n_targets} {pattern} targets ({out['fraction']:.1%} of {shape[0]}x{shape[1]} px) "
+    what = "a continuous" if getattr(plan, "continuous", False) else f"{plan.n_targets}"
+    click.echo(f"scanned {what} {pattern} {'path' if what.startswith('a ') else 'targets'} "
+               f"({out['fraction']:.1%} of {shape[0]}x{shape[1]} px) "
                f"in {t['total']:.2f} s simulated ({out['wall_time_s']:.1f} s wall)")
     click.echo("  " + ", ".join(f"{k} {t[k]:.2f} s ({out['time_shares'][k]:.0%})" for k in out["time_shares"]))
     click.echo(f"  raster at {line_rate:g} Hz: {out['raster_time_s']:.0f} s -> speed-up x{out['speed_up']:.1f}; "

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 
+from .._shared.errors import InputError
 from .._shared.validate import check_fraction
 from .outputs import check_outputs, write_outputs
 from .run import image_specimen
@@ -18,7 +19,7 @@ def default_out_dir(specimen_path):
 
 
 def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, pattern="mupath", fraction=0.1,
-               controller="mpc", recon=None, line_rate_Hz=1.0, seed=0, shape=None, model=None,
+               controller="mpc", recon=None, line_rate_Hz=1.0, frame_time_s=None, seed=0, shape=None, model=None,
                equal_time_raster=True, levelling="plane", rrd=True, rrd_path=None, force=False, spawn=False,
                progress=False):
     """Image the specimen in a file and write the run's folder.
@@ -49,13 +50,18 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
     from ..io.specimen import read_specimen
     from ..recon.api import DEFAULT_METHOD, get_method
 
+    from ..plan.planner import PATTERNS
+
     recon = recon or DEFAULT_METHOD
     get_method(recon)                                   # fail early on a bad name
+    if pattern not in PATTERNS:
+        raise InputError(f"unknown pattern {pattern!r}; use one of {', '.join(PATTERNS)}")
     if pattern != "raster":
         check_fraction(fraction, "--fraction")
     out_dir = check_outputs(out_dir or default_out_dir(specimen_path), rrd_path, force)
     spec = read_specimen(specimen_path, size_m=size_m, z_range_m=z_range_m)
     run = image_specimen(spec, pattern, fraction, controller, recon, line_rate_Hz, seed, shape, model,
-                         equal_time_raster=equal_time_raster, levelling=levelling, progress=progress)
+                         equal_time_raster=equal_time_raster, levelling=levelling, progress=progress,
+                         frame_time_s=frame_time_s)
     written = write_outputs(run, out_dir, rrd=rrd, rrd_path=rrd_path, force=force, spawn=spawn)
     return run, written, out_dir

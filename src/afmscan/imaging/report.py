@@ -38,8 +38,22 @@ def report_markdown(report):
         "",
         "## Sampling",
         f"- pattern **{r['sampling']['pattern']}**, fraction {r['sampling']['fraction']:.3f}, "
-        f"{r['sampling']['n_targets']} targets, {r['sampling']['n_samples']} samples",
-        f"- ordering {r['sampling']['ordering']}, travel {r['sampling']['travel_m'] * 1e6:.1f} µm",
+        + ("one continuous path" if r.get("path") else f"{r['sampling']['n_targets']} targets")
+        + f", {r['sampling']['n_samples']} samples",
+    ]
+    pth = r.get("path")
+    if pth:
+        prm = ", ".join(f"{k} {v * 1e9:.1f} nm" if k.endswith("_m") else f"{k} {v:.4g}"
+                        for k, v in pth["parameters"].items())
+        lines += [f"- continuous path: {pth['length_m'] * 1e6:.1f} µm in {pth['duration_s']:.2f} s at "
+                  f"{pth['speed_m_per_s'] * 1e6:.3g} µm/s (peak {pth['peak_speed_m_per_s'] * 1e6:.3g} µm/s); {prm}"]
+    else:
+        lines += [f"- ordering {r['sampling']['ordering']}, travel {r['sampling']['travel_m'] * 1e6:.1f} µm"]
+    tr = r.get("tracking") or {}
+    if tr.get("rms_m") is not None:
+        mx = f", max {tr['max_m'] * 1e9:.1f} nm" if tr.get("max_m") is not None else ""
+        lines += [f"- tracking error ({tr['over']}): RMS {tr['rms_m'] * 1e9:.1f} nm{mx}"]
+    lines += [
         "",
         "## Time",
         "| state | seconds | share |",

@@ -21,10 +21,11 @@ import numpy as np
 from .._shared.errors import InputError
 from ..control import MPCConfig, design_controller
 from ..io.level import align_rows_median, level_plane
-from ..plan.planner import plan_scan
+from ..plan.planner import PATTERNS, is_continuous, plan_pattern
 from ..recon.api import DEFAULT_METHOD, reconstruct
 from ..recon.metrics import image_metrics
 from ..sim.raster import raster_time_s, simulate_raster
+from ..sim.path_scan import check_nominal_speed, check_path_speed, simulate_path
 from ..sim.scan import STATES, ScanTiming, simulate_scan
 from ..stage.npxy100a import npxy100a
 from ..stage.truth import truth_plant
@@ -37,6 +38,17 @@ LEVELLING = {
     "plane": level_plane,
     "none": lambda z: np.asarray(z, float) - np.mean(z),
 }
+
+def _tracking(scan, raster=None):
+    """Tracking error of the recorded samples: setpoint minus measured position.
+
+    Targets and paths: both axes (2-D norm) over the recorded samples; a raster: the fast
+    axis over the traces (:class:`afmscan.sim.raster.RasterResult`)."""
+    if raster is not None:
+        return {"rms_m": raster.tracking_error_rms_m, "max_m": None, "over": "raster traces, fast axis"}
+    return {"rms_m": scan.stats.get("tracking_error_rms_m"), "max_m": scan.stats.get("tracking_error_max_m"),
+            "over": "recorded samples, both axes"}
+
 
 @dataclass(frozen=True)
 class ImagingRun:
@@ -55,21 +67,26 @@ class ImagingRun:
 
 def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", recon=DEFAULT_METHOD,
                    line_rate_Hz=1.0, seed=0, shape=None, model=None, mpc=None, timing=None,
-                   equal_time_raster=True, levelling="plane", progress=False):
+                   equal_time_raster=True, levelling="plane", progress=False, frame_time_s=None,
+                   path_params=None, stage_controller=None):
     """Run the imaging pipeline on a specimen.
 
     Parameters
     ----------
     specimen : Specimen
         From :func:`afmscan.io.specimen.read_specimen` (heights in metres, physical size).
-    pattern : {"mupath", "random", "lines", "raster"}
+    pattern : str
+        A target pattern (``mupath``, ``random``, ``lines``, ``raster``) or a continuous
+        path (``spiral``, ``square-spiral``, ``lissajous``, ``rosette``, ``cycloid``,
+        ``zigzag``, ``rotated-lines``; see :mod:`afmscan.plan.paths`).
     fraction : float
-        Sampled fraction (ignored for ``raster``).
+        Share of the grid's pixels the pattern visits (ignored for ``raster``).
     controller : {"mpc", "linear"}
     recon : str
         Reconstruction method (see ``afmscan.recon.api.METHODS``).
     line_rate_Hz : float
-        Raster line rate that sets the μ-path scan speed and the reference raster time.
+        Raster line rate that sets the scan speed (tip speed ``2 W f`` along μ-paths, lines
+        and continuous paths) and the reference raster time.
     seed : int
     shape : (int, int), optional
         Pixel grid of the simulated scan (default: the specimen's own).
@@ -85,26 +102,50 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
         offsets; it shifts every row whose median falls on a feature, so it corrupts
         gratings whose features fill about half of each row, such as the CS-20NG sample);
         or mean removal only.
+    frame_time_s : float, optional
+        Duration of a continuous path's trace (or of a raster frame) instead of
+        ``line_rate_Hz``; the report's ``line_rate_Hz`` is then the equivalent line rate
+        (same tip speed).
+    path_params : dict, optional
+        Extra parameters of a continuous path (``bands`` of the cycloid, ``angle_rad`` of
+        the rotated lines).
+    stage_controller : StageController, optional
+        A controller already designed for ``model`` and ``mpc`` (saves the design when
+        many runs share one).
 
     Returns
     -------
     ImagingRun
     """
     t_wall = time.perf_counter()
+    if pattern not in PATTERNS:
+        raise InputError(f"unknown pattern {pattern!r}; use one of {', '.join(PATTERNS)}")
+    continuous = is_continuous(pattern)
+    if frame_time_s is not None and not (continuous or pattern == "raster"):
+        raise InputError(f"--frame-time applies to continuous paths and the raster, not to {pattern!r}")
     model = model or npxy100a()
     spec = specimen.resampled(shape) if shape is not None and tuple(shape) != specimen.z_m.shape else specimen
     if levelling not in LEVELLING:
         raise InputError(f"unknown levelling {levelling!r}; use one of {', '.join(LEVELLING)}")
     z = LEVELLING[levelling](np.asarray(spec.z_m, float))
     size = (float(spec.x_size_m), float(spec.y_size_m))
-    timing = replace(timing or ScanTiming(), line_rate_Hz=float(line_rate_Hz))
-    ctrl = design_controller(model, mpc or MPCConfig())
-    truth = truth_plant(model)
     rows, cols = z.shape
+    if frame_time_s is not None and pattern == "raster":
+        line_rate_Hz = rows / float(frame_time_s)
+    timing = replace(timing or ScanTiming(), line_rate_Hz=float(line_rate_Hz))
+    ctrl = stage_controller if stage_controller is not None else design_controller(model, mpc or MPCConfig())
+    truth = truth_plant(model)
     walls = {}
 
     t0 = time.perf_counter()
-    plan = plan_scan(z.shape, size, pattern, fraction, seed)
+    if continuous and frame_time_s is None:
+        check_nominal_speed(timing.scan_speed_m_per_s(size[0]), line_rate_Hz, model, truth, pattern)
+    plan = plan_pattern(z.shape, size, pattern, fraction, seed, Ts_s=model.Ts_s,
+                        speed_m_per_s=None if frame_time_s is not None else timing.scan_speed_m_per_s(size[0]),
+                        frame_time_s=frame_time_s if continuous else None, **(path_params or {}))
+    if continuous:
+        check_path_speed(plan, model, truth, "--frame-time" if frame_time_s is not None else "--line-rate")
+        line_rate_Hz = plan.speed_m_per_s / (2.0 * size[0])        # the equivalent line rate
     walls["plan"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -119,7 +160,10 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
         times["scan"] = total
         times["total"] = total
     else:
-        scan = simulate_scan(plan, z, ctrl, truth, timing, controller, seed, progress=progress)
+        if continuous:
+            scan = simulate_path(plan, z, ctrl, truth, timing, controller, seed, progress=progress, check_speed=False)
+        else:
+            scan = simulate_scan(plan, z, ctrl, truth, timing, controller, seed, progress=progress)
         times = scan.times_s
         total = times["total"]
     walls["scan"] = time.perf_counter() - t0
@@ -147,7 +191,8 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
         "specimen": {"source": spec.source, "channel": spec.channel, "shape": [rows, cols],
                      "size_m": list(size), "pixel_size_m": [size[1] / rows, size[0] / cols],
                      "z_range_m": float(np.ptp(z)), "levelled": levelling},
-        "sampling": {"pattern": pattern, "fraction_target": fraction if pattern != "raster" else 1.0,
+        "sampling": {"pattern": pattern, "kind": "continuous path" if continuous else "targets",
+                     "fraction_target": fraction if pattern != "raster" else 1.0,
                      "fraction": plan.fraction, "n_targets": plan.n_targets,
                      "n_samples": int(len(scan.samples["row"])) if scan is not None else rows * cols,
                      "ordering": plan.ordering, "travel_m": plan.travel_m,
@@ -158,6 +203,8 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
         "raster_time_s": full_raster_s,
         "speed_up": full_raster_s / total,
         "reconstruction": {"method": recon if pattern != "raster" else "raster (binned)", **q},
+        "tracking": _tracking(scan, raster_full if pattern == "raster" else None),
+        "path": plan.summary() if continuous else None,
         "equal_time_raster": None if raster is None else {
             "line_rate_Hz": equal_rate, "time_s": raster.time_s,
             "tracking_error_rms_m": raster.tracking_error_rms_m,
@@ -172,6 +219,10 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
         "versions": versions(),
         "wall_time_s": {**walls, "total": time.perf_counter() - t_wall},
     }
+    if continuous:
+        report["path"].update({k: scan.stats[k] for k in (
+            "start_settled", "measured_fraction", "z_lag_px", "tracking_error_true_rms_m",
+            "tracking_error_true_max_m")})
     if scan is None:   # a raster run: record its own trajectory as the "scan"
         from ..sim.scan import ScanResult
 

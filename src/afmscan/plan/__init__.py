@@ -1,9 +1,12 @@
-"""Sub-sampling patterns: which pixels an AFM scan measures.
+"""Sub-sampling patterns: which pixels an AFM scan measures, and in which order.
 
-This sub-package holds the *sets* of pixels (random pixels, μ-paths); ordering the
-visits and turning them into stage setpoints in metres is built on top of them.
+Target patterns (random pixels, μ-paths, lines, raster: :mod:`.patterns`, :mod:`.planner`)
+are visited one target at a time; continuous paths (spiral, square spiral, Lissajous,
+rosette, cycloid, zigzag, rotated lines: :mod:`.paths`) are one time-parametrised
+reference traced with the tip engaged. :func:`.planner.plan_pattern` plans either.
 """
 
+from .paths import CONTINUOUS_PATTERNS, PathPlan, plan_path
 from .patterns import mask_to_indices, mupaths, random_pixels
 
-__all__ = ["random_pixels", "mupaths", "mask_to_indices"]
+__all__ = ["random_pixels", "mupaths", "mask_to_indices", "plan_path", "PathPlan", "CONTINUOUS_PATTERNS"]

@@ -11,11 +11,25 @@ from .._shared.errors import InputError
 from .._shared.fileio import atomic_open
 from .ordering import ORDERINGS, order_targets, travel_m
 from .._shared.validate import check_fraction, check_shape
+from .paths import CONTINUOUS_PATTERNS, DEFAULT_TS_S, plan_path
 from .patterns import mupaths, random_pixels
 
-__all__ = ["PATTERNS", "ScanPlan", "plan_scan", "save_plan_csv"]
+__all__ = ["PATTERNS", "TARGET_PATTERNS", "CONTINUOUS_PATTERNS", "ScanPlan", "plan_scan", "plan_pattern",
+           "is_continuous", "save_plan_csv"]
 
-PATTERNS = ("random", "mupath", "lines", "raster")
+#: Patterns made of targets, visited by the scan state machine (move, engage, scan, tip up).
+TARGET_PATTERNS = ("random", "mupath", "lines", "raster")
+#: Every pattern: the target patterns, then the continuous paths of :mod:`afmscan.plan.paths`.
+PATTERNS = TARGET_PATTERNS + CONTINUOUS_PATTERNS
+
+
+def is_continuous(pattern):
+    """True for a continuous path (tip engaged throughout), False for a target pattern."""
+    if pattern in CONTINUOUS_PATTERNS:
+        return True
+    if pattern in TARGET_PATTERNS:
+        return False
+    raise InputError(f"unknown pattern {pattern!r}; use one of {', '.join(PATTERNS)}")
 
 
 @dataclass(frozen=True)
@@ -117,6 +131,9 @@ def _segments_from_pattern(shape, pattern, fraction, seed, mupath_px):
         segs = np.column_stack([rows, np.zeros(n, int), np.full(n, w)])
         mask = np.zeros(shape, bool)
         mask[rows] = True
+    elif pattern in CONTINUOUS_PATTERNS:
+        raise InputError(f"pattern {pattern!r} is a continuous path, not a set of targets: plan it with "
+                         f"plan_pattern or afmscan.plan.paths.plan_path")
     else:
         raise InputError(f"unknown pattern {pattern!r}; use one of {', '.join(PATTERNS)}")
     return np.asarray(segs, np.int64).reshape(-1, 3), mask
@@ -133,7 +150,7 @@ def plan_scan(shape, size_m, pattern="mupath", fraction=0.1, seed=0, mupath_leng
     size_m : float or (float, float)
         Physical width (and height) of the image in metres; a single value is square.
     pattern : {"random", "mupath", "lines", "raster"}
-        Random pixels; μ-paths (Maxwell & Andersson 2014) of ``mupath_length_m``; a random
+        A target pattern (continuous paths: :func:`plan_pattern`). Random pixels; μ-paths (Maxwell & Andersson 2014) of ``mupath_length_m``; a random
         subset of whole scan lines; or the full raster (``fraction`` ignored).
     fraction : float
         Target sampled fraction in (0, 1].
@@ -184,9 +201,42 @@ def plan_scan(shape, size_m, pattern="mupath", fraction=0.1, seed=0, mupath_leng
                     travels[used], travels, int(seed))
 
 
+def plan_pattern(shape, size_m, pattern="mupath", fraction=0.1, seed=0, *, speed_m_per_s=None, frame_time_s=None,
+                 Ts_s=DEFAULT_TS_S, mupath_length_m=500e-9, ordering="best", compare_orderings=True, **path_params):
+    """Plan any pattern: targets (:func:`plan_scan`) or a continuous path (:func:`plan_path`).
+
+    ``speed_m_per_s`` or ``frame_time_s`` sets a continuous path's speed (ignored, and
+    refused for ``frame_time_s``, by target patterns, whose scan speed comes from the line
+    rate of :class:`afmscan.sim.scan.ScanTiming`); ``Ts_s`` is the sample period of the
+    path's reference; ``path_params`` go to :func:`plan_path`.
+
+    Returns
+    -------
+    ScanPlan or PathPlan
+    """
+    if is_continuous(pattern):
+        return plan_path(shape, size_m, pattern, fraction, speed_m_per_s=speed_m_per_s, frame_time_s=frame_time_s,
+                         Ts_s=Ts_s, seed=seed, **path_params)
+    if frame_time_s is not None and pattern != "raster":
+        raise InputError(f"--frame-time applies to continuous paths and the raster, not to {pattern!r} "
+                         f"(its time follows from its targets)")
+    if path_params:
+        raise InputError(f"pattern {pattern!r} takes no path parameters ({', '.join(path_params)})")
+    return plan_scan(shape, size_m, pattern, fraction, seed, mupath_length_m, ordering, compare_orderings)
+
+
 def save_plan_csv(plan: ScanPlan, path, force=False):
     """Write the ordered targets as CSV (atomically): index, row, col_start, length_px,
-    x_start_m, y_start_m, x_end_m, y_end_m."""
+    x_start_m, y_start_m, x_end_m, y_end_m; a continuous path: index, t_s, x_m, y_m at every
+    sample of its reference."""
+    if getattr(plan, "continuous", False):
+        with atomic_open(path, "w", overwrite=force, newline="") as fh:
+            wtr = csv.writer(fh)
+            wtr.writerow(["index", "t_s", "x_m", "y_m"])
+            t = np.arange(plan.n_samples) * plan.Ts_s
+            for i, (ti, (x, y)) in enumerate(zip(t, plan.positions_m)):
+                wtr.writerow([i, repr(float(ti)), repr(float(x)), repr(float(y))])
+        return
     with atomic_open(path, "w", overwrite=force, newline="") as fh:
         wtr = csv.writer(fh)
         wtr.writerow(["index", "row", "col_start", "length_px", "x_start_m", "y_start_m", "x_end_m", "y_end_m"])

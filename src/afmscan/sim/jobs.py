@@ -6,12 +6,29 @@ from __future__ import annotations
 import time
 from dataclasses import replace
 
-from ..plan.planner import plan_scan
+from ..plan.planner import is_continuous, plan_pattern
+from .path_scan import check_nominal_speed, check_path_speed, simulate_path
 from .predict import predict_times
 from .raster import raster_time_s
 from .scan import ScanTiming, simulate_scan
 
 __all__ = ["plan_job", "scan_job"]
+
+
+def _plan(model, shape, size_m, pattern, fraction, seed, mupath_length_m, ordering, timing):
+    """Any pattern's plan; a continuous path at the line rate's tip speed, checked against the stage."""
+    from ..stage.truth import truth_plant
+
+    if not is_continuous(pattern):
+        return plan_pattern(shape, size_m, pattern, fraction, seed, mupath_length_m=mupath_length_m,
+                            ordering=ordering)
+    width = size_m if isinstance(size_m, (int, float)) else size_m[0]
+    speed = timing.scan_speed_m_per_s(width)
+    truth = truth_plant(model)
+    check_nominal_speed(speed, timing.line_rate_Hz, model, truth, pattern)
+    plan = plan_pattern(shape, size_m, pattern, fraction, seed, speed_m_per_s=speed, Ts_s=model.Ts_s)
+    check_path_speed(plan, model, truth)
+    return plan
 
 
 def plan_job(model, shape, size_m, pattern="mupath", fraction=0.1, mupath_length_m=500e-9, ordering="best",
@@ -28,9 +45,9 @@ def plan_job(model, shape, size_m, pattern="mupath", fraction=0.1, mupath_length
     from ..control import design_controller
     from ..stage.truth import truth_plant
 
-    plan = plan_scan(shape, size_m, pattern, fraction, seed, mupath_length_m, ordering)
-    ctrl = design_controller(model, config)
     timing = replace(ScanTiming(), line_rate_Hz=line_rate_Hz)
+    plan = _plan(model, shape, size_m, pattern, fraction, seed, mupath_length_m, ordering, timing)
+    ctrl = design_controller(model, config)
     out = plan.summary()
     out["times_s"] = predict_times(plan, ctrl, truth_plant(model), timing)
     out["raster_time_s"] = raster_time_s(plan.shape[0], line_rate_Hz)
@@ -62,11 +79,13 @@ def scan_job(model, specimen, shape, pattern="mupath", fraction=0.1, mupath_leng
     from ..stage.truth import truth_plant
 
     spec = specimen.resampled(shape)
-    plan = plan_scan(shape, (spec.x_size_m, spec.y_size_m), pattern, fraction, seed, mupath_length_m, ordering)
-    ctrl = design_controller(model, config)
     timing = replace(ScanTiming(), line_rate_Hz=line_rate_Hz)
+    plan = _plan(model, shape, (spec.x_size_m, spec.y_size_m), pattern, fraction, seed, mupath_length_m, ordering,
+                 timing)
+    ctrl = design_controller(model, config)
     t0 = time.perf_counter()
-    res = simulate_scan(plan, spec.z_m, ctrl, truth_plant(model), timing, controller, seed, progress=progress)
+    sim = simulate_path if getattr(plan, "continuous", False) else simulate_scan
+    res = sim(plan, spec.z_m, ctrl, truth_plant(model), timing, controller, seed, progress=progress)
     wall = time.perf_counter() - t0
     raster = raster_time_s(shape[0], line_rate_Hz)
     out = {**plan.summary(), "specimen": spec.source, "controller": controller, "times_s": res.times_s,

@@ -17,6 +17,20 @@ from .scan import STATES, ScanTiming
 __all__ = ["move_time_table", "predict_times"]
 
 
+def _predict_path(plan, controller, truth, tm):
+    Ts = controller.model.Ts_s
+    dist = float(np.hypot(*(plan.start_m - plan.centre_m)))
+    if dist > 0:
+        d_tab, t_tab = move_time_table(controller, truth, tm)
+        move = float(np.interp(np.log(max(dist, d_tab[0])), np.log(d_tab), t_tab))
+    else:
+        move = tm.settle_hold_samples * Ts
+    times = {"move": move, "engage": round(tm.engage_s / Ts) * Ts, "prescan": tm.prescan_samples * Ts,
+             "scan": plan.n_samples * Ts, "tipup": round(tm.tipup_s / Ts) * Ts}
+    times["total"] = sum(times[k] for k in STATES)
+    return times
+
+
 def move_time_table(controller, truth, timing=None, distances_m=None, seed=0, kind="mpc"):
     """Settling time of a move against its length (both axes move ``d / sqrt(2)``).
 
@@ -42,8 +56,11 @@ def move_time_table(controller, truth, timing=None, distances_m=None, seed=0, ki
 
 
 def predict_times(plan, controller, truth, timing=None):
-    """Predicted seconds per state of ``plan`` (and ``total``)."""
+    """Predicted seconds per state of ``plan`` (and ``total``); a continuous path
+    (:class:`~afmscan.plan.paths.PathPlan`) has one move, engage and tip-up, and its trace."""
     tm = timing or ScanTiming()
+    if getattr(plan, "continuous", False):
+        return _predict_path(plan, controller, truth, tm)
     Ts = controller.model.Ts_s
     d_tab, t_tab = move_time_table(controller, truth, tm)
     starts, ends = plan.starts_m, plan.ends_m

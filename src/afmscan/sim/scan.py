@@ -35,7 +35,7 @@ from ..stage.disturbance_stream import DisturbanceStream
 from .packing import initial_state, pack_loop
 from .z_feedback import z_follow
 
-__all__ = ["ScanTiming", "ScanResult", "simulate_scan", "STATES"]
+__all__ = ["ScanTiming", "ScanResult", "simulate_scan", "check_reach", "STATES"]
 
 STATES = ("move", "engage", "prescan", "scan", "tipup")
 
@@ -105,7 +105,10 @@ class ScanResult:
         Decimated: ``t_s``, ``setpoint_m`` (n, 2), ``position_m`` (measured), ``u_V``,
         ``du_V``, ``dhat_V``, ``active``.
     stats : dict
-        Controller statistics (constraint active fraction, FGM iterations, samples).
+        Controller statistics (constraint active fraction, FGM iterations, samples) and
+        ``tracking_error_rms_m`` / ``tracking_error_max_m``: setpoint minus measured
+        position (2-D norm) over the recorded samples (scans of μ-paths and lines, point
+        dwells).
     """
 
     samples: dict = field(repr=False)
@@ -114,6 +117,15 @@ class ScanResult:
     move_times_s: np.ndarray = field(repr=False)
     trajectory: dict = field(repr=False)
     stats: dict
+
+
+def check_reach(model, size_m):
+    """Refuse an image larger than the stage can reach about its centre (``u_max`` through the DC gain)."""
+    reach = model.u_max_V * min(abs(g) for g in model.dc_gains().values()) * model.sensor_m_per_V
+    if max(size_m) > 2 * reach:
+        raise InputError(f"the image ({max(size_m) * 1e6:g} um) is larger than the stage's "
+                         f"reachable travel ({2 * reach * 1e6:.1f} um, +-{reach * 1e6:.1f} um about its centre)")
+    return reach
 
 
 def _bin_pixels(rows_meas, cols_meas, rows_true, cols_true, heights, t, shape):
@@ -168,10 +180,7 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
     dy, dx = plan.pixel_size_m
     # the scan is centred on the stage's rest position, as an AFM centres its scan field
     centre = plan.centre_m
-    reach = model.u_max_V * min(model.dc_gains().values()) * m_per_V
-    if max(plan.size_m) > 2 * reach:
-        raise InputError(f"the image ({max(plan.size_m) * 1e6:g} um) is larger than the stage's "
-                         f"reachable travel ({2 * reach * 1e6:.1f} um, +-{reach * 1e6:.1f} um about its centre)")
+    check_reach(model, plan.size_m)
     arrays = pack_loop(controller, truth, kind)
     state = initial_state(arrays)
     stream = DisturbanceStream(truth, seed, disturb)
@@ -223,6 +232,15 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
         hgt = z_follow(hgt, Ts, tm.z_bandwidth_Hz)
         return hgt + rng_h.standard_normal(len(hgt)) * tm.height_noise_m_rms, rows, cols
 
+    err = {"sum2": 0.0, "max": 0.0, "n": 0}
+
+    def track(r_m, y_m):
+        """Tracking error (setpoint minus measured position, both axes) of recorded samples."""
+        e = np.hypot(*(r_m[:len(y_m)] - y_m).T)
+        err["sum2"] += float(e @ e)
+        err["max"] = max(err["max"], float(e.max()) if len(e) else 0.0)
+        err["n"] += len(e)
+
     bar = None
     if progress:
         from tqdm import tqdm
@@ -247,6 +265,7 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
             if settled:
                 hgt, rr, cc = heights(logs["y_true"][meas])
                 ym = logs["y"][meas] * m_per_V + centre
+                track(np.tile(start, (len(ym), 1)), ym)
                 for key, val in (("row", ym[:, 1].mean() / dy), ("col", ym[:, 0].mean() / dx),
                                  ("true_row", rr.mean()), ("true_col", cc.mean()),
                                  ("planned_row", float(row)), ("planned_col", float(c0)),
@@ -260,6 +279,7 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
             if settled:
                 hgt, rr, cc = heights(logs["y_true"])
                 ym = logs["y"] * m_per_V + centre
+                track(ramp, ym)
                 b = _bin_pixels(ym[:, 1] / dy, ym[:, 0] / dx, rr, cc, hgt, t, plan.shape)
                 n_px = len(b["row"])
                 for key in ("row", "col", "true_row", "true_col", "height_m", "t_s"):
@@ -291,5 +311,7 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
         "move_time_median_s": float(np.median(move_times)) if move_times else 0.0,
         "move_time_max_s": float(np.max(move_times)) if move_times else 0.0,
         "trajectory_decimation": dec,
+        "tracking_error_rms_m": float(np.sqrt(err["sum2"] / err["n"])) if err["n"] else 0.0,
+        "tracking_error_max_m": err["max"],
     }
     return ScanResult(out, times, np.array(lost, np.int64), np.array(move_times), trajectory, stats)

@@ -18,7 +18,7 @@ from .._shared.errors import InputError
 __all__ = ["z_follow"]
 
 
-def z_follow(heights_m, Ts_s, z_bandwidth_Hz):
+def z_follow(heights_m, Ts_s, z_bandwidth_Hz, initial_m=None):
     """Recorded heights after the z loop: ``h_rec(k) = h_rec(k-1) + a (h(k) - h_rec(k-1))``.
 
     Parameters
@@ -28,6 +28,10 @@ def z_follow(heights_m, Ts_s, z_bandwidth_Hz):
     Ts_s : float
     z_bandwidth_Hz : float or None
         ``None`` or ``inf``: an ideal loop (heights returned unchanged).
+    initial_m : float, optional
+        The recorded height just before the first sample (to continue a trace cut into
+        blocks: pass the last output of the previous block). Default: settled on the
+        first sample.
     """
     h = np.asarray(heights_m, float)
     if z_bandwidth_Hz is None or not np.isfinite(z_bandwidth_Hz) or h.size == 0:
@@ -35,5 +39,6 @@ def z_follow(heights_m, Ts_s, z_bandwidth_Hz):
     if not z_bandwidth_Hz > 0:
         raise InputError("the z bandwidth must be positive")
     a = 1.0 - np.exp(-2 * np.pi * z_bandwidth_Hz * Ts_s)
-    out, _ = signal.lfilter([a], [1.0, a - 1.0], h, zi=[(1.0 - a) * h[0]])
+    prev = h[0] if initial_m is None else float(initial_m)
+    out, _ = signal.lfilter([a], [1.0, a - 1.0], h, zi=[(1.0 - a) * prev])
     return out

@@ -1,0 +1,674 @@
+"""Continuous scan paths: time-parametrised references the stage tracks with the tip engaged.
+
+A continuous path is one reference position per control sample (``Ts_s``, 40 us on the
+NPXY100A), in metres over the image field: ``x = col * dx``, ``y = row * dy`` from pixel
+(0, 0), row 0 at the top. The field spans the pixel centres, ``[0, (cols - 1) dx] x
+[0, (rows - 1) dy]``; every path stays inside it.
+
+Patterns (see docs/patterns.md for the definitions, figures of merit and references):
+
+``spiral``         Archimedean spiral ``r = p theta / 2 pi`` from the centre to the inscribed
+                   circle, at constant linear velocity outside its first turn and constant
+                   angular velocity inside it (where constant linear velocity would need an
+                   unbounded angular rate); pitch ``p``.
+``square-spiral``  rectangular spiral of legs ``p, p, 2p, 2p, ...`` from the centre out to the
+                   field's edge, constant speed; pitch ``p``.
+``lissajous``      ``x = sin(2 pi n u)``, ``y = sin(2 pi (n - 1) u)`` over the field, ``u`` in
+                   [0, 1] linear in time (two pure tones); density ``n``.
+``rosette``        two counter-rotating tones of equal amplitude, ``x + i y = R/2 (e^{2 pi i n u}
+                   + e^{-2 pi i (n - 1) u})`` on the inscribed disc (``2 n - 1`` petals); ``n``.
+``cycloid``        ``bands`` prolate-cycloid bands (a circle of radius ``rho = H / 2 bands``
+                   rolling along x, advance ``d`` per turn), serpentine, joined by short
+                   straight moves; advance ``d``.
+``zigzag``         one top-to-bottom sweep of straight passes across the full width, each
+                   rising ``delta``: a raster whose slow axis never stops; ``delta``.
+``rotated-lines``  parallel lines at ``angle`` (default 30 degrees) ``s`` apart, clipped to the
+                   field, scanned serpentine and joined along the field's edge; spacing ``s``.
+
+Every path is traversed at a mean tip speed ``speed_m_per_s`` (its length over its
+duration) with its natural time law: sinusoids stay sinusoids (Lissajous, rosette, the
+cycloid's loops), straight legs run at constant speed, the spiral at constant linear
+velocity. The spiral's constant-angular-velocity first turn makes its mean speed a little
+below the nominal one; its duration is ``(length of the path with the first turn counted
+at its outer radius) / speed``.
+
+**Fraction.** ``fraction`` is the share of the grid's pixels that the path visits: the
+distinct pixels (nearest pixel) of the reference sampled at ``Ts_s`` at the requested
+speed. Each path's density parameter is solved for it to within 1 % (relative); a
+fraction that the kind cannot reach is refused with the reachable range in the message
+(the spiral and the rosette cover the inscribed disc only; no path may be longer than
+:data:`MAX_LENGTH_RASTERS` raster traces).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .._shared.errors import InputError, ResourceLimitError
+from .._shared.validate import check_fraction, check_int, check_positive, check_shape
+
+__all__ = ["CONTINUOUS_PATTERNS", "PathPlan", "plan_path", "path_positions", "visited_mask",
+           "DEFAULT_TS_S", "MAX_LENGTH_RASTERS", "MAX_PATH_SAMPLES", "FRACTION_RTOL"]
+
+CONTINUOUS_PATTERNS = ("spiral", "square-spiral", "lissajous", "rosette", "cycloid", "zigzag", "rotated-lines")
+
+#: Sample period of the reference when none is given (the NPXY100A's 25 kHz).
+DEFAULT_TS_S = 40e-6
+#: Longest path, in raster traces (rows x field width): bounds the time and memory of a plan.
+MAX_LENGTH_RASTERS = 4.0
+#: Most reference samples in one path (16 M samples = 640 s at 25 kHz, 256 MiB of positions).
+MAX_PATH_SAMPLES = 16_000_000
+#: Relative tolerance on the fraction a path meets.
+FRACTION_RTOL = 0.01
+#: The solver stops once the fraction is this close (relative), well inside the tolerance.
+_SOLVE_RTOL = 0.002
+#: Points per piece when the length of a smooth curve is integrated.
+_LENGTH_POINTS = 1 << 17
+
+
+@dataclass(frozen=True)
+class PathPlan:
+    """A continuous scan path over an image grid, sampled at the control rate.
+
+    Attributes
+    ----------
+    shape : (int, int)
+        ``(rows, cols)``.
+    size_m : (float, float)
+        Physical ``(width, height)`` of the image, metres.
+    pattern : str
+    fraction_target : float
+    positions_m : ndarray (n, 2)
+        Reference ``(x, y)`` in metres at every sample ``k Ts_s``.
+    Ts_s : float
+    mask : ndarray of bool
+        Pixels the reference visits (nearest pixel of each sample).
+    speed_m_per_s : float
+        Nominal tip speed (mean speed; the spiral's constant linear velocity).
+    parameters : dict
+        The pattern's parameters in SI units (the solved density parameter included).
+    seed : int
+        Recorded for the run; every continuous path here is deterministic.
+    """
+
+    shape: tuple
+    size_m: tuple
+    pattern: str
+    fraction_target: float
+    positions_m: np.ndarray = field(repr=False)
+    Ts_s: float
+    mask: np.ndarray = field(repr=False)
+    speed_m_per_s: float
+    parameters: dict
+    seed: int = 0
+
+    # -- the ScanPlan-like interface (what the scan, the report and the recording read) --
+    ordering = "path"
+    continuous = True
+
+    @property
+    def pixel_size_m(self):
+        """``(dy, dx)``: metres per pixel down the rows and along the columns."""
+        return (self.size_m[1] / self.shape[0], self.size_m[0] / self.shape[1])
+
+    @property
+    def centre_m(self):
+        """``(x, y)`` of the image centre: where the stage rests before and after the scan."""
+        dy, dx = self.pixel_size_m
+        return np.array([(self.shape[1] - 1) * dx / 2.0, (self.shape[0] - 1) * dy / 2.0])
+
+    @property
+    def segments(self):
+        """No targets: an empty ``(0, 3)`` array (a path is one continuous trace)."""
+        return np.zeros((0, 3), np.int64)
+
+    @property
+    def n_targets(self):
+        return 0
+
+    @property
+    def n_samples(self):
+        return len(self.positions_m)
+
+    @property
+    def fraction(self):
+        """Fraction of the grid's pixels the path visits."""
+        return float(self.mask.mean())
+
+    @property
+    def duration_s(self):
+        return (self.n_samples - 1) * self.Ts_s
+
+    @property
+    def length_m(self):
+        return float(np.sum(np.hypot(*np.diff(self.positions_m, axis=0).T)))
+
+    @property
+    def travel_m(self):
+        """The path's length (the ScanPlan field of the same name is the travel between targets)."""
+        return self.length_m
+
+    @property
+    def start_m(self):
+        return self.positions_m[0]
+
+    @property
+    def end_m(self):
+        return self.positions_m[-1]
+
+    @property
+    def peak_axis_speed_m_per_s(self):
+        """Largest ``|dx/dt|`` and ``|dy/dt|`` of the reference, per axis (sample to sample)."""
+        if self.n_samples < 2:
+            return np.zeros(2)
+        return np.abs(np.diff(self.positions_m, axis=0)).max(axis=0) / self.Ts_s
+
+    @property
+    def peak_speed_m_per_s(self):
+        if self.n_samples < 2:
+            return 0.0
+        return float(np.hypot(*np.diff(self.positions_m, axis=0).T).max() / self.Ts_s)
+
+    def summary(self):
+        """JSON-ready facts of the plan."""
+        return {
+            "pattern": self.pattern, "kind": "continuous path", "shape": list(self.shape),
+            "size_m": list(self.size_m), "pixel_size_m": list(self.pixel_size_m),
+            "fraction_target": self.fraction_target, "fraction": self.fraction, "n_targets": 0,
+            "n_pixels": int(self.mask.sum()), "n_samples": self.n_samples, "Ts_s": self.Ts_s,
+            "duration_s": self.duration_s, "length_m": self.length_m, "speed_m_per_s": self.speed_m_per_s,
+            "mean_speed_m_per_s": self.length_m / max(self.duration_s, self.Ts_s),
+            "peak_speed_m_per_s": self.peak_speed_m_per_s,
+            "peak_axis_speed_m_per_s": self.peak_axis_speed_m_per_s.tolist(),
+            "line_rate_equivalent_Hz": self.speed_m_per_s / (2.0 * self.size_m[0]),
+            "start_m": self.start_m.tolist(), "parameters": dict(self.parameters),
+            "ordering": self.ordering, "travel_m": self.length_m, "seed": self.seed,
+        }
+
+
+# ----------------------------------------------------------------------------------------
+# pieces: a path is a list of pieces, each a function of u in [0, 1] (linear in time) and
+# its "timing length" (speed x duration)
+
+class _Piece:
+    __slots__ = ("fn", "timing_length")
+
+    def __init__(self, fn, timing_length):
+        self.fn = fn
+        self.timing_length = float(timing_length)
+
+
+def _polyline(vertices):
+    """A piece at constant speed along straight legs."""
+    v = np.asarray(vertices, float)
+    seg = np.hypot(*np.diff(v, axis=0).T)
+    keep = np.concatenate([[True], seg > 0])
+    v = v[keep]
+    c = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(v, axis=0).T))])
+    L = c[-1]
+
+    def fn(u):
+        s = np.asarray(u) * L
+        return np.column_stack([np.interp(s, c, v[:, 0]), np.interp(s, c, v[:, 1])])
+    return _Piece(fn, L)
+
+
+def _curve(fn):
+    """A smooth piece traversed with its own time law ``u``; its length is integrated."""
+    p = fn(np.linspace(0.0, 1.0, _LENGTH_POINTS))
+    return _Piece(fn, float(np.sum(np.hypot(*np.diff(p, axis=0).T))))
+
+
+def _timing_length(pieces):
+    return float(sum(p.timing_length for p in pieces))
+
+
+def _sample(pieces, speed, Ts):
+    """Positions at ``k Ts`` with every piece run at ``speed`` (mean) in turn."""
+    durations = np.array([p.timing_length / speed for p in pieces])
+    T = float(durations.sum())
+    n = int(np.ceil(T / Ts - 1e-9)) + 1
+    if n > MAX_PATH_SAMPLES:
+        raise ResourceLimitError(
+            f"the path would take {n} samples ({T:.0f} s at {1 / Ts:.0f} Hz), over the limit of "
+            f"{MAX_PATH_SAMPLES} ({MAX_PATH_SAMPLES * Ts:.0f} s): raise the speed (--line-rate) or lower the fraction")
+    n = max(n, 2)
+    t = np.linspace(0.0, T, n)                # steps of T / (n - 1) <= Ts: the speed is met to one sample
+    edges = np.concatenate([[0.0], np.cumsum(durations)])
+    idx = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, len(pieces) - 1)
+    out = np.empty((n, 2))
+    for i, p in enumerate(pieces):
+        sel = idx == i
+        if np.any(sel):
+            d = durations[i]
+            u = np.clip((t[sel] - edges[i]) / d, 0.0, 1.0) if d > 0 else np.zeros(int(sel.sum()))
+            out[sel] = p.fn(u)
+    return out
+
+
+def visited_mask(positions_m, shape, size_m):
+    """Pixels (nearest) that a sequence of positions visits.
+
+    Parameters
+    ----------
+    positions_m : ndarray (n, 2)
+        ``(x, y)`` in metres from pixel (0, 0).
+    shape : (int, int)
+    size_m : (float, float)
+        ``(width, height)`` of the image.
+
+    Returns
+    -------
+    ndarray of bool, shape ``shape``
+    """
+    h, w = shape
+    dx, dy = size_m[0] / w, size_m[1] / h
+    p = np.asarray(positions_m, float)
+    r = np.clip(np.rint(p[:, 1] / dy).astype(np.int64), 0, h - 1)
+    c = np.clip(np.rint(p[:, 0] / dx).astype(np.int64), 0, w - 1)
+    return (np.bincount(r * w + c, minlength=h * w) > 0).reshape(h, w)
+
+
+# ----------------------------------------------------------------------------------------
+# the patterns: each returns (builder(density) -> pieces, density range, parameter name,
+# parameter from density, note on the reachable range)
+
+class _Field:
+    def __init__(self, shape, size_m):
+        self.h, self.w = shape
+        self.dx, self.dy = size_m[0] / self.w, size_m[1] / self.h
+        self.W, self.H = (self.w - 1) * self.dx, (self.h - 1) * self.dy
+        self.cx, self.cy = self.W / 2.0, self.H / 2.0
+        self.px = min(self.dx, self.dy)
+        self.max_length = MAX_LENGTH_RASTERS * self.h * self.W
+
+
+def _spiral(f: _Field, params):
+    R = min(f.W, f.H) / 2.0
+
+    def build(pitch):
+        b = pitch / (2 * np.pi)
+        th_max = R / b
+        th = np.linspace(0.0, th_max, max(4096, int(th_max / 2e-3)))
+        ds = np.sqrt((b * th) ** 2 + b * b)                     # ds / dtheta
+        ds_core = np.sqrt(pitch ** 2 + b * b)                    # at the end of the first turn
+        vdt = np.maximum(ds, ds_core)                           # speed x dt / dtheta
+        tau = np.concatenate([[0.0], np.cumsum(0.5 * (vdt[1:] + vdt[:-1]) * np.diff(th))])
+
+        def fn(u):
+            t = np.interp(np.asarray(u) * tau[-1], tau, th)
+            r = b * t
+            return np.column_stack([f.cx + r * np.cos(t), f.cy + r * np.sin(t)])
+        return [_Piece(fn, tau[-1])]
+    lo = 0.5 * f.px
+    hi = R
+    return build, (1.0 / hi, 1.0 / lo), "pitch_m", lambda d: 1.0 / d, (
+        "the spiral covers the disc inscribed in the field")
+
+
+def _square_spiral(f: _Field, params):
+    def build(pitch):
+        # built from the outside in (corner (0, 0) round the edge, each ring one pitch further
+        # in, until a leg would have no length left), then reversed so the scan starts near the
+        # centre: the innermost leg shrinks to nothing continuously as the pitch changes, so the
+        # visited-pixel count is continuous in the pitch (an outward spiral clipped at the edge
+        # gains or loses a whole edge leg at once)
+        verts = [(0.0, 0.0)]
+        x, y = 0.0, 0.0
+        dirs = ((1, 0), (0, 1), (-1, 0), (0, -1))
+        i = 0
+        while len(verts) < 1_000_000:
+            ux, uy = dirs[i % 4]
+            j = i // 2
+            # x legs: W, W, W - p, W - 2p, ...; y legs: H, H - p, H - 2p, ...
+            L = f.W - max(0, j - 1) * pitch if ux else f.H - j * pitch
+            if L <= 0:
+                break
+            x, y = x + ux * L, y + uy * L
+            verts.append((x, y))
+            i += 1
+        return [_polyline(verts[::-1])]
+    return build, (2.0 / min(f.W, f.H), 1.0 / (0.5 * f.px)), "pitch_m", lambda d: 1.0 / d, ""
+
+
+def _lissajous(f: _Field, params):
+    def build(n):
+        def fn(u):
+            u = np.asarray(u)
+            return np.column_stack([f.cx + f.cx * np.sin(2 * np.pi * n * u),
+                                    f.cy + f.cy * np.sin(2 * np.pi * (n - 1) * u)])
+        return [_curve(fn)]
+    per_n = build(8.0)[0].timing_length / 8.0
+    return build, (2.0, max(3.0, f.max_length / per_n)), "n", lambda d: d, ""
+
+
+def _rosette(f: _Field, params):
+    R = min(f.W, f.H) / 2.0
+
+    def build(n):
+        def fn(u):
+            a = 2 * np.pi * n * np.asarray(u)
+            b = 2 * np.pi * (n - 1) * np.asarray(u)
+            return np.column_stack([f.cx + R / 2 * (np.cos(a) + np.cos(b)),
+                                    f.cy + R / 2 * (np.sin(a) - np.sin(b))])
+        return [_curve(fn)]
+    per_n = build(8.0)[0].timing_length / 8.0
+    return build, (2.0, max(3.0, f.max_length / per_n)), "n", lambda d: d, (
+        "the rosette covers the disc inscribed in the field")
+
+
+def _cycloid(f: _Field, params):
+    bands = check_int(params.get("bands", 4), "cycloid bands", minimum=1, maximum=max(1, f.h // 4))
+    rho = f.H / (2 * bands)
+    if 2 * rho >= f.W:
+        raise InputError(f"cycloid: {bands} band(s) of loops {2 * rho * 1e6:.3g} um high do not fit in a "
+                         f"{f.W * 1e6:.3g} um wide field; use more bands")
+    span = f.W - 2 * rho
+
+    def build(adv):
+        pieces = []
+        phi_end = 2 * np.pi * span / adv
+        prev_end = None
+        for k in range(bands):
+            yb = rho + 2 * rho * k
+            sgn = 1.0 if k % 2 == 0 else -1.0
+            x0 = rho if sgn > 0 else f.W - rho
+
+            def fn(u, yb=yb, sgn=sgn, x0=x0):
+                ph = np.asarray(u) * phi_end
+                xc = x0 + sgn * adv * ph / (2 * np.pi)
+                return np.column_stack([xc + sgn * rho * np.sin(ph), yb - rho * np.cos(ph)])
+            start = fn(np.array([0.0]))[0]
+            if prev_end is not None:
+                pieces.append(_polyline([prev_end, start]))
+            piece = _curve(fn)
+            pieces.append(piece)
+            prev_end = fn(np.array([1.0]))[0]
+        return pieces
+    adv_min = np.pi * f.W * f.H / f.max_length
+    return build, (1.0 / span, 1.0 / adv_min), "advance_m", lambda d: 1.0 / d, ""
+
+
+def _zigzag(f: _Field, params):
+    def build(delta):
+        n = int(np.ceil(f.H / delta - 1e-9))
+        ys = np.minimum(np.arange(n + 1) * delta, f.H)
+        xs = np.where(np.arange(n + 1) % 2 == 0, 0.0, f.W)
+        if ys[-1] - ys[-2] < delta:                      # last pass shortened at the bottom edge
+            frac = (ys[-1] - ys[-2]) / delta
+            xs[-1] = xs[-2] + (xs[-1] - xs[-2]) * frac
+        return [_polyline(np.column_stack([xs, ys]))]
+    dmin = max(0.5 * f.px, f.h * f.W / f.max_length * f.dy)
+    return build, (1.0 / f.H, 1.0 / dmin), "spacing_m", lambda d: 1.0 / d, ""
+
+
+def _clip_line(p0, d, W, H):
+    """Segment of the line ``p0 + t d`` inside ``[0, W] x [0, H]`` (Liang-Barsky), or None."""
+    t0, t1 = -np.inf, np.inf
+    for pc, dc, hi in ((p0[0], d[0], W), (p0[1], d[1], H)):
+        if abs(dc) < 1e-15:
+            if pc < 0 or pc > hi:
+                return None
+            continue
+        a, b = (0 - pc) / dc, (hi - pc) / dc
+        t0, t1 = max(t0, min(a, b)), min(t1, max(a, b))
+    if t1 <= t0:
+        return None
+    return p0 + t0 * d, p0 + t1 * d
+
+
+def _rotated_lines(f: _Field, params):
+    angle = float(params.get("angle_rad", np.deg2rad(30.0)))
+    if not (np.isfinite(angle) and -np.pi / 2 < angle < np.pi / 2):
+        raise InputError(f"rotated-lines: the angle must be within (-90, 90) degrees, got {np.rad2deg(angle):g}")
+    d = np.array([np.cos(angle), np.sin(angle)])
+    nrm = np.array([-d[1], d[0]])
+    corners = np.array([[0, 0], [f.W, 0], [0, f.H], [f.W, f.H]], float)
+    proj = corners @ nrm
+    c_lo, c_hi = proj.min(), proj.max()
+
+    def build(s):
+        offs = np.arange(c_lo + s / 2, c_hi, s)
+        if len(offs) == 0:
+            offs = np.array([(c_lo + c_hi) / 2])
+        verts = []
+        fwd = True
+        for c in offs:
+            seg = _clip_line(nrm * c, d, f.W, f.H)
+            if seg is None:
+                continue
+            a, b = seg if fwd else seg[::-1]
+            verts += [a, b]
+            fwd = not fwd
+        return [_polyline(verts)]
+    smin = max(0.5 * f.px, (c_hi - c_lo) * max(f.W, f.H) / f.max_length)
+    return build, (1.0 / (c_hi - c_lo), 1.0 / smin), "spacing_m", lambda d_: 1.0 / d_, ""
+
+
+_PATTERNS = {"spiral": _spiral, "square-spiral": _square_spiral, "lissajous": _lissajous, "rosette": _rosette,
+             "cycloid": _cycloid, "zigzag": _zigzag, "rotated-lines": _rotated_lines}
+
+
+# ----------------------------------------------------------------------------------------
+
+def path_positions(pattern, shape, size_m, density, speed_m_per_s=None, frame_time_s=None, Ts_s=DEFAULT_TS_S,
+                   **params):
+    """Reference positions of a path at a given density parameter (no fraction solving).
+
+    ``density`` is ``1 / pitch`` (spiral, square-spiral), ``n`` (lissajous, rosette),
+    ``1 / advance`` (cycloid) or ``1 / spacing`` (zigzag, rotated-lines), in SI units.
+
+    Returns
+    -------
+    positions_m : ndarray (n, 2)
+    speed_m_per_s : float
+    """
+    f = _Field(shape, size_m)
+    build, _, _, _, _ = _make(pattern, f, params)
+    pieces = build(_density_to_param(pattern, density))
+    v = _speed(pieces, speed_m_per_s, frame_time_s)
+    return _sample(pieces, v, Ts_s), v
+
+
+def _density_to_param(pattern, density):
+    return density if pattern in ("lissajous", "rosette") else 1.0 / density
+
+
+def _make(pattern, f, params):
+    try:
+        maker = _PATTERNS[pattern]
+    except (KeyError, TypeError):
+        raise InputError(f"unknown path pattern {pattern!r}; use one of {', '.join(CONTINUOUS_PATTERNS)}") from None
+    return maker(f, params)
+
+
+def _speed(pieces, speed_m_per_s, frame_time_s):
+    if frame_time_s is not None:
+        return _timing_length(pieces) / frame_time_s
+    return speed_m_per_s
+
+
+def plan_path(shape, size_m, pattern, fraction=0.1, speed_m_per_s=None, frame_time_s=None, Ts_s=DEFAULT_TS_S,
+              seed=0, **params):
+    """Plan a continuous path that visits ``fraction`` of the grid's pixels.
+
+    Parameters
+    ----------
+    shape : (int, int)
+        Pixel grid ``(rows, cols)``.
+    size_m : float or (float, float)
+        Physical width (and height) of the image in metres; a single value is square.
+    pattern : str
+        One of :data:`CONTINUOUS_PATTERNS`.
+    fraction : float
+        Share of the grid's pixels the path visits, in (0, 1].
+    speed_m_per_s : float, optional
+        Mean tip speed (give this or ``frame_time_s``). A raster at line rate ``f`` over a
+        width ``W`` has the tip speed ``2 W f``.
+    frame_time_s : float, optional
+        Duration of the path instead of a speed.
+    Ts_s : float
+        Sample period of the reference.
+    seed : int
+        Recorded (the paths are deterministic).
+    **params
+        ``bands`` (cycloid, default 4), ``angle_rad`` (rotated-lines, default 30 degrees).
+
+    Returns
+    -------
+    PathPlan
+
+    Raises
+    ------
+    InputError
+        Unknown pattern, bad shape or size, a fraction outside what the kind can reach
+        (the message gives the range), or a path over the sample budget
+        (:class:`~afmscan._shared.errors.ResourceLimitError`).
+
+    References
+    ----------
+    .. [1] I. A. Mahmood and S. O. R. Moheimani, "Spiral-scan atomic force microscopy: a
+       constant linear velocity approach", IEEE NANO, 2010.
+    .. [2] A. Bazaei, Y. K. Yong and S. O. R. Moheimani, "Combining spiral scanning and
+       internal model control for sequential AFM imaging at video rate", IEEE/ASME Trans.
+       Mechatronics 22(1), 2017.
+    .. [3] T. Tuma, J. Lygeros, V. Kartik, A. Sebastian and A. Pantazi, "High-speed
+       multiresolution scanning probe microscopy based on Lissajous scan trajectories",
+       Nanotechnology 23, 185501, 2012.
+    .. [4] N. Nikooienejad, M. Maroufi and S. O. R. Moheimani, "Rosette-scan video-rate
+       atomic force microscopy: trajectory patterning and control design", Rev. Sci.
+       Instrum. 90, 073702, 2019.
+    .. [5] C. S. Oxvig, T. Arildsen and T. Larsen, "Magni: a Python package for compressive
+       sampling and reconstruction of atomic force microscopy images", J. Open Research
+       Software 2(1), 2014 (square spiral, zigzag, rotated lines).
+    """
+    h, w = check_shape(shape)
+    if np.isscalar(size_m):
+        size_m = (float(size_m), float(size_m) * h / w)
+    size_m = tuple(float(s) for s in size_m)
+    if len(size_m) != 2 or not all(np.isfinite(s) and s > 0 for s in size_m):
+        raise InputError(f"the image size must be positive lengths, got {size_m!r}")
+    frac = check_fraction(fraction, "--fraction")
+    Ts = check_positive(Ts_s, "Ts_s", "s")
+    if (speed_m_per_s is None) == (frame_time_s is None):
+        raise InputError("give the path's speed (--line-rate) or its duration (--frame-time), not both")
+    if speed_m_per_s is not None:
+        check_positive(speed_m_per_s, "the path speed", "m/s")
+    else:
+        check_positive(frame_time_s, "--frame-time", "s")
+    f = _Field((h, w), size_m)
+    build, (d_lo, d_hi), pname, to_param, note = _make(pattern, f, params)
+
+    last_v = [0.0]
+
+    def evaluate(d, coarse):
+        pieces = build(to_param(d))
+        v = _speed(pieces, speed_m_per_s, frame_time_s)
+        last_v[0] = v
+        # while searching, positions closer than 1/8 px add no pixel: sample at most that finely
+        step = Ts * max(1, int((f.px / 8) / (v * Ts))) if coarse else Ts
+        pos = _sample(pieces, v, step)
+        mask = visited_mask(pos, (h, w), size_m)
+        return mask.mean(), (pos, mask, v)
+
+    grid = f"{h}x{w}"
+    why = f" ({note})" if note else ""
+
+    def out_of_reach(at_densest, f_end):
+        if at_densest:
+            gap = last_v[0] * Ts / f.px
+            cap = "" if note else f" with a path of at most {MAX_LENGTH_RASTERS:g} raster lengths"
+            if gap > 0.5:
+                cap = f" at this speed, whose samples are {gap:.3g} px apart"
+            return InputError(f"--fraction {frac:g} is out of reach for a {pattern} on {grid}: it visits at most "
+                              f"{f_end:.4f} of the pixels{why}{cap}")
+        return InputError(f"--fraction {frac:g} is out of reach for a {pattern} on {grid}: even its sparsest "
+                          f"path visits {f_end:.4f} of the pixels")
+
+    d0 = float(np.exp(np.log(d_lo) + 0.25 * (np.log(d_hi) - np.log(d_lo))))
+    d_c, _ = _solve(lambda d: evaluate(d, True), d_lo, d_hi, frac, d0, _SOLVE_RTOL, out_of_reach)
+    d, (fr, (pos, mask, v)) = _solve(lambda d: evaluate(d, False), d_lo, d_hi, frac, d_c, _SOLVE_RTOL,
+                                     out_of_reach, max_iter=12)
+    if abs(fr / frac - 1) > FRACTION_RTOL:
+        raise InputError(f"--fraction {frac:g}: a {pattern} on {grid} gets no closer than {fr:.4f} "
+                         f"(the visited-pixel count jumps there); try a nearby fraction")
+    prm = dict(params)
+    prm[pname] = float(to_param(d))
+    if pattern == "cycloid":
+        prm.setdefault("bands", 4)
+    if pattern == "rotated-lines":
+        prm.setdefault("angle_rad", float(np.deg2rad(30.0)))
+    return PathPlan((h, w), size_m, pattern, frac, pos, Ts, mask, float(v), prm, int(seed))
+
+
+def _solve(evaluate, d_lo, d_hi, target, d0, rtol, out_of_reach, max_iter=60):
+    """Density ``d`` in ``[d_lo, d_hi]`` whose fraction is ``target`` within ``rtol`` (relative).
+
+    The fraction grows with the density, close to a power law: secant steps on ``log f``
+    against ``log d`` from ``d0`` until the target is bracketed, then regula falsi
+    (Illinois) inside the bracket, so the discrete pixel count, which is not quite
+    monotone, cannot throw the search out. The ends of the range are evaluated only when a
+    step reaches them (the densest path is the longest).
+
+    Returns
+    -------
+    d : float
+    (f, payload) : what ``evaluate(d)`` returned for the best ``d`` found.
+    """
+    xl, xh = np.log(d_lo), np.log(d_hi)
+    lt = np.log(target)
+    seen = []
+
+    def ev(x):
+        f, payload = evaluate(float(np.exp(x)))
+        seen.append((abs(f / target - 1), float(np.exp(x)), (f, payload)))
+        return np.log(f) - lt if f > 0 else -np.inf
+
+    x = float(np.clip(np.log(d0), xl, xh))
+    g = ev(x)
+    below = (x, g) if g < 0 else None          # f < target
+    above = (x, g) if g >= 0 else None
+    prev = None
+    side = 0
+    for _ in range(max_iter):
+        if min(s[0] for s in seen) <= rtol:
+            break
+        if below is not None and above is not None:
+            (a, ga), (b, gb) = below, above
+            if b - a == 0 or abs(b - a) < 1e-12:
+                break
+            xn = a - ga * (b - a) / (gb - ga) if np.isfinite(ga) and gb != ga else 0.5 * (a + b)
+            if not (min(a, b) < xn < max(a, b)):
+                xn = 0.5 * (a + b)
+            gn = ev(xn)
+            if gn >= 0:
+                above = (xn, gn)
+                if side == 1:
+                    below = (a, ga * 0.5)
+                side = 1
+            else:
+                below = (xn, gn)
+                if side == -1:
+                    above = (b, gb * 0.5)
+                side = -1
+            continue
+        # not bracketed yet: a secant step (slope from the last two points, 1 at first)
+        slope = 1.0
+        if prev is not None and np.isfinite(prev[1]) and np.isfinite(g) and x != prev[0]:
+            slope = float(np.clip((g - prev[1]) / (x - prev[0]), 0.25, 4.0))
+        step = -g / slope if np.isfinite(g) else 2.0
+        xn = float(np.clip(x + 1.1 * step, xl, xh))
+        if xn == x:                                 # stuck at an end of the range
+            if min(s[0] for s in seen) <= FRACTION_RTOL:
+                break
+            raise out_of_reach(x >= xh, float(np.exp(g + lt)) if np.isfinite(g) else 0.0)
+        prev = (x, g)
+        x, g = xn, ev(xn)
+        if g >= 0:
+            above = (x, g)
+        else:
+            below = (x, g)
+    best = min(seen, key=lambda s: s[0])
+    return best[1], best[2]
