@@ -1,0 +1,68 @@
+"""``afmscan compare``: which pattern, fraction and speed to use, across every pattern."""
+
+from __future__ import annotations
+
+import click
+
+from ._app import main, print_json
+from .options import length, load_stage, model_option, shape
+
+
+@main.command("compare", short_help="Every pattern x fraction x speed on one specimen: quality against time.")
+@click.argument("specimen", type=click.Path(dir_okay=False))
+@click.option("--patterns", default=None,
+              help="Comma-separated patterns (default: all 11: random, mupath, lines, raster, spiral, square-spiral, "
+                   "lissajous, rosette, cycloid, zigzag, rotated-lines).")
+@click.option("--fractions", default=None, help="Comma-separated fractions of the grid's pixels (default 0.1,0.2).")
+@click.option("--line-rates", default=None, help="Comma-separated line rates that set the tip speed (default 1Hz).")
+@click.option("--shape", "grid", default=None, callback=shape,
+              help="Grid of the comparison (default: the file's, shrunk to 256 px on its long side).")
+@click.option("--size", default=None, callback=length,
+              help="Image width where the file has no physical size (PNG/TIFF/NPY; default 5um).")
+@click.option("--z-range", default=None, callback=length, help="Height range of an 8/16-bit PNG/TIFF (default 100nm).")
+@click.option("--controller", type=click.Choice(["mpc", "linear"]), default="mpc", show_default=True)
+@click.option("--recon", default=None, help="Reconstruction method (default: the library's).")
+@click.option("--level", "levelling", type=click.Choice(["plane", "plane+rows", "none"]), default="plane",
+              show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True)
+@model_option
+@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False),
+              help="Output folder: compare.csv, .json, .md, compare.png, examples.png.")
+@click.option("--scheduler", default=None,
+              help="dask scheduler address; 'synchronous' runs in-process. Default: a local cluster.")
+@click.option("--workers", type=int, default=2, show_default=True, help="Workers of the local cluster.")
+@click.option("--cache", "cache_dir", type=click.Path(file_okay=False), default=None,
+              help="Result cache directory (default ~/.cache/afmscan).")
+@click.option("--no-cache", is_flag=True, help="Recompute every case (results are still cached).")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+@click.option("--force", is_flag=True, help="Replace an existing output folder.")
+@click.option("--json", "as_json", is_flag=True, help="Print the table as JSON.")
+def compare_cmd(specimen, patterns, fractions, line_rates, grid, size, z_range, controller, recon, levelling, seed,
+                model_path, out_dir, scheduler, workers, cache_dir, no_cache, quiet, force, as_json):
+    """Plan, scan on the stage and reconstruct SPECIMEN with every pattern x fraction x line rate;
+    tabulate quality against time beside the raster that takes the same time."""
+    from .. import units
+    from ..imaging.compare import (DEFAULT_FRACTIONS, DEFAULT_LINE_RATES_HZ, check_compare_outputs,
+                                   compare_patterns, write_compare_outputs)
+    from ..io.specimen import read_specimen
+    from ..studies.sweeps import SweepRunner
+    from .options import number_list
+
+    pats = number_list(patterns, str, "--patterns") if patterns else None
+    frs = number_list(fractions, float, "--fractions") if fractions else DEFAULT_FRACTIONS
+    lrs = number_list(line_rates, units.parse_frequency, "--line-rates") if line_rates else DEFAULT_LINE_RATES_HZ
+    out_dir = check_compare_outputs(out_dir, force)
+    spec = read_specimen(specimen, size_m=size, z_range_m=z_range)
+    runner = SweepRunner(cache_dir, scheduler, n_workers=workers, progress=not (quiet or as_json),
+                         use_cache=not no_cache)
+    res = compare_patterns(spec, pats, frs, lrs, grid, controller, recon, seed, load_stage(model_path),
+                           levelling=levelling, runner=runner, progress=not (quiet or as_json))
+    files = write_compare_outputs(res, out_dir, force)
+    if as_json:
+        print_json({"specimen": res.specimen, "rows": res.rows, "summary": res.summary, "files": files})
+        return
+    from ..imaging.compare import compare_markdown
+
+    click.echo(compare_markdown(res), nl=False)
+    for v in files.values():
+        click.echo(f"  wrote {v}")

@@ -1,0 +1,424 @@
+"""``afmscan compare``: every pattern x fraction x speed, scanned, reconstructed, ranked.
+
+Each case is one :func:`afmscan.imaging.image_specimen` run (plan, scan on the truth plant
+under the chosen controller, reconstruct, equal-time raster), so a case here is exactly
+what ``afmscan image`` would report for the same options. The cases run through
+:class:`afmscan.studies.sweeps.SweepRunner` (a dask local cluster by default, or an
+existing scheduler; a progress bar; a result cache keyed by the case, the specimen, the
+stage model and the code version, so a rerun only runs new cases). The full raster at each
+line rate is a case of its own, the reference row.
+
+Result rows (one per case): ``pattern, fraction, line_rate_Hz, time_s, psnr_db, ssim,
+tracking_error_rms_m`` and the equal-time raster (``raster_psnr_db``, ``raster_ssim``,
+``gain_db`` = PSNR over that raster), the visited fraction, the share of the full raster's
+time, and the Pareto front of quality against time.
+
+This lives in :mod:`afmscan.imaging` rather than :mod:`afmscan.studies` because each case
+is the imaging pipeline, which sits above the studies in the layer contract
+(docs/architecture.md).
+"""
+
+from __future__ import annotations
+
+import base64
+import hashlib
+import json
+import os
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .._shared.errors import InputError, ResourceLimitError
+from .._shared.validate import check_fraction
+
+__all__ = ["compare_patterns", "CompareResult", "DEFAULT_FRACTIONS", "DEFAULT_LINE_RATES_HZ", "DEFAULT_MAX_SIDE",
+           "MAX_CASES", "TABLE_COLUMNS", "pareto_front", "write_compare_outputs", "COMPARE_FILES",
+           "default_compare_shape"]
+
+#: Fractions compared when none are given.
+DEFAULT_FRACTIONS = (0.1, 0.2)
+#: Line rates (tip speed ``2 W f``) compared when none are given.
+DEFAULT_LINE_RATES_HZ = (1.0,)
+#: A specimen larger than this on its long side is resampled down to it (unless ``shape`` is given).
+DEFAULT_MAX_SIDE = 256
+#: Most cases in one comparison.
+MAX_CASES = 400
+#: The table's columns, in order (CSV, Markdown).
+TABLE_COLUMNS = ("pattern", "fraction", "line_rate_Hz", "time_s", "psnr_db", "ssim", "tracking_error_rms_m",
+                 "tracking_error_max_m", "fraction_visited", "time_share", "raster_psnr_db", "raster_ssim",
+                 "gain_db", "kind")
+#: Files written into the output folder.
+COMPARE_FILES = ("compare.csv", "compare.json", "compare.md", "compare.png", "examples.png")
+_VERSION = 1
+
+
+@dataclass(frozen=True)
+class CompareResult:
+    """What :func:`compare_patterns` produced.
+
+    Attributes
+    ----------
+    rows : list of dict
+        One per case (see :data:`TABLE_COLUMNS`), sorted by pattern, line rate, fraction.
+    specimen : dict
+        Source, grid, size, height range.
+    images : dict
+        ``{case label: reconstruction (m)}`` and ``"specimen"``; equal-time rasters under
+        ``"raster@<label>"``.
+    summary : dict
+        Pareto front, the best gain over the equal-time raster at most 1/5 of the full
+        raster's time, cache statistics, wall time.
+    """
+
+    rows: list
+    specimen: dict
+    images: dict = field(repr=False)
+    summary: dict
+
+
+def default_compare_shape(shape):
+    """The grid a comparison runs on: the specimen's, shrunk to :data:`DEFAULT_MAX_SIDE` on its long side."""
+    rows, cols = shape
+    side = max(rows, cols)
+    if side <= DEFAULT_MAX_SIDE:
+        return (rows, cols)
+    k = DEFAULT_MAX_SIDE / side
+    return (max(2, int(round(rows * k))), max(2, int(round(cols * k))))
+
+
+def _b64(a):
+    a = np.ascontiguousarray(a, np.float32)
+    return {"shape": list(a.shape), "f32": base64.b64encode(a.tobytes()).decode("ascii")}
+
+
+def _unb64(d):
+    return np.frombuffer(base64.b64decode(d["f32"]), np.float32).reshape(d["shape"]).astype(float)
+
+
+_CTRL = {}
+
+
+def _controller(model, mpc):
+    """The stage controller, designed once per worker process."""
+    from ..control import design_controller
+    from ..studies.tuning import model_fingerprint
+
+    key = (model_fingerprint(model), repr(mpc))
+    if key not in _CTRL:
+        if len(_CTRL) > 8:
+            _CTRL.clear()
+        _CTRL[key] = (model, design_controller(model, mpc))
+    return _CTRL[key][1]
+
+
+def _run_case(payload, case):
+    """One case: an imaging run, reduced to its table row and its images (JSON-able)."""
+    from .run import image_specimen
+
+    spec, model, mpc = payload["specimen"], payload["model"], payload["mpc"]
+    ctrl = _controller(model, mpc)
+    t0 = time.perf_counter()
+    run = image_specimen(spec, case["pattern"], case["fraction"], case["controller"], case["recon"],
+                         case["line_rate_Hz"], case["seed"], None, model, mpc, equal_time_raster=True,
+                         levelling=case["levelling"], stage_controller=ctrl)
+    r = run.report
+    et = r["equal_time_raster"]
+    rc = r["reconstruction"]
+    tr = r["tracking"]
+    raster_row = case["pattern"] == "raster"
+    row = {
+        "pattern": case["pattern"], "fraction": 1.0 if raster_row else case["fraction"],
+        "line_rate_Hz": case["line_rate_Hz"], "time_s": r["times_s"]["total"], "psnr_db": rc["psnr_db"],
+        "ssim": rc["ssim"], "rel_error": rc["rel_error"], "tracking_error_rms_m": tr["rms_m"],
+        "tracking_error_max_m": tr["max_m"], "fraction_visited": r["sampling"]["fraction"],
+        "time_share": r["times_s"]["total"] / r["raster_time_s"], "speed_up": r["speed_up"],
+        "raster_psnr_db": rc["psnr_db"] if raster_row else et["psnr_db"],
+        "raster_ssim": rc["ssim"] if raster_row else et["ssim"],
+        "raster_line_rate_Hz": case["line_rate_Hz"] if raster_row else et["line_rate_Hz"],
+        "gain_db": 0.0 if raster_row else rc["psnr_db"] - et["psnr_db"],
+        "kind": "raster" if raster_row else r["sampling"]["kind"],
+        "times_s": r["times_s"], "n_samples": r["sampling"]["n_samples"],
+        "path": r.get("path"), "lost_targets": len(r["lost_targets"]),
+        "wall_s": time.perf_counter() - t0,
+        "image": _b64(run.reconstruction_m),
+        "raster_image": None if run.raster is None else _b64(run.raster.image_m),
+    }
+    return row
+
+
+def pareto_front(times, quality):
+    """Indices of the cases no other case beats on both time (lower) and quality (higher), by time."""
+    t = np.asarray(times, float)
+    q = np.asarray(quality, float)
+    order = np.lexsort((-q, t))
+    front, best = [], -np.inf
+    for i in order:
+        if q[i] > best:
+            front.append(int(i))
+            best = q[i]
+    return front
+
+
+def _label(row):
+    f = "" if row["pattern"] == "raster" else f" {row['fraction']:g}"
+    return f"{row['pattern']}{f} @{row['line_rate_Hz']:g}Hz"
+
+
+def _est_cost(case, rows):
+    """Rough simulated seconds of a case (the longest are sent first)."""
+    p, f, lr = case["pattern"], case["fraction"], case["line_rate_Hz"]
+    if p == "raster":
+        return rows / lr
+    per = {"random": 60.0, "mupath": 2.5, "lines": 1.2}.get(p, 1.1)
+    return per * f * rows / lr * 2
+
+
+def compare_patterns(specimen, patterns=None, fractions=DEFAULT_FRACTIONS, line_rates_Hz=DEFAULT_LINE_RATES_HZ,
+                     shape=None, controller="mpc", recon=None, seed=0, model=None, mpc=None, levelling="plane",
+                     runner=None, progress=True):
+    """Compare scan patterns on one specimen: quality against time, and the equal-time raster.
+
+    Parameters
+    ----------
+    specimen : Specimen
+    patterns : sequence of str, optional
+        Default: every pattern (:data:`afmscan.plan.planner.PATTERNS`).
+    fractions : sequence of float
+        Share of the grid's pixels each pattern visits (the raster always visits all).
+    line_rates_Hz : sequence of float
+        Scan speeds as raster line rates (tip speed ``2 W f``); each also gives a full
+        raster reference row.
+    shape : (int, int), optional
+        Grid of the comparison (default :func:`default_compare_shape` of the specimen's).
+    controller : {"mpc", "linear"}
+    recon : str, optional
+        Reconstruction method (default the library's).
+    seed : int
+    model : StageModel, optional
+    mpc : MPCConfig, optional
+    levelling : str
+    runner : SweepRunner, optional
+        Default: ``SweepRunner(progress=progress)`` (local dask cluster, default cache).
+    progress : bool
+
+    Returns
+    -------
+    CompareResult
+    """
+    from .._shared.validate import check_positive
+    from ..control import MPCConfig
+    from ..plan.planner import PATTERNS, is_continuous
+    from ..recon.api import DEFAULT_METHOD, get_method
+    from ..sim.path_scan import check_nominal_speed
+    from ..sim.scan import ScanTiming
+    from ..stage.npxy100a import npxy100a
+    from ..stage.truth import truth_plant
+    from ..studies.sweeps import SweepRunner
+    from ..studies.tuning import model_fingerprint
+    from .run import LEVELLING
+
+    t_wall = time.perf_counter()
+    pats = list(PATTERNS if patterns is None else patterns)
+    if not pats:
+        raise InputError("--patterns is empty")
+    for p in pats:
+        if p not in PATTERNS:
+            raise InputError(f"--patterns: unknown pattern {p!r}; use some of {', '.join(PATTERNS)}")
+    if len(set(pats)) != len(pats):
+        raise InputError("--patterns names a pattern twice")
+    fr = [check_fraction(f, "--fractions") for f in fractions]
+    if not fr:
+        raise InputError("--fractions is empty")
+    lrs = [check_positive(v, "--line-rates", "Hz") for v in line_rates_Hz]
+    if not lrs:
+        raise InputError("--line-rates is empty")
+    if controller not in ("mpc", "linear"):
+        raise InputError(f"--controller must be mpc or linear, got {controller!r}")
+    if levelling not in LEVELLING:
+        raise InputError(f"unknown levelling {levelling!r}; use one of {', '.join(LEVELLING)}")
+    recon = recon or DEFAULT_METHOD
+    get_method(recon)
+    model = model or npxy100a()
+    mpc = mpc or MPCConfig()
+    grid = tuple(shape) if shape is not None else default_compare_shape(specimen.shape)
+    spec = specimen.resampled(grid) if grid != specimen.shape else specimen
+    truth = truth_plant(model)
+    cases = []
+    for lr in lrs:
+        for p in pats:
+            if is_continuous(p):
+                check_nominal_speed(ScanTiming(line_rate_Hz=lr).scan_speed_m_per_s(spec.x_size_m), lr, model, truth, p)
+            for f in ([1.0] if p == "raster" else fr):
+                cases.append({"pattern": p, "fraction": float(f), "line_rate_Hz": float(lr), "controller": controller,
+                              "recon": recon, "seed": int(seed), "levelling": levelling})
+    if len(cases) > MAX_CASES:
+        raise ResourceLimitError(f"{len(cases)} cases is over the limit of {MAX_CASES}: fewer patterns, "
+                                 f"fractions or line rates")
+    # fail early on what a plan would refuse (fractions out of reach, paths too fast): plan every
+    # continuous case here, in this process; target plans cannot fail once the fraction is valid
+    _check_plans(spec, cases, model, truth, levelling)
+    h = hashlib.sha256(np.ascontiguousarray(spec.z_m).tobytes())
+    h.update(repr((spec.x_size_m, spec.y_size_m)).encode())
+    key_extra = {"kind": "compare-case", "version": _VERSION, "model": model_fingerprint(model, truth),
+                 "specimen": h.hexdigest()[:16], "mpc": repr(mpc), "timing": repr(ScanTiming())}
+    from functools import partial
+
+    payload = {"specimen": spec, "model": model, "mpc": mpc}
+    fn = partial(_run_case, payload)
+    order = sorted(range(len(cases)), key=lambda i: -_est_cost(cases[i], grid[0]))
+    runner = runner or SweepRunner(progress=progress)
+    results = runner(fn, [cases[i] for i in order], key_extra=key_extra)
+    rows = [None] * len(cases)
+    for i, res in zip(order, results):
+        rows[i] = res
+    images = {"specimen": LEVELLING[levelling](np.asarray(spec.z_m, float))}
+    for r in rows:
+        images[_label(r)] = _unb64(r.pop("image"))
+        ri = r.pop("raster_image")
+        if ri is not None:
+            images["raster@" + _label(r)] = _unb64(ri)
+    rank = {p: i for i, p in enumerate(PATTERNS)}
+    rows.sort(key=lambda r: (r["line_rate_Hz"], rank[r["pattern"]], r["fraction"]))
+    front = pareto_front([r["time_s"] for r in rows], [r["psnr_db"] for r in rows])
+    for i, r in enumerate(rows):
+        r["pareto"] = i in front
+        r["label"] = _label(r)
+    summary = _summarise(rows, front)
+    summary["cache"] = dict(runner.last_stats)
+    summary["wall_time_s"] = time.perf_counter() - t_wall
+    info = {"source": spec.source, "shape": list(spec.shape), "size_m": [spec.x_size_m, spec.y_size_m],
+            "z_range_m": float(np.ptp(images["specimen"])), "levelled": levelling, "controller": controller,
+            "recon": recon, "seed": seed}
+    return CompareResult(rows, info, images, summary)
+
+
+def _check_plans(spec, cases, model, truth, levelling):
+    from ..plan.planner import is_continuous, plan_pattern
+    from ..sim.path_scan import check_path_speed
+    from ..sim.scan import ScanTiming
+
+    for c in cases:
+        if not is_continuous(c["pattern"]):
+            continue
+        speed = ScanTiming(line_rate_Hz=c["line_rate_Hz"]).scan_speed_m_per_s(spec.x_size_m)
+        try:
+            plan = plan_pattern(spec.shape, (spec.x_size_m, spec.y_size_m), c["pattern"], c["fraction"], c["seed"],
+                                speed_m_per_s=speed, Ts_s=model.Ts_s)
+            check_path_speed(plan, model, truth)
+        except InputError as exc:
+            raise type(exc)(f"{c['pattern']} at fraction {c['fraction']:g}, {c['line_rate_Hz']:g} Hz: {exc}") from None
+
+
+def _summarise(rows, front):
+    sub = [r for r in rows if r["pattern"] != "raster"]
+    fifth = [r for r in sub if r["time_share"] <= 0.2]
+    best = max(fifth, key=lambda r: r["gain_db"]) if fifth else None
+    return {
+        "pareto": [rows[i]["label"] for i in front],
+        "best_within_fifth": None if best is None else {
+            k: best[k] for k in ("label", "pattern", "fraction", "line_rate_Hz", "time_s", "time_share", "psnr_db",
+                                 "raster_psnr_db", "gain_db")},
+        "target_gain_db": 5.0,
+        "target_met": bool(best is not None and best["gain_db"] >= 5.0),
+        "n_cases": len(rows),
+    }
+
+
+# ----------------------------------------------------------------------------------------
+# files
+
+def _fmt(v, k):
+    if v is None:
+        return ""
+    if k.endswith("_m"):
+        return f"{v * 1e9:.2f}"
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+def compare_markdown(res: CompareResult):
+    """The table as Markdown, with the figures' reading (lengths in nm)."""
+    sp = res.specimen
+    s = res.summary
+    head = ["pattern", "fraction", "line rate [Hz]", "time [s]", "PSNR [dB]", "SSIM", "tracking RMS [nm]",
+            "tracking max [nm]", "visited", "time / raster", "raster same time [dB]", "gain [dB]", "Pareto"]
+    keys = ["pattern", "fraction", "line_rate_Hz", "time_s", "psnr_db", "ssim", "tracking_error_rms_m",
+            "tracking_error_max_m", "fraction_visited", "time_share", "raster_psnr_db", "gain_db", "pareto"]
+    lines = [f"# afmscan compare: {os.path.basename(str(sp['source']))}", "",
+             f"{sp['shape'][0]}×{sp['shape'][1]} px over {sp['size_m'][0] * 1e6:.3g} × {sp['size_m'][1] * 1e6:.3g} µm, "
+             f"height range {sp['z_range_m'] * 1e9:.1f} nm; controller {sp['controller']}, reconstruction "
+             f"{sp['recon']}, seed {sp['seed']}.", "",
+             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in res.rows:
+        lines.append("| " + " | ".join("yes" if (k == "pareto" and r[k]) else ("" if k == "pareto" else _fmt(r[k], k))
+                                       for k in keys) + " |")
+    b = s["best_within_fifth"]
+    lines += ["", "Tracking error: setpoint minus measured position over the recorded samples (both axes; the "
+              "raster rows: fast axis over the traces). Gain: PSNR over the raster that takes the same time.", ""]
+    if b:
+        lines.append(f"Best gain at no more than 1/5 of the full raster's time: **{b['label']}**, {b['time_s']:.2f} s "
+                     f"({b['time_share']:.3f} of the raster), {b['psnr_db']:.2f} dB against {b['raster_psnr_db']:.2f} dB "
+                     f"for the equal-time raster: **{b['gain_db']:+.2f} dB** (target +5 dB: "
+                     f"{'met' if s['target_met'] else 'missed'}).")
+    lines.append(f"Pareto front (time against PSNR): {', '.join(s['pareto'])}.")
+    c = s.get("cache", {})
+    if c:
+        lines.append(f"{c.get('computed', 0)} case(s) computed, {c.get('cached', 0)} from the cache; "
+                     f"wall time {s['wall_time_s']:.1f} s.")
+    return "\n".join(lines) + "\n"
+
+
+def compare_csv(res: CompareResult):
+    import csv
+    import io
+
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(TABLE_COLUMNS + ("pareto",))
+    for r in res.rows:
+        w.writerow(["" if r.get(k) is None else (repr(r[k]) if isinstance(r[k], float) else r[k])
+                    for k in TABLE_COLUMNS] + [int(bool(r["pareto"]))])
+    return buf.getvalue()
+
+
+def compare_json(res: CompareResult):
+    from .._shared.jsonutil import json_default
+
+    return json.dumps({"specimen": res.specimen, "rows": res.rows, "summary": res.summary}, indent=2,
+                      default=json_default, allow_nan=False)
+
+
+def check_compare_outputs(out_dir, force=False):
+    """Refuse an output folder that cannot be written, before the comparison runs."""
+    from .._shared.fileio import check_output
+
+    out_dir = os.path.abspath(os.fspath(out_dir))
+    parent = os.path.dirname(out_dir)
+    if not os.path.isdir(parent):
+        os.makedirs(parent, exist_ok=True)
+    check_output(out_dir, overwrite=force, kind="folder", name="--out")
+    return out_dir
+
+
+def write_compare_outputs(res: CompareResult, out_dir, force=False):
+    """Write the table (CSV, JSON, Markdown) and the two figures into ``out_dir``, whole or not at all.
+
+    Returns
+    -------
+    dict
+        ``{file name: path}``.
+    """
+    from .._shared.fileio import atomic_dir, write_text
+    from ..viz.compare_figure import plot_compare, plot_examples
+
+    out_dir = check_compare_outputs(out_dir, force)
+    with atomic_dir(out_dir, overwrite=force) as tmp:
+        p = os.path.join
+        write_text(p(tmp, "compare.csv"), compare_csv(res))
+        write_text(p(tmp, "compare.json"), compare_json(res))
+        write_text(p(tmp, "compare.md"), compare_markdown(res))
+        plot_compare(p(tmp, "compare.png"), res.rows, title=os.path.basename(str(res.specimen["source"])))
+        plot_examples(p(tmp, "examples.png"), res.rows, res.images, res.specimen["size_m"])
+    return {f: os.path.join(out_dir, f) for f in COMPARE_FILES}
