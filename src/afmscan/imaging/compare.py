@@ -34,7 +34,7 @@ from .._shared.validate import check_fraction
 
 __all__ = ["compare_patterns", "CompareResult", "DEFAULT_FRACTIONS", "DEFAULT_LINE_RATES_HZ", "DEFAULT_MAX_SIDE",
            "MAX_CASES", "TABLE_COLUMNS", "pareto_front", "write_compare_outputs", "COMPARE_FILES",
-           "default_compare_shape"]
+           "default_compare_shape", "code_fingerprint"]
 
 #: Fractions compared when none are given.
 DEFAULT_FRACTIONS = (0.1, 0.2)
@@ -75,6 +75,19 @@ class CompareResult:
     specimen: dict
     images: dict = field(repr=False)
     summary: dict
+
+
+def code_fingerprint():
+    """Hash of the afmscan sources a case depends on: any change to them recomputes the cached cases."""
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    h = hashlib.sha256()
+    for pkg in ("_shared", "stage", "plan", "recon", "io", "control", "sim", "imaging"):
+        d = os.path.join(root, pkg)
+        for name in sorted(os.listdir(d)):
+            if name.endswith(".py"):
+                with open(os.path.join(d, name), "rb") as fh:
+                    h.update(name.encode() + b"\0" + fh.read())
+    return h.hexdigest()[:16]
 
 
 def default_compare_shape(shape):
@@ -260,7 +273,8 @@ def compare_patterns(specimen, patterns=None, fractions=DEFAULT_FRACTIONS, line_
     _check_plans(spec, cases, model, truth, levelling)
     h = hashlib.sha256(np.ascontiguousarray(spec.z_m).tobytes())
     h.update(repr((spec.x_size_m, spec.y_size_m)).encode())
-    key_extra = {"kind": "compare-case", "version": _VERSION, "model": model_fingerprint(model, truth),
+    key_extra = {"kind": "compare-case", "version": _VERSION, "code": code_fingerprint(),
+                 "model": model_fingerprint(model, truth),
                  "specimen": h.hexdigest()[:16], "mpc": repr(mpc), "timing": repr(ScanTiming())}
     from functools import partial
 

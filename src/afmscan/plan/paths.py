@@ -215,9 +215,11 @@ def _polyline(vertices):
     return _Piece(fn, L)
 
 
-def _curve(fn):
-    """A smooth piece traversed with its own time law ``u``; its length is integrated."""
-    p = fn(np.linspace(0.0, 1.0, _LENGTH_POINTS))
+def _curve(fn, cycles=1.0):
+    """A smooth piece traversed with its own time law ``u``; its length is integrated on 256
+    points per cycle of its fastest tone (``cycles`` over the piece), at least 4096: the
+    polyline length of a sinusoid is then within 1e-4 of the arc length."""
+    p = fn(np.linspace(0.0, 1.0, int(min(_LENGTH_POINTS * 8, max(4096, 256 * cycles)))))
     return _Piece(fn, float(np.sum(np.hypot(*np.diff(p, axis=0).T))))
 
 
@@ -339,7 +341,7 @@ def _lissajous(f: _Field, params):
             u = np.asarray(u)
             return np.column_stack([f.cx + f.cx * np.sin(2 * np.pi * n * u),
                                     f.cy + f.cy * np.sin(2 * np.pi * (n - 1) * u)])
-        return [_curve(fn)]
+        return [_curve(fn, n)]
     per_n = build(8.0)[0].timing_length / 8.0
     return build, (2.0, max(3.0, f.max_length / per_n)), "n", lambda d: d, ""
 
@@ -353,7 +355,7 @@ def _rosette(f: _Field, params):
             b = 2 * np.pi * (n - 1) * np.asarray(u)
             return np.column_stack([f.cx + R / 2 * (np.cos(a) + np.cos(b)),
                                     f.cy + R / 2 * (np.sin(a) - np.sin(b))])
-        return [_curve(fn)]
+        return [_curve(fn, n)]
     per_n = build(8.0)[0].timing_length / 8.0
     return build, (2.0, max(3.0, f.max_length / per_n)), "n", lambda d: d, (
         "the rosette covers the disc inscribed in the field")
@@ -383,8 +385,7 @@ def _cycloid(f: _Field, params):
             start = fn(np.array([0.0]))[0]
             if prev_end is not None:
                 pieces.append(_polyline([prev_end, start]))
-            piece = _curve(fn)
-            pieces.append(piece)
+            pieces.append(_curve(fn, phi_end / (2 * np.pi)))
             prev_end = fn(np.array([1.0]))[0]
         return pieces
     adv_min = np.pi * f.W * f.H / f.max_length
@@ -429,11 +430,17 @@ def _rotated_lines(f: _Field, params):
     proj = corners @ nrm
     c_lo, c_hi = proj.min(), proj.max()
 
+    first = corners[np.argmin(proj)]
+    last = corners[np.argmax(proj)]
+
     def build(s):
         offs = np.arange(c_lo + s / 2, c_hi, s)
         if len(offs) == 0:
             offs = np.array([(c_lo + c_hi) / 2])
-        verts = []
+        # from the corner where the lines start to the one where they end: a line (and the move
+        # to it along the edge) that appears or vanishes there has no length, so the visited
+        # pixels change continuously with the spacing
+        verts = [first]
         fwd = True
         for c in offs:
             seg = _clip_line(nrm * c, d, f.W, f.H)
@@ -442,6 +449,7 @@ def _rotated_lines(f: _Field, params):
             a, b = seg if fwd else seg[::-1]
             verts += [a, b]
             fwd = not fwd
+        verts.append(last)
         return [_polyline(verts)]
     smin = max(0.5 * f.px, (c_hi - c_lo) * max(f.W, f.H) / f.max_length)
     return build, (1.0 / (c_hi - c_lo), 1.0 / smin), "spacing_m", lambda d_: 1.0 / d_, ""
@@ -591,6 +599,15 @@ def plan_path(shape, size_m, pattern, fraction=0.1, speed_m_per_s=None, frame_ti
     d_c, _ = _solve(lambda d: evaluate(d, True), d_lo, d_hi, frac, d0, _SOLVE_RTOL, out_of_reach)
     d, (fr, (pos, mask, v)) = _solve(lambda d: evaluate(d, False), d_lo, d_hi, frac, d_c, _SOLVE_RTOL,
                                      out_of_reach, max_iter=12)
+    if abs(fr / frac - 1) > FRACTION_RTOL:
+        # the count has a step here: look along a fine ladder of densities near the best one
+        for dd in d * np.linspace(0.96, 1.04, 33):
+            if d_lo <= dd <= d_hi:
+                fr2, pay = evaluate(dd, False)
+                if abs(fr2 / frac - 1) < abs(fr / frac - 1):
+                    d, fr, (pos, mask, v) = dd, fr2, pay
+                if abs(fr / frac - 1) <= _SOLVE_RTOL:
+                    break
     if abs(fr / frac - 1) > FRACTION_RTOL:
         raise InputError(f"--fraction {frac:g}: a {pattern} on {grid} gets no closer than {fr:.4f} "
                          f"(the visited-pixel count jumps there); try a nearby fraction")
