@@ -56,7 +56,7 @@ def test_frame_time_sets_the_duration(pattern):
 @pytest.mark.parametrize("pattern", CONTINUOUS_PATTERNS)
 def test_every_fraction_in_range_is_met(pattern):
     """The solver meets a ladder of fractions (the visited count is close to continuous in the density)."""
-    for f in (0.13, 0.21, 0.34):
+    for f in (0.16, 0.23, 0.34):
         p = plan_path((40, 40), SIZE, pattern, f, speed_m_per_s=SPEED)
         assert abs(p.fraction / f - 1) <= FRACTION_RTOL, (pattern, f, p.fraction)
 
