@@ -163,8 +163,10 @@ def simulate_path(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
         ``stats`` adds ``tracking_error_rms_m`` / ``tracking_error_max_m`` (setpoint minus
         measured position, 2-D, over the scan), ``tracking_error_true_rms_m`` /
         ``_max_m`` (against where the stage really was), ``start_settled``,
-        ``z_lag_px`` (the z loop's lag at the nominal speed, in pixels) and the plan's
-        summary under ``path``.
+        ``z_lag_px`` (the z loop's lag at the nominal speed, in pixels),
+        ``samples_outside_field`` (raw samples whose measured position fell outside the
+        grid: an overshooting stage measures beside the image; they are not kept) and the
+        plan's summary under ``path``.
     """
     tm = timing or ScanTiming()
     z = np.asarray(specimen_z_m, float)
@@ -237,6 +239,7 @@ def simulate_path(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
     cnt = np.zeros(h * w)
     err = {"m2": 0.0, "mmax": 0.0, "t2": 0.0, "tmax": 0.0}
     z_prev = None
+    outside = 0
     bar = None
     if progress:
         from tqdm import tqdm
@@ -259,12 +262,14 @@ def simulate_path(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
         z_prev = hgt[-1]
         hgt = hgt + rng_h.standard_normal(len(hgt)) * tm.height_noise_m_rms
         rows_m, cols_m = ym[:, 1] / dy, ym[:, 0] / dx
-        key = (np.clip(np.rint(rows_m).astype(np.int64), 0, h - 1) * w
-               + np.clip(np.rint(cols_m).astype(np.int64), 0, w - 1))
+        # a stage that overshoots the field measures outside the image: those samples are not kept
+        inside = (rows_m >= -0.5) & (rows_m < h - 0.5) & (cols_m >= -0.5) & (cols_m < w - 0.5)
+        outside += int(len(inside) - inside.sum())
+        key = np.rint(rows_m[inside]).astype(np.int64) * w + np.rint(cols_m[inside]).astype(np.int64)
         for name, val in (("row", rows_m), ("col", cols_m), ("true_row", rows_t), ("true_col", cols_t),
                           ("planned_row", r_blk[:, 1] / dy), ("planned_col", r_blk[:, 0] / dx),
                           ("height_m", hgt), ("t_s", t)):
-            acc[name] += np.bincount(key, weights=val, minlength=h * w)
+            acc[name] += np.bincount(key, weights=val[inside], minlength=h * w)
         cnt += np.bincount(key, minlength=h * w)
         if bar is not None:
             bar.update(k1 - k0)
@@ -297,6 +302,7 @@ def simulate_path(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
         "tracking_error_true_rms_m": float(np.sqrt(err["t2"] / n_path)),
         "tracking_error_true_max_m": err["tmax"],
         "measured_pixels": int(len(hit)),
+        "samples_outside_field": outside,
         "measured_fraction": len(hit) / (h * w),
         "z_lag_px": float(plan.speed_m_per_s / (2 * np.pi * tm.z_bandwidth_Hz) / min(dx, dy)),
         "path": summary,

@@ -131,8 +131,13 @@ def check_reach(model, size_m):
 def _bin_pixels(rows_meas, cols_meas, rows_true, cols_true, heights, t, shape):
     """Average a μ-path's samples per pixel of their measured position."""
     h, w = shape
-    ri = np.clip(np.rint(rows_meas).astype(np.int64), 0, h - 1)
-    ci = np.clip(np.rint(cols_meas).astype(np.int64), 0, w - 1)
+    # samples the sensor placed outside the grid (an overshoot past the image's edge) are not kept
+    inside = (rows_meas >= -0.5) & (rows_meas < h - 0.5) & (cols_meas >= -0.5) & (cols_meas < w - 0.5)
+    if not inside.all():
+        rows_meas, cols_meas, rows_true, cols_true, heights, t = (
+            v[inside] for v in (rows_meas, cols_meas, rows_true, cols_true, heights, t))
+    ri = np.rint(rows_meas).astype(np.int64)
+    ci = np.rint(cols_meas).astype(np.int64)
     key = ri * w + ci
     uniq, inv, counts = np.unique(key, return_inverse=True, return_counts=True)
 
