@@ -128,8 +128,8 @@ def test_faster_paths_track_worse_and_linear_law_runs(setup):
         assert s["row"].min() >= -0.5 and s["row"].max() < 47.5 and s["col"].min() >= -0.5
     assert errs[2] > 5 * errs[1] > 25 * errs[0]
     # at 1 mm/s the square spiral's outer corners overshoot the 5 um field: those samples are dropped
-    p = plan_path((128, 128), 5e-6, "square-spiral", 0.1, speed_m_per_s=2 * 5e-6 * 100)
-    res = simulate_path(p, np.zeros((128, 128)), ctrl, truth)
+    sq = plan_path((128, 128), 5e-6, "square-spiral", 0.1, speed_m_per_s=2 * 5e-6 * 100)
+    res = simulate_path(sq, np.zeros((128, 128)), ctrl, truth)
     assert res.stats["samples_outside_field"] > 0
     assert res.samples["row"].min() >= -0.5 and res.samples["col"].min() >= -0.5
     lin = simulate_path(p, z, ctrl, truth, kind="linear")
