@@ -134,3 +134,14 @@ def test_path_plan_csv(tmp_path):
     data = np.loadtxt(tmp_path / "p.csv", delimiter=",", skiprows=1)
     assert data.shape == (p.n_samples, 4)
     np.testing.assert_allclose(data[:, 2:], p.positions_m)
+
+
+def test_path_positions_rebuild_a_plan():
+    from afmscan.plan.paths import path_positions
+
+    p = plan_path(SHAPE, SIZE, "spiral", 0.2, speed_m_per_s=SPEED)
+    pos, v = path_positions("spiral", SHAPE, (SIZE, SIZE), 1.0 / p.parameters["pitch_m"], speed_m_per_s=SPEED)
+    np.testing.assert_allclose(pos, p.positions_m, rtol=0, atol=1e-15)
+    q = plan_path(SHAPE, SIZE, "lissajous", 0.2, speed_m_per_s=SPEED)
+    pos, _ = path_positions("lissajous", SHAPE, (SIZE, SIZE), q.parameters["n"], speed_m_per_s=SPEED)
+    np.testing.assert_allclose(pos, q.positions_m, rtol=0, atol=1e-15)

@@ -101,4 +101,4 @@ def plot_examples(path, rows, images, size_m, overwrite=False, max_panels=24):
         ax.imshow(img, cmap="afmhot", vmin=lo, vmax=hi, extent=ext, interpolation="nearest")
         ax.set_title(name + ("\n" + sub_t if sub_t else ""), fontsize=7)
     fig.tight_layout()
-    return save_figure(fig, path, dpi=110, overwrite=overwrite)
+    return save_figure(fig, path, dpi=80, overwrite=overwrite)
