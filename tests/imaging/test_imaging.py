@@ -65,19 +65,101 @@ def test_gwy_output_round_trips_with_physical_size(image_run):
     np.testing.assert_allclose(f.data, np.load(out / "reconstruction.npy"), rtol=1e-6, atol=1e-15)
 
 
+def _rows(reader, entity, static=False):
+    import pyarrow as pa
+
+    batches = [c.to_record_batch() for c in reader.stream().filter(content=entity, is_static=static).to_chunks()]
+    return pa.Table.from_batches(batches) if batches else None
+
+
 def test_rrd_has_the_expected_entities(image_run):
     from rerun.chunk import RrdReader
 
+    from afmscan.viz.rerun_blueprint import ENTITY
+
+    out, rep, z = image_run
+    reader = RrdReader(str(out / "run.rrd"))
+    paths = set(reader.stream().collect().schema().entity_paths())
+    for key in ("state", "tip", "trail", "samples", "specimen", "reconstruction", "raster", "error", "report"):
+        assert ENTITY[key] in paths, key
+    for key in ("position", "setpoint", "error_nm", "disturbance", "u", "du", "du_max", "-du_max"):
+        for a in "xy":
+            assert ENTITY[key].format(a=a) in paths, (key, a)
+    assert f"{ENTITY['plan']}/targets" in paths and f"{ENTITY['plan']}/moves" in paths
+    n = _rows(reader, ENTITY["position"].format(a="x")).num_rows
+    assert 100 < n <= 40_000
+
+
+def test_rrd_images_share_one_colormap_and_value_range(image_run):
+    from rerun.chunk import RrdReader
+
+    from afmscan.viz.rerun_blueprint import ENTITY
+
+    out, rep, _ = image_run
+    reader = RrdReader(str(out / "run.rrd"))
+    spec = np.load(out / "reconstruction.npy")                     # same grid as the specimen
+    ranges, cmaps = {}, {}
+    for key in ("specimen", "reconstruction", "raster", "error"):
+        t = _rows(reader, ENTITY[key], static=True)
+        ranges[key] = t.column("DepthImage:depth_range").to_pylist()[0][0]
+        cmaps[key] = t.column("DepthImage:colormap").to_pylist()[0][0]
+    assert len(set(cmaps.values())) == 1                           # one colormap (viridis)
+    assert ranges["specimen"] == ranges["reconstruction"] == ranges["raster"]
+    lo, hi = ranges["specimen"]
+    assert hi - lo == pytest.approx(rep["specimen"]["z_range_m"] * 1e9, rel=1e-6)      # the specimen's range, nm
+    assert ranges["error"] == pytest.approx([0.0, hi - lo])
+    assert spec.shape == tuple(rep["specimen"]["shape"])
+
+
+def test_rrd_replays_samples_and_states_on_sim_time(image_run):
+    from rerun.chunk import RrdReader
+
+    from afmscan.viz.rerun_blueprint import ENTITY
+
+    out, rep, _ = image_run
+    reader = RrdReader(str(out / "run.rrd"))
+    samples = _rows(reader, ENTITY["samples"])
+    counts = [len(p) for p in samples.column("Points2D:positions").to_pylist()]
+    t = samples.column("sim_time").to_numpy().astype("int64") / 1e9
+    assert sum(counts) == rep["sampling"]["n_samples"]              # each measured pixel once, as increments
+    assert len(counts) > 10 and max(counts) < sum(counts) / 5
+    assert np.all(np.diff(t) > 0) and t[-1] <= rep["times_s"]["total"]
+    states = _rows(reader, ENTITY["state"]).column("StateChange:state").to_pylist()
+    assert [s[0] for s in states[:5]] == ["move", "engage", "prescan", "scan", "tipup"]
+    assert len(states) == 5 * rep["sampling"]["n_targets"]
+    tip = _rows(reader, ENTITY["tip"])
+    assert tip.num_rows > 100 and set(x[0] for x in tip.column("Points2D:labels").to_pylist()) <= {
+        "move", "engage", "prescan", "scan", "tipup"}
+    # the series are in the units their panels name: position in µm, error in nm
+    pos = _rows(reader, ENTITY["position"].format(a="x")).column("Scalars:scalars").to_pylist()
+    size_um = rep["specimen"]["size_m"][0] * 1e6
+    assert -0.1 * size_um < min(p[0] for p in pos) and max(p[0] for p in pos) < 1.1 * size_um
+    err = np.array([e[0] for e in _rows(reader, ENTITY["error_nm"].format(a="x")).column("Scalars:scalars")
+                    .to_pylist()])
+    assert 0.1 < np.median(np.abs(err)) < 1000
+
+
+def test_rrd_blueprint_names_quantities_and_units(image_run):
+    from rerun.chunk import RrdReader
+
     out, _, _ = image_run
-    paths = set(RrdReader(str(out / "run.rrd")).stream().collect().schema().entity_paths())
-    for p in ("/specimen/height", "/specimen/planned", "/specimen/actual", "/images/reconstruction",
-              "/images/raster", "/images/mask", "/images/error", "/report", "/stage/x/position",
-              "/stage/y/setpoint", "/stage/x/du", "/stage/x/du_max", "/stage/y/disturbance"):
-        assert p in paths, p
-    chunks = RrdReader(str(out / "run.rrd")).stream().filter(content="/stage/x/position",
-                                                              is_static=False).to_chunks()
-    n = sum(c.to_record_batch().num_rows for c in chunks)
-    assert 100 < n <= 20_000
+    reader = RrdReader(str(out / "run.rrd"))
+    views = []
+    for c in reader.stream(store=reader.blueprints()[0]).to_chunks():
+        rb = c.to_record_batch()
+        if "ViewBlueprint:display_name" in rb.schema.names:
+            views += [(k[0], n[0]) for k, n in zip(rb.column("ViewBlueprint:class_identifier").to_pylist(),
+                                                     rb.column("ViewBlueprint:display_name").to_pylist())]
+    series = [n for k, n in views if k == "TimeSeries"]
+    for a in "xy":
+        mine = [n for n in series if n.startswith(a)]
+        assert any("position and setpoint (µm)" in n for n in mine)
+        assert any("tracking error" in n and "(nm)" in n for n in mine)
+        assert any("control u (V)" in n for n in mine)
+        assert any("±Δu_max (V)" in n for n in mine)
+    assert any(k == "StateTimeline" for k, _ in views)
+    images = [n for k, n in views if k == "2D"]
+    assert len(images) == 5 and any("PSNR" in n for n in images) and any(" nm" in n for n in images)
 
 
 def test_image_refuses_to_overwrite(image_run, tmp_path):

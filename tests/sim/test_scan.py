@@ -47,6 +47,31 @@ def test_scan_times_add_up_and_heights_are_right(loop, pattern):
     assert pred["total"] == pytest.approx(t["total"], rel=0.05)
 
 
+@pytest.mark.parametrize("pattern", ["mupath", "random"])
+def test_trajectory_carries_the_scan_state(loop, pattern):
+    """Undecimated, the samples in each state add up to that state's time, in the order of a target's visit."""
+    ctrl, truth = loop
+    plan = plan_scan((32, 32), 1e-6, pattern, 0.05, seed=2)
+    res = simulate_scan(plan, _grating(32, 8), ctrl, truth, seed=0, decimate=1)
+    st = res.trajectory["state"]
+    assert st.dtype == np.int8 and len(st) == len(res.trajectory["t_s"]) == res.stats["samples"]
+    for i, name in enumerate(STATES):
+        assert np.sum(st == i) * ctrl.model.Ts_s == pytest.approx(res.times_s[name], abs=1e-12), name
+    runs = st[np.r_[True, st[1:] != st[:-1]]]                      # one entry per run of a state
+    assert list(runs[:5]) == [STATES.index(k) for k in ("move", "engage", "prescan", "scan", "tipup")]
+    assert len(runs) == 5 * plan.n_targets
+
+
+def test_raster_trajectory_has_the_controls(loop):
+    ctrl, truth = loop
+    r = simulate_raster(_grating(16, 8), (0.5e-6, 0.5e-6), ctrl, truth, line_rate_Hz=50.0)
+    tr = r.trajectory
+    n = len(tr["t_s"])
+    for k in ("u_V", "du_V", "dhat_V", "active"):
+        assert tr[k].shape == (n, 2), k
+    assert np.all(tr["state"] == STATES.index("scan")) and np.abs(tr["u_V"]).max() > 0
+
+
 def test_scan_seeded_repeatable(loop):
     ctrl, truth = loop
     z = _grating(32, 8)

@@ -5,11 +5,12 @@ library owns every default and every check. Errors: see :mod:`afmscan.cli._app`.
 
 Modules: ``stage_cmds`` (model, identify), ``control_cmds`` (step), ``study_cmds`` (tune,
 fgm-study), ``plan_cmds`` (plan, scan), ``image_cmd`` (image), ``recon_cmds``
-(reconstruct), ``sample_cmd`` (sample), ``bench_cmds`` (bench ...); shared option types in
-``options``.
+(reconstruct), ``sample_cmd`` (sample), ``view_cmd`` (view), ``bench_cmds`` (bench ...); shared
+option types in ``options``.
 """
 
-from . import bench_cmds, control_cmds, image_cmd, plan_cmds, recon_cmds, sample_cmd, stage_cmds, study_cmds  # noqa: F401
+from . import (bench_cmds, control_cmds, image_cmd, plan_cmds, recon_cmds, sample_cmd, stage_cmds,  # noqa: F401
+               study_cmds, view_cmd)
 from ._app import main
 
 __all__ = ["main"]

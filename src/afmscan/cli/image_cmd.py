@@ -36,13 +36,19 @@ from .options import frequency, length, load_stage, model_option, shape
 @click.option("--rrd", "rrd_path", type=click.Path(dir_okay=False), default=None,
               help="Also copy the Rerun recording here (it is always written as OUT/run.rrd).")
 @click.option("--no-rrd", is_flag=True, help="Do not write a Rerun recording.")
-@click.option("--spawn", is_flag=True, help="Open the Rerun viewer (needs a display).")
+@click.option("--spawn", is_flag=True, help="Open the native Rerun viewer (needs a display).")
+@click.option("--view", is_flag=True, help="After the run, serve the recording to the Rerun web viewer on 127.0.0.1 "
+                                           "(as 'afmscan view OUT'); Ctrl-C stops it.")
+@click.option("--view-port", type=int, default=None, help="Port of the web viewer's page (with --view; default 9090, "
+                                                          "or a free one if it is taken).")
+@click.option("--no-browser", is_flag=True, help="With --view: only print the URL.")
 @click.option("--no-raster", is_flag=True, help="Skip the equal-time raster.")
 @click.option("--force", is_flag=True, help="Replace an existing output folder.")
 @click.option("--progress/--no-progress", default=True, show_default=True)
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
 def image_cmd(specimen, size, z_range, pattern, fraction, controller, recon, line_rate, grid, levelling, seed,
-              model_path, out_dir, rrd_path, no_rrd, spawn, no_raster, force, progress, as_json):
+              model_path, out_dir, rrd_path, no_rrd, spawn, view, view_port, no_browser, no_raster, force, progress,
+              as_json):
     """Image SPECIMEN by sub-sampling on the simulated stage: plan, scan, reconstruct, compare."""
     from ..imaging import image_file
 
@@ -50,10 +56,19 @@ def image_cmd(specimen, size, z_range, pattern, fraction, controller, recon, lin
         specimen, out_dir, size_m=size, z_range_m=z_range, pattern=pattern, fraction=fraction,
         controller=controller, recon=recon, line_rate_Hz=line_rate, seed=seed, shape=grid,
         model=load_stage(model_path), equal_time_raster=not no_raster, levelling=levelling, rrd=not no_rrd,
-        rrd_path=rrd_path, force=force, spawn=spawn, progress=progress and not as_json)
+        rrd_path=rrd_path, force=force, spawn=spawn, progress=progress and not as_json, view=view,
+        view_port=view_port)
     if as_json:
         print_json({**run.report, "out_dir": out_dir})
-        return
+    else:
+        _summary(specimen, run, written, out_dir)
+    if view:
+        from .view_cmd import serve
+
+        serve(written["run.rrd"], view_port, no_browser, err=as_json)
+
+
+def _summary(specimen, run, written, out_dir):
     r = run.report
     t = r["times_s"]
     rc = r["reconstruction"]

@@ -20,7 +20,7 @@ def default_out_dir(specimen_path):
 def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, pattern="mupath", fraction=0.1,
                controller="mpc", recon=None, line_rate_Hz=1.0, seed=0, shape=None, model=None,
                equal_time_raster=True, levelling="plane", rrd=True, rrd_path=None, force=False, spawn=False,
-               progress=False):
+               progress=False, view=False, view_port=None):
     """Image the specimen in a file and write the run's folder.
 
     Every argument is checked, and every output path, before the specimen is read or
@@ -37,6 +37,10 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
         For files without a physical size / height unit (PNG, TIFF, NPY).
     recon : str, optional
         Reconstruction method (default: the library's).
+    view, view_port :
+        The caller will show the recording in the web viewer afterwards
+        (:func:`afmscan.viz.rerun_server.view_recording`): checked here, before the run, that
+        a recording is written and that the port is free.
 
     Returns
     -------
@@ -53,6 +57,13 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
     get_method(recon)                                   # fail early on a bad name
     if pattern != "raster":
         check_fraction(fraction, "--fraction")
+    if view:
+        from .._shared.errors import InputError
+        from ..viz.rerun_server import check_port
+
+        if not rrd:
+            raise InputError("--view shows the Rerun recording: drop --no-rrd")
+        check_port(view_port, "--view-port")
     out_dir = check_outputs(out_dir or default_out_dir(specimen_path), rrd_path, force)
     spec = read_specimen(specimen_path, size_m=size_m, z_range_m=z_range_m)
     run = image_specimen(spec, pattern, fraction, controller, recon, line_rate_Hz, seed, shape, model,

@@ -34,6 +34,16 @@ def check_outputs(out_dir, rrd_path=None, force=False):
     return out_dir
 
 
+def _panel_notes(report):
+    """What the recording's image panels say beside their names: the method and the quality."""
+    rc = report["reconstruction"]
+    notes = {"reconstruction": f"{rc['method']}, PSNR {rc['psnr_db']:.1f} dB"}
+    et = report.get("equal_time_raster")
+    if et:
+        notes["raster"] = f"{et['line_rate_Hz']:.3g} Hz, PSNR {et['psnr_db']:.1f} dB"
+    return notes
+
+
 def write_outputs(run: ImagingRun, out_dir, rrd=True, rrd_path=None, force=False, spawn=False):
     """Write the run's files into ``out_dir``, whole or not at all.
 
@@ -68,9 +78,12 @@ def write_outputs(run: ImagingRun, out_dir, rrd=True, rrd_path=None, force=False
         if rrd:
             from ..viz.rerun_recording import write_recording
 
+            from ..sim.scan import STATES
+
             raster = None if run.raster is None else run.raster.image_m
             write_recording(p(tmp, "run.rrd"), run.specimen_z_m, run.plan, run.scan, z, md, raster,
-                            run.du_max_V, run.sensor_m_per_V, recording_id=f"afmscan-seed{run.report['seed']}")
+                            run.du_max_V, run.sensor_m_per_V, recording_id=f"afmscan-seed{run.report['seed']}",
+                            state_names=STATES, titles=_panel_notes(run.report))
         report = {**run.report, "outputs": [f for f in OUTPUT_FILES if rrd or f != "run.rrd"]}
         with atomic_open(p(tmp, "report.json"), "w") as fh:
             json.dump(report, fh, indent=2, default=_json_default, allow_nan=False)

@@ -176,9 +176,6 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
         from ..sim.scan import ScanResult
 
         traj = raster_full.trajectory
-        n = len(traj["t_s"])
-        traj = {**traj, "u_V": np.zeros((n, 2)), "du_V": np.zeros((n, 2)), "dhat_V": np.zeros((n, 2)),
-                "active": np.zeros((n, 2), bool)}
         empty = {k: np.zeros(0) for k in ("row", "col", "true_row", "true_col", "planned_row",
                                            "planned_col", "height_m", "t_s", "target")}
         scan = ScanResult(empty, times, np.zeros(0, np.int64), np.zeros(0), traj, {"n_lost": 0})

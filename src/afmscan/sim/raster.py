@@ -20,9 +20,12 @@ from .._shared.errors import InputError
 from .closed_loop import run_arrays
 from ..stage.disturbance_stream import DisturbanceStream
 from .packing import initial_state, pack_loop
+from .scan import STATES
 from .z_feedback import z_follow
 
 __all__ = ["RasterResult", "simulate_raster", "raster_time_s"]
+
+SCAN_STATE = STATES.index("scan")
 
 
 def raster_time_s(rows, line_rate_Hz):
@@ -48,7 +51,8 @@ class RasterResult:
     tracking_error_rms_m : float
         RMS of setpoint minus measured position along the traces (fast axis).
     trajectory : dict
-        Decimated ``t_s``, ``setpoint_m``, ``position_m``.
+        Decimated ``t_s``, ``setpoint_m``, ``position_m``, ``u_V``, ``du_V``, ``dhat_V``, ``active`` and
+        ``state`` (always the index of ``"scan"`` in :data:`afmscan.sim.scan.STATES`).
     """
 
     image_m: np.ndarray = field(repr=False)
@@ -113,7 +117,7 @@ def simulate_raster(specimen_z_m, size_m, controller, truth, line_rate_Hz=1.0, k
     x_end = (w - 1) * dx
     centre = np.array([(w - 1) * dx / 2.0, (h - 1) * dy / 2.0])   # scan centred on the stage's rest position
     dec = int(decimate) if decimate else max(1, h * n_line // 200_000)
-    traj = {"t_s": [], "setpoint_m": [], "position_m": []}
+    traj = {k: [] for k in ("t_s", "setpoint_m", "position_m", "u_V", "du_V", "dhat_V", "active")}
     err2, n_err = 0.0, 0
     k_abs = 0
     rows_iter = range(h)
@@ -145,11 +149,14 @@ def simulate_raster(specimen_z_m, size_m, controller, truth, line_rate_Hz=1.0, k
         traj["t_s"].append(t[sel])
         traj["setpoint_m"].append(r[sel])
         traj["position_m"].append(logs["y"][sel] * m_per_V + centre)
+        for key, src in (("u_V", "u"), ("du_V", "du"), ("dhat_V", "dhat"), ("active", "active")):
+            traj[key].append(logs[src][sel])
         k_abs += n_line
     with np.errstate(invalid="ignore", divide="ignore"):
         img = np.where(cnt > 0, acc / np.maximum(cnt, 1), 0.0)
     unfilled = float(np.mean(cnt == 0))
     img = _fill_rows(img, cnt)
     trajectory = {k: np.concatenate(v) for k, v in traj.items()}
+    trajectory["state"] = np.full(len(trajectory["t_s"]), SCAN_STATE, np.int8)
     return RasterResult(img, h / line_rate_Hz, float(line_rate_Hz), unfilled,
                         float(np.sqrt(err2 / max(1, n_err))), trajectory)

@@ -103,7 +103,8 @@ class ScanResult:
         Duration of each move.
     trajectory : dict of ndarray
         Decimated: ``t_s``, ``setpoint_m`` (n, 2), ``position_m`` (measured), ``u_V``,
-        ``du_V``, ``dhat_V``, ``active``.
+        ``du_V``, ``dhat_V``, ``active``, ``state`` (int8 index into :data:`STATES` of the
+        instrument's state at each sample).
     stats : dict
         Controller statistics (constraint active fraction, FGM iterations, samples).
     """
@@ -190,13 +191,16 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
     n_est = max(1, plan.n_targets) * (300 + n_engage + n_pre + n_tipup) + int(
         np.sum(plan.segments[:, 2] - 1) * dx / speed / Ts)
     dec = int(decimate) if decimate else max(1, n_est // 200_000)
-    traj = {k: [] for k in ("t_s", "setpoint_m", "position_m", "u_V", "du_V", "dhat_V", "active")}
+    traj = {k: [] for k in ("t_s", "setpoint_m", "position_m", "u_V", "du_V", "dhat_V", "active", "state")}
+    code = {s: np.int8(i) for i, s in enumerate(STATES)}
     totals = {"active": 0, "iters": 0, "samples": 0}
     k_abs = 0
 
-    def run(r_m, stop=False):
+    def run(r_m, phase, stop=False):
+        """Run the loop on ``r_m``; ``phase`` is a STATES name or one int8 code per sample."""
         nonlocal k_abs
         n = len(r_m)
+        st = np.broadcast_to(code[phase] if isinstance(phase, str) else np.asarray(phase, np.int8), (n,))
         drift, noise = stream.peek(n)
         logs = run_arrays(arrays, state, (r_m - centre) / m_per_V, drift, noise,
                           stop_bound_V=bound_V if stop else None,
@@ -210,6 +214,7 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
         traj["position_m"].append(logs["y"][sel] * m_per_V + centre)
         for key, src in (("u_V", "u"), ("du_V", "du"), ("dhat_V", "dhat"), ("active", "active")):
             traj[key].append(logs[src][sel])
+        traj["state"].append(st[:nd][sel])
         totals["active"] += int(logs["active"].any(axis=1).sum())
         totals["iters"] += int(logs["iters"].sum())
         totals["samples"] += nd
@@ -230,7 +235,7 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
     for i in range(plan.n_targets):
         row, c0, length = (int(v) for v in plan.segments[i])
         start, end = starts[i], ends[i]
-        logs, _ = run(np.tile(start, (n_timeout, 1)), stop=True)
+        logs, _ = run(np.tile(start, (n_timeout, 1)), "move", stop=True)
         nd = logs["n_done"]
         counts["move"] += nd
         move_times.append(nd * Ts)
@@ -240,7 +245,9 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
         counts["prescan"] += n_pre
         is_point = length == 1
         n_hold = n_engage + n_pre + (tm.point_dwell_samples if is_point else 0)
-        logs, t = run(np.tile(start, (n_hold, 1)))
+        hold_states = np.repeat([code["engage"], code["prescan"], code["scan"]],
+                                [n_engage, n_pre, n_hold - n_engage - n_pre])
+        logs, t = run(np.tile(start, (n_hold, 1)), hold_states)
         if is_point:
             counts["scan"] += tm.point_dwell_samples
             meas = slice(n_hold - tm.point_dwell_samples, n_hold)
@@ -255,7 +262,7 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
         else:
             n_scan = max(2, int(np.ceil((end[0] - start[0]) / speed / Ts)) + 1)
             ramp = np.column_stack([np.linspace(start[0], end[0], n_scan), np.full(n_scan, start[1])])
-            logs, t = run(ramp)
+            logs, t = run(ramp, "scan")
             counts["scan"] += n_scan
             if settled:
                 hgt, rr, cc = heights(logs["y_true"])
@@ -268,7 +275,7 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
                 samples["planned_col"].append(b["pixel_col"].astype(float))
                 samples["target"].append(np.full(n_px, i))
             start = end
-        logs, _ = run(np.tile(start, (n_tipup, 1)))
+        logs, _ = run(np.tile(start, (n_tipup, 1)), "tipup")
         counts["tipup"] += n_tipup
         if not settled:
             lost.append(i)
@@ -281,6 +288,7 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
     times = {k: counts[k] * Ts for k in STATES}
     times["total"] = sum(times.values())
     trajectory = {k: (np.concatenate(v) if v else np.zeros(0)) for k, v in traj.items()}
+    trajectory["state"] = trajectory["state"].astype(np.int8)
     stats = {
         "controller": kind,
         "samples": totals["samples"],

@@ -1,19 +1,23 @@
-"""One Rerun recording per imaging run, with a default blueprint.
+"""One Rerun recording per imaging run, replayable on the ``sim_time`` timeline.
 
-Entity paths (2-D spaces in pixel coordinates: x = column, y = row):
+What is logged (paths in :data:`afmscan.viz.rerun_blueprint.ENTITY`; 2-D spaces in pixel
+coordinates, pixel ``(row, col)`` covering ``[col, col + 1] x [row, row + 1]``):
 
-``/specimen/height``       the specimen (DepthImage, metres)
-``/specimen/planned``      the planned targets (line strips for μ-paths/lines, points)
-``/specimen/actual``       the stage's measured trajectory over it (decimated)
-``/stage/{x,y}/...``       on the ``sim_time`` timeline: ``setpoint``, ``position``,
-                           ``error`` (metres), ``u``, ``du``, ``du_max``, ``-du_max``
-                           (control V), ``disturbance`` (estimate, metres)
-``/images/...``            ``specimen``, ``mask``, ``samples``, ``reconstruction``, ``error``,
-                           ``raster`` (the equal-time raster)
-``/report``                the run's report (Markdown)
+* static: the specimen, the reconstruction, the equal-time raster and
+  ``|reconstruction - specimen|`` as depth images in nm, all with one colormap and one
+  value range set explicitly (the specimen's heights; the error on the same span from 0);
+  the planned path (μ-paths or points, and the moves between them, dimmed); the report;
+* on ``sim_time``: the scan state at each change; the tip (measured position, labelled
+  with the state) and its trail; the measured pixels as increments (each pixel once, at
+  the time it was measured, coloured on the images' scale), which the blueprint
+  accumulates up to the time cursor; per axis position and setpoint (µm), tracking error
+  and disturbance estimate (nm), u and Δu with ±Δu_max (V).
 
-Series are logged as columns (``send_columns``), already decimated by the scan
-simulation, so long runs stay small.
+Size: the scan simulation already keeps at most about 200 000 trajectory samples; of
+those the recording keeps (:func:`keep_indices`) the first and last sample of every state,
+the moves and engages (where the stage accelerates and settles) every 0.16 ms, and the
+rest every 1 ms or more, up to ``max_points`` per series; piecewise-linear series
+(setpoint, ±Δu_max) keep only their corners plus one sample every ``window_s / 8``.
 """
 
 from __future__ import annotations
@@ -21,50 +25,86 @@ from __future__ import annotations
 import numpy as np
 
 from .._shared.fileio import atomic_path
+from .rerun_blueprint import ENTITY, STATE_COLOURS, run_blueprint
 
-__all__ = ["write_recording", "ENTITY_PATHS"]
+__all__ = ["write_recording", "ENTITY", "keep_indices"]
 
-ENTITY_PATHS = (
-    "/specimen/height", "/specimen/planned", "/specimen/actual",
-    "/images/specimen", "/images/mask", "/images/samples", "/images/reconstruction", "/images/error",
-    "/report",
-)
-
-
-def _blueprint(has_raster):
-    import rerun.blueprint as rrb
-
-    images = [rrb.Spatial2DView(origin="/images/reconstruction", name="reconstruction"),
-              rrb.Spatial2DView(origin="/images/error", name="error"),
-              rrb.Spatial2DView(origin="/images/samples", name="samples"),
-              rrb.Spatial2DView(origin="/images/mask", name="mask")]
-    if has_raster:
-        images.append(rrb.Spatial2DView(origin="/images/raster", name="equal-time raster"))
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Vertical(rrb.Spatial2DView(origin="/specimen", name="specimen, plan and trajectory"),
-                         rrb.TextDocumentView(origin="/report", name="report"), row_shares=[3, 2]),
-            rrb.Vertical(
-                rrb.TimeSeriesView(origin="/stage/x", name="x axis"),
-                rrb.TimeSeriesView(origin="/stage/y", name="y axis"),
-            ),
-            rrb.Grid(*images),
-            column_shares=[3, 3, 3],
-        ),
-        rrb.TimePanel(timeline="sim_time"),
-        collapse_panels=False,
-    )
+_COLOURS = {"position": (80, 160, 255), "setpoint": (235, 235, 235), "error_nm": (255, 150, 60),
+            "disturbance": (200, 120, 255), "u": (90, 210, 120), "du": (190, 130, 255), "du_max": (255, 80, 80),
+            "-du_max": (255, 80, 80)}
 
 
-def _depth(z):
+def keep_indices(t_s, state, budget, dense_states=(0, 1), dense_dt_s=1.6e-4, sparse_dt_s=1e-3):
+    """Indices of the trajectory samples a recording keeps (sorted, unique).
+
+    Parameters
+    ----------
+    t_s : ndarray
+        Sample times (evenly spaced), seconds.
+    state : ndarray of int
+        State code per sample.
+    budget : int
+        Largest number of indices returned.
+    dense_states : tuple of int
+        Codes kept at the fine spacing (default the moves and engages, where the stage
+        accelerates and settles).
+    dense_dt_s, sparse_dt_s : float
+        Spacing kept in the dense states and elsewhere (at least; wider if the budget
+        needs it).
+
+    Returns
+    -------
+    ndarray of int
+        The first and last sample of every run of one state, the dense states every
+        ``dense_dt_s``, and an even stride through the rest; if the dense part alone would
+        take more than half the budget, an even stride through everything.
+    """
+    n = len(state)
+    state = np.asarray(state)
+    t_s = np.asarray(t_s, float)
+    dt = float(np.median(np.diff(t_s))) if n > 1 else 1.0
+    edges = np.flatnonzero(np.diff(state) != 0)
+    ends = np.unique(np.r_[0, edges, edges + 1, n - 1]) if n else np.zeros(0, np.int64)
+    dense = np.flatnonzero(np.isin(state, dense_states))[::max(1, int(round(dense_dt_s / dt)))]
+    base = np.union1d(ends, dense)
+    if len(base) > budget // 2:            # the dense part alone would take the budget
+        return np.unique(np.linspace(0, n - 1, min(n, budget)).astype(np.int64))
+    rest = np.setdiff1d(np.arange(n), base, assume_unique=True)
+    step = max(1, -(-len(rest) // max(1, budget - len(base))), int(round(sparse_dt_s / dt)))
+    return np.union1d(base, rest[::step])
+
+
+def _corners(t, values, every_s):
+    """Samples that draw a piecewise-linear series exactly: its corners, plus a sample every ``every_s``."""
+    n = len(t)
+    if n <= 2:
+        return np.arange(n)
+    v = np.asarray(values, float)
+    d2 = np.abs(np.diff(v, 2))
+    corner = np.flatnonzero(d2 > 1e-9 * max(1e-300, np.max(np.abs(v)))) + 1
+    grid = np.searchsorted(t, np.arange(t[0], t[-1], every_s))
+    return np.unique(np.r_[0, corner, grid, n - 1])
+
+
+def _depth_nm(z_m, lo_nm, hi_nm):
     import rerun as rr
 
-    return rr.DepthImage(np.nan_to_num(np.asarray(z, np.float32), nan=0.0), meter=1.0, colormap="viridis")
+    z = np.nan_to_num(np.asarray(z_m, np.float64) * 1e9, nan=lo_nm).astype(np.float32)
+    return rr.DepthImage(z, meter=1e9, colormap="viridis", depth_range=[lo_nm, hi_nm])
+
+
+def _viridis_rgb(values_nm, lo_nm, hi_nm):
+    """The viewer's viridis (matplotlib's table) on the images' value range, as RGB bytes."""
+    from matplotlib import colormaps
+
+    x = np.clip((np.asarray(values_nm, float) - lo_nm) / max(hi_nm - lo_nm, 1e-30), 0.0, 1.0)
+    return (colormaps["viridis"](x)[:, :3] * 255).astype(np.uint8)
 
 
 def write_recording(path, specimen_z_m, plan, scan, reconstruction_m, report_md, raster_m=None,
-                    du_max_V=None, sensor_m_per_V=5e-6, recording_id=None, max_points=20_000, overwrite=False):
-    """Write the run's ``.rrd`` atomically (``afmscan.imaging.write_outputs`` opens a viewer on it).
+                    du_max_V=None, sensor_m_per_V=5e-6, recording_id=None, max_points=40_000,
+                    state_names=None, titles=None, window_s=0.15, trail_s=0.03, overwrite=False):
+    """Write the run's ``.rrd`` atomically, with its default blueprint.
 
     Parameters
     ----------
@@ -74,6 +114,7 @@ def write_recording(path, specimen_z_m, plan, scan, reconstruction_m, report_md,
         Specimen on the scan grid, metres.
     plan : ScanPlan
     scan : ScanResult
+        Its ``trajectory`` (with ``state``, codes into ``state_names``) and ``samples``.
     reconstruction_m : ndarray
     report_md : str
     raster_m : ndarray, optional
@@ -85,73 +126,154 @@ def write_recording(path, specimen_z_m, plan, scan, reconstruction_m, report_md,
     recording_id : str, optional
         Reproducible id (e.g. from the seed).
     max_points : int
-        Largest number of samples per time series (the trajectory is decimated further).
+        Largest number of samples per time series (see the module docstring).
+    state_names : sequence of str, optional
+        Name of each state code (default ``afmscan.sim.scan.STATES``' order: move,
+        engage, prescan, scan, tipup, given by the caller).
+    titles : dict, optional
+        Extra text for the image panels' titles (``reconstruction``, ``raster``), e.g. their
+        PSNR.
+    window_s, trail_s : float
+        The time series' moving window and the tip's trail, seconds.
     overwrite : bool
         Replace an existing file.
     """
     with atomic_path(path, overwrite=overwrite) as tmp:
-        _record(tmp, specimen_z_m, plan, scan, reconstruction_m, report_md, raster_m, du_max_V,
-                sensor_m_per_V, recording_id, max_points)
+        _record(tmp, specimen_z_m, plan, scan, reconstruction_m, report_md, raster_m, du_max_V, sensor_m_per_V,
+                recording_id, int(max_points), state_names, titles or {}, float(window_s), float(trail_s))
     return path
 
 
+def _titles(extra, lo, hi, n_samples):
+    scale = f"viridis {lo:+.1f} … {hi:+.1f} nm"
+    return {
+        "replay": "replay: tip, measured pixels, plan",
+        "specimen": f"specimen · {scale}",
+        "reconstruction": "reconstruction" + (f" · {extra['reconstruction']}" if "reconstruction" in extra else ""),
+        "raster": "equal-time raster" + (f" · {extra['raster']}" if "raster" in extra else ""),
+        "error": f"|reconstruction − specimen| · 0 … {hi - lo:.1f} nm",
+    }
+
+
 def _record(tmp, specimen_z_m, plan, scan, reconstruction_m, report_md, raster_m, du_max_V, sensor_m_per_V,
-            recording_id, max_points):
+            recording_id, max_points, state_names, extra, window_s, trail_s):
     import rerun as rr
 
-    rec = rr.RecordingStream("afmscan", recording_id=recording_id or "afmscan-run")
-    rec.save(tmp, default_blueprint=_blueprint(raster_m is not None))
-    dy, dx = plan.pixel_size_m
-    z = np.asarray(specimen_z_m)
-
-    rec.log("/specimen/height", _depth(z), static=True)
-    segs = plan.segments
-    lines = segs[:, 2] > 1
-    if np.any(lines):
-        strips = [np.array([[c, r], [c + L - 1, r]], np.float32) for r, c, L in segs[lines]]
-        rec.log("/specimen/planned", rr.LineStrips2D(strips, colors=[255, 255, 255], radii=0.35), static=True)
-    if np.any(~lines):
-        pts = segs[~lines][:, [1, 0]].astype(np.float32)
-        rec.log("/specimen/planned", rr.Points2D(pts, colors=[255, 255, 255], radii=0.35), static=True)
-    traj = scan.trajectory
-    n_traj = len(traj["t_s"])
-    if n_traj > max_points:          # keep the recording small: a few MB, not 100
-        step = -(-n_traj // max_points)
-        traj = {k: v[::step] for k, v in traj.items()}
-    if len(traj["t_s"]):
-        pos = traj["position_m"] / np.array([dx, dy])
-        rec.log("/specimen/actual", rr.LineStrips2D([pos.astype(np.float32)], colors=[255, 80, 80], radii=0.2),
-                static=True)
-        t = traj["t_s"]
-        idx = [rr.TimeColumn("sim_time", duration=t)]
-        for k, name in enumerate(("x", "y")):
-            series = {
-                "setpoint": traj["setpoint_m"][:, k], "position": traj["position_m"][:, k],
-                "error": traj["setpoint_m"][:, k] - traj["position_m"][:, k],
-                "u": traj["u_V"][:, k], "du": traj["du_V"][:, k],
-                "disturbance": traj["dhat_V"][:, k] * sensor_m_per_V,
-            }
-            if du_max_V is not None:
-                series["du_max"] = np.full(len(t), du_max_V)
-                series["-du_max"] = np.full(len(t), -du_max_V)
-            for sname, values in series.items():
-                ent = f"/stage/{name}/{sname}"
-                rec.log(ent, rr.SeriesLines(names=f"{name} {sname}"), static=True)
-                rec.send_columns(ent, indexes=idx, columns=rr.Scalars.columns(scalars=np.asarray(values, float)))
-    mask = plan.mask.astype(np.uint8) * 255
-    sampled = np.full(z.shape, np.nan)
+    z = np.asarray(specimen_z_m, float)
+    lo, hi = float(np.min(z)) * 1e9, float(np.max(z)) * 1e9
+    if hi <= lo:
+        hi = lo + 1.0
     s = scan.samples
-    if len(s["row"]):
-        ri = np.clip(np.rint(s["row"]).astype(int), 0, z.shape[0] - 1)
-        ci = np.clip(np.rint(s["col"]).astype(int), 0, z.shape[1] - 1)
-        sampled[ri, ci] = s["height_m"]
-    rec.log("/images/specimen", _depth(z), static=True)
-    rec.log("/images/mask", rr.Image(mask), static=True)
-    rec.log("/images/samples", _depth(np.where(np.isnan(sampled), np.nanmin(z), sampled)), static=True)
-    rec.log("/images/reconstruction", _depth(reconstruction_m), static=True)
-    rec.log("/images/error", _depth(np.abs(np.asarray(reconstruction_m) - z)), static=True)
+    n_samples = len(s["row"])
+    rec = rr.RecordingStream("afmscan", recording_id=recording_id or "afmscan-run")
+    rec.save(tmp, default_blueprint=run_blueprint(_titles(extra, lo, hi, n_samples), z.shape, raster_m is not None,
+                                                  n_samples > 0, window_s, trail_s))
+
+    # -- the images: one colormap, one value range
+    rec.log(ENTITY["specimen"], _depth_nm(z, lo, hi), static=True)
+    rec.log(ENTITY["reconstruction"], _depth_nm(reconstruction_m, lo, hi), static=True)
     if raster_m is not None:
-        rec.log("/images/raster", _depth(raster_m), static=True)
-    rec.log("/report", rr.TextDocument(report_md, media_type=rr.MediaType.MARKDOWN), static=True)
+        rec.log(ENTITY["raster"], _depth_nm(raster_m, lo, hi), static=True)
+    rec.log(ENTITY["error"], _depth_nm(np.abs(np.asarray(reconstruction_m) - z), 0.0, hi - lo), static=True)
+    rec.log(ENTITY["report"], rr.TextDocument(report_md, media_type=rr.MediaType.MARKDOWN), static=True)
+
+    # -- the planned path, dimmed: μ-paths (or points) and the moves between them
+    segs = plan.segments
+    h, w = z.shape
+    if len(segs):
+        a = np.column_stack([segs[:, 1] + 0.5, segs[:, 0] + 0.5]).astype(np.float32)
+        b = np.column_stack([segs[:, 1] + segs[:, 2] - 0.5, segs[:, 0] + 0.5]).astype(np.float32)
+        path = np.empty((2 * len(segs), 2), np.float32)
+        path[0::2], path[1::2] = a, b
+        rec.log(f"{ENTITY['plan']}/moves", rr.LineStrips2D([path], colors=[(255, 255, 255, 14)], radii=-0.4,
+                                                           draw_order=1.0), static=True)
+        lines = segs[:, 2] > 1
+        if np.any(lines):
+            rec.log(f"{ENTITY['plan']}/targets",
+                    rr.LineStrips2D(np.stack([a[lines], b[lines]], axis=1), colors=[(255, 255, 255, 45)],
+                                    radii=0.5, draw_order=2.0), static=True)
+        if np.any(~lines):
+            rec.log(f"{ENTITY['plan']}/targets", rr.Points2D(a[~lines], colors=[(255, 255, 255, 70)], radii=0.5,
+                                                             draw_order=2.0), static=True)
+    # a frame so the replay shows the whole field even before anything is measured
+    rec.log(f"{ENTITY['plan']}/field", rr.LineStrips2D([[[0, 0], [w, 0], [w, h], [0, h], [0, 0]]],
+                                                       colors=[(120, 120, 120)], radii=-0.5), static=True)
+
+    # -- the measured pixels, appearing when they are measured (increments of <= 5 ms)
+    if n_samples:
+        order = np.argsort(s["t_s"], kind="stable")
+        t_px = np.asarray(s["t_s"], float)[order]
+        pos = np.column_stack([np.asarray(s["col"], float)[order], np.asarray(s["row"], float)[order]])
+        pos = np.clip(np.rint(pos), 0, [w - 1, h - 1]) + 0.5            # the pixel the sample was put in
+        col = _viridis_rgb(np.asarray(s["height_m"], float)[order] * 1e9, lo, hi)
+        bins = np.floor(t_px / 5e-3).astype(np.int64)
+        starts = np.flatnonzero(np.r_[True, bins[1:] != bins[:-1]])
+        lengths = np.diff(np.r_[starts, len(t_px)])
+        rec.send_columns(
+            ENTITY["samples"], indexes=[rr.TimeColumn("sim_time", duration=t_px[starts + lengths - 1])],
+            columns=rr.Points2D.columns(positions=pos.astype(np.float32), colors=col,
+                                        radii=np.full(len(pos), 0.8, np.float32)).partition(lengths))
+
+    traj = scan.trajectory
+    t_all = np.asarray(traj["t_s"], float)
+    if not len(t_all):
+        rec.flush()
+        rec.disconnect()
+        return
+    n_all = len(t_all)
+    codes = np.asarray(traj.get("state", np.zeros(n_all, np.int8)), np.int64)
+    names = list(state_names) if state_names is not None else [str(c) for c in range(int(codes.max()) + 1)]
+    dense = tuple(i for i, nm in enumerate(names) if nm in ("move", "engage"))
+    keep = keep_indices(t_all, codes, max_points, dense)
+    dy, dx = plan.pixel_size_m
+
+    # -- the scan state at each change
+    change = np.flatnonzero(np.r_[True, codes[1:] != codes[:-1]])
+    rec.log(ENTITY["state"], rr.StateConfiguration(
+        values=names, labels=names, colors=[STATE_COLOURS.get(nm, (200, 200, 200)) for nm in names]), static=True)
+    rec.send_columns(ENTITY["state"], indexes=[rr.TimeColumn("sim_time", duration=t_all[change])],
+                     columns=rr.StateChange.columns(state=[names[c] for c in codes[change]]))
+
+    # -- the tip and its trail (measured position, pixel coordinates)
+    t = t_all[keep]
+    tip = (np.asarray(traj["position_m"], float)[keep] / np.array([dx, dy]) + 0.5).astype(np.float32)
+    idx = [rr.TimeColumn("sim_time", duration=t)]
+    tip_state = codes[keep]
+    rec.log(ENTITY["tip"], rr.Points2D.from_fields(radii=-5.0, show_labels=True, draw_order=10.0), static=True)
+    rec.send_columns(ENTITY["tip"], indexes=idx, columns=rr.Points2D.columns(
+        positions=tip, labels=[names[c] for c in tip_state],
+        colors=np.array([STATE_COLOURS.get(names[c], (255, 255, 255)) for c in range(len(names))],
+                        np.uint8)[tip_state]))
+    rec.log(ENTITY["trail"], rr.Points2D.from_fields(radii=-1.5, colors=[(255, 60, 60)], draw_order=9.0),
+            static=True)
+    rec.send_columns(ENTITY["trail"], indexes=idx, columns=rr.Points2D.columns(positions=tip))
+
+    # -- the series, in the units of their panels
+    every = window_s / 8
+    for k, a in enumerate(("x", "y")):
+        sp_all = np.asarray(traj["setpoint_m"], float)[:, k]
+        c = _corners(t_all, sp_all, every)
+        _series(rec, ENTITY["setpoint"].format(a=a), "setpoint", t_all[c], sp_all[c] * 1e6, width=1.5)
+        pos_m = np.asarray(traj["position_m"], float)[keep, k]
+        _series(rec, ENTITY["position"].format(a=a), "position", t, pos_m * 1e6)
+        _series(rec, ENTITY["error_nm"].format(a=a), "error_nm", t, (sp_all[keep] - pos_m) * 1e9)
+        _series(rec, ENTITY["disturbance"].format(a=a), "disturbance", t,
+                np.asarray(traj["dhat_V"], float)[keep, k] * sensor_m_per_V * 1e9)
+        _series(rec, ENTITY["u"].format(a=a), "u", t, np.asarray(traj["u_V"], float)[keep, k])
+        _series(rec, ENTITY["du"].format(a=a), "du", t, np.asarray(traj["du_V"], float)[keep, k], name="Δu")
+        if du_max_V is not None:
+            g = _corners(t_all, np.zeros(n_all), every)
+            _series(rec, ENTITY["du_max"].format(a=a), "du_max", t_all[g], np.full(len(g), du_max_V), name="+Δu_max")
+            _series(rec, ENTITY["-du_max"].format(a=a), "-du_max", t_all[g], np.full(len(g), -du_max_V),
+                    name="−Δu_max")
     rec.flush()
     rec.disconnect()
+
+
+def _series(rec, entity, key, t, values, name=None, width=1.0):
+    import rerun as rr
+
+    rec.log(entity, rr.SeriesLines(names=name or key.replace("_nm", ""), colors=[_COLOURS[key]], widths=width),
+            static=True)
+    rec.send_columns(entity, indexes=[rr.TimeColumn("sim_time", duration=np.asarray(t, float))],
+                     columns=rr.Scalars.columns(scalars=np.asarray(values, float)))

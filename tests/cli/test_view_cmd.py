@@ -1,0 +1,195 @@
+"""``afmscan view``: loopback-only sockets, a clean stop, and panels really drawn in a browser.
+
+The browser test loads the page in headless Chromium (Debian package ``chromium``, driven
+by playwright with SwiftShader for WebGL) and checks the screenshot: the image panels
+show the viridis colours of the specimen, the time series their line colours and the
+state timeline its lanes; a viewer that draws nothing (still loading, no data, a broken
+blueprint) has none of them. It skips, saying why, where chromium or playwright is
+missing; ``.ci/run`` installs both.
+"""
+
+import io
+import os
+import pathlib
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from afmscan.cli import main
+
+CHROMIUM_ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist",
+                 "--disable-background-networking", "--disable-component-update", "--disable-sync", "--no-first-run"]
+
+
+def _chromium():
+    for p in ("/usr/bin/chromium", shutil.which("chromium"), shutil.which("chromium-browser")):
+        if p and os.path.isfile(p):
+            return p
+    return None
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("view")
+    n = 64
+    yy, xx = np.mgrid[0:n, 0:n]
+    np.save(tmp / "holes.npy", -20e-9 * (((xx % 16) < 6) & ((yy % 16) < 6)))
+    out = tmp / "run"
+    r = CliRunner().invoke(main, ["image", str(tmp / "holes.npy"), "--size", "1um", "--fraction", "0.2",
+                                  "--out", str(out), "--no-progress"])
+    assert r.exit_code == 0, r.output
+    return out
+
+
+def _start_view(target, port):
+    cmd = [sys.executable, "-c", "from afmscan.cli import main; main()", "view", str(target), "--no-browser",
+           "--port", str(port)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    line = proc.stdout.readline()            # the URL line, printed once both ports accept connections
+    if "http://" not in line:
+        proc.kill()
+        raise AssertionError(f"no URL from afmscan view: {line!r} {proc.stderr.read()}")
+    return proc, line.split(": ", 1)[1].split()[0]
+
+
+def _stop(proc):
+    proc.send_signal(signal.SIGTERM)
+    try:
+        proc.wait(15)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        raise
+
+
+@pytest.fixture(scope="module")
+def server(run_dir):
+    port = _free_port()
+    proc, url = _start_view(run_dir, port)
+    yield proc, url, port
+    if proc.poll() is None:
+        _stop(proc)
+
+
+def _listening(pid):
+    import psutil
+
+    root = psutil.Process(pid)
+    socks = []
+    for p in [root, *root.children(recursive=True)]:
+        socks += [(c.laddr.ip, c.laddr.port) for c in p.net_connections(kind="inet") if c.status == psutil.CONN_LISTEN]
+    return socks
+
+
+def test_view_listens_on_loopback_only(server):
+    proc, url, port = server
+    socks = _listening(proc.pid)
+    ports = {p for _, p in socks}
+    assert port in ports and len(ports) == 2, socks          # the page and the gRPC server, nothing else
+    assert all(ip in ("127.0.0.1", "::1") for ip, _ in socks), socks
+    assert url.startswith(f"http://127.0.0.1:{port}/") and "127.0.0.1%3A" in url
+
+
+def test_view_stops_cleanly_on_sigterm_and_ctrl_c(run_dir):
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        proc, _ = _start_view(run_dir, _free_port())
+        import psutil
+
+        children = [c.pid for c in psutil.Process(proc.pid).children(recursive=True)]
+        assert children, "no server process"
+        proc.send_signal(sig)
+        assert proc.wait(15) == 0
+        assert "stopped the viewer" in proc.stderr.read()
+        for pid in children:                                   # the rerun server is gone too
+            assert not pathlib.Path(f"/proc/{pid}").exists() or _zombie(pid), pid
+
+
+def _zombie(pid):
+    try:
+        return pathlib.Path(f"/proc/{pid}/stat").read_text().split()[2] == "Z"
+    except OSError:
+        return True
+
+
+def test_view_bad_input(tmp_path, run_dir):
+    r = CliRunner().invoke(main, ["view", str(tmp_path / "nothing")])
+    assert r.exit_code == 2 and "no such run folder" in r.output
+    (tmp_path / "empty").mkdir()
+    r = CliRunner().invoke(main, ["view", str(tmp_path / "empty")])
+    assert r.exit_code == 2 and "no run.rrd" in r.output
+    (tmp_path / "x.rrd").write_text("not a recording")
+    r = CliRunner().invoke(main, ["view", str(tmp_path / "x.rrd")])
+    assert r.exit_code == 2 and "not a Rerun recording" in r.output
+    with socket.socket() as s:                                  # a port that is taken
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        r = CliRunner().invoke(main, ["view", str(run_dir), "--port", str(s.getsockname()[1]), "--no-browser"])
+    assert r.exit_code == 2 and "in use" in r.output
+    r = CliRunner().invoke(main, ["view", str(run_dir), "--port", "70000"])
+    assert r.exit_code == 2 and "1..65535" in r.output
+    r = CliRunner().invoke(main, ["image", str(tmp_path / "x.npy"), "--view", "--no-rrd"])
+    assert r.exit_code == 2 and "--no-rrd" in r.output
+
+
+# colours the recording draws (afmscan.viz.rerun_recording / rerun_blueprint) and viridis' ends
+VIRIDIS_TOP, VIRIDIS_BOTTOM = (253, 231, 37), (68, 1, 84)
+POSITION_BLUE, ERROR_ORANGE, SCAN_GREEN = (80, 160, 255), (255, 150, 60), (60, 200, 90)
+
+
+def _count(img, rgb, tol=40):
+    return int((np.abs(img[..., :3].astype(int) - np.array(rgb)).max(axis=-1) <= tol).sum())
+
+
+def _panels_drawn(img):
+    """Counts of each expected colour in the half of the page where it belongs (below the top bar)."""
+    w = img.shape[1]
+    img = img[40:]
+    left, right = img[:, : w // 2], img[:, w // 2:]
+    return {"viridis top (images)": _count(left, VIRIDIS_TOP), "viridis bottom (images)": _count(left, VIRIDIS_BOTTOM),
+            "position (series)": _count(right, POSITION_BLUE), "error (series)": _count(right, ERROR_ORANGE),
+            "scan state (timeline)": _count(right, SCAN_GREEN)}
+
+
+def test_view_draws_the_panels_in_a_browser(server, tmp_path):
+    chromium = _chromium()
+    if chromium is None:
+        pytest.skip("chromium is not installed (apt-get install -y chromium; .ci/run does it)")
+    sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed (pip install -e '.[test]')")
+    from PIL import Image
+
+    _, url, _ = server
+    need = {"viridis top (images)": 5000, "viridis bottom (images)": 5000, "position (series)": 300,
+            "error (series)": 300, "scan state (timeline)": 500}
+    shot = tmp_path / "viewer.png"
+    with sync_api.sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=chromium, args=CHROMIUM_ARGS)
+        try:
+            page = browser.new_page(viewport={"width": 1280, "height": 800})
+            page.goto(url)
+            blank = np.asarray(Image.open(io.BytesIO(page.screenshot(timeout=60_000))).convert("RGB"))
+            t0, counts = time.monotonic(), {}
+            # poll: done as soon as everything is drawn (about 30-50 s; the long deadline is for a loaded machine)
+            while time.monotonic() - t0 < 150:
+                page.wait_for_timeout(5000)
+                page.screenshot(path=str(shot), timeout=60_000)
+                counts = _panels_drawn(np.asarray(Image.open(shot).convert("RGB")))
+                print(f"viewer after {time.monotonic() - t0:.0f} s: {counts}")
+                if all(counts[k] >= v for k, v in need.items()):
+                    break
+        finally:
+            browser.close()
+    assert all(counts[k] >= v for k, v in need.items()), (counts, need, str(shot))
+    before = _panels_drawn(blank)                                # the page before the viewer drew anything
+    assert not all(before[k] >= v for k, v in need.items()), before
