@@ -5,17 +5,19 @@ by playwright with SwiftShader for WebGL) and checks the screenshot: the image p
 show the viridis colours of the specimen, the time series their line colours and the
 state timeline its lanes; a viewer that draws nothing (still loading, no data, a broken
 blueprint) has none of them. It skips, saying why, where chromium or playwright is
-missing; ``.ci/run`` installs both.
+missing, unless ``AFMSCAN_REQUIRE_BROWSER`` is set (``.ci/run`` installs both and sets it).
 """
 
 import io
 import os
 import pathlib
+import queue
 import shutil
 import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
@@ -54,15 +56,31 @@ def run_dir(tmp_path_factory):
     return out
 
 
+def _lines_until_url(proc, timeout_s=120):
+    """stdout lines up to the viewer's URL line (printed once both ports accept connections)."""
+    lines, q = [], queue.Queue()
+    threading.Thread(target=lambda: [q.put(ln) for ln in iter(proc.stdout.readline, "")] + [q.put(None)],
+                     daemon=True).start()
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            line = q.get(timeout=1)
+        except queue.Empty:
+            continue
+        if line is None:
+            break
+        lines.append(line)
+        if "http://" in line:
+            return lines, line.split(": ", 1)[1].split()[0]
+    os.killpg(proc.pid, signal.SIGKILL)
+    raise AssertionError(f"no URL from afmscan within {timeout_s} s: {lines} {proc.stderr.read()}")
+
+
 def _start_view(target, port):
     cmd = [sys.executable, "-c", "from afmscan.cli import main; main()", "view", str(target), "--no-browser",
            "--port", str(port)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    line = proc.stdout.readline()            # the URL line, printed once both ports accept connections
-    if "http://" not in line:
-        proc.kill()
-        raise AssertionError(f"no URL from afmscan view: {line!r} {proc.stderr.read()}")
-    return proc, line.split(": ", 1)[1].split()[0]
+    return proc, _lines_until_url(proc, 60)[1]
 
 
 def _stop(proc):
@@ -116,6 +134,24 @@ def test_view_stops_cleanly_on_sigterm_and_ctrl_c(run_dir):
             assert not pathlib.Path(f"/proc/{pid}").exists() or _zombie(pid), pid
 
 
+def test_image_view_serves_after_the_run(tmp_path, run_dir):
+    spec = run_dir.parent / "holes.npy"
+    port = _free_port()
+    cmd = [sys.executable, "-c", "from afmscan.cli import main; main()", "image", str(spec), "--size", "1um",
+           "--fraction", "0.2", "--out", str(tmp_path / "run"), "--no-progress", "--no-raster", "--view",
+           "--view-port", str(port), "--no-browser"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        lines, url = _lines_until_url(proc)                           # the run's summary, then the viewer's URL
+        assert "PSNR" in "".join(lines) and url.startswith(f"http://127.0.0.1:{port}/"), lines
+        assert (tmp_path / "run" / "run.rrd").is_file()              # the run's files are complete first
+        socks = _listening(proc.pid)
+        assert port in {p for _, p in socks} and all(ip == "127.0.0.1" for ip, _ in socks), socks
+    finally:
+        _stop(proc)
+    assert proc.returncode == 0
+
+
 def _zombie(pid):
     try:
         return pathlib.Path(f"/proc/{pid}/stat").read_text().split()[2] == "Z"
@@ -162,11 +198,20 @@ def _panels_drawn(img):
             "scan state (timeline)": _count(right, SCAN_GREEN)}
 
 
+def _skip_or_fail(reason):
+    if os.environ.get("AFMSCAN_REQUIRE_BROWSER"):          # set by .ci/run: CI must really run it
+        pytest.fail(reason + " and AFMSCAN_REQUIRE_BROWSER is set")
+    pytest.skip(reason)
+
+
 def test_view_draws_the_panels_in_a_browser(server, tmp_path):
     chromium = _chromium()
     if chromium is None:
-        pytest.skip("chromium is not installed (apt-get install -y chromium; .ci/run does it)")
-    sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed (pip install -e '.[test]')")
+        _skip_or_fail("chromium is not installed (apt-get install -y chromium; .ci/run does it)")
+    try:
+        from playwright import sync_api
+    except ImportError:
+        _skip_or_fail("playwright is not installed (pip install -e '.[test]')")
     from PIL import Image
 
     _, url, _ = server

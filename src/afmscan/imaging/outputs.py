@@ -40,7 +40,7 @@ def _panel_notes(report):
     notes = {"reconstruction": f"{rc['method']}, PSNR {rc['psnr_db']:.1f} dB"}
     et = report.get("equal_time_raster")
     if et:
-        notes["raster"] = f"{et['line_rate_Hz']:.3g} Hz, PSNR {et['psnr_db']:.1f} dB"
+        notes["raster"] = f"PSNR {et['psnr_db']:.1f} dB"
     return notes
 
 

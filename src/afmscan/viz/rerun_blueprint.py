@@ -128,7 +128,8 @@ def run_blueprint(titles, shape, has_raster=True, has_samples=True, window_s=0.1
             series(a, "du", f"{a}: slew Δu per sample, bound ±Δu_max (V)"),
         ))
     state = rrb.StateTimelineView(
-        origin=ENTITY["state"], name="scan state (move, engage, prescan, scan, tip-up)",
+        origin=ENTITY["state"].rsplit("/", 1)[0], contents=ENTITY["state"],
+        name="scan state (move, engage, prescan, scan, tip-up)",
         time_view=rrb.TimeAxis(view_range=rrb.TimeRange(start=win.range.start, end=win.range.end)))
     right = rrb.Vertical(state, rrb.Horizontal(*axes), row_shares=[1, 9])
     return rrb.Blueprint(

@@ -122,14 +122,14 @@ def write_recording(path, specimen_z_m, plan, scan, reconstruction_m, report_md,
     du_max_V : float, optional
         Slew bound drawn on the Δu series.
     sensor_m_per_V : float
-        To show the disturbance estimate in metres.
+        To show the disturbance estimate (sensor volts) in nm.
     recording_id : str, optional
         Reproducible id (e.g. from the seed).
     max_points : int
         Largest number of samples per time series (see the module docstring).
     state_names : sequence of str, optional
-        Name of each state code (default ``afmscan.sim.scan.STATES``' order: move,
-        engage, prescan, scan, tipup, given by the caller).
+        Name of each state code (the caller passes ``afmscan.sim.scan.STATES``; default the
+        codes as text). The states named ``move`` and ``engage`` are kept densest.
     titles : dict, optional
         Extra text for the image panels' titles (``reconstruction``, ``raster``), e.g. their
         PSNR.
@@ -144,14 +144,14 @@ def write_recording(path, specimen_z_m, plan, scan, reconstruction_m, report_md,
     return path
 
 
-def _titles(extra, lo, hi, n_samples):
+def _titles(extra, lo, hi):
     scale = f"viridis {lo:+.1f} … {hi:+.1f} nm"
     return {
         "replay": "replay: tip, measured pixels, plan",
         "specimen": f"specimen · {scale}",
         "reconstruction": "reconstruction" + (f" · {extra['reconstruction']}" if "reconstruction" in extra else ""),
         "raster": "equal-time raster" + (f" · {extra['raster']}" if "raster" in extra else ""),
-        "error": f"|reconstruction − specimen| · 0 … {hi - lo:.1f} nm",
+        "error": f"|recon − specimen| · 0 … {hi - lo:.1f} nm",
     }
 
 
@@ -166,7 +166,7 @@ def _record(tmp, specimen_z_m, plan, scan, reconstruction_m, report_md, raster_m
     s = scan.samples
     n_samples = len(s["row"])
     rec = rr.RecordingStream("afmscan", recording_id=recording_id or "afmscan-run")
-    rec.save(tmp, default_blueprint=run_blueprint(_titles(extra, lo, hi, n_samples), z.shape, raster_m is not None,
+    rec.save(tmp, default_blueprint=run_blueprint(_titles(extra, lo, hi), z.shape, raster_m is not None,
                                                   n_samples > 0, window_s, trail_s))
 
     # -- the images: one colormap, one value range
