@@ -16,7 +16,7 @@ from .options import frequency, json_option, load_stage, model_option, mpc_confi
               help="Timed closed-loop blocks of --block samples.")
 @click.option("--block", type=int, default=1000, show_default=True)
 @click.option("--cvxpy-qps", type=int, default=200, show_default=True, help="QPs solved by CVXPY.")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
 @json_option
 def bench_control_cmd(model_path, blocks, block, cvxpy_qps, seed, as_json):
     """Closed-loop sample cost; FGM against DAQP, OSQP and CVXPY on the same QPs."""
@@ -51,7 +51,7 @@ def bench_control_cmd(model_path, blocks, block, cvxpy_qps, seed, as_json):
 @click.option("--pattern", type=click.Choice(["random", "mupath", "lines"]), default="mupath", show_default=True)
 @click.option("--fraction", type=float, default=0.1, show_default=True)
 @click.option("--line-rate", default="1Hz", callback=frequency, show_default=True)
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
 @json_option
 def bench_scan_cmd(model_path, pattern, fraction, line_rate, seed, as_json):
     """The hardware μ-path case (512 px, 5 um, 10 %, 1 Hz): breakdown, speed-up, wall time."""
@@ -88,7 +88,7 @@ def bench_scan_cmd(model_path, pattern, fraction, line_rate, seed, as_json):
               help="dask scheduler ADDRESS, or 'synchronous' to run in this process "
                    "(default: a local cluster of --workers processes, 1 thread each).")
 @click.option("--workers", type=int, default=2, show_default=True)
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
 @click.option("--force", is_flag=True, help="Overwrite existing result files in --out.")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary and rows as JSON.")
 def bench_recon_cmd(images, fractions, patterns, methods, sizes, mupath_px, out_dir, scheduler, workers,
@@ -133,7 +133,7 @@ def bench_recon_cmd(images, fractions, patterns, methods, sizes, mupath_px, out_
 @model_option
 @mpc_options
 @click.option("--no-margins", is_flag=True, help="Skip the mismatch-margin search.")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
 @json_option
 def bench_faults_cmd(model_path, horizon, weighting, gamma, j_max, no_margins, seed, as_json):
     """Faults in the simulated hardware, and the model mismatch the MPC tolerates."""
@@ -158,3 +158,39 @@ def bench_faults_cmd(model_path, horizon, weighting, gamma, j_max, no_margins, s
         click.echo(f"tolerated: gain {mg['gain_error']['down']:+.0%} .. {mg['gain_error']['up']:+.0%}, "
                    f"resonances {mg['resonance_shift']['down']:+.0%} .. {mg['resonance_shift']['up']:+.0%}, "
                    f"extra delay up to {mg['extra_delay_samples']} samples")
+
+
+@bench.command("export")
+@model_option
+@mpc_options
+@click.option("--rounds", type=int, default=5, show_default=True, help="Repeated measurements (medians).")
+@click.option("--repeat", type=int, default=40, show_default=True, help="Passes over the logged samples per timing.")
+@json_option
+def bench_export_cmd(model_path, horizon, weighting, gamma, j_max, rounds, repeat, as_json):
+    """The exported C controller (float, Q3.28) against afmscan's numba kernels: errors and time per call."""
+    from .._shared.validate import check_int
+    from ..bench.export_bench import bench_export
+    from ..control import design_controller
+
+    check_int(rounds, "--rounds", minimum=1, maximum=100)
+    check_int(repeat, "--repeat", minimum=1, maximum=10_000)
+    ctrl = design_controller(load_stage(model_path), mpc_config(horizon, weighting, gamma, j_max))
+    r = bench_export(ctrl, rounds, repeat, progress=lambda msg: click.echo(f"bench export: {msg}", err=True))
+    if as_json:
+        print_json(r)
+        return
+    ops = r["operations"]
+    click.echo(f"multiply-adds per sample: {ops['total']} (estimator {ops['estimator']}, error state "
+               f"{ops['error_state']}, FGM {ops['fgm']} at J = {ops['J_max']}; the dense MIMO FGM would need "
+               f"{ops['fgm_dense_mimo']})")
+    for key in ("float", "Q3.28"):
+        c, t = r[key]["checks"], r[key]["timing_median"]
+        click.echo(f"{key}: " + ", ".join(f"{k} {v:.3g}" for k, v in c.items()
+                                          if isinstance(v, (int, float)) and ("error" in k or "mismatch" in k)))
+        click.echo(f"  C FGM {t['c_fgm_us']:.2f} us vs numba {t['numba_fgm_batch_us']:.2f} us "
+                   f"(x{t['fgm_ratio_c_over_numba']:.2f}); C step {t['c_step_us']:.2f} us vs numba closed-loop "
+                   f"sample {t['numba_closed_loop_sample_us']:.2f} us (x{t['step_ratio_c_over_numba_loop']:.2f}); "
+                   f"-O3 -march=native: FGM {r[key]['native_us']['fgm']:.2f} us, step {r[key]['native_us']['step']:.2f} us")
+        ins = r[key].get("instructions_per_call_O2")
+        if ins:
+            click.echo(f"  instructions per call (-O2, callgrind): FGM {ins['fgm']:.0f}, step {ins['step']:.0f}")

@@ -46,7 +46,7 @@ def _input_state_weight(text):
               help="Exact closed loop: DAQP every sample, or the numba loop with FGM J = 1000.")
 @click.option("--precondition", "precond", type=click.Choice(["sdp", "jacobi", "ruiz", "axis", "none"]),
               default="sdp", show_default=True, help="Diagonal preconditioner whose kappa is reported.")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
 @model_option
 @click.option("--out", type=click.Path(file_okay=False), default=None,
               help="Directory for tune-<weighting>.json, .md and .csv (Table I).")
@@ -68,7 +68,7 @@ def tune_cmd(horizons, weights, weighting, zeta, freq_scale, input_state_weight,
     from .._shared.errors import InputError
     from .._shared.fileio import check_output
     from ..studies.sweeps import SweepRunner
-    from ..studies.tables import table_markdown, write_table_files
+    from ..studies.tables import check_table_outputs, table_markdown, write_table_files
     from ..studies.tuning import run_tune
 
     hs = number_list(horizons, int, "--horizons")
@@ -78,6 +78,8 @@ def tune_cmd(horizons, weights, weighting, zeta, freq_scale, input_state_weight,
     isw = _input_state_weight(input_state_weight)
     if plot:
         check_output(plot, overwrite=force, name="--plot")
+    if out:
+        check_table_outputs(out, weighting, overwrite=force)
     model = load_stage(model_path)
     runner = SweepRunner(cache_dir, scheduler, n_workers=workers, progress=not quiet, use_cache=not no_cache)
     res = run_tune(model, hs, gs, weighting, zeta, freq_scale, isw, runner, amplitude_m=amplitude,
@@ -137,7 +139,7 @@ def tune_cmd(horizons, weights, weighting, zeta, freq_scale, input_state_weight,
               help="Cycles of pipeline overhead per sequential MAC pass.")
 @click.option("--io-time", default="0us", callback=time, show_default=True,
               help="Converter/I/O time that the 40 us sample must also hold.")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
 @model_option
 @click.option("--plot", type=click.Path(dir_okay=False), default=None, help="Fig. 4 style figure.")
 @force_option
