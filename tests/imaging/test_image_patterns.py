@@ -55,7 +55,8 @@ def test_path_run_records_the_path(tmp_path):
     rep = json.loads(r.output)
     assert rep["path"]["duration_s"] == pytest.approx(0.3, abs=1e-4)
     paths = set(RrdReader(str(out / "run.rrd")).stream().collect().schema().entity_paths())
-    for p in ("/specimen/actual", "/stage/x/setpoint", "/stage/y/position", "/images/raster"):
+    for p in ("/scan/plan/path", "/scan/trail", "/stage/x/position/setpoint", "/stage/y/position/position",
+              "/images/raster"):
         assert p in paths, p
     assert "continuous path" in (out / "report.md").read_text()
 
