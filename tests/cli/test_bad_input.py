@@ -128,7 +128,6 @@ def _png_bomb(tmp, colour=True):
 def _tiff_bomb(tmp, inflate=1 << 31):
     """A 2 MB TIFF whose one deflate strip inflates to 2 GB; its header needs 8 KB (64 x 64 uint16)."""
     import struct
-    import zlib
 
     import tifffile
 
@@ -251,8 +250,17 @@ CASES = [
     ("negative size", lambda t: ["image", str(_good(t)), "--size", "-5um", "--out", str(t / "o")], "size"),
     ("zero size", lambda t: ["plan", "--size", "0um"], "size"),
     ("unknown unit", lambda t: ["image", str(_good(t)), "--size", "5parsec", "--out", str(t / "o")], "parsec"),
-    ("unknown pattern", lambda t: ["image", str(_good(t)), "--pattern", "spiral", "--out", str(t / "o")], "spiral"),
+    ("unknown pattern", lambda t: ["image", str(_good(t)), "--pattern", "hilbert", "--out", str(t / "o")], "hilbert"),
     ("unknown method", lambda t: ["image", str(_good(t)), "--recon", "magic", "--out", str(t / "o")], "magic"),
+    ("fraction a path cannot reach", lambda t: ["image", str(_good(t)), "--pattern", "spiral", "--fraction", "0.9",
+                                                "--out", str(t / "o")], "at most"),
+    # 50 um over 32 px: the stage's 17.5 mm/s comes before the 2-pixels-per-sample sampling limit
+    ("path faster than the stage", lambda t: ["image", str(_good(t)), "--size", "50um", "--pattern", "lissajous",
+                                              "--line-rate", "500Hz", "--out", str(t / "o")], "faster than the stage"),
+    ("frame time of a target pattern", lambda t: ["image", str(_good(t)), "--pattern", "random", "--frame-time",
+                                                  "2s", "--out", str(t / "o")], "frame-time"),
+    ("compare: unknown pattern", lambda t: ["compare", str(_good(t)), "--patterns", "spiral,hilbert", "--out",
+                                            str(t / "o"), "--scheduler", "synchronous"], "hilbert"),
     ("bad shape", lambda t: ["plan", "--shape", "axb"], "shape"),
     ("model of wrong dimensions", lambda t: ["step", "--model", str(_bad_model(t, "dims"))], "expected A"),
     ("unstable model", lambda t: ["step", "--model", str(_bad_model(t, "unstable"))], "unstable"),

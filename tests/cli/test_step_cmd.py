@@ -46,6 +46,7 @@ def test_tuning_option_everywhere_and_bad_names(tmp_path):
     r = CliRunner().invoke(main, ["step", "--tuning", "fast"])
     assert r.exit_code == 2 and "unknown tuning 'fast'" in r.output and "paper-contrast" in r.output
     for cmd in (["plan", "--shape", "32x32"], ["scan", "--specimen", "x.npy"], ["image", "x.png"],
+                ["compare", "x.png", "--out", "c"],
                 ["bench", "control"], ["bench", "scan"], ["bench", "faults"]):
         r = CliRunner().invoke(main, cmd + ["--tuning", "fast"])
         assert r.exit_code == 2, (cmd, r.output)

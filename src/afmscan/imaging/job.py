@@ -19,9 +19,9 @@ def default_out_dir(specimen_path):
 
 
 def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, pattern="mupath", fraction=0.1,
-               controller="mpc", recon=None, line_rate_Hz=1.0, seed=0, shape=None, model=None,
+               controller="mpc", recon=None, line_rate_Hz=1.0, frame_time_s=None, seed=0, shape=None, model=None,
                equal_time_raster=True, levelling="plane", rrd=True, rrd_path=None, force=False, spawn=False,
-               progress=False, channel=None, mpc=None):
+               progress=False, channel=None, view=False, view_port=None, mpc=None):
     """Image the specimen in a file and write the run's folder.
 
     Every argument is checked, and every output path, before the specimen is read or
@@ -40,6 +40,10 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
         Channel of the file (default: its height channel).
     recon : str, optional
         Reconstruction method (default: the library's).
+    view, view_port :
+        The caller will show the recording in the web viewer afterwards
+        (:func:`afmscan.viz.rerun_server.view_recording`): checked here, before the run, that
+        a recording is written and that the port is free.
     mpc : MPCConfig, optional
         The controller's tuning (default: the library's default tuning).
 
@@ -56,13 +60,24 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
 
     if out_dir is not None and not str(out_dir).strip():
         raise InputError("--out is empty; give a folder name (or leave --out out for afmscan-out/<name>/)")
+    from ..plan.planner import PATTERNS
+
     recon = recon or DEFAULT_METHOD
     get_method(recon)                                   # fail early on a bad name
+    if pattern not in PATTERNS:
+        raise InputError(f"unknown pattern {pattern!r}; use one of {', '.join(PATTERNS)}")
     if pattern != "raster":
         check_fraction(fraction, "--fraction")
+    if view:
+        from ..viz.rerun_server import check_port
+
+        if not rrd:
+            raise InputError("--view shows the Rerun recording: drop --no-rrd")
+        check_port(view_port, "--view-port")
     out_dir = check_outputs(out_dir or default_out_dir(specimen_path), rrd_path, force)
     spec = read_specimen(specimen_path, size_m=size_m, z_range_m=z_range_m, channel=channel)
     run = image_specimen(spec, pattern, fraction, controller, recon, line_rate_Hz, seed, shape, model,
-                         mpc=mpc, equal_time_raster=equal_time_raster, levelling=levelling, progress=progress)
+                         mpc=mpc, equal_time_raster=equal_time_raster, levelling=levelling, progress=progress,
+                         frame_time_s=frame_time_s)
     written = write_outputs(run, out_dir, rrd=rrd, rrd_path=rrd_path, force=force, spawn=spawn)
     return run, written, out_dir

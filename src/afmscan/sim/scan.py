@@ -35,7 +35,7 @@ from ..stage.disturbance_stream import DisturbanceStream
 from .packing import initial_state, pack_loop
 from .z_feedback import z_follow
 
-__all__ = ["ScanTiming", "ScanResult", "simulate_scan", "STATES"]
+__all__ = ["ScanTiming", "ScanResult", "simulate_scan", "check_reach", "STATES"]
 
 STATES = ("move", "engage", "prescan", "scan", "tipup")
 
@@ -103,9 +103,13 @@ class ScanResult:
         Duration of each move.
     trajectory : dict of ndarray
         Decimated: ``t_s``, ``setpoint_m`` (n, 2), ``position_m`` (measured), ``u_V``,
-        ``du_V``, ``dhat_V``, ``active``.
+        ``du_V``, ``dhat_V``, ``active``, ``state`` (int8 index into :data:`STATES` of the
+        instrument's state at each sample).
     stats : dict
-        Controller statistics (constraint active fraction, FGM iterations, samples).
+        Controller statistics (constraint active fraction, FGM iterations, samples) and
+        ``tracking_error_rms_m`` / ``tracking_error_max_m``: setpoint minus measured
+        position (2-D norm) over the recorded samples (scans of μ-paths and lines, point
+        dwells).
     """
 
     samples: dict = field(repr=False)
@@ -116,11 +120,25 @@ class ScanResult:
     stats: dict
 
 
+def check_reach(model, size_m):
+    """Refuse an image larger than the stage can reach about its centre (``u_max`` through the DC gain)."""
+    reach = model.u_max_V * min(abs(g) for g in model.dc_gains().values()) * model.sensor_m_per_V
+    if max(size_m) > 2 * reach:
+        raise InputError(f"the image ({max(size_m) * 1e6:g} um) is larger than the stage's "
+                         f"reachable travel ({2 * reach * 1e6:.1f} um, +-{reach * 1e6:.1f} um about its centre)")
+    return reach
+
+
 def _bin_pixels(rows_meas, cols_meas, rows_true, cols_true, heights, t, shape):
     """Average a μ-path's samples per pixel of their measured position."""
     h, w = shape
-    ri = np.clip(np.rint(rows_meas).astype(np.int64), 0, h - 1)
-    ci = np.clip(np.rint(cols_meas).astype(np.int64), 0, w - 1)
+    # samples the sensor placed outside the grid (an overshoot past the image's edge) are not kept
+    inside = (rows_meas >= -0.5) & (rows_meas < h - 0.5) & (cols_meas >= -0.5) & (cols_meas < w - 0.5)
+    if not inside.all():
+        rows_meas, cols_meas, rows_true, cols_true, heights, t = (
+            v[inside] for v in (rows_meas, cols_meas, rows_true, cols_true, heights, t))
+    ri = np.rint(rows_meas).astype(np.int64)
+    ci = np.rint(cols_meas).astype(np.int64)
     key = ri * w + ci
     uniq, inv, counts = np.unique(key, return_inverse=True, return_counts=True)
 
@@ -168,10 +186,7 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
     dy, dx = plan.pixel_size_m
     # the scan is centred on the stage's rest position, as an AFM centres its scan field
     centre = plan.centre_m
-    reach = model.u_max_V * min(model.dc_gains().values()) * m_per_V
-    if max(plan.size_m) > 2 * reach:
-        raise InputError(f"the image ({max(plan.size_m) * 1e6:g} um) is larger than the stage's "
-                         f"reachable travel ({2 * reach * 1e6:.1f} um, +-{reach * 1e6:.1f} um about its centre)")
+    check_reach(model, plan.size_m)
     from .sim_budget import check_line_rate, check_scan_budget, scan_sample_counts, seconds_per_sample
 
     check_line_rate(tm.line_rate_Hz, plan.shape[1], Ts)
@@ -197,13 +212,16 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
     n_est = max(1, plan.n_targets) * (300 + n_engage + n_pre + n_tipup) + int(
         np.sum(plan.segments[:, 2] - 1) * dx / speed / Ts)
     dec = int(decimate) if decimate else max(1, n_est // 200_000)
-    traj = {k: [] for k in ("t_s", "setpoint_m", "position_m", "u_V", "du_V", "dhat_V", "active")}
+    traj = {k: [] for k in ("t_s", "setpoint_m", "position_m", "u_V", "du_V", "dhat_V", "active", "state")}
+    code = {s: np.int8(i) for i, s in enumerate(STATES)}
     totals = {"active": 0, "iters": 0, "samples": 0}
     k_abs = 0
 
-    def run(r_m, stop=False):
+    def run(r_m, phase, stop=False):
+        """Run the loop on ``r_m``; ``phase`` is a STATES name or one int8 code per sample."""
         nonlocal k_abs
         n = len(r_m)
+        st = np.broadcast_to(code[phase] if isinstance(phase, str) else np.asarray(phase, np.int8), (n,))
         drift, noise = stream.peek(n)
         logs = run_arrays(arrays, state, (r_m - centre) / m_per_V, drift, noise,
                           stop_bound_V=bound_V if stop else None,
@@ -217,6 +235,7 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
         traj["position_m"].append(logs["y"][sel] * m_per_V + centre)
         for key, src in (("u_V", "u"), ("du_V", "du"), ("dhat_V", "dhat"), ("active", "active")):
             traj[key].append(logs[src][sel])
+        traj["state"].append(st[:nd][sel])
         totals["active"] += int(logs["active"].any(axis=1).sum())
         totals["iters"] += int(logs["iters"].sum())
         totals["samples"] += nd
@@ -230,6 +249,15 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
         hgt = z_follow(hgt, Ts, tm.z_bandwidth_Hz)
         return hgt + rng_h.standard_normal(len(hgt)) * tm.height_noise_m_rms, rows, cols
 
+    err = {"sum2": 0.0, "max": 0.0, "n": 0}
+
+    def track(r_m, y_m):
+        """Tracking error (setpoint minus measured position, both axes) of recorded samples."""
+        e = np.hypot(*(r_m[:len(y_m)] - y_m).T)
+        err["sum2"] += float(e @ e)
+        err["max"] = max(err["max"], float(e.max()) if len(e) else 0.0)
+        err["n"] += len(e)
+
     bar = None
     if progress:
         from tqdm import tqdm
@@ -237,7 +265,7 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
     for i in range(plan.n_targets):
         row, c0, length = (int(v) for v in plan.segments[i])
         start, end = starts[i], ends[i]
-        logs, _ = run(np.tile(start, (n_timeout, 1)), stop=True)
+        logs, _ = run(np.tile(start, (n_timeout, 1)), "move", stop=True)
         nd = logs["n_done"]
         counts["move"] += nd
         move_times.append(nd * Ts)
@@ -247,13 +275,16 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
         counts["prescan"] += n_pre
         is_point = length == 1
         n_hold = n_engage + n_pre + (tm.point_dwell_samples if is_point else 0)
-        logs, t = run(np.tile(start, (n_hold, 1)))
+        hold_states = np.repeat([code["engage"], code["prescan"], code["scan"]],
+                                [n_engage, n_pre, n_hold - n_engage - n_pre])
+        logs, t = run(np.tile(start, (n_hold, 1)), hold_states)
         if is_point:
             counts["scan"] += tm.point_dwell_samples
             meas = slice(n_hold - tm.point_dwell_samples, n_hold)
             if settled:
                 hgt, rr, cc = heights(logs["y_true"][meas])
                 ym = logs["y"][meas] * m_per_V + centre
+                track(np.tile(start, (len(ym), 1)), ym)
                 for key, val in (("row", ym[:, 1].mean() / dy), ("col", ym[:, 0].mean() / dx),
                                  ("true_row", rr.mean()), ("true_col", cc.mean()),
                                  ("planned_row", float(row)), ("planned_col", float(c0)),
@@ -262,11 +293,12 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
         else:
             n_scan = max(2, int(np.ceil((end[0] - start[0]) / speed / Ts)) + 1)
             ramp = np.column_stack([np.linspace(start[0], end[0], n_scan), np.full(n_scan, start[1])])
-            logs, t = run(ramp)
+            logs, t = run(ramp, "scan")
             counts["scan"] += n_scan
             if settled:
                 hgt, rr, cc = heights(logs["y_true"])
                 ym = logs["y"] * m_per_V + centre
+                track(ramp, ym)
                 b = _bin_pixels(ym[:, 1] / dy, ym[:, 0] / dx, rr, cc, hgt, t, plan.shape)
                 n_px = len(b["row"])
                 for key in ("row", "col", "true_row", "true_col", "height_m", "t_s"):
@@ -275,7 +307,7 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
                 samples["planned_col"].append(b["pixel_col"].astype(float))
                 samples["target"].append(np.full(n_px, i))
             start = end
-        logs, _ = run(np.tile(start, (n_tipup, 1)))
+        logs, _ = run(np.tile(start, (n_tipup, 1)), "tipup")
         counts["tipup"] += n_tipup
         if not settled:
             lost.append(i)
@@ -288,6 +320,7 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
     times = {k: counts[k] * Ts for k in STATES}
     times["total"] = sum(times.values())
     trajectory = {k: (np.concatenate(v) if v else np.zeros(0)) for k, v in traj.items()}
+    trajectory["state"] = trajectory["state"].astype(np.int8)
     stats = {
         "controller": kind,
         "samples": totals["samples"],
@@ -298,5 +331,7 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
         "move_time_median_s": float(np.median(move_times)) if move_times else 0.0,
         "move_time_max_s": float(np.max(move_times)) if move_times else 0.0,
         "trajectory_decimation": dec,
+        "tracking_error_rms_m": float(np.sqrt(err["sum2"] / err["n"])) if err["n"] else 0.0,
+        "tracking_error_max_m": err["max"],
     }
     return ScanResult(out, times, np.array(lost, np.int64), np.array(move_times), trajectory, stats)
