@@ -108,3 +108,41 @@ def test_atomic_dir_over_a_symlinked_folder_keeps_the_target(tmp_path):
     assert not os.path.islink(tmp_path / "link") and os.listdir(tmp_path / "link") == ["new"]
     assert os.listdir(real) == ["kept"]
     assert sorted(os.listdir(tmp_path)) == ["link", "real"]       # no .old-* left behind
+
+
+@pytest.mark.parametrize("kind", ["dir", "file", "path"])
+def test_a_signal_the_moment_the_temporary_appears_leaves_nothing(tmp_path, monkeypatch, kind):
+    """SIGTERM (an exception in the CLI) landing right after mkdtemp/mkstemp made the temporary,
+    before the writer holds its name, still removes it (it leaked under load before)."""
+    import signal
+    import tempfile
+
+    from afmscan._shared import fileio
+
+    name = {"dir": "mkdtemp", "file": "mkstemp", "path": "mkdtemp"}[kind]
+    real = getattr(tempfile, name)
+
+    def make_then_signal(*a, **k):
+        made = real(*a, **k)
+        os.kill(os.getpid(), signal.SIGTERM)           # arrives before the caller has the name
+        return made
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, handler)
+    monkeypatch.setattr(fileio.tempfile, name, make_then_signal)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            if kind == "dir":
+                with fileio.atomic_dir(tmp_path / "out"):
+                    pass
+            elif kind == "file":
+                with fileio.atomic_open(tmp_path / "out.txt", "w") as fh:
+                    fh.write("x")
+            else:
+                with fileio.atomic_path(tmp_path / "out.bin") as p:
+                    open(p, "wb").close()
+    finally:
+        signal.signal(signal.SIGTERM, old)
+    assert list(tmp_path.iterdir()) == []

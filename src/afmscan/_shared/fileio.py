@@ -20,13 +20,36 @@ import contextlib
 import errno
 import os
 import shutil
+import signal
 import tempfile
+import threading
 from pathlib import Path
 
 from .errors import InputError
 
 __all__ = ["OutputExistsError", "OutputFolderError", "check_output", "atomic_open", "atomic_path", "atomic_dir",
            "write_bytes", "write_text"]
+
+
+@contextlib.contextmanager
+def _signals_deferred():
+    """Hold SIGINT and SIGTERM back while a temporary is created and its name bound.
+
+    The CLI turns both into exceptions; one landing after ``mkdtemp``/``mkstemp`` made the
+    temporary but before the caller holds its name would leak it (seen under load: SIGTERM
+    sent the moment the folder appeared). Blocked here, a pending signal is delivered when the
+    block ends, by which time the caller's cleanup knows the name. A no-op off the main thread
+    and where ``pthread_sigmask`` does not exist.
+    """
+    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    sigs = {signal.SIGINT, signal.SIGTERM}
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 class OutputExistsError(InputError, FileExistsError):
@@ -143,8 +166,10 @@ def atomic_open(path, mode="wb", *, overwrite=False, encoding=None, newline=None
         raise ValueError(f"atomic_open writes with mode 'w' or 'wb', not {mode!r}")
     p = check_output(path, overwrite=overwrite)
     parent = p.parent if str(p.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=parent)
+    tmp = None
     try:
+        with _signals_deferred():
+            fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=parent)
         kw = {} if mode == "wb" else {"encoding": encoding or "utf-8", "newline": newline}
         with os.fdopen(fd, mode, **kw) as fh:
             yield fh
@@ -154,8 +179,9 @@ def atomic_open(path, mode="wb", *, overwrite=False, encoding=None, newline=None
         _publish_file(tmp, p, overwrite)
         _fsync_dir(parent)
     except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
+        if tmp is not None:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
         raise
 
 
@@ -169,9 +195,11 @@ def atomic_path(path, *, overwrite=False):
     """
     p = check_output(path, overwrite=overwrite)
     parent = p.parent if str(p.parent) else Path(".")
-    tmpdir = tempfile.mkdtemp(prefix=f".{p.name}.", suffix=".tmp", dir=parent)
-    tmp = os.path.join(tmpdir, p.name)
+    tmpdir = None
     try:
+        with _signals_deferred():
+            tmpdir = tempfile.mkdtemp(prefix=f".{p.name}.", suffix=".tmp", dir=parent)
+        tmp = os.path.join(tmpdir, p.name)
         yield tmp
         if not os.path.isfile(tmp) or os.path.islink(tmp):
             raise OSError(errno.ENOENT, "the writer produced no file", tmp)
@@ -181,7 +209,8 @@ def atomic_path(path, *, overwrite=False):
         _publish_file(tmp, p, overwrite)
         _fsync_dir(parent)
     finally:
-        shutil.rmtree(tmpdir, ignore_errors=True)
+        if tmpdir is not None:
+            shutil.rmtree(tmpdir, ignore_errors=True)
 
 
 @contextlib.contextmanager
@@ -200,8 +229,10 @@ def atomic_dir(path, *, overwrite=False):
     """
     p = check_output(path, overwrite=overwrite, kind="folder")
     p = Path(os.path.abspath(p))
-    tmp = tempfile.mkdtemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
+    tmp = None
     try:
+        with _signals_deferred():
+            tmp = tempfile.mkdtemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
         os.chmod(tmp, 0o777 & ~_umask())
         yield tmp
         for root, _, files in os.walk(tmp):
@@ -228,7 +259,8 @@ def atomic_dir(path, *, overwrite=False):
                 raise
         _fsync_dir(p.parent)
     except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
         raise
 
 
