@@ -574,6 +574,17 @@ def test_force_over_a_symlinked_folder_leaves_no_old_folder(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["good.npy", "o", "real"]
 
 
+def _catches_sigterm(pid):
+    """Whether process ``pid`` has a handler for SIGTERM (``SigCgt`` of /proc/PID/status)."""
+    try:
+        for line in open(f"/proc/{pid}/status"):
+            if line.startswith("SigCgt:"):
+                return bool(int(line.split()[1], 16) >> 14 & 1)
+    except OSError:
+        pass
+    return False
+
+
 def test_sigterm_stops_the_run_and_leaves_nothing(tmp_path):
     import os
     import signal
@@ -588,9 +599,13 @@ def test_sigterm_stops_the_run_and_leaves_nothing(tmp_path):
                               "--shape", "96x96", "--out", str(out), "--no-progress"],
                              stderr=subprocess.PIPE, env=env)
         t0 = time.perf_counter()
+        caught = None
         while p.poll() is None and time.perf_counter() - t0 < 120:
+            if caught is None and _catches_sigterm(p.pid):
+                caught = time.perf_counter()            # the CLI's handler is in place: the run has begun
             temps = [q for q in tmp_path.iterdir() if q.name.startswith(f".o-{when}.")]
-            if (when == "writing" and temps) or (when == "simulating" and time.perf_counter() - t0 > 4):
+            if caught is not None and ((when == "writing" and temps) or
+                                       (when == "simulating" and time.perf_counter() - caught > 2)):
                 break
             time.sleep(0.005)
         assert p.poll() is None, f"the run ended before SIGTERM ({when})"

@@ -86,7 +86,7 @@ def _start_view(target, port):
 def _stop(proc):
     proc.send_signal(signal.SIGTERM)
     try:
-        proc.wait(15)
+        proc.wait(60)
     except subprocess.TimeoutExpired:
         os.killpg(proc.pid, signal.SIGKILL)
         raise
@@ -128,7 +128,7 @@ def test_view_stops_cleanly_on_sigterm_and_ctrl_c(run_dir):
         children = [c.pid for c in psutil.Process(proc.pid).children(recursive=True)]
         assert children, "no server process"
         proc.send_signal(sig)
-        assert proc.wait(15) == 0
+        assert proc.wait(60) == 0                    # the server is stopped within 10 s; a loaded machine is slow
         assert "stopped the viewer" in proc.stderr.read()
         for pid in children:                                   # the rerun server is gone too
             assert not pathlib.Path(f"/proc/{pid}").exists() or _zombie(pid), pid

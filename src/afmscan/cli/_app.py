@@ -51,9 +51,11 @@ class _Main(click.Group):
         from .._shared.errors import InputError
 
         saved_env = {k: os.environ.get(k) for k in (budget.MEMORY_ENV, budget.TIME_ENV)}
-        old = signal.getsignal(signal.SIGTERM)
+        old = (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT))
         try:
             signal.signal(signal.SIGTERM, _on_sigterm)
+            # Ctrl-C is KeyboardInterrupt even where the parent left SIGINT ignored (a background job)
+            signal.signal(signal.SIGINT, signal.default_int_handler)
         except ValueError:                  # not the main thread (e.g. a test runner's)
             old = None
         try:
@@ -79,7 +81,8 @@ class _Main(click.Group):
             sys.exit(1)
         finally:
             if old is not None:
-                signal.signal(signal.SIGTERM, old)
+                signal.signal(signal.SIGTERM, old[0])
+                signal.signal(signal.SIGINT, old[1])
             for k, v in saved_env.items():        # --max-memory/--max-time hold for this run only
                 if v is None:
                     os.environ.pop(k, None)
