@@ -40,23 +40,50 @@ def _shrink_iso(ty, tx, thr, dy, dx):
 
 
 def admm(y_idx, idx, shape, *, lam_tv, lam_dct, w, direction, rho, n_iter=200, tol=1e-4,
-         dtype=np.float32, backend="numba"):
+         dtype=np.float32, backend="numba", x0=None):
     """Run the ADMM; returns the image in normalised units (see module docstring).
 
-    ``backend="numba"`` fuses the pixel-wise steps into three kernels
+    ``idx`` is either the flat indices of measured pixels (on-grid samples, ``y_idx`` their
+    values) or a :class:`~afmscan.recon.offgrid.SampleOperator` (any samples, ``y_idx``
+    their normalised values); off the grid the data step is linearised with the diagonal
+    majoriser ``diag(A^T 1) ⪰ A^T A`` (a proximal ADMM, same minimiser). ``x0`` warm-starts
+    the image. ``backend="numba"`` fuses the pixel-wise steps into three kernels
     (:mod:`afmscan.recon._admm_kernels`); ``"numpy"`` is the pure-numpy twin.
     """
     if backend == "numba":
         return _admm_numba(y_idx, idx, shape, lam_tv=lam_tv, lam_dct=lam_dct, w=w,
-                           direction=direction, rho=rho, n_iter=n_iter, tol=tol, dtype=dtype)
+                           direction=direction, rho=rho, n_iter=n_iter, tol=tol, dtype=dtype,
+                           x0=x0)
     if backend != "numpy":
         raise ValueError(f"backend must be 'numba' or 'numpy', got {backend!r}")
     return admm_numpy(y_idx, idx, shape, lam_tv=lam_tv, lam_dct=lam_dct, w=w,
-                      direction=direction, rho=rho, n_iter=n_iter, tol=tol, dtype=dtype)
+                      direction=direction, rho=rho, n_iter=n_iter, tol=tol, dtype=dtype, x0=x0)
+
+
+def _data_terms(y, idx, shape, dtype):
+    """(op or None, dsum, t0 image, start image) of the data step for on/off-grid samples."""
+    op = None if isinstance(idx, np.ndarray) else idx
+    if op is not None and op.index is not None:
+        idx, op = op.index, None
+    if op is None:
+        dsum = np.zeros(shape, dtype)
+        dsum.reshape(-1)[idx] = 1
+        t0 = np.zeros(shape, dtype)
+        t0.reshape(-1)[idx] = y
+        return None, dsum, t0, t0.copy()
+    dsum = op.column_sums().astype(dtype)
+    aty = op.adjoint(np.asarray(y, np.float64)).astype(dtype)
+    start = np.where(dsum > 0, aty / np.maximum(dsum, 1e-12), 0).astype(dtype)
+    return op, dsum, aty, start
+
+
+def _t_image(op, dsum, u, y, dtype):
+    """dsum ∘ u - A^T (A u - y): the linearised data step's right-hand side."""
+    return (dsum * u - op.adjoint(op.forward(u) - y)).astype(dtype)
 
 
 def admm_numpy(y_idx, idx, shape, *, lam_tv, lam_dct, w, direction, rho, n_iter=200, tol=1e-4,
-               dtype=np.float32):
+               dtype=np.float32, x0=None):
     """The ADMM with numpy array operations only (the twin of the numba kernels)."""
     rho_u, rho_d, rho_c = (float(r) for r in rho)
     use_tv = lam_tv > 0
@@ -66,10 +93,10 @@ def admm_numpy(y_idx, idx, shape, *, lam_tv, lam_dct, w, direction, rho, n_iter=
         denom += rho_d * laplacian_eigenvalues(shape, direction, dtype)
     if use_dct:
         denom += rho_c
-    x = np.zeros(shape, dtype=dtype)
-    x.reshape(-1)[idx] = y_idx
+    op, dsum, t_img, x = _data_terms(y_idx, idx, shape, dtype)
+    if x0 is not None:
+        x = np.asarray(x0, dtype).copy()
     u = x.copy()
-    uf = u.reshape(-1)
     p = np.zeros_like(x)
     if use_tv:
         d = [gi.copy() for gi in gradient(x, direction)]
@@ -96,9 +123,11 @@ def admm_numpy(y_idx, idx, shape, *, lam_tv, lam_dct, w, direction, rho, n_iter=
             R += rho_c * (c + r)
         R /= denom
         x_new = idct2(R)
-        # data: u = argmin 1/2 |A u - b|² + ρ_u/2 |u - (x - p)|²
-        np.subtract(x_new, p, out=u)
-        uf[idx] = (y_idx + rho_u * uf[idx]) / (1.0 + rho_u)
+        # data: u = argmin 1/2 |A u - b|² + ρ_u/2 |u - (x - p)|² (exact on the grid,
+        # linearised with the diagonal majoriser off it)
+        if op is not None:
+            t_img = _t_image(op, dsum, u, y_idx, dtype)
+        u = ((t_img + rho_u * (x_new - p)) / (dsum + rho_u)).astype(dtype)
         p += u
         p -= x_new
         if use_tv:
@@ -135,7 +164,7 @@ def admm_numpy(y_idx, idx, shape, *, lam_tv, lam_dct, w, direction, rho, n_iter=
 
 
 def _admm_numba(y_idx, idx, shape, *, lam_tv, lam_dct, w, direction, rho, n_iter=200, tol=1e-4,
-                dtype=np.float32):
+                dtype=np.float32, x0=None):
     """The same iteration as :func:`admm_numpy`, pixel-wise steps in numba kernels."""
     from ._admm_kernels import dct_step_kernel, post_kernel, rhs_kernel
 
@@ -150,11 +179,9 @@ def _admm_numba(y_idx, idx, shape, *, lam_tv, lam_dct, w, direction, rho, n_iter
     if use_dct:
         denom += rho_c
     inv_denom = (1.0 / denom).astype(dtype)
-    x = np.zeros(shape, dtype=dtype)
-    x.reshape(-1)[idx] = y_idx
-    sampled = np.zeros(shape, dtype=dtype)
-    sampled.reshape(-1)[idx] = 1
-    y_full = x.copy()
+    op, dsum, t_img, x = _data_terms(y_idx, idx, shape, dtype)
+    if x0 is not None:
+        x = np.asarray(x0, dtype).copy()
     u = x.copy()
     p = np.zeros_like(x)
     g = gradient(x, direction)
@@ -175,7 +202,9 @@ def _admm_numba(y_idx, idx, shape, *, lam_tv, lam_dct, w, direction, rho, n_iter
         R = dct2(rhs)
         dct_step_kernel(R, c, r, inv_denom, thr_c, f(rho_c), use_dct)
         x_new = idct2(R)
-        dx2, nx2 = post_kernel(x_new, x, u, p, sampled, y_full, d0, q0, d1, q1, f(rho_u), thr_d,
+        if op is not None:
+            t_img = _t_image(op, dsum, u, y_idx, dtype)
+        dx2, nx2 = post_kernel(x_new, x, u, p, dsum, t_img, d0, q0, d1, q1, f(rho_u), thr_d,
                                use_tv, ndir)
         x = x_new
         if tol > 0 and it >= MIN_ITER and nx2 > 0 and dx2 <= tol * tol * nx2:

@@ -59,24 +59,25 @@ def dct_step_kernel(R, c, r, inv_denom, thr_c, rho_c, use_dct):
 
 
 @njit(cache=True, fastmath=True)
-def post_kernel(x, x_old, u, p, sampled, y_full, d0, q0, d1, q1, rho_u, thr_d, use_tv, direction):
+def post_kernel(x, x_old, u, p, dsum, t_img, d0, q0, d1, q1, rho_u, thr_d, use_tv, direction):
     """u, p (data split) and d, q (TV split) updates; returns (||x - x_old||², ||x||²).
 
-    ``sampled`` is 1 at measured pixels and 0 elsewhere (same dtype as ``x``). fastmath
-    only lets the two sums be reassociated (vectorised); all values are finite.
+    The u-update is ``u = (t + ρ_u v) / (dsum + ρ_u)`` with ``v = x - p``: ``dsum`` is
+    ``A^T 1`` (1 at measured pixels and 0 elsewhere on the grid) and ``t`` is
+    ``dsum ∘ u - A^T (A u - b)`` (on the grid: the measurements on their pixels), i.e. the
+    exact data prox on the grid and its diagonally majorised (linearised) form off it.
+    fastmath only lets the two sums be reassociated (vectorised); all values are finite.
     """
     h, w = x.shape
     dx2 = 0.0
     nx2 = 0.0
-    inv = 1.0 / (1.0 + rho_u)
     for i in range(h):
         for j in range(w):
             xv = x[i, j]
             e = xv - x_old[i, j]
             dx2 += e * e
             nx2 += xv * xv
-            uv = xv - p[i, j]
-            uv += sampled[i, j] * ((y_full[i, j] + rho_u * uv) * inv - uv)
+            uv = (t_img[i, j] + rho_u * (xv - p[i, j])) / (dsum[i, j] + rho_u)
             u[i, j] = uv
             p[i, j] = p[i, j] + uv - xv
     if not use_tv:

@@ -2,16 +2,26 @@
 
 from __future__ import annotations
 
+import time
 from functools import partial
 
+import numpy as np
+
+from .auto import ReconResult, auto_reconstruct
 from .baselines import biharmonic, linear
 from .dct_bp import bp_dct
+from .thin_plate import thin_plate
 from .tv import bp_tv, tv_reconstruct
 
-__all__ = ["METHODS", "DEFAULT_METHOD", "BASELINES", "reconstruct", "describe_methods", "get_method"]
+__all__ = ["METHODS", "DEFAULT_METHOD", "BASELINES", "reconstruct", "describe_methods", "get_method",
+           "ReconResult"]
 
 #: name -> (function, fixed keyword arguments, one-line description)
 METHODS = {
+    "auto": (auto_reconstruct, {},
+             "self-tuning: thin plate, weighted DCT, DCT+TV and blends scored on held-out "
+             "samples, the best refitted on all"),
+    "tps": (thin_plate, {}, "thin-plate (biharmonic) spline, DCT-preconditioned CG, coarse to fine"),
     "bp": (bp_dct, {"weights": "uniform"},
            "basis pursuit denoising, 2-D DCT, uniform weights (FISTA + continuation)"),
     "wbp": (bp_dct, {"weights": "frequency"},
@@ -27,7 +37,7 @@ METHODS = {
 }
 
 #: Method used when none is named.
-DEFAULT_METHOD = "wbp"
+DEFAULT_METHOD = "auto"
 
 #: The methods that are baselines rather than compressed sensing.
 BASELINES = ("biharmonic", "linear")
@@ -53,7 +63,7 @@ def get_method(method):
     return partial(fn, **fixed) if fixed else fn
 
 
-def reconstruct(values, rows, cols, shape, method=DEFAULT_METHOD, **params):
+def reconstruct(values, rows, cols, shape, method=DEFAULT_METHOD, *, return_info=False, **params):
     """Rebuild a full image from sub-sampled heights.
 
     Parameters
@@ -61,24 +71,45 @@ def reconstruct(values, rows, cols, shape, method=DEFAULT_METHOD, **params):
     values : array_like, shape (n,)
         Measured heights in metres.
     rows, cols : array_like, shape (n,)
-        Where they were measured, in pixel units (row 0 is the top line). Fractional
-        positions are rounded to the nearest pixel; samples on the same pixel are
-        averaged.
+        Where they were measured, in pixel units (row 0 is the top line), fractional
+        allowed, in acquisition order. The compressed-sensing methods and ``tps`` see the
+        samples through a bilinear forward operator (``operator="nearest"`` rounds to the
+        nearest pixel instead); the ``biharmonic`` baseline rounds (scikit-image works on
+        pixels); ``linear`` triangulates the positions. Samples at the same position are
+        merged (mean height).
     shape : tuple of int
         ``(rows, cols)`` of the output image.
     method : str
-        One of :data:`METHODS` (default :data:`DEFAULT_METHOD`).
+        One of :data:`METHODS` (default :data:`DEFAULT_METHOD`, ``"auto"``).
+    return_info : bool
+        Return a :class:`~afmscan.recon.auto.ReconResult` (image, chosen method, its
+        parameters, held-out error) instead of the bare image. For fixed methods the
+        held-out fields are NaN and ``candidates`` is empty.
     **params
-        Passed to the method's function (e.g. ``lam``, ``noise_m``, ``n_iter``).
+        Passed to the method's function (e.g. ``lam``, ``noise_m``, ``n_iter``,
+        ``operator``, ``seed`` for ``auto``).
 
     Returns
     -------
-    ndarray of float64, shape ``shape``
+    ndarray of float64, shape ``shape``, or ReconResult
         Heights in metres.
 
     Raises
     ------
     ValueError
-        For an unknown method or bad samples (see :func:`afmscan.recon.operators.sample_set`).
+        For an unknown method or bad samples (see
+        :func:`afmscan.recon.offgrid.sample_operator`).
     """
-    return get_method(method)(values, rows, cols, shape, **params)
+    fn = get_method(method)
+    if method == "auto":
+        res = fn(values, rows, cols, shape, **params)
+        return res if return_info else res.image
+    t0 = time.perf_counter()
+    img = fn(values, rows, cols, shape, **params)
+    if not return_info:
+        return img
+    return ReconResult(img, method, {k: v for k, v in params.items()}, float("nan"), float("nan"),
+                       [], {"kind": "none", "n_groups": 0, "n_held": 0, "seed": None},
+                       params.get("operator", "bilinear") if method not in BASELINES else
+                       ("nearest" if method == "biharmonic" else "positions"),
+                       time.perf_counter() - t0)

@@ -83,3 +83,21 @@ def _default_weight(s, scale, noise_m=None):
     if not np.isfinite(sigma) or sigma < 0:
         return LAMBDA_FLOOR
     return max(sigma / scale, LAMBDA_FLOOR)
+
+
+def _scale_op(op):
+    """:func:`_scale` of a :class:`~afmscan.recon.offgrid.SampleOperator`."""
+    offset = float(np.mean(op.values))
+    rng = float(np.max(op.values) - np.min(op.values))
+    return offset, (rng if rng > 0 else 1.0)
+
+
+def _default_weight_op(op, scale, noise_m=None):
+    """:func:`_default_weight` of an operator: noise from its samples rounded to pixels."""
+    if noise_m is None:
+        sigma = _noise_from_samples(sample_set(op.values, op.rows, op.cols, op.shape))
+    else:
+        sigma = float(noise_m)
+    if not np.isfinite(sigma) or sigma < 0:
+        return LAMBDA_FLOOR
+    return max(sigma / scale, LAMBDA_FLOOR)

@@ -14,8 +14,9 @@ from __future__ import annotations
 import numpy as np
 
 from ._admm import RHO_SCALE, admm
-from .noise import _default_weight, _scale
-from .operators import frequency_weights, sample_set
+from .noise import _default_weight_op, _scale_op
+from .offgrid import sample_operator
+from .operators import frequency_weights
 
 __all__ = ["tv_reconstruct", "bp_tv", "TV_RATIO"]
 
@@ -43,30 +44,42 @@ def _check(n_iter, tol, rho):
 
 
 def _solve(values, rows, cols, shape, *, mode, lam, noise_m, tv_ratio, lam_dct_on, weights,
-           n_iter, tol, rho, dtype):
-    direction = _direction(mode)
+           n_iter, tol, rho, dtype, operator="bilinear", backend="numba"):
+    _direction(mode)
     _check(n_iter, tol, rho)
+    op = sample_operator(values, rows, cols, shape, operator)
+    return _fit(op, mode=mode, lam=lam, noise_m=noise_m, tv_ratio=tv_ratio, lam_dct_on=lam_dct_on,
+                weights=weights, n_iter=n_iter, tol=tol, rho=rho, dtype=dtype, backend=backend)
+
+
+def _fit(op, *, mode="isotropic", lam=None, noise_m=None, tv_ratio=TV_RATIO, lam_dct_on=True,
+         weights="frequency", n_iter=200, tol=1e-4, rho=None, dtype=np.float32, backend="numba",
+         x0=None):
+    """The TV / DCT + TV ADMM on a built operator (metres in and out; ``x0`` in metres)."""
+    direction = _direction(mode)
     if not (tv_ratio > 0):
         raise ValueError(f"tv_ratio must be > 0, got {tv_ratio!r}")
-    s = sample_set(values, rows, cols, shape)
-    if s.is_complete:
-        return s.image()
-    offset, scale = _scale(s)
-    lam_n = _default_weight(s, scale, noise_m) if lam is None else float(lam)
+    if op.is_complete:
+        return op.image()
+    offset, scale = _scale_op(op)
+    lam_n = _default_weight_op(op, scale, noise_m) if lam is None else float(lam)
     if not (lam_n > 0):
         raise ValueError(f"lam must be > 0, got {lam!r}")
-    w = frequency_weights(s.shape, weights, dtype=dtype) if lam_dct_on else None
-    y_idx = ((s.values - offset) / scale).astype(dtype)
+    dtype = np.dtype(dtype).type
+    w = frequency_weights(op.shape, weights, dtype=dtype) if lam_dct_on else None
+    y = ((op.values - offset) / scale).astype(dtype)
     if rho is None:
         rho = tuple(k * lam_n for k in RHO_SCALE)
-    x = admm(y_idx, s.index, s.shape, lam_tv=tv_ratio * lam_n,
+    x0n = None if x0 is None else ((np.asarray(x0, np.float64) - offset) / scale)
+    x = admm(y, op, op.shape, lam_tv=tv_ratio * lam_n,
              lam_dct=lam_n if lam_dct_on else 0.0, w=w, direction=direction, rho=rho,
-             n_iter=int(n_iter), tol=float(tol), dtype=dtype)
+             n_iter=int(n_iter), tol=float(tol), dtype=dtype, backend=backend, x0=x0n)
     return x.astype(np.float64) * scale + offset
 
 
 def tv_reconstruct(values, rows, cols, shape, *, mode="isotropic", lam=None, noise_m=None,
-                   tv_ratio=TV_RATIO, n_iter=200, tol=1e-4, rho=None, dtype=np.float32):
+                   tv_ratio=TV_RATIO, n_iter=200, tol=1e-4, rho=None, dtype=np.float32,
+                   operator="bilinear"):
     """Reconstruct an image by total-variation regularised least squares.
 
     Solves ``min_x 1/2 ||A x - b||² + tv_ratio λ TV(x)`` by ADMM, where ``TV`` is the
@@ -78,8 +91,8 @@ def tv_reconstruct(values, rows, cols, shape, *, mode="isotropic", lam=None, noi
     values : array_like, shape (n,)
         Measured heights in metres.
     rows, cols : array_like, shape (n,)
-        Where they were measured, in pixel units; fractional positions are rounded to the
-        nearest pixel and samples on the same pixel averaged.
+        Where they were measured, in pixel units (fractional allowed; see
+        :func:`afmscan.recon.offgrid.sample_operator`).
     shape : tuple of int
         ``(rows, cols)`` of the output image.
     mode : {"isotropic", "vertical"}
@@ -100,6 +113,9 @@ def tv_reconstruct(values, rows, cols, shape, *, mode="isotropic", lam=None, noi
         answer. Default ``λ * RHO_SCALE`` = λ (3, 10, 10).
     dtype : numpy dtype
         Working precision (default float32, on heights scaled to unit range).
+    operator : {"bilinear", "nearest"}
+        Forward operator: bilinear interpolation at the measured positions (default), or
+        rounding to the nearest pixel.
 
     Returns
     -------
@@ -118,12 +134,12 @@ def tv_reconstruct(values, rows, cols, shape, *, mode="isotropic", lam=None, noi
     """
     return _solve(values, rows, cols, shape, mode=mode, lam=lam, noise_m=noise_m,
                   tv_ratio=tv_ratio, lam_dct_on=False, weights="uniform", n_iter=n_iter,
-                  tol=tol, rho=rho, dtype=dtype)
+                  tol=tol, rho=rho, dtype=dtype, operator=operator)
 
 
 def bp_tv(values, rows, cols, shape, *, mode="vertical", lam=None, noise_m=None,
           tv_ratio=TV_RATIO, weights="frequency", n_iter=200, tol=1e-4, rho=None,
-          dtype=np.float32):
+          dtype=np.float32, operator="bilinear"):
     """Reconstruct an image with DCT sparsity plus total variation.
 
     Solves ``min_x 1/2 ||A x - b||² + λ ||w ∘ D x||_1 + tv_ratio λ TV(x)`` by ADMM, with
@@ -145,7 +161,7 @@ def bp_tv(values, rows, cols, shape, *, mode="vertical", lam=None, noise_m=None,
         TV weight as a fraction of λ (default 0.5).
     weights : {"frequency", "uniform"}
         DCT ℓ1 weights (:func:`afmscan.recon.operators.frequency_weights`).
-    n_iter, tol, rho, dtype
+    n_iter, tol, rho, dtype, operator
         As in :func:`tv_reconstruct`.
 
     Returns
@@ -163,4 +179,4 @@ def bp_tv(values, rows, cols, shape, *, mode="vertical", lam=None, noise_m=None,
     """
     return _solve(values, rows, cols, shape, mode=mode, lam=lam, noise_m=noise_m,
                   tv_ratio=tv_ratio, lam_dct_on=True, weights=weights, n_iter=n_iter,
-                  tol=tol, rho=rho, dtype=dtype)
+                  tol=tol, rho=rho, dtype=dtype, operator=operator)

@@ -1,0 +1,294 @@
+"""Self-tuning reconstruction: the measured samples choose the prior and its weight.
+
+:func:`auto_reconstruct` holds out part of the samples (whole μ-paths or lines for path
+data, single points for point data, chosen with a seeded generator), fits every candidate
+on the rest, scores each on the held-out samples (RMS of the prediction error through the
+same forward operator), and refits the winner on all the samples, warm-started from its
+held-out fit. The candidates span
+
+* the smooth prior: thin-plate splines (:mod:`.thin_plate`) at two smoothing weights;
+* the sparse prior: frequency-weighted DCT ℓ1 (:mod:`.dct_bp`), the last stages of its
+  continuation path giving three λ for the price of one run; the path stops when the
+  held-out error rises;
+* DCT + isotropic TV (:mod:`.tv`, ADMM);
+* blends ``α x_sparse + (1 - α) x_smooth`` of the best sparse and the best smooth fit,
+  α in ``BLEND_WEIGHTS``: both fits already exist, so scoring a blend costs nothing.
+
+The choice, its parameters and every candidate's held-out error come back in a
+:class:`ReconResult`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import dct_bp, thin_plate, tv
+from .offgrid import sample_operator
+
+__all__ = ["ReconResult", "auto_reconstruct", "holdout_split", "sample_groups",
+           "HOLDOUT_FRACTION", "BLEND_WEIGHTS", "TPS_SMOOTHING", "MIN_GROUP", "SMOOTH_PREFERENCE"]
+
+#: Share of the samples (or of the paths) held out for scoring.
+HOLDOUT_FRACTION = 0.15
+
+#: Blend weights of the sparse fit scored against the pure fits (0 and 1 are the pure fits).
+BLEND_WEIGHTS = (0.25, 0.5, 0.75)
+
+#: Smoothing weights of the thin-plate candidates (see :func:`.thin_plate.thin_plate`).
+TPS_SMOOTHING = (0.1, 1.0)
+
+#: Runs of at least this many samples along a row make the data "path" data.
+MIN_GROUP = 4
+
+#: A sparse candidate or blend must beat the best smooth candidate's held-out RMS by this
+#: factor to be chosen (near-ties go to the smooth prior, which never mottles the background).
+SMOOTH_PREFERENCE = 0.98
+
+
+@dataclass(frozen=True)
+class ReconResult:
+    """A reconstruction and how it was chosen.
+
+    Attributes
+    ----------
+    image : ndarray of float64
+        The reconstructed heights, metres.
+    method : str
+        The chosen candidate: ``"tps"``, ``"wbp"``, ``"bp-tv"`` or ``"blend"``.
+    params : dict
+        Its parameters (``smoothing``; ``lam`` as a fraction of the height range;
+        for a blend ``alpha`` and the two parts).
+    holdout_rms_m : float
+        RMS error of the chosen candidate on the held-out samples, metres (fitted without
+        them).
+    holdout_rel : float
+        The same over the RMS of the held-out heights about their mean.
+    candidates : list of dict
+        ``name``, ``params``, ``holdout_rms_m`` of every candidate scored.
+    holdout : dict
+        ``kind`` ("paths" or "points"), ``n_groups``, ``n_held`` samples, ``seed``.
+    operator : str
+        The forward operator (``"bilinear"`` or ``"nearest"``).
+    time_s : float
+        Wall time of the whole selection and refit.
+    """
+
+    image: np.ndarray = field(repr=False)
+    method: str
+    params: dict
+    holdout_rms_m: float
+    holdout_rel: float
+    candidates: list
+    holdout: dict
+    operator: str
+    time_s: float
+
+    def summary(self):
+        """JSON-able dict of everything but the image (for reports)."""
+        return {"method": self.method, "params": dict(self.params),
+                "holdout_rms_m": self.holdout_rms_m, "holdout_rel": self.holdout_rel,
+                "candidates": [dict(c) for c in self.candidates], "holdout": dict(self.holdout),
+                "operator": self.operator, "time_s": self.time_s}
+
+
+def sample_groups(rows, cols):
+    """Label runs of consecutive samples that follow one row (μ-paths, lines).
+
+    Sample ``k`` continues the run of sample ``k - 1`` when it lies on the same row (within
+    half a pixel) and at most 1.5 px further along it, in the order given (a scan's
+    order; row-major for a mask).
+
+    Returns
+    -------
+    ndarray of int64
+        Group label per sample, 0, 1, ... in order of appearance.
+    """
+    r = np.asarray(rows, np.float64)
+    c = np.asarray(cols, np.float64)
+    if r.size == 0:
+        return np.zeros(0, np.int64)
+    dr = np.abs(np.diff(r))
+    dc = np.abs(np.diff(c))
+    cont = (dr < 0.5) & (dc > 0) & (dc <= 1.5)
+    return np.concatenate([[0], np.cumsum(~cont)]).astype(np.int64)
+
+
+def holdout_split(rows, cols, fraction=HOLDOUT_FRACTION, seed=0):
+    """Choose the held-out samples: whole paths for path data, points otherwise.
+
+    Data are path data when at least half the samples lie in runs of ``MIN_GROUP`` or
+    more (:func:`sample_groups`); then whole runs are held out (short runs of path data,
+    e.g. single points among paths, are held out like runs). The choice depends only on
+    the positions, ``fraction`` and ``seed``.
+
+    Parameters
+    ----------
+    rows, cols : array_like, shape (n,)
+        Sample positions (pixel units), in acquisition order.
+    fraction : float
+        Share of the groups to hold out, in (0, 0.5].
+    seed : int
+
+    Returns
+    -------
+    held : ndarray of bool, shape (n,)
+    info : dict
+        ``kind``, ``n_groups``, ``n_held``, ``seed``.
+
+    Raises
+    ------
+    ValueError
+        For a fraction outside (0, 0.5] or fewer than 8 samples.
+    """
+    if not (0 < fraction <= 0.5):
+        raise ValueError(f"holdout fraction must be in (0, 0.5], got {fraction!r}")
+    g = sample_groups(rows, cols)
+    n = g.size
+    if n < 8:
+        raise ValueError(f"auto needs at least 8 samples to hold some out, got {n}")
+    sizes = np.bincount(g)
+    in_runs = float(np.sum(sizes[sizes >= MIN_GROUP])) / n
+    rng = np.random.default_rng(seed)
+    if in_runs >= 0.5 and sizes.size >= 8:
+        kind = "paths"
+        k = max(1, int(round(fraction * sizes.size)))
+        pick = np.zeros(sizes.size, bool)
+        pick[rng.choice(sizes.size, k, replace=False)] = True
+        held = pick[g]
+        n_groups = int(sizes.size)
+    else:
+        kind = "points"
+        k = max(1, int(round(fraction * n)))
+        held = np.zeros(n, bool)
+        held[rng.choice(n, k, replace=False)] = True
+        n_groups = n
+    return held, {"kind": kind, "n_groups": n_groups, "n_held": int(held.sum()), "seed": int(seed)}
+
+
+def _rms(test, x):
+    return float(np.sqrt(np.mean((test.forward(x) - test.values) ** 2)))
+
+
+#: Candidate families :func:`auto_reconstruct` tries by default.
+CANDIDATES = ("tps", "wbp", "bp-tv")
+
+
+def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
+                     holdout_fraction=HOLDOUT_FRACTION, noise_m=None, budget="fast",
+                     candidates=CANDIDATES):
+    """Reconstruct with the prior and weight chosen on held-out samples.
+
+    Parameters
+    ----------
+    values : array_like, shape (n,)
+        Measured heights, metres.
+    rows, cols : array_like, shape (n,)
+        Where they were measured, pixel units (fractional allowed), in acquisition order
+        (paths are recognised as runs of consecutive samples along a row).
+    shape : tuple of int
+        ``(rows, cols)`` of the output image.
+    operator : {"bilinear", "nearest"}
+        Forward operator of every candidate and of the scoring.
+    seed : int
+        Seed of the held-out choice (same seed, same samples, same answer).
+    holdout_fraction : float
+        Share of the paths (or points) held out (default ``HOLDOUT_FRACTION`` = 0.15).
+    noise_m : float, optional
+        Known noise level in metres, for the sparse candidates' base λ.
+    budget : {"fast", "full"}
+        ``"fast"``: the held-out fits run shortened solvers (the refit runs in full);
+        ``"full"``: every fit runs the solvers' defaults.
+    candidates : sequence of str
+        Families to try besides the thin plate (always tried): ``"wbp"``, ``"bp-tv"``
+        (default :data:`CANDIDATES`).
+
+    Returns
+    -------
+    ReconResult
+
+    Raises
+    ------
+    ValueError
+        Bad samples (see :func:`afmscan.recon.offgrid.sample_operator`), fewer than 8
+        samples, or a bad ``holdout_fraction`` / ``budget``.
+    """
+    t0 = time.perf_counter()
+    if budget not in ("fast", "full"):
+        raise ValueError(f"budget must be 'fast' or 'full', got {budget!r}")
+    bad = [c for c in candidates if c not in CANDIDATES]
+    if bad:
+        raise ValueError(f"unknown auto candidate {bad[0]!r}; use {', '.join(CANDIDATES)}")
+    op = sample_operator(values, rows, cols, shape, operator)
+    if op.is_complete:
+        return ReconResult(op.image(), "measured", {}, 0.0, 0.0, [],
+                           {"kind": "none", "n_groups": 0, "n_held": 0, "seed": int(seed)},
+                           operator, time.perf_counter() - t0)
+    held, hinfo = holdout_split(op.rows, op.cols, holdout_fraction, seed)
+    train, test = op.subset(~held), op.subset(held)
+    fast = budget == "fast"
+    cands = {}
+
+    def add(name, params, x):
+        cands[(name, tuple(sorted(params.items())))] = (name, params, x, _rms(test, x))
+
+    # smooth prior: thin plate at two smoothing weights (the second warm-started)
+    x_prev = None
+    for s in TPS_SMOOTHING:
+        x = thin_plate._fit(train, smoothing=s, n_iter=40 if fast else 60, x0=x_prev)
+        add("tps", {"smoothing": s}, x)
+        x_prev = x
+    # sparse prior: weighted DCT l1, last three continuation stages, stop when worse
+    best = {"err": np.inf}
+
+    def on_stage(lam, x):
+        e = _rms(test, x)
+        add("wbp", {"lam": lam}, x)
+        worse = e > best["err"]
+        best["err"] = min(best["err"], e)
+        return worse
+
+    if "wbp" in candidates or "bp-tv" in candidates:
+        dct_bp._fit(train, noise_m=noise_m, weights="frequency", n_iter=100 if fast else 150,
+                    n_stages=8, keep_stages=3, callback=on_stage)
+    if "bp-tv" in candidates:
+        # DCT + isotropic TV (ADMM), default weights, warm-started from the best DCT fit
+        wbp_best = min((c for c in cands.values() if c[0] == "wbp"), key=lambda c: c[3])
+        x = tv._fit(train, mode="isotropic", noise_m=noise_m, lam_dct_on=True,
+                    n_iter=80 if fast else 200, x0=wbp_best[2])
+        add("bp-tv", {"lam": None, "tv_ratio": tv.TV_RATIO}, x)
+        if "wbp" not in candidates:
+            cands = {k: v for k, v in cands.items() if v[0] != "wbp"}
+    # blends of the best sparse and the best smooth fit
+    smooth = min((c for c in cands.values() if c[0] == "tps"), key=lambda c: c[3])
+    sparse = min((c for c in cands.values() if c[0] != "tps"), key=lambda c: c[3], default=None)
+    for a in BLEND_WEIGHTS if sparse is not None else ():
+        xb = a * sparse[2] + (1 - a) * smooth[2]
+        cands[("blend", a)] = ("blend", {"alpha": a, "sparse": sparse[0],
+                                         "sparse_params": sparse[1], "smooth_params": smooth[1]},
+                               None, _rms(test, xb))
+    name, params, x_train, err = min(cands.values(), key=lambda c: c[3])
+    if name != "tps" and err > SMOOTH_PREFERENCE * smooth[3]:
+        name, params, x_train, err = smooth
+
+    def refit(nm, pr, x_start):
+        if nm == "tps":
+            return thin_plate._fit(op, smoothing=pr["smoothing"], n_iter=60, x0=x_start)
+        if nm == "wbp":
+            return dct_bp._fit(op, lam=pr["lam"], weights="frequency", n_iter=60, n_stages=3,
+                               x0=x_start)
+        return tv._fit(op, mode="isotropic", noise_m=noise_m, lam_dct_on=True,
+                       n_iter=80 if fast else 200, x0=x_start)
+
+    if name == "blend":
+        a = params["alpha"]
+        image = a * refit(sparse[0], sparse[1], sparse[2]) + (1 - a) * refit("tps", smooth[1],
+                                                                              smooth[2])
+    else:
+        image = refit(name, params, x_train)
+    spread = float(np.sqrt(np.mean((test.values - test.values.mean()) ** 2)))
+    table = [{"name": c[0], "params": c[1], "holdout_rms_m": c[3]} for c in cands.values()]
+    return ReconResult(image, name, params, err, err / spread if spread > 0 else float("nan"),
+                       table, hinfo, operator, time.perf_counter() - t0)
