@@ -39,7 +39,9 @@ def test_bench_tiny_synchronous(tiny_images, tmp_path):
         seeds[(r["image"], r["pattern"], r["fraction"])].add(r["seed"])
     assert all(len(s) == 1 for s in seeds.values())
     ids = [t["id"] for t in res["summary"]["targets"]]
-    assert ids == ["T1", "T2", "T3"]
+    assert ids[:3] == ["T1", "T2", "T3"]
+    assert ids[3:] == ["N1", "N2", "N3", "N4"]           # issue 14's, for the one set run
+    assert {t["set"] for t in res["summary"]["targets"][3:]} == {"reported"}
     assert res["summary"]["targets"][2]["status"] == "not run"          # no 512 case
     text = format_summary(res)
     assert "T1 [" in text and "biharmonic" in text
@@ -122,6 +124,37 @@ def test_bench_local_dask_cluster(tiny_images):
     res = run_recon_bench([tiny_images / "synth1_m.npy"], fractions=[0.2], patterns=["random"],
                           methods=["wbp"], sizes=[64], workers=1)
     assert len(res["rows"]) == 2 and res["config"]["workers"] == 1
+
+
+def test_issue14_targets_pass_and_miss():
+    from afmscan.bench.recon_bench import evaluate_issue14, paired_cases
+
+    rows = []
+
+    def add(img, method, psnr, ssim, t, pattern="random", size=512):
+        rows.append({"image": img, "size": size, "upsampled": False, "pattern": pattern,
+                     "fraction": 0.1, "method": method, "psnr_db": psnr, "ssim": ssim,
+                     "rel_error": 0.1, "time_s": t})
+    for img in ("grid", "circles"):            # one calibration, one reported map
+        for pat in ("random", "mupath"):
+            add(img, "biharmonic", 30.0, 0.80, 9.0, pat)
+            add(img, "auto", 32.5, 0.80, 0.9, pat)                 # PASS everything
+            add(img, "wbp", 30.5, 0.79, 0.2, pat)                  # SSIM -0.01: N1 MISS
+    add("circles", "biharmonic", 30.0, 0.8, 9.0, "random", 256)
+    add("circles", "auto", 29.85, 0.8, 1.0, "random", 256)         # -0.15 dB: N1 MISS for auto
+    pc = paired_cases(rows, "auto")
+    assert len(pc) == 5 and {p["set"] for p in pc} == {"calibration", "reported"}
+    t = {(x["id"], x["set"]): x for x in evaluate_issue14(rows, ["auto", "wbp", "biharmonic"])}
+    assert t[("N1", "calibration")]["status"] == "PASS"
+    assert t[("N1", "reported")]["status"] == "MISS"
+    assert t[("N1", "reported")]["methods"]["auto"]["n_fail"] == 1
+    assert t[("N1", "calibration")]["methods"]["wbp"]["status"] == "MISS"
+    assert t[("N2", "calibration")]["methods"]["auto"]["mean_gain_db"] == pytest.approx(2.5)
+    assert t[("N2", "calibration")]["status"] == "PASS" and t[("N2", "reported")]["status"] == "PASS"
+    assert t[("N3", "calibration")]["methods"]["auto"]["time_ratio"] == pytest.approx(0.1)
+    assert t[("N3", "calibration")]["status"] == "PASS"
+    assert t[("N4", "calibration")]["methods"]["wbp"]["status"] == "PASS"
+    assert t[("N4", "calibration")]["methods"]["auto"]["status"] == "MISS"   # 0.9 s > 0.3 s
 
 
 def test_bench_real_small_image(shared_data):

@@ -3,7 +3,7 @@ import pytest
 
 from afmscan.plan import mupaths, random_pixels
 from afmscan.recon import (METHODS, bp_dct, bp_tv, estimate_noise, image_metrics, reconstruct,
-                           tv_reconstruct)
+                           thin_plate, tv_reconstruct)
 from afmscan.recon.operators import idct2
 
 
@@ -84,8 +84,13 @@ def test_methods_on_mupaths_and_fractional_positions():
     for method in METHODS:
         a = reconstruct(z[m], rf, cf, z.shape, method=method)
         assert np.all(np.isfinite(a))
-        if method != "linear":      # linear triangulates the fractional positions themselves
-            assert np.array_equal(a, reconstruct(z[m], r, c, z.shape, method=method))
+        if method in ("linear", "biharmonic"):
+            continue
+        # rounding to the nearest pixel is the old behaviour: the same as integer positions
+        near = reconstruct(z[m], rf, cf, z.shape, method=method, operator="nearest")
+        assert np.array_equal(near, reconstruct(z[m], r, c, z.shape, method=method,
+                                                operator="nearest"))
+        assert not np.array_equal(a, near)      # the bilinear operator sees the offsets
 
 
 def test_duplicates_are_averaged():

@@ -33,6 +33,7 @@ from ..recon.api import BASELINES, METHODS, reconstruct
 from ..recon.metrics import image_metrics
 
 __all__ = ["discover_images", "prepare_images", "make_cases", "run_case", "run_recon_bench",
+           "paired_cases", "evaluate_issue14", "image_set", "CALIBRATION", "TARGETS_14",
            "evaluate_targets", "format_summary", "write_outputs", "default_image_paths", "result_to_json",
            "PATTERNS", "TARGETS", "IMAGE_EXTENSIONS"]
 
@@ -46,6 +47,17 @@ TARGETS = {
     "mupath_gain_db": 3.0,            # ... >= 3 dB better than biharmonic
     "time_size": 512,                 # target 3: a 512² reconstruction
     "time_limit_s": 2.0,              # ... in <= 2 s on one core
+}
+
+#: Issue 14's targets, per image set (calibration / reported), against biharmonic per case.
+TARGETS_14 = {
+    "psnr_margin_db": 0.1,      # N1: PSNR >= biharmonic - 0.1 dB in every case ...
+    "ssim_margin": 0.005,       # ... and SSIM >= biharmonic - 0.005
+    "mean_gain_db": 2.0,        # N2: mean PSNR gain >= +2 dB
+    "auto_size": 512,           # N3: a 512² auto reconstruction ...
+    "auto_time_s": 1.0,         # ... in <= 1 s (median over cases)
+    "auto_time_ratio": 1 / 3,   # ... and <= 1/3 of biharmonic's time (median of case ratios)
+    "one_time_s": 0.3,          # N4: one 512² reconstruction <= 0.3 s (median)
 }
 
 _REFERENCE = "biharmonic"
@@ -62,14 +74,27 @@ IMAGE_EXTENSIONS = (".npy", ".gwy", ".gsf", ".png", ".tif", ".tiff", ".mi", ".ni
 def default_image_paths():
     """The default image source: ``../shared/data/afm`` (real maps) if it exists, else ``samples/``.
 
-    Both are looked up relative to the working directory, then to the repository root.
+    Both are looked up relative to the working directory, then to the repository root. With
+    the real maps comes their ``braker/`` folder (an Agilent ``.mi`` map and a DNA PNG);
+    ``nid/`` is left out (the same two maps as ``circles``/``squares_holes``).
     """
     for rel in ("../shared/data/afm", "samples"):
         for base in (Path.cwd(), _REPO):
             p = (base / rel).resolve()
             if p.is_dir():
-                return [p]
+                extra = [p / "braker"] if (p / "braker").is_dir() else []
+                return [p] + extra
     return []
+
+
+#: Maps the reconstruction defaults were developed and tuned on (by benchmark name); the
+#: others are the reported set (see docs/recon.md).
+CALIBRATION = ("SBS-PMMA", "grid", "gold111_stm_Z", "PTO")
+
+
+def image_set(name):
+    """``"calibration"`` for a map in :data:`CALIBRATION`, else ``"reported"``."""
+    return "calibration" if name in CALIBRATION else "reported"
 
 
 def discover_images(paths):
@@ -159,7 +184,8 @@ def prepare_images(paths, sizes):
         their size.
     sizes : iterable of int
         Image sizes N (N x N) to run at. A square image of native size n is used at
-        N = n, and at N = 2n after bicubic upsampling; otherwise it is skipped at N.
+        N = n, and at N = 2n after bicubic upsampling; a square map up to 8 px larger than
+        N (e.g. a 258² PNG) is centre-cropped to N first; otherwise it is skipped at N.
 
     Returns
     -------
@@ -176,6 +202,12 @@ def prepare_images(paths, sizes):
         name = _name(path)
         zl = level(z)
         h, w = zl.shape
+        crop = [n for n in sizes if h == w and 0 < h - n <= 8]
+        if crop:
+            n0 = crop[0]
+            o = (h - n0) // 2
+            zl = level(z[o:o + n0, o:o + n0])
+            h = w = n0
         for n in sizes:
             if h != w:
                 skipped.append({"name": name, "size": n, "reason": f"not square ({h}x{w})"})
@@ -216,7 +248,8 @@ def make_cases(images, fractions, patterns, methods, *, mupath_px=None, seed=0):
             for frac in fractions:
                 s = _seed(im["name"], im["size"], pat, f"{float(frac):.6f}", seed)
                 for m in methods:
-                    cases.append({"image": im["name"], "size": im["size"],
+                    cases.append({"image": im["name"], "set": image_set(im["name"]),
+                                  "size": im["size"],
                                   "upsampled": im["upsampled"], "pattern": pat,
                                   "fraction": float(frac), "method": m, "seed": s,
                                   "mupath_px": _mupath_px(im["size"], mupath_px)
@@ -254,11 +287,16 @@ def run_case(z, case, keep=False):
     rows, cols = np.nonzero(mask)
     vals = z[mask]
     t0 = time.perf_counter()
-    est = reconstruct(vals, rows, cols, z.shape, method=case["method"])
+    res = reconstruct(vals, rows, cols, z.shape, method=case["method"], return_info=True)
     dt = time.perf_counter() - t0
+    est = res.image
     out = dict(case)
     out.update(image_metrics(z, est))
     out["time_s"] = dt
+    if case["method"] == "auto":
+        out["choice"] = res.method
+        out["choice_params"] = res.params
+        out["holdout_rms_m"] = res.holdout_rms_m
     out["fraction_actual"] = float(mask.mean())
     if keep:
         out["recon"] = est.astype(np.float32)
@@ -551,7 +589,111 @@ def evaluate_targets(rows, methods):
                                 "ssim": _median([r["ssim"] for r in mr]),
                                 "rel_error": _median([r["rel_error"] for r in mr]),
                                 "time_s": _median([r["time_s"] for r in mr])})
+    targets.extend(evaluate_issue14(rows, methods))
     return {"targets": targets, "medians": medians}
+
+
+def paired_cases(rows, method):
+    """Each case of ``method`` with biharmonic's figures on the same samples.
+
+    Returns
+    -------
+    list of dict
+        ``image, set, size, upsampled, pattern, fraction, psnr_db, ssim, time_s``, the
+        biharmonic ``ref_psnr_db, ref_ssim, ref_time_s``, and ``d_psnr_db``, ``d_ssim``,
+        ``time_ratio``; ``choice`` for ``auto``.
+    """
+    key = lambda r: (r["image"], r["size"], r["pattern"], round(r["fraction"], 9))
+    ref = {key(r): r for r in rows if r["method"] == _REFERENCE}
+    out = []
+    for r in rows:
+        if r["method"] != method or key(r) not in ref:
+            continue
+        b = ref[key(r)]
+        out.append({"image": r["image"], "set": r.get("set", image_set(r["image"])),
+                    "size": r["size"], "upsampled": r["upsampled"], "pattern": r["pattern"],
+                    "fraction": r["fraction"], "psnr_db": r["psnr_db"], "ssim": r["ssim"],
+                    "time_s": r["time_s"], "ref_psnr_db": b["psnr_db"], "ref_ssim": b["ssim"],
+                    "ref_time_s": b["time_s"], "d_psnr_db": r["psnr_db"] - b["psnr_db"],
+                    "d_ssim": r["ssim"] - b["ssim"], "time_ratio": r["time_s"] / b["time_s"],
+                    "choice": r.get("choice")})
+    return out
+
+
+def evaluate_issue14(rows, methods):
+    """Issue 14's targets per image set, for every non-baseline method.
+
+    * N1: in every case PSNR >= biharmonic - 0.1 dB and SSIM >= biharmonic - 0.005;
+    * N2: mean PSNR gain over biharmonic >= +2 dB;
+    * N3: ``auto`` at 512²: median time <= 1 s and median time ratio <= 1/3;
+    * N4: one 512² reconstruction (each method): median time <= 0.3 s.
+
+    Returns
+    -------
+    list of dict
+        ``id``, ``set``, ``statement``, ``methods`` (``{name: {"text", "status", ...}}``),
+        ``status`` (PASS when ``auto`` passes, or, without ``auto``, any method).
+    """
+    T = TARGETS_14
+    cs = [m for m in methods if m not in BASELINES]
+    out = []
+    for st in ("calibration", "reported"):
+        sub = [r for r in rows if r.get("set", image_set(r["image"])) == st]
+        if not sub:
+            continue
+        n1 = {"id": "N1", "set": st, "methods": {},
+              "statement": f"every case: PSNR >= biharmonic - {T['psnr_margin_db']:g} dB and "
+                           f"SSIM >= biharmonic - {T['ssim_margin']:g}"}
+        n2 = {"id": "N2", "set": st, "methods": {},
+              "statement": f"mean PSNR gain over biharmonic >= +{T['mean_gain_db']:g} dB"}
+        n4 = {"id": "N4", "set": st, "methods": {},
+              "statement": f"one {T['auto_size']}² reconstruction <= {T['one_time_s']:g} s (median)"}
+        for m in cs:
+            pc = paired_cases(sub, m)
+            if not pc:
+                continue
+            bad = [p for p in pc if p["d_psnr_db"] < -T["psnr_margin_db"]
+                   or p["d_ssim"] < -T["ssim_margin"]]
+            worst_p = min(p["d_psnr_db"] for p in pc)
+            worst_s = min(p["d_ssim"] for p in pc)
+            n1["methods"][m] = {"n_cases": len(pc), "n_fail": len(bad),
+                                "worst_d_psnr_db": worst_p, "worst_d_ssim": worst_s,
+                                "fails": [f"{p['image']} {p['size']} {p['pattern']} "
+                                          f"{p['fraction']:g}" for p in bad],
+                                "status": "PASS" if not bad else "MISS",
+                                "text": f"{len(pc) - len(bad)}/{len(pc)} cases pass; worst "
+                                        f"{worst_p:+.2f} dB, SSIM {worst_s:+.4f}"}
+            gain = float(np.mean([p["d_psnr_db"] for p in pc]))
+            n2["methods"][m] = {"mean_gain_db": gain, "status": "PASS" if gain >= T["mean_gain_db"]
+                                else "MISS", "text": f"mean {gain:+.2f} dB over {len(pc)} cases"}
+            big = [p for p in pc if p["size"] == T["auto_size"]]
+            if big:
+                tm = _median([p["time_s"] for p in big])
+                n4["methods"][m] = {"time_s": tm, "status": "PASS" if tm <= T["one_time_s"] else "MISS",
+                                    "text": f"median {tm:.3f} s, max "
+                                            f"{max(p['time_s'] for p in big):.3f} s"}
+        n3 = {"id": "N3", "set": st, "methods": {},
+              "statement": f"auto at {T['auto_size']}²: median <= {T['auto_time_s']:g} s and <= 1/3 "
+                           f"of biharmonic's time"}
+        big = [p for p in paired_cases(sub, "auto") if p["size"] == T["auto_size"]]
+        if big:
+            tm = _median([p["time_s"] for p in big])
+            ratio = _median([p["time_ratio"] for p in big])
+            ok = tm <= T["auto_time_s"] and ratio <= T["auto_time_ratio"]
+            n3["methods"]["auto"] = {"time_s": tm, "time_ratio": ratio, "status": "PASS" if ok else "MISS",
+                                     "text": f"median {tm:.3f} s (max {max(p['time_s'] for p in big):.3f} s)"
+                                             f", {ratio:.3f} x biharmonic (max "
+                                             f"{max(p['time_ratio'] for p in big):.3f})"}
+        for t in (n1, n2, n3, n4):
+            ms = t["methods"]
+            if not ms:
+                t["status"] = "not run"
+            elif "auto" in ms:
+                t["status"] = ms["auto"]["status"]
+            else:
+                t["status"] = _overall(ms)
+            out.append(t)
+    return out
 
 
 def _overall(per_method):
@@ -574,6 +716,11 @@ def format_summary(result):
         lines.append(f"  skipped {s['name']} at {s['size']}: {s['reason']}")
     for t in summ["targets"]:
         head = f"{t['id']} [{t['status']}] {t['statement']}"
+        if t["id"].startswith("N"):
+            lines.append(head + f" - {t['set']} set")
+            for m, v in t["methods"].items():
+                lines.append(f"    {m:<10} {v['text']}  {v['status']}")
+            continue
         if t["id"] != "T3":
             head += f" - size {t['size']}"
             if t.get("mupath_px"):
@@ -613,6 +760,30 @@ def _markdown(result):
         out.append(f"| {m['size']} | {m['pattern']} | {m['fraction']:g} | {m['method']} | "
                    f"{m['n_images']} | {m['psnr_db']:.2f} | {m['ssim']:.3f} | "
                    f"{m['rel_error']:.3f} | {m['time_s']:.3f} |")
+    methods = result["config"]["methods"]
+    for m in [m for m in methods if m not in BASELINES]:
+        pc = paired_cases(result["rows"], m)
+        if not pc:
+            continue
+        out += ["", f"## {m} against biharmonic, per case", "",
+                "| set | image | size | pattern | fraction | PSNR (dB) | Δ PSNR | SSIM | Δ SSIM | "
+                "time (s) | × biharmonic | choice |",
+                "|---|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---|"]
+        for p in sorted(pc, key=lambda p: (p["set"], p["image"], p["size"], p["pattern"], p["fraction"])):
+            out.append(f"| {p['set']} | {p['image']} | {p['size']}{' (up)' if p['upsampled'] else ''} | "
+                       f"{p['pattern']} | {p['fraction']:g} | {p['psnr_db']:.2f} | {p['d_psnr_db']:+.2f} | "
+                       f"{p['ssim']:.3f} | {p['d_ssim']:+.4f} | {p['time_s']:.3f} | {p['time_ratio']:.3f} | "
+                       f"{p['choice'] or ''} |")
+        for st in ("calibration", "reported"):
+            q = [p for p in pc if p["set"] == st]
+            if q:
+                out.append(f"| **{st} mean** | {len(q)} cases | | | | "
+                           f"{np.mean([p['psnr_db'] for p in q]):.2f} | "
+                           f"{np.mean([p['d_psnr_db'] for p in q]):+.2f} | "
+                           f"{np.mean([p['ssim'] for p in q]):.3f} | "
+                           f"{np.mean([p['d_ssim'] for p in q]):+.4f} | "
+                           f"{np.mean([p['time_s'] for p in q]):.3f} | "
+                           f"{np.median([p['time_ratio'] for p in q]):.3f} (median) | |")
     out += ["", "## All cases", "",
             "| image | size | pattern | fraction | method | PSNR (dB) | SSIM | rel. error | time (s) |",
             "|---|---:|---|---:|---|---:|---:|---:|---:|"]
@@ -623,8 +794,9 @@ def _markdown(result):
     return "\n".join(out) + "\n"
 
 
-_CSV_COLS = ("image", "size", "upsampled", "pattern", "fraction", "fraction_actual",
-             "mupath_px", "method", "psnr_db", "ssim", "rel_error", "time_s", "seed")
+_CSV_COLS = ("image", "set", "size", "upsampled", "pattern", "fraction", "fraction_actual",
+             "mupath_px", "method", "psnr_db", "ssim", "rel_error", "time_s", "seed", "choice",
+             "holdout_rms_m")
 
 
 def _csv(rows):

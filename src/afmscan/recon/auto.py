@@ -29,7 +29,7 @@ from . import dct_bp, thin_plate, tv
 from .offgrid import sample_operator
 
 __all__ = ["ReconResult", "auto_reconstruct", "holdout_split", "sample_groups",
-           "HOLDOUT_FRACTION", "BLEND_WEIGHTS", "TPS_SMOOTHING", "MIN_GROUP", "SMOOTH_PREFERENCE"]
+           "HOLDOUT_FRACTION", "BLEND_WEIGHTS", "HYBRID_THRESHOLDS", "CANDIDATES", "DEFAULT_CANDIDATES", "TPS_SMOOTHING", "MIN_GROUP", "SMOOTH_PREFERENCE"]
 
 #: Share of the samples (or of the paths) held out for scoring.
 HOLDOUT_FRACTION = 0.15
@@ -37,15 +37,28 @@ HOLDOUT_FRACTION = 0.15
 #: Blend weights of the sparse fit scored against the pure fits (0 and 1 are the pure fits).
 BLEND_WEIGHTS = (0.25, 0.5, 0.75)
 
-#: Smoothing weights of the thin-plate candidates (see :func:`.thin_plate.thin_plate`).
-TPS_SMOOTHING = (0.1, 1.0)
+#: Thresholds (in RMS units of the sparse-minus-smooth difference) of the "hybrid"
+#: candidates: the smooth fit plus the soft-thresholded difference, i.e. the sparse fit's
+#: large departures (edges, gratings) without its small ones (background mottle).
+HYBRID_THRESHOLDS = (0.5, 1.0, 2.0)
+
+#: Smoothing weights of the thin-plate candidates (see :func:`.thin_plate.thin_plate`), in
+#: the order they are fitted (each warm-starts the next), per hold-out kind. Held-out whole
+#: paths favour over-smoothed fits (on 2 of the 4 calibration maps the smoothest scored best
+#: on held-out paths and worst on the image, by up to 0.5 dB), so path data get the
+#: interpolating spline only.
+TPS_SMOOTHING = {"points": (1.0, 0.1, 0.01), "paths": (0.01,)}
 
 #: Runs of at least this many samples along a row make the data "path" data.
 MIN_GROUP = 4
 
 #: A sparse candidate or blend must beat the best smooth candidate's held-out RMS by this
-#: factor to be chosen (near-ties go to the smooth prior, which never mottles the background).
-SMOOTH_PREFERENCE = 0.98
+#: factor to be chosen, per hold-out kind: near-ties go to the smooth prior, which never
+#: mottles the background (SSIM). Held-out paths are a biased judge: on the calibration
+#: maps a DCT + TV fit scored 30 % below the thin plate on held-out paths of the gold STM map
+#: and was 2.3 dB worse on the image, while real wins (the grating) score 60-70 % below.
+#: Both factors were set on the calibration maps.
+SMOOTH_PREFERENCE = {"points": 0.95, "paths": 0.60}
 
 
 @dataclass(frozen=True)
@@ -57,7 +70,7 @@ class ReconResult:
     image : ndarray of float64
         The reconstructed heights, metres.
     method : str
-        The chosen candidate: ``"tps"``, ``"wbp"``, ``"bp-tv"`` or ``"blend"``.
+        The chosen candidate: ``"tps"``, ``"wbp"``, ``"bp-tv"``, ``"blend"`` or ``"hybrid"``.
     params : dict
         Its parameters (``smoothing``; ``lam`` as a fraction of the height range;
         for a blend ``alpha`` and the two parts).
@@ -168,6 +181,13 @@ def holdout_split(rows, cols, fraction=HOLDOUT_FRACTION, seed=0):
     return held, {"kind": kind, "n_groups": n_groups, "n_held": int(held.sum()), "seed": int(seed)}
 
 
+def _hybrid(x_sparse, x_smooth, tau):
+    """x_smooth + soft(x_sparse - x_smooth, tau · RMS of the difference)."""
+    dlt = x_sparse - x_smooth
+    thr = tau * float(np.sqrt(np.mean(dlt * dlt)))
+    return x_smooth + np.sign(dlt) * np.maximum(np.abs(dlt) - thr, 0.0)
+
+
 def _rms(test, x):
     return float(np.sqrt(np.mean((test.forward(x) - test.values) ** 2)))
 
@@ -175,10 +195,14 @@ def _rms(test, x):
 #: Candidate families :func:`auto_reconstruct` tries by default.
 CANDIDATES = ("tps", "wbp", "bp-tv")
 
+#: The families tried when none are named (all of them: DCT + TV is the only prior that
+#: beats biharmonic on both PSNR and SSIM on step-like maps, e.g. squares and holes).
+DEFAULT_CANDIDATES = CANDIDATES
+
 
 def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
                      holdout_fraction=HOLDOUT_FRACTION, noise_m=None, budget="fast",
-                     candidates=CANDIDATES):
+                     candidates=DEFAULT_CANDIDATES):
     """Reconstruct with the prior and weight chosen on held-out samples.
 
     Parameters
@@ -203,7 +227,7 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
         ``"full"``: every fit runs the solvers' defaults.
     candidates : sequence of str
         Families to try besides the thin plate (always tried): ``"wbp"``, ``"bp-tv"``
-        (default :data:`CANDIDATES`).
+        (default :data:`DEFAULT_CANDIDATES`; all: :data:`CANDIDATES`).
 
     Returns
     -------
@@ -236,8 +260,10 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
 
     # smooth prior: thin plate at two smoothing weights (the second warm-started)
     x_prev = None
-    for s in TPS_SMOOTHING:
-        x = thin_plate._fit(train, smoothing=s, n_iter=40 if fast else 60, x0=x_prev)
+    mg_cache = {}
+    for s in TPS_SMOOTHING[hinfo["kind"]]:
+        x = thin_plate._fit(train, smoothing=s, n_iter=(15 if x_prev is None else 10) if fast else 30,
+                            x0=x_prev, cache=mg_cache)
         add("tps", {"smoothing": s}, x)
         x_prev = x
     # sparse prior: weighted DCT l1, last three continuation stages, stop when worse
@@ -251,13 +277,13 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
         return worse
 
     if "wbp" in candidates or "bp-tv" in candidates:
-        dct_bp._fit(train, noise_m=noise_m, weights="frequency", n_iter=100 if fast else 150,
+        dct_bp._fit(train, noise_m=noise_m, weights="frequency", n_iter=80 if fast else 150,
                     n_stages=8, keep_stages=3, callback=on_stage)
     if "bp-tv" in candidates:
         # DCT + isotropic TV (ADMM), default weights, warm-started from the best DCT fit
         wbp_best = min((c for c in cands.values() if c[0] == "wbp"), key=lambda c: c[3])
         x = tv._fit(train, mode="isotropic", noise_m=noise_m, lam_dct_on=True,
-                    n_iter=80 if fast else 200, x0=wbp_best[2])
+                    n_iter=60 if fast else 200, x0=wbp_best[2])
         add("bp-tv", {"lam": None, "tv_ratio": tv.TV_RATIO}, x)
         if "wbp" not in candidates:
             cands = {k: v for k, v in cands.items() if v[0] != "wbp"}
@@ -269,23 +295,30 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
         cands[("blend", a)] = ("blend", {"alpha": a, "sparse": sparse[0],
                                          "sparse_params": sparse[1], "smooth_params": smooth[1]},
                                None, _rms(test, xb))
+    for tau in HYBRID_THRESHOLDS if sparse is not None else ():
+        cands[("hybrid", tau)] = ("hybrid", {"tau": tau, "sparse": sparse[0],
+                                             "sparse_params": sparse[1],
+                                             "smooth_params": smooth[1]},
+                                  None, _rms(test, _hybrid(sparse[2], smooth[2], tau)))
     name, params, x_train, err = min(cands.values(), key=lambda c: c[3])
-    if name != "tps" and err > SMOOTH_PREFERENCE * smooth[3]:
+    if name != "tps" and err > SMOOTH_PREFERENCE[hinfo["kind"]] * smooth[3]:
         name, params, x_train, err = smooth
 
     def refit(nm, pr, x_start):
         if nm == "tps":
-            return thin_plate._fit(op, smoothing=pr["smoothing"], n_iter=60, x0=x_start)
+            return thin_plate._fit(op, smoothing=pr["smoothing"], n_iter=10 if fast else 30,
+                                   x0=x_start)
         if nm == "wbp":
             return dct_bp._fit(op, lam=pr["lam"], weights="frequency", n_iter=60, n_stages=3,
                                x0=x_start)
         return tv._fit(op, mode="isotropic", noise_m=noise_m, lam_dct_on=True,
-                       n_iter=80 if fast else 200, x0=x_start)
+                       n_iter=60 if fast else 200, x0=x_start)
 
-    if name == "blend":
-        a = params["alpha"]
-        image = a * refit(sparse[0], sparse[1], sparse[2]) + (1 - a) * refit("tps", smooth[1],
-                                                                              smooth[2])
+    if name in ("blend", "hybrid"):
+        xs = refit(sparse[0], sparse[1], sparse[2])
+        xt = refit("tps", smooth[1], smooth[2])
+        image = (params["alpha"] * xs + (1 - params["alpha"]) * xt if name == "blend"
+                 else _hybrid(xs, xt, params["tau"]))
     else:
         image = refit(name, params, x_train)
     spread = float(np.sqrt(np.mean((test.values - test.values.mean()) ** 2)))
