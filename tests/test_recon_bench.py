@@ -89,7 +89,7 @@ def test_evaluate_targets_pass_and_miss():
         add("random", 0.15, "fast", 0, 1.5, size=512)
         add("random", 0.15, "slow", 0, 2.5, size=512)
     s = evaluate_targets(rows, ["fast", "slow", "biharmonic"])
-    pick = {(t["id"], t["size"]): t for t in s["targets"]}
+    pick = {(t["id"], t["size"]): t for t in s["targets"] if t["id"].startswith("T")}
     t1, t2 = pick[("T1", 256)], pick[("T2", 256)]
     assert pick[("T1", 512)]["status"] == "not run"           # no biharmonic at 512
     assert t1["methods"]["fast"]["status"] == "PASS" and t1["methods"]["slow"]["status"] == "MISS"
@@ -150,7 +150,9 @@ def test_issue14_targets_pass_and_miss():
     assert t[("N1", "reported")]["methods"]["auto"]["n_fail"] == 1
     assert t[("N1", "calibration")]["methods"]["wbp"]["status"] == "MISS"
     assert t[("N2", "calibration")]["methods"]["auto"]["mean_gain_db"] == pytest.approx(2.5)
-    assert t[("N2", "calibration")]["status"] == "PASS" and t[("N2", "reported")]["status"] == "PASS"
+    assert t[("N2", "calibration")]["status"] == "PASS"
+    assert t[("N2", "reported")]["status"] == "MISS"                    # (2.5 + 2.5 - 0.15) / 3
+    assert t[("N2", "reported")]["methods"]["auto"]["mean_gain_db"] == pytest.approx(4.85 / 3)
     assert t[("N3", "calibration")]["methods"]["auto"]["time_ratio"] == pytest.approx(0.1)
     assert t[("N3", "calibration")]["status"] == "PASS"
     assert t[("N4", "calibration")]["methods"]["wbp"]["status"] == "PASS"

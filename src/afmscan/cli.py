@@ -666,7 +666,7 @@ def _recon_list(text, kind, name):
 @click.argument("samples", type=click.Path(dir_okay=False))
 @click.option("--shape", default=None,
               help="Output pixels ROWSxCOLS (e.g. 512x512); required for CSV, default the mask's for NPZ.")
-@click.option("--method", default=None, help="Reconstruction method (default wbp); see --list-methods.")
+@click.option("--method", default=None, help="Reconstruction method (default auto); see --list-methods.")
 @click.option("--out", "out", required=False, type=click.Path(dir_okay=False),
               help="Output image: .npy (metres), .png, .gwy or .gsf.")
 @click.option("--pixel-size", default=None, callback=_length,
@@ -717,6 +717,8 @@ def reconstruct_cmd(samples, shape, method, out, pixel_size, lam, noise, force, 
         raise ValueError("give the output size with --shape ROWSxCOLS (e.g. 512x512)")
     s = sample_set(values, rows, cols, shape)       # checks NaN and bounds
     params = {}
+    if method == "auto" and lam is not None:
+        raise ValueError("--lam does not apply to auto (it chooses λ from held-out samples)")
     if method not in ("biharmonic", "linear"):
         if lam is not None:
             params["lam"] = lam
@@ -725,18 +727,21 @@ def reconstruct_cmd(samples, shape, method, out, pixel_size, lam, noise, force, 
     elif lam is not None or noise is not None:
         raise ValueError(f"--lam and --noise do not apply to the {method} baseline")
     t0 = time.perf_counter()
-    z = reconstruct(values, rows, cols, shape, method=method, **params)
+    res = reconstruct(values, rows, cols, shape, method=method, return_info=True, **params)
+    z = res.image
     dt = time.perf_counter() - t0
     write_image(out, z, pixel_size_m=pixel_size,
                 title=f"{os.path.basename(samples)} ({method})", overwrite=force)
     facts = {"samples": samples, "n_samples": int(len(values)), "n_pixels_measured": int(s.index.size),
              "fraction": s.index.size / (shape[0] * shape[1]), "shape": list(shape), "method": method,
-             "time_s": dt, "out": out, "height_range_m": float(np.ptp(z))}
+             "time_s": dt, "out": out, "height_range_m": float(np.ptp(z)),
+             **({"choice": res.summary()} if method == "auto" else {})}
     if as_json:
         _print_json(facts)
         return
+    chose = f" (chose {res.method}, held-out RMS {res.holdout_rms_m * 1e9:.3g} nm)" if method == "auto" else ""
     click.echo(f"reconstructed {shape[0]}x{shape[1]} from {facts['n_samples']} samples "
-               f"({facts['fraction']:.1%} of the pixels) with {method} in {dt:.2f} s; wrote {out}")
+               f"({facts['fraction']:.1%} of the pixels) with {method}{chose} in {dt:.2f} s; wrote {out}")
 
 
 @bench.command("recon")

@@ -142,11 +142,14 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
     walls["scan"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
+    recon_res = None
     if scan is not None:
         s = scan.samples
         if len(s["row"]) < 3:
             raise ValueError("the scan measured fewer than 3 samples: every target was lost")
-        recon_m = reconstruct(s["height_m"], s["row"], s["col"], z.shape, method=recon)
+        recon_res = reconstruct(s["height_m"], s["row"], s["col"], z.shape, method=recon,
+                                return_info=True)
+        recon_m = recon_res.image
     walls["reconstruct"] = time.perf_counter() - t0
 
     raster = None
@@ -174,7 +177,9 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
         "line_rate_Hz": line_rate_Hz,
         "raster_time_s": full_raster_s,
         "speed_up": full_raster_s / total,
-        "reconstruction": {"method": recon if pattern != "raster" else "raster (binned)", **q},
+        "reconstruction": {"method": recon if pattern != "raster" else "raster (binned)", **q,
+                           **({"choice": recon_res.summary()} if recon_res is not None
+                              and recon == "auto" else {})},
         "equal_time_raster": None if raster is None else {
             "line_rate_Hz": equal_rate, "time_s": raster.time_s,
             "tracking_error_rms_m": raster.tracking_error_rms_m,
@@ -231,6 +236,12 @@ def report_markdown(report):
               "## Image quality (against the specimen; means removed, range of the specimen)",
               "| image | PSNR [dB] | SSIM | relative error |", "|---|---|---|---|",
               f"| reconstruction ({rc['method']}) | {rc['psnr_db']:.2f} | {rc['ssim']:.3f} | {rc['rel_error']:.3f} |"]
+    if rc.get("choice"):
+        ch = rc["choice"]
+        lines.insert(-3, f"Reconstruction: auto chose **{ch['method']}** {ch['params']} on held-out "
+                         f"{ch['holdout']['kind']} ({ch['holdout']['n_held']} samples): held-out RMS "
+                         f"{ch['holdout_rms_m'] * 1e9:.3g} nm ({ch['holdout_rel']:.3f} of their spread).")
+        lines.insert(-3, "")
     et = r["equal_time_raster"]
     if et:
         lines.append(f"| raster in the same time ({et['line_rate_Hz']:.2f} Hz) | {et['psnr_db']:.2f} | "

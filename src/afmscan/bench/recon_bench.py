@@ -281,18 +281,23 @@ def run_case(z, case, keep=False):
     -------
     dict
         The case plus ``fraction_actual``, ``psnr_db``, ``ssim``, ``rel_error``,
-        ``time_s`` (wall time of the reconstruction call alone).
+        ``time_s`` (wall time of the reconstruction call alone), ``cpu_s`` (its process CPU
+        time, less sensitive to other jobs on a shared machine); for ``auto`` also
+        ``choice``, ``choice_params`` and ``holdout_rms_m``.
     """
     mask = _pattern(z.shape, case)
     rows, cols = np.nonzero(mask)
     vals = z[mask]
     t0 = time.perf_counter()
+    c0 = time.process_time()
     res = reconstruct(vals, rows, cols, z.shape, method=case["method"], return_info=True)
     dt = time.perf_counter() - t0
+    cpu = time.process_time() - c0
     est = res.image
     out = dict(case)
     out.update(image_metrics(z, est))
     out["time_s"] = dt
+    out["cpu_s"] = cpu
     if case["method"] == "auto":
         out["choice"] = res.method
         out["choice_params"] = res.params
@@ -616,6 +621,8 @@ def paired_cases(rows, method):
                     "time_s": r["time_s"], "ref_psnr_db": b["psnr_db"], "ref_ssim": b["ssim"],
                     "ref_time_s": b["time_s"], "d_psnr_db": r["psnr_db"] - b["psnr_db"],
                     "d_ssim": r["ssim"] - b["ssim"], "time_ratio": r["time_s"] / b["time_s"],
+                    "cpu_s": r.get("cpu_s"), "cpu_ratio": (r["cpu_s"] / b["cpu_s"]
+                                                           if r.get("cpu_s") and b.get("cpu_s") else None),
                     "choice": r.get("choice")})
     return out
 
@@ -795,7 +802,7 @@ def _markdown(result):
 
 
 _CSV_COLS = ("image", "set", "size", "upsampled", "pattern", "fraction", "fraction_actual",
-             "mupath_px", "method", "psnr_db", "ssim", "rel_error", "time_s", "seed", "choice",
+             "mupath_px", "method", "psnr_db", "ssim", "rel_error", "time_s", "cpu_s", "seed", "choice",
              "holdout_rms_m")
 
 

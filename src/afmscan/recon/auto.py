@@ -7,8 +7,8 @@ same forward operator), and refits the winner on all the samples, warm-started f
 held-out fit. The candidates span
 
 * the smooth prior: thin-plate splines (:mod:`.thin_plate`) at two smoothing weights;
-* the sparse prior: frequency-weighted DCT ℓ1 (:mod:`.dct_bp`), the last stages of its
-  continuation path giving three λ for the price of one run; the path stops when the
+* the sparse priors: frequency-weighted and plain DCT ℓ1 (:mod:`.dct_bp`), the last stages
+  of each continuation path giving three λ for the price of one run; a path stops when the
   held-out error rises;
 * DCT + isotropic TV (:mod:`.tv`, ADMM);
 * blends ``α x_sparse + (1 - α) x_smooth`` of the best sparse and the best smooth fit,
@@ -70,7 +70,8 @@ class ReconResult:
     image : ndarray of float64
         The reconstructed heights, metres.
     method : str
-        The chosen candidate: ``"tps"``, ``"wbp"``, ``"bp-tv"``, ``"blend"`` or ``"hybrid"``.
+        The chosen candidate: ``"tps"``, ``"wbp"``, ``"bp"``, ``"bp-tv"``, ``"blend"`` or
+        ``"hybrid"``.
     params : dict
         Its parameters (``smoothing``; ``lam`` as a fraction of the height range;
         for a blend ``alpha`` and the two parts).
@@ -193,7 +194,7 @@ def _rms(test, x):
 
 
 #: Candidate families :func:`auto_reconstruct` tries by default.
-CANDIDATES = ("tps", "wbp", "bp-tv")
+CANDIDATES = ("tps", "wbp", "bp", "bp-tv")
 
 #: The families tried when none are named (all of them: DCT + TV is the only prior that
 #: beats biharmonic on both PSNR and SSIM on step-like maps, e.g. squares and holes).
@@ -226,7 +227,7 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
         ``"fast"``: the held-out fits run shortened solvers (the refit runs in full);
         ``"full"``: every fit runs the solvers' defaults.
     candidates : sequence of str
-        Families to try besides the thin plate (always tried): ``"wbp"``, ``"bp-tv"``
+        Families to try besides the thin plate (always tried): ``"wbp"``, ``"bp"``, ``"bp-tv"``
         (default :data:`DEFAULT_CANDIDATES`; all: :data:`CANDIDATES`).
 
     Returns
@@ -266,19 +267,23 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
                             x0=x_prev, cache=mg_cache)
         add("tps", {"smoothing": s}, x)
         x_prev = x
-    # sparse prior: weighted DCT l1, last three continuation stages, stop when worse
-    best = {"err": np.inf}
+    # sparse priors: weighted and plain DCT l1, last three continuation stages each, a run
+    # stopping when the held-out error rises
+    def on_stage_for(name):
+        best = {"err": np.inf}
 
-    def on_stage(lam, x):
-        e = _rms(test, x)
-        add("wbp", {"lam": lam}, x)
-        worse = e > best["err"]
-        best["err"] = min(best["err"], e)
-        return worse
+        def on_stage(lam, x):
+            e = _rms(test, x)
+            add(name, {"lam": lam}, x)
+            worse = e > best["err"]
+            best["err"] = min(best["err"], e)
+            return worse
+        return on_stage
 
-    if "wbp" in candidates or "bp-tv" in candidates:
-        dct_bp._fit(train, noise_m=noise_m, weights="frequency", n_iter=80 if fast else 150,
-                    n_stages=8, keep_stages=3, callback=on_stage)
+    for name, weights in (("wbp", "frequency"), ("bp", "uniform")):
+        if name in candidates or (name == "wbp" and "bp-tv" in candidates):
+            dct_bp._fit(train, noise_m=noise_m, weights=weights, n_iter=80 if fast else 150,
+                        n_stages=8, keep_stages=3, callback=on_stage_for(name))
     if "bp-tv" in candidates:
         # DCT + isotropic TV (ADMM), default weights, warm-started from the best DCT fit
         wbp_best = min((c for c in cands.values() if c[0] == "wbp"), key=lambda c: c[3])
@@ -308,9 +313,11 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
         if nm == "tps":
             return thin_plate._fit(op, smoothing=pr["smoothing"], n_iter=10 if fast else 30,
                                    x0=x_start)
-        if nm == "wbp":
-            return dct_bp._fit(op, lam=pr["lam"], weights="frequency", n_iter=60, n_stages=3,
-                               x0=x_start)
+        if nm in ("wbp", "bp"):
+            # a cold start with the full continuation: warm starts from the held-out fit lost
+            # up to 4 dB on a grating (its sparse coefficients need the continuation)
+            return dct_bp._fit(op, lam=pr["lam"], weights="frequency" if nm == "wbp" else "uniform",
+                               n_iter=120 if fast else 150, n_stages=8)
         return tv._fit(op, mode="isotropic", noise_m=noise_m, lam_dct_on=True,
                        n_iter=60 if fast else 200, x0=x_start)
 
