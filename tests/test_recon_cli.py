@@ -104,3 +104,18 @@ def test_reconstruct_errors(tmp_path, monkeypatch, setup, args, msg):
 def test_list_methods():
     res = _run("reconstruct", "x.csv", "--list-methods")
     assert res.exit_code == 0 and "biharmonic" in res.output and "wbp" in res.output
+
+
+def test_reconstruct_auto_reports_its_choice(tmp_path):
+    z = _image()
+    m = random_pixels(z.shape, 0.3, seed=1)
+    src = _csv(tmp_path / "s.csv", z, m, extra=False, jitter=0.2)
+    res = _run("reconstruct", src, "--shape", "32x32", "--out", tmp_path / "a.npy", "--json")
+    assert res.exit_code == 0, res.output
+    facts = json.loads(res.stdout)
+    assert facts["method"] == "auto"
+    ch = facts["choice"]
+    assert ch["method"] in ("tps", "wbp", "bp", "bp-tv", "blend", "hybrid")
+    assert ch["holdout"]["kind"] == "points" and ch["holdout_rms_m"] > 0
+    res = _run("reconstruct", src, "--shape", "32x32", "--out", tmp_path / "b.npy", "--lam", "0.01")
+    assert res.exit_code == 2 and "--lam does not apply to auto" in res.output

@@ -41,6 +41,16 @@ def test_tps_kernels_match_numpy_twin():
             k.normal_apply(x, d, 0.07, tmp, out)
             outs.append(out)
         assert np.allclose(outs[0], outs[1], atol=1e-12)
+        lap = []
+        for k in (kn, kp):
+            tmp, out = np.empty((3, shape[0] + 2, shape[1] + 2)), np.empty(shape)
+            k.laplacian_apply(x, d, 0.07, tmp, out)
+            lap.append(out)
+        from afmscan.recon.thin_plate import _laplacian2_matrix
+
+        assert np.allclose(lap[0], lap[1], atol=1e-12)
+        assert np.allclose(lap[0], d * x + 0.07 * (_laplacian2_matrix(*shape) @ x.ravel())
+                           .reshape(shape), atol=1e-12)
         from afmscan.recon.thin_plate import _thin_plate_matrix
 
         expect = d * x + 0.07 * (_thin_plate_matrix(*shape) @ x.ravel()).reshape(shape)

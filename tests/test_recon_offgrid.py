@@ -117,9 +117,9 @@ def test_thin_plate_matches_scikit_image_biharmonic():
     z = _surface(80, seed=1)
     m = random_pixels(z.shape, 0.15, seed=5)
     r, c = np.nonzero(m)
-    ours = image_metrics(z, thin_plate(z[m], r, c, z.shape, smoothing=0.01, n_iter=60))
+    ours = image_metrics(z, thin_plate(z[m], r, c, z.shape))
     ref = image_metrics(z, reconstruct(z[m], r, c, z.shape, method="biharmonic"))
-    assert ours["psnr_db"] > ref["psnr_db"] - 0.1 and ours["ssim"] > ref["ssim"] - 0.005
+    assert abs(ours["psnr_db"] - ref["psnr_db"]) < 0.1 and ours["ssim"] > ref["ssim"] - 0.005
 
 
 def test_thin_plate_backends_agree_and_plane_is_reproduced():
@@ -127,10 +127,16 @@ def test_thin_plate_backends_agree_and_plane_is_reproduced():
     z = 1e-7 + 2e-10 * rr - 1e-10 * cc
     m = random_pixels(z.shape, 0.1, seed=2)
     r, c = np.nonzero(m)
-    a = thin_plate(z[m], r, c, z.shape, backend="numba", dtype=np.float64, n_iter=40, tol=1e-10)
-    b = thin_plate(z[m], r, c, z.shape, backend="numpy", dtype=np.float64, n_iter=40, tol=1e-10)
-    assert np.abs(a - b).max() < 1e-6 * np.ptp(z)
-    assert np.abs(a - z).max() < 1e-3 * np.ptp(z)           # a plane has Δ = 0: exact
+    for energy in ("thin-plate", "laplacian"):
+        a = thin_plate(z[m], r, c, z.shape, backend="numba", dtype=np.float64, n_iter=40,
+                       tol=1e-10, energy=energy)
+        b = thin_plate(z[m], r, c, z.shape, backend="numpy", dtype=np.float64, n_iter=40,
+                       tol=1e-10, energy=energy)
+        assert np.abs(a - b).max() < 1e-6 * np.ptp(z)
+    a = thin_plate(z[m], r, c, z.shape, energy="thin-plate", dtype=np.float64, n_iter=40, tol=1e-10)
+    assert np.abs(a - z).max() < 1e-3 * np.ptp(z)           # planes cost no bending: exact
+    with pytest.raises(ValueError, match="energy"):
+        thin_plate(z[m], r, c, z.shape, energy="elastic")
     with pytest.raises(ValueError, match="smoothing"):
         thin_plate(z[m], r, c, z.shape, smoothing=0)
     with pytest.raises(ValueError, match="backend"):

@@ -134,3 +134,46 @@ def restrict(r, i0r, i1r, fr, i0c, i1c, fc, outc):
             outc[a0, b1] += (1.0 - gr) * gc * v
             outc[a1, b0] += gr * (1.0 - gc) * v
             outc[a1, b1] += gr * gc * v
+
+
+@njit(cache=True, fastmath=True)
+def _lap_at(x, i, j, h, w):
+    v = x[i, j]
+    a = 0.0
+    if i > 0:
+        a += v - x[i - 1, j]
+    if i < h - 1:
+        a += v - x[i + 1, j]
+    if j > 0:
+        a += v - x[i, j - 1]
+    if j < w - 1:
+        a += v - x[i, j + 1]
+    return a
+
+
+@njit(cache=True, fastmath=True)
+def _laplacian(x, out):
+    """out = Δx (Neumann ∇^T∇): interior in a branch-free loop, then the border ring."""
+    h, w = x.shape
+    for i in range(1, h - 1):
+        for j in range(1, w - 1):
+            out[i, j] = 4.0 * x[i, j] - x[i - 1, j] - x[i + 1, j] - x[i, j - 1] - x[i, j + 1]
+    for i in range(h):
+        if i == 0 or i == h - 1:
+            for j in range(w):
+                out[i, j] = _lap_at(x, i, j, h, w)
+        else:
+            out[i, 0] = _lap_at(x, i, 0, h, w)
+            out[i, w - 1] = _lap_at(x, i, w - 1, h, w)
+
+
+@njit(cache=True, fastmath=True)
+def laplacian_apply(x, d, lam, tmp, out):
+    """out = d ∘ x + λ Δ(Δx), Δ the Neumann Laplacian; ``tmp`` as for :func:`normal_apply`."""
+    h, w = x.shape
+    t = tmp[0, :h, :w]
+    _laplacian(x, t)
+    _laplacian(t, out)
+    for i in range(h):
+        for j in range(w):
+            out[i, j] = d[i, j] * x[i, j] + lam * out[i, j]

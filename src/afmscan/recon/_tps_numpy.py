@@ -66,3 +66,19 @@ def restrict(r, i0r, i1r, fr, i0c, i1c, fc, outc):
         for cols, wcol in ((i0c, 1.0 - gc), (i1c, gc)):
             idx = (rows[:, None] * wc + cols[None, :]).ravel()
             np.add.at(flat, idx, (wr * wcol * r).ravel().astype(outc.dtype))
+
+
+def _laplacian(x):
+    out = np.zeros_like(x)
+    dv = x[1:] - x[:-1]
+    out[1:] += dv
+    out[:-1] -= dv
+    dv = x[:, 1:] - x[:, :-1]
+    out[:, 1:] += dv
+    out[:, :-1] -= dv
+    return out
+
+
+def laplacian_apply(x, d, lam, tmp, out):
+    """out = d ∘ x + λ Δ(Δx), Δ the Neumann Laplacian (``tmp`` unused)."""
+    out[...] = d * x + lam * _laplacian(_laplacian(x))

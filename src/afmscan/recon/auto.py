@@ -29,13 +29,20 @@ from . import dct_bp, thin_plate, tv
 from .offgrid import sample_operator
 
 __all__ = ["ReconResult", "auto_reconstruct", "holdout_split", "sample_groups",
-           "HOLDOUT_FRACTION", "BLEND_WEIGHTS", "HYBRID_THRESHOLDS", "CANDIDATES", "DEFAULT_CANDIDATES", "TPS_SMOOTHING", "MIN_GROUP", "SMOOTH_PREFERENCE"]
+           "HOLDOUT_FRACTION", "BLEND_WEIGHTS", "HYBRID_THRESHOLDS", "CANDIDATES", "DEFAULT_CANDIDATES", "TPS_SMOOTHING", "MIN_GROUP", "SMOOTH_PREFERENCE", "ENERGY_PREFERENCE"]
 
 #: Share of the samples (or of the paths) held out for scoring.
 HOLDOUT_FRACTION = 0.15
 
 #: Blend weights of the sparse fit scored against the pure fits (0 and 1 are the pure fits).
 BLEND_WEIGHTS = (0.25, 0.5, 0.75)
+
+#: A thin-plate-energy fit must beat the Laplacian-energy spline's held-out RMS by this
+#: factor to be the smooth candidate (the Laplacian energy matches scikit-image's biharmonic
+#: within 0.1 dB in 29 of 32 calibration cases; the thin-plate energy wins by 2.5-3.6 dB on
+#: one calibration map, PTO, and loses 0.2-0.6 dB on μ-paths of the others). Set on the
+#: calibration maps.
+ENERGY_PREFERENCE = 0.9
 
 #: Thresholds (in RMS units of the sparse-minus-smooth difference) of the "hybrid"
 #: candidates: the smooth fit plus the soft-thresholded difference, i.e. the sparse fit's
@@ -259,13 +266,19 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
     def add(name, params, x):
         cands[(name, tuple(sorted(params.items())))] = (name, params, x, _rms(test, x))
 
-    # smooth prior: thin plate at two smoothing weights (the second warm-started)
-    x_prev = None
+    # smooth priors: the Laplacian-energy spline (scikit-image's biharmonic, within 0.1 dB)
+    # and the thin-plate-energy chain (planes exact; each smoothing warm-starts the next)
     mg_cache = {}
+    x = thin_plate._fit(train, smoothing=0.01, n_iter=40, cache=mg_cache, energy="laplacian")
+    add("tps", {"smoothing": 0.01, "energy": "laplacian"}, x)
+    x_prev = None
     for s in TPS_SMOOTHING[hinfo["kind"]]:
-        x = thin_plate._fit(train, smoothing=s, n_iter=(15 if x_prev is None else 10) if fast else 30,
-                            x0=x_prev, cache=mg_cache)
-        add("tps", {"smoothing": s}, x)
+        # converged fits (the tolerance stops them; 10-20 iterations on random samples, up to
+        # 40 on 512² μ-paths): an under-converged thin plate scores too high on held-out paths
+        # and hands the choice to a sparse prior (seen on the calibration maps, by 5 dB)
+        x = thin_plate._fit(train, smoothing=s, n_iter=40, x0=x_prev, cache=mg_cache,
+                            energy="thin-plate")
+        add("tps", {"smoothing": s, "energy": "thin-plate"}, x)
         x_prev = x
     # sparse priors: weighted and plain DCT l1, last three continuation stages each, a run
     # stopping when the held-out error rises
@@ -293,7 +306,11 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
         if "wbp" not in candidates:
             cands = {k: v for k, v in cands.items() if v[0] != "wbp"}
     # blends of the best sparse and the best smooth fit
+    # the smooth winner: the Laplacian energy unless a thin-plate fit beats it by the factor
+    lap = next(c for c in cands.values() if c[0] == "tps" and c[1]["energy"] == "laplacian")
     smooth = min((c for c in cands.values() if c[0] == "tps"), key=lambda c: c[3])
+    if smooth is not lap and smooth[3] > ENERGY_PREFERENCE * lap[3]:
+        smooth = lap
     sparse = min((c for c in cands.values() if c[0] != "tps"), key=lambda c: c[3], default=None)
     for a in BLEND_WEIGHTS if sparse is not None else ():
         xb = a * sparse[2] + (1 - a) * smooth[2]
@@ -306,13 +323,13 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
                                              "smooth_params": smooth[1]},
                                   None, _rms(test, _hybrid(sparse[2], smooth[2], tau)))
     name, params, x_train, err = min(cands.values(), key=lambda c: c[3])
-    if name != "tps" and err > SMOOTH_PREFERENCE[hinfo["kind"]] * smooth[3]:
+    if name == "tps" or err > SMOOTH_PREFERENCE[hinfo["kind"]] * smooth[3]:
         name, params, x_train, err = smooth
 
     def refit(nm, pr, x_start):
         if nm == "tps":
-            return thin_plate._fit(op, smoothing=pr["smoothing"], n_iter=10 if fast else 30,
-                                   x0=x_start)
+            return thin_plate._fit(op, smoothing=pr["smoothing"], n_iter=40, x0=x_start,
+                                   energy=pr["energy"])
         if nm in ("wbp", "bp"):
             # a cold start with the full continuation: warm starts from the held-out fit lost
             # up to 4 dB on a grating (its sparse coefficients need the continuation)

@@ -30,7 +30,10 @@ import numpy as np
 
 from .offgrid import sample_operator
 
-__all__ = ["thin_plate", "SMOOTHING", "COARSEST_PIXELS", "JACOBI_OMEGA", "JACOBI_SWEEPS"]
+#: Bending energies of :func:`thin_plate`.
+ENERGIES = ("thin-plate", "laplacian")
+
+__all__ = ["thin_plate", "ENERGIES", "SMOOTHING", "COARSEST_PIXELS", "JACOBI_OMEGA", "JACOBI_SWEEPS"]
 
 #: Default λ relative to the mean sample weight per pixel, ``λ = SMOOTHING · d̄``: the
 #: spline's cut-off period ``2π (λ/d̄)^{1/4}`` is then 2 px, an interpolating spline at
@@ -59,8 +62,8 @@ def _check(smoothing, n_iter, tol):
         raise ValueError(f"tol must be >= 0, got {tol!r}")
 
 
-def thin_plate(values, rows, cols, shape, *, smoothing=SMOOTHING, operator="bilinear", n_iter=30,
-               tol=1e-5, dtype=np.float32, backend="numba"):
+def thin_plate(values, rows, cols, shape, *, smoothing=SMOOTHING, operator="bilinear", n_iter=40,
+               tol=1e-5, dtype=np.float32, backend="numba", energy="laplacian"):
     """Reconstruct an image as a thin-plate (biharmonic) surface through the samples.
 
     Solves ``min_x 1/2 ||A x - b||² + λ/2 E(x)``, ``E`` the discrete thin-plate energy
@@ -85,13 +88,20 @@ def thin_plate(values, rows, cols, shape, *, smoothing=SMOOTHING, operator="bili
         Forward operator: bilinear interpolation at the measured positions (default) or
         rounding to the nearest pixel.
     n_iter : int
-        Outer conjugate-gradient iterations at most (default 30; each one V-cycle).
+        Outer conjugate-gradient iterations at most (default 40; each one V-cycle; the
+        tolerance stops most runs after 10-25).
     tol : float
         Stop when ``||r|| <= tol ||A^T b||`` (default 1e-5).
     dtype : numpy dtype
         Working precision (default float32, heights scaled to unit range first).
     backend : {"numba", "numpy"}
         Kernels (:mod:`._tps_kernel`) or their pure-numpy twin.
+    energy : {"laplacian", "thin-plate"}
+        ``"laplacian"`` (default): ``||Δx||²`` with the Neumann Laplacian ``Δ = ∇^T ∇``, the
+        match of scikit-image's biharmonic inpainting (within 0.1 dB in 29 of 32
+        calibration cases, random and μ-path). ``"thin-plate"``: second differences where
+        defined, so planes cost nothing and a tilted map is reproduced exactly (better by
+        2.5-3.6 dB on one calibration map, worse by 0.2-0.6 dB on μ-paths of the others).
 
     Returns
     -------
@@ -105,12 +115,15 @@ def thin_plate(values, rows, cols, shape, *, smoothing=SMOOTHING, operator="bili
     .. [2] G. Wahba, "Spline models for observational data", SIAM, 1990 (smoothing splines).
     """
     _check(smoothing, n_iter, tol)
+    if energy not in ENERGIES:
+        raise ValueError(f"energy must be one of {', '.join(ENERGIES)}, got {energy!r}")
     op = sample_operator(values, rows, cols, shape, operator)
-    return _fit(op, smoothing=smoothing, n_iter=n_iter, tol=tol, dtype=dtype, backend=backend)
+    return _fit(op, smoothing=smoothing, n_iter=n_iter, tol=tol, dtype=dtype, backend=backend,
+                energy=energy)
 
 
-def _fit(op, *, smoothing=SMOOTHING, n_iter=30, tol=1e-5, dtype=np.float32, backend="numba",
-         x0=None, cache=None):
+def _fit(op, *, smoothing=SMOOTHING, n_iter=40, tol=1e-5, dtype=np.float32, backend="numba",
+         x0=None, cache=None, energy="thin-plate"):
     """:func:`thin_plate` on a built operator (metres in and out); ``x0`` in metres."""
     if op.is_complete:
         return op.image()
@@ -120,7 +133,7 @@ def _fit(op, *, smoothing=SMOOTHING, n_iter=30, tol=1e-5, dtype=np.float32, back
     b = (op.values - offset) / scale
     x0n = None if x0 is None else (np.asarray(x0, np.float64) - offset) / scale
     x, _ = _solve_mg(op, b, float(smoothing), int(n_iter), float(tol), np.dtype(dtype).type,
-                     backend, x0=x0n, cache=cache)
+                     backend, x0=x0n, cache=cache, energy=energy)
     return x.astype(np.float64) * scale + offset
 
 
@@ -154,6 +167,18 @@ def _thin_plate_matrix(h, w):
     dcc = sparse.kron(sparse.eye(h), d2w)
     drc = sparse.kron(d1h, d1w)
     return (drr.T @ drr + 2 * (drc.T @ drc) + dcc.T @ dcc).tocsr()
+
+
+def _laplacian2_matrix(h, w):
+    """Δ² with the Neumann Laplacian Δ = ∇^T ∇ (sparse, h w x h w)."""
+    from scipy import sparse
+
+    def lap1(n):
+        main = np.full(n, 2.0)
+        main[0] = main[-1] = 1.0
+        return sparse.diags([main, -np.ones(n - 1), -np.ones(n - 1)], [0, -1, 1])
+    lap = sparse.kron(lap1(h), sparse.eye(w)) + sparse.kron(sparse.eye(h), lap1(w))
+    return (lap @ lap).tocsr()
 
 
 def _thin_plate_diagonal(h, w):
@@ -191,15 +216,26 @@ def _prolong_taps(n_f, n_c):
 class _Level:
     """One grid of the multigrid hierarchy: its operator K = A^T A + λ Δ² and diagonal."""
 
-    def __init__(self, op, lam, dtype, k, cache=None):
+    def __init__(self, op, lam, dtype, k, cache=None, energy="thin-plate"):
         self.op, self.lam, self.dtype, self.k = op, lam, dtype, k
+        self.energy = energy
+        self._apply = k.normal_apply if energy == "thin-plate" else k.laplacian_apply
         self.shape = op.shape
         h, w = self.shape
         self.on_grid = op.on_grid
         dsum = op.column_sums()
         self.d = dsum.astype(dtype) if self.on_grid else np.zeros(self.shape, dtype)
         a2 = np.asarray(op.matrix.multiply(op.matrix).sum(axis=0)).reshape(self.shape)
-        self.inv_diag = (1.0 / (a2 + lam * _thin_plate_diagonal(h, w))).astype(dtype)
+        if energy == "thin-plate":
+            diag = _thin_plate_diagonal(h, w)
+        else:
+            deg = np.full((h, w), 4.0)
+            deg[0, :] -= 1
+            deg[-1, :] -= 1
+            deg[:, 0] -= 1
+            deg[:, -1] -= 1
+            diag = deg * deg + deg
+        self.inv_diag = (1.0 / (a2 + lam * diag)).astype(dtype)
         self.tmp = np.empty((3, h + 2, w + 2), dtype)
         self.coarse = None
         self.gram = None
@@ -216,7 +252,7 @@ class _Level:
                 cc = np.clip((op.cols - 0.5) / 2.0, -0.5, wc - 0.5 - 1e-9)
                 cache["op"] = sample_operator(np.zeros(op.n), rc, cc, (hc, wc), "bilinear")
                 cache["next"] = {}
-            self.coarse = _Level(cache["op"], lam / 4.0, dtype, k, cache["next"])
+            self.coarse = _Level(cache["op"], lam / 4.0, dtype, k, cache["next"], energy)
             self.pr = _prolong_taps(h, hc)
             self.pc = _prolong_taps(w, wc)
 
@@ -226,13 +262,14 @@ class _Level:
 
         h, w = self.shape
 
-        kmat = (self.op._t @ self.op.matrix) + self.lam * _thin_plate_matrix(h, w)
+        kmat = (self.op._t @ self.op.matrix) + self.lam * (
+            _thin_plate_matrix(h, w) if self.energy == "thin-plate" else _laplacian2_matrix(h, w))
         kd = kmat.toarray()
         kd[np.diag_indices_from(kd)] += 1e-10 * max(1.0, float(np.abs(kd).max()))
         return linalg.cho_factor(kd, lower=False, check_finite=False)
 
     def apply(self, v, out):
-        self.k.normal_apply(v, self.d, self.dtype(self.lam), self.tmp, out)
+        self._apply(v, self.d, self.dtype(self.lam), self.tmp, out)
         if self.gram is not None:
             out += (self.gram @ v.reshape(-1)).reshape(self.shape)
         elif not self.on_grid:
@@ -263,14 +300,15 @@ class _Level:
         return x
 
 
-def _solve_mg(op, b, smoothing, n_iter, tol, dtype, backend, x0=None, cache=None):
+def _solve_mg(op, b, smoothing, n_iter, tol, dtype, backend, x0=None, cache=None,
+              energy="thin-plate"):
     """Flexible PCG on (A^T A + λ Δ²) x = A^T b with a multigrid V-cycle preconditioner.
 
     ``cache`` (a dict) keeps the coarse grids' operators between calls on the same ``op``.
     """
     k = _kernels(backend)
     lam = smoothing * op.n / (op.shape[0] * op.shape[1])
-    lev = _Level(op, lam, dtype, k, cache)
+    lev = _Level(op, lam, dtype, k, cache, energy)
     atb = op.adjoint(np.asarray(b, np.float64)).astype(dtype)
     bn2 = k.dot(atb, atb)
     if bn2 == 0:
