@@ -269,15 +269,14 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
     # smooth priors: the Laplacian-energy spline (scikit-image's biharmonic, within 0.1 dB)
     # and the thin-plate-energy chain (planes exact; each smoothing warm-starts the next)
     mg_cache = {}
-    x = thin_plate._fit(train, smoothing=0.01, n_iter=40, cache=mg_cache, energy="laplacian")
+    x = thin_plate._fit(train, smoothing=0.01, cache=mg_cache, energy="laplacian")
     add("tps", {"smoothing": 0.01, "energy": "laplacian"}, x)
     x_prev = None
     for s in TPS_SMOOTHING[hinfo["kind"]]:
-        # converged fits (the tolerance stops them; 10-20 iterations on random samples, up to
-        # 40 on 512² μ-paths): an under-converged thin plate scores too high on held-out paths
-        # and hands the choice to a sparse prior (seen on the calibration maps, by 5 dB)
-        x = thin_plate._fit(train, smoothing=s, n_iter=40, x0=x_prev, cache=mg_cache,
-                            energy="thin-plate")
+        # converged fits (the solver's tolerance, 1e-7): an under-converged thin plate scores
+        # too high on held-out paths and hands the choice to a sparse prior (seen on the
+        # calibration maps, by 5 dB)
+        x = thin_plate._fit(train, smoothing=s, x0=x_prev, cache=mg_cache, energy="thin-plate")
         add("tps", {"smoothing": s, "energy": "thin-plate"}, x)
         x_prev = x
     # sparse priors: weighted and plain DCT l1, last three continuation stages each, a run
@@ -328,7 +327,7 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
 
     def refit(nm, pr, x_start):
         if nm == "tps":
-            return thin_plate._fit(op, smoothing=pr["smoothing"], n_iter=40, x0=x_start,
+            return thin_plate._fit(op, smoothing=pr["smoothing"], x0=x_start,
                                    energy=pr["energy"])
         if nm in ("wbp", "bp"):
             # a cold start with the full continuation: warm starts from the held-out fit lost

@@ -62,8 +62,8 @@ def _check(smoothing, n_iter, tol):
         raise ValueError(f"tol must be >= 0, got {tol!r}")
 
 
-def thin_plate(values, rows, cols, shape, *, smoothing=SMOOTHING, operator="bilinear", n_iter=40,
-               tol=1e-5, dtype=np.float32, backend="numba", energy="laplacian"):
+def thin_plate(values, rows, cols, shape, *, smoothing=SMOOTHING, operator="bilinear", n_iter=80,
+               tol=1e-7, dtype=np.float32, backend="numba", energy="laplacian"):
     """Reconstruct an image as a thin-plate (biharmonic) surface through the samples.
 
     Solves ``min_x 1/2 ||A x - b||² + λ/2 E(x)``, ``E`` the discrete thin-plate energy
@@ -88,10 +88,11 @@ def thin_plate(values, rows, cols, shape, *, smoothing=SMOOTHING, operator="bili
         Forward operator: bilinear interpolation at the measured positions (default) or
         rounding to the nearest pixel.
     n_iter : int
-        Outer conjugate-gradient iterations at most (default 40; each one V-cycle; the
-        tolerance stops most runs after 10-25).
+        Outer conjugate-gradient iterations at most (default 80; each one V-cycle; the
+        tolerance stops most runs after 20-50).
     tol : float
-        Stop when ``||r|| <= tol ||A^T b||`` (default 1e-5).
+        Stop when ``||r|| <= tol ||A^T b||`` (default 1e-7: at 1e-5 the 512² μ-path fits of
+        the calibration maps were up to 0.25 dB short of converged).
     dtype : numpy dtype
         Working precision (default float32, heights scaled to unit range first).
     backend : {"numba", "numpy"}
@@ -122,7 +123,7 @@ def thin_plate(values, rows, cols, shape, *, smoothing=SMOOTHING, operator="bili
                 energy=energy)
 
 
-def _fit(op, *, smoothing=SMOOTHING, n_iter=40, tol=1e-5, dtype=np.float32, backend="numba",
+def _fit(op, *, smoothing=SMOOTHING, n_iter=80, tol=1e-7, dtype=np.float32, backend="numba",
          x0=None, cache=None, energy="thin-plate"):
     """:func:`thin_plate` on a built operator (metres in and out); ``x0`` in metres."""
     if op.is_complete:
