@@ -23,16 +23,20 @@ __all__ = ["rerun_methods", "main"]
 
 
 def rerun_methods(result, methods, image_paths=None, progress=None):
-    """Re-run ``methods`` on every case of ``result`` (a loaded results.json) and merge."""
+    """Re-run ``methods`` on the cases of ``result`` (a loaded results.json) and merge.
+
+    Only the images in ``image_paths`` (default: the run's) are re-run; other rows are kept.
+    """
     cfg = result["config"]
     paths = discover_images(image_paths or cfg["images"])
     images, _ = prepare_images(paths, cfg["sizes"])
     by_key = {(im["name"], im["size"]): im for im in images}
     _warmup()
-    keep = [r for r in result["rows"] if r["method"] not in methods]
+    redo = lambda r: r["method"] in methods and (r["image"], r["size"]) in by_key
+    keep = [r for r in result["rows"] if not redo(r)]
     cases = {}
     for r in result["rows"]:
-        if r["method"] in methods:
+        if redo(r):
             case = {k: r[k] for k in ("image", "set", "size", "upsampled", "pattern", "fraction",
                                       "method", "seed", "mupath_px") if k in r}
             cases[(r["image"], r["size"], r["pattern"], r["fraction"], r["method"])] = case

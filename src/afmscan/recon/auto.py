@@ -44,6 +44,9 @@ BLEND_WEIGHTS = (0.25, 0.5, 0.75)
 #: calibration maps.
 ENERGY_PREFERENCE = 0.9
 
+#: Tolerance of the held-out thin-plate fits (the refit uses the solver's 1e-7).
+TRAIN_TOL = 1e-6
+
 #: Thresholds (in RMS units of the sparse-minus-smooth difference) of the "hybrid"
 #: candidates: the smooth fit plus the soft-thresholded difference, i.e. the sparse fit's
 #: large departures (edges, gratings) without its small ones (background mottle).
@@ -269,14 +272,15 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
     # smooth priors: the Laplacian-energy spline (scikit-image's biharmonic, within 0.1 dB)
     # and the thin-plate-energy chain (planes exact; each smoothing warm-starts the next)
     mg_cache = {}
-    x = thin_plate._fit(train, smoothing=0.01, cache=mg_cache, energy="laplacian")
+    x = thin_plate._fit(train, smoothing=0.01, tol=TRAIN_TOL, cache=mg_cache, energy="laplacian")
     add("tps", {"smoothing": 0.01, "energy": "laplacian"}, x)
     x_prev = None
     for s in TPS_SMOOTHING[hinfo["kind"]]:
         # converged fits (the solver's tolerance, 1e-7): an under-converged thin plate scores
         # too high on held-out paths and hands the choice to a sparse prior (seen on the
         # calibration maps, by 5 dB)
-        x = thin_plate._fit(train, smoothing=s, x0=x_prev, cache=mg_cache, energy="thin-plate")
+        x = thin_plate._fit(train, smoothing=s, tol=TRAIN_TOL, x0=x_prev, cache=mg_cache,
+                            energy="thin-plate")
         add("tps", {"smoothing": s, "energy": "thin-plate"}, x)
         x_prev = x
     # sparse priors: weighted and plain DCT l1, last three continuation stages each, a run
