@@ -34,7 +34,7 @@ def simulate_samples(specimen_path, pattern="mupath", fraction=0.1, seed=0, shap
                      levelling="plane"):
     """Simulate one scan of a specimen; returns ``(z_levelled, samples dict)``."""
     from ..control import MPCConfig, design_controller
-    from ..imaging import LEVELLING
+    from ..io.level import align_rows_median, level_plane
     from ..io.specimen import read_specimen
     from ..plan.planner import plan_scan
     from ..sim.scan import ScanTiming, simulate_scan
@@ -44,7 +44,9 @@ def simulate_samples(specimen_path, pattern="mupath", fraction=0.1, seed=0, shap
     spec = read_specimen(specimen_path)
     if shape is not None and tuple(shape) != spec.z_m.shape:
         spec = spec.resampled(shape)
-    z = LEVELLING[levelling](np.asarray(spec.z_m, float))
+    levels = {"plane": level_plane, "plane+rows": lambda a: align_rows_median(level_plane(a)),
+              "none": lambda a: a - np.mean(a)}       # as afmscan image levels (imaging.LEVELLING)
+    z = levels[levelling](np.asarray(spec.z_m, float))
     model = npxy100a()
     ctrl = design_controller(model, MPCConfig())
     plan = plan_scan(z.shape, (float(spec.x_size_m), float(spec.y_size_m)), pattern, fraction, seed)
