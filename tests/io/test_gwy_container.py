@@ -66,13 +66,17 @@ def test_many_components_are_linear():
         comps = b"".join(b"k%d\0i" % i + struct.pack("<i", i) for i in range(n))
         return b"GWYP" + b"GwyContainer\0" + struct.pack("<I", len(comps)) + comps
     small, big = many(20_000), many(160_000)
-    t0 = time.perf_counter()
-    assert len(parse_gwy_bytes(small, "s.gwy")) == 20_000
-    t1 = time.perf_counter()
-    assert len(parse_gwy_bytes(big, "b.gwy")) == 160_000
-    t2 = time.perf_counter()
-    # 8x the components: linear would be ~8x, quadratic (gwyfile 0.3) ~64x; generous for a shared machine
-    assert (t2 - t1) < 25 * max(t1 - t0, 1e-3)
+
+    def best(data, n):                       # the fastest of 3: what the machine's load adds is noise
+        times = []
+        for _ in range(3):
+            t0 = time.process_time()
+            assert len(parse_gwy_bytes(data, "x.gwy")) == n
+            times.append(time.process_time() - t0)
+        return min(times)
+    t_small, t_big = best(small, 20_000), best(big, 160_000)
+    # 8x the components: linear would be ~8x, quadratic (gwyfile 0.3) ~64x
+    assert t_big < 25 * max(t_small, 1e-3)
 
 
 def test_component_budget(monkeypatch):

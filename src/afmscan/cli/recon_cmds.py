@@ -12,7 +12,7 @@ from .options import length, shape
 @click.argument("samples", type=click.Path(dir_okay=False), required=False)
 @click.option("--shape", "grid", default=None, callback=shape,
               help="Output pixels ROWSxCOLS (e.g. 512x512); required for CSV, default the mask's for NPZ.")
-@click.option("--method", default=None, help="Reconstruction method (default wbp); see --list-methods.")
+@click.option("--method", default=None, help="Reconstruction method (default auto: chosen per image from held-out samples); see --list-methods.")
 @click.option("--out", "out", required=False, type=click.Path(dir_okay=False),
               help="Output image: .npy (metres), .png, .gwy, .gsf or .tif (float32 metres).")
 @click.option("--pixel-size", default=None, callback=length,
@@ -46,6 +46,8 @@ def reconstruct_cmd(samples, grid, method, out, pixel_size, lam, noise, channel,
     if as_json:
         print_json(facts)
         return
+    ch = facts.get("choice")
+    chose = f" (chose {ch['method']}, held-out RMS {ch['holdout_rms_m'] * 1e9:.3g} nm)" if ch else ""
     click.echo(f"reconstructed {facts['shape'][0]}x{facts['shape'][1]} from {facts['n_samples']} samples "
-               f"({facts['fraction']:.1%} of the pixels) with {facts['method']} in {facts['time_s']:.2f} s; "
+               f"({facts['fraction']:.1%} of the pixels) with {facts['method']}{chose} in {facts['time_s']:.2f} s; "
                f"wrote {out}")

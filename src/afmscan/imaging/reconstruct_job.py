@@ -65,6 +65,8 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
     if pixel_size_m is not None:
         pixel_size_m = check_positive(pixel_size_m, "--pixel-size", "m")
     params = {}
+    if method == "auto" and lam is not None:
+        raise InputError("--lam does not apply to auto (it chooses the regularisation from held-out samples)")
     if method not in BASELINES:
         if lam is not None:
             params["lam"] = lam
@@ -82,15 +84,17 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
         shape = tuple(file_shape)
     else:
         raise InputError("give the output size with --shape ROWSxCOLS (e.g. 512x512)")
-    from .recon_budget import check_recon_budget
+    from ..recon.budget import check_recon_budget
 
     check_recon_budget(shape, method, f"--method {method} on --shape {shape[0]}x{shape[1]}")
     s = sample_set(values, rows, cols, shape)       # checks NaN and bounds
     t0 = time.perf_counter()
-    z = reconstruct(values, rows, cols, shape, method=method, **params)
+    res = reconstruct(values, rows, cols, shape, method=method, return_info=True, **params)
+    z = res.image
     dt = time.perf_counter() - t0
     write_image(out, z, pixel_size_m=pixel_size_m, title=f"{os.path.basename(samples_path)} ({method})",
                 overwrite=force)
     return {"samples": samples_path, "n_samples": int(len(values)), "n_pixels_measured": int(s.index.size),
             "fraction": s.index.size / (shape[0] * shape[1]), "shape": list(shape), "method": method,
-            "time_s": dt, "out": out, "height_range_m": float(np.ptp(z))}
+            "time_s": dt, "out": out, "height_range_m": float(np.ptp(z)),
+            **({"choice": res.summary()} if method == "auto" else {})}

@@ -67,6 +67,12 @@ def report_markdown(report):
               "## Image quality (against the specimen; means removed, range of the specimen)",
               "| image | PSNR [dB] | SSIM | relative error |", "|---|---|---|---|",
               f"| reconstruction ({rc['method']}) | {rc['psnr_db']:.2f} | {rc['ssim']:.3f} | {rc['rel_error']:.3f} |"]
+    if rc.get("choice"):
+        ch = rc["choice"]
+        lines.insert(-3, f"Reconstruction: auto chose **{ch['method']}** {ch['params']} on held-out "
+                         f"{ch['holdout']['kind']} ({ch['holdout']['n_held']} samples): held-out RMS "
+                         f"{ch['holdout_rms_m'] * 1e9:.3g} nm ({ch['holdout_rel']:.3f} of their spread).")
+        lines.insert(-3, "")
     et = r["equal_time_raster"]
     if et:
         lines.append(f"| raster in the same time ({et['line_rate_Hz']:.2f} Hz) | {et['psnr_db']:.2f} | "

@@ -135,7 +135,7 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
         raise InputError(f"--fraction {fraction:g} of {rows0} x {cols0} px samples about {fraction * rows0 * cols0:.1f} "
                          f"pixels; a reconstruction needs at least {MIN_SAMPLES}: use a larger --shape or --fraction")
     check_line_rate(line_rate_Hz, cols0, model.Ts_s)
-    from .recon_budget import check_recon_budget
+    from ..recon.budget import check_recon_budget
 
     check_recon_budget((rows0, cols0), recon, f"--recon {recon} on {rows0} x {cols0} px")
     spec = specimen.resampled(shape) if shape is not None and tuple(shape) != specimen.z_m.shape else specimen
@@ -183,11 +183,13 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
     walls["scan"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
+    recon_res = None
     if scan is not None:
         s = scan.samples
         if len(s["row"]) < 3:
             raise InputError("the scan measured fewer than 3 samples: every target was lost")
-        recon_m = reconstruct(s["height_m"], s["row"], s["col"], z.shape, method=recon)
+        recon_res = reconstruct(s["height_m"], s["row"], s["col"], z.shape, method=recon, return_info=True)
+        recon_m = recon_res.image
     walls["reconstruct"] = time.perf_counter() - t0
 
     raster = None
@@ -216,7 +218,9 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
         "line_rate_Hz": line_rate_Hz,
         "raster_time_s": full_raster_s,
         "speed_up": full_raster_s / total,
-        "reconstruction": {"method": recon if pattern != "raster" else "raster (binned)", **q},
+        "reconstruction": {"method": recon if pattern != "raster" else "raster (binned)", **q,
+                           **({"choice": recon_res.summary()} if recon_res is not None and recon == "auto"
+                              else {})},
         "tracking": _tracking(scan, raster_full if pattern == "raster" else None),
         "path": plan.summary() if continuous else None,
         "equal_time_raster": None if raster is None else {
