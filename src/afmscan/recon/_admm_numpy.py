@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._admm import MIN_ITER
+from ._admm import MIN_ITER, _data_terms, _t_image
 from .operators import dct2, gradient, gradient_adjoint, idct2, laplacian_eigenvalues
 
 __all__ = ["admm"]
@@ -25,7 +25,7 @@ def _shrink_iso(ty, tx, thr, dy, dx):
 
 
 def admm(y_idx, idx, shape, *, lam_tv, lam_dct, w, direction, rho, n_iter=200, tol=1e-4,
-               dtype=np.float32):
+               dtype=np.float32, x0=None):
     """The ADMM of :func:`afmscan.recon._admm.admm` with numpy array operations only."""
     rho_u, rho_d, rho_c = (float(r) for r in rho)
     use_tv = lam_tv > 0
@@ -35,10 +35,10 @@ def admm(y_idx, idx, shape, *, lam_tv, lam_dct, w, direction, rho, n_iter=200, t
         denom += rho_d * laplacian_eigenvalues(shape, direction, dtype)
     if use_dct:
         denom += rho_c
-    x = np.zeros(shape, dtype=dtype)
-    x.reshape(-1)[idx] = y_idx
+    op, dsum, t_img, x = _data_terms(y_idx, idx, shape, dtype)
+    if x0 is not None:
+        x = np.asarray(x0, dtype).copy()
     u = x.copy()
-    uf = u.reshape(-1)
     p = np.zeros_like(x)
     if use_tv:
         d = [gi.copy() for gi in gradient(x, direction)]
@@ -65,9 +65,11 @@ def admm(y_idx, idx, shape, *, lam_tv, lam_dct, w, direction, rho, n_iter=200, t
             R += rho_c * (c + r)
         R /= denom
         x_new = idct2(R)
-        # data: u = argmin 1/2 |A u - b|² + ρ_u/2 |u - (x - p)|²
-        np.subtract(x_new, p, out=u)
-        uf[idx] = (y_idx + rho_u * uf[idx]) / (1.0 + rho_u)
+        # data: u = argmin 1/2 |A u - b|² + ρ_u/2 |u - (x - p)|² (exact on the grid,
+        # linearised with the diagonal majoriser off it)
+        if op is not None:
+            t_img = _t_image(op, dsum, u, y_idx, dtype)
+        u = ((t_img + rho_u * (x_new - p)) / (dsum + rho_u)).astype(dtype)
         p += u
         p -= x_new
         if use_tv:

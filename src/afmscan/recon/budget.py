@@ -6,8 +6,9 @@ Measured here (shared 2-core machine, one thread, 10 % random samples) with
 ``linear``, 34-46 us for ``biharmonic`` and growing about as pixels^0.5; peak memory 50-90 bytes
 per pixel (700 for ``biharmonic``). The constants round these up.
 
-:func:`afmscan.recon.api.reconstruct` should call :func:`check_recon_budget` itself (one line at
-its top); until then ``image`` and ``reconstruct`` call it before they start.
+:func:`afmscan.recon.api.reconstruct` calls :func:`check_recon_budget` before it starts.
+``auto`` fits several candidates and refits the winner: about 3x a single method (2.5 s CPU at
+512^2 measured here); ``tps`` (thin plate, conjugate gradients) costs like the CS methods.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ __all__ = ["check_recon_budget"]
 
 _REF_PX = 256 * 256
 #: method -> (seconds per pixel at 256^2, growth exponent over 256^2, bytes per pixel)
-_COST = {"linear": (3e-6, 0.3, 150), "biharmonic": (6e-5, 0.5, 1000)}
+_COST = {"linear": (3e-6, 0.3, 150), "biharmonic": (6e-5, 0.5, 1000), "auto": (3.6e-5, 0.3, 600)}
 _CS = (1.2e-5, 0.3, 200)
 
 
