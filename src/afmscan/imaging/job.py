@@ -21,7 +21,7 @@ def default_out_dir(specimen_path):
 def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, pattern="mupath", fraction=0.1,
                controller="mpc", recon=None, line_rate_Hz=1.0, frame_time_s=None, seed=0, shape=None, model=None,
                equal_time_raster=True, levelling="plane", rrd=True, rrd_path=None, force=False, spawn=False,
-               progress=False, channel=None, view=False, view_port=None):
+               progress=False, channel=None, view=False, view_port=None, mpc=None):
     """Image the specimen in a file and write the run's folder.
 
     Every argument is checked, and every output path, before the specimen is read or
@@ -44,6 +44,8 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
         The caller will show the recording in the web viewer afterwards
         (:func:`afmscan.viz.rerun_server.view_recording`): checked here, before the run, that
         a recording is written and that the port is free.
+    mpc : MPCConfig, optional
+        The controller's tuning (default: the library's default tuning).
 
     Returns
     -------
@@ -75,7 +77,7 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
     out_dir = check_outputs(out_dir or default_out_dir(specimen_path), rrd_path, force)
     spec = read_specimen(specimen_path, size_m=size_m, z_range_m=z_range_m, channel=channel)
     run = image_specimen(spec, pattern, fraction, controller, recon, line_rate_Hz, seed, shape, model,
-                         equal_time_raster=equal_time_raster, levelling=levelling, progress=progress,
+                         mpc=mpc, equal_time_raster=equal_time_raster, levelling=levelling, progress=progress,
                          frame_time_s=frame_time_s)
     written = write_outputs(run, out_dir, rrd=rrd, rrd_path=rrd_path, force=force, spawn=spawn)
     return run, written, out_dir
