@@ -110,12 +110,19 @@ def test_atomic_dir_over_a_symlinked_folder_keeps_the_target(tmp_path):
     assert sorted(os.listdir(tmp_path)) == ["link", "real"]       # no .old-* left behind
 
 
+@pytest.mark.parametrize("other_thread", [False, True])
 @pytest.mark.parametrize("kind", ["dir", "file", "path"])
-def test_a_signal_the_moment_the_temporary_appears_leaves_nothing(tmp_path, monkeypatch, kind):
+def test_a_signal_the_moment_the_temporary_appears_leaves_nothing(tmp_path, monkeypatch, kind, other_thread):
     """SIGTERM (an exception in the CLI) landing right after mkdtemp/mkstemp made the temporary,
-    before the writer holds its name, still removes it (it leaked under load before)."""
+    before the writer holds its name, still removes it (it leaked under load before) -- also
+    with another thread alive (a progress bar's), which a signal mask of this thread misses."""
     import signal
     import tempfile
+    import threading
+
+    if other_thread:
+        stop = threading.Event()
+        threading.Thread(target=stop.wait, args=(30,), daemon=True).start()
 
     from afmscan._shared import fileio
 
@@ -145,4 +152,6 @@ def test_a_signal_the_moment_the_temporary_appears_leaves_nothing(tmp_path, monk
                     open(p, "wb").close()
     finally:
         signal.signal(signal.SIGTERM, old)
+        if other_thread:
+            stop.set()
     assert list(tmp_path.iterdir()) == []

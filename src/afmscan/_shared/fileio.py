@@ -37,19 +37,32 @@ def _signals_deferred():
 
     The CLI turns both into exceptions; one landing after ``mkdtemp``/``mkstemp`` made the
     temporary but before the caller holds its name would leak it (seen under load: SIGTERM
-    sent the moment the folder appeared). Blocked here, a pending signal is delivered when the
-    block ends, by which time the caller's cleanup knows the name. A no-op off the main thread
-    and where ``pthread_sigmask`` does not exist.
+    sent the moment the folder appeared). Python runs signal handlers in the main thread
+    whatever thread the kernel delivered the signal to, so for the few statements of the
+    block the handlers are swapped for one that only notes the signal; the original handlers
+    are put back and the noted signals raised again when the block ends, by which time the
+    caller's clean-up knows the name. (Blocking the signal with ``pthread_sigmask`` would not
+    do: it holds it back for this thread only, and another thread, e.g. a progress bar's,
+    takes it.) A no-op off the main thread.
     """
-    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
+    if threading.current_thread() is not threading.main_thread():
         yield
         return
-    sigs = {signal.SIGINT, signal.SIGTERM}
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
+    noted = []
+    old = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        handler = signal.getsignal(sig)
+        if handler is None or handler == signal.SIG_IGN:      # not set from Python, or ignored
+            continue
+        old[sig] = handler
+        signal.signal(sig, lambda signum, frame: noted.append(signum))
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+        for sig in noted:
+            signal.raise_signal(sig)
 
 
 class OutputExistsError(InputError, FileExistsError):
