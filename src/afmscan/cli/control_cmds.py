@@ -42,12 +42,10 @@ def step_cmd(amplitude, controller, axis_sel, duration, tuning, horizon, weighti
     for path, opt in ((plot, "--plot"), (save_qp, "--save-qp")):
         if path:
             check_output(path, overwrite=force, name=opt)
-    from ..control.controller_budget import check_controller_budget
     from ..sim.sim_budget import check_samples, seconds_per_sample
 
     model = load_stage(model_path)
     cfg = mpc_config(tuning, horizon, weighting, gamma, j_max)
-    check_controller_budget(model, cfg.horizon)
     n_sweep = len([a for a in (sweep or "").split(",") if a.strip()])
     # per sample: the FGM's run(s) (a sweep and a plot run the linear law too, at less cost), and for
     # a single MPC step its exact-QP twin (fgm_vs_exact)

@@ -5,8 +5,8 @@ the peak memory of :func:`afmscan.control.design_controller` is about 6.6 kB x N
 N = 50..200 (the condensed matrices and their factorisations), i.e. 236 B x states x N^2, and
 its time grows like N^3 (0.4-1.6 us x N^3). The estimate below rounds both up.
 
-``design_controller`` should call :func:`check_controller_budget` itself (one line at its top);
-until then the command line calls it wherever a user option sets the horizon.
+:func:`afmscan.control.mpc.design_controller_with_weights` (so every design) calls
+:func:`check_controller_budget` first; sweeps also call it for every horizon before they start.
 """
 
 from __future__ import annotations

@@ -18,6 +18,7 @@ import numpy as np
 
 from .._shared.errors import InputError
 from ..stage.axis import delay_block
+from .controller_budget import check_controller_budget
 from .condensed import condense, linear_gain, terminal_cost
 from .estimator import AxisEstimator, EstimatorConfig, design_estimator
 from .fgm import FGMData, fgm_data
@@ -398,6 +399,7 @@ def design_controller_with_weights(model, Q_axes, R_axes, config: MPCConfig | No
     StageController
     """
     cfg = config or MPCConfig()
+    check_controller_budget(model, cfg.horizon)
 
     def pick(x, k, a):
         return x[a.name] if isinstance(x, dict) else x[k]
