@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from ._app import main, print_json
-from .options import length, load_stage, model_option, mpc_config, mpc_options, shape
+from .options import feed_config, feed_options, length, load_stage, model_option, mpc_config, mpc_options, shape
 
 
 @main.command("compare", short_help="Every pattern x fraction x speed on one specimen: quality against time.")
@@ -22,6 +22,7 @@ from .options import length, load_stage, model_option, mpc_config, mpc_options, 
 @click.option("--z-range", default=None, callback=length, help="Height range of an 8/16-bit PNG/TIFF (default 100nm).")
 @click.option("--controller", type=click.Choice(["mpc", "linear"]), default="mpc", show_default=True)
 @mpc_options
+@feed_options
 @click.option("--recon", default=None, help="Reconstruction method (default: the library's).")
 @click.option("--level", "levelling", type=click.Choice(["plane", "plane+rows", "none"]), default="plane",
               show_default=True)
@@ -39,7 +40,7 @@ from .options import length, load_stage, model_option, mpc_config, mpc_options, 
 @click.option("--force", is_flag=True, help="Replace an existing output folder.")
 @click.option("--json", "as_json", is_flag=True, help="Print the table as JSON.")
 def compare_cmd(specimen, patterns, fractions, line_rates, grid, size, z_range, controller, tuning, horizon, weighting,
-                gamma, j_max, recon, levelling, seed, model_path, out_dir, scheduler, workers, cache_dir, no_cache, quiet,
+                gamma, j_max, preview, lead, recon, levelling, seed, model_path, out_dir, scheduler, workers, cache_dir, no_cache, quiet,
                 force, as_json):
     """Plan, scan on the stage and reconstruct SPECIMEN with every pattern x fraction x line rate;
     tabulate quality against time beside the raster that takes the same time."""
@@ -59,7 +60,8 @@ def compare_cmd(specimen, patterns, fractions, line_rates, grid, size, z_range, 
     runner = SweepRunner(cache_dir, scheduler, n_workers=workers, progress=not (quiet or as_json),
                          use_cache=not no_cache)
     res = compare_patterns(spec, pats, frs, lrs, grid, controller, recon, seed, load_stage(model_path),
-                           mpc=mpc, levelling=levelling, runner=runner, progress=not (quiet or as_json))
+                           mpc=mpc, levelling=levelling, runner=runner, progress=not (quiet or as_json),
+                           feed=feed_config(preview, lead))
     files = write_compare_outputs(res, out_dir, force)
     if as_json:
         print_json({"specimen": res.specimen, "rows": res.rows, "summary": res.summary, "files": files})

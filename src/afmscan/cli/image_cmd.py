@@ -7,7 +7,8 @@ import os
 import click
 
 from ._app import main, print_json
-from .options import PATTERN_CHOICES, frequency, length, load_stage, model_option, mpc_config, mpc_options, shape, time
+from .options import (PATTERN_CHOICES, feed_config, feed_options, frequency, length, load_stage, model_option, mpc_config,
+                      mpc_options, shape, time)
 
 
 @main.command("image")
@@ -25,6 +26,7 @@ from .options import PATTERN_CHOICES, frequency, length, load_stage, model_optio
               help="Share of the grid's pixels the pattern visits.")
 @click.option("--controller", type=click.Choice(["mpc", "linear"]), default="mpc", show_default=True)
 @mpc_options
+@feed_options
 @click.option("--recon", default=None, help="Reconstruction method (default: the library's; see "
                                              "'afmscan reconstruct --help').")
 @click.option("--line-rate", default="1Hz", callback=frequency, show_default=True,
@@ -54,7 +56,7 @@ from .options import PATTERN_CHOICES, frequency, length, load_stage, model_optio
 @click.option("--progress/--no-progress", default=True, show_default=True)
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
 def image_cmd(specimen, size, z_range, channel, pattern, fraction, controller, tuning, horizon, weighting, gamma,
-              j_max, recon, line_rate, frame_time, grid, levelling, seed, model_path, out_dir, rrd_path, no_rrd,
+              j_max, preview, lead, recon, line_rate, frame_time, grid, levelling, seed, model_path, out_dir, rrd_path, no_rrd,
               spawn, view, view_port, no_browser, no_raster, force, progress, as_json):
     """Image SPECIMEN by sub-sampling on the simulated stage: plan, scan, reconstruct, compare."""
     from ..imaging import image_file
@@ -64,7 +66,7 @@ def image_cmd(specimen, size, z_range, channel, pattern, fraction, controller, t
         controller=controller, recon=recon, line_rate_Hz=line_rate, frame_time_s=frame_time, seed=seed, shape=grid,
         model=load_stage(model_path), equal_time_raster=not no_raster, levelling=levelling, rrd=not no_rrd,
         rrd_path=rrd_path, force=force, spawn=spawn, progress=progress and not as_json, view=view,
-        view_port=view_port, mpc=mpc_config(tuning, horizon, weighting, gamma, j_max))
+        view_port=view_port, mpc=mpc_config(tuning, horizon, weighting, gamma, j_max), feed=feed_config(preview, lead))
     if as_json:
         print_json({**run.report, "out_dir": out_dir})
     else:

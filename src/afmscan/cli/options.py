@@ -9,7 +9,7 @@ from __future__ import annotations
 import click
 
 __all__ = ["PATTERN_CHOICES", "length", "time", "frequency", "shape", "model_option", "load_stage", "number_list",
-           "mpc_options", "mpc_config", "plan_options", "force_option", "json_option"]
+           "mpc_options", "mpc_config", "feed_options", "feed_config", "plan_options", "force_option", "json_option"]
 
 
 def _unit_callback(parser_name):
@@ -92,6 +92,28 @@ def mpc_config(tuning, horizon, weighting, gamma, j_max):
     from ..control import MPCConfig
 
     return MPCConfig.named(tuning, weighting=weighting, gamma=gamma, horizon=horizon, J_max=j_max)
+
+
+def feed_options(f):
+    """``--preview/--no-preview --lead/--no-lead``: how references known ahead are fed (library defaults)."""
+    for opt in reversed([
+        click.option("--preview/--no-preview", "preview", default=None,
+                     help="The MPC (and the linear law) see the next N setpoints of a path, raster or ramp "
+                          "(default on; docs/patterns.md)."),
+        click.option("--lead/--no-lead", "lead", default=None,
+                     help="Feed a path, raster or ramp early by the closed loop's lag, so the stage is where the "
+                          "path is (default on; docs/patterns.md)."),
+    ]):
+        f = opt(f)
+    return f
+
+
+def feed_config(preview, lead):
+    """The :class:`~afmscan.sim.reference_feed.ReferenceFeed` of the feed options (unset ones: the library's)."""
+    from ..sim.reference_feed import ReferenceFeed
+
+    base = ReferenceFeed()
+    return ReferenceFeed(base.preview if preview is None else bool(preview), base.lead if lead is None else bool(lead))
 
 
 def plan_options(f):

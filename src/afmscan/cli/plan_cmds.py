@@ -5,7 +5,8 @@ from __future__ import annotations
 import click
 
 from ._app import main, print_json
-from .options import json_option, length, load_stage, model_option, mpc_config, mpc_options, plan_options
+from .options import (feed_config, feed_options, json_option, length, load_stage, model_option, mpc_config, mpc_options,
+                      plan_options)
 
 
 @main.command("plan")
@@ -53,6 +54,7 @@ def plan_cmd(shape, size, pattern, fraction, mupath_length, ordering, line_rate,
 @click.option("--z-range", default=None, callback=length, help="Height range of an 8/16-bit image (PNG/TIFF).")
 @click.option("--controller", type=click.Choice(["mpc", "linear"]), default="mpc", show_default=True)
 @mpc_options
+@feed_options
 @model_option
 @click.option("--samples", type=click.Path(dir_okay=False), default=None,
               help="Write the measured samples (with actual positions) as CSV.")
@@ -60,7 +62,8 @@ def plan_cmd(shape, size, pattern, fraction, mupath_length, ordering, line_rate,
 @click.option("--progress/--no-progress", default=True, show_default=True, help="Progress bar on stderr.")
 @json_option
 def scan_cmd(specimen, shape, size, pattern, fraction, mupath_length, ordering, line_rate, seed, z_range,
-             controller, tuning, horizon, weighting, gamma, j_max, model_path, samples, force, progress, as_json):
+             controller, tuning, horizon, weighting, gamma, j_max, preview, lead, model_path, samples, force, progress,
+             as_json):
     """Simulate the sub-sampled scan of a specimen on the closed-loop stage."""
     from .._shared.fileio import check_output
     from ..io.samples import write_samples_csv
@@ -72,7 +75,8 @@ def scan_cmd(specimen, shape, size, pattern, fraction, mupath_length, ordering, 
     config = mpc_config(tuning, horizon, weighting, gamma, j_max)
     spec = read_specimen(specimen, size_m=size, z_range_m=z_range)
     plan, res, out = scan_job(load_stage(model_path), spec, shape, pattern, fraction, mupath_length, ordering,
-                              line_rate, seed, controller, config, progress=progress and not as_json)
+                              line_rate, seed, controller, config, progress=progress and not as_json,
+                              feed=feed_config(preview, lead))
     out["specimen"] = specimen
     if samples:
         write_samples_csv(samples, res.samples, force)

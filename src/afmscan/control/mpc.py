@@ -23,6 +23,7 @@ from .condensed import condense, linear_gain, terminal_cost
 from .estimator import AxisEstimator, EstimatorConfig, design_estimator
 from .fgm import FGMData, fgm_data
 from .incremental import incremental_form, steady_state_map
+from .preview import preview_gain, preview_matrix
 
 __all__ = ["MPCConfig", "AxisController", "StageController", "design_controller", "axis_weights",
            "design_axis_controller", "design_controller_with_weights", "WEIGHTINGS", "DEFAULT_GAMMA"]
@@ -188,6 +189,11 @@ class AxisController:
         single 2N-variable QP.
     estimator : AxisEstimator
     du_max_V : float
+    Psi : ndarray, shape (N, N)
+        Preview matrix (:mod:`afmscan.control.preview`): with the future reference increments
+        ``delta(j) = r(k+j+1) - r(k+j)`` the QP's linear term is ``Phi xi_e - Psi delta``.
+    K_preview : ndarray, shape (N,)
+        The linear law's gain on them, ``Delta u = -K xi_e + K_preview delta``.
     """
 
     name: str
@@ -206,6 +212,8 @@ class AxisController:
     fgm: FGMData
     estimator: AxisEstimator
     du_max_V: float
+    Psi: np.ndarray
+    K_preview: np.ndarray
 
     @property
     def n_states(self):
@@ -338,10 +346,12 @@ def design_axis_controller(axis, Q, R, config, du_max_V):
         raise InputError(f"axis {axis.name!r}: the unconstrained law (7) is not stabilising "
                          f"(spectral radius {rho:.4f}); change the tuning")
     est = design_estimator(axis, config.estimator)
-    for M_ in (At, Bt, Ct, N_xi, Q, R, Qp, H, Phi, K):
+    Psi = preview_matrix(At, Bt, Q, Qp, N_xi[:, 0], int(config.horizon))
+    K_preview = preview_gain(H, Psi)
+    for M_ in (At, Bt, Ct, N_xi, Q, R, Qp, H, Phi, K, Psi, K_preview):
         M_.setflags(write=False)
     return AxisController(axis.name, axis.order, axis.delay_samples, At, Bt, Ct, N_xi[:, 0],
-                          Q, R, Qp, H, Phi, K[0], fgm_data(H), est, float(du_max_V))
+                          Q, R, Qp, H, Phi, K[0], fgm_data(H), est, float(du_max_V), Psi, K_preview)
 
 
 def _shared_fgm_constants(axes):

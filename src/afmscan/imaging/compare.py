@@ -132,9 +132,12 @@ def _run_case(payload, case):
     spec, model, mpc = payload["specimen"], payload["model"], payload["mpc"]
     ctrl = _controller(model, mpc)
     t0 = time.perf_counter()
+    from ..sim.reference_feed import ReferenceFeed
+
     run = image_specimen(spec, case["pattern"], case["fraction"], case["controller"], case["recon"],
                          case["line_rate_Hz"], case["seed"], None, model, mpc, equal_time_raster=True,
-                         levelling=case["levelling"], stage_controller=ctrl)
+                         levelling=case["levelling"], stage_controller=ctrl,
+                         feed=ReferenceFeed(case["preview"], case["lead"]))
     r = run.report
     et = r["equal_time_raster"]
     rc = r["reconstruction"]
@@ -189,7 +192,7 @@ def _est_cost(case, rows):
 
 def compare_patterns(specimen, patterns=None, fractions=DEFAULT_FRACTIONS, line_rates_Hz=DEFAULT_LINE_RATES_HZ,
                      shape=None, controller="mpc", recon=None, seed=0, model=None, mpc=None, levelling="plane",
-                     runner=None, progress=True):
+                     runner=None, progress=True, feed=None):
     """Compare scan patterns on one specimen: quality against time, and the equal-time raster.
 
     Parameters
@@ -214,6 +217,9 @@ def compare_patterns(specimen, patterns=None, fractions=DEFAULT_FRACTIONS, line_
     runner : SweepRunner, optional
         Default: ``SweepRunner(progress=progress)`` (local dask cluster, default cache).
     progress : bool
+    feed : ReferenceFeed, optional
+        Preview and lead of the references known ahead, for every case and its equal-time
+        raster (default ``ReferenceFeed()``: both on).
 
     Returns
     -------
@@ -224,6 +230,7 @@ def compare_patterns(specimen, patterns=None, fractions=DEFAULT_FRACTIONS, line_
     from ..plan.planner import PATTERNS, is_continuous
     from ..recon.api import DEFAULT_METHOD, get_method
     from ..sim.path_scan import check_nominal_speed
+    from ..sim.reference_feed import ReferenceFeed
     from ..sim.scan import ScanTiming
     from ..stage.npxy100a import npxy100a
     from ..stage.truth import truth_plant
@@ -254,6 +261,7 @@ def compare_patterns(specimen, patterns=None, fractions=DEFAULT_FRACTIONS, line_
     get_method(recon)
     model = model or npxy100a()
     mpc = mpc or MPCConfig()
+    feed = ReferenceFeed() if feed is None else feed
     grid = tuple(shape) if shape is not None else default_compare_shape(specimen.shape)
     spec = specimen.resampled(grid) if grid != specimen.shape else specimen
     truth = truth_plant(model)
@@ -264,7 +272,8 @@ def compare_patterns(specimen, patterns=None, fractions=DEFAULT_FRACTIONS, line_
                 check_nominal_speed(ScanTiming(line_rate_Hz=lr).scan_speed_m_per_s(spec.x_size_m), lr, model, truth, p)
             for f in ([1.0] if p == "raster" else fr):
                 cases.append({"pattern": p, "fraction": float(f), "line_rate_Hz": float(lr), "controller": controller,
-                              "recon": recon, "seed": int(seed), "levelling": levelling})
+                              "recon": recon, "seed": int(seed), "levelling": levelling,
+                              "preview": bool(feed.preview), "lead": bool(feed.lead)})
     if len(cases) > MAX_CASES:
         raise ResourceLimitError(f"{len(cases)} cases is over the limit of {MAX_CASES}: fewer patterns, "
                                  f"fractions or line rates")
@@ -303,7 +312,7 @@ def compare_patterns(specimen, patterns=None, fractions=DEFAULT_FRACTIONS, line_
     summary["wall_time_s"] = time.perf_counter() - t_wall
     info = {"source": spec.source, "shape": list(spec.shape), "size_m": [spec.x_size_m, spec.y_size_m],
             "z_range_m": float(np.ptp(images["specimen"])), "levelled": levelling, "controller": controller,
-            "recon": recon, "seed": seed}
+            "recon": recon, "seed": seed, "preview": bool(feed.preview), "lead": bool(feed.lead)}
     return CompareResult(rows, info, images, summary)
 
 
@@ -352,6 +361,11 @@ def _fmt(v, k):
     return str(v)
 
 
+def _feed_text(sp):
+    parts = [n for n in ("preview", "lead") if sp.get(n)]
+    return "reference " + (" + ".join(parts) if parts else "fed as it comes")
+
+
 def compare_markdown(res: CompareResult):
     """The table as Markdown, with the figures' reading (lengths in nm)."""
     sp = res.specimen
@@ -362,8 +376,8 @@ def compare_markdown(res: CompareResult):
             "tracking_error_max_m", "fraction_visited", "time_share", "raster_psnr_db", "gain_db", "pareto"]
     lines = [f"# afmscan compare: {os.path.basename(str(sp['source']))}", "",
              f"{sp['shape'][0]}×{sp['shape'][1]} px over {sp['size_m'][0] * 1e6:.3g} × {sp['size_m'][1] * 1e6:.3g} µm, "
-             f"height range {sp['z_range_m'] * 1e9:.1f} nm; controller {sp['controller']}, reconstruction "
-             f"{sp['recon']}, seed {sp['seed']}.", "",
+             f"height range {sp['z_range_m'] * 1e9:.1f} nm; controller {sp['controller']} "
+             f"({_feed_text(sp)}), reconstruction {sp['recon']}, seed {sp['seed']}.", "",
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in res.rows:
         lines.append("| " + " | ".join("yes" if (k == "pareto" and r[k]) else ("" if k == "pareto" else _fmt(r[k], k))

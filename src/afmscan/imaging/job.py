@@ -21,7 +21,7 @@ def default_out_dir(specimen_path):
 def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, pattern="mupath", fraction=0.1,
                controller="mpc", recon=None, line_rate_Hz=1.0, frame_time_s=None, seed=0, shape=None, model=None,
                equal_time_raster=True, levelling="plane", rrd=True, rrd_path=None, force=False, spawn=False,
-               progress=False, channel=None, view=False, view_port=None, mpc=None):
+               progress=False, channel=None, view=False, view_port=None, mpc=None, feed=None):
     """Image the specimen in a file and write the run's folder.
 
     Every argument is checked, and every output path, before the specimen is read or
@@ -46,6 +46,8 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
         a recording is written and that the port is free.
     mpc : MPCConfig, optional
         The controller's tuning (default: the library's default tuning).
+    feed : ReferenceFeed, optional
+        Preview and lead of the references known ahead (default: both on).
 
     Returns
     -------
@@ -78,6 +80,6 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
     spec = read_specimen(specimen_path, size_m=size_m, z_range_m=z_range_m, channel=channel)
     run = image_specimen(spec, pattern, fraction, controller, recon, line_rate_Hz, seed, shape, model,
                          mpc=mpc, equal_time_raster=equal_time_raster, levelling=levelling, progress=progress,
-                         frame_time_s=frame_time_s)
+                         frame_time_s=frame_time_s, feed=feed)
     written = write_outputs(run, out_dir, rrd=rrd, rrd_path=rrd_path, force=force, spawn=spawn)
     return run, written, out_dir

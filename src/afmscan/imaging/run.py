@@ -25,6 +25,7 @@ from ..plan.planner import PATTERNS, is_continuous, plan_pattern
 from ..recon.api import DEFAULT_METHOD, reconstruct
 from ..recon.metrics import image_metrics
 from ..sim.raster import raster_time_s, simulate_raster
+from ..sim.reference_feed import ReferenceFeed
 from ..sim.path_scan import check_nominal_speed, check_path_speed, simulate_path
 from ..sim.scan import STATES, ScanTiming, simulate_scan
 from ..stage.npxy100a import npxy100a
@@ -71,7 +72,7 @@ class ImagingRun:
 def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", recon=DEFAULT_METHOD,
                    line_rate_Hz=1.0, seed=0, shape=None, model=None, mpc=None, timing=None,
                    equal_time_raster=True, levelling="plane", progress=False, frame_time_s=None,
-                   path_params=None, stage_controller=None):
+                   path_params=None, stage_controller=None, feed=None):
     """Run the imaging pipeline on a specimen.
 
     Parameters
@@ -115,6 +116,11 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
     stage_controller : StageController, optional
         A controller already designed for ``model`` and ``mpc`` (saves the design when
         many runs share one).
+    feed : ReferenceFeed, optional
+        How references known in advance (paths, the raster, μ-path and line ramps) are fed
+        to the controller: preview over the horizon and lead by the closed loop's lag
+        (default ``ReferenceFeed()``, both on; :mod:`afmscan.sim.reference_feed`). The
+        equal-time raster gets the same feed.
 
     Returns
     -------
@@ -148,6 +154,7 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
         line_rate_Hz = rows / float(frame_time_s)
     timing = replace(timing or ScanTiming(), line_rate_Hz=float(line_rate_Hz))
     ctrl = stage_controller if stage_controller is not None else design_controller(model, mpc or MPCConfig())
+    feed = ReferenceFeed() if feed is None else feed
     truth = truth_plant(model)
     walls = {}
 
@@ -166,7 +173,7 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
     if pattern == "raster":
         raster_full = simulate_raster(z, size, ctrl, truth, line_rate_Hz, controller, seed,
                                       timing.height_noise_m_rms, progress=progress,
-                                      z_bandwidth_Hz=timing.z_bandwidth_Hz)
+                                      z_bandwidth_Hz=timing.z_bandwidth_Hz, feed=feed)
         scan = None
         recon_m = raster_full.image_m
         total = raster_full.time_s
@@ -175,9 +182,10 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
         times["total"] = total
     else:
         if continuous:
-            scan = simulate_path(plan, z, ctrl, truth, timing, controller, seed, progress=progress, check_speed=False)
+            scan = simulate_path(plan, z, ctrl, truth, timing, controller, seed, progress=progress, check_speed=False,
+                                 feed=feed)
         else:
-            scan = simulate_scan(plan, z, ctrl, truth, timing, controller, seed, progress=progress)
+            scan = simulate_scan(plan, z, ctrl, truth, timing, controller, seed, progress=progress, feed=feed)
         times = scan.times_s
         total = times["total"]
     walls["scan"] = time.perf_counter() - t0
@@ -198,7 +206,7 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
     if equal_time_raster and pattern != "raster":
         raster = simulate_raster(z, size, ctrl, truth, equal_rate, controller, seed + 1,
                                  timing.height_noise_m_rms, progress=progress,
-                                 z_bandwidth_Hz=timing.z_bandwidth_Hz)
+                                 z_bandwidth_Hz=timing.z_bandwidth_Hz, feed=feed)
     walls["raster"] = time.perf_counter() - t0
 
     full_raster_s = raster_time_s(rows, line_rate_Hz)
@@ -229,6 +237,7 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
             "unfilled_fraction": raster.unfilled_fraction, **image_metrics(z, raster.image_m)},
         "controller": {"kind": controller, "horizon": ctrl.config.horizon, "gamma": ctrl.config.gamma,
                        "J_max": ctrl.config.J_max, "kappa": ctrl.kappa, "du_max_V": model.du_max_V,
+                       "feed": feed.summary(ctrl),
                        **({} if scan is None else {k: scan.stats[k] for k in (
                            "constraint_active_fraction", "fgm_iterations_mean", "n_lost",
                            "move_time_median_s", "move_time_max_s")})},

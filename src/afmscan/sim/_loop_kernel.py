@@ -12,7 +12,9 @@ work inside a sample does not change the result):
 1. per axis ``a``: measure ``y = C_t x_t + noise``; estimator (filter form)
    ``xhat = xhat_pred + M (y - C_o xhat_pred)``; shifted reference ``r_e = r - d_hat``;
    the QP's linear term ``q = Phi_z z + Phi_r reg + Phi_u u_prev - (Phi N_xi) r_e`` (eq. 4
-   and 6, with the error state folded in), or the linear law's ``-K xi_e`` likewise;
+   and 6, with the error state folded in), or the linear law's ``-K xi_e`` likewise; with
+   ``preview``, minus ``Psi delta`` (plus ``K_delta delta`` for the linear law), ``delta`` the
+   next ``N`` increments of the reference (:mod:`afmscan.control.preview`);
 2. the MPC: Algorithm 1 on ``1/2 U'HU + q'U``, ``|U| <= du_max``, warm started from the
    previous solution shifted by one, both axes at once by the unrolled kernel of
    :mod:`afmscan.control._fgm_unrolled` where the horizon has one (generic loop otherwise,
@@ -46,12 +48,15 @@ def run_block(
     # constant data: the design's coordinates (read by the numpy twin)
     n_ctrl, nd_ctrl, Ae, Be, Ce, Me, gate, Nxi, Phi, Mfgm, invL, beta, K, du_max,
     n_true, nd_true, At, Bt, Ct, du_amp, u_amp, controller, J_max, tol, warm,
+    # reference preview (both backends): Psi (m, N, N), Kp (m, N), and whether r has N
+    # lookahead rows whose increments enter the linear term
+    Psi, Kp, preview,
     # constant data: modal and folded (read by this kernel; see afmscan.sim.packing)
     em_pairs, em_A2, em_Ad, em_A, em_B, em_C, em_M, tm_pairs, tm_A2, tm_Ad, tm_A, tm_B, tm_C,
     Phi_z, Phi_r, Phi_u, PhiN, K_z, K_r, K_u, KN, T_est,
     # mutable state (updated in place)
     xhat_pred, reg_cmd, reg_pos, u_prev, U, x_true, reg_true, reg_true_pos, u_app_prev,
-    # inputs per sample
+    # inputs per sample (r: n rows, or n + N with preview; drift, noise, sensor_gain: n rows)
     r, drift, noise, sensor_gain,
     # logs per sample (written)
     log_y, log_u, log_du, log_dhat, log_active, log_iters,
@@ -62,7 +67,7 @@ def run_block(
     # stop_hold consecutive samples (the hardware's settle test, on the measured y)
     log_ytrue, stop_bound, stop_hold,
 ):
-    n_samples = r.shape[0]
+    n_samples = drift.shape[0]
     m = r.shape[1]
     N = U.shape[1]
     ne_max = em_A.shape[1]
@@ -77,6 +82,7 @@ def run_block(
     t2 = np.zeros(N)
     f = np.zeros(N)
     tmp = np.zeros(max(ne_max, ntr_max))
+    dl = np.zeros(N)                   # the future increments r(k+j+1) - r(k+j) of one axis
     # the unrolled two-axis FGM: fixed J (no early exit), two axes, an unrolled horizon
     pair = controller == 0 and tol == 0.0 and m == 2 and (N == 4 or N == 6 or N == 8)
     run = 0
@@ -124,6 +130,14 @@ def run_block(
                     for j in range(nd):
                         s += Phi_r[a, i, j] * reg_cmd[a, p + j]
                     q[a, i] = s
+                if preview:                # q -= Psi delta (module docstring)
+                    for j in range(N):
+                        dl[j] = r[k + j + 1, a] - r[k + j, a]
+                    for i in range(N):
+                        pv = 0.0
+                        for j in range(N):
+                            pv += Psi[a, i, j] * dl[j]
+                        q[a, i] -= pv
                 # warm start: previous solution shifted by one (last move repeated), or zero;
                 # projected onto the box
                 dm = du_max[a]
@@ -145,6 +159,11 @@ def run_block(
                 for j in range(nd):
                     s += K_r[a, j] * reg_cmd[a, p + j]
                 s = -s
+                if preview:                # + K_delta delta
+                    pv = 0.0
+                    for j in range(N):
+                        pv += Kp[a, j] * (r[k + j + 1, a] - r[k + j, a])
+                    s += pv
                 active[a] = False
                 if s > du_max[a]:
                     s = du_max[a]

@@ -4,7 +4,9 @@ Slow (Python per sample); used by tests to check the compiled kernel, and readab
 the specification of one closed-loop sample. It runs in the design's own coordinates
 (dense truth plant and estimator, the error state ``xi_e`` formed and multiplied by
 ``Phi``), and ignores the kernel's modal and folded arrays: agreeing with it checks the
-kernel and those arrays at once.
+kernel and those arrays at once. With ``preview`` the linear term is ``Phi xi_e - Psi delta``
+(the linear law ``-K xi_e + K_delta delta``), ``delta`` the next ``N`` increments of ``r``
+(:mod:`afmscan.control.preview`).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ __all__ = ["run_block"]
 def run_block(
     n_ctrl, nd_ctrl, Ae, Be, Ce, Me, gate, Nxi, Phi, Mfgm, invL, beta, K, du_max,
     n_true, nd_true, At, Bt, Ct, du_amp, u_amp, controller, J_max, tol, warm,
+    Psi, Kp, preview,
     em_pairs, em_A2, em_Ad, em_A, em_B, em_C, em_M, tm_pairs, tm_A2, tm_Ad, tm_A, tm_B, tm_C,
     Phi_z, Phi_r, Phi_u, PhiN, K_z, K_r, K_u, KN, T_est,
     xhat_pred, reg_cmd, reg_pos, u_prev, U, x_true, reg_true, reg_true_pos, u_app_prev,
@@ -30,7 +33,7 @@ def run_block(
 ):
     """See :func:`afmscan.sim._loop_kernel.run_block`. ``qp_solver(a, q, U0)``, if given,
     replaces the FGM by an exact solve of axis ``a``'s QP (the reference closed loop)."""
-    n_samples, m = r.shape
+    n_samples, m = drift.shape[0], r.shape[1]
     N = U.shape[1]
     run = 0
     for k in range(n_samples):
@@ -53,8 +56,11 @@ def run_block(
             xi = np.concatenate([xhat[:n], reg, [u_prev[a]]]) - Nxi[a, :nt] * r_e
             if log_qp:
                 log_xi[k, a, :nt] = xi
+            delta = r[k + 1:k + N + 1, a] - r[k:k + N, a] if preview else None
             if controller == 0:
                 q = Phi[a, :, :nt] @ xi
+                if preview:
+                    q = q - Psi[a] @ delta
                 data = FGMData(Mfgm[a], invL[a], beta[a], 1.0 / invL[a], np.nan)
                 U0 = np.clip(shift_warm_start(U[a], 1) if warm else np.zeros(N), -du_max[a], du_max[a])
                 if qp_solver is None:
@@ -68,6 +74,8 @@ def run_block(
                 active = bool(np.any(np.abs(Ua) >= du_max[a] * (1 - 1e-12)))
             else:
                 raw = -K[a, :nt] @ xi
+                if preview:
+                    raw = raw + Kp[a] @ delta
                 du = float(np.clip(raw, -du_max[a], du_max[a]))
                 active = abs(raw) > du_max[a]
                 its = 0

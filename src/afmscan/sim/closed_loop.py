@@ -35,7 +35,8 @@ class ClosedLoopResult:
     kind : str
     qp : dict or None
         With ``log_qp``: per-axis error states ``xi`` (n, m, n_states), FGM initial
-        iterates ``U0`` and solutions ``U`` (n, m, N).
+        iterates ``U0`` and solutions ``U`` (n, m, N); with preview also the reference
+        increments ``delta`` (n, m, N) of the linear term ``Phi xi - Psi delta``.
     y_true_V : ndarray (n, m) or None
         Where the stage really was (the truth plant's noise-free output), sensor V.
     """
@@ -81,8 +82,14 @@ def _kernel(backend):
 
 
 def run_arrays(arrays: LoopArrays, state: LoopState, r_V, drift_V, noise_V, backend="numba",
-               log_qp=False, stop_bound_V=None, stop_hold=0, sensor_gain=None, qp_solver=None):
+               log_qp=False, stop_bound_V=None, stop_hold=0, sensor_gain=None, qp_solver=None,
+               preview=False, r_ahead_V=None):
     """Run the kernel on packed arrays for ``len(r_V)`` samples, updating ``state`` in place.
+
+    With ``preview`` the controller also sees, at every sample ``k``, the next ``N`` setpoints
+    ``r(k+1) .. r(k+N)`` (:mod:`afmscan.control.preview`): those inside the block come from
+    ``r_V``, the ``N`` after it from ``r_ahead_V`` (shape (N, m); default: the block's last
+    setpoint held). Without it the controller sees ``r(k)`` only, as if the reference held.
 
     ``sensor_gain`` (n, m) scales the true position in the measurement (1 normally, 0
     while the sensor drops out); default all ones. ``qp_solver(a, q, U0)`` replaces the
@@ -94,11 +101,20 @@ def run_arrays(arrays: LoopArrays, state: LoopState, r_V, drift_V, noise_V, back
     dict of ndarray
         ``y``, ``y_true`` (noise-free stage output), ``u``, ``du``, ``dhat``, ``active``,
         ``iters``, each (n_done, m); with ``log_qp`` also ``xi`` (n, m, n_states) per-axis
-        error state, ``U0`` and ``U`` (n, m, N), the FGM's initial iterate and solution;
+        error state, ``U0`` and ``U`` (n, m, N), the FGM's initial iterate and solution
+        (and, with ``preview``, ``delta`` (n, m, N), the increments the linear term saw);
         and ``n_done``, the samples actually run.
     """
     r = np.ascontiguousarray(r_V, dtype=float)
     n, m = r.shape
+    N = arrays.horizon
+    if preview:
+        ahead = np.repeat(r[-1:], N, axis=0) if r_ahead_V is None else np.asarray(r_ahead_V, float)
+        if ahead.shape != (N, m):
+            raise InputError(f"r_ahead_V must have shape ({N}, {m}): the {N} setpoints after the block")
+        r = np.ascontiguousarray(np.vstack([r, ahead]))
+    elif r_ahead_V is not None:
+        raise InputError("r_ahead_V is only read with preview=True")
     logs = {k: np.zeros((n, m)) for k in ("y", "u", "du", "dhat")}
     logs["active"] = np.zeros((n, m), dtype=np.bool_)
     logs["iters"] = np.zeros((n, m), dtype=np.int64)
@@ -118,7 +134,7 @@ def run_arrays(arrays: LoopArrays, state: LoopState, r_V, drift_V, noise_V, back
     n_done = _kernel(backend)(
         a.n_ctrl, a.nd_ctrl, a.Ae, a.Be, a.Ce, a.Me, a.gate, a.Nxi, a.Phi, a.Mfgm, a.invL, a.beta, a.K,
         a.du_max, a.n_true, a.nd_true, a.At, a.Bt, a.Ct, a.du_amp, a.u_amp, a.controller,
-        a.J_max, a.tol, a.warm_start,
+        a.J_max, a.tol, a.warm_start, a.Psi, a.Kp, bool(preview),
         a.em_pairs, a.em_A2, a.em_Ad, a.em_A, a.em_B, a.em_C, a.em_M,
         a.tm_pairs, a.tm_A2, a.tm_Ad, a.tm_A, a.tm_B, a.tm_C,
         a.Phi_z, a.Phi_r, a.Phi_u, a.PhiN, a.K_z, a.K_r, a.K_u, a.KN, a.T_est,
@@ -133,6 +149,9 @@ def run_arrays(arrays: LoopArrays, state: LoopState, r_V, drift_V, noise_V, back
     if not log_qp:
         for k in ("xi", "U0", "U"):
             del logs[k]
+    elif preview:                    # the QP's linear term is Phi xi - Psi delta
+        d = np.diff(r, axis=0)
+        logs["delta"] = np.stack([d[i:i + n] for i in range(N)], axis=2)
     if n_done < n:
         logs = {k: v[:n_done] for k, v in logs.items()}
     logs["n_done"] = int(n_done)
@@ -140,7 +159,7 @@ def run_arrays(arrays: LoopArrays, state: LoopState, r_V, drift_V, noise_V, back
 
 
 def simulate(controller, truth, setpoints_m, kind="mpc", seed=0, disturb=True, backend="numba",
-             log_qp=False, qp_solver=None):
+             log_qp=False, qp_solver=None, preview=False):
     """Simulate the closed loop tracking ``setpoints_m`` from rest at the origin.
 
     Parameters
@@ -162,6 +181,9 @@ def simulate(controller, truth, setpoints_m, kind="mpc", seed=0, disturb=True, b
         Also keep every sample's QP data (error state, warm start, solution).
     qp_solver : callable(a, q, U0), optional
         Solve each QP exactly with this instead of the FGM (implies the numpy backend).
+    preview : bool
+        The controller sees the next ``N`` setpoints at every sample (the last one held
+        after the end); see :mod:`afmscan.control.preview`.
 
     Returns
     -------
@@ -183,8 +205,8 @@ def simulate(controller, truth, setpoints_m, kind="mpc", seed=0, disturb=True, b
     if qp_solver is not None:
         backend = "numpy"
     logs = run_arrays(arrays, state, r_V, drift, noise, backend, log_qp, sensor_gain=stream.peek_gain(n),
-                      qp_solver=qp_solver)
+                      qp_solver=qp_solver, preview=preview)
     t = np.arange(n) * controller.model.Ts_s
-    qp = {k: logs[k] for k in ("xi", "U0", "U")} if log_qp else None
+    qp = {k: logs[k] for k in ("xi", "U0", "U", "delta") if k in logs} if log_qp else None
     return ClosedLoopResult(t, r_V, logs["y"], logs["u"], logs["du"], logs["dhat"], logs["active"],
                             logs["iters"], m_per_V, controller.model.axis_names, kind, qp, logs["y_true"])

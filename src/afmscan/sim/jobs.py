@@ -60,7 +60,7 @@ def plan_job(model, shape, size_m, pattern="mupath", fraction=0.1, mupath_length
 
 
 def scan_job(model, specimen, shape, pattern="mupath", fraction=0.1, mupath_length_m=500e-9, ordering="best",
-             line_rate_Hz=1.0, seed=0, controller="mpc", config=None, progress=False):
+             line_rate_Hz=1.0, seed=0, controller="mpc", config=None, progress=False, feed=None):
     """Plan and simulate the sub-sampled scan of a specimen on the closed-loop stage.
 
     Parameters
@@ -69,6 +69,8 @@ def scan_job(model, specimen, shape, pattern="mupath", fraction=0.1, mupath_leng
     specimen : Specimen
         Resampled to ``shape``; its physical size is the image size.
     shape : (int, int)
+    feed : ReferenceFeed, optional
+        Preview and lead of the path or ramps (default: both on; :mod:`afmscan.sim.reference_feed`).
 
     Returns
     -------
@@ -88,7 +90,7 @@ def scan_job(model, specimen, shape, pattern="mupath", fraction=0.1, mupath_leng
     ctrl = design_controller(model, config)
     t0 = time.perf_counter()
     sim = simulate_path if getattr(plan, "continuous", False) else simulate_scan
-    res = sim(plan, spec.z_m, ctrl, truth_plant(model), timing, controller, seed, progress=progress)
+    res = sim(plan, spec.z_m, ctrl, truth_plant(model), timing, controller, seed, progress=progress, feed=feed)
     wall = time.perf_counter() - t0
     raster = raster_time_s(shape[0], line_rate_Hz)
     out = {**plan.summary(), "specimen": spec.source, "controller": controller, "times_s": res.times_s,

@@ -88,6 +88,9 @@ class LoopArrays:
     K_u: np.ndarray         # (m,)
     KN: np.ndarray          # (m,) K N_xi
     T_est: np.ndarray       # (m, n, n) axis states = T_est @ modal states (for the QP log)
+    # reference preview (afmscan.control.preview), read by both backends when the run has it
+    Psi: np.ndarray         # (m, N, N) the QP's linear term gets -Psi delta
+    Kp: np.ndarray          # (m, N) the linear law's K_delta
 
 
 @dataclass
@@ -147,6 +150,7 @@ def pack_loop(controller, truth, kind="mpc") -> LoopArrays:
     Phi_z, Phi_r, Phi_u, PhiN = f((m, N, nmax)), f((m, N, ndmax)), f((m, N)), f((m, N))
     K_z, K_r, K_u, KN = f((m, nmax)), f((m, ndmax)), f(m), f(m)
     T_est = f((m, nmax, nmax))
+    Psi, Kp = f((m, N, N)), f((m, N))
     for k, (a, ta) in enumerate(zip(axes, t_axes)):
         e = a.estimator
         n1 = a.order + 1
@@ -183,6 +187,8 @@ def pack_loop(controller, truth, kind="mpc") -> LoopArrays:
         K_r[k, :nd] = a.K[na:na + nd]
         K_u[k] = a.K[na + nd]
         KN[k] = a.K @ a.N_xi
+        Psi[k] = a.Psi
+        Kp[k] = a.K_preview
     cfg = controller.config
     return LoopArrays(
         m, N,
@@ -196,7 +202,7 @@ def pack_loop(controller, truth, kind="mpc") -> LoopArrays:
         int(cfg.J_max), float(cfg.fgm_tol_V), bool(cfg.warm_start),
         em_pairs, *_blocks(em_A, em_pairs), em_A, em_B, em_C, em_M,
         tm_pairs, *_blocks(tm_A, tm_pairs), tm_A, tm_B, tm_C,
-        Phi_z, Phi_r, Phi_u, PhiN, K_z, K_r, K_u, KN, T_est,
+        Phi_z, Phi_r, Phi_u, PhiN, K_z, K_r, K_u, KN, T_est, Psi, Kp,
     )
 
 

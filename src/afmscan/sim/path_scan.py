@@ -7,9 +7,11 @@ time accounting of :mod:`afmscan.sim.scan`:
              settle test of a target move (20 nm held 20 samples, or the timeout);
 ``engage``   the tip comes down once: ``lift_height_m / approach_speed_m_per_s + z_settle_s``;
 ``prescan``  a dwell of ``prescan_samples`` at the start;
-``scan``     the reference is the path, one setpoint per sample, fed to the closed loop as
-             it comes (the MPC and the saturated linear law see ``r(k)`` only; see
-             :func:`reference_window` for where a preview over the horizon goes);
+``scan``     the reference is the path, one setpoint per sample, fed to the closed loop
+             with the preview and lead of :mod:`afmscan.sim.reference_feed` (default:
+             the next ``N`` setpoints enter the QP, and the path is fed early by the
+             nominal closed loop's lag, so the stage is where the path is at each
+             sample; the lead starts moving the stage during the pre-scan dwell);
 ``tipup``    the tip is lifted once at the end.
 
 Heights are taken where the stage really is (the truth plant's noise-free output),
@@ -38,6 +40,7 @@ from .._shared.errors import InputError
 from ..stage.disturbance_stream import DisturbanceStream
 from .closed_loop import run_arrays
 from .packing import initial_state, pack_loop
+from .reference_feed import ReferenceFeed, feed_window
 from .scan import STATES, ScanResult, ScanTiming, check_reach
 from .z_feedback import z_follow
 
@@ -114,23 +117,19 @@ def check_nominal_speed(speed_m_per_s, line_rate_Hz, model, truth=None, pattern=
     return top
 
 
-def reference_window(reference_m, k0, k1, lookahead=0):
-    """The setpoints of samples ``k0 .. k1 - 1`` (and ``lookahead`` more, held at the end).
+def reference_window(reference_m, k0, k1, lookahead=0, lead=None):
+    """The setpoints fed for samples ``k0 .. k1 - 1`` (and ``lookahead`` more).
 
-    This is the one place the path scan cuts its reference into kernel blocks. Today the
-    kernel takes ``r(k)`` per sample (``lookahead=0``). A preview MPC needs ``r(k + 1 ..
-    k + N)`` at every sample of the block: call with ``lookahead=N`` and pass the extra rows
-    to the kernel (see the design note in docs/patterns.md).
+    The one place the path scan cuts its reference into kernel blocks
+    (:func:`afmscan.sim.reference_feed.feed_window`): with ``lookahead = N`` the rows after
+    the block are the preview's next setpoints, with ``lead`` (samples per axis) the path is
+    fed early; the first point is held before the start and the last after the end.
     """
-    r = reference_m[k0:k1 + lookahead]
-    short = (k1 - k0 + lookahead) - len(r)
-    if short > 0:
-        r = np.vstack([r, np.repeat(reference_m[-1:], short, axis=0)])
-    return r
+    return feed_window(reference_m, k0, k1, lookahead, lead)
 
 
 def simulate_path(plan, specimen_z_m, controller, truth, timing=None, kind="mpc", seed=0, decimate=None,
-                  progress=False, disturb=True, block_samples=BLOCK_SAMPLES, check_speed=True):
+                  progress=False, disturb=True, block_samples=BLOCK_SAMPLES, check_speed=True, feed=None):
     """Simulate the scan of a continuous path over a specimen on the closed-loop stage.
 
     Parameters
@@ -154,6 +153,9 @@ def simulate_path(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
         Show a progress bar on stderr.
     check_speed : bool
         Refuse a path faster than the slew limit allows (:func:`check_path_speed`).
+    feed : ReferenceFeed, optional
+        Preview and lead of the reference (default ``ReferenceFeed()``: both on);
+        ``afmscan.sim.reference_feed.NO_FEED`` feeds the path as it comes.
 
     Returns
     -------
@@ -165,8 +167,10 @@ def simulate_path(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
         ``_max_m`` (against where the stage really was), ``start_settled``,
         ``z_lag_px`` (the z loop's lag at the nominal speed, in pixels),
         ``samples_outside_field`` (raw samples whose measured position fell outside the
-        grid: an overshooting stage measures beside the image; they are not kept) and the
-        plan's summary under ``path``.
+        grid: an overshooting stage measures beside the image; they are not kept),
+        ``feed`` (:meth:`ReferenceFeed.summary`) and the plan's summary under ``path``.
+        The trajectory's ``setpoint_m`` is the path itself (what the tracking error is
+        measured against), not the early reference the controller was fed.
     """
     tm = timing or ScanTiming()
     z = np.asarray(specimen_z_m, float)
@@ -187,6 +191,9 @@ def simulate_path(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
     centre = plan.centre_m
     ref = np.asarray(plan.positions_m, float)
     n_path = len(ref)
+    feed = ReferenceFeed() if feed is None else feed
+    lead = feed.lead_samples(controller)
+    look = int(controller.config.horizon) if feed.preview else 0
     arrays = pack_loop(controller, truth, kind)
     state = initial_state(arrays)
     stream = DisturbanceStream(truth, seed, disturb)
@@ -201,19 +208,23 @@ def simulate_path(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
     totals = {"active": 0, "iters": 0, "samples": 0}
     k_abs = 0
 
-    def run(r_m, stop=False):
+    def run(r_m, stop=False, ahead_m=None, setpoint_m=None):
+        """Run the loop on the fed setpoints ``r_m`` (and, with preview, the next ``ahead_m``);
+        ``setpoint_m`` is what the trajectory logs as the setpoint (default ``r_m``)."""
         nonlocal k_abs
         n = len(r_m)
         drift, noise = stream.peek(n)
+        ahead = None if not feed.preview or ahead_m is None else (ahead_m - centre) / m_per_V
         logs = run_arrays(arrays, state, (r_m - centre) / m_per_V, drift, noise,
                           stop_bound_V=bound_V if stop else None,
-                          stop_hold=tm.settle_hold_samples if stop else 0, sensor_gain=stream.peek_gain(n))
+                          stop_hold=tm.settle_hold_samples if stop else 0, sensor_gain=stream.peek_gain(n),
+                          preview=feed.preview, r_ahead_V=ahead)
         nd = logs["n_done"]
         stream.advance(nd)
         t = (k_abs + np.arange(nd)) * Ts
         sel = slice((-k_abs) % dec, None, dec)
         traj["t_s"].append(t[sel])
-        traj["setpoint_m"].append(r_m[:nd][sel])
+        traj["setpoint_m"].append((r_m if setpoint_m is None else setpoint_m)[:nd][sel])
         traj["position_m"].append(logs["y"][sel] * m_per_V + centre)
         for key, src in (("u_V", "u"), ("du_V", "du"), ("dhat_V", "dhat"), ("active", "active")):
             traj[key].append(logs[src][sel])
@@ -225,12 +236,16 @@ def simulate_path(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
 
     counts = dict.fromkeys(STATES, 0)
     start = ref[0]
-    logs, _ = run(np.tile(start, (n_timeout, 1)), stop=True)
+    n_hold = n_engage + n_pre
+    # the fed reference on the path's own clock: k < 0 before the path (engage and pre-scan),
+    # the path fed early by the lead, held at its ends
+    hold = reference_window(ref, -n_hold, 0, look, lead)
+    logs, _ = run(np.tile(start, (n_timeout, 1)), stop=True, ahead_m=hold[:look])
     nd = logs["n_done"]
     counts["move"] = nd
     settled = nd < n_timeout or bool(np.all(np.abs(logs["y"][-tm.settle_hold_samples:] * m_per_V + centre - start)
                                            <= tm.settle_bound_m))
-    run(np.tile(start, (n_engage + n_pre, 1)))
+    run(hold[:n_hold], ahead_m=hold[n_hold:], setpoint_m=np.tile(start, (n_hold, 1)))
     counts["engage"], counts["prescan"] = n_engage, n_pre
 
     # the scan, block by block: per-pixel sums of the samples binned by measured position
@@ -246,8 +261,9 @@ def simulate_path(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
         bar = tqdm(total=n_path, desc="scan", unit="sample", unit_scale=True, leave=False)
     for k0 in range(0, n_path, int(block_samples)):
         k1 = min(n_path, k0 + int(block_samples))
-        r_blk = reference_window(ref, k0, k1)
-        logs, t = run(r_blk)
+        fed = reference_window(ref, k0, k1, look, lead)
+        r_blk = ref[k0:k1]
+        logs, t = run(fed[:k1 - k0], ahead_m=fed[k1 - k0:], setpoint_m=r_blk)
         ym = logs["y"] * m_per_V + centre
         yt = logs["y_true"] * m_per_V + centre
         em = np.hypot(*(r_blk - ym).T)
@@ -276,7 +292,7 @@ def simulate_path(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
     if bar is not None:
         bar.close()
     counts["scan"] = n_path
-    run(np.tile(ref[-1], (n_tipup, 1)))
+    run(np.tile(ref[-1], (n_tipup, 1)))          # the lead has already brought the fed reference to the end
     counts["tipup"] = n_tipup
 
     hit = np.flatnonzero(cnt)
@@ -305,6 +321,7 @@ def simulate_path(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
         "samples_outside_field": outside,
         "measured_fraction": len(hit) / (h * w),
         "z_lag_px": float(plan.speed_m_per_s / (2 * np.pi * tm.z_bandwidth_Hz) / min(dx, dy)),
+        "feed": feed.summary(controller),
         "path": summary,
     }
     return ScanResult(samples, times, np.zeros(0, np.int64), np.array([counts["move"] * Ts]), trajectory, stats)

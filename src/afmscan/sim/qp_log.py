@@ -4,19 +4,21 @@ The file (``afmscan step --save-qp FILE.npz``) holds what an outside tool needs 
 re-solve each QP ``1/2 U'HU + (Phi xi_e)'U, |U| <= du_max`` exactly and to replay
 Algorithm 1 with ``f = Phi xi_e / L``:
 
-===========  =================================================================
-key          meaning
-===========  =================================================================
-``H``        (N m, N m) Hessian of eq. (6); decision vector ordered by time,
-             ``U = [du_x(0), du_y(0), du_x(1), ...]``
-``Phi``      (N m, 50) linear term matrix; state ordered as eq. (3c)
-``du_max``   box bound, control V per sample
-``J_max``    FGM iterations; ``L``, ``mu``, ``beta``: Algorithm 1's constants
-``xi_e``     (n_samples, 50) error state of each sample
-``U0``       (n_samples, N m) initial iterate (warm start) the FGM used
-``U``        (n_samples, N m) the FGM's solution
-``t_s``      (n_samples,) time of each sample
-===========  =================================================================
+===============  =================================================================
+key              meaning
+===============  =================================================================
+``H``            (N m, N m) Hessian of eq. (6); decision vector ordered by time,
+                 ``U = [du_x(0), du_y(0), du_x(1), ...]``
+``Phi``          (N m, 50) linear term matrix; state ordered as eq. (3c)
+``du_max``       box bound, control V per sample
+``J_max``        FGM iterations; ``L``, ``mu``, ``beta``: Algorithm 1's constants
+``xi_e``         (n_samples, 50) error state of each sample
+``U0``           (n_samples, N m) initial iterate (warm start) the FGM used
+``U``            (n_samples, N m) the FGM's solution
+``t_s``          (n_samples,) time of each sample
+``q_preview``    (n_samples, N m) only for a run with reference preview: the term
+                 ``-Psi delta`` added to the linear term (``Phi xi_e + q_preview``)
+===============  =================================================================
 """
 
 from __future__ import annotations
@@ -47,9 +49,15 @@ def qp_log_arrays(controller, result):
         U0[:, k::m] = result.qp["U0"][:, k]
         U[:, k::m] = result.qp["U"][:, k]
     f = controller.axes[0].fgm
-    return {"H": H, "Phi": Phi, "du_max": np.array(controller.model.du_max_V),
-            "J_max": np.array(controller.config.J_max), "L": np.array(f.L), "mu": np.array(f.mu),
-            "beta": np.array(f.beta), "xi_e": xi_e, "U0": U0, "U": U, "t_s": result.t_s}
+    out = {"H": H, "Phi": Phi, "du_max": np.array(controller.model.du_max_V),
+           "J_max": np.array(controller.config.J_max), "L": np.array(f.L), "mu": np.array(f.mu),
+           "beta": np.array(f.beta), "xi_e": xi_e, "U0": U0, "U": U, "t_s": result.t_s}
+    if "delta" in result.qp:         # a run with preview: the linear term is Phi xi_e + q_preview
+        qp = np.zeros((n, N * m))
+        for k, a in enumerate(controller.axes):
+            qp[:, k::m] = -result.qp["delta"][:, k] @ np.asarray(a.Psi).T
+        out["q_preview"] = qp
+    return out
 
 
 def save_qp_log(path, controller, result, overwrite=False):

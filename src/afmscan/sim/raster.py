@@ -6,7 +6,9 @@ during the retrace. The controller tracks that triangle wave as it tracks everyt
 else, so a fast raster shows the lag and ringing that a real one does: the image is built
 from the positions the sensor reported, heights from where the stage really was, seen
 through the z loop's finite bandwidth (:mod:`afmscan.sim.z_feedback`).
-Raster time is ``rows / line_rate_Hz``.
+Raster time is ``rows / line_rate_Hz``. The triangle wave is known in advance, so it is fed
+with the preview and lead of :mod:`afmscan.sim.reference_feed` like a continuous path (the
+fast-axis tracking error is measured against the triangle itself).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from .._shared.errors import InputError
 from .closed_loop import run_arrays
 from ..stage.disturbance_stream import DisturbanceStream
 from .packing import initial_state, pack_loop
+from .reference_feed import ReferenceFeed, feed_window
 from .scan import STATES
 from .z_feedback import z_follow
 
@@ -53,6 +56,8 @@ class RasterResult:
     trajectory : dict
         Decimated ``t_s``, ``setpoint_m``, ``position_m``, ``u_V``, ``du_V``, ``dhat_V``, ``active`` and
         ``state`` (always the index of ``"scan"`` in :data:`afmscan.sim.scan.STATES`).
+    feed : dict or None
+        How the triangle wave was fed (:meth:`afmscan.sim.reference_feed.ReferenceFeed.summary`).
     """
 
     image_m: np.ndarray = field(repr=False)
@@ -61,6 +66,7 @@ class RasterResult:
     unfilled_fraction: float
     tracking_error_rms_m: float
     trajectory: dict = field(repr=False)
+    feed: dict | None = None
 
 
 def _fill_rows(img, count):
@@ -82,7 +88,7 @@ def _fill_rows(img, count):
 
 
 def simulate_raster(specimen_z_m, size_m, controller, truth, line_rate_Hz=1.0, kind="mpc", seed=0,
-                    height_noise_m_rms=0.1e-9, decimate=None, progress=False, z_bandwidth_Hz=1000.0):
+                    height_noise_m_rms=0.1e-9, decimate=None, progress=False, z_bandwidth_Hz=1000.0, feed=None):
     """Simulate a full raster of ``specimen_z_m`` (rows x cols pixels over ``size_m``).
 
     Parameters
@@ -96,7 +102,10 @@ def simulate_raster(specimen_z_m, size_m, controller, truth, line_rate_Hz=1.0, k
         Lines per second (trace plus retrace).
     z_bandwidth_Hz : float
         Bandwidth of the z loop (see :mod:`afmscan.sim.z_feedback`).
+    feed : ReferenceFeed, optional
+        Preview and lead of the triangle wave (default ``ReferenceFeed()``: both on).
     """
+    feed = ReferenceFeed() if feed is None else feed
     z = np.asarray(specimen_z_m, float)
     h, w = z.shape
     if not line_rate_Hz > 0:
@@ -116,6 +125,9 @@ def simulate_raster(specimen_z_m, size_m, controller, truth, line_rate_Hz=1.0, k
         raise InputError(f"line rate {line_rate_Hz:g} Hz leaves fewer than 2 samples per trace")
     arrays = pack_loop(controller, truth, kind)
     state = initial_state(arrays)
+    lead = feed.lead_samples(controller)
+    look = int(controller.config.horizon) if feed.preview else 0
+    n_next = int(np.ceil(np.max(lead, initial=0.0))) + look + 2     # rows of the next lines the feed reads
     stream = DisturbanceStream(truth, seed, True)
     rng_h = np.random.default_rng([seed, 2])
     acc = np.zeros((h, w))
@@ -130,14 +142,33 @@ def simulate_raster(specimen_z_m, size_m, controller, truth, line_rate_Hz=1.0, k
     if progress:
         from tqdm import tqdm
         rows_iter = tqdm(rows_iter, desc="raster", unit="line", leave=False)
-    for row in rows_iter:
+    n_re = n_line - n_tr
+
+    def line(row):
+        """The setpoints of one line period: trace along ``row``, retrace to the next row."""
         y0, y1 = row * dy, min(row + 1, h - 1) * dy
         trace = np.column_stack([np.linspace(0.0, x_end, n_tr), np.full(n_tr, y0)])
-        n_re = n_line - n_tr
         retrace = np.column_stack([np.linspace(x_end, 0.0, n_re), np.linspace(y0, y1, n_re)])
-        r = np.vstack([trace, retrace])
+        return np.vstack([trace, retrace])
+
+    for row in rows_iter:
+        r = line(row)
+        trace = r[:n_tr]
+        if feed.active:                # the next lines' first setpoints (the end held after the last line)
+            parts, got, nxt = [r], 0, row + 1
+            while got < n_next:
+                part = line(nxt) if nxt < h else np.tile(parts[-1][-1], (n_next, 1))
+                parts.append(part)
+                got += len(part)
+                nxt += 1
+            fed = feed_window(np.vstack(parts), 0, n_line, look, lead)
+            r_fed, ahead = fed[:n_line], fed[n_line:]
+        else:
+            r_fed, ahead = r, None
         drift, noise = stream.peek(n_line)
-        logs = run_arrays(arrays, state, (r - centre) / m_per_V, drift, noise, sensor_gain=stream.peek_gain(n_line))
+        logs = run_arrays(arrays, state, (r_fed - centre) / m_per_V, drift, noise, sensor_gain=stream.peek_gain(n_line),
+                          preview=feed.preview, r_ahead_V=None if ahead is None or not feed.preview
+                          else (ahead - centre) / m_per_V)
         stream.advance(n_line)
         yt = logs["y_true"][:n_tr] * m_per_V + centre
         ym = logs["y"][:n_tr] * m_per_V + centre
@@ -165,4 +196,4 @@ def simulate_raster(specimen_z_m, size_m, controller, truth, line_rate_Hz=1.0, k
     trajectory = {k: np.concatenate(v) for k, v in traj.items()}
     trajectory["state"] = np.full(len(trajectory["t_s"]), SCAN_STATE, np.int8)
     return RasterResult(img, h / line_rate_Hz, float(line_rate_Hz), unfilled,
-                        float(np.sqrt(err2 / max(1, n_err))), trajectory)
+                        float(np.sqrt(err2 / max(1, n_err))), trajectory, feed.summary(controller))

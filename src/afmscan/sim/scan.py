@@ -9,11 +9,17 @@ Per target, as on the real instrument (Braker & Pao's μ-path hardware):
 ``engage``   the tip comes down: ``lift_height_m / approach_speed_m_per_s + z_settle_s``;
 ``prescan``  a dwell of ``prescan_samples`` (default 150) before recording;
 ``scan``     a μ-path or line is a ramp of the setpoint along the row at the speed of a
-             raster at ``line_rate_Hz`` (trace and retrace in one period: ``2 W f``); a
-             point is a dwell of ``point_dwell_samples`` (default 25) that is averaged;
+             raster at ``line_rate_Hz`` (trace and retrace in one period: ``2 W f``), fed
+             with the preview and lead of :mod:`afmscan.sim.reference_feed` (the ramp is
+             known from the end of the move on: the lead starts it during the pre-scan
+             dwell, so that the stage is on the ramp when recording starts); a point is a
+             dwell of ``point_dwell_samples`` (default 25) that is averaged;
 ``tipup``    the tip is lifted: ``lift_height_m / retract_speed_m_per_s``.
 
-The stage keeps running in closed loop through every state. Heights are taken where the
+The stage keeps running in closed loop through every state. The settling moves and point
+dwells are constant setpoints: the controller sees zero reference increments there (a move's
+step is not previewed during the tip-up before it, which would move the stage while the tip
+is still near the surface, and its end is decided by the settle test as it happens). Heights are taken where the
 stage really is (the truth plant's noise-free output), interpolated bilinearly from the
 specimen, followed by the z loop's first-order lag (``z_bandwidth_Hz``, default 1 kHz; see
 :mod:`afmscan.sim.z_feedback`), plus ``height_noise_m_rms``; the recorded position is what the position sensor
@@ -33,6 +39,7 @@ from .._shared.errors import InputError
 from .closed_loop import run_arrays
 from ..stage.disturbance_stream import DisturbanceStream
 from .packing import initial_state, pack_loop
+from .reference_feed import ReferenceFeed, feed_window
 from .z_feedback import z_follow
 
 __all__ = ["ScanTiming", "ScanResult", "simulate_scan", "check_reach", "STATES"]
@@ -150,7 +157,7 @@ def _bin_pixels(rows_meas, cols_meas, rows_true, cols_true, heights, t, shape):
 
 
 def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc", seed=0,
-                  decimate=None, progress=False, disturb=True):
+                  decimate=None, progress=False, disturb=True, feed=None):
     """Simulate the sub-sampled scan of ``plan`` over a specimen on the closed-loop stage.
 
     Parameters
@@ -169,12 +176,17 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
         Keep every ``decimate``-th sample of the trajectory (default: about 200 000 kept).
     progress : bool
         Show a progress bar on stderr.
+    feed : ReferenceFeed, optional
+        Preview and lead of the ramps (default ``ReferenceFeed()``: both on).
 
     Returns
     -------
     ScanResult
+        ``stats["feed"]`` says how the ramps were fed; the trajectory's ``setpoint_m`` is the
+        ramp itself, not the early reference the controller was fed.
     """
     tm = timing or ScanTiming()
+    feed = ReferenceFeed() if feed is None else feed
     z = np.asarray(specimen_z_m, float)
     if z.shape != tuple(plan.shape):
         raise InputError(f"specimen grid {z.shape} does not match the plan's {tuple(plan.shape)}")
@@ -196,6 +208,8 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
                       seconds_per_sample(controller.config if kind == "mpc" else None))
     arrays = pack_loop(controller, truth, kind)
     state = initial_state(arrays)
+    lead = feed.lead_samples(controller)
+    look = int(controller.config.horizon) if feed.preview else 0
     stream = DisturbanceStream(truth, seed, disturb)
     rng_h = np.random.default_rng([seed, 1])
     bound_V = np.full(2, tm.settle_bound_m / m_per_V)
@@ -217,21 +231,25 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
     totals = {"active": 0, "iters": 0, "samples": 0}
     k_abs = 0
 
-    def run(r_m, phase, stop=False):
-        """Run the loop on ``r_m``; ``phase`` is a STATES name or one int8 code per sample."""
+    def run(r_m, phase, stop=False, ahead_m=None, setpoint_m=None):
+        """Run the loop on the fed setpoints ``r_m`` (and, with preview, the next ``ahead_m``:
+        default ``r_m``'s last held); ``phase`` is a STATES name or one int8 code per sample;
+        ``setpoint_m`` is what the trajectory logs as the setpoint (default ``r_m``)."""
         nonlocal k_abs
         n = len(r_m)
         st = np.broadcast_to(code[phase] if isinstance(phase, str) else np.asarray(phase, np.int8), (n,))
         drift, noise = stream.peek(n)
+        ahead = None if not feed.preview or ahead_m is None else (ahead_m - centre) / m_per_V
         logs = run_arrays(arrays, state, (r_m - centre) / m_per_V, drift, noise,
                           stop_bound_V=bound_V if stop else None,
-                          stop_hold=tm.settle_hold_samples if stop else 0, sensor_gain=stream.peek_gain(n))
+                          stop_hold=tm.settle_hold_samples if stop else 0, sensor_gain=stream.peek_gain(n),
+                          preview=feed.preview, r_ahead_V=ahead)
         nd = logs["n_done"]
         stream.advance(nd)
         t = (k_abs + np.arange(nd)) * Ts
         sel = slice((-k_abs) % dec, None, dec)
         traj["t_s"].append(t[sel])
-        traj["setpoint_m"].append(r_m[:nd][sel])
+        traj["setpoint_m"].append((r_m if setpoint_m is None else setpoint_m)[:nd][sel])
         traj["position_m"].append(logs["y"][sel] * m_per_V + centre)
         for key, src in (("u_V", "u"), ("du_V", "du"), ("dhat_V", "dhat"), ("active", "active")):
             traj[key].append(logs[src][sel])
@@ -265,7 +283,15 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
     for i in range(plan.n_targets):
         row, c0, length = (int(v) for v in plan.segments[i])
         start, end = starts[i], ends[i]
-        logs, _ = run(np.tile(start, (n_timeout, 1)), "move", stop=True)
+        is_point = length == 1
+        n_hold = n_engage + n_pre + (tm.point_dwell_samples if is_point else 0)
+        if is_point:                   # a constant setpoint from the move to the tip-up
+            hold = np.tile(start, (n_hold + look, 1))
+        else:                          # the ramp, on its own clock: k < 0 is the hold before it
+            n_scan = max(2, int(np.ceil((end[0] - start[0]) / speed / Ts)) + 1)
+            ramp = np.column_stack([np.linspace(start[0], end[0], n_scan), np.full(n_scan, start[1])])
+            hold = feed_window(ramp, -n_hold, 0, look, lead)
+        logs, _ = run(np.tile(start, (n_timeout, 1)), "move", stop=True, ahead_m=hold[:look])
         nd = logs["n_done"]
         counts["move"] += nd
         move_times.append(nd * Ts)
@@ -273,11 +299,9 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
                                                <= tm.settle_bound_m))
         counts["engage"] += n_engage
         counts["prescan"] += n_pre
-        is_point = length == 1
-        n_hold = n_engage + n_pre + (tm.point_dwell_samples if is_point else 0)
         hold_states = np.repeat([code["engage"], code["prescan"], code["scan"]],
                                 [n_engage, n_pre, n_hold - n_engage - n_pre])
-        logs, t = run(np.tile(start, (n_hold, 1)), hold_states)
+        logs, t = run(hold[:n_hold], hold_states, ahead_m=hold[n_hold:], setpoint_m=np.tile(start, (n_hold, 1)))
         if is_point:
             counts["scan"] += tm.point_dwell_samples
             meas = slice(n_hold - tm.point_dwell_samples, n_hold)
@@ -291,9 +315,8 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
                                  ("height_m", hgt.mean()), ("t_s", t[meas].mean()), ("target", i)):
                     samples[key].append(np.atleast_1d(val))
         else:
-            n_scan = max(2, int(np.ceil((end[0] - start[0]) / speed / Ts)) + 1)
-            ramp = np.column_stack([np.linspace(start[0], end[0], n_scan), np.full(n_scan, start[1])])
-            logs, t = run(ramp, "scan")
+            fed = feed_window(ramp, 0, n_scan, look, lead)
+            logs, t = run(fed[:n_scan], "scan", ahead_m=fed[n_scan:], setpoint_m=ramp)
             counts["scan"] += n_scan
             if settled:
                 hgt, rr, cc = heights(logs["y_true"])
@@ -333,5 +356,6 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
         "trajectory_decimation": dec,
         "tracking_error_rms_m": float(np.sqrt(err["sum2"] / err["n"])) if err["n"] else 0.0,
         "tracking_error_max_m": err["max"],
+        "feed": feed.summary(controller),
     }
     return ScanResult(out, times, np.array(lost, np.int64), np.array(move_times), trajectory, stats)

@@ -140,6 +140,8 @@ def qp_accuracy(controller, result, samples=None):
         raise InputError("no QPs to measure")
     du = float(arr["du_max"])
     Q = xi @ arr["Phi"].T
+    if "q_preview" in arr:           # a run with reference preview (afmscan.control.preview)
+        Q = Q + arr["q_preview"][sel]
     Us = exact_solutions(arr["H"], Q, du)
     met = solution_metrics(arr["H"], Q, U, Us, du, float(np.linalg.eigvalsh(arr["H"])[0]))
     m = len(controller.axes)
