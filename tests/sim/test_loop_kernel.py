@@ -83,3 +83,83 @@ def test_kernel_matches_twin_on_other_truth_plants_and_tunings(stage_model):
         np.testing.assert_allclose(a.y_V, b.y_V, rtol=0, atol=1e-9 * np.max(np.abs(b.y_V)))
         np.testing.assert_allclose(a.qp["U"], b.qp["U"], rtol=0, atol=1e-9)
         np.testing.assert_array_equal(a.iterations, b.iterations)
+
+
+def _moving(n, Ts):
+    """A ramp on x (1 mm/s from sample 50) and a 1 um sine on y: every increment non-zero."""
+    k = np.arange(n)
+    r = np.zeros((n, 2))
+    r[:, 0] = np.clip(k - 50, 0, None) * 1e-3 * Ts
+    r[:, 1] = 1e-6 * np.sin(2 * np.pi * k / 300)
+    return r
+
+
+@pytest.mark.parametrize("kind", ["mpc", "linear"])
+def test_preview_kernel_matches_numpy_twin(setup, kind):
+    """With the reference's increments in the linear term (-Psi delta / + K_delta delta)."""
+    ctrl, truth = setup
+    r = _moving(400, ctrl.model.Ts_s)
+    a = simulate(ctrl, truth, r, kind=kind, seed=3, backend="numba", log_qp=True, preview=True)
+    b = simulate(ctrl, truth, r, kind=kind, seed=3, backend="numpy", log_qp=True, preview=True)
+    np.testing.assert_allclose(a.y_V, b.y_V, rtol=0, atol=1e-9 * np.max(np.abs(b.y_V)))
+    np.testing.assert_allclose(a.u_V, b.u_V, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(a.qp["U"], b.qp["U"], rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(a.qp["delta"], b.qp["delta"])
+    # the preview changed the loop (it is not a no-op on a moving reference)
+    c = simulate(ctrl, truth, r, kind=kind, seed=3, backend="numba")
+    assert np.max(np.abs(a.u_V - c.u_V)) > 1e-3
+
+
+def test_preview_kernel_matches_twin_without_the_unrolled_fgm(stage_model, truth_setup):
+    """N = 7 runs the generic FGM loop: the preview term is added there too."""
+    from afmscan.control import MPCConfig, design_controller
+
+    ctrl = design_controller(stage_model, MPCConfig(horizon=7, J_max=15))
+    r = _moving(250, ctrl.model.Ts_s)
+    a = simulate(ctrl, truth_setup, r, seed=4, backend="numba", log_qp=True, preview=True)
+    b = simulate(ctrl, truth_setup, r, seed=4, backend="numpy", log_qp=True, preview=True)
+    np.testing.assert_allclose(a.y_V, b.y_V, rtol=0, atol=1e-9 * np.max(np.abs(b.y_V)))
+    np.testing.assert_allclose(a.qp["U"], b.qp["U"], rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+@pytest.mark.parametrize("kind", ["mpc", "linear"])
+def test_zero_increments_reproduce_the_loop_without_preview_exactly(setup, kind, backend):
+    """Constant setpoints (a step, then holds): the preview path is bit for bit the plain loop."""
+    ctrl, truth = setup
+    r = _step(300, 12e-6)                # a held step: every increment is zero
+    a = simulate(ctrl, truth, r, kind=kind, seed=5, backend=backend, preview=True)
+    b = simulate(ctrl, truth, r, kind=kind, seed=5, backend=backend, preview=False)
+    for f in ("y_V", "u_V", "du_V", "dhat_V", "active", "iterations"):
+        np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
+
+
+def test_preview_qp_log_gives_the_qps_the_fgm_solved(setup):
+    """The logged -Psi delta completes the linear term: against exact solutions of those QPs the
+    FGM's are as accurate as without preview (a wrong term would show as a large error)."""
+    from afmscan.studies.qp_accuracy import qp_accuracy
+
+    ctrl, truth = setup
+    r = _moving(400, ctrl.model.Ts_s)
+    res = simulate(ctrl, truth, r, seed=2, log_qp=True, preview=True)
+    acc, arr = qp_accuracy(ctrl, res)
+    assert np.abs(arr["q_preview"]).max() > 1e-3 * np.abs(arr["q"]).max()
+    assert acc["error"]["p99"] <= 1e-2
+    # dropping the preview term makes the logged QPs disagree with what the FGM solved
+    res.qp.pop("delta")
+    wrong, _ = qp_accuracy(ctrl, res)
+    assert wrong["error"]["max"] > 10 * acc["error"]["max"]
+
+
+def test_r_ahead_checks(setup):
+    from afmscan._shared.errors import InputError
+    from afmscan.sim.closed_loop import run_arrays
+    from afmscan.sim.packing import initial_state, pack_loop
+
+    ctrl, truth = setup
+    arrays = pack_loop(ctrl, truth, "mpc")
+    z = np.zeros((10, 2))
+    with pytest.raises(InputError, match=r"r_ahead_V must have shape \(4, 2\)"):
+        run_arrays(arrays, initial_state(arrays), z, z, z, preview=True, r_ahead_V=np.zeros((3, 2)))
+    with pytest.raises(InputError, match="only read with preview=True"):
+        run_arrays(arrays, initial_state(arrays), z, z, z, r_ahead_V=np.zeros((4, 2)))
