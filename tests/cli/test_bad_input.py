@@ -600,7 +600,7 @@ def test_sigterm_stops_the_run_and_leaves_nothing(tmp_path):
     for when in ("simulating", "writing"):
         out = tmp_path / f"o-{when}"
         p = subprocess.Popen([sys.executable, "-c", "from afmscan.cli import main; main()", "image", str(good),
-                              "--shape", "96x96", "--out", str(out), "--no-progress"],
+                              "--shape", "256x256", "--out", str(out), "--no-progress"],
                              stderr=subprocess.PIPE, env=env)
         t0 = time.perf_counter()
         caught = None
@@ -609,7 +609,7 @@ def test_sigterm_stops_the_run_and_leaves_nothing(tmp_path):
                 caught = time.perf_counter()            # the CLI's handler is in place: the run has begun
             temps = [q for q in tmp_path.iterdir() if q.name.startswith(f".o-{when}.")]
             if caught is not None and ((when == "writing" and temps) or
-                                       (when == "simulating" and time.perf_counter() - caught > 2)):
+                                       (when == "simulating" and time.perf_counter() - caught > 0.5)):
                 break
             time.sleep(0.005)
         assert p.poll() is None, f"the run ended before SIGTERM ({when})"

@@ -95,3 +95,20 @@ def test_level_real_image(shared_data):
     assert lv.shape == z.shape and np.all(np.isfinite(lv))
     assert np.allclose(np.median(lv, axis=1), 0, atol=1e-15)
     assert np.ptp(lv) < np.ptp(z)      # the tilt is gone
+
+
+def test_png_is_drawn_without_matplotlib(tmp_path):
+    import subprocess
+    import sys
+
+    code = ("import sys, numpy as np; from afmscan.io.writers import write_png; "
+            f"write_png({str(tmp_path / 'p.png')!r}, np.outer(np.arange(40), np.ones(30)) * 1e-9, 1e-8, 't'); "
+            "print('matplotlib' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"
+    from PIL import Image
+
+    im = Image.open(tmp_path / "p.png")
+    assert im.mode == "RGB" and im.size[0] > 330 and im.size[1] > 440      # 40 x 30 px drawn 440 px high
+    px = np.asarray(im)
+    assert len(np.unique(px.reshape(-1, 3), axis=0)) > 30       # a colour ramp, a bar, labels

@@ -45,3 +45,19 @@ def test_metric_argument_checks():
     bad[0, 0] = np.nan
     with pytest.raises(ValueError):
         image_metrics(z, bad)
+
+
+def test_psnr_and_ssim_are_scikit_images():
+    from skimage.metrics import peak_signal_noise_ratio, structural_similarity
+
+    from afmscan.recon.metrics import image_metrics
+
+    rng = np.random.default_rng(7)
+    for shape in ((64, 64), (37, 90), (7, 7)):
+        ref = np.cumsum(rng.standard_normal(shape), axis=1) * 1e-9
+        est = ref + rng.standard_normal(shape) * 3e-10
+        r, e = ref - ref.mean(), est - est.mean()
+        dr = r.max() - r.min()
+        m = image_metrics(ref, est)
+        assert m["psnr_db"] == peak_signal_noise_ratio(r, e, data_range=dr)
+        assert m["ssim"] == structural_similarity(r, e, data_range=dr)

@@ -218,3 +218,34 @@ def bench_export_cmd(model_path, tuning, horizon, weighting, gamma, j_max, round
         ins = r[key].get("instructions_per_call_O2")
         if ins:
             click.echo(f"  instructions per call (-O2, callgrind): FGM {ins['fgm']:.0f}, step {ins['step']:.0f}")
+
+
+@bench.command("image")
+@click.argument("specimen", required=False, type=click.Path(dir_okay=False))
+@click.option("--runs", type=int, default=3, show_default=True, help="Warm runs after the first (medians).")
+@click.option("--recon", default=None, help="Reconstruction method passed to afmscan image (default: the library's).")
+@json_option
+def bench_image_cmd(specimen, runs, recon, as_json):
+    """Where afmscan image's time goes: phase table of a first run (empty caches) and warm runs."""
+    import pathlib
+
+    from .._shared.validate import check_int
+    from ..bench.image_bench import PHASES, bench_image
+
+    check_int(runs, "--runs", minimum=1, maximum=20)
+    if specimen is None:
+        specimen = str(pathlib.Path(__file__).resolve().parents[3] / "samples" / "cs20ng_grating_5um.png")
+    r = bench_image(specimen, runs, ["--recon", recon] if recon else [],
+                    progress=lambda msg: click.echo(f"bench image: {msg}", err=True))
+    if as_json:
+        print_json(r)
+        return
+    click.echo(f"afmscan image {r['specimen']} ({r['reconstruction']['method']}, PSNR "
+               f"{r['reconstruction']['psnr_db']:.2f} dB); simulated scan {r['simulated_s']:.1f} s")
+    click.echo(f"{'phase':12s} {'first run [s]':>14s} {'warm [s]':>10s}")
+    for k in PHASES:
+        click.echo(f"{k:12s} {r['first'][k]:14.2f} {r['warm'][k]:10.2f}")
+    click.echo(f"warm run {r['speed_vs_scan']:.1f}x faster than the scan it simulates; "
+               f"afmscan --help {r['help_s']:.3f} s")
+    for k, v in r["targets"].items():
+        click.echo(f"  target {k}: {'PASS' if v else 'MISS'}")

@@ -30,7 +30,7 @@ import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import linalg, signal
+from scipy import linalg
 
 from .._shared.errors import InputError
 
@@ -186,6 +186,8 @@ def target_poles(axis, targets: PoleTargets | None = None):
 
 def place_gain(A, B, poles):
     """State-feedback gain ``K`` (1 x n) with ``eig(A - B K) = poles`` (scipy's place_poles)."""
+    from scipy import signal          # imported here: scipy.signal costs ~0.5 s of import
+
     try:
         res = signal.place_poles(np.asarray(A, float), np.asarray(B, float), poles)
     except (ValueError, np.linalg.LinAlgError) as exc:

@@ -271,17 +271,31 @@ _INVERSE_Q_CACHE = {}
 
 
 def _inverse_optimal_Q(axis):
-    """Inverse-optimal ``Q_i`` of one axis (an SDP of ~0.5 s: cached per axis model)."""
-    from .inverse_optimal import design_axis, require_feasible
+    """Inverse-optimal ``Q_i`` of one axis: two SDPs of ~0.5 s each, so cached in memory and
+    on disk (:mod:`afmscan._shared.cache`), keyed by the axis model and the code that designs it."""
+    import os
 
-    key = (axis.name, axis.A.tobytes(), axis.B.tobytes(), axis.C.tobytes(), axis.delay_samples)
-    if key not in _INVERSE_Q_CACHE:
+    from .._shared.cache import cache_key, load_arrays, source_digest, store_arrays
+
+    key = cache_key("inverse-optimal-Q", axis.name, axis.A, axis.B, axis.C, axis.delay_samples, axis.Ts_s,
+                    source_digest(os.path.join(os.path.dirname(__file__), "inverse_optimal.py")))
+    if key in _INVERSE_Q_CACHE:
+        return _INVERSE_Q_CACHE[key]
+    n = axis.order
+    hit = load_arrays("inverse-optimal", key)
+    if hit is not None and "Q" in hit and hit["Q"].shape == (n, n) and np.all(np.isfinite(hit["Q"])):
+        Q = hit["Q"]
+    else:
+        from .inverse_optimal import design_axis, require_feasible
+
         res = design_axis(axis)
         require_feasible({axis.name: res})
-        if len(_INVERSE_Q_CACHE) > 32:
-            _INVERSE_Q_CACHE.clear()
-        _INVERSE_Q_CACHE[key] = np.array(res.Q)
-    return _INVERSE_Q_CACHE[key]
+        Q = np.array(res.Q)
+        store_arrays("inverse-optimal", key, {"Q": Q})
+    if len(_INVERSE_Q_CACHE) > 32:
+        _INVERSE_Q_CACHE.clear()
+    _INVERSE_Q_CACHE[key] = Q
+    return Q
 
 
 def axis_weights(axis, config: MPCConfig):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import time
 
 from .._shared.errors import InputError
 from .._shared.validate import check_fraction
@@ -75,9 +76,14 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
             raise InputError("--view shows the Rerun recording: drop --no-rrd")
         check_port(view_port, "--view-port")
     out_dir = check_outputs(out_dir or default_out_dir(specimen_path), rrd_path, force)
+    t0 = time.perf_counter()
     spec = read_specimen(specimen_path, size_m=size_m, z_range_m=z_range_m, channel=channel)
+    t_read = time.perf_counter() - t0
     run = image_specimen(spec, pattern, fraction, controller, recon, line_rate_Hz, seed, shape, model,
                          mpc=mpc, equal_time_raster=equal_time_raster, levelling=levelling, progress=progress,
                          frame_time_s=frame_time_s)
+    run.report["wall_time_s"]["read"] = t_read
+    t0 = time.perf_counter()
     written = write_outputs(run, out_dir, rrd=rrd, rrd_path=rrd_path, force=force, spawn=spawn)
+    run.report["wall_time_s"]["write"] = time.perf_counter() - t0      # after report.json was written
     return run, written, out_dir

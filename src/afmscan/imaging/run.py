@@ -147,9 +147,11 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
     if frame_time_s is not None and pattern == "raster":
         line_rate_Hz = rows / float(frame_time_s)
     timing = replace(timing or ScanTiming(), line_rate_Hz=float(line_rate_Hz))
+    t0 = time.perf_counter()
     ctrl = stage_controller if stage_controller is not None else design_controller(model, mpc or MPCConfig())
+    t_design = time.perf_counter() - t0
     truth = truth_plant(model)
-    walls = {}
+    walls = {"design": t_design}
 
     t0 = time.perf_counter()
     if continuous and frame_time_s is None:

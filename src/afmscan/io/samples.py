@@ -44,12 +44,13 @@ def write_samples_csv(path, samples, force=False):
     """
     cols = {"height": samples["height_m"], **{k: samples[k] for k in SAMPLE_COLUMNS if k != "height"}}
     n = len(cols["row"])
+    data = np.column_stack([np.asarray(cols[k], float) for k in SAMPLE_COLUMNS]) if n else np.zeros((0, 9))
+    fmt = ["%d" if k == "target" else "%.10g" for k in SAMPLE_COLUMNS]
+    # the csv module's dialect (comma, CRLF), written by numpy a whole array at a time
     with atomic_open(path, "w", overwrite=force, newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(SAMPLE_COLUMNS)
-        data = np.column_stack([np.asarray(cols[k], float) for k in SAMPLE_COLUMNS]) if n else np.zeros((0, 9))
-        for rec in data:
-            w.writerow([f"{v:.10g}" if k not in ("target",) else str(int(v)) for k, v in zip(SAMPLE_COLUMNS, rec)])
+        fh.write(",".join(SAMPLE_COLUMNS) + "\r\n")
+        if n:
+            np.savetxt(fh, data, fmt=fmt, delimiter=",", newline="\r\n")
 
 
 #: Bytes of memory one CSV sample costs while it is parsed (a list of three floats), for the budget.

@@ -88,7 +88,8 @@ def write_png(path, z, pixel_size_m=None, title=None, *, cmap="afmhot", overwrit
         is drawn and the pixel aspect respected; otherwise the axes are in pixels.
     title : str, optional
     cmap : str
-        Matplotlib colour map (default ``"afmhot"``, Gwyddion-like).
+        Colour map (default ``"afmhot"``, Gwyddion-like; ``"gray"``; other names from
+        matplotlib). Drawn with Pillow (:mod:`afmscan.io.png_render`), no matplotlib figure.
     overwrite : bool
         Replace an existing file (default False: raise ``FileExistsError``).
 
@@ -96,40 +97,14 @@ def write_png(path, z, pixel_size_m=None, title=None, *, cmap="afmhot", overwrit
     -------
     pathlib.Path
     """
-    from matplotlib.figure import Figure
+    from .png_render import render_height_map
 
     z = np.asarray(_height_map(z), dtype=np.float64)
-    h, w = z.shape
-    fig = Figure(figsize=(5.6, 4.6), dpi=100)
-    ax = fig.add_subplot(1, 1, 1)
     if pixel_size_m is not None:
         dy, dx = (pixel_size_m, pixel_size_m) if np.ndim(pixel_size_m) == 0 else pixel_size_m
-        dy, dx = _lateral(dy, dx)
-        im = ax.imshow(z * 1e9, cmap=cmap, origin="upper", interpolation="nearest",
-                       aspect=dy / dx)
-        ax.set_xticks([])
-        ax.set_yticks([])
-        from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
-
-        length_m, label = _nice_length(w * dx)
-        # white on a dark corner, black on a bright one (the colour map runs dark to bright)
-        corner = z[int(h * 0.8):, int(w * 0.6):]
-        lo, hi = np.nanmin(z), np.nanmax(z)
-        bright = hi > lo and np.nanmedian(corner) > lo + 0.5 * (hi - lo)
-        bar = AnchoredSizeBar(ax.transData, length_m / dx, label, "lower right", pad=0.4,
-                              color="black" if bright else "white", frameon=False,
-                              size_vertical=max(1, h / 100), label_top=True, sep=3)
-        ax.add_artist(bar)
-    else:
-        im = ax.imshow(z * 1e9, cmap=cmap, origin="upper", interpolation="nearest")
-        ax.set_xlabel("column (px)")
-        ax.set_ylabel("row (px)")
-    cb = fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04)
-    cb.set_label("height (nm)")
-    if title:
-        ax.set_title(str(title))
-    fig.tight_layout()
-    return _atomic(path, lambda f: fig.savefig(f, format="png"), overwrite)
+        pixel_size_m = _lateral(dy, dx)
+    img = render_height_map(z, pixel_size_m, title, cmap)
+    return _atomic(path, lambda f: img.save(f, format="PNG", compress_level=3), overwrite)
 
 
 def write_gwy(path, z, xreal_m, yreal_m, title="Height", *, overwrite=False):

@@ -30,13 +30,13 @@ import numpy as np
 
 from ..control._fgm_kernel import FASTMATH_FLAGS as _FAST
 from ..control._fgm_kernel import fgm_inplace
-from ..control._fgm_unrolled import fgm_pair_4, fgm_pair_6, fgm_pair_8
+from ..control._fgm_unrolled import fgm_pair_4
 
 #: The horizons whose unrolled two-axis FGM :func:`run_block` calls (a test checks that this
 #: is :data:`afmscan.control._fgm_unrolled.HORIZONS`). The calls are written out, not made
 #: through a dispatching function: every extra call layer that
 #: passes arrays costs numba's atomic reference counting on each of them (about 75 ns here).
-UNROLLED = (4, 6, 8)
+UNROLLED = (4,)
 
 __all__ = ["run_block"]
 
@@ -78,7 +78,7 @@ def run_block(
     f = np.zeros(N)
     tmp = np.zeros(max(ne_max, ntr_max))
     # the unrolled two-axis FGM: fixed J (no early exit), two axes, an unrolled horizon
-    pair = controller == 0 and tol == 0.0 and m == 2 and (N == 4 or N == 6 or N == 8)
+    pair = controller == 0 and tol == 0.0 and m == 2 and N == 4
     run = 0
     for k in range(n_samples):
         inside = True
@@ -157,12 +157,7 @@ def run_block(
         # 2. the MPC's QPs
         if controller == 0:
             if pair:
-                if N == 4:
-                    fgm_pair_4(Mfgm, invL, beta, q, du_max, U, J_max)
-                elif N == 6:
-                    fgm_pair_6(Mfgm, invL, beta, q, du_max, U, J_max)
-                else:
-                    fgm_pair_8(Mfgm, invL, beta, q, du_max, U, J_max)
+                fgm_pair_4(Mfgm, invL, beta, q, du_max, U, J_max)
                 for a in range(m):
                     log_iters[k, a] = J_max
             else:

@@ -125,39 +125,63 @@ def simulate_raster(specimen_z_m, size_m, controller, truth, line_rate_Hz=1.0, k
     dec = int(decimate) if decimate else max(1, h * n_line // 200_000)
     traj = {k: [] for k in ("t_s", "setpoint_m", "position_m", "u_V", "du_V", "dhat_V", "active")}
     err2, n_err = 0.0, 0
-    k_abs = 0
-    rows_iter = range(h)
+    # Lines run in groups: one kernel call and one vectorised sampling and binning per group
+    # instead of per line (512 Python round trips cost more than the closed loop itself).
+    # A group stays within the disturbance stream's chunk, so the stream draws the same
+    # numbers as line by line and the raster is the same, bit for bit.
+    per_group = max(1, stream.chunk // n_line)
+    n_re = n_line - n_tr
+    trace_x = np.linspace(0.0, x_end, n_tr)
+    retrace_x = np.linspace(x_end, 0.0, n_re)
+    steps = np.arange(n_re)
+    bar = None
     if progress:
         from tqdm import tqdm
-        rows_iter = tqdm(rows_iter, desc="raster", unit="line", leave=False)
-    for row in rows_iter:
-        y0, y1 = row * dy, min(row + 1, h - 1) * dy
-        trace = np.column_stack([np.linspace(0.0, x_end, n_tr), np.full(n_tr, y0)])
-        n_re = n_line - n_tr
-        retrace = np.column_stack([np.linspace(x_end, 0.0, n_re), np.linspace(y0, y1, n_re)])
-        r = np.vstack([trace, retrace])
-        drift, noise = stream.peek(n_line)
-        logs = run_arrays(arrays, state, (r - centre) / m_per_V, drift, noise, sensor_gain=stream.peek_gain(n_line))
-        stream.advance(n_line)
-        yt = logs["y_true"][:n_tr] * m_per_V + centre
-        ym = logs["y"][:n_tr] * m_per_V + centre
+        bar = tqdm(total=h, desc="raster", unit="line", leave=False)
+    for g0 in range(0, h, per_group):
+        rows = np.arange(g0, min(h, g0 + per_group))
+        n_g = len(rows)
+        y0 = rows * dy
+        y1 = np.minimum(rows + 1, h - 1) * dy
+        # np.linspace(y0, y1, n_re) for every line of the group at once, with linspace's arithmetic
+        retrace_y = steps[None, :] * ((y1 - y0) / max(1, n_re - 1))[:, None] + y0[:, None]
+        if n_re > 1:
+            retrace_y[:, -1] = y1
+        r = np.empty((n_g, n_line, 2))
+        r[:, :n_tr, 0] = trace_x
+        r[:, :n_tr, 1] = y0[:, None]
+        r[:, n_tr:, 0] = retrace_x
+        r[:, n_tr:, 1] = retrace_y
+        r = r.reshape(-1, 2)
+        n = n_g * n_line
+        drift, noise = stream.peek(n)
+        logs = run_arrays(arrays, state, (r - centre) / m_per_V, drift, noise, sensor_gain=stream.peek_gain(n))
+        stream.advance(n)
+        on_trace = (np.arange(n) % n_line) < n_tr
+        yt = logs["y_true"][on_trace] * m_per_V + centre
+        ym = logs["y"][on_trace] * m_per_V + centre
         hgt = ndimage.map_coordinates(z, [yt[:, 1] / dy, yt[:, 0] / dx], order=1, mode="nearest")
-        hgt = z_follow(hgt, Ts, z_bandwidth_Hz) + rng_h.standard_normal(n_tr) * height_noise_m_rms
+        hgt = np.concatenate([z_follow(line, Ts, z_bandwidth_Hz) for line in hgt.reshape(n_g, n_tr)])
+        hgt += rng_h.standard_normal(n_g * n_tr) * height_noise_m_rms
         ri = np.clip(np.rint(ym[:, 1] / dy).astype(int), 0, h - 1)
         ci = np.clip(np.rint(ym[:, 0] / dx).astype(int), 0, w - 1)
         np.add.at(acc, (ri, ci), hgt)
         np.add.at(cnt, (ri, ci), 1.0)
-        e = trace[:, 0] - ym[:, 0]
-        err2 += float(e @ e)
-        n_err += n_tr
-        t = (k_abs + np.arange(n_line)) * Ts
+        for e in (trace_x[None, :] - ym[:, 0].reshape(n_g, n_tr)):   # line by line, as the sum always was
+            err2 += float(e @ e)
+        n_err += n_g * n_tr
+        k_abs = g0 * n_line
+        t = (k_abs + np.arange(n)) * Ts
         sel = slice((-k_abs) % dec, None, dec)
         traj["t_s"].append(t[sel])
         traj["setpoint_m"].append(r[sel])
         traj["position_m"].append(logs["y"][sel] * m_per_V + centre)
         for key, src in (("u_V", "u"), ("du_V", "du"), ("dhat_V", "dhat"), ("active", "active")):
             traj[key].append(logs[src][sel])
-        k_abs += n_line
+        if bar is not None:
+            bar.update(n_g)
+    if bar is not None:
+        bar.close()
     with np.errstate(invalid="ignore", divide="ignore"):
         img = np.where(cnt > 0, acc / np.maximum(cnt, 1), 0.0)
     unfilled = float(np.mean(cnt == 0))

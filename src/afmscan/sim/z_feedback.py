@@ -11,20 +11,20 @@ does; slow μ-paths barely notice.
 from __future__ import annotations
 
 import numpy as np
-from scipy import signal
 
 from .._shared.errors import InputError
 
 __all__ = ["z_follow"]
 
 
-def z_follow(heights_m, Ts_s, z_bandwidth_Hz, initial_m=None):
+def z_follow(heights_m, Ts_s, z_bandwidth_Hz, initial_m=None, backend="numba"):
     """Recorded heights after the z loop: ``h_rec(k) = h_rec(k-1) + a (h(k) - h_rec(k-1))``.
 
     Parameters
     ----------
     heights_m : ndarray
-        Surface height under the tip at each sample.
+        Surface height under the tip at each sample, in metres (any shape: read in C order
+        as one trace, returned in the same shape).
     Ts_s : float
     z_bandwidth_Hz : float or None
         ``None`` or ``inf``: an ideal loop (heights returned unchanged).
@@ -32,6 +32,8 @@ def z_follow(heights_m, Ts_s, z_bandwidth_Hz, initial_m=None):
         The recorded height just before the first sample (to continue a trace cut into
         blocks: pass the last output of the previous block). Default: settled on the
         first sample.
+    backend : {"numba", "numpy"}
+        The kernel (:mod:`afmscan.sim._zloop_kernel`) or its twin.
     """
     h = np.asarray(heights_m, float)
     if z_bandwidth_Hz is None or not np.isfinite(z_bandwidth_Hz) or h.size == 0:
@@ -39,6 +41,11 @@ def z_follow(heights_m, Ts_s, z_bandwidth_Hz, initial_m=None):
     if not z_bandwidth_Hz > 0:
         raise InputError("the z bandwidth must be positive")
     a = 1.0 - np.exp(-2 * np.pi * z_bandwidth_Hz * Ts_s)
-    prev = h[0] if initial_m is None else float(initial_m)
-    out, _ = signal.lfilter([a], [1.0, a - 1.0], h, zi=[(1.0 - a) * prev])
-    return out
+    prev = float(h.reshape(-1)[0] if initial_m is None else initial_m)
+    if backend == "numba":
+        from ._zloop_kernel import first_order_lag
+    elif backend == "numpy":
+        from ._zloop_numpy import first_order_lag
+    else:
+        raise InputError(f"unknown backend {backend!r}; use 'numba' or 'numpy'")
+    return first_order_lag(np.ascontiguousarray(h.reshape(-1)), float(a), prev).reshape(h.shape)

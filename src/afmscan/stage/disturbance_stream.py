@@ -86,6 +86,11 @@ class DisturbanceStream:
                 self._dropout_left[a] = left
         return gain
 
+    @property
+    def chunk(self):
+        """Samples generated at a time: blocks of at most this many draw the same numbers however they are cut."""
+        return self._chunk
+
     def peek_gain(self, n):
         """Sensor gain of the next ``n`` samples (call after :meth:`peek` of at least n)."""
         if self._pos + n > len(self._gain):

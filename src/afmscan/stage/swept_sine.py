@@ -29,7 +29,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal
 
 from .._shared.errors import InputError
 from .axis import AxisModel
@@ -159,7 +158,7 @@ def _simulate_axis(axis: AxisModel, u):
     y = np.zeros(u.shape)
     for lk, gk in zip(lam, g):
         # x[k+1] = lam x[k] + u[k], y[k] = x[k]: transfer function 1 / (z - lam)
-        y += (gk * signal.lfilter([0.0, 1.0], [1.0, -lk], ud, axis=0)).real
+        y += (gk * _lfilter([0.0, 1.0], [1.0, -lk], ud, axis=0)).real
     return y
 
 
@@ -287,3 +286,9 @@ def swept_sine_frf(plant, freqs_Hz=None, *, axis=None, amplitude_V=1.0, settle_s
     frf = MeasuredFRF(_ro(f), _ro(G), Ts, "G_uz2stage")
     return SweptSineResult(frf, _ro(a), _ro(M), _ro(p), _ro(S), max_du, max_u, n_total * Ts,
                            seed if (truth is not None and disturb) else None)
+
+
+def _lfilter(b, a, x, axis=-1):
+    from scipy import signal          # imported only for swept sines (~0.5 s of import)
+
+    return signal.lfilter(b, a, x, axis=axis)
