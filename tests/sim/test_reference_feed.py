@@ -39,6 +39,7 @@ def test_feed_checks_and_lead_per_axis(setup):
     with pytest.raises(InputError, match="ReferenceFeed.preview must be True or False"):
         ReferenceFeed(preview=1)
     assert not NO_FEED.active and BOTH.active
+    assert ReferenceFeed() == NO_FEED                       # off by default (docs/patterns.md)
     np.testing.assert_array_equal(NO_FEED.lead_samples(ctrl), [0.0, 0.0])
     for feed in (LEAD, BOTH):
         np.testing.assert_allclose(feed.lead_samples(ctrl), [ramp_lag_samples(a, feed.preview) for a in ctrl.axes])
@@ -134,3 +135,12 @@ def test_raster_tracking_error_drops(setup):
     assert a.time_s == b.time_s
     assert b.tracking_error_rms_m < 0.4 * a.tracking_error_rms_m    # 210 -> 55 nm here, 43 nm at 256 lines
     assert b.feed["lead"] and a.feed == NO_FEED.summary(ctrl)
+
+
+def test_cli_feed_options_default_to_the_library():
+    from afmscan.cli.options import feed_config
+
+    assert feed_config(None, None) == ReferenceFeed()
+    assert feed_config(True, None) == PREVIEW
+    assert feed_config(None, True) == LEAD
+    assert feed_config(True, True) == BOTH

@@ -99,10 +99,10 @@ def feed_options(f):
     for opt in reversed([
         click.option("--preview/--no-preview", "preview", default=None,
                      help="The MPC (and the linear law) see the next N setpoints of a path, raster or ramp "
-                          "(default on; docs/patterns.md)."),
+                          "(default off; docs/patterns.md)."),
         click.option("--lead/--no-lead", "lead", default=None,
                      help="Feed a path, raster or ramp early by the closed loop's lag, so the stage is where the "
-                          "path is (default on; docs/patterns.md)."),
+                          "path is (default off; docs/patterns.md)."),
     ]):
         f = opt(f)
     return f

@@ -219,7 +219,7 @@ def compare_patterns(specimen, patterns=None, fractions=DEFAULT_FRACTIONS, line_
     progress : bool
     feed : ReferenceFeed, optional
         Preview and lead of the references known ahead, for every case and its equal-time
-        raster (default ``ReferenceFeed()``: both on).
+        raster (default ``ReferenceFeed()``: neither).
 
     Returns
     -------

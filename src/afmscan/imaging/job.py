@@ -48,7 +48,7 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
     mpc : MPCConfig, optional
         The controller's tuning (default: the library's default tuning).
     feed : ReferenceFeed, optional
-        Preview and lead of the references known ahead (default: both on).
+        Preview and lead of the references known ahead (default: neither).
 
     Returns
     -------

@@ -119,7 +119,7 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
     feed : ReferenceFeed, optional
         How references known in advance (paths, the raster, μ-path and line ramps) are fed
         to the controller: preview over the horizon and lead by the closed loop's lag
-        (default ``ReferenceFeed()``, both on; :mod:`afmscan.sim.reference_feed`). The
+        (default ``ReferenceFeed()``, neither; :mod:`afmscan.sim.reference_feed`). The
         equal-time raster gets the same feed.
 
     Returns

@@ -70,7 +70,7 @@ def scan_job(model, specimen, shape, pattern="mupath", fraction=0.1, mupath_leng
         Resampled to ``shape``; its physical size is the image size.
     shape : (int, int)
     feed : ReferenceFeed, optional
-        Preview and lead of the path or ramps (default: both on; :mod:`afmscan.sim.reference_feed`).
+        Preview and lead of the path or ramps (default: neither; :mod:`afmscan.sim.reference_feed`).
 
     Returns
     -------

@@ -8,10 +8,11 @@ time accounting of :mod:`afmscan.sim.scan`:
 ``engage``   the tip comes down once: ``lift_height_m / approach_speed_m_per_s + z_settle_s``;
 ``prescan``  a dwell of ``prescan_samples`` at the start;
 ``scan``     the reference is the path, one setpoint per sample, fed to the closed loop
-             with the preview and lead of :mod:`afmscan.sim.reference_feed` (default:
-             the next ``N`` setpoints enter the QP, and the path is fed early by the
-             nominal closed loop's lag, so the stage is where the path is at each
-             sample; the lead starts moving the stage during the pre-scan dwell);
+             as it comes by default, or with the preview and lead of
+             :mod:`afmscan.sim.reference_feed` (the next ``N`` setpoints enter the QP, and
+             the path is fed early by the nominal closed loop's lag, so the stage is where
+             the path is at each sample; the lead starts moving the stage during the
+             pre-scan dwell);
 ``tipup``    the tip is lifted once at the end.
 
 Heights are taken where the stage really is (the truth plant's noise-free output),
@@ -154,7 +155,8 @@ def simulate_path(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
     check_speed : bool
         Refuse a path faster than the slew limit allows (:func:`check_path_speed`).
     feed : ReferenceFeed, optional
-        Preview and lead of the reference (default ``ReferenceFeed()``: both on);
+        Preview and lead of the reference (default ``ReferenceFeed()``: neither, the path fed as it
+        comes; :mod:`afmscan.sim.reference_feed`);
         ``afmscan.sim.reference_feed.NO_FEED`` feeds the path as it comes.
 
     Returns

@@ -103,7 +103,7 @@ def simulate_raster(specimen_z_m, size_m, controller, truth, line_rate_Hz=1.0, k
     z_bandwidth_Hz : float
         Bandwidth of the z loop (see :mod:`afmscan.sim.z_feedback`).
     feed : ReferenceFeed, optional
-        Preview and lead of the triangle wave (default ``ReferenceFeed()``: both on).
+        Preview and lead of the triangle wave (default ``ReferenceFeed()``: neither).
     """
     feed = ReferenceFeed() if feed is None else feed
     z = np.asarray(specimen_z_m, float)

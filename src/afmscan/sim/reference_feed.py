@@ -36,23 +36,31 @@ import numpy as np
 
 from .._shared.errors import InputError
 
-__all__ = ["ReferenceFeed", "feed_window", "NO_FEED"]
+__all__ = ["ReferenceFeed", "feed_window", "NO_FEED", "PREVIEW_AND_LEAD"]
 
 
 @dataclass(frozen=True)
 class ReferenceFeed:
     """What a scan gives the controller of a reference it knows ahead (module docstring).
 
+    Both are off by default: measured on the shipped grating (raster, lines, zigzag, spiral,
+    μ-path at 1 and 10 Hz; docs/patterns.md) the lead cuts the tracking error RMS 14-66 times
+    and the lag to under a sample at the same scan time, but the images are not better on
+    every pattern (the samples are binned at their *measured* positions, so a lagging stage
+    mostly shifts them along the path): some lose up to 0.3 dB, and the default
+    reconstruction's selection flips on one. Turn them on to have the stage where the plan
+    says (``ReferenceFeed(True, True)``, ``--preview --lead``).
+
     Attributes
     ----------
     preview : bool
-        The next ``N`` setpoints enter the QP's linear term (and the linear law), default on.
+        The next ``N`` setpoints enter the QP's linear term (and the linear law), default off.
     lead : bool
-        Feed the reference early by the nominal closed loop's lag, default on.
+        Feed the reference early by the nominal closed loop's lag, default off.
     """
 
-    preview: bool = True
-    lead: bool = True
+    preview: bool = False
+    lead: bool = False
 
     def __post_init__(self):
         for k in ("preview", "lead"):
@@ -78,8 +86,10 @@ class ReferenceFeed:
                 "lead_samples": {a.name: float(v) for a, v in zip(controller.axes, self.lead_samples(controller))}}
 
 
-#: The reference fed as it comes (no preview, no lead).
+#: The reference fed as it comes (no preview, no lead): the default.
 NO_FEED = ReferenceFeed(preview=False, lead=False)
+#: Preview over the horizon and the lead (``--preview --lead``).
+PREVIEW_AND_LEAD = ReferenceFeed(preview=True, lead=True)
 
 
 def feed_window(reference_m, k0, k1, lookahead=0, lead=None):

@@ -10,7 +10,8 @@ Per target, as on the real instrument (Braker & Pao's μ-path hardware):
 ``prescan``  a dwell of ``prescan_samples`` (default 150) before recording;
 ``scan``     a μ-path or line is a ramp of the setpoint along the row at the speed of a
              raster at ``line_rate_Hz`` (trace and retrace in one period: ``2 W f``), fed
-             with the preview and lead of :mod:`afmscan.sim.reference_feed` (the ramp is
+             as it comes by default, or with the preview and lead of
+             :mod:`afmscan.sim.reference_feed` (the ramp is
              known from the end of the move on: the lead starts it during the pre-scan
              dwell, so that the stage is on the ramp when recording starts); a point is a
              dwell of ``point_dwell_samples`` (default 25) that is averaged;
@@ -177,7 +178,7 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
     progress : bool
         Show a progress bar on stderr.
     feed : ReferenceFeed, optional
-        Preview and lead of the ramps (default ``ReferenceFeed()``: both on).
+        Preview and lead of the ramps (default ``ReferenceFeed()``: neither).
 
     Returns
     -------
