@@ -20,7 +20,7 @@ import time
 
 import numpy as np
 
-__all__ = ["bench_image", "PHASES"]
+__all__ = ["bench_image", "default_specimen", "PHASES"]
 
 #: Phases of the table, in order (``startup`` and ``total`` are measured outside the run).
 PHASES = ("startup", "read", "design", "plan", "scan", "reconstruct", "raster", "write", "total")
@@ -38,13 +38,18 @@ def _run(args, env, timeout_s):
     return wall, p.stdout
 
 
-def bench_image(specimen, runs=3, extra_args=(), timeout_s=900, progress=None):
+def default_specimen():
+    """The shipped 512² sample (``samples/cs20ng_grating_5um.png`` of a source checkout)."""
+    return os.path.join(os.path.dirname(__file__), "..", "..", "..", "samples", "cs20ng_grating_5um.png")
+
+
+def bench_image(specimen=None, runs=3, extra_args=(), timeout_s=900, progress=None):
     """Time ``afmscan image`` on ``specimen``: one first run and ``runs`` warm runs.
 
     Parameters
     ----------
-    specimen : str
-        A height-map file.
+    specimen : str, optional
+        A height-map file; default :func:`default_specimen`.
     runs : int
         Warm runs (medians are reported).
     extra_args : sequence of str
@@ -58,6 +63,12 @@ def bench_image(specimen, runs=3, extra_args=(), timeout_s=900, progress=None):
         duration), ``speed_vs_scan`` (simulated seconds per wall second, warm), the report's
         reconstruction method and PSNR.
     """
+    from .._shared.errors import InputError
+
+    if specimen is None:
+        specimen = default_specimen()
+    if not os.path.isfile(specimen):
+        raise InputError(f"SPECIMEN {specimen}: no such file (give a height map, e.g. samples/cs20ng_grating_5um.png)")
     say = progress or (lambda msg: None)
     with tempfile.TemporaryDirectory(prefix="afmscan-bench-image-") as tmp:
         env = {**os.environ, "NUMBA_CACHE_DIR": os.path.join(tmp, "numba"),

@@ -227,14 +227,10 @@ def bench_export_cmd(model_path, tuning, horizon, weighting, gamma, j_max, round
 @json_option
 def bench_image_cmd(specimen, runs, recon, as_json):
     """Where afmscan image's time goes: phase table of a first run (empty caches) and warm runs."""
-    import pathlib
-
     from .._shared.validate import check_int
     from ..bench.image_bench import PHASES, bench_image
 
     check_int(runs, "--runs", minimum=1, maximum=20)
-    if specimen is None:
-        specimen = str(pathlib.Path(__file__).resolve().parents[3] / "samples" / "cs20ng_grating_5um.png")
     r = bench_image(specimen, runs, ["--recon", recon] if recon else [],
                     progress=lambda msg: click.echo(f"bench image: {msg}", err=True))
     if as_json:

@@ -277,8 +277,12 @@ def _inverse_optimal_Q(axis):
 
     from .._shared.cache import cache_key, load_arrays, source_digest, store_arrays
 
+    from importlib.metadata import version
+
+    # the SDPs' answer depends on the model, the code that poses them and the solver's version
     key = cache_key("inverse-optimal-Q", axis.name, axis.A, axis.B, axis.C, axis.delay_samples, axis.Ts_s,
-                    source_digest(os.path.join(os.path.dirname(__file__), "inverse_optimal.py")))
+                    source_digest(os.path.join(os.path.dirname(__file__), "inverse_optimal.py")),
+                    version("cvxpy"), version("scs"), version("clarabel"))
     if key in _INVERSE_Q_CACHE:
         return _INVERSE_Q_CACHE[key]
     n = axis.order

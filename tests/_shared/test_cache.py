@@ -1,0 +1,76 @@
+"""The on-disk array cache: hits, misses, damaged entries, switched off, unwritable."""
+
+import os
+
+import numpy as np
+import pytest
+
+from afmscan._shared import cache
+
+
+@pytest.fixture
+def where(tmp_path, monkeypatch):
+    monkeypatch.setenv("AFMSCAN_CACHE_DIR", str(tmp_path / "c"))
+    monkeypatch.delenv("AFMSCAN_NO_CACHE", raising=False)
+    return tmp_path / "c"
+
+
+def test_round_trip_and_key(where):
+    a = {"Q": np.arange(6.0).reshape(2, 3), "n": np.array(3)}
+    key = cache.cache_key("x", np.eye(2), 1.5, "v1")
+    assert cache.load_arrays("k", key) is None
+    cache.store_arrays("k", key, a)
+    got = cache.load_arrays("k", key)
+    assert set(got) == {"Q", "n"} and np.array_equal(got["Q"], a["Q"]) and got["Q"].dtype == a["Q"].dtype
+    # every part of the key matters: the values, the dtype and the shape of an array
+    assert key != cache.cache_key("x", np.eye(2), 1.5, "v2")
+    assert key != cache.cache_key("x", np.eye(2, dtype=np.float32), 1.5, "v1")
+    assert cache.cache_key("x", np.zeros(4)) != cache.cache_key("x", np.zeros((2, 2)))
+    assert not any(n.startswith(".") for n in os.listdir(where / "k"))     # no temporary left behind
+
+
+def test_damaged_or_tampered_entries_are_not_trusted(where):
+    key = cache.cache_key("y")
+    cache.store_arrays("k", key, {"Q": np.ones(3)})
+    path = where / "k" / f"{key}.npz"
+    path.write_bytes(path.read_bytes()[:40])                        # truncated
+    assert cache.load_arrays("k", key) is None
+    np.savez(path, Q=np.zeros(3), _digest=np.array("0" * 64))      # arrays that do not match their digest
+    assert cache.load_arrays("k", key) is None
+    np.savez(path, Q=np.zeros(3))                                  # no digest at all
+    assert cache.load_arrays("k", key) is None
+    cache.store_arrays("k", key, {"Q": np.full(3, 2.0)})           # recomputed and stored again
+    assert np.array_equal(cache.load_arrays("k", key)["Q"], np.full(3, 2.0))
+
+
+def test_switched_off_and_unwritable(where, monkeypatch, tmp_path):
+    key = cache.cache_key("z")
+    monkeypatch.setenv("AFMSCAN_NO_CACHE", "1")
+    cache.store_arrays("k", key, {"Q": np.ones(2)})
+    assert not (where / "k").exists() and cache.load_arrays("k", key) is None
+    monkeypatch.delenv("AFMSCAN_NO_CACHE")
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    monkeypatch.setenv("AFMSCAN_CACHE_DIR", str(blocker / "sub"))
+    cache.store_arrays("k", key, {"Q": np.ones(2)})                # best effort: no error
+    assert cache.load_arrays("k", key) is None
+
+
+def test_inverse_optimal_weights_come_from_the_cache(where, stage_model):
+    from afmscan.control import mpc
+
+    axis = stage_model.axes[0]
+    mpc._INVERSE_Q_CACHE.clear()
+    q1 = mpc._inverse_optimal_Q(axis)
+    files = list((where / "inverse-optimal").iterdir())
+    assert len(files) == 1
+    mpc._INVERSE_Q_CACHE.clear()
+    # a hit does not solve the SDPs again: make solving impossible and ask again
+    import afmscan.control.inverse_optimal as io_mod
+    orig = io_mod.design_axis
+    io_mod.design_axis = None
+    try:
+        q2 = mpc._inverse_optimal_Q(axis)
+    finally:
+        io_mod.design_axis = orig
+    assert np.array_equal(q1, q2)
