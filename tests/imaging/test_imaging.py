@@ -192,3 +192,38 @@ def test_image_bad_input(tmp_path, args, msg):
     assert not (tmp_path / "o").exists()
     r = CliRunner().invoke(main, ["image", str(tmp_path / "missing.png"), "--out", str(tmp_path / "o")])
     assert r.exit_code == 2 and "Traceback" not in r.output
+
+
+def test_a_failing_reconstruction_stops_the_raster_thread(monkeypatch):
+    """The equal-time raster runs in a thread beside the reconstruction: an error there stops it."""
+    import threading
+
+    from afmscan._shared.errors import InputError
+    from afmscan.imaging import run as run_mod
+    from afmscan.sim.specimens import cs20ng_grating
+
+    def broken(*a, **k):
+        raise InputError("reconstruction refused")
+
+    monkeypatch.setattr(run_mod, "reconstruct", broken)
+    with pytest.raises(InputError, match="refused"):
+        run_mod.image_specimen(cs20ng_grating((64, 64)), recon="tps", seed=2)
+    assert not [t for t in threading.enumerate() if t.name == "afmscan-raster"]
+
+
+def test_the_raster_beside_the_reconstruction_is_the_raster_after_it(stage_model):
+    from afmscan.control import design_controller
+    from afmscan.imaging.run import image_specimen
+    from afmscan.sim.raster import simulate_raster
+    from afmscan.sim.scan import ScanTiming
+    from afmscan.sim.specimens import cs20ng_grating
+    from afmscan.stage.truth import truth_plant
+
+    run = image_specimen(cs20ng_grating((64, 64)), recon="tps", seed=2)
+    rate = run.report["equal_time_raster"]["line_rate_Hz"]
+    tm = ScanTiming()
+    alone = simulate_raster(run.specimen_z_m, run.size_m, design_controller(stage_model), truth_plant(stage_model),
+                            rate, "mpc", 3, tm.height_noise_m_rms, z_bandwidth_Hz=tm.z_bandwidth_Hz)
+    assert np.array_equal(alone.image_m, run.raster.image_m)
+    w = run.report["wall_time_s"]
+    assert w["raster"] > 0 and w["raster_wait"] >= 0

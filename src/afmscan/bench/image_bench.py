@@ -23,7 +23,10 @@ import numpy as np
 __all__ = ["bench_image", "default_specimen", "PHASES"]
 
 #: Phases of the table, in order (``startup`` and ``total`` are measured outside the run).
-PHASES = ("startup", "read", "design", "plan", "scan", "reconstruct", "raster", "write", "total")
+#: ``raster`` is the equal-time raster's own wall time, which runs in a thread beside the
+#: reconstruction; ``raster_wait`` is what it adds after the reconstruction (on the critical
+#: path). The phases other than ``raster`` add up to ``total``.
+PHASES = ("startup", "read", "design", "plan", "scan", "reconstruct", "raster", "raster_wait", "write", "total")
 
 _CLI = "from afmscan.cli import main; main()"
 

@@ -68,6 +68,39 @@ class ImagingRun:
     sensor_m_per_V: float
 
 
+class _RasterThread:
+    """``fn(*args, cancel=event, **kw)`` in a thread, timed; :meth:`result` re-raises its error."""
+
+    def __init__(self, fn, *args, **kw):
+        import threading
+
+        self._cancel = threading.Event()
+        self._out = None
+        self._err = None
+
+        def target():
+            t0 = time.perf_counter()
+            try:
+                self._out = (fn(*args, cancel=self._cancel, **kw), time.perf_counter() - t0)
+            except BaseException as exc:            # handed to the caller by result()
+                self._err = exc
+
+        self._thread = threading.Thread(target=target, name="afmscan-raster", daemon=True)
+        self._thread.start()
+
+    def result(self):
+        """The function's value and its wall time in seconds (waits for it)."""
+        self._thread.join()
+        if self._err is not None:
+            raise self._err
+        return self._out
+
+    def stop(self):
+        """Ask the function to stop and wait for it (an error in the caller, or Ctrl-C)."""
+        self._cancel.set()
+        self._thread.join()
+
+
 def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", recon=DEFAULT_METHOD,
                    line_rate_Hz=1.0, seed=0, shape=None, model=None, mpc=None, timing=None,
                    equal_time_raster=True, levelling="plane", progress=False, frame_time_s=None,
@@ -184,24 +217,34 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
         total = times["total"]
     walls["scan"] = time.perf_counter() - t0
 
-    t0 = time.perf_counter()
-    recon_res = None
-    if scan is not None:
-        s = scan.samples
-        if len(s["row"]) < 3:
-            raise InputError("the scan measured fewer than 3 samples: every target was lost")
-        recon_res = reconstruct(s["height_m"], s["row"], s["col"], z.shape, method=recon, return_info=True)
-        recon_m = recon_res.image
-    walls["reconstruct"] = time.perf_counter() - t0
-
     raster = None
-    t0 = time.perf_counter()
     equal_rate = rows / total
+    raster_job = None
     if equal_time_raster and pattern != "raster":
-        raster = simulate_raster(z, size, ctrl, truth, equal_rate, controller, seed + 1,
-                                 timing.height_noise_m_rms, progress=progress,
-                                 z_bandwidth_Hz=timing.z_bandwidth_Hz)
-    walls["raster"] = time.perf_counter() - t0
+        # The raster and the reconstruction are independent: the raster runs in a second
+        # thread (its kernel releases the GIL) while the reconstruction runs here, so the
+        # two share the machine's cores instead of following one another. Its own seed and
+        # state: the result is the same as run after the reconstruction.
+        raster_job = _RasterThread(simulate_raster, z, size, ctrl, truth, equal_rate, controller, seed + 1,
+                                   timing.height_noise_m_rms, z_bandwidth_Hz=timing.z_bandwidth_Hz)
+    try:
+        t0 = time.perf_counter()
+        recon_res = None
+        if scan is not None:
+            s = scan.samples
+            if len(s["row"]) < 3:
+                raise InputError("the scan measured fewer than 3 samples: every target was lost")
+            recon_res = reconstruct(s["height_m"], s["row"], s["col"], z.shape, method=recon, return_info=True)
+            recon_m = recon_res.image
+        walls["reconstruct"] = time.perf_counter() - t0
+        if raster_job is not None:
+            raster, walls["raster"] = raster_job.result()
+            walls["raster_wait"] = time.perf_counter() - t0 - walls["reconstruct"]
+        else:
+            walls["raster"] = 0.0
+    finally:
+        if raster_job is not None:
+            raster_job.stop()
 
     full_raster_s = raster_time_s(rows, line_rate_Hz)
     q = image_metrics(z, recon_m)

@@ -41,7 +41,7 @@ UNROLLED = (4,)
 __all__ = ["run_block"]
 
 
-@nb.njit(cache=True, fastmath=_FAST)
+@nb.njit(cache=True, fastmath=_FAST, nogil=True)   # nogil: the raster runs in a thread beside the reconstruction
 def run_block(
     # constant data: the design's coordinates (read by the numpy twin)
     n_ctrl, nd_ctrl, Ae, Be, Ce, Me, gate, Nxi, Phi, Mfgm, invL, beta, K, du_max,

@@ -82,7 +82,8 @@ def _fill_rows(img, count):
 
 
 def simulate_raster(specimen_z_m, size_m, controller, truth, line_rate_Hz=1.0, kind="mpc", seed=0,
-                    height_noise_m_rms=0.1e-9, decimate=None, progress=False, z_bandwidth_Hz=1000.0):
+                    height_noise_m_rms=0.1e-9, decimate=None, progress=False, z_bandwidth_Hz=1000.0,
+                    cancel=None):
     """Simulate a full raster of ``specimen_z_m`` (rows x cols pixels over ``size_m``).
 
     Parameters
@@ -96,6 +97,14 @@ def simulate_raster(specimen_z_m, size_m, controller, truth, line_rate_Hz=1.0, k
         Lines per second (trace plus retrace).
     z_bandwidth_Hz : float
         Bandwidth of the z loop (see :mod:`afmscan.sim.z_feedback`).
+    cancel : threading.Event, optional
+        Checked between groups of lines (a few tens of ms apart); once set, the simulation
+        stops and returns None (the raster runs in a thread beside the reconstruction, which
+        may fail or be interrupted).
+
+    Returns
+    -------
+    RasterResult, or None if cancelled
     """
     z = np.asarray(specimen_z_m, float)
     h, w = z.shape
@@ -139,6 +148,10 @@ def simulate_raster(specimen_z_m, size_m, controller, truth, line_rate_Hz=1.0, k
         from tqdm import tqdm
         bar = tqdm(total=h, desc="raster", unit="line", leave=False)
     for g0 in range(0, h, per_group):
+        if cancel is not None and cancel.is_set():
+            if bar is not None:
+                bar.close()
+            return None
         rows = np.arange(g0, min(h, g0 + per_group))
         n_g = len(rows)
         y0 = rows * dy
