@@ -74,3 +74,28 @@ def test_image_path_bad_input(tmp_path, args, msg):
     assert r.exit_code == 2, r.output
     assert msg in r.output and "Traceback" not in r.output and len(r.output.strip().splitlines()) == 1
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("pattern", ["mupath", "spiral"])
+def test_image_preview_and_lead_options(tmp_path, pattern):
+    """--preview --lead reach the scan and the equal-time raster: the same scan time, less
+    tracking error; without them the report says the reference was fed as it comes (the default).
+    The moves between targets start from a slightly different state after a fed ramp, so their
+    settle tests may end a sample or a few ms apart (docs/patterns.md)."""
+    spec = _specimen(tmp_path)
+    reps = {}
+    for name, flags in (("off", []), ("on", ["--preview", "--lead"])):
+        out = tmp_path / name
+        r = CliRunner().invoke(main, ["image", str(spec), "--size", "5um", "--pattern", pattern, "--fraction", "0.2",
+                                      "--line-rate", "10Hz", "--out", str(out), "--no-progress", "--no-rrd", "--json",
+                                      *flags])
+        assert r.exit_code == 0, r.output
+        reps[name] = json.loads(r.output)
+    off, on = reps["off"], reps["on"]
+    assert off["controller"]["feed"]["preview"] is False and off["controller"]["feed"]["lead"] is False
+    assert on["controller"]["feed"]["preview"] is True and on["controller"]["feed"]["lead_samples"]["x"] > 40
+    for k in ("engage", "prescan", "scan", "tipup"):
+        assert on["times_s"][k] == off["times_s"][k]
+    assert on["times_s"]["total"] == pytest.approx(off["times_s"]["total"], rel=0.02)
+    assert on["tracking"]["rms_m"] < 0.2 * off["tracking"]["rms_m"]
+    assert on["equal_time_raster"]["tracking_error_rms_m"] < off["equal_time_raster"]["tracking_error_rms_m"]

@@ -102,8 +102,11 @@ def test_ramps_lag_as_the_nominal_loop_and_the_feed_removes_it(setup, line_scans
     rms = {k: r.stats["tracking_error_rms_m"] for k, r in res.items()}
     assert rms["preview"] < 0.95 * rms["none"]
     assert rms["both"] < 0.1 * rms["none"]                           # 206 nm -> 4 nm at 256 px
-    # same scan time, and the tracking error is measured against the ramp itself
-    assert res["both"].times_s == res["none"].times_s
+    # the same time on the ramps (the moves between them may settle a few samples apart: they
+    # start from another state), and the tracking error is measured against the ramp itself
+    for k in ("engage", "prescan", "scan", "tipup"):
+        assert res["both"].times_s[k] == res["none"].times_s[k]
+    assert res["both"].times_s["total"] == pytest.approx(res["none"].times_s["total"], rel=0.02)
     tr = res["both"].trajectory
     edges = np.flatnonzero(np.diff(np.r_[0, (tr["state"] == SCAN).astype(int), 0]))
     for a, b in zip(edges[::2], edges[1::2]):           # each ramp starts at the row's first pixel
