@@ -144,7 +144,10 @@ def test_preview_qp_log_gives_the_qps_the_fgm_solved(setup):
     res = simulate(ctrl, truth, r, seed=2, log_qp=True, preview=True)
     acc, arr = qp_accuracy(ctrl, res)
     assert np.abs(arr["q_preview"]).max() > 1e-3 * np.abs(arr["q"]).max()
-    assert acc["error"]["p99"] <= 1e-2
+    # as accurate as the same run's QPs without preview (measured: p99 4.06e-5 against 4.07e-5)
+    plain, _ = qp_accuracy(ctrl, simulate(ctrl, truth, r, seed=2, log_qp=True))
+    assert acc["error"]["p99"] <= 1e-4
+    assert acc["error"]["p99"] <= 1.5 * plain["error"]["p99"]
     # dropping the preview term makes the logged QPs disagree with what the FGM solved
     res.qp.pop("delta")
     wrong, _ = qp_accuracy(ctrl, res)
