@@ -44,7 +44,7 @@ class ReferenceFeed:
     """What a scan gives the controller of a reference it knows ahead (module docstring).
 
     Both are off by default: measured on the shipped grating (raster, lines, zigzag, spiral,
-    μ-path at 1 and 10 Hz; docs/patterns.md) the lead cuts the tracking error RMS 14-66 times
+    μ-path at 1 and 10 Hz; docs/patterns.md) the lead cuts the tracking error RMS 13-66 times
     and the lag to under a sample at the same scan time, but the images are not better on
     every pattern (the samples are binned at their *measured* positions, so a lagging stage
     mostly shifts them along the path): some lose up to 0.3 dB, and the default
