@@ -8,6 +8,7 @@ import time
 from .._shared.errors import InputError
 from .._shared.validate import check_fraction
 from .outputs import check_outputs, write_outputs
+from .warmup import start_recon_warmup, stop_warmup
 from .run import image_specimen
 
 __all__ = ["image_file", "default_out_dir"]
@@ -79,9 +80,15 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
     t0 = time.perf_counter()
     spec = read_specimen(specimen_path, size_m=size_m, z_range_m=z_range_m, channel=channel)
     t_read = time.perf_counter() - t0
-    run = image_specimen(spec, pattern, fraction, controller, recon, line_rate_Hz, seed, shape, model,
-                         mpc=mpc, equal_time_raster=equal_time_raster, levelling=levelling, progress=progress,
-                         frame_time_s=frame_time_s)
+    # a first run compiles the reconstruction's kernels in a second process meanwhile
+    warm = start_recon_warmup(recon) if pattern != "raster" else None
+    try:
+        run = image_specimen(spec, pattern, fraction, controller, recon, line_rate_Hz, seed, shape, model,
+                             mpc=mpc, equal_time_raster=equal_time_raster, levelling=levelling,
+                             progress=progress, frame_time_s=frame_time_s)
+    finally:
+        stop_warmup(warm)          # done by now, or redundant: the reconstruction compiled here
+    run.report["first_run_warmup"] = warm is not None
     run.report["wall_time_s"]["read"] = t_read
     t0 = time.perf_counter()
     written = write_outputs(run, out_dir, rrd=rrd, rrd_path=rrd_path, force=force, spawn=spawn)
