@@ -8,7 +8,7 @@ import time
 from .._shared.errors import InputError
 from .._shared.validate import check_fraction
 from .outputs import check_outputs, write_outputs
-from .warmup import start_recon_warmup, stop_warmup
+from .warmup import start_warmup, stop_warmup
 from .run import image_specimen
 
 __all__ = ["image_file", "default_out_dir"]
@@ -77,18 +77,23 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
             raise InputError("--view shows the Rerun recording: drop --no-rrd")
         check_port(view_port, "--view-port")
     out_dir = check_outputs(out_dir or default_out_dir(specimen_path), rrd_path, force)
+    # a first run compiles the kernels in a second process, ahead of the stages that need them
+    warm = start_warmup(recon, ("plan", "scan") if pattern == "raster" else ("plan", "scan", "recon"))
     t0 = time.perf_counter()
-    spec = read_specimen(specimen_path, size_m=size_m, z_range_m=z_range_m, channel=channel)
+    try:
+        spec = read_specimen(specimen_path, size_m=size_m, z_range_m=z_range_m, channel=channel)
+    except BaseException:
+        stop_warmup(warm, 0.0)
+        raise
     t_read = time.perf_counter() - t0
-    # a first run compiles the reconstruction's kernels in a second process meanwhile
-    warm = start_recon_warmup(recon) if pattern != "raster" else None
     try:
         run = image_specimen(spec, pattern, fraction, controller, recon, line_rate_Hz, seed, shape, model,
                              mpc=mpc, equal_time_raster=equal_time_raster, levelling=levelling,
-                             progress=progress, frame_time_s=frame_time_s)
+                             progress=progress, frame_time_s=frame_time_s,
+                             kernels_ready=None if warm is None else warm.wait)
     finally:
-        stop_warmup(warm)          # done by now, or redundant: the reconstruction compiled here
-    run.report["first_run_warmup"] = warm is not None
+        stop_warmup(warm)          # done by now, or redundant
+    run.report["first_run_warmup"] = [] if warm is None else list(warm.stages)
     run.report["wall_time_s"]["read"] = t_read
     t0 = time.perf_counter()
     written = write_outputs(run, out_dir, rrd=rrd, rrd_path=rrd_path, force=force, spawn=spawn)

@@ -104,7 +104,7 @@ class _RasterThread:
 def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", recon=DEFAULT_METHOD,
                    line_rate_Hz=1.0, seed=0, shape=None, model=None, mpc=None, timing=None,
                    equal_time_raster=True, levelling="plane", progress=False, frame_time_s=None,
-                   path_params=None, stage_controller=None):
+                   path_params=None, stage_controller=None, kernels_ready=None):
     """Run the imaging pipeline on a specimen.
 
     Parameters
@@ -148,11 +148,16 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
     stage_controller : StageController, optional
         A controller already designed for ``model`` and ``mpc`` (saves the design when
         many runs share one).
+    kernels_ready : callable, optional
+        Called with ``"plan"``, ``"scan"`` and ``"recon"`` before each of those stages; the
+        first-run warm-up of :mod:`afmscan.imaging.warmup` passes its ``wait`` here, so that a
+        stage uses the kernels the second process has just compiled.
 
     Returns
     -------
     ImagingRun
     """
+    ready = kernels_ready or (lambda stage: True)
     from .._shared.validate import check_shape
     from ..sim.sim_budget import check_line_rate
 
@@ -187,6 +192,7 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
     walls = {"design": t_design}
 
     t0 = time.perf_counter()
+    ready("plan")
     if continuous and frame_time_s is None:
         check_nominal_speed(timing.scan_speed_m_per_s(size[0]), line_rate_Hz, model, truth, pattern)
     plan = plan_pattern(z.shape, size, pattern, fraction, seed, Ts_s=model.Ts_s,
@@ -198,6 +204,7 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
     walls["plan"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
+    ready("scan")
     if pattern == "raster":
         raster_full = simulate_raster(z, size, ctrl, truth, line_rate_Hz, controller, seed,
                                       timing.height_noise_m_rms, progress=progress,
@@ -231,6 +238,7 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
         t0 = time.perf_counter()
         recon_res = None
         if scan is not None:
+            ready("recon")
             s = scan.samples
             if len(s["row"]) < 3:
                 raise InputError("the scan measured fewer than 3 samples: every target was lost")

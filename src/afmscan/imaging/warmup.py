@@ -1,26 +1,37 @@
-"""First runs: compile the reconstruction's kernels in a second process while the scan runs.
+"""First runs: compile the kernels in a second process, ahead of the stage that needs them.
 
 On a first run (numba's cache empty, or stale after an update) every kernel compiles when it is
-first called, one after the other: the closed loop's while the scan starts, the reconstruction's
-only when the scan is over, ~5 s later. The reconstruction's kernels do not depend on the scan,
-so :func:`start_recon_warmup` compiles them in a child process (a reconstruction of a small
-synthetic sample set with the same method and the same argument types) on the machine's other
-core; the main process then finds them in numba's cache. Numba writes its cache files whole
-(temporary name, then rename), so two processes compiling the same function never corrupt it.
-Nothing is started when the kernels are already cached, when ``AFMSCAN_NO_WARMUP=1``, or on a
-single-core machine.
+first called, one after the other on one core: the ordering kernels when the plan is made, the
+closed loop's (~5 s) when the scan starts, the reconstruction's when the scan is over. None of
+them depends on the data, so :func:`start_warmup` compiles them in a child process, in the order
+the job needs them, while the job reads the file, designs the controller and plans: a
+stage's kernels are usually ready when the job gets there, and the reconstruction's compile on
+the other core while the scan runs. The child compiles each stage by running it on a small
+synthetic problem with the same argument types as the job (a test checks that the job then loads
+every kernel from the cache) and reports on its stdout when a stage is done; the job waits for
+that line (:meth:`Warmup.wait`) rather than compile the same kernels a second time. Numba writes
+its cache files whole (temporary name, then rename), so two processes never corrupt them.
+
+Nothing is started when every kernel is cached (the usual case), when ``AFMSCAN_NO_WARMUP=1``, or
+on a single-core machine. If the child fails or is slow, the job compiles for itself as before.
 """
 
 from __future__ import annotations
 
 import os
+import select
 import subprocess
 import sys
+import time
 
-__all__ = ["recon_kernels_cached", "start_recon_warmup", "stop_warmup"]
+__all__ = ["STAGES", "Warmup", "kernels_cached", "start_warmup", "stop_warmup"]
 
-#: The reconstruction's numba modules (each ``_<topic>_kernel.py`` of :mod:`afmscan.recon`).
-_RECON_KERNEL_MODULES = ("afmscan.recon._tps_kernel", "afmscan.recon._fista_kernel", "afmscan.recon._admm_kernel")
+#: The stages, in the order the imaging job reaches them, and the numba modules of each.
+STAGES = {
+    "plan": ("afmscan.plan._ordering_kernel",),
+    "scan": ("afmscan.sim._loop_kernel", "afmscan.sim._zloop_kernel"),
+    "recon": ("afmscan.recon._tps_kernel", "afmscan.recon._fista_kernel", "afmscan.recon._admm_kernel"),
+}
 
 
 def _dispatchers(module_names):
@@ -35,15 +46,15 @@ def _dispatchers(module_names):
                 yield obj
 
 
-def recon_kernels_cached():
-    """True if every reconstruction kernel has a current entry in numba's cache.
+def kernels_cached(stage):
+    """True if every kernel of ``stage`` (a key of :data:`STAGES`) has a current cache entry.
 
-    Reads numba's cache index of each kernel (``FunctionCache``'s index file, which numba
-    itself checks against the source file's time stamp); an unreadable or private API change
-    counts as cached, so that nothing is started when in doubt.
+    Reads numba's cache index of each kernel (``FunctionCache``'s index file, which numba itself
+    checks against the source file's time stamp); if numba's private cache API has moved, the
+    kernels count as cached, so that nothing is started when in doubt.
     """
     try:
-        for disp in _dispatchers(_RECON_KERNEL_MODULES):
+        for disp in _dispatchers(STAGES[stage]):
             if not disp._cache._cache_file._load_index():
                 return False
     except Exception:                # numba's private cache API moved: assume cached
@@ -51,32 +62,76 @@ def recon_kernels_cached():
     return True
 
 
-def start_recon_warmup(method):
-    """Start compiling ``method``'s kernels in a child process if they are not cached.
+class Warmup:
+    """The child process of :func:`start_warmup` and the stages it has finished."""
+
+    def __init__(self, child, stages):
+        self.child = child
+        self.stages = tuple(stages)
+        self.done = set()
+        self._buf = b""
+
+    def wait(self, stage, timeout_s=300.0):
+        """Block until the child has compiled ``stage`` (True), or has ended or failed (False).
+
+        A stage the child was not asked to compile returns True at once.
+        """
+        if stage not in self.stages or stage in self.done:
+            return True
+        fd = self.child.stdout.fileno()
+        end = time.monotonic() + timeout_s
+        while stage not in self.done:
+            left = end - time.monotonic()
+            if left <= 0 or not select.select([fd], [], [], left)[0]:
+                return False
+            chunk = os.read(fd, 4096)
+            if not chunk:                 # the child ended without reporting the stage
+                return False
+            self._buf += chunk
+            *lines, self._buf = self._buf.split(b"\n")
+            self.done.update(line.decode(errors="replace").strip() for line in lines)
+        return True
+
+
+def start_warmup(method, stages=tuple(STAGES)):
+    """Start compiling the kernels of the uncached ``stages`` in a child process.
+
+    Parameters
+    ----------
+    method : str
+        The reconstruction method of the job (its kernels are the ``recon`` stage's).
+    stages : sequence of str
+        Keys of :data:`STAGES`, compiled in the order of :data:`STAGES`.
 
     Returns
     -------
-    subprocess.Popen or None
-        The child (pass it to :func:`stop_warmup`), or None if nothing was started.
+    Warmup or None
+        None if nothing was started (everything cached, switched off, one core).
     """
     if os.environ.get("AFMSCAN_NO_WARMUP", "").strip() in ("1", "true", "yes"):
         return None
-    if (os.cpu_count() or 1) < 2 or recon_kernels_cached():
+    if (os.cpu_count() or 1) < 2:
+        return None
+    todo = [s for s in STAGES if s in stages and not kernels_cached(s)]
+    if not todo:
         return None
     try:
-        return subprocess.Popen([sys.executable, "-c", "import sys; from afmscan.imaging.warmup import _compile; "
-                                 "_compile(sys.argv[1])", str(method)],
-                                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                                env={**os.environ, "AFMSCAN_NO_WARMUP": "1"})
+        child = subprocess.Popen(
+            [sys.executable, "-c", "import sys; from afmscan.imaging.warmup import _compile; "
+             "_compile(sys.argv[1], sys.argv[2:])", str(method), *todo],
+            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+            env={**os.environ, "AFMSCAN_NO_WARMUP": "1"})
     except OSError:
         return None
+    return Warmup(child, todo)
 
 
-def stop_warmup(child, timeout_s=0.2):
-    """Wait up to ``timeout_s`` for the child, then end it (its work is only a cache, and once
-    the main process has reconstructed, a child still compiling is redundant)."""
-    if child is None:
+def stop_warmup(warm, timeout_s=0.2):
+    """Wait up to ``timeout_s`` for the child, then end it (its work is only a cache, and once the
+    job is done a child still compiling is redundant)."""
+    if warm is None:
         return
+    child = warm.child
     try:
         child.wait(timeout=timeout_s)
     except subprocess.TimeoutExpired:
@@ -86,9 +141,37 @@ def stop_warmup(child, timeout_s=0.2):
         except subprocess.TimeoutExpired:
             child.kill()
             child.wait()
+    if child.stdout is not None:
+        child.stdout.close()
 
 
-def _compile(method):
+def _compile_plan():
+    from ..plan.planner import plan_pattern
+
+    plan_pattern((64, 64), (1e-6, 1e-6), "mupath", 0.1, 0)
+
+
+def _compile_scan():
+    import numpy as np
+
+    from ..control import MPCConfig, design_controller
+    from ..sim.closed_loop import run_arrays
+    from ..sim.packing import initial_state, pack_loop
+    from ..sim.z_feedback import z_follow
+    from ..stage import npxy100a
+    from ..stage.truth import truth_plant
+
+    model = npxy100a()
+    # the output weighting: the same kernel arguments as the inverse-optimal design, no SDP
+    ctrl = design_controller(model, MPCConfig.for_weighting("output"))
+    arrays = pack_loop(ctrl, truth_plant(model), "mpc")
+    state = initial_state(arrays)
+    z = np.zeros((8, 2))
+    run_arrays(arrays, state, z, z, z, stop_bound_V=np.ones(2), stop_hold=2, sensor_gain=np.ones((8, 2)))
+    z_follow(np.zeros(8), model.Ts_s, 1000.0)
+
+
+def _compile_recon(method):
     """Reconstruct a small synthetic μ-path-like sample set with ``method`` (off-grid positions,
     float64 arrays in acquisition order, as :func:`afmscan.imaging.run.image_specimen` passes)."""
     import numpy as np
@@ -107,3 +190,15 @@ def _compile(method):
     rows, cols = np.concatenate(rows), np.concatenate(cols)
     h = z[np.clip(np.rint(rows).astype(int), 0, n - 1), np.clip(np.rint(cols).astype(int), 0, n - 1)]
     reconstruct(h, rows, cols, (n, n), method=method, return_info=True)
+
+
+def _compile(method, stages):
+    """The child: compile each stage in turn and say so on stdout, one line per stage."""
+    for stage in STAGES:
+        if stage in stages:
+            if stage == "recon":
+                _compile_recon(method)
+            else:
+                {"plan": _compile_plan, "scan": _compile_scan}[stage]()
+            sys.stdout.write(stage + "\n")
+            sys.stdout.flush()
