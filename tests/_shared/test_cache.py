@@ -56,8 +56,10 @@ def test_switched_off_and_unwritable(where, monkeypatch, tmp_path):
     assert cache.load_arrays("k", key) is None
 
 
-def test_inverse_optimal_weights_come_from_the_cache(where, stage_model):
-    from afmscan.control import mpc
+def test_inverse_optimal_weights_come_from_the_cache(where, stage_model, monkeypatch):
+    from afmscan.control import _inverse_optimal_seed, mpc
+
+    monkeypatch.setattr(_inverse_optimal_seed, "load_seed", lambda: {})    # not the shipped weights
 
     axis = stage_model.axes[0]
     mpc._INVERSE_Q_CACHE.clear()
