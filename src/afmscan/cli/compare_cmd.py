@@ -5,15 +5,16 @@ from __future__ import annotations
 import click
 
 from ._app import main, print_json
-from .options import length, load_stage, model_option, shape
+from .options import adaptive_config, adaptive_options, length, load_stage, model_option, shape
 
 
 @main.command("compare", short_help="Every pattern x fraction x speed on one specimen: quality against time.")
 @click.argument("specimen", type=click.Path(dir_okay=False))
 @click.option("--patterns", default=None,
-              help="Comma-separated patterns (default: all 11: random, mupath, lines, raster, spiral, square-spiral, "
-                   "lissajous, rosette, cycloid, zigzag, rotated-lines).")
+              help="Comma-separated patterns (default: all 12: random, mupath, lines, raster, adaptive, spiral, "
+                   "square-spiral, lissajous, rosette, cycloid, zigzag, rotated-lines).")
 @click.option("--fractions", default=None, help="Comma-separated fractions of the grid's pixels (default 0.1,0.2).")
+@adaptive_options
 @click.option("--line-rates", default=None, help="Comma-separated line rates that set the tip speed (default 1Hz).")
 @click.option("--shape", "grid", default=None, callback=shape,
               help="Grid of the comparison (default: the file's, shrunk to 256 px on its long side).")
@@ -37,7 +38,7 @@ from .options import length, load_stage, model_option, shape
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @click.option("--force", is_flag=True, help="Replace an existing output folder.")
 @click.option("--json", "as_json", is_flag=True, help="Print the table as JSON.")
-def compare_cmd(specimen, patterns, fractions, line_rates, grid, size, z_range, controller, recon, levelling, seed,
+def compare_cmd(specimen, patterns, fractions, first_round, round_size, no_pipeline, line_rates, grid, size, z_range, controller, recon, levelling, seed,
                 model_path, out_dir, scheduler, workers, cache_dir, no_cache, quiet, force, as_json):
     """Plan, scan on the stage and reconstruct SPECIMEN with every pattern x fraction x line rate;
     tabulate quality against time beside the raster that takes the same time."""
@@ -51,12 +52,13 @@ def compare_cmd(specimen, patterns, fractions, line_rates, grid, size, z_range, 
     pats = number_list(patterns, str, "--patterns") if patterns else None
     frs = number_list(fractions, float, "--fractions") if fractions else DEFAULT_FRACTIONS
     lrs = number_list(line_rates, units.parse_frequency, "--line-rates") if line_rates else DEFAULT_LINE_RATES_HZ
+    adaptive = adaptive_config(first_round, round_size, no_pipeline)
     out_dir = check_compare_outputs(out_dir, force)
     spec = read_specimen(specimen, size_m=size, z_range_m=z_range)
     runner = SweepRunner(cache_dir, scheduler, n_workers=workers, progress=not (quiet or as_json),
                          use_cache=not no_cache)
     res = compare_patterns(spec, pats, frs, lrs, grid, controller, recon, seed, load_stage(model_path),
-                           levelling=levelling, runner=runner, progress=not (quiet or as_json))
+                           levelling=levelling, runner=runner, progress=not (quiet or as_json), adaptive=adaptive)
     files = write_compare_outputs(res, out_dir, force)
     if as_json:
         print_json({"specimen": res.specimen, "rows": res.rows, "summary": res.summary, "files": files})

@@ -7,7 +7,8 @@ import os
 import click
 
 from ._app import main, print_json
-from .options import PATTERN_CHOICES, frequency, length, load_stage, model_option, shape, time
+from .options import (PATTERN_CHOICES, adaptive_config, adaptive_options, frequency, length, load_stage,
+                      model_option, shape, time)
 
 
 @main.command("image")
@@ -19,10 +20,12 @@ from .options import PATTERN_CHOICES, frequency, length, load_stage, model_optio
 @click.option("--channel", default=None,
               help="Channel of the file to image (default: its height channel; 'afmscan info FILE' lists them).")
 @click.option("--pattern", type=click.Choice(PATTERN_CHOICES), default="mupath", show_default=True,
-              help="Target pattern (random, mupath, lines, raster) or continuous path (spiral, square-spiral, "
-                   "lissajous, rosette, cycloid, zigzag, rotated-lines); see docs/patterns.md.")
+              help="Target pattern (random, mupath, lines, raster, adaptive: μ-paths chosen round by round from the "
+                   "data, docs/adaptive.md) or continuous path (spiral, square-spiral, lissajous, rosette, cycloid, "
+                   "zigzag, rotated-lines); see docs/patterns.md.")
 @click.option("--fraction", type=float, default=0.1, show_default=True,
               help="Share of the grid's pixels the pattern visits.")
+@adaptive_options
 @click.option("--controller", type=click.Choice(["mpc", "linear"]), default="mpc", show_default=True)
 @click.option("--recon", default=None, help="Reconstruction method (default: the library's; see "
                                              "'afmscan reconstruct --help').")
@@ -52,7 +55,7 @@ from .options import PATTERN_CHOICES, frequency, length, load_stage, model_optio
 @click.option("--force", is_flag=True, help="Replace an existing output folder.")
 @click.option("--progress/--no-progress", default=True, show_default=True)
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
-def image_cmd(specimen, size, z_range, channel, pattern, fraction, controller, recon, line_rate, frame_time, grid,
+def image_cmd(specimen, size, z_range, channel, pattern, fraction, first_round, round_size, no_pipeline, controller, recon, line_rate, frame_time, grid,
               levelling, seed, model_path, out_dir, rrd_path, no_rrd, spawn, view, view_port, no_browser, no_raster,
               force, progress, as_json):
     """Image SPECIMEN by sub-sampling on the simulated stage: plan, scan, reconstruct, compare."""
@@ -63,7 +66,7 @@ def image_cmd(specimen, size, z_range, channel, pattern, fraction, controller, r
         controller=controller, recon=recon, line_rate_Hz=line_rate, frame_time_s=frame_time, seed=seed, shape=grid,
         model=load_stage(model_path), equal_time_raster=not no_raster, levelling=levelling, rrd=not no_rrd,
         rrd_path=rrd_path, force=force, spawn=spawn, progress=progress and not as_json, view=view,
-        view_port=view_port)
+        view_port=view_port, adaptive=adaptive_config(first_round, round_size, no_pipeline))
     if as_json:
         print_json({**run.report, "out_dir": out_dir})
     else:
@@ -86,8 +89,14 @@ def _summary(specimen, run, written, out_dir):
                f"{r['specimen']['shape'][0]}x{r['specimen']['shape'][1]} px over "
                f"{r['specimen']['size_m'][0] * 1e6:.3g} um, {what}")
     click.echo(f"  time {t['total']:.2f} s (" + ", ".join(f"{k} {t[k]:.2f}" for k in
-                                                          ("move", "engage", "prescan", "scan", "tipup"))
+                                                          ("move", "engage", "prescan", "scan", "tipup", "compute")
+                                                          if k in t)
                + f"); full raster {r['raster_time_s']:.0f} s -> x{r['speed_up']:.1f}")
+    ad = r.get("adaptive")
+    if ad:
+        click.echo(f"  {ad['n_rounds']} adaptive rounds ({' + '.join(map(str, ad['counts']))} μ-paths, "
+                   f"{'pipelined' if ad['pipelined'] else 'not pipelined'}): computing {ad['compute_cpu_s']:.2f} s CPU, "
+                   f"{ad['wait_s']:.2f} s charged as compute")
     click.echo(f"  reconstruction ({rc['method']}): PSNR {rc['psnr_db']:.2f} dB, SSIM {rc['ssim']:.3f}")
     tr = r.get("tracking") or {}
     if pth and tr.get("rms_m") is not None:

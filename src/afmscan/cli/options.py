@@ -9,7 +9,8 @@ from __future__ import annotations
 import click
 
 __all__ = ["PATTERN_CHOICES", "length", "time", "frequency", "shape", "model_option", "load_stage", "number_list",
-           "mpc_options", "mpc_config", "plan_options", "force_option", "json_option"]
+           "mpc_options", "mpc_config", "plan_options", "adaptive_options", "adaptive_config", "force_option",
+           "json_option"]
 
 
 def _unit_callback(parser_name):
@@ -26,7 +27,7 @@ def _unit_callback(parser_name):
 
 #: Every pattern name, spelled here so that ``--help`` needs no import of the planner (a test
 #: checks it equals :data:`afmscan.plan.planner.PATTERNS`).
-PATTERN_CHOICES = ("random", "mupath", "lines", "raster", "spiral", "square-spiral", "lissajous", "rosette",
+PATTERN_CHOICES = ("random", "mupath", "lines", "raster", "adaptive", "spiral", "square-spiral", "lissajous", "rosette",
                    "cycloid", "zigzag", "rotated-lines")
 
 length = _unit_callback("parse_length")
@@ -87,6 +88,28 @@ def mpc_config(horizon, weighting, gamma, j_max):
 
     fields = {k: v for k, v in (("horizon", horizon), ("J_max", j_max)) if v is not None}
     return MPCConfig.for_weighting(weighting, gamma, **fields)
+
+
+def adaptive_options(f):
+    """``--first-round --round-size --no-pipeline``: the rounds of ``--pattern adaptive`` (library defaults)."""
+    for opt in reversed([
+        click.option("--first-round", type=float, default=None,
+                     help="adaptive: share of the μ-path budget in the spread-out first round (default 0.4)."),
+        click.option("--round-size", type=float, default=None,
+                     help="adaptive: share of the μ-path budget chosen per later round (default 0.15)."),
+        click.option("--no-pipeline", is_flag=True, default=False,
+                     help="adaptive: wait for each round's choice from all data so far (the wait is charged) "
+                          "instead of choosing it while the previous round is scanned."),
+    ]):
+        f = opt(f)
+    return f
+
+
+def adaptive_config(first_round, round_size, no_pipeline):
+    """The :class:`~afmscan.plan.adaptive.AdaptiveConfig` of the adaptive options (None if none is set)."""
+    from ..plan.adaptive import adaptive_config as _config
+
+    return _config(first_round, round_size, False if no_pipeline else None)
 
 
 def plan_options(f):

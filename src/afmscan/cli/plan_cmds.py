@@ -5,17 +5,18 @@ from __future__ import annotations
 import click
 
 from ._app import main, print_json
-from .options import json_option, length, load_stage, model_option, plan_options
+from .options import adaptive_config, adaptive_options, json_option, length, load_stage, model_option, plan_options
 
 
 @main.command("plan")
 @plan_options
+@adaptive_options
 @model_option
 @click.option("--save", type=click.Path(dir_okay=False), default=None, help="Write the ordered targets as CSV.")
 @click.option("--force", is_flag=True, help="Overwrite --save if it exists.")
 @json_option
-def plan_cmd(shape, size, pattern, fraction, mupath_length, ordering, line_rate, seed, model_path, save,
-             force, as_json):
+def plan_cmd(shape, size, pattern, fraction, mupath_length, ordering, line_rate, seed, first_round, round_size,
+             no_pipeline, model_path, save, force, as_json):
     """Plan a sub-sampled scan: targets, visit order, travel and predicted time per state."""
     from .._shared.fileio import check_output
     from ..plan.planner import save_plan_csv
@@ -24,7 +25,7 @@ def plan_cmd(shape, size, pattern, fraction, mupath_length, ordering, line_rate,
     if save:
         check_output(save, overwrite=force, name="--save")
     plan, out = plan_job(load_stage(model_path), shape, size, pattern, fraction, mupath_length, ordering,
-                         line_rate, seed)
+                         line_rate, seed, adaptive=adaptive_config(first_round, round_size, no_pipeline))
     if save:
         save_plan_csv(plan, save, force)
         out["saved_to"] = save
@@ -41,6 +42,11 @@ def plan_cmd(shape, size, pattern, fraction, mupath_length, ordering, line_rate,
                    f"fraction {out['fraction']:.4f}, travel {out['travel_m'] * 1e6:.1f} um ({out['ordering']})")
         click.echo("  travel by ordering: " + ", ".join(f"{k} {v * 1e6:.1f} um"
                                                        for k, v in out["travel_by_ordering_m"].items()))
+        if "rounds" in out:
+            rd = out["rounds"]
+            click.echo(f"  rounds: {' + '.join(map(str, rd['counts']))} μ-paths; the first {rd['known_rounds']} "
+                       f"are the a-priori plan, the later ones shown as chosen on a flat estimate (a scan chooses "
+                       f"them from its data)")
     click.echo("  predicted: " + ", ".join(f"{k} {v:.2f} s" for k, v in out["times_s"].items())
                + f"; raster at {line_rate:g} Hz {out['raster_time_s']:.0f} s (x{out['speed_up']:.1f})")
 
@@ -49,6 +55,7 @@ def plan_cmd(shape, size, pattern, fraction, mupath_length, ordering, line_rate,
 @click.option("--specimen", required=True, type=click.Path(dir_okay=False),
               help="Height map (.npy metres, .png/.tif, .gwy, .gsf, .mi, .nid).")
 @plan_options
+@adaptive_options
 @click.option("--z-range", default=None, callback=length, help="Height range of an 8/16-bit image (PNG/TIFF).")
 @click.option("--controller", type=click.Choice(["mpc", "linear"]), default="mpc", show_default=True)
 @model_option
@@ -57,19 +64,20 @@ def plan_cmd(shape, size, pattern, fraction, mupath_length, ordering, line_rate,
 @click.option("--force", is_flag=True, help="Overwrite --samples if it exists.")
 @click.option("--progress/--no-progress", default=True, show_default=True, help="Progress bar on stderr.")
 @json_option
-def scan_cmd(specimen, shape, size, pattern, fraction, mupath_length, ordering, line_rate, seed, z_range,
-             controller, model_path, samples, force, progress, as_json):
+def scan_cmd(specimen, shape, size, pattern, fraction, mupath_length, ordering, line_rate, seed, first_round,
+             round_size, no_pipeline, z_range, controller, model_path, samples, force, progress, as_json):
     """Simulate the sub-sampled scan of a specimen on the closed-loop stage."""
     from .._shared.fileio import check_output
     from ..io.samples import write_samples_csv
     from ..io.specimen import read_specimen
     from ..sim.jobs import scan_job
 
+    adaptive = adaptive_config(first_round, round_size, no_pipeline)
     if samples:
         check_output(samples, overwrite=force, name="--samples")
     spec = read_specimen(specimen, size_m=size, z_range_m=z_range)
     plan, res, out = scan_job(load_stage(model_path), spec, shape, pattern, fraction, mupath_length, ordering,
-                              line_rate, seed, controller, progress=progress and not as_json)
+                              line_rate, seed, controller, progress=progress and not as_json, adaptive=adaptive)
     out["specimen"] = specimen
     if samples:
         write_samples_csv(samples, res.samples, force)
@@ -85,3 +93,8 @@ def scan_cmd(specimen, shape, size, pattern, fraction, mupath_length, ordering, 
     click.echo("  " + ", ".join(f"{k} {t[k]:.2f} s ({out['time_shares'][k]:.0%})" for k in out["time_shares"]))
     click.echo(f"  raster at {line_rate:g} Hz: {out['raster_time_s']:.0f} s -> speed-up x{out['speed_up']:.1f}; "
                f"lost targets: {len(res.lost_targets)}")
+    if "rounds" in out:
+        ad = res.stats["adaptive"]
+        click.echo(f"  {ad['n_rounds']} rounds ({' + '.join(map(str, ad['counts']))} μ-paths, "
+                   f"{'pipelined' if ad['pipelined'] else 'not pipelined'}): computing {ad['compute_cpu_s']:.2f} s CPU, "
+                   f"{ad['wait_s']:.2f} s charged")

@@ -131,10 +131,15 @@ def _run_case(payload, case):
 
     spec, model, mpc = payload["specimen"], payload["model"], payload["mpc"]
     ctrl = _controller(model, mpc)
+    adaptive = None
+    if case.get("adaptive") is not None:
+        from ..plan.adaptive import AdaptiveConfig
+
+        adaptive = AdaptiveConfig(**case["adaptive"])
     t0 = time.perf_counter()
     run = image_specimen(spec, case["pattern"], case["fraction"], case["controller"], case["recon"],
                          case["line_rate_Hz"], case["seed"], None, model, mpc, equal_time_raster=True,
-                         levelling=case["levelling"], stage_controller=ctrl)
+                         levelling=case["levelling"], stage_controller=ctrl, adaptive=adaptive)
     r = run.report
     et = r["equal_time_raster"]
     rc = r["reconstruction"]
@@ -153,6 +158,8 @@ def _run_case(payload, case):
         "kind": "raster" if raster_row else r["sampling"]["kind"],
         "times_s": r["times_s"], "n_samples": r["sampling"]["n_samples"],
         "path": r.get("path"), "lost_targets": len(r["lost_targets"]),
+        "adaptive": None if r.get("adaptive") is None else {
+            k: r["adaptive"][k] for k in ("n_rounds", "counts", "pipelined", "compute_cpu_s", "wait_s")},
         "wall_s": time.perf_counter() - t0,
         "image": _b64(run.reconstruction_m),
         "raster_image": None if run.raster is None else _b64(run.raster.image_m),
@@ -183,13 +190,13 @@ def _est_cost(case, rows):
     p, f, lr = case["pattern"], case["fraction"], case["line_rate_Hz"]
     if p == "raster":
         return rows / lr
-    per = {"random": 60.0, "mupath": 2.5, "lines": 1.2}.get(p, 1.1)
+    per = {"random": 60.0, "mupath": 2.5, "adaptive": 3.0, "lines": 1.2}.get(p, 1.1)
     return per * f * rows / lr * 2
 
 
 def compare_patterns(specimen, patterns=None, fractions=DEFAULT_FRACTIONS, line_rates_Hz=DEFAULT_LINE_RATES_HZ,
                      shape=None, controller="mpc", recon=None, seed=0, model=None, mpc=None, levelling="plane",
-                     runner=None, progress=True):
+                     runner=None, progress=True, adaptive=None):
     """Compare scan patterns on one specimen: quality against time, and the equal-time raster.
 
     Parameters
@@ -214,6 +221,8 @@ def compare_patterns(specimen, patterns=None, fractions=DEFAULT_FRACTIONS, line_
     runner : SweepRunner, optional
         Default: ``SweepRunner(progress=progress)`` (local dask cluster, default cache).
     progress : bool
+    adaptive : AdaptiveConfig, optional
+        Options of the ``adaptive`` pattern's cases (default: the library's).
 
     Returns
     -------
@@ -250,6 +259,9 @@ def compare_patterns(specimen, patterns=None, fractions=DEFAULT_FRACTIONS, line_
         raise InputError(f"--controller must be mpc or linear, got {controller!r}")
     if levelling not in LEVELLING:
         raise InputError(f"unknown levelling {levelling!r}; use one of {', '.join(LEVELLING)}")
+    if adaptive is not None and "adaptive" not in pats:
+        raise InputError("--first-round, --round-size and --no-pipeline apply to the adaptive pattern: "
+                         "add adaptive to --patterns")
     recon = recon or DEFAULT_METHOD
     get_method(recon)
     model = model or npxy100a()
@@ -263,8 +275,13 @@ def compare_patterns(specimen, patterns=None, fractions=DEFAULT_FRACTIONS, line_
             if is_continuous(p):
                 check_nominal_speed(ScanTiming(line_rate_Hz=lr).scan_speed_m_per_s(spec.x_size_m), lr, model, truth, p)
             for f in ([1.0] if p == "raster" else fr):
-                cases.append({"pattern": p, "fraction": float(f), "line_rate_Hz": float(lr), "controller": controller,
-                              "recon": recon, "seed": int(seed), "levelling": levelling})
+                case = {"pattern": p, "fraction": float(f), "line_rate_Hz": float(lr), "controller": controller,
+                        "recon": recon, "seed": int(seed), "levelling": levelling}
+                if p == "adaptive" and adaptive is not None:
+                    from dataclasses import asdict
+
+                    case["adaptive"] = asdict(adaptive)
+                cases.append(case)
     if len(cases) > MAX_CASES:
         raise ResourceLimitError(f"{len(cases)} cases is over the limit of {MAX_CASES}: fewer patterns, "
                                  f"fractions or line rates")

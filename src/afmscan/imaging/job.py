@@ -21,7 +21,7 @@ def default_out_dir(specimen_path):
 def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, pattern="mupath", fraction=0.1,
                controller="mpc", recon=None, line_rate_Hz=1.0, frame_time_s=None, seed=0, shape=None, model=None,
                equal_time_raster=True, levelling="plane", rrd=True, rrd_path=None, force=False, spawn=False,
-               progress=False, channel=None, view=False, view_port=None):
+               progress=False, channel=None, view=False, view_port=None, adaptive=None):
     """Image the specimen in a file and write the run's folder.
 
     Every argument is checked, and every output path, before the specimen is read or
@@ -40,6 +40,8 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
         Channel of the file (default: its height channel).
     recon : str, optional
         Reconstruction method (default: the library's).
+    adaptive : AdaptiveConfig, optional
+        Options of ``pattern="adaptive"`` (see :func:`afmscan.imaging.image_specimen`).
     view, view_port :
         The caller will show the recording in the web viewer afterwards
         (:func:`afmscan.viz.rerun_server.view_recording`): checked here, before the run, that
@@ -66,6 +68,8 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
         raise InputError(f"unknown pattern {pattern!r}; use one of {', '.join(PATTERNS)}")
     if pattern != "raster":
         check_fraction(fraction, "--fraction")
+    if adaptive is not None and pattern != "adaptive":
+        raise InputError(f"--first-round, --round-size and --no-pipeline apply to --pattern adaptive, not {pattern!r}")
     if view:
         from ..viz.rerun_server import check_port
 
@@ -76,6 +80,6 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
     spec = read_specimen(specimen_path, size_m=size_m, z_range_m=z_range_m, channel=channel)
     run = image_specimen(spec, pattern, fraction, controller, recon, line_rate_Hz, seed, shape, model,
                          equal_time_raster=equal_time_raster, levelling=levelling, progress=progress,
-                         frame_time_s=frame_time_s)
+                         frame_time_s=frame_time_s, adaptive=adaptive)
     written = write_outputs(run, out_dir, rrd=rrd, rrd_path=rrd_path, force=force, spawn=spawn)
     return run, written, out_dir

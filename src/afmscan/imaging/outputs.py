@@ -42,7 +42,10 @@ def estimate_output_bytes(run):
     px = int(run.reconstruction_m.size)
     n = len(run.scan.samples["row"])
     traj = len(run.scan.trajectory.get("t_s", ())) if isinstance(run.scan.trajectory, dict) else 0
+    rounds = getattr(run.plan, "rounds", None) or {}
+    n_est = sum(e is not None for e in rounds.get("estimates") or ())
     return (4 * 8 * px          # .npy, .gwy, the recording's images (float32 x 3)
+            + 4 * px * n_est    # an adaptive run's intermediate estimates in the recording
             + (1 << 20)         # the PNG figure, report.md/.json
             + n * (160 + 60)    # samples.csv and samples.xyz as text
             + traj * 120        # the recording's time series
@@ -75,6 +78,9 @@ def _panel_notes(report):
     et = report.get("equal_time_raster")
     if et:
         notes["raster"] = f"PSNR {et['psnr_db']:.1f} dB"
+    ad = report.get("adaptive")
+    if ad:
+        notes["estimate"] = ad["estimate"].split(",")[0]
     return notes
 
 

@@ -24,6 +24,22 @@ def versions():
     return {k: out[k] for k in ("afmscan", "python", "numpy", "scipy", "rerun-sdk")}
 
 
+def _adaptive_lines(ad):
+    """The rounds of an adaptive run as a Markdown table, and how its computing was charged."""
+    how = ("pipelined: each round chosen while the previous one is scanned, from the data before it; "
+           "only computing longer than that round is charged" if ad["pipelined"] else
+           "not pipelined: the stage waits for each round's choice; every wait is charged")
+    out = ["## Adaptive rounds", f"{ad['n_rounds']} rounds ({how}); intermediate estimates: {ad['estimate']}. "
+           f"Computing {ad['compute_cpu_s']:.2f} s CPU in all, {ad['wait_s']:.2f} s charged as `compute`.", "",
+           "| round | μ-paths | chosen from | start [s] | end [s] | compute [s] | charged [s] |", "|---|---|---|---|---|---|---|"]
+    for rd in ad["rounds"]:
+        src = "a priori (spread out)" if rd["a_priori"] else (("round 1" if rd["data_rounds"] == 1 else f"rounds 1–{rd['data_rounds']}") + f" ({rd['n_samples_used']} samples)")
+        comp = "—" if rd["a_priori"] else f"{rd['compute_s']:.2f}"
+        out.append(f"| {rd['round'] + 1} | {rd['n_targets']} | {src} | {rd['t_start_s']:.2f} | {rd['t_end_s']:.2f} | "
+                   f"{comp} | {rd['wait_s']:.2f} |")
+    return out + [""]
+
+
 def report_markdown(report):
     """The report as Markdown (what ``report.md`` and the Rerun document show)."""
     r = report
@@ -59,9 +75,13 @@ def report_markdown(report):
         "| state | seconds | share |",
         "|---|---|---|",
     ]
-    for k in STATES:
+    for k in STATES + (("compute",) if "compute" in t else ()):
         lines.append(f"| {k} | {t[k]:.3f} | {r['time_shares'].get(k, 0):.1%} |")
-    lines += [f"| **total** | **{t['total']:.3f}** | |", "",
+    lines += [f"| **total** | **{t['total']:.3f}** | |", ""]
+    ad = r.get("adaptive")
+    if ad:
+        lines += _adaptive_lines(ad)
+    lines += [
               f"Full raster at {r['line_rate_Hz']:g} Hz: {r['raster_time_s']:.1f} s, so the sub-sampled "
               f"scan is **{r['speed_up']:.1f}× faster**.", "",
               "## Image quality (against the specimen; means removed, range of the specimen)",

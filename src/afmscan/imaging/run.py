@@ -53,6 +53,16 @@ def _tracking(scan, raster=None):
             "over": "recorded samples, both axes"}
 
 
+def _adaptive_report(plan, scan):
+    """The rounds of an adaptive run: per round its μ-paths, data used, times and computing."""
+    st = scan.stats["adaptive"]
+    keep = ("round", "n_targets", "a_priori", "data_rounds", "n_samples_used", "t_start_s", "t_end_s",
+            "compute_s", "wait_s", "travel_m")
+    return {**{k: st[k] for k in ("n_rounds", "counts", "pipelined", "compute_cpu_s", "wait_s",
+                                  "overlap_margin_min_s", "estimate", "config")},
+            "rounds": [{k: r[k] for k in keep} for r in plan.rounds["records"]]}
+
+
 @dataclass(frozen=True)
 class ImagingRun:
     """Everything one imaging run produced (arrays in metres)."""
@@ -71,7 +81,7 @@ class ImagingRun:
 def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", recon=DEFAULT_METHOD,
                    line_rate_Hz=1.0, seed=0, shape=None, model=None, mpc=None, timing=None,
                    equal_time_raster=True, levelling="plane", progress=False, frame_time_s=None,
-                   path_params=None, stage_controller=None):
+                   path_params=None, stage_controller=None, adaptive=None):
     """Run the imaging pipeline on a specimen.
 
     Parameters
@@ -115,6 +125,11 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
     stage_controller : StageController, optional
         A controller already designed for ``model`` and ``mpc`` (saves the design when
         many runs share one).
+    adaptive : AdaptiveConfig, optional
+        Options of ``pattern="adaptive"`` (rounds, pipelining, the rule; default
+        :class:`afmscan.plan.adaptive.AdaptiveConfig`): the μ-paths are chosen round by round
+        from the samples so far (:func:`afmscan.sim.adaptive_scan.simulate_adaptive_scan`),
+        the final image by ``recon``.
 
     Returns
     -------
@@ -127,6 +142,8 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
     if pattern not in PATTERNS:
         raise InputError(f"unknown pattern {pattern!r}; use one of {', '.join(PATTERNS)}")
     continuous = is_continuous(pattern)
+    if adaptive is not None and pattern != "adaptive":
+        raise InputError(f"--first-round, --round-size and --no-pipeline apply to --pattern adaptive, not {pattern!r}")
     if frame_time_s is not None and not (continuous or pattern == "raster"):
         raise InputError(f"--frame-time applies to continuous paths and the raster, not to {pattern!r}")
     model = model or npxy100a()
@@ -154,30 +171,37 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
     t0 = time.perf_counter()
     if continuous and frame_time_s is None:
         check_nominal_speed(timing.scan_speed_m_per_s(size[0]), line_rate_Hz, model, truth, pattern)
-    plan = plan_pattern(z.shape, size, pattern, fraction, seed, Ts_s=model.Ts_s,
-                        speed_m_per_s=None if frame_time_s is not None else timing.scan_speed_m_per_s(size[0]),
-                        frame_time_s=frame_time_s if continuous else None, **(path_params or {}))
-    if continuous:
-        check_path_speed(plan, model, truth, "--frame-time" if frame_time_s is not None else "--line-rate")
-        line_rate_Hz = plan.speed_m_per_s / (2.0 * size[0])        # the equivalent line rate
-    walls["plan"] = time.perf_counter() - t0
+    if pattern == "adaptive":                   # planned round by round inside the scan
+        from ..sim.adaptive_scan import simulate_adaptive_scan
 
-    t0 = time.perf_counter()
-    if pattern == "raster":
-        raster_full = simulate_raster(z, size, ctrl, truth, line_rate_Hz, controller, seed,
-                                      timing.height_noise_m_rms, progress=progress,
-                                      z_bandwidth_Hz=timing.z_bandwidth_Hz)
-        scan = None
-        recon_m = raster_full.image_m
-        total = raster_full.time_s
-        times = {k: 0.0 for k in STATES}
-        times["scan"] = total
-        times["total"] = total
+        walls["plan"] = 0.0
+        t0 = time.perf_counter()
+        plan, scan = simulate_adaptive_scan(z, size, ctrl, truth, timing, controller, seed, fraction,
+                                            config=adaptive, progress=progress)
     else:
+        plan = plan_pattern(z.shape, size, pattern, fraction, seed, Ts_s=model.Ts_s,
+                            speed_m_per_s=None if frame_time_s is not None else timing.scan_speed_m_per_s(size[0]),
+                            frame_time_s=frame_time_s if continuous else None, **(path_params or {}))
         if continuous:
+            check_path_speed(plan, model, truth, "--frame-time" if frame_time_s is not None else "--line-rate")
+            line_rate_Hz = plan.speed_m_per_s / (2.0 * size[0])        # the equivalent line rate
+        walls["plan"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        if pattern == "raster":
+            raster_full = simulate_raster(z, size, ctrl, truth, line_rate_Hz, controller, seed,
+                                          timing.height_noise_m_rms, progress=progress,
+                                          z_bandwidth_Hz=timing.z_bandwidth_Hz)
+            scan = None
+            recon_m = raster_full.image_m
+            total = raster_full.time_s
+            times = {k: 0.0 for k in STATES}
+            times["scan"] = total
+            times["total"] = total
+        elif continuous:
             scan = simulate_path(plan, z, ctrl, truth, timing, controller, seed, progress=progress, check_speed=False)
         else:
             scan = simulate_scan(plan, z, ctrl, truth, timing, controller, seed, progress=progress)
+    if scan is not None:
         times = scan.times_s
         total = times["total"]
     walls["scan"] = time.perf_counter() - t0
@@ -214,7 +238,7 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
                      "ordering": plan.ordering, "travel_m": plan.travel_m,
                      "mupath_length_px": int(plan.segments[:, 2].max()) if plan.n_targets else 0},
         "times_s": dict(times),
-        "time_shares": {k: times[k] / total for k in STATES} if total > 0 else {},
+        "time_shares": {k: times[k] / total for k in (*STATES, "compute") if k in times} if total > 0 else {},
         "line_rate_Hz": line_rate_Hz,
         "raster_time_s": full_raster_s,
         "speed_up": full_raster_s / total,
@@ -223,6 +247,7 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
                               else {})},
         "tracking": _tracking(scan, raster_full if pattern == "raster" else None),
         "path": plan.summary() if continuous else None,
+        "adaptive": _adaptive_report(plan, scan) if pattern == "adaptive" else None,
         "equal_time_raster": None if raster is None else {
             "line_rate_Hz": equal_rate, "time_s": raster.time_s,
             "tracking_error_rms_m": raster.tracking_error_rms_m,

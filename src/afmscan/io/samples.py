@@ -38,18 +38,21 @@ def write_samples_csv(path, samples, force=False):
     ----------
     path : str or os.PathLike
     samples : dict of array_like
-        ``height_m`` and the other :data:`SAMPLE_COLUMNS`.
+        ``height_m`` and the other :data:`SAMPLE_COLUMNS`; an adaptive scan's ``round`` (the
+        round each sample was measured in, from 0) is written as a last column.
     force : bool
         Replace an existing file.
     """
-    cols = {"height": samples["height_m"], **{k: samples[k] for k in SAMPLE_COLUMNS if k != "height"}}
+    names = SAMPLE_COLUMNS + (("round",) if "round" in samples else ())
+    cols = {"height": samples["height_m"], **{k: samples[k] for k in names if k != "height"}}
     n = len(cols["row"])
+    ints = ("target", "round")
     with atomic_open(path, "w", overwrite=force, newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(SAMPLE_COLUMNS)
-        data = np.column_stack([np.asarray(cols[k], float) for k in SAMPLE_COLUMNS]) if n else np.zeros((0, 9))
+        w.writerow(names)
+        data = np.column_stack([np.asarray(cols[k], float) for k in names]) if n else np.zeros((0, len(names)))
         for rec in data:
-            w.writerow([f"{v:.10g}" if k not in ("target",) else str(int(v)) for k, v in zip(SAMPLE_COLUMNS, rec)])
+            w.writerow([f"{v:.10g}" if k not in ints else str(int(v)) for k, v in zip(names, rec)])
 
 
 #: Bytes of memory one CSV sample costs while it is parsed (a list of three floats), for the budget.

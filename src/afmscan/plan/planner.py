@@ -17,8 +17,9 @@ from .patterns import mupaths, random_pixels
 __all__ = ["PATTERNS", "TARGET_PATTERNS", "CONTINUOUS_PATTERNS", "ScanPlan", "plan_scan", "plan_pattern",
            "is_continuous", "save_plan_csv"]
 
-#: Patterns made of targets, visited by the scan state machine (move, engage, scan, tip up).
-TARGET_PATTERNS = ("random", "mupath", "lines", "raster")
+#: Patterns made of targets, visited by the scan state machine (move, engage, scan, tip up);
+#: ``adaptive`` chooses its μ-paths round by round from the data (:mod:`afmscan.plan.adaptive`).
+TARGET_PATTERNS = ("random", "mupath", "lines", "raster", "adaptive")
 #: Every pattern: the target patterns, then the continuous paths of :mod:`afmscan.plan.paths`.
 PATTERNS = TARGET_PATTERNS + CONTINUOUS_PATTERNS
 
@@ -58,6 +59,9 @@ class ScanPlan:
     travel_by_ordering_m : dict
         The same for every ordering tried, for comparison.
     seed : int
+    rounds : dict or None
+        An adaptive plan's rounds (:func:`afmscan.plan.adaptive.plan_adaptive`): the round of
+        each target in visit order (``round_of_target``), the count per round, the options.
     """
 
     shape: tuple
@@ -70,6 +74,7 @@ class ScanPlan:
     travel_m: float
     travel_by_ordering_m: dict
     seed: int
+    rounds: dict = field(default=None, repr=False)
 
     @property
     def pixel_size_m(self):
@@ -113,6 +118,9 @@ class ScanPlan:
             "n_pixels": int(self.mask.sum()), "segment_length_px": int(np.max(lengths)),
             "ordering": self.ordering, "travel_m": self.travel_m,
             "travel_by_ordering_m": self.travel_by_ordering_m, "seed": self.seed,
+            **({} if self.rounds is None else {"rounds": {
+                "counts": list(self.rounds["counts"]), "known_rounds": self.rounds.get("known_rounds"),
+                "config": self.rounds.get("config")}}),
         }
 
 
@@ -143,6 +151,39 @@ def _segments_from_pattern(shape, pattern, fraction, seed, mupath_px):
 MIN_PIXEL_M = 1e-12
 
 
+def check_plan_geometry(shape, size_m, pattern="mupath", mupath_length_m=500e-9):
+    """Check a plan's grid, physical size and μ-path length.
+
+    Returns
+    -------
+    shape : (int, int)
+    size_m : (float, float)
+        ``(width, height)``; a single width is square pixels.
+    mupath_px : int
+        The μ-path length in pixels (1 for patterns without μ-paths).
+    """
+    h, w = check_shape(shape)
+    if np.isscalar(size_m):
+        size_m = (float(size_m), float(size_m) * h / w)
+    size_m = tuple(float(s) for s in size_m)
+    if len(size_m) != 2 or not all(np.isfinite(s) and s > 0 for s in size_m):
+        raise InputError(f"the image size must be positive lengths, got {size_m!r}")
+    dx = size_m[0] / w
+    dy0 = size_m[1] / h
+    if min(dx, dy0) < MIN_PIXEL_M:
+        raise InputError(f"--size {size_m[0]:g} x {size_m[1]:g} m over {w} x {h} px gives pixels of "
+                         f"{dx:.3g} x {dy0:.3g} m, below {MIN_PIXEL_M:g} m: give the image width with its unit, "
+                         f"e.g. --size 5um")
+    with_paths = pattern in ("mupath", "adaptive")
+    if with_paths and not (np.isfinite(mupath_length_m) and mupath_length_m > 0):
+        raise InputError(f"--mupath-length must be a positive length, got {mupath_length_m!r} m")
+    mupath_px = max(1, int(round(mupath_length_m / dx))) if with_paths else 1
+    if mupath_px > w:
+        raise InputError(f"--mupath-length {mupath_length_m:g} m is {mupath_px} pixels of {dx:.3g} m (--size "
+                         f"{size_m[0]:g} m over {w} px); a μ-path fits in one row: at most {w * dx:.3g} m")
+    return (h, w), size_m, mupath_px
+
+
 def plan_scan(shape, size_m, pattern="mupath", fraction=0.1, seed=0, mupath_length_m=500e-9,
               ordering="best", compare_orderings=True):
     """Plan a sub-sampled scan.
@@ -153,9 +194,11 @@ def plan_scan(shape, size_m, pattern="mupath", fraction=0.1, seed=0, mupath_leng
         Pixel grid ``(rows, cols)``.
     size_m : float or (float, float)
         Physical width (and height) of the image in metres; a single value is square.
-    pattern : {"random", "mupath", "lines", "raster"}
+    pattern : {"random", "mupath", "lines", "raster", "adaptive"}
         A target pattern (continuous paths: :func:`plan_pattern`). Random pixels; μ-paths (Maxwell & Andersson 2014) of ``mupath_length_m``; a random
-        subset of whole scan lines; or the full raster (``fraction`` ignored).
+        subset of whole scan lines; the full raster (``fraction`` ignored); or adaptive
+        μ-paths (:func:`afmscan.plan.adaptive.plan_adaptive`: the plan known before the scan,
+        every round chosen on a flat estimate; a scan chooses its later rounds from its data).
     fraction : float
         Target sampled fraction in (0, 1].
     seed : int
@@ -172,29 +215,18 @@ def plan_scan(shape, size_m, pattern="mupath", fraction=0.1, seed=0, mupath_leng
     -------
     ScanPlan
     """
-    h, w = check_shape(shape)
+    if pattern == "adaptive":
+        from .adaptive import plan_adaptive
+
+        return plan_adaptive(shape, size_m, fraction, seed, mupath_length_m, ordering=ordering)
+    check_shape(shape)
     seed = check_int(seed, "seed", minimum=0)
-    if np.isscalar(size_m):
-        size_m = (float(size_m), float(size_m) * h / w)
-    size_m = tuple(float(s) for s in size_m)
-    if len(size_m) != 2 or not all(np.isfinite(s) and s > 0 for s in size_m):
-        raise InputError(f"the image size must be positive lengths, got {size_m!r}")
     if pattern != "raster":
         fraction = check_fraction(fraction)
     if ordering not in ORDERINGS + ("best",):
         raise InputError(f"unknown ordering {ordering!r}; use best or one of {', '.join(ORDERINGS)}")
+    (h, w), size_m, mupath_px = check_plan_geometry(shape, size_m, pattern, mupath_length_m)
     dx = size_m[0] / w
-    dy0 = size_m[1] / h
-    if min(dx, dy0) < MIN_PIXEL_M:
-        raise InputError(f"--size {size_m[0]:g} x {size_m[1]:g} m over {w} x {h} px gives pixels of "
-                         f"{dx:.3g} x {dy0:.3g} m, below {MIN_PIXEL_M:g} m: give the image width with its unit, "
-                         f"e.g. --size 5um")
-    if pattern == "mupath" and not (np.isfinite(mupath_length_m) and mupath_length_m > 0):
-        raise InputError(f"--mupath-length must be a positive length, got {mupath_length_m!r} m")
-    mupath_px = max(1, int(round(mupath_length_m / dx))) if pattern == "mupath" else 1
-    if mupath_px > w:
-        raise InputError(f"--mupath-length {mupath_length_m:g} m is {mupath_px} pixels of {dx:.3g} m (--size "
-                         f"{size_m[0]:g} m over {w} px); a μ-path fits in one row: at most {w * dx:.3g} m")
     segs, mask = _segments_from_pattern((h, w), pattern, fraction, seed, mupath_px)
     dy = size_m[1] / h
     starts = np.column_stack([segs[:, 1] * dx, segs[:, 0] * dy]).astype(float)

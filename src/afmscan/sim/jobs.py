@@ -6,6 +6,7 @@ from __future__ import annotations
 import time
 from dataclasses import replace
 
+from .._shared.errors import InputError
 from ..plan.planner import is_continuous, plan_pattern
 from .path_scan import check_nominal_speed, check_path_speed, simulate_path
 from .predict import predict_times
@@ -15,10 +16,24 @@ from .scan import ScanTiming, simulate_scan
 __all__ = ["plan_job", "scan_job"]
 
 
-def _plan(model, shape, size_m, pattern, fraction, seed, mupath_length_m, ordering, timing):
-    """Any pattern's plan; a continuous path at the line rate's tip speed, checked against the stage."""
+def _plan(model, shape, size_m, pattern, fraction, seed, mupath_length_m, ordering, timing, adaptive=None,
+          controller=None):
+    """Any pattern's plan; a continuous path at the line rate's tip speed, checked against the stage;
+    an adaptive plan as known before the scan, with the travel cost of the stage's moves."""
     from ..stage.truth import truth_plant
 
+    if adaptive is not None and pattern != "adaptive":
+        raise InputError(f"--first-round, --round-size and --no-pipeline apply to --pattern adaptive, not {pattern!r}")
+    if pattern == "adaptive":
+        from ..plan.adaptive import plan_adaptive
+        from ..plan.planner import check_plan_geometry
+        from .adaptive_scan import target_time_s
+        from .predict import move_time_table
+
+        (h, w), size2, L = check_plan_geometry(shape, size_m, "adaptive", mupath_length_m)
+        t_target = target_time_s(timing, L, size2[0] / w, size2[0], model.Ts_s)
+        table = move_time_table(controller, truth_plant(model), timing)
+        return plan_adaptive(shape, size_m, fraction, seed, mupath_length_m, adaptive, ordering, t_target, table)
     if not is_continuous(pattern):
         return plan_pattern(shape, size_m, pattern, fraction, seed, mupath_length_m=mupath_length_m,
                             ordering=ordering)
@@ -32,7 +47,7 @@ def _plan(model, shape, size_m, pattern, fraction, seed, mupath_length_m, orderi
 
 
 def plan_job(model, shape, size_m, pattern="mupath", fraction=0.1, mupath_length_m=500e-9, ordering="best",
-             line_rate_Hz=1.0, seed=0, config=None):
+             line_rate_Hz=1.0, seed=0, config=None, adaptive=None):
     """Plan a sub-sampled scan and predict its time per state under the MPC.
 
     Returns
@@ -40,7 +55,10 @@ def plan_job(model, shape, size_m, pattern="mupath", fraction=0.1, mupath_length
     plan : ScanPlan
     summary : dict
         :meth:`ScanPlan.summary` with ``times_s`` (predicted), ``raster_time_s``,
-        ``speed_up`` and ``line_rate_Hz``.
+        ``speed_up`` and ``line_rate_Hz``. An adaptive plan is its first round as the scan
+        will start it and the later rounds as chosen on a flat estimate
+        (:func:`afmscan.plan.adaptive.plan_adaptive`); its prediction leaves out computing
+        (pipelined, it overlaps the motion).
     """
     from ..control import design_controller
     from ..stage.truth import truth_plant
@@ -49,8 +67,8 @@ def plan_job(model, shape, size_m, pattern="mupath", fraction=0.1, mupath_length
 
     check_line_rate(line_rate_Hz, shape[1], model.Ts_s)
     timing = replace(ScanTiming(), line_rate_Hz=line_rate_Hz)
-    plan = _plan(model, shape, size_m, pattern, fraction, seed, mupath_length_m, ordering, timing)
     ctrl = design_controller(model, config)
+    plan = _plan(model, shape, size_m, pattern, fraction, seed, mupath_length_m, ordering, timing, adaptive, ctrl)
     out = plan.summary()
     out["times_s"] = predict_times(plan, ctrl, truth_plant(model), timing)
     out["raster_time_s"] = raster_time_s(plan.shape[0], line_rate_Hz)
@@ -60,7 +78,7 @@ def plan_job(model, shape, size_m, pattern="mupath", fraction=0.1, mupath_length
 
 
 def scan_job(model, specimen, shape, pattern="mupath", fraction=0.1, mupath_length_m=500e-9, ordering="best",
-             line_rate_Hz=1.0, seed=0, controller="mpc", config=None, progress=False):
+             line_rate_Hz=1.0, seed=0, controller="mpc", config=None, progress=False, adaptive=None):
     """Plan and simulate the sub-sampled scan of a specimen on the closed-loop stage.
 
     Parameters
@@ -81,14 +99,26 @@ def scan_job(model, specimen, shape, pattern="mupath", fraction=0.1, mupath_leng
     from ..control import design_controller
     from ..stage.truth import truth_plant
 
+    if adaptive is not None and pattern != "adaptive":
+        raise InputError(f"--first-round, --round-size and --no-pipeline apply to --pattern adaptive, not {pattern!r}")
     spec = specimen.resampled(shape)
     timing = replace(ScanTiming(), line_rate_Hz=line_rate_Hz)
-    plan = _plan(model, shape, (spec.x_size_m, spec.y_size_m), pattern, fraction, seed, mupath_length_m, ordering,
-                 timing)
     ctrl = design_controller(model, config)
-    t0 = time.perf_counter()
-    sim = simulate_path if getattr(plan, "continuous", False) else simulate_scan
-    res = sim(plan, spec.z_m, ctrl, truth_plant(model), timing, controller, seed, progress=progress)
+    if pattern == "adaptive":
+        from .adaptive_scan import simulate_adaptive_scan
+        from .sim_budget import check_line_rate
+
+        check_line_rate(line_rate_Hz, shape[1], model.Ts_s)
+        t0 = time.perf_counter()
+        plan, res = simulate_adaptive_scan(spec.z_m, (spec.x_size_m, spec.y_size_m), ctrl, truth_plant(model), timing,
+                                           controller, seed, fraction, mupath_length_m, adaptive, ordering,
+                                           progress=progress)
+    else:
+        plan = _plan(model, shape, (spec.x_size_m, spec.y_size_m), pattern, fraction, seed, mupath_length_m, ordering,
+                     timing)
+        t0 = time.perf_counter()
+        sim = simulate_path if getattr(plan, "continuous", False) else simulate_scan
+        res = sim(plan, spec.z_m, ctrl, truth_plant(model), timing, controller, seed, progress=progress)
     wall = time.perf_counter() - t0
     raster = raster_time_s(shape[0], line_rate_Hz)
     out = {**plan.summary(), "specimen": spec.source, "controller": controller, "times_s": res.times_s,
@@ -96,4 +126,6 @@ def scan_job(model, specimen, shape, pattern="mupath", fraction=0.1, mupath_leng
            "raster_time_s": raster, "speed_up": raster / res.times_s["total"], "line_rate_Hz": line_rate_Hz,
            "n_samples": int(len(res.samples["row"])), "lost_targets": res.lost_targets.tolist(),
            "stats": res.stats, "wall_time_s": wall}
+    if pattern == "adaptive":
+        out["rounds"] = [{k: v for k, v in r.items() if k != "targets"} for r in plan.rounds["records"]]
     return plan, res, out

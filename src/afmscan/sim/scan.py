@@ -35,7 +35,8 @@ from ..stage.disturbance_stream import DisturbanceStream
 from .packing import initial_state, pack_loop
 from .z_feedback import z_follow
 
-__all__ = ["ScanTiming", "ScanResult", "simulate_scan", "check_reach", "STATES"]
+__all__ = ["ScanTiming", "ScanResult", "TargetScan", "simulate_scan", "check_reach", "check_specimen",
+           "default_decimation", "STATES"]
 
 STATES = ("move", "engage", "prescan", "scan", "tipup")
 
@@ -149,6 +150,228 @@ def _bin_pixels(rows_meas, cols_meas, rows_true, cols_true, heights, t, shape):
             "pixel_row": uniq // w, "pixel_col": uniq % w}
 
 
+class TargetScan:
+    """The scan state machine, resumable: batches of targets scanned one after another.
+
+    The stage's closed-loop state, the disturbance stream, the clock, the samples and the
+    trajectory carry over from one :meth:`scan` call to the next, so scanning a plan in
+    several batches is the same simulation as scanning it in one (what the adaptive scan of
+    :mod:`afmscan.sim.adaptive_scan` does round after round). :func:`simulate_scan` is one
+    batch; :meth:`result` is its :class:`ScanResult`.
+
+    Parameters
+    ----------
+    shape : (int, int)
+        The image grid ``(rows, cols)``.
+    size_m : (float, float)
+        Its physical ``(width, height)``.
+    specimen_z_m : ndarray (rows, cols)
+        Heights in metres (checked by :func:`simulate_scan`).
+    controller, truth, timing, kind, seed, disturb
+        As for :func:`simulate_scan`.
+    decimate : int
+        Keep every ``decimate``-th sample of the trajectory.
+    """
+
+    def __init__(self, shape, size_m, specimen_z_m, controller, truth, timing=None, kind="mpc", seed=0,
+                 decimate=1, disturb=True):
+        self.tm = tm = timing or ScanTiming()
+        self.shape = tuple(int(v) for v in shape)
+        self.size_m = tuple(float(v) for v in size_m)
+        self.z = np.asarray(specimen_z_m, float)
+        self.controller = controller
+        self.kind = kind
+        model = controller.model
+        self.Ts = model.Ts_s
+        self.m_per_V = model.sensor_m_per_V
+        h, w = self.shape
+        self.dy, self.dx = self.size_m[1] / h, self.size_m[0] / w
+        # the scan is centred on the stage's rest position, as an AFM centres its scan field
+        self.centre = np.array([(w - 1) * self.dx / 2.0, (h - 1) * self.dy / 2.0])
+        self.arrays = pack_loop(controller, truth, kind)
+        self.state = initial_state(self.arrays)
+        self.stream = DisturbanceStream(truth, seed, disturb)
+        self.rng_h = np.random.default_rng([seed, 1])
+        self.bound_V = np.full(2, tm.settle_bound_m / self.m_per_V)
+        self.n_timeout = max(1, int(round(tm.move_timeout_s / self.Ts)))
+        self.n_engage = int(round(tm.engage_s / self.Ts))
+        self.n_tipup = int(round(tm.tipup_s / self.Ts))
+        self.n_pre = int(tm.prescan_samples)
+        self.speed = tm.scan_speed_m_per_s(self.size_m[0])
+        self.dec = max(1, int(decimate))
+        self.counts = dict.fromkeys(STATES, 0)
+        self.samples = {k: [] for k in ("row", "col", "true_row", "true_col", "planned_row", "planned_col",
+                                        "height_m", "t_s", "target")}
+        self.lost, self.move_times = [], []
+        self.traj = {k: [] for k in ("t_s", "setpoint_m", "position_m", "u_V", "du_V", "dhat_V", "active", "state")}
+        self.code = {s: np.int8(i) for i, s in enumerate(STATES)}
+        self.totals = {"active": 0, "iters": 0, "samples": 0}
+        self.err = {"sum2": 0.0, "max": 0.0, "n": 0}
+        self.k_abs = 0
+        self.n_targets = 0
+        self.position_m = self.centre.copy()
+
+    @property
+    def t_s(self):
+        """Simulated time so far, seconds."""
+        return self.k_abs * self.Ts
+
+    def _run(self, r_m, phase, stop=False):
+        """Run the loop on ``r_m``; ``phase`` is a STATES name or one int8 code per sample."""
+        tm, traj, dec, centre, m_per_V = self.tm, self.traj, self.dec, self.centre, self.m_per_V
+        k_abs = self.k_abs
+        n = len(r_m)
+        st = np.broadcast_to(self.code[phase] if isinstance(phase, str) else np.asarray(phase, np.int8), (n,))
+        drift, noise = self.stream.peek(n)
+        logs = run_arrays(self.arrays, self.state, (r_m - centre) / m_per_V, drift, noise,
+                          stop_bound_V=self.bound_V if stop else None,
+                          stop_hold=tm.settle_hold_samples if stop else 0, sensor_gain=self.stream.peek_gain(n))
+        nd = logs["n_done"]
+        self.stream.advance(nd)
+        t = (k_abs + np.arange(nd)) * self.Ts
+        sel = slice((-k_abs) % dec, None, dec)
+        traj["t_s"].append(t[sel])
+        traj["setpoint_m"].append(r_m[:nd][sel])
+        traj["position_m"].append(logs["y"][sel] * m_per_V + centre)
+        for key, src in (("u_V", "u"), ("du_V", "du"), ("dhat_V", "dhat"), ("active", "active")):
+            traj[key].append(logs[src][sel])
+        traj["state"].append(st[:nd][sel])
+        self.totals["active"] += int(logs["active"].any(axis=1).sum())
+        self.totals["iters"] += int(logs["iters"].sum())
+        self.totals["samples"] += nd
+        self.k_abs += nd
+        return logs, t
+
+    def _heights(self, y_true_V):
+        rows = (y_true_V[:, 1] * self.m_per_V + self.centre[1]) / self.dy
+        cols = (y_true_V[:, 0] * self.m_per_V + self.centre[0]) / self.dx
+        hgt = ndimage.map_coordinates(self.z, [rows, cols], order=1, mode="nearest")
+        hgt = z_follow(hgt, self.Ts, self.tm.z_bandwidth_Hz)
+        return hgt + self.rng_h.standard_normal(len(hgt)) * self.tm.height_noise_m_rms, rows, cols
+
+    def _track(self, r_m, y_m):
+        """Tracking error (setpoint minus measured position, both axes) of recorded samples."""
+        err = self.err
+        e = np.hypot(*(r_m[:len(y_m)] - y_m).T)
+        err["sum2"] += float(e @ e)
+        err["max"] = max(err["max"], float(e.max()) if len(e) else 0.0)
+        err["n"] += len(e)
+
+    def scan(self, segments, bar=None):
+        """Visit ``segments`` ``(row, col_start, length_px)`` in the given order from where the stage is.
+
+        Targets are numbered on from the previous calls. Returns the range of their numbers.
+        """
+        segs = np.asarray(segments, np.int64).reshape(-1, 3)
+        first = self.n_targets
+        starts = np.column_stack([segs[:, 1] * self.dx, segs[:, 0] * self.dy]).astype(float)
+        ends = np.column_stack([(segs[:, 1] + segs[:, 2] - 1) * self.dx, segs[:, 0] * self.dy]).astype(float)
+        for j in range(len(segs)):
+            self._target(first + j, segs[j], starts[j], ends[j])
+            if bar is not None:
+                bar.update(1)
+        self.n_targets = first + len(segs)
+        return range(first, self.n_targets)
+
+    def _target(self, i, seg, start, end):
+        tm, counts, code, samples = self.tm, self.counts, self.code, self.samples
+        m_per_V, centre, dy, dx, Ts = self.m_per_V, self.centre, self.dy, self.dx, self.Ts
+        n_engage, n_pre, n_tipup = self.n_engage, self.n_pre, self.n_tipup
+        row, c0, length = (int(v) for v in seg)
+        logs, _ = self._run(np.tile(start, (self.n_timeout, 1)), "move", stop=True)
+        nd = logs["n_done"]
+        counts["move"] += nd
+        self.move_times.append(nd * Ts)
+        settled = nd < self.n_timeout or bool(np.all(np.abs(logs["y"][-tm.settle_hold_samples:] * m_per_V + centre
+                                                            - start) <= tm.settle_bound_m))
+        counts["engage"] += n_engage
+        counts["prescan"] += n_pre
+        is_point = length == 1
+        n_hold = n_engage + n_pre + (tm.point_dwell_samples if is_point else 0)
+        hold_states = np.repeat([code["engage"], code["prescan"], code["scan"]],
+                                [n_engage, n_pre, n_hold - n_engage - n_pre])
+        logs, t = self._run(np.tile(start, (n_hold, 1)), hold_states)
+        if is_point:
+            counts["scan"] += tm.point_dwell_samples
+            meas = slice(n_hold - tm.point_dwell_samples, n_hold)
+            if settled:
+                hgt, rr, cc = self._heights(logs["y_true"][meas])
+                ym = logs["y"][meas] * m_per_V + centre
+                self._track(np.tile(start, (len(ym), 1)), ym)
+                for key, val in (("row", ym[:, 1].mean() / dy), ("col", ym[:, 0].mean() / dx),
+                                 ("true_row", rr.mean()), ("true_col", cc.mean()),
+                                 ("planned_row", float(row)), ("planned_col", float(c0)),
+                                 ("height_m", hgt.mean()), ("t_s", t[meas].mean()), ("target", i)):
+                    samples[key].append(np.atleast_1d(val))
+        else:
+            n_scan = max(2, int(np.ceil((end[0] - start[0]) / self.speed / Ts)) + 1)
+            ramp = np.column_stack([np.linspace(start[0], end[0], n_scan), np.full(n_scan, start[1])])
+            logs, t = self._run(ramp, "scan")
+            counts["scan"] += n_scan
+            if settled:
+                hgt, rr, cc = self._heights(logs["y_true"])
+                ym = logs["y"] * m_per_V + centre
+                self._track(ramp, ym)
+                b = _bin_pixels(ym[:, 1] / dy, ym[:, 0] / dx, rr, cc, hgt, t, self.shape)
+                n_px = len(b["row"])
+                for key in ("row", "col", "true_row", "true_col", "height_m", "t_s"):
+                    samples[key].append(b[key])
+                samples["planned_row"].append(np.full(n_px, float(row)))
+                samples["planned_col"].append(b["pixel_col"].astype(float))
+                samples["target"].append(np.full(n_px, i))
+            start = end
+        self._run(np.tile(start, (n_tipup, 1)), "tipup")
+        counts["tipup"] += n_tipup
+        self.position_m = np.asarray(start, float).copy()
+        if not settled:
+            self.lost.append(i)
+
+    def samples_so_far(self):
+        """The samples measured so far (concatenated copies), as in :attr:`ScanResult.samples`."""
+        out = {k: (np.concatenate(v) if v else np.zeros(0)) for k, v in self.samples.items()}
+        out["target"] = out["target"].astype(np.int64)
+        return out
+
+    def result(self):
+        """The :class:`ScanResult` of everything scanned so far."""
+        Ts, move_times, model = self.Ts, self.move_times, self.controller.model
+        out = self.samples_so_far()
+        times = {k: self.counts[k] * Ts for k in STATES}
+        times["total"] = sum(times.values())
+        trajectory = {k: (np.concatenate(v) if v else np.zeros(0)) for k, v in self.traj.items()}
+        trajectory["state"] = trajectory["state"].astype(np.int8)
+        totals, err = self.totals, self.err
+        stats = {
+            "controller": self.kind,
+            "samples": totals["samples"],
+            "constraint_active_fraction": totals["active"] / max(1, totals["samples"]),
+            "fgm_iterations_mean": totals["iters"] / max(1, totals["samples"] * model.n_inputs),
+            "kappa": float(self.controller.kappa),
+            "n_lost": len(self.lost),
+            "move_time_median_s": float(np.median(move_times)) if move_times else 0.0,
+            "move_time_max_s": float(np.max(move_times)) if move_times else 0.0,
+            "trajectory_decimation": self.dec,
+            "tracking_error_rms_m": float(np.sqrt(err["sum2"] / err["n"])) if err["n"] else 0.0,
+            "tracking_error_max_m": err["max"],
+        }
+        return ScanResult(out, times, np.array(self.lost, np.int64), np.array(move_times), trajectory, stats)
+
+
+def check_specimen(specimen_z_m, shape):
+    """The specimen as float64, refused if its grid is not ``shape`` or it has NaN/inf heights."""
+    z = np.asarray(specimen_z_m, float)
+    if z.shape != tuple(shape):
+        raise InputError(f"specimen grid {z.shape} does not match the plan's {tuple(shape)}")
+    if not np.all(np.isfinite(z)):
+        raise InputError("the specimen has NaN or infinite heights")
+    return z
+
+
+def default_decimation(n_samples_estimate):
+    """Trajectory decimation keeping about 200 000 samples of a scan of ``n_samples_estimate``."""
+    return max(1, int(n_samples_estimate) // 200_000)
+
+
 def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc", seed=0,
                   decimate=None, progress=False, disturb=True):
     """Simulate the sub-sampled scan of ``plan`` over a specimen on the closed-loop stage.
@@ -175,17 +398,10 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
     ScanResult
     """
     tm = timing or ScanTiming()
-    z = np.asarray(specimen_z_m, float)
-    if z.shape != tuple(plan.shape):
-        raise InputError(f"specimen grid {z.shape} does not match the plan's {tuple(plan.shape)}")
-    if not np.all(np.isfinite(z)):
-        raise InputError("the specimen has NaN or infinite heights")
+    z = check_specimen(specimen_z_m, plan.shape)
     model = controller.model
     Ts = model.Ts_s
-    m_per_V = model.sensor_m_per_V
-    dy, dx = plan.pixel_size_m
-    # the scan is centred on the stage's rest position, as an AFM centres its scan field
-    centre = plan.centre_m
+    dx = plan.pixel_size_m[1]
     check_reach(model, plan.size_m)
     from .sim_budget import check_line_rate, check_scan_budget, scan_sample_counts
 
@@ -193,144 +409,18 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
     n_all, n_long = scan_sample_counts(plan, tm, Ts)
     check_scan_budget(n_all, n_long, f"a {plan.pattern} scan of {plan.n_targets} targets at --line-rate "
                                      f"{tm.line_rate_Hz:g} Hz ({n_all * Ts:.3g} s simulated)")
-    arrays = pack_loop(controller, truth, kind)
-    state = initial_state(arrays)
-    stream = DisturbanceStream(truth, seed, disturb)
-    rng_h = np.random.default_rng([seed, 1])
-    bound_V = np.full(2, tm.settle_bound_m / m_per_V)
-    n_timeout = max(1, int(round(tm.move_timeout_s / Ts)))
     n_engage = int(round(tm.engage_s / Ts))
     n_tipup = int(round(tm.tipup_s / Ts))
-    n_pre = int(tm.prescan_samples)
     speed = tm.scan_speed_m_per_s(plan.size_m[0])
-    counts = dict.fromkeys(STATES, 0)
-    samples = {k: [] for k in ("row", "col", "true_row", "true_col", "planned_row", "planned_col",
-                               "height_m", "t_s", "target")}
-    lost, move_times = [], []
-    starts, ends = plan.starts_m, plan.ends_m
-    n_est = max(1, plan.n_targets) * (300 + n_engage + n_pre + n_tipup) + int(
+    n_est = max(1, plan.n_targets) * (300 + n_engage + int(tm.prescan_samples) + n_tipup) + int(
         np.sum(plan.segments[:, 2] - 1) * dx / speed / Ts)
-    dec = int(decimate) if decimate else max(1, n_est // 200_000)
-    traj = {k: [] for k in ("t_s", "setpoint_m", "position_m", "u_V", "du_V", "dhat_V", "active", "state")}
-    code = {s: np.int8(i) for i, s in enumerate(STATES)}
-    totals = {"active": 0, "iters": 0, "samples": 0}
-    k_abs = 0
-
-    def run(r_m, phase, stop=False):
-        """Run the loop on ``r_m``; ``phase`` is a STATES name or one int8 code per sample."""
-        nonlocal k_abs
-        n = len(r_m)
-        st = np.broadcast_to(code[phase] if isinstance(phase, str) else np.asarray(phase, np.int8), (n,))
-        drift, noise = stream.peek(n)
-        logs = run_arrays(arrays, state, (r_m - centre) / m_per_V, drift, noise,
-                          stop_bound_V=bound_V if stop else None,
-                          stop_hold=tm.settle_hold_samples if stop else 0, sensor_gain=stream.peek_gain(n))
-        nd = logs["n_done"]
-        stream.advance(nd)
-        t = (k_abs + np.arange(nd)) * Ts
-        sel = slice((-k_abs) % dec, None, dec)
-        traj["t_s"].append(t[sel])
-        traj["setpoint_m"].append(r_m[:nd][sel])
-        traj["position_m"].append(logs["y"][sel] * m_per_V + centre)
-        for key, src in (("u_V", "u"), ("du_V", "du"), ("dhat_V", "dhat"), ("active", "active")):
-            traj[key].append(logs[src][sel])
-        traj["state"].append(st[:nd][sel])
-        totals["active"] += int(logs["active"].any(axis=1).sum())
-        totals["iters"] += int(logs["iters"].sum())
-        totals["samples"] += nd
-        k_abs += nd
-        return logs, t
-
-    def heights(y_true_V):
-        rows = (y_true_V[:, 1] * m_per_V + centre[1]) / dy
-        cols = (y_true_V[:, 0] * m_per_V + centre[0]) / dx
-        hgt = ndimage.map_coordinates(z, [rows, cols], order=1, mode="nearest")
-        hgt = z_follow(hgt, Ts, tm.z_bandwidth_Hz)
-        return hgt + rng_h.standard_normal(len(hgt)) * tm.height_noise_m_rms, rows, cols
-
-    err = {"sum2": 0.0, "max": 0.0, "n": 0}
-
-    def track(r_m, y_m):
-        """Tracking error (setpoint minus measured position, both axes) of recorded samples."""
-        e = np.hypot(*(r_m[:len(y_m)] - y_m).T)
-        err["sum2"] += float(e @ e)
-        err["max"] = max(err["max"], float(e.max()) if len(e) else 0.0)
-        err["n"] += len(e)
-
+    dec = int(decimate) if decimate else default_decimation(n_est)
+    scanner = TargetScan(plan.shape, plan.size_m, z, controller, truth, tm, kind, seed, dec, disturb)
     bar = None
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=plan.n_targets, desc="scan", unit="target", leave=False, file=None)
-    for i in range(plan.n_targets):
-        row, c0, length = (int(v) for v in plan.segments[i])
-        start, end = starts[i], ends[i]
-        logs, _ = run(np.tile(start, (n_timeout, 1)), "move", stop=True)
-        nd = logs["n_done"]
-        counts["move"] += nd
-        move_times.append(nd * Ts)
-        settled = nd < n_timeout or bool(np.all(np.abs(logs["y"][-tm.settle_hold_samples:] * m_per_V + centre - start)
-                                               <= tm.settle_bound_m))
-        counts["engage"] += n_engage
-        counts["prescan"] += n_pre
-        is_point = length == 1
-        n_hold = n_engage + n_pre + (tm.point_dwell_samples if is_point else 0)
-        hold_states = np.repeat([code["engage"], code["prescan"], code["scan"]],
-                                [n_engage, n_pre, n_hold - n_engage - n_pre])
-        logs, t = run(np.tile(start, (n_hold, 1)), hold_states)
-        if is_point:
-            counts["scan"] += tm.point_dwell_samples
-            meas = slice(n_hold - tm.point_dwell_samples, n_hold)
-            if settled:
-                hgt, rr, cc = heights(logs["y_true"][meas])
-                ym = logs["y"][meas] * m_per_V + centre
-                track(np.tile(start, (len(ym), 1)), ym)
-                for key, val in (("row", ym[:, 1].mean() / dy), ("col", ym[:, 0].mean() / dx),
-                                 ("true_row", rr.mean()), ("true_col", cc.mean()),
-                                 ("planned_row", float(row)), ("planned_col", float(c0)),
-                                 ("height_m", hgt.mean()), ("t_s", t[meas].mean()), ("target", i)):
-                    samples[key].append(np.atleast_1d(val))
-        else:
-            n_scan = max(2, int(np.ceil((end[0] - start[0]) / speed / Ts)) + 1)
-            ramp = np.column_stack([np.linspace(start[0], end[0], n_scan), np.full(n_scan, start[1])])
-            logs, t = run(ramp, "scan")
-            counts["scan"] += n_scan
-            if settled:
-                hgt, rr, cc = heights(logs["y_true"])
-                ym = logs["y"] * m_per_V + centre
-                track(ramp, ym)
-                b = _bin_pixels(ym[:, 1] / dy, ym[:, 0] / dx, rr, cc, hgt, t, plan.shape)
-                n_px = len(b["row"])
-                for key in ("row", "col", "true_row", "true_col", "height_m", "t_s"):
-                    samples[key].append(b[key])
-                samples["planned_row"].append(np.full(n_px, float(row)))
-                samples["planned_col"].append(b["pixel_col"].astype(float))
-                samples["target"].append(np.full(n_px, i))
-            start = end
-        logs, _ = run(np.tile(start, (n_tipup, 1)), "tipup")
-        counts["tipup"] += n_tipup
-        if not settled:
-            lost.append(i)
-        if bar is not None:
-            bar.update(1)
+    scanner.scan(plan.segments, bar)
     if bar is not None:
         bar.close()
-    out = {k: (np.concatenate(v) if v else np.zeros(0)) for k, v in samples.items()}
-    out["target"] = out["target"].astype(np.int64)
-    times = {k: counts[k] * Ts for k in STATES}
-    times["total"] = sum(times.values())
-    trajectory = {k: (np.concatenate(v) if v else np.zeros(0)) for k, v in traj.items()}
-    trajectory["state"] = trajectory["state"].astype(np.int8)
-    stats = {
-        "controller": kind,
-        "samples": totals["samples"],
-        "constraint_active_fraction": totals["active"] / max(1, totals["samples"]),
-        "fgm_iterations_mean": totals["iters"] / max(1, totals["samples"] * model.n_inputs),
-        "kappa": float(controller.kappa),
-        "n_lost": len(lost),
-        "move_time_median_s": float(np.median(move_times)) if move_times else 0.0,
-        "move_time_max_s": float(np.max(move_times)) if move_times else 0.0,
-        "trajectory_decimation": dec,
-        "tracking_error_rms_m": float(np.sqrt(err["sum2"] / err["n"])) if err["n"] else 0.0,
-        "tracking_error_max_m": err["max"],
-    }
-    return ScanResult(out, times, np.array(lost, np.int64), np.array(move_times), trajectory, stats)
+    return scanner.result()

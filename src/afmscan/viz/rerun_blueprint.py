@@ -8,6 +8,9 @@ the recording reads without knowing its entity paths:
   they are measured, the planned path dimmed underneath), the **specimen**, the
   **reconstruction**, the **equal-time raster**, **|reconstruction - specimen|**, and the
   report;
+* an adaptive run adds the **estimate** that chose the current round (it changes on
+  ``sim_time`` as the rounds go), its planned μ-paths coloured by round, and a second lane
+  under the scan state with the **round**;
 * right, the **scan state** (move / engage / prescan / scan / tip-up) and per axis
   position with setpoint (µm), tracking error (nm; the disturbance estimate in a tab),
   control u (V) and slew Δu with its bound ±Δu_max (V), all over the same moving window of
@@ -18,11 +21,12 @@ The entity paths (``ENTITY``) are the recording's contract with this layout.
 
 from __future__ import annotations
 
-__all__ = ["ENTITY", "STATE_COLOURS", "run_blueprint"]
+__all__ = ["ENTITY", "STATE_COLOURS", "ROUND_COLOURS", "run_blueprint"]
 
 #: entity path of each logged quantity (``{a}`` is the axis, ``x`` or ``y``)
 ENTITY = {
     "state": "/scan/state",
+    "round": "/scan/round",
     "plan": "/scan/plan",
     "tip": "/scan/tip",
     "trail": "/scan/trail",
@@ -31,6 +35,7 @@ ENTITY = {
     "reconstruction": "/images/reconstruction",
     "raster": "/images/raster",
     "error": "/images/error",
+    "estimate": "/images/estimate",
     "report": "/report",
     "position": "/stage/{a}/position/position",
     "setpoint": "/stage/{a}/position/setpoint",
@@ -41,6 +46,10 @@ ENTITY = {
     "du_max": "/stage/{a}/du/du_max",
     "-du_max": "/stage/{a}/du/-du_max",
 }
+
+#: colour of adaptive round k (cycled): matplotlib's tab10
+ROUND_COLOURS = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
+                 (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207))
 
 #: colour of each scan state on the state timeline and the tip
 STATE_COLOURS = {
@@ -73,7 +82,7 @@ def _image_view(key, title):
     return rrb.Spatial2DView(origin=ENTITY[key], name=title, background=(0, 0, 0))
 
 
-def run_blueprint(titles, shape, has_raster=True, has_samples=True, window_s=0.15, trail_s=0.03):
+def run_blueprint(titles, shape, has_raster=True, has_samples=True, window_s=0.15, trail_s=0.03, has_rounds=False):
     """The default blueprint of an imaging run's recording.
 
     Parameters
@@ -91,6 +100,9 @@ def run_blueprint(titles, shape, has_raster=True, has_samples=True, window_s=0.1
         Width of the moving ``sim_time`` window of the time series, seconds.
     trail_s : float
         Length of the tip's trail, seconds.
+    has_rounds : bool
+        An adaptive run: a second lane with the round under the scan state, and a panel with
+        the intermediate estimate that chose the current round (title ``estimate``).
 
     Returns
     -------
@@ -109,6 +121,8 @@ def run_blueprint(titles, shape, has_raster=True, has_samples=True, window_s=0.1
     if has_raster:
         images.append(_image_view("raster", titles["raster"]))
     images.append(_image_view("error", titles["error"]))
+    if has_rounds:
+        images.append(_image_view("estimate", titles.get("estimate", "estimate that chose the round")))
     left = rrb.Grid(*images, rrb.TextDocumentView(origin=ENTITY["report"], name="report"), grid_columns=3)
 
     win = _window(window_s)
@@ -128,8 +142,9 @@ def run_blueprint(titles, shape, has_raster=True, has_samples=True, window_s=0.1
             series(a, "du", f"{a}: slew Δu per sample, bound ±Δu_max (V)"),
         ))
     state = rrb.StateTimelineView(
-        origin=ENTITY["state"].rsplit("/", 1)[0], contents=ENTITY["state"],
-        name="scan state (move, engage, prescan, scan, tip-up)",
+        origin=ENTITY["state"].rsplit("/", 1)[0],
+        contents=[ENTITY["state"], ENTITY["round"]] if has_rounds else ENTITY["state"],
+        name="scan state (move, engage, prescan, scan, tip-up)" + (" and adaptive round" if has_rounds else ""),
         time_view=rrb.TimeAxis(view_range=rrb.TimeRange(start=win.range.start, end=win.range.end)))
     right = rrb.Vertical(state, rrb.Horizontal(*axes), row_shares=[1, 9])
     return rrb.Blueprint(

@@ -7,6 +7,8 @@ coordinates, pixel ``(row, col)`` covering ``[col, col + 1] x [row, row + 1]``):
   ``|reconstruction - specimen|`` as depth images in nm, all with one colormap and one
   value range set explicitly (the specimen's heights; the error on the same span from 0);
   the planned path (μ-paths or points, and the moves between them, dimmed); the report;
+* an adaptive run: the planned μ-paths coloured by round; on ``sim_time`` the round (a lane
+  of its own) and, from each round's start, the intermediate estimate that chose it;
 * on ``sim_time``: the scan state at each change; the tip (measured position, labelled
   with the state) and its trail; the measured pixels as increments (each pixel once, at
   the time it was measured, coloured on the images' scale), which the blueprint
@@ -25,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._shared.fileio import atomic_path
-from .rerun_blueprint import ENTITY, STATE_COLOURS, run_blueprint
+from .rerun_blueprint import ENTITY, ROUND_COLOURS, STATE_COLOURS, run_blueprint
 
 __all__ = ["write_recording", "ENTITY", "keep_indices"]
 
@@ -152,6 +154,8 @@ def _titles(extra, lo, hi):
         "reconstruction": "reconstruction" + (f" · {extra['reconstruction']}" if "reconstruction" in extra else ""),
         "raster": "equal-time raster" + (f" · {extra['raster']}" if "raster" in extra else ""),
         "error": f"|recon − specimen| · 0 … {hi - lo:.1f} nm",
+        "estimate": "adaptive: the estimate that chose the current round" + (
+            f" · {extra['estimate']}" if "estimate" in extra else ""),
     }
 
 
@@ -166,8 +170,10 @@ def _record(tmp, specimen_z_m, plan, scan, reconstruction_m, report_md, raster_m
     s = scan.samples
     n_samples = len(s["row"])
     rec = rr.RecordingStream("afmscan", recording_id=recording_id or "afmscan-run")
+    rounds = getattr(plan, "rounds", None)
+    adaptive = rounds is not None and "records" in rounds
     rec.save(tmp, default_blueprint=run_blueprint(_titles(extra, lo, hi), z.shape, raster_m is not None,
-                                                  n_samples > 0, window_s, trail_s))
+                                                  n_samples > 0, window_s, trail_s, has_rounds=adaptive))
 
     # -- the images: one colormap, one value range
     rec.log(ENTITY["specimen"], _depth_nm(z, lo, hi), static=True)
@@ -188,7 +194,13 @@ def _record(tmp, specimen_z_m, plan, scan, reconstruction_m, report_md, raster_m
         rec.log(f"{ENTITY['plan']}/moves", rr.LineStrips2D([path], colors=[(255, 255, 255, 14)], radii=-0.4,
                                                            draw_order=1.0), static=True)
         lines = segs[:, 2] > 1
-        if np.any(lines):
+        if rounds is not None and np.all(lines):             # adaptive: the μ-paths coloured by round
+            rk = np.asarray(rounds["round_of_target"], np.int64)
+            pal = np.array(ROUND_COLOURS, np.uint8)[rk % len(ROUND_COLOURS)]
+            rec.log(f"{ENTITY['plan']}/targets",
+                    rr.LineStrips2D(np.stack([a, b], axis=1), colors=np.column_stack([pal, np.full(len(pal), 140, np.uint8)]),
+                                    radii=0.5, draw_order=2.0), static=True)
+        elif np.any(lines):
             rec.log(f"{ENTITY['plan']}/targets",
                     rr.LineStrips2D(np.stack([a[lines], b[lines]], axis=1), colors=[(255, 255, 255, 45)],
                                     radii=0.5, draw_order=2.0), static=True)
@@ -240,6 +252,22 @@ def _record(tmp, specimen_z_m, plan, scan, reconstruction_m, report_md, raster_m
         values=names, labels=names, colors=[STATE_COLOURS.get(nm, (200, 200, 200)) for nm in names]), static=True)
     rec.send_columns(ENTITY["state"], indexes=[rr.TimeColumn("sim_time", duration=t_all[change])],
                      columns=rr.StateChange.columns(state=[names[c] for c in codes[change]]))
+
+    # -- an adaptive run: the round on a lane of its own, and the estimate that chose each round
+    if adaptive and "round" in traj:
+        rcode = np.asarray(traj["round"], np.int64)
+        n_r = len(rounds["records"])
+        rnames = [f"round {k + 1}" for k in range(n_r)]
+        rec.log(ENTITY["round"], rr.StateConfiguration(
+            values=rnames, labels=rnames, colors=[ROUND_COLOURS[k % len(ROUND_COLOURS)] for k in range(n_r)]),
+            static=True)
+        rchange = np.flatnonzero(np.r_[True, rcode[1:] != rcode[:-1]])
+        rec.send_columns(ENTITY["round"], indexes=[rr.TimeColumn("sim_time", duration=t_all[rchange])],
+                         columns=rr.StateChange.columns(state=[rnames[c] for c in rcode[rchange]]))
+        for rd, est in zip(rounds["records"], rounds.get("estimates") or []):
+            if est is not None:
+                rec.set_time("sim_time", duration=float(rd["t_start_s"]))
+                rec.log(ENTITY["estimate"], _depth_nm(est, lo, hi))
 
     # -- the tip and its trail (measured position, pixel coordinates)
     t = t_all[keep]
