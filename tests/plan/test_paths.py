@@ -113,7 +113,7 @@ def test_target_plans_in_bounds_at_fraction_and_seeded(pattern, fraction):
 
 
 def test_plan_pattern_dispatch():
-    assert PATTERNS == TARGET_PATTERNS + CONTINUOUS_PATTERNS and len(PATTERNS) == 11
+    assert PATTERNS == TARGET_PATTERNS + CONTINUOUS_PATTERNS and len(PATTERNS) == 12
     assert all(is_continuous(p) for p in CONTINUOUS_PATTERNS)
     assert not any(is_continuous(p) for p in TARGET_PATTERNS)
     with pytest.raises(InputError, match="unknown pattern"):

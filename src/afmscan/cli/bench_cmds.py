@@ -7,7 +7,7 @@ import os
 import click
 
 from ._app import bench, print_json
-from .options import frequency, json_option, load_stage, model_option, mpc_config, mpc_options, number_list
+from .options import frequency, json_option, length, load_stage, model_option, mpc_config, mpc_options, number_list
 
 
 @bench.command("control")
@@ -194,3 +194,47 @@ def bench_export_cmd(model_path, horizon, weighting, gamma, j_max, rounds, repea
         ins = r[key].get("instructions_per_call_O2")
         if ins:
             click.echo(f"  instructions per call (-O2, callgrind): FGM {ins['fgm']:.0f}, step {ins['step']:.0f}")
+
+
+@bench.command("adaptive")
+@click.option("--images", multiple=True,
+              help="Height maps: directories or files (repeat or comma-separate); default ../shared/data/afm.")
+@click.option("--maps", default=None, help="Only these map names (comma-separated, e.g. grid,PTO).")
+@click.option("--size", "size_px", type=int, default=512, show_default=True,
+              help="Grid N: native N, or 2x bicubic upsampling of N/2 maps.")
+@click.option("--field", "field_m", default="5um", callback=length, show_default=True,
+              help="Physical width of every field.")
+@click.option("--fractions", default="0.05,0.1,0.15", show_default=True)
+@click.option("--first-round", type=float, default=None, help="Share of the budget in the first round (default 0.4).")
+@click.option("--round-size", type=float, default=None, help="Share of the budget per later round (default 0.15).")
+@click.option("--ablation", is_flag=True, help="Also at 10 %: spread-out only (no data used) and not pipelined.")
+@click.option("--figure-map", default="SBS-PMMA", show_default=True, help="Map of the figure of the rounds.")
+@click.option("--out", "out_dir", default="afmscan-out/bench-adaptive", show_default=True,
+              type=click.Path(file_okay=False), help="Folder for results.json, results.md, rounds.png.")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
+@click.option("--force", is_flag=True, help="Replace an existing --out folder.")
+@json_option
+def bench_adaptive_cmd(images, maps, size_px, field_m, fractions, first_round, round_size, ablation, figure_map,
+                       out_dir, seed, force, as_json):
+    """Adaptive μ-paths against the fixed μ-path plan on the real maps: PSNR, SSIM, time, matching fraction."""
+    from .._shared.errors import InputError
+    from .._shared.fileio import check_output
+    from ..bench.adaptive_bench import bench_adaptive, format_markdown, write_adaptive_outputs
+    from ..bench.recon_bench import default_image_paths, discover_images
+    from ..plan.adaptive import adaptive_config
+
+    paths = [p for spec in images for p in str(spec).split(",") if p.strip()] if images else default_image_paths()
+    if not paths:
+        raise InputError("no images found (../shared/data/afm, samples/): pass --images DIR or FILES")
+    check_output(os.path.abspath(out_dir), overwrite=force, kind="folder", name="--out")
+    result = bench_adaptive(discover_images(paths), size=size_px, size_m=field_m,
+                            fractions=number_list(fractions, float, "--fractions"), seed=seed,
+                            config=adaptive_config(first_round, round_size), ablation=ablation,
+                            figure_map=figure_map, maps=number_list(maps, str, "--maps") if maps else None,
+                            progress=lambda msg: click.echo(f"bench adaptive: {msg}", err=True))
+    written = write_adaptive_outputs(result, out_dir, force)
+    if as_json:
+        print_json({k: v for k, v in result.items() if k != "figure"} | {"written": written})
+        return
+    click.echo(format_markdown(result), nl=False)
+    click.echo(f"wrote {', '.join(written.values())}")

@@ -97,6 +97,9 @@ def _summary(specimen, run, written, out_dir):
         click.echo(f"  {ad['n_rounds']} adaptive rounds ({' + '.join(map(str, ad['counts']))} μ-paths, "
                    f"{'pipelined' if ad['pipelined'] else 'not pipelined'}): computing {ad['compute_cpu_s']:.2f} s CPU, "
                    f"{ad['wait_s']:.2f} s charged as compute")
+        if ad["n_unplaced"]:
+            click.echo(f"  WARNING: {ad['n_unplaced']} of {ad['n_budget']} μ-paths found no free place (the fraction is "
+                       f"near what μ-paths of this length can pack): a smaller --fraction")
     click.echo(f"  reconstruction ({rc['method']}): PSNR {rc['psnr_db']:.2f} dB, SSIM {rc['ssim']:.3f}")
     tr = r.get("tracking") or {}
     if pth and tr.get("rms_m") is not None:

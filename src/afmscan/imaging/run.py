@@ -58,7 +58,7 @@ def _adaptive_report(plan, scan):
     st = scan.stats["adaptive"]
     keep = ("round", "n_targets", "a_priori", "data_rounds", "n_samples_used", "t_start_s", "t_end_s",
             "compute_s", "wait_s", "travel_m")
-    return {**{k: st[k] for k in ("n_rounds", "counts", "pipelined", "compute_cpu_s", "wait_s",
+    return {**{k: st[k] for k in ("n_rounds", "counts", "pipelined", "n_budget", "n_unplaced", "compute_cpu_s", "wait_s",
                                   "overlap_margin_min_s", "estimate", "config")},
             "rounds": [{k: r[k] for k in keep} for r in plan.rounds["records"]]}
 

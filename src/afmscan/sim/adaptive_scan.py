@@ -88,6 +88,38 @@ def target_time_s(timing, length_px, pixel_m, width_m, Ts_s):
     return (round(timing.engage_s / Ts_s) + timing.prescan_samples + n_scan + round(timing.tipup_s / Ts_s)) * Ts_s
 
 
+_MOVES = {}
+
+
+def _move_table(controller, truth, timing):
+    """:func:`afmscan.sim.predict.move_time_table` of this stage, computed once per controller, plant and timing."""
+    from .predict import move_time_table
+
+    key = (id(controller), id(truth), repr(timing))
+    hit = _MOVES.get(key)
+    if hit is None or hit[0] is not controller or hit[1] is not truth:
+        if len(_MOVES) >= 8:
+            _MOVES.clear()
+        hit = _MOVES[key] = (controller, truth, move_time_table(controller, truth, timing))
+    return hit[2]
+
+
+_WARM = set()
+
+
+def _warm_up(cfg):
+    """Load the estimator's compiled kernels once per process, before the scan (untimed: start-up of
+    the instrument's software, not a cost of each round)."""
+    key = (cfg.estimate_method, cfg.estimate_downsample)
+    if key in _WARM:
+        return
+    g = np.linspace(0.0, 1.0, 64)
+    zz = np.add.outer(g, g ** 2)
+    r, c = np.nonzero(np.random.default_rng(0).random((64, 64)) < 0.2)
+    fast_estimate(zz[r, c], r, c, (64, 64), cfg.estimate_method, cfg.estimate_downsample, cfg.estimate_tol)
+    _WARM.add(key)
+
+
 class _Budget:
     """The nominal plan's facts :func:`afmscan.sim.sim_budget.scan_sample_counts` needs."""
 
@@ -153,7 +185,6 @@ def simulate_adaptive_scan(specimen_z_m, size_m, controller, truth, timing=None,
     model = controller.model
     Ts = model.Ts_s
     check_reach(model, size_m)
-    from .predict import move_time_table
     from .sim_budget import check_line_rate, check_scan_budget, scan_sample_counts
 
     check_line_rate(tm.line_rate_Hz, w, Ts)
@@ -165,7 +196,7 @@ def simulate_adaptive_scan(specimen_z_m, size_m, controller, truth, timing=None,
     counts = round_schedule(n_total, cfg.first_round, cfg.round_size, cfg.pipelined)
     dy, dx = size_m[1] / h, size_m[0] / w
     t_target = target_time_s(tm, L, dx, size_m[0], Ts)
-    move_table = move_time_table(controller, truth, tm)
+    move_table = _move_table(controller, truth, tm)
     speed = tm.scan_speed_m_per_s(size_m[0])
     n_est = n_total * (300 + int(round(tm.engage_s / Ts)) + int(tm.prescan_samples) + int(round(tm.tipup_s / Ts))) \
         + int(n_total * (L - 1) * dx / speed / Ts)
@@ -176,6 +207,7 @@ def simulate_adaptive_scan(specimen_z_m, size_m, controller, truth, timing=None,
         from tqdm import tqdm
         bar = tqdm(total=n_total, desc="adaptive scan", unit="target", leave=False, file=None)
 
+    _warm_up(cfg)
     measured = np.zeros((h, w), bool)
     flat = np.ones((h, w))
     origin_m = scanner.centre.copy()
@@ -244,6 +276,7 @@ def simulate_adaptive_scan(specimen_z_m, size_m, controller, truth, timing=None,
                for r in records if not r["a_priori"] and cfg.pipelined]
     stats["adaptive"] = {
         "n_rounds": len(records), "counts": counts, "pipelined": cfg.pipelined,
+        "n_budget": n_total, "n_unplaced": n_total - int(len(segs)),
         "compute_cpu_s": cpu_total, "wait_s": wait_total,
         "compute_per_round_s": [r["compute_s"] for r in records if not r["a_priori"]],
         "overlap_margin_min_s": float(min(margins)) if margins else None,
@@ -251,10 +284,11 @@ def simulate_adaptive_scan(specimen_z_m, size_m, controller, truth, timing=None,
         "config": asdict(cfg),
     }
     travel_total = float(sum(r["travel_m"] for r in records))
+    counts_done = [r["n_targets"] for r in records]
     name = "per round: " + "/".join(sorted({r["ordering"] for r in records}))
     plan = ScanPlan((h, w), size_m, "adaptive", float(fraction), segs, measured, name, travel_total,
                     {name: travel_total}, seed,
-                    {"round_of_target": round_of_target, "counts": counts, "config": asdict(cfg),
+                    {"round_of_target": round_of_target, "counts": counts_done, "config": asdict(cfg),
                      "known_rounds": 1 + cfg.lag, "records": records, "estimates": estimates})
     result = replace(res, samples=samples, trajectory=traj, times_s=times, stats=stats)
     return plan, result
