@@ -278,8 +278,12 @@ CASES = [
                                       "--shape", "8x8", "--out", str(t / "r.npy")], "NaN"),
     ("unknown export target", lambda t: ["export", "--target", "vhdl", "--out", str(t / "e")], "target"),
     ("export into an existing folder", lambda t: (t / "e").mkdir() or ["export", "--out", str(t / "e")], "--force"),
-    ("fixed-point word too small for the tables", lambda t: ["export", "--out", str(t / "e"), "--fixed", "Q2.10"],
+    # the default's tables (kappa 16.6) fit down to 6 bits: Q2.2's 5 bits cannot hold the scaled state
+    ("fixed-point word too small for the tables", lambda t: ["export", "--out", str(t / "e"), "--fixed", "Q2.2"],
      "too small"),
+    # at kappa 5 900 a 12-bit I - H/L is no longer positive definite (mu/L below its rounding)
+    ("fixed-point word too small for the Hessian", lambda t: ["export", "--out", str(t / "e"), "--tuning",
+                                                               "paper-contrast", "--fixed", "Q2.10"], "positive definite"),
     ("fixed-point word over 32 bits", lambda t: ["export", "--out", str(t / "e"), "--fixed", "Q3.40"], "32"),
     ("malformed Q-format", lambda t: ["export", "--out", str(t / "e"), "--fixed", "3.28"], "Qm.n"),
     ("FRF file without the channel", lambda t: ["identify", str(_write(t, "f.json", b'{"freqs_Hz": [1, 2]}'))],
@@ -492,8 +496,8 @@ def test_links_in_a_tune_out_folder_are_not_followed(tmp_path):
     for ext in ("md", "csv", "json"):
         for tmpname in (f"tune-output.{ext}.part", f".tune-output.{ext}.part", f"tune-output.{ext}.tmp"):
             (out / tmpname).symlink_to(v)
-    r = CliRunner().invoke(main, ["tune", "--horizons", "12", "--weights", "1", "--duration", "5ms", "--scheduler",
-                                  "synchronous", "--no-cache", "--quiet", "--out", str(out)])
+    r = CliRunner().invoke(main, ["tune", "--weighting", "output", "--horizons", "12", "--weights", "1", "--duration",
+                                  "5ms", "--scheduler", "synchronous", "--no-cache", "--quiet", "--out", str(out)])
     assert r.exit_code == 0, r.output
     assert v.read_text() == "precious"
     assert all((out / f"tune-output.{ext}").is_file() for ext in ("md", "csv", "json"))

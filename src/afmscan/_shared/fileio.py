@@ -20,13 +20,49 @@ import contextlib
 import errno
 import os
 import shutil
+import signal
 import tempfile
+import threading
 from pathlib import Path
 
 from .errors import InputError
 
 __all__ = ["OutputExistsError", "OutputFolderError", "check_output", "atomic_open", "atomic_path", "atomic_dir",
            "write_bytes", "write_text"]
+
+
+@contextlib.contextmanager
+def _signals_deferred():
+    """Hold SIGINT and SIGTERM back while a temporary is created and its name bound.
+
+    The CLI turns both into exceptions; one landing after ``mkdtemp``/``mkstemp`` made the
+    temporary but before the caller holds its name would leak it (seen under load: SIGTERM
+    sent the moment the folder appeared). Python runs signal handlers in the main thread
+    whatever thread the kernel delivered the signal to, so for the few statements of the
+    block the handlers are swapped for one that only notes the signal; the original handlers
+    are put back and the noted signals raised again when the block ends, by which time the
+    caller's clean-up knows the name. (Blocking the signal with ``pthread_sigmask`` would not
+    do: it holds it back for this thread only, and another thread, e.g. a progress bar's,
+    takes it.) A no-op off the main thread.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    noted = []
+    old = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        handler = signal.getsignal(sig)
+        if handler is None or handler == signal.SIG_IGN:      # not set from Python, or ignored
+            continue
+        old[sig] = handler
+        signal.signal(sig, lambda signum, frame: noted.append(signum))
+    try:
+        yield
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+        for sig in noted:
+            signal.raise_signal(sig)
 
 
 class OutputExistsError(InputError, FileExistsError):
@@ -143,8 +179,10 @@ def atomic_open(path, mode="wb", *, overwrite=False, encoding=None, newline=None
         raise ValueError(f"atomic_open writes with mode 'w' or 'wb', not {mode!r}")
     p = check_output(path, overwrite=overwrite)
     parent = p.parent if str(p.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=parent)
+    tmp = None
     try:
+        with _signals_deferred():
+            fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=parent)
         kw = {} if mode == "wb" else {"encoding": encoding or "utf-8", "newline": newline}
         with os.fdopen(fd, mode, **kw) as fh:
             yield fh
@@ -154,8 +192,9 @@ def atomic_open(path, mode="wb", *, overwrite=False, encoding=None, newline=None
         _publish_file(tmp, p, overwrite)
         _fsync_dir(parent)
     except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
+        if tmp is not None:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
         raise
 
 
@@ -169,9 +208,11 @@ def atomic_path(path, *, overwrite=False):
     """
     p = check_output(path, overwrite=overwrite)
     parent = p.parent if str(p.parent) else Path(".")
-    tmpdir = tempfile.mkdtemp(prefix=f".{p.name}.", suffix=".tmp", dir=parent)
-    tmp = os.path.join(tmpdir, p.name)
+    tmpdir = None
     try:
+        with _signals_deferred():
+            tmpdir = tempfile.mkdtemp(prefix=f".{p.name}.", suffix=".tmp", dir=parent)
+        tmp = os.path.join(tmpdir, p.name)
         yield tmp
         if not os.path.isfile(tmp) or os.path.islink(tmp):
             raise OSError(errno.ENOENT, "the writer produced no file", tmp)
@@ -181,7 +222,8 @@ def atomic_path(path, *, overwrite=False):
         _publish_file(tmp, p, overwrite)
         _fsync_dir(parent)
     finally:
-        shutil.rmtree(tmpdir, ignore_errors=True)
+        if tmpdir is not None:
+            shutil.rmtree(tmpdir, ignore_errors=True)
 
 
 @contextlib.contextmanager
@@ -200,8 +242,10 @@ def atomic_dir(path, *, overwrite=False):
     """
     p = check_output(path, overwrite=overwrite, kind="folder")
     p = Path(os.path.abspath(p))
-    tmp = tempfile.mkdtemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
+    tmp = None
     try:
+        with _signals_deferred():
+            tmp = tempfile.mkdtemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
         os.chmod(tmp, 0o777 & ~_umask())
         yield tmp
         for root, _, files in os.walk(tmp):
@@ -228,7 +272,8 @@ def atomic_dir(path, *, overwrite=False):
                 raise
         _fsync_dir(p.parent)
     except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
         raise
 
 

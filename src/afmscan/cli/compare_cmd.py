@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from ._app import main, print_json
-from .options import adaptive_config, adaptive_options, length, load_stage, model_option, shape
+from .options import adaptive_config, adaptive_options, length, load_stage, model_option, mpc_config, mpc_options, shape
 
 
 @main.command("compare", short_help="Every pattern x fraction x speed on one specimen: quality against time.")
@@ -22,6 +22,7 @@ from .options import adaptive_config, adaptive_options, length, load_stage, mode
               help="Image width where the file has no physical size (PNG/TIFF/NPY; default 5um).")
 @click.option("--z-range", default=None, callback=length, help="Height range of an 8/16-bit PNG/TIFF (default 100nm).")
 @click.option("--controller", type=click.Choice(["mpc", "linear"]), default="mpc", show_default=True)
+@mpc_options
 @click.option("--recon", default=None, help="Reconstruction method (default: the library's).")
 @click.option("--level", "levelling", type=click.Choice(["plane", "plane+rows", "none"]), default="plane",
               show_default=True)
@@ -38,8 +39,9 @@ from .options import adaptive_config, adaptive_options, length, load_stage, mode
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @click.option("--force", is_flag=True, help="Replace an existing output folder.")
 @click.option("--json", "as_json", is_flag=True, help="Print the table as JSON.")
-def compare_cmd(specimen, patterns, fractions, first_round, round_size, no_pipeline, line_rates, grid, size, z_range, controller, recon, levelling, seed,
-                model_path, out_dir, scheduler, workers, cache_dir, no_cache, quiet, force, as_json):
+def compare_cmd(specimen, patterns, fractions, first_round, round_size, no_pipeline, line_rates, grid, size, z_range,
+                controller, tuning, horizon, weighting, gamma, j_max, recon, levelling, seed, model_path, out_dir,
+                scheduler, workers, cache_dir, no_cache, quiet, force, as_json):
     """Plan, scan on the stage and reconstruct SPECIMEN with every pattern x fraction x line rate;
     tabulate quality against time beside the raster that takes the same time."""
     from .. import units
@@ -53,12 +55,14 @@ def compare_cmd(specimen, patterns, fractions, first_round, round_size, no_pipel
     frs = number_list(fractions, float, "--fractions") if fractions else DEFAULT_FRACTIONS
     lrs = number_list(line_rates, units.parse_frequency, "--line-rates") if line_rates else DEFAULT_LINE_RATES_HZ
     adaptive = adaptive_config(first_round, round_size, no_pipeline)
+    mpc = mpc_config(tuning, horizon, weighting, gamma, j_max)
     out_dir = check_compare_outputs(out_dir, force)
     spec = read_specimen(specimen, size_m=size, z_range_m=z_range)
     runner = SweepRunner(cache_dir, scheduler, n_workers=workers, progress=not (quiet or as_json),
                          use_cache=not no_cache)
     res = compare_patterns(spec, pats, frs, lrs, grid, controller, recon, seed, load_stage(model_path),
-                           levelling=levelling, runner=runner, progress=not (quiet or as_json), adaptive=adaptive)
+                           mpc=mpc, levelling=levelling, runner=runner, progress=not (quiet or as_json),
+                           adaptive=adaptive)
     files = write_compare_outputs(res, out_dir, force)
     if as_json:
         print_json({"specimen": res.specimen, "rows": res.rows, "summary": res.summary, "files": files})

@@ -8,7 +8,7 @@ import click
 
 from ._app import main, print_json
 from .options import (PATTERN_CHOICES, adaptive_config, adaptive_options, frequency, length, load_stage,
-                      model_option, shape, time)
+                      model_option, mpc_config, mpc_options, shape, time)
 
 
 @main.command("image")
@@ -27,6 +27,7 @@ from .options import (PATTERN_CHOICES, adaptive_config, adaptive_options, freque
               help="Share of the grid's pixels the pattern visits.")
 @adaptive_options
 @click.option("--controller", type=click.Choice(["mpc", "linear"]), default="mpc", show_default=True)
+@mpc_options
 @click.option("--recon", default=None, help="Reconstruction method (default: the library's; see "
                                              "'afmscan reconstruct --help').")
 @click.option("--line-rate", default="1Hz", callback=frequency, show_default=True,
@@ -55,9 +56,10 @@ from .options import (PATTERN_CHOICES, adaptive_config, adaptive_options, freque
 @click.option("--force", is_flag=True, help="Replace an existing output folder.")
 @click.option("--progress/--no-progress", default=True, show_default=True)
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
-def image_cmd(specimen, size, z_range, channel, pattern, fraction, first_round, round_size, no_pipeline, controller, recon, line_rate, frame_time, grid,
-              levelling, seed, model_path, out_dir, rrd_path, no_rrd, spawn, view, view_port, no_browser, no_raster,
-              force, progress, as_json):
+def image_cmd(specimen, size, z_range, channel, pattern, fraction, first_round, round_size, no_pipeline, controller,
+              tuning, horizon, weighting, gamma, j_max, recon, line_rate, frame_time, grid, levelling, seed,
+              model_path, out_dir, rrd_path, no_rrd, spawn, view, view_port, no_browser, no_raster, force, progress,
+              as_json):
     """Image SPECIMEN by sub-sampling on the simulated stage: plan, scan, reconstruct, compare."""
     from ..imaging import image_file
 
@@ -66,7 +68,8 @@ def image_cmd(specimen, size, z_range, channel, pattern, fraction, first_round, 
         controller=controller, recon=recon, line_rate_Hz=line_rate, frame_time_s=frame_time, seed=seed, shape=grid,
         model=load_stage(model_path), equal_time_raster=not no_raster, levelling=levelling, rrd=not no_rrd,
         rrd_path=rrd_path, force=force, spawn=spawn, progress=progress and not as_json, view=view,
-        view_port=view_port, adaptive=adaptive_config(first_round, round_size, no_pipeline))
+        view_port=view_port, mpc=mpc_config(tuning, horizon, weighting, gamma, j_max),
+        adaptive=adaptive_config(first_round, round_size, no_pipeline))
     if as_json:
         print_json({**run.report, "out_dir": out_dir})
     else:

@@ -185,14 +185,15 @@ def simulate_adaptive_scan(specimen_z_m, size_m, controller, truth, timing=None,
     model = controller.model
     Ts = model.Ts_s
     check_reach(model, size_m)
-    from .sim_budget import check_line_rate, check_scan_budget, scan_sample_counts
+    from .sim_budget import check_line_rate, check_scan_budget, scan_sample_counts, seconds_per_sample
 
     check_line_rate(tm.line_rate_Hz, w, Ts)
     n_total = adaptive_budget((h, w), fraction, L)
     nominal = _Budget((h, w), size_m, n_total, L)
     n_all, n_long = scan_sample_counts(nominal, tm, Ts)
     check_scan_budget(n_all, n_long, f"an adaptive scan of {n_total} μ-paths at --line-rate {tm.line_rate_Hz:g} Hz "
-                                     f"({n_all * Ts:.3g} s simulated)")
+                                     f"({n_all * Ts:.3g} s simulated)",
+                      seconds_per_sample(controller.config if kind == "mpc" else None))
     counts = round_schedule(n_total, cfg.first_round, cfg.round_size, cfg.pipelined)
     dy, dx = size_m[1] / h, size_m[0] / w
     t_target = target_time_s(tm, L, dx, size_m[0], Ts)

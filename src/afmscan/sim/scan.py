@@ -403,12 +403,13 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
     Ts = model.Ts_s
     dx = plan.pixel_size_m[1]
     check_reach(model, plan.size_m)
-    from .sim_budget import check_line_rate, check_scan_budget, scan_sample_counts
+    from .sim_budget import check_line_rate, check_scan_budget, scan_sample_counts, seconds_per_sample
 
     check_line_rate(tm.line_rate_Hz, plan.shape[1], Ts)
     n_all, n_long = scan_sample_counts(plan, tm, Ts)
     check_scan_budget(n_all, n_long, f"a {plan.pattern} scan of {plan.n_targets} targets at --line-rate "
-                                     f"{tm.line_rate_Hz:g} Hz ({n_all * Ts:.3g} s simulated)")
+                                     f"{tm.line_rate_Hz:g} Hz ({n_all * Ts:.3g} s simulated)",
+                      seconds_per_sample(controller.config if kind == "mpc" else None))
     n_engage = int(round(tm.engage_s / Ts))
     n_tipup = int(round(tm.tipup_s / Ts))
     speed = tm.scan_speed_m_per_s(plan.size_m[0])

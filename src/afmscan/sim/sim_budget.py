@@ -14,7 +14,7 @@ from .._shared.budget import check_budget
 from .._shared.errors import InputError
 
 __all__ = ["check_samples", "check_scan_budget", "check_line_rate", "max_line_rate_Hz", "BYTES_PER_SAMPLE", "BYTES_PER_SAMPLE_QP_LOG",
-           "SECONDS_PER_SAMPLE"]
+           "SECONDS_PER_SAMPLE", "FGM_SECONDS_PER_MAC", "seconds_per_sample"]
 
 #: bytes of logs per simulated sample (measured 430)
 BYTES_PER_SAMPLE = 600
@@ -22,13 +22,29 @@ BYTES_PER_SAMPLE = 600
 BYTES_PER_SAMPLE_QP_LOG = 1500
 #: seconds per simulated sample (measured 5-7 us for steps, 2 us in the scan kernel)
 SECONDS_PER_SAMPLE = 1e-5
+#: seconds per FGM multiply-add and axis, ``J_max (N^2 + 8 N)`` of them per sample (measured with
+#: step_response: 0.4 ns per J N^2 at N = 12-24, 1.3 ns at N = 4 with the per-iteration work;
+#: J = 1715 at N = 12, the "paper-contrast" tuning, costs 200 us per sample)
+FGM_SECONDS_PER_MAC = 5e-10
 
 
-def check_samples(duration_s, Ts_s, name="--duration", passes=1, bytes_per_sample=BYTES_PER_SAMPLE):
+def seconds_per_sample(config=None, n_axes=2):
+    """Budgeted seconds per simulated sample of a closed loop with this MPC tuning (an
+    :class:`~afmscan.control.MPCConfig` or anything with ``horizon`` and ``J_max``):
+    :data:`SECONDS_PER_SAMPLE` plus the FGM's iterations, which dominate at large ``J_max``."""
+    if config is None:
+        return SECONDS_PER_SAMPLE
+    N, J = float(config.horizon), float(config.J_max)
+    return SECONDS_PER_SAMPLE + n_axes * J * (N * N + 8.0 * N) * FGM_SECONDS_PER_MAC
+
+
+def check_samples(duration_s, Ts_s, name="--duration", passes=1, bytes_per_sample=BYTES_PER_SAMPLE,
+                  sample_seconds=SECONDS_PER_SAMPLE):
     """Refuse a simulation of ``duration_s`` at ``Ts_s`` (``passes`` times) over the budget.
 
-    ``name`` is the option (or argument) that set the duration. Returns the number of samples
-    of one pass.
+    ``name`` is the option (or argument) that set the duration; ``sample_seconds`` the cost of
+    one sample (:func:`seconds_per_sample` of the tuning). Returns the number of samples of one
+    pass.
     """
     try:
         d = float(duration_s)
@@ -37,15 +53,15 @@ def check_samples(duration_s, Ts_s, name="--duration", passes=1, bytes_per_sampl
     if not (math.isfinite(d) and d > 0):
         raise InputError(f"{name} must be positive and finite, got {d:g} s")
     n = d / float(Ts_s)
-    check_budget(n * bytes_per_sample, n * passes * SECONDS_PER_SAMPLE,
+    check_budget(n * bytes_per_sample, n * passes * float(sample_seconds),
                  f"{name} {d:g} s ({n:.3g} samples of {float(Ts_s) * 1e6:g} us"
                  + (f", {passes} runs" if passes > 1 else "") + ")")
     return int(round(n))
 
 
-def check_scan_budget(n_samples_total, n_samples_longest, what):
+def check_scan_budget(n_samples_total, n_samples_longest, what, sample_seconds=SECONDS_PER_SAMPLE):
     """Refuse a scan whose simulated samples (all, and in its longest segment) are over the budget."""
-    check_budget(float(n_samples_longest) * BYTES_PER_SAMPLE, float(n_samples_total) * SECONDS_PER_SAMPLE, what)
+    check_budget(float(n_samples_longest) * BYTES_PER_SAMPLE, float(n_samples_total) * float(sample_seconds), what)
 
 
 #: Most pixels the tip may cross per sample (a raster trace then still has half a sample per pixel).

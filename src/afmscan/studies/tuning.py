@@ -31,12 +31,16 @@ import numpy as np
 from .._shared.errors import InputError
 from ..control.mpc import WEIGHTINGS, MPCConfig, axis_weights, design_controller_with_weights
 
-__all__ = ["DEFAULT_GAMMAS", "axis_state_weights", "simulate_exact", "tune_case", "tune_cases", "tune_table",
+__all__ = ["DEFAULT_GAMMAS", "DEFAULT_HORIZONS", "axis_state_weights", "simulate_exact", "tune_case", "tune_cases", "tune_table",
            "inverse_design", "run_tune",
            "model_fingerprint", "summarize_table"]
 
-DEFAULT_GAMMAS = {"output": (0.03, 0.1, 0.3, 1.0, 3.0, 10.0),
-                  "inverse-optimal": (1.0, 100.0, 1000.0, 2500.0, 5000.0, 10000.0)}
+#: The gamma grid of ``afmscan tune`` per weighting; the inverse-optimal grid holds the default
+#: tuning's 1500 and the 30 of the "paper-contrast" tuning (control.mpc.TUNINGS).
+DEFAULT_GAMMAS = {"output": (0.03, 0.06, 0.1, 0.3, 1.0, 3.0, 10.0),
+                  "inverse-optimal": (1.0, 30.0, 100.0, 1000.0, 1500.0, 2500.0, 5000.0, 10000.0)}
+#: The horizons of ``afmscan tune``: the default tuning's 4, and the paper's 12 to 24.
+DEFAULT_HORIZONS = (4, 8, 12, 24)
 
 
 def axis_state_weights(model, weighting="output", gamma=1.0, inverse=None, input_state_weight=0.0):
@@ -158,7 +162,9 @@ def tune_case(model, truth, params, Q_axes=None):
     dict
         ``N``, ``gamma``, ``weighting``, ``kappa`` (MIMO Hessian), ``kappa_axes``,
         ``kappa_preconditioned``, ``settle_time_s`` {axis: s or None} with the exact QP,
-        ``settled``, ``stable``, ``overshoot``, ``fgm`` (the same at J_max), ``status``.
+        ``settled``, ``stable``, ``overshoot``, ``fgm`` (the same at J_max, with the solution
+        error and cost gap of the FGM's QPs against DAQP, :mod:`afmscan.studies.qp_accuracy`,
+        and ``converged``: p99 error <= 1e-2 and p99 cost gap <= 1e-3), ``status``.
     """
     from ..sim.step import step_response, step_setpoints
     from .fgm_bounds import precondition
@@ -206,8 +212,16 @@ def tune_case(model, truth, params, Q_axes=None):
     else:
         raise InputError(f"unknown reference solver {reference!r}; use 'daqp' or 'fgm'")
     row.update(_report(exact, ctrl, amp, axes))
-    fg = step_response(ctrl, truth, amp, axes, dur, seed=seed)
+    fg = step_response(ctrl, truth, amp, axes, dur, seed=seed, log_qp=True)
     row["fgm"] = _report(fg, ctrl, amp, axes)
+    # Section V's rule: do J_max iterations solve the QPs this loop poses?
+    from .qp_accuracy import qp_accuracy
+
+    acc, _ = qp_accuracy(ctrl, fg)
+    row["fgm"]["qp_error"] = acc["error"]
+    row["fgm"]["qp_cost_gap"] = acc["cost_gap"]
+    row["fgm"]["qp_n_active"] = acc["n_active"]
+    row["fgm"]["converged"] = bool(acc["error"]["p99"] <= 1e-2 and acc["cost_gap"]["p99"] <= 1e-3)
     row["status"] = "ok" if all(row["settled"].values()) else "not settled"
     return row
 
@@ -266,7 +280,7 @@ def tune_table(model, truth, horizons, gammas, weighting="output", inverse=None,
     if runner is None:
         rows = [fn(c) for c in cases]
     else:
-        rows = runner(fn, cases, key_extra={"model": fp, "kind": "tune-case", "version": 2})
+        rows = runner(fn, cases, key_extra={"model": fp, "kind": "tune-case", "version": 3})
     return {"weighting": weighting, "model_fingerprint": fp, "rows": rows, "summary": summarize_table(rows)}
 
 
@@ -311,15 +325,15 @@ def inverse_design(model, weighting, zeta=0.7, freq_scale=1.5):
     return require_feasible(inverse_optimal_design(model, PoleTargets(zeta=zeta, freq_scale=freq_scale)))
 
 
-def run_tune(model, horizons, gammas=None, weighting="output", zeta=0.7, freq_scale=1.5, input_state_weight=0.0,
-             runner=None, **kw):
+def run_tune(model, horizons=None, gammas=None, weighting="inverse-optimal", zeta=0.7, freq_scale=1.5,
+             input_state_weight=0.0, runner=None, **kw):
     """``afmscan tune``: Table I for a weighting, with its inverse-optimal design summarised.
 
     Parameters
     ----------
     model : StageModel
     horizons, gammas : sequences
-        ``gammas`` default :data:`DEFAULT_GAMMAS` of the weighting.
+        Default :data:`DEFAULT_HORIZONS` and :data:`DEFAULT_GAMMAS` of the weighting.
     zeta, freq_scale : float
         Pole targets of the inverse-optimal design (:class:`~afmscan.control.inverse_optimal.PoleTargets`).
     input_state_weight : "R" or float
@@ -334,13 +348,18 @@ def run_tune(model, horizons, gammas=None, weighting="output", zeta=0.7, freq_sc
     """
     from ..stage.truth import truth_plant
 
+    if weighting not in WEIGHTINGS:
+        raise InputError(f"unknown weighting {weighting!r}; use one of {', '.join(WEIGHTINGS)}")
     from ..control.controller_budget import check_controller_budget
-    from ..sim.sim_budget import check_samples
+    from ..sim.sim_budget import check_samples, seconds_per_sample
 
+    horizons = list(DEFAULT_HORIZONS) if horizons is None else list(horizons)
     gammas = list(DEFAULT_GAMMAS[weighting]) if gammas is None else list(gammas)
     for n in horizons:                   # every option that sizes the work, before any case runs
         check_controller_budget(model, n)
-    check_samples(kw.get("duration_s", 0.03), model.Ts_s, "--duration", passes=2 * len(horizons) * len(gammas))
+    worst = MPCConfig(horizon=max(int(n) for n in horizons), J_max=int(kw.get("J_max", 20)))
+    check_samples(kw.get("duration_s", 0.03), model.Ts_s, "--duration", passes=2 * len(horizons) * len(gammas),
+                  sample_seconds=seconds_per_sample(worst))
     truth = truth_plant(model)
     inv = inverse_design(model, weighting, zeta, freq_scale)
     res = tune_table(model, truth, horizons, gammas, weighting, inv, runner,
