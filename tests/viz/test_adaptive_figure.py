@@ -19,3 +19,20 @@ def test_plot_rounds_writes_a_figure_once(tmp_path):
     assert out == str(path) and path.stat().st_size > 10_000
     with pytest.raises(FileExistsError):
         plot_rounds(str(path), z, segs, rk, recs, est, z)
+
+
+def test_plot_rounds_palette_is_smaller_and_indexed(tmp_path):
+    from PIL import Image
+
+    rng = np.random.default_rng(1)
+    z = rng.standard_normal((64, 64)) * 1e-9
+    segs = np.array([[3, 0, 8], [10, 5, 8], [20, 20, 8]])
+    rk = np.array([0, 1, 1])
+    recs = [{"a_priori": True, "data_rounds": 0, "n_targets": 1, "n_samples_used": 0},
+            {"a_priori": False, "data_rounds": 1, "n_targets": 2, "n_samples_used": 8}]
+    full = plot_rounds(str(tmp_path / "full.png"), z, segs, rk, recs, [None, z], z)
+    small = plot_rounds(str(tmp_path / "small.png"), z, segs, rk, recs, [None, z], z, colours=32)
+    im = Image.open(small)
+    assert im.mode == "P" and len(im.getcolors()) <= 32
+    assert im.size == Image.open(full).size
+    assert (tmp_path / "small.png").stat().st_size < (tmp_path / "full.png").stat().st_size

@@ -346,8 +346,9 @@ def format_markdown(result):
     return "\n".join(lines) + "\n"
 
 
-def write_adaptive_outputs(result, out_dir, force=False):
-    """Write ``results.json``, ``results.md`` and the figure of the rounds into ``out_dir``, whole or not at all."""
+def write_adaptive_outputs(result, out_dir, force=False, figure_dpi=110, figure_colours=None):
+    """Write ``results.json``, ``results.md`` and the figure of the rounds into ``out_dir``, whole or not at all
+    (``figure_dpi``, ``figure_colours``: :func:`afmscan.viz.adaptive_figure.plot_rounds`)."""
     import json
     import os
 
@@ -362,11 +363,12 @@ def write_adaptive_outputs(result, out_dir, force=False):
         write_text(os.path.join(tmp, "results.json"), json.dumps(data, indent=2, default=json_default, allow_nan=False))
         write_text(os.path.join(tmp, "results.md"), format_markdown(result))
         if result.get("figure") is not None:
-            figure_from_result(result["figure"], os.path.join(tmp, "rounds.png"))
+            figure_from_result(result["figure"], os.path.join(tmp, "rounds.png"), dpi=figure_dpi,
+                               colours=figure_colours)
     return {f: os.path.join(out_dir, f) for f in ADAPTIVE_FILES if os.path.exists(os.path.join(out_dir, f))}
 
 
-def figure_from_result(fig, path, overwrite=False):
+def figure_from_result(fig, path, overwrite=False, dpi=110, colours=None):
     """The figure of the rounds (:func:`afmscan.viz.adaptive_figure.plot_rounds`) from a kept 10 % case."""
     from ..viz.adaptive_figure import plot_rounds
 
@@ -376,4 +378,5 @@ def figure_from_result(fig, path, overwrite=False):
                        plan.rounds["estimates"], a["image"], f["image"], f["plan"].segments,
                        {"adaptive": (a["psnr_db"], a["ssim"], a["time_s"]),
                         "fixed": (f["psnr_db"], f["ssim"], f["time_s"])},
-                       title=f"{fig['name']}: adaptive μ-paths at {a['fraction']:.0%}", overwrite=overwrite)
+                       title=f"{fig['name']}: adaptive μ-paths at {a['fraction']:.0%}", overwrite=overwrite,
+                       dpi=dpi, colours=colours)

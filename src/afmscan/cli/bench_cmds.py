@@ -233,13 +233,17 @@ def bench_export_cmd(model_path, tuning, horizon, weighting, gamma, j_max, round
 @click.option("--round-size", type=float, default=None, help="Share of the budget per later round (default 0.15).")
 @click.option("--ablation", is_flag=True, help="Also at 10 %: spread-out only (no data used) and not pipelined.")
 @click.option("--figure-map", default="SBS-PMMA", show_default=True, help="Map of the figure of the rounds.")
+@click.option("--figure-dpi", type=click.FloatRange(min=30, max=300), default=110, show_default=True,
+              help="Resolution of rounds.png.")
+@click.option("--figure-colours", type=click.IntRange(min=2, max=256), default=None,
+              help="Quantise rounds.png to this many colours (a smaller file, e.g. for docs/).")
 @click.option("--out", "out_dir", default="afmscan-out/bench-adaptive", show_default=True,
               type=click.Path(file_okay=False), help="Folder for results.json, results.md, rounds.png.")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
 @click.option("--force", is_flag=True, help="Replace an existing --out folder.")
 @json_option
 def bench_adaptive_cmd(images, maps, size_px, field_m, fractions, first_round, round_size, ablation, figure_map,
-                       out_dir, seed, force, as_json):
+                       figure_dpi, figure_colours, out_dir, seed, force, as_json):
     """Adaptive μ-paths against the fixed μ-path plan on the real maps: PSNR, SSIM, time, matching fraction."""
     from .._shared.errors import InputError
     from .._shared.fileio import check_output
@@ -256,7 +260,7 @@ def bench_adaptive_cmd(images, maps, size_px, field_m, fractions, first_round, r
                             config=adaptive_config(first_round, round_size), ablation=ablation,
                             figure_map=figure_map, maps=number_list(maps, str, "--maps") if maps else None,
                             progress=lambda msg: click.echo(f"bench adaptive: {msg}", err=True))
-    written = write_adaptive_outputs(result, out_dir, force)
+    written = write_adaptive_outputs(result, out_dir, force, figure_dpi, figure_colours)
     if as_json:
         print_json({k: v for k, v in result.items() if k != "figure"} | {"written": written})
         return

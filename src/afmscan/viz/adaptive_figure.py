@@ -29,7 +29,8 @@ def _paths(ax, segs, colour, lw=0.9, alpha=1.0):
 
 
 def plot_rounds(path, specimen_z_m, segments, round_of_target, records, estimates, adaptive_image_m,
-                fixed_image_m=None, fixed_segments=None, scores=None, title=None, overwrite=False):
+                fixed_image_m=None, fixed_segments=None, scores=None, title=None, overwrite=False, dpi=110,
+                colours=None):
     """Draw the rounds of an adaptive scan (module docstring) and save the figure atomically.
 
     Parameters
@@ -54,6 +55,11 @@ def plot_rounds(path, specimen_z_m, segments, round_of_target, records, estimate
         ``{"adaptive": (psnr_db, ssim, time_s), "fixed": (...)}`` for the titles.
     title : str, optional
     overwrite : bool
+    dpi : float
+        Resolution of the PNG.
+    colours : int, optional
+        Quantise the PNG to a palette of this many colours (2-256, Pillow's median cut): about a
+        fifth of the file size, for figures kept in the repository (docs/).
 
     Returns
     -------
@@ -127,4 +133,32 @@ def plot_rounds(path, specimen_z_m, segments, round_of_target, records, estimate
     fig.legend(handles=handles, loc="outside lower center", ncols=min(3, len(handles)), fontsize=8, frameon=False)
     if title:
         fig.suptitle(title, fontsize=11)
-    return save_figure(fig, path, dpi=110, overwrite=overwrite)
+    if colours is None:
+        return save_figure(fig, path, dpi=dpi, overwrite=overwrite)
+    return _save_quantised(fig, path, dpi, int(colours), overwrite)
+
+
+def _save_quantised(fig, path, dpi, colours, overwrite):
+    """Save ``fig`` as a palette PNG of ``colours`` colours, atomically (Pillow quantises; matplotlib
+    writes only true-colour PNGs)."""
+    import io
+
+    import matplotlib.pyplot as plt
+    from PIL import Image
+
+    from .._shared.errors import InputError
+    from .._shared.fileio import write_bytes
+
+    if not 2 <= colours <= 256:
+        raise InputError(f"colours must be between 2 and 256, got {colours}")
+    buf = io.BytesIO()
+    try:
+        fig.savefig(buf, dpi=dpi, format="png")
+    finally:
+        plt.close(fig)
+    buf.seek(0)
+    out = io.BytesIO()
+    Image.open(buf).convert("RGB").quantize(colours, method=Image.Quantize.MEDIANCUT).save(out, format="PNG",
+                                                                                           optimize=True)
+    write_bytes(path, out.getvalue(), overwrite=overwrite)
+    return path
