@@ -46,13 +46,13 @@ def write_samples_csv(path, samples, force=False):
     names = SAMPLE_COLUMNS + (("round",) if "round" in samples else ())
     cols = {"height": samples["height_m"], **{k: samples[k] for k in names if k != "height"}}
     n = len(cols["row"])
-    ints = ("target", "round")
+    data = np.column_stack([np.asarray(cols[k], float) for k in names]) if n else np.zeros((0, len(names)))
+    fmt = ["%d" if k in ("target", "round") else "%.10g" for k in names]
+    # the csv module's dialect (comma, CRLF), written by numpy a whole array at a time
     with atomic_open(path, "w", overwrite=force, newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(names)
-        data = np.column_stack([np.asarray(cols[k], float) for k in names]) if n else np.zeros((0, len(names)))
-        for rec in data:
-            w.writerow([f"{v:.10g}" if k not in ints else str(int(v)) for k, v in zip(names, rec)])
+        fh.write(",".join(names) + "\r\n")
+        if n:
+            np.savetxt(fh, data, fmt=fmt, delimiter=",", newline="\r\n")
 
 
 #: Bytes of memory one CSV sample costs while it is parsed (a list of three floats), for the budget.
