@@ -26,6 +26,15 @@ def test_match_bisects_to_the_smallest_fraction_that_reaches_the_reference():
     assert f2 is None
 
 
+def test_match_on_psnr_and_ssim_needs_both():
+    def score(f):                    # PSNR reaches 30 dB at 0.0734, SSIM 0.9 only at 0.12
+        return 30.0 + 100 * (f - 0.0734), 0.9 + (f - 0.12)
+
+    known = {f: score(f) for f in (0.05, 0.1, 0.15)}
+    f, pts = _match(score, (30.0, 0.9), known, tol=0.005)
+    assert 0.12 <= f <= 0.125 and pts[f][1] >= 0.9
+
+
 def _maps(tmp_path):
     rng = np.random.default_rng(0)
     d = tmp_path / "maps"
@@ -48,10 +57,15 @@ def test_bench_runs_both_plans_on_the_same_seeds_and_tabulates(tmp_path):
         for k in ("0.05", "0.1", "0.15"):
             a, f = r["adaptive"][k], r["fixed"][k]
             assert a["seed"] == f["seed"] and a["n_targets"] == f["n_targets"]
-            assert a["time_s"] == pytest.approx(f["time_s"], rel=0.15)
-            assert a["wait_s"] >= 0 and np.isfinite(a["psnr_db"]) and np.isfinite(f["psnr_db"])
+            # the motion is deterministic; the wait charged for computing depends on the machine's load
+            # (on these 32 px maps a round scans in ~0.1 s), so it is checked against its own CPU time
+            assert a["time_s"] - a["wait_s"] == pytest.approx(f["time_s"], rel=0.15)
+            assert 0 <= a["wait_s"] <= a["compute_cpu_s"] + 1e-9 and np.isfinite(a["psnr_db"]) and np.isfinite(f["psnr_db"])
         m = r["match"]
         assert m["reference_fraction"] == 0.15 and (m["fraction"] is None or m["psnr_db"] >= m["reference_psnr_db"])
+        b = m["psnr_and_ssim"]
+        assert b["fraction"] is None or (b["psnr_db"] >= m["reference_psnr_db"] and b["ssim"] >= m["reference_ssim"])
+        assert b["fraction"] is None or m["fraction"] is None or b["fraction"] >= m["fraction"] - 0.005
         per = res["summary"]["per_map"][r["image"]]
         assert per["pass"] == (per["psnr_gain_db"] >= 1 and per["ssim_gain"] >= 0 and per["time_ratio"] <= 1.05)
     md = format_markdown(res)

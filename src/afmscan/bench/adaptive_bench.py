@@ -106,32 +106,40 @@ def run_case(z, size_m, pattern, fraction, seed, stage, config=None, mupath_leng
     return out
 
 
-def _match(evaluate, reference_psnr, known, lo=0.01, hi_max=0.30, tol=0.005):
-    """Smallest fraction whose PSNR reaches ``reference_psnr`` (bisection; PSNR assumed to rise with the fraction).
+def _reaches(value, reference):
+    """``value >= reference``; for tuples ``(psnr, ssim)``, every entry."""
+    if isinstance(reference, tuple):
+        return all(v >= r for v, r in zip(value, reference))
+    return value >= reference
 
-    ``known``: ``{fraction: psnr}`` already evaluated. Returns ``(fraction or None, evaluated)``.
+
+def _match(evaluate, reference, known, lo=0.01, hi_max=0.30, tol=0.005):
+    """Smallest fraction whose score reaches ``reference`` (bisection; the score is assumed to rise
+    with the fraction). The score is a PSNR, or a tuple ``(psnr, ssim)`` that must reach every entry.
+
+    ``known``: ``{fraction: score}`` already evaluated. Returns ``(fraction or None, evaluated)``.
     """
     pts = dict(known)
-    ok = sorted(f for f, p in pts.items() if p >= reference_psnr)
+    ok = sorted(f for f, p in pts.items() if _reaches(p, reference))
     if not ok:
         f = max(pts) if pts else lo
         while f < hi_max - 1e-12:
             f = min(hi_max, round(f * 1.5, 3))
             pts[f] = evaluate(f)
-            if pts[f] >= reference_psnr:
+            if _reaches(pts[f], reference):
                 ok = [f]
                 break
         if not ok:
             return None, pts
     hi = ok[0]
-    below = [f for f, p in pts.items() if f < hi and p < reference_psnr]
+    below = [f for f, p in pts.items() if f < hi and not _reaches(p, reference)]
     lo = max(below) if below else lo
     while hi - lo > tol + 1e-12:
         mid = round((lo + hi) / 2, 3)
         if mid in (lo, hi):
             break
         pts[mid] = evaluate(mid)
-        if pts[mid] >= reference_psnr:
+        if _reaches(pts[mid], reference):
             hi = mid
         else:
             lo = mid
@@ -211,22 +219,34 @@ def bench_adaptive(paths, *, size=512, fractions=DEFAULT_FRACTIONS, size_m=5e-6,
         extra = {}
 
         def evaluate(f, name=name, z=z, extra=extra):
-            r = run_case(z, size_m, "adaptive", f, _seed(name, size, f"{f:.6f}", seed), stage, cfg)
-            extra[f] = r
-            say(f"  match: adaptive {f:.1%} -> {r['psnr_db']:.2f} dB (fixed {ref_f:.0%}: {ref['psnr_db']:.2f})")
-            return r["psnr_db"]
+            if f not in extra:
+                extra[f] = run_case(z, size_m, "adaptive", f, _seed(name, size, f"{f:.6f}", seed), stage, cfg)
+                say(f"  match: adaptive {f:.1%} -> {extra[f]['psnr_db']:.2f} dB, SSIM {extra[f]['ssim']:.3f} "
+                    f"(fixed {ref_f:.0%}: {ref['psnr_db']:.2f} dB, {ref['ssim']:.3f})")
+            return extra[f]["psnr_db"], extra[f]["ssim"]
 
-        f_match, pts = _match(evaluate, ref["psnr_db"], {f: adapt[f]["psnr_db"] for f in fr}, tol=match_tol)
-        at = adapt.get(f_match) or extra.get(f_match)
+        def match(both):
+            known = {f: (adapt[f]["psnr_db"], adapt[f]["ssim"]) for f in fr}
+            known.update({f: (r["psnr_db"], r["ssim"]) for f, r in extra.items()})
+            if both:
+                f_m, pts = _match(evaluate, (ref["psnr_db"], ref["ssim"]), known, tol=match_tol)
+            else:
+                f_m, pts = _match(lambda f: evaluate(f)[0], ref["psnr_db"], {f: v[0] for f, v in known.items()},
+                                  tol=match_tol)
+            at = adapt.get(f_m) or extra.get(f_m)
+            return {"fraction": f_m, "psnr_db": None if at is None else at["psnr_db"],
+                    "ssim": None if at is None else at["ssim"], "time_s": None if at is None else at["time_s"]}
+
+        m_psnr = match(False)
+        m_both = match(True)
         row = {"image": name, "set": image_set(name), "size": size, "upsampled": im["upsampled"],
                "fixed": {f"{f:g}": _strip(r) for f, r in fixed.items()},
                "adaptive": {f"{f:g}": _strip(r) for f, r in adapt.items()},
                "match": {"reference_fraction": ref_f, "reference_psnr_db": ref["psnr_db"],
-                         "reference_ssim": ref["ssim"], "reference_time_s": ref["time_s"],
-                         "fraction": f_match, "psnr_db": None if at is None else at["psnr_db"],
-                         "ssim": None if at is None else at["ssim"],
-                         "time_s": None if at is None else at["time_s"],
-                         "evaluated": {f"{f:g}": p for f, p in sorted(pts.items())}}}
+                         "reference_ssim": ref["ssim"], "reference_time_s": ref["time_s"], **m_psnr,
+                         "psnr_and_ssim": m_both,
+                         "evaluated": {f"{f:g}": [r["psnr_db"], r["ssim"]] for f, r in
+                                       sorted({**adapt, **extra}.items())}}}
         if ablation:
             f10 = min(fr, key=lambda f: abs(f - TARGETS["fraction"]))
             s = _seed(name, size, f"{f10:.6f}", seed)
@@ -269,9 +289,13 @@ def evaluate_targets(result):
     for st in ("calibration", "reported"):
         ms = [m for m in per_map.values() if m["set"] == st]
         if ms:
+            fm = [r["match"]["fraction"] for r in result["rows"] if r["set"] == st]
+            fb = [r["match"]["psnr_and_ssim"]["fraction"] for r in result["rows"] if r["set"] == st]
             out[st] = {"n": len(ms), "all_pass": all(m["pass"] for m in ms),
                        "min_gain_db": min(m["psnr_gain_db"] for m in ms),
-                       "max_time_ratio": max(m["time_ratio"] for m in ms)}
+                       "max_time_ratio": max(m["time_ratio"] for m in ms),
+                       "max_match_fraction": None if None in fm else max(fm),
+                       "max_match_fraction_psnr_and_ssim": None if None in fb else max(fb)}
     out["all_pass"] = all(m["pass"] for m in per_map.values())
     return out
 
@@ -314,15 +338,24 @@ def format_markdown(result):
                      + " | ".join(f"{a[_key(x)]['ssim'] - f[_key(x)]['ssim']:+.3f}" for x in fr) + " | "
                      + " | ".join(f"{a[_key(x)]['time_s'] / f[_key(x)]['time_s']:.3f}" for x in fr) + " |")
     lines += ["", f"## Matching fraction: adaptive PSNR ≥ fixed μ-paths at {t['match_reference']:.0%}", "",
-              "| map | set | fixed 15 % PSNR | adaptive fraction | its PSNR | its SSIM (fixed 15 %) | samples saved | "
-              "time vs fixed 15 % |", "|---|---|---:|---:|---:|---:|---:|---:|"]
+              "PSNR only: the smallest adaptive fraction whose PSNR reaches the fixed plan's at 15 % (bisection to "
+              "0.5 %); PSNR and SSIM: whose PSNR and SSIM both reach it.", "",
+              "| map | set | fixed 15 % PSNR / SSIM | fraction (PSNR only) | its PSNR / SSIM | samples saved | "
+              "time vs fixed 15 % | fraction (PSNR and SSIM) | samples saved | time vs fixed 15 % |",
+              "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         mt = r["match"]
-        fm = mt["fraction"]
-        lines.append(f"| {r['image']} | {r['set']} | {mt['reference_psnr_db']:.2f} | {_f(fm, '.1%')} | "
-                     f"{_f(mt['psnr_db'], '.2f')} | {_f(mt['ssim'], '.3f')} ({mt['reference_ssim']:.3f}) | "
-                     f"{'—' if fm is None else format(1 - fm / mt['reference_fraction'], '.0%')} | "
-                     f"{'—' if fm is None else format(mt['time_s'] / mt['reference_time_s'], '.3f')} |")
+        fm, bo = mt["fraction"], mt["psnr_and_ssim"]
+        fb = bo["fraction"]
+
+        def saved(f, t):
+            return ("—", "—") if f is None else (format(1 - f / mt["reference_fraction"], ".0%"),
+                                                 format(t / mt["reference_time_s"], ".3f"))
+        s1, t1 = saved(fm, mt["time_s"])
+        s2, t2 = saved(fb, bo["time_s"])
+        lines.append(f"| {r['image']} | {r['set']} | {mt['reference_psnr_db']:.2f} / {mt['reference_ssim']:.3f} | "
+                     f"{_f(fm, '.1%')} | {_f(mt['psnr_db'], '.2f')} / {_f(mt['ssim'], '.3f')} | {s1} | {t1} | "
+                     f"{_f(fb, '.1%')} | {s2} | {t2} |")
     if any("ablation" in r for r in rows):
         lines += ["", f"## Ablation at {float(k10):.0%}: where the gain comes from", "",
                   "| map | set | fixed (random μ-paths) | spread only (no data used) | adaptive, pipelined | "
@@ -341,7 +374,9 @@ def format_markdown(result):
         if st in s:
             x = s[st]
             lines.append(f"- {st} ({x['n']} maps): {'all PASS' if x['all_pass'] else 'not all PASS'}; smallest gain "
-                         f"{x['min_gain_db']:+.2f} dB, largest time ratio {x['max_time_ratio']:.3f}")
+                         f"{x['min_gain_db']:+.2f} dB, largest time ratio {x['max_time_ratio']:.3f}; "
+                         f"largest matching fraction {_f(x['max_match_fraction'], '.1%')} (PSNR only), "
+                         f"{_f(x['max_match_fraction_psnr_and_ssim'], '.1%')} (PSNR and SSIM)")
     lines.append(f"- wall time {result['wall_s']:.0f} s")
     return "\n".join(lines) + "\n"
 
