@@ -31,8 +31,12 @@ def test_plot_rounds_palette_is_smaller_and_indexed(tmp_path):
     recs = [{"a_priori": True, "data_rounds": 0, "n_targets": 1, "n_samples_used": 0},
             {"a_priori": False, "data_rounds": 1, "n_targets": 2, "n_samples_used": 8}]
     full = plot_rounds(str(tmp_path / "full.png"), z, segs, rk, recs, [None, z], z)
-    small = plot_rounds(str(tmp_path / "small.png"), z, segs, rk, recs, [None, z], z, colours=32)
+    small = plot_rounds(str(tmp_path / "small.png"), z, segs, rk, recs, [None, z], z, colours=64)
     im = Image.open(small)
-    assert im.mode == "P" and len(im.getcolors()) <= 32
+    assert im.mode == "P" and len(im.getcolors()) <= 64
     assert im.size == Image.open(full).size
     assert (tmp_path / "small.png").stat().st_size < (tmp_path / "full.png").stat().st_size
+    from afmscan.viz.rerun_blueprint import ROUND_COLOURS
+
+    used = {c for _, c in im.convert("RGB").getcolors()}
+    assert tuple(ROUND_COLOURS[1][:3]) in used          # the round lines keep their colour

@@ -262,7 +262,7 @@ def bench_image_cmd(specimen, runs, recon, as_json):
 @click.option("--figure-map", default="SBS-PMMA", show_default=True, help="Map of the figure of the rounds.")
 @click.option("--figure-dpi", type=click.FloatRange(min=30, max=300), default=110, show_default=True,
               help="Resolution of rounds.png.")
-@click.option("--figure-colours", type=click.IntRange(min=2, max=256), default=None,
+@click.option("--figure-colours", type=click.IntRange(min=42, max=256), default=None,
               help="Quantise rounds.png to this many colours (a smaller file, e.g. for docs/).")
 @click.option("--out", "out_dir", default="afmscan-out/bench-adaptive", show_default=True,
               type=click.Path(file_okay=False), help="Folder for results.json, results.md, rounds.png.")

@@ -58,8 +58,8 @@ def plot_rounds(path, specimen_z_m, segments, round_of_target, records, estimate
     dpi : float
         Resolution of the PNG.
     colours : int, optional
-        Quantise the PNG to a palette of this many colours (2-256, Pillow's median cut): about a
-        fifth of the file size, for figures kept in the repository (docs/).
+        Quantise the PNG to a fixed palette of this many colours (42-256: the round colours, greys
+        and viridis): a smaller file, for figures kept in the repository (docs/).
 
     Returns
     -------
@@ -139,18 +139,26 @@ def plot_rounds(path, specimen_z_m, segments, round_of_target, records, estimate
 
 
 def _save_quantised(fig, path, dpi, colours, overwrite):
-    """Save ``fig`` as a palette PNG of ``colours`` colours, atomically (Pillow quantises; matplotlib
-    writes only true-colour PNGs)."""
+    """Save ``fig`` as a palette PNG of ``colours`` colours, atomically. The palette is fixed, not
+    fitted: the round colours, 16 greys (text, anti-aliasing) and the rest spread along viridis
+    (a fitted median-cut palette merges the thin round lines into the image's colours)."""
     import io
 
     import matplotlib.pyplot as plt
+    from matplotlib import colormaps
     from PIL import Image
 
     from .._shared.errors import InputError
     from .._shared.fileio import write_bytes
 
-    if not 2 <= colours <= 256:
-        raise InputError(f"colours must be between 2 and 256, got {colours}")
+    n_fixed = len(ROUND_COLOURS) + 16
+    if not n_fixed + 16 <= colours <= 256:
+        raise InputError(f"colours must be between {n_fixed + 16} and 256, got {colours}")
+    greys = np.repeat(np.linspace(0, 255, 16)[:, None], 3, 1)
+    ramp = colormaps["viridis"](np.linspace(0, 1, colours - n_fixed))[:, :3] * 255
+    pal = np.vstack([np.asarray(ROUND_COLOURS, float)[:, :3], greys, ramp]).round().astype(np.uint8)
+    pal_img = Image.new("P", (1, 1))
+    pal_img.putpalette(pal.ravel().tolist() + [0] * (3 * (256 - len(pal))))
     buf = io.BytesIO()
     try:
         fig.savefig(buf, dpi=dpi, format="png")
@@ -158,7 +166,7 @@ def _save_quantised(fig, path, dpi, colours, overwrite):
         plt.close(fig)
     buf.seek(0)
     out = io.BytesIO()
-    Image.open(buf).convert("RGB").quantize(colours, method=Image.Quantize.MEDIANCUT).save(out, format="PNG",
-                                                                                           optimize=True)
+    Image.open(buf).convert("RGB").quantize(palette=pal_img, dither=Image.Dither.NONE).save(out, format="PNG",
+                                                                                          optimize=True)
     write_bytes(path, out.getvalue(), overwrite=overwrite)
     return path
