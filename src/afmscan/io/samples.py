@@ -38,17 +38,19 @@ def write_samples_csv(path, samples, force=False):
     ----------
     path : str or os.PathLike
     samples : dict of array_like
-        ``height_m`` and the other :data:`SAMPLE_COLUMNS`.
+        ``height_m`` and the other :data:`SAMPLE_COLUMNS`; an adaptive scan's ``round`` (the
+        round each sample was measured in, from 0) is written as a last column.
     force : bool
         Replace an existing file.
     """
-    cols = {"height": samples["height_m"], **{k: samples[k] for k in SAMPLE_COLUMNS if k != "height"}}
+    names = SAMPLE_COLUMNS + (("round",) if "round" in samples else ())
+    cols = {"height": samples["height_m"], **{k: samples[k] for k in names if k != "height"}}
     n = len(cols["row"])
-    data = np.column_stack([np.asarray(cols[k], float) for k in SAMPLE_COLUMNS]) if n else np.zeros((0, 9))
-    fmt = ["%d" if k == "target" else "%.10g" for k in SAMPLE_COLUMNS]
+    data = np.column_stack([np.asarray(cols[k], float) for k in names]) if n else np.zeros((0, len(names)))
+    fmt = ["%d" if k in ("target", "round") else "%.10g" for k in names]
     # the csv module's dialect (comma, CRLF), written by numpy a whole array at a time
     with atomic_open(path, "w", overwrite=force, newline="") as fh:
-        fh.write(",".join(SAMPLE_COLUMNS) + "\r\n")
+        fh.write(",".join(names) + "\r\n")
         if n:
             np.savetxt(fh, data, fmt=fmt, delimiter=",", newline="\r\n")
 
