@@ -156,3 +156,42 @@ def test_bad_input_is_refused(setup):
         simulate_adaptive_scan(z, 2e-6, ctrl, truth, TIMING)
     with pytest.raises(InputError, match="AdaptiveConfig"):
         simulate_adaptive_scan(_bumps(), 2e-6, ctrl, truth, TIMING, config={"round_size": 0.2})
+
+
+def test_adaptive_rounds_get_the_reference_feed(adaptive_run, setup):
+    """The feed reaches every round's ramps: off (the default) it is the scan without it, bit for bit;
+    with preview and lead the ramps' lag drops from the nominal loop's ~52 samples to under 2."""
+    from afmscan.control.preview import ramp_lag_samples
+    from afmscan.sim.reference_feed import NO_FEED, PREVIEW_AND_LEAD
+
+    z, (plan, res) = adaptive_run
+    ctrl, truth = setup
+    kw = dict(seed=5, fraction=0.1, mupath_length_m=250e-9, config=AdaptiveConfig(round_size=0.2), decimate=1)
+    plan_off, off = simulate_adaptive_scan(z, 2e-6, ctrl, truth, TIMING, clock=_ticks(1e-3), feed=NO_FEED, **kw)
+    np.testing.assert_array_equal(plan_off.segments, plan.segments)
+    for key in res.samples:
+        np.testing.assert_array_equal(off.samples[key], res.samples[key], err_msg=key)
+    for key in res.trajectory:
+        np.testing.assert_array_equal(off.trajectory[key], res.trajectory[key], err_msg=key)
+    assert off.times_s == res.times_s and res.stats["feed"] == NO_FEED.summary(ctrl)
+    plan_on, on = simulate_adaptive_scan(z, 2e-6, ctrl, truth, TIMING, clock=_ticks(1e-3), feed=PREVIEW_AND_LEAD,
+                                         **kw)
+    assert on.stats["feed"]["preview"] and on.stats["feed"]["lead"]
+    assert plan_on.n_targets == plan.n_targets and len(plan_on.rounds["records"]) == len(plan.rounds["records"])
+
+    def lags(r):                                       # mean x error over each ramp's middle half, in samples
+        tr, speed = r.trajectory, TIMING.scan_speed_m_per_s(2e-6)
+        edges = np.flatnonzero(np.diff(np.r_[0, (tr["state"] == STATES.index("scan")).astype(int), 0]))
+        out = []
+        for a, b in zip(edges[::2], edges[1::2]):
+            m = slice(a + (b - a) // 4, b - (b - a) // 4)
+            out.append(np.mean(tr["setpoint_m"][m, 0] - tr["position_m"][m, 0]) / (speed * ctrl.model.Ts_s))
+        return np.array(out)
+
+    nominal = ramp_lag_samples(ctrl.axes[0], False)
+    lag_off, lag_on = lags(res), lags(on)
+    assert len(lag_off) == len(lag_on) == plan.n_targets
+    # measured: 53.1 +- 0.53 samples off, 0.61 +- 0.54 with the feed (the +-: sensor noise on a 250 nm ramp)
+    assert np.all(np.abs(lag_off - nominal) < 0.1 * nominal)
+    assert abs(lag_on.mean()) < 1.0 and np.all(np.abs(lag_on) < 3.0)
+    assert on.stats["tracking_error_rms_m"] < 0.1 * res.stats["tracking_error_rms_m"]     # 31.8 -> 1.9 nm

@@ -23,7 +23,7 @@ def default_out_dir(specimen_path):
 def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, pattern="mupath", fraction=0.1,
                controller="mpc", recon=None, line_rate_Hz=1.0, frame_time_s=None, seed=0, shape=None, model=None,
                equal_time_raster=True, levelling="plane", rrd=True, rrd_path=None, force=False, spawn=False,
-               progress=False, channel=None, view=False, view_port=None, mpc=None, adaptive=None):
+               progress=False, channel=None, view=False, view_port=None, mpc=None, adaptive=None, feed=None):
     """Image the specimen in a file and write the run's folder.
 
     Every argument is checked, and every output path, before the specimen is read or
@@ -50,6 +50,8 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
         a recording is written and that the port is free.
     mpc : MPCConfig, optional
         The controller's tuning (default: the library's default tuning).
+    feed : ReferenceFeed, optional
+        Preview and lead of the references known ahead (default: neither).
 
     Returns
     -------
@@ -93,7 +95,7 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
     try:
         run = image_specimen(spec, pattern, fraction, controller, recon, line_rate_Hz, seed, shape, model,
                              mpc=mpc, equal_time_raster=equal_time_raster, levelling=levelling,
-                             progress=progress, frame_time_s=frame_time_s, adaptive=adaptive,
+                             progress=progress, frame_time_s=frame_time_s, adaptive=adaptive, feed=feed,
                              kernels_ready=None if warm is None else warm.wait)
     finally:
         stop_warmup(warm)          # done by now, or redundant

@@ -25,6 +25,7 @@ from ..plan.planner import PATTERNS, is_continuous, plan_pattern
 from ..recon.api import DEFAULT_METHOD, reconstruct
 from ..recon.metrics import image_metrics
 from ..sim.raster import raster_time_s, simulate_raster
+from ..sim.reference_feed import ReferenceFeed
 from ..sim.path_scan import check_nominal_speed, check_path_speed, simulate_path
 from ..sim.scan import STATES, ScanTiming, simulate_scan
 from ..stage.npxy100a import npxy100a
@@ -114,7 +115,7 @@ class _RasterThread:
 def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", recon=DEFAULT_METHOD,
                    line_rate_Hz=1.0, seed=0, shape=None, model=None, mpc=None, timing=None,
                    equal_time_raster=True, levelling="plane", progress=False, frame_time_s=None,
-                   path_params=None, stage_controller=None, adaptive=None, kernels_ready=None):
+                   path_params=None, stage_controller=None, adaptive=None, kernels_ready=None, feed=None):
     """Run the imaging pipeline on a specimen.
 
     Parameters
@@ -167,6 +168,12 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
         Called with ``"plan"``, ``"scan"`` and ``"recon"`` before each of those stages; the
         first-run warm-up of :mod:`afmscan.imaging.warmup` passes its ``wait`` here, so that a
         stage uses the kernels the second process has just compiled.
+    feed : ReferenceFeed, optional
+        How references known in advance (paths, the raster, μ-path and line ramps, the adaptive
+        rounds' ramps) are fed
+        to the controller: preview over the horizon and lead by the closed loop's lag
+        (default ``ReferenceFeed()``, neither; :mod:`afmscan.sim.reference_feed`). The
+        equal-time raster gets the same feed.
 
     Returns
     -------
@@ -205,6 +212,7 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
     t0 = time.perf_counter()
     ctrl = stage_controller if stage_controller is not None else design_controller(model, mpc or MPCConfig())
     t_design = time.perf_counter() - t0
+    feed = ReferenceFeed() if feed is None else feed
     truth = truth_plant(model)
     walls = {"design": t_design}
 
@@ -219,7 +227,7 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
         t0 = time.perf_counter()
         ready("scan")
         plan, scan = simulate_adaptive_scan(z, size, ctrl, truth, timing, controller, seed, fraction,
-                                            config=adaptive, progress=progress)
+                                            config=adaptive, progress=progress, feed=feed)
     else:
         plan = plan_pattern(z.shape, size, pattern, fraction, seed, Ts_s=model.Ts_s,
                             speed_m_per_s=None if frame_time_s is not None else timing.scan_speed_m_per_s(size[0]),
@@ -233,7 +241,7 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
         if pattern == "raster":
             raster_full = simulate_raster(z, size, ctrl, truth, line_rate_Hz, controller, seed,
                                           timing.height_noise_m_rms, progress=progress,
-                                          z_bandwidth_Hz=timing.z_bandwidth_Hz)
+                                          z_bandwidth_Hz=timing.z_bandwidth_Hz, feed=feed)
             scan = None
             recon_m = raster_full.image_m
             total = raster_full.time_s
@@ -241,9 +249,10 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
             times["scan"] = total
             times["total"] = total
         elif continuous:
-            scan = simulate_path(plan, z, ctrl, truth, timing, controller, seed, progress=progress, check_speed=False)
+            scan = simulate_path(plan, z, ctrl, truth, timing, controller, seed, progress=progress, check_speed=False,
+                                 feed=feed)
         else:
-            scan = simulate_scan(plan, z, ctrl, truth, timing, controller, seed, progress=progress)
+            scan = simulate_scan(plan, z, ctrl, truth, timing, controller, seed, progress=progress, feed=feed)
     if scan is not None:
         times = scan.times_s
         total = times["total"]
@@ -258,7 +267,7 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
         # two share the machine's cores instead of following one another. Its own seed and
         # state: the result is the same as run after the reconstruction.
         raster_job = _RasterThread(simulate_raster, z, size, ctrl, truth, equal_rate, controller, seed + 1,
-                                   timing.height_noise_m_rms, z_bandwidth_Hz=timing.z_bandwidth_Hz)
+                                   timing.height_noise_m_rms, z_bandwidth_Hz=timing.z_bandwidth_Hz, feed=feed)
     try:
         t0 = time.perf_counter()
         recon_res = None
@@ -308,6 +317,7 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
             "unfilled_fraction": raster.unfilled_fraction, **image_metrics(z, raster.image_m)},
         "controller": {"kind": controller, "horizon": ctrl.config.horizon, "gamma": ctrl.config.gamma,
                        "J_max": ctrl.config.J_max, "kappa": ctrl.kappa, "du_max_V": model.du_max_V,
+                       "feed": feed.summary(ctrl),
                        **({} if scan is None else {k: scan.stats[k] for k in (
                            "constraint_active_fraction", "fgm_iterations_mean", "n_lost",
                            "move_time_median_s", "move_time_max_s")})},

@@ -42,7 +42,7 @@ from .._shared.errors import InputError
 from ..plan.adaptive import (AdaptiveConfig, activity_map, adaptive_budget, order_round, round_schedule,
                              select_mupaths, round_seed)
 from ..plan.planner import ScanPlan, check_plan_geometry
-from .scan import (STATES, ScanResult, ScanTiming, TargetScan, check_reach, check_specimen, default_decimation)
+from .scan import (STATES, ScanTiming, TargetScan, check_reach, check_specimen, default_decimation)
 
 __all__ = ["simulate_adaptive_scan", "fast_estimate", "target_time_s"]
 
@@ -131,7 +131,7 @@ class _Budget:
 
 def simulate_adaptive_scan(specimen_z_m, size_m, controller, truth, timing=None, kind="mpc", seed=0, fraction=0.1,
                            mupath_length_m=500e-9, config=None, ordering="best", progress=False,
-                           keep_estimates=True, decimate=None, clock=time.process_time):
+                           keep_estimates=True, decimate=None, clock=time.process_time, feed=None):
     """Simulate an adaptive μ-path scan of a specimen (module docstring).
 
     Parameters
@@ -160,6 +160,9 @@ def simulate_adaptive_scan(specimen_z_m, size_m, controller, truth, timing=None,
         Trajectory decimation (default: about 200 000 samples kept).
     clock : callable
         The clock that times each round's computing (default the process CPU time).
+    feed : ReferenceFeed, optional
+        Preview and lead of every round's ramps (:mod:`afmscan.sim.reference_feed`; default
+        neither). The rounds' choice does not depend on it except through the data measured.
 
     Returns
     -------
@@ -202,7 +205,7 @@ def simulate_adaptive_scan(specimen_z_m, size_m, controller, truth, timing=None,
     n_est = n_total * (300 + int(round(tm.engage_s / Ts)) + int(tm.prescan_samples) + int(round(tm.tipup_s / Ts))) \
         + int(n_total * (L - 1) * dx / speed / Ts)
     dec = int(decimate) if decimate else default_decimation(n_est)
-    scanner = TargetScan((h, w), size_m, z, controller, truth, tm, kind, seed, dec)
+    scanner = TargetScan((h, w), size_m, z, controller, truth, tm, kind, seed, dec, feed=feed)
     bar = None
     if progress:
         from tqdm import tqdm

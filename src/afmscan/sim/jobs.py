@@ -78,7 +78,8 @@ def plan_job(model, shape, size_m, pattern="mupath", fraction=0.1, mupath_length
 
 
 def scan_job(model, specimen, shape, pattern="mupath", fraction=0.1, mupath_length_m=500e-9, ordering="best",
-             line_rate_Hz=1.0, seed=0, controller="mpc", config=None, progress=False, adaptive=None):
+             line_rate_Hz=1.0, seed=0, controller="mpc", config=None, progress=False, adaptive=None,
+             feed=None):
     """Plan and simulate the sub-sampled scan of a specimen on the closed-loop stage.
 
     Parameters
@@ -87,6 +88,11 @@ def scan_job(model, specimen, shape, pattern="mupath", fraction=0.1, mupath_leng
     specimen : Specimen
         Resampled to ``shape``; its physical size is the image size.
     shape : (int, int)
+    adaptive : AdaptiveConfig, optional
+        The rounds of ``pattern="adaptive"`` (library defaults); refused for any other pattern.
+    feed : ReferenceFeed, optional
+        Preview and lead of the path or ramps, the adaptive rounds' too (default: neither;
+        :mod:`afmscan.sim.reference_feed`).
 
     Returns
     -------
@@ -112,13 +118,13 @@ def scan_job(model, specimen, shape, pattern="mupath", fraction=0.1, mupath_leng
         t0 = time.perf_counter()
         plan, res = simulate_adaptive_scan(spec.z_m, (spec.x_size_m, spec.y_size_m), ctrl, truth_plant(model), timing,
                                            controller, seed, fraction, mupath_length_m, adaptive, ordering,
-                                           progress=progress)
+                                           progress=progress, feed=feed)
     else:
         plan = _plan(model, shape, (spec.x_size_m, spec.y_size_m), pattern, fraction, seed, mupath_length_m, ordering,
                      timing)
         t0 = time.perf_counter()
         sim = simulate_path if getattr(plan, "continuous", False) else simulate_scan
-        res = sim(plan, spec.z_m, ctrl, truth_plant(model), timing, controller, seed, progress=progress)
+        res = sim(plan, spec.z_m, ctrl, truth_plant(model), timing, controller, seed, progress=progress, feed=feed)
     wall = time.perf_counter() - t0
     raster = raster_time_s(shape[0], line_rate_Hz)
     out = {**plan.summary(), "specimen": spec.source, "controller": controller, "times_s": res.times_s,

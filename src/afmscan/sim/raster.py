@@ -6,7 +6,9 @@ during the retrace. The controller tracks that triangle wave as it tracks everyt
 else, so a fast raster shows the lag and ringing that a real one does: the image is built
 from the positions the sensor reported, heights from where the stage really was, seen
 through the z loop's finite bandwidth (:mod:`afmscan.sim.z_feedback`).
-Raster time is ``rows / line_rate_Hz``.
+Raster time is ``rows / line_rate_Hz``. The triangle wave is known in advance, so it is fed
+with the preview and lead of :mod:`afmscan.sim.reference_feed` like a continuous path (the
+fast-axis tracking error is measured against the triangle itself).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from .._shared.errors import InputError
 from .closed_loop import run_arrays
 from ..stage.disturbance_stream import DisturbanceStream
 from .packing import initial_state, pack_loop
+from .reference_feed import ReferenceFeed, feed_window
 from .scan import STATES
 from .z_feedback import z_follow
 
@@ -53,6 +56,8 @@ class RasterResult:
     trajectory : dict
         Decimated ``t_s``, ``setpoint_m``, ``position_m``, ``u_V``, ``du_V``, ``dhat_V``, ``active`` and
         ``state`` (always the index of ``"scan"`` in :data:`afmscan.sim.scan.STATES`).
+    feed : dict or None
+        How the triangle wave was fed (:meth:`afmscan.sim.reference_feed.ReferenceFeed.summary`).
     """
 
     image_m: np.ndarray = field(repr=False)
@@ -61,6 +66,7 @@ class RasterResult:
     unfilled_fraction: float
     tracking_error_rms_m: float
     trajectory: dict = field(repr=False)
+    feed: dict | None = None
 
 
 def _fill_rows(img, count):
@@ -83,7 +89,7 @@ def _fill_rows(img, count):
 
 def simulate_raster(specimen_z_m, size_m, controller, truth, line_rate_Hz=1.0, kind="mpc", seed=0,
                     height_noise_m_rms=0.1e-9, decimate=None, progress=False, z_bandwidth_Hz=1000.0,
-                    cancel=None):
+                    cancel=None, feed=None):
     """Simulate a full raster of ``specimen_z_m`` (rows x cols pixels over ``size_m``).
 
     Parameters
@@ -101,11 +107,14 @@ def simulate_raster(specimen_z_m, size_m, controller, truth, line_rate_Hz=1.0, k
         Checked between groups of lines (a few tens of ms apart); once set, the simulation
         stops and returns None (the raster runs in a thread beside the reconstruction, which
         may fail or be interrupted).
+    feed : ReferenceFeed, optional
+        Preview and lead of the triangle wave (default ``ReferenceFeed()``: neither).
 
     Returns
     -------
     RasterResult, or None if cancelled
     """
+    feed = ReferenceFeed() if feed is None else feed
     z = np.asarray(specimen_z_m, float)
     h, w = z.shape
     if not line_rate_Hz > 0:
@@ -125,6 +134,9 @@ def simulate_raster(specimen_z_m, size_m, controller, truth, line_rate_Hz=1.0, k
         raise InputError(f"line rate {line_rate_Hz:g} Hz leaves fewer than 2 samples per trace")
     arrays = pack_loop(controller, truth, kind)
     state = initial_state(arrays)
+    lead = feed.lead_samples(controller)
+    look = int(controller.config.horizon) if feed.preview else 0
+    n_next = int(np.ceil(np.max(lead, initial=0.0))) + look + 2     # samples of the next lines the feed reads
     stream = DisturbanceStream(truth, seed, True)
     rng_h = np.random.default_rng([seed, 2])
     acc = np.zeros((h, w))
@@ -147,6 +159,23 @@ def simulate_raster(specimen_z_m, size_m, controller, truth, line_rate_Hz=1.0, k
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=h, desc="raster", unit="line", leave=False)
+
+    def setpoints(rows):
+        """The setpoints of the line periods of ``rows`` (trace along the row, retrace to the next)."""
+        y0 = rows * dy
+        y1 = np.minimum(rows + 1, h - 1) * dy
+        # np.linspace(y0, y1, n_re) for every line of the group at once, with linspace's arithmetic
+        retrace_y = steps[None, :] * ((y1 - y0) / max(1, n_re - 1))[:, None] + y0[:, None]
+        if n_re > 1:
+            retrace_y[:, -1] = y1
+        r = np.empty((len(rows), n_line, 2))
+        r[:, :n_tr, 0] = trace_x
+        r[:, :n_tr, 1] = y0[:, None]
+        r[:, n_tr:, 0] = retrace_x
+        r[:, n_tr:, 1] = retrace_y
+        return r.reshape(-1, 2)
+
+    n_more = -(-n_next // n_line)          # lines after a group that the feed reads
     for g0 in range(0, h, per_group):
         if cancel is not None and cancel.is_set():
             if bar is not None:
@@ -154,21 +183,21 @@ def simulate_raster(specimen_z_m, size_m, controller, truth, line_rate_Hz=1.0, k
             return None
         rows = np.arange(g0, min(h, g0 + per_group))
         n_g = len(rows)
-        y0 = rows * dy
-        y1 = np.minimum(rows + 1, h - 1) * dy
-        # np.linspace(y0, y1, n_re) for every line of the group at once, with linspace's arithmetic
-        retrace_y = steps[None, :] * ((y1 - y0) / max(1, n_re - 1))[:, None] + y0[:, None]
-        if n_re > 1:
-            retrace_y[:, -1] = y1
-        r = np.empty((n_g, n_line, 2))
-        r[:, :n_tr, 0] = trace_x
-        r[:, :n_tr, 1] = y0[:, None]
-        r[:, n_tr:, 0] = retrace_x
-        r[:, n_tr:, 1] = retrace_y
-        r = r.reshape(-1, 2)
         n = n_g * n_line
+        if feed.active:                    # the next lines' first setpoints (the end held after the last line)
+            r_ext = setpoints(np.arange(g0, min(h, g0 + n_g + n_more)))
+            if len(r_ext) < n + n_next:
+                r_ext = np.vstack([r_ext, np.tile(r_ext[-1], (n + n_next - len(r_ext), 1))])
+            r = r_ext[:n]
+            fed = feed_window(r_ext, 0, n, look, lead)
+            r_fed, ahead = fed[:n], fed[n:]
+        else:
+            r = setpoints(rows)
+            r_fed, ahead = r, None
         drift, noise = stream.peek(n)
-        logs = run_arrays(arrays, state, (r - centre) / m_per_V, drift, noise, sensor_gain=stream.peek_gain(n))
+        logs = run_arrays(arrays, state, (r_fed - centre) / m_per_V, drift, noise, sensor_gain=stream.peek_gain(n),
+                          preview=feed.preview, r_ahead_V=None if ahead is None or not feed.preview
+                          else (ahead - centre) / m_per_V)
         stream.advance(n)
         on_trace = (np.arange(n) % n_line) < n_tr
         yt = logs["y_true"][on_trace] * m_per_V + centre
@@ -202,4 +231,4 @@ def simulate_raster(specimen_z_m, size_m, controller, truth, line_rate_Hz=1.0, k
     trajectory = {k: np.concatenate(v) for k, v in traj.items()}
     trajectory["state"] = np.full(len(trajectory["t_s"]), SCAN_STATE, np.int8)
     return RasterResult(img, h / line_rate_Hz, float(line_rate_Hz), unfilled,
-                        float(np.sqrt(err2 / max(1, n_err))), trajectory)
+                        float(np.sqrt(err2 / max(1, n_err))), trajectory, feed.summary(controller))
