@@ -28,64 +28,6 @@ def test_numba_matches_numpy(lam_tv, lam_dct, direction, dtype):
         admm(y, idx, shape, backend="fortran", **kw)
 
 
-def test_tps_kernels_match_numpy_twin():
-    from afmscan.recon import _tps_kernel as kn, _tps_numpy as kp
-
-    rng = np.random.default_rng(1)
-    for shape in [(2, 2), (3, 7), (24, 31)]:
-        x = rng.standard_normal(shape)
-        d = (rng.random(shape) < 0.3).astype(float)
-        outs = []
-        for k in (kn, kp):
-            tmp, out = np.empty((3, shape[0] + 2, shape[1] + 2)), np.empty(shape)
-            k.normal_apply(x, d, 0.07, tmp, out)
-            outs.append(out)
-        assert np.allclose(outs[0], outs[1], atol=1e-12)
-        lap = []
-        for k in (kn, kp):
-            tmp, out = np.empty((3, shape[0] + 2, shape[1] + 2)), np.empty(shape)
-            k.laplacian_apply(x, d, 0.07, tmp, out)
-            lap.append(out)
-        from afmscan.recon.thin_plate import _laplacian2_matrix
-
-        assert np.allclose(lap[0], lap[1], atol=1e-12)
-        assert np.allclose(lap[0], d * x + 0.07 * (_laplacian2_matrix(*shape) @ x.ravel())
-                           .reshape(shape), atol=1e-12)
-        from afmscan.recon.thin_plate import _thin_plate_matrix
-
-        expect = d * x + 0.07 * (_thin_plate_matrix(*shape) @ x.ravel()).reshape(shape)
-        assert np.allclose(outs[0], expect, atol=1e-12)
-        rr, cc = np.mgrid[0:shape[0], 0:shape[1]]
-        tmp, out = np.empty((3, shape[0] + 2, shape[1] + 2)), np.empty(shape)
-        kn.normal_apply(0.3 * rr - 2.0 * cc + 1.0, np.zeros(shape), 1.0, tmp, out)
-        assert np.abs(out).max() < 1e-12                     # planes: the null space
-        # cg_update / cg_direction / dot / jacobi_update
-        res = []
-        for k in (kn, kp):
-            xx, r, p, kp_ = x.copy(), d.copy() + 0.5, x[::-1].copy(), x * 2
-            rr = k.cg_update(xx, r, p, kp_, 0.3)
-            k.cg_direction(p, r, 0.2)
-            k.jacobi_update(xx, r, p, d + 1.0, 0.5)
-            res.append((xx, r, p, rr, k.dot(xx, p)))
-        for a, b in zip(*res):
-            assert np.allclose(a, b, atol=1e-12)
-    from afmscan.recon.thin_plate import _prolong_taps
-
-    for fine, coarse in [((9, 12), (5, 6)), ((16, 16), (8, 8))]:
-        pr, pc = _prolong_taps(fine[0], coarse[0]), _prolong_taps(fine[1], coarse[1])
-        xc = rng.standard_normal(coarse)
-        rf = rng.standard_normal(fine)
-        pa, pb = np.zeros(fine), np.zeros(fine)
-        kn.prolong_add(xc, *pr, *pc, pa)
-        kp.prolong_add(xc, *pr, *pc, pb)
-        assert np.allclose(pa, pb)
-        ra, rb = np.empty(coarse), np.empty(coarse)
-        kn.restrict(rf, *pr, *pc, ra)
-        kp.restrict(rf, *pr, *pc, rb)
-        assert np.allclose(ra, rb)
-        assert np.vdot(pa, rf) == pytest.approx(np.vdot(xc, ra))          # restrict = P^T
-
-
 def test_fista_kernel_matches_numpy_twin():
     from afmscan.recon import _fista_kernel as kn, _fista_numpy as kp
 

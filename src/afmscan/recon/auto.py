@@ -1,21 +1,26 @@
 """Self-tuning reconstruction: the measured samples choose the prior and its weight.
 
 :func:`auto_reconstruct` holds out part of the samples (whole μ-paths or lines for path
-data, single points for point data, chosen with a seeded generator), fits every candidate
+data, single points for point data, chosen with a seeded generator), fits the candidates
 on the rest, scores each on the held-out samples (RMS of the prediction error through the
-same forward operator), and refits the winner on all the samples, warm-started from its
-held-out fit. The candidates span
+same forward operator), and refits the winner on all the samples. The candidates are
 
-* the smooth prior: thin-plate splines (:mod:`.thin_plate`) at two smoothing weights;
-* the sparse priors: frequency-weighted and plain DCT ℓ1 (:mod:`.dct_bp`), the last stages
-  of each continuation path giving three λ for the price of one run; a path stops when the
-  held-out error rises;
-* DCT + isotropic TV (:mod:`.tv`, ADMM);
-* blends ``α x_sparse + (1 - α) x_smooth`` of the best sparse and the best smooth fit,
-  α in ``BLEND_WEIGHTS``: both fits already exist, so scoring a blend costs nothing.
+* the smooth priors (:mod:`.thin_plate`): the Laplacian-energy spline clipped to the range
+  of the samples (scikit-image's biharmonic inpainting, within 0.02 dB on the calibration
+  maps: the candidate that makes ``auto`` never worse than it) and the thin-plate-energy
+  spline (planes cost nothing), warm-started from it;
+* the sparse priors: frequency-weighted DCT ℓ1 (:mod:`.dct_bp`), the last continuation
+  stages giving several λ for the price of one run (a run stops when the held-out error
+  rises); DCT + isotropic TV (:mod:`.tv`, ADMM) warm-started from the best of them; plain
+  DCT ℓ1 only when the weighted one already beats the smooth prior clearly (strongly
+  sparse maps such as gratings: see :data:`SPARSE_GATE`);
+* blends ``α x_sparse + (1 - α) x_smooth`` and "hybrids" (the smooth fit plus the
+  soft-thresholded difference) of the best sparse and the best smooth fit: both fits already
+  exist, so scoring them costs nothing.
 
-The choice, its parameters and every candidate's held-out error come back in a
-:class:`ReconResult`.
+A sparse candidate must beat the best smooth one by a factor (:data:`SMOOTH_PREFERENCE`):
+near-ties go to the smooth prior. The choice, its parameters and every candidate's held-out
+error come back in a :class:`ReconResult`.
 """
 
 from __future__ import annotations
@@ -30,7 +35,9 @@ from . import dct_bp, thin_plate, tv
 from .offgrid import sample_operator
 
 __all__ = ["ReconResult", "auto_reconstruct", "holdout_split", "sample_groups",
-           "HOLDOUT_FRACTION", "BLEND_WEIGHTS", "HYBRID_THRESHOLDS", "CANDIDATES", "DEFAULT_CANDIDATES", "TPS_SMOOTHING", "MIN_GROUP", "SMOOTH_PREFERENCE", "ENERGY_PREFERENCE"]
+           "HOLDOUT_FRACTION", "BLEND_WEIGHTS", "HYBRID_THRESHOLDS", "CANDIDATES",
+           "DEFAULT_CANDIDATES", "TPS_SMOOTHING", "MIN_GROUP", "SMOOTH_PREFERENCE",
+           "ENERGY_PREFERENCE", "SPARSE_GATE"]
 
 #: Share of the samples (or of the paths) held out for scoring.
 HOLDOUT_FRACTION = 0.15
@@ -39,13 +46,12 @@ HOLDOUT_FRACTION = 0.15
 BLEND_WEIGHTS = (0.25, 0.5, 0.75)
 
 #: A thin-plate-energy fit must beat the Laplacian-energy spline's held-out RMS by this
-#: factor to be the smooth candidate (the Laplacian energy matches scikit-image's biharmonic
-#: within 0.1 dB in 29 of 32 calibration cases; the thin-plate energy wins by 2.5-3.6 dB on
-#: one calibration map, PTO, and loses 0.2-0.6 dB on μ-paths of the others). Set on the
-#: calibration maps.
+#: factor to be the smooth candidate (the Laplacian spline is the biharmonic match; the
+#: thin-plate energy wins by 1.3-5 dB on one calibration map, PTO, and loses up to 0.6 dB
+#: on μ-paths of the others). Set on the calibration maps.
 ENERGY_PREFERENCE = 0.9
 
-#: Tolerance of the held-out thin-plate fits (the refit uses the solver's 1e-7).
+#: Relative tolerance of the held-out thin-plate fits (the refit uses the solver's 1e-7).
 TRAIN_TOL = 1e-6
 
 #: Thresholds (in RMS units of the sparse-minus-smooth difference) of the "hybrid"
@@ -53,23 +59,32 @@ TRAIN_TOL = 1e-6
 #: large departures (edges, gratings) without its small ones (background mottle).
 HYBRID_THRESHOLDS = (0.5, 1.0, 2.0)
 
-#: Smoothing weights of the thin-plate candidates (see :func:`.thin_plate.thin_plate`), in
-#: the order they are fitted (each warm-starts the next), per hold-out kind. Held-out whole
-#: paths favour over-smoothed fits (on 2 of the 4 calibration maps the smoothest scored best
-#: on held-out paths and worst on the image, by up to 0.5 dB), so path data get the
-#: interpolating spline only.
-TPS_SMOOTHING = {"points": (1.0, 0.1, 0.01), "paths": (0.01,)}
+#: Smoothing weights of the thin-plate-energy candidates (see :func:`.thin_plate.thin_plate`),
+#: fitted in this order (each warm-starts the next), per hold-out kind. Held-out whole paths
+#: favour over-smoothed fits, so path data get the interpolating spline only.
+TPS_SMOOTHING = {"points": (0.1, 0.01), "paths": (0.01,)}
 
 #: Runs of at least this many samples along a row make the data "path" data.
 MIN_GROUP = 4
 
-#: A sparse candidate or blend must beat the best smooth candidate's held-out RMS by this
-#: factor to be chosen, per hold-out kind: near-ties go to the smooth prior, which never
-#: mottles the background (SSIM). Held-out paths are a biased judge: on the calibration
-#: maps a DCT + TV fit scored 30 % below the thin plate on held-out paths of the gold STM map
-#: and was 2.3 dB worse on the image, while real wins (the grating) score 60-70 % below.
-#: Both factors were set on the calibration maps.
+#: A sparse candidate, blend or hybrid must beat the best smooth candidate's held-out RMS by
+#: this factor to be chosen, per hold-out kind: near-ties go to the smooth prior, which never
+#: mottles the background (SSIM). Held-out paths are a biased judge: on the gold STM
+#: calibration map DCT + TV scored 35 % below the spline on held-out paths and was 2 dB
+#: worse on the image, while the grating's real wins score 70-75 % below. Set on the
+#: calibration maps.
 SMOOTH_PREFERENCE = {"points": 0.95, "paths": 0.60}
+
+#: Plain (unweighted) DCT ℓ1 is fitted only when the best weighted-DCT fit's held-out RMS is
+#: below this fraction of the smooth prior's: plain DCT is the better sparse prior only on
+#: strongly sparse spectra (gratings), where the weighted one already wins clearly (on the
+#: calibration maps the ratio was 0.27-0.67 on the grating and PTO at 512², >= 0.9 elsewhere).
+SPARSE_GATE = 0.75
+
+#: FISTA iterations (over 8 continuation stages) of the held-out DCT paths, and ADMM
+#: iterations of the held-out DCT + TV fit, for ``budget="fast"`` (``"full"``: the solvers'
+#: defaults, 150 and 200).
+FAST_ITERS = {"dct": 80, "bp-tv": 60, "dct_refit": 120}
 
 
 @dataclass(frozen=True)
@@ -82,10 +97,10 @@ class ReconResult:
         The reconstructed heights, metres.
     method : str
         The chosen candidate: ``"tps"``, ``"wbp"``, ``"bp"``, ``"bp-tv"``, ``"blend"`` or
-        ``"hybrid"``.
+        ``"hybrid"`` (``"measured"`` for a complete raster).
     params : dict
-        Its parameters (``smoothing``; ``lam`` as a fraction of the height range;
-        for a blend ``alpha`` and the two parts).
+        Its parameters (``smoothing`` and ``energy``; ``lam`` as a fraction of the height
+        range; for a blend ``alpha`` and the two parts).
     holdout_rms_m : float
         RMS error of the chosen candidate on the held-out samples, metres (fitted without
         them).
@@ -204,12 +219,19 @@ def _rms(test, x):
     return float(np.sqrt(np.mean((test.forward(x) - test.values) ** 2)))
 
 
-#: Candidate families :func:`auto_reconstruct` tries by default.
+#: Candidate families :func:`auto_reconstruct` can try besides the smooth priors.
 CANDIDATES = ("tps", "wbp", "bp", "bp-tv")
 
 #: The families tried when none are named (all of them: DCT + TV is the only prior that
 #: beats biharmonic on both PSNR and SSIM on step-like maps, e.g. squares and holes).
 DEFAULT_CANDIDATES = CANDIDATES
+
+
+def _smooth_fit(op, pr, x0, tol, cache=None):
+    """A smooth candidate on ``op``: ``(raw fit, candidate image)`` (the Laplacian one clipped)."""
+    x = thin_plate._fit(op, smoothing=pr["smoothing"], energy=pr["energy"], tol=tol, x0=x0,
+                        cache=cache)
+    return x, (np.clip(x, op.values.min(), op.values.max()) if pr.get("clip") else x)
 
 
 def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
@@ -235,11 +257,12 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
     noise_m : float, optional
         Known noise level in metres, for the sparse candidates' base λ.
     budget : {"fast", "full"}
-        ``"fast"``: the held-out fits run shortened solvers (the refit runs in full);
-        ``"full"``: every fit runs the solvers' defaults.
+        ``"fast"``: the held-out fits run shortened solvers (:data:`FAST_ITERS`; the refit
+        of a DCT winner too); ``"full"``: every fit runs the solvers' defaults.
     candidates : sequence of str
-        Families to try besides the thin plate (always tried): ``"wbp"``, ``"bp"``, ``"bp-tv"``
-        (default :data:`DEFAULT_CANDIDATES`; all: :data:`CANDIDATES`).
+        Families to try besides the smooth priors (always tried): ``"wbp"``, ``"bp"``,
+        ``"bp-tv"`` (default :data:`DEFAULT_CANDIDATES`: all; ``"tps"`` is accepted and
+        means the smooth priors).
 
     Returns
     -------
@@ -249,7 +272,7 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
     ------
     ValueError
         Bad samples (see :func:`afmscan.recon.offgrid.sample_operator`), fewer than 8
-        samples, or a bad ``holdout_fraction`` / ``budget``.
+        samples, or a bad ``holdout_fraction`` / ``budget`` / candidate name.
     """
     t0 = time.perf_counter()
     if budget not in ("fast", "full"):
@@ -264,91 +287,99 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
                            operator, time.perf_counter() - t0)
     held, hinfo = holdout_split(op.rows, op.cols, holdout_fraction, seed)
     train, test = op.subset(~held), op.subset(held)
+    kind = hinfo["kind"]
     fast = budget == "fast"
+    its = FAST_ITERS if fast else {"dct": 150, "bp-tv": 200, "dct_refit": 150}
     cands = {}
 
-    def add(name, params, x):
-        cands[(name, tuple(sorted(params.items())))] = (name, params, x, _rms(test, x))
+    def add(name, params, x, raw=None):
+        key = (name, tuple(sorted((k, str(v)) for k, v in params.items())))
+        cands[key] = (name, params, x, _rms(test, x), x if raw is None else raw)
 
-    # smooth priors: the Laplacian-energy spline (scikit-image's biharmonic, within 0.1 dB)
-    # and the thin-plate-energy chain (planes exact; each smoothing warm-starts the next)
-    mg_cache = {}
-    x = thin_plate._fit(train, smoothing=0.01, tol=TRAIN_TOL, cache=mg_cache, energy="laplacian")
-    add("tps", {"smoothing": 0.01, "energy": "laplacian"}, x)
-    x_prev = None
-    for s in TPS_SMOOTHING[hinfo["kind"]]:
-        # converged fits (the solver's tolerance, 1e-7): an under-converged thin plate scores
-        # too high on held-out paths and hands the choice to a sparse prior (seen on the
-        # calibration maps, by 5 dB)
-        x = thin_plate._fit(train, smoothing=s, tol=TRAIN_TOL, x0=x_prev, cache=mg_cache,
-                            energy="thin-plate")
-        add("tps", {"smoothing": s, "energy": "thin-plate"}, x)
-        x_prev = x
-    # sparse priors: weighted and plain DCT l1, last three continuation stages each, a run
-    # stopping when the held-out error rises
+    # smooth priors: the clipped Laplacian spline (scikit-image's biharmonic) and the
+    # thin-plate-energy chain (planes exact), each warm-starting the next
+    cache = {}
+    lap_pr = {"smoothing": thin_plate.SMOOTHING, "energy": "laplacian", "clip": True}
+    raw, x = _smooth_fit(train, lap_pr, None, TRAIN_TOL, cache)
+    add("tps", lap_pr, x, raw)
+    x_prev = raw
+    for s in TPS_SMOOTHING[kind]:
+        pr = {"smoothing": s, "energy": "thin-plate"}
+        raw, x = _smooth_fit(train, pr, x_prev, TRAIN_TOL, cache)
+        add("tps", pr, x, raw)
+        x_prev = raw
+    lap = next(c for c in cands.values() if c[1]["energy"] == "laplacian")
+    smooth = min(cands.values(), key=lambda c: c[3])
+    if smooth is not lap and smooth[3] > ENERGY_PREFERENCE * lap[3]:
+        smooth = lap
+
+    # sparse priors: DCT l1 continuation paths (a run stops when the held-out error rises)
     def on_stage_for(name):
         best = {"err": np.inf}
 
         def on_stage(lam, x):
-            e = _rms(test, x)
             add(name, {"lam": lam}, x)
+            e = cands[(name, (("lam", str(lam)),))][3]
             worse = e > best["err"]
             best["err"] = min(best["err"], e)
             return worse
         return on_stage
 
-    for name, weights in (("wbp", "frequency"), ("bp", "uniform")):
-        if name in candidates or (name == "wbp" and "bp-tv" in candidates):
-            dct_bp._fit(train, noise_m=noise_m, weights=weights, n_iter=80 if fast else 150,
-                        n_stages=8, keep_stages=3, callback=on_stage_for(name))
-    if "bp-tv" in candidates:
-        # DCT + isotropic TV (ADMM), default weights, warm-started from the best DCT fit
-        wbp_best = min((c for c in cands.values() if c[0] == "wbp"), key=lambda c: c[3])
-        x = tv._fit(train, mode="isotropic", noise_m=noise_m, lam_dct_on=True,
-                    n_iter=60 if fast else 200, x0=wbp_best[2])
-        add("bp-tv", {"lam": None, "tv_ratio": tv.TV_RATIO}, x)
-        if "wbp" not in candidates:
-            cands = {k: v for k, v in cands.items() if v[0] != "wbp"}
-    # blends of the best sparse and the best smooth fit
-    # the smooth winner: the Laplacian energy unless a thin-plate fit beats it by the factor
-    lap = next(c for c in cands.values() if c[0] == "tps" and c[1]["energy"] == "laplacian")
-    smooth = min((c for c in cands.values() if c[0] == "tps"), key=lambda c: c[3])
-    if smooth is not lap and smooth[3] > ENERGY_PREFERENCE * lap[3]:
-        smooth = lap
-    sparse = min((c for c in cands.values() if c[0] != "tps"), key=lambda c: c[3], default=None)
-    for a in BLEND_WEIGHTS if sparse is not None else ():
-        xb = a * sparse[2] + (1 - a) * smooth[2]
-        cands[("blend", a)] = ("blend", {"alpha": a, "sparse": sparse[0],
-                                         "sparse_params": sparse[1], "smooth_params": smooth[1]},
-                               None, _rms(test, xb))
-    for tau in HYBRID_THRESHOLDS if sparse is not None else ():
-        cands[("hybrid", tau)] = ("hybrid", {"tau": tau, "sparse": sparse[0],
-                                             "sparse_params": sparse[1],
-                                             "smooth_params": smooth[1]},
-                                  None, _rms(test, _hybrid(sparse[2], smooth[2], tau)))
-    name, params, x_train, err = min(cands.values(), key=lambda c: c[3])
-    if name == "tps" or err > SMOOTH_PREFERENCE[hinfo["kind"]] * smooth[3]:
-        name, params, x_train, err = smooth
+    def dct_path(name):
+        dct_bp._fit(train, noise_m=noise_m, weights="frequency" if name == "wbp" else "uniform",
+                    n_iter=its["dct"], n_stages=8, keep_stages=3, callback=on_stage_for(name))
 
-    def refit(nm, pr, x_start):
+    def best_of(name):
+        return min((c for c in cands.values() if c[0] == name), key=lambda c: c[3], default=None)
+
+    want_wbp = "wbp" in candidates or "bp-tv" in candidates
+    if want_wbp:
+        dct_path("wbp")
+    if "bp-tv" in candidates:
+        start = best_of("wbp")
+        add("bp-tv", {"lam": None, "tv_ratio": tv.TV_RATIO},
+            tv._fit(train, mode="isotropic", noise_m=noise_m, lam_dct_on=True,
+                    n_iter=its["bp-tv"], x0=start[2]))
+    if "bp" in candidates:
+        w_best = best_of("wbp")
+        if w_best is None or w_best[3] < SPARSE_GATE * smooth[3]:
+            dct_path("bp")
+    if "wbp" not in candidates:
+        cands = {k: v for k, v in cands.items() if v[0] != "wbp"}
+
+    # blends and hybrids of the best sparse and the best smooth fit
+    sparse = min((c for c in cands.values() if c[0] != "tps"), key=lambda c: c[3], default=None)
+    if sparse is not None:
+        mix = {"sparse": sparse[0], "sparse_params": sparse[1], "smooth_params": smooth[1]}
+        for a in BLEND_WEIGHTS:
+            cands[("blend", a)] = ("blend", {"alpha": a, **mix}, None,
+                                   _rms(test, a * sparse[2] + (1 - a) * smooth[2]), None)
+        for tau in HYBRID_THRESHOLDS:
+            cands[("hybrid", tau)] = ("hybrid", {"tau": tau, **mix}, None,
+                                      _rms(test, _hybrid(sparse[2], smooth[2], tau)), None)
+    name, params, _, err, _ = min(cands.values(), key=lambda c: c[3])
+    if name == "tps" or err > SMOOTH_PREFERENCE[kind] * smooth[3]:
+        name, params, _, err, _ = smooth
+
+    def refit(nm, pr, cand):
         if nm == "tps":
-            return thin_plate._fit(op, smoothing=pr["smoothing"], x0=x_start,
-                                   energy=pr["energy"])
+            return _smooth_fit(op, pr, cand[4], thin_plate.TOL)[1]
         if nm in ("wbp", "bp"):
             # a cold start with the full continuation: warm starts from the held-out fit lost
             # up to 4 dB on a grating (its sparse coefficients need the continuation)
             return dct_bp._fit(op, lam=pr["lam"], weights="frequency" if nm == "wbp" else "uniform",
-                               n_iter=120 if fast else 150, n_stages=8)
+                               n_iter=its["dct_refit"], n_stages=8)
         return tv._fit(op, mode="isotropic", noise_m=noise_m, lam_dct_on=True,
-                       n_iter=60 if fast else 200, x0=x_start)
+                       n_iter=its["bp-tv"], x0=cand[2])
 
     if name in ("blend", "hybrid"):
-        xs = refit(sparse[0], sparse[1], sparse[2])
-        xt = refit("tps", smooth[1], smooth[2])
+        xs = refit(sparse[0], sparse[1], sparse)
+        xt = refit("tps", smooth[1], smooth)
         image = (params["alpha"] * xs + (1 - params["alpha"]) * xt if name == "blend"
                  else _hybrid(xs, xt, params["tau"]))
     else:
-        image = refit(name, params, x_train)
+        image = refit(name, params, next(c for c in cands.values()
+                                         if c[0] == name and c[1] == params))
     spread = float(np.sqrt(np.mean((test.values - test.values.mean()) ** 2)))
     table = [{"name": c[0], "params": c[1], "holdout_rms_m": c[3]} for c in cands.values()]
     return ReconResult(image, name, params, err, err / spread if spread > 0 else float("nan"),

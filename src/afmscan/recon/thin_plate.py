@@ -34,13 +34,16 @@ from .offgrid import sample_operator
 #: Bending energies of :func:`thin_plate`.
 ENERGIES = ("thin-plate", "laplacian")
 
-__all__ = ["thin_plate", "ENERGIES", "SMOOTHING", "COARSEST_PIXELS", "JACOBI_OMEGA", "JACOBI_SWEEPS"]
+__all__ = ["thin_plate", "ENERGIES", "SMOOTHING", "TOL", "COARSEST_PIXELS", "LINE_OMEGA", "SWEEPS"]
 
 #: Default λ relative to the mean sample weight per pixel, ``λ = SMOOTHING · d̄``: the
 #: spline's cut-off period ``2π (λ/d̄)^{1/4}`` is then 2 px, an interpolating spline at
 #: 10-15 % sampling (closest to scikit-image's biharmonic inpainting on the calibration maps;
 #: 0.1 is within 0.1-0.2 dB and converges in half the iterations).
 SMOOTHING = 0.01
+
+#: Default relative tolerance of the conjugate-gradient solve: ``||r|| <= TOL ||A^T b||``.
+TOL = 1e-7
 
 
 
@@ -64,7 +67,7 @@ def _check(smoothing, n_iter, tol):
 
 
 def thin_plate(values, rows, cols, shape, *, smoothing=SMOOTHING, operator="bilinear", n_iter=80,
-               tol=1e-7, dtype=np.float32, backend="numba", energy="laplacian"):
+               tol=TOL, dtype=np.float32, backend="numba", energy="laplacian", clip=None):
     """Reconstruct an image as a thin-plate (biharmonic) surface through the samples.
 
     Solves ``min_x 1/2 ||A x - b||² + λ/2 E(x)``, ``E`` the discrete thin-plate energy
@@ -104,6 +107,12 @@ def thin_plate(values, rows, cols, shape, *, smoothing=SMOOTHING, operator="bili
         calibration cases, random and μ-path). ``"thin-plate"``: second differences where
         defined, so planes cost nothing and a tilted map is reproduced exactly (better by
         2.5-3.6 dB on one calibration map, worse by 0.2-0.6 dB on μ-paths of the others).
+    clip : bool, optional
+        Clip the answer to the range of the measured heights, as
+        ``skimage.restoration.inpaint_biharmonic`` does: with the Laplacian energy this is
+        then scikit-image's answer (the unclipped spline overshoots in wide gaps, 0.05-0.4 dB
+        below it on μ-paths). Default: True for the Laplacian energy, False for the
+        thin-plate one (whose point is to reproduce planes, which leave the samples' range).
 
     Returns
     -------
@@ -120,15 +129,23 @@ def thin_plate(values, rows, cols, shape, *, smoothing=SMOOTHING, operator="bili
     if energy not in ENERGIES:
         raise InputError(f"energy must be one of {', '.join(ENERGIES)}, got {energy!r}")
     op = sample_operator(values, rows, cols, shape, operator)
+    if clip is None:
+        clip = energy == "laplacian"
     return _fit(op, smoothing=smoothing, n_iter=n_iter, tol=tol, dtype=dtype, backend=backend,
-                energy=energy)
+                energy=energy, clip=bool(clip))
 
 
-def _fit(op, *, smoothing=SMOOTHING, n_iter=80, tol=1e-7, dtype=np.float32, backend="numba",
-         x0=None, cache=None, energy="thin-plate"):
+def _fit(op, *, smoothing=SMOOTHING, n_iter=80, tol=TOL, dtype=np.float32, backend="numba",
+         x0=None, cache=None, energy="laplacian", clip=False):
     """:func:`thin_plate` on a built operator (metres in and out); ``x0`` in metres."""
     if op.is_complete:
         return op.image()
+    x = _fit_raw(op, smoothing=smoothing, n_iter=n_iter, tol=tol, dtype=dtype, backend=backend,
+                 x0=x0, cache=cache, energy=energy)
+    return np.clip(x, op.values.min(), op.values.max()) if clip else x
+
+
+def _fit_raw(op, *, smoothing, n_iter, tol, dtype, backend, x0, cache, energy):
     offset = float(np.mean(op.values))
     rng = float(np.ptp(op.values))
     scale = rng if rng > 0 else 1.0
@@ -144,9 +161,13 @@ def _fit(op, *, smoothing=SMOOTHING, n_iter=80, tol=1e-7, dtype=np.float32, back
 #: The coarsest multigrid grid (at most this many pixels) is solved by a dense Cholesky factor.
 COARSEST_PIXELS = 400
 
-#: Damped-Jacobi weight and sweeps of the multigrid smoother.
-JACOBI_OMEGA = 0.5
-JACOBI_SWEEPS = 2
+#: Damping of the column (line) Jacobi smoother. The interior Fourier symbol of
+#: ``M^{-1} K`` (``M`` the pentadiagonal column blocks) peaks at 8/3 without samples, so the
+#: iteration diverges above 0.75 (seen at 0.8); 0.6 leaves room for the borders and data.
+LINE_OMEGA = 0.6
+
+#: Smoothing sweeps before and after each coarse-grid correction.
+SWEEPS = 2
 
 
 def _diff_matrices(n):
@@ -183,103 +204,219 @@ def _laplacian2_matrix(h, w):
     return (lap @ lap).tocsr()
 
 
-def _thin_plate_diagonal(h, w):
-    """diag(T) without building T: sums of squared stencil weights per pixel."""
-    def second(n):
-        s = np.zeros(n)
-        for k in range(1, n - 1):          # second difference centred on k: (1, -2, 1)
-            s[k - 1] += 1.0
-            s[k] += 4.0
-            s[k + 1] += 1.0
-        return s
+_DENSE_ENERGY = {}
 
-    def first(n):
-        s = np.zeros(n)
-        s[:-1] += 1.0
-        s[1:] += 1.0
-        return s
-    return (second(h)[:, None] * np.ones(w)[None, :] + np.ones(h)[:, None] * second(w)[None, :]
-            + 2.0 * first(h)[:, None] * first(w)[None, :])
+
+def _dense_energy(h, w, energy):
+    """The energy's operator on a small grid as a dense array (cached per shape)."""
+    key = (h, w, energy)
+    if key not in _DENSE_ENERGY:
+        mat = _thin_plate_matrix(h, w) if energy == "thin-plate" else _laplacian2_matrix(h, w)
+        _DENSE_ENERGY[key] = mat.toarray()
+    return _DENSE_ENERGY[key]
+
+
+def _energy_bands(n, energy):
+    """Bands of the 1-D factors of the bending energy ``E = A ⊗ I + 2 B ⊗ B + I ⊗ A``.
+
+    Laplacian energy: ``Δ_N² = (L ⊗ I + I ⊗ L)²`` with ``L = D1^T D1`` the 1-D Neumann
+    Laplacian, so ``A = L²``, ``B = L``. Thin-plate energy: ``A = D2^T D2``, ``B = D1^T D1``
+    (second and first differences where defined). Returns ``(A0, A1, A2, B0, B1)``: the
+    diagonal (length n), first (n - 1) and second (n - 2) super-diagonals of ``A`` and the
+    diagonal and first super-diagonal of ``B``.
+    """
+    b0 = np.zeros(n)
+    b0[:-1] += 1.0
+    b0[1:] += 1.0
+    b1 = -np.ones(max(n - 1, 0))
+    if energy == "thin-plate":
+        c = (1.0, -2.0, 1.0)
+        a0 = np.zeros(n)
+        a1 = np.zeros(max(n - 1, 0))
+        a2 = np.zeros(max(n - 2, 0))
+        m = max(n - 2, 0)
+        for t in range(3):
+            a0[t:t + m] += c[t] * c[t]
+        for t in range(2):
+            a1[t:t + m] += c[t] * c[t + 1]
+        a2[:m] += c[0] * c[2]
+        return a0, a1, a2, b0, b1
+    a0 = b0 * b0
+    a0[1:] += 1.0
+    a0[:-1] += 1.0
+    a1 = -(b0[:-1] + b0[1:])
+    a2 = np.ones(max(n - 2, 0))
+    return a0, a1, a2, b0, b1
 
 
 def _prolong_taps(n_f, n_c):
     """1-D bilinear prolongation taps: fine centre i at coarse position (i - 1/2) / 2.
 
-    Returns ``(i0, i1, f)``: fine pixel ``i`` is ``(1 - f) x[i0] + f x[i1]``.
+    Returns ``(i0, i1, f)``: fine pixel ``i`` is ``(1 - f) x[i0] + f x[i1]`` (constant beyond
+    the outer coarse centres).
     """
     p = (np.arange(n_f) - 0.5) / 2.0
     p0 = np.floor(p).astype(np.int64)
     f = p - p0
-    i0 = np.clip(p0, 0, n_c - 1)
-    i1 = np.clip(p0 + 1, 0, n_c - 1)
-    return i0, i1, f.astype(np.float64)
+    return np.clip(p0, 0, n_c - 1), np.clip(p0 + 1, 0, n_c - 1), f.astype(np.float64)
+
+
+def _data_stencil(op):
+    """``A^T A`` of ``op`` as its diagonal ``d`` (H x W) and a 3 x 3 stencil ``S`` (float64).
+
+    On the grid ``A^T A`` is diagonal and ``S`` is an empty ``(3, 3, 0, 0)`` array; a
+    bilinear sample couples the 2 x 2 pixels around it, so off the grid every coupling is
+    between neighbours (see :mod:`._tps_kernel`).
+    """
+    h, w = op.shape
+    if op.on_grid:
+        return op.column_sums().astype(np.float64), np.zeros((3, 3, 0, 0))
+    g = (op._t @ op.matrix).tocoo()
+    pr, pc = np.divmod(g.row, w)
+    qr, qc = np.divmod(g.col, w)
+    a, b = qr - pr + 1, qc - pc + 1
+    if a.min() < 0 or a.max() > 2 or b.min() < 0 or b.max() > 2:     # pragma: no cover
+        raise AssertionError("bilinear samples couple only neighbouring pixels")
+    centre = (a == 1) & (b == 1)
+    d = np.zeros((h, w))
+    np.add.at(d, (pr[centre], pc[centre]), g.data[centre])
+    S = np.zeros((3, 3, h, w))
+    off = ~centre
+    np.add.at(S, (a[off], b[off], pr[off], pc[off]), g.data[off])
+    return d, S
+
+
+def _stencil_matrix(d, S):
+    """The sparse matrix of ``d ∘ x + S ⋆ x`` (row-major pixels)."""
+    from scipy import sparse
+
+    h, w = d.shape
+    n = h * w
+    mat = sparse.diags(d.reshape(-1).astype(np.float64)).tocsr()
+    if S.shape[2] != h:
+        return mat
+    ii, jj = np.mgrid[0:h, 0:w]
+    rows, cols, vals = [], [], []
+    for a in range(3):
+        for b in range(3):
+            if a == 1 and b == 1:
+                continue
+            qi, qj = ii + a - 1, jj + b - 1
+            ok = (qi >= 0) & (qi < h) & (qj >= 0) & (qj < w) & (S[a, b] != 0)
+            rows.append((ii * w + jj)[ok])
+            cols.append((qi * w + qj)[ok])
+            vals.append(S[a, b][ok].astype(np.float64))
+    off = sparse.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                            shape=(n, n))
+    return (mat + off).tocsr()
+
+
+def _dense_stencil(d, S):
+    """The dense matrix of ``d ∘ x + S ⋆ x`` on a small grid (row-major pixels)."""
+    h, w = d.shape
+    n = h * w
+    mat = np.diag(d.reshape(-1).astype(np.float64))
+    if S.shape[2] != h:
+        return mat
+    ii, jj = np.mgrid[0:h, 0:w]
+    for a in range(3):
+        for b in range(3):
+            if a == 1 and b == 1:
+                continue
+            qi, qj = ii + a - 1, jj + b - 1
+            ok = (qi >= 0) & (qi < h) & (qj >= 0) & (qj < w)
+            mat[(ii * w + jj)[ok], (qi * w + qj)[ok]] += S[a, b][ok]
+    return mat.reshape(n, n)
+
+
+def _hierarchy(op, cache, k, dtype):
+    """The λ-independent part of every grid, fine to coarse, as a list of dicts.
+
+    Each coarse grid has ``ceil(n / 2)`` pixels per axis; fine centre ``i`` lies at coarse
+    position ``(i - 1/2) / 2`` and the samples are mapped the same way: the coarse data term
+    is ``A_c^T A_c`` with ``A_c`` the bilinear interpolation at the mapped positions (for
+    samples at fine pixel centres exactly the Galerkin ``P^T A^T A P``). Stops at a grid of at
+    most ``COARSEST_PIXELS`` pixels or fewer than 8 on a side (solved directly). Each dict
+    holds ``shape``, the data term ``d``, ``S`` (float64 on the finest grid, ``dtype`` on the
+    others) and ``d_w``, ``S_w`` in the working ``dtype``; the coarsest also ``data``, the
+    dense data matrix. Kept in ``cache`` for the next fit on the same samples.
+    """
+    key = ("levels", np.dtype(dtype).str)
+    if key in cache:
+        return cache[key]
+    d, S = _data_stencil(op)
+    levels = [{"shape": op.shape, "d": d, "S": S, "d_w": d.astype(dtype), "S_w": S.astype(dtype)}]
+    rows, cols = op.rows.astype(np.float64), op.cols.astype(np.float64)
+    h, w = op.shape
+    while h * w > COARSEST_PIXELS and min(h, w) >= 8:
+        hf, wf = h, w
+        h, w = (h + 1) // 2, (w + 1) // 2
+        rows, cols = (rows - 0.5) / 2.0, (cols - 0.5) / 2.0
+        r0 = np.clip(np.floor(np.clip(rows, 0, h - 1)).astype(np.int64), 0, h - 2)
+        c0 = np.clip(np.floor(np.clip(cols, 0, w - 1)).astype(np.int64), 0, w - 2)
+        fr = np.clip(rows, 0, h - 1) - r0
+        fc = np.clip(cols, 0, w - 1) - c0
+        dc = np.zeros((h, w), dtype)
+        Sc = np.zeros((3, 3, h, w), dtype)
+        k.accumulate_stencil(r0, c0, fr, fc, dc, Sc)
+        levels[-1]["pr"] = _prolong_taps(hf, h)
+        levels[-1]["pc"] = _prolong_taps(wf, w)
+        levels.append({"shape": (h, w), "d": dc, "S": Sc, "d_w": dc, "S_w": Sc})
+    last = levels[-1]
+    last["data"] = _dense_stencil(last["d"], last["S"])
+    cache[key] = levels
+    return levels
 
 
 class _Level:
-    """One grid of the multigrid hierarchy: its operator K = A^T A + λ Δ² and diagonal."""
+    """One grid of the multigrid hierarchy: ``K = A^T A + λ E``, its smoother and coarse grid."""
 
-    def __init__(self, op, lam, dtype, k, cache=None, energy="thin-plate"):
-        self.op, self.lam, self.dtype, self.k = op, lam, dtype, k
-        self.energy = energy
-        self._apply = k.normal_apply if energy == "thin-plate" else k.laplacian_apply
-        self.shape = op.shape
+    def __init__(self, levels, lam, dtype, k, energy="laplacian", depth=0):
+        self.lam, self.dtype, self.k, self.energy = lam, dtype, k, energy
+        tp = energy == "thin-plate"
+        self._apply = k.thin_plate_apply if tp else k.laplacian_apply
+        self._residual = k.thin_plate_residual if tp else k.laplacian_residual
+        lev = levels[depth]
+        self.shape = lev["shape"]
         h, w = self.shape
-        self.on_grid = op.on_grid
-        dsum = op.column_sums()
-        self.d = dsum.astype(dtype) if self.on_grid else np.zeros(self.shape, dtype)
-        a2 = np.asarray(op.matrix.multiply(op.matrix).sum(axis=0)).reshape(self.shape)
-        if energy == "thin-plate":
-            diag = _thin_plate_diagonal(h, w)
-        else:
-            deg = np.full((h, w), 4.0)
-            deg[0, :] -= 1
-            deg[-1, :] -= 1
-            deg[:, 0] -= 1
-            deg[:, -1] -= 1
-            diag = deg * deg + deg
-        self.inv_diag = (1.0 / (a2 + lam * diag)).astype(dtype)
-        self.tmp = np.empty((3, h + 2, w + 2), dtype)
+        self.d, self.S = lev["d_w"], lev["S_w"]
         self.coarse = None
-        self.gram = None
-        if not self.on_grid and h * w < 2 * op.n:      # few pixels, many samples: A^T A is smaller
-            self.gram = (op._t @ op.matrix).tocsr().astype(dtype)
         self.chol = None
-        if h * w <= COARSEST_PIXELS or min(h, w) < 8:
-            self.chol = self._factor()
-        else:
-            hc, wc = (h + 1) // 2, (w + 1) // 2
-            cache = {} if cache is None else cache
-            if "op" not in cache:       # the coarse geometry does not depend on λ: reuse it
-                rc = np.clip((op.rows - 0.5) / 2.0, -0.5, hc - 0.5 - 1e-9)
-                cc = np.clip((op.cols - 0.5) / 2.0, -0.5, wc - 0.5 - 1e-9)
-                cache["op"] = sample_operator(np.zeros(op.n), rc, cc, (hc, wc), "bilinear")
-                cache["next"] = {}
-            self.coarse = _Level(cache["op"], lam / 4.0, dtype, k, cache["next"], energy)
-            self.pr = _prolong_taps(h, hc)
-            self.pc = _prolong_taps(w, wc)
+        if depth == len(levels) - 1:
+            self.chol = self._factor(lev["data"])
+            return
+        av0, av1, av2, bv0, bv1 = _energy_bands(h, energy)
+        ah0, _, _, bh0, _ = _energy_bands(w, energy)
+        self.band = tuple(np.empty((h, w), dtype) for _ in range(3))
+        s_down = self.S[2, 1] if self.S.shape[2] == h else np.zeros((0, 0), dtype)
+        k.band_setup(self.d, s_down, float(lam), av0, av1, av2, bv0, bv1, ah0, bh0, *self.band)
+        self.zero = np.zeros(self.shape, dtype)
+        self.pad = np.empty((h + 4, w + 4), dtype)
+        self.xa = np.empty(self.shape, dtype)
+        self.xb = np.empty(self.shape, dtype)
+        self.r = np.empty(self.shape, dtype)
+        self.coarse = _Level(levels, lam / 4.0, dtype, k, energy, depth + 1)
+        hc, wc = self.coarse.shape
+        self.pr, self.pc = lev["pr"], lev["pc"]
+        self.rc = np.empty((hc, wc), dtype)
+        self.rtmp = np.empty((hc, w), dtype)
 
-    def _factor(self):
+    def _factor(self, data):
         """Dense Cholesky factor of K on the coarsest grid."""
         from scipy import linalg
 
         h, w = self.shape
-
-        kmat = (self.op._t @ self.op.matrix) + self.lam * (
-            _thin_plate_matrix(h, w) if self.energy == "thin-plate" else _laplacian2_matrix(h, w))
-        kd = kmat.toarray()
+        kd = data + self.lam * _dense_energy(h, w, self.energy)
         kd[np.diag_indices_from(kd)] += 1e-10 * max(1.0, float(np.abs(kd).max()))
         return linalg.cho_factor(kd, lower=False, check_finite=False)
 
-    def apply(self, v, out):
-        self._apply(v, self.d, self.dtype(self.lam), self.tmp, out)
-        if self.gram is not None:
-            out += (self.gram @ v.reshape(-1)).reshape(self.shape)
-        elif not self.on_grid:
-            out += self.op.adjoint(self.op.forward(v)).astype(self.dtype)
-        return out
-
     def vcycle(self, b):
-        """One symmetric V-cycle for K e = b from e = 0 (the preconditioner M^{-1} b)."""
+        """One symmetric V-cycle for K e = b from e = 0 (the preconditioner M^{-1} b).
+
+        Column-Jacobi smoothing (the pentadiagonal vertical blocks of ``K`` solved exactly,
+        damped by ``LINE_OMEGA``), ``SWEEPS`` before and after the coarse-grid correction.
+        Returns one of this level's work arrays: use it before the next call.
+        """
         dtype = self.dtype
         if self.coarse is None:         # coarsest grid: exact solve
             from scipy import linalg
@@ -287,53 +424,76 @@ class _Level:
             x = linalg.cho_solve(self.chol, b.reshape(-1).astype(np.float64), check_finite=False)
             return x.reshape(self.shape).astype(dtype)
         k = self.k
-        kx = np.empty(self.shape, dtype)
-        om = dtype(JACOBI_OMEGA)
-        x = (om * self.inv_diag * b).astype(dtype)
-        for _ in range(JACOBI_SWEEPS - 1):
-            k.jacobi_update(x, b, self.apply(x, kx), self.inv_diag, om)
-        r = b - self.apply(x, kx)
-        rc = np.empty(self.coarse.shape, dtype)
-        k.restrict(r, *self.pr, *self.pc, rc)
-        ec = self.coarse.vcycle(rc)
-        k.prolong_add(ec, *self.pr, *self.pc, x)
-        for _ in range(JACOBI_SWEEPS):
-            k.jacobi_update(x, b, self.apply(x, kx), self.inv_diag, om)
+        lam = dtype(self.lam)
+        om = dtype(LINE_OMEGA)
+        x, y = self.xa, self.xb
+        self.r[...] = b
+        k.band_update(self.r, *self.band, self.zero, om, x)
+        for _ in range(SWEEPS - 1):
+            self._residual(x, self.d, self.S, lam, self.pad, b, self.r)
+            k.band_update(self.r, *self.band, x, om, y)
+            x, y = y, x
+        self._residual(x, self.d, self.S, lam, self.pad, b, self.r)
+        k.restrict(self.r, *self.pr, *self.pc, self.rtmp, self.rc)
+        ec = self.coarse.vcycle(self.rc)
+        k.prolong_add(ec, *self.pr, *self.pc, self.rtmp, x)
+        for _ in range(SWEEPS):
+            self._residual(x, self.d, self.S, lam, self.pad, b, self.r)
+            k.band_update(self.r, *self.band, x, om, y)
+            x, y = y, x
         return x
 
 
 def _solve_mg(op, b, smoothing, n_iter, tol, dtype, backend, x0=None, cache=None,
-              energy="thin-plate"):
-    """Flexible PCG on (A^T A + λ Δ²) x = A^T b with a multigrid V-cycle preconditioner.
+              energy="laplacian", callback=None):
+    """Flexible PCG on (A^T A + λ E) x = A^T b with a multigrid V-cycle preconditioner.
 
-    ``cache`` (a dict) keeps the coarse grids' operators between calls on the same ``op``.
+    Mixed precision: the V-cycle runs in ``dtype`` (float32 by default: it only has to be
+    an approximate inverse), the outer iteration in float64 (in float32 the iterates of a
+    512² μ-path fit stalled 5e-4 of the range apart from the converged answer).
+    ``cache`` (a dict) keeps the λ-independent parts of the hierarchy between calls on the
+    same ``op``. ``callback(it, x)``, if given, sees every iterate (tests, studies).
     """
     k = _kernels(backend)
     lam = smoothing * op.n / (op.shape[0] * op.shape[1])
-    lev = _Level(op, lam, dtype, k, cache, energy)
-    atb = op.adjoint(np.asarray(b, np.float64)).astype(dtype)
+    levels = _hierarchy(op, {} if cache is None else cache, k, dtype)
+    lev = _Level(levels, lam, dtype, k, energy)
+    d64, s64 = levels[0]["d"], levels[0]["S"]
+    pad64 = np.empty((op.shape[0] + 4, op.shape[1] + 4))
+    apply64 = k.thin_plate_apply if energy == "thin-plate" else k.laplacian_apply
+
+    def kmul(v, out):
+        apply64(v, d64, s64, float(lam), pad64, out)
+        return out
+
+    atb = op.adjoint(np.asarray(b, np.float64))
     bn2 = k.dot(atb, atb)
     if bn2 == 0:
-        return np.zeros(op.shape, dtype), 0
-    kp = np.empty(op.shape, dtype)
-    x = np.zeros(op.shape, dtype) if x0 is None else np.ascontiguousarray(x0, dtype).copy()
-    r = atb - lev.apply(x, kp)
-    z = lev.vcycle(r)
+        return np.zeros(op.shape), 0
+    kp = np.empty(op.shape)
+    x = np.zeros(op.shape) if x0 is None else np.array(x0, np.float64)
+    r = atb - kmul(x, kp)
+    if k.dot(r, r) <= tol * tol * bn2:
+        return x, 0
+    z = lev.vcycle(r.astype(dtype)).astype(np.float64)
     p = z.copy()
     rz = k.dot(r, z)
+    r_old = np.empty_like(r)
     it = 0
     for it in range(1, int(n_iter) + 1):
-        lev.apply(p, kp)
+        kmul(p, kp)
         pkp = k.dot(p, kp)
         if not pkp > 0:
             break
-        r_old = r.copy()
-        rr = k.cg_update(x, r, p, kp, dtype(rz / pkp))
+        r_old[...] = r
+        rr = k.cg_update(x, r, p, kp, rz / pkp)
+        if callback is not None:
+            callback(it, x)
         if rr <= tol * tol * bn2:
             break
-        z = lev.vcycle(r)
+        z = lev.vcycle(r.astype(dtype)).astype(np.float64)
         rz_new = k.dot(r, z)
         beta = (rz_new - k.dot(r_old, z)) / rz          # flexible (Polak-Ribiere) CG
-        k.cg_direction(p, z, dtype(max(beta, 0.0)))
+        k.cg_direction(p, z, max(beta, 0.0))
         rz = rz_new
     return x, it
