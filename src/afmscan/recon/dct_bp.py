@@ -62,7 +62,7 @@ def _fista(op, y, lam, w, n_iter, n_stages, tol, dtype, x0=None, lam0=None, keep
     y = np.asarray(y, dtype)
     if idx is None:
         step = dtype(1.0 / op.norm2())
-        mat, mat_t = op.matrix, op._t
+        mat, mat_t = op._pair(np.dtype(dtype).type)
     pos = w > 0
     if x0 is None:
         x = op.adjoint(y).astype(dtype) if idx is None else np.zeros(shape, dtype)
@@ -90,7 +90,7 @@ def _fista(op, y, lam, w, n_iter, n_stages, tol, dtype, x0=None, lam0=None, keep
             if idx is not None:
                 xf[idx] = y                            # x + A^T (b - A x): measurements back in
             else:
-                xf -= step * (mat_t @ (mat @ xf - y)).astype(dtype)
+                xf -= step * (mat_t @ (mat @ xf - y))
             g = dct2(x)
             t_new = 0.5 * (1.0 + math.sqrt(1.0 + 4.0 * t * t))   # Python float: keeps dtype
             d2, c2 = k.fista_step(g, c, z, thr, dtype((t - 1.0) / t_new))

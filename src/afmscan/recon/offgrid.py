@@ -120,8 +120,9 @@ class SampleOperator:
     shape: tuple
     operator: str
     matrix: sparse.csr_matrix = field(repr=False)
-    _t: sparse.csr_matrix = field(repr=False, default=None)
+    _t: sparse.csc_matrix = field(repr=False, default=None)
     index: np.ndarray = field(repr=False, default=None)
+    _typed: dict = field(repr=False, default_factory=dict, compare=False)
 
     @property
     def n(self):
@@ -138,14 +139,27 @@ class SampleOperator:
         """True when every pixel was measured at its centre (nothing to reconstruct)."""
         return self.on_grid and self.n == self.shape[0] * self.shape[1]
 
+    def _pair(self, dtype):
+        """``(A, A^T)`` for vectors of ``dtype``: float32 vectors get float32 copies (scipy
+        would multiply them in float64 with a float64 matrix: 3x slower at 512²); ``A^T`` is
+        the CSC view of ``A`` (its product scatters over the samples instead of looping over
+        every pixel: 3x faster than a CSR transpose)."""
+        if dtype != np.float32:
+            return self.matrix, self._t
+        if "f32" not in self._typed:
+            m = self.matrix.astype(np.float32)
+            self._typed["f32"] = (m, m.T)
+        return self._typed["f32"]
+
     def forward(self, x):
-        """``A x``: the image ``x`` (shape ``shape``) at the samples."""
-        return self.matrix @ np.asarray(x).reshape(-1)
+        """``A x``: the image ``x`` (shape ``shape``) at the samples (float32 in, float32 out)."""
+        x = np.asarray(x)
+        return self._pair(x.dtype)[0] @ x.reshape(-1)
 
     def adjoint(self, v):
         """``A^T v``: sample values spread onto the pixels with the same weights."""
-        t = self._t if self._t is not None else self.matrix.T.tocsr()
-        return (t @ np.asarray(v)).reshape(self.shape)
+        v = np.asarray(v)
+        return (self._pair(v.dtype)[1] @ v).reshape(self.shape)
 
     def column_sums(self):
         """``A^T 1`` as an image: the total weight each pixel carries (0 where unsampled).
@@ -156,20 +170,27 @@ class SampleOperator:
         return self.adjoint(np.ones(self.n))
 
     def norm2(self, n_iter=30, seed=0):
-        """``||A||²`` (largest eigenvalue of ``A^T A``) by power iteration; 1 on the grid."""
+        """``||A||²`` (largest eigenvalue of ``A^T A``) by power iteration; 1 on the grid.
+
+        Cached per ``(n_iter, seed)``: every solver on the same operator reuses it.
+        """
         if self.on_grid:
             return 1.0
+        key = ("norm2", int(n_iter), seed)
+        if key in self._typed:
+            return self._typed[key]
         rng = np.random.default_rng(seed)
         x = rng.standard_normal(self.shape[0] * self.shape[1])
         lam = 1.0
         t = self._t
-        for _ in range(int(n_iter)):
+        for _ in range(int(n_iter)):           # float64: a safe bound
             y = t @ (self.matrix @ x)
             lam = float(np.linalg.norm(y))
             if lam == 0:
-                return 0.0
+                break
             x = y / lam
-        return lam * 1.01          # a little above: a safe step size bound
+        self._typed[key] = lam * 1.01          # a little above: a safe step size bound
+        return self._typed[key]
 
     def image(self, fill=0.0):
         """The samples on their pixels, ``fill`` elsewhere (on-grid operators only)."""
@@ -256,4 +277,4 @@ def _make(v, r, c, counts, shape, operator, m):
         idx = m.indices.astype(np.int64)
         if np.unique(idx).size == idx.size:
             index = idx
-    return SampleOperator(v, r, c, counts, tuple(shape), operator, m, m.T.tocsr(), index)
+    return SampleOperator(v, r, c, counts, tuple(shape), operator, m, m.T, index)
