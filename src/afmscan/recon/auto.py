@@ -11,9 +11,9 @@ same forward operator), and refits the winner on all the samples. The candidates
   spline (planes cost nothing), warm-started from it;
 * the sparse priors: frequency-weighted DCT ℓ1 (:mod:`.dct_bp`), the last continuation
   stages giving several λ for the price of one run (a run stops when the held-out error
-  rises); DCT + isotropic TV (:mod:`.tv`, ADMM) warm-started from the best of them; plain
-  DCT ℓ1 only when the weighted one already beats the smooth prior clearly (strongly
-  sparse maps such as gratings: see :data:`SPARSE_GATE`);
+  rises); then either DCT + isotropic TV (:mod:`.tv`, ADMM) warm-started from the best of
+  them or, when the weighted DCT already beats the smooth prior clearly (strongly sparse
+  maps such as gratings: see :data:`SPARSE_GATE`), plain DCT ℓ1;
 * blends ``α x_sparse + (1 - α) x_smooth`` and "hybrids" (the smooth fit plus the
   soft-thresholded difference) of the best sparse and the best smooth fit: both fits already
   exist, so scoring them costs nothing.
@@ -61,8 +61,9 @@ HYBRID_THRESHOLDS = (0.5, 1.0, 2.0)
 
 #: Smoothing weights of the thin-plate-energy candidates (see :func:`.thin_plate.thin_plate`),
 #: fitted in this order (each warm-starts the next), per hold-out kind. Held-out whole paths
-#: favour over-smoothed fits, so path data get the interpolating spline only.
-TPS_SMOOTHING = {"points": (0.1, 0.01), "paths": (0.01,)}
+#: favour over-smoothed fits, so path data get the interpolating spline only; on point data
+#: 0.01 was never chosen on the calibration maps (0.1 was, on PTO), so it is not fitted.
+TPS_SMOOTHING = {"points": (0.1,), "paths": (0.01,)}
 
 #: Runs of at least this many samples along a row make the data "path" data.
 MIN_GROUP = 4
@@ -75,10 +76,13 @@ MIN_GROUP = 4
 #: calibration maps.
 SMOOTH_PREFERENCE = {"points": 0.95, "paths": 0.60}
 
-#: Plain (unweighted) DCT ℓ1 is fitted only when the best weighted-DCT fit's held-out RMS is
-#: below this fraction of the smooth prior's: plain DCT is the better sparse prior only on
-#: strongly sparse spectra (gratings), where the weighted one already wins clearly (on the
-#: calibration maps the ratio was 0.27-0.67 on the grating and PTO at 512², >= 0.9 elsewhere).
+#: The weighted-DCT fit's held-out RMS below this fraction of the smooth prior's marks a
+#: strongly sparse spectrum (gratings): then plain DCT ℓ1 is fitted and DCT + TV is not,
+#: otherwise DCT + TV is fitted and plain DCT is not. On the calibration maps the ratio was
+#: 0.27-0.67 on the grating (where DCT + TV scored 0.95-1.46, never close) and on PTO at
+#: 512² random 15 % (0.71; DCT + TV 2.2), >= 0.86 elsewhere except one μ-path case of the
+#: gold STM map (0.70, where no sparse candidate passes :data:`SMOOTH_PREFERENCE`); plain
+#: DCT won no calibration case outside the grating's family.
 SPARSE_GATE = 0.75
 
 #: FISTA iterations (over 8 continuation stages) of the held-out DCT paths, and ADMM
@@ -335,15 +339,16 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
     want_wbp = "wbp" in candidates or "bp-tv" in candidates
     if want_wbp:
         dct_path("wbp")
-    if "bp-tv" in candidates:
-        start = best_of("wbp")
+    w_best = best_of("wbp")
+    # a strongly sparse spectrum (the weighted DCT already beats the smooth prior clearly):
+    # plain DCT is worth a run and DCT + TV is not; otherwise the other way round
+    strongly_sparse = w_best is None or w_best[3] < SPARSE_GATE * smooth[3]
+    if "bp-tv" in candidates and not strongly_sparse:
         add("bp-tv", {"lam": None, "tv_ratio": tv.TV_RATIO},
             tv._fit(train, mode="isotropic", noise_m=noise_m, lam_dct_on=True,
-                    n_iter=its["bp-tv"], x0=start[2]))
-    if "bp" in candidates:
-        w_best = best_of("wbp")
-        if w_best is None or w_best[3] < SPARSE_GATE * smooth[3]:
-            dct_path("bp")
+                    n_iter=its["bp-tv"], x0=w_best[2]))
+    if "bp" in candidates and strongly_sparse:
+        dct_path("bp")
     if "wbp" not in candidates:
         cands = {k: v for k, v in cands.items() if v[0] != "wbp"}
 
