@@ -277,12 +277,10 @@ def _data_stencil(op):
     a, b = qr - pr + 1, qc - pc + 1
     if a.min() < 0 or a.max() > 2 or b.min() < 0 or b.max() > 2:     # pragma: no cover
         raise AssertionError("bilinear samples couple only neighbouring pixels")
-    centre = (a == 1) & (b == 1)
-    d = np.zeros((h, w))
-    np.add.at(d, (pr[centre], pc[centre]), g.data[centre])
-    S = np.zeros((3, 3, h, w))
-    off = ~centre
-    np.add.at(S, (a[off], b[off], pr[off], pc[off]), g.data[off])
+    flat = (a * 3 + b) * (h * w) + pr * w + pc
+    S = np.bincount(flat, weights=g.data, minlength=9 * h * w).reshape(3, 3, h, w)
+    d = S[1, 1].copy()
+    S[1, 1] = 0.0
     return d, S
 
 
@@ -329,7 +327,93 @@ def _dense_stencil(d, S):
     return mat.reshape(n, n)
 
 
-def _hierarchy(op, cache, k, dtype):
+def _accumulate_stencil(r0, c0, fr, fc, shape, dtype):
+    """``(d, S)`` of ``A^T A`` for bilinear samples with corner ``(r0, c0)`` and fractions ``fr, fc``.
+
+    Sample ``k`` has weights ``(1 - fr) (1 - fc)``, ``(1 - fr) fc``, ``fr (1 - fc)``,
+    ``fr fc`` on pixels ``(r0, c0)``, ``(r0, c0 + 1)``, ``(r0 + 1, c0)``, ``(r0 + 1, c0 + 1)``;
+    ``d`` gets the squares, ``S`` the couplings (one ``np.bincount``).
+    """
+    h, w = shape
+    wr = (1.0 - fr, fr)
+    wc = (1.0 - fc, fc)
+    idx, val = [], []
+    for a in (0, 1):
+        for b in (0, 1):
+            pix = (r0 + a) * w + (c0 + b)
+            wab = wr[a] * wc[b]
+            for a2 in (0, 1):
+                for b2 in (0, 1):
+                    idx.append(((a2 - a + 1) * 3 + (b2 - b + 1)) * (h * w) + pix)
+                    val.append(wab * wr[a2] * wc[b2])
+    S = np.bincount(np.concatenate(idx), weights=np.concatenate(val),
+                    minlength=9 * h * w).reshape(3, 3, h, w)
+    d = S[1, 1].copy()
+    S[1, 1] = 0.0
+    return d.astype(dtype), S.astype(dtype)
+
+
+def _prolongation(n_f, n_c, dtype):
+    """The 1-D bilinear prolongation as a sparse ``(n_f, n_c)`` matrix (see :func:`_prolong_taps`)."""
+    from scipy import sparse
+
+    i0, i1, f = _prolong_taps(n_f, n_c)
+    rows = np.concatenate([np.arange(n_f), np.arange(n_f)])
+    return sparse.csr_matrix((np.concatenate([1.0 - f, f]).astype(dtype),
+                              (rows, np.concatenate([i0, i1]))), shape=(n_f, n_c))
+
+
+def _energy_rows(n, energy, dtype, along_row=False):
+    """The bands of :func:`_energy_bands` as the ``(n, 8)`` array ``Ev`` of :mod:`._tps_kernel`
+    (``along_row``: the transposed ``(8, n)`` layout of ``Eh``)."""
+    a0, a1, a2, b0, b1 = _energy_bands(n, energy)
+    e = np.zeros((n, 8))
+    e[:, 2] = a0
+    e[:-1, 3] = a1
+    e[1:, 1] = a1
+    e[:-2, 4] = a2
+    e[2:, 0] = a2
+    e[:, 6] = b0
+    e[:-1, 7] = b1
+    e[1:, 5] = b1
+    return np.ascontiguousarray(e.T if along_row else e, dtype)
+
+
+def _band_setup(d, s_down, lam, ev, eh, dtype):
+    """Factor (``L D L^T``) the pentadiagonal column blocks of ``K``, all columns at once.
+
+    Column ``j``'s block holds the vertical couplings of ``d ∘ x + S ⋆ x + λ E x``: diagonal
+    ``d[i, j] + λ (A_v[i, i] + 2 B_v[i, i] B_h[j, j] + A_h[j, j])``, first off-diagonal
+    ``s_down[i, j] + λ (A_v[i, i + 1] + 2 B_v[i, i + 1] B_h[j, j])`` and second
+    ``λ A_v[i, i + 2]`` (``s_down = S[2, 1]``, or None on the grid). Returns
+    ``(1 / D, l1, l2)`` in ``dtype``, ``l1[i] = L[i, i - 1]``, ``l2[i] = L[i, i - 2]`` (zero
+    where undefined), for :func:`._tps_kernel.band_update`. The recurrence runs down the
+    rows in float64, vectorised over the columns (once per fit and grid: numpy is fast
+    enough, and one compiled kernel fewer).
+    """
+    h, w = d.shape
+    diag = d + lam * (ev[:, 2, None] + 2.0 * ev[:, 6, None] * eh[None, 6] + eh[None, 2])
+    off1 = lam * (ev[:-1, 3, None] + 2.0 * ev[:-1, 7, None] * eh[None, 6])
+    if s_down is not None:
+        off1 = off1 + s_down[:-1]
+    off2 = lam * ev[:-2, 4]
+    dd = np.empty((h, w))
+    l1 = np.zeros((h, w))
+    l2 = np.zeros((h, w))
+    dd[0] = diag[0]
+    if h > 1:
+        l1[1] = off1[0] / dd[0]
+        dd[1] = diag[1] - l1[1] * l1[1] * dd[0]
+    for i in range(2, h):
+        u2 = off2[i - 2] / dd[i - 2]
+        u1 = (off1[i - 1] - u2 * l1[i - 1] * dd[i - 2]) / dd[i - 1]
+        dd[i] = diag[i] - u1 * u1 * dd[i - 1] - u2 * u2 * dd[i - 2]
+        l1[i] = u1
+        l2[i] = u2
+    return (1.0 / dd).astype(dtype), l1.astype(dtype), l2.astype(dtype)
+
+
+def _hierarchy(op, cache, dtype):
     """The λ-independent part of every grid, fine to coarse, as a list of dicts.
 
     Each coarse grid has ``ceil(n / 2)`` pixels per axis; fine centre ``i`` lies at coarse
@@ -338,8 +422,9 @@ def _hierarchy(op, cache, k, dtype):
     samples at fine pixel centres exactly the Galerkin ``P^T A^T A P``). Stops at a grid of at
     most ``COARSEST_PIXELS`` pixels or fewer than 8 on a side (solved directly). Each dict
     holds ``shape``, the data term ``d``, ``S`` (float64 on the finest grid, ``dtype`` on the
-    others) and ``d_w``, ``S_w`` in the working ``dtype``; the coarsest also ``data``, the
-    dense data matrix. Kept in ``cache`` for the next fit on the same samples.
+    others), ``d_w``, ``S_w`` in the working ``dtype`` and the prolongations ``P_r``, ``P_c``
+    to it from the next grid; the coarsest also ``data``, the dense data matrix. Kept in
+    ``cache`` for the next fit on the same samples.
     """
     key = ("levels", np.dtype(dtype).str)
     if key in cache:
@@ -356,11 +441,9 @@ def _hierarchy(op, cache, k, dtype):
         c0 = np.clip(np.floor(np.clip(cols, 0, w - 1)).astype(np.int64), 0, w - 2)
         fr = np.clip(rows, 0, h - 1) - r0
         fc = np.clip(cols, 0, w - 1) - c0
-        dc = np.zeros((h, w), dtype)
-        Sc = np.zeros((3, 3, h, w), dtype)
-        k.accumulate_stencil(r0, c0, fr, fc, dc, Sc)
-        levels[-1]["pr"] = _prolong_taps(hf, h)
-        levels[-1]["pc"] = _prolong_taps(wf, w)
+        dc, Sc = _accumulate_stencil(r0, c0, fr, fc, (h, w), dtype)
+        pr, pc = _prolongation(hf, h, dtype), _prolongation(wf, w, dtype)
+        levels[-1].update(P_r=pr, P_rT=pr.T.tocsr(), P_c=pc, P_cT=pc.T.tocsr())
         levels.append({"shape": (h, w), "d": dc, "S": Sc, "d_w": dc, "S_w": Sc})
     last = levels[-1]
     last["data"] = _dense_stencil(last["d"], last["S"])
@@ -373,10 +456,8 @@ class _Level:
 
     def __init__(self, levels, lam, dtype, k, energy="laplacian", depth=0):
         self.lam, self.dtype, self.k, self.energy = lam, dtype, k, energy
-        tp = energy == "thin-plate"
-        self._apply = k.thin_plate_apply if tp else k.laplacian_apply
-        self._residual = k.thin_plate_residual if tp else k.laplacian_residual
         lev = levels[depth]
+        self.lev = lev
         self.shape = lev["shape"]
         h, w = self.shape
         self.d, self.S = lev["d_w"], lev["S_w"]
@@ -385,21 +466,15 @@ class _Level:
         if depth == len(levels) - 1:
             self.chol = self._factor(lev["data"])
             return
-        av0, av1, av2, bv0, bv1 = _energy_bands(h, energy)
-        ah0, _, _, bh0, _ = _energy_bands(w, energy)
-        self.band = tuple(np.empty((h, w), dtype) for _ in range(3))
-        s_down = self.S[2, 1] if self.S.shape[2] == h else np.zeros((0, 0), dtype)
-        k.band_setup(self.d, s_down, float(lam), av0, av1, av2, bv0, bv1, ah0, bh0, *self.band)
+        self.ev, self.eh = _energy_rows(h, energy, dtype), _energy_rows(w, energy, dtype, True)
+        s_down = self.S[2, 1] if self.S.shape[2] == h else None
+        self.band = _band_setup(self.d, s_down, float(lam), self.ev, self.eh, dtype)
         self.zero = np.zeros(self.shape, dtype)
-        self.pad = np.empty((h + 4, w + 4), dtype)
+        self.pad = np.zeros((h + 4, w + 4), dtype)
         self.xa = np.empty(self.shape, dtype)
         self.xb = np.empty(self.shape, dtype)
         self.r = np.empty(self.shape, dtype)
         self.coarse = _Level(levels, lam / 4.0, dtype, k, energy, depth + 1)
-        hc, wc = self.coarse.shape
-        self.pr, self.pc = lev["pr"], lev["pc"]
-        self.rc = np.empty((hc, wc), dtype)
-        self.rtmp = np.empty((hc, w), dtype)
 
     def _factor(self, data):
         """Dense Cholesky factor of K on the coarsest grid."""
@@ -414,8 +489,10 @@ class _Level:
         """One symmetric V-cycle for K e = b from e = 0 (the preconditioner M^{-1} b).
 
         Column-Jacobi smoothing (the pentadiagonal vertical blocks of ``K`` solved exactly,
-        damped by ``LINE_OMEGA``), ``SWEEPS`` before and after the coarse-grid correction.
-        Returns one of this level's work arrays: use it before the next call.
+        damped by ``LINE_OMEGA``), ``SWEEPS`` before and after the coarse-grid correction;
+        residuals restricted by ``P^T`` and corrections prolonged by ``P`` (bilinear, as
+        sparse 1-D matrices on each side). Returns one of this level's work arrays: use it
+        before the next call.
         """
         dtype = self.dtype
         if self.coarse is None:         # coarsest grid: exact solve
@@ -423,22 +500,27 @@ class _Level:
 
             x = linalg.cho_solve(self.chol, b.reshape(-1).astype(np.float64), check_finite=False)
             return x.reshape(self.shape).astype(dtype)
-        k = self.k
+        k, lev = self.k, self.lev
         lam = dtype(self.lam)
         om = dtype(LINE_OMEGA)
+        one = dtype(1.0)
         x, y = self.xa, self.xb
+
+        def residual(x):
+            k.residual(x, self.d, self.S, lam, self.ev, self.eh, self.pad, b, one, self.r)
+
         self.r[...] = b
         k.band_update(self.r, *self.band, self.zero, om, x)
         for _ in range(SWEEPS - 1):
-            self._residual(x, self.d, self.S, lam, self.pad, b, self.r)
+            residual(x)
             k.band_update(self.r, *self.band, x, om, y)
             x, y = y, x
-        self._residual(x, self.d, self.S, lam, self.pad, b, self.r)
-        k.restrict(self.r, *self.pr, *self.pc, self.rtmp, self.rc)
-        ec = self.coarse.vcycle(self.rc)
-        k.prolong_add(ec, *self.pr, *self.pc, self.rtmp, x)
+        residual(x)
+        rc = lev["P_cT"] @ (lev["P_rT"] @ self.r).T           # (P_r^T r P_c)^T
+        ec = self.coarse.vcycle(np.ascontiguousarray(rc.T))
+        x += lev["P_r"] @ (lev["P_c"] @ ec.T).T               # P_r ec P_c^T
         for _ in range(SWEEPS):
-            self._residual(x, self.d, self.S, lam, self.pad, b, self.r)
+            residual(x)
             k.band_update(self.r, *self.band, x, om, y)
             x, y = y, x
         return x
@@ -456,44 +538,52 @@ def _solve_mg(op, b, smoothing, n_iter, tol, dtype, backend, x0=None, cache=None
     """
     k = _kernels(backend)
     lam = smoothing * op.n / (op.shape[0] * op.shape[1])
-    levels = _hierarchy(op, {} if cache is None else cache, k, dtype)
+    levels = _hierarchy(op, {} if cache is None else cache, dtype)
     lev = _Level(levels, lam, dtype, k, energy)
+    h, w = op.shape
     d64, s64 = levels[0]["d"], levels[0]["S"]
-    pad64 = np.empty((op.shape[0] + 4, op.shape[1] + 4))
-    apply64 = k.thin_plate_apply if energy == "thin-plate" else k.laplacian_apply
+    ev64, eh64 = _energy_rows(h, energy, np.float64), _energy_rows(w, energy, np.float64, True)
+    pad64 = np.zeros((h + 4, w + 4))
 
-    def kmul(v, out):
-        apply64(v, d64, s64, float(lam), pad64, out)
+    def kmul(v, out):                   # out = K v (the kernel computes -K v)
+        k.residual(v, d64, s64, float(lam), ev64, eh64, pad64, v, 0.0, out)
+        np.negative(out, out=out)
         return out
 
+    def dot(a, c):
+        return float(np.dot(a.reshape(-1), c.reshape(-1)))
+
     atb = op.adjoint(np.asarray(b, np.float64))
-    bn2 = k.dot(atb, atb)
+    bn2 = dot(atb, atb)
     if bn2 == 0:
         return np.zeros(op.shape), 0
     kp = np.empty(op.shape)
     x = np.zeros(op.shape) if x0 is None else np.array(x0, np.float64)
     r = atb - kmul(x, kp)
-    if k.dot(r, r) <= tol * tol * bn2:
+    if dot(r, r) <= tol * tol * bn2:
         return x, 0
     z = lev.vcycle(r.astype(dtype)).astype(np.float64)
     p = z.copy()
-    rz = k.dot(r, z)
+    rz = dot(r, z)
     r_old = np.empty_like(r)
     it = 0
     for it in range(1, int(n_iter) + 1):
         kmul(p, kp)
-        pkp = k.dot(p, kp)
+        pkp = dot(p, kp)
         if not pkp > 0:
             break
         r_old[...] = r
-        rr = k.cg_update(x, r, p, kp, rz / pkp)
+        alpha = rz / pkp
+        x += alpha * p
+        r -= alpha * kp
         if callback is not None:
             callback(it, x)
-        if rr <= tol * tol * bn2:
+        if dot(r, r) <= tol * tol * bn2:
             break
         z = lev.vcycle(r.astype(dtype)).astype(np.float64)
-        rz_new = k.dot(r, z)
-        beta = (rz_new - k.dot(r_old, z)) / rz          # flexible (Polak-Ribiere) CG
-        k.cg_direction(p, z, max(beta, 0.0))
+        rz_new = dot(r, z)
+        beta = (rz_new - dot(r_old, z)) / rz          # flexible (Polak-Ribiere) CG
+        p *= max(beta, 0.0)
+        p += z
         rz = rz_new
     return x, it
