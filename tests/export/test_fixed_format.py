@@ -34,7 +34,7 @@ def test_default_z_max_covers_the_largest_swing(controller):
 
 
 @pytest.mark.parametrize("q,limit", [("Q3.29", "at most 32"), ("Q1.30", "at least 2 integer bits"),
-                                     ("Q2.10", "too small for the tables"), ("Q3.0", "fraction bit")])
+                                     ("Q2.2", "too small for the tables"), ("Q3.0", "fraction bit")])
 def test_refusals_name_the_limit(controller, q, limit):
     with pytest.raises(InputError, match=limit) as e:
         fixed_tables(controller, q, z_max=23.0)
@@ -42,8 +42,10 @@ def test_refusals_name_the_limit(controller, q, limit):
 
 
 def test_too_small_gives_the_smallest_word_that_works(controller):
+    """(At the default, kappa 16.6, the tables fit down to 6 bits; at kappa 5 900 12 bits were too
+    few, test_bad_input keeps that case at --tuning paper-contrast.)"""
     with pytest.raises(InputError) as e:
-        fixed_tables(controller, "Q2.10", z_max=23.0)
+        fixed_tables(controller, "Q2.2", z_max=23.0)
     w = int(str(e.value).split("smallest word for these tables is ")[1].split()[0])
     fixed_tables(controller, f"Q2.{w - 3}", z_max=23.0)            # works
     with pytest.raises(InputError, match="too small"):

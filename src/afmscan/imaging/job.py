@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import time
 
 from .._shared.errors import InputError
 from .._shared.validate import check_fraction
@@ -21,7 +22,7 @@ def default_out_dir(specimen_path):
 def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, pattern="mupath", fraction=0.1,
                controller="mpc", recon=None, line_rate_Hz=1.0, frame_time_s=None, seed=0, shape=None, model=None,
                equal_time_raster=True, levelling="plane", rrd=True, rrd_path=None, force=False, spawn=False,
-               progress=False, channel=None, view=False, view_port=None):
+               progress=False, channel=None, view=False, view_port=None, mpc=None):
     """Image the specimen in a file and write the run's folder.
 
     Every argument is checked, and every output path, before the specimen is read or
@@ -44,6 +45,8 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
         The caller will show the recording in the web viewer afterwards
         (:func:`afmscan.viz.rerun_server.view_recording`): checked here, before the run, that
         a recording is written and that the port is free.
+    mpc : MPCConfig, optional
+        The controller's tuning (default: the library's default tuning).
 
     Returns
     -------
@@ -73,9 +76,14 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
             raise InputError("--view shows the Rerun recording: drop --no-rrd")
         check_port(view_port, "--view-port")
     out_dir = check_outputs(out_dir or default_out_dir(specimen_path), rrd_path, force)
+    t0 = time.perf_counter()
     spec = read_specimen(specimen_path, size_m=size_m, z_range_m=z_range_m, channel=channel)
+    t_read = time.perf_counter() - t0
     run = image_specimen(spec, pattern, fraction, controller, recon, line_rate_Hz, seed, shape, model,
-                         equal_time_raster=equal_time_raster, levelling=levelling, progress=progress,
+                         mpc=mpc, equal_time_raster=equal_time_raster, levelling=levelling, progress=progress,
                          frame_time_s=frame_time_s)
+    run.report["wall_time_s"]["read"] = t_read
+    t0 = time.perf_counter()
     written = write_outputs(run, out_dir, rrd=rrd, rrd_path=rrd_path, force=force, spawn=spawn)
+    run.report["wall_time_s"]["write"] = time.perf_counter() - t0      # after report.json was written
     return run, written, out_dir

@@ -187,12 +187,13 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
     # the scan is centred on the stage's rest position, as an AFM centres its scan field
     centre = plan.centre_m
     check_reach(model, plan.size_m)
-    from .sim_budget import check_line_rate, check_scan_budget, scan_sample_counts
+    from .sim_budget import check_line_rate, check_scan_budget, scan_sample_counts, seconds_per_sample
 
     check_line_rate(tm.line_rate_Hz, plan.shape[1], Ts)
     n_all, n_long = scan_sample_counts(plan, tm, Ts)
     check_scan_budget(n_all, n_long, f"a {plan.pattern} scan of {plan.n_targets} targets at --line-rate "
-                                     f"{tm.line_rate_Hz:g} Hz ({n_all * Ts:.3g} s simulated)")
+                                     f"{tm.line_rate_Hz:g} Hz ({n_all * Ts:.3g} s simulated)",
+                      seconds_per_sample(controller.config if kind == "mpc" else None))
     arrays = pack_loop(controller, truth, kind)
     state = initial_state(arrays)
     stream = DisturbanceStream(truth, seed, disturb)
