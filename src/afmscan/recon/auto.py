@@ -8,12 +8,13 @@ same forward operator), and refits the winner on all the samples. The candidates
 * the smooth priors (:mod:`.thin_plate`): the Laplacian-energy spline clipped to the range
   of the samples (scikit-image's biharmonic inpainting, within 0.02 dB on the calibration
   maps: the candidate that makes ``auto`` never worse than it) and the thin-plate-energy
-  spline (planes cost nothing), warm-started from it;
+  spline (planes cost nothing), warm-started from it (see below);
 * the sparse priors: frequency-weighted DCT ℓ1 (:mod:`.dct_bp`), the last continuation
   stages giving several λ for the price of one run (a run stops when the held-out error
-  rises); then either DCT + isotropic TV (:mod:`.tv`, ADMM) warm-started from the best of
-  them or, when the weighted DCT already beats the smooth prior clearly (strongly sparse
-  maps such as gratings: see :data:`SPARSE_GATE`), plain DCT ℓ1;
+  rises); then either the thin-plate-energy spline and DCT + isotropic TV (:mod:`.tv`,
+  ADMM, warm-started from the best DCT fit) or, when the weighted DCT already beats the
+  Laplacian spline clearly (strongly sparse maps such as gratings: see
+  :data:`SPARSE_GATE`), plain DCT ℓ1 instead;
 * blends ``α x_sparse + (1 - α) x_smooth`` and "hybrids" (the smooth fit plus the
   soft-thresholded difference) of the best sparse and the best smooth fit: both fits already
   exist, so scoring them costs nothing.
@@ -76,13 +77,15 @@ MIN_GROUP = 4
 #: calibration maps.
 SMOOTH_PREFERENCE = {"points": 0.95, "paths": 0.60}
 
-#: The weighted-DCT fit's held-out RMS below this fraction of the smooth prior's marks a
-#: strongly sparse spectrum (gratings): then plain DCT ℓ1 is fitted and DCT + TV is not,
-#: otherwise DCT + TV is fitted and plain DCT is not. On the calibration maps the ratio was
+#: The weighted-DCT fit's held-out RMS below this fraction of the Laplacian spline's marks a
+#: strongly sparse spectrum (gratings): then plain DCT ℓ1 is fitted and DCT + TV and the
+#: thin-plate energy are not, otherwise those two are fitted and plain DCT is not. On the calibration maps the ratio was
 #: 0.27-0.67 on the grating (where DCT + TV scored 0.95-1.46, never close) and on PTO at
 #: 512² random 15 % (0.71; DCT + TV 2.2), >= 0.86 elsewhere except one μ-path case of the
 #: gold STM map (0.70, where no sparse candidate passes :data:`SMOOTH_PREFERENCE`); plain
-#: DCT won no calibration case outside the grating's family.
+#: DCT won no calibration case outside the grating's family, and in every strongly sparse
+#: calibration case the thin-plate energy scored >= 0.96 of the spline (far from the
+#: sparse fit, so it could not have changed the choice).
 SPARSE_GATE = 0.75
 
 #: FISTA iterations (over 8 continuation stages) of the held-out DCT paths, and ADMM
@@ -300,22 +303,12 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
         key = (name, tuple(sorted((k, str(v)) for k, v in params.items())))
         cands[key] = (name, params, x, _rms(test, x), x if raw is None else raw)
 
-    # smooth priors: the clipped Laplacian spline (scikit-image's biharmonic) and the
-    # thin-plate-energy chain (planes exact), each warm-starting the next
+    # the clipped Laplacian spline (scikit-image's biharmonic): the reference of every gate
     cache = {}
     lap_pr = {"smoothing": thin_plate.SMOOTHING, "energy": "laplacian", "clip": True}
     raw, x = _smooth_fit(train, lap_pr, None, TRAIN_TOL, cache)
     add("tps", lap_pr, x, raw)
-    x_prev = raw
-    for s in TPS_SMOOTHING[kind]:
-        pr = {"smoothing": s, "energy": "thin-plate"}
-        raw, x = _smooth_fit(train, pr, x_prev, TRAIN_TOL, cache)
-        add("tps", pr, x, raw)
-        x_prev = raw
-    lap = next(c for c in cands.values() if c[1]["energy"] == "laplacian")
-    smooth = min(cands.values(), key=lambda c: c[3])
-    if smooth is not lap and smooth[3] > ENERGY_PREFERENCE * lap[3]:
-        smooth = lap
+    lap = cands[next(iter(cands))]
 
     # sparse priors: DCT l1 continuation paths (a run stops when the held-out error rises)
     def on_stage_for(name):
@@ -336,18 +329,28 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
     def best_of(name):
         return min((c for c in cands.values() if c[0] == name), key=lambda c: c[3], default=None)
 
-    want_wbp = "wbp" in candidates or "bp-tv" in candidates
-    if want_wbp:
+    if "wbp" in candidates or "bp-tv" in candidates:
         dct_path("wbp")
     w_best = best_of("wbp")
-    # a strongly sparse spectrum (the weighted DCT already beats the smooth prior clearly):
-    # plain DCT is worth a run and DCT + TV is not; otherwise the other way round
-    strongly_sparse = w_best is None or w_best[3] < SPARSE_GATE * smooth[3]
+    # a strongly sparse spectrum (the weighted DCT already beats the spline clearly): plain
+    # DCT is worth a run, DCT + TV and the thin-plate energy are not; otherwise the reverse
+    strongly_sparse = w_best is not None and w_best[3] < SPARSE_GATE * lap[3]
+    if not strongly_sparse:
+        # the thin-plate-energy chain (planes exact), each fit warm-starting the next
+        x_prev = lap[4]
+        for s in TPS_SMOOTHING[kind]:
+            pr = {"smoothing": s, "energy": "thin-plate"}
+            raw, x = _smooth_fit(train, pr, x_prev, TRAIN_TOL, cache)
+            add("tps", pr, x, raw)
+            x_prev = raw
+    smooth = min((c for c in cands.values() if c[0] == "tps"), key=lambda c: c[3])
+    if smooth is not lap and smooth[3] > ENERGY_PREFERENCE * lap[3]:
+        smooth = lap
     if "bp-tv" in candidates and not strongly_sparse:
         add("bp-tv", {"lam": None, "tv_ratio": tv.TV_RATIO},
             tv._fit(train, mode="isotropic", noise_m=noise_m, lam_dct_on=True,
                     n_iter=its["bp-tv"], x0=w_best[2]))
-    if "bp" in candidates and strongly_sparse:
+    if "bp" in candidates and (strongly_sparse or w_best is None):
         dct_path("bp")
     if "wbp" not in candidates:
         cands = {k: v for k, v in cands.items() if v[0] != "wbp"}
