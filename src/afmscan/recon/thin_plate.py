@@ -14,14 +14,14 @@ what ``skimage.restoration.inpaint_biharmonic`` computes with its own boundary r
 ``λ > 0`` also smooths noisy samples (a smoothing thin-plate spline on the grid).
 
 The normal equations ``(A^T A + λ T) x = A^T b`` are solved by (flexible) conjugate
-gradients preconditioned by one multigrid V-cycle: damped-Jacobi smoothing, the residual
+gradients preconditioned by one multigrid V-cycle: column-Jacobi smoothing, the residual
 restricted to a grid of half the size (the transpose of bilinear prolongation), the same
 problem re-discretised there (the samples at their positions on the coarse grid, ``λ/4``:
 the Galerkin scaling of ``T``), recursively down to a grid of at most ``COARSEST_PIXELS``
 pixels solved by a dense Cholesky factor. A plain DCT preconditioner (``(d̄ + λ Δ²)^{-1}``
 with the Neumann ``Δ``, diagonal in the DCT-II basis; tried first) was fast on random samples
 but needed hundreds of iterations on μ-paths, whose long gaps are the slow modes; the V-cycle
-takes 10-20 iterations on both (checked on the calibration maps at 256² and 512²).
+takes 12-26 iterations on both (checked on the calibration maps at 256² and 512²).
 """
 
 from __future__ import annotations
@@ -530,9 +530,10 @@ def _solve_mg(op, b, smoothing, n_iter, tol, dtype, backend, x0=None, cache=None
               energy="laplacian", callback=None):
     """Flexible PCG on (A^T A + λ E) x = A^T b with a multigrid V-cycle preconditioner.
 
-    Mixed precision: the V-cycle runs in ``dtype`` (float32 by default: it only has to be
-    an approximate inverse), the outer iteration in float64 (in float32 the iterates of a
-    512² μ-path fit stalled 5e-4 of the range apart from the converged answer).
+    Mixed precision: the V-cycle and the operator run in ``dtype`` (float32 by default: the
+    V-cycle only has to be an approximate inverse), the iterates and sums of the outer
+    iteration in float64 (with float32 iterates a 512² μ-path fit stalled 5e-4 of the range
+    apart from the converged answer).
     ``cache`` (a dict) keeps the λ-independent parts of the hierarchy between calls on the
     same ``op``. ``callback(it, x)``, if given, sees every iterate (tests, studies).
     """
@@ -541,13 +542,21 @@ def _solve_mg(op, b, smoothing, n_iter, tol, dtype, backend, x0=None, cache=None
     levels = _hierarchy(op, {} if cache is None else cache, dtype)
     lev = _Level(levels, lam, dtype, k, energy)
     h, w = op.shape
-    d64, s64 = levels[0]["d"], levels[0]["S"]
-    ev64, eh64 = _energy_rows(h, energy, np.float64), _energy_rows(w, energy, np.float64, True)
-    pad64 = np.zeros((h + 4, w + 4))
+    # the operator itself is applied in ``dtype`` too, on the float64 iterates (x, r, p and
+    # the sums stay float64): one compiled kernel signature instead of two (first-run
+    # compile time); the recursive residual keeps falling, the attainable accuracy is
+    # ~1e-6 of the height range (checked: same PSNR to 0.01 dB on the calibration maps)
+    f = levels[0]
+    kd, ks = f["d_w"], f["S_w"]
+    ev, eh = _energy_rows(h, energy, dtype), _energy_rows(w, energy, dtype, True)
+    padw = np.zeros((h + 4, w + 4), dtype)
+    vw, kw = np.empty((h, w), dtype), np.empty((h, w), dtype)
+    lam_w = dtype(lam)
 
     def kmul(v, out):                   # out = K v (the kernel computes -K v)
-        k.residual(v, d64, s64, float(lam), ev64, eh64, pad64, v, 0.0, out)
-        np.negative(out, out=out)
+        vw[...] = v
+        k.residual(vw, kd, ks, lam_w, ev, eh, padw, vw, dtype(0.0), kw)
+        np.negative(kw, out=out)
         return out
 
     def dot(a, c):
