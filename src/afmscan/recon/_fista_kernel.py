@@ -11,7 +11,7 @@ import math
 from numba import njit
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=True, nogil=True)
 def fista_step(g, c, z, thr, beta):
     """Soft threshold and momentum, in place.
 

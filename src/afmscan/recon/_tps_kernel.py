@@ -2,10 +2,11 @@
 
 Twin: :mod:`afmscan.recon._tps_numpy` (same names, pure numpy);
 ``tests/recon/test_tps_kernel.py`` compares them. ``fastmath`` only lets sums be reassociated
-(vectorised); every value is finite.
+(vectorised); every value is finite. ``nogil``: ``afmscan image`` runs its equal-time
+raster in a second thread beside the reconstruction.
 
-Two kernels only, each compiled for the two working precisions at most (compile time is
-paid on a first run): the operator of one multigrid level is ``K x = d ∘ x + S ⋆ x + λ E x``,
+Two kernels only, each compiled for one working precision (float32; compile time is paid
+on a first run): the operator of one multigrid level is ``K x = d ∘ x + S ⋆ x + λ E x``,
 ``d`` the diagonal of the data term ``A^T A``, ``S`` its off-diagonal part as a 3 x 3
 stencil per pixel (shape ``(3, 3, H, W)``, ``S[a, b, i, j]`` couples pixel ``(i, j)`` with
 ``(i + a - 1, j + b - 1)``, zero towards off-grid neighbours; an empty ``(3, 3, 0, 0)``
@@ -23,7 +24,7 @@ from __future__ import annotations
 from numba import njit
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=True, nogil=True)
 def residual(x, d, S, lam, Ev, Eh, pad, b, beta, out):
     """out = β b - K x, K as in the module docstring (``β = 0``: ``out = -K x``).
 
@@ -65,7 +66,7 @@ def residual(x, d, S, lam, Ev, Eh, pad, b, beta, out):
             out[i, j] = beta * b[i, j] - d[i, j] * p0[c] - e
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=True, nogil=True)
 def band_update(r, dinv, l1, l2, x, omega, out):
     """out = x + ω M^{-1} r, M the column blocks factored by :func:`.thin_plate._band_setup`.
 
