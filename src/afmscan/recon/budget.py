@@ -7,8 +7,10 @@ Measured here (shared 2-core machine, one thread, 10 % random samples) with
 per pixel (700 for ``biharmonic``). The constants round these up.
 
 :func:`afmscan.recon.api.reconstruct` calls :func:`check_recon_budget` before it starts.
-``auto`` fits several candidates and refits the winner: about 3x a single method (2.5 s CPU at
-512^2 measured here); ``tps`` (thin plate, conjugate gradients) costs like the CS methods.
+``auto`` fits several candidates and refits the winner: about 3x a single method (1.0-1.5 s CPU
+at 512^2 measured here, peak 260-280 bytes per pixel); ``tps`` (thin plate, multigrid conjugate
+gradients) is faster than the CS methods (0.3 s at 512^2) but off the grid keeps a 3 x 3
+stencil of ``A^T A`` per pixel: peak 270 bytes per pixel (160 on the grid).
 """
 
 from __future__ import annotations
@@ -19,7 +21,8 @@ __all__ = ["check_recon_budget"]
 
 _REF_PX = 256 * 256
 #: method -> (seconds per pixel at 256^2, growth exponent over 256^2, bytes per pixel)
-_COST = {"linear": (3e-6, 0.3, 150), "biharmonic": (6e-5, 0.5, 1000), "auto": (3.6e-5, 0.3, 600)}
+_COST = {"linear": (3e-6, 0.3, 150), "biharmonic": (6e-5, 0.5, 1000), "auto": (3.6e-5, 0.3, 600),
+         "tps": (1.2e-5, 0.3, 400)}
 _CS = (1.2e-5, 0.3, 200)
 
 
