@@ -75,8 +75,11 @@ def test_band_factor_solves_the_column_blocks(energy, off_grid):
     expect = x + 0.6 * np.linalg.solve(m, r.ravel()).reshape(shape)
     for k in (kn, kp):
         out = np.empty(shape)
-        k.band_update(r.copy(), *band, x, 0.6, out)
+        r_pad = np.zeros((h + 2, w))
+        r_pad[:h] = r
+        k.band_update(r_pad, *band, x, 0.6, out)
         assert np.allclose(out, expect, atol=1e-10)
+        assert not r_pad[h:].any()                      # the padding rows stay zero
 
 
 def test_accumulate_stencil_matches_the_bilinear_operator():

@@ -70,32 +70,19 @@ def residual(x, d, S, lam, Ev, Eh, pad, b, beta, out):
 def band_update(r, dinv, l1, l2, x, omega, out):
     """out = x + ω M^{-1} r, M the column blocks factored by :func:`.thin_plate._band_setup`.
 
-    ``M = L D L^T`` per column (``dinv = 1 / D``, ``l1[i] = L[i, i - 1]``,
-    ``l2[i] = L[i, i - 2]``). ``r`` is overwritten (it holds the intermediate solves). Two
-    passes: forward substitution ``L y = r``, then backward ``L^T z = D^{-1} y`` fused with
-    the update.
+    ``M = L D L^T`` per column (``dinv = 1 / D``, shape ``(H, W)``; ``l1[i] = L[i, i - 1]``,
+    ``l2[i] = L[i, i - 2]``). ``r``, ``l1`` and ``l2`` have two extra zero rows at the end
+    (shape ``(H + 2, W)``), so the substitutions need no branches: rows ``-1``, ``-2``
+    (wrapped) and ``H``, ``H + 1`` read zeros. ``r[:H]`` is overwritten (it holds the
+    intermediate solves). Two passes: forward substitution ``L y = r``, then backward
+    ``L^T z = D^{-1} y`` fused with the update.
     """
-    h, w = r.shape
-    for i in range(1, h):                   # forward: L y = r
-        if i >= 2:
-            for j in range(w):
-                r[i, j] -= l1[i, j] * r[i - 1, j] + l2[i, j] * r[i - 2, j]
-        else:
-            for j in range(w):
-                r[i, j] -= l1[i, j] * r[i - 1, j]
+    h, w = dinv.shape
+    for i in range(h):                      # forward: L y = r
+        for j in range(w):
+            r[i, j] -= l1[i, j] * r[i - 1, j] + l2[i, j] * r[i - 2, j]
     for i in range(h - 1, -1, -1):          # backward: L^T z = D^{-1} y, out = x + ω z
-        if i <= h - 3:
-            for j in range(w):
-                z = dinv[i, j] * r[i, j] - (l1[i + 1, j] * r[i + 1, j] + l2[i + 2, j] * r[i + 2, j])
-                r[i, j] = z
-                out[i, j] = x[i, j] + omega * z
-        elif i == h - 2:
-            for j in range(w):
-                z = dinv[i, j] * r[i, j] - l1[i + 1, j] * r[i + 1, j]
-                r[i, j] = z
-                out[i, j] = x[i, j] + omega * z
-        else:
-            for j in range(w):
-                z = dinv[i, j] * r[i, j]
-                r[i, j] = z
-                out[i, j] = x[i, j] + omega * z
+        for j in range(w):
+            z = dinv[i, j] * r[i, j] - (l1[i + 1, j] * r[i + 1, j] + l2[i + 2, j] * r[i + 2, j])
+            r[i, j] = z
+            out[i, j] = x[i, j] + omega * z

@@ -29,11 +29,10 @@ def residual(x, d, S, lam, Ev, Eh, pad, b, beta, out):
 
 
 def band_update(r, dinv, l1, l2, x, omega, out):
-    """out = x + ω M^{-1} r (see :func:`._tps_kernel.band_update`); ``r`` is overwritten."""
-    h = r.shape[0]
-    for i in range(1, h):
-        r[i] -= l1[i] * r[i - 1] + (l2[i] * r[i - 2] if i >= 2 else 0.0)
-    r *= dinv
-    for i in range(h - 2, -1, -1):
-        r[i] -= l1[i + 1] * r[i + 1] + (l2[i + 2] * r[i + 2] if i <= h - 3 else 0.0)
-    out[...] = x + omega * r
+    """out = x + ω M^{-1} r (see :func:`._tps_kernel.band_update`); ``r[:H]`` is overwritten."""
+    h = dinv.shape[0]
+    for i in range(h):
+        r[i] -= l1[i] * r[i - 1] + l2[i] * r[i - 2]
+    for i in range(h - 1, -1, -1):
+        r[i] = dinv[i] * r[i] - (l1[i + 1] * r[i + 1] + l2[i + 2] * r[i + 2])
+    out[...] = x + omega * r[:h]

@@ -387,7 +387,8 @@ def _band_setup(d, s_down, lam, ev, eh, dtype):
     ``s_down[i, j] + λ (A_v[i, i + 1] + 2 B_v[i, i + 1] B_h[j, j])`` and second
     ``λ A_v[i, i + 2]`` (``s_down = S[2, 1]``, or None on the grid). Returns
     ``(1 / D, l1, l2)`` in ``dtype``, ``l1[i] = L[i, i - 1]``, ``l2[i] = L[i, i - 2]`` (zero
-    where undefined), for :func:`._tps_kernel.band_update`. The recurrence runs down the
+    where undefined; two extra zero rows at the end, shape ``(H + 2, W)``), for
+    :func:`._tps_kernel.band_update`. The recurrence runs down the
     rows in float64, vectorised over the columns (once per fit and grid: numpy is fast
     enough, and one compiled kernel fewer).
     """
@@ -398,8 +399,8 @@ def _band_setup(d, s_down, lam, ev, eh, dtype):
         off1 = off1 + s_down[:-1]
     off2 = lam * ev[:-2, 4]
     dd = np.empty((h, w))
-    l1 = np.zeros((h, w))
-    l2 = np.zeros((h, w))
+    l1 = np.zeros((h + 2, w))
+    l2 = np.zeros((h + 2, w))
     dd[0] = diag[0]
     if h > 1:
         l1[1] = off1[0] / dd[0]
@@ -473,7 +474,8 @@ class _Level:
         self.pad = np.zeros((h + 4, w + 4), dtype)
         self.xa = np.empty(self.shape, dtype)
         self.xb = np.empty(self.shape, dtype)
-        self.r = np.empty(self.shape, dtype)
+        self.r_pad = np.zeros((h + 2, w), dtype)    # band_update's two zero rows
+        self.r = self.r_pad[:h]
         self.coarse = _Level(levels, lam / 4.0, dtype, k, energy, depth + 1)
 
     def _factor(self, data):
@@ -510,10 +512,10 @@ class _Level:
             k.residual(x, self.d, self.S, lam, self.ev, self.eh, self.pad, b, one, self.r)
 
         self.r[...] = b
-        k.band_update(self.r, *self.band, self.zero, om, x)
+        k.band_update(self.r_pad, *self.band, self.zero, om, x)
         for _ in range(SWEEPS - 1):
             residual(x)
-            k.band_update(self.r, *self.band, x, om, y)
+            k.band_update(self.r_pad, *self.band, x, om, y)
             x, y = y, x
         residual(x)
         rc = lev["P_cT"] @ (lev["P_rT"] @ self.r).T           # (P_r^T r P_c)^T
@@ -521,7 +523,7 @@ class _Level:
         x += lev["P_r"] @ (lev["P_c"] @ ec.T).T               # P_r ec P_c^T
         for _ in range(SWEEPS):
             residual(x)
-            k.band_update(self.r, *self.band, x, om, y)
+            k.band_update(self.r_pad, *self.band, x, om, y)
             x, y = y, x
         return x
 
