@@ -1,8 +1,22 @@
-"""Numba kernels of the thin-plate conjugate-gradient solver (:mod:`afmscan.recon.thin_plate`).
+"""Numba kernels of the thin-plate multigrid solver (:mod:`afmscan.recon.thin_plate`).
 
-Twin: :mod:`afmscan.recon._tps_numpy` (same names, pure numpy); ``tests/test_recon_kernels.py``
-compares them. ``fastmath`` only lets sums be reassociated (vectorised); every value is
-finite.
+Twin: :mod:`afmscan.recon._tps_numpy` (same names, pure numpy);
+``tests/recon/test_tps_kernel.py`` compares them. ``fastmath`` only lets sums be reassociated
+(vectorised); every value is finite. ``nogil``: ``afmscan image`` runs its equal-time
+raster in a second thread beside the reconstruction.
+
+Two kernels only, each compiled for one working precision (float32; compile time is paid
+on a first run): the operator of one multigrid level is ``K x = d ∘ x + S ⋆ x + λ E x``,
+``d`` the diagonal of the data term ``A^T A``, ``S`` its off-diagonal part as a 3 x 3
+stencil per pixel (shape ``(3, 3, H, W)``, ``S[a, b, i, j]`` couples pixel ``(i, j)`` with
+``(i + a - 1, j + b - 1)``, zero towards off-grid neighbours; an empty ``(3, 3, 0, 0)``
+array when the samples are at pixel centres and ``A^T A`` is diagonal) and ``E`` the
+bending energy in the separable form ``E = A ⊗ I + 2 B ⊗ B + I ⊗ A`` (both energies of
+:mod:`.thin_plate` have it). ``Ev`` (shape ``(H, 8)``) holds the rows of the 1-D factors down
+a column: ``Ev[i, 2 + k] = A[i, i + k]`` for ``k = -2..2`` and ``Ev[i, 6 + k] = B[i, i + k]``
+for ``k = -1..1`` (zero where ``i + k`` is off the grid); ``Eh`` (shape ``(8, W)``, the
+transposed layout) the same along a row. The image is read from a zero-padded copy (two ghost cells a side), so the
+loop has no branches.
 """
 
 from __future__ import annotations
@@ -10,170 +24,65 @@ from __future__ import annotations
 from numba import njit
 
 
-@njit(cache=True, fastmath=True)
-def normal_apply(x, d, lam, tmp, out):
-    """out = d ∘ x + λ T x, T the thin-plate operator (see :mod:`afmscan.recon.thin_plate`).
+@njit(cache=True, fastmath=True, nogil=True)
+def residual(x, d, S, lam, Ev, Eh, pad, b, beta, out):
+    """out = β b - K x, K as in the module docstring (``β = 0``: ``out = -K x``).
 
-    ``T = D_rr^T D_rr + 2 D_rc^T D_rc + D_cc^T D_cc`` with the second differences taken
-    only where they are defined (so planes are its null space). ``tmp`` is a work array of
-    shape ``(3, H + 2, W + 2)`` (the three differences, zero-padded: branch-free loops).
+    ``pad``: work array of shape ``(H + 4, W + 4)`` whose border ring of width 2 is zero
+    (only its interior is written here). One pass over the image (the stencil ``S`` fused
+    in when there is one): ``Eh`` is ``(8, W)`` so that its loads are contiguous.
     """
     h, w = x.shape
-    r = tmp[0]
-    c = tmp[1]
-    m = tmp[2]
-    for i in range(h + 2):                  # zero what the loops below leave unset
-        for j in (0, 1, w, w + 1):
-            r[i, j] = 0.0
-            c[i, j] = 0.0
-            m[i, j] = 0.0
-    for j in range(w + 2):
-        for i in (0, 1, h, h + 1):
-            r[i, j] = 0.0
-            c[i, j] = 0.0
-            m[i, j] = 0.0
-    for i in range(1, h - 1):
-        for j in range(w):
-            r[i + 1, j + 1] = x[i - 1, j] - 2.0 * x[i, j] + x[i + 1, j]
-    for i in range(h):
-        for j in range(1, w - 1):
-            c[i + 1, j + 1] = x[i, j - 1] - 2.0 * x[i, j] + x[i, j + 1]
-    for i in range(h - 1):
-        for j in range(w - 1):
-            m[i + 1, j + 1] = x[i, j] - x[i, j + 1] - x[i + 1, j] + x[i + 1, j + 1]
     for i in range(h):
         for j in range(w):
-            t = (r[i, j + 1] - 2.0 * r[i + 1, j + 1] + r[i + 2, j + 1]
-                 + c[i + 1, j] - 2.0 * c[i + 1, j + 1] + c[i + 1, j + 2]
-                 + 2.0 * (m[i + 1, j + 1] - m[i + 1, j] - m[i, j + 1] + m[i, j]))
-            out[i, j] = d[i, j] * x[i, j] + lam * t
-
-
-@njit(cache=True, fastmath=True)
-def cg_update(x, r, p, kp, alpha):
-    """x += α p; r -= α kp (in place); returns ||r||² (float64 accumulation)."""
-    h, w = x.shape
-    s = 0.0
+            pad[i + 2, j + 2] = x[i, j]
+    has_s = S.shape[2] == h
     for i in range(h):
+        a = i + 2
+        vm2, vm1, v0, vp1, vp2 = lam * Ev[i, 0], lam * Ev[i, 1], lam * Ev[i, 2], lam * Ev[i, 3], lam * Ev[i, 4]
+        um1, u0, up1 = 2.0 * lam * Ev[i, 5], 2.0 * lam * Ev[i, 6], 2.0 * lam * Ev[i, 7]
+        p_2 = pad[a - 2]
+        p_1 = pad[a - 1]
+        p0 = pad[a]
+        p1 = pad[a + 1]
+        p2 = pad[a + 2]
         for j in range(w):
-            x[i, j] += alpha * p[i, j]
-            rv = r[i, j] - alpha * kp[i, j]
-            r[i, j] = rv
-            s += rv * rv
-    return s
+            c = j + 2
+            hm1 = Eh[5, j]
+            h0 = Eh[6, j]
+            hp1 = Eh[7, j]
+            e = (vm2 * p_2[c] + vm1 * p_1[c] + (v0 + lam * Eh[2, j]) * p0[c] + vp1 * p1[c]
+                 + vp2 * p2[c]
+                 + lam * (Eh[0, j] * p0[c - 2] + Eh[1, j] * p0[c - 1] + Eh[3, j] * p0[c + 1]
+                          + Eh[4, j] * p0[c + 2])
+                 + um1 * (hm1 * p_1[c - 1] + h0 * p_1[c] + hp1 * p_1[c + 1])
+                 + u0 * (hm1 * p0[c - 1] + h0 * p0[c] + hp1 * p0[c + 1])
+                 + up1 * (hm1 * p1[c - 1] + h0 * p1[c] + hp1 * p1[c + 1]))
+            if has_s:
+                e += (S[0, 0, i, j] * p_1[c - 1] + S[0, 1, i, j] * p_1[c]
+                      + S[0, 2, i, j] * p_1[c + 1] + S[1, 0, i, j] * p0[c - 1]
+                      + S[1, 2, i, j] * p0[c + 1] + S[2, 0, i, j] * p1[c - 1]
+                      + S[2, 1, i, j] * p1[c] + S[2, 2, i, j] * p1[c + 1])
+            out[i, j] = beta * b[i, j] - d[i, j] * p0[c] - e
 
 
-@njit(cache=True, fastmath=True)
-def cg_direction(p, z, beta):
-    """p = z + β p (in place)."""
-    h, w = p.shape
-    for i in range(h):
-        for j in range(w):
-            p[i, j] = z[i, j] + beta * p[i, j]
+@njit(cache=True, fastmath=True, nogil=True)
+def band_update(r, dinv, l1, l2, x, omega, out):
+    """out = x + ω M^{-1} r, M the column blocks factored by :func:`.thin_plate._band_setup`.
 
-
-@njit(cache=True, fastmath=True)
-def dot(a, b):
-    """Σ a ∘ b with a float64 accumulator."""
-    h, w = a.shape
-    s = 0.0
-    for i in range(h):
-        for j in range(w):
-            s += a[i, j] * b[i, j]
-    return s
-
-
-@njit(cache=True, fastmath=True)
-def jacobi_update(x, b, kx, inv_diag, omega):
-    """x += ω inv_diag ∘ (b - kx) (in place)."""
-    h, w = x.shape
-    for i in range(h):
-        for j in range(w):
-            x[i, j] += omega * inv_diag[i, j] * (b[i, j] - kx[i, j])
-
-
-@njit(cache=True, fastmath=True)
-def prolong_add(xc, i0r, i1r, fr, i0c, i1c, fc, out):
-    """out += P xc: bilinear interpolation of the coarse image at the fine pixels.
-
-    Fine row ``i`` reads coarse rows ``i0r[i]``, ``i1r[i]`` with weights ``1 - fr[i]``,
-    ``fr[i]`` (columns likewise).
+    ``M = L D L^T`` per column (``dinv = 1 / D``, shape ``(H, W)``; ``l1[i] = L[i, i - 1]``,
+    ``l2[i] = L[i, i - 2]``). ``r``, ``l1`` and ``l2`` have two extra zero rows at the end
+    (shape ``(H + 2, W)``), so the substitutions need no branches: rows ``-1``, ``-2``
+    (wrapped) and ``H``, ``H + 1`` read zeros. ``r[:H]`` is overwritten (it holds the
+    intermediate solves). Two passes: forward substitution ``L y = r``, then backward
+    ``L^T z = D^{-1} y`` fused with the update.
     """
-    h, w = out.shape
-    for i in range(h):
-        a0 = i0r[i]
-        a1 = i1r[i]
-        gr = fr[i]
+    h, w = dinv.shape
+    for i in range(h):                      # forward: L y = r
         for j in range(w):
-            b0 = i0c[j]
-            b1 = i1c[j]
-            gc = fc[j]
-            top = xc[a0, b0] + gc * (xc[a0, b1] - xc[a0, b0])
-            bot = xc[a1, b0] + gc * (xc[a1, b1] - xc[a1, b0])
-            out[i, j] += top + gr * (bot - top)
-
-
-@njit(cache=True, fastmath=True)
-def restrict(r, i0r, i1r, fr, i0c, i1c, fc, outc):
-    """outc = P^T r (the exact adjoint of :func:`prolong_add`)."""
-    hc, wc = outc.shape
-    for i in range(hc):
-        for j in range(wc):
-            outc[i, j] = 0.0
-    h, w = r.shape
-    for i in range(h):
-        a0 = i0r[i]
-        a1 = i1r[i]
-        gr = fr[i]
+            r[i, j] -= l1[i, j] * r[i - 1, j] + l2[i, j] * r[i - 2, j]
+    for i in range(h - 1, -1, -1):          # backward: L^T z = D^{-1} y, out = x + ω z
         for j in range(w):
-            b0 = i0c[j]
-            b1 = i1c[j]
-            gc = fc[j]
-            v = r[i, j]
-            outc[a0, b0] += (1.0 - gr) * (1.0 - gc) * v
-            outc[a0, b1] += (1.0 - gr) * gc * v
-            outc[a1, b0] += gr * (1.0 - gc) * v
-            outc[a1, b1] += gr * gc * v
-
-
-@njit(cache=True, fastmath=True)
-def _lap_at(x, i, j, h, w):
-    v = x[i, j]
-    a = 0.0
-    if i > 0:
-        a += v - x[i - 1, j]
-    if i < h - 1:
-        a += v - x[i + 1, j]
-    if j > 0:
-        a += v - x[i, j - 1]
-    if j < w - 1:
-        a += v - x[i, j + 1]
-    return a
-
-
-@njit(cache=True, fastmath=True)
-def _laplacian(x, out):
-    """out = Δx (Neumann ∇^T∇): interior in a branch-free loop, then the border ring."""
-    h, w = x.shape
-    for i in range(1, h - 1):
-        for j in range(1, w - 1):
-            out[i, j] = 4.0 * x[i, j] - x[i - 1, j] - x[i + 1, j] - x[i, j - 1] - x[i, j + 1]
-    for i in range(h):
-        if i == 0 or i == h - 1:
-            for j in range(w):
-                out[i, j] = _lap_at(x, i, j, h, w)
-        else:
-            out[i, 0] = _lap_at(x, i, 0, h, w)
-            out[i, w - 1] = _lap_at(x, i, w - 1, h, w)
-
-
-@njit(cache=True, fastmath=True)
-def laplacian_apply(x, d, lam, tmp, out):
-    """out = d ∘ x + λ Δ(Δx), Δ the Neumann Laplacian; ``tmp`` as for :func:`normal_apply`."""
-    h, w = x.shape
-    t = tmp[0, :h, :w]
-    _laplacian(x, t)
-    _laplacian(t, out)
-    for i in range(h):
-        for j in range(w):
-            out[i, j] = d[i, j] * x[i, j] + lam * out[i, j]
+            z = dinv[i, j] * r[i, j] - (l1[i + 1, j] * r[i + 1, j] + l2[i + 2, j] * r[i + 2, j])
+            r[i, j] = z
+            out[i, j] = x[i, j] + omega * z

@@ -2,83 +2,37 @@
 
 from __future__ import annotations
 
-import numpy as np
+
+def residual(x, d, S, lam, Ev, Eh, pad, b, beta, out):
+    """out = β b - K x (see :func:`._tps_kernel.residual`)."""
+    h, w = x.shape
+    pad[2:-2, 2:-2] = x
+
+    def at(di, dj):
+        return pad[2 + di:2 + di + h, 2 + dj:2 + dj + w]
+
+    e = (Ev[:, 2:3] + Eh[2][None, :]) * x
+    for k in (-2, -1, 1, 2):
+        e = e + Ev[:, 2 + k, None] * at(k, 0) + Eh[2 + k][None, :] * at(0, k)
+    e = lam * e
+    for k in (-1, 0, 1):
+        row = 0.0
+        for m in (-1, 0, 1):
+            row = row + Eh[6 + m][None, :] * at(k, m)
+        e = e + 2.0 * lam * Ev[:, 6 + k, None] * row
+    out[...] = beta * b - d * x - e
+    if S.shape[2] == h:
+        for a in range(3):
+            for c in range(3):
+                if a != 1 or c != 1:
+                    out -= S[a, c] * at(a - 1, c - 1)
 
 
-def normal_apply(x, d, lam, tmp, out):
-    """out = d ∘ x + λ T x (see :func:`._tps_kernel.normal_apply`)."""
-    out[...] = d * x
-    v = lam * (x[:-2] - 2.0 * x[1:-1] + x[2:])
-    out[:-2] += v
-    out[1:-1] -= 2.0 * v
-    out[2:] += v
-    v = lam * (x[:, :-2] - 2.0 * x[:, 1:-1] + x[:, 2:])
-    out[:, :-2] += v
-    out[:, 1:-1] -= 2.0 * v
-    out[:, 2:] += v
-    v = 2.0 * lam * (x[:-1, :-1] - x[:-1, 1:] - x[1:, :-1] + x[1:, 1:])
-    out[:-1, :-1] += v
-    out[:-1, 1:] -= v
-    out[1:, :-1] -= v
-    out[1:, 1:] += v
-
-
-def cg_update(x, r, p, kp, alpha):
-    """x += α p; r -= α kp (in place); returns ||r||² (float64 accumulation)."""
-    x += alpha * p
-    r -= alpha * kp
-    return float(np.dot(r.ravel().astype(np.float64), r.ravel().astype(np.float64)))
-
-
-def cg_direction(p, z, beta):
-    """p = z + β p (in place)."""
-    p *= beta
-    p += z
-
-
-def dot(a, b):
-    """Σ a ∘ b with a float64 accumulator."""
-    return float(np.dot(a.ravel().astype(np.float64), b.ravel().astype(np.float64)))
-
-
-def jacobi_update(x, b, kx, inv_diag, omega):
-    """x += ω inv_diag ∘ (b - kx) (in place)."""
-    x += omega * inv_diag * (b - kx)
-
-
-def prolong_add(xc, i0r, i1r, fr, i0c, i1c, fc, out):
-    """out += P xc: bilinear interpolation of the coarse image at the fine pixels."""
-    gr = fr[:, None].astype(out.dtype)
-    gc = fc[None, :].astype(out.dtype)
-    top = xc[i0r][:, i0c] + gc * (xc[i0r][:, i1c] - xc[i0r][:, i0c])
-    bot = xc[i1r][:, i0c] + gc * (xc[i1r][:, i1c] - xc[i1r][:, i0c])
-    out += top + gr * (bot - top)
-
-
-def restrict(r, i0r, i1r, fr, i0c, i1c, fc, outc):
-    """outc = P^T r (the exact adjoint of :func:`prolong_add`)."""
-    outc[...] = 0
-    gr = fr[:, None]
-    gc = fc[None, :]
-    hc, wc = outc.shape
-    flat = outc.reshape(-1)
-    for rows, wr in ((i0r, 1.0 - gr), (i1r, gr)):
-        for cols, wcol in ((i0c, 1.0 - gc), (i1c, gc)):
-            idx = (rows[:, None] * wc + cols[None, :]).ravel()
-            np.add.at(flat, idx, (wr * wcol * r).ravel().astype(outc.dtype))
-
-
-def _laplacian(x):
-    out = np.zeros_like(x)
-    dv = x[1:] - x[:-1]
-    out[1:] += dv
-    out[:-1] -= dv
-    dv = x[:, 1:] - x[:, :-1]
-    out[:, 1:] += dv
-    out[:, :-1] -= dv
-    return out
-
-
-def laplacian_apply(x, d, lam, tmp, out):
-    """out = d ∘ x + λ Δ(Δx), Δ the Neumann Laplacian (``tmp`` unused)."""
-    out[...] = d * x + lam * _laplacian(_laplacian(x))
+def band_update(r, dinv, l1, l2, x, omega, out):
+    """out = x + ω M^{-1} r (see :func:`._tps_kernel.band_update`); ``r[:H]`` is overwritten."""
+    h = dinv.shape[0]
+    for i in range(h):
+        r[i] -= l1[i] * r[i - 1] + l2[i] * r[i - 2]
+    for i in range(h - 1, -1, -1):
+        r[i] = dinv[i] * r[i] - (l1[i + 1] * r[i + 1] + l2[i + 2] * r[i + 2])
+    out[...] = x + omega * r[:h]
