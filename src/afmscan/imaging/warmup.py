@@ -173,7 +173,9 @@ def _compile_scan():
 
 def _compile_recon(method):
     """Reconstruct a small synthetic μ-path-like sample set with ``method`` (off-grid positions,
-    float64 arrays in acquisition order, as :func:`afmscan.imaging.run.image_specimen` passes)."""
+    float64 arrays in acquisition order, as :func:`afmscan.imaging.run.image_specimen` passes);
+    ``method=None``: with each method that has kernels of its own, so that every kernel of the
+    stage is cached (``auto`` runs only the candidates its gates let through)."""
     import numpy as np
 
     from ..recon.api import reconstruct
@@ -189,7 +191,8 @@ def _compile_recon(method):
         rows.append(np.full(40, float(r)) + rng.normal(0, 0.02, 40))
     rows, cols = np.concatenate(rows), np.concatenate(cols)
     h = z[np.clip(np.rint(rows).astype(int), 0, n - 1), np.clip(np.rint(cols).astype(int), 0, n - 1)]
-    reconstruct(h, rows, cols, (n, n), method=method, return_info=True)
+    for m in ((method,) if method is not None else ("tps", "wbp", "bp-tv", "tv")):
+        reconstruct(h, rows, cols, (n, n), method=m, return_info=True)
 
 
 def _compile(method, stages):
@@ -202,3 +205,5 @@ def _compile(method, stages):
                 {"plan": _compile_plan, "scan": _compile_scan}[stage]()
             sys.stdout.write(stage + "\n")
             sys.stdout.flush()
+    if "recon" in stages:              # after the job has what it needs: the other methods' kernels
+        _compile_recon(None)
