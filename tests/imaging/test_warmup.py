@@ -92,6 +92,6 @@ def test_the_job_starts_the_warmup_only_on_a_cold_cache(tmp_path, monkeypatch, c
     write_sample("grating", str(src), shape=(48, 48))
     run, _, _ = job.image_file(str(src), tmp_path / "out", recon="tps", rrd=False)
     assert (started[0] is not None) is cold
-    assert run.report["first_run_warmup"] == (["plan", "scan", "recon"] if cold else [])
+    assert run.report["first_run_warmup"] == (["recon"] if cold else [])
     if cold:
         assert waited == ["plan", "scan", "recon"] and started[0].child.poll() is not None

@@ -83,8 +83,11 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
             raise InputError("--view shows the Rerun recording: drop --no-rrd")
         check_port(view_port, "--view-port")
     out_dir = check_outputs(out_dir or default_out_dir(specimen_path), rrd_path, force)
-    # a first run compiles the kernels in a second process, ahead of the stages that need them
-    warm = start_warmup(recon, ("plan", "scan") if pattern == "raster" else ("plan", "scan", "recon"))
+    # A first run compiles the reconstruction's kernels in a second process while this one
+    # compiles and runs the scan. Only those: the child starts after this process's imports and
+    # needs as long for its own, so it reaches the ordering and closed-loop kernels no sooner
+    # than the job does (measured: no gain, docs/performance.md).
+    warm = start_warmup(recon, ("recon",)) if pattern != "raster" else None
     t0 = time.perf_counter()
     try:
         spec = read_specimen(specimen_path, size_m=size_m, z_range_m=z_range_m, channel=channel)

@@ -1,19 +1,20 @@
-"""First runs: compile the kernels in a second process, ahead of the stage that needs them.
+"""First runs: compile kernels in a second process, ahead of the stage that needs them.
 
 On a first run (numba's cache empty, or stale after an update) every kernel compiles when it is
-first called, one after the other on one core: the ordering kernels when the plan is made, the
-closed loop's (~5 s) when the scan starts, the reconstruction's when the scan is over. None of
-them depends on the data, so :func:`start_warmup` compiles them in a child process, in the order
-the job needs them, while the job reads the file, designs the controller and plans: a
-stage's kernels are usually ready when the job gets there, and the reconstruction's compile on
-the other core while the scan runs. The child compiles each stage by running it on a small
-synthetic problem with the same argument types as the job (a test checks that the job then loads
-every kernel from the cache) and reports on its stdout when a stage is done; the job waits for
-that line (:meth:`Warmup.wait`) rather than compile the same kernels a second time. Numba writes
-its cache files whole (temporary name, then rename), so two processes never corrupt them.
+first called, one after the other on one core. :func:`start_warmup` compiles the kernels of
+chosen stages in a child process, in the order the job needs them, and the job waits for a
+stage's line on the child's stdout (:meth:`Warmup.wait`) rather than compile the same kernels a
+second time. The imaging job asks for the reconstruction's stage only: those kernels compile on
+the other core while the job compiles and runs the scan. For the ordering and closed-loop
+kernels the child, which starts after the job's imports and needs as long for its own, is no
+sooner than the job itself (measured, docs/performance.md). The child compiles a stage by
+running it on a small synthetic problem with the same argument types as the job; a test checks
+that the job then loads every kernel from the cache. Numba writes its cache files whole
+(temporary name, then rename), so two processes never corrupt them.
 
-Nothing is started when every kernel is cached (the usual case), when ``AFMSCAN_NO_WARMUP=1``, or
-on a single-core machine. If the child fails or is slow, the job compiles for itself as before.
+Nothing is started when the stage's kernels are cached (the usual case), when
+``AFMSCAN_NO_WARMUP=1``, or on a single-core machine. If the child fails or is slow, the job
+compiles for itself as before.
 """
 
 from __future__ import annotations
