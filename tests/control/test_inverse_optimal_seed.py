@@ -22,9 +22,8 @@ def test_a_changed_model_is_not_seeded(stage_model):
     import dataclasses
 
     axis = stage_model.axes[0]
-    other = dataclasses.replace(axis, A=axis.A * 0.999) if dataclasses.is_dataclass(axis) else None
-    if other is not None:
-        assert seed.seed_key(other) not in seed.load_seed()
+    other = dataclasses.replace(axis, A=axis.A * 0.999)
+    assert seed.seed_key(other) not in seed.load_seed()
     assert seed.seed_key(stage_model.axes[0]) != seed.seed_key(stage_model.axes[1])
 
 

@@ -72,9 +72,7 @@ def load_arrays(kind, key):
         with np.load(_path(kind, key), allow_pickle=False) as z:
             arrays = {k: np.array(z[k]) for k in z.files if k != "_digest"}
             digest = str(z["_digest"]) if "_digest" in z.files else None
-    except (OSError, ValueError, KeyError, EOFError):
-        return None
-    except Exception:                  # zipfile.BadZipFile and the like: a damaged entry
+    except Exception:                  # missing, truncated, not a zip (BadZipFile), a foreign entry
         return None
     return arrays if digest == _digest(arrays) else None
 

@@ -22,12 +22,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._shared.errors import InputError
+from .._shared.kernels import BACKENDS, check_backend, kernel_module
 from ._fgm_numpy import fgm_solve, shift_warm_start
 
 __all__ = ["FGMData", "fgm_constants", "fgm_data", "fgm_solve", "fgm_solve_batch", "fgm_solve_axes_batch",
            "shift_warm_start", "BACKENDS"]
 
-BACKENDS = ("numba", "numpy")
 
 
 @dataclass(frozen=True)
@@ -126,12 +126,7 @@ def fgm_solve_batch(data: FGMData, Q, du_max, U0, J_max=20, tol=0.0, backend="nu
     U : ndarray (n_qp, n)
     iterations : ndarray of int (n_qp,)
     """
-    if backend not in BACKENDS:
-        raise InputError(f"unknown backend {backend!r}; use one of {', '.join(BACKENDS)}")
-    if backend == "numba":
-        from ._fgm_kernel import fgm_batch
-    else:
-        from ._fgm_numpy import fgm_batch
+    fgm_batch = kernel_module(__package__, "fgm", backend).fgm_batch
     return fgm_batch(np.ascontiguousarray(data.M), float(data.inv_L), float(data.beta),
                      np.ascontiguousarray(Q, float), float(du_max), np.ascontiguousarray(U0, float),
                      int(J_max), float(tol))
@@ -156,8 +151,7 @@ def fgm_solve_axes_batch(datas, Q, du_max, U0, J_max=20, backend="numba"):
     -------
     U : ndarray (n_qp, m, N)
     """
-    if backend not in BACKENDS:
-        raise InputError(f"unknown backend {backend!r}; use one of {', '.join(BACKENDS)}")
+    check_backend(backend)
     Q = np.ascontiguousarray(Q, float)
     if Q.ndim != 3 or Q.shape[1] != len(datas) or np.shape(U0) != Q.shape:
         raise InputError("Q and U0 must be (n_qp, n_axes, N) with one FGMData per axis")

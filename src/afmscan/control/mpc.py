@@ -282,23 +282,21 @@ def _inverse_optimal_Q(axis):
     """Inverse-optimal ``Q_i`` of one axis: two SDPs of ~0.5 s each, so cached in memory and
     on disk (:mod:`afmscan._shared.cache`), keyed by the axis model and the code that designs it;
     the built-in stage's come solved with the package (:mod:`afmscan.control._inverse_optimal_seed`)."""
-    import os
     from importlib.metadata import version
 
-    from .._shared.cache import cache_key, load_arrays, source_digest, store_arrays
+    from .._shared.cache import cache_key, load_arrays, store_arrays
+    from ._inverse_optimal_seed import load_seed, seed_key
 
-    # the SDPs' answer depends on the model, the code that poses them and the solver's version
-    key = cache_key("inverse-optimal-Q", axis.name, axis.A, axis.B, axis.C, axis.delay_samples, axis.Ts_s,
-                    source_digest(os.path.join(os.path.dirname(__file__), "inverse_optimal.py")),
-                    version("cvxpy"), version("scs"), version("clarabel"))
+    # the SDPs' answer depends on the model and the code that poses them (the seed's key) and on
+    # the solvers' versions
+    model_key = seed_key(axis)
+    key = cache_key("inverse-optimal-Q", model_key, version("cvxpy"), version("scs"), version("clarabel"))
     if key in _INVERSE_Q_CACHE:
         return _INVERSE_Q_CACHE[key]
     n = axis.order
     hit = load_arrays("inverse-optimal", key)
     if hit is None or "Q" not in hit:            # the built-in stage's weights are shipped, solved ahead of time
-        from ._inverse_optimal_seed import load_seed, seed_key
-
-        seeded = load_seed().get(seed_key(axis))
+        seeded = load_seed().get(model_key)
         hit = None if seeded is None else {"Q": seeded}
     if hit is not None and "Q" in hit and hit["Q"].shape == (n, n) and np.all(np.isfinite(hit["Q"])):
         Q = hit["Q"]

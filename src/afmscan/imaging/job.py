@@ -88,14 +88,10 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
     # needs as long for its own, so it reaches the ordering and closed-loop kernels no sooner
     # than the job does (measured: no gain, docs/performance.md).
     warm = start_warmup(recon, ("recon",)) if pattern != "raster" else None
-    t0 = time.perf_counter()
     try:
+        t0 = time.perf_counter()
         spec = read_specimen(specimen_path, size_m=size_m, z_range_m=z_range_m, channel=channel)
-    except BaseException:
-        stop_warmup(warm, 0.0)
-        raise
-    t_read = time.perf_counter() - t0
-    try:
+        t_read = time.perf_counter() - t0
         run = image_specimen(spec, pattern, fraction, controller, recon, line_rate_Hz, seed, shape, model,
                              mpc=mpc, equal_time_raster=equal_time_raster, levelling=levelling,
                              progress=progress, frame_time_s=frame_time_s, adaptive=adaptive, feed=feed,

@@ -46,6 +46,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .grid import GridGeometry
 from .._shared.errors import InputError, ResourceLimitError
 from .._shared.validate import check_fraction, check_int, check_positive, check_shape
 
@@ -69,7 +70,7 @@ _LENGTH_POINTS = 1 << 17
 
 
 @dataclass(frozen=True)
-class PathPlan:
+class PathPlan(GridGeometry):
     """A continuous scan path over an image grid, sampled at the control rate.
 
     Attributes
@@ -107,17 +108,6 @@ class PathPlan:
     # -- the ScanPlan-like interface (what the scan, the report and the recording read) --
     ordering = "path"
     continuous = True
-
-    @property
-    def pixel_size_m(self):
-        """``(dy, dx)``: metres per pixel down the rows and along the columns."""
-        return (self.size_m[1] / self.shape[0], self.size_m[0] / self.shape[1])
-
-    @property
-    def centre_m(self):
-        """``(x, y)`` of the image centre: where the stage rests before and after the scan."""
-        dy, dx = self.pixel_size_m
-        return np.array([(self.shape[1] - 1) * dx / 2.0, (self.shape[0] - 1) * dy / 2.0])
 
     @property
     def segments(self):

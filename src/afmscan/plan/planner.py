@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .grid import GridGeometry
 from .._shared.errors import InputError
 from .._shared.fileio import atomic_open
 from .ordering import ORDERINGS, order_targets, travel_m
@@ -34,7 +35,7 @@ def is_continuous(pattern):
 
 
 @dataclass(frozen=True)
-class ScanPlan:
+class ScanPlan(GridGeometry):
     """An ordered list of scan targets over an image grid.
 
     Each target is a segment ``(row, col_start, length_px)`` scanned left to right along
@@ -75,17 +76,6 @@ class ScanPlan:
     travel_by_ordering_m: dict
     seed: int
     rounds: dict = field(default=None, repr=False)
-
-    @property
-    def pixel_size_m(self):
-        """``(dy, dx)``: metres per pixel down the rows and along the columns."""
-        return (self.size_m[1] / self.shape[0], self.size_m[0] / self.shape[1])
-
-    @property
-    def centre_m(self):
-        """``(x, y)`` of the image centre: where the stage rests before and after the scan."""
-        dy, dx = self.pixel_size_m
-        return np.array([(self.shape[1] - 1) * dx / 2.0, (self.shape[0] - 1) * dy / 2.0])
 
     @property
     def n_targets(self):

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._shared.errors import InputError
+from .._shared.kernels import check_backend
 from .operators import dct2, gradient, idct2, laplacian_eigenvalues
 
 #: Default ADMM penalties (ρ_u, ρ_d, ρ_c) as multiples of λ (so the shrinkage thresholds
@@ -42,12 +42,10 @@ def admm(y_idx, idx, shape, *, lam_tv, lam_dct, w, direction, rho, n_iter=200, t
     (:mod:`afmscan.recon._admm_kernel`); ``"numpy"`` is the pure-numpy twin
     (:mod:`afmscan.recon._admm_numpy`).
     """
-    if backend == "numba":
+    if check_backend(backend) == "numba":
         return _admm_numba(y_idx, idx, shape, lam_tv=lam_tv, lam_dct=lam_dct, w=w,
                            direction=direction, rho=rho, n_iter=n_iter, tol=tol, dtype=dtype,
                            x0=x0)
-    if backend != "numpy":
-        raise InputError(f"backend must be 'numba' or 'numpy', got {backend!r}")
     from ._admm_numpy import admm as admm_numpy
 
     return admm_numpy(y_idx, idx, shape, lam_tv=lam_tv, lam_dct=lam_dct, w=w,

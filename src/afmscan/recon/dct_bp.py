@@ -18,6 +18,7 @@ import math
 import numpy as np
 
 from .._shared.errors import InputError
+from .._shared.kernels import kernel_module
 from .noise import _default_weight_op, _scale_op
 from .offgrid import sample_operator
 from .operators import dct2, frequency_weights, idct2
@@ -35,13 +36,7 @@ def _check_iters(n_iter, n_stages, tol):
 
 
 def _kernels(backend):
-    if backend == "numba":
-        from . import _fista_kernel as k
-    elif backend == "numpy":
-        from . import _fista_numpy as k
-    else:
-        raise InputError(f"backend must be 'numba' or 'numpy', got {backend!r}")
-    return k
+    return kernel_module(__package__, "fista", backend)
 
 
 def _fista(op, y, lam, w, n_iter, n_stages, tol, dtype, x0=None, lam0=None, keep_stages=0,

@@ -29,7 +29,7 @@ import numpy as np
 from scipy import sparse
 
 from .._shared.errors import InputError
-from .._shared.validate import check_shape
+from .operators import check_samples
 
 __all__ = ["SampleOperator", "sample_operator", "OPERATORS", "DUPLICATE_TOL_PX"]
 
@@ -38,27 +38,6 @@ OPERATORS = ("bilinear", "nearest")
 
 #: Positions closer than this (pixels, on both axes) are the same position.
 DUPLICATE_TOL_PX = 1e-6
-
-
-def _check_samples(values, rows, cols, shape):
-    h, w = check_shape(shape)
-    v = np.asarray(values, dtype=np.float64).reshape(-1)
-    r = np.asarray(rows, dtype=np.float64).reshape(-1)
-    c = np.asarray(cols, dtype=np.float64).reshape(-1)
-    if not (v.size == r.size == c.size):
-        raise InputError(f"values, rows and cols differ in length ({v.size}, {r.size}, {c.size})")
-    if v.size == 0:
-        raise InputError("no samples given")
-    if not np.all(np.isfinite(v)):
-        raise InputError(f"{int(np.count_nonzero(~np.isfinite(v)))} sample values are NaN or infinite")
-    if not (np.all(np.isfinite(r)) and np.all(np.isfinite(c))):
-        raise InputError("sample positions must be finite")
-    bad = (r < -0.5) | (r >= h - 0.5) | (c < -0.5) | (c >= w - 0.5)
-    if bad.any():
-        k = int(np.flatnonzero(bad)[0])
-        raise InputError(f"{int(bad.sum())} sample positions lie outside the {h}x{w} grid "
-                         f"(first: row {r[k]:g}, col {c[k]:g})")
-    return v, r, c, (h, w)
 
 
 def _merge(v, keys):
@@ -238,7 +217,7 @@ def sample_operator(values, rows, cols, shape, operator="bilinear"):
     """
     if operator not in OPERATORS:
         raise InputError(f"operator must be one of {', '.join(OPERATORS)}, got {operator!r}")
-    v, r, c, (h, w) = _check_samples(values, rows, cols, shape)
+    v, r, c, (h, w) = check_samples(values, rows, cols, shape)
     if operator == "nearest":
         ri = np.floor(r + 0.5).astype(np.int64)
         ci = np.floor(c + 0.5).astype(np.int64)

@@ -87,6 +87,37 @@ class Samples:
         return z.reshape(self.shape)
 
 
+def check_samples(values, rows, cols, shape):
+    """Samples as flat float64 arrays ``(values, rows, cols)`` and the grid ``(h, w)``.
+
+    Raises
+    ------
+    InputError
+        For mismatched lengths, no samples, non-finite values or positions, or positions
+        outside the grid.
+    """
+    h, w = check_shape(shape)
+    v = np.asarray(values, dtype=np.float64).reshape(-1)
+    r = np.asarray(rows, dtype=np.float64).reshape(-1)
+    c = np.asarray(cols, dtype=np.float64).reshape(-1)
+    if not (v.size == r.size == c.size):
+        raise InputError(f"values, rows and cols differ in length ({v.size}, {r.size}, {c.size})")
+    if v.size == 0:
+        raise InputError("no samples given")
+    if not np.all(np.isfinite(v)):
+        raise InputError(f"{int(np.count_nonzero(~np.isfinite(v)))} sample values are NaN or infinite")
+    if not (np.all(np.isfinite(r)) and np.all(np.isfinite(c))):
+        raise InputError("sample positions must be finite")
+    # a position belongs to the pixel it rounds to: up to half a pixel beyond the outer
+    # pixel centres is still inside the image (a stage at pixel 0 reads a little negative)
+    bad = (r < -0.5) | (r >= h - 0.5) | (c < -0.5) | (c >= w - 0.5)
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        raise InputError(f"{int(bad.sum())} sample positions lie outside the {h}x{w} grid "
+                         f"(first: row {r[k]:g}, col {c[k]:g})")
+    return v, r, c, (h, w)
+
+
 def sample_set(values, rows, cols, shape):
     """Merge measurements at (possibly fractional) pixel positions onto the grid.
 
@@ -113,25 +144,7 @@ def sample_set(values, rows, cols, shape):
         For mismatched lengths, no samples, non-finite values or positions, or
         positions outside the grid.
     """
-    h, w = check_shape(shape)
-    v = np.asarray(values, dtype=np.float64).reshape(-1)
-    r = np.asarray(rows, dtype=np.float64).reshape(-1)
-    c = np.asarray(cols, dtype=np.float64).reshape(-1)
-    if not (v.size == r.size == c.size):
-        raise InputError(f"values, rows and cols differ in length ({v.size}, {r.size}, {c.size})")
-    if v.size == 0:
-        raise InputError("no samples given")
-    if not np.all(np.isfinite(v)):
-        raise InputError(f"{int(np.count_nonzero(~np.isfinite(v)))} sample values are NaN or infinite")
-    if not (np.all(np.isfinite(r)) and np.all(np.isfinite(c))):
-        raise InputError("sample positions must be finite")
-    # a position belongs to the pixel it rounds to: up to half a pixel beyond the outer
-    # pixel centres is still inside the image (a stage at pixel 0 reads a little negative)
-    bad = (r < -0.5) | (r >= h - 0.5) | (c < -0.5) | (c >= w - 0.5)
-    if bad.any():
-        k = int(np.flatnonzero(bad)[0])
-        raise InputError(f"{int(bad.sum())} sample positions lie outside the {h}x{w} grid "
-                         f"(first: row {r[k]:g}, col {c[k]:g})")
+    v, r, c, (h, w) = check_samples(values, rows, cols, shape)
     ri = np.floor(r + 0.5).astype(np.int64)
     ci = np.floor(c + 0.5).astype(np.int64)
     flat = ri * w + ci

@@ -29,6 +29,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._shared.errors import InputError
+from .._shared.kernels import kernel_module
 from .offgrid import sample_operator
 
 #: Bending energies of :func:`thin_plate`.
@@ -48,13 +49,7 @@ TOL = 1e-7
 
 
 def _kernels(backend):
-    if backend == "numba":
-        from . import _tps_kernel as k
-    elif backend == "numpy":
-        from . import _tps_numpy as k
-    else:
-        raise InputError(f"backend must be 'numba' or 'numpy', got {backend!r}")
-    return k
+    return kernel_module(__package__, "tps", backend)
 
 
 def _check(smoothing, n_iter, tol):

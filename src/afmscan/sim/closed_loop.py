@@ -7,12 +7,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._shared.errors import InputError
+from .._shared.kernels import BACKENDS, kernel_module
 from ..stage.disturbance_stream import DisturbanceStream
 from .packing import LoopArrays, LoopState, initial_state, pack_loop
 
 __all__ = ["ClosedLoopResult", "simulate", "run_arrays", "BACKENDS"]
 
-BACKENDS = ("numba", "numpy")
 
 
 @dataclass(frozen=True)
@@ -72,13 +72,7 @@ class ClosedLoopResult:
 
 
 def _kernel(backend):
-    if backend == "numba":
-        from ._loop_kernel import run_block
-        return run_block
-    if backend == "numpy":
-        from ._loop_numpy import run_block
-        return run_block
-    raise InputError(f"unknown backend {backend!r}; use one of {', '.join(BACKENDS)}")
+    return kernel_module(__package__, "loop", backend).run_block
 
 
 def run_arrays(arrays: LoopArrays, state: LoopState, r_V, drift_V, noise_V, backend="numba",

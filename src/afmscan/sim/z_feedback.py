@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._shared.errors import InputError
+from .._shared.kernels import kernel_module
 
 __all__ = ["z_follow"]
 
@@ -42,10 +43,5 @@ def z_follow(heights_m, Ts_s, z_bandwidth_Hz, initial_m=None, backend="numba"):
         raise InputError("the z bandwidth must be positive")
     a = 1.0 - np.exp(-2 * np.pi * z_bandwidth_Hz * Ts_s)
     prev = float(h.reshape(-1)[0] if initial_m is None else initial_m)
-    if backend == "numba":
-        from ._zloop_kernel import first_order_lag
-    elif backend == "numpy":
-        from ._zloop_numpy import first_order_lag
-    else:
-        raise InputError(f"unknown backend {backend!r}; use 'numba' or 'numpy'")
+    first_order_lag = kernel_module(__package__, "zloop", backend).first_order_lag
     return first_order_lag(np.ascontiguousarray(h.reshape(-1)), float(a), prev).reshape(h.shape)

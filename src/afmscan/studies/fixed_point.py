@@ -43,6 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._shared.errors import InputError
+from .._shared.kernels import kernel_module
 from ..control.fgm import fgm_constants
 from ._fixed_point_numpy import round_shift
 
@@ -280,12 +281,7 @@ def fgm_fixed(fp: FixedPointFGM, Z, U0, J, backend="numba"):
     int64 ndarray (K, J + 1, n)
         ``U_j`` for ``j = 0..J`` in iterate units.
     """
-    if backend == "numba":
-        from ._fixed_point_kernel import fgm_fixed_batch
-    elif backend == "numpy":
-        from ._fixed_point_numpy import fgm_fixed_batch
-    else:
-        raise InputError(f"unknown backend {backend!r}; use 'numba' or 'numpy'")
+    fgm_fixed_batch = kernel_module(__package__, "fixed_point", backend).fgm_fixed_batch
     return fgm_fixed_batch(fp.M_int, fp.Phi_int, np.ascontiguousarray(Z, np.int64),
                            np.ascontiguousarray(U0, np.int64), fp.ub_int, fp.b1_int, fp.b2_int,
                            fp.sh_M, fp.sh_Phi, fp.sh_b, fp.guard, fp.fmt_v.min_int, fp.fmt_v.max_int,
