@@ -17,16 +17,35 @@ def where(tmp_path, monkeypatch):
 
 def test_round_trip_and_key(where):
     a = {"Q": np.arange(6.0).reshape(2, 3), "n": np.array(3)}
-    key = cache.cache_key("x", np.eye(2), 1.5, "v1")
+    key = cache.cache_key("x", np.eye(2, dtype=int), 1.5, "v1")
     assert cache.load_arrays("k", key) is None
     cache.store_arrays("k", key, a)
     got = cache.load_arrays("k", key)
     assert set(got) == {"Q", "n"} and np.array_equal(got["Q"], a["Q"]) and got["Q"].dtype == a["Q"].dtype
     # every part of the key matters: the values, the dtype and the shape of an array
-    assert key != cache.cache_key("x", np.eye(2), 1.5, "v2")
-    assert key != cache.cache_key("x", np.eye(2, dtype=np.float32), 1.5, "v1")
-    assert cache.cache_key("x", np.zeros(4)) != cache.cache_key("x", np.zeros((2, 2)))
+    assert key != cache.cache_key("x", np.eye(2, dtype=int), 1.5, "v2")
+    assert key != cache.cache_key("x", np.eye(2, dtype=np.int32), 1.5, "v1")
+    assert cache.cache_key("x", np.zeros(4, int)) != cache.cache_key("x", np.zeros((2, 2), int))
     assert not any(n.startswith(".") for n in os.listdir(where / "k"))     # no temporary left behind
+
+
+def test_computed_floats_enter_a_key_only_rounded():
+    """Keys are portable: a float array is refused; quantize() rounds it to a stated fraction of
+    its largest value, so last-bit differences (another CPU) give the same key."""
+    with pytest.raises(TypeError, match="quantize"):
+        cache.cache_key("x", np.eye(2))
+    rng = np.random.default_rng(0)
+    a = rng.standard_normal(1000)
+    moved = a * (1 + 1e-13 * rng.standard_normal(a.shape))
+    assert not np.array_equal(a, moved)
+    assert cache.cache_key("x", cache.quantize(a)) == cache.cache_key("x", cache.quantize(moved))
+    # values that are zero to rounding give 0 whatever their last bits (a structural zero computed as 1e-18)
+    assert cache.quantize([1.0, 1e-18]) == cache.quantize([1.0, -3e-17])
+    # a change of a rounding step or more changes the key; so do the shape and the step
+    assert cache.quantize(a) != cache.quantize(a * (1 + 1e-3))
+    assert cache.quantize(a) != cache.quantize(a.reshape(10, 100))
+    assert cache.quantize(a) != cache.quantize(a, rel=1e-6)
+    assert cache.quantize(np.zeros(3)) == cache.quantize(np.zeros(3))
 
 
 def test_damaged_or_tampered_entries_are_not_trusted(where):
@@ -59,7 +78,7 @@ def test_switched_off_and_unwritable(where, monkeypatch, tmp_path):
 def test_inverse_optimal_weights_come_from_the_cache(where, stage_model, monkeypatch):
     from afmscan.control import _inverse_optimal_seed, mpc
 
-    monkeypatch.setattr(_inverse_optimal_seed, "load_seed", lambda: {})    # not the shipped weights
+    monkeypatch.setattr(_inverse_optimal_seed, "seeded_weights", lambda axis: None)   # not the shipped weights
 
     axis = stage_model.axes[0]
     mpc._INVERSE_Q_CACHE.clear()
@@ -76,3 +95,17 @@ def test_inverse_optimal_weights_come_from_the_cache(where, stage_model, monkeyp
     finally:
         io_mod.design_axis = orig
     assert np.array_equal(q1, q2)
+    # an entry that is not valid for the model in hand is not used: the stored gain of another
+    # model is refused by check_weights and the SDPs are solved again (here: would fail)
+    mpc._INVERSE_Q_CACHE.clear()
+    with np.load(files[0]) as z:
+        stored = {k: np.array(z[k]) for k in z.files if k != "_digest"}
+    key = files[0].name[:-4]
+    cache.store_arrays("inverse-optimal", key, {"Q": stored["Q"], "K": stored["K"] * 1.01})
+    io_mod.design_axis = None
+    try:
+        with pytest.raises(TypeError):
+            mpc._inverse_optimal_Q(axis)
+    finally:
+        io_mod.design_axis = orig
+    mpc._INVERSE_Q_CACHE.clear()

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from afmscan.control.inverse_optimal import (PoleTargets, design_axis, inverse_optimal_weights,
+from afmscan.control.inverse_optimal import (GAIN_TOL, PoleTargets, design_axis, inverse_optimal_weights,
                                              invariant_zeros, lqr_gain, mpc_state_weight, place_gain,
                                              require_feasible, target_poles)
 
@@ -21,9 +21,19 @@ def test_lmi_solution_satisfies_the_inverse_optimal_equations(axis_design):
     assert r.feasible, r.status
     K, Q, P = r.K, r.Q, r.P
     Acl = A - B @ K
-    # the Bellman/Lyapunov equation and the optimality condition of the paper's LMI problem
+    # the Bellman/Lyapunov equation and the optimality condition of the paper's LMI problem.
+    # P is the exact Lyapunov solution for the SDP's raw Q; the returned Q is its projection on
+    # the PSD cone, which moves it by at most sqrt(n) |lambda_min(Q_raw)| (Frobenius). The SDP
+    # solver's accuracy bounds that eigenvalue: SDP_REL_TOL of ||Q||.
+    n = A.shape[0]
+    SDP_REL_TOL = 1e-6
+    neg = max(0.0, -r.residual["min_eig_Q_raw"])
+    assert neg <= SDP_REL_TOL * np.linalg.norm(Q, 2)
     bell = Acl.T @ P @ Acl - P + K.T @ K + Q
-    assert np.linalg.norm(bell) <= 1e-7 * np.linalg.norm(P)
+    lyap_float = 100 * n * np.finfo(float).eps * np.linalg.norm(P) * (1 + np.linalg.norm(Acl, 2) ** 2)
+    assert np.linalg.norm(bell) <= np.sqrt(n) * neg + lyap_float
+    # the optimality equations are solved exactly (least squares over the null space, not by the
+    # SDP solver): float error times the conditioning, far below the solver's tolerance
     assert np.linalg.norm(B.T @ P @ A - (1.0 + B.T @ P @ B) * K) <= 1e-6 * np.linalg.norm(K)
     # positive semidefinite to the resolution of eigvalsh (a few eps ||Q||; ||Q|| is 1e4-1e5)
     assert np.linalg.eigvalsh(Q)[0] >= -10 * np.finfo(float).eps * np.linalg.norm(Q, 2)
@@ -31,9 +41,11 @@ def test_lmi_solution_satisfies_the_inverse_optimal_equations(axis_design):
     # detectability certificate: Q > A'P1A - P1
     assert np.linalg.eigvalsh(Q - (A.T @ r.P1 @ A - r.P1))[0] > 0
     # the LQR gain of (A, B, Q, R = 1) reproduces K
+    # (within GAIN_TOL, the figure a stored weight must also meet: check_weights)
     K_lqr, _ = lqr_gain(A, B, Q, 1.0)
-    assert np.linalg.norm(K_lqr - K) <= 1e-4 * np.linalg.norm(K)
-    assert r.gain_rel_error < 1e-4
+    assert np.linalg.norm(K_lqr - K) <= GAIN_TOL * np.linalg.norm(K)
+    assert r.gain_rel_error < GAIN_TOL
+    assert r.solver == "CLARABEL", r.status    # the accurate solver converges (SCS is the fallback)
 
 
 def test_target_poles_damp_raise_and_cancel(axis_design):

@@ -6,7 +6,7 @@ import pytest
 
 from afmscan.control import MPCConfig, design_controller
 from afmscan.control.mpc import DEFAULT_GAMMA, TUNING_NOTES, TUNINGS
-from afmscan.studies.fgm_bounds import certified_contraction, certified_iterations_for_error
+from afmscan.studies.fgm_bounds import certified_contraction, certified_iterations_for_error, certified_kappa
 
 
 def test_named_tunings_and_overrides():
@@ -28,13 +28,21 @@ def test_named_tunings_and_overrides():
 
 def test_paper_contrast_J_is_the_certificate(stage_model):
     """J_max of "paper-contrast" is the number of iterations that certifies a relative solution
-    error <= 1e-2 from any start in the box at its kappa (the issue's accuracy target)."""
+    error <= 1e-2 from any start in the box at its kappa (the issue's accuracy target), kappa
+    rounded up to KAPPA_DIGITS significant digits so that the count is the same on every CPU."""
     cfg = MPCConfig.named("paper-contrast")
     c = design_controller(stage_model, cfg)
     assert cfg.J_max == certified_iterations_for_error(c.kappa, 2 * cfg.horizon, 1e-2)
-    # and what the certificate means: the worst start in the box, ||U0 - U*|| = 2 du sqrt(n)
-    eps = certified_contraction(c.kappa, cfg.J_max) * 2 * np.sqrt(2 * cfg.horizon)
-    assert eps <= 1e-2 < certified_contraction(c.kappa, cfg.J_max - 1) * 2 * np.sqrt(2 * cfg.horizon)
+    # what the certificate means: the worst start in the box, ||U0 - U*|| = 2 du sqrt(n), at the
+    # rounded kappa (an upper bound of the true one, so the bound holds for it too)
+    k = certified_kappa(c.kappa)
+    assert c.kappa <= k
+    bound = lambda J: certified_contraction(k, J) * 2 * np.sqrt(2 * cfg.horizon)  # noqa: E731
+    # the formula's margin: J is not next to a last-bit flip (both sides 1e-6 away from the target)
+    assert bound(cfg.J_max) <= 1e-2 * (1 - 1e-6) and bound(cfg.J_max - 1) > 1e-2 * (1 + 1e-6)
+    # kappa is not next to a rounding boundary either: a relative change of 1e-9 (far above a
+    # last-bit difference) keeps the rounded value
+    assert certified_kappa(c.kappa * (1 + 1e-9)) == certified_kappa(c.kappa * (1 - 1e-9)) == k
     # J = 20 certifies nothing at this kappa (a bound above 1)
     assert certified_contraction(c.kappa, 20) > 1
 

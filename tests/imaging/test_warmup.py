@@ -11,6 +11,7 @@ from afmscan.imaging import warmup
 
 _JOB = r'''
 import sys
+from afmscan._shared.kernels import _dispatchers
 from afmscan.imaging import warmup
 from afmscan.imaging.run import image_specimen
 from afmscan.sim.specimens import cs20ng_grating
@@ -18,7 +19,7 @@ from afmscan.sim.specimens import cs20ng_grating
 print("cached-before", all(warmup.kernels_cached(s) for s in warmup.STAGES))
 image_specimen(cs20ng_grating((96, 96)), recon=sys.argv[1])
 for stage, mods in warmup.STAGES.items():
-    used = [d for d in warmup._dispatchers(mods) if d.stats.cache_hits or d.stats.cache_misses]
+    used = [d for d in _dispatchers(mods) if d.stats.cache_hits or d.stats.cache_misses]
     print(stage, len(used), sum(sum(d.stats.cache_misses.values()) for d in used))
 '''
 

@@ -1,6 +1,15 @@
 """A small on-disk cache of arrays for results that are slow to compute and never change for
 the same inputs (the inverse-optimal weights of a stage axis: two SDPs, ~1 s).
 
+Keys are portable: :func:`cache_key` hashes what a user gave (names, options, file bytes,
+integers) exactly, and refuses computed float arrays, whose last bits differ from one CPU or
+BLAS code path to another; those enter a key only through :func:`quantize` (values rounded to a
+stated fraction of their largest magnitude), so another machine computes the same key. A key
+that still differs (a value within a last bit of a rounding boundary) only means a miss: the
+result is recomputed, never taken from an entry that is not valid for the input. What an entry
+holds is checked by its user before it is trusted (e.g. the inverse-optimal weights by
+:func:`afmscan.control.inverse_optimal.check_weights`).
+
 Entries are ``.npz`` files (no pickles) in ``$AFMSCAN_CACHE_DIR``, else
 ``$XDG_CACHE_HOME/afmscan``, else ``~/.cache/afmscan``, one sub-folder per kind, named by a
 SHA-256 key of everything the result depends on (the caller includes its code's version). An
@@ -18,7 +27,7 @@ import numpy as np
 
 from .fileio import atomic_open
 
-__all__ = ["cache_dir", "cache_key", "load_arrays", "store_arrays", "source_digest"]
+__all__ = ["cache_dir", "cache_key", "quantize", "load_arrays", "store_arrays", "source_digest"]
 
 
 def cache_dir():
@@ -33,11 +42,57 @@ def _enabled():
     return os.environ.get("AFMSCAN_NO_CACHE", "").strip() not in ("1", "true", "yes")
 
 
+class Quantized(tuple):
+    """A float array reduced to a portable key part (see :func:`quantize`)."""
+
+
+def quantize(a, rel=1e-4):
+    """A portable key part for a computed float array: its values rounded to ``rel`` of the largest.
+
+    Parameters
+    ----------
+    a : array_like of float
+    rel : float
+        The rounding step as a fraction of ``max |a|`` (1e-4: four significant digits of the
+        largest value; smaller values keep the same absolute step, so values that are zero to
+        rounding, e.g. a structurally zero entry computed as 1e-18, give 0 on every machine).
+
+    Returns
+    -------
+    Quantized
+        ``(shape, scale, integers)``: the scale (``max |a|``) to four significant digits and
+        ``round(a / (rel scale))`` as bytes of int64. Two arrays that differ by less than
+        ``rel / 2`` of their largest value give the same part unless a value sits within that
+        difference of a rounding boundary (for a relative change ``d`` of the values, a chance of
+        about ``2 d / rel`` per value); such a flip is only a cache miss.
+
+    Examples
+    --------
+    >>> quantize([1.0, 0.5]) == quantize([1.0 + 1e-13, 0.5 - 1e-13])
+    True
+    """
+    a = np.asarray(a, dtype=float)
+    if not np.all(np.isfinite(a)):
+        raise ValueError("quantize needs finite values")
+    peak = float(np.max(np.abs(a))) if a.size else 0.0
+    if peak == 0.0:
+        return Quantized((a.shape, "0", b""))
+    scale = float(f"{peak:.4g}")
+    ints = np.rint(a / (rel * scale)).astype(np.int64)
+    return Quantized((a.shape, f"{scale:.4g}:{rel:g}", ints.tobytes()))
+
+
 def cache_key(*parts):
-    """SHA-256 hex of the parts: arrays by dtype, shape and bytes; anything else by ``repr``."""
+    """SHA-256 hex of the parts: integer/bool arrays by dtype, shape and bytes; anything else by ``repr``.
+
+    Float arrays are refused: computed floats are not portable key parts (their last bits depend
+    on the CPU); pass them through :func:`quantize`, or hash the input they came from.
+    """
     h = hashlib.sha256()
     for p in parts:
         if isinstance(p, np.ndarray):
+            if p.dtype.kind in "fc":
+                raise TypeError("cache_key: a float array is not a portable key part; use quantize()")
             a = np.ascontiguousarray(p)
             h.update(f"{a.dtype.str}{a.shape}".encode())
             h.update(a.tobytes())
@@ -57,7 +112,14 @@ def source_digest(*paths):
 
 
 def _digest(arrays):
-    return cache_key(*[x for k in sorted(arrays) for x in (k, np.asarray(arrays[k]))])
+    """Integrity digest of an entry's own arrays (their exact bytes: a check that the file holds
+    what was written, not a key)."""
+    h = hashlib.sha256()
+    for k in sorted(arrays):
+        a = np.ascontiguousarray(arrays[k])
+        h.update(f"{k}\x00{a.dtype.str}{a.shape}\x00".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
 
 
 def _path(kind, key):

@@ -11,7 +11,7 @@ import importlib
 
 from .errors import InputError
 
-__all__ = ["BACKENDS", "check_backend", "kernel_module"]
+__all__ = ["BACKENDS", "check_backend", "kernel_module", "kernels_cached"]
 
 #: The backends of every kernel: numba's compiled code and its plain-numpy twin.
 BACKENDS = ("numba", "numpy")
@@ -29,3 +29,29 @@ def kernel_module(package, topic, backend):
     ``"numpy"`` (imported on first use, so that the numpy twin never loads numba)."""
     suffix = "kernel" if check_backend(backend) == "numba" else "numpy"
     return importlib.import_module(f"{package}._{topic}_{suffix}")
+
+
+def _dispatchers(module_names):
+    from numba.core.registry import CPUDispatcher
+
+    for name in module_names:
+        mod = importlib.import_module(name)
+        for obj in vars(mod).values():
+            if isinstance(obj, CPUDispatcher) and obj.__module__ == name:
+                yield obj
+
+
+def kernels_cached(module_names):
+    """True if every numba kernel of the named kernel modules has a current cache entry.
+
+    Reads numba's cache index of each kernel (``FunctionCache``'s index file, which numba itself
+    checks against the source file's time stamp); if numba's private cache API has moved, the
+    kernels count as cached, so that nothing is started or announced when in doubt.
+    """
+    try:
+        for disp in _dispatchers(module_names):
+            if not disp._cache._cache_file._load_index():
+                return False
+    except Exception:                # numba's private cache API moved: assume cached
+        return True
+    return True

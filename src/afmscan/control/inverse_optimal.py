@@ -36,7 +36,8 @@ from .._shared.errors import InputError
 
 __all__ = ["PoleTargets", "InverseOptimalResult", "invariant_zeros", "target_poles", "place_gain",
            "inverse_optimal_weights", "lqr_gain", "design_axis", "inverse_optimal_design",
-           "require_feasible", "mpc_state_weight", "modes_Hz"]
+           "require_feasible", "mpc_state_weight", "modes_Hz", "check_weights", "POLE_TOL", "GAIN_TOL",
+           "sdp_code_digest"]
 
 
 @dataclass(frozen=True)
@@ -202,6 +203,74 @@ def lqr_gain(A, B, Q, R=1.0):
     return np.linalg.solve(Rm + B.T @ P @ B, B.T @ P @ A), 0.5 * (P + P.T)
 
 
+#: Singular values of the optimality equations below this fraction of the largest count as zero
+#: (their null space is where the SDP searches; float64 with ~1e3 growth).
+_NULLSPACE_RTOL = 1e-13
+
+
+#: A stored gain still "places the target poles" of an axis when every closed-loop pole lies within
+#: this distance (z-plane) of a target and every target within it of a pole. The poles of these
+#: lightly damped balanced models move ~1e4 times a relative change of the arrays (measured on
+#: the NPXY100A: 1e-12 -> 1e-8, 1e-9 -> 1e-5), and place_poles itself reaches ~1e-10; so 1e-6
+#: accepts the last-bit differences between CPUs (~1e-15) with a margin of 1e5 and rejects a model
+#: changed by 1e-8 or more.
+POLE_TOL = 1e-6
+
+#: A stored ``Q`` still "makes the gain LQR-optimal" when the Riccati gain of ``(A, B, Q, R)`` is
+#: within this relative distance of it: the SDP's own answer reaches 4e-6 (y axis, Clarabel at its
+#: default 1e-8 tolerances, the PSD projection dominating), and the design accepts up to
+#: ``gain_tol`` = 1e-3.
+GAIN_TOL = 1e-4
+
+
+def sdp_code_digest():
+    """Digest of this module's source: a portable key part of every weight it computes (text,
+    the same on every machine; any change of the SDPs or the pole targets changes it)."""
+    from .._shared.cache import source_digest
+
+    return source_digest(__file__)
+
+
+def check_weights(axis, Q, K, targets: PoleTargets | None = None, R=1.0):
+    """Whether ``Q`` is a valid inverse-optimal weight of ``axis`` for the stored gain ``K``.
+
+    What a fresh :func:`design_axis` would establish, checked without solving an SDP (and
+    without scipy.signal: ~0.4 s of import): ``K`` places this model's target poles
+    (:func:`target_poles`, within :data:`POLE_TOL`), ``Q`` is symmetric positive semidefinite,
+    and the LQR gain of ``(A, B, Q, R)`` is ``K`` (within :data:`GAIN_TOL`). A shipped or cached
+    weight is accepted because it passes this check for the model in hand, never because the
+    last bits of the model's arrays hash to a stored key.
+
+    Returns
+    -------
+    (bool, dict)
+        The verdict and the measured figures (``pole_error``, ``gain_rel_error``, ``min_eig_rel``).
+    """
+    A, B = np.asarray(axis.A, float), np.asarray(axis.B, float)
+    n = A.shape[0]
+    Q = np.asarray(Q, float)
+    K = np.atleast_2d(np.asarray(K, float))
+    facts = {"pole_error": None, "gain_rel_error": None, "min_eig_rel": None}
+    if Q.shape != (n, n) or K.shape != (1, n) or not (np.all(np.isfinite(Q)) and np.all(np.isfinite(K))):
+        return False, facts
+    if np.linalg.norm(Q - Q.T) > 1e-12 * max(np.linalg.norm(Q), 1e-300):
+        return False, facts
+    cl = np.linalg.eigvals(A - B @ K)
+    tp = target_poles(axis, targets)
+    D = np.abs(cl[:, None] - tp[None, :])
+    facts["pole_error"] = float(max(D.min(axis=0).max(), D.min(axis=1).max()))
+    w = np.linalg.eigvalsh(Q)
+    facts["min_eig_rel"] = float(w[0] / max(w[-1], 1e-300))
+    try:
+        K_lqr, _ = lqr_gain(A, B, Q, R)
+    except (linalg.LinAlgError, ValueError, np.linalg.LinAlgError):
+        return False, facts
+    facts["gain_rel_error"] = float(np.linalg.norm(K_lqr - K) / np.linalg.norm(K))
+    ok = (facts["pole_error"] <= POLE_TOL and facts["gain_rel_error"] <= GAIN_TOL
+          and facts["min_eig_rel"] >= -1e-9)
+    return ok, facts
+
+
 def _sym_basis(n):
     """Basis of symmetric n x n matrices: (n(n+1)/2, n, n)."""
     E = []
@@ -258,19 +327,34 @@ def inverse_optimal_weights(A, B, K, R=1.0, name="", solver="CLARABEL", eps=1e-6
     # optimality: B'PA - (R + B'PB) K = 0  ->  G(P) = B'P A - B'P B K = B'P Acl = R K
     G_K = (B.T @ P_K @ Acl)[0]
     G_b = np.array([(B.T @ Pb @ Acl)[0] for Pb in P_b])         # (n_basis, n)
-    scale = max(np.linalg.norm(G_b), 1e-300)
-    q = cp.Variable(len(basis))
+    # The n optimality equations G_b' q = R K - G_K are solved exactly here, not by the SDP
+    # solver: q = q0 + N z over the null space N of G_b'. Posed as equality constraints (as
+    # before) their columns spanned ~10 decades and Clarabel stopped on the y axis at once
+    # ("InsufficientProgress") on some CPUs, leaving SCS's inaccurate answer; in this form the
+    # optimality residual is ~1e-13 relative on every machine and Clarabel converges.
+    rhs = Rf * K[0] - G_K
+    q0 = np.linalg.lstsq(G_b.T, rhs, rcond=None)[0]
+    _, sv, Vt = np.linalg.svd(G_b.T)
+    rank = int(np.sum(sv > sv[0] * _NULLSPACE_RTOL))
+    if np.linalg.norm(G_b.T @ q0 - rhs) > 1e-8 * max(np.linalg.norm(rhs), 1e-300):
+        return InverseOptimalResult(feasible=False, status="the optimality equations have no solution",
+                                    **base)
+    N = Vt[rank:].T                                             # orthonormal null space of G_b'
+    q_scale = max(float(np.linalg.norm(q0)), 1.0)              # the SDP sees Q / q_scale: O(1) data
+    z = cp.Variable(N.shape[1])
+    q = q0 / q_scale + N @ z
     Q = sum(q[b] * basis[b] for b in range(len(basis)))
-    cons = [(G_b.T @ q) / scale == (Rf * K[0] - G_K) / scale, Q >> 0]
+    cons = [Q >> 0]
     # Detectability LMI. For a Schur-stable A the explicit P1 = dlyap(A', I) (>= I, with
-    # A'P1A - P1 = -I) satisfies it for every Q >= 0, so it only enters the SDP otherwise.
+    # A'P1A - P1 = -I) satisfies it for every Q >= 0, so it only enters the SDP otherwise
+    # (there in the SDP's scale: P1 / q_scale).
     stable_A = bool(np.max(np.abs(np.linalg.eigvals(A))) < 1)
     if stable_A:
         P1 = None
         P1_fixed = linalg.solve_discrete_lyapunov(A.T, np.eye(n))
     else:
         P1 = cp.Variable((n, n), symmetric=True)
-        cons += [P1 >> np.eye(n), Q - (A.T @ P1 @ A - P1) >> eps * np.eye(n)]
+        cons += [P1 >> np.eye(n) / q_scale, Q - (A.T @ P1 @ A - P1) >> (eps / q_scale) * np.eye(n)]
     prob = cp.Problem(cp.Minimize(cp.trace(Q)), cons)
     status, used = "not solved", ""
     for s in dict.fromkeys([solver.upper(), "CLARABEL", "SCS"]):
@@ -285,13 +369,14 @@ def inverse_optimal_weights(A, B, K, R=1.0, name="", solver="CLARABEL", eps=1e-6
             continue
         if status in ("optimal", "optimal_inaccurate"):
             break
-    if status not in ("optimal", "optimal_inaccurate") or q.value is None:
+    if status not in ("optimal", "optimal_inaccurate") or z.value is None:
         return InverseOptimalResult(feasible=False, status=f"no solution ({status})", solver=used, **base)
-    Qv = np.tensordot(q.value, basis, axes=1)
+    q_value = q0 + q_scale * (N @ z.value)
+    Qv = np.tensordot(q_value, basis, axes=1)
     w, V = np.linalg.eigh(0.5 * (Qv + Qv.T))
     Qpsd = (V * np.maximum(w, 0.0)) @ V.T
-    P = P_K + np.tensordot(q.value, P_b, axes=1)
-    P1v = P1_fixed if P1 is None else 0.5 * (P1.value + P1.value.T)
+    P = P_K + np.tensordot(q_value, P_b, axes=1)
+    P1v = P1_fixed if P1 is None else q_scale * 0.5 * (P1.value + P1.value.T)
     try:
         K_lqr, _ = lqr_gain(A, B, Qpsd, Rf)
         err = float(np.linalg.norm(K_lqr - K) / np.linalg.norm(K))

@@ -279,38 +279,43 @@ _INVERSE_Q_CACHE = {}
 
 
 def _inverse_optimal_Q(axis):
-    """Inverse-optimal ``Q_i`` of one axis: two SDPs of ~0.5 s each, so cached in memory and
-    on disk (:mod:`afmscan._shared.cache`), keyed by the axis model and the code that designs it;
-    the built-in stage's come solved with the package (:mod:`afmscan.control._inverse_optimal_seed`)."""
+    """Inverse-optimal ``Q_i`` of one axis: two SDPs of ~0.5 s each, so kept in memory and on
+    disk (:mod:`afmscan._shared.cache`); the built-in stage's come solved with the package
+    (:mod:`afmscan.control._inverse_optimal_seed`).
+
+    A stored weight is found by a portable key (the axis' fingerprint, the SDP code's digest and
+    the solvers' versions) and used only if it passes
+    :func:`afmscan.control.inverse_optimal.check_weights` for this model; otherwise the SDPs
+    are solved.
+    """
     from importlib.metadata import version
 
     from .._shared.cache import cache_key, load_arrays, store_arrays
-    from ._inverse_optimal_seed import load_seed, seed_key
+    from ._inverse_optimal_seed import sdp_source_digest, seeded_weights
+    from .inverse_optimal import check_weights
 
-    # the SDPs' answer depends on the model and the code that poses them (the seed's key) and on
-    # the solvers' versions
-    model_key = seed_key(axis)
-    key = cache_key("inverse-optimal-Q", model_key, version("cvxpy"), version("scs"), version("clarabel"))
-    if key in _INVERSE_Q_CACHE:
-        return _INVERSE_Q_CACHE[key]
-    n = axis.order
-    hit = load_arrays("inverse-optimal", key)
-    if hit is None or "Q" not in hit:            # the built-in stage's weights are shipped, solved ahead of time
-        seeded = load_seed().get(model_key)
-        hit = None if seeded is None else {"Q": seeded}
-    if hit is not None and "Q" in hit and hit["Q"].shape == (n, n) and np.all(np.isfinite(hit["Q"])):
-        Q = hit["Q"]
-    else:
+    key = cache_key("inverse-optimal-Q", axis.fingerprint(), sdp_source_digest(), version("cvxpy"),
+                    version("scs"), version("clarabel"))
+    found = None
+    for hit in (_INVERSE_Q_CACHE.get(key), load_arrays("inverse-optimal", key)):
+        if hit is not None and "Q" in hit and "K" in hit and check_weights(axis, hit["Q"], hit["K"])[0]:
+            found = hit
+            break
+    if found is None:
+        seeded = seeded_weights(axis)     # the built-in stage's, solved ahead of time and checked
+        if seeded is not None:
+            found = {"Q": seeded[0], "K": seeded[1]}
+    if found is None:
         from .inverse_optimal import design_axis, require_feasible
 
         res = design_axis(axis)
         require_feasible({axis.name: res})
-        Q = np.array(res.Q)
-        store_arrays("inverse-optimal", key, {"Q": Q})
+        found = {"Q": np.array(res.Q), "K": np.array(res.K)}
+        store_arrays("inverse-optimal", key, found)
     if len(_INVERSE_Q_CACHE) > 32:
         _INVERSE_Q_CACHE.clear()
-    _INVERSE_Q_CACHE[key] = Q
-    return Q
+    _INVERSE_Q_CACHE[key] = found
+    return np.array(found["Q"])
 
 
 def axis_weights(axis, config: MPCConfig):

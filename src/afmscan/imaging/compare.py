@@ -29,12 +29,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._shared.cache import cache_key, quantize
 from .._shared.errors import InputError, ResourceLimitError
 from .._shared.validate import check_fraction
 
 __all__ = ["compare_patterns", "CompareResult", "DEFAULT_FRACTIONS", "DEFAULT_LINE_RATES_HZ", "DEFAULT_MAX_SIDE",
            "MAX_CASES", "TABLE_COLUMNS", "pareto_front", "write_compare_outputs", "COMPARE_FILES",
-           "default_compare_shape", "code_fingerprint"]
+           "default_compare_shape", "code_fingerprint", "case_key_extra"]
 
 #: Fractions compared when none are given.
 DEFAULT_FRACTIONS = (0.1, 0.2)
@@ -90,6 +91,22 @@ def code_fingerprint():
     return h.hexdigest()[:16]
 
 
+def case_key_extra(spec, model, truth, mpc):
+    """What every cached case of a comparison depends on besides the case itself: portable parts only.
+
+    The code (source digest), the stage (:meth:`StageModel.fingerprint`), the truth plant and
+    the MPC as configured, and the specimen as the cases see it (read, levelled, resampled:
+    computed floats) rounded to 1e-6 of its largest height (:func:`afmscan._shared.cache.quantize`),
+    so that another CPU's last bits give the same key.
+    """
+    from ..sim.scan import ScanTiming
+
+    spec_key = cache_key("specimen", quantize(spec.z_m, rel=1e-6), repr((spec.x_size_m, spec.y_size_m)))
+    return {"kind": "compare-case", "version": _VERSION, "code": code_fingerprint(),
+            "model": cache_key("model", model.fingerprint(), repr(truth.config))[:16],
+            "specimen": spec_key[:16], "mpc": repr(mpc), "timing": repr(ScanTiming())}
+
+
 def default_compare_shape(shape):
     """The grid a comparison runs on: the specimen's, shrunk to :data:`DEFAULT_MAX_SIDE` on its long side."""
     rows, cols = shape
@@ -115,9 +132,8 @@ _CTRL = {}
 def _controller(model, mpc):
     """The stage controller, designed once per worker process."""
     from ..control import design_controller
-    from ..studies.tuning import model_fingerprint
 
-    key = (model_fingerprint(model), repr(mpc))
+    key = (model.fingerprint(), repr(mpc))
     if key not in _CTRL:
         if len(_CTRL) > 8:
             _CTRL.clear()
@@ -243,7 +259,6 @@ def compare_patterns(specimen, patterns=None, fractions=DEFAULT_FRACTIONS, line_
     from ..stage.npxy100a import npxy100a
     from ..stage.truth import truth_plant
     from ..studies.sweeps import SweepRunner
-    from ..studies.tuning import model_fingerprint
     from .run import LEVELLING
 
     t_wall = time.perf_counter()
@@ -296,11 +311,7 @@ def compare_patterns(specimen, patterns=None, fractions=DEFAULT_FRACTIONS, line_
     # fail early on what a plan would refuse (fractions out of reach, paths too fast): plan every
     # continuous case here, in this process; target plans cannot fail once the fraction is valid
     _check_plans(spec, cases, model, truth, levelling)
-    h = hashlib.sha256(np.ascontiguousarray(spec.z_m).tobytes())
-    h.update(repr((spec.x_size_m, spec.y_size_m)).encode())
-    key_extra = {"kind": "compare-case", "version": _VERSION, "code": code_fingerprint(),
-                 "model": model_fingerprint(model, truth),
-                 "specimen": h.hexdigest()[:16], "mpc": repr(mpc), "timing": repr(ScanTiming())}
+    key_extra = case_key_extra(spec, model, truth, mpc)
     from functools import partial
 
     payload = {"specimen": spec, "model": model, "mpc": mpc}

@@ -25,6 +25,8 @@ import subprocess
 import sys
 import time
 
+from .._shared.kernels import kernels_cached as _kernels_cached
+
 __all__ = ["STAGES", "Warmup", "kernels_cached", "start_warmup", "stop_warmup"]
 
 #: The stages, in the order the imaging job reaches them, and the numba modules of each.
@@ -35,32 +37,10 @@ STAGES = {
 }
 
 
-def _dispatchers(module_names):
-    import importlib
-
-    from numba.core.registry import CPUDispatcher
-
-    for name in module_names:
-        mod = importlib.import_module(name)
-        for obj in vars(mod).values():
-            if isinstance(obj, CPUDispatcher) and obj.__module__ == name:
-                yield obj
-
-
 def kernels_cached(stage):
-    """True if every kernel of ``stage`` (a key of :data:`STAGES`) has a current cache entry.
-
-    Reads numba's cache index of each kernel (``FunctionCache``'s index file, which numba itself
-    checks against the source file's time stamp); if numba's private cache API has moved, the
-    kernels count as cached, so that nothing is started when in doubt.
-    """
-    try:
-        for disp in _dispatchers(STAGES[stage]):
-            if not disp._cache._cache_file._load_index():
-                return False
-    except Exception:                # numba's private cache API moved: assume cached
-        return True
-    return True
+    """True if every kernel of ``stage`` (a key of :data:`STAGES`) has a current cache entry
+    (:func:`afmscan._shared.kernels.kernels_cached`)."""
+    return _kernels_cached(STAGES[stage])
 
 
 class Warmup:

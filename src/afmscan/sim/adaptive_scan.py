@@ -208,8 +208,8 @@ def simulate_adaptive_scan(specimen_z_m, size_m, controller, truth, timing=None,
     scanner = TargetScan((h, w), size_m, z, controller, truth, tm, kind, seed, dec, feed=feed)
     bar = None
     if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=n_total, desc="adaptive scan", unit="target", leave=False, file=None)
+        from .progress import scan_bar
+        bar = scan_bar(n_total, "adaptive scan", "target")
 
     _warm_up(cfg)
     measured = np.zeros((h, w), bool)

@@ -259,8 +259,8 @@ def simulate_path(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
     outside = 0
     bar = None
     if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=n_path, desc="scan", unit="sample", unit_scale=True, leave=False)
+        from .progress import scan_bar
+        bar = scan_bar(n_path, "scan", "sample", unit_scale=True)
     for k0 in range(0, n_path, int(block_samples)):
         k1 = min(n_path, k0 + int(block_samples))
         fed = reference_window(ref, k0, k1, look, lead)

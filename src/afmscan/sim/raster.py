@@ -157,8 +157,8 @@ def simulate_raster(specimen_z_m, size_m, controller, truth, line_rate_Hz=1.0, k
     steps = np.arange(n_re)
     bar = None
     if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=h, desc="raster", unit="line", leave=False)
+        from .progress import scan_bar
+        bar = scan_bar(h, "raster", "line")
 
     def setpoints(rows):
         """The setpoints of the line periods of ``rows`` (trace along the row, retrace to the next)."""

@@ -449,8 +449,8 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
     scanner = TargetScan(plan.shape, plan.size_m, z, controller, truth, tm, kind, seed, dec, disturb, feed)
     bar = None
     if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=plan.n_targets, desc="scan", unit="target", leave=False, file=None)
+        from .progress import scan_bar
+        bar = scan_bar(plan.n_targets, "scan", "target")
     scanner.scan(plan.segments, bar)
     if bar is not None:
         bar.close()

@@ -9,7 +9,12 @@ import numpy as np
 from .._shared.errors import InputError
 from .realization import zpk_to_balanced_ss
 
-__all__ = ["AxisModel", "delay_block", "axis_from_zpk", "axis_modes", "first_resonance_Hz", "dc_gain"]
+__all__ = ["AxisModel", "delay_block", "axis_from_zpk", "axis_modes", "first_resonance_Hz", "dc_gain",
+           "markov_parameters", "FINGERPRINT_SAMPLES"]
+
+#: Samples of the impulse response in an axis' fingerprint (10 ms at 25 kHz: longer than the
+#: slowest mode's time constant of the built-in stage, 6.6 ms).
+FINGERPRINT_SAMPLES = 256
 
 
 def _readonly(a):
@@ -92,6 +97,32 @@ class AxisModel:
         """Number of states of the delay-free part."""
         return self.A.shape[0]
 
+    def fingerprint(self):
+        """A portable key of the axis' dynamics: the same on every machine for the same model.
+
+        Built by :func:`afmscan._shared.cache.cache_key` from the name, order, delay and sample
+        period as given, and the first :data:`FINGERPRINT_SAMPLES` Markov parameters
+        ``C A^k B`` with the DC gain, rounded to 1e-4 of their largest value
+        (:func:`afmscan._shared.cache.quantize`). Markov parameters do not depend on the
+        realisation's coordinates, and their last bits do not enter: a relative change of 1e-12
+        in ``A, B, C`` moves them by ~3e-11 of the largest (measured on the NPXY100A), so two
+        machines agree unless a value sits that close to a rounding boundary (a chance of ~1e-4
+        for the key; a cache then recomputes).
+
+        Examples
+        --------
+        >>> from afmscan.stage import npxy100a
+        >>> x = npxy100a().axis("x")
+        >>> x.fingerprint() == AxisModel("x", x.A * (1 + 1e-13), x.B, x.C, 10, 4e-5).fingerprint()
+        True
+        """
+        from .._shared.cache import cache_key, quantize
+
+        h = markov_parameters(self.A, self.B, self.C, FINGERPRINT_SAMPLES)
+        g = dc_gain(self.A, self.B, self.C).ravel()
+        return cache_key("axis", self.name, self.order, self.delay_samples, repr(self.Ts_s),
+                         quantize(h), quantize(g))[:24]
+
     def to_control(self, with_delay=True):
         """The axis as a python-control discrete state-space system (delay included by default)."""
         import control
@@ -160,6 +191,18 @@ def first_resonance_Hz(A, Ts_s, zeta_max=0.3):
         if z < zeta_max:
             return f
     return None
+
+
+def markov_parameters(A, B, C, n):
+    """The first ``n`` Markov parameters ``C A^k B`` (k = 0 .. n-1) of a SISO discrete system."""
+    A = np.asarray(A, float)
+    x = np.asarray(B, float)[:, 0].copy()
+    c = np.asarray(C, float)[0]
+    out = np.empty(int(n))
+    for k in range(int(n)):
+        out[k] = c @ x
+        x = A @ x
+    return out
 
 
 def dc_gain(A, B, C):

@@ -98,6 +98,18 @@ class StageModel:
             i += nb
         return A, B, C
 
+    def fingerprint(self):
+        """A portable key of the stage: its axes' :meth:`AxisModel.fingerprint` and the limits as given.
+
+        The one key of a stage model for every cache (sweeps, ``compare``, the inverse-optimal
+        weights): equal on every machine for the same model, whatever the last bits of its
+        computed arrays.
+        """
+        from .._shared.cache import cache_key
+
+        return cache_key("stage", tuple(a.fingerprint() for a in self.axes), repr(float(self.du_max_V)),
+                         repr(float(self.u_max_V)), repr(float(self.sensor_m_per_V)))[:24]
+
     # the MIMO matrices of eq. (1)
     @property
     def A(self):

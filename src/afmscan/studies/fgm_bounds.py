@@ -41,7 +41,7 @@ import numpy as np
 from .._shared.errors import InputError
 
 __all__ = ["fgm_rate", "richter_error_bound", "certified_contraction", "certified_iterations",
-           "certified_iterations_for_error",
+           "certified_iterations_for_error", "certified_kappa", "KAPPA_DIGITS",
            "PreconditionResult", "precondition", "PRECONDITIONERS", "condition_number"]
 
 PRECONDITIONERS = ("none", "jacobi", "ruiz", "axis", "sdp")
@@ -107,10 +107,40 @@ def certified_contraction(kappa, J):
     return np.sqrt((float(kappa) - 1.0) * fgm_rate(kappa, J - 1))
 
 
+#: Significant digits kept of kappa (rounded up) before an iteration count is derived from it.
+KAPPA_DIGITS = 3
+
+
+def certified_kappa(kappa, digits=KAPPA_DIGITS):
+    """``kappa`` rounded *up* to ``digits`` significant digits (exactly, in decimal).
+
+    The certificate is increasing in kappa, so one for the rounded value holds for the true
+    one; and an integer derived from it (:func:`certified_iterations`) cannot flip with the
+    last bits of a computed kappa, which differ from one CPU to another (the paper-contrast
+    tuning's kappa 5892.2 gave J 1714 on one machine and 1715 on another before this rule).
+    Only a kappa within its last bits of a ``digits``-digit boundary could still flip.
+
+    Examples
+    --------
+    >>> certified_kappa(5892.2188), certified_kappa(30.0)
+    (5900.0, 30.0)
+    """
+    from decimal import ROUND_CEILING, Decimal
+
+    d = Decimal(float(kappa))
+    if not d.is_finite() or d <= 0:
+        raise InputError(f"kappa must be a positive finite number, got {kappa!r}")
+    step = Decimal(1).scaleb(d.adjusted() - int(digits) + 1)
+    return float(d.quantize(step, rounding=ROUND_CEILING))
+
+
 def certified_iterations(kappa, eps, j_max=10 ** 7):
-    """Smallest ``J`` with ``certified_contraction(kappa, J) <= eps`` (``None`` above ``j_max``)."""
+    """Smallest ``J`` with ``certified_contraction(certified_kappa(kappa), J) <= eps`` (``None``
+    above ``j_max``): kappa is first rounded up to :data:`KAPPA_DIGITS` significant digits
+    (:func:`certified_kappa`), so the count is the same on every machine."""
     if not 0 < eps:
         raise InputError("eps must be positive")
+    kappa = certified_kappa(kappa)
     if kappa <= 1 + 1e-15:
         return 1
     s = math.sqrt(kappa)

@@ -23,7 +23,6 @@ Weightings (``weighting``):
 
 from __future__ import annotations
 
-import hashlib
 from dataclasses import replace
 
 import numpy as np
@@ -117,20 +116,20 @@ def simulate_exact(controller, truth, setpoints_m, seed=0, disturb=True, log_qp=
 # Table I
 
 def model_fingerprint(model, truth=None, extra=None):
-    """Short hash of everything a tuning result depends on (model, truth plant, weights)."""
-    h = hashlib.sha256()
-    for a in model.axes:
-        for M_ in (a.A, a.B, a.C):
-            h.update(np.ascontiguousarray(M_, float).tobytes())
-        h.update(f"{a.name}:{a.delay_samples}:{a.Ts_s!r}".encode())
-    h.update(f"{model.du_max_V!r}:{model.u_max_V!r}:{model.sensor_m_per_V!r}".encode())
+    """Short portable key of everything a tuning result depends on (model, truth plant, weights).
+
+    The model enters by :meth:`afmscan.stage.model.StageModel.fingerprint`, the truth plant by its
+    configuration as given, and ``extra`` arrays (computed weights) through
+    :func:`afmscan._shared.cache.quantize`: never the last bits of computed floats.
+    """
+    from .._shared.cache import cache_key, quantize
+
+    parts = [model.fingerprint()]
     if truth is not None:
-        h.update(repr(truth.config).encode())
+        parts.append(repr(truth.config))
     if extra is not None:
-        for v in extra:
-            h.update(np.ascontiguousarray(v, float).tobytes() if isinstance(v, np.ndarray)
-                     else repr(v).encode())
-    return h.hexdigest()[:16]
+        parts.extend(quantize(v) if isinstance(v, np.ndarray) else repr(v) for v in extra)
+    return cache_key("model", *parts)[:16]
 
 
 def _report(result, controller, amplitude_m, axes):
@@ -275,7 +274,16 @@ def tune_table(model, truth, horizons, gammas, weighting="output", inverse=None,
     Q_axes = None
     if weighting == "inverse-optimal":
         Q_axes, _ = axis_state_weights(model, weighting, 1.0, inverse, input_state_weight)
-    fp = model_fingerprint(model, truth, Q_axes)
+    # the cache key takes the weights by what defines them, not by the SDP's answer (which differs
+    # by the solver's ~1e-6 from one machine to another): the gains they make optimal (rounded,
+    # cache.quantize) and the code that poses the SDPs
+    if Q_axes is None:
+        fp = model_fingerprint(model, truth, [weighting])
+    else:
+        from ..control.inverse_optimal import sdp_code_digest
+
+        fp = model_fingerprint(model, truth, [weighting, repr(input_state_weight), sdp_code_digest(),
+                                              *(np.asarray(inverse[a.name].K, float) for a in model.axes)])
     fn = partial(_tune_worker, model=model, truth=truth, Q_axes=Q_axes)
     if runner is None:
         rows = [fn(c) for c in cases]
