@@ -161,5 +161,10 @@ def test_bits_needed_at_the_default_tuning_is_exact(stage_model):
             r = fgm_accuracy(qps, (18, 19, 20, 21, 22, 24, 32), J=40, controller=ctrl, J_check=40)
             assert r["float_meets_tolerance"]
             assert r["bits_needed"] == bits, (amp, seed, r["at_J_check"])
+            # the formula's margin: the criterion (worst error / limit <= 1) is decided by >= 5 %
+            # on both sides of the threshold, so a last-bit change of the QPs (one LSB of the
+            # quantised inputs, far below 5 % of the error) cannot flip the count
+            worst = r["at_J_check"]["worst_ratio_to_limit"]
+            assert worst[str(bits)] <= 0.95 and worst[str(bits - 1)] >= 1.05, worst
     r20 = fgm_accuracy(qps, (24, 32), J=20, controller=ctrl, J_check=20)
     assert not r20["float_meets_tolerance"]
