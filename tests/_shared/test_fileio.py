@@ -5,7 +5,7 @@ import os
 import pytest
 
 from afmscan._shared.errors import InputError
-from afmscan._shared.fileio import (OutputExistsError, OutputFolderError, atomic_dir, atomic_open, atomic_path,
+from afmscan._shared.fileio import (MANIFEST, OutputExistsError, OutputFolderError, atomic_dir, atomic_open, atomic_path,
                                     check_output, write_text)
 
 
@@ -94,7 +94,7 @@ def test_atomic_dir_whole_refuses_a_second_run_and_replaces_with_overwrite(tmp_p
     assert os.listdir(tmp_path / "race") == ["winner"]
     with atomic_dir(out, overwrite=True) as tmp:
         open(os.path.join(tmp, "second"), "w").close()
-    assert os.listdir(out) == ["second"]
+    assert sorted(os.listdir(out)) == [MANIFEST, "second"]
     assert sorted(os.listdir(tmp_path)) == ["race", "run"]
 
 
@@ -105,7 +105,7 @@ def test_atomic_dir_over_a_symlinked_folder_keeps_the_target(tmp_path):
     os.symlink(real, tmp_path / "link")
     with atomic_dir(tmp_path / "link", overwrite=True) as tmp:
         open(os.path.join(tmp, "new"), "w").close()
-    assert not os.path.islink(tmp_path / "link") and os.listdir(tmp_path / "link") == ["new"]
+    assert not os.path.islink(tmp_path / "link") and sorted(os.listdir(tmp_path / "link")) == [MANIFEST, "new"]
     assert os.listdir(real) == ["kept"]
     assert sorted(os.listdir(tmp_path)) == ["link", "real"]       # no .old-* left behind
 

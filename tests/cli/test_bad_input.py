@@ -616,7 +616,7 @@ def test_sigterm_stops_the_run_and_leaves_nothing(tmp_path):
         p.send_signal(signal.SIGTERM)
         _, err = p.communicate(timeout=60)
         assert p.returncode == 143, err
-        assert b"terminated; no partial outputs were kept" in err
+        assert b"terminated; no outputs were written" in err
         left = sorted(q.name for q in tmp_path.iterdir() if q.name != "good.npy")
         assert left == [], (when, left)
 

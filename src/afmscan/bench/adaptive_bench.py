@@ -391,9 +391,8 @@ def write_adaptive_outputs(result, out_dir, force=False, figure_dpi=110, figure_
     from .._shared.jsonutil import json_default
 
     out_dir = os.path.abspath(os.fspath(out_dir))
-    os.makedirs(os.path.dirname(out_dir), exist_ok=True)
-    check_output(out_dir, overwrite=force, kind="folder", name="--out")
-    with atomic_dir(out_dir, overwrite=force) as tmp:
+    check_output(out_dir, overwrite=force, kind="folder", name="--out", parents=True)
+    with atomic_dir(out_dir, overwrite=force, parents=True) as tmp:
         data = {k: v for k, v in result.items() if k != "figure"}
         write_text(os.path.join(tmp, "results.json"), json.dumps(data, indent=2, default=json_default, allow_nan=False))
         write_text(os.path.join(tmp, "results.md"), format_markdown(result))

@@ -895,36 +895,27 @@ def _figure_examples(result):
 
 
 def write_outputs(result, out_dir, *, overwrite=False):
-    """Write ``results.csv``, ``results.json``, ``results.md`` and the two figures.
-
-    Every file is written atomically; existing files are kept unless ``overwrite``.
+    """Write ``results.csv``, ``results.json``, ``results.md`` and the two figures into ``out_dir``,
+    whole or not at all (:func:`afmscan._shared.fileio.atomic_dir`; missing parents are made).
 
     Returns
     -------
     list of pathlib.Path
     """
-    from .._shared.fileio import write_text
+    from .._shared.fileio import atomic_dir, write_text
     from ..viz.save import save_figure
 
     out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"{out} exists and is not a directory")
-    names = ["results.csv", "results.json", "results.md", "quality_vs_fraction.png",
-             "examples.png"]
-    if not overwrite:
-        clash = [n for n in names if (out / n).exists()]
-        if clash:
-            raise InputError(f"{out / clash[0]} exists; use --force to overwrite")
-    out.mkdir(parents=True, exist_ok=True)
-    written = []
     text = {"results.csv": _csv(result["rows"]),
             "results.json": json.dumps(result_to_json(result), indent=1, allow_nan=False) + "\n",
             "results.md": _markdown(result)}
-    for n, t in text.items():
-        written.append(write_text(out / n, t, overwrite=True))
     figs = {"quality_vs_fraction.png": _figure_quality(result),
             "examples.png": _figure_examples(result)}
-    for n, fig in figs.items():
-        if fig is not None:
-            written.append(Path(save_figure(fig, out / n, dpi=100, overwrite=True)))
-    return written
+    names = list(text) + [n for n, fig in figs.items() if fig is not None]
+    with atomic_dir(out, overwrite=overwrite, parents=True) as tmp:
+        for n, t in text.items():
+            write_text(Path(tmp) / n, t)
+        for n, fig in figs.items():
+            if fig is not None:
+                save_figure(fig, Path(tmp) / n, dpi=100)
+    return [out / n for n in names]

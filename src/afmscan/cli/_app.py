@@ -3,13 +3,16 @@
 Bad input (:class:`~afmscan._shared.errors.InputError`, a file that cannot be read or
 written, a bad option value) is one line on stderr and exit status 2; anything else is a
 bug: one line "internal error" and exit status 1 (the traceback with ``AFMSCAN_DEBUG=1``).
-Ctrl-C and SIGTERM stop the run, keep no partial output, and exit with 130 / 143.
+Ctrl-C and SIGTERM stop the run, keep no partial output, say which finished outputs were
+kept (a multi-file command may have published some), and exit with 130 / 143.
 """
 
 from __future__ import annotations
 
+import errno
 import json
 import os
+import re
 import signal
 import sys
 
@@ -28,13 +31,55 @@ def _on_sigterm(signum, frame):
     raise _Terminated()
 
 
+#: What to do about a file system error, by errno (the sentence follows the path).
+_OS_ADVICE = {
+    errno.EACCES: "permission denied; check its permissions or choose another path",
+    errno.EPERM: "not permitted; check its permissions or choose another path",
+    errno.EEXIST: "exists; choose another name (or --force, which replaces only afmscan's own earlier output)",
+    errno.ENOENT: "does not exist",
+    errno.ENOTDIR: "a part of the path is not a folder",
+    errno.EISDIR: "is a folder; give a file name",
+    errno.ENOSPC: "No space left on the device; free some space or write elsewhere",
+    errno.EDQUOT: "disk quota exceeded; free some space or write elsewhere",
+    errno.EROFS: "is on a read-only file system; write elsewhere",
+    errno.ENAMETOOLONG: "the name is too long for the file system; choose a shorter one",
+}
+
+#: Library wording that means a CLI option, and the CLI's own words for it.
+_LIBRARY_WORDS = ((re.compile(r";? ?\(?give overwrite=True / --force\)?"), "; use --force to overwrite it"),
+                  (re.compile(r"overwrite=True"), "--force"))
+
+
+def _os_message(exc):
+    """A plain sentence for a file system error: the path, what is wrong, what to do (no ``[Errno N]``)."""
+    path = exc.filename if exc.filename is not None else exc.filename2
+    advice = _OS_ADVICE.get(exc.errno) or (exc.strerror or "").lower() or type(exc).__name__
+    if path is None:
+        return f"cannot read or write a file: {advice}"
+    return f"{os.fsdecode(path)}: {advice}"
+
+
 def _one_line(exc):
-    msg = str(exc).strip()
-    if isinstance(exc, OSError) and exc.filename is not None and str(exc.filename) not in msg:
-        msg = f"{exc.filename}: {exc.strerror or msg}"
-    elif isinstance(exc, OSError) and exc.filename is None and exc.strerror:
-        msg = f"cannot write or read: {exc.strerror} (errno {exc.errno})"
+    if isinstance(exc, OSError) and exc.strerror and not isinstance(exc, click.ClickException):
+        msg = _os_message(exc)
+    else:
+        msg = str(exc).strip()
+    for pattern, words in _LIBRARY_WORDS:
+        msg = pattern.sub(words, msg)
+    msg = re.sub(r"\[Errno \d+\] ", "", msg)
     return msg.splitlines()[0] if msg else type(exc).__name__
+
+
+def _stopped(how):
+    """The line for Ctrl-C / SIGTERM: which finished outputs were kept (a rerun needs --force for them)."""
+    from .._shared.fileio import kept_outputs
+
+    kept = kept_outputs()
+    if not kept:
+        return f"afmscan: {how}; no outputs were written (nothing partial was kept)"
+    names = ", ".join(os.path.relpath(k) if not os.path.relpath(k).startswith("..") else k for k in kept)
+    return (f"afmscan: {how}; kept the outputs finished before it: {names} (a rerun needs --force to replace "
+            f"them); nothing partial was kept")
 
 
 def fail(message):
@@ -46,27 +91,19 @@ def fail(message):
 class _Main(click.Group):
     """Click group that turns expected errors into one-line messages with exit code 2."""
 
-    def invoke(self, ctx):
-        from .._shared import budget
+    def _run(self, ctx):
+        """Run the command; every expected error becomes one line and its exit status."""
         from .._shared.errors import InputError
 
-        saved_env = {k: os.environ.get(k) for k in (budget.MEMORY_ENV, budget.TIME_ENV)}
-        old = (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT))
-        try:
-            signal.signal(signal.SIGTERM, _on_sigterm)
-            # Ctrl-C is KeyboardInterrupt even where the parent left SIGINT ignored (a background job)
-            signal.signal(signal.SIGINT, signal.default_int_handler)
-        except ValueError:                  # not the main thread (e.g. a test runner's)
-            old = None
         try:
             return super().invoke(ctx)
         except (InputError, OSError) as exc:
             fail(_one_line(exc))
         except KeyboardInterrupt:
-            click.echo("afmscan: interrupted; no partial outputs were kept", err=True)
+            click.echo(_stopped("interrupted"), err=True)
             sys.exit(130)
         except _Terminated:
-            click.echo("afmscan: terminated; no partial outputs were kept", err=True)
+            click.echo(_stopped("terminated"), err=True)
             sys.exit(143)
         except click.UsageError as exc:    # bad option values: one line, not the usage text
             hint = f" (see 'afmscan {ctx.invoked_subcommand or ''} --help')".replace("  ", " ")
@@ -79,6 +116,21 @@ class _Main(click.Group):
             click.echo(f"afmscan: internal error: {type(exc).__name__}: {_one_line(exc)} "
                        f"(set AFMSCAN_DEBUG=1 for the traceback)", err=True)
             sys.exit(1)
+
+    def invoke(self, ctx):
+        from .._shared import budget, fileio
+
+        saved_env = {k: os.environ.get(k) for k in (budget.MEMORY_ENV, budget.TIME_ENV)}
+        old = (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT))
+        try:
+            signal.signal(signal.SIGTERM, _on_sigterm)
+            # Ctrl-C is KeyboardInterrupt even where the parent left SIGINT ignored (a background job)
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+        except ValueError:                  # not the main thread (e.g. a test runner's)
+            old = None
+        try:
+            with fileio.run_scope(_command_name(ctx)):
+                return self._run(ctx)
         finally:
             if old is not None:
                 signal.signal(signal.SIGTERM, old[0])
@@ -88,6 +140,18 @@ class _Main(click.Group):
                     os.environ.pop(k, None)
                 else:
                     os.environ[k] = v
+
+
+def _command_name(ctx):
+    """``afmscan image`` etc.: the command line's words before the first option (for manifests)."""
+    words = ["afmscan"]
+    for w in [*getattr(ctx, "_protected_args", ()), *ctx.args]:    # click >= 8.2 keeps the command there
+        if w.startswith("-"):
+            break
+        words.append(w)
+        if len(words) > 2:
+            break
+    return " ".join(words)
 
 
 def print_json(obj):

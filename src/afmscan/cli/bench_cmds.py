@@ -7,7 +7,7 @@ import os
 import click
 
 from ._app import bench, print_json
-from .options import frequency, json_option, length, load_stage, model_option, mpc_config, mpc_options, number_list
+from .options import frequency, json_option, length, load_stage, model_option, mpc_config, mpc_options, number_list, input_path, output_path, protect_inputs
 
 
 @bench.command("control")
@@ -104,7 +104,7 @@ def bench_scan_cmd(model_path, tuning, horizon, weighting, gamma, j_max, pattern
 @click.option("--mupath-px", type=int, default=None,
               help="μ-path length in pixels (default round(51 N / 512): 500 nm at 512 px over 5 um).")
 @click.option("--out", "out_dir", default="afmscan-out/bench-recon", show_default=True,
-              type=click.Path(file_okay=False), help="Directory for the CSV, JSON, Markdown and figures.")
+              type=output_path(file_okay=False), help="Directory for the CSV, JSON, Markdown and figures.")
 @click.option("--scheduler", default=None,
               help="dask scheduler ADDRESS, or 'synchronous' to run in this process "
                    "(default: a local cluster of --workers processes, 1 thread each).")
@@ -116,19 +116,18 @@ def bench_recon_cmd(images, fractions, patterns, methods, sizes, mupath_px, out_
                     seed, force, as_json):
     """Reconstruction quality and time: CS methods against biharmonic and linear baselines."""
     from .._shared.errors import InputError
+    from .._shared.fileio import check_output
     from ..bench.recon_bench import (default_image_paths, discover_images, format_summary,
                                     run_recon_bench, write_outputs, result_to_json)
 
-    paths = [p for spec in images for p in str(spec).split(",") if p.strip()] if images \
+    paths = protect_inputs([p for spec in images for p in number_list(spec, str, "--images")]) if images \
         else default_image_paths()
     if not paths:
         raise InputError("no images found (../shared/data/afm, samples/): pass --images DIR or FILES")
     files = discover_images(paths)
     if mupath_px is not None and mupath_px < 1:
         raise InputError(f"--mupath-px must be >= 1, got {mupath_px}")
-    names = ["results.csv", "results.json", "results.md", "quality_vs_fraction.png", "examples.png"]
-    if not force and any(os.path.exists(os.path.join(out_dir, n)) for n in names):
-        raise InputError(f"{out_dir} already holds benchmark results; use --force to overwrite them")
+    check_output(out_dir, overwrite=force, kind="folder", name="--out", parents=True)
     step = {"next": 0}
 
     def progress(done, total):
@@ -139,7 +138,7 @@ def bench_recon_cmd(images, fractions, patterns, methods, sizes, mupath_px, out_
     result = run_recon_bench(
         files, fractions=number_list(fractions, float, "--fractions"),
         patterns=number_list(patterns, str, "--patterns"),
-        methods=number_list(methods, str, "--methods") if methods else None,
+        methods=number_list(methods, str, "--methods"),
         sizes=number_list(sizes, int, "--sizes"), mupath_px=mupath_px, seed=seed, scheduler=scheduler,
         workers=workers, progress=progress)
     written = write_outputs(result, out_dir, overwrite=force)
@@ -221,7 +220,7 @@ def bench_export_cmd(model_path, tuning, horizon, weighting, gamma, j_max, round
 
 
 @bench.command("image")
-@click.argument("specimen", required=False, type=click.Path(dir_okay=False))
+@click.argument("specimen", required=False, type=input_path(dir_okay=False))
 @click.option("--runs", type=int, default=3, show_default=True, help="Warm runs after the first (medians).")
 @click.option("--recon", default=None, help="Reconstruction method passed to afmscan image (default: the library's).")
 @json_option
@@ -267,7 +266,7 @@ def bench_image_cmd(specimen, runs, recon, as_json):
 @click.option("--figure-colours", type=click.IntRange(min=42, max=256), default=None,
               help="Quantise rounds.png to this many colours (a smaller file, e.g. for docs/).")
 @click.option("--out", "out_dir", default="afmscan-out/bench-adaptive", show_default=True,
-              type=click.Path(file_okay=False), help="Folder for results.json, results.md, rounds.png.")
+              type=output_path(file_okay=False), help="Folder for results.json, results.md, rounds.png.")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
 @click.option("--force", is_flag=True, help="Replace an existing --out folder.")
 @json_option
@@ -280,14 +279,15 @@ def bench_adaptive_cmd(images, maps, size_px, field_m, fractions, first_round, r
     from ..bench.recon_bench import default_image_paths, discover_images
     from ..plan.adaptive import adaptive_config
 
-    paths = [p for spec in images for p in str(spec).split(",") if p.strip()] if images else default_image_paths()
+    paths = protect_inputs([p for spec in images for p in number_list(spec, str, "--images")]) if images \
+        else default_image_paths()
     if not paths:
         raise InputError("no images found (../shared/data/afm, samples/): pass --images DIR or FILES")
-    check_output(os.path.abspath(out_dir), overwrite=force, kind="folder", name="--out")
+    check_output(os.path.abspath(out_dir), overwrite=force, kind="folder", name="--out", parents=True)
     result = bench_adaptive(discover_images(paths), size=size_px, size_m=field_m,
                             fractions=number_list(fractions, float, "--fractions"), seed=seed,
                             config=adaptive_config(first_round, round_size), ablation=ablation,
-                            figure_map=figure_map, maps=number_list(maps, str, "--maps") if maps else None,
+                            figure_map=figure_map, maps=number_list(maps, str, "--maps"),
                             progress=lambda msg: click.echo(f"bench adaptive: {msg}", err=True))
     written = write_adaptive_outputs(result, out_dir, force, figure_dpi, figure_colours)
     if as_json:

@@ -6,11 +6,11 @@ import click
 
 from ._app import main, print_json
 from .options import (adaptive_config, adaptive_options, feed_config, feed_options, length, load_stage, model_option,
-                      mpc_config, mpc_options, shape)
+                      mpc_config, mpc_options, shape, input_path, output_path)
 
 
 @main.command("compare", short_help="Every pattern x fraction x speed on one specimen: quality against time.")
-@click.argument("specimen", type=click.Path(dir_okay=False))
+@click.argument("specimen", type=input_path(dir_okay=False))
 @click.option("--patterns", default=None,
               help="Comma-separated patterns (default: all 12: random, mupath, lines, raster, adaptive, spiral, "
                    "square-spiral, lissajous, rosette, cycloid, zigzag, rotated-lines).")
@@ -30,7 +30,7 @@ from .options import (adaptive_config, adaptive_options, feed_config, feed_optio
               show_default=True)
 @click.option("--seed", type=int, default=0, show_default=True)
 @model_option
-@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False),
+@click.option("--out", "out_dir", required=True, type=output_path(file_okay=False),
               help="Output folder: compare.csv, .json, .md, compare.png, examples.png.")
 @click.option("--scheduler", default=None,
               help="dask scheduler address; 'synchronous' runs in-process. Default: a local cluster.")
@@ -53,9 +53,9 @@ def compare_cmd(specimen, patterns, fractions, first_round, round_size, no_pipel
     from ..studies.sweeps import SweepRunner
     from .options import number_list
 
-    pats = number_list(patterns, str, "--patterns") if patterns else None
-    frs = number_list(fractions, float, "--fractions") if fractions else DEFAULT_FRACTIONS
-    lrs = number_list(line_rates, units.parse_frequency, "--line-rates") if line_rates else DEFAULT_LINE_RATES_HZ
+    pats = number_list(patterns, str, "--patterns")
+    frs = number_list(fractions, float, "--fractions") or DEFAULT_FRACTIONS
+    lrs = number_list(line_rates, units.parse_frequency, "--line-rates") or DEFAULT_LINE_RATES_HZ
     adaptive = adaptive_config(first_round, round_size, no_pipeline)
     mpc = mpc_config(tuning, horizon, weighting, gamma, j_max)
     out_dir = check_compare_outputs(out_dir, force)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from ._app import main, print_json
-from .options import force_option, json_option, length, load_stage, model_option, mpc_config, mpc_options, time
+from .options import number_list, force_option, json_option, length, load_stage, model_option, mpc_config, mpc_options, time, output_path
 
 
 def _ms(t):
@@ -22,9 +22,9 @@ def _ms(t):
 @mpc_options
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of noise and drift.")
 @model_option
-@click.option("--plot", type=click.Path(dir_okay=False), default=None,
+@click.option("--plot", type=output_path(dir_okay=False), default=None,
               help="Figure of output, u and du against time (paper Figs. 5-7), both controllers.")
-@click.option("--save-qp", type=click.Path(dir_okay=False), default=None,
+@click.option("--save-qp", type=output_path(dir_okay=False), default=None,
               help="Write every sample's QP (H, Phi, du_max, J_max, xi_e, U0, U) to this .npz.")
 @click.option("--sweep", default=None,
               help="Comma-separated step sizes (e.g. 0.5um,2um,5um,8um): run both controllers on each "
@@ -46,24 +46,25 @@ def step_cmd(amplitude, controller, axis_sel, duration, tuning, horizon, weighti
 
     model = load_stage(model_path)
     cfg = mpc_config(tuning, horizon, weighting, gamma, j_max)
-    n_sweep = len([a for a in (sweep or "").split(",") if a.strip()])
+    from ..units import parse_length
+
+    amplitudes = number_list(sweep, parse_length, "--sweep")
+    n_sweep = len(amplitudes or ())
     # per sample: the FGM's run(s) (a sweep and a plot run the linear law too, at less cost), and for
     # a single MPC step its exact-QP twin (fgm_vs_exact)
     from ..studies.qp_accuracy import EXACT_SECONDS_PER_SAMPLE
 
-    runs = 2 * n_sweep if sweep else (2 if plot else 1)
-    exact = EXACT_SECONDS_PER_SAMPLE if (controller == "mpc" and not sweep) else 0.0
+    runs = 2 * n_sweep if amplitudes else (2 if plot else 1)
+    exact = EXACT_SECONDS_PER_SAMPLE if (controller == "mpc" and not amplitudes) else 0.0
     check_samples(duration, model.Ts_s, "--duration", passes=runs,
                   sample_seconds=seconds_per_sample(cfg) + exact / runs)
     ctrl = design_controller(model, cfg)
     truth = truth_plant(model)
     axes = model.axis_names if axis_sel == "both" else (axis_sel,)
-    if sweep:
+    if amplitudes:
         from ..studies.thresholds import step_sweep
-        from ..units import parse_length
 
-        out = step_sweep(ctrl, truth, [parse_length(a) for a in sweep.split(",") if a.strip()], axes,
-                         duration, seed)
+        out = step_sweep(ctrl, truth, amplitudes, axes, duration, seed)
         if as_json:
             print_json(out)
             return

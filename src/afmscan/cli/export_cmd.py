@@ -5,12 +5,12 @@ from __future__ import annotations
 import click
 
 from ._app import main, print_json
-from .options import force_option, json_option, load_stage, model_option, mpc_config, mpc_options
+from .options import force_option, json_option, load_stage, model_option, mpc_config, mpc_options, output_path
 
 
 @main.command("export")
 @click.option("--target", default="c", show_default=True, help="What to generate (c: C99 sources).")
-@click.option("--out", "out", required=True, type=click.Path(), help="Folder to create for the export.")
+@click.option("--out", "out", required=True, type=output_path(), help="Folder to create for the export.")
 @model_option
 @mpc_options
 @click.option("--fixed", "fixed", default=None, metavar="Qm.n",

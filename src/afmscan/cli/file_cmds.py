@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from ._app import main, print_json
-from .options import force_option, json_option, length
+from .options import force_option, json_option, length, input_path, output_path
 
 
 def _um(v):
@@ -13,7 +13,7 @@ def _um(v):
 
 
 @main.command("info")
-@click.argument("file", type=click.Path(dir_okay=False))
+@click.argument("file", type=input_path(dir_okay=False))
 @json_option
 def info_cmd(file, as_json):
     """List the channels of FILE: name, pixels, physical size and units (* = the default height channel).
@@ -40,8 +40,8 @@ def info_cmd(file, as_json):
 
 
 @main.command("convert")
-@click.argument("file", type=click.Path(dir_okay=False))
-@click.option("--out", required=True, type=click.Path(dir_okay=False),
+@click.argument("file", type=input_path(dir_okay=False))
+@click.option("--out", required=True, type=output_path(dir_okay=False),
               help="OUT.npy (metres), .gwy, .gsf, .tif (float32 metres with the size) or .png (16-bit, "
                    "with Gwyddion's scale keys).")
 @click.option("--channel", default=None, help="Channel to convert (default: the height channel; see 'afmscan info').")

@@ -8,11 +8,11 @@ import click
 
 from ._app import main, print_json
 from .options import (PATTERN_CHOICES, adaptive_config, adaptive_options, feed_config, feed_options, frequency, length,
-                      load_stage, model_option, mpc_config, mpc_options, shape, time)
+                      load_stage, model_option, mpc_config, mpc_options, shape, time, input_path, output_path)
 
 
 @main.command("image")
-@click.argument("specimen", type=click.Path(dir_okay=False))
+@click.argument("specimen", type=input_path(dir_okay=False))
 @click.option("--size", default=None, callback=length,
               help="Image width where the file has no physical size (PNG/TIFF/NPY; default 5um).")
 @click.option("--z-range", default=None, callback=length,
@@ -42,9 +42,9 @@ from .options import (PATTERN_CHOICES, adaptive_config, adaptive_options, feed_c
                                       "alignment for raw data with line offsets (it distorts 50 %-duty gratings).")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
 @model_option
-@click.option("--out", "out_dir", type=click.Path(file_okay=False), default=None,
+@click.option("--out", "out_dir", type=output_path(file_okay=False), default=None,
               help="Output folder (default afmscan-out/<specimen name>/).")
-@click.option("--rrd", "rrd_path", type=click.Path(dir_okay=False), default=None,
+@click.option("--rrd", "rrd_path", type=output_path(dir_okay=False), default=None,
               help="Also copy the Rerun recording here (it is always written as OUT/run.rrd).")
 @click.option("--no-rrd", is_flag=True, help="Do not write a Rerun recording.")
 @click.option("--spawn", is_flag=True, help="Open the native Rerun viewer (needs a display).")

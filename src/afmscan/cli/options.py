@@ -9,7 +9,7 @@ from __future__ import annotations
 import click
 
 __all__ = ["PATTERN_CHOICES", "length", "time", "frequency", "shape", "model_option", "load_stage", "number_list",
-           "mpc_options", "mpc_config", "feed_options", "feed_config", "plan_options", "adaptive_options",
+           "input_path", "output_path", "protect_inputs", "mpc_options", "mpc_config", "feed_options", "feed_config", "plan_options", "adaptive_options",
            "adaptive_config", "force_option", "json_option"]
 
 
@@ -37,12 +37,19 @@ shape = _unit_callback("parse_shape")
 
 
 def number_list(text, kind, name):
-    """``"1,2,3"`` -> ``[kind(1), kind(2), kind(3)]``; ``kind=str`` keeps the words."""
+    """``"1,2,3"`` -> ``[kind(1), kind(2), kind(3)]``; ``kind=str`` keeps the words; None -> None.
+
+    An empty list (``''``) or an empty item (``1,,2``) is refused, never taken for the default.
+    """
     from .._shared.errors import InputError
 
-    items = [t.strip() for t in str(text).split(",") if t.strip()]
-    if not items:
-        raise InputError(f"{name} is empty")
+    if text is None:
+        return None
+    items = [t.strip() for t in str(text).split(",")]
+    if not any(items):
+        raise InputError(f"{name} is empty: give a comma-separated list, or leave the option out for the default")
+    if "" in items:
+        raise InputError(f"{name} {text!r} has an empty item: give a comma-separated list without empty entries")
     if kind is str:
         return items
     try:
@@ -51,11 +58,53 @@ def number_list(text, kind, name):
         raise InputError(f"{name} must be a comma-separated list of numbers, got {text!r}") from None
 
 
+class _OutputPath(click.Path):
+    """A path something is written to: never empty (an unset ``$OUT`` is not the current folder)."""
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, (str, bytes)) and not value:
+            self.fail("an empty path is not a file or folder name", param, ctx)
+        return super().convert(value, param, ctx)
+
+
+class _InputPath(click.Path):
+    """A path the run reads: noted so that no output of the run replaces it (``_shared.fileio``)."""
+
+    def convert(self, value, param, ctx):
+        from .._shared.fileio import protect_input
+
+        if isinstance(value, (str, bytes)) and not value:
+            self.fail("an empty path is not a file name", param, ctx)
+        rv = super().convert(value, param, ctx)
+        protect_input(rv)
+        return rv
+
+
+def output_path(**kw):
+    """The type of an option naming an output (file or folder; ``click.Path`` keywords)."""
+    return _OutputPath(**kw)
+
+
+def input_path(**kw):
+    """The type of an option or argument naming an input (``click.Path`` keywords)."""
+    return _InputPath(**kw)
+
+
+def protect_inputs(paths):
+    """Note ``paths`` (inputs given other than by :func:`input_path`, e.g. split lists) as inputs."""
+    from .._shared.fileio import protect_input
+
+    for p in paths or ():
+        protect_input(p)
+    return paths
+
+
 model_option = click.option(
-    "--model", "model_path", type=click.Path(dir_okay=False), default=None,
+    "--model", "model_path", type=input_path(dir_okay=False), default=None,
     help="Stage model .npz (from 'afmscan model --save' or 'afmscan identify'); default: the built-in NPXY100A.")
 
-force_option = click.option("--force", is_flag=True, help="Overwrite existing output files.")
+force_option = click.option("--force", is_flag=True,
+                            help="Overwrite existing output files (never an input; docs/errors.md).")
 
 json_option = click.option("--json", "as_json", is_flag=True, help="Print the results as JSON.")
 

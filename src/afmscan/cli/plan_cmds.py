@@ -6,7 +6,7 @@ import click
 
 from ._app import main, print_json
 from .options import (adaptive_config, adaptive_options, feed_config, feed_options, json_option, length, load_stage,
-                      model_option, mpc_config, mpc_options, plan_options)
+                      model_option, mpc_config, mpc_options, plan_options, input_path, output_path)
 
 
 @main.command("plan")
@@ -14,7 +14,7 @@ from .options import (adaptive_config, adaptive_options, feed_config, feed_optio
 @adaptive_options
 @mpc_options
 @model_option
-@click.option("--save", type=click.Path(dir_okay=False), default=None, help="Write the ordered targets as CSV.")
+@click.option("--save", type=output_path(dir_okay=False), default=None, help="Write the ordered targets as CSV.")
 @click.option("--force", is_flag=True, help="Overwrite --save if it exists.")
 @json_option
 def plan_cmd(shape, size, pattern, fraction, mupath_length, ordering, line_rate, seed, first_round, round_size,
@@ -55,7 +55,7 @@ def plan_cmd(shape, size, pattern, fraction, mupath_length, ordering, line_rate,
 
 
 @main.command("scan")
-@click.option("--specimen", required=True, type=click.Path(dir_okay=False),
+@click.option("--specimen", required=True, type=input_path(dir_okay=False),
               help="Height map (.npy metres, .png/.tif, .gwy, .gsf, .mi, .nid).")
 @plan_options
 @adaptive_options
@@ -64,7 +64,7 @@ def plan_cmd(shape, size, pattern, fraction, mupath_length, ordering, line_rate,
 @mpc_options
 @feed_options
 @model_option
-@click.option("--samples", type=click.Path(dir_okay=False), default=None,
+@click.option("--samples", type=output_path(dir_okay=False), default=None,
               help="Write the measured samples (with actual positions) as CSV.")
 @click.option("--force", is_flag=True, help="Overwrite --samples if it exists.")
 @click.option("--progress/--no-progress", default=True, show_default=True, help="Progress bar on stderr.")

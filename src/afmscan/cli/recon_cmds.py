@@ -5,15 +5,15 @@ from __future__ import annotations
 import click
 
 from ._app import main, print_json
-from .options import length, shape
+from .options import length, shape, input_path, output_path
 
 
 @main.command("reconstruct")
-@click.argument("samples", type=click.Path(dir_okay=False), required=False)
+@click.argument("samples", type=input_path(dir_okay=False), required=False)
 @click.option("--shape", "grid", default=None, callback=shape,
               help="Output pixels ROWSxCOLS (e.g. 512x512); required for CSV, default the mask's for NPZ.")
 @click.option("--method", default=None, help="Reconstruction method (default auto: chosen per image from held-out samples); see --list-methods.")
-@click.option("--out", "out", required=False, type=click.Path(dir_okay=False),
+@click.option("--out", "out", required=False, type=output_path(dir_okay=False),
               help="Output image: .npy (metres), .png, .gwy, .gsf or .tif (float32 metres).")
 @click.option("--pixel-size", default=None, callback=length,
               help="Pixel size (e.g. 10nm): PNG scale bar; required for .gwy/.gsf/.tif.")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from ._app import main, print_json
-from .options import length, shape
+from .options import length, shape, output_path
 
 
 @main.command("sample")
@@ -19,9 +19,9 @@ from .options import length, shape
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of the random geometry and noise.")
 @click.option("--artefacts", is_flag=True,
               help="Add AFM artefacts: 10 nm parabolic tip (grey dilation), 1/0.5 mrad tilt, scan-line noise.")
-@click.option("--out", required=True, type=click.Path(dir_okay=False),
+@click.option("--out", required=True, type=output_path(dir_okay=False),
               help="FILE.png (16-bit heights, Gwyddion keys), .npy (metres, no size), .gwy or .gsf.")
-@click.option("--preview", type=click.Path(dir_okay=False), default=None,
+@click.option("--preview", type=output_path(dir_okay=False), default=None,
               help="Also render a figure (colour map, colour bar, scale bar) to this PNG.")
 @click.option("--force", is_flag=True, help="Overwrite --out/--preview if they exist.")
 @click.option("--json", "as_json", is_flag=True, help="Print what was written as JSON.")

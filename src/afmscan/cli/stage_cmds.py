@@ -5,17 +5,17 @@ from __future__ import annotations
 import click
 
 from ._app import main, print_json
-from .options import force_option, frequency, json_option, load_stage, model_option, time
+from .options import force_option, frequency, json_option, load_stage, model_option, time, input_path, output_path
 
 
 @main.command("model")
 @model_option
 @json_option
-@click.option("--plot", type=click.Path(dir_okay=False), default=None,
+@click.option("--plot", type=output_path(dir_okay=False), default=None,
               help="Write the frequency-response figure (paper Fig. 1 style) to this file.")
-@click.option("--save", type=click.Path(dir_okay=False), default=None,
+@click.option("--save", type=output_path(dir_okay=False), default=None,
               help="Write the model (A, B, C, D, Ts, ... as plain arrays) to this .npz file.")
-@click.option("--measured", type=click.Path(exists=True, dir_okay=False), default=None,
+@click.option("--measured", type=input_path(exists=True, dir_okay=False), default=None,
               help="Measured x-axis FRF (JSON or CSV): report the model's error against it and overlay it on --plot.")
 @force_option
 def model_cmd(model_path, as_json, plot, save, measured, force):
@@ -65,7 +65,7 @@ def model_cmd(model_path, as_json, plot, save, measured, force):
 
 
 @main.command("identify")
-@click.argument("frf_file", required=False, type=click.Path(dir_okay=False))
+@click.argument("frf_file", required=False, type=input_path(dir_okay=False))
 @click.option("--simulate", is_flag=True,
               help="Measure the FRF first by swept sines on the truth plant of the stage model.")
 @click.option("--axis", default="x", show_default=True,
@@ -86,14 +86,14 @@ def model_cmd(model_path, as_json, plot, save, measured, force):
 @click.option("--f-max", default="5kHz", callback=frequency, show_default=True,
               help="Upper end of the fit and error band.")
 @click.option("--no-refine", is_flag=True, help="Plain ERA: skip the least-squares refinement.")
-@click.option("--plot", type=click.Path(dir_okay=False), default=None,
+@click.option("--plot", type=output_path(dir_okay=False), default=None,
               help="Write the fit figure (measured vs model, poles and zeros, error) to this file.")
-@click.option("--out", type=click.Path(dir_okay=False), default=None,
+@click.option("--out", type=output_path(dir_okay=False), default=None,
               help="Write the identified model (.npz, readable by --model of every command).")
-@click.option("--merge", type=click.Path(dir_okay=False), default=None,
+@click.option("--merge", type=input_path(dir_okay=False), default=None,
               help="Model .npz to which the identified axis is added (or in which it replaces the "
                    "axis of the same name); the result goes to --out.")
-@click.option("--save-frf", type=click.Path(dir_okay=False), default=None,
+@click.option("--save-frf", type=output_path(dir_okay=False), default=None,
               help="Write the FRF used (e.g. the simulated sweep) to this .json or .csv file.")
 @force_option
 @json_option

@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from ._app import main, print_json
-from .options import force_option, json_option, length, load_stage, model_option, number_list, time
+from .options import force_option, json_option, length, load_stage, model_option, number_list, time, output_path
 
 _weighting_option = click.option(
     "--weighting", type=click.Choice(["inverse-optimal", "output"]), default="inverse-optimal", show_default=True,
@@ -50,9 +50,9 @@ def _input_state_weight(text):
               default="sdp", show_default=True, help="Diagonal preconditioner whose kappa is reported.")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
 @model_option
-@click.option("--out", type=click.Path(file_okay=False), default=None,
+@click.option("--out", type=output_path(file_okay=False), default=None,
               help="Directory for tune-<weighting>.json, .md and .csv (Table I).")
-@click.option("--plot", type=click.Path(dir_okay=False), default=None,
+@click.option("--plot", type=output_path(dir_okay=False), default=None,
               help="Figure of settling time and kappa against gamma.")
 @click.option("--scheduler", default=None,
               help="dask scheduler address; 'synchronous' runs in-process. Default: a local cluster.")
@@ -73,8 +73,8 @@ def tune_cmd(horizons, weights, weighting, zeta, freq_scale, input_state_weight,
     from ..studies.tables import check_table_outputs, table_markdown, write_table_files
     from ..studies.tuning import run_tune
 
-    hs = number_list(horizons, int, "--horizons") if horizons else None
-    gs = number_list(weights, float, "--weights") if weights else None
+    hs = number_list(horizons, int, "--horizons")
+    gs = number_list(weights, float, "--weights")
     if j_max < 1:
         raise InputError("--j-max must be at least 1")
     isw = _input_state_weight(input_state_weight)
@@ -143,7 +143,7 @@ def tune_cmd(horizons, weights, weighting, zeta, freq_scale, input_state_weight,
               help="Converter/I/O time that the 40 us sample must also hold.")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
 @model_option
-@click.option("--plot", type=click.Path(dir_okay=False), default=None, help="Fig. 4 style figure.")
+@click.option("--plot", type=output_path(dir_okay=False), default=None, help="Fig. 4 style figure.")
 @force_option
 @json_option
 def fgm_study_cmd(word_sizes, iterations, horizon, weights, weighting, zeta, freq_scale, input_state_weight,
@@ -159,7 +159,7 @@ def fgm_study_cmd(word_sizes, iterations, horizon, weights, weighting, zeta, fre
         check_output(plot, overwrite=force, name="--plot")
     hw = HardwareConfig(clock_Hz=parse_frequency(clock), dsp_slices=dsp_slices, pass_overhead_cycles=pass_overhead,
                         io_time_s=io_time)
-    out = fgm_study(load_stage(model_path), weighting, number_list(weights, float, "--weights") if weights else None,
+    out = fgm_study(load_stage(model_path), weighting, number_list(weights, float, "--weights"),
                     horizon, number_list(word_sizes, int, "--word-sizes"), iterations, zeta, freq_scale,
                     _input_state_weight(input_state_weight), amplitude, n_states, window, start, scaling, precond,
                     j_check, tol, hw, seed)

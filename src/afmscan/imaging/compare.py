@@ -438,12 +438,8 @@ def check_compare_outputs(out_dir, force=False):
     """Refuse an output folder that cannot be written, before the comparison runs."""
     from .._shared.fileio import check_output
 
-    out_dir = os.path.abspath(os.fspath(out_dir))
-    parent = os.path.dirname(out_dir)
-    if not os.path.isdir(parent):
-        os.makedirs(parent, exist_ok=True)
-    check_output(out_dir, overwrite=force, kind="folder", name="--out")
-    return out_dir
+    check_output(out_dir, overwrite=force, kind="folder", name="--out", parents=True)
+    return os.path.abspath(os.fspath(out_dir))
 
 
 def write_compare_outputs(res: CompareResult, out_dir, force=False):
@@ -458,7 +454,7 @@ def write_compare_outputs(res: CompareResult, out_dir, force=False):
     from ..viz.compare_figure import plot_compare, plot_examples
 
     out_dir = check_compare_outputs(out_dir, force)
-    with atomic_dir(out_dir, overwrite=force) as tmp:
+    with atomic_dir(out_dir, overwrite=force, parents=True) as tmp:
         p = os.path.join
         write_text(p(tmp, "compare.csv"), compare_csv(res))
         write_text(p(tmp, "compare.json"), compare_json(res))

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import os
 
-from .._shared.fileio import atomic_dir, atomic_open, check_output
+from .._shared.fileio import MANIFEST, atomic_dir, atomic_open, check_output
 from .._shared.jsonutil import json_default as _json_default
 from .report import report_markdown
 from .run import ImagingRun
@@ -22,6 +22,8 @@ MIN_FREE_BYTES = 32 << 20
 def _free_bytes(folder):
     import shutil
 
+    while folder and not os.path.isdir(folder) and os.path.dirname(folder) != folder:
+        folder = os.path.dirname(folder)      # the folders are made at write time: ask the nearest one there
     try:
         return shutil.disk_usage(folder).free
     except OSError:
@@ -60,11 +62,9 @@ def check_outputs(out_dir, rrd_path=None, force=False):
     InputError
         (``OutputExistsError`` for an existing folder or file without ``force``.)
     """
+    check_output(out_dir, overwrite=force, kind="folder", name="--out", parents=True)
     out_dir = os.path.abspath(os.fspath(out_dir))
     parent = os.path.dirname(out_dir)
-    if not os.path.isdir(parent):
-        os.makedirs(parent, exist_ok=True)
-    check_output(out_dir, overwrite=force, kind="folder", name="--out")
     _check_free(parent, MIN_FREE_BYTES, f"--out {out_dir}")
     if rrd_path is not None:
         check_output(rrd_path, overwrite=force, name="--rrd")
@@ -105,7 +105,7 @@ def write_outputs(run: ImagingRun, out_dir, rrd=True, rrd_path=None, force=False
     _check_free(os.path.dirname(out_dir), need * (2 if rrd and rrd_path is not None else 1), f"--out {out_dir}")
     written = {}
     viewer_msg = None
-    with atomic_dir(out_dir, overwrite=force) as tmp:
+    with atomic_dir(out_dir, overwrite=force, parents=True) as tmp:
         z = run.reconstruction_m
         dy = run.size_m[1] / z.shape[0]
         dx = run.size_m[0] / z.shape[1]
@@ -131,7 +131,8 @@ def write_outputs(run: ImagingRun, out_dir, rrd=True, rrd_path=None, force=False
         with atomic_open(p(tmp, "report.json"), "w") as fh:
             json.dump(report, fh, indent=2, default=_json_default, allow_nan=False)
     for f in os.listdir(out_dir):
-        written[f] = os.path.join(out_dir, f)
+        if f != MANIFEST:
+            written[f] = os.path.join(out_dir, f)
     if rrd and rrd_path is not None:
         with open(written["run.rrd"], "rb") as src, atomic_open(rrd_path, "wb", overwrite=force) as dst:
             while chunk := src.read(1 << 20):

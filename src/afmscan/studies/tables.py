@@ -82,11 +82,7 @@ def check_table_outputs(out_dir, weighting, overwrite=False):
         for ext in ("md", "csv", "json"):
             check_output(os.path.join(out_dir, f"tune-{weighting}.{ext}"), overwrite=overwrite, name="--out")
     else:
-        parent = os.path.dirname(os.path.abspath(out_dir))
-        if not os.path.isdir(parent):
-            raise InputError(f"--out {out_dir}: the folder {parent} does not exist")
-        if not os.access(parent, os.W_OK | os.X_OK):
-            raise InputError(f"--out {out_dir}: the folder {parent} is not writable")
+        check_output(out_dir, kind="folder", name="--out")
 
 
 def write_table_files(res, out_dir, axes=("x", "y"), overwrite=False):
