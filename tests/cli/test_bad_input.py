@@ -378,13 +378,45 @@ CASES = [
     ("--samples into a missing folder", lambda t: ["scan", "--specimen", str(_good(t)), "--shape", "32x32",
                                                    "--samples", str(t / "no" / "s.csv")], "does not exist"),
     ("--out ''", lambda t: ["image", str(_good(t)), "--out", ""], "empty"),
+    # ---- issue 25: lists and paths taken for the defaults, --force beyond afmscan's own output ----
+    ("tune --horizons ''", lambda t: ["tune", "--horizons", "", "--scheduler", "synchronous"], "--horizons is empty"),
+    ("tune --weights ''", lambda t: ["tune", "--weights", "", "--scheduler", "synchronous"], "--weights is empty"),
+    ("compare --fractions ''", lambda t: ["compare", str(_good(t)), "--fractions", "", "--out", str(t / "o")],
+     "--fractions is empty"),
+    ("compare --patterns ''", lambda t: ["compare", str(_good(t)), "--patterns", "", "--out", str(t / "o")],
+     "--patterns is empty"),
+    ("compare --line-rates 1Hz,,2Hz", lambda t: ["compare", str(_good(t)), "--line-rates", "1Hz,,2Hz", "--out",
+                                                 str(t / "o")], "empty item"),
+    ("step --sweep 1um,,2um", lambda t: ["step", "--sweep", "1um,,2um"], "empty item"),
+    ("export --out ''", lambda t: ["export", "--out", "", "--force"], "empty path"),
+    ("compare --out ''", lambda t: ["compare", str(_good(t)), "--out", "", "--force"], "empty path"),
+    ("tune --out ''", lambda t: ["tune", "--out", "", "--force"], "empty path"),
+    ("sample --out ''", lambda t: ["sample", "--out", ""], "empty path"),
+    ("missing file, --out in missing folders", lambda t: ["image", str(t / "nope.png"), "--out",
+                                                          str(t / "a" / "b" / "c")], "no such file"),
+    ("--out a folder afmscan did not write, with --force", lambda t: (t / "u").mkdir() or (t / "u" / "mine.txt").touch()
+     or ["image", str(_good(t)), "--out", str(t / "u"), "--force"], "not written by afmscan"),
+    ("--out the folder of the input, with --force", lambda t: (t / "d").mkdir() or
+     ["image", str(_npy(t / "d", "in.npy", np.load(_good(t)))), "--out", str(t / "d"), "--force"], "input of this run"),
+    ("--rrd the input, with --force", lambda t: ["image", str(_good(t)), "--rrd", str(t / "good.npy"), "--force",
+                                                 "--out", str(t / "o")], "input of this run"),
+    ("--out of 256 characters", lambda t: ["image", str(_good(t)), "--out", str(t / ("o" * 256))], "too long"),
 ]
 
 
 def _run(tmp_path, build):
+    """Run a case from inside ``tmp_path``: a regression that writes into (or replaces) the current
+    folder must hit the case's own folder, never the one the tests run in."""
+    import os
+
     args = build(tmp_path)
     before = {p.name for p in tmp_path.iterdir()}
-    r = CliRunner().invoke(main, args + (["--no-progress"] if args[0] == "image" else []))
+    here = os.getcwd()
+    os.chdir(tmp_path)
+    try:
+        r = CliRunner().invoke(main, args + (["--no-progress"] if args[0] == "image" else []))
+    finally:
+        os.chdir(here)
     return r, before
 
 
