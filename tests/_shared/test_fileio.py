@@ -5,8 +5,8 @@ import os
 import pytest
 
 from afmscan._shared.errors import InputError
-from afmscan._shared.fileio import (MANIFEST, OutputExistsError, OutputFolderError, atomic_dir, atomic_open, atomic_path,
-                                    check_output, write_text)
+from afmscan._shared.fileio import (MANIFEST, OutputExistsError, OutputFolderError, atomic_dir, atomic_open,
+                                    atomic_path, check_output, write_text)
 
 
 def test_write_is_whole_or_nothing(tmp_path):

@@ -6,6 +6,7 @@ import json
 import numpy as np
 from click.testing import CliRunner
 
+from afmscan._shared.fileio import MANIFEST
 from afmscan.cli import main
 from afmscan.export.job import render_export
 from afmscan.export.verify import run_replay
@@ -23,7 +24,7 @@ def test_replays_step_save_qp_to_1e9_of_du_max(tmp_path, cc, build):
     qp, out = tmp_path / "qp.npz", tmp_path / "exp"
     _cli(["step", "--amplitude", "20um", "--duration", "12ms", "--save-qp", str(qp)])
     _cli(["export", "--target", "c", "--out", str(out)])
-    files = {p.name: p.read_text() for p in out.iterdir()}
+    files = {p.name: p.read_text() for p in out.iterdir() if p.name != MANIFEST}
     assert set(files) == {"afmscan_mpc.h", "afmscan_mpc.c", "replay.c", "tables.json", "README.md"}
     d = np.load(qp)
     du = float(d["du_max"])

@@ -7,7 +7,8 @@ import os
 import click
 
 from ._app import bench, print_json
-from .options import frequency, json_option, length, load_stage, model_option, mpc_config, mpc_options, number_list, input_path, output_path, protect_inputs
+from .options import (frequency, input_path, json_option, length, load_stage, model_option, mpc_config, mpc_options,
+                      number_list, output_path, protect_inputs)
 
 
 @bench.command("control")

@@ -5,8 +5,8 @@ from __future__ import annotations
 import click
 
 from ._app import main, print_json
-from .options import (adaptive_config, adaptive_options, feed_config, feed_options, length, load_stage, model_option,
-                      mpc_config, mpc_options, shape, input_path, output_path)
+from .options import (adaptive_config, adaptive_options, feed_config, feed_options, input_path, length, load_stage,
+                      model_option, mpc_config, mpc_options, output_path, shape)
 
 
 @main.command("compare", short_help="Every pattern x fraction x speed on one specimen: quality against time.")

@@ -5,7 +5,8 @@ from __future__ import annotations
 import click
 
 from ._app import main, print_json
-from .options import number_list, force_option, json_option, length, load_stage, model_option, mpc_config, mpc_options, time, output_path
+from .options import (force_option, json_option, length, load_stage, model_option, mpc_config, mpc_options, number_list,
+                      output_path, time)
 
 
 def _ms(t):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from ._app import main, print_json
-from .options import force_option, json_option, length, input_path, output_path
+from .options import force_option, input_path, json_option, length, output_path
 
 
 def _um(v):

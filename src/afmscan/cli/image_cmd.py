@@ -7,8 +7,8 @@ import os
 import click
 
 from ._app import main, print_json
-from .options import (PATTERN_CHOICES, adaptive_config, adaptive_options, feed_config, feed_options, frequency, length,
-                      load_stage, model_option, mpc_config, mpc_options, shape, time, input_path, output_path)
+from .options import (PATTERN_CHOICES, adaptive_config, adaptive_options, feed_config, feed_options, frequency,
+                      input_path, length, load_stage, model_option, mpc_config, mpc_options, output_path, shape, time)
 
 
 @main.command("image")

@@ -9,7 +9,8 @@ from __future__ import annotations
 import click
 
 __all__ = ["PATTERN_CHOICES", "length", "time", "frequency", "shape", "model_option", "load_stage", "number_list",
-           "input_path", "output_path", "protect_inputs", "mpc_options", "mpc_config", "feed_options", "feed_config", "plan_options", "adaptive_options",
+           "input_path", "output_path", "protect_inputs",
+           "mpc_options", "mpc_config", "feed_options", "feed_config", "plan_options", "adaptive_options",
            "adaptive_config", "force_option", "json_option"]
 
 

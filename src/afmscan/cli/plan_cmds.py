@@ -5,8 +5,8 @@ from __future__ import annotations
 import click
 
 from ._app import main, print_json
-from .options import (adaptive_config, adaptive_options, feed_config, feed_options, json_option, length, load_stage,
-                      model_option, mpc_config, mpc_options, plan_options, input_path, output_path)
+from .options import (adaptive_config, adaptive_options, feed_config, feed_options, input_path, json_option, length,
+                      load_stage, model_option, mpc_config, mpc_options, output_path, plan_options)
 
 
 @main.command("plan")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from ._app import main, print_json
-from .options import length, shape, input_path, output_path
+from .options import input_path, length, output_path, shape
 
 
 @main.command("reconstruct")

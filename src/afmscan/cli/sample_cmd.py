@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from ._app import main, print_json
-from .options import length, shape, output_path
+from .options import length, output_path, shape
 
 
 @main.command("sample")

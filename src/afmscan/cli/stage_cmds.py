@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from ._app import main, print_json
-from .options import force_option, frequency, json_option, load_stage, model_option, time, input_path, output_path
+from .options import force_option, frequency, input_path, json_option, load_stage, model_option, output_path, time
 
 
 @main.command("model")

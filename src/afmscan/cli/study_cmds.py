@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from ._app import main, print_json
-from .options import force_option, json_option, length, load_stage, model_option, number_list, time, output_path
+from .options import force_option, json_option, length, load_stage, model_option, number_list, output_path, time
 
 _weighting_option = click.option(
     "--weighting", type=click.Choice(["inverse-optimal", "output"]), default="inverse-optimal", show_default=True,
