@@ -23,11 +23,12 @@ from __future__ import annotations
 import math
 import os
 import re
+import time
 
 from .errors import InputError, ResourceLimitError
 
 __all__ = ["DEFAULT_MAX_MEMORY_BYTES", "DEFAULT_MAX_SECONDS", "MEMORY_ENV", "TIME_ENV", "max_memory_bytes",
-           "max_seconds", "check_budget", "parse_bytes", "parse_seconds", "format_bytes", "format_seconds"]
+           "max_seconds", "check_budget", "Deadline", "parse_bytes", "parse_seconds", "format_bytes", "format_seconds"]
 
 #: Default memory budget of one request: 4 GiB (the machine this was built on has 24 GiB
 #: shared by several jobs).
@@ -137,3 +138,33 @@ def check_budget(bytes_needed=0, seconds_needed=0, what="this request"):
         raise ResourceLimitError(
             f"{what} would take about {format_seconds(s)}, above the time budget of {format_seconds(sec)} "
             f"(raise it with afmscan --max-time or {TIME_ENV})")
+
+
+class Deadline:
+    """The time budget of one request as a point in time, checked from inside its loops.
+
+    A reader makes one when it starts (``Deadline(f"reading {name}")``) and calls
+    :meth:`check` in its decode loops (per strip, per chunk, per thousands of components),
+    so that ``--max-time`` stops a slow read with one line instead of letting it run on.
+
+    Parameters
+    ----------
+    what : str
+        The request, for the message (e.g. ``"reading scan.tif"``).
+    seconds : float, optional
+        The limit; default :func:`max_seconds` (``--max-time`` / ``AFMSCAN_MAX_TIME``).
+    """
+
+    def __init__(self, what, seconds=None):
+        self.what = what
+        self.seconds = max_seconds() if seconds is None else float(seconds)
+        self.start = time.monotonic()
+        self.end = self.start + self.seconds
+
+    def check(self):
+        """Raise :class:`ResourceLimitError` once the time budget has run out."""
+        now = time.monotonic()
+        if now > self.end:
+            raise ResourceLimitError(
+                f"{self.what}: stopped after {format_seconds(now - self.start)}, over the time budget of "
+                f"{format_seconds(self.seconds)} (raise it with afmscan --max-time or {TIME_ENV})")

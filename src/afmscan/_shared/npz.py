@@ -27,7 +27,7 @@ def npz_headers(path):
     """
     try:
         zf = zipfile.ZipFile(path)
-    except (zipfile.BadZipFile, OSError, ValueError) as exc:
+    except (zipfile.BadZipFile, OSError, ValueError, NotImplementedError) as exc:   # e.g. "zip file version 9.9"
         raise InputError(f"{path}: not a readable .npz file ({type(exc).__name__})") from None
     out = {}
     with zf:

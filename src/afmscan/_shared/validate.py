@@ -54,7 +54,8 @@ def check_shape(shape, name="shape", *, min_side=MIN_SIDE, max_pixels=MAX_PIXELS
                          f"{min_side} rows and {min_side} columns")
     if max_pixels is not None and r * c > max_pixels:
         side = int(math.isqrt(max_pixels))
-        raise InputError(f"{name} is {r} x {c} pixels ({r * c / 1e6:.1f} Mpx), above the limit of "
+        mpx = r * c / 1e6 if r * c < 1e300 else float("inf")     # a hostile header's count may not fit a float
+        raise InputError(f"{name} is {r} x {c} pixels ({mpx:.1f} Mpx), above the limit of "
                          f"{max_pixels / 1e6:.1f} Mpx ({side} x {side}); crop or downsample it first")
     return r, c
 

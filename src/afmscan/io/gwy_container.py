@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._shared.budget import check_budget
+from .._shared.budget import Deadline, check_budget
 from .._shared.errors import InputError
 
 __all__ = ["read_gwy_container", "parse_gwy_bytes", "MAX_DEPTH", "BYTES_PER_COMPONENT"]
@@ -46,6 +46,7 @@ class _Walk:
         self.name = name
         self.n_items = 0
         self.max_items = None
+        self.deadline = Deadline(f"reading {name}")
 
     def bad(self, why, pos):
         return InputError(f"{self.name}: corrupt or truncated .gwy file ({why} at byte {pos})")
@@ -61,6 +62,7 @@ class _Walk:
 
     def count(self, n=1):
         self.n_items += n
+        self.deadline.check()
         if self.n_items > self.max_items:
             check_budget(self.n_items * BYTES_PER_COMPONENT, 0,
                          f"{self.name} ({self.n_items} or more components)")

@@ -39,7 +39,7 @@ def _check_file(p):
 
 def _native_channels(p, ext):
     """[{name, shape, size, xy_unit, z_unit, height}] from the headers of the native formats."""
-    from .specimen import is_length_unit, read_specimen
+    from .specimen import header_number, header_whole, is_length_unit, read_specimen
 
     if ext == ".gwy":
         from .gwy_container import read_gwy_container
@@ -51,13 +51,13 @@ def _native_channels(p, ext):
 
         glob, buffers, _, _ = mi_header(p)
 
-        def num(k):
+        def num(k, parse=header_number):
             try:
-                return float(glob[k])
-            except (KeyError, ValueError):
+                return parse(glob[k], p.name, k)
+            except (KeyError, InputError):
                 return None
-        shape = [num("yPixels"), num("xPixels")]
-        shape = None if None in shape else [int(v) for v in shape]
+        shape = [num("yPixels", header_whole), num("xPixels", header_whole)]
+        shape = None if None in shape else shape
         size = [num("xLength"), num("yLength")]
         return [{"name": b["name"], "shape": shape, "size": None if None in size else size, "xy_unit": "m",
                  "z_unit": b["unit"], "height": is_length_unit(b["unit"])} for b in buffers]
@@ -68,8 +68,8 @@ def _native_channels(p, ext):
         out = []
         for b in blocks:
             try:
-                size = [float(b["Dim0Range"]), float(b["Dim1Range"])]
-            except (KeyError, ValueError):
+                size = [header_number(b[k], p.name, k) for k in ("Dim0Range", "Dim1Range")]
+            except (KeyError, InputError):
                 size = None
             out.append({"name": b["name"], "shape": [b["lines"], b["points"]], "size": size,
                         "xy_unit": b.get("Dim0Unit", "m"), "z_unit": b.get("Dim2Unit", ""),

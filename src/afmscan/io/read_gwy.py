@@ -24,8 +24,8 @@ import numpy as np
 
 from .._shared.errors import InputError
 from .._shared.validate import check_shape
-from .specimen import (check_pixels_budget, Specimen, check_file_size, check_heights, is_length_unit, length_factor,
-                       override_size, physical_size)
+from .specimen import (check_pixels_budget, Specimen, check_file_size, check_heights, header_length, header_number,
+                       header_whole, is_length_unit, length_factor, override_size, physical_size, scaled_heights)
 
 __all__ = ["read_gwy", "read_gsf", "gwy_channels", "GSF_MAGIC"]
 
@@ -64,15 +64,18 @@ def gwy_channel_info(chans):
     out = []
     for n, title, df in chans:
         z_unit, xy_unit = _unit(df, "si_unit_z") or "", _unit(df, "si_unit_xy") or ""
-        try:
-            shape = [int(df["yres"]), int(df["xres"])]
-        except (KeyError, TypeError, ValueError):
-            shape = None
-        size = [df.get("xreal"), df.get("yreal")]
-        out.append({"name": title, "field": f"/{n}/data", "shape": shape,
-                    "size": None if None in size else [float(v) for v in size],
+        shape, size = _lenient(df, ("yres", "xres"), header_whole), _lenient(df, ("xreal", "yreal"), header_number)
+        out.append({"name": title, "field": f"/{n}/data", "shape": shape, "size": size,
                     "xy_unit": xy_unit, "z_unit": z_unit, "height": z_unit == "" or is_length_unit(z_unit)})
     return out
+
+
+def _lenient(df, keys, parse):
+    """``[parse(df[k]) ...]`` for a listing, or None when a value is missing or malformed."""
+    try:
+        return [parse(df[k], "", k) for k in keys]
+    except (KeyError, InputError):
+        return None
 
 
 def select_gwy_channel(chans, channel, name):
@@ -111,13 +114,16 @@ def read_gwy(path, size_m=None, channel=None, name=None):
     if not chans:
         raise InputError(f"{fname}: no image data field (/N/data) in this .gwy file")
     num, title, df = select_gwy_channel(chans, channel, fname)
-    try:
-        xres, yres = int(df["xres"]), int(df["yres"])
-    except (KeyError, TypeError, ValueError):
-        raise InputError(f"{fname}: data field /{num}/data has no valid xres/yres") from None
-    check_shape((yres, xres), f"{fname} /{num}/data")
-    check_pixels_budget(yres, xres, f"{fname} /{num}/data")
-    raw = np.asarray(df.get("data", np.zeros(0)))
+    where = f"{fname} /{num}/data"
+    if "xres" not in df or "yres" not in df:
+        raise InputError(f"{fname}: data field /{num}/data has no xres/yres")
+    xres, yres = header_whole(df["xres"], where, "xres"), header_whole(df["yres"], where, "yres")
+    check_shape((yres, xres), where)
+    check_pixels_budget(yres, xres, where)
+    raw = df.get("data", np.zeros(0))
+    if not isinstance(raw, np.ndarray) or raw.dtype.kind not in "fiu":
+        raise InputError(f"{where}: header data is {type(raw).__name__}, not an array of numbers (a double "
+                         f"array): corrupt file")
     if raw.size != xres * yres:
         raise InputError(f"{fname}: data field /{num}/data holds {raw.size} values, not "
                          f"xres x yres = {xres} x {yres}: corrupt file")
@@ -129,7 +135,7 @@ def read_gwy(path, size_m=None, channel=None, name=None):
     meta["xy_unit"] = xy_unit if xy_unit else "(none: metres assumed)"
     zf = length_factor(z_unit, f"{fname} channel {title!r}")
     xyf = length_factor(xy_unit, f"{fname} lateral size")
-    z = np.array(raw, dtype=np.float64).reshape(yres, xres) * zf
+    z = scaled_heights(raw, zf, 0.0, f"{fname} channel {title!r}", "si_unit_z").reshape(yres, xres)
     check_heights(z, f"{fname} channel {title!r}")
     xreal, yreal = df.get("xreal"), df.get("yreal")
     if xreal is None or yreal is None:
@@ -139,10 +145,11 @@ def read_gwy(path, size_m=None, channel=None, name=None):
         xs, ys = physical_size(size_m, (yres, xres))
         meta["size_from"] = "argument"
     else:
-        xs, ys = override_size(fname, size_m, float(xreal) * xyf, float(yreal) * xyf, (yres, xres), meta)
+        xs, ys = override_size(fname, size_m, header_length(xreal, where, "xreal", xres, xyf),
+                               header_length(yreal, where, "yreal", yres, xyf), (yres, xres), meta)
     for k in ("xoff", "yoff"):
         if df.get(k) is not None:
-            meta[k + "_m"] = float(df[k]) * xyf
+            meta[k + "_m"] = header_number(df[k], where, k) * xyf
     return Specimen(z, xs, ys, str(p), title, meta)
 
 
@@ -181,17 +188,14 @@ def read_gsf(path, size_m=None, channel=None):
         raise InputError(f"{p.name}: a .gsf file holds one channel ({fields.get('Title', 'untitled')!r}); "
                          f"give no channel")
 
-    def num(key, kind=float, required=False):
+    def num(key, parse=header_number, required=False):
         if key not in fields:
             if required:
                 raise InputError(f"{p.name}: .gsf header lacks {key}; it needs XRes and YRes")
             return None
-        try:
-            return kind(fields[key])
-        except ValueError:
-            raise InputError(f"{p.name}: .gsf header {key} = {fields[key]!r} is not a number") from None
+        return parse(fields[key], p.name, key)
 
-    xres, yres = num("XRes", int, True), num("YRes", int, True)
+    xres, yres = num("XRes", header_whole, True), num("YRes", header_whole, True)
     check_shape((yres, xres), p.name)
     check_pixels_budget(yres, xres, p.name)
     need = 4 * xres * yres
@@ -203,17 +207,17 @@ def read_gsf(path, size_m=None, channel=None):
     title = fields.get("Title", "height")
     zf = length_factor(z_unit, f"{p.name} ZUnits")
     xyf = length_factor(xy_unit, f"{p.name} XYUnits")
-    z = np.fromfile(p, dtype="<f4", count=xres * yres, offset=start).astype(np.float64)
-    z = z.reshape(yres, xres) * zf
+    raw = np.fromfile(p, dtype="<f4", count=xres * yres, offset=start)
+    z = scaled_heights(raw, zf, 0.0, p.name, "ZUnits").reshape(yres, xres)
     check_heights(z, p.name)
     meta = {"format": "gsf", "z_unit": z_unit or "(none: metres assumed)",
             "xy_unit": xy_unit or "(none: metres assumed)", "header": fields}
-    xreal, yreal = num("XReal"), num("YReal")
-    if xreal is None or yreal is None:
+    if "XReal" not in fields or "YReal" not in fields:
         if size_m is None:
             raise InputError(f"{p.name}: .gsf header lacks XReal/YReal; give the physical size (size_m)")
         xs, ys = physical_size(size_m, (yres, xres))
         meta["size_from"] = "argument"
     else:
-        xs, ys = override_size(p, size_m, xreal * xyf, yreal * xyf, (yres, xres), meta)
+        xs, ys = override_size(p, size_m, num("XReal", lambda v, w, k: header_length(v, w, k, xres, xyf)),
+                               num("YReal", lambda v, w, k: header_length(v, w, k, yres, xyf)), (yres, xres), meta)
     return Specimen(z, xs, ys, str(p), title, meta)

@@ -37,11 +37,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .._shared.budget import check_budget
-from .._shared.errors import InputError
+from .._shared.budget import Deadline, check_budget
+from .._shared.errors import InputError, ResourceLimitError
 from .._shared.validate import MAX_PIXELS, check_shape
 from .specimen import (check_pixels_budget, DEFAULT_Z_RANGE_M, Specimen, check_file_size, check_heights,
-                       length_factor, physical_size)
+                       header_length, header_number, length_factor, physical_size, scaled_heights)
 
 __all__ = ["read_png", "read_tiff", "read_npy", "REC601", "NPY_MAX_PTP_M"]
 
@@ -51,6 +51,8 @@ REC601 = (0.299, 0.587, 0.114)
 NPY_MAX_PTP_M = 1e-3
 _PNG_SIG = b"\x89PNG\r\n\x1a\n"
 _COLOURS = ("luminance", "red", "green", "blue")
+#: bytes fed to an inflater at a time (the time budget is checked between pieces)
+_READ_CHUNK = 1 << 16
 
 
 def _to_height_units(v, channel, name):
@@ -85,12 +87,9 @@ def _image_specimen(p, plane, full_scale, size_m, z_range_m, channel, meta, gwy_
     gwy_keys = gwy_keys or {}
     if "Gwy::ZMin" in gwy_keys and "Gwy::ZMax" in gwy_keys:
         f = length_factor(gwy_keys.get("Gwy::ZUnit", "m"), f"{p.name} Gwy::ZUnit")
-        try:
-            zmin, zmax = float(gwy_keys["Gwy::ZMin"]) * f, float(gwy_keys["Gwy::ZMax"]) * f
-        except ValueError:
-            raise InputError(f"{p.name}: Gwy::ZMin/Gwy::ZMax are not numbers "
-                             f"({gwy_keys['Gwy::ZMin']!r}, {gwy_keys['Gwy::ZMax']!r})") from None
-        z = zmin + plane / full_scale * (zmax - zmin)
+        zmin = header_number(gwy_keys["Gwy::ZMin"], p.name, "Gwy::ZMin") * f
+        zmax = header_number(gwy_keys["Gwy::ZMax"], p.name, "Gwy::ZMax") * f
+        z = scaled_heights(plane / full_scale, zmax - zmin, zmin, p.name, "Gwy::ZMin/Gwy::ZMax")
         meta["z_from"] = "Gwy::ZMin/ZMax"
         if z_range_m is not None:
             meta["z_range_m_ignored"] = z_range_m
@@ -101,10 +100,8 @@ def _image_specimen(p, plane, full_scale, size_m, z_range_m, channel, meta, gwy_
         meta["z_range_full_scale_m"] = zr
     if "Gwy::XReal" in gwy_keys and "Gwy::YReal" in gwy_keys:
         f = length_factor(gwy_keys.get("Gwy::XYUnit", "m"), f"{p.name} Gwy::XYUnit")
-        try:
-            xs, ys = float(gwy_keys["Gwy::XReal"]) * f, float(gwy_keys["Gwy::YReal"]) * f
-        except ValueError:
-            raise InputError(f"{p.name}: Gwy::XReal/Gwy::YReal are not numbers") from None
+        xs = header_length(gwy_keys["Gwy::XReal"], p.name, "Gwy::XReal", cols, f)
+        ys = header_length(gwy_keys["Gwy::YReal"], p.name, "Gwy::YReal", rows, f)
         meta["size_from"] = "Gwy::XReal/YReal"
         if size_m is not None:
             meta["size_m_ignored"] = size_m if np.ndim(size_m) == 0 else list(np.ravel(size_m))
@@ -117,7 +114,7 @@ def _image_specimen(p, plane, full_scale, size_m, z_range_m, channel, meta, gwy_
 
 
 # ----------------------------------------------------------------------------------------- PNG
-def _png_chunks(data, name):
+def _png_chunks(data, name, deadline):
     """Yield (type, payload) of each chunk, checking structure and CRCs."""
     if data[:8] != _PNG_SIG:
         raise InputError(f"{name}: not a PNG file (bad signature); expected a PNG image")
@@ -138,6 +135,7 @@ def _png_chunks(data, name):
         if ctype == b"IEND":
             return
         pos = end
+        deadline.check()
     raise InputError(f"{name}: truncated PNG (no IEND chunk)")
 
 
@@ -165,16 +163,18 @@ def _png_raw_bytes(w, h, depth, samples, interlace):
     return sum(rows((w - x0 + dx - 1) // dx, (h - y0 + dy - 1) // dy) for x0, y0, dx, dy in passes)
 
 
-def _check_png_inflation(p, idat, w, h, depth, samples, interlace):
+def _check_png_inflation(p, idat, w, h, depth, samples, interlace, deadline):
     need = _png_raw_bytes(w, h, depth, samples, interlace)
     d = zlib.decompressobj()
     got = 0
     try:
         for part in idat:
-            got += len(d.decompress(part, need + 1 - got))
-            if got > need or d.unconsumed_tail:
-                raise InputError(f"{p.name}: the PNG image data inflates beyond the {need} bytes its {w} x {h} "
-                                 f"header needs (a decompression bomb); refused")
+            for at in range(0, len(part), _READ_CHUNK):
+                got += len(d.decompress(part[at:at + _READ_CHUNK], need + 1 - got))
+                if got > need or d.unconsumed_tail:
+                    raise InputError(f"{p.name}: the PNG image data inflates beyond the {need} bytes its {w} x "
+                                     f"{h} header needs (a decompression bomb); refused")
+                deadline.check()
     except zlib.error as exc:
         raise InputError(f"{p.name}: corrupt PNG image data ({exc})") from None
     if got < need:
@@ -216,8 +216,9 @@ def read_png(path, size_m=None, z_range_m=None, channel=None):
     # structure and CRCs first (so that truncation is reported as such), then the image data
     # inflated once with a bound: a PNG whose IDAT inflates beyond what its header needs is refused
     # before a decoder spends minutes or gigabytes on it
-    chunks = list(_png_chunks(p.read_bytes(), p.name))
-    _check_png_inflation(p, [d for t, d in chunks if t == b"IDAT"], w, h, depth, samples, interlace)
+    deadline = Deadline(f"reading {p.name}")
+    chunks = list(_png_chunks(p.read_bytes(), p.name, deadline))
+    _check_png_inflation(p, [d for t, d in chunks if t == b"IDAT"], w, h, depth, samples, interlace, deadline)
     if depth == 16 and ctype in (2, 4, 6):
         arr = _decode_png16_colour(p, w, h, ctype)
         gwy_keys = {}
@@ -250,31 +251,130 @@ def read_png(path, size_m=None, z_range_m=None, channel=None):
 #: TIFF compressions whose strips are checked by streaming inflation before tifffile decodes them
 #: (tifffile uses Python's unbounded zlib/lzma when imagecodecs is absent)
 _INFLATERS = {8: "zlib", 32946: "zlib", 34925: "lzma"}
+#: compressions read: none, LZW, JPEG, deflate, PackBits, LZMA, Zstandard (tifffile decodes each
+#: strip or tile into its declared size, or the inflation check bounds it); image codecs such as
+#: JPEG 2000 or WebP decode to whatever size their own stream claims, so they are refused
+_COMPRESSIONS = {1: "none", 5: "LZW", 7: "JPEG", 8: "deflate", 32946: "deflate", 32773: "PackBits",
+                 34925: "LZMA", 50000: "Zstandard"}
 
 
-def _check_inflation(p, page, expected):
-    """Refuse a TIFF whose deflate/LZMA strips inflate beyond what its header needs (a bomb),
-    by inflating each strip with a bound of ``expected + 1`` bytes; nothing larger is allocated."""
+def _segments(page):
+    """``(count, decoded bytes of one strip or tile)`` the page's header declares."""
+    n = int(np.prod(page.chunked, dtype=np.int64))
+    return n, int(np.prod(page.chunks, dtype=np.int64)) * max(1, page.dtype.itemsize)
+
+
+def _inflate_bounded(fh, n_bytes, kind, bound, deadline):
+    """Inflate at most ``n_bytes`` read from ``fh`` in pieces; the decoded size (up to ``bound + 1``)."""
+    import lzma
+
+    d = zlib.decompressobj() if kind == "zlib" else lzma.LZMADecompressor()
+    got, left = 0, n_bytes
+    while left > 0 and got <= bound:
+        piece = fh.read(min(left, _READ_CHUNK))
+        if not piece:
+            break
+        left -= len(piece)
+        out = d.decompress(piece, bound + 1 - got)
+        got += len(out)
+        if kind == "zlib":
+            if d.unconsumed_tail:
+                return bound + 1
+            if d.eof:
+                break
+        elif d.eof:
+            break
+        elif not d.needs_input:
+            return bound + 1
+        deadline.check()
+    return got
+
+
+def _check_segments(p, page, deadline):
+    """Bound what decoding the first page costs by what its header declares, across all its strips
+    or tiles: each deflate/LZMA segment inflates to at most one segment's bytes (so the page to at
+    most its declared size, however many strips share one blob), and the bytes read for the
+    segments stay within the file and the decoded page. Nothing larger is allocated."""
     import lzma
 
     comp = int(getattr(page, "compression", 1))
+    if comp not in _COMPRESSIONS:
+        raise InputError(f"{p.name}: TIFF compression {comp} ({getattr(page.compression, 'name', comp)}) is not "
+                         f"read; save it uncompressed, LZW, deflate or LZMA")
+    n, seg = _segments(page)
+    offsets, counts = list(page.dataoffsets)[:n], list(page.databytecounts)[:n]
+    size = p.stat().st_size
+    total_in = sum(int(c) for c in counts)
+    if total_in > max(size, 2 * n * seg + (1 << 20)):
+        raise InputError(f"{p.name}: the TIFF strips/tiles claim {total_in} bytes of data, more than the file "
+                         f"({size} bytes) and the {n * seg} bytes of its decoded page; corrupt file")
     kind = _INFLATERS.get(comp)
     if kind is None:
         return
+    total = 0
     with open(p, "rb") as fh:
-        for off, n in zip(page.dataoffsets, page.databytecounts):
-            fh.seek(off)
-            blob = fh.read(n)
-            d = zlib.decompressobj() if kind == "zlib" else lzma.LZMADecompressor()
+        for i, (off, count) in enumerate(zip(offsets, counts)):
+            fh.seek(int(off))
             try:
-                out = d.decompress(blob, expected + 1)
+                got = _inflate_bounded(fh, int(count), kind, seg, deadline)
             except (zlib.error, lzma.LZMAError) as exc:
                 raise InputError(f"{p.name}: corrupt TIFF data ({kind}: {exc})") from None
-            if len(out) > expected or (kind == "zlib" and d.unconsumed_tail) or \
-                    (kind == "lzma" and not d.eof and not d.needs_input):
-                raise InputError(f"{p.name}: a TIFF strip inflates beyond the {expected} bytes its header needs "
-                                 f"(a decompression bomb); refused")
+            total += got
+            if got > seg:
+                raise InputError(f"{p.name}: TIFF strip/tile {i} inflates beyond the {seg} bytes its header "
+                                 f"declares (a decompression bomb); refused")
+            deadline.check()
+    if total > n * seg:         # cannot happen given the per-segment bound; kept as the page's rule
+        raise InputError(f"{p.name}: the TIFF data inflate to {total} bytes, beyond the {n * seg} bytes of the "
+                         f"page its header declares (a decompression bomb); refused")
 
+
+def _decode_page(page, deadline):
+    """``page.asarray()`` on one thread, with the time budget checked before each strip or tile."""
+    decode = page.decode
+
+    def timed(*args, **kwargs):
+        deadline.check()
+        return decode(*args, **kwargs)
+
+    page.__dict__["decode"] = timed        # tifffile's decode is a cached_property: this instance's wins
+    try:
+        return page.asarray(maxworkers=1)
+    finally:
+        page.__dict__["decode"] = decode
+
+
+def _tiff_first_page(p, tf, deadline, bad):
+    """``(array, colour map or None, description, planar)`` of the first page, bounded (see
+    :func:`_check_segments`) and within the time budget."""
+    try:
+        page = tf.pages.first          # not len(tf.pages): that walks every IFD of the file
+        shape = tuple(int(s) for s in page.shape)
+        itemsize = page.dtype.itemsize
+    except Exception as exc:
+        raise bad(exc) from None
+    if len(shape) < 2 or len(shape) > 3:
+        raise InputError(f"{p.name}: TIFF image of shape {shape}; expected rows x columns [x samples]")
+    planar = len(shape) == 3 and shape[0] in (3, 4) and shape[2] not in (1, 2, 3, 4)
+    rows, cols = (shape[1], shape[2]) if planar else (shape[0], shape[1])
+    check_shape((rows, cols), p.name)
+    n_samples = int(np.prod(shape, dtype=np.int64)) // (rows * cols)
+    if n_samples > 4:
+        raise InputError(f"{p.name}: TIFF image of shape {shape} has {n_samples} samples per pixel; expected "
+                         f"grey, RGB or RGBA")
+    # the decoded page (tifffile decodes into the header's shape) and its float64 copies
+    check_budget(rows * cols * (n_samples * (itemsize + 16) + 24), 0,
+                 f"{p.name} ({cols} x {rows} px, {n_samples} samples of {page.dtype})")
+    try:
+        _check_segments(p, page, deadline)
+        arr = _decode_page(page, deadline)
+        cmap = page.colormap if int(page.photometric) == 3 else None
+        description = page.description or ""
+    except InputError:
+        raise
+    except Exception as exc:
+        raise bad(exc) from None
+    return arr, cmap, description, planar
 
 
 def read_tiff(path, size_m=None, z_range_m=None, channel=None):
@@ -283,6 +383,7 @@ def read_tiff(path, size_m=None, z_range_m=None, channel=None):
 
     p = Path(path)
     check_file_size(p)
+    deadline = Deadline(f"reading {p.name}")
 
     def bad(exc):
         why = f"{type(exc).__name__}: {str(exc).splitlines()[0]}" if str(exc) else type(exc).__name__
@@ -292,36 +393,14 @@ def read_tiff(path, size_m=None, z_range_m=None, channel=None):
     level = log.level
     log.setLevel(logging.CRITICAL)  # its warnings about broken files become our one-line error
     try:
-        tf = tifffile.TiffFile(p)
-        n_pages = len(tf.pages)
-    except Exception as exc:  # tifffile raises many types on corrupt input
-        raise bad(exc) from None
+        try:
+            tf = tifffile.TiffFile(p)
+        except Exception as exc:  # tifffile raises many types on corrupt input
+            raise bad(exc) from None
+        with tf:
+            arr, cmap, description, planar = _tiff_first_page(p, tf, deadline, bad)
     finally:
         log.setLevel(level)
-    with tf:
-        if not n_pages:
-            raise InputError(f"{p.name}: corrupt TIFF (no readable image in it)")
-        page = tf.pages[0]
-        shape = page.shape
-        if len(shape) < 2 or len(shape) > 3:
-            raise InputError(f"{p.name}: TIFF image of shape {shape}; expected rows x columns [x samples]")
-        planar = len(shape) == 3 and shape[0] in (3, 4) and shape[2] not in (1, 2, 3, 4)
-        rows, cols = (shape[1], shape[2]) if planar else (shape[0], shape[1])
-        check_shape((rows, cols), p.name)
-        n_samples = int(np.prod(shape, dtype=np.int64)) // (rows * cols)
-        if n_samples > 4:
-            raise InputError(f"{p.name}: TIFF image of shape {shape} has {n_samples} samples per pixel; expected "
-                             f"grey, RGB or RGBA")
-        # the decoded page (tifffile decodes into the header's shape) and its float64 copies
-        check_budget(rows * cols * (n_samples * (getattr(page.dtype, "itemsize", 8) + 16) + 24), 0,
-                     f"{p.name} ({cols} x {rows} px, {n_samples} samples of {page.dtype})")
-        _check_inflation(p, page, rows * cols * n_samples * max(1, getattr(page.dtype, "itemsize", 8)))
-        try:
-            arr = page.asarray()
-            cmap = page.colormap if int(page.photometric) == 3 else None
-            description = page.description or ""
-        except Exception as exc:
-            raise bad(exc) from None
     own = _afmscan_tiff_keys(description)
     if own is not None and arr.ndim == 2 and np.issubdtype(arr.dtype, np.floating):
         return _own_tiff_specimen(p, arr, own, size_m, z_range_m, channel)
@@ -371,14 +450,14 @@ def _afmscan_tiff_keys(description):
 
 def _own_tiff_specimen(p, arr, keys, size_m, z_range_m, channel):
     """A float TIFF written by :func:`afmscan.io.writers.write_tiff`: heights and size as stored."""
-    try:
-        zf = length_factor(str(keys.get("z_unit", "m")), f"{p.name} z_unit")
-        xs, ys = float(keys["x_size_m"]), float(keys["y_size_m"])
-    except (KeyError, TypeError, ValueError):
-        raise InputError(f"{p.name}: corrupt afmscan TIFF description (needs x_size_m, y_size_m)") from None
+    if "x_size_m" not in keys or "y_size_m" not in keys:
+        raise InputError(f"{p.name}: corrupt afmscan TIFF description (needs x_size_m, y_size_m)")
+    zf = length_factor(str(keys.get("z_unit", "m")), f"{p.name} z_unit")
+    xs = header_length(keys["x_size_m"], p.name, "x_size_m", arr.shape[1])
+    ys = header_length(keys["y_size_m"], p.name, "y_size_m", arr.shape[0])
     if channel not in (None, "height", keys.get("channel")):
         raise InputError(f"{p.name}: this TIFF holds one channel ({keys.get('channel', 'height')!r}); give no channel")
-    z = arr.astype(np.float64) * zf
+    z = scaled_heights(arr, zf, 0.0, p.name, "z_unit")
     check_heights(z, p.name)
     meta = {"format": "tiff", "dtype": str(arr.dtype), "z_from": "afmscan description", "size_from": "file"}
     if size_m is not None:
@@ -391,9 +470,13 @@ def _own_tiff_specimen(p, arr, keys, size_m, z_range_m, channel):
 # ----------------------------------------------------------------------------------------- NPY
 def _npy_header(p):
     """(shape, dtype) from an .npy header, without reading or mapping the data."""
+    import math
+    import warnings
+
     fmt = np.lib.format
     try:
-        with open(p, "rb") as fh:
+        with open(p, "rb") as fh, warnings.catch_warnings():
+            warnings.simplefilter("ignore")          # numpy's note on Python 2 headers
             version = fmt.read_magic(fh)
             if version == (1, 0):
                 shape, _fortran, dtype = fmt.read_array_header_1_0(fh)
@@ -407,7 +490,7 @@ def _npy_header(p):
     if dtype.hasobject or dtype.fields is not None:
         raise InputError(f"{p.name}: .npy holds {dtype} (objects or records), not plain heights; "
                          f"save a float array with np.save(path, z_m)")
-    need = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+    need = math.prod(int(n) for n in shape) * dtype.itemsize
     have = p.stat().st_size - offset
     if have < need and len(shape) == 2 and 0 < shape[0] * shape[1] <= MAX_PIXELS:
         raise InputError(f"{p.name}: truncated .npy: {have} data bytes, shape {tuple(shape)} of {dtype} "
@@ -435,11 +518,12 @@ def read_npy(path, size_m=None, channel=None):
                          f"{str(exc).splitlines()[0] if str(exc) else ''})") from None
     z = np.array(arr, dtype=np.float64)
     del arr
-    check_heights(z, p.name)
-    ptp = float(z.max() - z.min())
+    with np.errstate(over="ignore", invalid="ignore"):
+        ptp = float(z.max() - z.min()) if np.isfinite(z).all() else 0.0
     if ptp > NPY_MAX_PTP_M:
         raise InputError(f"{p.name}: heights span {ptp:.4g} (> 1 mm): .npy heights must be in metres "
                          f"(nanometres saved by mistake? divide by 1e9)")
+    check_heights(z, p.name)
     xs, ys = physical_size(size_m, z.shape)
     meta = {"format": "npy", "size_from": "default" if size_m is None else "argument"}
     return Specimen(z, xs, ys, str(p), "height", meta)

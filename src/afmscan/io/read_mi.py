@@ -27,8 +27,8 @@ import numpy as np
 from .._shared.budget import check_budget
 from .._shared.errors import InputError
 from .._shared.validate import check_shape
-from .specimen import (check_pixels_budget, Specimen, check_file_size, check_heights, is_length_unit, length_factor,
-                       override_size)
+from .specimen import (check_pixels_budget, Specimen, check_file_size, check_heights, header_length, header_number,
+                       header_whole, is_length_unit, length_factor, override_size, scaled_heights)
 
 __all__ = ["read_mi", "mi_header"]
 
@@ -98,21 +98,12 @@ def read_mi(path, size_m=None, channel=None):
     size = check_file_size(p)
     glob, buffers, start, mode = mi_header(p)
 
-    def gnum(key, kind=float):
-        try:
-            v = float(glob[key])
-            if kind is int:
-                if v != int(v):
-                    raise ValueError
-                return int(v)
-            return v
-        except KeyError:
-            raise InputError(f"{p.name}: .mi header lacks {key}") from None
-        except (ValueError, OverflowError):
-            what = "a whole number" if kind is int else "a finite number"
-            raise InputError(f"{p.name}: .mi header {key} = {glob[key]!r} is not {what}") from None
+    def gnum(key, parse=header_whole, *args):
+        if key not in glob:
+            raise InputError(f"{p.name}: .mi header lacks {key}")
+        return parse(glob[key], p.name, key, *args)
 
-    xres, yres = gnum("xPixels", int), gnum("yPixels", int)
+    xres, yres = gnum("xPixels"), gnum("yPixels")
     check_shape((yres, xres), p.name)
     check_pixels_budget(yres, xres, p.name)
     names = [b["name"] for b in buffers]
@@ -130,9 +121,12 @@ def read_mi(path, size_m=None, channel=None):
             raise InputError(f"{p.name}: no buffer {channel!r}; buffers are " + ", ".join(repr(n) for n in names))
     buf = buffers[idx]
     zf = length_factor(buf["unit"], f"{p.name} buffer {buf['name']!r}")
-    if not np.isfinite(buf["range"]) or buf["range"] <= 0:
-        raise InputError(f"{p.name}: buffer {buf['name']!r} has no valid bufferRange "
-                         f"({buf.get('bufferRange')!r}); cannot scale its heights")
+    where = f"{p.name} buffer {buf['name']!r}"
+    if "bufferRange" not in buf:
+        raise InputError(f"{where} has no bufferRange; cannot scale its heights")
+    if not header_number(buf["bufferRange"], where, "bufferRange") > 0:
+        raise InputError(f"{where}: header bufferRange = {buf['bufferRange']!r} is not positive; cannot scale "
+                         f"its heights")
     n_px = xres * yres
     _, width, full_scale = next(v for v in _MODES.values() if v[0] == mode)
     if mode != "ascii":
@@ -155,11 +149,12 @@ def read_mi(path, size_m=None, channel=None):
         except (ValueError, OverflowError):
             raise InputError(f"{p.name}: corrupt .mi: non-integer values in the ASCII data of buffer "
                              f"{buf['name']!r}") from None
-    z = raw.astype(np.float64).reshape(yres, xres)[::-1] * (buf["range"] / full_scale * zf)
-    check_heights(z, f"{p.name} buffer {buf['name']!r}")
+    z = scaled_heights(raw, buf["range"] / full_scale * zf, 0.0, where, "bufferRange").reshape(yres, xres)[::-1]
+    check_heights(z, where)
     meta = {"format": "mi", "data_mode": mode, "buffers": names, "buffer_unit": buf["unit"],
             "buffer_range": buf["range"], "trace": buf["trace"], "rows_flipped": True,
             "scan_up": glob.get("scanUp"), "date_acquired": glob.get("dateAcquired"),
             "mode": glob.get("mode")}
-    xs, ys = override_size(p, size_m, gnum("xLength"), gnum("yLength"), (yres, xres), meta)
+    xs, ys = override_size(p, size_m, gnum("xLength", header_length, xres), gnum("yLength", header_length, yres),
+                           (yres, xres), meta)
     return Specimen(np.ascontiguousarray(z), xs, ys, str(p), buf["name"], meta)

@@ -29,8 +29,8 @@ import numpy as np
 
 from .._shared.errors import InputError
 from .._shared.validate import check_shape
-from .specimen import (check_pixels_budget, Specimen, check_file_size, check_heights, is_length_unit, length_factor,
-                       override_size)
+from .specimen import (check_pixels_budget, Specimen, check_file_size, check_heights, header_length, header_number,
+                       is_length_unit, length_factor, override_size, scaled_heights)
 
 __all__ = ["read_nid", "nid_header"]
 
@@ -166,12 +166,12 @@ def read_nid(path, size_m=None, channel=None):
         raise InputError(f"{p.name}: truncated .nid: {size - start} data bytes after '#!', the "
                          f"{len(blocks)} channels of the header need {need}")
 
-    def fnum(key, default=None):
-        v = b.get(key, default)
-        try:
-            return float(v)
-        except (TypeError, ValueError):
-            raise InputError(f"{p.name}: channel {b['name']!r} has no valid {key} ({v!r})") from None
+    where = f"{p.name} channel {b['name']!r}"
+
+    def fnum(key, parse=header_number, *args):
+        if key not in b:
+            raise InputError(f"{where} has no {key}")
+        return parse(b[key], where, key, *args)
 
     zf = length_factor(b.get("Dim2Unit", ""), f"{p.name} channel {b['name']!r}")
     z_range, z_min = fnum("Dim2Range"), fnum("Dim2Min")
@@ -180,9 +180,9 @@ def read_nid(path, size_m=None, channel=None):
     raw = np.fromfile(p, dtype=dtype, count=rows * cols, offset=start + b["offset"]).astype(np.float64)
     q = float(2 ** bits)
     z0 = q / 2 if b["signed"] else 0.0
-    z = ((raw + z0) / q * z_range + z_min) * zf
+    z = scaled_heights(raw + z0, z_range / q * zf, z_min * zf, where, "Dim2Range/Dim2Min")
     z = np.ascontiguousarray(z.reshape(rows, cols)[::-1])
-    check_heights(z, f"{p.name} channel {b['name']!r}")
+    check_heights(z, where)
     xf = length_factor(b.get("Dim0Unit", "m"), f"{p.name} Dim0Unit")
     yf = length_factor(b.get("Dim1Unit", "m"), f"{p.name} Dim1Unit")
     meta = {"format": "nid", "section": b["section"], "channels": [x["name"] for x in blocks],
@@ -193,5 +193,6 @@ def read_nid(path, size_m=None, channel=None):
     for k in ("Scan direction", "Image size", "Rotation", "Date", "Time"):
         if k in info:
             meta[k.lower().replace(" ", "_")] = info[k]
-    xs, ys = override_size(p, size_m, fnum("Dim0Range") * xf, fnum("Dim1Range") * yf, (rows, cols), meta)
+    xs, ys = override_size(p, size_m, fnum("Dim0Range", header_length, cols, xf),
+                           fnum("Dim1Range", header_length, rows, yf), (rows, cols), meta)
     return Specimen(z, xs, ys, str(p), b["name"], meta)

@@ -169,7 +169,7 @@ def _read_npz(path, channel=None):
         try:
             mask = np.asarray(z["mask"])
             raw = np.asarray(z[values_key])
-        except (ValueError, TypeError, OSError, EOFError, zipfile.BadZipFile) as exc:
+        except Exception as exc:     # zipfile, zlib and numpy raise many types on corrupt members
             raise InputError(f"{path}: corrupt .npz member ({type(exc).__name__})") from None
     if not (np.issubdtype(raw.dtype, np.floating) or np.issubdtype(raw.dtype, np.integer)):
         raise InputError(f"{path}: {values_key!r} holds {raw.dtype} values, not heights in metres (numbers)")

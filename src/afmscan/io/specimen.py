@@ -84,7 +84,7 @@ def check_pixels_budget(rows, cols, what, per_pixel=BYTES_PER_PIXEL):
 
 
 def check_heights(z, what="image"):
-    """Refuse non-finite or constant heights (one line, with the count of bad pixels)."""
+    """Refuse non-finite, unphysical or constant heights (one line, with the count of bad pixels)."""
     finite = np.isfinite(z)
     if not finite.all():
         n_nan = int(np.isnan(z).sum())
@@ -92,9 +92,83 @@ def check_heights(z, what="image"):
         raise InputError(f"{what} has {n_nan} NaN and {n_inf} infinite height values (of {z.size}); "
                          f"all heights must be finite numbers: fill or crop the missing data first")
     lo, hi = float(z.min()), float(z.max())
+    if max(-lo, hi) > MAX_HEIGHT_M:
+        n = int((np.abs(z) > MAX_HEIGHT_M).sum())
+        raise InputError(f"{what} has {n} height values beyond any physical height (up to "
+                         f"{max(-lo, hi):.3g} m; the limit is {MAX_HEIGHT_M:g} m): a corrupt file or a wrong unit")
     if hi - lo <= 1e-15 * max(1.0, abs(hi)) or hi == lo:
         raise InputError(f"{what} is constant (every height is {lo:.6g} m): a specimen needs some "
                          f"topography to image")
+
+
+#: Largest lateral size accepted from a file's header (1 m): beyond it the header is corrupt.
+MAX_FILE_SIZE_M = 1.0
+#: Smallest pixel accepted from a file's header (1 pm, as the planner's): below it the header is
+#: corrupt or in the wrong unit.
+MIN_FILE_PIXEL_M = 1e-12
+#: Largest height (absolute, in metres) accepted: values beyond it are no physical height.
+MAX_HEIGHT_M = 1.0
+
+
+def header_number(value, where, key):
+    """A header value as a finite float, or an :class:`InputError` naming the file and the key.
+
+    ``where`` is the file (and field) for the message, ``key`` the header key (``"xreal"``).
+    """
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, str, np.integer, np.floating)):
+        raise InputError(f"{where}: header {key} is {_short(value)}, not a number")
+    try:
+        v = float(value)
+    except (ValueError, OverflowError):
+        raise InputError(f"{where}: header {key} = {_short(value)} is not a number") from None
+    if not math.isfinite(v):
+        raise InputError(f"{where}: header {key} = {_short(value)} is not a finite number")
+    return v
+
+
+def header_whole(value, where, key):
+    """A header value as a non-negative whole number (a pixel count), else an :class:`InputError`."""
+    v = header_number(value, where, key)
+    if v != int(v) or v < 0:
+        raise InputError(f"{where}: header {key} = {_short(value)} is not a whole number of pixels")
+    return int(v)
+
+
+def header_length(value, where, key, pixels=1, factor=1.0):
+    """A lateral size from a header (times the unit's ``factor``), in metres: finite, positive, at most
+    :data:`MAX_FILE_SIZE_M` and at least :data:`MIN_FILE_PIXEL_M` per pixel of ``pixels``."""
+    v = header_number(value, where, key)
+    m = v * factor
+    if not (m > 0 and math.isfinite(m)):
+        raise InputError(f"{where}: header {key} = {_short(value)} is not a positive length")
+    if m > MAX_FILE_SIZE_M or m / max(1, pixels) < MIN_FILE_PIXEL_M:
+        raise InputError(f"{where}: header {key} = {_short(value)} gives {m:.3g} m over {pixels} px, outside "
+                         f"{MIN_FILE_PIXEL_M:g} m per pixel .. {MAX_FILE_SIZE_M:g} m: a corrupt header or a wrong unit")
+    return m
+
+
+def _short(value, n=40):
+    """``repr`` of a header value cut to ``n`` characters (a type name for arrays and objects)."""
+    if isinstance(value, np.ndarray) or isinstance(value, (list, tuple, dict)) or hasattr(value, "items"):
+        return f"a {type(value).__name__}"
+    r = repr(value)
+    return r if len(r) <= n else r[:n] + "..."
+
+
+def scaled_heights(raw, scale, offset, what, key):
+    """``raw * scale + offset`` as float64 heights in metres, refusing values that overflow.
+
+    ``key`` names the header values the scale comes from (for the message).
+    """
+    raw = np.asarray(raw, dtype=np.float64)
+    finite = np.isfinite(raw)
+    if not finite.all():
+        check_heights(raw, what)           # the file itself holds NaN or infinities
+    with np.errstate(over="ignore", invalid="ignore"):
+        z = raw * scale + offset
+    if not np.isfinite(z).all():
+        raise InputError(f"{what}: heights overflow when scaled by the header's {key}; a corrupt header")
+    return z
 
 
 def _positive(value, name):
