@@ -295,3 +295,35 @@ def bench_adaptive_cmd(images, maps, size_px, field_m, fractions, first_round, r
         return
     click.echo(format_markdown(result), nl=False)
     click.echo(f"wrote {', '.join(written.values())}")
+
+
+@bench.command("fuzz")
+@click.option("--per-reader", type=click.IntRange(min=1, max=10_000_000), default=20_000, show_default=True,
+              help="Mutated files read per reader.")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
+@click.option("--reader", "readers", multiple=True, help="Only this reader (repeatable): png, tif, npy, gwy, gsf, "
+              "mi_ascii, mi_binary, nid, npz.")
+@json_option
+def bench_fuzz_cmd(per_reader, seed, readers, as_json):
+    """Seeded mutated files of every format through its reader: each must read or be refused (exit 2)."""
+    from .._shared.errors import InputError
+    from ..bench.fuzz import READERS
+    from ..bench.fuzz_bench import bench_fuzz
+
+    unknown = [r for r in readers if r not in READERS]
+    if unknown:
+        raise InputError(f"--reader {unknown[0]!r}: unknown; use one of {', '.join(READERS)}")
+    r = bench_fuzz(per_reader, seed, readers or None,
+                   progress=None if as_json else (lambda msg: click.echo(f"bench fuzz: {msg}", err=True)))
+    if as_json:
+        print_json(r)
+        return
+    click.echo(f"{'reader':<10} {'files':>7} {'read':>7} {'refused':>7} {'internal':>8} {'warning':>7} {'slow':>5} "
+               f"{'seconds':>8}")
+    for x in r["readers"]:
+        click.echo(f"{x['reader']:<10} {x['files']:>7} {x['ok']:>7} {x['user_error']:>7} {x['internal_error']:>8} "
+                   f"{x['warning']:>7} {x['slow']:>5} {x['seconds']:>8.1f}")
+        for f in x["failures"][:5]:
+            click.echo(f"  #{f['index']} {f['outcome']}: {f['error']} ({f['mutation'][:80]})")
+    click.echo(f"total {r['seconds']:.0f} s: {r['internal_errors']} internal errors, {r['warnings']} warnings, "
+               f"{r['slow']} slow reads")

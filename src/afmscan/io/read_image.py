@@ -520,7 +520,7 @@ def read_npy(path, size_m=None, channel=None):
     del arr
     with np.errstate(over="ignore", invalid="ignore"):
         ptp = float(z.max() - z.min()) if np.isfinite(z).all() else 0.0
-    if ptp > NPY_MAX_PTP_M:
+    if NPY_MAX_PTP_M < ptp < float("inf"):
         raise InputError(f"{p.name}: heights span {ptp:.4g} (> 1 mm): .npy heights must be in metres "
                          f"(nanometres saved by mistake? divide by 1e9)")
     check_heights(z, p.name)

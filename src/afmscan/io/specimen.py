@@ -129,8 +129,8 @@ def header_number(value, where, key):
 def header_whole(value, where, key):
     """A header value as a non-negative whole number (a pixel count), else an :class:`InputError`."""
     v = header_number(value, where, key)
-    if v != int(v) or v < 0:
-        raise InputError(f"{where}: header {key} = {_short(value)} is not a whole number of pixels")
+    if v != int(v) or not 0 <= v <= MAX_PIXELS:
+        raise InputError(f"{where}: header {key} = {_short(value)} is not a whole number of pixels (0 .. {MAX_PIXELS})")
     return int(v)
 
 
@@ -160,11 +160,10 @@ def scaled_heights(raw, scale, offset, what, key):
 
     ``key`` names the header values the scale comes from (for the message).
     """
-    raw = np.asarray(raw, dtype=np.float64)
-    finite = np.isfinite(raw)
-    if not finite.all():
-        check_heights(raw, what)           # the file itself holds NaN or infinities
     with np.errstate(over="ignore", invalid="ignore"):
+        raw = np.asarray(raw, dtype=np.float64)
+        if not np.isfinite(raw).all():
+            check_heights(raw, what)           # the file itself holds NaN or infinities
         z = raw * scale + offset
     if not np.isfinite(z).all():
         raise InputError(f"{what}: heights overflow when scaled by the header's {key}; a corrupt header")
