@@ -106,6 +106,8 @@ MAX_FILE_SIZE_M = 1.0
 #: Smallest pixel accepted from a file's header (1 pm, as the planner's): below it the header is
 #: corrupt or in the wrong unit.
 MIN_FILE_PIXEL_M = 1e-12
+#: Largest pixel count read from a header before the shape check (which then names the limit).
+_MAX_COUNT = 10 ** 15
 #: Largest height (absolute, in metres) accepted: values beyond it are no physical height.
 MAX_HEIGHT_M = 1.0
 
@@ -129,8 +131,8 @@ def header_number(value, where, key):
 def header_whole(value, where, key):
     """A header value as a non-negative whole number (a pixel count), else an :class:`InputError`."""
     v = header_number(value, where, key)
-    if v != int(v) or not 0 <= v <= MAX_PIXELS:
-        raise InputError(f"{where}: header {key} = {_short(value)} is not a whole number of pixels (0 .. {MAX_PIXELS})")
+    if v != int(v) or not 0 <= v <= _MAX_COUNT:
+        raise InputError(f"{where}: header {key} = {_short(value)} is not a whole number of pixels")
     return int(v)
 
 
