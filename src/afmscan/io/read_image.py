@@ -421,7 +421,8 @@ def read_tiff(path, size_m=None, z_range_m=None, channel=None):
         full = None
     else:
         raise InputError(f"{p.name}: TIFF samples of type {arr.dtype}; expected unsigned integers or floats")
-    plane, kind = _to_height_units(arr, channel, p.name)
+    with np.errstate(invalid="ignore", over="ignore"):     # NaN/inf samples: check_heights names them
+        plane, kind = _to_height_units(arr, channel, p.name)
     meta["colour"] = kind
     if full is None:
         check_heights(plane, p.name)
