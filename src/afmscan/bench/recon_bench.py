@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._shared.cluster import check_workers, open_client, parse_scheduler
 from .._shared.errors import InputError
 from ..io.level import level
 from ..plan.patterns import mupaths, random_pixels
@@ -326,7 +327,7 @@ def _keep(case, keep_size, keep_fraction):
 
 def run_recon_bench(image_paths, *, fractions=(0.1, 0.15, 0.2, 0.3), patterns=PATTERNS,
                     methods=None, sizes=(256, 512), mupath_px=None, seed=0, scheduler=None,
-                    workers=2, progress=None):
+                    workers=None, progress=None):
     """Run the reconstruction benchmark.
 
     Parameters
@@ -347,10 +348,12 @@ def run_recon_bench(image_paths, *, fractions=(0.1, 0.15, 0.2, 0.3), patterns=PA
         Base seed of all patterns.
     scheduler : str, optional
         ``None``: a local dask.distributed cluster of ``workers`` processes with one
-        thread each. ``"synchronous"``: run in this process, one case after the other.
-        Anything else: the address of a running dask scheduler.
-    workers : int
-        Worker processes of the local cluster.
+        thread each, on 127.0.0.1 only. ``"synchronous"``: run in this process, one case
+        after the other. Anything else: the address of a running dask scheduler (checked
+        by :func:`afmscan._shared.cluster.parse_scheduler`).
+    workers : int, optional
+        Worker processes of the local cluster (default 2, fewer on a smaller machine; at most
+        :func:`afmscan._shared.cluster.max_workers`).
     progress : callable, optional
         Called as ``progress(done, total)`` after each case.
 
@@ -377,8 +380,8 @@ def run_recon_bench(image_paths, *, fractions=(0.1, 0.15, 0.2, 0.3), patterns=PA
     sizes = [int(s) for s in sizes]
     if not sizes or any(s < 8 for s in sizes):
         raise InputError("sizes must be integers >= 8")
-    if int(workers) < 1:
-        raise InputError(f"workers must be >= 1, got {workers}")
+    workers = check_workers(workers)
+    scheduler = parse_scheduler(scheduler)
     if not image_paths:
         raise InputError("no images to benchmark: pass --images DIR or FILES")
     images, skipped = prepare_images(image_paths, sizes)
@@ -400,7 +403,7 @@ def run_recon_bench(image_paths, *, fractions=(0.1, 0.15, 0.2, 0.3), patterns=PA
                 progress(i, len(cases))
         n_workers = 1
     else:
-        rows, n_workers = _run_dask(cases, by_key, scheduler, int(workers), progress,
+        rows, n_workers = _run_dask(cases, by_key, scheduler, workers, progress,
                                     keep_size, keep_fraction)
     elapsed = time.perf_counter() - t0
     key = lambda r: (r["size"], r["image"], r["pattern"], r["fraction"], methods.index(r["method"]))
@@ -411,7 +414,7 @@ def run_recon_bench(image_paths, *, fractions=(0.1, 0.15, 0.2, 0.3), patterns=PA
     config = {"images": [str(p) for p in image_paths], "fractions": fractions,
               "patterns": patterns, "methods": methods, "sizes": sizes,
               "mupath_px": {str(s): _mupath_px(s, mupath_px) for s in sizes}, "seed": seed,
-              "scheduler": scheduler or f"local cluster ({workers} processes x 1 thread)",
+              "scheduler": f"local cluster ({workers} processes x 1 thread)" if scheduler == "local" else scheduler,
               "workers": n_workers}
     env = {"python": sys.version.split()[0], "platform": platform.platform(),
            "cpu_count": os.cpu_count(), "numpy": np.__version__,
@@ -425,20 +428,9 @@ def run_recon_bench(image_paths, *, fractions=(0.1, 0.15, 0.2, 0.3), patterns=PA
 
 
 def _run_dask(cases, by_key, scheduler, workers, progress, keep_size, keep_fraction):
-    from distributed import Client, LocalCluster, as_completed
+    from distributed import as_completed
 
-    cluster = None
-    if scheduler is None:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=40)
-        client = Client(cluster)
-    else:
-        try:
-            client = Client(scheduler, timeout="10s")
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise InputError(f"cannot connect to the dask scheduler at {scheduler}: "
-                             f"{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}") from None
-    try:
+    with open_client(scheduler, workers) as client:
         client.run(_warmup)
         n_workers = len(client.scheduler_info().get("workers", {})) or workers
         scattered = {k: client.scatter(im["z"], broadcast=False) for k, im in by_key.items()}
@@ -455,10 +447,6 @@ def _run_dask(cases, by_key, scheduler, workers, progress, keep_size, keep_fract
             if progress:
                 progress(k, len(futures))
         return rows, n_workers
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
 
 
 def _examples(rows, images, size, fraction):

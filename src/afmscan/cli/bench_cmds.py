@@ -108,7 +108,8 @@ def bench_scan_cmd(model_path, tuning, horizon, weighting, gamma, j_max, pattern
 @click.option("--scheduler", default=None,
               help="dask scheduler ADDRESS, or 'synchronous' to run in this process "
                    "(default: a local cluster of --workers processes, 1 thread each).")
-@click.option("--workers", type=int, default=2, show_default=True)
+@click.option("--workers", type=int, default=None,
+              help="Workers of the local cluster (default 2; at most the usable cores and the memory budget).")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
 @click.option("--force", is_flag=True, help="Overwrite existing result files in --out.")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary and rows as JSON.")

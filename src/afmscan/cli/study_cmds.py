@@ -56,7 +56,8 @@ def _input_state_weight(text):
               help="Figure of settling time and kappa against gamma.")
 @click.option("--scheduler", default=None,
               help="dask scheduler address; 'synchronous' runs in-process. Default: a local cluster.")
-@click.option("--workers", type=int, default=2, show_default=True, help="Workers of the local cluster.")
+@click.option("--workers", type=int, default=None,
+              help="Workers of the local cluster (default 2; at most the usable cores and the memory budget).")
 @click.option("--cache", "cache_dir", type=click.Path(file_okay=False), default=None,
               help="Result cache directory (default ~/.cache/afmscan).")
 @click.option("--no-cache", is_flag=True, help="Recompute every case (results are still written).")

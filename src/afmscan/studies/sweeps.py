@@ -9,7 +9,8 @@ Schedulers:
 
 ``None`` / ``"local"``
     A ``LocalCluster`` of processes (default 2 workers x 1 thread: this machine has two
-    cores shared with others), started and closed by the runner.
+    cores shared with others), on 127.0.0.1 only, started and closed by the runner, its
+    scratch space removed (:func:`afmscan._shared.cluster.local_client`).
 ``"synchronous"``
     In this process, one case after the other (tests, debugging).
 an address (``tcp://host:8786`` or ``host:8786``)
@@ -25,6 +26,7 @@ import json
 import os
 import sys
 
+from .._shared.cluster import check_workers, open_client, parse_scheduler
 from .._shared.errors import InputError
 from .._shared.fileio import atomic_open
 from .._shared.jsonutil import json_default as _json_default
@@ -65,9 +67,11 @@ class SweepRunner:
     cache_dir : str, optional
         Default :func:`default_cache_dir`; results go to its ``sweeps`` subfolder.
     scheduler : str, optional
-        ``None``/``"local"``, ``"synchronous"`` or a scheduler address.
+        ``None``/``"local"``, ``"synchronous"`` or a scheduler address (checked here, see
+        :func:`afmscan._shared.cluster.parse_scheduler`).
     n_workers, threads_per_worker : int
-        Size of the local cluster.
+        Size of the local cluster (default 2 workers, fewer on a smaller machine; at most the
+        cores and the memory budget allow, see :func:`afmscan._shared.cluster.check_workers`).
     progress : bool
         Progress bar on stderr.
     use_cache : bool
@@ -79,14 +83,12 @@ class SweepRunner:
         ``cached``, ``computed``, ``cache_dir`` and ``scheduler`` of the last call.
     """
 
-    def __init__(self, cache_dir=None, scheduler=None, n_workers=2, threads_per_worker=1, progress=True,
+    def __init__(self, cache_dir=None, scheduler=None, n_workers=None, threads_per_worker=1, progress=True,
                  use_cache=True):
         self.cache_dir = os.path.join(os.fspath(cache_dir or default_cache_dir()), "sweeps")
-        self.scheduler = scheduler
-        self.n_workers = int(n_workers)
+        self.scheduler = parse_scheduler(scheduler)
         self.threads_per_worker = int(threads_per_worker)
-        if self.n_workers < 1 or self.threads_per_worker < 1:
-            raise InputError("the local cluster needs at least one worker and one thread")
+        self.n_workers = check_workers(n_workers, self.threads_per_worker)
         self.progress = bool(progress)
         self.use_cache = bool(use_cache)
         self.last_stats = {}
@@ -121,8 +123,6 @@ class SweepRunner:
 
     # -- run ---------------------------------------------------------------------------
     def __call__(self, fn, cases, key_extra=None):
-        from .._shared.errors import InputError
-
         try:                                   # the cache must be writable before any case runs
             os.makedirs(self.cache_dir, exist_ok=True)
         except OSError as exc:
@@ -133,7 +133,7 @@ class SweepRunner:
         keys = [case_key(c, key_extra) for c in cases]
         results = [self._load(k, c) for k, c in zip(keys, cases)]
         pending = [i for i, r in enumerate(results) if r is None]
-        sched = self.scheduler or "local"
+        sched = self.scheduler
         self.last_stats = {"cases": len(cases), "cached": len(cases) - len(pending), "computed": len(pending),
                            "cache_dir": self.cache_dir, "scheduler": sched}
         if not pending:
@@ -157,25 +157,11 @@ class SweepRunner:
                     leave=False)
 
     def _run_dask(self, fn, cases, keys, pending, results, key_extra, sched, bar):
-        from distributed import Client, LocalCluster, as_completed
+        from distributed import as_completed
 
-        cluster = None
-        if sched == "local":
-            cluster = LocalCluster(n_workers=self.n_workers, threads_per_worker=self.threads_per_worker,
-                                   processes=True, dashboard_address=":0", silence_logs=40)
-            client = Client(cluster)
-        else:
-            try:
-                client = Client(sched, timeout="10s")
-            except (OSError, TimeoutError) as exc:
-                raise InputError(f"cannot reach the dask scheduler at {sched!r}: {exc}") from None
-        try:
+        with open_client(sched, self.n_workers, self.threads_per_worker) as client:
             futures = {client.submit(fn, cases[i], pure=False): i for i in pending}
             for fut in as_completed(futures):
                 i = futures[fut]
                 results[i] = self._store(keys[i], cases[i], key_extra, fut.result())
                 bar.update(1)
-        finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
