@@ -22,3 +22,43 @@ def stage_model():
     from afmscan.stage import npxy100a
 
     return npxy100a()
+
+
+
+@pytest.fixture(params=("fifo", "dev-zero-link", "huge-sparse", "folder"))
+def bad_entry(request):
+    """``(kind, plant)``: ``plant(path)`` replaces the cache entry at ``path`` with a thing that must be
+    ignored (with a warning) and recomputed, never read: a FIFO (hung the run), a link to
+    /dev/zero (grew to 2.2 GB), a sparse file far above the size limit, or a folder."""
+    kind = request.param
+
+    def plant(path):
+        path = pathlib.Path(path)
+        if path.exists() or path.is_symlink():
+            path.unlink()
+        if kind == "fifo":
+            os.mkfifo(path)
+        elif kind == "dev-zero-link":
+            path.symlink_to("/dev/zero")
+        elif kind == "huge-sparse":
+            with open(path, "wb") as fh:
+                fh.truncate(64 << 30)           # 64 GiB of holes: no disk used, far above the limit
+        else:
+            path.mkdir()
+    return kind, plant
+
+
+@pytest.fixture
+def within():
+    """``within(seconds, fn, *args)``: ``fn(*args)`` in a thread; fails (instead of hanging the suite)
+    if it takes longer."""
+    import threading
+
+    def run(seconds, fn, *args):
+        out = {}
+        t = threading.Thread(target=lambda: out.setdefault("r", fn(*args)), daemon=True)
+        t.start()
+        t.join(seconds)
+        assert not t.is_alive(), f"{fn.__name__} still running after {seconds} s (blocked on the entry?)"
+        return out.get("r")
+    return run

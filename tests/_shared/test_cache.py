@@ -1,6 +1,7 @@
 """The on-disk array cache: hits, misses, damaged entries, switched off, unwritable."""
 
 import os
+import stat
 
 import numpy as np
 import pytest
@@ -76,3 +77,48 @@ def test_inverse_optimal_weights_come_from_the_cache(where, stage_model, monkeyp
     finally:
         io_mod.design_axis = orig
     assert np.array_equal(q1, q2)
+
+
+def test_an_entry_that_is_not_a_sane_file_is_ignored_and_recomputed(where, bad_entry, within, caplog):
+    kind, plant = bad_entry
+    key = cache.cache_key("bad", kind)
+    cache.store_arrays("k", key, {"Q": np.ones(3)})
+    path = where / "k" / f"{key}.npz"
+    plant(path)
+    with caplog.at_level("WARNING", logger="afmscan.cache"):
+        assert within(10, cache.load_arrays, "k", key) is None
+        within(10, cache.store_arrays, "k", key, {"Q": np.full(3, 2.0)})
+    refused = [r.getMessage() for r in caplog.records if "ignoring the cache entry" in r.getMessage()]
+    assert len(refused) == 1 and str(path) in refused[0] and "\n" not in refused[0], caplog.text
+    if kind == "huge-sparse":           # a regular file: replaced by the new entry
+        assert np.array_equal(cache.load_arrays("k", key)["Q"], np.full(3, 2.0))
+    else:                               # anything else is left alone (a folder may be the user's)
+        assert not path.is_file() or path.is_symlink()
+        assert path.is_symlink() or (path.is_dir() if kind == "folder" else stat.S_ISFIFO(path.lstat().st_mode))
+
+
+def test_an_entry_whose_arrays_inflate_past_the_limit_is_refused(where, monkeypatch, caplog):
+    import io
+    import zipfile
+
+    key = cache.cache_key("bomb")
+    path = where / "k" / f"{key}.npz"
+    path.parent.mkdir(parents=True)
+    buf = io.BytesIO()
+    np.lib.format.write_array_header_1_0(buf, {"descr": "<f8", "fortran_order": False, "shape": (1 << 20,)})
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:          # 8 MiB of zeros in a few KiB
+        zf.writestr("Q.npy", buf.getvalue() + bytes(8 << 20))
+    monkeypatch.setenv("AFMSCAN_MAX_MEMORY", str(16 << 20))              # entries up to 2 MiB
+    assert path.stat().st_size < cache.entry_limit_bytes()
+    with caplog.at_level("WARNING", logger="afmscan.cache"):
+        assert cache.load_arrays("k", key) is None
+    assert "decompress above the limit" in caplog.text
+
+
+def test_a_link_to_a_good_entry_is_not_followed(where, caplog):
+    key, other = cache.cache_key("link"), cache.cache_key("target")
+    cache.store_arrays("k", other, {"Q": np.ones(2)})
+    (where / "k" / f"{key}.npz").symlink_to(where / "k" / f"{other}.npz")
+    with caplog.at_level("WARNING", logger="afmscan.cache"):
+        assert cache.load_arrays("k", key) is None
+    assert "a link" in caplog.text

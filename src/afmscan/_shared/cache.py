@@ -7,18 +7,33 @@ SHA-256 key of everything the result depends on (the caller includes its code's 
 entry also holds the digest of its own arrays: a damaged or foreign file is ignored and
 recomputed, never trusted. Writing is best effort through the atomic writer (a read-only home
 folder just means no cache). ``AFMSCAN_NO_CACHE=1`` turns it off.
+
+Every cache entry (these and the sweep results of :mod:`afmscan.studies.sweeps`) is read
+through :func:`read_entry`: only a regular file, not a link (``O_NOFOLLOW``), opened without
+blocking (a FIFO cannot hang the run), of at most :func:`entry_limit_bytes`, read with that
+bound. Anything else is ignored with a one-line warning (logger ``afmscan.cache``) and the
+result recomputed.
 """
 
 from __future__ import annotations
 
 import hashlib
+import io
+import logging
 import os
+import stat
 
 import numpy as np
 
+from .budget import format_bytes, max_memory_bytes
 from .fileio import atomic_open
 
-__all__ = ["cache_dir", "cache_key", "load_arrays", "store_arrays", "source_digest"]
+__all__ = ["cache_dir", "cache_key", "load_arrays", "store_arrays", "source_digest", "read_entry",
+           "entry_limit_bytes", "replaceable_entry"]
+
+_log = logging.getLogger("afmscan.cache")
+#: The share of the memory budget one cache entry may take on disk (its decoded form is larger).
+_ENTRY_SHARE = 8
 
 
 def cache_dir():
@@ -64,12 +79,93 @@ def _path(kind, key):
     return os.path.join(cache_dir(), kind, f"{key}.npz")
 
 
+def entry_limit_bytes():
+    """The largest cache entry read back: an eighth of the memory budget (512 MiB at 4 GiB)."""
+    return max_memory_bytes() // _ENTRY_SHARE
+
+
+def _refuse(path, why):
+    _log.warning("afmscan: warning: ignoring the cache entry %s (%s); recomputing it", path, why)
+    return None
+
+
+def read_entry(path, max_bytes=None):
+    """The bytes of the cache entry at ``path``, or None when it is absent or refused.
+
+    Refused, with a one-line warning: a link, a FIFO, a device, a folder or anything else that
+    is not a regular file, a file larger than ``max_bytes`` (default :func:`entry_limit_bytes`),
+    or one that cannot be read. Nothing is read beyond ``max_bytes``.
+    """
+    limit = entry_limit_bytes() if max_bytes is None else int(max_bytes)
+    flags = os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0)
+    try:
+        fd = os.open(path, flags)
+    except FileNotFoundError:
+        return None
+    except OSError as exc:              # ELOOP: a symbolic link; EACCES, ENXIO (a socket) ...
+        return _refuse(path, "a link" if os.path.islink(path) else exc.strerror or type(exc).__name__)
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            return _refuse(path, "not a regular file")
+        if st.st_size > limit:
+            return _refuse(path, f"{format_bytes(st.st_size)}, above the limit of {format_bytes(limit)}")
+        chunks, left = [], limit + 1
+        while left > 0:
+            chunk = os.read(fd, min(left, 1 << 20))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            left -= len(chunk)
+    except OSError as exc:
+        return _refuse(path, exc.strerror or type(exc).__name__)
+    finally:
+        os.close(fd)
+    data = b"".join(chunks)
+    return _refuse(path, f"it grew above {format_bytes(limit)}") if len(data) > limit else data
+
+
+def replaceable_entry(path):
+    """Whether a new entry may be stored at ``path``: nothing there, or a regular file (replaced by
+    the atomic rename). Anything else in its place (a link, a FIFO, a folder) is left alone, with a
+    warning, and the result is not cached."""
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return True
+    except OSError:
+        return False
+    if stat.S_ISREG(st.st_mode):
+        return True
+    _log.warning("afmscan: warning: %s is not a regular file; leaving it alone, this result is not cached",
+                 path)
+    return False
+
+
+def _npz_bytes_ok(data, limit):
+    """Whether the arrays of an ``.npz`` held in ``data`` decompress to at most ``limit`` bytes."""
+    from .errors import InputError
+    from .npz import npz_headers
+
+    try:
+        heads = npz_headers(io.BytesIO(data))
+    except InputError:
+        return False
+    return sum(float(np.prod(sh, dtype=np.float64)) * dt.itemsize for sh, dt in heads.values()) <= limit
+
+
 def load_arrays(kind, key):
-    """The arrays stored under ``(kind, key)``, or None (absent, damaged, disabled)."""
+    """The arrays stored under ``(kind, key)``, or None (absent, refused, damaged, disabled)."""
     if not _enabled():
         return None
+    path = _path(kind, key)
+    data = read_entry(path)
+    if data is None:
+        return None
+    if not _npz_bytes_ok(data, entry_limit_bytes()):
+        return _refuse(path, "its arrays would decompress above the limit or are not plain arrays")
     try:
-        with np.load(_path(kind, key), allow_pickle=False) as z:
+        with np.load(io.BytesIO(data), allow_pickle=False) as z:
             arrays = {k: np.array(z[k]) for k in z.files if k != "_digest"}
             digest = str(z["_digest"]) if "_digest" in z.files else None
     except Exception:                  # missing, truncated, not a zip (BadZipFile), a foreign entry
@@ -84,6 +180,8 @@ def store_arrays(kind, key, arrays):
     arrays = {k: np.asarray(v) for k, v in arrays.items()}
     try:
         os.makedirs(os.path.join(cache_dir(), kind), exist_ok=True)
+        if not replaceable_entry(_path(kind, key)):
+            return
         with atomic_open(_path(kind, key), "wb", overwrite=True) as fh:
             np.savez(fh, _digest=np.array(_digest(arrays)), **arrays)
     except OSError:

@@ -26,6 +26,7 @@ import json
 import os
 import sys
 
+from .._shared.cache import read_entry, replaceable_entry
 from .._shared.cluster import check_workers, open_client, parse_scheduler
 from .._shared.errors import InputError
 from .._shared.fileio import atomic_open
@@ -100,11 +101,14 @@ class SweepRunner:
     def _load(self, key, case):
         if not self.use_cache:
             return None
-        # a damaged entry (truncated, edited, not JSON, not ours) is recomputed, never trusted
+        # an entry that is not a regular file of a sane size is refused (read_entry warns); a damaged
+        # one (truncated, edited, not JSON, not ours) is recomputed, never trusted
+        data = read_entry(self._path(key))
+        if data is None:
+            return None
         try:
-            with open(self._path(key), encoding="utf-8") as fh:
-                rec = json.load(fh)
-        except (OSError, ValueError, RecursionError):
+            rec = json.loads(data.decode("utf-8"))
+        except (ValueError, RecursionError):
             return None
         if not isinstance(rec, dict) or rec.get("key") != key or "result" not in rec:
             return None
@@ -116,8 +120,9 @@ class SweepRunner:
         os.makedirs(self.cache_dir, exist_ok=True)
         result = json.loads(json.dumps(result, default=_json_default))
         rec = {"key": key, "case": case, "extra": key_extra or {}, "result": result, "sha256": _digest(result)}
-        with atomic_open(self._path(key), "w", overwrite=True) as fh:
-            json.dump(rec, fh, default=_json_default)
+        if replaceable_entry(self._path(key)):
+            with atomic_open(self._path(key), "w", overwrite=True) as fh:
+                json.dump(rec, fh, default=_json_default)
         # round trip through JSON so that cached and fresh results look the same
         return json.loads(json.dumps(result, default=_json_default))
 
