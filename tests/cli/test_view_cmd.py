@@ -174,9 +174,41 @@ def test_view_bad_input(tmp_path, run_dir):
         r = CliRunner().invoke(main, ["view", str(run_dir), "--port", str(s.getsockname()[1]), "--no-browser"])
     assert r.exit_code == 2 and "in use" in r.output
     r = CliRunner().invoke(main, ["view", str(run_dir), "--port", "70000"])
-    assert r.exit_code == 2 and "1..65535" in r.output
+    assert r.exit_code == 2 and "--port" in r.output and "65535" in r.output
     r = CliRunner().invoke(main, ["image", str(tmp_path / "x.npy"), "--view", "--no-rrd"])
     assert r.exit_code == 2 and "--no-rrd" in r.output
+
+
+@pytest.mark.parametrize("port", ["99999", "65536", "-1", "1e3"])
+def test_out_of_range_ports_are_refused_up_front(tmp_path, port):
+    t0 = time.monotonic()
+    r = CliRunner().invoke(main, ["view", str(tmp_path / "nothing"), "--port", port, "--no-browser"])
+    assert r.exit_code == 2 and "'--port'" in r.output and len(r.output.strip().splitlines()) == 1, r.output
+    spec = tmp_path / "z.npy"
+    np.save(spec, np.zeros((16, 16)))
+    r = CliRunner().invoke(main, ["image", str(spec), "--size", "1um", "--out", str(tmp_path / "o"), "--view",
+                                  "--view-port", port, "--no-browser"])
+    assert r.exit_code == 2 and "'--view-port'" in r.output and len(r.output.strip().splitlines()) == 1, r.output
+    assert not (tmp_path / "o").exists() and time.monotonic() - t0 < 5       # before any work, no time-out
+
+
+def test_view_port_without_view_is_refused(tmp_path):
+    spec = tmp_path / "z.npy"
+    np.save(spec, np.zeros((16, 16)))
+    r = CliRunner().invoke(main, ["image", str(spec), "--size", "1um", "--out", str(tmp_path / "o"),
+                                  "--view-port", "9999"])
+    assert r.exit_code == 2 and "--view-port applies with --view" in r.output
+    assert not (tmp_path / "o").exists()
+
+
+def test_port_zero_means_any_free_port():
+    from afmscan._shared.errors import InputError
+    from afmscan.viz.rerun_server import check_port
+
+    ports = {check_port(0) for _ in range(3)}
+    assert all(1024 <= p <= 65535 for p in ports)
+    with pytest.raises(InputError, match="0 for any free one"):
+        check_port(65536)
 
 
 # colours the recording draws (afmscan.viz.rerun_recording / rerun_blueprint) and viridis' ends

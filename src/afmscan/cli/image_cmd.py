@@ -50,8 +50,9 @@ from .options import (PATTERN_CHOICES, adaptive_config, adaptive_options, feed_c
 @click.option("--spawn", is_flag=True, help="Open the native Rerun viewer (needs a display).")
 @click.option("--view", is_flag=True, help="After the run, serve the recording to the Rerun web viewer on 127.0.0.1 "
                                            "(as 'afmscan view OUT'); Ctrl-C stops it.")
-@click.option("--view-port", type=int, default=None, help="Port of the web viewer's page (with --view; default 9090, "
-                                                          "or a free one if it is taken).")
+@click.option("--view-port", type=click.IntRange(0, 65535), default=None,
+              help="Port of the web viewer's page (with --view; default 9090, or a free one if it is taken; "
+                   "0: any free one).")
 @click.option("--no-browser", is_flag=True, help="With --view: only print the URL.")
 @click.option("--no-raster", is_flag=True, help="Skip the equal-time raster.")
 @click.option("--force", is_flag=True, help="Replace an existing output folder.")

@@ -22,8 +22,9 @@ def serve(path, port, no_browser, err=False):
 
 @main.command("view")
 @click.argument("run", type=click.Path())
-@click.option("--port", type=int, default=None,
-              help="Port of the viewer's page on 127.0.0.1 (default 9090, or a free one if it is taken).")
+@click.option("--port", type=click.IntRange(0, 65535), default=None,
+              help="Port of the viewer's page on 127.0.0.1 (default 9090, or a free one if it is taken; "
+                   "0: any free one).")
 @click.option("--no-browser", is_flag=True, help="Only print the URL; do not open a browser.")
 def view_cmd(run, port, no_browser):
     """Show RUN (an 'afmscan image' output folder, or an .rrd file) in the Rerun web viewer.

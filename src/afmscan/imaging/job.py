@@ -76,6 +76,8 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
         check_fraction(fraction, "--fraction")
     if adaptive is not None and pattern != "adaptive":
         raise InputError(f"--first-round, --round-size and --no-pipeline apply to --pattern adaptive, not {pattern!r}")
+    if view_port is not None and not view:
+        raise InputError("--view-port applies with --view (the web viewer after the run)")
     if view:
         from ..viz.rerun_server import check_port
 

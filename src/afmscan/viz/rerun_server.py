@@ -27,11 +27,14 @@ from urllib.parse import quote
 
 from .._shared.errors import InputError
 
-__all__ = ["RerunWebServer", "view_recording", "find_recording", "check_port", "DEFAULT_WEB_PORT", "HOST"]
+__all__ = ["RerunWebServer", "view_recording", "find_recording", "check_port", "DEFAULT_WEB_PORT", "MAX_PORT",
+           "HOST"]
 
 HOST = "127.0.0.1"
 #: the web viewer's port unless one is given (Rerun's own default); a free one if it is taken
 DEFAULT_WEB_PORT = 9090
+#: The largest TCP port number.
+MAX_PORT = 65535
 
 
 def find_recording(path):
@@ -75,17 +78,20 @@ def _free_port():
 def check_port(port, name="--port"):
     """The web viewer's port: ``port`` if it is free on 127.0.0.1, else an error.
 
-    ``None`` means :data:`DEFAULT_WEB_PORT`, or a free port if that one is taken.
+    ``None`` means :data:`DEFAULT_WEB_PORT`, or a free port if that one is taken; ``0`` means
+    any free port.
 
     Raises
     ------
     InputError
-        Not an integer in 1..65535, or already in use.
+        Not an integer in 0..65535, or already in use.
     """
     if port is None:
         return DEFAULT_WEB_PORT if _port_free(DEFAULT_WEB_PORT) else _free_port()
-    if isinstance(port, bool) or not isinstance(port, int) or not 1 <= port <= 65535:
-        raise InputError(f"{name} must be a port number in 1..65535, got {port!r}")
+    if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= MAX_PORT:
+        raise InputError(f"{name} must be a port number in 1..{MAX_PORT} (or 0 for any free one), got {port!r}")
+    if port == 0:
+        return _free_port()
     if not _port_free(port):
         raise InputError(f"{name} {port}: that port is in use on {HOST}; choose another")
     return port
