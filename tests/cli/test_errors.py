@@ -52,3 +52,29 @@ def test_every_command_is_a_thin_module():
     for group in [c for c in main.commands.values() if isinstance(c, click.Group)]:
         assert group.commands
     assert cli.main is main
+
+
+def test_an_error_in_clean_up_after_a_signal_is_still_the_stop(monkeypatch):
+    """SIGTERM during ``compare`` once ended in "internal error: ImportError": the clean-up after the
+    signal failed (a module half imported when it came). The run was stopped, not broken."""
+    from afmscan.cli._app import _Terminated
+
+    def stopped_then_broken(signal_exc):
+        def run():
+            try:
+                raise signal_exc
+            finally:
+                raise ImportError("cannot import name 'x' from partially initialized module 'distributed'")
+        return run
+
+    monkeypatch.delenv("AFMSCAN_DEBUG", raising=False)
+    try:
+        for name, sig, code, word in (("_t-term", _Terminated(), 143, "terminated"),
+                                      ("_t-int", KeyboardInterrupt(), 130, "interrupted")):
+            main.command(name, hidden=True)(stopped_then_broken(sig))
+            r = CliRunner().invoke(main, [name])
+            assert r.exit_code == code, r.output
+            assert word in r.stderr and "internal error" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    finally:
+        for n in ("_t-term", "_t-int"):
+            main.commands.pop(n, None)

@@ -19,6 +19,7 @@ Rules, in one place for every command with ``--workers`` / ``--scheduler``:
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 import shutil
 import tempfile
@@ -26,6 +27,7 @@ from urllib.parse import urlsplit
 
 from .budget import format_bytes, max_memory_bytes
 from .errors import InputError
+from .fileio import _signals_deferred     # the one way Ctrl-C/SIGTERM are held back for a few statements
 
 __all__ = ["LOOPBACK", "WORKER_MEMORY_BYTES", "CONNECT_TIMEOUT_S", "DEFAULT_WORKERS", "usable_cores",
            "max_workers", "check_workers", "default_workers", "parse_scheduler", "local_client", "remote_client",
@@ -135,21 +137,26 @@ def local_client(n_workers, threads_per_worker=1):
     """A ``distributed.Client`` on a new local cluster of processes, on 127.0.0.1 only.
 
     The cluster's scratch space (spilled data, locks) is a private temporary folder, removed
-    with the cluster when the block ends, whichever way it ends.
+    with the cluster when the block ends, whichever way it ends. Ctrl-C and SIGTERM are held
+    back while dask is imported and the cluster starts (a signal there would leave a
+    half-imported package or a half-built cluster to the interpreter's exit) and take effect
+    right after, through the same clean-up.
     """
-    import dask
-    from distributed import Client, LocalCluster
-
     n_workers = check_workers(n_workers, threads_per_worker)
-    scratch = tempfile.mkdtemp(prefix="afmscan-dask-")
-    try:
-        with dask.config.set({"temporary-directory": scratch}):
-            with LocalCluster(n_workers=n_workers, threads_per_worker=int(threads_per_worker), processes=True,
-                              host=LOOPBACK, dashboard_address=f"{LOOPBACK}:0", worker_dashboard_address=None,
-                              local_directory=scratch, silence_logs=40) as cluster, Client(cluster) as client:
-                yield client
-    finally:
-        shutil.rmtree(scratch, ignore_errors=True)
+    with contextlib.ExitStack() as stack:
+        with _signals_deferred():
+            import dask
+            from distributed import Client, LocalCluster
+
+            scratch = tempfile.mkdtemp(prefix="afmscan-dask-")
+            stack.callback(shutil.rmtree, scratch, ignore_errors=True)
+            stack.enter_context(dask.config.set({"temporary-directory": scratch}))
+            cluster = stack.enter_context(LocalCluster(
+                n_workers=n_workers, threads_per_worker=int(threads_per_worker), processes=True, host=LOOPBACK,
+                dashboard_address=f"{LOOPBACK}:0", worker_dashboard_address=None, local_directory=scratch,
+                silence_logs=logging.CRITICAL))   # a worker losing the scheduler at a stop is no error
+            client = stack.enter_context(Client(cluster))
+        yield client
 
 
 @contextlib.contextmanager
@@ -161,7 +168,8 @@ def remote_client(address, timeout_s=CONNECT_TIMEOUT_S, option="--scheduler"):
     InputError
         The scheduler does not answer within ``timeout_s`` (or refuses the connection).
     """
-    from distributed import Client
+    with _signals_deferred():               # see local_client
+        from distributed import Client
 
     address = parse_scheduler(address, option)
     try:

@@ -43,8 +43,30 @@ def fail(message):
     sys.exit(2)
 
 
+def _signal_behind(exc):
+    """The Ctrl-C / SIGTERM exception that ``exc`` was raised while handling, if any."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, (KeyboardInterrupt, _Terminated)):
+            return exc
+        seen.add(id(exc))
+        exc = exc.__context__
+    return None
+
+
 class _Main(click.Group):
     """Click group that turns expected errors into one-line messages with exit code 2."""
+
+    def _invoke_stopping_cleanly(self, ctx):
+        """``invoke``; an error raised by clean-up after Ctrl-C or SIGTERM (a module half imported when
+        the signal came, a cluster already gone) is the stop it followed, not a bug."""
+        try:
+            return super().invoke(ctx)
+        except Exception as exc:
+            behind = _signal_behind(exc)
+            if behind is None:
+                raise
+            raise behind from None
 
     def invoke(self, ctx):
         from .._shared import budget
@@ -59,7 +81,7 @@ class _Main(click.Group):
         except ValueError:                  # not the main thread (e.g. a test runner's)
             old = None
         try:
-            return super().invoke(ctx)
+            return self._invoke_stopping_cleanly(ctx)
         except (InputError, OSError) as exc:
             fail(_one_line(exc))
         except KeyboardInterrupt:
