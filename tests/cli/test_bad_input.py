@@ -378,6 +378,15 @@ CASES = [
     ("--samples into a missing folder", lambda t: ["scan", "--specimen", str(_good(t)), "--shape", "32x32",
                                                    "--samples", str(t / "no" / "s.csv")], "does not exist"),
     ("--out ''", lambda t: ["image", str(_good(t)), "--out", ""], "empty"),
+    # ---- issue 25: clusters and servers ----
+    ("tune --workers 1000", lambda t: ["tune", "--workers", "1000"], "--workers 1000"),
+    ("compare --scheduler bogus://x", lambda t: ["compare", str(_good(t)), "--out", str(t / "o"), "--scheduler",
+                                                 "bogus://x"], "unknown protocol"),
+    ("compare --scheduler tcp://[::1", lambda t: ["compare", str(_good(t)), "--out", str(t / "o"), "--scheduler",
+                                                  "tcp://[::1"], "--scheduler"),
+    ("view --port 99999", lambda t: ["view", str(t), "--port", "99999"], "'--port'"),
+    ("image --view-port 99999", lambda t: ["image", str(_good(t)), "--out", str(t / "o"), "--view", "--view-port",
+                                           "99999"], "'--view-port'"),
 ]
 
 
