@@ -428,9 +428,9 @@ def run_recon_bench(image_paths, *, fractions=(0.1, 0.15, 0.2, 0.3), patterns=PA
 
 
 def _run_dask(cases, by_key, scheduler, workers, progress, keep_size, keep_fraction):
-    from distributed import as_completed
-
     with open_client(scheduler, workers) as client:
+        from distributed import as_completed           # imported by open_client, signals held back
+
         client.run(_warmup)
         n_workers = len(client.scheduler_info().get("workers", {})) or workers
         scattered = {k: client.scatter(im["z"], broadcast=False) for k, im in by_key.items()}

@@ -162,9 +162,9 @@ class SweepRunner:
                     leave=False)
 
     def _run_dask(self, fn, cases, keys, pending, results, key_extra, sched, bar):
-        from distributed import as_completed
-
         with open_client(sched, self.n_workers, self.threads_per_worker) as client:
+            from distributed import as_completed       # imported by open_client, signals held back
+
             futures = {client.submit(fn, cases[i], pure=False): i for i in pending}
             for fut in as_completed(futures):
                 i = futures[fut]
