@@ -36,7 +36,9 @@ __all__ = ["LOOPBACK", "WORKER_MEMORY_BYTES", "CONNECT_TIMEOUT_S", "DEFAULT_WORK
 #: The only interface a local cluster listens on.
 LOOPBACK = "127.0.0.1"
 #: Memory of one worker process counted against the budget: the interpreter with numpy, scipy
-#: and numba imported and the arrays of one case (~250 MB resident, measured), rounded up.
+#: and numba imported and running a case (310 MiB resident at its peak for tune's cases, 350 MiB
+#: for a light compare worker, measured with psutil), rounded up. A case's own arrays are
+#: checked against the budget where the case is sized (a 256 px compare case peaked at 1.5 GiB).
 WORKER_MEMORY_BYTES = 512 << 20
 #: How long to wait for an existing scheduler to answer.
 CONNECT_TIMEOUT_S = 10.0
