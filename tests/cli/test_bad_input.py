@@ -264,7 +264,7 @@ CASES = [
     ("bad shape", lambda t: ["plan", "--shape", "axb"], "shape"),
     ("model of wrong dimensions", lambda t: ["step", "--model", str(_bad_model(t, "dims"))], "expected A"),
     ("unstable model", lambda t: ["step", "--model", str(_bad_model(t, "unstable"))], "unstable"),
-    ("tuning without a solution", lambda t: ["tune", "--weighting", "inverse-optimal", "--freq-scale", "1.0",
+    ("tuning without a solution", lambda t: ["tune", "--weighting", "inverse-optimal", "--freq-scale", "0.5",
                                              "--horizons", "12", "--weights", "1000", "--out", str(t / "tune")],
      "inverse optimal"),
     ("step beyond the travel", lambda t: ["step", "--amplitude", "80um"], "travel"),
@@ -401,6 +401,15 @@ CASES = [
     ("--rrd the input, with --force", lambda t: ["image", str(_good(t)), "--rrd", str(t / "good.npy"), "--force",
                                                  "--out", str(t / "o")], "input of this run"),
     ("--out of 256 characters", lambda t: ["image", str(_good(t)), "--out", str(t / ("o" * 256))], "too long"),
+    # ---- issue 25: clusters and servers ----
+    ("tune --workers 1000", lambda t: ["tune", "--workers", "1000"], "--workers 1000"),
+    ("compare --scheduler bogus://x", lambda t: ["compare", str(_good(t)), "--out", str(t / "o"), "--scheduler",
+                                                 "bogus://x"], "unknown protocol"),
+    ("compare --scheduler tcp://[::1", lambda t: ["compare", str(_good(t)), "--out", str(t / "o"), "--scheduler",
+                                                  "tcp://[::1"], "--scheduler"),
+    ("view --port 99999", lambda t: ["view", str(t), "--port", "99999"], "'--port'"),
+    ("image --view-port 99999", lambda t: ["image", str(_good(t)), "--out", str(t / "o"), "--view", "--view-port",
+                                           "99999"], "'--view-port'"),
 ]
 
 
@@ -453,7 +462,7 @@ def _child_peak(code, timeout=120):
 
 
 _READ = """
-import resource, sys, time
+import sys, time
 from afmscan.io import read_specimen
 from afmscan.io.samples import read_samples
 t = time.perf_counter()
@@ -463,7 +472,9 @@ try:
 except ValueError as e:
     print('refused', type(e).__name__, e)
 print('seconds', time.perf_counter() - t)
-print('peak_mib', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+# VmHWM is this process image's own peak: ru_maxrss would carry over the forking parent's (Linux keeps
+# the larger across exec), so a big test runner made every child look big
+print('peak_mib', [int(l.split()[1]) for l in open('/proc/self/status') if l.startswith('VmHWM')][0] / 1024)
 """
 
 
