@@ -15,7 +15,7 @@ from afmscan.sim.specimens import (Artefacts, apply_artefacts, cs20ng_grating, d
 SAMPLES = pathlib.Path(__file__).resolve().parents[2] / "samples"
 
 
-@pytest.mark.parametrize("kind", ["grating", "lines", "dna", "particles"])
+@pytest.mark.parametrize("kind", ["grating", "cs20ng", "lines", "dna", "particles"])
 def test_generators_are_seeded_and_deterministic(kind):
     a = make_specimen(kind, (96, 96), seed=3, artefacts=True)
     b = make_specimen(kind, (96, 96), seed=3, artefacts=True)

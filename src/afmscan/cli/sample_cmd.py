@@ -1,4 +1,4 @@
-"""``afmscan sample``: write a synthetic specimen (grating, lines, DNA, particles)."""
+"""``afmscan sample``: write a synthetic specimen (grating, CS-20NG as measured, lines, DNA, particles)."""
 
 from __future__ import annotations
 
@@ -9,13 +9,14 @@ from .options import length, shape
 
 
 @main.command("sample")
-@click.option("--kind", type=click.Choice(["grating", "lines", "dna", "particles"]), default="grating",
-              show_default=True, help="CS-20NG-like hole grating (500 nm pitch, 20 nm deep), line grating "
+@click.option("--kind", type=click.Choice(["grating", "cs20ng", "lines", "dna", "particles"]), default="grating",
+              show_default=True, help="CS-20NG-like hole grating (500 nm pitch, 20 nm deep), the CS-20NG as the "
+                                      "NPXY100A measured it (round holes, rotated, sheared lattice), line grating "
                                       "(1 um pitch, 20 nm), DNA-like strands (2 nm high), spherical-cap particles.")
 @click.option("--shape", "grid", default="512x512", callback=shape, show_default=True, help="Pixels, ROWSxCOLS.")
 @click.option("--size", default=None, callback=length,
               help="Width of the area (height from the shape: square pixels). "
-                   "Default: grating/lines 5um, dna 1um, particles 2um.")
+                   "Default: grating/cs20ng/lines 5um, dna 1um, particles 2um.")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of the random geometry and noise.")
 @click.option("--artefacts", is_flag=True,
               help="Add AFM artefacts: 10 nm parabolic tip (grey dilation), 1/0.5 mrad tilt, scan-line noise.")

@@ -11,6 +11,12 @@ each pixel (exact, so edges are anti-aliased rather than jagged).
     250 nm side (half the pitch), 20 nm deep, in a flat top surface at z = 0 (holes at -20 nm).
     ``pattern="pillars"`` inverts it; ``"chessboard"`` gives a chessboard of 250 nm squares.
     This is the sample of the paper's follow-up hardware imaging (5 um, 512 x 512).
+``cs20ng_specimen`` (kind ``"cs20ng"``)
+    The CS-20NG grating as the NPXY100A instrument measured it (issue 26, the calibration data's
+    ``specimen_cs20ng_measured``): round holes of radius 127.5 nm, 20 nm deep with a 1.5 nm
+    spread between holes, on a 503.5 nm lattice rotated by 3 deg and sheared by 15 mrad, in a
+    flat top at 0. Walls are steep by default (the tip that turns them into ~31 nm ramps belongs
+    to the instrument model); each pixel holds its area average. Default area 5 um.
 ``line_grating`` (kind ``"lines"``)
     1-D grating of ridges 20 nm high, 1 um pitch, 50 % duty, running along y (across the fast x
     scan axis, the harder case for the stage); ``orientation="horizontal"`` turns it.
@@ -41,7 +47,8 @@ from .._shared.errors import InputError
 from .._shared.validate import check_shape
 from ..io.specimen import Specimen, physical_size
 
-__all__ = ["Artefacts", "KINDS", "DEFAULT_SIZE_M", "make_specimen", "cs20ng_grating", "line_grating",
+__all__ = ["Artefacts", "KINDS", "DEFAULT_SIZE_M", "make_specimen", "cs20ng_grating", "cs20ng_specimen",
+           "line_grating",
            "dna_strands", "particles", "apply_artefacts", "tip_dilate"]
 
 
@@ -62,7 +69,7 @@ class Artefacts:
 
 
 #: default physical width per kind (metres)
-DEFAULT_SIZE_M = {"grating": 5e-6, "lines": 5e-6, "dna": 1e-6, "particles": 2e-6}
+DEFAULT_SIZE_M = {"grating": 5e-6, "cs20ng": 5e-6, "lines": 5e-6, "dna": 1e-6, "particles": 2e-6}
 
 
 def _grid(shape, size_m):
@@ -118,6 +125,131 @@ def cs20ng_grating(shape=(512, 512), size_m=5e-6, *, pitch_m=500e-9, feature_m=2
         z = (-depth_m * frac + 0.0) if pattern == "holes" else depth_m * frac
     params = {"pitch_m": pitch_m, "feature_m": feature_m, "depth_m": depth_m, "pattern": pattern}
     return _finish(z, xs, ys, "grating", params, seed, artefacts)
+
+
+def _lattice(pitch_m, rotation_deg, shear_rad):
+    """Lattice vectors (columns of a 2 x 2 matrix, (x, y) in metres): a square lattice of pitch
+    ``pitch_m`` sheared by ``x += shear_rad * y`` and then rotated by ``rotation_deg``."""
+    th = math.radians(rotation_deg)
+    rot = np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]])
+    return rot @ np.array([[1.0, shear_rad], [0.0, 1.0]]) * pitch_m
+
+
+def _hole_depth_fraction(dist_m, radius_m, ramp_m):
+    """Fraction of the hole depth at distance ``dist_m`` from its centre: 1 inside, 0 outside,
+    a linear wall of horizontal width ``ramp_m`` centred on the radius."""
+    return np.clip((radius_m - dist_m) / ramp_m + 0.5, 0.0, 1.0)
+
+
+def cs20ng_specimen(shape=(512, 512), size_m=5e-6, *, seed=0, hole_radius_m=127.5e-9, depth_m=20e-9,
+                    depth_spread_m=1.5e-9, pitch_m=503.5e-9, rotation_deg=3.0, shear_rad=0.015,
+                    edge_ramp_m=0.0, flat_noise_m=0.0, origin_m=None, supersample=4, artefacts=False):
+    """The CS-20NG grating as measured: round holes on a rotated, sheared lattice (metres).
+
+    Holes sit at ``origin + m a1 + n a2`` (integers ``m, n``), where ``a1, a2`` are the columns
+    of ``R(rotation) S(shear) * pitch`` (``S = [[1, shear], [0, 1]]``: the lattice's second axis
+    leans by ``shear_rad``; rotation from +x towards +y, i.e. down the rows). Each hole has
+    its own depth ``depth_m + N(0, depth_spread_m)`` (seeded); the top surface is at 0.
+
+    Walls: the true grating has steep walls; the ~31 nm ramps of the measured images are tip
+    convolution (a parabolic tip of radius R on a step of depth d shows a ramp of
+    ``sqrt(2 R d)``: R = 24 nm, d = 20 nm gives 31 nm), which the instrument model applies, so
+    ``edge_ramp_m`` defaults to 0 (a vertical wall). A positive ``edge_ramp_m`` gives a linear
+    (conical) wall of that horizontal width, centred on the radius. Each pixel is the average
+    of ``supersample**2`` points on a regular sub-grid, each with a wall at least one sub-pixel
+    wide, so edges are anti-aliased at the pixel scale and the hole area is exact to well
+    under a pixel.
+
+    Parameters
+    ----------
+    shape : (int, int)
+        Pixels, ``(rows, cols)``.
+    size_m : float or (float, float)
+        Width (height from the shape, square pixels) or ``(width, height)``, metres.
+    seed : int
+        Seeds the lattice origin (when ``origin_m`` is None), the hole depths and the noise.
+    hole_radius_m : float
+        Hole radius at mid-depth (measured: 125-130 nm).
+    depth_m, depth_spread_m : float
+        Mean hole depth and its standard deviation between holes (20 nm, 1.5 nm).
+    pitch_m : float
+        Lattice pitch (measured: 500-507 nm).
+    rotation_deg : float
+        Rotation of the lattice (measured: 1.3-5 deg).
+    shear_rad : float
+        Shear of the lattice (measured: 12-18 mrad).
+    edge_ramp_m : float
+        Horizontal width of the hole walls; 0 for steep walls.
+    flat_noise_m : float
+        Rms of white height noise added everywhere (0: none). The 0.32 nm scatter of the
+        measured flat top includes the instrument's z noise, so the default leaves it out.
+    origin_m : (float, float), optional
+        ``(x, y)`` of the hole ``m = n = 0``; default a seeded uniform point in the first cell.
+    supersample : int
+        Sub-grid points per pixel side (1-16).
+    artefacts : bool or Artefacts
+        As for the other generators (module docstring).
+
+    Returns
+    -------
+    Specimen
+        Heights in metres; ``metadata["params"]`` holds every parameter, the lattice vectors
+        ``lattice_m`` (``[a1, a2]`` as ``(x, y)``), the origin and the number of holes whose
+        centre lies in the field.
+
+    Examples
+    --------
+    >>> s = cs20ng_specimen((128, 128), 1.25e-6, seed=1)
+    >>> s.z_m.max() == 0.0 and -25e-9 < s.z_m.min() < -15e-9
+    True
+    >>> s.metadata["kind"], s.metadata["params"]["pitch_m"]
+    ('cs20ng', 5.035e-07)
+
+    References
+    ----------
+    BudgetSensors CS-20NG calibration standard (500 nm pitch, 20 nm step); issue 26 and
+    ``shared/data/instrument/npxy100a_cs20ng_2019.json`` (``specimen_cs20ng_measured``).
+    """
+    if not (0 < hole_radius_m < pitch_m / 2):
+        raise InputError(f"hole_radius_m must be between 0 and pitch_m / 2 ({pitch_m / 2!r}), got {hole_radius_m!r}")
+    if not (depth_m > 0 and depth_spread_m >= 0 and edge_ramp_m >= 0 and flat_noise_m >= 0):
+        raise InputError("depth_m must be positive and depth_spread_m, edge_ramp_m, flat_noise_m non-negative")
+    if int(supersample) != supersample or not 1 <= supersample <= 16:
+        raise InputError(f"supersample must be an integer 1-16, got {supersample!r}")
+    rows, cols, xs, ys = _grid(shape, size_m)
+    rng = np.random.default_rng(seed)
+    lat = _lattice(pitch_m, rotation_deg, shear_rad)
+    origin = lat @ rng.uniform(0, 1, 2) if origin_m is None else np.asarray(origin_m, dtype=float)
+    inv = np.linalg.inv(lat)
+    corners = inv @ (np.array([[0, xs, 0, xs], [0, 0, ys, ys]]) - origin[:, None])
+    lo = np.floor(corners.min(axis=1)).astype(int) - 1
+    hi = np.ceil(corners.max(axis=1)).astype(int) + 1
+    depths = depth_m + depth_spread_m * rng.standard_normal((hi - lo + 1)[::-1])  # [n, m]
+    dy, dx = ys / rows, xs / cols
+    ramp = max(edge_ramp_m, min(dx, dy) / supersample)
+    z = np.zeros((rows, cols))
+    for fy in (np.arange(supersample) + 0.5) / supersample:
+        y = (np.arange(rows)[:, None] + fy) * dy
+        for fx in (np.arange(supersample) + 0.5) / supersample:
+            x = (np.arange(cols)[None, :] + fx) * dx
+            px, py = x - origin[0], y - origin[1]
+            m = np.rint(inv[0, 0] * px + inv[0, 1] * py)
+            n = np.rint(inv[1, 0] * px + inv[1, 1] * py)
+            dist = np.hypot(px - lat[0, 0] * m - lat[0, 1] * n, py - lat[1, 0] * m - lat[1, 1] * n)
+            d = depths[n.astype(int) - lo[1], m.astype(int) - lo[0]]
+            z -= d * _hole_depth_fraction(dist, hole_radius_m, ramp)
+    z /= supersample ** 2
+    if flat_noise_m:
+        z += rng.normal(0.0, flat_noise_m, z.shape)
+    z += 0.0  # no negative zeros
+    mm, nn = np.meshgrid(np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1))
+    cx, cy = (lat @ np.vstack([mm.ravel(), nn.ravel()])) + origin[:, None]
+    n_holes = int(np.count_nonzero((cx >= 0) & (cx < xs) & (cy >= 0) & (cy < ys)))
+    params = {"hole_radius_m": hole_radius_m, "depth_m": depth_m, "depth_spread_m": depth_spread_m,
+              "pitch_m": pitch_m, "rotation_deg": rotation_deg, "shear_rad": shear_rad,
+              "edge_ramp_m": edge_ramp_m, "flat_noise_m": flat_noise_m, "supersample": int(supersample),
+              "origin_m": [float(v) for v in origin], "lattice_m": lat.T.tolist(), "n_holes": n_holes}
+    return _finish(z, xs, ys, "cs20ng", params, seed, artefacts)
 
 
 def line_grating(shape=(512, 512), size_m=5e-6, *, pitch_m=1e-6, duty=0.5, height_m=20e-9,
@@ -275,11 +407,11 @@ def apply_artefacts(spec, artefacts=None, seed=0):
 
 
 #: kind name -> generator
-KINDS = {"grating": cs20ng_grating, "lines": line_grating, "dna": dna_strands, "particles": particles}
+KINDS = {"grating": cs20ng_grating, "cs20ng": cs20ng_specimen, "lines": line_grating, "dna": dna_strands, "particles": particles}
 
 
 def make_specimen(kind, shape=(512, 512), size_m=None, seed=0, artefacts=False, **params):
-    """Generate a synthetic specimen of ``kind`` (``grating``, ``lines``, ``dna``, ``particles``).
+    """Generate a synthetic specimen of ``kind`` (``grating``, ``cs20ng``, ``lines``, ``dna``, ``particles``).
 
     ``size_m`` defaults to :data:`DEFAULT_SIZE_M` of the kind (width; height from the shape,
     square pixels); ``params`` go to the generator.
@@ -295,7 +427,7 @@ def write_sample(kind, out, shape=(512, 512), size_m=None, seed=0, artefacts=Fal
 
     Parameters
     ----------
-    kind : {"grating", "lines", "dna", "particles"}
+    kind : {"grating", "cs20ng", "lines", "dna", "particles"}
     out : str
         ``.png`` (16-bit heights with Gwyddion keys), ``.npy`` (metres, no size), ``.gwy``, ``.gsf``.
     preview : str, optional
