@@ -58,13 +58,13 @@ def test_geometry_recovered_from_the_image():
     h = _holes(spec)
     assert len(h) >= 70
     radius = np.sqrt(h[:, 1] / np.pi)
-    # area exact to a small fraction of a pixel: radius within 0.2 nm (a pixel is 9.8 nm)
-    assert np.abs(radius - 126e-9).max() < 0.2 * NM
+    # area exact to a small fraction of a pixel: radius within 0.05 nm (a pixel is 9.8 nm)
+    assert np.abs(radius - 126e-9).max() < 0.05 * NM
     a1, a2 = _lattice_from_centroids(h[:, 2], h[:, 3], 500e-9)
-    assert np.hypot(*a1) == pytest.approx(505e-9, abs=0.3 * NM)
-    assert math.degrees(math.atan2(a1[1], a1[0])) == pytest.approx(2.0, abs=0.03)
+    assert np.hypot(*a1) == pytest.approx(505e-9, abs=0.05 * NM)
+    assert math.degrees(math.atan2(a1[1], a1[0])) == pytest.approx(2.0, abs=0.005)
     between = math.atan2(a2[1], a2[0]) - math.atan2(a1[1], a1[0])
-    assert math.pi / 2 - between == pytest.approx(math.atan(0.016), abs=0.5e-3)
+    assert math.pi / 2 - between == pytest.approx(math.atan(0.016), abs=0.1e-3)
     # depths: mean 20 nm, spread 1.5 nm between holes (n ~ 80: sd of the mean 0.17 nm, of the sd ~8 %)
     assert h[:, 0].mean() == pytest.approx(20e-9, abs=0.6 * NM)
     assert h[:, 0].std(ddof=1) == pytest.approx(1.5e-9, rel=0.3)

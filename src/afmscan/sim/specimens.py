@@ -200,7 +200,7 @@ def cs20ng_specimen(shape=(512, 512), size_m=5e-6, *, seed=0, hole_radius_m=127.
     Examples
     --------
     >>> s = cs20ng_specimen((128, 128), 1.25e-6, seed=1)
-    >>> s.z_m.max() == 0.0 and -25e-9 < s.z_m.min() < -15e-9
+    >>> bool(s.z_m.max() == 0.0 and -25e-9 < s.z_m.min() < -15e-9)
     True
     >>> s.metadata["kind"], s.metadata["params"]["pitch_m"]
     ('cs20ng', 5.035e-07)
