@@ -207,11 +207,9 @@ def read_gsf(path, size_m=None, channel=None):
     title = fields.get("Title", "height")
     zf = length_factor(z_unit, f"{p.name} ZUnits")
     xyf = length_factor(xy_unit, f"{p.name} XYUnits")
-    raw = np.fromfile(p, dtype="<f4", count=xres * yres, offset=start)
-    z = scaled_heights(raw, zf, 0.0, p.name, "ZUnits").reshape(yres, xres)
-    check_heights(z, p.name)
     meta = {"format": "gsf", "z_unit": z_unit or "(none: metres assumed)",
             "xy_unit": xy_unit or "(none: metres assumed)", "header": fields}
+    # the header first (its values name their key), then the data
     if "XReal" not in fields or "YReal" not in fields:
         if size_m is None:
             raise InputError(f"{p.name}: .gsf header lacks XReal/YReal; give the physical size (size_m)")
@@ -220,4 +218,7 @@ def read_gsf(path, size_m=None, channel=None):
     else:
         xs, ys = override_size(p, size_m, num("XReal", lambda v, w, k: header_length(v, w, k, xres, xyf)),
                                num("YReal", lambda v, w, k: header_length(v, w, k, yres, xyf)), (yres, xres), meta)
+    raw = np.fromfile(p, dtype="<f4", count=xres * yres, offset=start)
+    z = scaled_heights(raw, zf, 0.0, p.name, "ZUnits").reshape(yres, xres)
+    check_heights(z, p.name)
     return Specimen(z, xs, ys, str(p), title, meta)

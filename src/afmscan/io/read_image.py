@@ -349,6 +349,9 @@ def _tiff_first_page(p, tf, deadline, bad):
     :func:`_check_segments`) and within the time budget."""
     try:
         page = tf.pages.first          # not len(tf.pages): that walks every IFD of the file
+    except Exception:                  # no first page to be found: nothing readable at all
+        raise InputError(f"{p.name}: corrupt TIFF (no readable image in it)") from None
+    try:
         shape = tuple(int(s) for s in page.shape)
         itemsize = page.dtype.itemsize
     except Exception as exc:
