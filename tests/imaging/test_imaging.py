@@ -215,15 +215,16 @@ def test_the_raster_beside_the_reconstruction_is_the_raster_after_it(stage_model
     from afmscan.control import design_controller
     from afmscan.imaging.run import image_specimen
     from afmscan.sim.raster import simulate_raster
-    from afmscan.sim.scan import ScanTiming
+    from afmscan.sim.instrument import load_instrument
     from afmscan.sim.specimens import cs20ng_grating
     from afmscan.stage.truth import truth_plant
 
     run = image_specimen(cs20ng_grating((64, 64)), recon="tps", seed=2)
     rate = run.report["equal_time_raster"]["line_rate_Hz"]
-    tm = ScanTiming()
+    inst = load_instrument()                            # the run's instrument: the default profile
+    tm = inst.timing
     alone = simulate_raster(run.specimen_z_m, run.size_m, design_controller(stage_model), truth_plant(stage_model),
-                            rate, "mpc", 3, tm.height_noise_m_rms, z_bandwidth_Hz=tm.z_bandwidth_Hz)
+                            rate, "mpc", 3, tm.height_noise_m_rms, z_bandwidth_Hz=tm.z_bandwidth_Hz, z_errors=inst.z)
     assert np.array_equal(alone.image_m, run.raster.image_m)
     w = run.report["wall_time_s"]
     assert w["raster"] > 0 and w["raster_wait"] >= 0

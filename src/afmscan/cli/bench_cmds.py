@@ -329,3 +329,47 @@ def bench_fuzz_cmd(per_reader, seed, readers, as_json):
             click.echo(f"  #{f['index']} {f['outcome']}: {f['error']} ({f['mutation'][:80]})")
     click.echo(f"total {r['seconds']:.0f} s: {r['internal_errors']} internal errors, {r['warnings']} warnings, "
                f"{r['slow']} slow reads")
+
+
+@bench.command("twin")
+@click.option("--data", "data_path", type=input_path(dir_okay=False), default=None,
+              help="The published runs (default: shared/data/instrument/npxy100a_cs20ng_2019.json beside the "
+                   "project).")
+@click.option("--instrument", default=None, metavar="NAME|FILE.toml",
+              help="Instrument profile (default npxy100a-2019).")
+@click.option("--seeds", default="0,1,2", show_default=True, help="Seeds, comma separated.")
+@click.option("--recon", default="bp", show_default=True, help="Reconstruction (the authors': bp).")
+@click.option("--cases", default=None, help="Only these cases (rr, cs10@1Hz, raster@15Hz, ...).")
+@json_option
+def bench_twin_cmd(data_path, instrument, seeds, recon, cases, as_json):
+    """The simulated instrument against the seed authors' published runs (issue 26's validation)."""
+    from ..imaging.twin_bench import bench_twin
+    from ..recon.api import get_method
+    from ..sim.instrument import load_instrument
+
+    get_method(recon)
+    inst = load_instrument(instrument)
+    seed_list = number_list(seeds, int, "--seeds")
+    r = bench_twin(data_path, inst, seed_list, recon, cases=number_list(cases, str, "--cases"),
+                   progress=lambda msg: click.echo(f"bench twin: {msg}", err=True))
+    if as_json:
+        print_json(r)
+        return
+    click.echo(f"bench twin: {r['instrument']} against the 2019-04-26 runs (calibration set), recon {r['recon']}, "
+               f"seeds {','.join(map(str, r['seeds']))}; simulated mean +- sd")
+    click.echo(f"{'case':14s} {'published PSNR/SSIM':>20s} {'simulated PSNR':>16s} {'SSIM':>13s}  verdict")
+    for row in r["rows"]:
+        ref, sim, ok = row["reference"], row["simulated"], row["pass"]
+        verdict = " ".join(f"{k} {'PASS' if v else 'MISS'}" for k, v in ok.items())
+        click.echo(f"{row['case']:14s} {ref['psnr_db']:10.2f} / {ref['ssim']:.2f} "
+                   f"{sim['psnr_db']['mean']:9.2f} +- {sim['psnr_db']['sd']:.2f} {sim['ssim']['mean']:6.3f} +- "
+                   f"{sim['ssim']['sd']:.3f}  {verdict}")
+        if "times_s" in row:
+            t = row["times_s"]
+            click.echo("    times [s] " + ", ".join(f"{k} {t['reference'][k]:.2f}/{t['simulated'][k]['mean']:.2f}"
+                                               for k in ("move", "engage", "prescan", "scan", "tipup", "total")))
+        if "gain_db" in row:
+            g = row["gain_db"]
+            click.echo(f"    gain over the raster of the same time: published {g['reference']:+.2f} dB, simulated "
+                       f"{g['simulated']['mean']:+.2f} +- {g['simulated']['sd']:.2f} dB")
+    click.echo(f"{r['n_pass']} PASS, {r['n_miss']} MISS")

@@ -8,7 +8,8 @@ import click
 
 from ._app import main, print_json
 from .options import (PATTERN_CHOICES, adaptive_config, adaptive_options, feed_config, feed_options, frequency,
-                      input_path, length, load_stage, model_option, mpc_config, mpc_options, output_path, shape, time)
+                      input_path, instrument_option, length, load_stage, model_option, mpc_config, mpc_options,
+                      output_path, shape, time)
 
 
 @main.command("image")
@@ -42,6 +43,7 @@ from .options import (PATTERN_CHOICES, adaptive_config, adaptive_options, feed_c
                                       "alignment for raw data with line offsets (it distorts 50 %-duty gratings).")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
 @model_option
+@instrument_option
 @click.option("--out", "out_dir", type=output_path(file_okay=False), default=None,
               help="Output folder (default afmscan-out/<specimen name>/).")
 @click.option("--rrd", "rrd_path", type=output_path(dir_okay=False), default=None,
@@ -60,7 +62,7 @@ from .options import (PATTERN_CHOICES, adaptive_config, adaptive_options, feed_c
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
 def image_cmd(specimen, size, z_range, channel, pattern, fraction, first_round, round_size, no_pipeline, controller,
               tuning, horizon, weighting, gamma, j_max, preview, lead, recon, line_rate, frame_time, grid, levelling,
-              seed, model_path, out_dir, rrd_path, no_rrd, spawn, view, view_port, no_browser, no_raster, force,
+              seed, model_path, instrument, out_dir, rrd_path, no_rrd, spawn, view, view_port, no_browser, no_raster, force,
               progress, as_json):
     """Image SPECIMEN by sub-sampling on the simulated stage: plan, scan, reconstruct, compare."""
     from ..imaging import image_file
@@ -71,7 +73,8 @@ def image_cmd(specimen, size, z_range, channel, pattern, fraction, first_round, 
         model=load_stage(model_path), equal_time_raster=not no_raster, levelling=levelling, rrd=not no_rrd,
         rrd_path=rrd_path, force=force, spawn=spawn, progress=progress and not as_json, view=view,
         view_port=view_port, mpc=mpc_config(tuning, horizon, weighting, gamma, j_max),
-        adaptive=adaptive_config(first_round, round_size, no_pipeline), feed=feed_config(preview, lead))
+        adaptive=adaptive_config(first_round, round_size, no_pipeline), feed=feed_config(preview, lead),
+        instrument=instrument)
     if as_json:
         print_json({**run.report, "out_dir": out_dir})
     else:
@@ -105,14 +108,32 @@ def _summary(specimen, run, written, out_dir):
         if ad["n_unplaced"]:
             click.echo(f"  WARNING: {ad['n_unplaced']} of {ad['n_budget']} μ-paths found no free place (the fraction is "
                        f"near what μ-paths of this length can pack): a smaller --fraction")
-    click.echo(f"  reconstruction ({rc['method']}): PSNR {rc['psnr_db']:.2f} dB, SSIM {rc['ssim']:.3f}")
+    et = r["equal_time_raster"]
+    ai = r.get("as_instrument")
+    inst = (r.get("instrument") or {}).get("name", "")
+    if ai:
+        ref = ai["reference_raster"]
+        click.echo(f"  as the instrument would score it ({inst}; against a simulated {ref['line_rate_Hz']:g} Hz "
+                   f"reference raster, the authors' protocol):")
+        a = ai["reconstruction"] or ai["equal_time_raster"]       # a raster run is scored as a raster
+        click.echo(f"    {'reconstruction' if ai['reconstruction'] else 'image'} ({rc['method']}): "
+                   f"PSNR {a['psnr_db']:.2f} dB, SSIM {a['ssim']:.3f}")
+        if ai["reconstruction"] and ai["equal_time_raster"] and et:
+            b = ai["equal_time_raster"]
+            click.echo(f"    raster in the same time ({et['line_rate_Hz']:.2f} Hz): PSNR {b['psnr_db']:.2f} dB, "
+                       f"SSIM {b['ssim']:.3f}")
+            g = ai["gain_db"]
+            click.echo(f"    -> sub-sampling gains {g:+.2f} dB over the raster of the same time" if g >= 0 else
+                       f"    -> the raster of the same time wins, by {-g:.2f} dB: sub-sampling does not pay here")
+        click.echo("  against the specimen itself (what no instrument can measure):")
+    pre = "    " if ai else "  "
+    click.echo(f"{pre}reconstruction ({rc['method']}): PSNR {rc['psnr_db']:.2f} dB, SSIM {rc['ssim']:.3f}")
+    if et:
+        click.echo(f"{pre}raster in the same time ({et['line_rate_Hz']:.2f} Hz): PSNR {et['psnr_db']:.2f} dB, "
+                   f"SSIM {et['ssim']:.3f}")
     tr = r.get("tracking") or {}
     if pth and tr.get("rms_m") is not None:
         click.echo(f"  tracking error RMS {tr['rms_m'] * 1e9:.1f} nm, max {tr['max_m'] * 1e9:.1f} nm")
-    et = r["equal_time_raster"]
-    if et:
-        click.echo(f"  raster in the same time ({et['line_rate_Hz']:.2f} Hz): PSNR {et['psnr_db']:.2f} dB, "
-                   f"SSIM {et['ssim']:.3f}")
     if r["lost_targets"]:
         click.echo(f"  WARNING: {len(r['lost_targets'])} targets never settled and were not measured")
     click.echo(f"  wrote {out_dir}/ ({', '.join(sorted(k for k in written if '.' in k))})")

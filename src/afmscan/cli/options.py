@@ -206,3 +206,16 @@ def plan_options(f):
     ]):
         f = opt(f)
     return f
+
+
+def _instrument(ctx, param, value):
+    """Read ``--instrument`` (a shipped profile's name or a TOML file) before any other work."""
+    from ..sim.instrument import load_instrument
+
+    return load_instrument(value)
+
+
+instrument_option = click.option(
+    "--instrument", default=None, metavar="NAME|FILE.toml", callback=_instrument,
+    help="Instrument profile: timing, z loop and height errors (default npxy100a-2019, calibrated on the seed "
+         "authors' instrument; 'ideal' is an ideal AFM; or a TOML file; docs/instrument.md).")

@@ -23,7 +23,8 @@ def default_out_dir(specimen_path):
 def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, pattern="mupath", fraction=0.1,
                controller="mpc", recon=None, line_rate_Hz=1.0, frame_time_s=None, seed=0, shape=None, model=None,
                equal_time_raster=True, levelling="plane", rrd=True, rrd_path=None, force=False, spawn=False,
-               progress=False, channel=None, view=False, view_port=None, mpc=None, adaptive=None, feed=None):
+               progress=False, channel=None, view=False, view_port=None, mpc=None, adaptive=None, feed=None,
+               instrument=None):
     """Image the specimen in a file and write the run's folder.
 
     Every argument is checked, and every output path, before the specimen is read or
@@ -52,6 +53,8 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
         The controller's tuning (default: the library's default tuning).
     feed : ReferenceFeed, optional
         Preview and lead of the references known ahead (default: neither).
+    instrument : str or Instrument, optional
+        The instrument profile (default ``npxy100a-2019``; :mod:`afmscan.sim.instrument`).
 
     Returns
     -------
@@ -68,8 +71,11 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
         raise InputError("--out is empty; give a folder name (or leave --out out for afmscan-out/<name>/)")
     from ..plan.planner import PATTERNS
 
+    from ..sim.instrument import load_instrument
+
     recon = recon or DEFAULT_METHOD
     get_method(recon)                                   # fail early on a bad name
+    instrument = load_instrument(instrument)
     if pattern not in PATTERNS:
         raise InputError(f"unknown pattern {pattern!r}; use one of {', '.join(PATTERNS)}")
     if pattern != "raster":
@@ -97,7 +103,7 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
         run = image_specimen(spec, pattern, fraction, controller, recon, line_rate_Hz, seed, shape, model,
                              mpc=mpc, equal_time_raster=equal_time_raster, levelling=levelling,
                              progress=progress, frame_time_s=frame_time_s, adaptive=adaptive, feed=feed,
-                             kernels_ready=None if warm is None else warm.wait)
+                             kernels_ready=None if warm is None else warm.wait, instrument=instrument)
     finally:
         stop_warmup(warm)          # done by now, or redundant
     run.report["first_run_warmup"] = [] if warm is None else list(warm.stages)

@@ -24,10 +24,13 @@ from ..io.level import align_rows_median, level_plane
 from ..plan.planner import PATTERNS, is_continuous, plan_pattern
 from ..recon.api import DEFAULT_METHOD, reconstruct
 from ..recon.metrics import image_metrics
+from ..sim.instrument import load_instrument
+from .as_instrument import (InstrumentScoring, path_referencing_on, reference_raster, reference_samples,
+                            score_as_instrument_run)
 from ..sim.raster import raster_time_s, simulate_raster
 from ..sim.reference_feed import ReferenceFeed
 from ..sim.path_scan import check_nominal_speed, check_path_speed, simulate_path
-from ..sim.scan import STATES, ScanTiming, simulate_scan
+from ..sim.scan import STATES, simulate_scan
 from ..stage.npxy100a import npxy100a
 from ..stage.truth import truth_plant
 from .report import versions
@@ -77,6 +80,7 @@ class ImagingRun:
     report: dict
     du_max_V: float
     sensor_m_per_V: float
+    reference_m: np.ndarray | None = field(default=None, repr=False)
 
 
 class _RasterThread:
@@ -115,7 +119,8 @@ class _RasterThread:
 def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", recon=DEFAULT_METHOD,
                    line_rate_Hz=1.0, seed=0, shape=None, model=None, mpc=None, timing=None,
                    equal_time_raster=True, levelling="plane", progress=False, frame_time_s=None,
-                   path_params=None, stage_controller=None, adaptive=None, kernels_ready=None, feed=None):
+                   path_params=None, stage_controller=None, adaptive=None, kernels_ready=None, feed=None,
+                   instrument=None, path_reference="auto", as_instrument=True, scoring=None):
     """Run the imaging pipeline on a specimen.
 
     Parameters
@@ -141,6 +146,23 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
         Default: the built-in NPXY100A.
     mpc : MPCConfig, optional
     timing : ScanTiming, optional
+        Default: the instrument's (its ``line_rate_Hz`` is replaced by ``line_rate_Hz``).
+    instrument : str or Instrument, optional
+        The instrument profile (:mod:`afmscan.sim.instrument`): a shipped name (default
+        ``"npxy100a-2019"``, calibrated on the seed authors' instrument; ``"ideal"`` is the
+        model before profiles), a TOML file, or an :class:`Instrument`.
+    path_reference : {"auto", "max", "none"}
+        Reference each path's samples to its own maximum after a global creep detrend before
+        the reconstruction (the seed authors' processing of μ-path data,
+        :func:`afmscan.recon.reference_level.reference_mupaths`); ``"auto"``: for path patterns
+        on an instrument with z drift or per-path errors
+        (:func:`afmscan.imaging.as_instrument.path_referencing_on`).
+    as_instrument : bool
+        Also simulate the instrument's 1 Hz reference raster and score the reconstruction and
+        the equal-time raster against it by the instrument's protocol (report
+        ``as_instrument``; :mod:`afmscan.imaging.as_instrument`).
+    scoring : InstrumentScoring, optional
+        That protocol's options.
     equal_time_raster : bool
         Also simulate the raster that takes as long as the sub-sampled scan.
     levelling : {"plane", "plane+rows", "none"}
@@ -208,7 +230,9 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
     rows, cols = z.shape
     if frame_time_s is not None and pattern == "raster":
         line_rate_Hz = rows / float(frame_time_s)
-    timing = replace(timing or ScanTiming(), line_rate_Hz=float(line_rate_Hz))
+    inst = load_instrument(instrument)
+    timing = replace(timing or inst.timing, line_rate_Hz=float(line_rate_Hz))
+    z_errors = inst.z
     t0 = time.perf_counter()
     ctrl = stage_controller if stage_controller is not None else design_controller(model, mpc or MPCConfig())
     t_design = time.perf_counter() - t0
@@ -227,7 +251,7 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
         t0 = time.perf_counter()
         ready("scan")
         plan, scan = simulate_adaptive_scan(z, size, ctrl, truth, timing, controller, seed, fraction,
-                                            config=adaptive, progress=progress, feed=feed)
+                                            config=adaptive, progress=progress, feed=feed, z_errors=z_errors)
     else:
         plan = plan_pattern(z.shape, size, pattern, fraction, seed, Ts_s=model.Ts_s,
                             speed_m_per_s=None if frame_time_s is not None else timing.scan_speed_m_per_s(size[0]),
@@ -241,7 +265,7 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
         if pattern == "raster":
             raster_full = simulate_raster(z, size, ctrl, truth, line_rate_Hz, controller, seed,
                                           timing.height_noise_m_rms, progress=progress,
-                                          z_bandwidth_Hz=timing.z_bandwidth_Hz, feed=feed)
+                                          z_bandwidth_Hz=timing.z_bandwidth_Hz, feed=feed, z_errors=z_errors)
             scan = None
             recon_m = raster_full.image_m
             total = raster_full.time_s
@@ -250,9 +274,10 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
             times["total"] = total
         elif continuous:
             scan = simulate_path(plan, z, ctrl, truth, timing, controller, seed, progress=progress, check_speed=False,
-                                 feed=feed)
+                                 feed=feed, z_errors=z_errors)
         else:
-            scan = simulate_scan(plan, z, ctrl, truth, timing, controller, seed, progress=progress, feed=feed)
+            scan = simulate_scan(plan, z, ctrl, truth, timing, controller, seed, progress=progress, feed=feed,
+                                 z_errors=z_errors)
     if scan is not None:
         times = scan.times_s
         total = times["total"]
@@ -260,14 +285,23 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
 
     raster = None
     equal_rate = rows / total
-    raster_job = None
+    raster_job = ref_job = None
+    if path_reference not in ("auto", "max", "none"):
+        raise InputError(f"path_reference must be auto, max or none, got {path_reference!r}")
+    referenced = scan is not None and (path_reference == "max" or (
+        path_reference == "auto" and path_referencing_on(inst, pattern)))
     if equal_time_raster and pattern != "raster":
         # The raster and the reconstruction are independent: the raster runs in a second
         # thread (its kernel releases the GIL) while the reconstruction runs here, so the
         # two share the machine's cores instead of following one another. Its own seed and
         # state: the result is the same as run after the reconstruction.
         raster_job = _RasterThread(simulate_raster, z, size, ctrl, truth, equal_rate, controller, seed + 1,
-                                   timing.height_noise_m_rms, z_bandwidth_Hz=timing.z_bandwidth_Hz, feed=feed)
+                                   timing.height_noise_m_rms, z_bandwidth_Hz=timing.z_bandwidth_Hz, feed=feed,
+                                   z_errors=z_errors)
+    if as_instrument:                  # the instrument's reference raster, likewise beside the reconstruction
+        ref_job = _RasterThread(reference_raster, z, size, model.Ts_s, inst, seed + 7919, scoring,
+                                truth.config.sensor_noise_m_rms)
+    reference_m = None
     try:
         t0 = time.perf_counter()
         recon_res = None
@@ -276,7 +310,8 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
             s = scan.samples
             if len(s["row"]) < 3:
                 raise InputError("the scan measured fewer than 3 samples: every target was lost")
-            recon_res = reconstruct(s["height_m"], s["row"], s["col"], z.shape, method=recon, return_info=True)
+            heights = reference_samples(s) if referenced else s["height_m"]
+            recon_res = reconstruct(heights, s["row"], s["col"], z.shape, method=recon, return_info=True)
             recon_m = recon_res.image
         walls["reconstruct"] = time.perf_counter() - t0
         if raster_job is not None:
@@ -284,9 +319,24 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
             walls["raster_wait"] = time.perf_counter() - t0 - walls["reconstruct"]
         else:
             walls["raster"] = 0.0
+        if ref_job is not None:
+            reference_m, walls["reference_raster"] = ref_job.result()
     finally:
-        if raster_job is not None:
-            raster_job.stop()
+        for job in (raster_job, ref_job):
+            if job is not None:
+                job.stop()
+    scored = None
+    if reference_m is not None:
+        t0 = time.perf_counter()
+        if pattern == "raster":         # the run is a raster: scored as one
+            scored = score_as_instrument_run(reference_m, None, recon_m, scoring)
+        else:
+            scored = score_as_instrument_run(reference_m, recon_m, None if raster is None else raster.image_m,
+                                             scoring)
+        scored["reference_raster"] = {"line_rate_Hz": (scoring or InstrumentScoring()).reference_line_rate_Hz,
+                                      "time_s": rows / (scoring or InstrumentScoring()).reference_line_rate_Hz,
+                                      "kind": "kinematic (afmscan.sim.reference_raster)"}
+        walls["score"] = time.perf_counter() - t0
 
     full_raster_s = raster_time_s(rows, line_rate_Hz)
     q = image_metrics(z, recon_m)
@@ -306,6 +356,7 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
         "raster_time_s": full_raster_s,
         "speed_up": full_raster_s / total,
         "reconstruction": {"method": recon if pattern != "raster" else "raster (binned)", **q,
+                           "path_reference": "max" if referenced else "none",
                            **({"choice": recon_res.summary()} if recon_res is not None and recon == "auto"
                               else {})},
         "tracking": _tracking(scan, raster_full if pattern == "raster" else None),
@@ -322,6 +373,8 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
                            "constraint_active_fraction", "fgm_iterations_mean", "n_lost",
                            "move_time_median_s", "move_time_max_s")})},
         "lost_targets": [] if scan is None else scan.lost_targets.tolist(),
+        "instrument": {"name": inst.name, "file": inst.path},
+        "as_instrument": scored,
         "seed": seed,
         "versions": versions(),
         "wall_time_s": {**walls, "total": time.perf_counter() - t_wall},
@@ -337,4 +390,4 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
         empty = {k: np.zeros(0) for k in ("row", "col", "true_row", "true_col", "planned_row",
                                            "planned_col", "height_m", "t_s", "target")}
         scan = ScanResult(empty, times, np.zeros(0, np.int64), np.zeros(0), traj, {"n_lost": 0})
-    return ImagingRun(z, size, plan, scan, recon_m, raster, report, model.du_max_V, model.sensor_m_per_V)
+    return ImagingRun(z, size, plan, scan, recon_m, raster, report, model.du_max_V, model.sensor_m_per_V, reference_m)

@@ -131,7 +131,7 @@ class _Budget:
 
 def simulate_adaptive_scan(specimen_z_m, size_m, controller, truth, timing=None, kind="mpc", seed=0, fraction=0.1,
                            mupath_length_m=500e-9, config=None, ordering="best", progress=False,
-                           keep_estimates=True, decimate=None, clock=time.process_time, feed=None):
+                           keep_estimates=True, decimate=None, clock=time.process_time, feed=None, z_errors=None):
     """Simulate an adaptive μ-path scan of a specimen (module docstring).
 
     Parameters
@@ -163,6 +163,8 @@ def simulate_adaptive_scan(specimen_z_m, size_m, controller, truth, timing=None,
     feed : ReferenceFeed, optional
         Preview and lead of every round's ramps (:mod:`afmscan.sim.reference_feed`; default
         neither). The rounds' choice does not depend on it except through the data measured.
+    z_errors : ZErrors, optional
+        The instrument's height errors (:mod:`afmscan.sim.z_errors`; default none).
 
     Returns
     -------
@@ -205,7 +207,7 @@ def simulate_adaptive_scan(specimen_z_m, size_m, controller, truth, timing=None,
     n_est = n_total * (300 + int(round(tm.engage_s / Ts)) + int(tm.prescan_samples) + int(round(tm.tipup_s / Ts))) \
         + int(n_total * (L - 1) * dx / speed / Ts)
     dec = int(decimate) if decimate else default_decimation(n_est)
-    scanner = TargetScan((h, w), size_m, z, controller, truth, tm, kind, seed, dec, feed=feed)
+    scanner = TargetScan((h, w), size_m, z, controller, truth, tm, kind, seed, dec, feed=feed, z_errors=z_errors)
     bar = None
     if progress:
         from .progress import scan_bar

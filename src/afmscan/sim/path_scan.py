@@ -43,6 +43,8 @@ from .closed_loop import run_arrays
 from .packing import initial_state, pack_loop
 from .reference_feed import ReferenceFeed, feed_window
 from .scan import STATES, ScanResult, ScanTiming, check_reach
+from .specimens import tip_dilate
+from .z_errors import IDEAL, ZErrorStreams
 from .z_feedback import z_follow
 
 __all__ = ["simulate_path", "stage_speed_limits", "check_path_speed", "check_nominal_speed", "reference_window",
@@ -130,7 +132,8 @@ def reference_window(reference_m, k0, k1, lookahead=0, lead=None):
 
 
 def simulate_path(plan, specimen_z_m, controller, truth, timing=None, kind="mpc", seed=0, decimate=None,
-                  progress=False, disturb=True, block_samples=BLOCK_SAMPLES, check_speed=True, feed=None):
+                  progress=False, disturb=True, block_samples=BLOCK_SAMPLES, check_speed=True, feed=None,
+                  z_errors=None):
     """Simulate the scan of a continuous path over a specimen on the closed-loop stage.
 
     Parameters
@@ -158,6 +161,9 @@ def simulate_path(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
         Preview and lead of the reference (default ``ReferenceFeed()``: neither, the path fed as it
         comes; :mod:`afmscan.sim.reference_feed`);
         ``afmscan.sim.reference_feed.NO_FEED`` feeds the path as it comes.
+    z_errors : ZErrors, optional
+        The instrument's height errors (:mod:`afmscan.sim.z_errors`: tip, coloured noise and z
+        drift; a continuous path is one path, so no per-path artefacts). Default none.
 
     Returns
     -------
@@ -175,6 +181,7 @@ def simulate_path(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
         measured against), not the early reference the controller was fed.
     """
     tm = timing or ScanTiming()
+    ze = IDEAL if z_errors is None else z_errors
     z = np.asarray(specimen_z_m, float)
     if z.shape != tuple(plan.shape):
         raise InputError(f"specimen grid {z.shape} does not match the plan's {tuple(plan.shape)}")
@@ -182,6 +189,9 @@ def simulate_path(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
         raise InputError("the specimen has NaN or infinite heights")
     model = controller.model
     Ts = model.Ts_s
+    if ze.tip_radius_m:           # the surface the z loop follows: the specimen seen by the tip
+        z = tip_dilate(z, plan.pixel_size_m, ze.tip_radius_m)
+    zs = ZErrorStreams(ze, Ts, seed)
     if abs(plan.Ts_s - Ts) > 1e-12 * Ts:
         raise InputError(f"the path is sampled every {plan.Ts_s * 1e6:g} us but the stage runs every {Ts * 1e6:g} us")
     check_reach(model, plan.size_m)
@@ -275,10 +285,17 @@ def simulate_path(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
         err["mmax"] = max(err["mmax"], float(em.max()))
         err["tmax"] = max(err["tmax"], float(et.max()))
         rows_t, cols_t = yt[:, 1] / dy, yt[:, 0] / dx
+        if ze.lateral_drift:       # the frame's lateral drift, which the sensor does not see
+            d = zs.xy_drift(t)
+            rows_t, cols_t = rows_t + d[:, 1] / dy, cols_t + d[:, 0] / dx
         hgt = ndimage.map_coordinates(z, [rows_t, cols_t], order=1, mode="nearest")
         hgt = z_follow(hgt, Ts, tm.z_bandwidth_Hz, initial_m=z_prev)
         z_prev = hgt[-1]
         hgt = hgt + rng_h.standard_normal(len(hgt)) * tm.height_noise_m_rms
+        if ze.coloured_noise:
+            hgt = hgt + zs.noise(len(hgt))
+        if ze.z_drift_m_per_s or ze.z_drift_random_walk_m_per_sqrt_s:
+            hgt = hgt + zs.drift(t)
         rows_m, cols_m = ym[:, 1] / dy, ym[:, 0] / dx
         # a stage that overshoots the field measures outside the image: those samples are not kept
         inside = (rows_m >= -0.5) & (rows_m < h - 0.5) & (cols_m >= -0.5) & (cols_m < w - 0.5)

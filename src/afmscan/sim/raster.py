@@ -24,6 +24,8 @@ from ..stage.disturbance_stream import DisturbanceStream
 from .packing import initial_state, pack_loop
 from .reference_feed import ReferenceFeed, feed_window
 from .scan import STATES
+from .specimens import tip_dilate
+from .z_errors import IDEAL, ZErrorStreams
 from .z_feedback import z_follow
 
 __all__ = ["RasterResult", "simulate_raster", "raster_time_s"]
@@ -89,7 +91,7 @@ def _fill_rows(img, count):
 
 def simulate_raster(specimen_z_m, size_m, controller, truth, line_rate_Hz=1.0, kind="mpc", seed=0,
                     height_noise_m_rms=0.1e-9, decimate=None, progress=False, z_bandwidth_Hz=1000.0,
-                    cancel=None, feed=None):
+                    cancel=None, feed=None, z_errors=None, line_errors=False):
     """Simulate a full raster of ``specimen_z_m`` (rows x cols pixels over ``size_m``).
 
     Parameters
@@ -109,6 +111,11 @@ def simulate_raster(specimen_z_m, size_m, controller, truth, line_rate_Hz=1.0, k
         may fail or be interrupted).
     feed : ReferenceFeed, optional
         Preview and lead of the triangle wave (default ``ReferenceFeed()``: neither).
+    z_errors : ZErrors, optional
+        The instrument's height errors (:mod:`afmscan.sim.z_errors`): tip, coloured noise (over
+        every sample of the line period, so that it decorrelates during the retrace as it does),
+        z drift; with ``line_errors`` also the per-path tilt, engage transient and xy offset on
+        each trace (an instrument that lifts the tip between lines). Default none.
 
     Returns
     -------
@@ -139,6 +146,11 @@ def simulate_raster(specimen_z_m, size_m, controller, truth, line_rate_Hz=1.0, k
     n_next = int(np.ceil(np.max(lead, initial=0.0))) + look + 2     # samples of the next lines the feed reads
     stream = DisturbanceStream(truth, seed, True)
     rng_h = np.random.default_rng([seed, 2])
+    ze = IDEAL if z_errors is None else z_errors
+    if ze.tip_radius_m:           # the surface the z loop follows: the specimen seen by the tip
+        z = tip_dilate(z, (dy, dx), ze.tip_radius_m)
+    zs = ZErrorStreams(ze, Ts, seed)
+    per_line = bool(line_errors) and ze.per_path
     acc = np.zeros((h, w))
     cnt = np.zeros((h, w))
     x_end = (w - 1) * dx
@@ -202,9 +214,22 @@ def simulate_raster(specimen_z_m, size_m, controller, truth, line_rate_Hz=1.0, k
         on_trace = (np.arange(n) % n_line) < n_tr
         yt = logs["y_true"][on_trace] * m_per_V + centre
         ym = logs["y"][on_trace] * m_per_V + centre
+        if per_line:
+            draws = [zs.path() for _ in range(n_g)]
+            yt = yt + np.repeat(np.array([j for _, j in draws]), n_tr, axis=0)
+        if ze.lateral_drift:       # the frame's lateral drift, which the sensor does not see
+            yt = yt + zs.xy_drift(((g0 * n_line + np.arange(n)) * Ts)[on_trace])
         hgt = ndimage.map_coordinates(z, [yt[:, 1] / dy, yt[:, 0] / dx], order=1, mode="nearest")
         hgt = np.concatenate([z_follow(line, Ts, z_bandwidth_Hz) for line in hgt.reshape(n_g, n_tr)])
         hgt += rng_h.standard_normal(n_g * n_tr) * height_noise_m_rms
+        k_abs = g0 * n_line
+        t = (k_abs + np.arange(n)) * Ts
+        if ze.coloured_noise:
+            hgt += zs.noise(n)[on_trace]
+        if ze.z_drift_m_per_s or ze.z_drift_random_walk_m_per_sqrt_s:
+            hgt += zs.drift(t[on_trace])
+        if per_line:               # each trace's own tilt and engage transient, along the row
+            hgt += np.concatenate([zs.path_profile(trace_x, sl) for sl, _ in draws])
         ri = np.clip(np.rint(ym[:, 1] / dy).astype(int), 0, h - 1)
         ci = np.clip(np.rint(ym[:, 0] / dx).astype(int), 0, w - 1)
         np.add.at(acc, (ri, ci), hgt)
@@ -212,8 +237,6 @@ def simulate_raster(specimen_z_m, size_m, controller, truth, line_rate_Hz=1.0, k
         for e in (trace_x[None, :] - ym[:, 0].reshape(n_g, n_tr)):   # line by line, as the sum always was
             err2 += float(e @ e)
         n_err += n_g * n_tr
-        k_abs = g0 * n_line
-        t = (k_abs + np.arange(n)) * Ts
         sel = slice((-k_abs) % dec, None, dec)
         traj["t_s"].append(t[sel])
         traj["setpoint_m"].append(r[sel])

@@ -5,7 +5,10 @@ Per target, as on the real instrument (Braker & Pao's μ-path hardware):
 ``move``     the MPC moves the stage to the target's start; the move ends once the
              measured error has stayed within ``settle_bound_m`` (default 20 nm) on both
              axes for ``settle_hold_samples`` (default 20) samples, or is given up after
-             ``move_timeout_s`` (the target is then *lost* and not measured);
+             ``move_timeout_s`` (the target is then *lost* and not measured); then the
+             stage holds there for ``move_overhead_s`` (default 0: the instrument's state
+             machine and its host take that long to start the engage; 3.1 ms on the seed
+             authors' instrument, :mod:`afmscan.sim.instrument`);
 ``engage``   the tip comes down: ``lift_height_m / approach_speed_m_per_s + z_settle_s``;
 ``prescan``  a dwell of ``prescan_samples`` (default 150) before recording;
 ``scan``     a μ-path or line is a ramp of the setpoint along the row at the speed of a
@@ -23,7 +26,9 @@ step is not previewed during the tip-up before it, which would move the stage wh
 is still near the surface, and its end is decided by the settle test as it happens). Heights are taken where the
 stage really is (the truth plant's noise-free output), interpolated bilinearly from the
 specimen, followed by the z loop's first-order lag (``z_bandwidth_Hz``, default 1 kHz; see
-:mod:`afmscan.sim.z_feedback`), plus ``height_noise_m_rms``; the recorded position is what the position sensor
+:mod:`afmscan.sim.z_feedback`), plus ``height_noise_m_rms``, plus the instrument's height
+errors (:mod:`afmscan.sim.z_errors`: tip, coloured noise, z drift, and per μ-path or line a
+tilt, an engage transient and an xy offset; none by default); the recorded position is what the position sensor
 reads, so tracking error and sensor noise both show up in the data. A μ-path's samples are
 binned into pixels by their measured position (one value per pixel, the mean of its
 samples, as an AFM's pixel clock does).
@@ -41,6 +46,8 @@ from .closed_loop import run_arrays
 from ..stage.disturbance_stream import DisturbanceStream
 from .packing import initial_state, pack_loop
 from .reference_feed import ReferenceFeed, feed_window
+from .specimens import tip_dilate
+from .z_errors import IDEAL, ZErrorStreams
 from .z_feedback import z_follow
 
 __all__ = ["ScanTiming", "ScanResult", "TargetScan", "simulate_scan", "check_reach", "check_specimen",
@@ -65,13 +72,14 @@ class ScanTiming:
     line_rate_Hz: float = 1.0
     height_noise_m_rms: float = 0.1e-9
     z_bandwidth_Hz: float = 1000.0
+    move_overhead_s: float = 0.0
 
     def __post_init__(self):
         for k in ("settle_bound_m", "move_timeout_s", "approach_speed_m_per_s", "retract_speed_m_per_s",
                   "line_rate_Hz", "z_bandwidth_Hz"):
             if not getattr(self, k) > 0:
                 raise InputError(f"{k} must be positive")
-        for k in ("lift_height_m", "z_settle_s", "height_noise_m_rms"):
+        for k in ("lift_height_m", "z_settle_s", "height_noise_m_rms", "move_overhead_s"):
             if getattr(self, k) < 0:
                 raise InputError(f"{k} must not be negative")
         for k in ("settle_hold_samples", "point_dwell_samples"):
@@ -182,8 +190,9 @@ class TargetScan:
     """
 
     def __init__(self, shape, size_m, specimen_z_m, controller, truth, timing=None, kind="mpc", seed=0,
-                 decimate=1, disturb=True, feed=None):
+                 decimate=1, disturb=True, feed=None, z_errors=None):
         self.tm = tm = timing or ScanTiming()
+        self.ze = ze = IDEAL if z_errors is None else z_errors
         self.feed = feed = ReferenceFeed() if feed is None else feed
         if not isinstance(feed, ReferenceFeed):
             raise InputError("feed must be a ReferenceFeed")
@@ -199,6 +208,9 @@ class TargetScan:
         self.m_per_V = model.sensor_m_per_V
         h, w = self.shape
         self.dy, self.dx = self.size_m[1] / h, self.size_m[0] / w
+        if ze.tip_radius_m:                 # the surface the z loop follows: the specimen seen by the tip
+            self.z = tip_dilate(self.z, (self.dy, self.dx), ze.tip_radius_m)
+        self.zs = ZErrorStreams(ze, self.Ts, seed)
         # the scan is centred on the stage's rest position, as an AFM centres its scan field
         self.centre = np.array([(w - 1) * self.dx / 2.0, (h - 1) * self.dy / 2.0])
         self.arrays = pack_loop(controller, truth, kind)
@@ -207,6 +219,7 @@ class TargetScan:
         self.rng_h = np.random.default_rng([seed, 1])
         self.bound_V = np.full(2, tm.settle_bound_m / self.m_per_V)
         self.n_timeout = max(1, int(round(tm.move_timeout_s / self.Ts)))
+        self.n_overhead = int(round(tm.move_overhead_s / self.Ts))
         self.n_engage = int(round(tm.engage_s / self.Ts))
         self.n_tipup = int(round(tm.tipup_s / self.Ts))
         self.n_pre = int(tm.prescan_samples)
@@ -260,12 +273,26 @@ class TargetScan:
         self.k_abs += nd
         return logs, t
 
-    def _heights(self, y_true_V):
+    def _heights(self, y_true_V, t_s, offset_m=None):
+        """Recorded heights where the stage truly is (plus a path's xy offset), and that position in pixels."""
         rows = (y_true_V[:, 1] * self.m_per_V + self.centre[1]) / self.dy
         cols = (y_true_V[:, 0] * self.m_per_V + self.centre[0]) / self.dx
+        if offset_m is not None:            # the tip is off where the sensor says by the path's jitter
+            rows = rows + offset_m[1] / self.dy
+            cols = cols + offset_m[0] / self.dx
+        if self.ze.lateral_drift:           # and by the frame's lateral drift, which the sensor does not see
+            d = self.zs.xy_drift(t_s)
+            rows = rows + d[:, 1] / self.dy
+            cols = cols + d[:, 0] / self.dx
         hgt = ndimage.map_coordinates(self.z, [rows, cols], order=1, mode="nearest")
         hgt = z_follow(hgt, self.Ts, self.tm.z_bandwidth_Hz)
-        return hgt + self.rng_h.standard_normal(len(hgt)) * self.tm.height_noise_m_rms, rows, cols
+        hgt = hgt + self.rng_h.standard_normal(len(hgt)) * self.tm.height_noise_m_rms
+        ze = self.ze
+        if ze.coloured_noise:
+            hgt = hgt + self.zs.noise(len(hgt))
+        if ze.z_drift_m_per_s or ze.z_drift_random_walk_m_per_sqrt_s:
+            hgt = hgt + self.zs.drift(t_s)
+        return hgt, rows, cols
 
     def _track(self, r_m, y_m):
         """Tracking error (setpoint minus measured position, both axes) of recorded samples."""
@@ -311,6 +338,10 @@ class TargetScan:
         self.move_times.append(nd * Ts)
         settled = nd < self.n_timeout or bool(np.all(np.abs(logs["y"][-tm.settle_hold_samples:] * m_per_V + centre
                                                             - start) <= tm.settle_bound_m))
+        if self.n_overhead:            # the state machine's own time before the engage, the stage held
+            self._run(np.tile(start, (self.n_overhead, 1)), "move", ahead_m=hold[:look])
+            counts["move"] += self.n_overhead
+            self.move_times[-1] += self.n_overhead * Ts
         counts["engage"] += n_engage
         counts["prescan"] += n_pre
         hold_states = np.repeat([code["engage"], code["prescan"], code["scan"]],
@@ -321,7 +352,7 @@ class TargetScan:
             counts["scan"] += tm.point_dwell_samples
             meas = slice(n_hold - tm.point_dwell_samples, n_hold)
             if settled:
-                hgt, rr, cc = self._heights(logs["y_true"][meas])
+                hgt, rr, cc = self._heights(logs["y_true"][meas], t[meas])
                 ym = logs["y"][meas] * m_per_V + centre
                 self._track(np.tile(start, (len(ym), 1)), ym)
                 for key, val in (("row", ym[:, 1].mean() / dy), ("col", ym[:, 0].mean() / dx),
@@ -334,7 +365,10 @@ class TargetScan:
             logs, t = self._run(fed[:n_scan], "scan", ahead_m=fed[n_scan:], setpoint_m=ramp)
             counts["scan"] += n_scan
             if settled:
-                hgt, rr, cc = self._heights(logs["y_true"])
+                slope, jitter = self.zs.path() if self.ze.per_path else (0.0, None)
+                hgt, rr, cc = self._heights(logs["y_true"], t, jitter)
+                if self.ze.per_path:       # the path's own tilt and engage transient, along its length
+                    hgt = hgt + self.zs.path_profile(np.abs(ramp[:len(hgt), 0] - ramp[0, 0]), slope)
                 ym = logs["y"] * m_per_V + centre
                 self._track(ramp, ym)
                 b = _bin_pixels(ym[:, 1] / dy, ym[:, 0] / dx, rr, cc, hgt, t, self.shape)
@@ -399,7 +433,7 @@ def default_decimation(n_samples_estimate):
 
 
 def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc", seed=0,
-                  decimate=None, progress=False, disturb=True, feed=None):
+                  decimate=None, progress=False, disturb=True, feed=None, z_errors=None):
     """Simulate the sub-sampled scan of ``plan`` over a specimen on the closed-loop stage.
 
     Parameters
@@ -420,6 +454,8 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
         Show a progress bar on stderr.
     feed : ReferenceFeed, optional
         Preview and lead of the ramps (default ``ReferenceFeed()``: neither).
+    z_errors : ZErrors, optional
+        The instrument's height errors (:mod:`afmscan.sim.z_errors`; default none).
 
     Returns
     -------
@@ -446,7 +482,8 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
     n_est = max(1, plan.n_targets) * (300 + n_engage + int(tm.prescan_samples) + n_tipup) + int(
         np.sum(plan.segments[:, 2] - 1) * dx / speed / Ts)
     dec = int(decimate) if decimate else default_decimation(n_est)
-    scanner = TargetScan(plan.shape, plan.size_m, z, controller, truth, tm, kind, seed, dec, disturb, feed)
+    scanner = TargetScan(plan.shape, plan.size_m, z, controller, truth, tm, kind, seed, dec, disturb, feed,
+                         z_errors)
     bar = None
     if progress:
         from .progress import scan_bar

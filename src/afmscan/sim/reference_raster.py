@@ -1,0 +1,130 @@
+"""The reference raster an instrument scores against: a slow raster on the same instrument.
+
+The seed authors score every sub-sampled image against a 1 Hz raster of the same area taken on
+the same instrument (trace only, binned on the x sensor). That raster is no ground truth: it has
+the instrument's z errors (tip, z loop, coloured noise, the sample frame's z drift over its
+512 s), which is why raster against raster repeats only to 22.5-25 dB.
+
+At 1 Hz the stage's x-y errors do not matter to that image: the MPC lags the 10 µm/s trace by a
+constant ~20 nm, and the image is binned by the *measured* position, which is the true one plus
+the sensor's 1 nm noise. So the reference is simulated kinematically: the tip moves exactly
+along each row at the trace speed, the sensor reads its position with the truth plant's sensor
+noise, and the heights go through the full z model of the instrument (tip, z loop, white and
+coloured noise, z drift). That is ~25x faster than the closed loop (12.8 million samples at
+512² and 1 Hz: 0.5 s against ~12 s), which is what lets every imaging run carry one. The
+closed-loop raster (:func:`afmscan.sim.raster.simulate_raster`) stays the model of every raster
+whose speed matters (the equal-time raster, the fast rasters of ``afmscan bench twin``);
+``tests/sim/test_reference_raster.py`` checks that the two agree at 1 Hz.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._shared.errors import InputError
+from .specimens import tip_dilate
+from .z_errors import IDEAL, ZErrorStreams
+from .z_feedback import z_follow
+
+__all__ = ["simulate_reference_raster", "REFERENCE_LINE_RATE_HZ"]
+
+#: The seed authors' reference: a 1 Hz raster.
+REFERENCE_LINE_RATE_HZ = 1.0
+
+
+def _bilinear(z, rows, cols):
+    """``z`` at fractional ``rows, cols``, bilinear, edges held (as ``map_coordinates(order=1, mode="nearest")``)."""
+    h, w = z.shape
+    r = np.clip(rows, 0.0, h - 1.0)
+    c = np.clip(cols, 0.0, w - 1.0)
+    r0 = np.minimum(np.floor(r).astype(np.int64), h - 2)
+    c0 = np.minimum(np.floor(c).astype(np.int64), w - 2)
+    fr, fc = r - r0, c - c0
+    return ((z[r0, c0] * (1 - fc) + z[r0, c0 + 1] * fc) * (1 - fr)
+            + (z[r0 + 1, c0] * (1 - fc) + z[r0 + 1, c0 + 1] * fc) * fr)
+
+
+def simulate_reference_raster(specimen_z_m, size_m, Ts_s, line_rate_Hz=REFERENCE_LINE_RATE_HZ, *, timing=None,
+                              z_errors=None, sensor_noise_m_rms=1e-9, seed=0, start_s=0.0, cancel=None):
+    """Image of a slow raster of ``specimen_z_m`` on an instrument (metres; module docstring).
+
+    Parameters
+    ----------
+    specimen_z_m : ndarray (rows, cols)
+    size_m : (float, float)
+        Physical (width, height).
+    Ts_s : float
+        The stage's sample period.
+    line_rate_Hz : float
+        Lines per second (trace and retrace); the trace's samples are recorded.
+    timing : ScanTiming, optional
+        The instrument's z loop (``z_bandwidth_Hz``) and white noise (``height_noise_m_rms``);
+        default ``ScanTiming()``.
+    z_errors : ZErrors, optional
+        The instrument's height errors (default none). Per-path artefacts do not apply: the
+        raster never lifts the tip.
+    sensor_noise_m_rms : float
+        The x sensor's noise (what bins the samples).
+    seed : int
+    start_s : float
+        The instrument's clock at the first line (the z drift's time).
+    cancel : threading.Event, optional
+        Checked every line; once set, the simulation stops and returns None (it runs in a
+        thread beside the reconstruction).
+
+    Returns
+    -------
+    ndarray (rows, cols), or None if cancelled
+        Heights in metres, every pixel the mean of the trace samples the sensor put in it (a
+        pixel no sample reached takes its row's interpolation).
+    """
+    from .scan import ScanTiming
+
+    tm = timing or ScanTiming()
+    ze = IDEAL if z_errors is None else z_errors
+    z = np.asarray(specimen_z_m, float)
+    if z.ndim != 2 or min(z.shape) < 2:
+        raise InputError("the specimen must be an image of at least 2 x 2 pixels")
+    if not line_rate_Hz > 0:
+        raise InputError("the reference raster's line rate must be positive")
+    h, w = z.shape
+    dx, dy = size_m[0] / w, size_m[1] / h
+    n_line = int(round(1.0 / line_rate_Hz / Ts_s))
+    n_tr = n_line // 2
+    if n_tr < 2:
+        raise InputError(f"line rate {line_rate_Hz:g} Hz leaves fewer than 2 samples per trace")
+    if ze.tip_radius_m:
+        z = tip_dilate(z, (dy, dx), ze.tip_radius_m)
+    zs = ZErrorStreams(ze, Ts_s, [seed, 17])
+    rng = np.random.default_rng([seed, 18])
+    cols_true = np.linspace(0.0, w - 1.0, n_tr)
+    grid = np.arange(w, dtype=float)
+    drift_on = bool(ze.z_drift_m_per_s or ze.z_drift_random_walk_m_per_sqrt_s)
+    img = np.empty((h, w))
+    for r in range(h):
+        if cancel is not None and cancel.is_set():
+            return None
+        t_line = start_s + (r * n_line + np.arange(n_tr)) * Ts_s
+        if ze.lateral_drift:           # the tip drifts over the sample: bilinear at the true position
+            d = zs.xy_drift(t_line)
+            surface = _bilinear(z, r + d[:, 1] / dy, cols_true + d[:, 0] / dx)
+        else:
+            surface = np.interp(cols_true, grid, z[r])
+        hgt = z_follow(surface, Ts_s, tm.z_bandwidth_Hz)
+        if tm.height_noise_m_rms:
+            hgt = hgt + rng.standard_normal(n_tr) * tm.height_noise_m_rms
+        if ze.coloured_noise:
+            hgt = hgt + zs.noise(n_line)[:n_tr]           # the noise runs on through the retrace
+        if drift_on:
+            hgt = hgt + zs.drift(t_line)
+        cols_meas = cols_true + rng.standard_normal(n_tr) * (sensor_noise_m_rms / dx)
+        ci = np.clip(np.rint(cols_meas).astype(np.int64), 0, w - 1)
+        cnt = np.bincount(ci, minlength=w)
+        acc = np.bincount(ci, weights=hgt, minlength=w)
+        ok = cnt > 0
+        row = np.empty(w)
+        row[ok] = acc[ok] / cnt[ok]
+        if not ok.all():
+            row[~ok] = np.interp(grid[~ok], grid[ok], row[ok])
+        img[r] = row
+    return img
