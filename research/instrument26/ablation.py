@@ -8,9 +8,8 @@ from afmscan.sim.specimens import cs20ng_specimen
 from afmscan.sim.instrument import load_instrument
 from afmscan.sim.reference_raster import simulate_reference_raster
 from afmscan.sim.z_errors import ZErrors
-from afmscan.recon.reference_level import reference_mupaths, level_reference_raster
+from afmscan.recon.reference_level import level_reference_raster
 from afmscan.recon.instrument_score import score_as_instrument
-from afmscan.recon.api import reconstruct
 
 spec = cs20ng_specimen()
 cal = load_instrument()
@@ -34,16 +33,16 @@ def variant(name):
 names = only or ["ideal", "timing", "zloop", "tip", "noise", "drift", "slope", "engage", "xydrift", "all"]
 for name in names:
     inst = variant(name)
-    run = image_specimen(spec, "mupath", 0.1, seed=seed, instrument=inst, recon="bp", as_instrument=False)
+    # the product's own run and scoring (path referencing on for every variant, so that they compare),
+    # with the authors' reconstruction, basis pursuit in the DCT
+    run = image_specimen(spec, "mupath", 0.1, seed=seed, instrument=inst, recon="bp", path_reference="max")
+    a = run.report["as_instrument"]
     z = run.specimen_z_m
     ref = simulate_reference_raster(z, run.size_m, 4e-5, timing=inst.timing, z_errors=inst.z, seed=seed + 100)
     ref2 = simulate_reference_raster(z, run.size_m, 4e-5, timing=inst.timing, z_errors=inst.z, seed=seed + 200)
     rr = score_as_instrument(ref, level_reference_raster(ref2)[0])
-    s = run.scan.samples
-    hp = reference_mupaths(s["height_m"], s["t_s"], s["target"].astype(int))
-    img = reconstruct(hp, s["row"], s["col"], z.shape, method="auto")
-    cs = score_as_instrument(ref, img, rof_weight_m=1e-9)
-    ras = score_as_instrument(ref, level_reference_raster(run.raster.image_m)[0])
+    cs, ras = a["reconstruction"], a["equal_time_raster"]
     print(f"{name:8s} CS {cs['psnr_db']:6.2f}/{cs['ssim']:.3f}  raster@{run.report['equal_time_raster']['line_rate_Hz']:.1f}Hz "
-          f"{ras['psnr_db']:6.2f}/{ras['ssim']:.3f}  gain {cs['psnr_db'] - ras['psnr_db']:+6.2f}  rr {rr['psnr_db']:6.2f}/{rr['ssim']:.3f}"
-          f"  truth CS {run.report['reconstruction']['psnr_db']:.2f} time {run.report['times_s']['total']:.2f}", flush=True)
+          f"{ras['psnr_db']:6.2f}/{ras['ssim']:.3f}  gain {a['gain_db']:+6.2f}  rr {rr['psnr_db']:6.2f}/{rr['ssim']:.3f}"
+          f"  truth CS {run.report['reconstruction']['psnr_db']:.2f} raster {run.report['equal_time_raster']['psnr_db']:.2f}"
+          f" time {run.report['times_s']['total']:.2f}", flush=True)

@@ -49,8 +49,11 @@ def test_compare_rows(compared):
         assert r["time_share"] == pytest.approx(r["time_s"] / (32 / 4.0))
         assert r["gain_db"] == pytest.approx(r["psnr_db"] - r["raster_psnr_db"])
         assert np.isfinite(r["psnr_db"]) and 0 < r["ssim"] <= 1
+        assert np.isfinite(r["instrument_psnr_db"]) and -1 <= r["instrument_ssim"] <= 1
+        assert np.isfinite(r["instrument_gain_db"])
     ras = next(r for r in res.rows if r["pattern"] == "raster")
     assert ras["fraction"] == 1.0 and ras["time_s"] == pytest.approx(8.0) and ras["gain_db"] == 0
+    assert ras["instrument_gain_db"] == 0
     sp = next(r for r in res.rows if r["pattern"] == "spiral")
     assert sp["kind"] == "continuous path" and sp["tracking_error_rms_m"] > 0
     assert abs(sp["fraction_visited"] / 0.3 - 1) <= 0.01
@@ -120,3 +123,59 @@ def test_compare_cli_runs(tmp_path):
     assert "| rosette |" in r.output and (out / "compare.png").exists()
     r = CliRunner().invoke(main, args)
     assert r.exit_code == 2 and "--force" in r.output
+
+
+def test_compare_key_depends_on_the_instrument(tmp_path):
+    """The cached cases depend on the instrument profile's values, not on where its file is."""
+    from afmscan.control import MPCConfig
+    from afmscan.imaging.compare import case_key_extra
+    from afmscan.sim.instrument import instrument_toml, load_instrument
+    from afmscan.stage.npxy100a import npxy100a
+    from afmscan.stage.truth import truth_plant
+
+    model = npxy100a()
+    spec = specimen_from_array(_z(16), 1e-6)
+
+    def key(inst):
+        return case_key_extra(spec, model, truth_plant(model), MPCConfig(), inst)
+
+    copy = tmp_path / "copy.toml"
+    copy.write_text(instrument_toml(load_instrument("npxy100a-2019")))
+    assert key("ideal") != key("npxy100a-2019")
+    assert key("ideal") == key("ideal") == key(load_instrument("ideal"))
+    assert key(None) == key("npxy100a-2019") == key(str(copy))
+    tweaked = tmp_path / "tweaked.toml"
+    tweaked.write_text(copy.read_text().replace("value = 465.0", "value = 466.0"))
+    assert load_instrument(str(tweaked)).timing.z_bandwidth_Hz == 466.0
+    assert key(str(tweaked)) != key("npxy100a-2019")
+
+
+def test_compare_instrument_option_runs_the_library_case(tmp_path):
+    """``--instrument ideal``: each row is the imaging run on that profile, with its instrument score."""
+    from afmscan.imaging import image_specimen
+    from afmscan.io.specimen import read_specimen
+
+    spec = tmp_path / "z.npy"
+    np.save(spec, _z(24))
+    args = ["compare", str(spec), "--size", "1um", "--patterns", "mupath", "--fractions", "0.3", "--line-rates",
+            "6Hz", "--scheduler", "synchronous", "--cache", str(tmp_path / "c"), "--quiet", "--json"]
+    r = CliRunner().invoke(main, args + ["--out", str(tmp_path / "o1"), "--instrument", "ideal"])
+    assert r.exit_code == 0, r.output
+    import json
+
+    d = json.loads(r.output)
+    assert d["specimen"]["instrument"]["name"] == "ideal"
+    row = d["rows"][0]
+    run = image_specimen(read_specimen(spec, size_m=1e-6), "mupath", 0.3, line_rate_Hz=6.0, instrument="ideal")
+    rep = run.report
+    assert row["time_s"] == rep["times_s"]["total"] and row["psnr_db"] == rep["reconstruction"]["psnr_db"]
+    ai = rep["as_instrument"]
+    assert row["instrument_psnr_db"] == ai["reconstruction"]["psnr_db"]
+    assert row["instrument_ssim"] == ai["reconstruction"]["ssim"] and row["instrument_gain_db"] == ai["gain_db"]
+    # another profile is other cases: none comes from the first run's cache
+    r = CliRunner().invoke(main, args + ["--out", str(tmp_path / "o2")])
+    assert r.exit_code == 0, r.output
+    d2 = json.loads(r.output)
+    assert d2["summary"]["cache"]["cached"] == 0 and d2["specimen"]["instrument"]["name"] == "npxy100a-2019"
+    assert d2["rows"][0]["time_s"] != row["time_s"]
+    assert "instrument PSNR [dB]" in (tmp_path / "o2" / "compare.md").read_text()

@@ -141,3 +141,59 @@ def test_bench_scan_hardware_case(stage_model):
     assert r["times_s"]["scan"] > r["times_s"]["move"]
     assert r["times_s"]["total"] < r["hardware_total_s"]
     assert r["raster_time_s"] == 512.0 and r["n_lost"] == 0
+
+
+def _scan_json(spec, *extra):
+    r = CliRunner().invoke(main, ["scan", "--specimen", str(spec), "--shape", "64x64", "--size", "1.25um", "--json",
+                                  "--no-progress", *extra])
+    assert r.exit_code == 0, r.output
+    return json.loads(r.output)
+
+
+def test_scan_instrument_ideal_is_the_earlier_scan(tmp_path, stage_model, loop):
+    """``--instrument ideal``: the library's run on that profile, and the simulation as it was before
+    profiles (default timing, no height errors), bit for bit."""
+    from afmscan.io.specimen import read_specimen
+    from afmscan.sim.jobs import scan_job
+
+    spec = tmp_path / "z.npy"
+    np.save(spec, _grating(64, 16))
+    d = _scan_json(spec, "--instrument", "ideal")
+    assert d["instrument"]["name"] == "ideal"
+    sp = read_specimen(spec, size_m=1.25e-6)
+    plan, res, out = scan_job(stage_model, sp, (64, 64), instrument="ideal")
+    assert d["times_s"] == out["times_s"] and d["n_samples"] == out["n_samples"]
+    ctrl, truth = loop
+    old = simulate_scan(plan, sp.resampled((64, 64)).z_m, ctrl, truth, ScanTiming(), "mpc", 0)
+    assert old.times_s == res.times_s
+    np.testing.assert_array_equal(old.samples["height_m"], res.samples["height_m"])
+
+
+def test_scan_and_plan_on_the_default_instrument(tmp_path, stage_model):
+    """The default profile's state machine (engage, tip-up, the move's overhead) in the scan and in
+    the plan's prediction; the prediction still agrees with the simulation."""
+    from afmscan.sim.instrument import load_instrument
+    from afmscan.sim.jobs import plan_job
+
+    spec = tmp_path / "z.npy"
+    np.save(spec, _grating(64, 16))
+    inst = load_instrument()
+    d = _scan_json(spec)
+    ideal = _scan_json(spec, "--instrument", "ideal")
+    Ts, n = stage_model.Ts_s, d["n_targets"]
+    assert d["instrument"]["name"] == inst.name and n == ideal["n_targets"]
+    for k, s in (("engage", inst.timing.engage_s), ("tipup", inst.timing.tipup_s)):
+        assert d["times_s"][k] == pytest.approx(n * round(s / Ts) * Ts)
+        assert d["times_s"][k] != ideal["times_s"][k]
+    over = n * round(inst.timing.move_overhead_s / Ts) * Ts
+    assert d["times_s"]["move"] - ideal["times_s"]["move"] == pytest.approx(over, rel=0.1)
+    _, p_def = plan_job(stage_model, (64, 64), 1.25e-6)
+    _, p_ideal = plan_job(stage_model, (64, 64), 1.25e-6, instrument="ideal")
+    assert p_def["instrument"]["name"] == inst.name
+    assert p_def["times_s"]["move"] - p_ideal["times_s"]["move"] == pytest.approx(over)
+    assert p_def["times_s"]["total"] == pytest.approx(d["times_s"]["total"], rel=0.05)
+    r = CliRunner().invoke(main, ["plan", "--shape", "64x64", "--size", "1.25um", "--instrument", "ideal", "--json"])
+    assert r.exit_code == 0, r.output
+    assert json.loads(r.output)["times_s"] == p_ideal["times_s"]
+    r = CliRunner().invoke(main, ["scan", "--specimen", str(spec), "--instrument", "nothere.toml"])
+    assert r.exit_code == 2 and "nothere.toml" in r.output and len(r.output.strip().splitlines()) == 1

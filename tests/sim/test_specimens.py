@@ -147,6 +147,7 @@ def test_sample_command_bad_input(tmp_path, args, msg):
 # ----------------------------------------------------------------------------- shipped files
 SHIPPED = {
     # file: (kind, shape, size, artefacts, z_min, z_max)
+    "cs20ng_5um.png": ("cs20ng", (512, 512), 5e-6, False, -23.0e-9, 0.0),
     "cs20ng_grating_5um.png": ("grating", (512, 512), 5e-6, False, -20e-9, 0.0),
     "cs20ng_grating_5um_artefacts.png": ("grating", (512, 512), 5e-6, True, -24.0e-9, 4.19e-9),
     "cs20ng_grating_5um_256.gwy": ("grating", (256, 256), 5e-6, False, -20e-9, 0.0),

@@ -25,8 +25,11 @@ __all__ = ["bench_image", "default_specimen", "PHASES"]
 #: Phases of the table, in order (``startup`` and ``total`` are measured outside the run).
 #: ``raster`` is the equal-time raster's own wall time, which runs in a thread beside the
 #: reconstruction; ``raster_wait`` is what it adds after the reconstruction (on the critical
-#: path). The phases other than ``raster`` add up to ``total``.
-PHASES = ("startup", "read", "design", "plan", "scan", "reconstruct", "raster", "raster_wait", "write", "total")
+#: path); ``reference_raster`` (the instrument's 1 Hz reference, :mod:`afmscan.imaging.as_instrument`)
+#: likewise runs in a thread of its own, and ``score`` is the scoring against it. The phases other
+#: than ``raster`` and ``reference_raster`` add up to ``total``.
+PHASES = ("startup", "read", "design", "plan", "scan", "reconstruct", "raster", "raster_wait", "reference_raster",
+          "score", "write", "total")
 
 _CLI = "from afmscan.cli import main; main()"
 
@@ -42,8 +45,8 @@ def _run(args, env, timeout_s):
 
 
 def default_specimen():
-    """The shipped 512² sample (``samples/cs20ng_grating_5um.png`` of a source checkout)."""
-    return os.path.join(os.path.dirname(__file__), "..", "..", "..", "samples", "cs20ng_grating_5um.png")
+    """The shipped 512² sample of the main job (``samples/cs20ng_5um.png`` of a source checkout)."""
+    return os.path.join(os.path.dirname(__file__), "..", "..", "..", "samples", "cs20ng_5um.png")
 
 
 def bench_image(specimen=None, runs=3, extra_args=(), timeout_s=900, progress=None):
@@ -71,7 +74,7 @@ def bench_image(specimen=None, runs=3, extra_args=(), timeout_s=900, progress=No
     if specimen is None:
         specimen = default_specimen()
     if not os.path.isfile(specimen):
-        raise InputError(f"SPECIMEN {specimen}: no such file (give a height map, e.g. samples/cs20ng_grating_5um.png)")
+        raise InputError(f"SPECIMEN {specimen}: no such file (give a height map, e.g. samples/cs20ng_5um.png)")
     say = progress or (lambda msg: None)
     with tempfile.TemporaryDirectory(prefix="afmscan-bench-image-") as tmp:
         env = {**os.environ, "NUMBA_CACHE_DIR": os.path.join(tmp, "numba"),

@@ -5,12 +5,13 @@ library owns every default and every check. Errors: see :mod:`afmscan.cli._app`.
 
 Modules: ``stage_cmds`` (model, identify), ``control_cmds`` (step), ``study_cmds`` (tune,
 fgm-study), ``plan_cmds`` (plan, scan), ``image_cmd`` (image), ``recon_cmds``
-(reconstruct), ``compare_cmd`` (compare), ``sample_cmd`` (sample), ``file_cmds`` (info, convert),
-``export_cmd`` (export), ``view_cmd`` (view), ``bench_cmds`` (bench ...); shared option types in ``options``.
+(reconstruct), ``compare_cmd`` (compare), ``calibrate_cmd`` (calibrate), ``sample_cmd`` (sample),
+``file_cmds`` (info, convert), ``export_cmd`` (export), ``view_cmd`` (view), ``bench_cmds``
+(bench ...); shared option types in ``options``.
 """
 
-from . import (bench_cmds, compare_cmd, control_cmds, export_cmd, file_cmds, image_cmd, plan_cmds,  # noqa: F401
-               recon_cmds, sample_cmd, stage_cmds, study_cmds, view_cmd)
+from . import (bench_cmds, calibrate_cmd, compare_cmd, control_cmds, export_cmd, file_cmds, image_cmd,  # noqa: F401
+               plan_cmds, recon_cmds, sample_cmd, stage_cmds, study_cmds, view_cmd)
 from ._app import main
 
 __all__ = ["main"]

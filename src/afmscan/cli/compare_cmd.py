@@ -5,8 +5,8 @@ from __future__ import annotations
 import click
 
 from ._app import main, print_json
-from .options import (adaptive_config, adaptive_options, feed_config, feed_options, input_path, length, load_stage,
-                      model_option, mpc_config, mpc_options, output_path, shape)
+from .options import (adaptive_config, adaptive_options, feed_config, feed_options, input_path, instrument_option,
+                      length, load_stage, model_option, mpc_config, mpc_options, output_path, shape)
 
 
 @main.command("compare", short_help="Every pattern x fraction x speed on one specimen: quality against time.")
@@ -30,6 +30,7 @@ from .options import (adaptive_config, adaptive_options, feed_config, feed_optio
               show_default=True)
 @click.option("--seed", type=int, default=0, show_default=True)
 @model_option
+@instrument_option
 @click.option("--out", "out_dir", required=True, type=output_path(file_okay=False),
               help="Output folder: compare.csv, .json, .md, compare.png, examples.png.")
 @click.option("--scheduler", default=None,
@@ -44,7 +45,7 @@ from .options import (adaptive_config, adaptive_options, feed_config, feed_optio
 @click.option("--json", "as_json", is_flag=True, help="Print the table as JSON.")
 def compare_cmd(specimen, patterns, fractions, first_round, round_size, no_pipeline, line_rates, grid, size, z_range,
                 controller, tuning, horizon, weighting, gamma, j_max, preview, lead, recon, levelling, seed, model_path,
-                out_dir, scheduler, workers, cache_dir, no_cache, quiet, force, as_json):
+                instrument, out_dir, scheduler, workers, cache_dir, no_cache, quiet, force, as_json):
     """Plan, scan on the stage and reconstruct SPECIMEN with every pattern x fraction x line rate;
     tabulate quality against time beside the raster that takes the same time."""
     from .. import units
@@ -65,7 +66,7 @@ def compare_cmd(specimen, patterns, fractions, first_round, round_size, no_pipel
                          use_cache=not no_cache)
     res = compare_patterns(spec, pats, frs, lrs, grid, controller, recon, seed, load_stage(model_path),
                            mpc=mpc, levelling=levelling, runner=runner, progress=not (quiet or as_json),
-                           adaptive=adaptive, feed=feed_config(preview, lead))
+                           adaptive=adaptive, feed=feed_config(preview, lead), instrument=instrument)
     files = write_compare_outputs(res, out_dir, force)
     if as_json:
         print_json({"specimen": res.specimen, "rows": res.rows, "summary": res.summary, "files": files})

@@ -44,6 +44,10 @@ from .options import (PATTERN_CHOICES, adaptive_config, adaptive_options, feed_c
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
 @model_option
 @instrument_option
+@click.option("--path-reference", type=click.Choice(["auto", "max", "none"]), default="auto", show_default=True,
+              help="Reference each μ-path's samples to its own maximum after a creep detrend before the "
+                   "reconstruction (the seed authors' processing); auto: for path patterns on an instrument with "
+                   "drift or per-path errors.")
 @click.option("--out", "out_dir", type=output_path(file_okay=False), default=None,
               help="Output folder (default afmscan-out/<specimen name>/).")
 @click.option("--rrd", "rrd_path", type=output_path(dir_okay=False), default=None,
@@ -62,19 +66,26 @@ from .options import (PATTERN_CHOICES, adaptive_config, adaptive_options, feed_c
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
 def image_cmd(specimen, size, z_range, channel, pattern, fraction, first_round, round_size, no_pipeline, controller,
               tuning, horizon, weighting, gamma, j_max, preview, lead, recon, line_rate, frame_time, grid, levelling,
-              seed, model_path, instrument, out_dir, rrd_path, no_rrd, spawn, view, view_port, no_browser, no_raster, force,
-              progress, as_json):
+              seed, model_path, instrument, path_reference, out_dir, rrd_path, no_rrd, spawn, view, view_port,
+              no_browser, no_raster, force, progress, as_json):
     """Image SPECIMEN by sub-sampling on the simulated stage: plan, scan, reconstruct, compare."""
+    # a first run: the closed-loop kernels start compiling in a child before the job's imports
+    from ..imaging.warmup import start_early_scan_warmup, stop_warmup
+
+    early = start_early_scan_warmup()
     from ..imaging import image_file
 
-    run, written, out_dir = image_file(
-        specimen, out_dir, size_m=size, z_range_m=z_range, channel=channel, pattern=pattern, fraction=fraction,
-        controller=controller, recon=recon, line_rate_Hz=line_rate, frame_time_s=frame_time, seed=seed, shape=grid,
-        model=load_stage(model_path), equal_time_raster=not no_raster, levelling=levelling, rrd=not no_rrd,
-        rrd_path=rrd_path, force=force, spawn=spawn, progress=progress and not as_json, view=view,
-        view_port=view_port, mpc=mpc_config(tuning, horizon, weighting, gamma, j_max),
-        adaptive=adaptive_config(first_round, round_size, no_pipeline), feed=feed_config(preview, lead),
-        instrument=instrument)
+    try:
+        run, written, out_dir = image_file(
+            specimen, out_dir, size_m=size, z_range_m=z_range, channel=channel, pattern=pattern, fraction=fraction,
+            controller=controller, recon=recon, line_rate_Hz=line_rate, frame_time_s=frame_time, seed=seed, shape=grid,
+            model=load_stage(model_path), equal_time_raster=not no_raster, levelling=levelling, rrd=not no_rrd,
+            rrd_path=rrd_path, force=force, spawn=spawn, progress=progress and not as_json, view=view,
+            view_port=view_port, mpc=mpc_config(tuning, horizon, weighting, gamma, j_max),
+            adaptive=adaptive_config(first_round, round_size, no_pipeline), feed=feed_config(preview, lead),
+            instrument=instrument, path_reference=path_reference, early_warmup=early)
+    finally:
+        stop_warmup(early)      # a run that failed early: the child's work is only a cache
     if as_json:
         print_json({**run.report, "out_dir": out_dir})
     else:

@@ -5,8 +5,8 @@ from __future__ import annotations
 import click
 
 from ._app import main, print_json
-from .options import (adaptive_config, adaptive_options, feed_config, feed_options, input_path, json_option, length,
-                      load_stage, model_option, mpc_config, mpc_options, output_path, plan_options)
+from .options import (adaptive_config, adaptive_options, feed_config, feed_options, input_path, instrument_option,
+                      json_option, length, load_stage, model_option, mpc_config, mpc_options, output_path, plan_options)
 
 
 @main.command("plan")
@@ -14,11 +14,12 @@ from .options import (adaptive_config, adaptive_options, feed_config, feed_optio
 @adaptive_options
 @mpc_options
 @model_option
+@instrument_option
 @click.option("--save", type=output_path(dir_okay=False), default=None, help="Write the ordered targets as CSV.")
 @click.option("--force", is_flag=True, help="Overwrite --save if it exists.")
 @json_option
 def plan_cmd(shape, size, pattern, fraction, mupath_length, ordering, line_rate, seed, first_round, round_size,
-             no_pipeline, tuning, horizon, weighting, gamma, j_max, model_path, save, force, as_json):
+             no_pipeline, tuning, horizon, weighting, gamma, j_max, model_path, instrument, save, force, as_json):
     """Plan a sub-sampled scan: targets, visit order, travel and predicted time per state."""
     from .._shared.fileio import check_output
     from ..plan.planner import save_plan_csv
@@ -28,7 +29,7 @@ def plan_cmd(shape, size, pattern, fraction, mupath_length, ordering, line_rate,
         check_output(save, overwrite=force, name="--save")
     plan, out = plan_job(load_stage(model_path), shape, size, pattern, fraction, mupath_length, ordering,
                          line_rate, seed, mpc_config(tuning, horizon, weighting, gamma, j_max),
-                         adaptive=adaptive_config(first_round, round_size, no_pipeline))
+                         adaptive=adaptive_config(first_round, round_size, no_pipeline), instrument=instrument)
     if save:
         save_plan_csv(plan, save, force)
         out["saved_to"] = save
@@ -51,7 +52,8 @@ def plan_cmd(shape, size, pattern, fraction, mupath_length, ordering, line_rate,
                        f"are the a-priori plan, the later ones shown as chosen on a flat estimate (a scan chooses "
                        f"them from its data)")
     click.echo("  predicted: " + ", ".join(f"{k} {v:.2f} s" for k, v in out["times_s"].items())
-               + f"; raster at {line_rate:g} Hz {out['raster_time_s']:.0f} s (x{out['speed_up']:.1f})")
+               + f"; raster at {line_rate:g} Hz {out['raster_time_s']:.0f} s (x{out['speed_up']:.1f}); "
+               f"instrument {out['instrument']['name']}")
 
 
 @main.command("scan")
@@ -64,6 +66,7 @@ def plan_cmd(shape, size, pattern, fraction, mupath_length, ordering, line_rate,
 @mpc_options
 @feed_options
 @model_option
+@instrument_option
 @click.option("--samples", type=output_path(dir_okay=False), default=None,
               help="Write the measured samples (with actual positions) as CSV.")
 @click.option("--force", is_flag=True, help="Overwrite --samples if it exists.")
@@ -71,7 +74,7 @@ def plan_cmd(shape, size, pattern, fraction, mupath_length, ordering, line_rate,
 @json_option
 def scan_cmd(specimen, shape, size, pattern, fraction, mupath_length, ordering, line_rate, seed, first_round,
              round_size, no_pipeline, z_range, controller, tuning, horizon, weighting, gamma, j_max, preview, lead,
-             model_path, samples, force, progress, as_json):
+             model_path, instrument, samples, force, progress, as_json):
     """Simulate the sub-sampled scan of a specimen on the closed-loop stage."""
     from .._shared.fileio import check_output
     from ..io.samples import write_samples_csv
@@ -85,7 +88,7 @@ def scan_cmd(specimen, shape, size, pattern, fraction, mupath_length, ordering, 
     spec = read_specimen(specimen, size_m=size, z_range_m=z_range)
     plan, res, out = scan_job(load_stage(model_path), spec, shape, pattern, fraction, mupath_length, ordering,
                               line_rate, seed, controller, config, progress=progress and not as_json,
-                              adaptive=adaptive, feed=feed_config(preview, lead))
+                              adaptive=adaptive, feed=feed_config(preview, lead), instrument=instrument)
     out["specimen"] = specimen
     if samples:
         write_samples_csv(samples, res.samples, force)
@@ -97,7 +100,7 @@ def scan_cmd(specimen, shape, size, pattern, fraction, mupath_length, ordering, 
     what = "a continuous" if getattr(plan, "continuous", False) else f"{plan.n_targets}"
     click.echo(f"scanned {what} {pattern} {'path' if what.startswith('a ') else 'targets'} "
                f"({out['fraction']:.1%} of {shape[0]}x{shape[1]} px) "
-               f"in {t['total']:.2f} s simulated ({out['wall_time_s']:.1f} s wall)")
+               f"in {t['total']:.2f} s simulated ({out['wall_time_s']:.1f} s wall) on {out['instrument']['name']}")
     click.echo("  " + ", ".join(f"{k} {t[k]:.2f} s ({out['time_shares'][k]:.0%})" for k in out["time_shares"]))
     click.echo(f"  raster at {line_rate:g} Hz: {out['raster_time_s']:.0f} s -> speed-up x{out['speed_up']:.1f}; "
                f"lost targets: {len(res.lost_targets)}")

@@ -2,11 +2,26 @@
 
 :func:`image_specimen` runs the pipeline on a specimen and returns an :class:`ImagingRun`;
 :func:`write_outputs` writes its folder, whole or not at all.
+
+The names are imported on first use (PEP 562), so that ``afmscan.imaging.warmup`` can start a
+first run's compiling child before the job's own imports (~1.5 s) are paid.
 """
 
-from .job import default_out_dir, image_file
-from .outputs import OUTPUT_FILES, check_outputs, write_outputs
-from .report import report_markdown
-from .run import ImagingRun, image_specimen
+import importlib
 
-__all__ = ["image_file", "default_out_dir", "image_specimen", "ImagingRun", "write_outputs", "check_outputs", "report_markdown", "OUTPUT_FILES"]
+_WHERE = {"image_file": "job", "default_out_dir": "job", "image_specimen": "run", "ImagingRun": "run",
+          "write_outputs": "outputs", "check_outputs": "outputs", "OUTPUT_FILES": "outputs",
+          "report_markdown": "report"}
+
+__all__ = ["image_file", "default_out_dir", "image_specimen", "ImagingRun", "write_outputs", "check_outputs",
+           "report_markdown", "OUTPUT_FILES"]
+
+
+def __getattr__(name):
+    if name in _WHERE:
+        return getattr(importlib.import_module(f".{_WHERE[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(__all__)

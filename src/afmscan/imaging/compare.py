@@ -11,7 +11,10 @@ line rate is a case of its own, the reference row.
 Result rows (one per case): ``pattern, fraction, line_rate_Hz, time_s, psnr_db, ssim,
 tracking_error_rms_m`` and the equal-time raster (``raster_psnr_db``, ``raster_ssim``,
 ``gain_db`` = PSNR over that raster), the visited fraction, the share of the full raster's
-time, and the Pareto front of quality against time.
+time, the Pareto front of quality against time, and the score as the instrument would give
+it (``instrument_psnr_db``, ``instrument_ssim``, ``instrument_gain_db``: against the
+simulated reference raster, :mod:`afmscan.imaging.as_instrument`). Every case runs on one
+instrument profile (:mod:`afmscan.sim.instrument`), part of the cache key.
 
 This lives in :mod:`afmscan.imaging` rather than :mod:`afmscan.studies` because each case
 is the imaging pipeline, which sits above the studies in the layer contract
@@ -48,7 +51,7 @@ MAX_CASES = 400
 #: The table's columns, in order (CSV, Markdown).
 TABLE_COLUMNS = ("pattern", "fraction", "line_rate_Hz", "time_s", "psnr_db", "ssim", "tracking_error_rms_m",
                  "tracking_error_max_m", "fraction_visited", "time_share", "raster_psnr_db", "raster_ssim",
-                 "gain_db", "kind")
+                 "gain_db", "instrument_psnr_db", "instrument_ssim", "instrument_gain_db", "kind")
 #: Files written into the output folder.
 COMPARE_FILES = ("compare.csv", "compare.json", "compare.md", "compare.png", "examples.png")
 _VERSION = 1
@@ -91,20 +94,23 @@ def code_fingerprint():
     return h.hexdigest()[:16]
 
 
-def case_key_extra(spec, model, truth, mpc):
+def case_key_extra(spec, model, truth, mpc, instrument=None):
     """What every cached case of a comparison depends on besides the case itself: portable parts only.
 
     The code (source digest), the stage (:meth:`StageModel.fingerprint`), the truth plant and
-    the MPC as configured, and the specimen as the cases see it (read, levelled, resampled:
-    computed floats) rounded to 1e-6 of its largest height (:func:`afmscan._shared.cache.quantize`),
-    so that another CPU's last bits give the same key.
+    the MPC as configured, the instrument profile's parameters as its file gives them (its
+    timing and height errors: floats read from TOML text, exact; default the default profile),
+    and the specimen as the cases see it (read, levelled, resampled: computed floats) rounded
+    to 1e-6 of its largest height (:func:`afmscan._shared.cache.quantize`), so that another
+    CPU's last bits give the same key.
     """
-    from ..sim.scan import ScanTiming
+    from ..sim.instrument import load_instrument
 
+    inst = load_instrument(instrument)
     spec_key = cache_key("specimen", quantize(spec.z_m, rel=1e-6), repr((spec.x_size_m, spec.y_size_m)))
     return {"kind": "compare-case", "version": _VERSION, "code": code_fingerprint(),
             "model": cache_key("model", model.fingerprint(), repr(truth.config))[:16],
-            "specimen": spec_key[:16], "mpc": repr(mpc), "timing": repr(ScanTiming())}
+            "specimen": spec_key[:16], "mpc": repr(mpc), "timing": repr(inst.timing), "z_errors": repr(inst.z)}
 
 
 def default_compare_shape(shape):
@@ -146,7 +152,7 @@ def _run_case(payload, case):
     from ..sim.reference_feed import ReferenceFeed
     from .run import image_specimen
 
-    spec, model, mpc = payload["specimen"], payload["model"], payload["mpc"]
+    spec, model, mpc, inst = payload["specimen"], payload["model"], payload["mpc"], payload["instrument"]
     ctrl = _controller(model, mpc)
     adaptive = None
     if case.get("adaptive") is not None:
@@ -157,12 +163,13 @@ def _run_case(payload, case):
     run = image_specimen(spec, case["pattern"], case["fraction"], case["controller"], case["recon"],
                          case["line_rate_Hz"], case["seed"], None, model, mpc, equal_time_raster=True,
                          levelling=case["levelling"], stage_controller=ctrl, adaptive=adaptive,
-                         feed=ReferenceFeed(case["preview"], case["lead"]))
+                         feed=ReferenceFeed(case["preview"], case["lead"]), instrument=inst)
     r = run.report
     et = r["equal_time_raster"]
     rc = r["reconstruction"]
     tr = r["tracking"]
     raster_row = case["pattern"] == "raster"
+    ai = _instrument_scores(r.get("as_instrument"), raster_row)
     row = {
         "pattern": case["pattern"], "fraction": 1.0 if raster_row else case["fraction"],
         "line_rate_Hz": case["line_rate_Hz"], "time_s": r["times_s"]["total"], "psnr_db": rc["psnr_db"],
@@ -173,7 +180,7 @@ def _run_case(payload, case):
         "raster_ssim": rc["ssim"] if raster_row else et["ssim"],
         "raster_line_rate_Hz": case["line_rate_Hz"] if raster_row else et["line_rate_Hz"],
         "gain_db": 0.0 if raster_row else rc["psnr_db"] - et["psnr_db"],
-        "kind": "raster" if raster_row else r["sampling"]["kind"],
+        "kind": "raster" if raster_row else r["sampling"]["kind"], **ai,
         "times_s": r["times_s"], "n_samples": r["sampling"]["n_samples"],
         "path": r.get("path"), "lost_targets": len(r["lost_targets"]),
         "adaptive": None if r.get("adaptive") is None else {
@@ -183,6 +190,16 @@ def _run_case(payload, case):
         "raster_image": None if run.raster is None else _b64(run.raster.image_m),
     }
     return row
+
+
+def _instrument_scores(scored, raster_row):
+    """The row's score as the instrument gives it (``report["as_instrument"]``; None where absent):
+    the reconstruction against the reference raster, and its gain over the equal-time raster
+    scored alike; a raster row is scored as a raster (gain 0)."""
+    got = (scored or {}).get("equal_time_raster" if raster_row else "reconstruction")
+    gain = 0.0 if raster_row and got else (scored or {}).get("gain_db")
+    return {"instrument_psnr_db": None if got is None else got["psnr_db"],
+            "instrument_ssim": None if got is None else got["ssim"], "instrument_gain_db": gain}
 
 
 def pareto_front(times, quality):
@@ -214,7 +231,7 @@ def _est_cost(case, rows):
 
 def compare_patterns(specimen, patterns=None, fractions=DEFAULT_FRACTIONS, line_rates_Hz=DEFAULT_LINE_RATES_HZ,
                      shape=None, controller="mpc", recon=None, seed=0, model=None, mpc=None, levelling="plane",
-                     runner=None, progress=True, adaptive=None, feed=None):
+                     runner=None, progress=True, adaptive=None, feed=None, instrument=None):
     """Compare scan patterns on one specimen: quality against time, and the equal-time raster.
 
     Parameters
@@ -244,6 +261,10 @@ def compare_patterns(specimen, patterns=None, fractions=DEFAULT_FRACTIONS, line_
     feed : ReferenceFeed, optional
         Preview and lead of the references known ahead, for every case (the adaptive rounds'
         ramps too) and its equal-time raster (default ``ReferenceFeed()``: neither).
+    instrument : str or Instrument, optional
+        The instrument profile of every case (:mod:`afmscan.sim.instrument`; default
+        :data:`~afmscan.sim.instrument.DEFAULT_INSTRUMENT`, ``"ideal"`` the model before
+        profiles): its timing at each line rate and its height errors.
 
     Returns
     -------
@@ -254,8 +275,8 @@ def compare_patterns(specimen, patterns=None, fractions=DEFAULT_FRACTIONS, line_
     from ..plan.planner import PATTERNS, is_continuous
     from ..recon.api import DEFAULT_METHOD, get_method
     from ..sim.path_scan import check_nominal_speed
+    from ..sim.instrument import load_instrument
     from ..sim.reference_feed import ReferenceFeed
-    from ..sim.scan import ScanTiming
     from ..stage.npxy100a import npxy100a
     from ..stage.truth import truth_plant
     from ..studies.sweeps import SweepRunner
@@ -288,6 +309,7 @@ def compare_patterns(specimen, patterns=None, fractions=DEFAULT_FRACTIONS, line_
     model = model or npxy100a()
     mpc = mpc or MPCConfig()
     feed = ReferenceFeed() if feed is None else feed
+    inst = load_instrument(instrument)
     grid = tuple(shape) if shape is not None else default_compare_shape(specimen.shape)
     spec = specimen.resampled(grid) if grid != specimen.shape else specimen
     truth = truth_plant(model)
@@ -295,7 +317,7 @@ def compare_patterns(specimen, patterns=None, fractions=DEFAULT_FRACTIONS, line_
     for lr in lrs:
         for p in pats:
             if is_continuous(p):
-                check_nominal_speed(ScanTiming(line_rate_Hz=lr).scan_speed_m_per_s(spec.x_size_m), lr, model, truth, p)
+                check_nominal_speed(inst.with_line_rate(lr).scan_speed_m_per_s(spec.x_size_m), lr, model, truth, p)
             for f in ([1.0] if p == "raster" else fr):
                 case = {"pattern": p, "fraction": float(f), "line_rate_Hz": float(lr), "controller": controller,
                         "recon": recon, "seed": int(seed), "levelling": levelling,
@@ -310,11 +332,11 @@ def compare_patterns(specimen, patterns=None, fractions=DEFAULT_FRACTIONS, line_
                                  f"fractions or line rates")
     # fail early on what a plan would refuse (fractions out of reach, paths too fast): plan every
     # continuous case here, in this process; target plans cannot fail once the fraction is valid
-    _check_plans(spec, cases, model, truth, levelling)
-    key_extra = case_key_extra(spec, model, truth, mpc)
+    _check_plans(spec, cases, model, truth, inst)
+    key_extra = case_key_extra(spec, model, truth, mpc, inst)
     from functools import partial
 
-    payload = {"specimen": spec, "model": model, "mpc": mpc}
+    payload = {"specimen": spec, "model": model, "mpc": mpc, "instrument": inst}
     fn = partial(_run_case, payload)
     order = sorted(range(len(cases)), key=lambda i: -_est_cost(cases[i], grid[0]))
     runner = runner or SweepRunner(progress=progress)
@@ -339,19 +361,19 @@ def compare_patterns(specimen, patterns=None, fractions=DEFAULT_FRACTIONS, line_
     summary["wall_time_s"] = time.perf_counter() - t_wall
     info = {"source": spec.source, "shape": list(spec.shape), "size_m": [spec.x_size_m, spec.y_size_m],
             "z_range_m": float(np.ptp(images["specimen"])), "levelled": levelling, "controller": controller,
-            "recon": recon, "seed": seed, "preview": bool(feed.preview), "lead": bool(feed.lead)}
+            "recon": recon, "seed": seed, "preview": bool(feed.preview), "lead": bool(feed.lead),
+            "instrument": {"name": inst.name, "file": inst.path}}
     return CompareResult(rows, info, images, summary)
 
 
-def _check_plans(spec, cases, model, truth, levelling):
+def _check_plans(spec, cases, model, truth, inst):
     from ..plan.planner import is_continuous, plan_pattern
     from ..sim.path_scan import check_path_speed
-    from ..sim.scan import ScanTiming
 
     for c in cases:
         if not is_continuous(c["pattern"]):
             continue
-        speed = ScanTiming(line_rate_Hz=c["line_rate_Hz"]).scan_speed_m_per_s(spec.x_size_m)
+        speed = inst.with_line_rate(c["line_rate_Hz"]).scan_speed_m_per_s(spec.x_size_m)
         try:
             plan = plan_pattern(spec.shape, (spec.x_size_m, spec.y_size_m), c["pattern"], c["fraction"], c["seed"],
                                 speed_m_per_s=speed, Ts_s=model.Ts_s)
@@ -398,20 +420,25 @@ def compare_markdown(res: CompareResult):
     sp = res.specimen
     s = res.summary
     head = ["pattern", "fraction", "line rate [Hz]", "time [s]", "PSNR [dB]", "SSIM", "tracking RMS [nm]",
-            "tracking max [nm]", "visited", "time / raster", "raster same time [dB]", "gain [dB]", "Pareto"]
+            "tracking max [nm]", "visited", "time / raster", "raster same time [dB]", "gain [dB]",
+            "instrument PSNR [dB]", "instrument SSIM", "instrument gain [dB]", "Pareto"]
     keys = ["pattern", "fraction", "line_rate_Hz", "time_s", "psnr_db", "ssim", "tracking_error_rms_m",
-            "tracking_error_max_m", "fraction_visited", "time_share", "raster_psnr_db", "gain_db", "pareto"]
+            "tracking_error_max_m", "fraction_visited", "time_share", "raster_psnr_db", "gain_db",
+            "instrument_psnr_db", "instrument_ssim", "instrument_gain_db", "pareto"]
     lines = [f"# afmscan compare: {os.path.basename(str(sp['source']))}", "",
              f"{sp['shape'][0]}×{sp['shape'][1]} px over {sp['size_m'][0] * 1e6:.3g} × {sp['size_m'][1] * 1e6:.3g} µm, "
              f"height range {sp['z_range_m'] * 1e9:.1f} nm; controller {sp['controller']} "
-             f"({_feed_text(sp)}), reconstruction {sp['recon']}, seed {sp['seed']}.", "",
+             f"({_feed_text(sp)}), reconstruction {sp['recon']}, seed {sp['seed']}"
+             + (f", instrument {sp['instrument']['name']}" if sp.get("instrument") else "") + ".", "",
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in res.rows:
         lines.append("| " + " | ".join("yes" if (k == "pareto" and r[k]) else ("" if k == "pareto" else _fmt(r[k], k))
                                        for k in keys) + " |")
     b = s["best_within_fifth"]
     lines += ["", "Tracking error: setpoint minus measured position over the recorded samples (both axes; the "
-              "raster rows: fast axis over the traces). Gain: PSNR over the raster that takes the same time.", ""]
+              "raster rows: fast axis over the traces). Gain: PSNR over the raster that takes the same time. "
+              "Instrument: scored as the instrument would score it, against its simulated reference raster "
+              "(afmscan.imaging.as_instrument).", ""]
     if b:
         lines.append(f"Best gain at no more than 1/5 of the full raster's time: **{b['label']}**, {b['time_s']:.2f} s "
                      f"({b['time_share']:.3f} of the raster), {b['psnr_db']:.2f} dB against {b['raster_psnr_db']:.2f} dB "

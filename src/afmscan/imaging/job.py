@@ -8,7 +8,7 @@ import time
 from .._shared.errors import InputError
 from .._shared.validate import check_fraction
 from .outputs import check_outputs, write_outputs
-from .warmup import start_warmup, stop_warmup
+from .warmup import compile_recon_kernels, start_warmup, stop_warmup
 from .run import image_specimen
 
 __all__ = ["image_file", "default_out_dir"]
@@ -24,7 +24,7 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
                controller="mpc", recon=None, line_rate_Hz=1.0, frame_time_s=None, seed=0, shape=None, model=None,
                equal_time_raster=True, levelling="plane", rrd=True, rrd_path=None, force=False, spawn=False,
                progress=False, channel=None, view=False, view_port=None, mpc=None, adaptive=None, feed=None,
-               instrument=None):
+               instrument=None, path_reference="auto", early_warmup=None):
     """Image the specimen in a file and write the run's folder.
 
     Every argument is checked, and every output path, before the specimen is read or
@@ -55,6 +55,13 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
         Preview and lead of the references known ahead (default: neither).
     instrument : str or Instrument, optional
         The instrument profile (default ``npxy100a-2019``; :mod:`afmscan.sim.instrument`).
+    path_reference : {"auto", "max", "none"}
+        Per-path referencing of the samples (:func:`afmscan.imaging.image_specimen`).
+    early_warmup : Warmup, optional
+        A child already compiling the scan's kernels
+        (:func:`afmscan.imaging.warmup.start_early_scan_warmup`, started by the command line before
+        its imports): this process then compiles the reconstruction's kernels itself while it
+        waits for the child, instead of starting a second child.
 
     Returns
     -------
@@ -95,7 +102,19 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
     # compiles and runs the scan. Only those: the child starts after this process's imports and
     # needs as long for its own, so it reaches the ordering and closed-loop kernels no sooner
     # than the job does (measured: no gain, docs/performance.md).
-    warm = start_warmup(recon, ("recon",)) if pattern != "raster" else None
+    warm = None
+    if early_warmup is None and pattern != "raster":
+        warm = start_warmup(recon, ("recon",))
+
+    def ready(stage):
+        if warm is not None:
+            return warm.wait(stage)
+        if early_warmup is not None and stage == "scan" and "scan" not in early_warmup.done:
+            if pattern != "raster":        # the wait's idle time: the reconstruction's kernels, here
+                compile_recon_kernels(recon)
+            return early_warmup.wait("scan")
+        return True
+
     try:
         t0 = time.perf_counter()
         spec = read_specimen(specimen_path, size_m=size_m, z_range_m=z_range_m, channel=channel)
@@ -103,10 +122,11 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
         run = image_specimen(spec, pattern, fraction, controller, recon, line_rate_Hz, seed, shape, model,
                              mpc=mpc, equal_time_raster=equal_time_raster, levelling=levelling,
                              progress=progress, frame_time_s=frame_time_s, adaptive=adaptive, feed=feed,
-                             kernels_ready=None if warm is None else warm.wait, instrument=instrument)
+                             kernels_ready=ready, instrument=instrument, path_reference=path_reference)
     finally:
         stop_warmup(warm)          # done by now, or redundant
-    run.report["first_run_warmup"] = [] if warm is None else list(warm.stages)
+        stop_warmup(early_warmup)
+    run.report["first_run_warmup"] = list((warm or early_warmup).stages) if (warm or early_warmup) else []
     run.report["wall_time_s"]["read"] = t_read
     t0 = time.perf_counter()
     written = write_outputs(run, out_dir, rrd=rrd, rrd_path=rrd_path, force=force, spawn=spawn)

@@ -27,7 +27,8 @@ import time
 
 from .._shared.kernels import kernels_cached as _kernels_cached
 
-__all__ = ["STAGES", "Warmup", "kernels_cached", "start_warmup", "stop_warmup"]
+__all__ = ["STAGES", "Warmup", "kernels_cached", "start_warmup", "start_early_scan_warmup", "stop_warmup",
+           "compile_recon_kernels"]
 
 #: The stages, in the order the imaging job reaches them, and the numba modules of each.
 STAGES = {
@@ -72,6 +73,56 @@ class Warmup:
             *lines, self._buf = self._buf.split(b"\n")
             self.done.update(line.decode(errors="replace").strip() for line in lines)
         return True
+
+
+def _looks_cached(module_names):
+    """A cheap guess, without importing numba or the kernels: does every kernel module have
+    numba cache index files (``<module>.<function>-*.nbi``) where numba keeps them? (True may be
+    stale: then the job compiles for itself, as without a warm-up.)"""
+    import glob
+
+
+    base = os.environ.get("NUMBA_CACHE_DIR")
+    for name in module_names:
+        path = os.path.join(os.path.dirname(os.path.dirname(__file__)), *name.split(".")[1:]) + ".py"
+        stem = os.path.basename(path)[:-3]
+        where = (glob.glob(os.path.join(base, "**", f"{stem}.*.nbi"), recursive=True) if base
+                 else glob.glob(os.path.join(os.path.dirname(path), "__pycache__", f"{stem}.*.nbi")))
+        if not where:
+            return False
+    return True
+
+
+def start_early_scan_warmup():
+    """On a first run, start compiling the closed-loop kernels in a child before the job's imports.
+
+    The scan's kernels take the longest to compile (~7 s here), and they are the job's critical
+    path; started from the command line before the job imports anything heavy, the child
+    compiles them while this process imports, reads, designs, plans (compiling the ordering
+    kernel) and compiles the reconstruction's kernels itself (:func:`afmscan.imaging.job.image_file`
+    does that while it waits). Nothing is started when they look cached
+    (:func:`_looks_cached`), when ``AFMSCAN_NO_WARMUP=1`` or on one core.
+
+    Returns
+    -------
+    Warmup or None
+    """
+    if os.environ.get("AFMSCAN_NO_WARMUP", "").strip() in ("1", "true", "yes") or (os.cpu_count() or 1) < 2:
+        return None
+    try:
+        if _looks_cached(STAGES["scan"]):
+            return None
+    except ImportError:
+        return None
+    try:
+        child = subprocess.Popen(
+            [sys.executable, "-c", "import sys; from afmscan.imaging.warmup import _compile; "
+             "_compile(sys.argv[1], sys.argv[2:])", "-", "scan"],
+            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+            env={**os.environ, "AFMSCAN_NO_WARMUP": "1"})
+    except OSError:
+        return None
+    return Warmup(child, ["scan"])
 
 
 def start_warmup(method, stages=tuple(STAGES)):
@@ -150,6 +201,13 @@ def _compile_scan():
     z = np.zeros((8, 2))
     run_arrays(arrays, state, z, z, z, stop_bound_V=np.ones(2), stop_hold=2, sensor_gain=np.ones((8, 2)))
     z_follow(np.zeros(8), model.Ts_s, 1000.0)
+
+
+def compile_recon_kernels(method):
+    """Compile the reconstruction kernels ``method`` uses, in this process (a job waiting for a
+    child's scan kernels spends that time so); nothing if they are cached."""
+    if not kernels_cached("recon"):
+        _compile_recon(method)
 
 
 def _compile_recon(method):

@@ -170,3 +170,78 @@ def instrument_toml(inst: Instrument):
             lines += ["", f"[{group}.{k}]", f"value = {_toml_value(getattr(obj, k))}",
                       f"unit = {json.dumps(meta.get('unit', ''))}", f"source = {json.dumps(meta.get('source', ''))}"]
     return "\n".join(lines) + "\n"
+
+
+def calibrated_profile(base, fit, line_time_s, cols, source, *, trace_fraction=0.5, name=None):
+    """A profile with the z drift and z noise of a fit of two rasters (``afmscan calibrate``).
+
+    Parameters
+    ----------
+    base : str or Instrument
+        The profile the other parameters come from (as :func:`load_instrument` reads it).
+    fit : DriftFit
+        :func:`afmscan.recon.drift_fit.fit_drift_and_noise` of the two rasters.
+    line_time_s : float
+        The rasters' line period, seconds.
+    cols : int
+        Pixels per raster line.
+    source : str
+        Where the values come from (e.g. ``"afmscan calibrate A B (2024-05-01)"``), written as
+        each replaced parameter's source.
+    trace_fraction : float
+        Part of the line period a line's pixels are recorded in (trace only: 0.5); with
+        ``cols`` it gives the pixel dwell ``dt = trace_fraction * line_time_s / cols``.
+    name : str, optional
+        The new profile's name (default ``"<base> calibrated"``).
+
+    Returns
+    -------
+    Instrument
+        ``z.z_drift_m_per_s``, ``z.z_drift_random_walk_m_per_sqrt_s``, ``z.z_noise_m_rms`` and
+        ``z.z_noise_correlation_s`` replaced, the last from the lag-1 autocorrelation
+        ``rho = exp(-dt / tau)``, so ``tau = -dt / ln(rho)``; the timing's white
+        ``height_noise_m_rms`` set to 0 (the fit holds all the noise). Where ``rho <= 0`` the
+        noise is white: the rms goes to ``timing.height_noise_m_rms`` and the coloured noise is
+        off. Values keep 4 significant digits (the fit is not better than that).
+
+    Examples
+    --------
+    >>> import math
+    >>> from types import SimpleNamespace
+    >>> f = SimpleNamespace(drift_rate_m_per_s=7e-11, random_walk_m_per_sqrt_s=7e-10,
+    ...                     noise_rms_m=6e-10, noise_lag1=math.exp(-1.0))
+    >>> p = calibrated_profile("ideal", f, 1.0, 500, "test")
+    >>> p.z.z_noise_correlation_s, p.timing.height_noise_m_rms       # tau = dt = 0.5 s / 500
+    (0.001, 0.0)
+    """
+    import math
+
+    inst = load_instrument(base)
+    if not (line_time_s > 0 and int(cols) >= 1 and 0 < trace_fraction <= 1):
+        raise InputError("line_time_s must be positive, cols at least 1 and trace_fraction in (0, 1]")
+
+    def sig(v):
+        return float(f"{float(v):.4g}")
+
+    dt_px = trace_fraction * float(line_time_s) / int(cols)
+    rho = float(fit.noise_lag1)
+    coloured = 0.0 < rho < 1.0
+    z = {"z_drift_m_per_s": (sig(fit.drift_rate_m_per_s), "m/s", ""),
+         "z_drift_random_walk_m_per_sqrt_s": (sig(fit.random_walk_m_per_sqrt_s), "m/sqrt(s)", ""),
+         "z_noise_m_rms": (sig(fit.noise_rms_m) if coloured else 0.0, "m",
+                           "" if coloured else f": white noise (lag-1 {rho:.3f}), in timing.height_noise_m_rms"),
+         "z_noise_correlation_s": (sig(-dt_px / math.log(rho)) if coloured else 0.0, "s",
+                                   f": lag-1 autocorrelation {rho:.3f} at {dt_px * 1e3:.4g} ms per pixel, "
+                                   f"tau = -dt / ln(rho)" if coloured else ": white noise")}
+    white = (0.0 if coloured else sig(fit.noise_rms_m), "m",
+             ": the coloured noise holds it all (z.z_noise_m_rms)" if coloured else
+             f": white noise (lag-1 {rho:.3f})")
+    sources = dict(inst.sources)
+    for k, (_, unit, note) in z.items():
+        sources[f"z.{k}"] = {"unit": unit, "source": source + note}
+    sources["timing.height_noise_m_rms"] = {"unit": white[1], "source": source + white[2]}
+    return Instrument(name or f"{inst.name} calibrated",
+                      f"{inst.description}; z drift and noise from {source}" if inst.description else
+                      f"z drift and noise from {source}",
+                      replace(inst.timing, height_noise_m_rms=white[0]),
+                      replace(inst.z, **{k: v[0] for k, v in z.items()}), sources, "")

@@ -1,17 +1,18 @@
 """``afmscan plan`` and ``afmscan scan`` as library calls: a plan with its predicted
-times, and a simulated scan of a specimen with its time breakdown."""
+times, and a simulated scan of a specimen with its time breakdown, both on an instrument
+profile (:mod:`afmscan.sim.instrument`: its timing, z loop and height errors)."""
 
 from __future__ import annotations
 
 import time
-from dataclasses import replace
 
 from .._shared.errors import InputError
+from .instrument import load_instrument
 from ..plan.planner import is_continuous, plan_pattern
 from .path_scan import check_nominal_speed, check_path_speed, simulate_path
 from .predict import predict_times
 from .raster import raster_time_s
-from .scan import ScanTiming, simulate_scan
+from .scan import simulate_scan
 
 __all__ = ["plan_job", "scan_job"]
 
@@ -47,8 +48,14 @@ def _plan(model, shape, size_m, pattern, fraction, seed, mupath_length_m, orderi
 
 
 def plan_job(model, shape, size_m, pattern="mupath", fraction=0.1, mupath_length_m=500e-9, ordering="best",
-             line_rate_Hz=1.0, seed=0, config=None, adaptive=None):
+             line_rate_Hz=1.0, seed=0, config=None, adaptive=None, instrument=None):
     """Plan a sub-sampled scan and predict its time per state under the MPC.
+
+    Parameters
+    ----------
+    instrument : str or Instrument, optional
+        The instrument profile whose timing the prediction uses (default
+        :data:`afmscan.sim.instrument.DEFAULT_INSTRUMENT`; ``"ideal"``: the timing before profiles).
 
     Returns
     -------
@@ -66,7 +73,8 @@ def plan_job(model, shape, size_m, pattern="mupath", fraction=0.1, mupath_length
     from .sim_budget import check_line_rate
 
     check_line_rate(line_rate_Hz, shape[1], model.Ts_s)
-    timing = replace(ScanTiming(), line_rate_Hz=line_rate_Hz)
+    inst = load_instrument(instrument)
+    timing = inst.with_line_rate(line_rate_Hz)
     ctrl = design_controller(model, config)
     plan = _plan(model, shape, size_m, pattern, fraction, seed, mupath_length_m, ordering, timing, adaptive, ctrl)
     out = plan.summary()
@@ -74,12 +82,13 @@ def plan_job(model, shape, size_m, pattern="mupath", fraction=0.1, mupath_length
     out["raster_time_s"] = raster_time_s(plan.shape[0], line_rate_Hz)
     out["speed_up"] = out["raster_time_s"] / out["times_s"]["total"]
     out["line_rate_Hz"] = line_rate_Hz
+    out["instrument"] = {"name": inst.name, "file": inst.path}
     return plan, out
 
 
 def scan_job(model, specimen, shape, pattern="mupath", fraction=0.1, mupath_length_m=500e-9, ordering="best",
              line_rate_Hz=1.0, seed=0, controller="mpc", config=None, progress=False, adaptive=None,
-             feed=None):
+             feed=None, instrument=None):
     """Plan and simulate the sub-sampled scan of a specimen on the closed-loop stage.
 
     Parameters
@@ -93,6 +102,10 @@ def scan_job(model, specimen, shape, pattern="mupath", fraction=0.1, mupath_leng
     feed : ReferenceFeed, optional
         Preview and lead of the path or ramps, the adaptive rounds' too (default: neither;
         :mod:`afmscan.sim.reference_feed`).
+    instrument : str or Instrument, optional
+        The instrument profile: its timing (at ``line_rate_Hz``) and its height errors (default
+        :data:`afmscan.sim.instrument.DEFAULT_INSTRUMENT`; ``"ideal"``: the simulation before
+        profiles, bit for bit).
 
     Returns
     -------
@@ -108,7 +121,8 @@ def scan_job(model, specimen, shape, pattern="mupath", fraction=0.1, mupath_leng
     if adaptive is not None and pattern != "adaptive":
         raise InputError(f"--first-round, --round-size and --no-pipeline apply to --pattern adaptive, not {pattern!r}")
     spec = specimen.resampled(shape)
-    timing = replace(ScanTiming(), line_rate_Hz=line_rate_Hz)
+    inst = load_instrument(instrument)
+    timing = inst.with_line_rate(line_rate_Hz)
     ctrl = design_controller(model, config)
     if pattern == "adaptive":
         from .adaptive_scan import simulate_adaptive_scan
@@ -118,20 +132,21 @@ def scan_job(model, specimen, shape, pattern="mupath", fraction=0.1, mupath_leng
         t0 = time.perf_counter()
         plan, res = simulate_adaptive_scan(spec.z_m, (spec.x_size_m, spec.y_size_m), ctrl, truth_plant(model), timing,
                                            controller, seed, fraction, mupath_length_m, adaptive, ordering,
-                                           progress=progress, feed=feed)
+                                           progress=progress, feed=feed, z_errors=inst.z)
     else:
         plan = _plan(model, shape, (spec.x_size_m, spec.y_size_m), pattern, fraction, seed, mupath_length_m, ordering,
                      timing)
         t0 = time.perf_counter()
         sim = simulate_path if getattr(plan, "continuous", False) else simulate_scan
-        res = sim(plan, spec.z_m, ctrl, truth_plant(model), timing, controller, seed, progress=progress, feed=feed)
+        res = sim(plan, spec.z_m, ctrl, truth_plant(model), timing, controller, seed, progress=progress, feed=feed,
+                  z_errors=inst.z)
     wall = time.perf_counter() - t0
     raster = raster_time_s(shape[0], line_rate_Hz)
     out = {**plan.summary(), "specimen": spec.source, "controller": controller, "times_s": res.times_s,
            "time_shares": {k: v / res.times_s["total"] for k, v in res.times_s.items() if k != "total"},
            "raster_time_s": raster, "speed_up": raster / res.times_s["total"], "line_rate_Hz": line_rate_Hz,
            "n_samples": int(len(res.samples["row"])), "lost_targets": res.lost_targets.tolist(),
-           "stats": res.stats, "wall_time_s": wall}
+           "stats": res.stats, "wall_time_s": wall, "instrument": {"name": inst.name, "file": inst.path}}
     if pattern == "adaptive":
         out["rounds"] = [{k: v for k, v in r.items() if k != "targets"} for r in plan.rounds["records"]]
     return plan, res, out

@@ -1,8 +1,9 @@
 """Predicted scan time of a plan without simulating the whole scan.
 
 Move times come from simulated settling moves of the closed loop at a ladder of
-distances (20 nm criterion, both axes moving), interpolated in log distance; the other
-states follow the time model of :class:`~afmscan.sim.scan.ScanTiming`.
+distances (20 nm criterion, both axes moving), interpolated in log distance, plus the state
+machine's ``move_overhead_s`` per target (:func:`afmscan.sim.scan.simulate_scan` holds the
+stage for it); the other states follow the time model of :class:`~afmscan.sim.scan.ScanTiming`.
 """
 
 from __future__ import annotations
@@ -68,12 +69,13 @@ def predict_times(plan, controller, truth, timing=None):
     dist = np.hypot(*(starts - prev).T) if plan.n_targets else np.zeros(0)
     move = np.interp(np.log(np.maximum(dist, d_tab[0])), np.log(d_tab), t_tab)
     n = plan.n_targets
+    overhead = n * round(tm.move_overhead_s / Ts) * Ts
     lengths = plan.segments[:, 2] if n else np.zeros(0)
     points = lengths == 1
     speed = tm.scan_speed_m_per_s(plan.size_m[0])
     scan = np.where(points, tm.point_dwell_samples * Ts,
                     (np.maximum(2, np.ceil((lengths - 1) * plan.pixel_size_m[1] / speed / Ts) + 1)) * Ts)
-    times = {"move": float(move.sum()),
+    times = {"move": float(move.sum()) + overhead,
              "engage": n * round(tm.engage_s / Ts) * Ts,
              "prescan": n * tm.prescan_samples * Ts,
              "scan": float(scan.sum()),
