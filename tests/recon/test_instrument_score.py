@@ -103,3 +103,44 @@ def test_bad_input():
         rof_filter(z, 0)
     with pytest.raises(InputError, match="constant"):
         instrument_psnr_ssim(z, z, crop_px=2, align=False)
+
+
+def test_the_ncc_is_scikit_images_match_template():
+    """afmscan's own NCC (no skimage.feature import in the job) equals match_template's on the
+    placements it computes, to FFT round-off (~1e4 terms of O(1): well below 1e-9)."""
+    from skimage.feature import match_template
+
+    from afmscan.recon.instrument_score import _ncc_shifts
+
+    rng = np.random.default_rng(4)
+    ref = rng.normal(size=(90, 70))
+    t = (np.roll(ref, (2, -3), (0, 1)) + 0.2 * rng.normal(size=ref.shape))[10:-10, 10:-10]
+    np.testing.assert_allclose(_ncc_shifts(ref, t, 21), match_template(ref, t), rtol=0, atol=1e-9)
+
+
+def test_the_rof_is_scikit_images_denoise_tv_chambolle():
+    """afmscan's own Chambolle iteration (no skimage.restoration import in the job) gives
+    scikit-image's result: the same operations in the same order, so float round-off only."""
+    from skimage.restoration import denoise_tv_chambolle
+
+    from afmscan.recon.instrument_score import _tv_chambolle
+
+    rng = np.random.default_rng(5)
+    u = np.zeros((60, 50))
+    u[10:40, 15:35] = 1.0
+    u += 0.1 * rng.normal(size=u.shape)
+    for w in (0.02, 0.1, 0.5):
+        np.testing.assert_allclose(_tv_chambolle(u, w, max_iter=500), denoise_tv_chambolle(u, weight=w, max_num_iter=500),
+                                   rtol=0, atol=1e-12)
+
+
+def test_the_ssim_is_scikit_images_gaussian_ssim():
+    from skimage.metrics import structural_similarity
+
+    from afmscan.recon.instrument_score import _ssim_gaussian
+
+    rng = np.random.default_rng(6)
+    a = rng.normal(size=(70, 60))
+    b = a + 0.5 * rng.normal(size=a.shape)
+    want = structural_similarity(a, b, data_range=7.0, gaussian_weights=True, sigma=1.5, use_sample_covariance=False)
+    assert abs(_ssim_gaussian(a, b, 7.0) - want) < 1e-12

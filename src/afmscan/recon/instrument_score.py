@@ -52,17 +52,59 @@ def rof_filter(img, weight_m):
     References
     ----------
     L. Rudin, S. Osher, E. Fatemi, Physica D 60 (1992) 259-268; A. Chambolle, J. Math. Imaging
-    Vis. 20 (2004) 89-97 (scikit-image's ``denoise_tv_chambolle``).
+    Vis. 20 (2004) 89-97 (scikit-image's ``denoise_tv_chambolle``, which :func:`_tv_chambolle`
+    equals).
     """
-    from skimage.restoration import denoise_tv_chambolle
-
     z = _check_image(img, "img")
     if not (np.isfinite(weight_m) and weight_m > 0):
         raise InputError(f"weight_m must be a positive height in metres, got {weight_m!r}")
     scale = float(np.ptp(z))
     if scale == 0:
         return z.copy()
-    return denoise_tv_chambolle(z / scale, weight=weight_m / scale, max_num_iter=500) * scale
+    return _tv_chambolle(z / scale, weight_m / scale, max_iter=500) * scale
+
+
+def _tv_chambolle(image, weight, eps=2e-4, max_iter=200):
+    """Chambolle's projection algorithm for 2-D ROF denoising, stopped as scikit-image stops it.
+
+    The same iteration and stopping rule as ``skimage.restoration.denoise_tv_chambolle`` (step
+    ``1/4``, the dual field ``p`` updated by ``(p - tau grad u) / (1 + tau |grad u| / weight)``,
+    stop when the energy changes by less than ``eps`` times its first value), written here
+    because importing ``skimage.restoration`` pulls in ``scipy.stats``: ~1.3 s of every imaging
+    run for a filter that takes 0.1 s. Tested against scikit-image's.
+    """
+    u0 = np.asarray(image, float)
+    p = np.zeros((2,) + u0.shape)
+    g = np.zeros_like(p)
+    d = np.zeros_like(u0)
+    out = u0
+    tau = 0.25
+    e_init = e_prev = None
+    for i in range(int(max_iter)):
+        if i > 0:
+            d = -p.sum(0)                       # the negative divergence of p (backward differences)
+            d[1:, :] += p[0, :-1, :]
+            d[:, 1:] += p[1, :, :-1]
+            out = u0 + d
+        else:
+            out = u0
+        energy = float(np.sum(d * d))
+        g[0, :-1, :] = np.diff(out, axis=0)     # forward differences (zero on the last row/column)
+        g[1, :, :-1] = np.diff(out, axis=1)
+        norm = np.sqrt(np.sum(g * g, axis=0))[None]
+        energy += weight * float(norm.sum())
+        norm *= tau / weight
+        norm += 1.0
+        p -= tau * g
+        p /= norm
+        energy /= u0.size
+        if i == 0:
+            e_init = e_prev = energy
+        elif abs(e_prev - energy) < eps * e_init:
+            break
+        else:
+            e_prev = energy
+    return out
 
 
 def _overlap(shape, shift):
@@ -105,11 +147,9 @@ def align_integer(reference, image, max_shift_px):
 
     References
     ----------
-    J. P. Lewis, "Fast normalized cross-correlation", Vision Interface (1995) (scikit-image's
-    ``match_template``; MATLAB's ``normxcorr2``).
+    J. P. Lewis, "Fast normalized cross-correlation", Vision Interface (1995) (what scikit-image's
+    ``match_template`` and MATLAB's ``normxcorr2`` compute; :func:`_ncc_shifts`).
     """
-    from skimage.feature import match_template
-
     ref = _check_image(reference, "reference")
     img = _check_image(image, "image")
     if ref.shape != img.shape:
@@ -119,11 +159,59 @@ def align_integer(reference, image, max_shift_px):
         raise InputError(f"max_shift_px must be an integer 0..{(min(ref.shape) - 2) // 2} for a "
                          f"{ref.shape[0]}x{ref.shape[1]} image, got {max_shift_px!r}")
     template = img[s:img.shape[0] - s, s:img.shape[1] - s]
-    ncc = np.nan_to_num(match_template(ref, template), nan=-np.inf)
+    ncc = _ncc_shifts(ref, template, 2 * s + 1)
     a, b = np.unravel_index(int(np.argmax(ncc)), ncc.shape)
     shift = (s - int(a), s - int(b))
     rs, is_ = _overlap(ref.shape, shift)
     return shift, ref[rs], img[is_]
+
+
+def _ncc_shifts(ref, template, n):
+    """Normalised cross-correlation of ``template`` over the ``n x n`` top-left placements in ``ref``.
+
+    What scikit-image's ``match_template`` computes (Lewis' fast NCC: one FFT correlation, window
+    sums from integral images) for the few placements the alignment needs; written here with
+    numpy's FFT because importing ``skimage.feature`` and ``scipy.signal`` for it cost ~0.5 s of
+    every imaging run. A flat window or template gives -inf (never chosen).
+    """
+    th, tw = template.shape
+    t = template - template.mean()
+    t_ss = float(np.sum(t * t))
+    shape = ref.shape
+    corr = np.fft.irfft2(np.fft.rfft2(ref) * np.conj(np.fft.rfft2(t, shape)), shape)[:n, :n]
+    ii = np.pad(np.cumsum(np.cumsum(ref, 0), 1), ((1, 0), (1, 0)))
+    ii2 = np.pad(np.cumsum(np.cumsum(ref * ref, 0), 1), ((1, 0), (1, 0)))
+
+    def box(c):
+        return c[th:th + n, tw:tw + n] - c[:n, tw:tw + n] - c[th:th + n, :n] + c[:n, :n]
+
+    s1, s2 = box(ii), box(ii2)
+    var = np.maximum(s2 - s1 * s1 / (th * tw), 0.0)
+    den = np.sqrt(var * t_ss)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ncc = np.where(den > 1e-12 * max(float(np.max(den)), 1e-300), corr / den, -np.inf)
+    return ncc
+
+
+def _ssim_gaussian(a, b, data_range, sigma=1.5, truncate=3.5):
+    """Mean SSIM with Wang et al.'s Gaussian window (MATLAB's ``ssim``): scikit-image's
+    ``structural_similarity(..., gaussian_weights=True, sigma=1.5, use_sample_covariance=False)``,
+    the same operations in the same order; written here because importing ``skimage.metrics``
+    for it pulls in ``scipy.stats`` (~0.5 s of every imaging run). Tested against scikit-image's.
+    """
+    from scipy.ndimage import gaussian_filter
+
+    def f(x):
+        return gaussian_filter(x, sigma, mode="reflect", truncate=truncate)
+
+    ux, uy = f(a), f(b)
+    vx = f(a * a) - ux * ux
+    vy = f(b * b) - uy * uy
+    vxy = f(a * b) - ux * uy
+    c1, c2 = (0.01 * data_range) ** 2, (0.03 * data_range) ** 2
+    s = ((2 * ux * uy + c1) * (2 * vxy + c2)) / ((ux ** 2 + uy ** 2 + c1) * (vx + vy + c2))
+    pad = int(truncate * sigma + 0.5)
+    return float(s[pad:s.shape[0] - pad, pad:s.shape[1] - pad].mean(dtype=np.float64))
 
 
 def _crop(z, crop_px):
@@ -170,8 +258,6 @@ def instrument_psnr_ssim(reference, image, crop_px=30, *, align=True, max_shift_
     Z. Wang, A. C. Bovik, H. R. Sheikh, E. P. Simoncelli, IEEE Trans. Image Process. 13 (2004)
     600-612; the calibration data's ``scoring.comparison`` (issue 26, item 3).
     """
-    from skimage.metrics import peak_signal_noise_ratio, structural_similarity
-
     ref = _check_image(reference, "reference")
     img = _check_image(image, "image")
     if ref.shape != img.shape:
@@ -190,9 +276,8 @@ def instrument_psnr_ssim(reference, image, crop_px=30, *, align=True, max_shift_
     if peak <= 0:
         raise InputError("both images are constant: PSNR and SSIM are undefined")
     mse = float(np.mean((ref - img) ** 2))
-    psnr = float("inf") if mse == 0 else float(peak_signal_noise_ratio(ref, img, data_range=peak))
-    ssim = float(structural_similarity(ref, img, data_range=peak, gaussian_weights=True, sigma=1.5,
-                                       use_sample_covariance=False))
+    psnr = float("inf") if mse == 0 else float(10 * np.log10(peak * peak / mse))
+    ssim = _ssim_gaussian(ref, img, peak)
     return {"psnr_db": psnr, "ssim": ssim, "shift_px": list(shift), "crop_px": c,
             "compared_shape": list(ref.shape), "data_range_m": peak}
 
