@@ -31,6 +31,9 @@ __all__ = ["simulate_reference_raster", "REFERENCE_LINE_RATE_HZ"]
 #: The seed authors' reference: a 1 Hz raster.
 REFERENCE_LINE_RATE_HZ = 1.0
 
+#: Rows simulated per numpy call.
+_BLOCK_ROWS = 32
+
 
 def _bilinear(z, rows, cols):
     """``z`` at fractional ``rows, cols``, bilinear, edges held (as ``map_coordinates(order=1, mode="nearest")``)."""
@@ -99,32 +102,44 @@ def simulate_reference_raster(specimen_z_m, size_m, Ts_s, line_rate_Hz=REFERENCE
     rng = np.random.default_rng([seed, 18])
     cols_true = np.linspace(0.0, w - 1.0, n_tr)
     grid = np.arange(w, dtype=float)
+    # linear interpolation along a row at the trace's columns: the same weights for every row
+    c0 = np.minimum(np.floor(cols_true).astype(np.int64), w - 2)
+    fc = cols_true - c0
     drift_on = bool(ze.z_drift_m_per_s or ze.z_drift_random_walk_m_per_sqrt_s)
     img = np.empty((h, w))
-    for r in range(h):
+    k = np.arange(n_tr)
+    # rows in blocks: one numpy call per block instead of per row (the raster runs in a thread
+    # beside the reconstruction, where per-row Python costs the GIL); the random streams run on
+    # in the same order as row by row
+    for r0 in range(0, h, _BLOCK_ROWS):
         if cancel is not None and cancel.is_set():
             return None
-        t_line = start_s + (r * n_line + np.arange(n_tr)) * Ts_s
+        rows = np.arange(r0, min(h, r0 + _BLOCK_ROWS))
+        nb = len(rows)
+        t = start_s + (rows[:, None] * n_line + k[None, :]) * Ts_s           # (nb, n_tr)
         if ze.lateral_drift:           # the tip drifts over the sample: bilinear at the true position
-            d = zs.xy_drift(t_line)
-            surface = _bilinear(z, r + d[:, 1] / dy, cols_true + d[:, 0] / dx)
+            d = zs.xy_drift(t.ravel()).reshape(nb, n_tr, 2)
+            surface = _bilinear(z, rows[:, None] + d[..., 1] / dy, cols_true[None, :] + d[..., 0] / dx)
         else:
-            surface = np.interp(cols_true, grid, z[r])
-        hgt = z_follow(surface, Ts_s, tm.z_bandwidth_Hz)
+            zr = z[rows]
+            surface = zr[:, c0] * (1 - fc) + zr[:, c0 + 1] * fc
+        hgt = np.empty_like(surface)
+        for i in range(nb):            # each trace starts with the z loop settled, as a raster's does
+            hgt[i] = z_follow(surface[i], Ts_s, tm.z_bandwidth_Hz)
         if tm.height_noise_m_rms:
-            hgt = hgt + rng.standard_normal(n_tr) * tm.height_noise_m_rms
-        if ze.coloured_noise:
-            hgt = hgt + zs.noise(n_line)[:n_tr]           # the noise runs on through the retrace
+            hgt += rng.standard_normal((nb, n_tr)) * tm.height_noise_m_rms
+        if ze.coloured_noise:          # the noise runs on through the retrace
+            hgt += zs.noise(nb * n_line).reshape(nb, n_line)[:, :n_tr]
         if drift_on:
-            hgt = hgt + zs.drift(t_line)
-        cols_meas = cols_true + rng.standard_normal(n_tr) * (sensor_noise_m_rms / dx)
+            hgt += zs.drift(t.ravel()).reshape(nb, n_tr)
+        cols_meas = cols_true[None, :] + rng.standard_normal((nb, n_tr)) * (sensor_noise_m_rms / dx)
         ci = np.clip(np.rint(cols_meas).astype(np.int64), 0, w - 1)
-        cnt = np.bincount(ci, minlength=w)
-        acc = np.bincount(ci, weights=hgt, minlength=w)
-        ok = cnt > 0
-        row = np.empty(w)
-        row[ok] = acc[ok] / cnt[ok]
-        if not ok.all():
-            row[~ok] = np.interp(grid[~ok], grid[ok], row[ok])
-        img[r] = row
+        flat = (np.arange(nb)[:, None] * w + ci).ravel()
+        cnt = np.bincount(flat, minlength=nb * w).reshape(nb, w)
+        acc = np.bincount(flat, weights=hgt.ravel(), minlength=nb * w).reshape(nb, w)
+        block = acc / np.maximum(cnt, 1)
+        for i in np.flatnonzero((cnt == 0).any(axis=1)):       # a pixel no sample reached (a coarse trace)
+            ok = cnt[i] > 0
+            block[i, ~ok] = np.interp(grid[~ok], grid[ok], block[i, ok])
+        img[rows] = block
     return img

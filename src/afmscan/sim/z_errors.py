@@ -103,6 +103,44 @@ class ZErrors:
 IDEAL = ZErrors()
 
 
+#: The random walks (z and lateral drift) are drawn on knots this far apart and interpolated
+#: linearly between them: what a walk of 1 nm/sqrt(s) does within 1 ms is 0.03 nm, below any other
+#: error source, and one draw per knot instead of per 40 us sample is 25x fewer draws.
+WALK_STEP_S = 1e-3
+
+
+class _Walk:
+    """A random walk of intensity ``sigma`` per sqrt(second) in ``dim`` dimensions, 0 at the first
+    time asked for, evaluated at non-decreasing times (knots every :data:`WALK_STEP_S`)."""
+
+    def __init__(self, sigma, dim, rng):
+        self.sigma, self.dim, self.rng = float(sigma), int(dim), rng
+        self.t0 = None
+        self.k0 = 0                        # index of the first knot kept
+        self.w = np.zeros((1, self.dim))   # the kept knots' values
+        self.t_last = -np.inf
+
+    def at(self, t):
+        t = np.asarray(t, float)
+        if self.t0 is None:
+            self.t0 = float(t[0])
+        if t[0] < self.t_last - 1e-12 or np.any(np.diff(t) < -1e-12):
+            raise ValueError("drift times must not decrease")
+        self.t_last = float(t[-1])
+        u = (t - self.t0) / WALK_STEP_S
+        need = int(np.floor(u[-1])) + 2 - self.k0         # knots up to one past the last time
+        if need > len(self.w):
+            steps = self.rng.standard_normal((need - len(self.w), self.dim)) * (self.sigma * np.sqrt(WALK_STEP_S))
+            self.w = np.vstack([self.w, self.w[-1] + np.cumsum(steps, axis=0)])
+        knots = np.arange(self.k0, self.k0 + len(self.w), dtype=float)
+        out = np.empty((t.size, self.dim))
+        for d in range(self.dim):
+            out[:, d] = np.interp(u, knots, self.w[:, d])
+        keep = max(0, int(np.floor(u[-1])) - self.k0)      # later calls start at or after this knot
+        self.w, self.k0 = self.w[keep:], self.k0 + keep
+        return out
+
+
 class ZErrorStreams:
     """The random state of one run's height errors: drift and noise continue across calls.
 
@@ -120,14 +158,10 @@ class ZErrorStreams:
         self.Ts = float(Ts_s)
         base = list(np.atleast_1d(seed).astype(np.int64))
         self._rng_noise = np.random.default_rng(base + [101])
-        self._rng_drift = np.random.default_rng(base + [102])
+        self._walk_z = _Walk(errors.z_drift_random_walk_m_per_sqrt_s, 1, np.random.default_rng(base + [102]))
         self._rng_path = np.random.default_rng(base + [103])
-        self._rng_xy = np.random.default_rng(base + [104])
-        self._xy_t = None
-        self._xy_w = np.zeros(2)
+        self._walk_xy = _Walk(errors.xy_drift_random_walk_m_per_sqrt_s, 2, np.random.default_rng(base + [104]))
         self._noise_prev = None
-        self._drift_t = None
-        self._drift_w = 0.0
 
     def noise(self, n):
         """``n`` consecutive samples of the OU noise (continuing the previous call's)."""
@@ -153,16 +187,7 @@ class ZErrorStreams:
         t = np.asarray(t_s, float)
         out = e.z_drift_m_per_s * t
         if e.z_drift_random_walk_m_per_sqrt_s and t.size:
-            if self._drift_t is None:      # the walk starts at 0 at the first time asked for
-                self._drift_t = float(t[0])
-            dt = np.diff(np.concatenate([[self._drift_t], t]))
-            if np.any(dt < -1e-12):
-                raise ValueError("drift times must not decrease")
-            steps = self._rng_drift.standard_normal(t.size) * e.z_drift_random_walk_m_per_sqrt_s * np.sqrt(
-                np.maximum(dt, 0.0))
-            walk = self._drift_w + np.cumsum(steps)
-            self._drift_t, self._drift_w = float(t[-1]), float(walk[-1])
-            out = out + walk
+            out = out + self._walk_z.at(t)[:, 0]
         return out
 
     def xy_drift(self, t_s):
@@ -171,16 +196,7 @@ class ZErrorStreams:
         t = np.asarray(t_s, float)
         out = np.repeat((e.xy_drift_m_per_s * t)[:, None], 2, axis=1)
         if e.xy_drift_random_walk_m_per_sqrt_s and t.size:
-            if self._xy_t is None:
-                self._xy_t = float(t[0])
-            dt = np.diff(np.concatenate([[self._xy_t], t]))
-            if np.any(dt < -1e-12):
-                raise ValueError("drift times must not decrease")
-            steps = self._rng_xy.standard_normal((t.size, 2)) * (
-                e.xy_drift_random_walk_m_per_sqrt_s * np.sqrt(np.maximum(dt, 0.0)))[:, None]
-            walk = self._xy_w + np.cumsum(steps, axis=0)
-            self._xy_t, self._xy_w = float(t[-1]), walk[-1].copy()
-            out = out + walk
+            out = out + self._walk_xy.at(t)
         return out
 
     def path(self):
