@@ -239,10 +239,10 @@ def bench_image_cmd(specimen, runs, recon, as_json):
         return
     click.echo(f"afmscan image {r['specimen']} ({r['reconstruction']['method']}, PSNR "
                f"{r['reconstruction']['psnr_db']:.2f} dB); simulated scan {r['simulated_s']:.1f} s")
-    click.echo(f"{'phase':12s} {'first run [s]':>14s} {'warm [s]':>10s}")
+    click.echo(f"{'phase':18s} {'first run [s]':>14s} {'warm [s]':>10s}")
     for k in PHASES:
         label = k + "*" if k in ("raster", "reference_raster") else k
-        click.echo(f"{label:12s} {r['first'][k]:14.2f} {r['warm'][k]:10.2f}")
+        click.echo(f"{label:18s} {r['first'][k]:14.2f} {r['warm'][k]:10.2f}")
     click.echo("* in threads beside the reconstruction (the equal-time raster, the reference raster); raster_wait is "
                "what the first adds")
     click.echo(f"warm run {r['speed_vs_scan']:.1f}x faster than the scan it simulates; "

@@ -36,6 +36,8 @@ __all__ = ["bench_twin", "default_data_path", "TOLERANCES"]
 TOLERANCES = {"psnr_db": 1.5, "ssim": 0.05, "total_rel": 0.05, "state_rel": 0.15, "gain_db": 1.5,
               "rr_psnr_db": (23.5, 1.0), "rr_ssim": (0.71, 0.03)}
 _STATES = ("move", "engage", "prescan", "scan", "tipup")
+#: Reference-raster pairs for the repeatability row (one pair's PSNR scatters by ~2.5 dB).
+RR_PAIRS = 8
 
 
 def default_data_path():
@@ -111,7 +113,8 @@ def bench_twin(data_path=None, instrument=None, seeds=(0, 1, 2), recon="bp", sha
     # raster against raster at 1 Hz
     if keep("rr"):
         sims = []
-        for s in seeds:
+        # one pair's repeatability varies by ~2.5 dB: at least RR_PAIRS pairs (seeds 0.. when fewer given)
+        for s in (seeds if len(seeds) >= RR_PAIRS else range(RR_PAIRS)):
             say(f"rr seed {s}")
             a = reference_raster(spec.z_m - spec.z_m.mean(), size, 4e-5, inst, 1000 + s, sc)
             b = reference_raster(spec.z_m - spec.z_m.mean(), size, 4e-5, inst, 2000 + s, sc)
