@@ -2,12 +2,10 @@
 scored as the instrument scores (against a simulated 1 Hz reference raster of the same instrument)."""
 import sys
 from dataclasses import replace
-import numpy as np
 from afmscan.imaging import image_specimen
 from afmscan.sim.specimens import cs20ng_specimen
 from afmscan.sim.instrument import load_instrument
 from afmscan.sim.reference_raster import simulate_reference_raster
-from afmscan.sim.z_errors import ZErrors
 from afmscan.recon.reference_level import level_reference_raster
 from afmscan.recon.instrument_score import score_as_instrument
 

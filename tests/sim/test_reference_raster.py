@@ -1,6 +1,5 @@
 """The kinematic reference raster agrees with the closed-loop raster at 1 Hz, and carries the z errors."""
 
-import numpy as np
 import pytest
 
 from afmscan.recon.metrics import image_metrics

@@ -331,7 +331,7 @@ def inverse_optimal_weights(A, B, K, R=1.0, name="", solver="CLARABEL", eps=1e-6
     # solver: q = q0 + N z over the null space N of G_b'. Posed as equality constraints (as
     # before) their columns spanned ~10 decades and Clarabel stopped on the y axis at once
     # ("InsufficientProgress") on some CPUs, leaving SCS's inaccurate answer; in this form the
-    # optimality residual is ~1e-13 relative on every machine and Clarabel converges.
+    # optimality residual is ~4e-12 relative (measured on both axes) and Clarabel converges.
     rhs = Rf * K[0] - G_K
     q0 = np.linalg.lstsq(G_b.T, rhs, rcond=None)[0]
     _, sv, Vt = np.linalg.svd(G_b.T)

@@ -112,7 +112,7 @@ def score_as_instrument_run(reference_m, reconstruction_m=None, raster_m=None, s
         ``reconstruction`` and ``equal_time_raster`` (each None when not given): each
         :func:`score_as_instrument`'s ``psnr_db``, ``ssim``, ``shift_px``, ``compared_shape``,
         ``data_range_m``; ``gain_db`` and ``gain_ssim`` (reconstruction minus raster) when both
-        are given; ``protocol`` (the options).
+        are given; ``protocol`` (the options); ``reference_raster`` (its line rate, time, kind).
     """
     sc = scoring or InstrumentScoring()
     crop, shift = sc.for_shape(np.shape(reference_m))
@@ -130,4 +130,7 @@ def score_as_instrument_run(reference_m, reconstruction_m=None, raster_m=None, s
     return {"reconstruction": cs, "equal_time_raster": ras,
             "gain_db": cs["psnr_db"] - ras["psnr_db"] if both else None,
             "gain_ssim": cs["ssim"] - ras["ssim"] if both else None,
-            "protocol": {**sc.summary(), "crop_px_here": crop, "max_shift_px_here": shift}}
+            "protocol": {**sc.summary(), "crop_px_here": crop, "max_shift_px_here": shift},
+            "reference_raster": {"line_rate_Hz": sc.reference_line_rate_Hz,
+                                 "time_s": np.shape(reference_m)[0] / sc.reference_line_rate_Hz,
+                                 "kind": "kinematic (afmscan.sim.reference_raster)"}}

@@ -25,8 +25,7 @@ from ..plan.planner import PATTERNS, is_continuous, plan_pattern
 from ..recon.api import DEFAULT_METHOD, reconstruct
 from ..recon.metrics import image_metrics
 from ..sim.instrument import load_instrument
-from .as_instrument import (InstrumentScoring, path_referencing_on, reference_raster, reference_samples,
-                            score_as_instrument_run)
+from .as_instrument import path_referencing_on, reference_raster, reference_samples, score_as_instrument_run
 from ..sim.raster import raster_time_s, simulate_raster
 from ..sim.reference_feed import ReferenceFeed
 from ..sim.path_scan import check_nominal_speed, check_path_speed, simulate_path
@@ -333,9 +332,6 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
         else:
             scored = score_as_instrument_run(reference_m, recon_m, None if raster is None else raster.image_m,
                                              scoring)
-        scored["reference_raster"] = {"line_rate_Hz": (scoring or InstrumentScoring()).reference_line_rate_Hz,
-                                      "time_s": rows / (scoring or InstrumentScoring()).reference_line_rate_Hz,
-                                      "kind": "kinematic (afmscan.sim.reference_raster)"}
         walls["score"] = time.perf_counter() - t0
 
     full_raster_s = raster_time_s(rows, line_rate_Hz)

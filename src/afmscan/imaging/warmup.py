@@ -81,7 +81,6 @@ def _looks_cached(module_names):
     stale: then the job compiles for itself, as without a warm-up.)"""
     import glob
 
-
     base = os.environ.get("NUMBA_CACHE_DIR")
     for name in module_names:
         path = os.path.join(os.path.dirname(os.path.dirname(__file__)), *name.split(".")[1:]) + ".py"
@@ -91,6 +90,24 @@ def _looks_cached(module_names):
         if not where:
             return False
     return True
+
+
+def _switched_off():
+    """No warm-up with ``AFMSCAN_NO_WARMUP=1`` or on a single core."""
+    return os.environ.get("AFMSCAN_NO_WARMUP", "").strip() in ("1", "true", "yes") or (os.cpu_count() or 1) < 2
+
+
+def _spawn(method, stages):
+    """The child compiling ``stages`` (a :class:`Warmup`), or None if it cannot be started."""
+    try:
+        child = subprocess.Popen(
+            [sys.executable, "-c", "import sys; from afmscan.imaging.warmup import _compile; "
+             "_compile(sys.argv[1], sys.argv[2:])", str(method), *stages],
+            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+            env={**os.environ, "AFMSCAN_NO_WARMUP": "1"})
+    except OSError:
+        return None
+    return Warmup(child, stages)
 
 
 def start_early_scan_warmup():
@@ -107,22 +124,9 @@ def start_early_scan_warmup():
     -------
     Warmup or None
     """
-    if os.environ.get("AFMSCAN_NO_WARMUP", "").strip() in ("1", "true", "yes") or (os.cpu_count() or 1) < 2:
+    if _switched_off() or _looks_cached(STAGES["scan"]):
         return None
-    try:
-        if _looks_cached(STAGES["scan"]):
-            return None
-    except ImportError:
-        return None
-    try:
-        child = subprocess.Popen(
-            [sys.executable, "-c", "import sys; from afmscan.imaging.warmup import _compile; "
-             "_compile(sys.argv[1], sys.argv[2:])", "-", "scan"],
-            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-            env={**os.environ, "AFMSCAN_NO_WARMUP": "1"})
-    except OSError:
-        return None
-    return Warmup(child, ["scan"])
+    return _spawn("-", ["scan"])
 
 
 def start_warmup(method, stages=tuple(STAGES)):
@@ -140,22 +144,10 @@ def start_warmup(method, stages=tuple(STAGES)):
     Warmup or None
         None if nothing was started (everything cached, switched off, one core).
     """
-    if os.environ.get("AFMSCAN_NO_WARMUP", "").strip() in ("1", "true", "yes"):
-        return None
-    if (os.cpu_count() or 1) < 2:
+    if _switched_off():
         return None
     todo = [s for s in STAGES if s in stages and not kernels_cached(s)]
-    if not todo:
-        return None
-    try:
-        child = subprocess.Popen(
-            [sys.executable, "-c", "import sys; from afmscan.imaging.warmup import _compile; "
-             "_compile(sys.argv[1], sys.argv[2:])", str(method), *todo],
-            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-            env={**os.environ, "AFMSCAN_NO_WARMUP": "1"})
-    except OSError:
-        return None
-    return Warmup(child, todo)
+    return _spawn(method, todo) if todo else None
 
 
 def stop_warmup(warm, timeout_s=0.2):

@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from .._shared.budget import Deadline, check_budget
-from .._shared.errors import InputError, ResourceLimitError
+from .._shared.errors import InputError
 from .._shared.validate import MAX_PIXELS, check_shape
 from .specimen import (check_pixels_budget, DEFAULT_Z_RANGE_M, Specimen, check_file_size, check_heights,
                        header_length, header_number, length_factor, physical_size, scaled_heights)

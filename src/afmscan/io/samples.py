@@ -148,8 +148,6 @@ def _read_csv(path, channel=None):
 
 
 def _read_npz(path, channel=None):
-    import zipfile
-
     from .._shared.npz import check_npz_budget
     from .._shared.validate import check_shape
 

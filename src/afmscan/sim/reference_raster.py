@@ -10,8 +10,10 @@ constant ~20 nm, and the image is binned by the *measured* position, which is th
 the sensor's 1 nm noise. So the reference is simulated kinematically: the tip moves exactly
 along each row at the trace speed, the sensor reads its position with the truth plant's sensor
 noise, and the heights go through the full z model of the instrument (tip, z loop, white and
-coloured noise, z drift). That is ~25x faster than the closed loop (12.8 million samples at
-512² and 1 Hz: 0.5 s against ~12 s), which is what lets every imaging run carry one. The
+coloured noise, z drift). That is far cheaper than the closed loop (12.8 million samples at
+512² and 1 Hz, measured here: 0.5 s for the ideal instrument and 1.0 s for ``npxy100a-2019``,
+against 41 s for the closed-loop raster on a loaded machine), which is what lets every imaging
+run carry one. The
 closed-loop raster (:func:`afmscan.sim.raster.simulate_raster`) stays the model of every raster
 whose speed matters (the equal-time raster, the fast rasters of ``afmscan bench twin``);
 ``tests/sim/test_reference_raster.py`` checks that the two agree at 1 Hz.
@@ -20,6 +22,7 @@ whose speed matters (the equal-time raster, the fast rasters of ``afmscan bench 
 from __future__ import annotations
 
 import numpy as np
+from scipy import ndimage
 
 from .._shared.errors import InputError
 from .specimens import tip_dilate
@@ -33,18 +36,6 @@ REFERENCE_LINE_RATE_HZ = 1.0
 
 #: Rows simulated per numpy call.
 _BLOCK_ROWS = 32
-
-
-def _bilinear(z, rows, cols):
-    """``z`` at fractional ``rows, cols``, bilinear, edges held (as ``map_coordinates(order=1, mode="nearest")``)."""
-    h, w = z.shape
-    r = np.clip(rows, 0.0, h - 1.0)
-    c = np.clip(cols, 0.0, w - 1.0)
-    r0 = np.minimum(np.floor(r).astype(np.int64), h - 2)
-    c0 = np.minimum(np.floor(c).astype(np.int64), w - 2)
-    fr, fc = r - r0, c - c0
-    return ((z[r0, c0] * (1 - fc) + z[r0, c0 + 1] * fc) * (1 - fr)
-            + (z[r0 + 1, c0] * (1 - fc) + z[r0 + 1, c0 + 1] * fc) * fr)
 
 
 def simulate_reference_raster(specimen_z_m, size_m, Ts_s, line_rate_Hz=REFERENCE_LINE_RATE_HZ, *, timing=None,
@@ -102,9 +93,6 @@ def simulate_reference_raster(specimen_z_m, size_m, Ts_s, line_rate_Hz=REFERENCE
     rng = np.random.default_rng([seed, 18])
     cols_true = np.linspace(0.0, w - 1.0, n_tr)
     grid = np.arange(w, dtype=float)
-    # linear interpolation along a row at the trace's columns: the same weights for every row
-    c0 = np.minimum(np.floor(cols_true).astype(np.int64), w - 2)
-    fc = cols_true - c0
     drift_on = bool(ze.z_drift_m_per_s or ze.z_drift_random_walk_m_per_sqrt_s)
     img = np.empty((h, w))
     k = np.arange(n_tr)
@@ -117,12 +105,13 @@ def simulate_reference_raster(specimen_z_m, size_m, Ts_s, line_rate_Hz=REFERENCE
         rows = np.arange(r0, min(h, r0 + _BLOCK_ROWS))
         nb = len(rows)
         t = start_s + (rows[:, None] * n_line + k[None, :]) * Ts_s           # (nb, n_tr)
-        if ze.lateral_drift:           # the tip drifts over the sample: bilinear at the true position
+        r_q = np.broadcast_to(rows[:, None].astype(float), (nb, n_tr))
+        c_q = np.broadcast_to(cols_true[None, :], (nb, n_tr))
+        if ze.lateral_drift:           # the tip drifts over the sample: it is off the row and column
             d = zs.xy_drift(t.ravel()).reshape(nb, n_tr, 2)
-            surface = _bilinear(z, rows[:, None] + d[..., 1] / dy, cols_true[None, :] + d[..., 0] / dx)
-        else:
-            zr = z[rows]
-            surface = zr[:, c0] * (1 - fc) + zr[:, c0 + 1] * fc
+            r_q, c_q = r_q + d[..., 1] / dy, c_q + d[..., 0] / dx
+        # the surface under the tip, bilinear, edges held: as the scan and the raster take it
+        surface = ndimage.map_coordinates(z, [r_q.ravel(), c_q.ravel()], order=1, mode="nearest").reshape(nb, n_tr)
         hgt = np.empty_like(surface)
         for i in range(nb):            # each trace starts with the z loop settled, as a raster's does
             hgt[i] = z_follow(surface[i], Ts_s, tm.z_bandwidth_Hz)

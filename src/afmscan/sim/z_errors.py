@@ -94,10 +94,7 @@ class ZErrors:
 
     def only(self, *names):
         """These sources alone (the others zero), for an ablation."""
-        keep = {k: v for k, v in self.__dict__.items() if any(k.startswith(n) for n in names)}
-        if "z_noise" in names and "z_noise_correlation_s" not in keep:
-            keep["z_noise_correlation_s"] = self.z_noise_correlation_s
-        return ZErrors(**keep)
+        return ZErrors(**{k: v for k, v in self.__dict__.items() if any(k.startswith(n) for n in names)})
 
 
 IDEAL = ZErrors()
