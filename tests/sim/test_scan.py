@@ -141,6 +141,18 @@ def test_bench_scan_hardware_case(stage_model):
     assert r["times_s"]["scan"] > r["times_s"]["move"]
     assert r["times_s"]["total"] < r["hardware_total_s"]
     assert r["raster_time_s"] == 512.0 and r["n_lost"] == 0
+    assert r["instrument"] == "npxy100a-2019"
+
+
+def test_bench_scan_instrument_sets_the_timing(stage_model):
+    """``instrument``: the ideal profile's state machine moves and lifts faster than the calibrated one
+    (2.3 / 0.25 s against 3.9 / 0.48 s on the instrument), with the same plan and scan."""
+    from afmscan.bench.scan_bench import bench_scan
+
+    cal, ideal = bench_scan(stage_model), bench_scan(stage_model, instrument="ideal")
+    assert ideal["instrument"] == "ideal" and ideal["n_targets"] == cal["n_targets"]
+    assert ideal["times_s"]["move"] < cal["times_s"]["move"]
+    assert ideal["times_s"]["tipup"] < cal["times_s"]["tipup"]
 
 
 def _scan_json(spec, *extra):

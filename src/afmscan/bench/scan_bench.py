@@ -8,13 +8,15 @@ same case on the default stage and prints its breakdown, the speed-up and the wa
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import numpy as np
 
 from ..control import design_controller
 from ..plan.planner import plan_scan
 from ..sim.raster import raster_time_s
-from ..sim.scan import ScanTiming, simulate_scan
+from ..sim.instrument import load_instrument
+from ..sim.scan import simulate_scan
 from ..stage.truth import truth_plant
 
 __all__ = ["HARDWARE_TOTAL_S", "HARDWARE_RASTER_S", "grating_specimen", "bench_scan"]
@@ -33,22 +35,26 @@ def grating_specimen(shape=(512, 512), size_m=5e-6, pitch_m=500e-9, depth_m=20e-
 
 
 def bench_scan(model, specimen_z_m=None, shape=(512, 512), size_m=5e-6, fraction=0.1, line_rate_Hz=1.0,
-               seed=0, pattern="mupath", ordering="best", config=None):
+               seed=0, pattern="mupath", ordering="best", config=None, instrument=None):
     """Run the benchmark case; returns its figures (times per state, wall time, ratios).
-    ``config`` is the MPC tuning (default: the library's)."""
+    ``config`` is the MPC tuning (default: the library's); ``instrument`` the profile whose timing
+    and z errors the scan has (:func:`afmscan.sim.instrument.load_instrument`; default the
+    calibrated one, on which ``vs_hardware`` is the timing model's check)."""
     z = grating_specimen(shape, size_m) if specimen_z_m is None else specimen_z_m
     ctrl = design_controller(model, config)
     truth = truth_plant(model)
     t0 = time.perf_counter()
     plan = plan_scan(shape, size_m, pattern, fraction, seed, ordering=ordering)
     t_plan = time.perf_counter() - t0
-    timing = ScanTiming(line_rate_Hz=line_rate_Hz)
+    inst = load_instrument(instrument)
+    timing = replace(inst.timing, line_rate_Hz=float(line_rate_Hz))
     t0 = time.perf_counter()
-    res = simulate_scan(plan, z, ctrl, truth, timing, seed=seed)
+    res = simulate_scan(plan, z, ctrl, truth, timing, seed=seed, z_errors=inst.z)
     wall = time.perf_counter() - t0
     raster = raster_time_s(shape[0], line_rate_Hz)
     return {
         "case": f"{shape[0]}x{shape[1]} px, {size_m * 1e6:g} um, {fraction:.0%} {pattern}, {line_rate_Hz:g} Hz",
+        "instrument": inst.name,
         "n_targets": plan.n_targets, "fraction": plan.fraction, "ordering": plan.ordering,
         "travel_m": plan.travel_m, "travel_by_ordering_m": plan.travel_by_ordering_m,
         "times_s": res.times_s, "raster_time_s": raster, "speed_up": raster / res.times_s["total"],

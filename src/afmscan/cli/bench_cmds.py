@@ -7,8 +7,8 @@ import os
 import click
 
 from ._app import bench, print_json
-from .options import (frequency, input_path, json_option, length, load_stage, model_option, mpc_config, mpc_options,
-                      number_list, output_path, protect_inputs)
+from .options import (frequency, input_path, instrument_option, json_option, length, load_stage, model_option,
+                      mpc_config, mpc_options, number_list, output_path, protect_inputs)
 
 
 @bench.command("control")
@@ -73,18 +73,20 @@ def bench_control_cmd(model_path, tuning, horizon, weighting, gamma, j_max, bloc
 @click.option("--fraction", type=float, default=0.1, show_default=True)
 @click.option("--line-rate", default="1Hz", callback=frequency, show_default=True)
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
+@instrument_option
 @json_option
-def bench_scan_cmd(model_path, tuning, horizon, weighting, gamma, j_max, pattern, fraction, line_rate, seed, as_json):
+def bench_scan_cmd(model_path, tuning, horizon, weighting, gamma, j_max, pattern, fraction, line_rate, seed, instrument,
+                   as_json):
     """The hardware μ-path case (512 px, 5 um, 10 %, 1 Hz): breakdown, speed-up, wall time."""
     from ..bench.scan_bench import bench_scan
 
     r = bench_scan(load_stage(model_path), fraction=fraction, line_rate_Hz=line_rate, seed=seed, pattern=pattern,
-                   config=mpc_config(tuning, horizon, weighting, gamma, j_max))
+                   config=mpc_config(tuning, horizon, weighting, gamma, j_max), instrument=instrument)
     if as_json:
         print_json(r)
         return
     t = r["times_s"]
-    click.echo(f"{r['case']}: {r['n_targets']} targets, ordering {r['ordering']}, travel {r['travel_m'] * 1e6:.0f} um")
+    click.echo(f"{r['case']}, instrument {r['instrument']}: {r['n_targets']} targets, ordering {r['ordering']}, travel {r['travel_m'] * 1e6:.0f} um")
     click.echo("  " + ", ".join(f"{k} {v:.2f} s" for k, v in t.items()))
     click.echo(f"  raster {r['raster_time_s']:.0f} s -> x{r['speed_up']:.1f}; the instrument: {r['hardware_total_s']:.0f} s "
                f"vs {r['hardware_raster_s']:.0f} s (simulated/instrument = {r['vs_hardware']:.2f})")
@@ -225,19 +227,21 @@ def bench_export_cmd(model_path, tuning, horizon, weighting, gamma, j_max, round
 @click.argument("specimen", required=False, type=input_path(dir_okay=False))
 @click.option("--runs", type=int, default=3, show_default=True, help="Warm runs after the first (medians).")
 @click.option("--recon", default=None, help="Reconstruction method passed to afmscan image (default: the library's).")
+@instrument_option
 @json_option
-def bench_image_cmd(specimen, runs, recon, as_json):
+def bench_image_cmd(specimen, runs, recon, instrument, as_json):
     """Where afmscan image's time goes: phase table of a first run (empty caches) and warm runs."""
     from .._shared.validate import check_int
     from ..bench.image_bench import PHASES, bench_image
 
     check_int(runs, "--runs", minimum=1, maximum=20)
-    r = bench_image(specimen, runs, ["--recon", recon] if recon else [],
+    extra = (["--recon", recon] if recon else []) + ["--instrument", instrument.path or instrument.name]
+    r = bench_image(specimen, runs, extra,
                     progress=lambda msg: click.echo(f"bench image: {msg}", err=True))
     if as_json:
         print_json(r)
         return
-    click.echo(f"afmscan image {r['specimen']} ({r['reconstruction']['method']}, PSNR "
+    click.echo(f"afmscan image {r['specimen']} --instrument {instrument.name} ({r['reconstruction']['method']}, PSNR "
                f"{r['reconstruction']['psnr_db']:.2f} dB); simulated scan {r['simulated_s']:.1f} s")
     click.echo(f"{'phase':18s} {'first run [s]':>14s} {'warm [s]':>10s}")
     for k in PHASES:
