@@ -24,11 +24,13 @@ def variant(name):
         return replace(ideal, timing=cal.timing)
     if name == "zloop":
         return replace(ideal, timing=replace(ideal.timing, z_bandwidth_Hz=cal.timing.z_bandwidth_Hz))
+    if name == "descent":
+        return replace(ideal, timing=replace(ideal.timing, z_descent_max_m_per_s=cal.timing.z_descent_max_m_per_s))
     groups = {"tip": ("tip",), "noise": ("z_noise",), "drift": ("z_drift",), "slope": ("path_slope",),
               "engage": ("engage",), "xydrift": ("xy_drift",)}
     return replace(ideal, z=cal.z.only(*groups[name]))
 
-names = only or ["ideal", "timing", "zloop", "tip", "noise", "drift", "slope", "engage", "xydrift", "all"]
+names = only or ["ideal", "timing", "zloop", "descent", "tip", "noise", "drift", "slope", "engage", "xydrift", "all"]
 for name in names:
     inst = variant(name)
     # the product's own run and scoring (path referencing on for every variant, so that they compare),

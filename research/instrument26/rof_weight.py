@@ -4,10 +4,13 @@ Runs the CS rows of the 2019-04-26 calibration set once per seed and re-scores e
 against its own reference raster for a grid of ROF weights. Prints, per weight, the mean PSNR/SSIM
 error against the published rows.
 
-    python research/instrument26/rof_weight.py SEEDS [RATES]
+    python research/instrument26/rof_weight.py SEEDS [RATES] [part.key:value,...]
+
+The optional third argument overrides profile values (as variants.py: e.g. z.path_slope_mean:0).
 """
 import json
 import sys
+from dataclasses import replace
 
 import numpy as np
 
@@ -18,10 +21,14 @@ from afmscan.sim.instrument import load_instrument
 from afmscan.sim.specimens import cs20ng_specimen
 
 seeds = [int(s) for s in sys.argv[1].split(",")]
-rates = [float(r) for r in sys.argv[2].split(",")] if len(sys.argv) > 2 else [1.0, 2.0, 4.0, 5.0, 8.0]
-weights = [None, 0.5e-9, 1e-9, 2e-9, 3e-9, 4e-9, 6e-9, 8e-9]
+rates = [float(r) for r in sys.argv[2].split(",")] if len(sys.argv) > 2 and sys.argv[2] else [1.0, 2.0, 4.0, 5.0, 8.0]
+weights = [None, 1e-9, 2e-9, 3e-9, 4e-9, 5e-9, 6e-9]
 rows, _ = _load(default_data_path())
 inst = load_instrument("npxy100a-2019")
+for kv in filter(None, (sys.argv[3] if len(sys.argv) > 3 else "").split(",")):
+    k, v = kv.split(":")
+    part, key = k.split(".")
+    inst = replace(inst, **{part: replace(getattr(inst, part), **{key: float(v)})})
 spec = cs20ng_specimen((512, 512))
 res = {}
 for kind, frac, rate, psnr, ssim, _t in rows:
@@ -39,4 +46,4 @@ for w, v in res.items():
     v = np.array(v)
     print(f"w={w}: dPSNR {v[:, 3].mean():+.2f} (max |.| {abs(v[:, 3]).max():.2f}), "
           f"dSSIM {v[:, 4].mean():+.3f} (max |.| {abs(v[:, 4]).max():.3f})")
-json.dump(res, open("/tmp/rof_weight.json", "w"))
+json.dump(res, open(f"/tmp/rof_weight{len(sys.argv) > 3 and '-' + sys.argv[3] or ''}.json", "w"))

@@ -224,7 +224,8 @@ def test_the_raster_beside_the_reconstruction_is_the_raster_after_it(stage_model
     inst = load_instrument()                            # the run's instrument: the default profile
     tm = inst.timing
     alone = simulate_raster(run.specimen_z_m, run.size_m, design_controller(stage_model), truth_plant(stage_model),
-                            rate, "mpc", 3, tm.height_noise_m_rms, z_bandwidth_Hz=tm.z_bandwidth_Hz, z_errors=inst.z)
+                            rate, "mpc", 3, tm.height_noise_m_rms, z_bandwidth_Hz=tm.z_bandwidth_Hz,
+                            z_descent_max_m_per_s=tm.z_descent_max_m_per_s, z_errors=inst.z)
     assert np.array_equal(alone.image_m, run.raster.image_m)
     w = run.report["wall_time_s"]
     assert w["raster"] > 0 and w["raster_wait"] >= 0

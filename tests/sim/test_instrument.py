@@ -51,6 +51,7 @@ def test_a_profile_round_trips_through_its_toml(tmp_path):
     ("[z.tip_radius_m]\nvalue = 'big'\n", "is not a number"),
     ("[z.tip_radius_m]\nvalue = -1e-9\n", "must not be negative"),
     ("[timing.prescan_samples]\nvalue = 1.5\n", "whole number"),
+    ("[timing.z_descent_max_m_per_s]\nvalue = 0\n", "z_descent_max_m_per_s must be positive"),
     ("[z.tip_radius_m]\nunit = 'm'\n", "must be a table with value"),
     ("colour = 'red'\n", "unknown entries colour"),
     ("this is = not toml [", "not a valid TOML"),

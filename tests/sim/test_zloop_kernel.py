@@ -48,3 +48,30 @@ def test_z_follow_backends_agree_and_continue_across_blocks():
 def test_z_follow_rejects_an_unknown_backend():
     with pytest.raises(ValueError, match="backend"):
         z_follow(np.ones(4), 40e-6, 2000.0, backend="fortran")
+
+
+@pytest.mark.parametrize("max_drop", [1e-12, 1e-10, 1e-9])
+def test_descent_limited_kernel_and_twin_agree(max_drop):
+    rng = np.random.default_rng(5)
+    h = np.cumsum(rng.normal(scale=1e-9, size=5000))
+    k = _zloop_kernel.descent_limited_lag(h, 0.1, 0.0, max_drop)
+    n = _zloop_numpy.descent_limited_lag(h, 0.1, 0.0, max_drop)
+    np.testing.assert_allclose(k, n, rtol=0, atol=1e-15 * 5000)
+
+
+def test_descent_bound_slows_only_the_fall():
+    """Parachuting: a step down is followed at the bounded rate, a step up at the loop's speed (to rounding); no
+    sample falls faster than the bound; an unbounded loop is the plain lag bit for bit."""
+    Ts, bw, vmax = 40e-6, 465.0, 12e-6
+    down = np.r_[np.zeros(10), -20e-9 * np.ones(300)]
+    y = z_follow(down, Ts, bw, descent_max_m_per_s=vmax)
+    assert np.min(np.diff(y)) >= -vmax * Ts * (1 + 1e-12)
+    assert y[10 + 20] == pytest.approx(-21 * vmax * Ts, rel=1e-9)      # still falling at the bound
+    assert y[-1] == pytest.approx(-20e-9, abs=1e-12)
+    up = -down
+    # The same recursion in another algebraic form: equal to rounding (300 steps of 1e-16).
+    np.testing.assert_allclose(z_follow(up, Ts, bw, descent_max_m_per_s=vmax), z_follow(up, Ts, bw),
+                               rtol=1e-13, atol=1e-22)
+    np.testing.assert_array_equal(z_follow(down, Ts, bw, descent_max_m_per_s=np.inf), z_follow(down, Ts, bw))
+    with pytest.raises(ValueError, match="descent"):
+        z_follow(down, Ts, bw, descent_max_m_per_s=0.0)

@@ -38,8 +38,10 @@ class InstrumentScoring:
     ----------
     rof_weight_m : float or None
         TV weight of the ROF filter on the reconstruction (metres of height; None: no filter).
-        The authors do not publish theirs; 1 nm is this project's choice (issue 26's note gives
-        its effect).
+        The authors do not publish theirs: 5 nm is fitted, jointly with the per-path tilt of
+        ``npxy100a-2019``, on the CS rows of the 2019-04-26 calibration runs (the mean over rows
+        of (ΔPSNR / 1.5 dB)² + (ΔSSIM / 0.05)², seeds 0 and 1: 1.15 at 5 nm, 1.19 at 4 nm, 1.44
+        at 3 nm, 3.97 at 1 nm; `research/instrument26/rof_weight.py`; docs/instrument.md).
     crop_px : int
         Pixels cropped on each side before the comparison, on a 512 px image (the authors');
         on another grid in proportion (:meth:`for_shape`).
@@ -51,7 +53,7 @@ class InstrumentScoring:
         The reference raster's line rate.
     """
 
-    rof_weight_m: float | None = 1e-9
+    rof_weight_m: float | None = 5e-9
     crop_px: int = 30
     align: bool = True
     max_shift_px: int = 20

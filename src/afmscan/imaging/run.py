@@ -264,7 +264,9 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
         if pattern == "raster":
             raster_full = simulate_raster(z, size, ctrl, truth, line_rate_Hz, controller, seed,
                                           timing.height_noise_m_rms, progress=progress,
-                                          z_bandwidth_Hz=timing.z_bandwidth_Hz, feed=feed, z_errors=z_errors)
+                                          z_bandwidth_Hz=timing.z_bandwidth_Hz,
+                                          z_descent_max_m_per_s=timing.z_descent_max_m_per_s, feed=feed,
+                                          z_errors=z_errors)
             scan = None
             recon_m = raster_full.image_m
             total = raster_full.time_s
@@ -295,7 +297,8 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
         # two share the machine's cores instead of following one another. Its own seed and
         # state: the result is the same as run after the reconstruction.
         raster_job = _RasterThread(simulate_raster, z, size, ctrl, truth, equal_rate, controller, seed + 1,
-                                   timing.height_noise_m_rms, z_bandwidth_Hz=timing.z_bandwidth_Hz, feed=feed,
+                                   timing.height_noise_m_rms, z_bandwidth_Hz=timing.z_bandwidth_Hz,
+                                   z_descent_max_m_per_s=timing.z_descent_max_m_per_s, feed=feed,
                                    z_errors=z_errors)
     if as_instrument:                  # the instrument's reference raster, likewise beside the reconstruction
         ref_job = _RasterThread(reference_raster, z, size, model.Ts_s, inst, seed + 7919, scoring,

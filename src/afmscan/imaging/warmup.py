@@ -193,6 +193,7 @@ def _compile_scan():
     z = np.zeros((8, 2))
     run_arrays(arrays, state, z, z, z, stop_bound_V=np.ones(2), stop_hold=2, sensor_gain=np.ones((8, 2)))
     z_follow(np.zeros(8), model.Ts_s, 1000.0)
+    z_follow(np.zeros(8), model.Ts_s, 1000.0, descent_max_m_per_s=1e-5)      # a profile's parachuting loop
 
 
 def compile_recon_kernels(method):

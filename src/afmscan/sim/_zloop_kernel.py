@@ -11,7 +11,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-__all__ = ["first_order_lag"]
+__all__ = ["first_order_lag", "descent_limited_lag"]
 
 
 @nb.njit(cache=True)
@@ -24,4 +24,18 @@ def first_order_lag(h, a, prev):
         y = a * h[k] + z
         out[k] = y
         z = c * y
+    return out
+
+
+@nb.njit(cache=True)
+def descent_limited_lag(h, a, prev, max_drop):
+    """The same lag with each sample's fall bounded: ``y(k) = y(k-1) + max(a (h(k) - y(k-1)), -max_drop)``."""
+    out = np.empty_like(h)
+    y = prev
+    for k in range(h.shape[0]):
+        step = a * (h[k] - y)
+        if step < -max_drop:
+            step = -max_drop
+        y = y + step
+        out[k] = y
     return out

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["first_order_lag"]
+__all__ = ["first_order_lag", "descent_limited_lag"]
 
 
 def first_order_lag(h, a, prev):
@@ -17,4 +17,18 @@ def first_order_lag(h, a, prev):
         y = a * h[k] + z
         out[k] = y
         z = c * y
+    return out
+
+
+def descent_limited_lag(h, a, prev, max_drop):
+    """The same lag with each sample's fall bounded: ``y(k) = y(k-1) + max(a (h(k) - y(k-1)), -max_drop)``."""
+    h = np.asarray(h, float)
+    out = np.empty_like(h)
+    y = prev
+    for k in range(h.shape[0]):
+        step = a * (h[k] - y)
+        if step < -max_drop:
+            step = -max_drop
+        y = y + step
+        out[k] = y
     return out

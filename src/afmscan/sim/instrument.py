@@ -39,6 +39,8 @@ _MAX_PROFILE_BYTES = 1 << 20
 
 _TIMING = {f.name: f.type for f in fields(ScanTiming) if f.name != "line_rate_Hz"}
 _Z = {f.name: f.type for f in fields(ZErrors)}
+#: The optional parameters (None when a profile leaves them out) and their units.
+_OPTIONAL = {"timing.z_descent_max_m_per_s": ("m/s", "left out of the profile: a linear z loop, no bound on its fall")}
 
 
 @dataclass(frozen=True)
@@ -77,6 +79,9 @@ class Instrument:
         for group, obj, names in (("timing", self.timing, _TIMING), ("z", self.z, _Z)):
             for k in names:
                 meta = self.sources.get(f"{group}.{k}", {})
+                if getattr(obj, k) is None and not meta and f"{group}.{k}" in _OPTIONAL:
+                    unit, source = _OPTIONAL[f"{group}.{k}"]
+                    meta = {"unit": unit, "source": source}
                 out["parameters"][f"{group}.{k}"] = {"value": getattr(obj, k), **meta}
         return out
 
@@ -166,6 +171,8 @@ def instrument_toml(inst: Instrument):
     lines = [f"name = {json.dumps(inst.name)}", f"description = {json.dumps(inst.description)}"]
     for group, obj, names in (("timing", inst.timing, _TIMING), ("z", inst.z, _Z)):
         for k in names:
+            if getattr(obj, k) is None:         # an optional parameter left out (its default)
+                continue
             meta = inst.sources.get(f"{group}.{k}", {})
             lines += ["", f"[{group}.{k}]", f"value = {_toml_value(getattr(obj, k))}",
                       f"unit = {json.dumps(meta.get('unit', ''))}", f"source = {json.dumps(meta.get('source', ''))}"]

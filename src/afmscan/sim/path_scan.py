@@ -289,7 +289,7 @@ def simulate_path(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
             d = zs.xy_drift(t)
             rows_t, cols_t = rows_t + d[:, 1] / dy, cols_t + d[:, 0] / dx
         hgt = ndimage.map_coordinates(z, [rows_t, cols_t], order=1, mode="nearest")
-        hgt = z_follow(hgt, Ts, tm.z_bandwidth_Hz, initial_m=z_prev)
+        hgt = z_follow(hgt, Ts, tm.z_bandwidth_Hz, initial_m=z_prev, descent_max_m_per_s=tm.z_descent_max_m_per_s)
         z_prev = hgt[-1]
         hgt = hgt + rng_h.standard_normal(len(hgt)) * tm.height_noise_m_rms
         if ze.coloured_noise:

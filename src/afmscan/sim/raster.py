@@ -91,7 +91,7 @@ def _fill_rows(img, count):
 
 def simulate_raster(specimen_z_m, size_m, controller, truth, line_rate_Hz=1.0, kind="mpc", seed=0,
                     height_noise_m_rms=0.1e-9, decimate=None, progress=False, z_bandwidth_Hz=1000.0,
-                    cancel=None, feed=None, z_errors=None, line_errors=False):
+                    cancel=None, z_descent_max_m_per_s=None, feed=None, z_errors=None, line_errors=False):
     """Simulate a full raster of ``specimen_z_m`` (rows x cols pixels over ``size_m``).
 
     Parameters
@@ -105,6 +105,8 @@ def simulate_raster(specimen_z_m, size_m, controller, truth, line_rate_Hz=1.0, k
         Lines per second (trace plus retrace).
     z_bandwidth_Hz : float
         Bandwidth of the z loop (see :mod:`afmscan.sim.z_feedback`).
+    z_descent_max_m_per_s : float, optional
+        The z loop's fastest fall, m/s (amplitude-modulation parachuting; None: a linear loop).
     cancel : threading.Event, optional
         Checked between groups of lines (a few tens of ms apart); once set, the simulation
         stops and returns None (the raster runs in a thread beside the reconstruction, which
@@ -220,7 +222,7 @@ def simulate_raster(specimen_z_m, size_m, controller, truth, line_rate_Hz=1.0, k
         if ze.lateral_drift:       # the frame's lateral drift, which the sensor does not see
             yt = yt + zs.xy_drift(((g0 * n_line + np.arange(n)) * Ts)[on_trace])
         hgt = ndimage.map_coordinates(z, [yt[:, 1] / dy, yt[:, 0] / dx], order=1, mode="nearest")
-        hgt = np.concatenate([z_follow(line, Ts, z_bandwidth_Hz) for line in hgt.reshape(n_g, n_tr)])
+        hgt = np.concatenate([z_follow(line, Ts, z_bandwidth_Hz, descent_max_m_per_s=z_descent_max_m_per_s) for line in hgt.reshape(n_g, n_tr)])
         hgt += rng_h.standard_normal(n_g * n_tr) * height_noise_m_rms
         k_abs = g0 * n_line
         t = (k_abs + np.arange(n)) * Ts

@@ -52,7 +52,7 @@ def simulate_reference_raster(specimen_z_m, size_m, Ts_s, line_rate_Hz=REFERENCE
     line_rate_Hz : float
         Lines per second (trace and retrace); the trace's samples are recorded.
     timing : ScanTiming, optional
-        The instrument's z loop (``z_bandwidth_Hz``) and white noise (``height_noise_m_rms``);
+        The instrument's z loop (``z_bandwidth_Hz``, ``z_descent_max_m_per_s``) and white noise (``height_noise_m_rms``);
         default ``ScanTiming()``.
     z_errors : ZErrors, optional
         The instrument's height errors (default none). Per-path artefacts do not apply: the
@@ -114,7 +114,7 @@ def simulate_reference_raster(specimen_z_m, size_m, Ts_s, line_rate_Hz=REFERENCE
         surface = ndimage.map_coordinates(z, [r_q.ravel(), c_q.ravel()], order=1, mode="nearest").reshape(nb, n_tr)
         hgt = np.empty_like(surface)
         for i in range(nb):            # each trace starts with the z loop settled, as a raster's does
-            hgt[i] = z_follow(surface[i], Ts_s, tm.z_bandwidth_Hz)
+            hgt[i] = z_follow(surface[i], Ts_s, tm.z_bandwidth_Hz, descent_max_m_per_s=tm.z_descent_max_m_per_s)
         if tm.height_noise_m_rms:
             hgt += rng.standard_normal((nb, n_tr)) * tm.height_noise_m_rms
         if ze.coloured_noise:          # the noise runs on through the retrace

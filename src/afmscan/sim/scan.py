@@ -25,8 +25,8 @@ dwells are constant setpoints: the controller sees zero reference increments the
 step is not previewed during the tip-up before it, which would move the stage while the tip
 is still near the surface, and its end is decided by the settle test as it happens). Heights are taken where the
 stage really is (the truth plant's noise-free output), interpolated bilinearly from the
-specimen, followed by the z loop's first-order lag (``z_bandwidth_Hz``, default 1 kHz; see
-:mod:`afmscan.sim.z_feedback`), plus ``height_noise_m_rms``, plus the instrument's height
+specimen, followed by the z loop's first-order lag (``z_bandwidth_Hz``, default 1 kHz, its fall bounded by
+``z_descent_max_m_per_s``, default none; see :mod:`afmscan.sim.z_feedback`), plus ``height_noise_m_rms``, plus the instrument's height
 errors (:mod:`afmscan.sim.z_errors`: tip, coloured noise, z drift, and per μ-path or line a
 tilt, an engage transient and an xy offset; none by default); the recorded position is what the position sensor
 reads, so tracking error and sensor noise both show up in the data. A μ-path's samples are
@@ -72,6 +72,7 @@ class ScanTiming:
     line_rate_Hz: float = 1.0
     height_noise_m_rms: float = 0.1e-9
     z_bandwidth_Hz: float = 1000.0
+    z_descent_max_m_per_s: float | None = None
     move_overhead_s: float = 0.0
 
     def __post_init__(self):
@@ -85,6 +86,8 @@ class ScanTiming:
         for k in ("settle_hold_samples", "point_dwell_samples"):
             if int(getattr(self, k)) < 1:
                 raise InputError(f"{k} must be at least 1")
+        if self.z_descent_max_m_per_s is not None and not self.z_descent_max_m_per_s > 0:
+            raise InputError("z_descent_max_m_per_s must be positive (leave it out for a linear z loop)")
         if int(self.prescan_samples) < 0:
             raise InputError("prescan_samples must not be negative")
 
@@ -285,7 +288,7 @@ class TargetScan:
             rows = rows + d[:, 1] / self.dy
             cols = cols + d[:, 0] / self.dx
         hgt = ndimage.map_coordinates(self.z, [rows, cols], order=1, mode="nearest")
-        hgt = z_follow(hgt, self.Ts, self.tm.z_bandwidth_Hz)
+        hgt = z_follow(hgt, self.Ts, self.tm.z_bandwidth_Hz, descent_max_m_per_s=self.tm.z_descent_max_m_per_s)
         hgt = hgt + self.rng_h.standard_normal(len(hgt)) * self.tm.height_noise_m_rms
         ze = self.ze
         if ze.coloured_noise:

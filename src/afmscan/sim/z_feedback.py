@@ -6,6 +6,12 @@ follows the surface with a finite bandwidth. afmscan models it as a first-order 
 sample, starting settled at the first sample (the tip has been engaged and has dwelt
 before recording). A fast raster therefore blurs steps along the fast axis, as a real one
 does; slow μ-paths barely notice.
+
+In amplitude modulation the loop's error saturates where the surface falls away faster than
+the loop follows (the cantilever swings at its free amplitude: "parachuting"), so the tip
+comes down at a bounded rate while it still climbs at the loop's speed. ``descent_max_m_per_s``
+bounds the fall of the recorded height per second (None: a linear loop); it costs the fast
+rasters the far walls of holes, as on the instrument.
 """
 
 from __future__ import annotations
@@ -18,7 +24,7 @@ from .._shared.kernels import kernel_module
 __all__ = ["z_follow"]
 
 
-def z_follow(heights_m, Ts_s, z_bandwidth_Hz, initial_m=None, backend="numba"):
+def z_follow(heights_m, Ts_s, z_bandwidth_Hz, initial_m=None, backend="numba", descent_max_m_per_s=None):
     """Recorded heights after the z loop: ``h_rec(k) = h_rec(k-1) + a (h(k) - h_rec(k-1))``.
 
     Parameters
@@ -35,6 +41,20 @@ def z_follow(heights_m, Ts_s, z_bandwidth_Hz, initial_m=None, backend="numba"):
         first sample.
     backend : {"numba", "numpy"}
         The kernel (:mod:`afmscan.sim._zloop_kernel`) or its twin.
+    descent_max_m_per_s : float or None
+        The fastest fall of the recorded height, metres per second (None or inf: no bound;
+        the loop is linear and the result that of the plain lag, bit for bit).
+
+    Examples
+    --------
+    A 20 nm step down followed at 465 Hz, sampled at 25 kHz, with and without a 10 µm/s
+    bound on the fall (0.4 nm per sample):
+
+    >>> step = np.r_[np.zeros(5), -20e-9 * np.ones(40)]
+    >>> round(float(z_follow(step, 40e-6, 465.0)[10]) * 1e9, 1)
+    -10.1
+    >>> round(float(z_follow(step, 40e-6, 465.0, descent_max_m_per_s=10e-6)[10]) * 1e9, 1)
+    -2.4
     """
     h = np.asarray(heights_m, float)
     if z_bandwidth_Hz is None or not np.isfinite(z_bandwidth_Hz) or h.size == 0:
@@ -43,5 +63,10 @@ def z_follow(heights_m, Ts_s, z_bandwidth_Hz, initial_m=None, backend="numba"):
         raise InputError("the z bandwidth must be positive")
     a = 1.0 - np.exp(-2 * np.pi * z_bandwidth_Hz * Ts_s)
     prev = float(h.reshape(-1)[0] if initial_m is None else initial_m)
-    first_order_lag = kernel_module(__package__, "zloop", backend).first_order_lag
-    return first_order_lag(np.ascontiguousarray(h.reshape(-1)), float(a), prev).reshape(h.shape)
+    kernels = kernel_module(__package__, "zloop", backend)
+    flat = np.ascontiguousarray(h.reshape(-1))
+    if descent_max_m_per_s is None or not np.isfinite(descent_max_m_per_s):
+        return kernels.first_order_lag(flat, float(a), prev).reshape(h.shape)
+    if not descent_max_m_per_s > 0:
+        raise InputError("the z loop's fastest descent must be positive")
+    return kernels.descent_limited_lag(flat, float(a), prev, float(descent_max_m_per_s * Ts_s)).reshape(h.shape)
