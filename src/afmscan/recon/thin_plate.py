@@ -187,8 +187,8 @@ def _thin_plate_matrix(h, w):
     return (drr.T @ drr + 2 * (drc.T @ drc) + dcc.T @ dcc).tocsr()
 
 
-def _laplacian2_matrix(h, w):
-    """Δ² with the Neumann Laplacian Δ = ∇^T ∇ (sparse, h w x h w)."""
+def _laplacian2_matrix(h, w, kappa2=0.0):
+    """(κ² + Δ)² with the Neumann Laplacian Δ = ∇^T ∇ (sparse, h w x h w; Δ² for κ = 0)."""
     from scipy import sparse
 
     def lap1(n):
@@ -196,6 +196,8 @@ def _laplacian2_matrix(h, w):
         main[0] = main[-1] = 1.0
         return sparse.diags([main, -np.ones(n - 1), -np.ones(n - 1)], [0, -1, 1])
     lap = sparse.kron(lap1(h), sparse.eye(w)) + sparse.kron(sparse.eye(h), lap1(w))
+    if kappa2:
+        lap = lap + kappa2 * sparse.eye(h * w)
     return (lap @ lap).tocsr()
 
 
@@ -206,9 +208,34 @@ def _dense_energy(h, w, energy):
     """The energy's operator on a small grid as a dense array (cached per shape)."""
     key = (h, w, energy)
     if key not in _DENSE_ENERGY:
-        mat = _thin_plate_matrix(h, w) if energy == "thin-plate" else _laplacian2_matrix(h, w)
+        mat = (_thin_plate_matrix(h, w) if energy == "thin-plate"
+               else _laplacian2_matrix(h, w, _matern_kappa2(energy)))
         _DENSE_ENERGY[key] = mat.toarray()
     return _DENSE_ENERGY[key]
+
+
+def matern_energy(kappa):
+    """The energy spec of the SPDE (Matérn, α = 2) precision ``(κ² + Δ_N)²`` for the solver.
+
+    ``Δ_N = ∇^T ∇`` is the Neumann Laplacian of the ``"laplacian"`` energy, which is the
+    ``κ = 0`` case; ``kappa`` is in 1/px. On the coarse multigrid grids (spacing 2) the same
+    continuous operator is ``(λ/4) (κ_c² + Δ_N)²`` with ``κ_c = 2 κ``: see :func:`_coarsen`.
+    Used by :mod:`.gmrf`; :func:`thin_plate` itself takes only the names of :data:`ENERGIES`.
+    """
+    kappa = float(kappa)
+    if not (kappa >= 0) or not np.isfinite(kappa):
+        raise InputError(f"kappa must be a finite number >= 0, got {kappa!r}")
+    return ("matern", kappa)
+
+
+def _matern_kappa2(energy):
+    """κ² of a :func:`matern_energy` spec, 0.0 for the named energies."""
+    return energy[1] ** 2 if isinstance(energy, tuple) else 0.0
+
+
+def _coarsen(energy):
+    """The energy spec on the next coarser grid (κ in coarse pixels: doubled)."""
+    return ("matern", 2.0 * energy[1]) if isinstance(energy, tuple) else energy
 
 
 def _energy_bands(n, energy):
@@ -241,6 +268,10 @@ def _energy_bands(n, energy):
     a0[:-1] += 1.0
     a1 = -(b0[:-1] + b0[1:])
     a2 = np.ones(max(n - 2, 0))
+    k2 = _matern_kappa2(energy)
+    if k2:          # (κ² + L⊗I + I⊗L)²: A = L² + 2κ² L + κ⁴/2 I, B = L
+        a0 = a0 + 2.0 * k2 * b0 + 0.5 * k2 * k2
+        a1 = a1 + 2.0 * k2 * b1
     return a0, a1, a2, b0, b1
 
 
@@ -471,7 +502,7 @@ class _Level:
         self.xb = np.empty(self.shape, dtype)
         self.r_pad = np.zeros((h + 2, w), dtype)    # band_update's two zero rows
         self.r = self.r_pad[:h]
-        self.coarse = _Level(levels, lam / 4.0, dtype, k, energy, depth + 1)
+        self.coarse = _Level(levels, lam / 4.0, dtype, k, _coarsen(energy), depth + 1)
 
     def _factor(self, data):
         """Dense Cholesky factor of K on the coarsest grid."""
@@ -534,62 +565,90 @@ def _solve_mg(op, b, smoothing, n_iter, tol, dtype, backend, x0=None, cache=None
     ``cache`` (a dict) keeps the λ-independent parts of the hierarchy between calls on the
     same ``op``. ``callback(it, x)``, if given, sees every iterate (tests, studies).
     """
-    k = _kernels(backend)
-    lam = smoothing * op.n / (op.shape[0] * op.shape[1])
-    levels = _hierarchy(op, {} if cache is None else cache, dtype)
-    lev = _Level(levels, lam, dtype, k, energy)
-    h, w = op.shape
-    # the operator itself is applied in ``dtype`` too, on the float64 iterates (x, r, p and
-    # the sums stay float64): one compiled kernel signature instead of two (first-run
-    # compile time); the recursive residual keeps falling, the attainable accuracy is
-    # ~1e-6 of the height range (checked: same PSNR to 0.01 dB on the calibration maps)
-    f = levels[0]
-    kd, ks = f["d_w"], f["S_w"]
-    ev, eh = _energy_rows(h, energy, dtype), _energy_rows(w, energy, dtype, True)
-    padw = np.zeros((h + 4, w + 4), dtype)
-    vw, kw = np.empty((h, w), dtype), np.empty((h, w), dtype)
-    lam_w = dtype(lam)
+    solver = _MGSolver(op, smoothing, dtype, backend, cache=cache, energy=energy)
+    return solver.solve(op.adjoint(np.asarray(b, np.float64)), n_iter, tol, x0=x0,
+                        callback=callback)
 
-    def kmul(v, out):                   # out = K v (the kernel computes -K v)
-        vw[...] = v
-        k.residual(vw, kd, ks, lam_w, ev, eh, padw, vw, dtype(0.0), kw)
-        np.negative(kw, out=out)
-        return out
 
-    def dot(a, c):
-        return float(np.dot(a.reshape(-1), c.reshape(-1)))
+class _MGSolver:
+    """``K = A^T A + λ E`` of one fit with its V-cycle, for several right-hand sides.
 
-    atb = op.adjoint(np.asarray(b, np.float64))
-    bn2 = dot(atb, atb)
-    if bn2 == 0:
-        return np.zeros(op.shape), 0
-    kp = np.empty(op.shape)
-    x = np.zeros(op.shape) if x0 is None else np.array(x0, np.float64)
-    r = atb - kmul(x, kp)
-    if dot(r, r) <= tol * tol * bn2:
-        return x, 0
-    z = lev.vcycle(r.astype(dtype)).astype(np.float64)
-    p = z.copy()
-    rz = dot(r, z)
-    r_old = np.empty_like(r)
-    it = 0
-    for it in range(1, int(n_iter) + 1):
-        kmul(p, kp)
-        pkp = dot(p, kp)
-        if not pkp > 0:
-            break
-        r_old[...] = r
-        alpha = rz / pkp
-        x += alpha * p
-        r -= alpha * kp
-        if callback is not None:
-            callback(it, x)
+    :func:`_solve_mg` solves one system; :mod:`.gmrf` solves the posterior mean and its
+    perturbed samples with the same ``K`` (the hierarchy and the band factors built once).
+    ``smoothing`` is ``λ / d̄`` as in :func:`thin_plate`; ``energy`` a name of
+    :data:`ENERGIES` or a :func:`matern_energy` spec.
+    """
+
+    def __init__(self, op, smoothing, dtype, backend, *, cache=None, energy="laplacian"):
+        k = _kernels(backend)
+        self.shape = op.shape
+        self.lam = lam = smoothing * op.n / (op.shape[0] * op.shape[1])
+        levels = _hierarchy(op, {} if cache is None else cache, dtype)
+        self.lev = _Level(levels, lam, dtype, k, energy)
+        self.dtype = dtype
+        h, w = op.shape
+        # the operator itself is applied in ``dtype`` too, on the float64 iterates (x, r, p
+        # and the sums stay float64): one compiled kernel signature instead of two
+        # (first-run compile time); the recursive residual keeps falling, the attainable
+        # accuracy is ~1e-6 of the height range (checked: same PSNR to 0.01 dB on the
+        # calibration maps)
+        f = levels[0]
+        kd, ks = f["d_w"], f["S_w"]
+        ev, eh = _energy_rows(h, energy, dtype), _energy_rows(w, energy, dtype, True)
+        padw = np.zeros((h + 4, w + 4), dtype)
+        vw, kw = np.empty((h, w), dtype), np.empty((h, w), dtype)
+        lam_w = dtype(lam)
+
+        def kmul(v, out):                   # out = K v (the kernel computes -K v)
+            vw[...] = v
+            k.residual(vw, kd, ks, lam_w, ev, eh, padw, vw, dtype(0.0), kw)
+            np.negative(kw, out=out)
+            return out
+        self.kmul = kmul
+
+    def solve(self, atb, n_iter, tol, x0=None, callback=None):
+        """``x`` with ``K x = atb`` (float64, shape ``shape``) and the iterations taken.
+
+        Stops when ``||atb - K x|| <= tol ||atb||`` or after ``n_iter`` iterations.
+        """
+        dtype, lev, kmul = self.dtype, self.lev, self.kmul
+
+        def dot(a, c):
+            # einsum, not np.dot: BLAS's threaded dot waited a scheduler slice (~10 ms per
+            # call at 512²) whenever the shared machine was busy (0.2 ms with einsum)
+            return float(np.einsum("i,i->", a.reshape(-1), c.reshape(-1)))
+
+        atb = np.asarray(atb, np.float64).reshape(self.shape)
+        bn2 = dot(atb, atb)
+        if bn2 == 0:
+            return np.zeros(self.shape), 0
+        kp = np.empty(self.shape)
+        x = np.zeros(self.shape) if x0 is None else np.array(x0, np.float64)
+        r = atb - kmul(x, kp)
         if dot(r, r) <= tol * tol * bn2:
-            break
+            return x, 0
         z = lev.vcycle(r.astype(dtype)).astype(np.float64)
-        rz_new = dot(r, z)
-        beta = (rz_new - dot(r_old, z)) / rz          # flexible (Polak-Ribiere) CG
-        p *= max(beta, 0.0)
-        p += z
-        rz = rz_new
-    return x, it
+        p = z.copy()
+        rz = dot(r, z)
+        r_old = np.empty_like(r)
+        it = 0
+        for it in range(1, int(n_iter) + 1):
+            kmul(p, kp)
+            pkp = dot(p, kp)
+            if not pkp > 0:
+                break
+            r_old[...] = r
+            alpha = rz / pkp
+            x += alpha * p
+            r -= alpha * kp
+            if callback is not None:
+                callback(it, x)
+            if dot(r, r) <= tol * tol * bn2:
+                break
+            z = lev.vcycle(r.astype(dtype)).astype(np.float64)
+            rz_new = dot(r, z)
+            beta = (rz_new - dot(r_old, z)) / rz          # flexible (Polak-Ribiere) CG
+            p *= max(beta, 0.0)
+            p += z
+            rz = rz_new
+        return x, it

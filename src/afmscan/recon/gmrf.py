@@ -1,0 +1,339 @@
+"""Gaussian Markov random field reconstruction with a per-pixel posterior standard deviation.
+
+The model. The image ``x`` (heights about the samples' mean) has the SPDE form of a Matérn
+field with smoothness ``α = 2`` (ν = 1 in two dimensions) as its prior,
+
+    x ~ N(0, Q^{-1}),   Q = τ (κ² + Δ_N)²,
+
+``Δ_N = ∇^T ∇`` the Neumann Laplacian of the pixel grid (Lindgren, Rue and Lindström 2011);
+``κ`` (1/px) sets the range ``ρ = √(8ν)/κ = √8/κ`` px (where the correlation has fallen to
+about 0.13) and ``τ`` the variance (the marginal standard deviation is about
+``(4π κ² τ)^{-1/2}`` away from the borders, twice the variance on an edge). The samples are
+``y = A x + σ_n ε`` with ``A`` the bilinear forward operator of :mod:`.offgrid` (the one
+:mod:`.thin_plate` uses) and white noise ``ε``. The posterior mean solves
+
+    (A^T A / σ_n² + Q) x = A^T y / σ_n²,  i.e.  (A^T A + λ (κ² + Δ_N)²) x = A^T y,
+    λ = σ_n² τ,
+
+which is :mod:`.thin_plate`'s system with the Laplacian energy ``Δ_N²`` replaced by
+``(κ² + Δ_N)²`` (:func:`.thin_plate.matern_energy`: the same separable band structure, so
+the same multigrid-preconditioned CG and kernels solve it; ``κ -> 0`` is the Laplacian-energy
+thin-plate spline). The posterior covariance is ``σ_n² K^{-1}``, ``K`` that system's matrix.
+
+Fitting the hyper-parameters. The posterior mean depends on ``κ`` and ``λ`` only; they are
+chosen by **held-out samples**, with the project's hold-out (:func:`.auto.holdout_split`:
+whole μ-paths or lines for path data, points otherwise, seeded): a coarse grid of ranges at
+the spline's smoothing, then a few smoothings at the best range, then the ranges half a
+step either side, each fit warm-started from the last. Held-out rather than the marginal
+likelihood because the held-out fits need posterior-mean solves only (a dozen warm-started
+V-cycle PCG solves), their score is the one :func:`.auto.auto_reconstruct` ranks every
+other candidate by, and a stochastic log-determinant (Hutchinson probes through Lanczos
+quadrature) needs tens of Krylov runs per ``(κ, λ)`` with a noise comparable to the
+differences between neighbouring ranges. The remaining parameter, the overall scale, is
+the exact **profile maximum-likelihood** estimate given ``(κ, λ)``, which needs no
+log-determinant: ``y ~ N(0, σ_n² C)``, ``C = I + A (λ Q̃)^{-1} A^T`` (``Q̃ = (κ² + Δ_N)²``),
+and by the Woodbury identity ``y^T C^{-1} y = y^T (y - A μ)`` with ``μ`` the posterior mean,
+so ``σ̂_n² = y^T (y - A μ) / n`` and ``τ̂ = λ / σ̂_n²``.
+
+The standard deviation. Perturbation-optimisation samples (Papandreou and Yuille 2010;
+Orieux, Féron and Giovannelli 2012): ``K^{-1} (A^T ε₁ + √λ (κ² + Δ_N) ε₂)`` with white
+``ε₁`` (per sample) and ``ε₂`` (per pixel) has covariance exactly ``K^{-1}`` (``√λ (κ² + Δ_N) ε₂``
+has covariance ``λ Q̃``), so ``σ̂_n`` times it is a draw of the posterior error. Each draw is
+one more solve with the same ``K`` (the hierarchy built once); the per-pixel standard
+deviation is the RMS of ``n_samples`` draws (their mean is known to be zero), whose relative
+Monte-Carlo standard error is ``1/√(2 n_samples)`` (chi distribution), reported with it.
+
+References
+----------
+.. [1] F. Lindgren, H. Rue and J. Lindström, "An explicit link between Gaussian fields and
+   Gaussian Markov random fields: the stochastic partial differential equation approach",
+   J. R. Statist. Soc. B 73, 2011.
+.. [2] G. Papandreou and A. Yuille, "Gaussian sampling by local perturbations", NIPS 2010.
+.. [3] F. Orieux, O. Féron and J.-F. Giovannelli, "Sampling high-dimensional Gaussian
+   distributions for general linear inverse problems", IEEE Signal Process. Lett. 19, 2012.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .._shared.errors import InputError
+from .thin_plate import SMOOTHING, TOL, _MGSolver, matern_energy
+from .offgrid import sample_operator
+from .operators import dct2, gradient, gradient_adjoint, idct2, laplacian_eigenvalues
+
+__all__ = ["gmrf", "sample_prior", "range_to_kappa", "kappa_to_range", "N_SAMPLES",
+           "RANGE_STEPS", "SMOOTHINGS", "SAMPLE_TOL", "ML_PIXELS"]
+
+#: Perturbation-optimisation draws for the standard deviation (relative Monte-Carlo error
+#: of the std ``1/√(2·24)`` = 14 %).
+N_SAMPLES = 24
+
+#: Ranges of the held-out grid, as multiples of the mean sample spacing ``√(H W / n)`` px
+#: (a factor 2 apart; refined to √2 about the best).
+RANGE_STEPS = (1.0, 2.0, 4.0, 8.0, 16.0, 32.0)
+
+#: Smoothings ``λ / d̄`` (as :func:`.thin_plate.thin_plate`'s ``smoothing``) tried at the best
+#: range; the first search runs at the spline's default :data:`.thin_plate.SMOOTHING`.
+SMOOTHINGS = (1e-4, 1e-3, 1e-2, 1e-1, 1.0)
+
+#: The marginal likelihood is evaluated exactly (sparse LU) on the samples in the central
+#: window of at most this many pixels, at full resolution.
+ML_PIXELS = 96 * 96
+
+#: Relative tolerance of the perturbed solves (their spread is known to 14 % anyway).
+SAMPLE_TOL = 1e-4
+
+
+def range_to_kappa(range_px):
+    """κ (1/px) of a Matérn (ν = 1) field of range ``range_px``: ``κ = √8 / ρ``.
+
+    Examples
+    --------
+    >>> round(range_to_kappa(kappa_to_range(0.25)), 12)
+    0.25
+    """
+    return float(np.sqrt(8.0) / range_px)
+
+
+def kappa_to_range(kappa):
+    """The range ``√8 / κ`` (px) of κ (1/px); inf for κ = 0."""
+    return float("inf") if kappa == 0 else float(np.sqrt(8.0) / kappa)
+
+
+def sample_prior(shape, kappa, tau, seed=0):
+    """A draw of the prior ``N(0, (τ (κ² + Δ_N)²)^{-1})`` on the grid (exact, by the DCT).
+
+    ``Δ_N`` is diagonal in the orthonormal DCT-II basis (:func:`.operators.laplacian_eigenvalues`),
+    so ``x = τ^{-1/2} (κ² + Δ_N)^{-1} ε`` is one forward and one inverse transform.
+
+    Parameters
+    ----------
+    shape : tuple of int
+    kappa : float
+        κ in 1/px, > 0.
+    tau : float
+        Precision scale, > 0 (units of 1/height²).
+    seed : int
+
+    Returns
+    -------
+    ndarray of float64, shape ``shape``
+
+    Examples
+    --------
+    >>> x = sample_prior((64, 64), 0.3, 1.0, seed=1)
+    >>> x.shape
+    (64, 64)
+    """
+    if not (kappa > 0 and tau > 0):
+        raise InputError(f"kappa and tau must be > 0, got {kappa!r}, {tau!r}")
+    rng = np.random.default_rng(seed)
+    e = dct2(rng.standard_normal(tuple(shape)))
+    return idct2(e / (kappa * kappa + laplacian_eigenvalues(shape))) / np.sqrt(tau)
+
+
+def _check(range_px, smoothing, n_samples):
+    if range_px is not None and not (range_px > 0 and np.isfinite(range_px)):
+        raise InputError(f"range_px must be a positive number, got {range_px!r}")
+    if smoothing is not None and not (smoothing > 0 and np.isfinite(smoothing)):
+        raise InputError(f"smoothing must be a positive number, got {smoothing!r}")
+    if isinstance(n_samples, bool) or int(n_samples) != n_samples or not 2 <= n_samples <= 1000:
+        raise InputError(f"n_samples must be an integer in [2, 1000], got {n_samples!r}")
+
+
+def gmrf(values, rows, cols, shape, *, operator="bilinear", range_px=None, smoothing=None,
+         n_samples=N_SAMPLES, n_iter=80, tol=TOL,
+         dtype=np.float32, backend="numba", seed=0, return_info=False):
+    """Posterior mean of a Matérn (SPDE) GMRF and its per-pixel posterior standard deviation.
+
+    See the module docstring for the model, the fit of ``κ``, ``λ = σ_n² τ`` (held-out
+    samples) and of the scale (profile maximum likelihood), and the perturbation-optimisation
+    standard deviation.
+
+    Parameters
+    ----------
+    values : array_like, shape (n,)
+        Measured heights in metres.
+    rows, cols : array_like, shape (n,)
+        Where, in pixel units (fractional allowed), in acquisition order (paths are held
+        out whole: :func:`.auto.holdout_split`).
+    shape : tuple of int
+        ``(rows, cols)`` of the output image.
+    operator : {"bilinear", "nearest"}
+        Forward operator (:func:`.offgrid.sample_operator`).
+    range_px : float, optional
+        The prior's range ``√8/κ`` in px; fitted on held-out samples when not given.
+    smoothing : float, optional
+        ``λ / d̄`` (``d̄ = n / (H W)``), as in :func:`.thin_plate.thin_plate`; fitted when not
+        given. With both given nothing is held out.
+    n_samples : int
+        Perturbation-optimisation draws of the standard deviation (default
+        :data:`N_SAMPLES`).
+    holdout_fraction : float
+        Share of the paths (points) held out to fit ``κ`` and ``λ``.
+    n_iter, tol : int, float
+        PCG iterations at most and relative tolerance of the posterior-mean solve.
+    dtype, backend
+        As :func:`.thin_plate.thin_plate`.
+    seed : int
+        Seeds the hold-out and the draws (same seed, same samples: same answer).
+    return_info : bool
+        Also return the info dict.
+
+    Returns
+    -------
+    image : ndarray of float64, shape ``shape``
+        The posterior mean, metres.
+    info : dict, only with ``return_info``
+        ``uncertainty_m`` (per-pixel posterior std, metres), ``uncertainty_rel_mc_error``
+        (its relative Monte-Carlo standard error), ``kappa_per_px``, ``range_px``,
+        ``smoothing``, ``lam`` (λ in the solver's units), ``sigma_n_m`` (fitted noise std),
+        ``tau_per_m2`` (precision scale), ``prior_std_m`` (the prior's marginal std
+        ``(4π κ² τ)^{-1/2}``), ``mean_m`` (the prior's mean: the samples' mean),
+        ``holdout`` (as :func:`.auto.holdout_split`, plus ``scores``: range, smoothing,
+        held-out RMS of every fit), ``n_samples``, ``iterations`` and ``time_s``.
+
+    Raises
+    ------
+    InputError
+        Bad samples (see :func:`.offgrid.sample_operator`), fewer than 8 samples when
+        hyper-parameters are fitted, or a bad option.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> z = sample_prior((48, 48), range_to_kappa(12.0), 1.0, seed=0)
+    >>> m = np.random.default_rng(0).random(z.shape) < 0.2
+    >>> r, c = np.nonzero(m)
+    >>> x, info = gmrf(z[m], r, c, z.shape, return_info=True)
+    >>> x.shape, info["uncertainty_m"].shape
+    ((48, 48), (48, 48))
+    >>> bool(info["uncertainty_m"][m].mean() < info["uncertainty_m"][~m].mean())
+    True
+    """
+    t0 = time.perf_counter()
+    _check(range_px, smoothing, n_samples)
+    dtype = np.dtype(dtype).type
+    op = sample_operator(values, rows, cols, shape, operator)
+    h, w = op.shape
+    if op.is_complete:
+        img = op.image()
+        return (img, _info(np.zeros(op.shape), n_samples, 0.0, range_px, smoothing, 0.0, 0.0,
+                           float(img.mean()), {"kind": "none"}, 0, t0)) if return_info else img
+    offset = float(np.mean(op.values))
+    span = float(np.ptp(op.values))
+    scale = span if span > 0 else 1.0
+    y = (op.values - offset) / scale
+    spacing = float(np.sqrt(h * w / op.n))
+
+    hold = {}
+    if range_px is None or smoothing is None:
+        range_px, smoothing, hold = _fit_hyper(op, y, spacing, range_px, smoothing)
+    kappa = range_to_kappa(range_px)
+    solver = _MGSolver(op, float(smoothing), dtype, backend, energy=matern_energy(kappa))
+    mu, its = solver.solve(op.adjoint(y), n_iter, tol)
+    lam = solver.lam
+    sigma2 = max(float(np.dot(y, y - op.forward(mu))) / op.n, 0.0)
+    # the draws: K^{-1} (A^T e1 + sqrt(lam) (kappa^2 + Lap) e2), covariance K^{-1}
+    rng = np.random.default_rng([int(seed), 27])
+    acc = np.zeros(op.shape)
+    k2 = kappa * kappa
+    for _ in range(int(n_samples)):
+        e2 = rng.standard_normal(op.shape)
+        rhs = op.adjoint(rng.standard_normal(op.n)) + np.sqrt(lam) * (
+            k2 * e2 + gradient_adjoint(gradient(e2)))
+        d, it = solver.solve(rhs, n_iter, SAMPLE_TOL)
+        its += it
+        acc += d * d
+    std = np.sqrt(sigma2 * acc / n_samples) * scale
+    image = mu * scale + offset
+    if not return_info:
+        return image
+    sigma_n = np.sqrt(sigma2) * scale
+    tau = lam / sigma2 / scale ** 2 if sigma2 > 0 else float("inf")
+    return image, _info(std, n_samples, kappa, range_px, smoothing, lam, sigma_n, offset, hold,
+                        its, t0, tau)
+
+
+def _info(std, n_samples, kappa, range_px, smoothing, lam, sigma_n, mean, hold, its, t0,
+          tau=float("nan")):
+    prior = (float(1.0 / np.sqrt(4.0 * np.pi * kappa * kappa * tau))
+             if kappa > 0 and np.isfinite(tau) and tau > 0 else float("nan"))
+    return {"uncertainty_m": std, "uncertainty_rel_mc_error": float(1.0 / np.sqrt(2.0 * n_samples)),
+            "kappa_per_px": float(kappa),
+            "range_px": float("nan") if range_px is None else float(range_px),
+            "smoothing": float("nan") if smoothing is None else float(smoothing),
+            "lam": float(lam), "sigma_n_m": float(sigma_n), "tau_per_m2": float(tau),
+            "prior_std_m": prior, "mean_m": float(mean), "fit": hold,
+            "n_samples": int(n_samples), "iterations": int(its),
+            "time_s": time.perf_counter() - t0}
+
+
+def _window(op, y, max_pixels):
+    """The samples inside the central window of at most ``max_pixels`` pixels (full
+    resolution, positions shifted): an operator on the window's grid."""
+    h, w = op.shape
+    bh = min(h, int(np.sqrt(max_pixels)))
+    bw = min(w, max_pixels // bh)
+    r0, c0 = (h - bh) // 2, (w - bw) // 2
+    r, c = op.rows - r0, op.cols - c0
+    keep = (r >= -0.5) & (r < bh - 0.5) & (c >= -0.5) & (c < bw - 0.5)
+    if keep.sum() < 8:
+        raise InputError(f"gmrf needs at least 8 samples in its {bh} x {bw} px fitting window, "
+                         f"got {int(keep.sum())}: give range_px and smoothing")
+    return sample_operator(y[keep], r[keep], c[keep], (bh, bw), op.operator)
+
+
+def _neg_loglik(op_w, kappa, lam):
+    """Profile ``-2 log L + const`` of the samples of ``op_w`` (σ_n² maximised out), exact.
+
+    ``K = A^T A + λ Q̃`` (``Q̃ = (κ² + Δ_N)²``) by a sparse LU (SuperLU, COLAMD ordering:
+    the symmetric minimum-degree ordering took minutes on a bilinear 128² problem):
+    ``log det C = log det K - log det(λ Q̃)``, the second from the DCT eigenvalues of
+    ``Δ_N``; ``y^T C^{-1} y = y^T (y - A μ)``. Returns ``(value, σ̂²)``.
+    """
+    from scipy.sparse.linalg import splu
+
+    from .thin_plate import _data_stencil, _laplacian2_matrix, _stencil_matrix
+
+    hc, wc = op_w.shape
+    d, S = _data_stencil(op_w)
+    k = (_stencil_matrix(d, S) + lam * _laplacian2_matrix(hc, wc, kappa ** 2)).tocsc()
+    lu = splu(k, permc_spec="COLAMD")
+    logdet_k = float(np.sum(np.log(np.abs(lu.U.diagonal()))))
+    logdet_q = hc * wc * np.log(lam) + 2.0 * float(
+        np.sum(np.log(kappa ** 2 + laplacian_eigenvalues((hc, wc)))))
+    y = op_w.values
+    mu = lu.solve(np.asarray(op_w.adjoint(y), np.float64).reshape(-1))
+    n = op_w.n
+    s2 = float(np.dot(y, y - op_w.forward(mu))) / n
+    return n * np.log(max(s2, 1e-300)) + logdet_k - logdet_q, s2
+
+
+def _fit_hyper(op, y, spacing, range_px, smoothing):
+    """``(range_px, smoothing, info)`` maximising the window's marginal likelihood."""
+    op_w = _window(op, y, ML_PIXELS)
+    d_w = op_w.n / (op_w.shape[0] * op_w.shape[1])
+    table = {}
+
+    def nll(rho, s):
+        key = (round(float(rho), 9), float(s))
+        if key not in table:
+            table[key] = _neg_loglik(op_w, range_to_kappa(rho), s * d_w)[0]
+        return table[key]
+
+    fixed_rho, fixed_s = range_px is not None, smoothing is not None
+    s = smoothing if fixed_s else SMOOTHING
+    rho = range_px
+    if not fixed_rho:
+        rho = min([spacing * g for g in RANGE_STEPS], key=lambda r: nll(r, s))
+    if not fixed_s:
+        s = min(SMOOTHINGS, key=lambda v: nll(rho, v))
+    if not fixed_rho:
+        rho = min([rho / np.sqrt(2.0), rho, rho * np.sqrt(2.0)], key=lambda r: nll(r, s))
+    rows = [{"range_px": k[0], "smoothing": k[1], "neg2_loglik": v} for k, v in table.items()]
+    return float(rho), float(s), {"window": list(op_w.shape), "n_window": int(op_w.n),
+                                  "table": rows}
