@@ -11,7 +11,8 @@ from .api import BASELINES, DEFAULT_METHOD, METHODS, describe_methods, reconstru
 from .auto import ReconResult, auto_reconstruct
 from .baselines import biharmonic, linear
 from .dct_bp import bp_dct
-from .metrics import image_metrics
+from .gmrf import gmrf
+from .metrics import coverage, image_metrics
 from .noise import estimate_noise
 from .offgrid import SampleOperator, sample_operator
 from .thin_plate import thin_plate
@@ -19,6 +20,6 @@ from .operators import Samples, sample_set
 from .tv import bp_tv, tv_reconstruct
 
 __all__ = ["reconstruct", "METHODS", "DEFAULT_METHOD", "BASELINES", "describe_methods",
-           "bp_dct", "tv_reconstruct", "bp_tv", "biharmonic", "linear", "image_metrics",
+           "bp_dct", "gmrf", "coverage", "tv_reconstruct", "bp_tv", "biharmonic", "linear", "image_metrics",
            "estimate_noise", "Samples", "sample_set", "ReconResult",
            "auto_reconstruct", "thin_plate", "SampleOperator", "sample_operator"]

@@ -11,6 +11,7 @@ from .auto import ReconResult, auto_reconstruct
 from .baselines import biharmonic, linear
 from .budget import check_recon_budget
 from .dct_bp import bp_dct
+from .gmrf import gmrf
 from .thin_plate import thin_plate
 from .tv import bp_tv, tv_reconstruct
 
@@ -33,6 +34,8 @@ METHODS = {
               "weighted DCT l1 + isotropic total variation (ADMM)"),
     "bp-vtv": (bp_tv, {"mode": "vertical"},
                "weighted DCT l1 + vertical total variation (ADMM)"),
+    "gmrf": (gmrf, {}, "Matérn (SPDE) Gaussian Markov random field: posterior mean and per-pixel "
+                       "posterior std, range and noise by marginal likelihood"),
     "biharmonic": (biharmonic, {}, "baseline: scikit-image biharmonic inpainting"),
     "linear": (linear, {}, "baseline: linear interpolation on the Delaunay triangulation"),
 }
@@ -85,7 +88,9 @@ def reconstruct(values, rows, cols, shape, method=DEFAULT_METHOD, *, return_info
     return_info : bool
         Return a :class:`~afmscan.recon.auto.ReconResult` (image, chosen method, its
         parameters, held-out error) instead of the bare image. For fixed methods the
-        held-out fields are NaN and ``candidates`` is empty.
+        held-out fields are NaN and ``candidates`` is empty; for ``"gmrf"`` ``params`` also
+        holds the fitted hyper-parameters (:func:`afmscan.recon.gmrf.gmrf`'s info) and
+        ``uncertainty_m`` the per-pixel posterior standard deviation.
     **params
         Passed to the method's function (e.g. ``lam``, ``noise_m``, ``n_iter``,
         ``operator``, ``seed`` for ``auto``).
@@ -107,6 +112,15 @@ def reconstruct(values, rows, cols, shape, method=DEFAULT_METHOD, *, return_info
         res = fn(values, rows, cols, shape, **params)
         return res if return_info else res.image
     t0 = time.perf_counter()
+    if method == "gmrf":
+        img, info = fn(values, rows, cols, shape, return_info=True, **params)
+        if not return_info:
+            return img
+        fitted = {k: v for k, v in info.items() if k != "uncertainty_m"}
+        return ReconResult(img, method, {**params, **fitted}, float("nan"), float("nan"), [],
+                           {"kind": "none", "n_groups": 0, "n_held": 0, "seed": None},
+                           params.get("operator", "bilinear"), time.perf_counter() - t0,
+                           info["uncertainty_m"])
     img = fn(values, rows, cols, shape, **params)
     if not return_info:
         return img

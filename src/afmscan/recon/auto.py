@@ -121,6 +121,9 @@ class ReconResult:
         The forward operator (``"bilinear"`` or ``"nearest"``).
     time_s : float
         Wall time of the whole selection and refit.
+    uncertainty_m : ndarray of float64 or None
+        Per-pixel posterior standard deviation, metres, for the methods that give one
+        (``"gmrf"``), else None.
     """
 
     image: np.ndarray = field(repr=False)
@@ -132,9 +135,10 @@ class ReconResult:
     holdout: dict
     operator: str
     time_s: float
+    uncertainty_m: np.ndarray = field(default=None, repr=False)
 
     def summary(self):
-        """JSON-able dict of everything but the image (for reports)."""
+        """JSON-able dict of everything but the image and the uncertainty map (for reports)."""
         return {"method": self.method, "params": dict(self.params),
                 "holdout_rms_m": self.holdout_rms_m, "holdout_rel": self.holdout_rel,
                 "candidates": [dict(c) for c in self.candidates], "holdout": dict(self.holdout),

@@ -10,7 +10,9 @@ per pixel (700 for ``biharmonic``). The constants round these up.
 ``auto`` fits several candidates and refits the winner: about 3x a single method (1.0-1.5 s CPU
 at 512^2 measured here, peak 260-280 bytes per pixel); ``tps`` (thin plate, multigrid conjugate
 gradients) is faster than the CS methods (0.3 s at 512^2) but off the grid keeps a 3 x 3
-stencil of ``A^T A`` per pixel: peak 270 bytes per pixel (160 on the grid).
+stencil of ``A^T A`` per pixel: peak 270 bytes per pixel (160 on the grid). ``gmrf`` (a
+marginal-likelihood fit on a 96² window, the posterior mean and 20 perturbed solves) took
+2-4 s at 256² and 5-9 s at 512² here, busy (10 % samples).
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ __all__ = ["check_recon_budget"]
 _REF_PX = 256 * 256
 #: method -> (seconds per pixel at 256^2, growth exponent over 256^2, bytes per pixel)
 _COST = {"linear": (3e-6, 0.3, 150), "biharmonic": (6e-5, 0.5, 1000), "auto": (3.6e-5, 0.3, 600),
-         "tps": (1.2e-5, 0.3, 400)}
+         "tps": (1.2e-5, 0.3, 400), "gmrf": (8e-5, 0.3, 700)}
 _CS = (1.2e-5, 0.3, 200)
 
 

@@ -20,20 +20,33 @@ which is :mod:`.thin_plate`'s system with the Laplacian energy ``Δ_N²`` replac
 the same multigrid-preconditioned CG and kernels solve it; ``κ -> 0`` is the Laplacian-energy
 thin-plate spline). The posterior covariance is ``σ_n² K^{-1}``, ``K`` that system's matrix.
 
-Fitting the hyper-parameters. The posterior mean depends on ``κ`` and ``λ`` only; they are
-chosen by **held-out samples**, with the project's hold-out (:func:`.auto.holdout_split`:
-whole μ-paths or lines for path data, points otherwise, seeded): a coarse grid of ranges at
-the spline's smoothing, then a few smoothings at the best range, then the ranges half a
-step either side, each fit warm-started from the last. Held-out rather than the marginal
-likelihood because the held-out fits need posterior-mean solves only (a dozen warm-started
-V-cycle PCG solves), their score is the one :func:`.auto.auto_reconstruct` ranks every
-other candidate by, and a stochastic log-determinant (Hutchinson probes through Lanczos
-quadrature) needs tens of Krylov runs per ``(κ, λ)`` with a noise comparable to the
-differences between neighbouring ranges. The remaining parameter, the overall scale, is
-the exact **profile maximum-likelihood** estimate given ``(κ, λ)``, which needs no
-log-determinant: ``y ~ N(0, σ_n² C)``, ``C = I + A (λ Q̃)^{-1} A^T`` (``Q̃ = (κ² + Δ_N)²``),
-and by the Woodbury identity ``y^T C^{-1} y = y^T (y - A μ)`` with ``μ`` the posterior mean,
-so ``σ̂_n² = y^T (y - A μ) / n`` and ``τ̂ = λ / σ̂_n²``.
+Fitting the hyper-parameters: the **marginal likelihood**, exact, on a window. With
+``λ`` and ``κ`` given, the overall scale has a closed-form maximum: ``y ~ N(0, σ_n² C)``,
+``C = I + A (λ Q̃)^{-1} A^T`` (``Q̃ = (κ² + Δ_N)²``), and by the Woodbury identity
+``y^T C^{-1} y = y^T (y - A μ)`` with ``μ`` the posterior mean, so ``σ̂_n² = y^T (y - A μ) / n``
+and ``τ̂ = λ / σ̂_n²``. What remains, ``-2 log L = n log σ̂_n² + log det K - log det(λ Q̃)``
+(Sylvester: ``det C = det K / det(λ Q̃)``; ``log det Q̃`` exact from the DCT eigenvalues of
+``Δ_N``), is minimised over ``(κ, λ)`` on the samples inside the central window of
+:data:`ML_PIXELS` pixels at full resolution, ``log det K`` from a sparse LU
+(``scipy.sparse.linalg.splu``): ranges a factor 2 apart (:data:`RANGE_STEPS` times the mean
+sample spacing), then the smoothings :data:`SMOOTHINGS` at the best range, then the ranges
+a factor √2 and the smoothings a factor √10 either side. Why not held-out samples: the posterior *mean* hardly depends on
+the range beyond a few sample spacings (on a prior draw, 256², range 16 px, the held-out
+RMS of every range from 12 to 200 px agreed to 0.3 %, and the hold-out picked 25 px), while
+the *standard deviation* does, so held-out RMS cannot fit what the uncertainty needs; the
+likelihood has a clear minimum (at 12.6 px there). Why exact on a window and not a
+stochastic log-determinant on the whole grid: a Hutchinson / Lanczos estimate needs tens
+of Krylov runs per ``(κ, λ)`` with a noise of the size of the differences between
+neighbouring ranges; the window keeps the pixel scale (a coarsened grid did not: the range
+came out 1.3-1.8x off, the unresolved detail read as noise) and costs 0.1-0.2 s per
+evaluation. Its price: only the window's samples inform ``κ`` and ``λ`` (about 900 at 10 %),
+ranges comparable to the window (96 px) are not resolved, and a map whose character changes
+across the field is fitted to its centre. A noise well below the prior's own pixel-to-pixel
+variation is not identifiable (on a prior draw of range 16 px with a noise of 2 % of the
+field's std, ``-2 log L`` changed by about 1 between no noise and ten times the true noise,
+on all 6 500 samples): the fit may then take ``σ_n`` near zero, and the std at the sampled
+pixels is too small (the unsampled pixels stay calibrated: 0.68 / 0.95 within ±1σ / ±2σ
+measured there).
 
 The standard deviation. Perturbation-optimisation samples (Papandreou and Yuille 2010;
 Orieux, Féron and Giovannelli 2012): ``K^{-1} (A^T ε₁ + √λ (κ² + Δ_N) ε₂)`` with white
@@ -42,6 +55,8 @@ has covariance ``λ Q̃``), so ``σ̂_n`` times it is a draw of the posterior er
 one more solve with the same ``K`` (the hierarchy built once); the per-pixel standard
 deviation is the RMS of ``n_samples`` draws (their mean is known to be zero), whose relative
 Monte-Carlo standard error is ``1/√(2 n_samples)`` (chi distribution), reported with it.
+The std is the plug-in one: it holds the fitted ``κ``, ``λ``, ``σ_n`` and the level (the
+samples' mean) fixed, so it leaves out their uncertainty.
 
 References
 ----------
@@ -68,10 +83,10 @@ __all__ = ["gmrf", "sample_prior", "range_to_kappa", "kappa_to_range", "N_SAMPLE
            "RANGE_STEPS", "SMOOTHINGS", "SAMPLE_TOL", "ML_PIXELS"]
 
 #: Perturbation-optimisation draws for the standard deviation (relative Monte-Carlo error
-#: of the std ``1/√(2·24)`` = 14 %).
-N_SAMPLES = 24
+#: of the std ``1/√(2·20)`` = 16 %).
+N_SAMPLES = 20
 
-#: Ranges of the held-out grid, as multiples of the mean sample spacing ``√(H W / n)`` px
+#: Ranges of the likelihood's first grid, as multiples of the mean sample spacing ``√(H W / n)`` px
 #: (a factor 2 apart; refined to √2 about the best).
 RANGE_STEPS = (1.0, 2.0, 4.0, 8.0, 16.0, 32.0)
 
@@ -83,8 +98,12 @@ SMOOTHINGS = (1e-4, 1e-3, 1e-2, 1e-1, 1.0)
 #: window of at most this many pixels, at full resolution.
 ML_PIXELS = 96 * 96
 
-#: Relative tolerance of the perturbed solves (their spread is known to 14 % anyway).
-SAMPLE_TOL = 1e-4
+#: Margin (px a side) of the likelihood's grid around the window, without samples.
+ML_MARGIN_PX = 0
+
+#: Relative tolerance of the perturbed solves: at 512² (10 % random, range 18 px) the mean
+#: std was within 0.05 % of 1e-4's (1e-2: 1.7 % low), in 7 iterations instead of 10.
+SAMPLE_TOL = 1e-3
 
 
 def range_to_kappa(range_px):
@@ -149,37 +168,33 @@ def gmrf(values, rows, cols, shape, *, operator="bilinear", range_px=None, smoot
          dtype=np.float32, backend="numba", seed=0, return_info=False):
     """Posterior mean of a Matérn (SPDE) GMRF and its per-pixel posterior standard deviation.
 
-    See the module docstring for the model, the fit of ``κ``, ``λ = σ_n² τ`` (held-out
-    samples) and of the scale (profile maximum likelihood), and the perturbation-optimisation
-    standard deviation.
+    See the module docstring for the model, the fit of ``κ``, ``λ = σ_n² τ`` and the scale
+    (marginal likelihood) and the perturbation-optimisation standard deviation.
 
     Parameters
     ----------
     values : array_like, shape (n,)
         Measured heights in metres.
     rows, cols : array_like, shape (n,)
-        Where, in pixel units (fractional allowed), in acquisition order (paths are held
-        out whole: :func:`.auto.holdout_split`).
+        Where, in pixel units (fractional allowed).
     shape : tuple of int
         ``(rows, cols)`` of the output image.
     operator : {"bilinear", "nearest"}
         Forward operator (:func:`.offgrid.sample_operator`).
     range_px : float, optional
-        The prior's range ``√8/κ`` in px; fitted on held-out samples when not given.
+        The prior's range ``√8/κ`` in px; fitted by the marginal likelihood when not given.
     smoothing : float, optional
         ``λ / d̄`` (``d̄ = n / (H W)``), as in :func:`.thin_plate.thin_plate`; fitted when not
-        given. With both given nothing is held out.
+        given. With both given only the scale (``σ_n``, ``τ``) is fitted.
     n_samples : int
         Perturbation-optimisation draws of the standard deviation (default
         :data:`N_SAMPLES`).
-    holdout_fraction : float
-        Share of the paths (points) held out to fit ``κ`` and ``λ``.
     n_iter, tol : int, float
         PCG iterations at most and relative tolerance of the posterior-mean solve.
     dtype, backend
         As :func:`.thin_plate.thin_plate`.
     seed : int
-        Seeds the hold-out and the draws (same seed, same samples: same answer).
+        Seeds the draws (same seed, same samples: same answer).
     return_info : bool
         Also return the info dict.
 
@@ -193,14 +208,15 @@ def gmrf(values, rows, cols, shape, *, operator="bilinear", range_px=None, smoot
         ``smoothing``, ``lam`` (λ in the solver's units), ``sigma_n_m`` (fitted noise std),
         ``tau_per_m2`` (precision scale), ``prior_std_m`` (the prior's marginal std
         ``(4π κ² τ)^{-1/2}``), ``mean_m`` (the prior's mean: the samples' mean),
-        ``holdout`` (as :func:`.auto.holdout_split`, plus ``scores``: range, smoothing,
-        held-out RMS of every fit), ``n_samples``, ``iterations`` and ``time_s``.
+        ``fit`` (the likelihood window's shape, its number of samples and the ``table`` of
+        every ``(range_px, smoothing, neg2_loglik)`` evaluated; empty when both were given),
+        ``n_samples``, ``iterations`` (PCG, all solves) and ``time_s``.
 
     Raises
     ------
     InputError
-        Bad samples (see :func:`.offgrid.sample_operator`), fewer than 8 samples when
-        hyper-parameters are fitted, or a bad option.
+        Bad samples (see :func:`.offgrid.sample_operator`), fewer than 8 samples in the
+        likelihood window when hyper-parameters are fitted, or a bad option.
 
     Examples
     --------
@@ -272,9 +288,10 @@ def _info(std, n_samples, kappa, range_px, smoothing, lam, sigma_n, mean, hold, 
             "time_s": time.perf_counter() - t0}
 
 
-def _window(op, y, max_pixels):
+def _window(op, y, max_pixels, margin):
     """The samples inside the central window of at most ``max_pixels`` pixels (full
-    resolution, positions shifted): an operator on the window's grid."""
+    resolution, positions shifted) on that window's grid widened by ``margin`` px a side
+    (no samples there: the prior's Neumann border kept away from the data)."""
     h, w = op.shape
     bh = min(h, int(np.sqrt(max_pixels)))
     bw = min(w, max_pixels // bh)
@@ -284,7 +301,10 @@ def _window(op, y, max_pixels):
     if keep.sum() < 8:
         raise InputError(f"gmrf needs at least 8 samples in its {bh} x {bw} px fitting window, "
                          f"got {int(keep.sum())}: give range_px and smoothing")
-    return sample_operator(y[keep], r[keep], c[keep], (bh, bw), op.operator)
+    mr = margin if bh < h else 0
+    mc = margin if bw < w else 0
+    return sample_operator(y[keep], r[keep] + mr, c[keep] + mc, (bh + 2 * mr, bw + 2 * mc),
+                           op.operator)
 
 
 def _neg_loglik(op_w, kappa, lam):
@@ -315,14 +335,14 @@ def _neg_loglik(op_w, kappa, lam):
 
 def _fit_hyper(op, y, spacing, range_px, smoothing):
     """``(range_px, smoothing, info)`` maximising the window's marginal likelihood."""
-    op_w = _window(op, y, ML_PIXELS)
-    d_w = op_w.n / (op_w.shape[0] * op_w.shape[1])
+    op_w = _window(op, y, ML_PIXELS, ML_MARGIN_PX)
+    d_w = op.n / (op.shape[0] * op.shape[1])
     table = {}
 
     def nll(rho, s):
         key = (round(float(rho), 9), float(s))
         if key not in table:
-            table[key] = _neg_loglik(op_w, range_to_kappa(rho), s * d_w)[0]
+            table[key] = float(_neg_loglik(op_w, range_to_kappa(rho), s * d_w)[0])
         return table[key]
 
     fixed_rho, fixed_s = range_px is not None, smoothing is not None
@@ -334,6 +354,8 @@ def _fit_hyper(op, y, spacing, range_px, smoothing):
         s = min(SMOOTHINGS, key=lambda v: nll(rho, v))
     if not fixed_rho:
         rho = min([rho / np.sqrt(2.0), rho, rho * np.sqrt(2.0)], key=lambda r: nll(r, s))
+    if not fixed_s:
+        s = min([s / np.sqrt(10.0), s, s * np.sqrt(10.0)], key=lambda v: nll(rho, v))
     rows = [{"range_px": k[0], "smoothing": k[1], "neg2_loglik": v} for k, v in table.items()]
     return float(rho), float(s), {"window": list(op_w.shape), "n_window": int(op_w.n),
                                   "table": rows}

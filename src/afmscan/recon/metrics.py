@@ -6,7 +6,7 @@ import numpy as np
 
 from .._shared.errors import InputError
 
-__all__ = ["image_metrics"]
+__all__ = ["image_metrics", "coverage"]
 
 
 def image_metrics(ref, est):
@@ -81,3 +81,54 @@ def _ssim(im1, im2, data_range, win_size=7, K1=0.01, K2=0.03):
     S = (A1 * A2) / (B1 * B2)
     pad = (win_size - 1) // 2
     return float(S[pad:-pad, pad:-pad].mean(dtype=np.float64))
+
+
+def coverage(truth, estimate, std, mask=None):
+    """Calibration of an uncertainty map: the fractions of errors within ±1σ and ±2σ.
+
+    For a calibrated Gaussian posterior about 0.683 of the pixels have
+    ``|estimate - truth| <= std`` and 0.954 have ``<= 2 std``. No mean is removed (the
+    error of the level counts, as the posterior's std includes it or not).
+
+    Parameters
+    ----------
+    truth, estimate : array_like
+        Reference and reconstructed heights (same shape, any units).
+    std : array_like
+        Per-pixel standard deviation, same shape and units, >= 0.
+    mask : array_like of bool, optional
+        Count only these pixels (e.g. the unsampled ones).
+
+    Returns
+    -------
+    dict
+        ``within_1sigma``, ``within_2sigma`` (fractions) and ``n`` (pixels counted).
+
+    Raises
+    ------
+    InputError
+        For mismatched shapes, non-finite values, a negative std or an empty mask.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> e = np.array([0.5, 1.5, 2.5, -0.2])
+    >>> coverage(np.zeros(4), e, np.ones(4))
+    {'within_1sigma': 0.5, 'within_2sigma': 0.75, 'n': 4}
+    """
+    t = np.asarray(truth, np.float64)
+    e = np.asarray(estimate, np.float64)
+    s = np.asarray(std, np.float64)
+    if not (t.shape == e.shape == s.shape):
+        raise InputError(f"truth, estimate and std must have one shape, got {t.shape}, {e.shape}, {s.shape}")
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(e)) and np.all(np.isfinite(s))):
+        raise InputError("truth, estimate and std must be finite")
+    if np.any(s < 0):
+        raise InputError("std must be >= 0")
+    m = np.ones(t.shape, bool) if mask is None else np.asarray(mask, bool)
+    if m.shape != t.shape or not m.any():
+        raise InputError(f"mask must have shape {t.shape} and select at least one pixel")
+    err = np.abs(e - t)[m]
+    sd = s[m]
+    return {"within_1sigma": float(np.mean(err <= sd)), "within_2sigma": float(np.mean(err <= 2 * sd)),
+            "n": int(err.size)}
