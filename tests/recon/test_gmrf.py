@@ -68,14 +68,16 @@ def _expected_coverage(k, n_samples):
     return float(np.mean(2.0 * ndtr(k * np.sqrt(g / n_samples)) - 1.0))
 
 
-@pytest.mark.parametrize("kind,noise,where", [("random", 0.1, "all"), ("mupaths", 0.1, "all"),
-                                              ("mupaths", 0.02, "unsampled")])
-def test_calibrated_on_a_draw_from_the_prior(kind, noise, where):
+@pytest.mark.parametrize("kind,noise,where,known", [
+    ("random", 0.1, "all", False), ("mupaths", 0.1, "all", False),
+    ("mupaths", 0.02, "unsampled", False), ("mupaths", 0.02, "all", True)])
+def test_calibrated_on_a_draw_from_the_prior(kind, noise, where, known):
     """Known range 16 px, τ = 1 and a noise of ``noise`` times the prior's std: the fitted
     range within a factor 2, the true error inside ±1σ / ±2σ as often as a Gaussian's (with
     the Monte-Carlo error of the std), within 3 binomial standard errors over
     ``N_eff = pixels / range²`` independent values. At 2 % the noise is not identifiable
-    (see the module docstring) and only the unsampled pixels are held to it."""
+    (see the module docstring): fitted, only the unsampled pixels are held to it; given
+    (``noise_m``), all pixels are."""
     n, rho = 256, 16.0
     z = sample_prior((n, n), range_to_kappa(rho), 1.0, seed=3)
     sigma_n = noise * float(z.std())
@@ -84,13 +86,16 @@ def test_calibrated_on_a_draw_from_the_prior(kind, noise, where):
          else mupaths(z.shape, 0.1, 26, seed=4)[0])
     r, c = np.nonzero(m)
     y = z[m] + sigma_n * rng.standard_normal(r.size)
-    x, info = gmrf(y, r, c, z.shape, return_info=True, seed=0)
+    x, info = gmrf(y, r, c, z.shape, return_info=True, seed=0,
+                   noise_m=sigma_n if known else None)
     assert rho / 2 <= info["range_px"] <= 2 * rho, info["range_px"]
     cov = coverage(z, x, info["uncertainty_m"], None if where == "all" else ~m)
     n_eff = cov["n"] / rho ** 2
     print(kind, noise, where, "range", info["range_px"], "sigma_n", info["sigma_n_m"], "true",
           sigma_n, cov)
-    if noise >= 0.1:
+    if known:
+        assert info["sigma_n_m"] == pytest.approx(sigma_n)
+    elif noise >= 0.1:
         assert 0.5 * sigma_n <= info["sigma_n_m"] <= 2 * sigma_n
     for k, key in ((1, "within_1sigma"), (2, "within_2sigma")):
         p = _expected_coverage(k, N_SAMPLES)
@@ -137,7 +142,8 @@ def test_complete_raster_and_bad_options():
     r, c = np.nonzero(np.ones(z.shape, bool))
     x, info = gmrf(z.ravel(), r, c, z.shape, return_info=True)
     assert np.array_equal(x, z) and not info["uncertainty_m"].any()
-    for bad in ({"range_px": -1.0}, {"smoothing": 0.0}, {"n_samples": 1}, {"n_samples": 2.5}):
+    for bad in ({"range_px": -1.0}, {"smoothing": 0.0}, {"n_samples": 1}, {"n_samples": 2.5},
+                {"noise_m": 0.0}, {"noise_m": float("nan")}):
         with pytest.raises(InputError):
             gmrf(z.ravel()[:50], r[:50], c[:50], z.shape, **bad)
     with pytest.raises(InputError):

@@ -67,6 +67,8 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
     params = {}
     if method == "auto" and lam is not None:
         raise InputError("--lam does not apply to auto (it chooses the regularisation from held-out samples)")
+    if method == "gmrf" and lam is not None:
+        raise InputError("--lam does not apply to gmrf (it fits its weight by the marginal likelihood)")
     if method not in BASELINES:
         if lam is not None:
             params["lam"] = lam

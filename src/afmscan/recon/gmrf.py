@@ -154,17 +154,19 @@ def sample_prior(shape, kappa, tau, seed=0):
     return idct2(e / (kappa * kappa + laplacian_eigenvalues(shape))) / np.sqrt(tau)
 
 
-def _check(range_px, smoothing, n_samples):
+def _check(range_px, smoothing, n_samples, noise_m):
     if range_px is not None and not (range_px > 0 and np.isfinite(range_px)):
         raise InputError(f"range_px must be a positive number, got {range_px!r}")
     if smoothing is not None and not (smoothing > 0 and np.isfinite(smoothing)):
         raise InputError(f"smoothing must be a positive number, got {smoothing!r}")
+    if noise_m is not None and not (noise_m > 0 and np.isfinite(noise_m)):
+        raise InputError(f"noise_m must be a positive number of metres, got {noise_m!r}")
     if isinstance(n_samples, bool) or int(n_samples) != n_samples or not 2 <= n_samples <= 1000:
         raise InputError(f"n_samples must be an integer in [2, 1000], got {n_samples!r}")
 
 
 def gmrf(values, rows, cols, shape, *, operator="bilinear", range_px=None, smoothing=None,
-         n_samples=N_SAMPLES, n_iter=80, tol=TOL,
+         noise_m=None, n_samples=N_SAMPLES, n_iter=80, tol=TOL,
          dtype=np.float32, backend="numba", seed=0, return_info=False):
     """Posterior mean of a Matérn (SPDE) GMRF and its per-pixel posterior standard deviation.
 
@@ -186,6 +188,9 @@ def gmrf(values, rows, cols, shape, *, operator="bilinear", range_px=None, smoot
     smoothing : float, optional
         ``λ / d̄`` (``d̄ = n / (H W)``), as in :func:`.thin_plate.thin_plate`; fitted when not
         given. With both given only the scale (``σ_n``, ``τ``) is fitted.
+    noise_m : float, optional
+        Known noise standard deviation, metres: ``σ_n`` is then not fitted (the likelihood
+        is maximised over ``κ`` and ``λ = σ_n² τ`` with it fixed).
     n_samples : int
         Perturbation-optimisation draws of the standard deviation (default
         :data:`N_SAMPLES`).
@@ -231,7 +236,7 @@ def gmrf(values, rows, cols, shape, *, operator="bilinear", range_px=None, smoot
     True
     """
     t0 = time.perf_counter()
-    _check(range_px, smoothing, n_samples)
+    _check(range_px, smoothing, n_samples, noise_m)
     dtype = np.dtype(dtype).type
     op = sample_operator(values, rows, cols, shape, operator)
     h, w = op.shape
@@ -244,15 +249,17 @@ def gmrf(values, rows, cols, shape, *, operator="bilinear", range_px=None, smoot
     scale = span if span > 0 else 1.0
     y = (op.values - offset) / scale
     spacing = float(np.sqrt(h * w / op.n))
+    known = None if noise_m is None else (float(noise_m) / scale) ** 2
 
     hold = {}
     if range_px is None or smoothing is None:
-        range_px, smoothing, hold = _fit_hyper(op, y, spacing, range_px, smoothing)
+        range_px, smoothing, hold = _fit_hyper(op, y, spacing, range_px, smoothing, known)
     kappa = range_to_kappa(range_px)
     solver = _MGSolver(op, float(smoothing), dtype, backend, energy=matern_energy(kappa))
     mu, its = solver.solve(op.adjoint(y), n_iter, tol)
     lam = solver.lam
-    sigma2 = max(float(np.dot(y, y - op.forward(mu))) / op.n, 0.0)
+    sigma2 = (max(float(np.dot(y, y - op.forward(mu))) / op.n, 0.0) if known is None
+              else known)
     # the draws: K^{-1} (A^T e1 + sqrt(lam) (kappa^2 + Lap) e2), covariance K^{-1}
     rng = np.random.default_rng([int(seed), 27])
     acc = np.zeros(op.shape)
@@ -307,8 +314,9 @@ def _window(op, y, max_pixels, margin):
                            op.operator)
 
 
-def _neg_loglik(op_w, kappa, lam):
-    """Profile ``-2 log L + const`` of the samples of ``op_w`` (σ_n² maximised out), exact.
+def _neg_loglik(op_w, kappa, lam, sigma2=None):
+    """Profile ``-2 log L + const`` of the samples of ``op_w`` (σ_n² maximised out, or the
+    given ``sigma2``), exact.
 
     ``K = A^T A + λ Q̃`` (``Q̃ = (κ² + Δ_N)²``) by a sparse LU (SuperLU, COLAMD ordering:
     the symmetric minimum-degree ordering took minutes on a bilinear 128² problem):
@@ -329,11 +337,14 @@ def _neg_loglik(op_w, kappa, lam):
     y = op_w.values
     mu = lu.solve(np.asarray(op_w.adjoint(y), np.float64).reshape(-1))
     n = op_w.n
-    s2 = float(np.dot(y, y - op_w.forward(mu))) / n
+    quad = float(np.dot(y, y - op_w.forward(mu)))
+    if sigma2 is not None:
+        return n * np.log(sigma2) + logdet_k - logdet_q + quad / sigma2, sigma2
+    s2 = quad / n
     return n * np.log(max(s2, 1e-300)) + logdet_k - logdet_q, s2
 
 
-def _fit_hyper(op, y, spacing, range_px, smoothing):
+def _fit_hyper(op, y, spacing, range_px, smoothing, sigma2=None):
     """``(range_px, smoothing, info)`` maximising the window's marginal likelihood."""
     op_w = _window(op, y, ML_PIXELS, ML_MARGIN_PX)
     d_w = op.n / (op.shape[0] * op.shape[1])
@@ -342,7 +353,7 @@ def _fit_hyper(op, y, spacing, range_px, smoothing):
     def nll(rho, s):
         key = (round(float(rho), 9), float(s))
         if key not in table:
-            table[key] = float(_neg_loglik(op_w, range_to_kappa(rho), s * d_w)[0])
+            table[key] = float(_neg_loglik(op_w, range_to_kappa(rho), s * d_w, sigma2)[0])
         return table[key]
 
     fixed_rho, fixed_s = range_px is not None, smoothing is not None
