@@ -62,6 +62,30 @@ def test_kappa_to_zero_is_the_laplacian_spline():
     assert np.max(np.abs(x - t)) <= 1e-4 * np.ptp(z)
 
 
+@pytest.mark.parametrize("shape", [(96, 96), (37, 53), (5, 130)])
+def test_dissection_is_a_permutation_and_the_likelihood_exact(shape):
+    """The nested-dissection order covers every pixel once; the windowed likelihood equals the
+    dense ``log det(σ̂² C) + n`` on a small problem."""
+    from afmscan.recon.gmrf import _dissection, _neg_loglik
+
+    p = _dissection(*shape)
+    assert np.array_equal(np.sort(p), np.arange(shape[0] * shape[1]))
+    if shape[0] * shape[1] > 2000:
+        return
+    rng = np.random.default_rng(0)
+    n = shape[0] * shape[1] // 8
+    op = sample_operator(rng.standard_normal(n), rng.uniform(-0.5, shape[0] - 0.5, n),
+                         rng.uniform(-0.5, shape[1] - 0.5, n), shape)
+    a = op.matrix.toarray()
+    for kappa, lam in ((0.3, 1e-3), (0.05, 0.1)):
+        q = _laplacian2_matrix(*shape, kappa ** 2).toarray()
+        cm = np.eye(op.n) + a @ np.linalg.solve(lam * q, a.T)
+        s2 = op.values @ np.linalg.solve(cm, op.values) / op.n
+        value, s2_fit = _neg_loglik(op, kappa, lam)
+        assert s2_fit == pytest.approx(s2, rel=1e-9)
+        assert value + op.n == pytest.approx(np.linalg.slogdet(s2 * cm)[1] + op.n, rel=1e-9)
+
+
 def _expected_coverage(k, n_samples):
     """P(|e| <= k ŝ) for Gaussian e of std s, ŝ the RMS of n_samples exact draws (chi)."""
     g = np.random.default_rng(0).chisquare(n_samples, 200_000)

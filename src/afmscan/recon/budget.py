@@ -11,8 +11,9 @@ per pixel (700 for ``biharmonic``). The constants round these up.
 at 512^2 measured here, peak 260-280 bytes per pixel); ``tps`` (thin plate, multigrid conjugate
 gradients) is faster than the CS methods (0.3 s at 512^2) but off the grid keeps a 3 x 3
 stencil of ``A^T A`` per pixel: peak 270 bytes per pixel (160 on the grid). ``gmrf`` (a
-marginal-likelihood fit on a 96² window, the posterior mean and 20 perturbed solves) took
-2-4 s at 256² and 5-9 s at 512² here, busy (10 % samples).
+marginal-likelihood fit on a 96² window, about 2 s whatever the size, the posterior mean and 20
+perturbed solves) took 3.7 s at 256² and 4.9-5.7 s at 512² here, busy (10 % samples); peak
+560 bytes per pixel at 256² (the window's LU), 70 at 512².
 """
 
 from __future__ import annotations

@@ -26,8 +26,8 @@ Fitting the hyper-parameters: the **marginal likelihood**, exact, on a window. W
 ``y^T C^{-1} y = y^T (y - A μ)`` with ``μ`` the posterior mean, so ``σ̂_n² = y^T (y - A μ) / n``
 and ``τ̂ = λ / σ̂_n²``. What remains, ``-2 log L = n log σ̂_n² + log det K - log det(λ Q̃)``
 (Sylvester: ``det C = det K / det(λ Q̃)``; ``log det Q̃`` exact from the DCT eigenvalues of
-``Δ_N``), is minimised over ``(κ, λ)`` on the samples inside the central window of
-:data:`ML_PIXELS` pixels at full resolution, ``log det K`` from a sparse LU
+``Δ_N``), is minimised over ``(κ, λ)`` on the samples inside a window of :data:`ML_PIXELS` pixels at
+full resolution (of the windows half a window apart, the one with the most samples), ``log det K`` from a sparse LU
 (``scipy.sparse.linalg.splu``): ranges a factor 2 apart (:data:`RANGE_STEPS` times the mean
 sample spacing), then the smoothings :data:`SMOOTHINGS` at the best range, then the ranges
 a factor √2 and the smoothings a factor √10 either side. Why not held-out samples: the posterior *mean* hardly depends on
@@ -41,7 +41,7 @@ neighbouring ranges; the window keeps the pixel scale (a coarsened grid did not:
 came out 1.3-1.8x off, the unresolved detail read as noise) and costs 0.1-0.2 s per
 evaluation. Its price: only the window's samples inform ``κ`` and ``λ`` (about 900 at 10 %),
 ranges comparable to the window (96 px) are not resolved, and a map whose character changes
-across the field is fitted to its centre. A noise well below the prior's own pixel-to-pixel
+across the field is fitted to that window. A noise well below the prior's own pixel-to-pixel
 variation is not identifiable (on a prior draw of range 16 px with a noise of 2 % of the
 field's std, ``-2 log L`` changed by about 1 between no noise and ten times the true noise,
 on all 6 500 samples): the fit may then take ``σ_n`` near zero, and the std at the sampled
@@ -94,8 +94,8 @@ RANGE_STEPS = (1.0, 2.0, 4.0, 8.0, 16.0, 32.0)
 #: range; the first search runs at the spline's default :data:`.thin_plate.SMOOTHING`.
 SMOOTHINGS = (1e-4, 1e-3, 1e-2, 1e-1, 1.0)
 
-#: The marginal likelihood is evaluated exactly (sparse LU) on the samples in the central
-#: window of at most this many pixels, at full resolution.
+#: The marginal likelihood is evaluated exactly (sparse LU) on the samples in a window of at
+#: most this many pixels, at full resolution.
 ML_PIXELS = 96 * 96
 
 #: Margin (px a side) of the likelihood's grid around the window, without samples.
@@ -296,15 +296,27 @@ def _info(std, n_samples, kappa, range_px, smoothing, lam, sigma_n, mean, hold, 
 
 
 def _window(op, y, max_pixels, margin):
-    """The samples inside the central window of at most ``max_pixels`` pixels (full
-    resolution, positions shifted) on that window's grid widened by ``margin`` px a side
-    (no samples there: the prior's Neumann border kept away from the data)."""
+    """The samples inside a window of at most ``max_pixels`` pixels (full resolution,
+    positions shifted) on that window's grid widened by ``margin`` px a side (no samples
+    there: the prior's Neumann border kept away from the data). The window is the one with
+    the most samples among those a half window apart (ties: the most central)."""
     h, w = op.shape
     bh = min(h, int(np.sqrt(max_pixels)))
     bw = min(w, max_pixels // bh)
-    r0, c0 = (h - bh) // 2, (w - bw) // 2
-    r, c = op.rows - r0, op.cols - c0
-    keep = (r >= -0.5) & (r < bh - 0.5) & (c >= -0.5) & (c < bw - 0.5)
+
+    def starts(n, b):
+        return sorted(set(np.linspace(0, n - b, max(1, 2 * (-(-n // b)) - 1)).round().astype(int)),
+                      key=lambda s0: abs(s0 - (n - b) / 2))
+
+    best = None
+    for r0 in starts(h, bh):
+        for c0 in starts(w, bw):
+            r, c = op.rows - r0, op.cols - c0
+            inside = (r >= -0.5) & (r < bh - 0.5) & (c >= -0.5) & (c < bw - 0.5)
+            score = int(inside.sum()) - 1e-9 * (abs(r0 - (h - bh) / 2) + abs(c0 - (w - bw) / 2))
+            if best is None or score > best[0]:
+                best = (score, r, c, inside)
+    _, r, c, keep = best
     if keep.sum() < 8:
         raise InputError(f"gmrf needs at least 8 samples in its {bh} x {bw} px fitting window, "
                          f"got {int(keep.sum())}: give range_px and smoothing")
@@ -314,12 +326,50 @@ def _window(op, y, max_pixels, margin):
                            op.operator)
 
 
+_DISSECTIONS = {}
+
+
+def _dissection(h, w, leaf=64):
+    """A nested-dissection order of the ``h x w`` pixels (row-major indices): each block split
+    across its longer side by a separator two pixels wide (the 13-point stencil of
+    ``(κ² + Δ)²`` reaches two pixels), the two halves first, the separator last; blocks of at
+    most ``leaf`` pixels in row-major order. Cached per shape."""
+    key = (h, w, leaf)
+    if key in _DISSECTIONS:
+        return _DISSECTIONS[key]
+    out = []
+
+    def block(r0, r1, c0, c1):
+        ii, jj = np.mgrid[r0:r1, c0:c1]
+        out.append((ii * w + jj).ravel())
+
+    def split(r0, r1, c0, c1):
+        hh, ww = r1 - r0, c1 - c0
+        if hh * ww <= leaf or min(hh, ww) <= 4:
+            block(r0, r1, c0, c1)
+        elif hh >= ww:
+            m = r0 + hh // 2 - 1
+            split(r0, m, c0, c1)
+            split(m + 2, r1, c0, c1)
+            block(m, m + 2, c0, c1)
+        else:
+            m = c0 + ww // 2 - 1
+            split(r0, r1, c0, m)
+            split(r0, r1, m + 2, c1)
+            block(r0, r1, m, m + 2)
+
+    split(0, h, 0, w)
+    _DISSECTIONS[key] = np.concatenate(out)
+    return _DISSECTIONS[key]
+
+
 def _neg_loglik(op_w, kappa, lam, sigma2=None):
     """Profile ``-2 log L + const`` of the samples of ``op_w`` (σ_n² maximised out, or the
     given ``sigma2``), exact.
 
-    ``K = A^T A + λ Q̃`` (``Q̃ = (κ² + Δ_N)²``) by a sparse LU (SuperLU, COLAMD ordering:
-    the symmetric minimum-degree ordering took minutes on a bilinear 128² problem):
+    ``K = A^T A + λ Q̃`` (``Q̃ = (κ² + Δ_N)²``) by a sparse LU (SuperLU, diagonal pivots,
+    in the nested-dissection order of :func:`_dissection`: 0.09 s at 96² against COLAMD's
+    0.17 s; SuperLU's symmetric minimum degree took minutes on a bilinear 128² problem):
     ``log det C = log det K - log det(λ Q̃)``, the second from the DCT eigenvalues of
     ``Δ_N``; ``y^T C^{-1} y = y^T (y - A μ)``. Returns ``(value, σ̂²)``.
     """
@@ -329,13 +379,16 @@ def _neg_loglik(op_w, kappa, lam, sigma2=None):
 
     hc, wc = op_w.shape
     d, S = _data_stencil(op_w)
-    k = (_stencil_matrix(d, S) + lam * _laplacian2_matrix(hc, wc, kappa ** 2)).tocsc()
-    lu = splu(k, permc_spec="COLAMD")
+    perm = _dissection(hc, wc)
+    k = (_stencil_matrix(d, S) + lam * _laplacian2_matrix(hc, wc, kappa ** 2))[perm][:, perm]
+    lu = splu(k.tocsc(), permc_spec="NATURAL", diag_pivot_thresh=0.0,
+              options={"SymmetricMode": True})
     logdet_k = float(np.sum(np.log(np.abs(lu.U.diagonal()))))
     logdet_q = hc * wc * np.log(lam) + 2.0 * float(
         np.sum(np.log(kappa ** 2 + laplacian_eigenvalues((hc, wc)))))
     y = op_w.values
-    mu = lu.solve(np.asarray(op_w.adjoint(y), np.float64).reshape(-1))
+    mu = np.empty(hc * wc)
+    mu[perm] = lu.solve(np.asarray(op_w.adjoint(y), np.float64).reshape(-1)[perm])
     n = op_w.n
     quad = float(np.dot(y, y - op_w.forward(mu)))
     if sigma2 is not None:
