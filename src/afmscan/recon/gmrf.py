@@ -44,9 +44,10 @@ ranges comparable to the window (96 px) are not resolved, and a map whose charac
 across the field is fitted to that window. A noise well below the prior's own pixel-to-pixel
 variation is not identifiable (on a prior draw of range 16 px with a noise of 2 % of the
 field's std, ``-2 log L`` changed by about 1 between no noise and ten times the true noise,
-on all 6 500 samples): the fit may then take ``σ_n`` near zero, and the std at the sampled
-pixels is too small (the unsampled pixels stay calibrated: 0.68 / 0.95 within ±1σ / ±2σ
-measured there).
+on all 6 500 samples): the fit then took ``σ_n`` near zero in 6 of 8 draws (random and
+μ-path samples, 4 seeds) and the std at the sampled pixels is too small (0.58-0.63 / 0.84-0.87
+within ±1σ / ±2σ over all pixels), while the unsampled pixels stay calibrated (0.64-0.69 /
+0.93-0.95). Give ``noise_m`` when the noise is known.
 
 The standard deviation. Perturbation-optimisation samples (Papandreou and Yuille 2010;
 Orieux, Féron and Giovannelli 2012): ``K^{-1} (A^T ε₁ + √λ (κ² + Δ_N) ε₂)`` with white
