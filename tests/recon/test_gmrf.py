@@ -152,6 +152,10 @@ def test_seeded_and_reported_through_reconstruct():
     assert np.array_equal(a, b) and np.array_equal(ia["uncertainty_m"], ib["uncertainty_m"])
     assert not np.array_equal(ia["uncertainty_m"], ic["uncertainty_m"])
     assert ia["uncertainty_rel_mc_error"] == pytest.approx(1 / np.sqrt(2 * N_SAMPLES))
+    # the stated Monte-Carlo error is the one seen: two seeds' log std differ by √2 times it
+    # (its spread over 3072 correlated pixels known to ~20 %)
+    spread = float(np.std(np.log(ia["uncertainty_m"] / ic["uncertainty_m"])))
+    assert spread == pytest.approx(np.sqrt(2) * ia["uncertainty_rel_mc_error"], rel=0.25)
     assert "gmrf" in METHODS and DEFAULT_METHOD == "auto"
     res = reconstruct(z[m], r, c, z.shape, method="gmrf", return_info=True, seed=1)
     assert res.method == "gmrf" and np.array_equal(res.image, a)
