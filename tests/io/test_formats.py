@@ -53,6 +53,19 @@ def test_mi_every_data_mode_reads_the_same_heights(tmp_path, mode):
     assert s.metadata["data_mode"] == mode.lower()
 
 
+def test_mi_without_a_physical_size_reads_with_the_callers_size(tmp_path):
+    """A PicoView .mi whose header has no xLength/yLength (seen on a real BINARY_32 export): the
+    heights read as always; the size is --size's, else the default width, and says so."""
+    counts = np.arange(-6, 6).reshape(3, 4) * 2500
+    raw = _mi_bytes(counts, "BINARY_32", 4, 3).replace(b"xLength       2.000000e-006\n", b"")
+    p = tmp_path / "nosize.mi"
+    p.write_bytes(raw.replace(b"yLength       1.500000e-006\n", b""))
+    s = read_specimen(p, size_m=8e-6)
+    np.testing.assert_allclose(s.z_m, counts / 32768 * 0.125e-6, rtol=1e-12)
+    assert (s.x_size_m, s.y_size_m) == (8e-6, 6e-6) and s.metadata["size_from"] == "argument"
+    assert read_specimen(p).metadata["size_from"] == "default"
+
+
 @needs_gwyddion
 @pytest.mark.parametrize("mode", ["BINARY", "BINARY_32"])
 def test_mi_binary_modes_equal_gwyddion(tmp_path, mode):

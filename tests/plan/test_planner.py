@@ -40,6 +40,19 @@ def test_plan_seeded():
 def test_mupath_length_from_metres():
     p = plan_scan((512, 512), 5e-6, "mupath", 0.1, seed=0)
     assert set(p.segments[:, 2]) == {51}          # 500 nm at 9.77 nm per pixel
+    assert set(plan_scan((512, 512), 5e-6, "mupath", 0.1, seed=0, mupath_length_m=1e-6).segments[:, 2]) == {102}
+
+
+@pytest.mark.parametrize("width_m", [0.327e-6, 50e-6])
+def test_the_default_mupath_length_is_a_share_of_the_width(width_m):
+    """A 0.327 µm scan (where an absolute 500 nm did not fit in a row) and a 50 µm one plan with the
+    defaults: a tenth of the width, as the paper's 500 nm is of its 5 µm."""
+    from afmscan.plan.planner import MUPATH_LENGTH_OF_WIDTH
+
+    p = plan_scan((64, 64), width_m, "mupath", 0.1, seed=0)
+    assert set(p.segments[:, 2]) == {round(MUPATH_LENGTH_OF_WIDTH * 64)}
+    r = CliRunner().invoke(main, ["plan", "--shape", "64x64", "--size", f"{width_m}m"])
+    assert r.exit_code == 0, r.output
 
 
 def test_orderings_shorten_travel():

@@ -28,7 +28,8 @@ from .._shared.budget import check_budget
 from .._shared.errors import InputError
 from .._shared.validate import check_shape
 from .specimen import (check_pixels_budget, Specimen, check_file_size, check_heights, header_length, header_number,
-                       header_whole, is_length_unit, length_factor, override_size, scaled_heights)
+                       header_whole, is_length_unit, length_factor, override_size, physical_size,
+                       scaled_heights)
 
 __all__ = ["read_mi", "mi_header"]
 
@@ -155,6 +156,12 @@ def read_mi(path, size_m=None, channel=None):
             "buffer_range": buf["range"], "trace": buf["trace"], "rows_flipped": True,
             "scan_up": glob.get("scanUp"), "date_acquired": glob.get("dateAcquired"),
             "mode": glob.get("mode")}
-    xs, ys = override_size(p, size_m, gnum("xLength", header_length, xres), gnum("yLength", header_length, yres),
-                           (yres, xres), meta)
+    if "xLength" in glob and "yLength" in glob:
+        xs, ys = override_size(p, size_m, gnum("xLength", header_length, xres), gnum("yLength", header_length, yres),
+                               (yres, xres), meta)
+    else:
+        # some PicoView exports (BINARY_32 among them) carry no physical size: the heights are
+        # still good; the size is the caller's (``--size``) or the default width, as for a PNG
+        xs, ys = physical_size(size_m, (yres, xres))
+        meta["size_from"] = "default" if size_m is None else "argument"
     return Specimen(np.ascontiguousarray(z), xs, ys, str(p), buf["name"], meta)

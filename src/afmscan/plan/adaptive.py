@@ -365,7 +365,7 @@ def order_round(segments, shape, size_m, origin_m, ordering="best"):
     return segs[orders[used]], used, travels[used]
 
 
-def plan_adaptive(shape, size_m, fraction=0.1, seed=0, mupath_length_m=500e-9, config=None, ordering="best",
+def plan_adaptive(shape, size_m, fraction=0.1, seed=0, mupath_length_m=None, config=None, ordering="best",
                   target_time_s=None, move_table=None):
     """The adaptive plan as far as it is known before the scan: every round on a flat estimate.
 

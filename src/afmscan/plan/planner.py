@@ -15,7 +15,7 @@ from .._shared.validate import check_fraction, check_int, check_shape
 from .paths import CONTINUOUS_PATTERNS, DEFAULT_TS_S, plan_path
 from .patterns import mupaths, random_pixels
 
-__all__ = ["PATTERNS", "TARGET_PATTERNS", "CONTINUOUS_PATTERNS", "ScanPlan", "plan_scan", "plan_pattern",
+__all__ = ["MUPATH_LENGTH_OF_WIDTH", "PATTERNS", "TARGET_PATTERNS", "CONTINUOUS_PATTERNS", "ScanPlan", "plan_scan", "plan_pattern",
            "is_continuous", "save_plan_csv"]
 
 #: Patterns made of targets, visited by the scan state machine (move, engage, scan, tip up);
@@ -140,8 +140,12 @@ def _segments_from_pattern(shape, pattern, fraction, seed, mupath_px):
 #: Smallest pixel accepted (1 pm): below that a size was surely given in the wrong unit.
 MIN_PIXEL_M = 1e-12
 
+#: The μ-path length when none is given, as a share of the image width: the paper's 500 nm on
+#: its 5 µm scans, so that a 0.3 µm and a 50 µm scan both plan with the defaults.
+MUPATH_LENGTH_OF_WIDTH = 0.1
 
-def check_plan_geometry(shape, size_m, pattern="mupath", mupath_length_m=500e-9):
+
+def check_plan_geometry(shape, size_m, pattern="mupath", mupath_length_m=None):
     """Check a plan's grid, physical size and μ-path length.
 
     Returns
@@ -165,6 +169,8 @@ def check_plan_geometry(shape, size_m, pattern="mupath", mupath_length_m=500e-9)
                          f"{dx:.3g} x {dy0:.3g} m, below {MIN_PIXEL_M:g} m: give the image width with its unit, "
                          f"e.g. --size 5um")
     with_paths = pattern in ("mupath", "adaptive")
+    if mupath_length_m is None:
+        mupath_length_m = MUPATH_LENGTH_OF_WIDTH * size_m[0]
     if with_paths and not (np.isfinite(mupath_length_m) and mupath_length_m > 0):
         raise InputError(f"--mupath-length must be a positive length, got {mupath_length_m!r} m")
     mupath_px = max(1, int(round(mupath_length_m / dx))) if with_paths else 1
@@ -174,7 +180,7 @@ def check_plan_geometry(shape, size_m, pattern="mupath", mupath_length_m=500e-9)
     return (h, w), size_m, mupath_px
 
 
-def plan_scan(shape, size_m, pattern="mupath", fraction=0.1, seed=0, mupath_length_m=500e-9,
+def plan_scan(shape, size_m, pattern="mupath", fraction=0.1, seed=0, mupath_length_m=None,
               ordering="best", compare_orderings=True):
     """Plan a sub-sampled scan.
 
@@ -192,8 +198,9 @@ def plan_scan(shape, size_m, pattern="mupath", fraction=0.1, seed=0, mupath_leng
     fraction : float
         Target sampled fraction in (0, 1].
     seed : int
-    mupath_length_m : float
-        μ-path length (default 500 nm, i.e. 51 px on a 512 px, 5 um image).
+    mupath_length_m : float, optional
+        μ-path length, metres (default :data:`MUPATH_LENGTH_OF_WIDTH` of the image width: 500 nm,
+        i.e. 51 px, on a 512 px, 5 um image).
     ordering : {"best", "serpentine", "greedy", "greedy+2opt"}
         Visit order (see :func:`~afmscan.plan.ordering.order_targets`); ``best`` tries
         them all and keeps the shortest travel. The raster and line patterns are always
@@ -237,7 +244,7 @@ def plan_scan(shape, size_m, pattern="mupath", fraction=0.1, seed=0, mupath_leng
 
 
 def plan_pattern(shape, size_m, pattern="mupath", fraction=0.1, seed=0, *, speed_m_per_s=None, frame_time_s=None,
-                 Ts_s=DEFAULT_TS_S, mupath_length_m=500e-9, ordering="best", compare_orderings=True, **path_params):
+                 Ts_s=DEFAULT_TS_S, mupath_length_m=None, ordering="best", compare_orderings=True, **path_params):
     """Plan any pattern: targets (:func:`plan_scan`) or a continuous path (:func:`plan_path`).
 
     ``speed_m_per_s`` or ``frame_time_s`` sets a continuous path's speed (ignored, and

@@ -130,7 +130,7 @@ class _Budget:
 
 
 def simulate_adaptive_scan(specimen_z_m, size_m, controller, truth, timing=None, kind="mpc", seed=0, fraction=0.1,
-                           mupath_length_m=500e-9, config=None, ordering="best", progress=False,
+                           mupath_length_m=None, config=None, ordering="best", progress=False,
                            keep_estimates=True, decimate=None, clock=time.process_time, feed=None, z_errors=None):
     """Simulate an adaptive μ-path scan of a specimen (module docstring).
 
@@ -148,7 +148,8 @@ def simulate_adaptive_scan(specimen_z_m, size_m, controller, truth, timing=None,
         Seeds the disturbances, the height noise and the rule's tie-breaking.
     fraction : float
         Share of the pixels measured: the same number of μ-paths as the fixed μ-path plan.
-    mupath_length_m : float
+    mupath_length_m : float, optional
+        μ-path length, metres (default: the planner's share of the width).
     config : AdaptiveConfig, optional
         Round sizes, pipelining, the rule's parameters (library defaults).
     ordering : str

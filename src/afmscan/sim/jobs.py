@@ -47,7 +47,7 @@ def _plan(model, shape, size_m, pattern, fraction, seed, mupath_length_m, orderi
     return plan
 
 
-def plan_job(model, shape, size_m, pattern="mupath", fraction=0.1, mupath_length_m=500e-9, ordering="best",
+def plan_job(model, shape, size_m, pattern="mupath", fraction=0.1, mupath_length_m=None, ordering="best",
              line_rate_Hz=1.0, seed=0, config=None, adaptive=None, instrument=None):
     """Plan a sub-sampled scan and predict its time per state under the MPC.
 
@@ -86,7 +86,7 @@ def plan_job(model, shape, size_m, pattern="mupath", fraction=0.1, mupath_length
     return plan, out
 
 
-def scan_job(model, specimen, shape, pattern="mupath", fraction=0.1, mupath_length_m=500e-9, ordering="best",
+def scan_job(model, specimen, shape, pattern="mupath", fraction=0.1, mupath_length_m=None, ordering="best",
              line_rate_Hz=1.0, seed=0, controller="mpc", config=None, progress=False, adaptive=None,
              feed=None, instrument=None):
     """Plan and simulate the sub-sampled scan of a specimen on the closed-loop stage.
