@@ -29,6 +29,7 @@ import numpy as np
 
 from .._shared.cluster import check_workers, open_client, parse_scheduler
 from .._shared.errors import InputError
+from .._shared.shared_data import shared_data_path
 from ..io.level import level
 from ..plan.patterns import mupaths, random_pixels
 from ..recon.api import BASELINES, METHODS, reconstruct
@@ -80,12 +81,12 @@ def default_image_paths():
     the real maps comes their ``braker/`` folder (an Agilent ``.mi`` map and a DNA PNG);
     ``nid/`` is left out (the same two maps as ``circles``/``squares_holes``).
     """
-    for rel in ("../shared/data/afm", "samples"):
-        for base in (Path.cwd(), _REPO):
-            p = (base / rel).resolve()
-            if p.is_dir():
-                extra = [p / "braker"] if (p / "braker").is_dir() else []
-                return [p] + extra
+    p = shared_data_path("afm", kind="dir")
+    if p is not None:
+        return [p] + ([p / "braker"] if (p / "braker").is_dir() else [])
+    for base in (Path.cwd(), _REPO):
+        if (base / "samples").is_dir():
+            return [(base / "samples").resolve()]
     return []
 
 

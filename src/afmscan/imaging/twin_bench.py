@@ -19,11 +19,11 @@ These runs are the profile's calibration set; the other runs of the instrument a
 from __future__ import annotations
 
 import json
-import os
 
 import numpy as np
 
 from .._shared.errors import InputError
+from .._shared.shared_data import shared_data_path
 from ..recon.instrument_score import score_as_instrument
 from ..recon.reference_level import level_reference_raster
 from ..sim.instrument import load_instrument
@@ -42,12 +42,8 @@ RR_PAIRS = 8
 
 def default_data_path():
     """``shared/data/instrument/npxy100a_cs20ng_2019.json`` beside the project, if it is there."""
-    here = os.path.dirname(os.path.abspath(__file__))
-    for up in ("../../../..", "../../.."):
-        p = os.path.normpath(os.path.join(here, up, "shared", "data", "instrument", "npxy100a_cs20ng_2019.json"))
-        if os.path.isfile(p):
-            return p
-    return None
+    p = shared_data_path("instrument", "npxy100a_cs20ng_2019.json", kind="file")
+    return None if p is None else str(p)
 
 
 def _load(path):
