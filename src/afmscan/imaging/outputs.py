@@ -10,10 +10,16 @@ from .._shared.jsonutil import json_default as _json_default
 from .report import report_markdown
 from .run import ImagingRun
 
-__all__ = ["write_outputs", "check_outputs", "OUTPUT_FILES"]
+__all__ = ["write_outputs", "check_outputs", "OUTPUT_FILES", "UNCERTAINTY_FILES", "UNCERTAINTY_CHANNEL"]
 
 OUTPUT_FILES = ("reconstruction.png", "reconstruction.npy", "reconstruction.gwy", "samples.csv", "samples.xyz",
                 "report.json", "report.md", "run.rrd")
+
+#: Written beside them when the reconstruction gives a per-pixel uncertainty (``--recon gmrf``).
+UNCERTAINTY_FILES = ("uncertainty.npy", "uncertainty.png")
+
+#: The ``.gwy`` channel of the uncertainty map (metres).
+UNCERTAINTY_CHANNEL = "Uncertainty (1 sigma)"
 
 #: Free space an output folder needs before a run starts (the smallest run's files, with room to spare).
 MIN_FREE_BYTES = 32 << 20
@@ -46,7 +52,8 @@ def estimate_output_bytes(run):
     traj = len(run.scan.trajectory.get("t_s", ())) if isinstance(run.scan.trajectory, dict) else 0
     rounds = getattr(run.plan, "rounds", None) or {}
     n_est = sum(e is not None for e in rounds.get("estimates") or ())
-    return (4 * 8 * px          # .npy, .gwy, the recording's images (float32 x 3)
+    unc = 0 if getattr(run, "uncertainty_m", None) is None else 4 * 8 * px     # its .npy, .gwy channel, panel
+    return (4 * 8 * px + unc    # .npy, .gwy, the recording's images (float32 x 3)
             + 4 * px * n_est    # an adaptive run's intermediate estimates in the recording
             + (1 << 20)         # the PNG figure, report.md/.json
             + n * (160 + 60)    # samples.csv and samples.xyz as text
@@ -78,6 +85,11 @@ def _panel_notes(report):
     et = report.get("equal_time_raster")
     if et:
         notes["raster"] = f"PSNR {et['psnr_db']:.1f} dB"
+    un = report.get("uncertainty") or {}
+    if un.get("available"):
+        cal = un["calibration"]
+        notes["uncertainty"] = (f"{cal['within_1sigma']:.2f} / {cal['within_2sigma']:.2f} of the true errors "
+                                f"within ±1σ / ±2σ")
     ad = report.get("adaptive")
     if ad:
         notes["estimate"] = ad["estimate"].split(",")[0]
@@ -113,7 +125,14 @@ def write_outputs(run: ImagingRun, out_dir, rrd=True, rrd_path=None, force=False
         write_png(p(tmp, "reconstruction.png"), z, pixel_size_m=(dy, dx),
                   title=f"reconstruction ({run.report['reconstruction']['method']})")
         write_npy(p(tmp, "reconstruction.npy"), z)
-        write_gwy(p(tmp, "reconstruction.gwy"), z, run.size_m[0], run.size_m[1], title="Height (reconstruction)")
+        sd = run.uncertainty_m
+        extra = [] if sd is None else [(UNCERTAINTY_CHANNEL, sd)]
+        write_gwy(p(tmp, "reconstruction.gwy"), z, run.size_m[0], run.size_m[1], title="Height (reconstruction)",
+                  channels=extra)
+        if sd is not None:
+            write_npy(p(tmp, "uncertainty.npy"), sd)
+            write_png(p(tmp, "uncertainty.png"), sd, pixel_size_m=(dy, dx), cmap="viridis", zero_based=True,
+                      title=f"posterior std σ ({run.report['reconstruction']['method']})", zlabel="σ (nm)")
         write_samples_csv(p(tmp, "samples.csv"), run.scan.samples)
         write_samples_xyz(p(tmp, "samples.xyz"), run.scan.samples, (dy, dx))
         md = report_markdown(run.report)
@@ -126,8 +145,9 @@ def write_outputs(run: ImagingRun, out_dir, rrd=True, rrd_path=None, force=False
             raster = None if run.raster is None else run.raster.image_m
             write_recording(p(tmp, "run.rrd"), run.specimen_z_m, run.plan, run.scan, z, md, raster,
                             run.du_max_V, run.sensor_m_per_V, recording_id=f"afmscan-seed{run.report['seed']}",
-                            state_names=STATES, titles=_panel_notes(run.report))
-        report = {**run.report, "outputs": [f for f in OUTPUT_FILES if rrd or f != "run.rrd"]}
+                            state_names=STATES, titles=_panel_notes(run.report), uncertainty_m=sd)
+        files = OUTPUT_FILES + (UNCERTAINTY_FILES if sd is not None else ())
+        report = {**run.report, "outputs": [f for f in files if rrd or f != "run.rrd"]}
         with atomic_open(p(tmp, "report.json"), "w") as fh:
             json.dump(report, fh, indent=2, default=_json_default, allow_nan=False)
     for f in os.listdir(out_dir):

@@ -7,7 +7,7 @@ import platform
 
 from ..sim.scan import STATES
 
-__all__ = ["report_markdown", "versions"]
+__all__ = ["report_markdown", "versions", "uncertainty_lines"]
 
 
 def versions():
@@ -37,6 +37,33 @@ def _adaptive_lines(ad):
         comp = "—" if rd["a_priori"] else f"{rd['compute_s']:.2f}"
         out.append(f"| {rd['round'] + 1} | {rd['n_targets']} | {src} | {rd['t_start_s']:.2f} | {rd['t_end_s']:.2f} | "
                    f"{comp} | {rd['wait_s']:.2f} |")
+    return out + [""]
+
+
+def uncertainty_lines(un):
+    """The report's uncertainty section in Markdown: the std's size and its calibration, or why
+    there is none (``un`` is the report's ``uncertainty``)."""
+    out = ["## Uncertainty"]
+    if not un.get("available"):
+        return out + [un["why"], ""]
+    out.append(f"Per-pixel posterior standard deviation σ of the {un['method']} reconstruction in `{un['file']}` "
+               f"(metres; also `uncertainty.png` and the `.gwy` channel \"Uncertainty (1 sigma)\"): mean "
+               f"{un['mean_std_m'] * 1e9:.3g} nm, median {un['median_std_m'] * 1e9:.3g} nm, max "
+               f"{un['max_std_m'] * 1e9:.3g} nm"
+               + (f", Monte-Carlo error {un['mc_rel_error']:.0%} of σ" if un.get("mc_rel_error") else "") + ".")
+    cal = un.get("calibration")
+    if cal and cal.get("available", True):
+        lvl = (f"; mean difference {cal['level_removed_m'] * 1e9:.3g} nm removed" if "level_removed_m" in cal
+               else "")
+        ok = "within" if cal["calibrated"] else "**outside**"
+        out += ["", f"Calibration against the {cal['against']} ({cal['over']}, {cal['n']} of them{lvl}): "
+                    f"**{cal['within_1sigma']:.3f}** within ±1σ and **{cal['within_2sigma']:.3f}** within ±2σ "
+                    f"(a calibrated Gaussian: 0.683 and 0.954; target {cal['target_1sigma'][0]:.2f}–"
+                    f"{cal['target_1sigma'][1]:.2f} and {cal['target_2sigma'][0]:.2f}–{cal['target_2sigma'][1]:.2f}: "
+                    f"{ok} it); mean σ there {cal['mean_std_m'] * 1e9:.3g} nm against an RMS error of "
+                    f"{cal['rms_error_m'] * 1e9:.3g} nm."]
+    elif cal:
+        out += ["", f"Calibration: not available ({cal['why']})."]
     return out + [""]
 
 
@@ -97,6 +124,8 @@ def report_markdown(report):
     if et:
         lines.append(f"| raster in the same time ({et['line_rate_Hz']:.2f} Hz) | {et['psnr_db']:.2f} | "
                      f"{et['ssim']:.3f} | {et['rel_error']:.3f} |")
+    if r.get("uncertainty"):
+        lines += [""] + uncertainty_lines(r["uncertainty"])[:-1]
     c = r["controller"]
     lines += ["", "## Controller",
               f"- {c['kind']}, N = {c['horizon']}, R = {c['gamma']:g} I, J_max = {c['J_max']}, κ(H) = {c['kappa']:.0f}, "

@@ -66,6 +66,27 @@ def _adaptive_report(plan, scan):
             "rounds": [{k: r[k] for k in keep} for r in plan.rounds["records"]]}
 
 
+def _uncertainty_report(z, recon_m, recon_res, scan, method):
+    """The report's ``uncertainty``: the std's size and its calibration against the specimen
+    over the unsampled pixels (:func:`afmscan.recon.uncertainty.truth_calibration`), or why
+    there is none."""
+    from ..recon.uncertainty import no_uncertainty, truth_calibration
+
+    if method is None:
+        return {"available": False, "method": "raster", "why": "no uncertainty: a raster measures every pixel"}
+    if recon_res is None or recon_res.uncertainty_m is None:
+        return no_uncertainty(method if method != "auto" or recon_res is None else f"auto ({recon_res.method})")
+    sd = recon_res.uncertainty_m
+    s = scan.samples
+    pr = recon_res.params
+    return {"available": True, "method": recon_res.method, "file": "uncertainty.npy", "units": "m",
+            "mean_std_m": float(np.mean(sd)), "median_std_m": float(np.median(sd)), "max_std_m": float(np.max(sd)),
+            "mc_rel_error": pr.get("uncertainty_rel_mc_error"),
+            "fit": {k: pr[k] for k in ("range_px", "smoothing", "sigma_n_m", "prior_std_m") if k in pr}
+            | {k: v for k, v in (pr.get("fit") or {}).items() if k in ("smoothing_fitted", "smoothing_raised")},
+            "calibration": truth_calibration(z, recon_m, sd, s["row"], s["col"])}
+
+
 @dataclass(frozen=True)
 class ImagingRun:
     """Everything one imaging run produced (arrays in metres)."""
@@ -80,6 +101,8 @@ class ImagingRun:
     du_max_V: float
     sensor_m_per_V: float
     reference_m: np.ndarray | None = field(default=None, repr=False)
+    #: The reconstruction's per-pixel posterior std, metres (``gmrf``), else None.
+    uncertainty_m: np.ndarray | None = field(default=None, repr=False)
 
 
 class _RasterThread:
@@ -358,6 +381,7 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
                            "path_reference": "max" if referenced else "none",
                            **({"choice": recon_res.summary()} if recon_res is not None and recon == "auto"
                               else {})},
+        "uncertainty": _uncertainty_report(z, recon_m, recon_res, scan, recon if pattern != "raster" else None),
         "tracking": _tracking(scan, raster_full if pattern == "raster" else None),
         "path": plan.summary() if continuous else None,
         "adaptive": _adaptive_report(plan, scan) if pattern == "adaptive" else None,
@@ -389,4 +413,5 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
         empty = {k: np.zeros(0) for k in ("row", "col", "true_row", "true_col", "planned_row",
                                            "planned_col", "height_m", "t_s", "target")}
         scan = ScanResult(empty, times, np.zeros(0, np.int64), np.zeros(0), traj, {"n_lost": 0})
-    return ImagingRun(z, size, plan, scan, recon_m, raster, report, model.du_max_V, model.sensor_m_per_V, reference_m)
+    return ImagingRun(z, size, plan, scan, recon_m, raster, report, model.du_max_V, model.sensor_m_per_V, reference_m,
+                      None if recon_res is None else recon_res.uncertainty_m)

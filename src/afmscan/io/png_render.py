@@ -90,7 +90,7 @@ def _font(size):
         return ImageFont.load_default(), False
 
 
-def render_height_map(z_m, pixel_size_m=None, title=None, cmap="afmhot"):
+def render_height_map(z_m, pixel_size_m=None, title=None, cmap="afmhot", zlabel="height (nm)", zero_based=False):
     """The picture of a height map, as a Pillow RGB image.
 
     Parameters
@@ -101,6 +101,10 @@ def render_height_map(z_m, pixel_size_m=None, title=None, cmap="afmhot"):
         ``(dy, dx)``: with it a scale bar is drawn and the pixel aspect respected.
     title : str, optional
     cmap : str
+    zlabel : str
+        The colour bar's label (the values are drawn in nm).
+    zero_based : bool
+        Start the colour scale at 0 instead of the minimum (a std, an error magnitude).
 
     Returns
     -------
@@ -112,7 +116,7 @@ def render_height_map(z_m, pixel_size_m=None, title=None, cmap="afmhot"):
     h, w = z.shape
     zn = z * 1e9
     finite = np.isfinite(zn)
-    lo = float(np.min(zn[finite])) if finite.any() else 0.0
+    lo = 0.0 if zero_based else (float(np.min(zn[finite])) if finite.any() else 0.0)
     hi = float(np.max(zn[finite])) if finite.any() else 1.0
     span = hi - lo if hi > lo else 1.0
     rgb = colormap_rgb((zn - lo) / span, cmap)
@@ -146,7 +150,7 @@ def render_height_map(z_m, pixel_size_m=None, title=None, cmap="afmhot"):
         d.line([bar_x + _BAR_W, y, bar_x + _BAR_W + 4, y], fill=(0, 0, 0))
         d.text((bar_x + _BAR_W + 6, y - 7), f"{v:g}", fill=(0, 0, 0), font=f_text)
     label = Image.new("RGB", (H, 16), "white")
-    ImageDraw.Draw(label).text((max(0, H // 2 - 36), 0), "height (nm)", fill=(0, 0, 0), font=f_text)
+    ImageDraw.Draw(label).text((max(0, H // 2 - 36), 0), str(zlabel), fill=(0, 0, 0), font=f_text)
     out.paste(label.rotate(90, expand=True), (canvas_w - 18, top))
 
     if pixel_size_m is not None:          # the scale bar, lower right, on a white box (legible on any data)

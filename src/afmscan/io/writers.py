@@ -75,7 +75,8 @@ def _nice_length(span_m):
     return best, f"{best:g} m"
 
 
-def write_png(path, z, pixel_size_m=None, title=None, *, cmap="afmhot", overwrite=False):
+def write_png(path, z, pixel_size_m=None, title=None, *, cmap="afmhot", zlabel="height (nm)", zero_based=False,
+              overwrite=False):
     """Render a height map to a PNG: colour map, colour bar in nm, scale bar.
 
     Parameters
@@ -90,6 +91,10 @@ def write_png(path, z, pixel_size_m=None, title=None, *, cmap="afmhot", overwrit
     cmap : str
         Colour map (default ``"afmhot"``, Gwyddion-like; ``"gray"``; other names from
         matplotlib). Drawn with Pillow (:mod:`afmscan.io.png_render`), no matplotlib figure.
+    zlabel : str
+        The colour bar's label (default ``"height (nm)"``; the values are drawn in nm).
+    zero_based : bool
+        Colour scale from 0 (a standard deviation) instead of from the minimum.
     overwrite : bool
         Replace an existing file (default False: raise ``FileExistsError``).
 
@@ -103,11 +108,11 @@ def write_png(path, z, pixel_size_m=None, title=None, *, cmap="afmhot", overwrit
     if pixel_size_m is not None:
         dy, dx = (pixel_size_m, pixel_size_m) if np.ndim(pixel_size_m) == 0 else pixel_size_m
         pixel_size_m = _lateral(dy, dx)
-    img = render_height_map(z, pixel_size_m, title, cmap)
+    img = render_height_map(z, pixel_size_m, title, cmap, zlabel, zero_based)
     return _atomic(path, lambda f: img.save(f, format="PNG", compress_level=3), overwrite)
 
 
-def write_gwy(path, z, xreal_m, yreal_m, title="Height", *, overwrite=False):
+def write_gwy(path, z, xreal_m, yreal_m, title="Height", *, channels=(), overwrite=False):
     """Write a height map as a Gwyddion native ``.gwy`` file (gwyfile), atomically.
 
     Parameters
@@ -119,12 +124,25 @@ def write_gwy(path, z, xreal_m, yreal_m, title="Height", *, overwrite=False):
         Physical width and height of the whole image in metres (lateral unit ``m``).
     title : str
         Channel title (default ``"Height"``).
+    channels : sequence of (str, array_like)
+        Further channels ``(title, values in metres)`` of the same shape and size, stored as
+        channels 1, 2, ... (e.g. ``("Uncertainty (1 sigma)", std_m)``).
     overwrite : bool
         Replace an existing file (default False: raise ``FileExistsError``).
 
     Returns
     -------
     pathlib.Path
+
+    Examples
+    --------
+    >>> import numpy as np, os, tempfile
+    >>> from afmscan.io.read_gwy import read_gwy
+    >>> p = os.path.join(tempfile.mkdtemp(), "two.gwy")
+    >>> sd = np.arange(16.0).reshape(4, 4) * 1e-10
+    >>> _ = write_gwy(p, np.zeros((4, 4)), 1e-6, 1e-6, channels=[("Uncertainty (1 sigma)", sd)])
+    >>> bool(np.allclose(read_gwy(p, channel="Uncertainty (1 sigma)").z_m, sd))
+    True
     """
     from gwyfile.objects import GwyContainer, GwyDataField
 
@@ -133,6 +151,12 @@ def write_gwy(path, z, xreal_m, yreal_m, title="Height", *, overwrite=False):
     c = GwyContainer()
     c["/0/data"] = GwyDataField(z, xreal=x, yreal=y, si_unit_xy="m", si_unit_z="m")
     c["/0/data/title"] = str(title or "Height")
+    for k, (name, extra) in enumerate(channels, start=1):
+        extra = np.ascontiguousarray(_height_map(extra), dtype=np.float64)
+        if extra.shape != z.shape:
+            raise InputError(f"channel {name!r} has shape {extra.shape}, the height map {z.shape}")
+        c[f"/{k}/data"] = GwyDataField(extra, xreal=x, yreal=y, si_unit_xy="m", si_unit_z="m")
+        c[f"/{k}/data/title"] = str(name)
     return _atomic(path, c.tofile, overwrite)
 
 

@@ -256,8 +256,21 @@ def gmrf(values, rows, cols, shape, *, operator="bilinear", range_px=None, smoot
     if range_px is None or smoothing is None:
         range_px, smoothing, hold = _fit_hyper(op, y, spacing, range_px, smoothing, known)
     kappa = range_to_kappa(range_px)
-    solver = _MGSolver(op, float(smoothing), dtype, backend, energy=matern_energy(kappa))
-    mu, its = solver.solve(op.adjoint(y), n_iter, tol)
+    fitted_smoothing = float(smoothing)
+    its = 0
+    while True:
+        solver = _MGSolver(op, float(smoothing), dtype, backend, energy=matern_energy(kappa))
+        mu, it = solver.solve(op.adjoint(y), n_iter, tol)
+        its += it
+        # the fit may choose a smoothing so small that the preconditioned CG does not converge
+        # (dense μ-path samples of a real raster, likelihood flat below 1e-3: CG ran 80
+        # iterations and diverged to 25x the data's range); then the smoothing is raised a
+        # decade at a time up to the spline's default, which converges
+        if it < n_iter or smoothing >= SMOOTHING:
+            break
+        smoothing = min(float(smoothing) * 10.0, SMOOTHING)
+    if smoothing != fitted_smoothing:
+        hold = {**hold, "smoothing_fitted": fitted_smoothing, "smoothing_raised": True}
     lam = solver.lam
     sigma2 = (max(float(np.dot(y, y - op.forward(mu))) / op.n, 0.0) if known is None
               else known)

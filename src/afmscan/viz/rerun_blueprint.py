@@ -6,7 +6,8 @@ the recording reads without knowing its entity paths:
 * left, a grid of equal squares on one colour scale (viridis over the specimen's height
   range): the **scan replay** (tip with a short trail, the measured pixels appearing as
   they are measured, the planned path dimmed underneath), the **specimen**, the
-  **reconstruction**, the **equal-time raster**, **|reconstruction - specimen|**, and the
+  **reconstruction**, beside it its **posterior std σ** when it has one (``gmrf``; its own
+  scale, inferno from 0), the **equal-time raster**, **|reconstruction - specimen|**, and the
   report;
 * an adaptive run adds the **estimate** that chose the current round (it changes on
   ``sim_time`` as the rounds go), its planned μ-paths coloured by round, and a second lane
@@ -33,6 +34,7 @@ ENTITY = {
     "samples": "/scan/samples",
     "specimen": "/images/specimen",
     "reconstruction": "/images/reconstruction",
+    "uncertainty": "/images/uncertainty",
     "raster": "/images/raster",
     "error": "/images/error",
     "estimate": "/images/estimate",
@@ -82,7 +84,8 @@ def _image_view(key, title):
     return rrb.Spatial2DView(origin=ENTITY[key], name=title, background=(0, 0, 0))
 
 
-def run_blueprint(titles, shape, has_raster=True, has_samples=True, window_s=0.15, trail_s=0.03, has_rounds=False):
+def run_blueprint(titles, shape, has_raster=True, has_samples=True, window_s=0.15, trail_s=0.03, has_rounds=False,
+                  has_uncertainty=False):
     """The default blueprint of an imaging run's recording.
 
     Parameters
@@ -103,6 +106,8 @@ def run_blueprint(titles, shape, has_raster=True, has_samples=True, window_s=0.1
     has_rounds : bool
         An adaptive run: a second lane with the round under the scan state, and a panel with
         the intermediate estimate that chose the current round (title ``estimate``).
+    has_uncertainty : bool
+        A panel with the reconstruction's posterior std beside it (title ``uncertainty``).
 
     Returns
     -------
@@ -118,6 +123,8 @@ def run_blueprint(titles, shape, has_raster=True, has_samples=True, window_s=0.1
                                visual_bounds=field)
     images = [replay, _image_view("specimen", titles["specimen"]),
               _image_view("reconstruction", titles["reconstruction"])]
+    if has_uncertainty:
+        images.append(_image_view("uncertainty", titles.get("uncertainty", "posterior std σ (nm)")))
     if has_raster:
         images.append(_image_view("raster", titles["raster"]))
     images.append(_image_view("error", titles["error"]))

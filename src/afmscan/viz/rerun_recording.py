@@ -7,6 +7,8 @@ coordinates, pixel ``(row, col)`` covering ``[col, col + 1] x [row, row + 1]``):
   ``|reconstruction - specimen|`` as depth images in nm, all with one colormap and one
   value range set explicitly (the specimen's heights; the error on the same span from 0);
   the planned path (μ-paths or points, and the moves between them, dimmed); the report;
+* with an uncertainty map (``--recon gmrf``): the posterior std σ beside the reconstruction,
+  same pixel geometry, on its own scale (inferno, 0 … max σ, nm);
 * an adaptive run: the planned μ-paths coloured by round; on ``sim_time`` the round (a lane
   of its own) and, from each round's start, the intermediate estimate that chose it;
 * on ``sim_time``: the scan state at each change; the tip (measured position, labelled
@@ -29,7 +31,7 @@ import numpy as np
 from .._shared.fileio import atomic_path
 from .rerun_blueprint import ENTITY, ROUND_COLOURS, STATE_COLOURS, run_blueprint
 
-__all__ = ["write_recording", "ENTITY", "keep_indices"]
+__all__ = ["write_recording", "ENTITY", "keep_indices", "uncertainty_range_nm"]
 
 _COLOURS = {"position": (80, 160, 255), "setpoint": (235, 235, 235), "error_nm": (255, 150, 60),
             "disturbance": (200, 120, 255), "u": (90, 210, 120), "du": (190, 130, 255), "du_max": (255, 80, 80),
@@ -88,11 +90,17 @@ def _corners(t, values, every_s):
     return np.unique(np.r_[0, corner, grid, n - 1])
 
 
-def _depth_nm(z_m, lo_nm, hi_nm):
+def _depth_nm(z_m, lo_nm, hi_nm, colormap="viridis"):
     import rerun as rr
 
     z = np.nan_to_num(np.asarray(z_m, np.float64) * 1e9, nan=lo_nm).astype(np.float32)
-    return rr.DepthImage(z, meter=1e9, colormap="viridis", depth_range=[lo_nm, hi_nm])
+    return rr.DepthImage(z, meter=1e9, colormap=colormap, depth_range=[lo_nm, hi_nm])
+
+
+def uncertainty_range_nm(std_m):
+    """The uncertainty panel's value range, nm: 0 to the largest σ (1 nm if σ is 0 everywhere)."""
+    hi = float(np.max(std_m)) * 1e9 if np.size(std_m) else 0.0
+    return [0.0, hi if hi > 0 else 1.0]
 
 
 #: Matplotlib's viridis table (256 RGB entries, as matplotlib's ``colormaps["viridis"](x) * 255``
@@ -127,7 +135,8 @@ def _viridis_rgb(values_nm, lo_nm, hi_nm):
 
 def write_recording(path, specimen_z_m, plan, scan, reconstruction_m, report_md, raster_m=None,
                     du_max_V=None, sensor_m_per_V=5e-6, recording_id=None, max_points=40_000,
-                    state_names=None, titles=None, window_s=0.15, trail_s=0.03, overwrite=False):
+                    state_names=None, titles=None, window_s=0.15, trail_s=0.03, overwrite=False,
+                    uncertainty_m=None):
     """Write the run's ``.rrd`` atomically, with its default blueprint.
 
     Parameters
@@ -161,16 +170,23 @@ def write_recording(path, specimen_z_m, plan, scan, reconstruction_m, report_md,
         The time series' moving window and the tip's trail, seconds.
     overwrite : bool
         Replace an existing file.
+    uncertainty_m : ndarray, optional
+        The reconstruction's per-pixel posterior std (metres, its shape): logged beside it
+        (``ENTITY["uncertainty"]``) on its own scale; ``titles["uncertainty"]`` is added to its
+        panel's title.
     """
     with atomic_path(path, overwrite=overwrite) as tmp:
         _record(tmp, specimen_z_m, plan, scan, reconstruction_m, report_md, raster_m, du_max_V, sensor_m_per_V,
-                recording_id, int(max_points), state_names, titles or {}, float(window_s), float(trail_s))
+                recording_id, int(max_points), state_names, titles or {}, float(window_s), float(trail_s),
+                uncertainty_m)
     return path
 
 
-def _titles(extra, lo, hi):
+def _titles(extra, lo, hi, sd_range=None):
     scale = f"viridis {lo:+.1f} … {hi:+.1f} nm"
-    return {
+    out = {} if sd_range is None else {"uncertainty": f"posterior std σ · inferno 0 … {sd_range[1]:.2g} nm" + (
+        f" · {extra['uncertainty']}" if "uncertainty" in extra else "")}
+    return out | {
         "replay": "replay: tip, measured pixels, plan",
         "specimen": f"specimen · {scale}",
         "reconstruction": "reconstruction" + (f" · {extra['reconstruction']}" if "reconstruction" in extra else ""),
@@ -182,7 +198,7 @@ def _titles(extra, lo, hi):
 
 
 def _record(tmp, specimen_z_m, plan, scan, reconstruction_m, report_md, raster_m, du_max_V, sensor_m_per_V,
-            recording_id, max_points, state_names, extra, window_s, trail_s):
+            recording_id, max_points, state_names, extra, window_s, trail_s, uncertainty_m=None):
     import rerun as rr
 
     z = np.asarray(specimen_z_m, float)
@@ -194,12 +210,19 @@ def _record(tmp, specimen_z_m, plan, scan, reconstruction_m, report_md, raster_m
     rec = rr.RecordingStream("afmscan", recording_id=recording_id or "afmscan-run")
     rounds = getattr(plan, "rounds", None)
     adaptive = rounds is not None and "records" in rounds
-    rec.save(tmp, default_blueprint=run_blueprint(_titles(extra, lo, hi), z.shape, raster_m is not None,
-                                                  n_samples > 0, window_s, trail_s, has_rounds=adaptive))
+    sd_range = None if uncertainty_m is None else uncertainty_range_nm(uncertainty_m)
+    rec.save(tmp, default_blueprint=run_blueprint(_titles(extra, lo, hi, sd_range), z.shape, raster_m is not None,
+                                                  n_samples > 0, window_s, trail_s, has_rounds=adaptive,
+                                                  has_uncertainty=uncertainty_m is not None))
 
     # -- the images: one colormap, one value range
     rec.log(ENTITY["specimen"], _depth_nm(z, lo, hi), static=True)
     rec.log(ENTITY["reconstruction"], _depth_nm(reconstruction_m, lo, hi), static=True)
+    if uncertainty_m is not None:
+        if np.shape(uncertainty_m) != np.shape(reconstruction_m):
+            raise ValueError(f"uncertainty_m has shape {np.shape(uncertainty_m)}, the reconstruction "
+                             f"{np.shape(reconstruction_m)}")
+        rec.log(ENTITY["uncertainty"], _depth_nm(uncertainty_m, *sd_range, colormap="inferno"), static=True)
     if raster_m is not None:
         rec.log(ENTITY["raster"], _depth_nm(raster_m, lo, hi), static=True)
     rec.log(ENTITY["error"], _depth_nm(np.abs(np.asarray(reconstruction_m) - z), 0.0, hi - lo), static=True)
