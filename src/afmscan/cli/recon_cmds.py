@@ -23,9 +23,12 @@ from .options import input_path, length, output_path, shape
 @click.option("--channel", default=None,
               help="CSV column (default height) or NPZ array (default values) holding the heights.")
 @click.option("--force", is_flag=True, help="Overwrite --out if it exists.")
+@click.option("--no-calibration", is_flag=True,
+              help="gmrf: skip the calibration of its uncertainty on held-out μ-paths (a second fit).")
 @click.option("--list-methods", is_flag=True, help="List the methods and exit.")
 @click.option("--json", "as_json", is_flag=True, help="Print the facts as JSON.")
-def reconstruct_cmd(samples, grid, method, out, pixel_size, lam, noise, channel, force, list_methods, as_json):
+def reconstruct_cmd(samples, grid, method, out, pixel_size, lam, noise, channel, force, no_calibration, list_methods,
+                    as_json):
     """Rebuild a full image from sub-sampled heights.
 
     SAMPLES is a CSV with columns row, col (pixel units, fractional allowed) and height
@@ -42,7 +45,8 @@ def reconstruct_cmd(samples, grid, method, out, pixel_size, lam, noise, channel,
         return
     if not samples:
         raise InputError("give the SAMPLES file (CSV row,col,height or NPZ mask,values)")
-    facts = reconstruct_file(samples, out, grid, method, pixel_size, lam, noise, force, channel=channel)
+    facts = reconstruct_file(samples, out, grid, method, pixel_size, lam, noise, force, channel=channel,
+                             calibrate=not no_calibration)
     if as_json:
         print_json(facts)
         return
@@ -51,3 +55,16 @@ def reconstruct_cmd(samples, grid, method, out, pixel_size, lam, noise, channel,
     click.echo(f"reconstructed {facts['shape'][0]}x{facts['shape'][1]} from {facts['n_samples']} samples "
                f"({facts['fraction']:.1%} of the pixels) with {facts['method']}{chose} in {facts['time_s']:.2f} s; "
                f"wrote {out}")
+    un = facts["uncertainty"]
+    if not un["available"]:
+        click.echo(f"  {un['why']}")
+        return
+    where = "as its channel 'Uncertainty (1 sigma)'" if un["file"] == out else f"to {un['file']}"
+    click.echo(f"  posterior std σ (mean {un['mean_std_m'] * 1e9:.3g} nm) written {where}")
+    cal = un["calibration"]
+    if cal.get("available", True):
+        click.echo(f"  calibration on {cal['over']} held out ({cal['n_held']} samples): {cal['within_1sigma']:.3f} "
+                   f"within ±1σ, {cal['within_2sigma']:.3f} within ±2σ (target {cal['target_1sigma'][0]:.2f}-"
+                   f"{cal['target_1sigma'][1]:.2f}, {cal['target_2sigma'][0]:.2f}-{cal['target_2sigma'][1]:.2f})")
+    else:
+        click.echo(f"  calibration not available: {cal['why']}")

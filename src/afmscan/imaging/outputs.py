@@ -7,6 +7,7 @@ import os
 
 from .._shared.fileio import MANIFEST, atomic_dir, atomic_open, check_output
 from .._shared.jsonutil import json_default as _json_default
+from ..recon.uncertainty import UNCERTAINTY_CHANNEL
 from .report import report_markdown
 from .run import ImagingRun
 
@@ -17,9 +18,6 @@ OUTPUT_FILES = ("reconstruction.png", "reconstruction.npy", "reconstruction.gwy"
 
 #: Written beside them when the reconstruction gives a per-pixel uncertainty (``--recon gmrf``).
 UNCERTAINTY_FILES = ("uncertainty.npy", "uncertainty.png")
-
-#: The ``.gwy`` channel of the uncertainty map (metres).
-UNCERTAINTY_CHANNEL = "Uncertainty (1 sigma)"
 
 #: Free space an output folder needs before a run starts (the smallest run's files, with room to spare).
 MIN_FREE_BYTES = 32 << 20

@@ -14,8 +14,21 @@ from .._shared.validate import check_positive, check_shape
 __all__ = ["reconstruct_file"]
 
 
+def uncertainty_path(out):
+    """Where ``afmscan reconstruct`` writes the uncertainty map beside ``out`` (not for ``.gwy``,
+    which holds it as a second channel): ``<stem>_uncertainty<ext>``.
+
+    Examples
+    --------
+    >>> uncertainty_path("/tmp/img.png")
+    '/tmp/img_uncertainty.png'
+    """
+    stem, ext = os.path.splitext(out)
+    return f"{stem}_uncertainty{ext}"
+
+
 def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=None, lam=None, noise_m=None,
-                     force=False, channel=None):
+                     force=False, channel=None, calibrate=True):
     """Rebuild a full image from the heights in ``samples_path`` and write it to ``out``.
 
     Parameters
@@ -37,11 +50,22 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
         Replace an existing ``out``.
     channel : str, optional
         The CSV column (default ``height``) or NPZ array (default ``values``) of the heights.
+    calibrate : bool
+        For a method with an uncertainty (``gmrf``): also calibrate it on held-out paths
+        (:func:`afmscan.recon.uncertainty.holdout_calibration`: every 8th whole μ-path held out,
+        the method refitted on the rest, about the cost of the reconstruction again).
 
     Returns
     -------
     dict
-        What was done: samples, pixels measured, fraction, shape, method, time, output.
+        What was done: samples, pixels measured, fraction, shape, method, time, output, and
+        ``uncertainty`` (its file, size and held-out calibration; or why there is none).
+
+    Notes
+    -----
+    With ``gmrf`` the per-pixel posterior std (metres) is written too: as the channel
+    "Uncertainty (1 sigma)" of a ``.gwy`` output, else beside it as
+    :func:`uncertainty_path` in the same format.
     """
     from ..io.samples import read_samples
     from ..io.writers import WRITERS, write_image
@@ -58,6 +82,12 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
     if ext in (".gwy", ".gsf", ".tif", ".tiff") and pixel_size_m is None:
         raise InputError(f"{ext} files store the physical size: give --pixel-size (e.g. 10nm)")
     check_output(out, overwrite=force, name="--out")
+    from ..recon.uncertainty import UNCERTAINTY_METHODS
+
+    with_sd = method in UNCERTAINTY_METHODS
+    sd_out = uncertainty_path(out) if with_sd and ext != ".gwy" else None
+    if sd_out is not None:
+        check_output(sd_out, overwrite=force, name="--out (its uncertainty file)")
     if noise_m is not None:
         noise_m = check_positive(noise_m, "--noise", "m", allow_zero=True)
     if lam is not None:
@@ -88,15 +118,57 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
         raise InputError("give the output size with --shape ROWSxCOLS (e.g. 512x512)")
     from ..recon.budget import check_recon_budget
 
-    check_recon_budget(shape, method, f"--method {method} on --shape {shape[0]}x{shape[1]}")
+    check_recon_budget(shape, method, f"--method {method} on --shape {shape[0]}x{shape[1]}",
+                       repeats=2 if with_sd and calibrate else 1)
     s = sample_set(values, rows, cols, shape)       # checks NaN and bounds
     t0 = time.perf_counter()
     res = reconstruct(values, rows, cols, shape, method=method, return_info=True, **params)
     z = res.image
     dt = time.perf_counter() - t0
-    write_image(out, z, pixel_size_m=pixel_size_m, title=f"{os.path.basename(samples_path)} ({method})",
-                overwrite=force)
+    title = f"{os.path.basename(samples_path)} ({method})"
+    sd = res.uncertainty_m
+    if sd is not None and ext == ".gwy":
+        from ..io.writers import write_gwy
+        from ..recon.uncertainty import UNCERTAINTY_CHANNEL
+
+        h, w = shape
+        dy, dx = (pixel_size_m, pixel_size_m) if np.ndim(pixel_size_m) == 0 else pixel_size_m
+        write_gwy(out, z, w * float(dx), h * float(dy), title, channels=[(UNCERTAINTY_CHANNEL, sd)],
+                  overwrite=force)
+    else:
+        write_image(out, z, pixel_size_m=pixel_size_m, title=title, overwrite=force)
+    unc = _uncertainty(res, method, values, rows, cols, shape, params, calibrate, out if sd_out is None else sd_out)
+    if sd_out is not None:
+        if ext == ".png":
+            from ..io.writers import write_png
+
+            write_png(sd_out, sd, pixel_size_m, f"posterior std σ ({method})", cmap="viridis", zlabel="σ (nm)",
+                      zero_based=True, overwrite=force)
+        else:
+            write_image(sd_out, sd, pixel_size_m=pixel_size_m, title=f"Uncertainty (1 sigma) ({method})",
+                        overwrite=force)
     return {"samples": samples_path, "n_samples": int(len(values)), "n_pixels_measured": int(s.index.size),
             "fraction": s.index.size / (shape[0] * shape[1]), "shape": list(shape), "method": method,
             "time_s": dt, "out": out, "height_range_m": float(np.ptp(z)),
-            **({"choice": res.summary()} if method == "auto" else {})}
+            **({"choice": res.summary()} if method == "auto" else {}), "uncertainty": unc}
+
+
+def _uncertainty(res, method, values, rows, cols, shape, params, calibrate, where):
+    """The facts' ``uncertainty``: the std's file and size and its held-out calibration, or why
+    there is none."""
+    from ..recon.uncertainty import HOLDOUT_EVERY, holdout_calibration, no_uncertainty
+
+    sd = res.uncertainty_m
+    if sd is None:
+        return no_uncertainty(method)
+    out = {"available": True, "method": method, "file": where, "units": "m", "mean_std_m": float(np.mean(sd)),
+           "median_std_m": float(np.median(sd)), "max_std_m": float(np.max(sd)),
+           "mc_rel_error": res.params.get("uncertainty_rel_mc_error")}
+    if not calibrate:
+        out["calibration"] = {"available": False, "why": "not asked for (--no-calibration)"}
+        return out
+    try:
+        out["calibration"] = holdout_calibration(values, rows, cols, shape, method, HOLDOUT_EVERY, **params)
+    except InputError as exc:
+        out["calibration"] = {"available": False, "why": str(exc)}
+    return out

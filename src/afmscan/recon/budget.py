@@ -29,10 +29,13 @@ _COST = {"linear": (3e-6, 0.3, 150), "biharmonic": (6e-5, 0.5, 1000), "auto": (3
 _CS = (1.2e-5, 0.3, 200)
 
 
-def check_recon_budget(shape, method, what=None):
-    """Refuse a reconstruction of ``shape`` by ``method`` over the memory or time budget."""
+def check_recon_budget(shape, method, what=None, repeats=1):
+    """Refuse a reconstruction of ``shape`` by ``method`` over the memory or time budget.
+
+    ``repeats``: how many such reconstructions run one after the other (time only; e.g. 2 for
+    a fit and its held-out refit)."""
     rows, cols = (int(v) for v in shape)
     px = float(rows) * cols
     c, e, b = _COST.get(method, _CS)
-    seconds = px * c * max(1.0, px / _REF_PX) ** e
+    seconds = px * c * max(1.0, px / _REF_PX) ** e * max(1, int(repeats))
     check_budget(px * b, seconds, what or f"a {method} reconstruction of {rows} x {cols} px")

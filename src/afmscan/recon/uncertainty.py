@@ -28,7 +28,7 @@ from .auto import MIN_GROUP, sample_groups
 from .metrics import coverage
 
 __all__ = ["truth_calibration", "holdout_calibration", "no_uncertainty", "sampled_mask", "TARGET_1SIGMA",
-           "TARGET_2SIGMA", "HOLDOUT_EVERY", "UNCERTAINTY_METHODS"]
+           "TARGET_2SIGMA", "HOLDOUT_EVERY", "UNCERTAINTY_METHODS", "UNCERTAINTY_CHANNEL"]
 
 #: Band of the fraction within ±1σ that counts as calibrated (issue 27).
 TARGET_1SIGMA = (0.60, 0.76)
@@ -38,6 +38,8 @@ TARGET_2SIGMA = (0.90, 0.98)
 HOLDOUT_EVERY = 8
 #: The reconstruction methods that give a per-pixel uncertainty.
 UNCERTAINTY_METHODS = ("gmrf",)
+#: Title of the uncertainty channel in the ``.gwy`` files written (metres).
+UNCERTAINTY_CHANNEL = "Uncertainty (1 sigma)"
 
 
 def no_uncertainty(method):
