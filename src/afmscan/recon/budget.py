@@ -13,7 +13,11 @@ gradients) is faster than the CS methods (0.3 s at 512^2) but off the grid keeps
 stencil of ``A^T A`` per pixel: peak 270 bytes per pixel (160 on the grid). ``gmrf`` (a
 marginal-likelihood fit on a 96² window, about 2 s whatever the size, the posterior mean and 20
 perturbed solves) took 3.7 s at 256² and 4.9-5.7 s at 512² here, busy (10 % samples); peak
-560 bytes per pixel at 256² (the window's LU), 70 at 512².
+560 bytes per pixel at 256² (the window's LU), 70 at 512². On the 10 % μ-paths of the
+512² CS-20NG raster (where the fitted smoothing is raised twice before its CG converges, see
+:mod:`.gmrf`) 10-11 s alone and 25 s inside ``afmscan image`` beside the raster threads (the
+entry's estimate at 512²: 32 s); ``afmscan reconstruct --method gmrf`` fits twice (the held-out
+calibration) and checks ``repeats=2``.
 """
 
 from __future__ import annotations
