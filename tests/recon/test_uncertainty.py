@@ -67,3 +67,19 @@ def test_holdout_calibration_refuses():
     with pytest.raises(InputError, match="too few"):
         holdout_calibration(np.arange(12.0), np.arange(12), np.arange(12), (32, 32))
     assert TARGET_1SIGMA[0] < 0.683 < TARGET_1SIGMA[1]
+
+
+def test_gmrf_raises_a_smoothing_its_solver_cannot_converge_on():
+    """A mean's CG stopped by ``n_iter`` raises the smoothing a decade at a time up to the
+    spline's default (and says so); a converged one keeps the smoothing asked for."""
+    from afmscan.recon.gmrf import gmrf
+    from afmscan.recon.thin_plate import SMOOTHING
+
+    z = sample_prior((64, 64), range_to_kappa(12.0), 1.0, seed=1)
+    m = mupaths(z.shape, 0.15, 12, seed=2)[0]
+    r, c = np.nonzero(m)
+    _, info = gmrf(z[m], r, c, z.shape, range_px=12.0, smoothing=1e-4, n_iter=2, n_samples=2, return_info=True)
+    assert info["smoothing"] == pytest.approx(SMOOTHING)
+    assert info["fit"]["smoothing_fitted"] == 1e-4 and info["fit"]["smoothing_raised"]
+    _, info = gmrf(z[m], r, c, z.shape, range_px=12.0, smoothing=1e-2, n_samples=2, return_info=True)
+    assert info["smoothing"] == 1e-2 and "smoothing_raised" not in info["fit"]

@@ -142,6 +142,13 @@ def _summary(specimen, run, written, out_dir):
     if et:
         click.echo(f"{pre}raster in the same time ({et['line_rate_Hz']:.2f} Hz): PSNR {et['psnr_db']:.2f} dB, "
                    f"SSIM {et['ssim']:.3f}")
+    un = r.get("uncertainty") or {}
+    if un.get("available"):
+        cal = un["calibration"]
+        click.echo(f"  uncertainty ({un['method']}): mean σ {un['mean_std_m'] * 1e9:.3g} nm; {cal['within_1sigma']:.3f} / "
+                   f"{cal['within_2sigma']:.3f} of the true errors at unsampled pixels within ±1σ / ±2σ (target "
+                   f"{cal['target_1sigma'][0]:.2f}-{cal['target_1sigma'][1]:.2f} / {cal['target_2sigma'][0]:.2f}-"
+                   f"{cal['target_2sigma'][1]:.2f})")
     tr = r.get("tracking") or {}
     if pth and tr.get("rms_m") is not None:
         click.echo(f"  tracking error RMS {tr['rms_m'] * 1e9:.1f} nm, max {tr['max_m'] * 1e9:.1f} nm")

@@ -215,7 +215,10 @@ def gmrf(values, rows, cols, shape, *, operator="bilinear", range_px=None, smoot
         ``tau_per_m2`` (precision scale), ``prior_std_m`` (the prior's marginal std
         ``(4π κ² τ)^{-1/2}``), ``mean_m`` (the prior's mean: the samples' mean),
         ``fit`` (the likelihood window's shape, its number of samples and the ``table`` of
-        every ``(range_px, smoothing, neg2_loglik)`` evaluated; empty when both were given),
+        every ``(range_px, smoothing, neg2_loglik)`` evaluated; empty when both were given;
+        ``smoothing_fitted`` and ``smoothing_raised`` when the smoothing was raised a decade
+        at a time, up to :data:`.thin_plate.SMOOTHING`, because the mean's CG did not
+        converge within ``n_iter``),
         ``n_samples``, ``iterations`` (PCG, all solves) and ``time_s``.
 
     Raises
