@@ -4,14 +4,15 @@ For each sampling pattern (a pixel mask from :mod:`afmscan.plan`, continuous pat
 to the pixels they visit) and each reconstruction method (:func:`afmscan.recon.api.reconstruct`),
 the recovery probability of synthetic images (:mod:`afmscan.bench.phase_families`) is measured
 on a δ × ρ grid, and the 50 % transition fitted per δ column by a logistic in ρ
-(:func:`fit_logistic`). ``m`` is the number of pixels of the pattern's mask at the column's
+(:func:`afmscan.bench.phase_bench.fit_logistic`). ``m`` is the number of pixels of the pattern's mask at the column's
 fraction, ``n`` the grid's pixels, ``k`` the sparsity of the image.
 
 One sweep case is one δ column of one (pattern, method): its ρ cells are run from the lowest
 up, and once :data:`STOP_AFTER` consecutive cells have no success the cells above are not
 run (recorded with ``"ran": false`` and left out of the fit: recovery only gets harder with ρ).
 The columns run through :class:`afmscan.studies.sweeps.SweepRunner` (dask, result cache,
-progress bar). Every trial's generator is seeded by ``(seed, pattern, δ index, ρ index,
+progress bar; :func:`afmscan.bench.phase_bench.run_phase`): this module is the code a cached column
+depends on (its source digest is part of the cache key), the fits and reports are not. Every trial's generator is seeded by ``(seed, pattern, δ index, ρ index,
 trial)``; the methods share the images and masks of a trial.
 
 The methods solve to the precision exact recovery needs through their public options
@@ -32,8 +33,8 @@ from .._shared.errors import InputError
 from .phase_families import FAMILIES, make_image, score
 
 __all__ = ["DEFAULT_PATTERNS", "DEFAULT_METHODS", "METHOD_FAMILY", "STOP_AFTER", "PhaseConfig", "solver_settings",
-           "grid_values", "pattern_mask", "phase_cases", "run_column", "fit_logistic", "run_phase",
-           "check_config"]
+           "grid_values", "pattern_mask", "phase_cases", "run_column", "check_config", "column_key_extra",
+           "case_for_key", "KeyedColumn"]
 
 #: The default patterns: random pixels, μ-paths, whole lines, a spiral (continuous path).
 DEFAULT_PATTERNS = ("random", "mupath", "lines", "spiral")
@@ -221,10 +222,13 @@ def run_column(case):
     Returns
     -------
     dict
-        ``reachable``; ``delta`` (mean m/n), ``m_mean`` and one entry per ρ cell:
-        ``rho_target``, ``rho`` (mean k/m reached), ``successes``, ``trials``, ``ran``,
-        ``figure_median`` (relative error or PSNR).
+        ``reachable``; ``delta`` (mean m/n), ``m_mean``, ``seconds`` (the column's compute time)
+        and one entry per ρ cell: ``rho_target``, ``rho`` (mean k/m reached), ``successes``,
+        ``trials``, ``ran``, ``figure_median`` (relative error or PSNR).
     """
+    import time
+
+    t0 = time.perf_counter()
     n = case["n_side"] ** 2
     rhos = grid_values(*case["rho_range"], case["n_rho"])
     cells, ms, misses = [], [], 0
@@ -235,14 +239,16 @@ def run_column(case):
             continue
         out = [_trial(case, float(rho), i_rho, t) for t in range(case["trials"])]
         if any(o is None for o in out):
-            return {"reachable": False, "delta": None, "m_mean": None, "cells": []}
+            return {"reachable": False, "delta": None, "m_mean": None, "cells": [],
+                    "seconds": time.perf_counter() - t0}
         wins = sum(o[2] for o in out)
         ms.extend(o[0] for o in out)
         cells.append({"rho_target": float(rho), "rho": float(np.mean([o[1] / o[0] for o in out])),
                       "successes": int(wins), "trials": len(out), "ran": True,
                       "figure_median": float(np.median([o[3] for o in out]))})
         misses = misses + 1 if wins == 0 else 0
-    return {"reachable": True, "delta": float(np.mean(ms)) / n, "m_mean": float(np.mean(ms)), "cells": cells}
+    return {"reachable": True, "delta": float(np.mean(ms)) / n, "m_mean": float(np.mean(ms)), "cells": cells,
+            "seconds": time.perf_counter() - t0}
 
 
 def phase_cases(cfg):
@@ -260,7 +266,8 @@ def phase_cases(cfg):
     return cases
 
 
-def _key_extra():
+def column_key_extra():
+    """The cache key's context: the kind, :data:`CASE_VERSION` and the digest of the code a column runs."""
     import os
 
     from .._shared.cache import source_digest
@@ -268,99 +275,19 @@ def _key_extra():
     here = os.path.dirname(os.path.abspath(__file__))
     src = os.path.dirname(here)
     files = [os.path.join(here, f) for f in ("phase_transition.py", "phase_families.py")]
-    files += [os.path.join(src, "recon", f) for f in ("dct_bp.py", "tv.py", "_admm.py", "api.py", "baselines.py")]
-    files += [os.path.join(src, "plan", f) for f in ("patterns.py", "planner.py", "paths.py")]
+    files += [os.path.join(src, "recon", f) for f in ("dct_bp.py", "tv.py", "_admm.py", "_admm_kernel.py",
+                                                            "_fista_kernel.py", "api.py", "baselines.py",
+                                                            "operators.py", "offgrid.py", "noise.py")]
+    files += [os.path.join(src, "plan", f) for f in ("patterns.py", "planner.py", "paths.py", "grid.py")]
     return {"kind": "bench-phase", "version": CASE_VERSION, "code": source_digest(*files)}
 
 
-def _case_for_key(case):
+def case_for_key(case):
     """The part of a case its cache key hashes: ``delta`` is computed, its index stands for it."""
     return {k: v for k, v in case.items() if k != "delta"}
 
 
-def fit_logistic(rho, successes, trials):
-    """The 50 % point of ``p(ρ) = 1 / (1 + exp(s (ρ - ρ50)))`` fitted by binomial maximum likelihood.
-
-    Parameters
-    ----------
-    rho, successes, trials : array_like
-        The cells that ran.
-
-    Returns
-    -------
-    dict
-        ``rho50`` and ``slope`` (None when every cell succeeded or every cell failed, or the
-        fitted ρ50 falls outside the cells' range), ``status``: ``"fit"``, ``"all-success"``,
-        ``"all-fail"`` or ``"outside"``.
-    """
-    from scipy.optimize import minimize
-
-    rho = np.asarray(rho, float)
-    s = np.asarray(successes, float)
-    t = np.asarray(trials, float)
-    p = s / t
-    if np.all(p == 1.0):
-        return {"rho50": None, "slope": None, "status": "all-success"}
-    if np.all(p == 0.0):
-        return {"rho50": None, "slope": None, "status": "all-fail"}
-    span = max(float(np.ptp(rho)), 1e-3)
-    above = np.flatnonzero(p < 0.5)
-    r0 = float(rho[above[0]]) if above.size else float(rho[-1])
-
-    def nll(theta):
-        r50, log_slope = theta
-        z = np.exp(log_slope) * (rho - r50)
-        # log p = -log(1 + e^z), log (1 - p) = z - log(1 + e^z)
-        l1p = np.logaddexp(0.0, z)
-        return float(np.sum(s * l1p + (t - s) * (l1p - z)))
-
-    best = min((minimize(nll, [r0, np.log(a / span)], method="Nelder-Mead",
-                         options={"xatol": 1e-6, "fatol": 1e-9, "maxiter": 4000}) for a in (4.0, 20.0, 100.0)),
-               key=lambda r: r.fun)
-    r50, slope = float(best.x[0]), float(np.exp(best.x[1]))
-    if not (rho.min() <= r50 <= rho.max()):
-        return {"rho50": None, "slope": slope, "status": "outside"}
-    return {"rho50": r50, "slope": slope, "status": "fit"}
-
-
-def _fit_column(col):
-    ran = [c for c in col["cells"] if c["ran"]]
-    if not ran:
-        return {"rho50": None, "slope": None, "status": "unreachable"}
-    return fit_logistic([c["rho"] for c in ran], [c["successes"] for c in ran], [c["trials"] for c in ran])
-
-
-def run_phase(cfg, runner):
-    """Run the grid of ``cfg`` with a :class:`~afmscan.studies.sweeps.SweepRunner` and fit every column.
-
-    Returns
-    -------
-    dict
-        ``config``, ``solver_settings``, ``criteria``, ``cases``: ``{pattern: {method: [column, ...]}}``
-        with each column's cells and fit, and ``cache`` (the runner's stats).
-    """
-    from .phase_families import DCT_MAX_REL_ERR, PWC_MIN_PSNR_DB
-
-    cases = phase_cases(cfg)
-    results = runner(_KeyedColumn(), [_case_for_key(c) for c in cases], key_extra=_key_extra())
-    out = {}
-    for case, col in zip(cases, results):
-        col = dict(col)
-        col["delta_target"] = case["delta"]
-        col["fit"] = _fit_column(col)
-        out.setdefault(case["pattern"], {}).setdefault(case["method"], []).append(col)
-    conf = asdict(cfg)
-    conf.pop("extra", None)
-    return {"config": conf,
-            "families": {m: cfg.family_of(m) for m in cfg.methods},
-            "solver_settings": {m: {k: (np.dtype(v).name if k == "dtype" else v)
-                                    for k, v in solver_settings(m, cfg.iterations).items()} for m in cfg.methods},
-            "criteria": {"dct": f"relative l2 error <= {DCT_MAX_REL_ERR:g}",
-                         "pwc": f"PSNR >= {PWC_MIN_PSNR_DB:g} dB (peak = the true image's range)"},
-            "stop_after": STOP_AFTER, "cases": out, "cache": dict(runner.last_stats)}
-
-
-class _KeyedColumn:
+class KeyedColumn:
     """The case function: rebuilds ``delta`` from its index (the key holds the index only)."""
 
     def __call__(self, case):

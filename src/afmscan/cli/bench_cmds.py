@@ -378,3 +378,86 @@ def bench_twin_cmd(data_path, instrument, seeds, recon, cases, as_json):
             click.echo(f"    gain over the raster of the same time: published {g['reference']:+.2f} dB, simulated "
                        f"{g['simulated']['mean']:+.2f} +- {g['simulated']['sd']:.2f} dB")
     click.echo(f"{r['n_pass']} PASS, {r['n_miss']} MISS")
+
+
+def _range_pair(text, name):
+    vals = number_list(text, float, name)
+    if len(vals) != 2:
+        from .._shared.errors import InputError
+
+        raise InputError(f"{name} must be LOW,HIGH (two numbers), got {text!r}")
+    return tuple(vals)
+
+
+@bench.command("phase")
+@click.option("--size", "n_side", type=int, default=32, show_default=True, help="Images are SIZE x SIZE pixels.")
+@click.option("--deltas", default="0.05,0.95", show_default=True, help="LOW,HIGH of delta = m/n (pattern fraction).")
+@click.option("--delta-steps", type=int, default=20, show_default=True, help="Grid points in delta.")
+@click.option("--rhos", default="0.02,0.97", show_default=True, help="LOW,HIGH of rho = k/m.")
+@click.option("--rho-steps", type=int, default=20, show_default=True, help="Grid points in rho.")
+@click.option("--trials", type=int, default=10, show_default=True, help="Trials per cell.")
+@click.option("--patterns", default="random,mupath,lines,spiral", show_default=True,
+              help="Sampling patterns (afmscan.plan; not raster or adaptive), comma-separated.")
+@click.option("--methods", default="bp,wbp,bp-tv,tv", show_default=True,
+              help="Reconstruction methods (afmscan.recon), comma-separated.")
+@click.option("--family", type=click.Choice(["auto", "dct", "pwc"]), default="auto", show_default=True,
+              help="Synthetic images: auto = DCT-sparse for bp/wbp and the baselines, piecewise constant for TV.")
+@click.option("--iterations", type=int, default=1000, show_default=True, help="Iterations of every solver.")
+@click.option("--mupath-px", type=int, default=3, show_default=True, help="μ-path length in pixels.")
+@click.option("--images", multiple=True,
+              help="Real height maps placed on the axes: directories or files (repeat or comma-separate); "
+                   "default ../shared/data/afm (and braker/), else samples/.")
+@click.option("--no-maps", is_flag=True, help="Leave the real maps out.")
+@click.option("--psnr", "psnr_db", type=float, default=30.0, show_default=True,
+              help="PSNR [dB] the maps' best k-term DCT approximation must reach.")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
+@click.option("--out", "out_dir", default="afmscan-out/bench-phase", show_default=True,
+              type=output_path(file_okay=False),
+              help="Folder for phase.json, phase.png, phase-probability.png.")
+@click.option("--dpi", type=click.FloatRange(min=30, max=300), default=120, show_default=True)
+@click.option("--scheduler", default=None,
+              help="dask scheduler address; 'synchronous' runs in-process. Default: a local cluster.")
+@click.option("--workers", type=int, default=None,
+              help="Workers of the local cluster (default 2; at most the usable cores and the memory budget).")
+@click.option("--cache", "cache_dir", type=click.Path(file_okay=False), default=None,
+              help="Result cache directory (default ~/.cache/afmscan); a stopped run resumes from it.")
+@click.option("--no-cache", is_flag=True, help="Recompute every column (results are still cached).")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+@click.option("--force", is_flag=True, help="Replace an existing --out folder.")
+@json_option
+def bench_phase_cmd(n_side, deltas, delta_steps, rhos, rho_steps, trials, patterns, methods, family, iterations,
+                    mupath_px, images, no_maps, psnr_db, seed, out_dir, dpi, scheduler, workers, cache_dir, no_cache,
+                    quiet, force, as_json):
+    """Phase-transition maps: recovery probability over delta = m/n and rho = k/m per pattern and method,
+    the fitted 50 % curves beside the Donoho-Tanner curve, and where the real maps sit."""
+    from .._shared.errors import InputError
+    from .._shared.fileio import check_output
+    from ..bench.phase_bench import bench_phase, format_summary, write_phase_outputs
+    from ..bench.phase_transition import PhaseConfig, check_config
+    from ..bench.recon_bench import default_image_paths, discover_images
+    from ..studies.sweeps import SweepRunner
+
+    cfg = check_config(PhaseConfig(
+        n_side=n_side, delta_range=_range_pair(deltas, "--deltas"), n_delta=delta_steps,
+        rho_range=_range_pair(rhos, "--rhos"), n_rho=rho_steps, trials=trials,
+        patterns=tuple(number_list(patterns, str, "--patterns") or ()),
+        methods=tuple(number_list(methods, str, "--methods") or ()), family=family, iterations=iterations,
+        mupath_px=mupath_px, seed=seed))
+    if no_maps:
+        files = []
+    else:
+        paths = protect_inputs([p for spec in images for p in number_list(spec, str, "--images")]) if images \
+            else default_image_paths()
+        if images and not paths:
+            raise InputError("--images: no files given")
+        files = discover_images(paths) if paths else []
+    check_output(os.path.abspath(out_dir), overwrite=force, kind="folder", name="--out", parents=True)
+    runner = SweepRunner(cache_dir, scheduler, n_workers=workers, progress=not (quiet or as_json),
+                         use_cache=not no_cache)
+    result = bench_phase(cfg, runner, files, psnr_db)
+    written = write_phase_outputs(result, out_dir, force, dpi)
+    if as_json:
+        print_json({**result, "written": written})
+        return
+    click.echo(format_summary(result), nl=False)
+    click.echo(f"wrote {', '.join(written.values())}")
