@@ -238,7 +238,9 @@ def bench_phase(cfg, runner, map_paths=(), psnr_db=30.0):
     dict
         :func:`run_phase`'s keys and ``dt_curve`` (``delta``, ``rho``), ``maps`` (each with
         ``serves_from``: ``{pattern: {method: δ or None}}``), ``dt_check`` (or None),
-        ``timing`` (wall time, columns computed and cached, compute seconds per column).
+        ``timing`` (wall time, columns computed and cached, the columns' process CPU seconds: per
+        column, in total, per pattern/method, and the total over two cores, the time on two free
+        cores; cached columns keep the times of the run that computed them).
     """
     from .._shared.errors import InputError
     from .donoho_tanner import dt_curve
@@ -256,16 +258,20 @@ def bench_phase(cfg, runner, map_paths=(), psnr_db=30.0):
     res["maps"] = maps
     res["maps_psnr_db"] = float(psnr_db)
     res["dt_check"] = dt_check(res)
-    secs = [c["seconds"] for ms in res["cases"].values() for cols in ms.values() for c in cols if "seconds" in c]
-    per = {}
-    for p, ms in res["cases"].items():
-        for m, cols in ms.items():
-            per[f"{p}/{m}"] = float(sum(c.get("seconds", 0.0) for c in cols))
-    res["timing"] = {"wall_s": res.pop("wall_s"), "columns": len(secs), "computed": res["cache"].get("computed"),
-                     "cached": res["cache"].get("cached"), "column_s_mean": float(np.mean(secs)) if secs else None,
-                     "column_s_max": float(np.max(secs)) if secs else None,
-                     "compute_s_total": float(np.sum(secs)) if secs else 0.0, "compute_s_by_case": per,
-                     "workers": getattr(runner, "n_workers", None)}
+    cols = [c for ms in res["cases"].values() for cs in ms.values() for c in cs]
+    secs = [c["seconds"] for c in cols if "seconds" in c]
+    cpu = [c["cpu_s"] for c in cols if "cpu_s" in c]
+    per = {f"{p}/{m}": float(sum(c.get("cpu_s", 0.0) for c in cs)) for p, ms in res["cases"].items()
+           for m, cs in ms.items()}
+    workers = 1 if runner.scheduler == "synchronous" else getattr(runner, "n_workers", None)
+    res["timing"] = {"wall_s": res.pop("wall_s"), "columns": len(cols), "computed": res["cache"].get("computed"),
+                     "cached": res["cache"].get("cached"), "workers": workers,
+                     "column_wall_s_mean": float(np.mean(secs)) if secs else None,
+                     "column_cpu_s_mean": float(np.mean(cpu)) if cpu else None,
+                     "column_cpu_s_max": float(np.max(cpu)) if cpu else None,
+                     "cpu_s_total": float(np.sum(cpu)) if cpu else 0.0,
+                     "cpu_s_by_case": per,
+                     "two_core_estimate_s": float(np.sum(cpu)) / 2.0 if cpu else None}
     return res
 
 
@@ -331,7 +337,8 @@ def format_summary(result):
                               for p, ms in mp["serves_from"].items() for m, d in ms.items())
             lines.append(f"  {mp['name']:<18} eps {mp['eps']:.4f}  delta_DT {mp['delta_dt']:.3f}  {serve}")
     t = result["timing"]
-    mean = "-" if t["column_s_mean"] is None else f"{t['column_s_mean']:.1f}"
+    mean = "-" if t["column_cpu_s_mean"] is None else f"{t['column_cpu_s_mean']:.1f}"
+    est = "-" if t["two_core_estimate_s"] is None else f"{t['two_core_estimate_s']:.0f}"
     lines.append(f"time: {t['wall_s']:.0f} s wall, {t['computed']} column(s) computed, {t['cached']} from the cache; "
-                 f"{mean} s per column (compute total {t['compute_s_total']:.0f} s)")
+                 f"CPU {mean} s per column, {t['cpu_s_total']:.0f} s in all ({est} s on two free cores)")
     return "\n".join(lines) + "\n"

@@ -222,13 +222,14 @@ def run_column(case):
     Returns
     -------
     dict
-        ``reachable``; ``delta`` (mean m/n), ``m_mean``, ``seconds`` (the column's compute time)
+        ``reachable``; ``delta`` (mean m/n), ``m_mean``, ``seconds`` and ``cpu_s`` (the column's wall and
+        process CPU time: on a busy machine the CPU time is the cost)
         and one entry per ρ cell: ``rho_target``, ``rho`` (mean k/m reached), ``successes``,
         ``trials``, ``ran``, ``figure_median`` (relative error or PSNR).
     """
     import time
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     n = case["n_side"] ** 2
     rhos = grid_values(*case["rho_range"], case["n_rho"])
     cells, ms, misses = [], [], 0
@@ -240,7 +241,7 @@ def run_column(case):
         out = [_trial(case, float(rho), i_rho, t) for t in range(case["trials"])]
         if any(o is None for o in out):
             return {"reachable": False, "delta": None, "m_mean": None, "cells": [],
-                    "seconds": time.perf_counter() - t0}
+                    "seconds": time.perf_counter() - t0, "cpu_s": time.process_time() - c0}
         wins = sum(o[2] for o in out)
         ms.extend(o[0] for o in out)
         cells.append({"rho_target": float(rho), "rho": float(np.mean([o[1] / o[0] for o in out])),
@@ -248,7 +249,7 @@ def run_column(case):
                       "figure_median": float(np.median([o[3] for o in out]))})
         misses = misses + 1 if wins == 0 else 0
     return {"reachable": True, "delta": float(np.mean(ms)) / n, "m_mean": float(np.mean(ms)), "cells": cells,
-            "seconds": time.perf_counter() - t0}
+            "seconds": time.perf_counter() - t0, "cpu_s": time.process_time() - c0}
 
 
 def phase_cases(cfg):
