@@ -24,7 +24,7 @@ solution (relative error ~0.6 where the exact solver recovers to 1e-6).
 from __future__ import annotations
 
 import zlib
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
