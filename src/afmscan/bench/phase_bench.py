@@ -24,7 +24,7 @@ __all__ = ["fit_logistic", "run_phase", "dt_check", "serving_delta", "bench_phas
            "format_summary", "PHASE_FILES", "DT_CHECK"]
 
 #: The files :func:`write_phase_outputs` writes.
-PHASE_FILES = ("phase.json", "phase.png", "phase-probability.png")
+PHASE_FILES = ("phase.json", "phase.png", "phase-probability.png", "phase-maps.png")
 #: The issue's check: random sampling + ``bp`` within 0.05 in ρ of the Donoho–Tanner curve over δ in [0.1, 0.5].
 DT_CHECK = {"pattern": "random", "method": "bp", "delta_range": (0.1, 0.5), "max_abs_drho": 0.05}
 #: The fitted transition is at least this many cells wide (10 % to 90 %): the grid cannot resolve a sharper one.
@@ -276,7 +276,8 @@ def bench_phase(cfg, runner, map_paths=(), psnr_db=30.0):
 
 
 def write_phase_outputs(result, out_dir, force=False, dpi=120):
-    """Write ``phase.json``, ``phase.png`` (the 50 % curves) and ``phase-probability.png`` into ``out_dir``.
+    """Write ``phase.json``, ``phase.png`` (the 50 % curves), ``phase-probability.png`` and, with maps,
+    ``phase-maps.png`` (the fraction each map needs) into ``out_dir``.
 
     Whole or not at all (:func:`afmscan._shared.fileio.atomic_dir`); ``force`` replaces a folder
     afmscan wrote before. Returns ``{file: path}``.
@@ -286,7 +287,7 @@ def write_phase_outputs(result, out_dir, force=False, dpi=120):
 
     from .._shared.fileio import atomic_dir, check_output, write_text
     from .._shared.jsonutil import json_default
-    from ..viz.phase_figure import plot_phase_curves, plot_phase_probability
+    from ..viz.phase_figure import plot_phase_curves, plot_phase_maps, plot_phase_probability
 
     out_dir = os.path.abspath(os.fspath(out_dir))
     check_output(out_dir, overwrite=force, kind="folder", name="--out", parents=True)
@@ -295,7 +296,9 @@ def write_phase_outputs(result, out_dir, force=False, dpi=120):
                    json.dumps(_finite(result), indent=1, default=json_default, allow_nan=False))
         plot_phase_curves(result, os.path.join(tmp, "phase.png"), dpi=dpi)
         plot_phase_probability(result, os.path.join(tmp, "phase-probability.png"), dpi=dpi)
-    return {f: os.path.join(out_dir, f) for f in PHASE_FILES}
+        if result.get("maps"):
+            plot_phase_maps(result, os.path.join(tmp, "phase-maps.png"), dpi=dpi)
+    return {f: os.path.join(out_dir, f) for f in PHASE_FILES if os.path.exists(os.path.join(out_dir, f))}
 
 
 def _finite(x):

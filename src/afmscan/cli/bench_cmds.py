@@ -413,7 +413,7 @@ def _range_pair(text, name):
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
 @click.option("--out", "out_dir", default="afmscan-out/bench-phase", show_default=True,
               type=output_path(file_okay=False),
-              help="Folder for phase.json, phase.png, phase-probability.png.")
+              help="Folder for phase.json, phase.png, phase-probability.png, phase-maps.png.")
 @click.option("--dpi", type=click.FloatRange(min=30, max=300), default=120, show_default=True)
 @click.option("--scheduler", default=None,
               help="dask scheduler address; 'synchronous' runs in-process. Default: a local cluster.")

@@ -6,7 +6,7 @@ import numpy as np
 
 from .save import save_figure
 
-__all__ = ["plot_phase_curves", "plot_phase_probability"]
+__all__ = ["plot_phase_curves", "plot_phase_probability", "plot_phase_maps"]
 
 _METHOD_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink",
                    "tab:olive", "tab:cyan", "tab:gray")
@@ -75,7 +75,7 @@ def plot_phase_curves(result, path, dpi=120, overwrite=False):
         for i, mp in enumerate(maps):
             eps = mp["eps"]
             dd = np.linspace(max(eps, d_lo), 1.0, 200)
-            ax.plot(dd, eps / dd, color="0.6", lw=0.5, zorder=0)
+            ax.plot(dd, eps / dd, color="0.75", lw=0.5, zorder=0)
             x0 = mp["delta_dt"]
             y0 = eps / x0 if x0 > 0 else 0.0
             ax.plot([x0], [y0], "o", color="0.35", ms=3, zorder=3)
@@ -127,7 +127,8 @@ def plot_phase_probability(result, path, dpi=120, overwrite=False):
                 edges = np.concatenate([[targets[0] - 0.5 * (targets[1] - targets[0]) if targets.size > 1 else 0.0],
                                         0.5 * (targets[1:] + targets[:-1]),
                                         [targets[-1] + 0.5 * (targets[-1] - targets[-2]) if targets.size > 1 else 1.0]])
-                im = ax.pcolormesh([c["delta"] - half_d, c["delta"] + half_d], edges, prob[:, None],
+                x0 = c.get("delta_target", c["delta"])       # the grid's δ: cells tile; the fits sit at m/n
+                im = ax.pcolormesh([x0 - half_d, x0 + half_d], edges, prob[:, None],
                                    vmin=0, vmax=1, cmap="viridis", shading="flat")
             pts = [(c["delta"], c["fit"]["rho50"]) for c in cols if c["fit"]["rho50"] is not None]
             if pts:
@@ -147,4 +148,41 @@ def plot_phase_probability(result, path, dpi=120, overwrite=False):
         fig.colorbar(im, ax=axes.ravel().tolist(), shrink=0.6, label="recovery probability")
     fig.suptitle(f"Recovery probability, {cfg['n_side']}² px, {cfg['trials']} trials per cell "
                  f"(red dashed: Donoho–Tanner; white: fitted 50 %)", fontsize=9)
+    return save_figure(fig, path, dpi=dpi, overwrite=overwrite)
+
+
+def plot_phase_maps(result, path, dpi=120, overwrite=False):
+    """The fraction each real map needs: the Donoho–Tanner δ and, per pattern, the smallest δ column whose
+    fitted 50 % curve (of each DCT-scored method) lies above the map's ``ρ = ε/δ``.
+
+    One row per map (sorted by ``ε``), δ on the x axis. Returns ``path``.
+    """
+    plt = _pyplot()
+    maps = sorted(result.get("maps") or [], key=lambda m: m["eps"])
+    pairs = sorted({(p, m) for mp in maps for p, ms in mp["serves_from"].items() for m in ms})
+    fig, ax = plt.subplots(figsize=(9.5, 1.2 + 0.32 * max(len(maps), 1)))
+    y = np.arange(len(maps))
+    ax.plot([mp["delta_dt"] for mp in maps], y, "kD", ms=5, label="Donoho–Tanner (Gaussian, asymptotic)")
+    markers = "os^v<>phX*"
+    patterns = sorted({p for p, _ in pairs})
+    methods = sorted({m for _, m in pairs})
+    n = max(len(pairs), 1)
+    for k, (p, m) in enumerate(pairs):
+        xs = [mp["serves_from"][p][m] for mp in maps]
+        yy = [yi + 0.5 * (k - (n - 1) / 2) / n for yi, x in zip(y, xs) if x is not None]
+        xx = [x for x in xs if x is not None]
+        colour = _METHOD_COLOURS[patterns.index(p) % len(_METHOD_COLOURS)]
+        ax.plot(xx, yy, markers[methods.index(m) % len(markers)], color=colour, ms=5, mfc="none", label=f"{p} + {m}")
+        missed = [yi + 0.5 * (k - (n - 1) / 2) / n for yi, x in zip(y, xs) if x is None]
+        ax.plot([1.02] * len(missed), missed, "x", color=colour, ms=4)
+    ax.set_yticks(y)
+    ax.set_yticklabels([f"{mp['name']} (ε {mp['eps']:.3g})" for mp in maps], fontsize=7)
+    ax.set_xlim(0, 1.05)
+    ax.set_xlabel("δ = m / n: smallest fraction whose 50 % curve serves the map (x at 1.02: none)", fontsize=8)
+    ax.grid(alpha=0.3, axis="x")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    cfg = result["config"]
+    ax.set_title(f"Real maps, best k-term DCT at {result.get('maps_psnr_db', 30):g} dB; synthetic grid "
+                 f"{cfg['n_side']}² px", fontsize=9)
+    fig.tight_layout()
     return save_figure(fig, path, dpi=dpi, overwrite=overwrite)
