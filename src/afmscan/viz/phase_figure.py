@@ -95,7 +95,7 @@ def plot_phase_curves(result, path, dpi=120, overwrite=False):
     cfg = result["config"]
     psnr = result.get("maps_psnr_db")
     fig.suptitle(f"50 % recovery, {cfg['n_side']}² px, {cfg['trials']} trials per cell"
-                 + (f"; grey: real maps (best k-term DCT at {psnr:g} dB) where ρ = ε/δ meets Donoho–Tanner"
+                 + (f"\ngrey: real maps (best k-term DCT at {psnr:g} dB) where ρ = ε/δ meets Donoho–Tanner"
                     if maps else ""), fontsize=9)
     fig.tight_layout()
     return save_figure(fig, path, dpi=dpi, overwrite=overwrite)
@@ -146,7 +146,7 @@ def plot_phase_probability(result, path, dpi=120, overwrite=False):
             ax.tick_params(labelsize=7)
     if im is not None:
         fig.colorbar(im, ax=axes.ravel().tolist(), shrink=0.6, label="recovery probability")
-    fig.suptitle(f"Recovery probability, {cfg['n_side']}² px, {cfg['trials']} trials per cell "
+    fig.suptitle(f"Recovery probability, {cfg['n_side']}² px, {cfg['trials']} trials per cell\n"
                  f"(red dashed: Donoho–Tanner; white: fitted 50 %)", fontsize=9)
     return save_figure(fig, path, dpi=dpi, overwrite=overwrite)
 
