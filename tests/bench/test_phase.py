@@ -122,7 +122,7 @@ def test_seeded_runs_are_identical_and_the_cache_resumes(tmp_path):
     b = run_phase(cfg, SweepRunner(tmp_path / "b", "synchronous", progress=False))
 
     def strip(r):
-        return json.dumps({p: {m: [{k: v for k, v in c.items() if k != "seconds"} for c in cs] for m, cs in ms.items()}
+        return json.dumps({p: {m: [{k: v for k, v in c.items() if k not in ("seconds", "cpu_s")} for c in cs] for m, cs in ms.items()}
                            for p, ms in r["cases"].items()}, sort_keys=True)
 
     assert strip(a) == strip(b)

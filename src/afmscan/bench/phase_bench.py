@@ -205,7 +205,7 @@ def serving_delta(eps, columns):
     --------
     >>> cols = [{"delta": 0.1, "fit": {"rho50": 0.2, "status": "fit"}, "cells": []},
     ...         {"delta": 0.2, "fit": {"rho50": 0.25, "status": "fit"}, "cells": []}]
-    >>> serving_delta(0.03, cols), serving_delta(0.045, cols), serving_delta(0.2, cols)
+    >>> serving_delta(0.015, cols), serving_delta(0.045, cols), serving_delta(0.2, cols)
     (0.1, 0.2, None)
     """
     for c in sorted((c for c in columns if c.get("delta")), key=lambda c: c["delta"]):
