@@ -52,6 +52,11 @@ def statistical_dimension(eps):
     -------
     float
         In [0, 1]; ``D(0) = 0``, ``D(1) = 1``.
+
+    Examples
+    --------
+    >>> round(statistical_dimension(0.1), 4), statistical_dimension(1.0)
+    (0.3288, 1.0)
     """
     from scipy.optimize import minimize_scalar
 
@@ -77,6 +82,11 @@ def dt_rho(delta):
     Returns
     -------
     float
+
+    Examples
+    --------
+    >>> round(dt_rho(0.5), 3)        # Donoho & Tanner's weak threshold rho_W(0.5) = 0.385
+    0.386
     """
     from scipy.optimize import brentq
 
@@ -88,5 +98,11 @@ def dt_rho(delta):
 
 
 def dt_curve(deltas):
-    """``ρ(δ)`` at each ``δ`` of ``deltas`` (an array)."""
+    """``ρ(δ)`` at each ``δ`` of ``deltas`` (an array).
+
+    Examples
+    --------
+    >>> dt_curve([0.1, 0.9]).round(3)
+    array([0.189, 0.678])
+    """
     return np.array([dt_rho(d) for d in np.asarray(deltas, float).ravel()])

@@ -33,6 +33,13 @@ def best_k_terms(z, psnr_db=DEFAULT_PSNR_DB):
     -------
     int
         ``k`` in ``[1, z.size]``.
+
+    Examples
+    --------
+    >>> from afmscan.recon.operators import idct2
+    >>> c = np.zeros((16, 16)); c[0, 1], c[2, 3] = 1.0, 0.5
+    >>> best_k_terms(idct2(c), psnr_db=60.0)
+    2
     """
     from ..recon.operators import dct2
 
