@@ -50,6 +50,13 @@ def dct_sparse(n_side, k, rng):
     -------
     image : ndarray of float64, shape (n_side, n_side)
     k : int
+
+    Examples
+    --------
+    >>> from afmscan.recon.operators import dct2
+    >>> x, k = dct_sparse(8, 5, np.random.default_rng(0))
+    >>> k, int(np.sum(np.abs(dct2(x)) > 1e-12))
+    (5, 5)
     """
     from ..recon.operators import idct2
 
@@ -60,7 +67,14 @@ def dct_sparse(n_side, k, rng):
 
 
 def gradient_support(x):
-    """Number of non-zero forward differences of ``x`` down the rows and along the columns."""
+    """Number of non-zero forward differences of ``x`` down the rows and along the columns.
+
+    Examples
+    --------
+    >>> x = np.zeros((6, 6)); x[1:3, 1:3] = 1.0
+    >>> gradient_support(x)
+    8
+    """
     return int(np.count_nonzero(np.diff(x, axis=0)) + np.count_nonzero(np.diff(x, axis=1)))
 
 
@@ -76,6 +90,12 @@ def piecewise_constant(n_side, k, rng, max_tries=200):
     image : ndarray of float64, shape (n_side, n_side)
     k : int
         The gradient support reached (at least 1).
+
+    Examples
+    --------
+    >>> x, k = piecewise_constant(32, 40, np.random.default_rng(1))
+    >>> k == gradient_support(x) and k <= 40 + PWC_K_SLACK
+    True
     """
     x = np.zeros((n_side, n_side))
     s, misses = 0, 0
@@ -98,7 +118,13 @@ def piecewise_constant(n_side, k, rng, max_tries=200):
 
 
 def make_image(family, n_side, k, rng):
-    """``(image, k reached)`` of ``family`` (see the module docstring)."""
+    """``(image, k reached)`` of ``family`` (see the module docstring).
+
+    Examples
+    --------
+    >>> make_image("dct", 8, 3, np.random.default_rng(0))[1]
+    3
+    """
     if family == "dct":
         return dct_sparse(n_side, k, rng)
     if family == "pwc":
@@ -107,7 +133,14 @@ def make_image(family, n_side, k, rng):
 
 
 def score(family, truth, estimate):
-    """``(success, figure)``: relative ℓ2 error for ``dct``, PSNR in dB for ``pwc``."""
+    """``(success, figure)``: relative ℓ2 error for ``dct``, PSNR in dB for ``pwc``.
+
+    Examples
+    --------
+    >>> x = np.eye(4)
+    >>> score("dct", x, 1.001 * x)[0], round(float(score("pwc", x, x + 0.01)[1]), 1)
+    (True, 40.0)
+    """
     err = np.asarray(estimate, np.float64) - truth
     if family == "dct":
         rel = float(np.linalg.norm(err) / max(np.linalg.norm(truth), 1e-300))

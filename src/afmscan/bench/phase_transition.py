@@ -34,7 +34,7 @@ from .phase_families import FAMILIES, make_image, score
 
 __all__ = ["DEFAULT_PATTERNS", "DEFAULT_METHODS", "METHOD_FAMILY", "STOP_AFTER", "PhaseConfig", "solver_settings",
            "grid_values", "pattern_mask", "phase_cases", "run_column", "check_config", "column_key_extra",
-           "case_for_key", "KeyedColumn"]
+           "case_for_key", "code_digest", "KeyedColumn"]
 
 #: The default patterns: random pixels, μ-paths, whole lines, a spiral (continuous path).
 DEFAULT_PATTERNS = ("random", "mupath", "lines", "spiral")
@@ -101,6 +101,15 @@ def check_config(cfg):
     ------
     InputError
         Naming the option and its limit.
+
+    Examples
+    --------
+    >>> check_config(PhaseConfig(n_side=16)).n_side
+    16
+    >>> check_config(PhaseConfig(n_side=4))
+    Traceback (most recent call last):
+    ...
+    afmscan._shared.errors.InputError: --size must be between 8 and 256 pixels, got 4
     """
     from ..plan.planner import PATTERNS
     from ..recon.api import METHODS
@@ -140,6 +149,11 @@ def solver_settings(method, iterations):
     samples, where TV does not recover edges exactly), ``iterations // 2`` iterations
     (ADMM converges faster on these images than FISTA to exact sparsity), double precision,
     tolerance 1e-7. Baselines and ``tps``: their defaults.
+
+    Examples
+    --------
+    >>> solver_settings("bp", 1000)["n_stages"], solver_settings("tv", 1000)["n_iter"], solver_settings("linear", 1000)
+    (10, 500, {})
     """
     if method in ("bp", "wbp"):
         return {"lam": 1e-6, "n_iter": int(iterations), "n_stages": max(1, int(iterations) // 100), "tol": 1e-9,
@@ -150,7 +164,13 @@ def solver_settings(method, iterations):
 
 
 def grid_values(lo, hi, count):
-    """``count`` evenly spaced values from ``lo`` to ``hi`` (``lo`` alone for one)."""
+    """``count`` evenly spaced values from ``lo`` to ``hi`` (``lo`` alone for one).
+
+    Examples
+    --------
+    >>> grid_values(0.1, 0.5, 3).tolist(), grid_values(0.3, 0.9, 1).tolist()
+    ([0.1, 0.30000000000000004, 0.5], [0.3])
+    """
     return np.linspace(lo, hi, count) if count > 1 else np.array([lo], float)
 
 
@@ -179,6 +199,12 @@ def pattern_mask(pattern, n_side, fraction, rng, mupath_px=3):
     -------
     ndarray of bool or None
         None when the pattern cannot reach ``fraction`` on this grid.
+
+    Examples
+    --------
+    >>> m = pattern_mask("random", 32, 0.25, np.random.default_rng(0))
+    >>> m.shape, int(m.sum())
+    ((32, 32), 256)
     """
     from ..plan.planner import is_continuous, plan_scan
 
@@ -226,6 +252,14 @@ def run_column(case):
         process CPU time: on a busy machine the CPU time is the cost)
         and one entry per ρ cell: ``rho_target``, ``rho`` (mean k/m reached), ``successes``,
         ``trials``, ``ran``, ``figure_median`` (relative error or PSNR).
+
+    Examples
+    --------
+    >>> case = phase_cases(PhaseConfig(n_side=16, n_delta=1, delta_range=(0.5, 0.5), n_rho=2, trials=2,
+    ...                                patterns=("random",), methods=("bp",), iterations=200))[0]
+    >>> col = run_column(case)
+    >>> col["reachable"], col["delta"], [c["trials"] for c in col["cells"]]
+    (True, 0.5, [2, 2])
     """
     import time
 
@@ -253,7 +287,14 @@ def run_column(case):
 
 
 def phase_cases(cfg):
-    """The sweep cases (one per pattern, method and δ column): integers, names and the user's numbers."""
+    """The sweep cases (one per pattern, method and δ column): integers, names and the user's numbers.
+
+    Examples
+    --------
+    >>> cases = phase_cases(PhaseConfig(n_delta=3, patterns=("random",), methods=("bp", "tv")))
+    >>> len(cases), cases[-1]["method"], cases[-1]["family"], cases[-1]["i_delta"]
+    (6, 'tv', 'pwc', 2)
+    """
     deltas = grid_values(*cfg.delta_range, cfg.n_delta)
     cases = []
     for pattern in cfg.patterns:
@@ -268,10 +309,17 @@ def phase_cases(cfg):
 
 
 def column_key_extra():
-    """The cache key's context: the kind, :data:`CASE_VERSION` and the digest of the code a column runs."""
-    import os
+    """The cache key's context: the kind, :data:`CASE_VERSION` and the digest of the code a column runs.
 
-    from .._shared.cache import source_digest
+    The digest is of each module's syntax tree without its docstrings (:func:`code_digest`): a
+    documentation change keeps the cached columns, a code change recomputes them.
+
+    Examples
+    --------
+    >>> sorted(column_key_extra())
+    ['code', 'kind', 'version']
+    """
+    import os
 
     here = os.path.dirname(os.path.abspath(__file__))
     src = os.path.dirname(here)
@@ -280,7 +328,39 @@ def column_key_extra():
                                                             "_fista_kernel.py", "api.py", "baselines.py",
                                                             "operators.py", "offgrid.py", "noise.py")]
     files += [os.path.join(src, "plan", f) for f in ("patterns.py", "planner.py", "paths.py", "grid.py")]
-    return {"kind": "bench-phase", "version": CASE_VERSION, "code": source_digest(*files)}
+    return {"kind": "bench-phase", "version": CASE_VERSION, "code": code_digest(*files)}
+
+
+def code_digest(*paths):
+    """SHA-256 (16 hex digits) of Python sources' syntax trees with every docstring removed.
+
+    Comments, blank lines and docstrings do not change it; any code does.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> d = tempfile.mkdtemp()
+    >>> a, b = os.path.join(d, "a.py"), os.path.join(d, "b.py")
+    >>> _ = open(a, "w").write("def f():\\n    'Doc.'\\n    return 1  # note\\n")
+    >>> _ = open(b, "w").write("def f():\\n    return 1\\n")
+    >>> code_digest(a) == code_digest(b)
+    True
+    """
+    import ast
+    import hashlib
+
+    h = hashlib.sha256()
+    for path in paths:
+        with open(path, "rb") as fh:
+            tree = ast.parse(fh.read())
+        for node in ast.walk(tree):
+            body = getattr(node, "body", None)
+            if (isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)) and body
+                    and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant)
+                    and isinstance(body[0].value.value, str)):
+                node.body = body[1:] or [ast.Pass()]
+        h.update(ast.dump(tree).encode())
+    return h.hexdigest()[:16]
 
 
 def case_for_key(case):
