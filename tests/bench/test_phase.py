@@ -219,3 +219,13 @@ def test_real_maps_compressibility(shared_data):
     assert psnr(r["k"]) >= 30.0 > psnr(r["k"] - 1)
     assert r["eps"] == pytest.approx(r["k"] / z.size)
     assert statistical_dimension(r["eps"]) == pytest.approx(r["delta_dt"])
+
+
+def test_cache_key_ignores_docstrings_but_not_code(tmp_path):
+    from afmscan.bench.phase_transition import code_digest
+
+    a, b, c = tmp_path / "a.py", tmp_path / "b.py", tmp_path / "c.py"
+    a.write_text('"""Module."""\n\n\ndef f(x):\n    """Doc."""\n    return x + 1  # note\n')
+    b.write_text("def f(x):\n    return x + 1\n")
+    c.write_text("def f(x):\n    return x + 2\n")
+    assert code_digest(a) == code_digest(b) != code_digest(c)
