@@ -181,7 +181,8 @@ def test_cli_runs_a_tiny_grid_and_writes_its_outputs(tmp_path):
 
 @pytest.mark.parametrize("extra, word", [(["--size", "4"], "--size"), (["--deltas", "0.5"], "--deltas"),
                                          (["--patterns", "raster"], "--patterns"), (["--methods", "xx"], "--methods"),
-                                         (["--rho-steps", "1"], "--rho-steps"), (["--psnr", "-3"], "--psnr")])
+                                         (["--rho-steps", "1"], "--rho-steps"), (["--psnr", "-3"], "--psnr"),
+                                         (["--workers", "1000"], "--workers")])
 def test_cli_refuses_bad_input_with_exit_2(tmp_path, extra, word):
     r = CliRunner().invoke(main, _tiny_args(tmp_path / "o", tmp_path / "c") + extra)
     assert r.exit_code == 2
