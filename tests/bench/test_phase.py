@@ -230,3 +230,11 @@ def test_cache_key_ignores_docstrings_but_not_code(tmp_path):
     b.write_text("def f(x):\n    return x + 1\n")
     c.write_text("def f(x):\n    return x + 2\n")
     assert code_digest(a) == code_digest(b) != code_digest(c)
+
+
+def test_results_are_strict_json():
+    from afmscan.bench.phase_bench import _finite
+
+    out = _finite({"a": [1.0, float("inf"), {"b": float("nan")}], "c": (2, -float("inf"))})
+    assert out == {"a": [1.0, None, {"b": None}], "c": [2, None]}
+    json.dumps(out, allow_nan=False)

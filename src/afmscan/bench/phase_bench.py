@@ -240,7 +240,8 @@ def bench_phase(cfg, runner, map_paths=(), psnr_db=30.0):
         ``serves_from``: ``{pattern: {method: δ or None}}``), ``dt_check`` (or None),
         ``timing`` (wall time, columns computed and cached, the columns' process CPU seconds: per
         column, in total, per pattern/method, and the total over two cores, the time on two free
-        cores; cached columns keep the times of the run that computed them).
+        cores; cached columns keep the times of the run that computed them). Non-finite numbers
+        (the PSNR of an exact recovery) are None: the result is strict JSON.
     """
     from .._shared.errors import InputError
     from .donoho_tanner import dt_curve
@@ -272,7 +273,7 @@ def bench_phase(cfg, runner, map_paths=(), psnr_db=30.0):
                      "cpu_s_total": float(np.sum(cpu)) if cpu else 0.0,
                      "cpu_s_by_case": per,
                      "two_core_estimate_s": float(np.sum(cpu)) / 2.0 if cpu else None}
-    return res
+    return _finite(res)        # strict JSON: a PSNR of an exact recovery is infinite, written as None
 
 
 def write_phase_outputs(result, out_dir, force=False, dpi=120):
