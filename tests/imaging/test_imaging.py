@@ -39,8 +39,8 @@ def image_run(tmp_path_factory):
 
 def test_image_writes_every_output(image_run):
     out, rep, _ = image_run
-    for f in ("reconstruction.png", "reconstruction.npy", "reconstruction.gwy", "samples.csv", "report.json",
-              "report.md", "run.rrd"):
+    for f in ("reconstruction.png", "reconstruction.npy", "reconstruction.gwy", "samples.csv", "samples.xyz",
+              "samples.gxyzf", "report.json", "report.md", "run.rrd"):
         assert (out / f).stat().st_size > 0, f
     assert not list(out.parent.glob(".afmscan-*"))          # no temporary folder left
     saved = json.loads((out / "report.json").read_text())

@@ -143,3 +143,26 @@ def test_reconstruct_channel_option(tmp_path):
     r = CliRunner().invoke(main, ["reconstruct", str(tmp_path / "s.csv"), "--shape", "8x8", "--channel", "nope",
                                   "--out", str(tmp_path / "q.npy")])
     assert r.exit_code == 2 and "missing column(s) nope" in r.stderr
+
+
+def test_samples_gxyzf_is_what_gwyddion_detects_and_loads(tmp_path):
+    """samples.gxyzf: Gwyddion's own XYZ format, detected without being told (its converter loads it as
+    'gxyzfile'; a truncated copy is refused), holding every sample of samples.xyz exactly."""
+    gwyddionpy = pytest.importorskip("gwyddionpy", reason="the formats extra (gwyddionpy and its converter)")
+    yy, xx = np.mgrid[0:32, 0:32]
+    np.save(tmp_path / "g.npy", -20e-9 * (((xx % 8) < 4) & ((yy % 8) < 4)))
+    r = CliRunner().invoke(main, ["image", str(tmp_path / "g.npy"), "--out", str(tmp_path / "o"), "--no-progress",
+                                  "--no-raster", "--no-rrd"])
+    assert r.exit_code == 0, r.output
+    raw = (tmp_path / "o" / "samples.gxyzf").read_bytes()
+    head, _, _ = raw.partition(b"\0")
+    fields = dict(line.split(" = ") for line in head.decode().splitlines()[1:])
+    assert head.startswith(b"Gwyddion XYZ Field 1.0\n") and fields["NChannels"] == "1"
+    data = np.frombuffer(raw[-int(fields["NPoints"]) * 24:], "<f8").reshape(-1, 3)
+    xyz = np.loadtxt(tmp_path / "o" / "samples.xyz", comments="#")
+    np.testing.assert_allclose(data, xyz, rtol=1e-9, atol=0)            # the text file rounds to 10 digits
+    assert (fields["XYUnits"], fields["ZUnits1"], fields["XRes"], fields["YRes"]) == ("m", "m", "32", "32")
+    assert gwyddionpy.load(tmp_path / "o" / "samples.gxyzf").source_format == "gxyzfile"
+    (tmp_path / "cut.gxyzf").write_bytes(raw[:-8])
+    with pytest.raises(gwyddionpy.GwyddionPyError):
+        gwyddionpy.load(tmp_path / "cut.gxyzf")

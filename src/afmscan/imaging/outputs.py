@@ -14,7 +14,7 @@ from .run import ImagingRun
 __all__ = ["write_outputs", "check_outputs", "OUTPUT_FILES", "UNCERTAINTY_FILES", "UNCERTAINTY_CHANNEL"]
 
 OUTPUT_FILES = ("reconstruction.png", "reconstruction.npy", "reconstruction.gwy", "samples.csv", "samples.xyz",
-                "report.json", "report.md", "run.rrd")
+                "samples.gxyzf", "report.json", "report.md", "run.rrd")
 
 #: Written beside them when the reconstruction gives a per-pixel uncertainty (``--recon gmrf``).
 UNCERTAINTY_FILES = ("uncertainty.npy", "uncertainty.png")
@@ -54,7 +54,7 @@ def estimate_output_bytes(run):
     return (4 * 8 * px + unc    # .npy, .gwy, the recording's images (float32 x 3)
             + 4 * px * n_est    # an adaptive run's intermediate estimates in the recording
             + (1 << 20)         # the PNG figure, report.md/.json
-            + n * (160 + 60)    # samples.csv and samples.xyz as text
+            + n * (160 + 60 + 24)   # samples.csv and samples.xyz as text, samples.gxyzf (3 float64)
             + traj * 120        # the recording's time series
             + (4 << 20))
 
@@ -106,7 +106,7 @@ def write_outputs(run: ImagingRun, out_dir, rrd=True, rrd_path=None, force=False
     dict
         Paths written, and a viewer message if ``spawn`` could not open one.
     """
-    from ..io.samples import write_samples_csv, write_samples_xyz
+    from ..io.samples import write_samples_csv, write_samples_gxyzf, write_samples_xyz
     from ..io.writers import write_gwy, write_npy, write_png
 
     out_dir = check_outputs(out_dir, rrd_path, force)
@@ -133,6 +133,7 @@ def write_outputs(run: ImagingRun, out_dir, rrd=True, rrd_path=None, force=False
                       title=f"posterior std σ ({run.report['reconstruction']['method']})", zlabel="σ (nm)")
         write_samples_csv(p(tmp, "samples.csv"), run.scan.samples)
         write_samples_xyz(p(tmp, "samples.xyz"), run.scan.samples, (dy, dx))
+        write_samples_gxyzf(p(tmp, "samples.gxyzf"), run.scan.samples, (dy, dx), grid=z.shape)
         md = report_markdown(run.report)
         with atomic_open(p(tmp, "report.md"), "w") as fh:
             fh.write(md)

@@ -17,8 +17,8 @@ import numpy as np
 from .._shared.errors import InputError
 from .._shared.fileio import atomic_open
 
-__all__ = ["SAMPLE_COLUMNS", "CSV_COLUMNS", "write_samples_csv", "write_samples_xyz", "samples_xyz",
-           "read_samples"]
+__all__ = ["SAMPLE_COLUMNS", "CSV_COLUMNS", "write_samples_csv", "write_samples_xyz", "write_samples_gxyzf",
+           "gxyzf_bytes", "samples_xyz", "read_samples"]
 
 #: ``row``/``col``: measured position (pixel units, fractional); ``height``: metres;
 #: ``true_*``: where the stage really was; ``planned_*``: the pixel the plan asked for;
@@ -88,6 +88,51 @@ def write_samples_xyz(path, samples, pixel_size_m, force=False):
                  "y downwards)\n")
         fh.write(f"# {len(xyz)} points\n")
         np.savetxt(fh, xyz, fmt="%.9e", delimiter=" ")
+
+
+def gxyzf_bytes(xyz, *, titles=("Height",), z_units=("m",), xy_unit="m", grid=None):
+    r"""A Gwyddion XYZ Field (``.gxyzf``) file's bytes for points ``xyz``: ``(n, 2 + channels)``.
+
+    The format Gwyddion detects and loads by itself (unlike plain XYZ text, whose import needs a
+    person to pick it): the magic line ``Gwyddion XYZ Field 1.0``, ``name = value`` header lines
+    (``NChannels``, ``NPoints``, ``XYUnits``, ``ZUnits<i>``, ``Title<i>`` and, when ``grid`` =
+    ``(rows, cols)`` is given, the resolution hints ``XRes``/``YRes``), one to eight NUL bytes
+    that align the data to a multiple of 8, then per point ``x, y, z1, ..., zN`` as
+    little-endian float64 (Gwyddion user guide, "Simple XYZ Files").
+
+    Examples
+    --------
+    >>> b = gxyzf_bytes(np.array([[0.0, 0.0, 1e-9], [1e-8, 0.0, 2e-9]]))
+    >>> b.split(b"\n")[0], len(b) % 8, b[b.index(b"\0") - 1:b.index(b"\0")]
+    (b'Gwyddion XYZ Field 1.0', 0, b'\n')
+    >>> np.frombuffer(b[-48:], "<f8").reshape(2, 3)[1, 2]
+    np.float64(2e-09)
+    """
+    xyz = np.asarray(xyz, dtype="<f8")
+    n_ch = xyz.shape[1] - 2
+    if xyz.ndim != 2 or n_ch < 1 or len(titles) != n_ch or len(z_units) != n_ch:
+        raise InputError(f"gxyzf: points must be (n, 2 + channels) with a title and unit per channel, got "
+                         f"{xyz.shape}, {len(titles)} titles, {len(z_units)} units")
+    lines = ["Gwyddion XYZ Field 1.0", f"NChannels = {n_ch}", f"NPoints = {xyz.shape[0]}", f"XYUnits = {xy_unit}"]
+    for i, (t, u) in enumerate(zip(titles, z_units), start=1):
+        lines += [f"ZUnits{i} = {u}", f"Title{i} = {t}"]
+    if grid is not None:
+        lines += [f"XRes = {int(grid[1])}", f"YRes = {int(grid[0])}"]
+    head = ("\n".join(lines) + "\n").encode("utf-8")
+    pad = 8 - len(head) % 8                 # one to eight NULs
+    return head + b"\0" * pad + np.ascontiguousarray(xyz).tobytes()
+
+
+def write_samples_gxyzf(path, samples, pixel_size_m, grid=None, force=False):
+    """Write a scan's samples as a Gwyddion XYZ Field (``.gxyzf``), atomically.
+
+    Every measured sample at its measured position (the coordinates of :func:`samples_xyz`),
+    with the heights as the channel ``Height`` in metres; Gwyddion opens it without being told
+    the format (File > Open) and rasterises it onto ``grid`` = ``(rows, cols)`` if given.
+    """
+    data = gxyzf_bytes(samples_xyz(samples, pixel_size_m), grid=grid)
+    with atomic_open(path, "wb", overwrite=force) as fh:
+        fh.write(data)
 
 
 def _read_csv(path, channel=None):
