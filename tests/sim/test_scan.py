@@ -209,3 +209,15 @@ def test_scan_and_plan_on_the_default_instrument(tmp_path, stage_model):
     assert json.loads(r.output)["times_s"] == p_ideal["times_s"]
     r = CliRunner().invoke(main, ["scan", "--specimen", str(spec), "--instrument", "nothere.toml"])
     assert r.exit_code == 2 and "nothere.toml" in r.output and len(r.output.strip().splitlines()) == 1
+
+
+def test_scan_takes_the_specimens_grid_without_shape(tmp_path):
+    """``scan --specimen`` with no ``--shape`` scans the file's own grid, as ``image`` does (it took
+    512x512 before and reported "10.0 % of 512x512 px" for a 48 px file)."""
+    spec = tmp_path / "z.npy"
+    np.save(spec, _grating(48, 16)[:, :40])
+    r = CliRunner().invoke(main, ["scan", "--specimen", str(spec), "--size", "1um", "--json", "--no-progress"])
+    assert r.exit_code == 0, r.output
+    assert json.loads(r.output)["shape"] == [48, 40]
+    r = CliRunner().invoke(main, ["scan", "--specimen", str(spec), "--size", "1um", "--no-progress"])
+    assert "of 48x40 px" in r.output

@@ -192,7 +192,8 @@ def adaptive_config(first_round, round_size, no_pipeline):
 def plan_options(f):
     """The options of a sub-sampling plan (``plan``, ``scan``)."""
     for opt in reversed([
-        click.option("--shape", default="512x512", callback=shape, show_default=True, help="Pixels, ROWSxCOLS."),
+        click.option("--shape", default=None, callback=shape,
+                     help="Pixels, ROWSxCOLS (default: plan 512x512; scan the specimen's own grid)."),
         click.option("--size", default="5um", callback=length, show_default=True, help="Image width."),
         click.option("--pattern", type=click.Choice(PATTERN_CHOICES), default="mupath", show_default=True,
                      help="Target pattern (random, mupath, lines, raster) or continuous path (docs/patterns.md)."),

@@ -38,11 +38,11 @@ def plan_cmd(shape, size, pattern, fraction, mupath_length, ordering, line_rate,
         return
     if out.get("kind") == "continuous path":
         prm = ", ".join(f"{k} {v:.4g}" for k, v in out["parameters"].items())
-        click.echo(f"{pattern} path on {shape[0]}x{shape[1]} px over {size * 1e6:g} um: fraction "
+        click.echo(f"{pattern} path on {plan.shape[0]}x{plan.shape[1]} px over {size * 1e6:g} um: fraction "
                    f"{out['fraction']:.4f}, length {out['length_m'] * 1e6:.1f} um at {out['speed_m_per_s'] * 1e6:.3g} "
                    f"um/s (peak {out['peak_speed_m_per_s'] * 1e6:.3g} um/s), {out['duration_s']:.2f} s; {prm}")
     else:
-        click.echo(f"{pattern} plan on {shape[0]}x{shape[1]} px over {size * 1e6:g} um: {out['n_targets']} targets, "
+        click.echo(f"{pattern} plan on {plan.shape[0]}x{plan.shape[1]} px over {size * 1e6:g} um: {out['n_targets']} targets, "
                    f"fraction {out['fraction']:.4f}, travel {out['travel_m'] * 1e6:.1f} um ({out['ordering']})")
         click.echo("  travel by ordering: " + ", ".join(f"{k} {v * 1e6:.1f} um"
                                                        for k, v in out["travel_by_ordering_m"].items()))
@@ -99,7 +99,7 @@ def scan_cmd(specimen, shape, size, pattern, fraction, mupath_length, ordering, 
     t = res.times_s
     what = "a continuous" if getattr(plan, "continuous", False) else f"{plan.n_targets}"
     click.echo(f"scanned {what} {pattern} {'path' if what.startswith('a ') else 'targets'} "
-               f"({out['fraction']:.1%} of {shape[0]}x{shape[1]} px) "
+               f"({out['fraction']:.1%} of {plan.shape[0]}x{plan.shape[1]} px) "
                f"in {t['total']:.2f} s simulated ({out['wall_time_s']:.1f} s wall) on {out['instrument']['name']}")
     click.echo("  " + ", ".join(f"{k} {t[k]:.2f} s ({out['time_shares'][k]:.0%})" for k in out["time_shares"]))
     click.echo(f"  raster at {line_rate:g} Hz: {out['raster_time_s']:.0f} s -> speed-up x{out['speed_up']:.1f}; "

@@ -15,7 +15,7 @@ from .._shared.validate import check_fraction, check_int, check_shape
 from .paths import CONTINUOUS_PATTERNS, DEFAULT_TS_S, plan_path
 from .patterns import mupaths, random_pixels
 
-__all__ = ["MUPATH_LENGTH_OF_WIDTH", "PATTERNS", "TARGET_PATTERNS", "CONTINUOUS_PATTERNS", "ScanPlan", "plan_scan", "plan_pattern",
+__all__ = ["DEFAULT_SHAPE", "MUPATH_LENGTH_OF_WIDTH", "PATTERNS", "TARGET_PATTERNS", "CONTINUOUS_PATTERNS", "ScanPlan", "plan_scan", "plan_pattern",
            "is_continuous", "save_plan_csv"]
 
 #: Patterns made of targets, visited by the scan state machine (move, engage, scan, tip up);
@@ -139,6 +139,9 @@ def _segments_from_pattern(shape, pattern, fraction, seed, mupath_px):
 
 #: Smallest pixel accepted (1 pm): below that a size was surely given in the wrong unit.
 MIN_PIXEL_M = 1e-12
+
+#: The image grid when none is given (rows, cols): the paper's 512 x 512.
+DEFAULT_SHAPE = (512, 512)
 
 #: The μ-path length when none is given, as a share of the image width: the paper's 500 nm on
 #: its 5 µm scans, so that a 0.3 µm and a 50 µm scan both plan with the defaults.

@@ -8,7 +8,7 @@ import time
 
 from .._shared.errors import InputError
 from .instrument import load_instrument
-from ..plan.planner import is_continuous, plan_pattern
+from ..plan.planner import DEFAULT_SHAPE, is_continuous, plan_pattern
 from .path_scan import check_nominal_speed, check_path_speed, simulate_path
 from .predict import predict_times
 from .raster import raster_time_s
@@ -72,6 +72,7 @@ def plan_job(model, shape, size_m, pattern="mupath", fraction=0.1, mupath_length
 
     from .sim_budget import check_line_rate
 
+    shape = DEFAULT_SHAPE if shape is None else shape
     check_line_rate(line_rate_Hz, shape[1], model.Ts_s)
     inst = load_instrument(instrument)
     timing = inst.with_line_rate(line_rate_Hz)
@@ -96,7 +97,8 @@ def scan_job(model, specimen, shape, pattern="mupath", fraction=0.1, mupath_leng
     model : StageModel
     specimen : Specimen
         Resampled to ``shape``; its physical size is the image size.
-    shape : (int, int)
+    shape : (int, int) or None
+        The scan's grid (None: the specimen's own, as ``afmscan image`` takes it).
     adaptive : AdaptiveConfig, optional
         The rounds of ``pattern="adaptive"`` (library defaults); refused for any other pattern.
     feed : ReferenceFeed, optional
@@ -120,6 +122,7 @@ def scan_job(model, specimen, shape, pattern="mupath", fraction=0.1, mupath_leng
 
     if adaptive is not None and pattern != "adaptive":
         raise InputError(f"--first-round, --round-size and --no-pipeline apply to --pattern adaptive, not {pattern!r}")
+    shape = tuple(specimen.z_m.shape) if shape is None else shape
     spec = specimen.resampled(shape)
     inst = load_instrument(instrument)
     timing = inst.with_line_rate(line_rate_Hz)
