@@ -163,3 +163,21 @@ def test_messages_are_the_clis_own_sentences(exc, words):
     msg = _one_line(exc)
     assert "Errno" not in msg and "overwrite=True" not in msg, msg
     assert all(w in msg for w in words), msg
+
+
+def test_compare_and_export_write_to_a_default_folder_as_image_does(tmp_path, monkeypatch):
+    """No --out: afmscan-out/<specimen>-compare/ and afmscan-out/export-c/ in the working folder (image
+    writes afmscan-out/<specimen>/); a second run refuses to replace them without --force."""
+    monkeypatch.chdir(tmp_path)
+    yy, xx = np.mgrid[0:32, 0:32]
+    np.save("g.npy", -20e-9 * (((xx % 8) < 4) & ((yy % 8) < 4)))
+    r = CliRunner().invoke(main, ["export"])
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "afmscan-out" / "export-c" / "afmscan_mpc.c").is_file()
+    r = CliRunner().invoke(main, ["export"])
+    assert r.exit_code == 2 and "--force" in r.output
+    r = CliRunner().invoke(main, ["compare", "g.npy", "--size", "1um", "--patterns", "mupath", "--fractions", "0.2",
+                                  "--line-rates", "1Hz", "--scheduler", "synchronous", "--quiet", "--cache",
+                                  str(tmp_path / "cache")])
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "afmscan-out" / "g-compare" / "compare.csv").is_file()

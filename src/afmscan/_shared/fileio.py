@@ -40,7 +40,22 @@ from pathlib import Path
 from .errors import InputError
 
 __all__ = ["OutputExistsError", "OutputFolderError", "MANIFEST", "check_output", "atomic_open", "atomic_path",
-           "atomic_dir", "write_bytes", "write_text", "run_scope", "protect_input", "kept_outputs"]
+           "atomic_dir", "write_bytes", "write_text", "run_scope", "protect_input", "kept_outputs", "OUT_ROOT",
+           "default_output_dir"]
+
+#: Where a command writes when it is given no ``--out``: a folder of this name in the working directory.
+OUT_ROOT = "afmscan-out"
+
+
+def default_output_dir(name):
+    """``afmscan-out/<name>``: the one rule for a command's output folder when none is given.
+
+    Examples
+    --------
+    >>> default_output_dir("sample")
+    'afmscan-out/sample'
+    """
+    return os.path.join(OUT_ROOT, str(name) or "out")
 
 #: The file :func:`atomic_dir` leaves in every folder it writes: what afmscan wrote there.
 MANIFEST = ".afmscan-manifest.json"

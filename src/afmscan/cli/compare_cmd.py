@@ -31,8 +31,9 @@ from .options import (adaptive_config, adaptive_options, feed_config, feed_optio
 @click.option("--seed", type=int, default=0, show_default=True)
 @model_option
 @instrument_option
-@click.option("--out", "out_dir", required=True, type=output_path(file_okay=False),
-              help="Output folder: compare.csv, .json, .md, compare.png, examples.png.")
+@click.option("--out", "out_dir", default=None, type=output_path(file_okay=False),
+              help="Output folder: compare.csv, .json, .md, compare.png, examples.png (default "
+                   "afmscan-out/<specimen name>-compare/).")
 @click.option("--scheduler", default=None,
               help="dask scheduler address; 'synchronous' runs in-process. Default: a local cluster.")
 @click.option("--workers", type=int, default=None,
@@ -60,7 +61,7 @@ def compare_cmd(specimen, patterns, fractions, first_round, round_size, no_pipel
     lrs = number_list(line_rates, units.parse_frequency, "--line-rates") or DEFAULT_LINE_RATES_HZ
     adaptive = adaptive_config(first_round, round_size, no_pipeline)
     mpc = mpc_config(tuning, horizon, weighting, gamma, j_max)
-    out_dir = check_compare_outputs(out_dir, force)
+    out_dir = check_compare_outputs(out_dir, force, specimen)
     spec = read_specimen(specimen, size_m=size, z_range_m=z_range)
     runner = SweepRunner(cache_dir, scheduler, n_workers=workers, progress=not (quiet or as_json),
                          use_cache=not no_cache)

@@ -10,7 +10,8 @@ from .options import force_option, json_option, load_stage, model_option, mpc_co
 
 @main.command("export")
 @click.option("--target", default="c", show_default=True, help="What to generate (c: C99 sources).")
-@click.option("--out", "out", required=True, type=output_path(), help="Folder to create for the export.")
+@click.option("--out", "out", default=None, type=output_path(),
+              help="Folder to create for the export (default afmscan-out/export-c/, or export-c-qM.N/).")
 @model_option
 @mpc_options
 @click.option("--fixed", "fixed", default=None, metavar="Qm.n",

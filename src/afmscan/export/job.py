@@ -76,7 +76,7 @@ def render_export(controller, fixed=None, z_max=None):
     return files, t
 
 
-def export_controller(controller, out, target="c", fixed=None, z_max=None, overwrite=False, verify=False,
+def export_controller(controller, out=None, target="c", fixed=None, z_max=None, overwrite=False, verify=False,
                       progress=None):
     """Export ``controller`` for an embedded target into the folder ``out``.
 
@@ -84,8 +84,9 @@ def export_controller(controller, out, target="c", fixed=None, z_max=None, overw
     ----------
     controller : StageController
         Any design (:func:`afmscan.control.mpc.design_controller` and friends).
-    out : str or os.PathLike
-        The folder to create (refused if it exists, unless ``overwrite``).
+    out : str or os.PathLike, optional
+        The folder to create (refused if it exists, unless ``overwrite``); default
+        ``afmscan-out/export-<target>`` (``-q<m>.<n>`` added for fixed point).
     target : {"c"}
     fixed : str, optional
         ``"Qm.n"``: the FGM in fixed point (:mod:`afmscan.export.fixed`); default float.
@@ -113,7 +114,11 @@ def export_controller(controller, out, target="c", fixed=None, z_max=None, overw
 
     say = progress or (lambda msg: None)
     check_target(target)
-    check_output(out, overwrite=overwrite, kind="folder", name="--out")
+    if out is None:
+        from .._shared.fileio import default_output_dir
+
+        out = default_output_dir(f"export-{target}" + (f"-{str(fixed).lower()}" if fixed else ""))
+    check_output(out, overwrite=overwrite, kind="folder", name="--out", parents=True)
     if verify:
         from .verify import find_cc
 
@@ -127,7 +132,7 @@ def export_controller(controller, out, target="c", fixed=None, z_max=None, overw
 
         checks = verify_export(controller, files, t, progress=say)
     files[README] = readme_text(t, ops, mem, budget, checks)
-    with atomic_dir(out, overwrite=overwrite) as tmp:
+    with atomic_dir(out, overwrite=overwrite, parents=True) as tmp:
         for name, text in files.items():
             with open(os.path.join(tmp, name), "w", encoding="utf-8", newline="\n") as fh:
                 fh.write(text)

@@ -38,7 +38,8 @@ from .._shared.validate import check_fraction
 
 __all__ = ["compare_patterns", "CompareResult", "DEFAULT_FRACTIONS", "DEFAULT_LINE_RATES_HZ", "DEFAULT_MAX_SIDE",
            "MAX_CASES", "TABLE_COLUMNS", "pareto_front", "write_compare_outputs", "COMPARE_FILES",
-           "default_compare_shape", "code_fingerprint", "case_key_extra"]
+           "default_compare_shape", "default_compare_dir", "check_compare_outputs", "code_fingerprint",
+           "case_key_extra"]
 
 #: Fractions compared when none are given.
 DEFAULT_FRACTIONS = (0.1, 0.2)
@@ -472,10 +473,21 @@ def compare_json(res: CompareResult):
                       default=json_default, allow_nan=False)
 
 
-def check_compare_outputs(out_dir, force=False):
-    """Refuse an output folder that cannot be written, before the comparison runs."""
+def default_compare_dir(specimen_path):
+    """``afmscan-out/<specimen name>-compare``: where ``afmscan compare`` writes without ``--out``."""
+    from .._shared.fileio import default_output_dir
+
+    stem = os.path.splitext(os.path.basename(os.fspath(specimen_path)))[0] or "specimen"
+    return default_output_dir(f"{stem}-compare")
+
+
+def check_compare_outputs(out_dir, force=False, specimen_path=None):
+    """Refuse an output folder that cannot be written, before the comparison runs (``out_dir``
+    None: :func:`default_compare_dir` of ``specimen_path``)."""
     from .._shared.fileio import check_output
 
+    if out_dir is None:
+        out_dir = default_compare_dir(specimen_path)
     check_output(out_dir, overwrite=force, kind="folder", name="--out", parents=True)
     return os.path.abspath(os.fspath(out_dir))
 

@@ -16,8 +16,10 @@ __all__ = ["image_file", "default_out_dir"]
 
 def default_out_dir(specimen_path):
     """``afmscan-out/<specimen file name without extension>``."""
+    from .._shared.fileio import default_output_dir
+
     stem = os.path.splitext(os.path.basename(os.fspath(specimen_path)))[0] or "specimen"
-    return os.path.join("afmscan-out", stem)
+    return default_output_dir(stem)
 
 
 def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, pattern="mupath", fraction=0.1,
