@@ -120,3 +120,23 @@ def test_reconstruct_auto_reports_its_choice(tmp_path):
     assert ch["holdout"]["kind"] == "points" and ch["holdout_rms_m"] > 0
     res = _run("reconstruct", src, "--shape", "32x32", "--out", tmp_path / "b.npy", "--lam", "0.01")
     assert res.exit_code == 2 and "--lam does not apply to auto" in res.output
+
+
+def test_a_run_folders_samples_need_no_shape_or_pixel_size(tmp_path):
+    """``reconstruct RUN/samples.csv``: the run folder's report.json knows the grid and the pixel size."""
+    from afmscan.io import read_specimen
+
+    yy, xx = np.mgrid[0:40, 0:48]
+    np.save(tmp_path / "g.npy", -20e-9 * (((xx % 8) < 4) & ((yy % 8) < 4)))
+    r = CliRunner().invoke(main, ["image", str(tmp_path / "g.npy"), "--size", "2.4um", "--out", str(tmp_path / "run"),
+                                  "--no-progress", "--no-raster", "--no-rrd"])
+    assert r.exit_code == 0, r.output
+    r = _run("reconstruct", tmp_path / "run" / "samples.csv", "--method", "tps", "--out", str(tmp_path / "r.gwy"), "--json")
+    assert r.exit_code == 0, r.output
+    assert tuple(json.loads(r.output)["shape"]) == (40, 48)
+    back = read_specimen(tmp_path / "r.gwy")
+    assert back.z_m.shape == (40, 48) and back.x_size_m == pytest.approx(2.4e-6, rel=1e-9)
+    # a CSV that is not in a run folder still needs --shape
+    (tmp_path / "lone.csv").write_bytes((tmp_path / "run" / "samples.csv").read_bytes())
+    r = _run("reconstruct", tmp_path / "lone.csv", "--method", "tps", "--out", str(tmp_path / "l.npy"))
+    assert r.exit_code == 2 and "--shape" in r.output

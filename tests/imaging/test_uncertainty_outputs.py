@@ -131,8 +131,8 @@ def test_tps_run_has_no_uncertainty(tps_run):
     for f in UNCERTAINTY_FILES:
         assert not (out / f).exists() and f not in rep["outputs"]
     assert rep["uncertainty"] == {"available": False, "method": "tps",
-                                  "why": "no uncertainty: method tps gives none (use --recon gmrf)"}
-    assert "no uncertainty: method tps gives none (use --recon gmrf)" in (out / "report.md").read_text()
+                                  "why": "no uncertainty: method tps gives none (gmrf gives one)"}
+    assert "no uncertainty: method tps gives none (gmrf gives one)" in (out / "report.md").read_text()
     assert read_gwy(out / "reconstruction.gwy").metadata["channels"] == ["Height (reconstruction)"]
     reader = RrdReader(str(out / "run.rrd"))
     assert ENTITY["uncertainty"] not in set(reader.stream().collect().schema().entity_paths())
@@ -166,5 +166,5 @@ def test_reconstruct_writes_the_uncertainty_and_its_held_out_calibration(gmrf_ru
     r = CliRunner().invoke(main, ["reconstruct", str(samples), "--shape", "64x64", "--method", "tps",
                                   "--out", str(tmp_path / "tps.npy")])
     assert r.exit_code == 0, r.output
-    assert "no uncertainty: method tps gives none (use --recon gmrf)" in r.output
+    assert "no uncertainty: method tps gives none (gmrf gives one)" in r.output
     assert not (tmp_path / "tps_uncertainty.npy").exists()

@@ -35,7 +35,7 @@ def test_truth_calibration_leaves_out_sampled_pixels_and_the_level():
 def test_sampled_mask_and_no_uncertainty():
     assert sampled_mask([0.4, 0.6], [1.49, 1.51], (2, 3)).tolist() == [[False, True, False], [False, False, True]]
     assert no_uncertainty("wbp") == {"available": False, "method": "wbp",
-                                     "why": "no uncertainty: method wbp gives none (use --recon gmrf)"}
+                                     "why": "no uncertainty: method wbp gives none (gmrf gives one)"}
 
 
 def test_holdout_calibration_on_a_draw_from_the_prior():

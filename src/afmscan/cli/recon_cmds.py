@@ -11,7 +11,7 @@ from .options import input_path, length, output_path, shape
 @main.command("reconstruct")
 @click.argument("samples", type=input_path(dir_okay=False), required=False)
 @click.option("--shape", "grid", default=None, callback=shape,
-              help="Output pixels ROWSxCOLS (e.g. 512x512); required for CSV, default the mask's for NPZ.")
+              help="Output pixels ROWSxCOLS (e.g. 512x512); default the mask's for NPZ, the run's for a run folder's samples.csv; required for other CSV.")
 @click.option("--method", default=None, help="Reconstruction method (default auto: chosen per image from held-out samples); see --list-methods.")
 @click.option("--out", "out", required=False, type=output_path(dir_okay=False),
               help="Output image: .npy (metres), .png, .gwy, .gsf or .tif (float32 metres).")

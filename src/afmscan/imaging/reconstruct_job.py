@@ -27,6 +27,33 @@ def uncertainty_path(out):
     return f"{stem}_uncertainty{ext}"
 
 
+#: The largest run report read for a run folder's facts (a report is a few hundred kB).
+_MAX_REPORT_BYTES = 16 << 20
+
+
+def run_folder_grid(samples_path):
+    """``(shape, pixel_size_m)`` of the afmscan run folder that holds ``samples_path``, or ``(None, None)``.
+
+    A run folder's ``report.json`` records the specimen's grid and pixel size (``samples.csv``
+    alone does not), so ``afmscan reconstruct RUN/samples.csv`` needs neither ``--shape`` nor
+    ``--pixel-size``.
+    """
+    import json
+
+    rep = os.path.join(os.path.dirname(os.path.abspath(os.fspath(samples_path))), "report.json")
+    try:
+        if not os.path.isfile(rep) or os.path.getsize(rep) > _MAX_REPORT_BYTES:
+            return None, None
+        with open(rep, encoding="utf-8") as fh:
+            spec = json.loads(fh.read(_MAX_REPORT_BYTES)).get("specimen") or {}
+        shape = tuple(int(v) for v in spec["shape"])
+        px = spec.get("pixel_size_m")
+        px = tuple(float(v) for v in px) if px else None          # (dy, dx), as Specimen.pixel_size_m
+        return (shape if len(shape) == 2 else None), (px if px and len(px) == 2 else None)
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return None, None
+
+
 def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=None, lam=None, noise_m=None,
                      force=False, channel=None, calibrate=True):
     """Rebuild a full image from the heights in ``samples_path`` and write it to ``out``.
@@ -39,7 +66,8 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
     out : str
         ``.npy`` (metres), ``.png``, ``.gwy`` or ``.gsf`` (the last two need ``pixel_size_m``).
     shape : (int, int), optional
-        Output grid; required for CSV, default the mask's for NPZ.
+        Output grid; default the mask's for NPZ, the run's for the ``samples.csv`` of an afmscan
+        run folder (:func:`run_folder_grid`); required for another CSV.
     method : str, optional
         Default: the library's (:data:`afmscan.recon.api.DEFAULT_METHOD`).
     pixel_size_m : float, optional
@@ -79,6 +107,9 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
     ext = os.path.splitext(out)[1].lower()
     if ext not in WRITERS:
         raise InputError(f"cannot write {out}: use a .npy, .png, .gwy, .gsf or .tif file name")
+    run_shape, run_px = run_folder_grid(samples_path)
+    if pixel_size_m is None:
+        pixel_size_m = run_px
     if ext in (".gwy", ".gsf", ".tif", ".tiff") and pixel_size_m is None:
         raise InputError(f"{ext} files store the physical size: give --pixel-size (e.g. 10nm)")
     check_output(out, overwrite=force, name="--out")
@@ -92,7 +123,7 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
         noise_m = check_positive(noise_m, "--noise", "m", allow_zero=True)
     if lam is not None:
         lam = check_positive(lam, "--lam", allow_zero=True)
-    if pixel_size_m is not None:
+    if pixel_size_m is not None and np.ndim(pixel_size_m) == 0:
         pixel_size_m = check_positive(pixel_size_m, "--pixel-size", "m")
     params = {}
     if method == "auto" and lam is not None:
@@ -114,6 +145,8 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
                              f"{file_shape[0]}x{file_shape[1]} in {samples_path}")
     elif file_shape is not None:
         shape = tuple(file_shape)
+    elif run_shape is not None:
+        shape = run_shape
     else:
         raise InputError("give the output size with --shape ROWSxCOLS (e.g. 512x512)")
     from ..recon.budget import check_recon_budget

@@ -48,10 +48,10 @@ def no_uncertainty(method):
     Examples
     --------
     >>> no_uncertainty("tps")["why"]
-    'no uncertainty: method tps gives none (use --recon gmrf)'
+    'no uncertainty: method tps gives none (gmrf gives one)'
     """
     return {"available": False, "method": method,
-            "why": f"no uncertainty: method {method} gives none (use --recon gmrf)"}
+            "why": f"no uncertainty: method {method} gives none (gmrf gives one)"}
 
 
 def sampled_mask(rows, cols, shape):
