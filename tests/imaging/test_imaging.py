@@ -229,3 +229,21 @@ def test_the_raster_beside_the_reconstruction_is_the_raster_after_it(stage_model
     assert np.array_equal(alone.image_m, run.raster.image_m)
     w = run.report["wall_time_s"]
     assert w["raster"] > 0 and w["raster_wait"] >= 0
+
+
+def test_the_summary_says_when_the_raster_of_the_same_time_is_better(tmp_path):
+    """A smooth specimen that a raster of the same time images better than 30 % linear
+    interpolation, on both PSNR and SSIM against the specimen: the summary says so in words."""
+    yy, xx = np.mgrid[0:64, 0:64] / 64
+    np.save(tmp_path / "s.npy", 10e-9 * np.sin(2 * np.pi * xx) * np.cos(2 * np.pi * yy))
+    r = CliRunner().invoke(main, ["image", str(tmp_path / "s.npy"), "--size", "1um", "--fraction", "0.3",
+                                  "--instrument", "ideal", "--recon", "linear", "--out", str(tmp_path / "o"),
+                                  "--no-progress", "--no-rrd", "--json"])
+    assert r.exit_code == 0, r.output
+    rep = json.loads(r.output)
+    rc, et = rep["reconstruction"], rep["equal_time_raster"]
+    assert et["psnr_db"] > rc["psnr_db"] and et["ssim"] > rc["ssim"]          # the case is what it claims
+    r = CliRunner().invoke(main, ["image", str(tmp_path / "s.npy"), "--size", "1um", "--fraction", "0.3",
+                                  "--instrument", "ideal", "--recon", "linear", "--out", str(tmp_path / "o2"),
+                                  "--no-progress", "--no-rrd"])
+    assert "the raster of the same time is better on both" in r.output

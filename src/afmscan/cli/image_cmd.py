@@ -142,6 +142,9 @@ def _summary(specimen, run, written, out_dir):
     if et:
         click.echo(f"{pre}raster in the same time ({et['line_rate_Hz']:.2f} Hz): PSNR {et['psnr_db']:.2f} dB, "
                    f"SSIM {et['ssim']:.3f}")
+        if rc.get("psnr_db") is not None and et["psnr_db"] > rc["psnr_db"] and et["ssim"] > rc["ssim"]:
+            click.echo(f"{pre}-> the raster of the same time is better on both (PSNR {et['psnr_db'] - rc['psnr_db']:+.2f} "
+                       f"dB, SSIM {et['ssim'] - rc['ssim']:+.3f}): sub-sampling does not pay on this specimen")
     un = r.get("uncertainty") or {}
     if un.get("available"):
         cal = un["calibration"]
