@@ -217,3 +217,19 @@ def test_converter_runs_inside_the_time_budget(tmp_path, monkeypatch):
     p.write_bytes(_spip(Z))
     with pytest.raises(ValueError, match="did not finish within"):
         read_specimen(p)
+
+
+def test_nid_channels_answer_to_gwyddions_names(shared_data):
+    """`--channel "Topography backward"` (Gwyddion's title) and afmscan's "Scan backward/Topography" are the
+    same channel; every name afmscan gives as Gwyddion's is one Gwyddion itself gives."""
+    from afmscan.io.info import describe_file
+
+    path = shared_data / "afm" / "nid" / "circles.nid"
+    a = read_specimen(path, channel="Topography backward")
+    b = read_specimen(path, channel="Scan backward/Topography")
+    assert a.channel == b.channel == "Scan backward/Topography"
+    np.testing.assert_array_equal(a.z_m, b.z_m)
+    names = [c["gwyddion_name"] for c in describe_file(path)["channels"]]
+    assert names == ["Topography forward", "Amplitude forward", "Topography backward", "Amplitude backward"]
+    gwyddionpy = pytest.importorskip("gwyddionpy")
+    assert set(names) == set(gwyddionpy.load(path).channels)

@@ -34,7 +34,8 @@ def info_cmd(file, as_json):
         size = f"{_um(c['size_m'][0])} x {_um(c['size_m'][1])} um" if c.get("size_m") else "no size"
         if "default" in str(c.get("xy_unit")):
             size += " (--size)"
-        click.echo(f" {mark} {c['name']:<32} {shape:<16} {size:<22} z unit {c['z_unit'] or '(none)'}")
+        gwy = f"  (Gwyddion: {c['gwyddion_name']})" if c.get("gwyddion_name") and c["gwyddion_name"] != c["name"] else ""
+        click.echo(f" {mark} {c['name']:<32} {shape:<16} {size:<22} z unit {c['z_unit'] or '(none)'}{gwy}")
     if d["default_channel"] is None:
         click.echo(f"  no default height channel: {d.get('default_error', '')}")
 

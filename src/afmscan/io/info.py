@@ -71,7 +71,8 @@ def _native_channels(p, ext):
                 size = [header_number(b[k], p.name, k) for k in ("Dim0Range", "Dim1Range")]
             except (KeyError, InputError):
                 size = None
-            out.append({"name": b["name"], "shape": [b["lines"], b["points"]], "size": size,
+            out.append({"name": b["name"], "gwyddion_name": b["gwyddion_name"], "shape": [b["lines"], b["points"]],
+                        "size": size,
                         "xy_unit": b.get("Dim0Unit", "m"), "z_unit": b.get("Dim2Unit", ""),
                         "height": is_length_unit(b.get("Dim2Unit", ""))})
         return out

@@ -117,6 +117,7 @@ def nid_header(p):
         frame = sec.get("Frame", ds.get(f"Gr{i}-Name", f"group {i}"))
         b["name"] = f"{frame}/{sec.get('Dim2Name', f'channel {j}')}"
         b["frame"], b["dim2name"] = frame, sec.get("Dim2Name", f"channel {j}")
+        b["gwyddion_name"] = gwyddion_channel_name(frame, b["dim2name"])
         b.update({k: sec[k] for k in sec if k.startswith("Dim")})
         b["offset"] = offset
         offset += b["points"] * b["lines"] * b["bits"] // 8
@@ -124,6 +125,22 @@ def nid_header(p):
     if not blocks:
         raise InputError(f"{p.name}: .nid header lists no data channels ([DataSet] Gr*-Ch*)")
     return sections, blocks, end + 2
+
+
+def gwyddion_channel_name(frame, dim2name):
+    """The title Gwyddion (and gwyddionpy) give a .nid channel: ``"<channel> <direction>"``.
+
+    Gwyddion's Nanosurf module names a channel of the frame ``"Scan forward"`` by its quantity
+    and the frame's last word, so afmscan's ``Scan forward/Topography`` is its
+    ``Topography forward``; ``--channel`` accepts either.
+
+    Examples
+    --------
+    >>> gwyddion_channel_name("Scan forward", "Z-Axis")
+    'Z-Axis forward'
+    """
+    words = str(frame).split()
+    return f"{dim2name} {words[-1]}" if len(words) > 1 else str(dim2name)
 
 
 def _select(blocks, channel, name):
@@ -140,13 +157,14 @@ def _select(blocks, channel, name):
         raise InputError(f"{name}: no height channel (Topography, Z-Axis or a length unit) among "
                          + ", ".join(repr(n) for n in names))
     want = str(channel).strip().lower()
-    hit = next((b for b in blocks if b["name"].lower() == want), None)
+    hit = next((b for b in blocks if want in (b["name"].lower(), b["gwyddion_name"].lower())), None)
     if hit is None:
         short = [b for b in blocks if b["dim2name"].lower() == want]
         short.sort(key=lambda b: "forward" not in b["frame"].lower())
         hit = short[0] if short else None
     if hit is None:
-        raise InputError(f"{name}: no channel {channel!r}; channels are " + ", ".join(repr(n) for n in names))
+        raise InputError(f"{name}: no channel {channel!r}; channels are "
+                         + ", ".join(f"{b['name']!r} (Gwyddion: {b['gwyddion_name']!r})" for b in blocks))
     return hit
 
 
