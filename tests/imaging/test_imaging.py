@@ -39,7 +39,7 @@ def image_run(tmp_path_factory):
 
 def test_image_writes_every_output(image_run):
     out, rep, _ = image_run
-    for f in ("reconstruction.png", "reconstruction.npy", "reconstruction.gwy", "samples.csv", "samples.xyz",
+    for f in ("reconstruction.png", "comparison.png", "reconstruction.npy", "reconstruction.gwy", "samples.csv", "samples.xyz",
               "samples.gxyzf", "report.json", "report.md", "run.rrd"):
         assert (out / f).stat().st_size > 0, f
     assert not list(out.parent.glob(".afmscan-*"))          # no temporary folder left

@@ -13,8 +13,8 @@ from .run import ImagingRun
 
 __all__ = ["write_outputs", "check_outputs", "OUTPUT_FILES", "UNCERTAINTY_FILES", "UNCERTAINTY_CHANNEL"]
 
-OUTPUT_FILES = ("reconstruction.png", "reconstruction.npy", "reconstruction.gwy", "samples.csv", "samples.xyz",
-                "samples.gxyzf", "report.json", "report.md", "run.rrd")
+OUTPUT_FILES = ("reconstruction.png", "comparison.png", "reconstruction.npy", "reconstruction.gwy", "samples.csv",
+                "samples.xyz", "samples.gxyzf", "report.json", "report.md", "run.rrd")
 
 #: Written beside them when the reconstruction gives a per-pixel uncertainty (``--recon gmrf``).
 UNCERTAINTY_FILES = ("uncertainty.npy", "uncertainty.png")
@@ -94,6 +94,19 @@ def _panel_notes(report):
     return notes
 
 
+def _comparison_titles(report):
+    """The comparison figure's panel titles: what each image is and how it scores against the specimen."""
+    rc, et = report["reconstruction"], report.get("equal_time_raster")
+    sp = report.get("specimen") or {}
+    titles = {"specimen": f"specimen ({os.path.basename(str(sp.get('source', '')))})",
+              "reconstruction": f"reconstruction ({rc['method']})\nPSNR {rc['psnr_db']:.2f} dB, SSIM {rc['ssim']:.3f}",
+              "error": "reconstruction - specimen (means removed)"}
+    if et:
+        titles["raster"] = (f"raster of the same time ({et['line_rate_Hz']:.2f} Hz)\nPSNR {et['psnr_db']:.2f} dB, "
+                            f"SSIM {et['ssim']:.3f}")
+    return titles
+
+
 def write_outputs(run: ImagingRun, out_dir, rrd=True, rrd_path=None, force=False, spawn=False):
     """Write the run's files into ``out_dir``, whole or not at all.
 
@@ -134,6 +147,12 @@ def write_outputs(run: ImagingRun, out_dir, rrd=True, rrd_path=None, force=False
         write_samples_csv(p(tmp, "samples.csv"), run.scan.samples)
         write_samples_xyz(p(tmp, "samples.xyz"), run.scan.samples, (dy, dx))
         write_samples_gxyzf(p(tmp, "samples.gxyzf"), run.scan.samples, (dy, dx), grid=z.shape)
+        from ..viz.run_figure import plot_run_comparison
+
+        titles = _comparison_titles(run.report)
+        titles["specimen"] += "\nscores are against it"
+        plot_run_comparison(p(tmp, "comparison.png"), run.specimen_z_m, z, run.size_m,
+                            None if run.raster is None else run.raster.image_m, titles)
         md = report_markdown(run.report)
         with atomic_open(p(tmp, "report.md"), "w") as fh:
             fh.write(md)

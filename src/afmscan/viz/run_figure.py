@@ -1,0 +1,84 @@
+"""The figure of one imaging run: specimen, reconstruction, equal-time raster and error on one scale."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .save import save_figure
+
+__all__ = ["plot_run_comparison"]
+
+
+def plot_run_comparison(path, specimen_m, reconstruction_m, size_m, raster_m=None, titles=None, overwrite=False,
+                        dpi=110):
+    """Save the comparison a microscopist shows: the specimen, the reconstruction, the raster of the
+    same time and the reconstruction's error, side by side.
+
+    Heights are in nm on one colour scale (the specimen's 0.5-99.5 percentiles; each image's own
+    mean removed, as the scores are computed), the error on a symmetric scale of its own; axes in
+    µm with the true aspect of the scan (non-square pixels are drawn as they are).
+
+    Parameters
+    ----------
+    path : str
+        The PNG to write (atomically; an existing file only with ``overwrite``).
+    specimen_m, reconstruction_m : ndarray
+        Heights, metres, on the same grid.
+    size_m : (float, float)
+        Physical (width, height) of the scan, metres.
+    raster_m : ndarray, optional
+        The equal-time raster on the same grid (left out when None).
+    titles : dict, optional
+        Panel titles by key ``specimen``, ``reconstruction``, ``raster``, ``error`` (e.g. with
+        PSNR and SSIM and what they are scored against).
+
+    Returns
+    -------
+    str
+        The path written.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> z = np.outer(np.sin(np.linspace(0, 6, 32)), np.ones(40)) * 1e-8
+    >>> p = plot_run_comparison(os.path.join(tempfile.mkdtemp(), "c.png"), z, z + 1e-10, (4e-6, 3.2e-6))
+    >>> os.path.getsize(p) > 0
+    True
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    titles = titles or {}
+    z0 = np.asarray(specimen_m, float)
+    centred = lambda a: (np.asarray(a, float) - np.mean(a)) * 1e9       # noqa: E731 (nm, mean removed)
+    panels = [("specimen", centred(z0)), ("reconstruction", centred(reconstruction_m))]
+    if raster_m is not None:
+        panels.append(("raster", centred(raster_m)))
+    err = centred(reconstruction_m) - centred(z0)
+    lo, hi = np.percentile(panels[0][1], [0.5, 99.5])
+    e = float(np.percentile(np.abs(err), 99.5)) or 1e-3
+    ext = [0, size_m[0] * 1e6, size_m[1] * 1e6, 0]
+    n = len(panels) + 1
+    aspect = size_m[1] / size_m[0]
+    fig, axes = plt.subplots(1, n, figsize=(3.3 * n, 2.9 * aspect + 0.8), squeeze=False)
+    for ax, (key, img) in zip(axes[0], panels):
+        im = ax.imshow(img, cmap="viridis", vmin=lo, vmax=hi, extent=ext, interpolation="nearest")
+        ax.set_title(titles.get(key, key), fontsize=8)
+        ax.set_xlabel("x (µm)", fontsize=7)
+        cb = fig.colorbar(im, ax=ax, fraction=0.046, pad=0.03)
+        cb.set_label("height (nm)", fontsize=7)
+        cb.ax.tick_params(labelsize=6)
+    ax = axes[0][-1]
+    im = ax.imshow(err, cmap="RdBu_r", vmin=-e, vmax=e, extent=ext, interpolation="nearest")
+    ax.set_title(titles.get("error", "reconstruction - specimen"), fontsize=8)
+    ax.set_xlabel("x (µm)", fontsize=7)
+    cb = fig.colorbar(im, ax=ax, fraction=0.046, pad=0.03)
+    cb.set_label("error (nm)", fontsize=7)
+    cb.ax.tick_params(labelsize=6)
+    axes[0][0].set_ylabel("y (µm)", fontsize=7)
+    for ax in axes[0]:
+        ax.tick_params(labelsize=6)
+    fig.tight_layout()
+    return save_figure(fig, path, dpi=dpi, overwrite=overwrite)
