@@ -461,3 +461,30 @@ def bench_phase_cmd(n_side, deltas, delta_steps, rhos, rho_steps, trials, patter
         return
     click.echo(format_summary(result), nl=False)
     click.echo(f"wrote {', '.join(written.values())}")
+
+
+@bench.command("holdout")
+@click.argument("scan", required=False, type=input_path(dir_okay=False))
+@click.option("--methods", default=None,
+              help="Methods, comma separated (default: biharmonic, tps, wbp, bp, bp-tv, gmrf, auto).")
+@click.option("--every", type=int, default=8, show_default=True, help="Hold out every N-th whole μ-path.")
+@click.option("--volts-to-m", type=float, default=None,
+              help="Scale of the values to metres (default 350e-9: the shipped scan's z piezo, in volts).")
+@click.option("--channel", default="values_V", show_default=True, help="The .npz array of the values.")
+@json_option
+def bench_holdout_cmd(scan, methods, every, volts_to_m, channel, as_json):
+    """A real μ-path scan with whole paths held out: each method's held-out RMS against biharmonic's."""
+    from ..bench.holdout_bench import DEFAULT_METHODS, VOLTS_TO_M, holdout_check
+
+    r = holdout_check(scan, number_list(methods, str, "--methods") or DEFAULT_METHODS, every,
+                      VOLTS_TO_M if volts_to_m is None else volts_to_m, channel,
+                      progress=lambda m: click.echo(f"bench holdout: {m}", err=True))
+    if as_json:
+        print_json(r)
+        return
+    click.echo(f"{os.path.basename(r['file'])}: {r['n_samples']} samples in {r['n_paths']} paths; every {r['every']}th "
+               f"path held out ({r['n_held_paths']} paths, {r['n_held_samples']} samples), predicted from the rest")
+    click.echo(f"{'method':16s} {'held-out RMS [nm]':>18s} {'x biharmonic':>13s} {'time [s]':>9s}")
+    for row in r["rows"]:
+        chose = f"  (chose {row['chose']})" if "chose" in row else ""
+        click.echo(f"{row['method']:16s} {row['holdout_rms_m'] * 1e9:18.3f} {row['ratio']:13.3f} {row['wall_s']:9.2f}{chose}")

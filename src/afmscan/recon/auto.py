@@ -19,9 +19,13 @@ same forward operator), and refits the winner on all the samples. The candidates
   soft-thresholded difference) of the best sparse and the best smooth fit: both fits already
   exist, so scoring them costs nothing.
 
-A sparse candidate must beat the best smooth one by a factor (:data:`SMOOTH_PREFERENCE`):
-near-ties go to the smooth prior. The choice, its parameters and every candidate's held-out
-error come back in a :class:`ReconResult`.
+By default a sparse candidate must beat the best smooth one by a fixed factor
+(:data:`SMOOTH_PREFERENCE`): near-ties go to the smooth prior. ``selection="evidence"``
+chooses by calibrated evidence instead: each family's held-out RMS times its measured bias
+(:data:`HOLDOUT_BIAS`), the lowest wins, and a non-smooth winner must also beat the best smooth
+candidate by :data:`EVIDENCE_Z` standard errors over the held-out groups. The choice, its
+parameters and every candidate's raw and corrected held-out error come back in a
+:class:`ReconResult`.
 """
 
 from __future__ import annotations
@@ -37,8 +41,8 @@ from .offgrid import sample_operator
 
 __all__ = ["ReconResult", "auto_reconstruct", "holdout_split", "sample_groups",
            "HOLDOUT_FRACTION", "BLEND_WEIGHTS", "HYBRID_THRESHOLDS", "CANDIDATES",
-           "DEFAULT_CANDIDATES", "TPS_SMOOTHING", "MIN_GROUP", "SMOOTH_PREFERENCE",
-           "ENERGY_PREFERENCE", "SPARSE_GATE"]
+           "DEFAULT_CANDIDATES", "TPS_SMOOTHING", "MIN_GROUP", "SMOOTH_PREFERENCE", "SELECTIONS",
+           "ENERGY_PREFERENCE", "SPARSE_GATE", "HOLDOUT_BIAS", "EVIDENCE_Z"]
 
 #: Share of the samples (or of the paths) held out for scoring.
 HOLDOUT_FRACTION = 0.15
@@ -69,20 +73,48 @@ TPS_SMOOTHING = {"points": (0.1,), "paths": (0.01,)}
 #: Runs of at least this many samples along a row make the data "path" data.
 MIN_GROUP = 4
 
-#: A sparse candidate, blend or hybrid must beat the best smooth candidate's held-out RMS by
-#: this factor to be chosen, per hold-out kind: near-ties go to the smooth prior, which never
-#: mottles the background (SSIM). Held-out paths are a biased judge: on the gold STM
-#: calibration map DCT + TV scored 35 % below the spline on held-out paths and was 2 dB
-#: worse on the image, while the grating's real wins score 70-75 % below. Set on the
-#: calibration maps.
+#: ``selection="preference"`` (the default): a sparse candidate, blend or hybrid must beat the
+#: best smooth candidate's held-out RMS by this factor to be chosen, per hold-out kind: near-ties
+#: go to the smooth prior, which never mottles the background (SSIM). Held-out paths are a biased
+#: judge: on the gold STM calibration map DCT + TV scored 35 % below the spline on held-out paths
+#: and was 2 dB worse on the image, while the grating's real wins score 70-75 % below. Set on
+#: the calibration maps.
 SMOOTH_PREFERENCE = {"points": 0.95, "paths": 0.60}
+
+#: The selection rules of :func:`auto_reconstruct`; the first is the default. ``"preference"``:
+#: the fixed factors of :data:`SMOOTH_PREFERENCE` (every reported case at or above biharmonic,
+#: mean μ-path gain +0.0 dB on the reported maps); ``"evidence"``: calibrated evidence,
+#: :data:`HOLDOUT_BIAS` and :data:`EVIDENCE_Z` (mean μ-path gain +1.2 dB on the reported maps but
+#: 7 of their 48 μ-path cases below biharmonic by more than 0.1 dB or 0.005 SSIM, mostly blends
+#: that gain 2-2.7 dB of PSNR and lose 0.03-0.06 of SSIM; issue 27, docs/recon.md).
+SELECTIONS = ("preference", "evidence")
+
+#: How much the held-out score flatters each family against the thin-plate spline, per hold-out
+#: kind: the factor ``b`` in ``corrected = held-out RMS x b``. Measured on the calibration maps
+#: (SBS-PMMA, grid, gold STM, PTO; 256², μ-paths and random points at 10/15/20 %, the bench's
+#: seeds; ``research/recon27/holdout_bias.py``) as ``b = (true_f / true_spline) / (held_f /
+#: held_spline)``, the true errors over the unsampled pixels of the fits on the training
+#: samples, and taken at its 90th percentile there (a one-sided 90 % bound: the median is
+#: 0.96-1.03 for every family, i.e. the held-out score is not biased on the median, but it
+#: scatters by ±10-40 % from case to case, most on paths). Smooth candidates: 1.
+HOLDOUT_BIAS = {
+    "points": {"wbp": 1.08, "bp": 1.00, "bp-tv": 1.05, "blend": 1.07, "hybrid": 1.06},
+    "paths": {"wbp": 1.20, "bp": 1.08, "bp-tv": 1.26, "blend": 1.11, "hybrid": 1.17},
+}
+
+#: The chosen non-smooth candidate must also beat the best smooth one by this many standard
+#: errors of the paired per-group difference of held-out squared errors (a held-out path, or
+#: point, is one group): the one-standard-error rule, against a win by the luck of which paths
+#: were held out. On the calibration maps 1 and 0 chose alike at the 90 % bias bound; 2 lost
+#: 0.4 dB of μ-path gain there.
+EVIDENCE_Z = 1.0
 
 #: The weighted-DCT fit's held-out RMS below this fraction of the Laplacian spline's marks a
 #: strongly sparse spectrum (gratings): then plain DCT ℓ1 is fitted and DCT + TV and the
 #: thin-plate energy are not, otherwise those two are fitted and plain DCT is not. On the calibration maps the ratio was
 #: 0.27-0.67 on the grating (where DCT + TV scored 0.95-1.46, never close) and on PTO at
 #: 512² random 15 % (0.71; DCT + TV 2.2), >= 0.86 elsewhere except one μ-path case of the
-#: gold STM map (0.70, where no sparse candidate passes :data:`SMOOTH_PREFERENCE`); plain
+#: gold STM map (0.70, where no sparse candidate passed the smooth preference of before); plain
 #: DCT won no calibration case outside the grating's family, and in every strongly sparse
 #: calibration case the thin-plate energy scored >= 0.96 of the spline (far from the
 #: sparse fit, so it could not have changed the choice).
@@ -114,7 +146,10 @@ class ReconResult:
     holdout_rel : float
         The same over the RMS of the held-out heights about their mean.
     candidates : list of dict
-        ``name``, ``params``, ``holdout_rms_m`` of every candidate scored.
+        Every candidate scored: ``name``, ``params``, ``holdout_rms_m`` (raw), ``bias`` (the
+        family's :data:`HOLDOUT_BIAS`), ``corrected_rms_m`` (raw x bias: what the choice
+        compares), ``evidence_z`` (standard errors by which it beats the best smooth candidate
+        on the held-out groups; None for the smooth ones) and ``chosen``.
     holdout : dict
         ``kind`` ("paths" or "points"), ``n_groups``, ``n_held`` samples, ``seed``.
     operator : str
@@ -230,6 +265,21 @@ def _rms(test, x):
     return float(np.sqrt(np.mean((test.forward(x) - test.values) ** 2)))
 
 
+def _group_mse(test, groups, x):
+    """Mean squared held-out error per held-out group (path or point)."""
+    r2 = (test.forward(x) - test.values) ** 2
+    return np.bincount(groups, r2) / np.bincount(groups)
+
+
+def _evidence_z(ref_groups, cand_groups):
+    """Standard errors by which a candidate's per-group held-out errors beat the reference's."""
+    d = np.asarray(ref_groups) - np.asarray(cand_groups)
+    if d.size < 2:
+        return 0.0
+    se = d.std(ddof=1) / np.sqrt(d.size)
+    return float(d.mean() / se) if se > 0 else (np.inf if d.mean() > 0 else 0.0)
+
+
 #: Candidate families :func:`auto_reconstruct` can try besides the smooth priors.
 CANDIDATES = ("tps", "wbp", "bp", "bp-tv")
 
@@ -247,7 +297,7 @@ def _smooth_fit(op, pr, x0, tol, cache=None):
 
 def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
                      holdout_fraction=HOLDOUT_FRACTION, noise_m=None, budget="fast",
-                     candidates=DEFAULT_CANDIDATES):
+                     candidates=DEFAULT_CANDIDATES, selection=SELECTIONS[0]):
     """Reconstruct with the prior and weight chosen on held-out samples.
 
     Parameters
@@ -274,6 +324,10 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
         Families to try besides the smooth priors (always tried): ``"wbp"``, ``"bp"``,
         ``"bp-tv"`` (default :data:`DEFAULT_CANDIDATES`: all; ``"tps"`` is accepted and
         means the smooth priors).
+    selection : {"preference", "evidence"}
+        How the winner is chosen (:data:`SELECTIONS`): the fixed smooth preference (default), or
+        calibrated evidence (held-out RMS x the family's measured bias, then the one-standard-error
+        rule). Both report every candidate's raw and corrected score.
 
     Returns
     -------
@@ -288,6 +342,8 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
     t0 = time.perf_counter()
     if budget not in ("fast", "full"):
         raise InputError(f"budget must be 'fast' or 'full', got {budget!r}")
+    if selection not in SELECTIONS:
+        raise InputError(f"unknown auto selection {selection!r}; use {', '.join(SELECTIONS)}")
     bad = [c for c in candidates if c not in CANDIDATES]
     if bad:
         raise InputError(f"unknown auto candidate {bad[0]!r}; use {', '.join(CANDIDATES)}")
@@ -303,9 +359,13 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
     its = FAST_ITERS if fast else {"dct": 150, "bp-tv": 200, "dct_refit": 150}
     cands = {}
 
+    groups = sample_groups(test.rows, test.cols)
+    per_group = {}
+
     def add(name, params, x, raw=None):
         key = (name, tuple(sorted((k, str(v)) for k, v in params.items())))
         cands[key] = (name, params, x, _rms(test, x), x if raw is None else raw)
+        per_group[key] = _group_mse(test, groups, x)
 
     # the clipped Laplacian spline (scikit-image's biharmonic): the reference of every gate
     cache = {}
@@ -364,14 +424,31 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
     if sparse is not None:
         mix = {"sparse": sparse[0], "sparse_params": sparse[1], "smooth_params": smooth[1]}
         for a in BLEND_WEIGHTS:
-            cands[("blend", a)] = ("blend", {"alpha": a, **mix}, None,
-                                   _rms(test, a * sparse[2] + (1 - a) * smooth[2]), None)
+            xb = a * sparse[2] + (1 - a) * smooth[2]
+            cands[("blend", a)] = ("blend", {"alpha": a, **mix}, None, _rms(test, xb), None)
+            per_group[("blend", a)] = _group_mse(test, groups, xb)
         for tau in HYBRID_THRESHOLDS:
-            cands[("hybrid", tau)] = ("hybrid", {"tau": tau, **mix}, None,
-                                      _rms(test, _hybrid(sparse[2], smooth[2], tau)), None)
-    name, params, _, err, _ = min(cands.values(), key=lambda c: c[3])
-    if name == "tps" or err > SMOOTH_PREFERENCE[kind] * smooth[3]:
-        name, params, _, err, _ = smooth
+            xh = _hybrid(sparse[2], smooth[2], tau)
+            cands[("hybrid", tau)] = ("hybrid", {"tau": tau, **mix}, None, _rms(test, xh), None)
+            per_group[("hybrid", tau)] = _group_mse(test, groups, xh)
+    # every candidate's score corrected by its family's measured bias (reported in both selections)
+    bias = HOLDOUT_BIAS[kind]
+    corrected = {k: c[3] * (1.0 if c[0] == "tps" else bias[c[0]]) for k, c in cands.items()}
+    smooth_key = next(k for k, c in cands.items() if c is smooth)
+    if selection == "evidence":
+        # the lowest corrected score, then the one-standard-error rule against the best smooth one
+        best_key = min(cands, key=corrected.get)
+        z_best = (_evidence_z(per_group[smooth_key], per_group[best_key])
+                  if cands[best_key][0] != "tps" else 0.0)
+        if (cands[best_key][0] == "tps" or corrected[best_key] >= smooth[3]
+                or not z_best > EVIDENCE_Z):
+            best_key = smooth_key
+    else:
+        # the lowest raw score, a non-smooth one only if it beats the smooth one by the fixed factor
+        best_key = min(cands, key=lambda k: cands[k][3])
+        if cands[best_key][0] == "tps" or cands[best_key][3] > SMOOTH_PREFERENCE[kind] * smooth[3]:
+            best_key = smooth_key
+    name, params, _, err, _ = cands[best_key]
 
     def refit(nm, pr, cand):
         if nm == "tps":
@@ -393,6 +470,9 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
         image = refit(name, params, next(c for c in cands.values()
                                          if c[0] == name and c[1] == params))
     spread = float(np.sqrt(np.mean((test.values - test.values.mean()) ** 2)))
-    table = [{"name": c[0], "params": c[1], "holdout_rms_m": c[3]} for c in cands.values()]
+    table = [{"name": c[0], "params": c[1], "holdout_rms_m": c[3], "corrected_rms_m": corrected[k],
+              "bias": corrected[k] / c[3] if c[3] > 0 else 1.0,
+              "evidence_z": (_evidence_z(per_group[smooth_key], per_group[k]) if c[0] != "tps" else None),
+              "chosen": k == best_key} for k, c in cands.items()]
     return ReconResult(image, name, params, err, err / spread if spread > 0 else float("nan"),
                        table, hinfo, operator, time.perf_counter() - t0)
