@@ -108,7 +108,8 @@ def test_plan_and_scan_take_the_adaptive_pattern(tmp_path):
     (["plan", "--pattern", "random", "--first-round", "0.2"], "apply to --pattern adaptive"),
     (["scan", "--specimen", "{spec}", "--pattern", "lines", "--no-pipeline"], "apply to --pattern adaptive"),
     (["compare", "{spec}", "--patterns", "mupath", "--round-size", "0.2", "--out", "{out}"], "add adaptive"),
-    (["image", "{spec}", "--pattern", "adaptive", "--fraction", "0.9", "--size", "0.7um"], "out of reach"),
+    # the default μ-paths are a tenth of the width (3 of 32 px): at most 10 x 3 / 32 = 0.9375 packs
+    (["image", "{spec}", "--pattern", "adaptive", "--fraction", "0.95", "--size", "0.7um"], "out of reach"),
 ])
 def test_bad_adaptive_options_are_one_line_errors(tmp_path, args, msg):
     spec = _specimen(tmp_path, 32)
