@@ -1,0 +1,409 @@
+"""Per-path height offsets and slopes, estimated jointly with the image.
+
+Real μ-path data carry a height error per path: an offset (z drift and piezo creep between
+engagements) and a slope along the path (creep after the engagement; the instrument model's
+``path_slope`` and engage transients, :mod:`afmscan.sim.z_errors`). Non-raster AFM drift
+correction estimates such errors from where paths cross or pass close (Meyer et al.,
+Ultramicroscopy 137, 2014); μ-paths run along rows and never cross, so here the coupling of
+paths that pass close is the surface prior itself. Model, for sample ``k`` of path ``p``::
+
+    v_k = (A x)_k + a_p + b_p s_k + noise,
+
+``x`` the image, ``A`` the bilinear sampling operator, ``s_k`` the arc length along the path
+(pixels, in acquisition order) about the path's mean position, so that ``a_p`` is the path's
+mean-level error (metres) and ``b_p`` its slope (metres per pixel). The estimate minimises the
+thin-plate spline objective over both::
+
+    J(x, θ) = ||A x + B θ - v||² + λ E(x)  [+ θᵀ R θ],
+
+``E`` the thin-plate energy (:func:`afmscan.recon.thin_plate.thin_plate`, ``energy="thin-plate"``,
+small ``λ``: the interpolating limit), ``B`` the offset/slope design. Eliminating ``x`` leaves a
+quadratic in ``θ`` alone, ``(v - Bθ)ᵀ M (v - Bθ)``, ``M = I - A S`` (``S`` the spline fit):
+its Hessian-vector product is one spline fit, so it is solved by preconditioned conjugate
+gradients (:func:`correct_path_offsets`'s ``n_outer`` iterations, one fit each). The image is
+then reconstructed from the corrected samples by any method (:func:`afmscan.recon.api.reconstruct`).
+
+Why not the plain alternation (reconstruct, fit each path's residual, repeat)? It is block
+coordinate descent on the same ``J`` and stalls: an interpolating reconstruction reproduces the
+samples, so the residual at the samples is zero and nothing is learnt. Computing the residual
+of each path against a reconstruction without it (fold hold-out) diverged in a prototype
+(thin-plate predictions extrapolate neighbours' offsets with weights above 1).
+
+**Gauge.** A common offset of every path, an offset proportional to the path's row and a common
+slope along rows are planes, which the thin-plate energy does not see: ``J`` cannot tell them
+from a tilted surface. They are fixed by asking that the corrections ``B θ`` contain no plane
+(least squares over the samples): for equal-length μ-paths the offsets then have mean zero and
+no trend with the row, and the slopes mean zero. AFM images are plane-levelled anyway, so the
+choice loses nothing.
+
+**Regularisation.** Offsets that vary smoothly from path to path are indistinguishable from the
+surface; conjugate gradients find the well-determined (path-to-path) modes first, so stopping
+after ``n_outer`` iterations regularises (measured on the real maps: more iterations fit more of
+the surface as offsets). Optionally a Gaussian prior on the offsets (``offset_sd_m``) makes that
+explicit. **Evidence gate** (``gate=True``): the correction is kept only if it improves the
+prediction of held-out paths' shape (each held-out path's own offset and slope removed before
+scoring) from the other paths; otherwise the samples are returned unchanged.
+
+This is distinct from the instrument protocol's per-path referencing
+(:func:`afmscan.recon.reference_level.reference_mupaths`, ``afmscan image --path-reference``):
+that sets each path's maximum to zero after a creep detrend, the seed authors' processing for
+their flat-topped specimens, and uses no neighbouring path; this estimates offsets and slopes
+from the surface's continuity between paths.
+"""
+
+from __future__ import annotations
+
+import importlib
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .._shared.errors import InputError
+from .auto import MIN_GROUP, holdout_split, sample_groups
+from .offgrid import sample_operator
+
+__all__ = ["PathOffsetResult", "correct_path_offsets", "path_design", "MIN_PATH_SAMPLES", "N_OUTER",
+           "SMOOTHING", "GATE_RATIO"]
+
+#: Fewest samples a path must have to get an offset and a slope of its own.
+MIN_PATH_SAMPLES = MIN_GROUP
+
+#: Conjugate-gradient iterations (one thin-plate fit each) by default: on the real maps at 256²
+#: 20 iterations found the path-to-path offsets; 60-150 fitted more of the surface as offsets
+#: (the no-offset harm grew from -1.3 to -6.9 dB on PTO) for no better recovery.
+N_OUTER = 20
+
+#: Smoothing of the estimator's thin-plate fits (:func:`afmscan.recon.thin_plate.thin_plate`'s
+#: ``smoothing``): the interpolating limit (1 and 0.01 gave the same offsets to 10 %).
+SMOOTHING = 0.01
+
+#: With ``gate=True`` the correction is kept when the held-out paths' detrended RMS error with
+#: it is below this fraction of the error without it.
+GATE_RATIO = 0.98
+
+_tp = importlib.import_module(".thin_plate", __package__)
+
+
+@dataclass(frozen=True)
+class PathOffsetResult:
+    """What :func:`correct_path_offsets` estimated.
+
+    Attributes
+    ----------
+    values_m : ndarray, shape (n,)
+        The corrected heights (the measured ones minus each path's offset and slope).
+    image : ndarray
+        The reconstruction from the corrected heights, metres.
+    offsets_m : ndarray, shape (n_paths,)
+        Each path's mean-level error, metres (0 for paths left uncorrected).
+    slopes_m_per_px : ndarray, shape (n_paths,)
+        Each path's slope along its arc length in acquisition order, metres per pixel.
+    path_id : ndarray of int64, shape (n,)
+        The path of each sample, 0 .. n_paths - 1.
+    recon : ReconResult
+        The final reconstruction's result (method, parameters, ...).
+    diagnostics : dict
+        ``n_paths``, ``n_corrected``, ``n_iter``, ``rel_residual`` (of the reduced system),
+        ``offset_rms_m``, ``slope_rms_m_per_px``, ``applied`` (False when the gate rejected the
+        correction), ``gate`` (held-out scores with and without), ``time_s``.
+    """
+
+    values_m: np.ndarray = field(repr=False)
+    image: np.ndarray = field(repr=False)
+    offsets_m: np.ndarray = field(repr=False)
+    slopes_m_per_px: np.ndarray = field(repr=False)
+    path_id: np.ndarray = field(repr=False)
+    recon: object = field(repr=False)
+    diagnostics: dict
+
+    def summary(self):
+        """JSON-able dict: the diagnostics."""
+        return dict(self.diagnostics)
+
+
+def _labels(path_id, rows, cols, min_samples):
+    """``(path label per sample 0..P-1, corrected-path mask over labels)``."""
+    n = rows.size
+    if path_id is None:
+        g = sample_groups(rows, cols)
+        ok = np.bincount(g) >= min_samples
+        if ok.sum() < 2:
+            raise InputError(f"path offsets need at least 2 paths of >= {min_samples} samples along a row, "
+                             f"found {int(ok.sum())}")
+        return g, ok
+    pid = np.asarray(path_id)
+    if pid.shape != (n,):
+        raise InputError(f"path_id must have one entry per sample ({n}), got shape {pid.shape}")
+    if pid.size and not np.issubdtype(pid.dtype, np.integer):
+        raise InputError("path_id must be integers")
+    _, g = np.unique(pid, return_inverse=True)
+    g = g.reshape(-1).astype(np.int64)
+    cnt = np.bincount(g)
+    if cnt.size < 2:
+        raise InputError(f"path offsets need at least 2 paths, path_id names {cnt.size}")
+    if cnt.min() < min_samples:
+        raise InputError(f"every path needs at least {min_samples} samples (min_path_samples), "
+                         f"path {int(np.unique(pid)[np.argmin(cnt)])} has {int(cnt.min())}")
+    return g, np.ones(cnt.size, bool)
+
+
+def path_design(rows, cols, path_id):
+    """Centred arc length of every sample along its path, pixels.
+
+    Parameters
+    ----------
+    rows, cols : array_like, shape (n,)
+        Positions, pixels, in acquisition order.
+    path_id : array_like of int, shape (n,)
+        Path labels 0 .. P - 1 (a path's samples in acquisition order, not necessarily
+        contiguous in the list).
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        Distance travelled along the path since its first sample, minus the path's mean of it.
+
+    Examples
+    --------
+    >>> path_design([0, 0, 0, 5, 5], [1, 2, 3, 9, 8], [0, 0, 0, 1, 1]).tolist()
+    [-1.0, 0.0, 1.0, -0.5, 0.5]
+    """
+    r = np.asarray(rows, np.float64)
+    c = np.asarray(cols, np.float64)
+    g = np.asarray(path_id, np.int64)
+    P = int(g.max()) + 1 if g.size else 0
+    s = np.zeros(g.size)
+    for p_idx in np.split(np.argsort(g, kind="stable"), np.cumsum(np.bincount(g, minlength=P))[:-1]):
+        if p_idx.size > 1:
+            step = np.hypot(np.diff(r[p_idx]), np.diff(c[p_idx]))
+            s[p_idx] = np.concatenate([[0.0], np.cumsum(step)])
+        if p_idx.size:
+            s[p_idx] -= s[p_idx].mean()
+    return s
+
+
+class _Reduced:
+    """The reduced problem in θ = (offsets, slopes) of the corrected paths."""
+
+    def __init__(self, values, rows, cols, shape, g, ok, smoothing, operator):
+        self.g, self.ok = g, ok
+        self.P = ok.size
+        self.s = path_design(rows, cols, g)
+        self.w = ok[g].astype(np.float64)               # samples of corrected paths
+        self.cnt = np.bincount(g, self.w, self.P)
+        self.ss = np.bincount(g, self.w * self.s * self.s, self.P)
+        self.op = sample_operator(values, rows, cols, shape, operator)
+        self.merged = self.op.n != values.size
+        self.rows, self.cols, self.shape, self.operator = rows, cols, shape, operator
+        self.smoothing = smoothing
+        self.cache = {}
+        self.n_fits = 0
+
+    def B(self, th):
+        a, b = th[:self.P], th[self.P:]
+        return (a[self.g] + b[self.g] * self.s) * self.w
+
+    def Bt(self, r):
+        rw = r * self.w
+        return np.concatenate([np.bincount(self.g, rw, self.P), np.bincount(self.g, rw * self.s, self.P)])
+
+    def M(self, d):
+        """``d - A S d``: the spline fit's residual at the samples (one thin-plate fit)."""
+        self.n_fits += 1
+        if self.merged:
+            op = sample_operator(d, self.rows, self.cols, self.shape, self.operator)
+            x = _tp._fit(op, smoothing=self.smoothing, energy="thin-plate", tol=1e-6)
+            from scipy.ndimage import map_coordinates
+
+            return d - map_coordinates(x, [self.rows, self.cols], order=1, mode="nearest")
+        x = _tp._fit(replace(self.op, values=d), smoothing=self.smoothing, energy="thin-plate",
+                     tol=1e-6, cache=self.cache)
+        return d - self.op.forward(x)
+
+    def diag(self):
+        return np.concatenate([self.cnt, self.ss])
+
+    def gauge(self, th):
+        """θ minus the plane part of its corrections (``B θ`` with no least-squares plane)."""
+        c = self.B(th)
+        X = np.column_stack([np.ones_like(c), self.rows, self.cols]) * self.w[:, None]
+        coef = np.linalg.lstsq(X, c, rcond=None)[0]
+        plane = X @ coef
+        return th - _ls_theta(self, plane)
+
+
+def _ls_theta(red, d):
+    """Per-path least-squares offset and slope of ``d``."""
+    t = red.Bt(d)
+    dg = red.diag()
+    return np.where(dg > 0, t / np.where(dg > 0, dg, 1.0), 0.0)
+
+
+def _pcg(red, v, n_outer, tol, ridge, active):
+    rhs = red.Bt(red.M(v))
+    dg = red.diag()
+    pre = np.where(active & (dg > 0), 1.0 / (np.where(dg > 0, dg, 1.0) + ridge), 0.0)
+    th = np.zeros(2 * red.P)
+    r = rhs.copy()
+    z = pre * r
+    p = z.copy()
+    rz = float(r @ z)
+    r0 = np.sqrt(rz) if rz > 0 else 1.0
+    it, rel = 0, 0.0 if rz <= 0 else 1.0
+    while it < n_outer and rel > tol:
+        Ap = red.Bt(red.M(red.B(p))) + ridge * p
+        pAp = float(p @ Ap)
+        if not pAp > 0:
+            break
+        al = rz / pAp
+        th += al * p
+        r -= al * Ap
+        z = pre * r
+        rzn = float(r @ z)
+        it += 1
+        rel = np.sqrt(max(rzn, 0.0)) / r0
+        p = z + (rzn / rz) * p
+        rz = rzn
+    return th, it, float(rel)
+
+
+def _detrended_rms(red, e, held):
+    """RMS of ``e`` on the held-out samples after each path's own offset and slope."""
+    w = held.astype(np.float64) * red.w
+    P = red.P
+    cnt = np.bincount(red.g, w, P)
+    ss = np.bincount(red.g, w * red.s ** 2, P)
+    a = np.bincount(red.g, w * e, P) / np.maximum(cnt, 1)
+    b = np.bincount(red.g, w * e * red.s, P) / np.where(ss > 0, ss, 1.0)
+    res = (e - a[red.g] - b[red.g] * red.s) * w
+    return float(np.sqrt(np.sum(res ** 2) / max(w.sum(), 1.0)))
+
+
+def _gate(red, values, corr, seed, method, params):
+    """Held-out paths' detrended RMS predicted from the rest, with and without the correction."""
+    from scipy.ndimage import map_coordinates
+
+    from .api import reconstruct
+
+    held, _ = holdout_split(red.rows, red.cols, 0.25, seed)
+    out = {}
+    for name, v in (("without", values), ("with", values - corr)):
+        img = reconstruct(v[~held], red.rows[~held], red.cols[~held], red.shape, method=method, **params)
+        e = v - map_coordinates(img, [red.rows, red.cols], order=1, mode="nearest")
+        out[name] = _detrended_rms(red, e, held)
+    return out
+
+
+def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps", slopes=True, n_outer=N_OUTER,
+                         tol=1e-4, smoothing=SMOOTHING, offset_sd_m=None, gate=False, seed=0,
+                         min_path_samples=MIN_PATH_SAMPLES, operator="bilinear", **params):
+    """Estimate each path's height offset and slope jointly with the image, and reconstruct.
+
+    Parameters
+    ----------
+    values : array_like, shape (n,)
+        Measured heights, metres.
+    rows, cols : array_like, shape (n,)
+        Positions, pixels, in acquisition order.
+    shape : tuple of int
+        ``(rows, cols)`` of the image.
+    path_id : array_like of int, shape (n,), optional
+        The path of each sample. Default: the runs of consecutive samples along a row
+        (:func:`afmscan.recon.auto.sample_groups`); runs shorter than ``min_path_samples``
+        are then left uncorrected (they still constrain the surface).
+    method : str
+        The final reconstruction's method (:data:`afmscan.recon.api.METHODS`; default ``"tps"``).
+    slopes : bool
+        Also fit a slope per path (default True); False fits offsets only.
+    n_outer : int
+        Conjugate-gradient iterations at most, one thin-plate fit each (:data:`N_OUTER`).
+    tol : float
+        Stop when the preconditioned residual of the reduced system falls below ``tol`` of
+        its start.
+    smoothing : float
+        The estimator's thin-plate smoothing (:data:`SMOOTHING`).
+    offset_sd_m : float, optional
+        Prior rms of the offsets (Gaussian; the slopes' prior rms is this over 20 px). Its
+        weight against the surface's uses the surface roughness fitted to the samples
+        (``vᵀ M v / n``). Default: none (early stopping regularises).
+    gate : bool
+        Keep the correction only if it improves the prediction of held-out paths (module
+        docstring; :data:`GATE_RATIO`); two reconstructions more per case.
+    seed : int
+        Seed of the gate's hold-out.
+    min_path_samples : int
+        Fewest samples per path (:data:`MIN_PATH_SAMPLES`).
+    operator : {"bilinear", "nearest"}
+    **params
+        Passed to the final reconstruction (e.g. ``seed`` of ``auto``).
+
+    Returns
+    -------
+    PathOffsetResult
+
+    Raises
+    ------
+    InputError
+        For a ``path_id`` of the wrong length or with a path of fewer than
+        ``min_path_samples`` samples, fewer than 2 paths, or bad options.
+
+    Examples
+    --------
+    >>> yy, xx = np.mgrid[0:32, 0:32]
+    >>> z = 1e-9 * np.sin(xx / 6.0) * np.cos(yy / 7.0)
+    >>> rows = np.repeat(np.arange(0, 32, 2), 16)
+    >>> cols = np.tile(np.arange(8, 24), 16)
+    >>> off = np.repeat(np.tile([1e-9, -1e-9], 8), 16)
+    >>> res = correct_path_offsets(z[rows, cols] + off, rows, cols, (32, 32), slopes=False)
+    >>> bool(np.sqrt(np.mean((res.offsets_m - np.tile([1e-9, -1e-9], 8)) ** 2)) < 0.3e-9)
+    True
+    """
+    from .api import reconstruct
+
+    t0 = time.perf_counter()
+    v = np.asarray(values, np.float64).reshape(-1)
+    r = np.asarray(rows, np.float64).reshape(-1)
+    c = np.asarray(cols, np.float64).reshape(-1)
+    if not (r.size == c.size == v.size):
+        raise InputError(f"values, rows and cols must have the same length, got {v.size}, {r.size}, {c.size}")
+    if isinstance(n_outer, bool) or int(n_outer) != n_outer or n_outer < 1:
+        raise InputError(f"n_outer must be a positive integer, got {n_outer!r}")
+    if isinstance(min_path_samples, bool) or int(min_path_samples) != min_path_samples or min_path_samples < 2:
+        raise InputError(f"min_path_samples must be an integer >= 2, got {min_path_samples!r}")
+    if offset_sd_m is not None and not (offset_sd_m > 0):
+        raise InputError(f"offset_sd_m must be positive, got {offset_sd_m!r}")
+    kw = dict(params)
+    if method not in ("biharmonic", "linear"):
+        kw.setdefault("operator", operator)
+    g, ok = _labels(path_id, r, c, int(min_path_samples))
+    red = _Reduced(v, r, c, tuple(shape), g, ok, float(smoothing), operator)
+    P = red.P
+    ridge = np.zeros(2 * P)
+    active = np.concatenate([ok, ok & bool(slopes)])
+    if offset_sd_m is not None:
+        mu = float(v @ red.M(v)) / max(v.size - 3, 1)
+        ridge[:P] += mu / offset_sd_m ** 2
+        ridge[P:] += mu / (offset_sd_m / 20.0) ** 2
+    th, it, rel = _pcg(red, v, int(n_outer), float(tol), ridge, active)
+    th = red.gauge(th)
+    if not slopes:                   # the gauge's col-plane part is an offset-only fit there
+        th[P:] = 0.0
+    corr = red.B(th)
+    diag = {"n_paths": int(P), "n_corrected": int(ok.sum()), "n_iter": int(it), "n_fits": red.n_fits,
+            "rel_residual": rel, "slopes": bool(slopes), "offset_sd_m": offset_sd_m,
+            "offset_rms_m": float(np.sqrt(np.mean(th[:P][ok] ** 2))),
+            "slope_rms_m_per_px": float(np.sqrt(np.mean(th[P:][ok] ** 2))),
+            "applied": True, "gate": None, "method": method}
+    if gate:
+        sc = _gate(red, v, corr, seed, method, kw)
+        diag["gate"] = {**sc, "ratio": sc["with"] / sc["without"] if sc["without"] > 0 else 1.0,
+                        "threshold": GATE_RATIO}
+        if not diag["gate"]["ratio"] < GATE_RATIO:
+            diag["applied"] = False
+            th = np.zeros_like(th)
+            corr = np.zeros_like(v)
+    vc = v - corr
+    res = reconstruct(vc, r, c, tuple(shape), method=method, return_info=True, **kw)
+    diag["time_s"] = time.perf_counter() - t0
+    return PathOffsetResult(vc, res.image, th[:P], th[P:], g, res, diag)
