@@ -378,3 +378,34 @@ def bench_twin_cmd(data_path, instrument, seeds, recon, cases, as_json):
             click.echo(f"    gain over the raster of the same time: published {g['reference']:+.2f} dB, simulated "
                        f"{g['simulated']['mean']:+.2f} +- {g['simulated']['sd']:.2f} dB")
     click.echo(f"{r['n_pass']} PASS, {r['n_miss']} MISS")
+
+
+@bench.command("offsets")
+@click.option("--images", multiple=True,
+              help="Height maps: directories or files (repeat or comma-separate); default ../shared/data/afm.")
+@click.option("--maps", default=None, help="Only these map names (comma-separated, e.g. PTO,sapphire).")
+@click.option("--size", "size_px", type=int, default=256, show_default=True, help="Grid N (maps at native N).")
+@click.option("--fraction", type=float, default=0.1, show_default=True)
+@click.option("--seeds", default="0,1", show_default=True)
+@click.option("--offset-rms", "offset_m", default="2nm", callback=length, show_default=True,
+              help="Injected per-path offsets, rms.")
+@click.option("--slope-rms", "slope_m", default="0.1nm", callback=length, show_default=True,
+              help="Injected per-path slopes, rms per pixel.")
+@click.option("--method", default="tps", show_default=True, help="Reconstruction method.")
+@click.option("--n-outer", type=click.IntRange(min=1), default=None, help="Conjugate-gradient iterations (default 20).")
+@click.option("--gate", is_flag=True, help="Keep a correction only if held-out paths support it.")
+@json_option
+def bench_offsets_cmd(images, maps, size_px, fraction, seeds, offset_m, slope_m, method, n_outer, gate, as_json):
+    """Per-path offset correction on real maps: PSNR lost to injected offsets and slopes, and recovered."""
+    from ..bench.offsets_bench import format_offsets_table, run_offsets_bench
+    from ..recon.path_offsets import N_OUTER
+
+    paths = protect_inputs([p for spec in images for p in number_list(spec, str, "--images")]) if images else None
+    result = run_offsets_bench(paths, maps=number_list(maps, str, "--maps"), size=size_px, fraction=fraction,
+                               seeds=number_list(seeds, int, "--seeds"), offset_rms_m=offset_m,
+                               slope_rms_m_per_px=slope_m, method=method, n_outer=n_outer or N_OUTER, gate=gate,
+                               progress=lambda r: click.echo(f"bench offsets: {r['name']} seed {r['seed']}", err=True))
+    if as_json:
+        print_json(result)
+    else:
+        click.echo(format_offsets_table(result))

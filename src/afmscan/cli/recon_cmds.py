@@ -23,9 +23,12 @@ from .options import input_path, length, output_path, shape
 @click.option("--channel", default=None,
               help="CSV column (default height) or NPZ array (default values) holding the heights.")
 @click.option("--force", is_flag=True, help="Overwrite --out if it exists.")
+@click.option("--path-offsets", is_flag=True,
+              help="Estimate and remove a height offset and slope per path (μ-path runs along rows) first.")
 @click.option("--list-methods", is_flag=True, help="List the methods and exit.")
 @click.option("--json", "as_json", is_flag=True, help="Print the facts as JSON.")
-def reconstruct_cmd(samples, grid, method, out, pixel_size, lam, noise, channel, force, list_methods, as_json):
+def reconstruct_cmd(samples, grid, method, out, pixel_size, lam, noise, channel, force, path_offsets, list_methods,
+                    as_json):
     """Rebuild a full image from sub-sampled heights.
 
     SAMPLES is a CSV with columns row, col (pixel units, fractional allowed) and height
@@ -42,12 +45,15 @@ def reconstruct_cmd(samples, grid, method, out, pixel_size, lam, noise, channel,
         return
     if not samples:
         raise InputError("give the SAMPLES file (CSV row,col,height or NPZ mask,values)")
-    facts = reconstruct_file(samples, out, grid, method, pixel_size, lam, noise, force, channel=channel)
+    facts = reconstruct_file(samples, out, grid, method, pixel_size, lam, noise, force, channel=channel,
+                             path_offsets=path_offsets)
     if as_json:
         print_json(facts)
         return
     ch = facts.get("choice")
+    p = facts.get("path_offsets")
+    po = f", path offsets {p['offset_rms_m'] * 1e9:.3g} nm rms over {p['n_corrected']} paths" if p else ""
     chose = f" (chose {ch['method']}, held-out RMS {ch['holdout_rms_m'] * 1e9:.3g} nm)" if ch else ""
     click.echo(f"reconstructed {facts['shape'][0]}x{facts['shape'][1]} from {facts['n_samples']} samples "
-               f"({facts['fraction']:.1%} of the pixels) with {facts['method']}{chose} in {facts['time_s']:.2f} s; "
+               f"({facts['fraction']:.1%} of the pixels) with {facts['method']}{chose}{po} in {facts['time_s']:.2f} s; "
                f"wrote {out}")

@@ -15,7 +15,7 @@ __all__ = ["reconstruct_file"]
 
 
 def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=None, lam=None, noise_m=None,
-                     force=False, channel=None):
+                     force=False, channel=None, path_offsets=False):
     """Rebuild a full image from the heights in ``samples_path`` and write it to ``out``.
 
     Parameters
@@ -37,6 +37,9 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
         Replace an existing ``out``.
     channel : str, optional
         The CSV column (default ``height``) or NPZ array (default ``values``) of the heights.
+    path_offsets : bool
+        Estimate and remove a height offset and slope per path first
+        (:mod:`afmscan.recon.path_offsets`); the facts then hold its diagnostics.
 
     Returns
     -------
@@ -91,7 +94,8 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
     check_recon_budget(shape, method, f"--method {method} on --shape {shape[0]}x{shape[1]}")
     s = sample_set(values, rows, cols, shape)       # checks NaN and bounds
     t0 = time.perf_counter()
-    res = reconstruct(values, rows, cols, shape, method=method, return_info=True, **params)
+    res = reconstruct(values, rows, cols, shape, method=method, return_info=True, path_offsets=path_offsets,
+                      **params)
     z = res.image
     dt = time.perf_counter() - t0
     write_image(out, z, pixel_size_m=pixel_size_m, title=f"{os.path.basename(samples_path)} ({method})",
@@ -99,4 +103,5 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
     return {"samples": samples_path, "n_samples": int(len(values)), "n_pixels_measured": int(s.index.size),
             "fraction": s.index.size / (shape[0] * shape[1]), "shape": list(shape), "method": method,
             "time_s": dt, "out": out, "height_range_m": float(np.ptp(z)),
-            **({"choice": res.summary()} if method == "auto" else {})}
+            **({"choice": res.summary()} if method == "auto" else {}),
+            **({"path_offsets": res.params["path_offsets"]} if path_offsets else {})}

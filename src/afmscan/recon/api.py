@@ -67,7 +67,8 @@ def get_method(method):
     return partial(fn, **fixed) if fixed else fn
 
 
-def reconstruct(values, rows, cols, shape, method=DEFAULT_METHOD, *, return_info=False, **params):
+def reconstruct(values, rows, cols, shape, method=DEFAULT_METHOD, *, return_info=False, path_offsets=False,
+                **params):
     """Rebuild a full image from sub-sampled heights.
 
     Parameters
@@ -91,6 +92,10 @@ def reconstruct(values, rows, cols, shape, method=DEFAULT_METHOD, *, return_info
         held-out fields are NaN and ``candidates`` is empty; for ``"gmrf"`` ``params`` also
         holds the fitted hyper-parameters (:func:`afmscan.recon.gmrf.gmrf`'s info) and
         ``uncertainty_m`` the per-pixel posterior standard deviation.
+    path_offsets : bool
+        First estimate and remove a height offset and a slope per path (runs of samples along a
+        row), jointly with the image (:func:`afmscan.recon.path_offsets.correct_path_offsets`,
+        default options); the result's ``params["path_offsets"]`` holds its diagnostics.
     **params
         Passed to the method's function (e.g. ``lam``, ``noise_m``, ``n_iter``,
         ``operator``, ``seed`` for ``auto``).
@@ -108,6 +113,13 @@ def reconstruct(values, rows, cols, shape, method=DEFAULT_METHOD, *, return_info
     """
     fn = get_method(method)
     check_recon_budget(shape, method)
+    if path_offsets:
+        from .path_offsets import correct_path_offsets
+        from dataclasses import replace
+
+        po = correct_path_offsets(values, rows, cols, shape, method=method, **params)
+        res = replace(po.recon, params={**po.recon.params, "path_offsets": po.summary()})
+        return res if return_info else res.image
     if method == "auto":
         res = fn(values, rows, cols, shape, **params)
         return res if return_info else res.image

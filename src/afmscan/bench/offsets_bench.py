@@ -1,0 +1,145 @@
+"""Benchmark of the per-path offset correction (``afmscan bench offsets``).
+
+On each real map (levelled, at ``size``²) and seed: a μ-path mask (:func:`afmscan.plan.patterns.mupaths`,
+``fraction``, 51 px per 512 px), per-path offsets (``offset_rms_m``) and slopes along the path
+(``slope_rms_m_per_px``) drawn from the seed and added to the samples; then the PSNR against the
+map of the reconstruction from the clean samples, from the corrupted ones, and from the corrupted
+ones after :func:`afmscan.recon.path_offsets.correct_path_offsets`, and the share of the lost PSNR
+recovered. The correction is also run on the clean samples (the change is its harm on data
+without offsets).
+"""
+
+from __future__ import annotations
+
+import zlib
+
+import numpy as np
+
+from ..plan.patterns import mupaths
+from ..recon.api import reconstruct
+from ..recon.auto import sample_groups
+from ..recon.metrics import image_metrics
+from ..recon.path_offsets import N_OUTER, correct_path_offsets, path_design
+from .recon_bench import default_image_paths, discover_images, prepare_images
+
+__all__ = ["run_offsets_bench", "offsets_case", "format_offsets_table"]
+
+
+def offsets_case(z, *, fraction=0.1, offset_rms_m=2e-9, slope_rms_m_per_px=1e-10, seed=0, method="tps",
+                 n_outer=N_OUTER, gate=False):
+    """One case of the benchmark on the levelled map ``z`` (see the module docstring).
+
+    Returns
+    -------
+    dict
+        ``psnr_clean_db``, ``psnr_corrupted_db``, ``psnr_corrected_db``, ``recovered`` (share of
+        the lost dB regained; NaN when less than 0.1 dB was lost), ``no_offset_change_db``,
+        ``offset_error_rms_m`` (fitted minus injected, both in the plane gauge), ``time_s``.
+
+    Examples
+    --------
+    >>> yy, xx = np.mgrid[0:48, 0:48]
+    >>> r = offsets_case(2e-9 * np.sin(xx / 5.0) * np.cos(yy / 6.0), seed=1, n_outer=5)
+    >>> r["psnr_corrupted_db"] < r["psnr_clean_db"]
+    True
+    """
+    shape = z.shape
+    L = max(1, round(51 * shape[1] / 512))
+    mask = mupaths(shape, fraction, L, seed)[0]
+    rows, cols = np.nonzero(mask)
+    v = z[mask]
+    g = sample_groups(rows, cols)
+    s = path_design(rows, cols, g)
+    rng = np.random.default_rng([seed, 27])
+    P = int(g.max()) + 1
+    a = rng.normal(0.0, offset_rms_m, P)
+    b = rng.normal(0.0, slope_rms_m_per_px, P)
+    vo = v + a[g] + b[g] * s
+
+    def psnr(im):
+        return image_metrics(z, im)["psnr_db"]
+
+    clean = psnr(reconstruct(v, rows, cols, shape, method=method))
+    bad = psnr(reconstruct(vo, rows, cols, shape, method=method))
+    res = correct_path_offsets(vo, rows, cols, shape, method=method, n_outer=n_outer, gate=gate, seed=seed)
+    fixed = psnr(res.image)
+    res0 = correct_path_offsets(v, rows, cols, shape, method=method, n_outer=n_outer, gate=gate, seed=seed)
+    # the injected errors in the same (no-plane) gauge as the fit
+    X = np.column_stack([np.ones(v.size), rows, cols])
+    inj = a[g] + b[g] * s
+    inj_g = inj - X @ np.linalg.lstsq(X, inj, rcond=None)[0]
+    fit = vo - res.values_m
+    err = float(np.sqrt(np.mean((fit - inj_g) ** 2)))
+    lost = clean - bad
+    return {"psnr_clean_db": clean, "psnr_corrupted_db": bad, "psnr_corrected_db": fixed,
+            "recovered": (fixed - bad) / lost if lost > 0.1 else float("nan"),
+            "no_offset_change_db": psnr(res0.image) - clean, "offset_error_rms_m": err,
+            "injected_rms_m": float(np.sqrt(np.mean(inj_g ** 2))), "applied": res.diagnostics["applied"],
+            "applied_no_offset": res0.diagnostics["applied"], "n_paths": P,
+            "time_s": res.diagnostics["time_s"]}
+
+
+def run_offsets_bench(image_paths=None, *, maps=None, size=256, fraction=0.1, seeds=(0, 1), offset_rms_m=2e-9,
+                      slope_rms_m_per_px=1e-10, method="tps", n_outer=N_OUTER, gate=False, progress=None):
+    """Run :func:`offsets_case` on every map and seed.
+
+    Parameters
+    ----------
+    image_paths : list of path, optional
+        Maps or folders (default: :func:`afmscan.bench.recon_bench.default_image_paths`).
+    maps : sequence of str, optional
+        Only these map names.
+    size, fraction, seeds, offset_rms_m, slope_rms_m_per_px, method, n_outer, gate
+        See :func:`offsets_case`.
+    progress : callable, optional
+        Called with each finished row.
+
+    Returns
+    -------
+    dict
+        ``rows`` (one per map and seed: ``name``, ``seed`` and the case's figures), ``summary``
+        (medians and means of ``recovered`` and ``no_offset_change_db`` over the cases that lost
+        at least 0.1 dB / over all cases), ``config``.
+    """
+    paths = discover_images(image_paths or default_image_paths())
+    images, _ = prepare_images(paths, (size,))
+    if maps:
+        images = [im for im in images if im["name"] in set(maps)]
+    rows = []
+    for im in images:
+        for sd in seeds:
+            case_seed = zlib.crc32(f"{im['name']}|{sd}".encode()) & 0x7FFFFFFF
+            r = {"name": im["name"], "seed": int(sd),
+                 **offsets_case(im["z"], fraction=fraction, offset_rms_m=offset_rms_m,
+                                slope_rms_m_per_px=slope_rms_m_per_px, seed=case_seed, method=method,
+                                n_outer=n_outer, gate=gate)}
+            rows.append(r)
+            if progress:
+                progress(r)
+    rec = [r["recovered"] for r in rows if np.isfinite(r["recovered"])]
+    harm = [r["no_offset_change_db"] for r in rows]
+    summary = {"n_cases": len(rows), "n_affected": len(rec),
+               "recovered_median": float(np.median(rec)) if rec else float("nan"),
+               "recovered_mean": float(np.mean(rec)) if rec else float("nan"),
+               "no_offset_change_db_mean": float(np.mean(harm)) if harm else float("nan"),
+               "no_offset_change_db_min": float(np.min(harm)) if harm else float("nan"),
+               "target_recovered": 0.8}
+    config = {"size": size, "fraction": fraction, "seeds": list(seeds), "offset_rms_m": offset_rms_m,
+              "slope_rms_m_per_px": slope_rms_m_per_px, "method": method, "n_outer": n_outer, "gate": gate}
+    return {"rows": rows, "summary": summary, "config": config}
+
+
+def format_offsets_table(result):
+    """The benchmark as a text table."""
+    lines = [f"{'map':<16} {'seed':>4} {'clean':>7} {'corrupt':>8} {'fixed':>7} {'recov':>6} "
+             f"{'no-off':>7} {'err nm':>7} {'inj nm':>7} {'s':>5}"]
+    for r in result["rows"]:
+        rec = "-" if not np.isfinite(r["recovered"]) else f"{100 * r['recovered']:.0f}%"
+        lines.append(f"{r['name']:<16} {r['seed']:>4} {r['psnr_clean_db']:7.2f} {r['psnr_corrupted_db']:8.2f} "
+                     f"{r['psnr_corrected_db']:7.2f} {rec:>6} {r['no_offset_change_db']:+7.2f} "
+                     f"{1e9 * r['offset_error_rms_m']:7.2f} {1e9 * r['injected_rms_m']:7.2f} {r['time_s']:5.1f}")
+    s = result["summary"]
+    lines.append(f"recovered (cases losing >= 0.1 dB, n={s['n_affected']}): median {100 * s['recovered_median']:.0f} %, "
+                 f"mean {100 * s['recovered_mean']:.0f} % (target 80 %); no-offset PSNR change: mean "
+                 f"{s['no_offset_change_db_mean']:+.2f} dB, worst {s['no_offset_change_db_min']:+.2f} dB")
+    return "\n".join(lines)

@@ -1,0 +1,154 @@
+"""Per-path offsets and slopes estimated jointly with the image (afmscan.recon.path_offsets)."""
+
+import numpy as np
+import pytest
+
+from afmscan._shared.errors import InputError
+from afmscan.recon.api import reconstruct
+from afmscan.recon.auto import sample_groups
+from afmscan.recon.path_offsets import correct_path_offsets, path_design
+
+SHAPE = (48, 48)
+NOISE_M = 0.05e-9
+
+
+def _surface():
+    yy, xx = np.mgrid[0:SHAPE[0], 0:SHAPE[1]]
+    return 2e-9 * np.sin(xx / 9.0 + 0.3) * np.cos(yy / 11.0) + 0.5e-9 * np.sin((xx + yy) / 7.0)
+
+
+def _paths(seed):
+    """Paths of 16 px every second row, two per row, offset in column by row (they overlap)."""
+    rng = np.random.default_rng(seed)
+    rows, cols = [], []
+    for r in range(0, SHAPE[0], 2):
+        for start in (int(rng.integers(0, 8)), int(rng.integers(24, 32))):
+            rows += [r] * 16
+            cols += list(range(start, start + 16))
+    return np.asarray(rows, float), np.asarray(cols, float)
+
+
+def _gauged(rows, cols, d):
+    X = np.column_stack([np.ones_like(rows), rows, cols])
+    return d - X @ np.linalg.lstsq(X, d, rcond=None)[0]
+
+
+@pytest.fixture(scope="module")
+def case():
+    z = _surface()
+    rows, cols = _paths(3)
+    g = sample_groups(rows, cols)
+    s = path_design(rows, cols, g)
+    rng = np.random.default_rng(11)
+    P = int(g.max()) + 1
+    a = rng.normal(0, 1e-9, P)
+    b = rng.normal(0, 0.05e-9, P)
+    clean = z[rows.astype(int), cols.astype(int)] + rng.normal(0, NOISE_M, rows.size)
+    res = correct_path_offsets(clean + a[g] + b[g] * s, rows, cols, SHAPE, n_outer=60)
+    return dict(z=z, rows=rows, cols=cols, g=g, s=s, a=a, b=b, clean=clean, res=res)
+
+
+def test_offsets_and_slopes_recovered(case):
+    res, g, s = case["res"], case["g"], case["s"]
+    inj = _gauged(case["rows"], case["cols"], case["a"][g] + case["b"][g] * case["s"])
+    # the injected errors in the fit's gauge, as per-path offsets
+    a_true = np.bincount(g, inj) / np.bincount(g)
+    err = res.offsets_m - a_true
+    # noise floor: a path's mean of 16 noisy samples, plus the surface's share (the paths are 2 rows
+    # apart, the surface's curvature at 2 px is ~ 2 nm x (2/9)^2 / 2 ~ 0.05 nm): 4x that allows for CG
+    tol = 4 * (NOISE_M / np.sqrt(16) + 0.05e-9)
+    assert np.sqrt(np.mean(err ** 2)) < tol
+    assert np.sqrt(np.mean(err ** 2)) < 0.3 * np.std(case["a"])        # most of the offsets removed
+    b_true = np.bincount(g, inj * s) / np.bincount(g, s * s)
+    assert np.sqrt(np.mean((res.slopes_m_per_px - b_true) ** 2)) < 0.5 * np.std(case["b"])
+
+
+def test_gauge_no_plane_in_corrections(case):
+    res = case["res"]
+    corr = np.asarray(case["clean"] + case["a"][case["g"]] + case["b"][case["g"]] * case["s"]) - res.values_m
+    X = np.column_stack([np.ones_like(corr), case["rows"], case["cols"]])
+    coef = np.linalg.lstsq(X, corr, rcond=None)[0]
+    assert np.all(np.abs(coef) * np.array([1, SHAPE[0], SHAPE[1]]) < 1e-3 * np.std(corr))
+    # equal-length paths: the offsets have mean zero
+    assert abs(res.offsets_m.mean()) < 1e-3 * np.std(res.offsets_m)
+
+
+def test_correction_improves_image(case):
+    z = case["z"]
+    err = lambda im: np.sqrt(np.mean((im - im.mean() - z + z.mean()) ** 2))   # noqa: E731
+    bad = reconstruct(case["clean"] + case["a"][case["g"]], case["rows"], case["cols"], SHAPE, method="tps")
+    assert err(case["res"].image) < 0.5 * err(bad)
+
+
+def test_no_offsets_nearly_unchanged():
+    z = _surface()
+    rows, cols = _paths(4)
+    v = z[rows.astype(int), cols.astype(int)]
+    res = correct_path_offsets(v, rows, cols, SHAPE)
+    # the surface's share of a path's fitted offset (curvature at the 2-row spacing, ~0.05 nm;
+    # 4x as in test_offsets_and_slopes_recovered): fitted 'offsets' and the image change stay below it
+    tol = 4 * 0.05e-9
+    assert res.diagnostics["offset_rms_m"] < tol
+    base = reconstruct(v, rows, cols, SHAPE, method="tps")
+    assert np.sqrt(np.mean((res.image - base) ** 2)) < tol
+
+
+def test_explicit_path_id_and_offsets_only():
+    z = _surface()
+    rows, cols = _paths(5)
+    g = sample_groups(rows, cols)
+    a = np.where(g % 2 == 0, 1e-9, -1e-9)
+    res = correct_path_offsets(z[rows.astype(int), cols.astype(int)] + a, rows, cols, SHAPE, path_id=g * 10 + 7,
+                               slopes=False, method="biharmonic")
+    assert np.all(res.slopes_m_per_px == 0)
+    assert res.offsets_m.shape == (g.max() + 1,)
+    a_true = np.bincount(g, _gauged(rows, cols, a)) / np.bincount(g)
+    assert np.sqrt(np.mean((res.offsets_m - a_true) ** 2)) < 0.3e-9
+
+
+def test_reconstruct_option():
+    z = _surface()
+    rows, cols = _paths(6)
+    v = z[rows.astype(int), cols.astype(int)]
+    res = reconstruct(v, rows, cols, SHAPE, method="tps", return_info=True, path_offsets=True)
+    assert res.params["path_offsets"]["n_corrected"] == sample_groups(rows, cols).max() + 1
+
+
+@pytest.mark.parametrize("kw, msg", [
+    (dict(path_id=np.zeros(5, int)), "path_id must have one entry per sample"),
+    (dict(path_id="short"), "at least 4 samples"),
+    (dict(n_outer=0), "n_outer"),
+])
+def test_bad_input(kw, msg):
+    rows, cols = _paths(1)
+    v = np.zeros(rows.size)
+    if isinstance(kw.get("path_id"), str):
+        pid = np.arange(rows.size) // 16
+        pid[:13] = 99             # path 99 gets 13 samples, path 0 only 3
+        pid[:3] = 98
+        kw = dict(path_id=pid)
+    with pytest.raises(InputError, match=msg) as e:
+        correct_path_offsets(v, rows, cols, SHAPE, **kw)
+    assert "\n" not in str(e.value)
+
+
+def test_too_few_paths():
+    with pytest.raises(InputError, match="at least 2 paths"):
+        correct_path_offsets(np.zeros(6), [0, 0, 0, 5, 9, 13], [0, 1, 2, 7, 3, 9], (16, 16))
+
+
+def test_bench_tiny():
+    from afmscan.bench.offsets_bench import format_offsets_table, offsets_case
+
+    yy, xx = np.mgrid[0:64, 0:64]
+    z = 3e-9 * np.sin(xx / 8.0) * np.cos(yy / 9.0)
+    r = offsets_case(z, fraction=0.2, seed=2, n_outer=20)
+    assert r["psnr_corrupted_db"] < r["psnr_clean_db"] - 1
+    assert r["psnr_corrected_db"] > r["psnr_corrupted_db"]
+    assert r["offset_error_rms_m"] < r["injected_rms_m"]
+    table = format_offsets_table({"rows": [{"name": "sine", "seed": 2, **r}],
+                                  "summary": {"n_affected": 1, "recovered_median": r["recovered"],
+                                              "recovered_mean": r["recovered"],
+                                              "no_offset_change_db_mean": r["no_offset_change_db"],
+                                              "no_offset_change_db_min": r["no_offset_change_db"]}})
+    assert "sine" in table and "target 80 %" in table
