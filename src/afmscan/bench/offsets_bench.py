@@ -19,21 +19,25 @@ from ..plan.patterns import mupaths
 from ..recon.api import reconstruct
 from ..recon.auto import sample_groups
 from ..recon.metrics import image_metrics
-from ..recon.path_offsets import N_OUTER, correct_path_offsets, path_design
+from ..recon.path_offsets import DEFAULT_ESTIMATOR, N_OUTER, correct_path_offsets, path_design
 from .recon_bench import default_image_paths, discover_images, prepare_images
 
-__all__ = ["run_offsets_bench", "offsets_case", "format_offsets_table"]
+__all__ = ["run_offsets_bench", "offsets_case", "format_offsets_table", "MIN_LOST_DB"]
+
+#: A case counts towards the recovered share when the offsets cost at least this much PSNR (below
+#: it the map's own reconstruction error hides them, and the share is a ratio of small numbers).
+MIN_LOST_DB = 1.0
 
 
 def offsets_case(z, *, fraction=0.1, offset_rms_m=2e-9, slope_rms_m_per_px=1e-10, seed=0, method="tps",
-                 n_outer=N_OUTER, gate=False):
+                 n_outer=N_OUTER, gate=False, estimator=DEFAULT_ESTIMATOR):
     """One case of the benchmark on the levelled map ``z`` (see the module docstring).
 
     Returns
     -------
     dict
         ``psnr_clean_db``, ``psnr_corrupted_db``, ``psnr_corrected_db``, ``recovered`` (share of
-        the lost dB regained; NaN when less than 0.1 dB was lost), ``no_offset_change_db``,
+        the lost dB regained; NaN when less than :data:`MIN_LOST_DB` was lost), ``no_offset_change_db``,
         ``offset_error_rms_m`` (fitted minus injected, both in the plane gauge), ``time_s``.
 
     Examples
@@ -61,9 +65,11 @@ def offsets_case(z, *, fraction=0.1, offset_rms_m=2e-9, slope_rms_m_per_px=1e-10
 
     clean = psnr(reconstruct(v, rows, cols, shape, method=method))
     bad = psnr(reconstruct(vo, rows, cols, shape, method=method))
-    res = correct_path_offsets(vo, rows, cols, shape, method=method, n_outer=n_outer, gate=gate, seed=seed)
+    res = correct_path_offsets(vo, rows, cols, shape, method=method, n_outer=n_outer, gate=gate, seed=seed,
+                               estimator=estimator)
     fixed = psnr(res.image)
-    res0 = correct_path_offsets(v, rows, cols, shape, method=method, n_outer=n_outer, gate=gate, seed=seed)
+    res0 = correct_path_offsets(v, rows, cols, shape, method=method, n_outer=n_outer, gate=gate, seed=seed,
+                               estimator=estimator)
     # the injected errors in the same (no-plane) gauge as the fit
     X = np.column_stack([np.ones(v.size), rows, cols])
     inj = a[g] + b[g] * s
@@ -72,7 +78,7 @@ def offsets_case(z, *, fraction=0.1, offset_rms_m=2e-9, slope_rms_m_per_px=1e-10
     err = float(np.sqrt(np.mean((fit - inj_g) ** 2)))
     lost = clean - bad
     return {"psnr_clean_db": clean, "psnr_corrupted_db": bad, "psnr_corrected_db": fixed,
-            "recovered": (fixed - bad) / lost if lost > 0.1 else float("nan"),
+            "recovered": (fixed - bad) / lost if lost >= MIN_LOST_DB else float("nan"),
             "no_offset_change_db": psnr(res0.image) - clean, "offset_error_rms_m": err,
             "injected_rms_m": float(np.sqrt(np.mean(inj_g ** 2))), "applied": res.diagnostics["applied"],
             "applied_no_offset": res0.diagnostics["applied"], "n_paths": P,
@@ -80,7 +86,8 @@ def offsets_case(z, *, fraction=0.1, offset_rms_m=2e-9, slope_rms_m_per_px=1e-10
 
 
 def run_offsets_bench(image_paths=None, *, maps=None, size=256, fraction=0.1, seeds=(0, 1), offset_rms_m=2e-9,
-                      slope_rms_m_per_px=1e-10, method="tps", n_outer=N_OUTER, gate=False, progress=None):
+                      slope_rms_m_per_px=1e-10, method="tps", n_outer=N_OUTER, gate=False, estimator=DEFAULT_ESTIMATOR,
+                      progress=None):
     """Run :func:`offsets_case` on every map and seed.
 
     Parameters
@@ -89,8 +96,8 @@ def run_offsets_bench(image_paths=None, *, maps=None, size=256, fraction=0.1, se
         Maps or folders (default: :func:`afmscan.bench.recon_bench.default_image_paths`).
     maps : sequence of str, optional
         Only these map names.
-    size, fraction, seeds, offset_rms_m, slope_rms_m_per_px, method, n_outer, gate
-        See :func:`offsets_case`.
+    size, fraction, seeds, offset_rms_m, slope_rms_m_per_px, method, n_outer, gate, estimator
+        See :func:`offsets_case` and :func:`afmscan.recon.path_offsets.correct_path_offsets`.
     progress : callable, optional
         Called with each finished row.
 
@@ -98,8 +105,8 @@ def run_offsets_bench(image_paths=None, *, maps=None, size=256, fraction=0.1, se
     -------
     dict
         ``rows`` (one per map and seed: ``name``, ``seed`` and the case's figures), ``summary``
-        (medians and means of ``recovered`` and ``no_offset_change_db`` over the cases that lost
-        at least 0.1 dB / over all cases), ``config``.
+        (medians and means of ``recovered`` over the cases that lost at least :data:`MIN_LOST_DB`,
+        of ``no_offset_change_db`` over all cases), ``config``.
     """
     paths = discover_images(image_paths or default_image_paths())
     images, _ = prepare_images(paths, (size,))
@@ -112,7 +119,7 @@ def run_offsets_bench(image_paths=None, *, maps=None, size=256, fraction=0.1, se
             r = {"name": im["name"], "seed": int(sd),
                  **offsets_case(im["z"], fraction=fraction, offset_rms_m=offset_rms_m,
                                 slope_rms_m_per_px=slope_rms_m_per_px, seed=case_seed, method=method,
-                                n_outer=n_outer, gate=gate)}
+                                n_outer=n_outer, gate=gate, estimator=estimator)}
             rows.append(r)
             if progress:
                 progress(r)
@@ -125,7 +132,8 @@ def run_offsets_bench(image_paths=None, *, maps=None, size=256, fraction=0.1, se
                "no_offset_change_db_min": float(np.min(harm)) if harm else float("nan"),
                "target_recovered": 0.8}
     config = {"size": size, "fraction": fraction, "seeds": list(seeds), "offset_rms_m": offset_rms_m,
-              "slope_rms_m_per_px": slope_rms_m_per_px, "method": method, "n_outer": n_outer, "gate": gate}
+              "slope_rms_m_per_px": slope_rms_m_per_px, "method": method, "n_outer": n_outer, "gate": gate,
+              "estimator": estimator}
     return {"rows": rows, "summary": summary, "config": config}
 
 
@@ -139,7 +147,7 @@ def format_offsets_table(result):
                      f"{r['psnr_corrected_db']:7.2f} {rec:>6} {r['no_offset_change_db']:+7.2f} "
                      f"{1e9 * r['offset_error_rms_m']:7.2f} {1e9 * r['injected_rms_m']:7.2f} {r['time_s']:5.1f}")
     s = result["summary"]
-    lines.append(f"recovered (cases losing >= 0.1 dB, n={s['n_affected']}): median {100 * s['recovered_median']:.0f} %, "
+    lines.append(f"recovered (cases losing >= {MIN_LOST_DB:g} dB, n={s['n_affected']}): median {100 * s['recovered_median']:.0f} %, "
                  f"mean {100 * s['recovered_mean']:.0f} % (target 80 %); no-offset PSNR change: mean "
                  f"{s['no_offset_change_db_mean']:+.2f} dB, worst {s['no_offset_change_db_min']:+.2f} dB")
     return "\n".join(lines)

@@ -394,8 +394,11 @@ def bench_twin_cmd(data_path, instrument, seeds, recon, cases, as_json):
 @click.option("--method", default="tps", show_default=True, help="Reconstruction method.")
 @click.option("--n-outer", type=click.IntRange(min=1), default=None, help="Conjugate-gradient iterations (default 20).")
 @click.option("--gate", is_flag=True, help="Keep a correction only if held-out paths support it.")
+@click.option("--estimator", type=click.Choice(["pairs", "spline"]), default="pairs", show_default=True,
+              help="Offsets from overlapping path pairs, or jointly with a thin-plate image.")
 @json_option
-def bench_offsets_cmd(images, maps, size_px, fraction, seeds, offset_m, slope_m, method, n_outer, gate, as_json):
+def bench_offsets_cmd(images, maps, size_px, fraction, seeds, offset_m, slope_m, method, n_outer, gate, estimator,
+                      as_json):
     """Per-path offset correction on real maps: PSNR lost to injected offsets and slopes, and recovered."""
     from ..bench.offsets_bench import format_offsets_table, run_offsets_bench
     from ..recon.path_offsets import N_OUTER
@@ -404,6 +407,7 @@ def bench_offsets_cmd(images, maps, size_px, fraction, seeds, offset_m, slope_m,
     result = run_offsets_bench(paths, maps=number_list(maps, str, "--maps"), size=size_px, fraction=fraction,
                                seeds=number_list(seeds, int, "--seeds"), offset_rms_m=offset_m,
                                slope_rms_m_per_px=slope_m, method=method, n_outer=n_outer or N_OUTER, gate=gate,
+                               estimator=estimator,
                                progress=lambda r: click.echo(f"bench offsets: {r['name']} seed {r['seed']}", err=True))
     if as_json:
         print_json(result)

@@ -64,7 +64,13 @@ from .auto import MIN_GROUP, holdout_split, sample_groups
 from .offgrid import sample_operator
 
 __all__ = ["PathOffsetResult", "correct_path_offsets", "path_design", "MIN_PATH_SAMPLES", "N_OUTER",
-           "SMOOTHING", "GATE_RATIO"]
+           "SMOOTHING", "GATE_RATIO", "ESTIMATORS", "DEFAULT_ESTIMATOR", "MAX_GAP_PX"]
+
+#: The estimators of :func:`correct_path_offsets` (module docstring).
+ESTIMATORS = ("pairs", "spline")
+
+#: The estimator used when none is named.
+DEFAULT_ESTIMATOR = "pairs"
 
 #: Fewest samples a path must have to get an offset and a slope of its own.
 MIN_PATH_SAMPLES = MIN_GROUP
@@ -268,6 +274,176 @@ def _pcg(red, v, n_outer, tol, ridge, active):
     return th, it, float(rel)
 
 
+
+# ------------------------------------------------------------------ pairwise estimator (Meyer-style)
+
+#: Largest row gap (pixels) between two paths whose overlap is compared by the pairwise estimator:
+#: on PTO at 256² (10 %, 26 px μ-paths) gaps up to 6, 12 and 20 px gave offset errors of 1.23,
+#: 1.09 and 1.36 nm for 2 nm injected.
+MAX_GAP_PX = 12
+
+#: Floor of the surface's variance terms (1 pm squared: no height is measured finer; keeps the
+#: weights finite on noise-free flat terraces).
+VAR_FLOOR_M2 = 1e-24
+
+#: Fewest overlapping pixels of a compared pair.
+MIN_OVERLAP_PX = 3
+
+
+def _row_profiles(v, rows, cols, g, s, ok):
+    """Per path along one row: row, first integer column, length, direction and the heights and arc
+    lengths at its integer columns (None for a path not on one row)."""
+    P = ok.size
+    row = np.full(P, np.nan)
+    lo = np.zeros(P, np.int64)
+    n = np.zeros(P, np.int64)
+    sgn = np.ones(P)
+    prof = [None] * P
+    order = np.argsort(g, kind="stable")
+    for p, idx in enumerate(np.split(order, np.cumsum(np.bincount(g, minlength=P))[:-1])):
+        if not ok[p] or idx.size < 2 or np.ptp(rows[idx]) >= 0.5:
+            continue
+        o = np.argsort(cols[idx], kind="stable")
+        cc, vv, ss = cols[idx][o], v[idx][o], s[idx][o]
+        c0, c1 = int(np.ceil(cc[0] - 1e-9)), int(np.floor(cc[-1] + 1e-9))
+        if c1 - c0 < 1:
+            continue
+        grid = np.arange(c0, c1 + 1)
+        prof[p] = (np.interp(grid, cc, vv), np.interp(grid, cc, ss))
+        row[p], lo[p], n[p] = rows[idx].mean(), c0, grid.size
+        sgn[p] = 1.0 if ss[-1] >= ss[0] else -1.0
+    return row, lo, n, sgn, prof
+
+
+def _line(u):
+    """Mean and least-squares slope along the last axis."""
+    L = u.shape[-1]
+    j = np.arange(L) - (L - 1) / 2.0
+    return u.mean(-1), (u * j).sum(-1) / max(float(j @ j), 1e-300)
+
+
+def _surface_stats(prof, n, D):
+    """``{(gap, L): (var of the mean, var of the slope)}`` of lag-``gap`` differences along the paths over
+    windows of ``L`` px: what the surface (and the noise) add to a pair's difference, assuming the surface
+    varies alike along and across rows. Offsets cancel within a path; its slope adds a constant."""
+    V = np.full((len(prof), int(n.max())), np.nan)
+    for p, pr in enumerate(prof):
+        if pr is not None:
+            V[p, :pr[0].size] = pr[0]
+    S = {}
+    for d in range(1, min(D, V.shape[1] - 2) + 1):
+        U = V[:, d:] - V[:, :-d]
+        for L in range(2, U.shape[1] + 1):
+            W = np.lib.stride_tricks.sliding_window_view(U, L, axis=1).reshape(-1, L)
+            W = W[np.all(np.isfinite(W), axis=1)]
+            if W.shape[0] >= 20:
+                m, b = _line(W)
+                S[(d, L)] = (max(float(np.mean(m * m)), VAR_FLOOR_M2), max(float(np.mean(b * b)), VAR_FLOOR_M2))
+    return S
+
+
+def _pairs(row, lo, n, prof, D):
+    """Paths 1..D rows apart overlapping by at least :data:`MIN_OVERLAP_PX`: (p, q, gap, diff, s_p, s_q)."""
+    idx = np.flatnonzero(np.isfinite(row))
+    if idx.size < 2:
+        return []
+    dr = np.abs(row[idx, None] - row[None, idx])
+    a0 = np.maximum(lo[idx, None], lo[None, idx])
+    a1 = np.minimum((lo + n)[idx, None], (lo + n)[None, idx])
+    cand = (dr >= 0.5) & (dr <= D + 0.5) & (a1 - a0 >= MIN_OVERLAP_PX)
+    out = []
+    for i, j in zip(*np.nonzero(np.triu(cand, 1))):
+        p, q = int(idx[i]), int(idx[j])
+        x0, x1 = int(a0[i, j]), int(a1[i, j])
+        vp, sp = (t[x0 - lo[p]:x1 - lo[p]] for t in prof[p])
+        vq, sq = (t[x0 - lo[q]:x1 - lo[q]] for t in prof[q])
+        out.append((p, q, int(round(dr[i, j])), vp - vq, sp, sq))
+    return out
+
+
+def _prior_var(d2, S):
+    """σ² with ``d² / (2 σ² + S)`` a χ²₁ variable (pair differences of two independent path errors over
+    the surface's share ``S``): its median matched (0.455), so that a minority of pairs across a step
+    of the surface does not inflate it."""
+    d2, S = np.asarray(d2, float), np.asarray(S, float)
+    med = 0.4549364231195724                      # median of χ²₁
+    if np.median(d2 / S) <= med:
+        return 0.0
+    lo, hi = 0.0, float(np.max(d2))
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if np.median(d2 / (2 * mid + S)) > med else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
+#: Huber threshold (standard deviations) of the pairwise fits' reweighting.
+HUBER = 2.5
+
+
+def _gls(P, eq, var, prior_var, n_irls=4):
+    """``argmin Σ ρ((c_p x_p - c_q x_q - d) / √var) + Σ x² / prior_var``, ρ Huber's (:data:`HUBER`), by
+    reweighted least squares (0 when the prior variance is 0)."""
+    from scipy import sparse
+    from scipy.sparse.linalg import spsolve
+
+    if not prior_var > 0 or not eq:
+        return np.zeros(P)
+    e = np.asarray(eq, float)
+    p, cp, q, cq, d = e[:, 0].astype(np.int64), e[:, 1], e[:, 2].astype(np.int64), e[:, 3], e[:, 4]
+    w0 = 1.0 / np.asarray(var, float)
+    w = w0.copy()
+    x = np.zeros(P)
+    for _ in range(n_irls):
+        diag = np.full(P, 1.0 / prior_var) + np.bincount(p, w * cp * cp, P) + np.bincount(q, w * cq * cq, P)
+        off = sparse.coo_matrix((np.concatenate([-w * cp * cq] * 2),
+                                 (np.concatenate([p, q]), np.concatenate([q, p]))), shape=(P, P))
+        rhs = np.bincount(p, w * cp * d, P) - np.bincount(q, w * cq * d, P)
+        x = np.asarray(spsolve((off + sparse.diags(diag)).tocsc(), rhs)).reshape(-1)
+        z = np.abs(cp * x[p] - cq * x[q] - d) * np.sqrt(w0)
+        w = w0 * np.minimum(1.0, HUBER / np.maximum(z, 1e-300))
+    return x
+
+
+def _pairwise(v, rows, cols, g, s, ok, slopes, D):
+    """Offsets and slopes from where paths pass close: generalised least squares on the differences of
+    overlapping paths, weighted by the surface's own variability (:func:`_surface_stats`), with a Gaussian
+    prior whose variance is fitted by moments (zero when the differences are all surface)."""
+    P = ok.size
+    row, lo, n, sgn, prof = _row_profiles(v, rows, cols, g, s, ok)
+    info = {"n_pairs": 0, "n_paired_paths": 0, "offset_prior_sd_m": 0.0, "slope_prior_sd_m_per_px": 0.0,
+            "max_gap_px": D}
+    a, b = np.zeros(P), np.zeros(P)
+    if np.isfinite(row).sum() < 2:
+        return a, b, info
+    S = _surface_stats(prof, n, D)
+    cap = {}
+    for (d, L) in S:
+        cap[d] = max(cap.get(d, 0), L)
+    pr = [x for x in _pairs(row, lo, n, prof, D) if cap.get(x[2], 0) >= 2]
+    info["n_pairs"] = len(pr)
+    info["n_paired_paths"] = int(np.unique([x[k] for x in pr for k in (0, 1)]).size) if pr else 0
+    if not pr:
+        return a, b, info
+    if slopes:
+        eq, var = [], []
+        for p, q, d, u, _, _ in pr:
+            Lc = min(u.size, cap[d])
+            sl = float(_line(u[None])[1][0])
+            eq.append((p, sgn[p], q, sgn[q], sl))
+            var.append(S[(d, Lc)][1] * (Lc / u.size) ** 3)
+        sb2 = _prior_var([e[4] ** 2 for e in eq], var)
+        b = _gls(P, eq, var, sb2)
+        info["slope_prior_sd_m_per_px"] = float(np.sqrt(sb2))
+    eq, var = [], []
+    for p, q, d, u, sp, sq in pr:
+        Lc = min(u.size, cap[d])
+        eq.append((p, 1.0, q, 1.0, float(np.mean(u - b[p] * sp + b[q] * sq))))
+        var.append(S[(d, Lc)][0] * (Lc / u.size))
+    sa2 = _prior_var([e[4] ** 2 for e in eq], var)
+    a = _gls(P, eq, var, sa2)
+    info["offset_prior_sd_m"] = float(np.sqrt(sa2))
+    return a, b, info
+
 def _detrended_rms(red, e, held):
     """RMS of ``e`` on the held-out samples after each path's own offset and slope."""
     w = held.astype(np.float64) * red.w
@@ -280,23 +456,30 @@ def _detrended_rms(red, e, held):
     return float(np.sqrt(np.sum(res ** 2) / max(w.sum(), 1.0)))
 
 
-def _gate(red, values, corr, seed, method, params):
-    """Held-out paths' detrended RMS predicted from the rest, with and without the correction."""
+def _gate(red, values, corr, seed, method, params, refit=None):
+    """Held-out paths' detrended RMS predicted from the rest, with and without the correction.
+
+    ``refit(train)``, when given, re-estimates the corrections from the training paths alone (the
+    pairwise estimator: cross-fitted, so the held-out paths do not vote for their own correction);
+    otherwise the full-data corrections are used (biased towards keeping them)."""
     from scipy.ndimage import map_coordinates
 
     from .api import reconstruct
 
     held, _ = holdout_split(red.rows, red.cols, 0.25, seed)
+    if refit is not None:
+        corr = refit(~held)
     out = {}
     for name, v in (("without", values), ("with", values - corr)):
         img = reconstruct(v[~held], red.rows[~held], red.cols[~held], red.shape, method=method, **params)
-        e = v - map_coordinates(img, [red.rows, red.cols], order=1, mode="nearest")
+        e = values - map_coordinates(img, [red.rows, red.cols], order=1, mode="nearest")
         out[name] = _detrended_rms(red, e, held)
+    out["cross_fitted"] = refit is not None
     return out
 
 
-def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps", slopes=True, n_outer=N_OUTER,
-                         tol=1e-4, smoothing=SMOOTHING, offset_sd_m=None, gate=False, seed=0,
+def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps", estimator=DEFAULT_ESTIMATOR,
+                         slopes=True, n_outer=N_OUTER, max_gap_px=MAX_GAP_PX, tol=1e-4, smoothing=SMOOTHING, offset_sd_m=None, gate=False, seed=0,
                          min_path_samples=MIN_PATH_SAMPLES, operator="bilinear", **params):
     """Estimate each path's height offset and slope jointly with the image, and reconstruct.
 
@@ -314,17 +497,23 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
         are then left uncorrected (they still constrain the surface).
     method : str
         The final reconstruction's method (:data:`afmscan.recon.api.METHODS`; default ``"tps"``).
+    estimator : {"pairs", "spline"}
+        ``"pairs"`` (default): from the differences of paths that pass within ``max_gap_px`` rows,
+        weighted by the surface's own variability and with a fitted prior (paths along rows only;
+        others are left uncorrected). ``"spline"``: jointly with a thin-plate image (any paths).
     slopes : bool
         Also fit a slope per path (default True); False fits offsets only.
     n_outer : int
-        Conjugate-gradient iterations at most, one thin-plate fit each (:data:`N_OUTER`).
+        ``"spline"``: conjugate-gradient iterations at most, one thin-plate fit each (:data:`N_OUTER`).
+    max_gap_px : int
+        ``"pairs"``: the largest row gap compared (:data:`MAX_GAP_PX`).
     tol : float
         Stop when the preconditioned residual of the reduced system falls below ``tol`` of
         its start.
     smoothing : float
         The estimator's thin-plate smoothing (:data:`SMOOTHING`).
     offset_sd_m : float, optional
-        Prior rms of the offsets (Gaussian; the slopes' prior rms is this over 20 px). Its
+        ``"spline"``: prior rms of the offsets (Gaussian; the slopes' prior rms is this over 20 px). Its
         weight against the surface's uses the surface roughness fitted to the samples
         (``vᵀ M v / n``). Default: none (early stopping regularises).
     gate : bool
@@ -371,6 +560,10 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
         raise InputError(f"n_outer must be a positive integer, got {n_outer!r}")
     if isinstance(min_path_samples, bool) or int(min_path_samples) != min_path_samples or min_path_samples < 2:
         raise InputError(f"min_path_samples must be an integer >= 2, got {min_path_samples!r}")
+    if estimator not in ESTIMATORS:
+        raise InputError(f"estimator must be one of {', '.join(ESTIMATORS)}, got {estimator!r}")
+    if isinstance(max_gap_px, bool) or int(max_gap_px) != max_gap_px or max_gap_px < 1:
+        raise InputError(f"max_gap_px must be a positive integer, got {max_gap_px!r}")
     if offset_sd_m is not None and not (offset_sd_m > 0):
         raise InputError(f"offset_sd_m must be positive, got {offset_sd_m!r}")
     kw = dict(params)
@@ -381,11 +574,16 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
     P = red.P
     ridge = np.zeros(2 * P)
     active = np.concatenate([ok, ok & bool(slopes)])
-    if offset_sd_m is not None:
+    if offset_sd_m is not None and estimator == "spline":
         mu = float(v @ red.M(v)) / max(v.size - 3, 1)
         ridge[:P] += mu / offset_sd_m ** 2
         ridge[P:] += mu / (offset_sd_m / 20.0) ** 2
-    th, it, rel = _pcg(red, v, int(n_outer), float(tol), ridge, active)
+    if estimator == "pairs":
+        a, b, pinfo = _pairwise(v, r, c, g, red.s, ok, bool(slopes), int(max_gap_px))
+        th, it, rel = np.concatenate([a, b]), 0, float("nan")
+    else:
+        th, it, rel = _pcg(red, v, int(n_outer), float(tol), ridge, active)
+        pinfo = {}
     th = red.gauge(th)
     if not slopes:                   # the gauge's col-plane part is an offset-only fit there
         th[P:] = 0.0
@@ -394,9 +592,13 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
             "rel_residual": rel, "slopes": bool(slopes), "offset_sd_m": offset_sd_m,
             "offset_rms_m": float(np.sqrt(np.mean(th[:P][ok] ** 2))),
             "slope_rms_m_per_px": float(np.sqrt(np.mean(th[P:][ok] ** 2))),
-            "applied": True, "gate": None, "method": method}
+            "applied": True, "gate": None, "method": method, "estimator": estimator, **pinfo}
     if gate:
-        sc = _gate(red, v, corr, seed, method, kw)
+        def refit(train):
+            ok_t = ok & (np.bincount(g, train, P) == np.bincount(g, minlength=P))
+            a_t, b_t, _ = _pairwise(v, r, c, g, red.s, ok_t, bool(slopes), int(max_gap_px))
+            return red.B(np.concatenate([a_t, b_t])) * train
+        sc = _gate(red, v, corr, seed, method, kw, refit if estimator == "pairs" else None)
         diag["gate"] = {**sc, "ratio": sc["with"] / sc["without"] if sc["without"] > 0 else 1.0,
                         "threshold": GATE_RATIO}
         if not diag["gate"]["ratio"] < GATE_RATIO:
