@@ -120,18 +120,16 @@ def test_reconstruct_option():
     assert res.params["path_offsets"]["n_corrected"] == sample_groups(rows, cols).max() + 1
 
 
-def test_gate_rejects_offset_free_steps():
-    """A surface of steps across rows and no offsets: the cross-fitted gate keeps the samples as measured."""
+def test_offset_free_steps_left_alone():
+    """Terraces across rows and no offsets: the pairwise prior's fitted variance is zero (the robust
+    moment match ignores the pairs across a step), so nothing is corrected; the gate is cross-fitted."""
     rows, cols = _paths(7)
     z = np.where((np.arange(SHAPE[0]) // 6) % 2 == 0, 0.0, 3e-9)[:, None] * np.ones(SHAPE)
     v = z[rows.astype(int), cols.astype(int)]
     res = correct_path_offsets(v, rows, cols, SHAPE, gate=True)
-    g = res.diagnostics["gate"]
-    assert g["cross_fitted"] and g["ratio"] > 0
-    if res.diagnostics["offset_rms_m"] > 0:
-        assert res.diagnostics["applied"] == (g["ratio"] < 0.98)
-    if not res.diagnostics["applied"]:
-        assert np.array_equal(res.values_m, v)
+    assert res.diagnostics["offset_prior_sd_m"] == 0.0 and res.diagnostics["offset_rms_m"] == 0.0
+    assert res.diagnostics["gate"]["cross_fitted"]
+    assert np.array_equal(res.values_m, v)
 
 
 @pytest.mark.parametrize("kw, msg", [

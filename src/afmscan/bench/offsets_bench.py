@@ -30,14 +30,14 @@ MIN_LOST_DB = 1.0
 
 
 def offsets_case(z, *, fraction=0.1, offset_rms_m=2e-9, slope_rms_m_per_px=1e-10, seed=0, method="tps",
-                 n_outer=N_OUTER, gate=False, estimator=DEFAULT_ESTIMATOR):
+                 n_outer=N_OUTER, gate=True, estimator=DEFAULT_ESTIMATOR):
     """One case of the benchmark on the levelled map ``z`` (see the module docstring).
 
     Returns
     -------
     dict
         ``psnr_clean_db``, ``psnr_corrupted_db``, ``psnr_corrected_db``, ``recovered`` (share of
-        the lost dB regained; NaN when less than :data:`MIN_LOST_DB` was lost), ``no_offset_change_db``,
+        the lost dB regained; None when less than :data:`MIN_LOST_DB` was lost), ``no_offset_change_db``,
         ``offset_error_rms_m`` (fitted minus injected, both in the plane gauge), ``time_s``.
 
     Examples
@@ -78,7 +78,7 @@ def offsets_case(z, *, fraction=0.1, offset_rms_m=2e-9, slope_rms_m_per_px=1e-10
     err = float(np.sqrt(np.mean((fit - inj_g) ** 2)))
     lost = clean - bad
     return {"psnr_clean_db": clean, "psnr_corrupted_db": bad, "psnr_corrected_db": fixed,
-            "recovered": (fixed - bad) / lost if lost >= MIN_LOST_DB else float("nan"),
+            "recovered": (fixed - bad) / lost if lost >= MIN_LOST_DB else None,
             "no_offset_change_db": psnr(res0.image) - clean, "offset_error_rms_m": err,
             "injected_rms_m": float(np.sqrt(np.mean(inj_g ** 2))), "applied": res.diagnostics["applied"],
             "applied_no_offset": res0.diagnostics["applied"], "n_paths": P,
@@ -86,7 +86,7 @@ def offsets_case(z, *, fraction=0.1, offset_rms_m=2e-9, slope_rms_m_per_px=1e-10
 
 
 def run_offsets_bench(image_paths=None, *, maps=None, size=256, fraction=0.1, seeds=(0, 1), offset_rms_m=2e-9,
-                      slope_rms_m_per_px=1e-10, method="tps", n_outer=N_OUTER, gate=False, estimator=DEFAULT_ESTIMATOR,
+                      slope_rms_m_per_px=1e-10, method="tps", n_outer=N_OUTER, gate=True, estimator=DEFAULT_ESTIMATOR,
                       progress=None):
     """Run :func:`offsets_case` on every map and seed.
 
@@ -123,13 +123,13 @@ def run_offsets_bench(image_paths=None, *, maps=None, size=256, fraction=0.1, se
             rows.append(r)
             if progress:
                 progress(r)
-    rec = [r["recovered"] for r in rows if np.isfinite(r["recovered"])]
+    rec = [r["recovered"] for r in rows if r["recovered"] is not None]
     harm = [r["no_offset_change_db"] for r in rows]
     summary = {"n_cases": len(rows), "n_affected": len(rec),
-               "recovered_median": float(np.median(rec)) if rec else float("nan"),
-               "recovered_mean": float(np.mean(rec)) if rec else float("nan"),
-               "no_offset_change_db_mean": float(np.mean(harm)) if harm else float("nan"),
-               "no_offset_change_db_min": float(np.min(harm)) if harm else float("nan"),
+               "recovered_median": float(np.median(rec)) if rec else None,
+               "recovered_mean": float(np.mean(rec)) if rec else None,
+               "no_offset_change_db_mean": float(np.mean(harm)) if harm else None,
+               "no_offset_change_db_min": float(np.min(harm)) if harm else None,
                "target_recovered": 0.8}
     config = {"size": size, "fraction": fraction, "seeds": list(seeds), "offset_rms_m": offset_rms_m,
               "slope_rms_m_per_px": slope_rms_m_per_px, "method": method, "n_outer": n_outer, "gate": gate,
@@ -142,11 +142,13 @@ def format_offsets_table(result):
     lines = [f"{'map':<16} {'seed':>4} {'clean':>7} {'corrupt':>8} {'fixed':>7} {'recov':>6} "
              f"{'no-off':>7} {'err nm':>7} {'inj nm':>7} {'s':>5}"]
     for r in result["rows"]:
-        rec = "-" if not np.isfinite(r["recovered"]) else f"{100 * r['recovered']:.0f}%"
+        rec = "-" if r["recovered"] is None else f"{100 * r['recovered']:.0f}%"
         lines.append(f"{r['name']:<16} {r['seed']:>4} {r['psnr_clean_db']:7.2f} {r['psnr_corrupted_db']:8.2f} "
                      f"{r['psnr_corrected_db']:7.2f} {rec:>6} {r['no_offset_change_db']:+7.2f} "
                      f"{1e9 * r['offset_error_rms_m']:7.2f} {1e9 * r['injected_rms_m']:7.2f} {r['time_s']:5.1f}")
     s = result["summary"]
+    if s["recovered_median"] is None:
+        return "\n".join(lines + ["no case lost enough PSNR to the offsets to score the recovery"])
     lines.append(f"recovered (cases losing >= {MIN_LOST_DB:g} dB, n={s['n_affected']}): median {100 * s['recovered_median']:.0f} %, "
                  f"mean {100 * s['recovered_mean']:.0f} % (target 80 %); no-offset PSNR change: mean "
                  f"{s['no_offset_change_db_mean']:+.2f} dB, worst {s['no_offset_change_db_min']:+.2f} dB")

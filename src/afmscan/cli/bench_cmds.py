@@ -393,7 +393,8 @@ def bench_twin_cmd(data_path, instrument, seeds, recon, cases, as_json):
               help="Injected per-path slopes, rms per pixel.")
 @click.option("--method", default="tps", show_default=True, help="Reconstruction method.")
 @click.option("--n-outer", type=click.IntRange(min=1), default=None, help="Conjugate-gradient iterations (default 20).")
-@click.option("--gate", is_flag=True, help="Keep a correction only if held-out paths support it.")
+@click.option("--gate/--no-gate", default=True, show_default=True,
+              help="Keep a correction only if held-out paths support it (the library's default).")
 @click.option("--estimator", type=click.Choice(["pairs", "spline"]), default="pairs", show_default=True,
               help="Offsets from overlapping path pairs, or jointly with a thin-plate image.")
 @json_option

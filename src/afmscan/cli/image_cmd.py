@@ -48,6 +48,9 @@ from .options import (PATTERN_CHOICES, adaptive_config, adaptive_options, feed_c
               help="Reference each μ-path's samples to its own maximum after a creep detrend before the "
                    "reconstruction (the seed authors' processing); auto: for path patterns on an instrument with "
                    "drift or per-path errors.")
+@click.option("--path-offsets", is_flag=True,
+              help="Estimate a height offset and slope per μ-path from neighbouring paths and remove them before "
+                   "the reconstruction (afmscan.recon.path_offsets; after --path-reference).")
 @click.option("--out", "out_dir", type=output_path(file_okay=False), default=None,
               help="Output folder (default afmscan-out/<specimen name>/).")
 @click.option("--rrd", "rrd_path", type=output_path(dir_okay=False), default=None,
@@ -66,7 +69,7 @@ from .options import (PATTERN_CHOICES, adaptive_config, adaptive_options, feed_c
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
 def image_cmd(specimen, size, z_range, channel, pattern, fraction, first_round, round_size, no_pipeline, controller,
               tuning, horizon, weighting, gamma, j_max, preview, lead, recon, line_rate, frame_time, grid, levelling,
-              seed, model_path, instrument, path_reference, out_dir, rrd_path, no_rrd, spawn, view, view_port,
+              seed, model_path, instrument, path_reference, path_offsets, out_dir, rrd_path, no_rrd, spawn, view, view_port,
               no_browser, no_raster, force, progress, as_json):
     """Image SPECIMEN by sub-sampling on the simulated stage: plan, scan, reconstruct, compare."""
     # a first run: the closed-loop kernels start compiling in a child before the job's imports
@@ -83,7 +86,7 @@ def image_cmd(specimen, size, z_range, channel, pattern, fraction, first_round, 
             rrd_path=rrd_path, force=force, spawn=spawn, progress=progress and not as_json, view=view,
             view_port=view_port, mpc=mpc_config(tuning, horizon, weighting, gamma, j_max),
             adaptive=adaptive_config(first_round, round_size, no_pipeline), feed=feed_config(preview, lead),
-            instrument=instrument, path_reference=path_reference, early_warmup=early)
+            instrument=instrument, path_reference=path_reference, early_warmup=early, path_offsets=path_offsets)
     finally:
         stop_warmup(early)      # a run that failed early: the child's work is only a cache
     if as_json:

@@ -24,7 +24,7 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
                controller="mpc", recon=None, line_rate_Hz=1.0, frame_time_s=None, seed=0, shape=None, model=None,
                equal_time_raster=True, levelling="plane", rrd=True, rrd_path=None, force=False, spawn=False,
                progress=False, channel=None, view=False, view_port=None, mpc=None, adaptive=None, feed=None,
-               instrument=None, path_reference="auto", early_warmup=None):
+               instrument=None, path_reference="auto", early_warmup=None, path_offsets=False):
     """Image the specimen in a file and write the run's folder.
 
     Every argument is checked, and every output path, before the specimen is read or
@@ -57,6 +57,8 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
         The instrument profile (default ``npxy100a-2019``; :mod:`afmscan.sim.instrument`).
     path_reference : {"auto", "max", "none"}
         Per-path referencing of the samples (:func:`afmscan.imaging.image_specimen`).
+    path_offsets : bool
+        Estimate and remove per-path offsets and slopes first (:func:`afmscan.imaging.image_specimen`).
     early_warmup : Warmup, optional
         A child already compiling the scan's kernels
         (:func:`afmscan.imaging.warmup.start_early_scan_warmup`, started by the command line before
@@ -122,7 +124,8 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
         run = image_specimen(spec, pattern, fraction, controller, recon, line_rate_Hz, seed, shape, model,
                              mpc=mpc, equal_time_raster=equal_time_raster, levelling=levelling,
                              progress=progress, frame_time_s=frame_time_s, adaptive=adaptive, feed=feed,
-                             kernels_ready=ready, instrument=instrument, path_reference=path_reference)
+                             kernels_ready=ready, instrument=instrument, path_reference=path_reference,
+                             path_offsets=path_offsets)
     finally:
         stop_warmup(warm)          # done by now, or redundant
         stop_warmup(early_warmup)

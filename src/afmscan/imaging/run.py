@@ -119,7 +119,7 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
                    line_rate_Hz=1.0, seed=0, shape=None, model=None, mpc=None, timing=None,
                    equal_time_raster=True, levelling="plane", progress=False, frame_time_s=None,
                    path_params=None, stage_controller=None, adaptive=None, kernels_ready=None, feed=None,
-                   instrument=None, path_reference="auto", as_instrument=True, scoring=None):
+                   instrument=None, path_reference="auto", as_instrument=True, scoring=None, path_offsets=False):
     """Run the imaging pipeline on a specimen.
 
     Parameters
@@ -156,6 +156,12 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
         :func:`afmscan.recon.reference_level.reference_mupaths`); ``"auto"``: for path patterns
         on an instrument with z drift or per-path errors
         (:func:`afmscan.imaging.as_instrument.path_referencing_on`).
+    path_offsets : bool
+        Estimate a height offset and slope per μ-path from the surface's continuity between
+        paths and remove them before the reconstruction
+        (:func:`afmscan.recon.path_offsets.correct_path_offsets`; path patterns only). Distinct from
+        ``path_reference``, which sets each path's own maximum to zero without looking at its
+        neighbours; with both, the referencing comes first.
     as_instrument : bool
         Also simulate the instrument's 1 Hz reference raster and score the reconstruction and
         the equal-time raster against it by the instrument's protocol (report
@@ -208,6 +214,10 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
     if pattern not in PATTERNS:
         raise InputError(f"unknown pattern {pattern!r}; use one of {', '.join(PATTERNS)}")
     continuous = is_continuous(pattern)
+    from .as_instrument import PATH_PATTERNS
+
+    if path_offsets and pattern not in PATH_PATTERNS:
+        raise InputError(f"--path-offsets applies to the path patterns ({', '.join(PATH_PATTERNS)}), not {pattern!r}")
     if adaptive is not None and pattern != "adaptive":
         raise InputError(f"--first-round, --round-size and --no-pipeline apply to --pattern adaptive, not {pattern!r}")
     if frame_time_s is not None and not (continuous or pattern == "raster"):
@@ -313,7 +323,8 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
             if len(s["row"]) < 3:
                 raise InputError("the scan measured fewer than 3 samples: every target was lost")
             heights = reference_samples(s) if referenced else s["height_m"]
-            recon_res = reconstruct(heights, s["row"], s["col"], z.shape, method=recon, return_info=True)
+            recon_res = reconstruct(heights, s["row"], s["col"], z.shape, method=recon, return_info=True,
+                                    path_offsets=path_offsets)
             recon_m = recon_res.image
         walls["reconstruct"] = time.perf_counter() - t0
         if raster_job is not None:
@@ -356,6 +367,7 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
         "speed_up": full_raster_s / total,
         "reconstruction": {"method": recon if pattern != "raster" else "raster (binned)", **q,
                            "path_reference": "max" if referenced else "none",
+                           "path_offsets": recon_res.params.get("path_offsets") if recon_res is not None else None,
                            **({"choice": recon_res.summary()} if recon_res is not None and recon == "auto"
                               else {})},
         "tracking": _tracking(scan, raster_full if pattern == "raster" else None),

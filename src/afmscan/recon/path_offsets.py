@@ -110,7 +110,8 @@ class PathOffsetResult:
     recon : ReconResult
         The final reconstruction's result (method, parameters, ...).
     diagnostics : dict
-        ``n_paths``, ``n_corrected``, ``n_iter``, ``rel_residual`` (of the reduced system),
+        ``n_paths``, ``n_corrected``, ``n_iter``, ``rel_residual`` (of the reduced system; None for
+        ``"pairs"``, which also reports ``n_pairs``, ``n_paired_paths`` and the fitted prior sds),
         ``offset_rms_m``, ``slope_rms_m_per_px``, ``applied`` (False when the gate rejected the
         correction), ``gate`` (held-out scores with and without), ``time_s``.
     """
@@ -291,8 +292,9 @@ MIN_OVERLAP_PX = 3
 
 
 def _row_profiles(v, rows, cols, g, s, ok):
-    """Per path along one row: row, first integer column, length, direction and the heights and arc
-    lengths at its integer columns (None for a path not on one row)."""
+    """Per path along one row (its positions within 1 px of one row: measured positions jitter): row,
+    first integer column, length, direction and the heights and arc lengths at its integer columns
+    (None for another path)."""
     P = ok.size
     row = np.full(P, np.nan)
     lo = np.zeros(P, np.int64)
@@ -301,7 +303,7 @@ def _row_profiles(v, rows, cols, g, s, ok):
     prof = [None] * P
     order = np.argsort(g, kind="stable")
     for p, idx in enumerate(np.split(order, np.cumsum(np.bincount(g, minlength=P))[:-1])):
-        if not ok[p] or idx.size < 2 or np.ptp(rows[idx]) >= 0.5:
+        if not ok[p] or idx.size < 2 or np.ptp(rows[idx]) >= 1.0:
             continue
         o = np.argsort(cols[idx], kind="stable")
         cc, vv, ss = cols[idx][o], v[idx][o], s[idx][o]
@@ -479,7 +481,7 @@ def _gate(red, values, corr, seed, method, params, refit=None):
 
 
 def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps", estimator=DEFAULT_ESTIMATOR,
-                         slopes=True, n_outer=N_OUTER, max_gap_px=MAX_GAP_PX, tol=1e-4, smoothing=SMOOTHING, offset_sd_m=None, gate=False, seed=0,
+                         slopes=True, n_outer=N_OUTER, max_gap_px=MAX_GAP_PX, tol=1e-4, smoothing=SMOOTHING, offset_sd_m=None, gate=True, seed=0,
                          min_path_samples=MIN_PATH_SAMPLES, operator="bilinear", **params):
     """Estimate each path's height offset and slope jointly with the image, and reconstruct.
 
@@ -517,8 +519,9 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
         weight against the surface's uses the surface roughness fitted to the samples
         (``vᵀ M v / n``). Default: none (early stopping regularises).
     gate : bool
-        Keep the correction only if it improves the prediction of held-out paths (module
-        docstring; :data:`GATE_RATIO`); two reconstructions more per case.
+        Keep the correction only if it improves the prediction of held-out paths (default True;
+        module docstring; :data:`GATE_RATIO`): two reconstructions more, and for ``"pairs"`` one
+        more (cheap) estimate from the training paths alone.
     seed : int
         Seed of the gate's hold-out.
     min_path_samples : int
@@ -580,7 +583,7 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
         ridge[P:] += mu / (offset_sd_m / 20.0) ** 2
     if estimator == "pairs":
         a, b, pinfo = _pairwise(v, r, c, g, red.s, ok, bool(slopes), int(max_gap_px))
-        th, it, rel = np.concatenate([a, b]), 0, float("nan")
+        th, it, rel = np.concatenate([a, b]), 0, None
     else:
         th, it, rel = _pcg(red, v, int(n_outer), float(tol), ridge, active)
         pinfo = {}
