@@ -1,54 +1,64 @@
-"""Per-path height offsets and slopes, estimated jointly with the image.
+"""Per-path height offsets and slopes, estimated from the data and removed before the reconstruction.
 
 Real μ-path data carry a height error per path: an offset (z drift and piezo creep between
 engagements) and a slope along the path (creep after the engagement; the instrument model's
 ``path_slope`` and engage transients, :mod:`afmscan.sim.z_errors`). Non-raster AFM drift
 correction estimates such errors from where paths cross or pass close (Meyer et al.,
-Ultramicroscopy 137, 2014); μ-paths run along rows and never cross, so here the coupling of
-paths that pass close is the surface prior itself. Model, for sample ``k`` of path ``p``::
+Ultramicroscopy 137, 2014); μ-paths run along rows and never cross, so here the evidence is
+where they pass close. Model, for sample ``k`` of path ``p``::
 
-    v_k = (A x)_k + a_p + b_p s_k + noise,
+    v_k = z(r_k, c_k) + a_p + b_p s_k + noise,
 
-``x`` the image, ``A`` the bilinear sampling operator, ``s_k`` the arc length along the path
-(pixels, in acquisition order) about the path's mean position, so that ``a_p`` is the path's
-mean-level error (metres) and ``b_p`` its slope (metres per pixel). The estimate minimises the
-thin-plate spline objective over both::
+``s_k`` the arc length along the path (pixels, in acquisition order) about the path's mean
+position, so that ``a_p`` is the path's mean-level error (metres) and ``b_p`` its slope (metres
+per pixel). Two estimators (:func:`correct_path_offsets`'s ``estimator``):
 
-    J(x, θ) = ||A x + B θ - v||² + λ E(x)  [+ θᵀ R θ],
+``"pairs"`` (default; paths along rows)
+    Every two paths at most ``max_gap_px`` rows apart whose columns overlap give one equation per
+    unknown: the mean (and the slope) of their height difference over the overlap is
+    ``a_p - a_q`` (``± b_p ∓ b_q``) plus what the surface changes over the gap. That surface share
+    is measured on the data themselves: the same statistics of differences *along* each path at the
+    same lag and window length (offsets cancel within a path; the surface is assumed to vary alike
+    along and across rows). Generalised least squares with those variances, Huber-reweighted
+    (pairs across a step of the surface), and a Gaussian prior on the offsets whose variance is
+    fitted by matching the median of the standardised differences: offset-free data give a zero
+    prior and no correction. Slopes first, then offsets. Milliseconds to a second, no image solve.
+``"spline"`` (any paths)
+    Jointly with a thin-plate image: minimise ``||A x + B θ - v||² + λ E(x)`` (``E`` the thin-plate
+    energy, :func:`afmscan.recon.thin_plate.thin_plate` with ``energy="thin-plate"``, small ``λ``).
+    Eliminating ``x`` leaves ``(v - Bθ)ᵀ M (v - Bθ)``, ``M = I - A S`` (``S`` the spline fit),
+    solved by preconditioned conjugate gradients (``n_outer`` iterations, one spline fit each).
+    Stopping early regularises (offsets varying smoothly from path to path are indistinguishable
+    from the surface and come last); ``offset_sd_m`` adds an explicit prior. Better on smooth
+    surfaces; 5-15 s at 256² (20 iterations) and it fits more of the surface as offsets on textured maps.
 
-``E`` the thin-plate energy (:func:`afmscan.recon.thin_plate.thin_plate`, ``energy="thin-plate"``,
-small ``λ``: the interpolating limit), ``B`` the offset/slope design. Eliminating ``x`` leaves a
-quadratic in ``θ`` alone, ``(v - Bθ)ᵀ M (v - Bθ)``, ``M = I - A S`` (``S`` the spline fit):
-its Hessian-vector product is one spline fit, so it is solved by preconditioned conjugate
-gradients (:func:`correct_path_offsets`'s ``n_outer`` iterations, one fit each). The image is
-then reconstructed from the corrected samples by any method (:func:`afmscan.recon.api.reconstruct`).
+The image is then reconstructed from the corrected samples by any method
+(:func:`afmscan.recon.api.reconstruct`).
 
 Why not the plain alternation (reconstruct, fit each path's residual, repeat)? It is block
-coordinate descent on the same ``J`` and stalls: an interpolating reconstruction reproduces the
-samples, so the residual at the samples is zero and nothing is learnt. Computing the residual
-of each path against a reconstruction without it (fold hold-out) diverged in a prototype
-(thin-plate predictions extrapolate neighbours' offsets with weights above 1).
+coordinate descent on the spline objective and stalls: an interpolating reconstruction reproduces
+the samples, so the residual at the samples is zero. Residuals against reconstructions without the
+path (fold hold-out) diverged in a prototype (thin-plate predictions weight neighbours' offsets
+above 1).
 
 **Gauge.** A common offset of every path, an offset proportional to the path's row and a common
-slope along rows are planes, which the thin-plate energy does not see: ``J`` cannot tell them
-from a tilted surface. They are fixed by asking that the corrections ``B θ`` contain no plane
-(least squares over the samples): for equal-length μ-paths the offsets then have mean zero and
-no trend with the row, and the slopes mean zero. AFM images are plane-levelled anyway, so the
-choice loses nothing.
+slope along rows are planes, which neither the thin-plate energy nor a plane-levelled image can
+tell from a tilted surface (and pair differences do not see a common offset at all). They are fixed
+by asking that the corrections ``B θ`` contain no plane (least squares over the samples): for
+equal-length μ-paths the offsets then have mean zero and no trend with the row, and the slopes
+mean zero.
 
-**Regularisation.** Offsets that vary smoothly from path to path are indistinguishable from the
-surface; conjugate gradients find the well-determined (path-to-path) modes first, so stopping
-after ``n_outer`` iterations regularises (measured on the real maps: more iterations fit more of
-the surface as offsets). Optionally a Gaussian prior on the offsets (``offset_sd_m``) makes that
-explicit. **Evidence gate** (``gate=True``): the correction is kept only if it improves the
-prediction of held-out paths' shape (each held-out path's own offset and slope removed before
-scoring) from the other paths; otherwise the samples are returned unchanged.
+**Evidence gate** (``gate=True``, the default): a quarter of the paths are held out, the
+corrections re-estimated from the rest (``"pairs"``: cross-fitted; ``"spline"``: the full-data
+estimate, biased towards keeping it), and the correction is kept only if the held-out paths'
+shape (each one's own offset and slope removed) is predicted better from the corrected training
+paths (:data:`GATE_RATIO`); otherwise the samples are returned as measured.
 
 This is distinct from the instrument protocol's per-path referencing
 (:func:`afmscan.recon.reference_level.reference_mupaths`, ``afmscan image --path-reference``):
-that sets each path's maximum to zero after a creep detrend, the seed authors' processing for
+that sets each path's own maximum to zero after a creep detrend, the seed authors' processing for
 their flat-topped specimens, and uses no neighbouring path; this estimates offsets and slopes
-from the surface's continuity between paths.
+from the surface's continuity between paths (``afmscan image`` applies the referencing first).
 """
 
 from __future__ import annotations
