@@ -171,3 +171,25 @@ def test_bench_tiny():
                                               "no_offset_change_db_mean": r["no_offset_change_db"],
                                               "no_offset_change_db_min": r["no_offset_change_db"]}})
     assert "sine" in table and "target 80 %" in table
+
+
+def test_cli_bench_and_reconstruct(tmp_path):
+    """``afmscan bench offsets`` on one tiny map and ``afmscan reconstruct --path-offsets``."""
+    from click.testing import CliRunner
+
+    from afmscan.cli import main
+    from afmscan.plan.patterns import mupaths
+
+    yy, xx = np.mgrid[0:64, 0:64]
+    z = 3e-9 * np.sin(xx / 8.0) * np.cos(yy / 9.0)
+    np.save(tmp_path / "sine_m.npy", z)
+    r = CliRunner().invoke(main, ["bench", "offsets", "--images", str(tmp_path / "sine_m.npy"), "--size", "64",
+                                  "--seeds", "0", "--fraction", "0.2"])
+    assert r.exit_code == 0, r.output
+    assert "sine" in r.output and "recovered" in r.output
+    m = mupaths(z.shape, 0.2, 6, 0)[0]
+    np.savez(tmp_path / "s.npz", mask=m, values=np.where(m, z, 0.0))
+    r = CliRunner().invoke(main, ["reconstruct", str(tmp_path / "s.npz"), "--method", "tps", "--path-offsets",
+                                  "--out", str(tmp_path / "o.npy"), "--json"])
+    assert r.exit_code == 0, r.output
+    assert '"path_offsets"' in r.output and (tmp_path / "o.npy").is_file()
