@@ -184,7 +184,8 @@ def test_image_is_seeded(tmp_path):
 
 
 @pytest.mark.parametrize("args,msg", [(["--fraction", "0"], "fraction"), (["--recon", "magic"], "magic"),
-                                      (["--size", "5parsec"], "parsec")])
+                                      (["--size", "5parsec"], "parsec"),
+                                      (["--pattern", "random", "--path-offsets"], "--path-offsets applies")])
 def test_image_bad_input(tmp_path, args, msg):
     spec, _ = _specimen_file(tmp_path, 32)
     r = CliRunner().invoke(main, ["image", str(spec), "--out", str(tmp_path / "o"), *args])
