@@ -22,7 +22,8 @@ per pixel). Two estimators (:func:`correct_path_offsets`'s ``estimator``):
     along and across rows). Generalised least squares with those variances, Huber-reweighted
     (pairs across a step of the surface), and a Gaussian prior on the offsets whose variance is
     fitted by matching the median of the standardised differences: offset-free data give a zero
-    prior and no correction. Slopes first, then offsets. Milliseconds to a second, no image solve.
+    prior and no correction. The priors' variances from the slope and then the offset equations, then
+    offsets and slopes solved together. Under a second at 256², no image solve.
 ``"spline"`` (any paths)
     Jointly with a thin-plate image: minimise ``||A x + B θ - v||² + λ E(x)`` (``E`` the thin-plate
     energy, :func:`afmscan.recon.thin_plate.thin_plate` with ``energy="thin-plate"``, small ``λ``).
@@ -416,6 +417,32 @@ def _gls(P, eq, var, prior_var, n_irls=4):
     return x
 
 
+def _gls_joint(N, idx, coef, d, var, prior_var, n_irls=4):
+    """``argmin Σ_i ρ((Σ_j coef_ij x_idx_ij - d_i) / √var_i) + Σ x² / prior_var`` (ρ Huber's,
+    :data:`HUBER`; unknowns with a zero prior variance stay 0), by reweighted least squares."""
+    from scipy import sparse
+    from scipy.sparse.linalg import spsolve
+
+    prior_var = np.asarray(prior_var, float)
+    free = prior_var > 0
+    x = np.zeros(N)
+    if not free.any() or len(d) == 0:
+        return x
+    m, k = idx.shape
+    G = sparse.csr_matrix((coef.ravel(), (np.repeat(np.arange(m), k), idx.ravel())), shape=(m, N))
+    G = G[:, np.flatnonzero(free)]
+    w0 = 1.0 / np.asarray(var, float)
+    w = w0.copy()
+    prec = sparse.diags(1.0 / prior_var[free])
+    for _ in range(n_irls):
+        H = (G.T @ sparse.diags(w) @ G + prec).tocsc()
+        xf = np.asarray(spsolve(H, G.T @ (w * d))).reshape(-1)
+        z = np.abs(G @ xf - d) * np.sqrt(w0)
+        w = w0 * np.minimum(1.0, HUBER / np.maximum(z, 1e-300))
+    x[free] = xf
+    return x
+
+
 def _pairwise(v, rows, cols, g, s, ok, slopes, D):
     """Offsets and slopes from where paths pass close: generalised least squares on the differences of
     overlapping paths, weighted by the surface's own variability (:func:`_surface_stats`), with a Gaussian
@@ -436,6 +463,7 @@ def _pairwise(v, rows, cols, g, s, ok, slopes, D):
     info["n_paired_paths"] = int(np.unique([x[k] for x in pr for k in (0, 1)]).size) if pr else 0
     if not pr:
         return a, b, info
+    sb2 = 0.0
     if slopes:
         eq, var = [], []
         for p, q, d, u, _, _ in pr:
@@ -452,9 +480,25 @@ def _pairwise(v, rows, cols, g, s, ok, slopes, D):
         eq.append((p, 1.0, q, 1.0, float(np.mean(u - b[p] * sp + b[q] * sq))))
         var.append(S[(d, Lc)][0] * (Lc / u.size))
     sa2 = _prior_var([e[4] ** 2 for e in eq], var)
-    a = _gls(P, eq, var, sa2)
     info["offset_prior_sd_m"] = float(np.sqrt(sa2))
-    return a, b, info
+    if not slopes or not sb2 > 0:
+        return _gls(P, eq, var, sa2), b, info
+    # offsets and slopes together: the slopes' errors (a common slope within a group of linked paths
+    # is not seen by the slope equations) would otherwise leak into the offsets
+    idx, coef, dd, vv = [], [], [], []
+    for (p, q, d, u, sp, sq), vm, (_, _, _, _, dm) in zip(pr, var, eq):
+        Lc = min(u.size, cap[d])
+        idx.append((p, q, P + p, P + q))
+        coef.append((1.0, -1.0, float(np.mean(sp)), -float(np.mean(sq))))
+        dd.append(float(np.mean(u)))
+        vv.append(vm)
+        idx.append((P + p, P + q, P + p, P + q))
+        coef.append((sgn[p], -sgn[q], 0.0, 0.0))
+        dd.append(float(_line(u[None])[1][0]))
+        vv.append(S[(d, Lc)][1] * (Lc / u.size) ** 3)
+    x = _gls_joint(2 * P, np.asarray(idx), np.asarray(coef, float), np.asarray(dd), np.asarray(vv),
+                   np.concatenate([np.full(P, sa2), np.full(P, sb2)]))
+    return x[:P], x[P:], info
 
 def _detrended_rms(red, e, held):
     """RMS of ``e`` on the held-out samples after each path's own offset and slope."""
