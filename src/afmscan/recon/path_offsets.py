@@ -577,7 +577,7 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
         module docstring; :data:`GATE_RATIO`): two reconstructions more, and for ``"pairs"`` one
         more (cheap) estimate from the training paths alone.
     seed : int
-        Seed of the gate's hold-out.
+        Seed of the gate's hold-out (and of ``auto``'s, for ``method="auto"``).
     min_path_samples : int
         Fewest samples per path (:data:`MIN_PATH_SAMPLES`).
     operator : {"bilinear", "nearest"}
@@ -626,6 +626,8 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
     kw = dict(params)
     if method not in ("biharmonic", "linear"):
         kw.setdefault("operator", operator)
+    if method == "auto":
+        kw.setdefault("seed", seed)           # auto's hold-out seed: the same as the gate's
     g, ok = _labels(path_id, r, c, int(min_path_samples))
     red = _Reduced(v, r, c, tuple(shape), g, ok, float(smoothing), operator)
     P = red.P
