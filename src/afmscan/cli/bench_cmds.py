@@ -488,3 +488,39 @@ def bench_holdout_cmd(scan, methods, every, volts_to_m, channel, as_json):
     for row in r["rows"]:
         chose = f"  (chose {row['chose']})" if "chose" in row else ""
         click.echo(f"{row['method']:16s} {row['holdout_rms_m'] * 1e9:18.3f} {row['ratio']:13.3f} {row['wall_s']:9.2f}{chose}")
+
+
+@bench.command("offsets")
+@click.option("--images", multiple=True,
+              help="Height maps: directories or files (repeat or comma-separate); default ../shared/data/afm.")
+@click.option("--maps", default=None, help="Only these map names (comma-separated, e.g. PTO,sapphire).")
+@click.option("--size", "size_px", type=int, default=256, show_default=True, help="Grid N (maps at native N).")
+@click.option("--fraction", type=float, default=0.1, show_default=True)
+@click.option("--seeds", default="0,1", show_default=True)
+@click.option("--offset-rms", "offset_m", default="2nm", callback=length, show_default=True,
+              help="Injected per-path offsets, rms.")
+@click.option("--slope-rms", "slope_m", default="0.1nm", callback=length, show_default=True,
+              help="Injected per-path slopes, rms per pixel.")
+@click.option("--method", default="tps", show_default=True, help="Reconstruction method.")
+@click.option("--n-outer", type=click.IntRange(min=1), default=None, help="Conjugate-gradient iterations (default 20).")
+@click.option("--gate/--no-gate", default=True, show_default=True,
+              help="Keep a correction only if held-out paths support it (the library's default).")
+@click.option("--estimator", type=click.Choice(["pairs", "spline"]), default="pairs", show_default=True,
+              help="Offsets from overlapping path pairs, or jointly with a thin-plate image.")
+@json_option
+def bench_offsets_cmd(images, maps, size_px, fraction, seeds, offset_m, slope_m, method, n_outer, gate, estimator,
+                      as_json):
+    """Per-path offset correction on real maps: PSNR lost to injected offsets and slopes, and recovered."""
+    from ..bench.offsets_bench import format_offsets_table, run_offsets_bench
+    from ..recon.path_offsets import N_OUTER
+
+    paths = protect_inputs([p for spec in images for p in number_list(spec, str, "--images")]) if images else None
+    result = run_offsets_bench(paths, maps=number_list(maps, str, "--maps"), size=size_px, fraction=fraction,
+                               seeds=number_list(seeds, int, "--seeds"), offset_rms_m=offset_m,
+                               slope_rms_m_per_px=slope_m, method=method, n_outer=n_outer or N_OUTER, gate=gate,
+                               estimator=estimator,
+                               progress=lambda r: click.echo(f"bench offsets: {r['name']} seed {r['seed']}", err=True))
+    if as_json:
+        print_json(result)
+    else:
+        click.echo(format_offsets_table(result))

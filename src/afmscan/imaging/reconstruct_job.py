@@ -55,7 +55,7 @@ def run_folder_grid(samples_path):
 
 
 def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=None, lam=None, noise_m=None,
-                     force=False, channel=None, calibrate=True):
+                     force=False, channel=None, calibrate=True, path_offsets=False):
     """Rebuild a full image from the heights in ``samples_path`` and write it to ``out``.
 
     Parameters
@@ -82,6 +82,9 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
         For a method with an uncertainty (``gmrf``): also calibrate it on held-out paths
         (:func:`afmscan.recon.uncertainty.holdout_calibration`: every 8th whole μ-path held out,
         the method refitted on the rest, about the cost of the reconstruction again).
+    path_offsets : bool
+        Estimate and remove a height offset and slope per path first
+        (:mod:`afmscan.recon.path_offsets`); the facts then hold its diagnostics.
 
     Returns
     -------
@@ -155,7 +158,8 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
                        repeats=2 if with_sd and calibrate else 1)
     s = sample_set(values, rows, cols, shape)       # checks NaN and bounds
     t0 = time.perf_counter()
-    res = reconstruct(values, rows, cols, shape, method=method, return_info=True, **params)
+    res = reconstruct(values, rows, cols, shape, method=method, return_info=True, path_offsets=path_offsets,
+                      **params)
     z = res.image
     dt = time.perf_counter() - t0
     title = f"{os.path.basename(samples_path)} ({method})"
@@ -183,7 +187,8 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
     return {"samples": samples_path, "n_samples": int(len(values)), "n_pixels_measured": int(s.index.size),
             "fraction": s.index.size / (shape[0] * shape[1]), "shape": list(shape), "method": method,
             "time_s": dt, "out": out, "height_range_m": float(np.ptp(z)),
-            **({"choice": res.summary()} if method == "auto" else {}), "uncertainty": unc}
+            **({"choice": res.summary()} if method == "auto" else {}),
+            **({"path_offsets": res.params["path_offsets"]} if path_offsets else {}), "uncertainty": unc}
 
 
 def _uncertainty(res, method, values, rows, cols, shape, params, calibrate, where):

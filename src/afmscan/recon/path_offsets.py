@@ -1,0 +1,670 @@
+"""Per-path height offsets and slopes, estimated from the data and removed before the reconstruction.
+
+Real μ-path data carry a height error per path: an offset (z drift and piezo creep between
+engagements) and a slope along the path (creep after the engagement; the instrument model's
+``path_slope`` and engage transients, :mod:`afmscan.sim.z_errors`). Non-raster AFM drift
+correction estimates such errors from where paths cross or pass close (Meyer et al.,
+Ultramicroscopy 137, 2014); μ-paths run along rows and never cross, so here the evidence is
+where they pass close. Model, for sample ``k`` of path ``p``::
+
+    v_k = z(r_k, c_k) + a_p + b_p s_k + noise,
+
+``s_k`` the arc length along the path (pixels, in acquisition order) about the path's mean
+position, so that ``a_p`` is the path's mean-level error (metres) and ``b_p`` its slope (metres
+per pixel). Two estimators (:func:`correct_path_offsets`'s ``estimator``):
+
+``"pairs"`` (default; paths along rows)
+    Every two paths at most ``max_gap_px`` rows apart whose columns overlap give one equation per
+    unknown: the mean (and the slope) of their height difference over the overlap is
+    ``a_p - a_q`` (``± b_p ∓ b_q``) plus what the surface changes over the gap. That surface share
+    is measured on the data themselves: the same statistics of differences *along* each path at the
+    same lag and window length (offsets cancel within a path; the surface is assumed to vary alike
+    along and across rows). Generalised least squares with those variances, Huber-reweighted
+    (pairs across a step of the surface), and a Gaussian prior on the offsets whose variance is
+    fitted by matching the median of the standardised differences: offset-free data give a zero
+    prior and no correction. The priors' variances from the slope and then the offset equations, then
+    offsets and slopes solved together. Under a second at 256², no image solve.
+``"spline"`` (any paths)
+    Jointly with a thin-plate image: minimise ``||A x + B θ - v||² + λ E(x)`` (``E`` the thin-plate
+    energy, :func:`afmscan.recon.thin_plate.thin_plate` with ``energy="thin-plate"``, small ``λ``).
+    Eliminating ``x`` leaves ``(v - Bθ)ᵀ M (v - Bθ)``, ``M = I - A S`` (``S`` the spline fit),
+    solved by preconditioned conjugate gradients (``n_outer`` iterations, one spline fit each).
+    Stopping early regularises (offsets varying smoothly from path to path are indistinguishable
+    from the surface and come last); ``offset_sd_m`` adds an explicit prior. Better on smooth
+    surfaces; 5-15 s at 256² (20 iterations) and it fits more of the surface as offsets on textured maps.
+
+The image is then reconstructed from the corrected samples by any method
+(:func:`afmscan.recon.api.reconstruct`).
+
+Why not the plain alternation (reconstruct, fit each path's residual, repeat)? It is block
+coordinate descent on the spline objective and stalls: an interpolating reconstruction reproduces
+the samples, so the residual at the samples is zero. Residuals against reconstructions without the
+path (fold hold-out) diverged in a prototype (thin-plate predictions weight neighbours' offsets
+above 1).
+
+**Gauge.** A common offset of every path, an offset proportional to the path's row and a common
+slope along rows are planes, which neither the thin-plate energy nor a plane-levelled image can
+tell from a tilted surface (and pair differences do not see a common offset at all). They are fixed
+by asking that the corrections ``B θ`` contain no plane (least squares over the samples): for
+equal-length μ-paths the offsets then have mean zero and no trend with the row, and the slopes
+mean zero.
+
+**Evidence gate** (``gate=True``, the default): a quarter of the paths are held out, the
+corrections re-estimated from the rest (``"pairs"``: cross-fitted; ``"spline"``: the full-data
+estimate, biased towards keeping it), and the correction is kept only if the held-out paths'
+shape (each one's own offset and slope removed) is predicted better from the corrected training
+paths (:data:`GATE_RATIO`); otherwise the samples are returned as measured.
+
+This is distinct from the instrument protocol's per-path referencing
+(:func:`afmscan.recon.reference_level.reference_mupaths`, ``afmscan image --path-reference``):
+that sets each path's own maximum to zero after a creep detrend, the seed authors' processing for
+their flat-topped specimens, and uses no neighbouring path; this estimates offsets and slopes
+from the surface's continuity between paths (``afmscan image`` applies the referencing first).
+"""
+
+from __future__ import annotations
+
+import importlib
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .._shared.errors import InputError
+from .auto import MIN_GROUP, holdout_split, sample_groups
+from .offgrid import sample_operator
+
+__all__ = ["PathOffsetResult", "correct_path_offsets", "path_design", "MIN_PATH_SAMPLES", "N_OUTER",
+           "SMOOTHING", "GATE_RATIO", "ESTIMATORS", "DEFAULT_ESTIMATOR", "MAX_GAP_PX"]
+
+#: The estimators of :func:`correct_path_offsets` (module docstring).
+ESTIMATORS = ("pairs", "spline")
+
+#: The estimator used when none is named.
+DEFAULT_ESTIMATOR = "pairs"
+
+#: Fewest samples a path must have to get an offset and a slope of its own.
+MIN_PATH_SAMPLES = MIN_GROUP
+
+#: Conjugate-gradient iterations (one thin-plate fit each) by default: on the real maps at 256²
+#: 20 iterations found the path-to-path offsets; 60-150 fitted more of the surface as offsets
+#: (the no-offset harm grew from -1.3 to -6.9 dB on PTO) for no better recovery.
+N_OUTER = 20
+
+#: Smoothing of the estimator's thin-plate fits (:func:`afmscan.recon.thin_plate.thin_plate`'s
+#: ``smoothing``): the interpolating limit (1 and 0.01 gave the same offsets to 10 %).
+SMOOTHING = 0.01
+
+#: With ``gate=True`` the correction is kept when the held-out paths' detrended RMS error with
+#: it is below this fraction of the error without it.
+GATE_RATIO = 0.98
+
+_tp = importlib.import_module(".thin_plate", __package__)
+
+
+@dataclass(frozen=True)
+class PathOffsetResult:
+    """What :func:`correct_path_offsets` estimated.
+
+    Attributes
+    ----------
+    values_m : ndarray, shape (n,)
+        The corrected heights (the measured ones minus each path's offset and slope).
+    image : ndarray
+        The reconstruction from the corrected heights, metres.
+    offsets_m : ndarray, shape (n_paths,)
+        Each path's mean-level error, metres (0 for paths left uncorrected).
+    slopes_m_per_px : ndarray, shape (n_paths,)
+        Each path's slope along its arc length in acquisition order, metres per pixel.
+    path_id : ndarray of int64, shape (n,)
+        The path of each sample, 0 .. n_paths - 1.
+    recon : ReconResult
+        The final reconstruction's result (method, parameters, ...).
+    diagnostics : dict
+        ``n_paths``, ``n_corrected``, ``n_iter``, ``rel_residual`` (of the reduced system; None for
+        ``"pairs"``, which also reports ``n_pairs``, ``n_paired_paths`` and the fitted prior sds),
+        ``offset_rms_m``, ``slope_rms_m_per_px``, ``applied`` (False when the gate rejected the
+        correction), ``gate`` (held-out scores with and without), ``time_s``.
+    """
+
+    values_m: np.ndarray = field(repr=False)
+    image: np.ndarray = field(repr=False)
+    offsets_m: np.ndarray = field(repr=False)
+    slopes_m_per_px: np.ndarray = field(repr=False)
+    path_id: np.ndarray = field(repr=False)
+    recon: object = field(repr=False)
+    diagnostics: dict
+
+    def summary(self):
+        """JSON-able dict: the diagnostics."""
+        return dict(self.diagnostics)
+
+
+def _labels(path_id, rows, cols, min_samples):
+    """``(path label per sample 0..P-1, corrected-path mask over labels)``."""
+    n = rows.size
+    if path_id is None:
+        g = sample_groups(rows, cols)
+        ok = np.bincount(g) >= min_samples
+        if ok.sum() < 2:
+            raise InputError(f"path offsets need at least 2 paths of >= {min_samples} samples along a row, "
+                             f"found {int(ok.sum())}")
+        return g, ok
+    pid = np.asarray(path_id)
+    if pid.shape != (n,):
+        raise InputError(f"path_id must have one entry per sample ({n}), got shape {pid.shape}")
+    if pid.size and not np.issubdtype(pid.dtype, np.integer):
+        raise InputError("path_id must be integers")
+    _, g = np.unique(pid, return_inverse=True)
+    g = g.reshape(-1).astype(np.int64)
+    cnt = np.bincount(g)
+    if cnt.size < 2:
+        raise InputError(f"path offsets need at least 2 paths, path_id names {cnt.size}")
+    if cnt.min() < min_samples:
+        raise InputError(f"every path needs at least {min_samples} samples (min_path_samples), "
+                         f"path {int(np.unique(pid)[np.argmin(cnt)])} has {int(cnt.min())}")
+    return g, np.ones(cnt.size, bool)
+
+
+def path_design(rows, cols, path_id):
+    """Centred arc length of every sample along its path, pixels.
+
+    Parameters
+    ----------
+    rows, cols : array_like, shape (n,)
+        Positions, pixels, in acquisition order.
+    path_id : array_like of int, shape (n,)
+        Path labels 0 .. P - 1 (a path's samples in acquisition order, not necessarily
+        contiguous in the list).
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        Distance travelled along the path since its first sample, minus the path's mean of it.
+
+    Examples
+    --------
+    >>> path_design([0, 0, 0, 5, 5], [1, 2, 3, 9, 8], [0, 0, 0, 1, 1]).tolist()
+    [-1.0, 0.0, 1.0, -0.5, 0.5]
+    """
+    r = np.asarray(rows, np.float64)
+    c = np.asarray(cols, np.float64)
+    g = np.asarray(path_id, np.int64)
+    P = int(g.max()) + 1 if g.size else 0
+    s = np.zeros(g.size)
+    for p_idx in np.split(np.argsort(g, kind="stable"), np.cumsum(np.bincount(g, minlength=P))[:-1]):
+        if p_idx.size > 1:
+            step = np.hypot(np.diff(r[p_idx]), np.diff(c[p_idx]))
+            s[p_idx] = np.concatenate([[0.0], np.cumsum(step)])
+        if p_idx.size:
+            s[p_idx] -= s[p_idx].mean()
+    return s
+
+
+class _Reduced:
+    """The reduced problem in θ = (offsets, slopes) of the corrected paths."""
+
+    def __init__(self, values, rows, cols, shape, g, ok, smoothing, operator):
+        self.g, self.ok = g, ok
+        self.P = ok.size
+        self.s = path_design(rows, cols, g)
+        self.w = ok[g].astype(np.float64)               # samples of corrected paths
+        self.cnt = np.bincount(g, self.w, self.P)
+        self.ss = np.bincount(g, self.w * self.s * self.s, self.P)
+        self.op = sample_operator(values, rows, cols, shape, operator)
+        self.merged = self.op.n != values.size
+        self.rows, self.cols, self.shape, self.operator = rows, cols, shape, operator
+        self.smoothing = smoothing
+        self.cache = {}
+        self.n_fits = 0
+
+    def B(self, th):
+        a, b = th[:self.P], th[self.P:]
+        return (a[self.g] + b[self.g] * self.s) * self.w
+
+    def Bt(self, r):
+        rw = r * self.w
+        return np.concatenate([np.bincount(self.g, rw, self.P), np.bincount(self.g, rw * self.s, self.P)])
+
+    def M(self, d):
+        """``d - A S d``: the spline fit's residual at the samples (one thin-plate fit)."""
+        self.n_fits += 1
+        if self.merged:
+            op = sample_operator(d, self.rows, self.cols, self.shape, self.operator)
+            x = _tp._fit(op, smoothing=self.smoothing, energy="thin-plate", tol=1e-6)
+            from scipy.ndimage import map_coordinates
+
+            return d - map_coordinates(x, [self.rows, self.cols], order=1, mode="nearest")
+        x = _tp._fit(replace(self.op, values=d), smoothing=self.smoothing, energy="thin-plate",
+                     tol=1e-6, cache=self.cache)
+        return d - self.op.forward(x)
+
+    def diag(self):
+        return np.concatenate([self.cnt, self.ss])
+
+    def gauge(self, th):
+        """θ minus the plane part of its corrections (``B θ`` with no least-squares plane)."""
+        c = self.B(th)
+        X = np.column_stack([np.ones_like(c), self.rows, self.cols]) * self.w[:, None]
+        coef = np.linalg.lstsq(X, c, rcond=None)[0]
+        plane = X @ coef
+        return th - _ls_theta(self, plane)
+
+
+def _ls_theta(red, d):
+    """Per-path least-squares offset and slope of ``d``."""
+    t = red.Bt(d)
+    dg = red.diag()
+    return np.where(dg > 0, t / np.where(dg > 0, dg, 1.0), 0.0)
+
+
+def _pcg(red, v, n_outer, tol, ridge, active):
+    rhs = red.Bt(red.M(v))
+    dg = red.diag()
+    pre = np.where(active & (dg > 0), 1.0 / (np.where(dg > 0, dg, 1.0) + ridge), 0.0)
+    th = np.zeros(2 * red.P)
+    r = rhs.copy()
+    z = pre * r
+    p = z.copy()
+    rz = float(r @ z)
+    r0 = np.sqrt(rz) if rz > 0 else 1.0
+    it, rel = 0, 0.0 if rz <= 0 else 1.0
+    while it < n_outer and rel > tol:
+        Ap = red.Bt(red.M(red.B(p))) + ridge * p
+        pAp = float(p @ Ap)
+        if not pAp > 0:
+            break
+        al = rz / pAp
+        th += al * p
+        r -= al * Ap
+        z = pre * r
+        rzn = float(r @ z)
+        it += 1
+        rel = np.sqrt(max(rzn, 0.0)) / r0
+        p = z + (rzn / rz) * p
+        rz = rzn
+    return th, it, float(rel)
+
+
+
+# ------------------------------------------------------------------ pairwise estimator (Meyer-style)
+
+#: Largest row gap (pixels) between two paths whose overlap is compared by the pairwise estimator:
+#: on PTO at 256² (10 %, 26 px μ-paths) gaps up to 6, 12 and 20 px gave offset errors of 1.23,
+#: 1.09 and 1.36 nm for 2 nm injected.
+MAX_GAP_PX = 12
+
+#: Floor of the surface's variance terms (1 pm squared: no height is measured finer; keeps the
+#: weights finite on noise-free flat terraces).
+VAR_FLOOR_M2 = 1e-24
+
+#: Fewest overlapping pixels of a compared pair.
+MIN_OVERLAP_PX = 3
+
+
+def _row_profiles(v, rows, cols, g, s, ok):
+    """Per path along one row (its positions within 1 px of one row: measured positions jitter): row,
+    first integer column, length, direction and the heights and arc lengths at its integer columns
+    (None for another path)."""
+    P = ok.size
+    row = np.full(P, np.nan)
+    lo = np.zeros(P, np.int64)
+    n = np.zeros(P, np.int64)
+    sgn = np.ones(P)
+    prof = [None] * P
+    order = np.argsort(g, kind="stable")
+    for p, idx in enumerate(np.split(order, np.cumsum(np.bincount(g, minlength=P))[:-1])):
+        if not ok[p] or idx.size < 2 or np.ptp(rows[idx]) >= 1.0:
+            continue
+        o = np.argsort(cols[idx], kind="stable")
+        cc, vv, ss = cols[idx][o], v[idx][o], s[idx][o]
+        c0, c1 = int(np.ceil(cc[0] - 1e-9)), int(np.floor(cc[-1] + 1e-9))
+        if c1 - c0 < 1:
+            continue
+        grid = np.arange(c0, c1 + 1)
+        prof[p] = (np.interp(grid, cc, vv), np.interp(grid, cc, ss))
+        row[p], lo[p], n[p] = rows[idx].mean(), c0, grid.size
+        sgn[p] = 1.0 if ss[-1] >= ss[0] else -1.0
+    return row, lo, n, sgn, prof
+
+
+def _line(u):
+    """Mean and least-squares slope along the last axis."""
+    L = u.shape[-1]
+    j = np.arange(L) - (L - 1) / 2.0
+    return u.mean(-1), (u * j).sum(-1) / max(float(j @ j), 1e-300)
+
+
+def _surface_stats(prof, n, D):
+    """``{(gap, L): (var of the mean, var of the slope)}`` of lag-``gap`` differences along the paths over
+    windows of ``L`` px: what the surface (and the noise) add to a pair's difference, assuming the surface
+    varies alike along and across rows. Offsets cancel within a path; its slope adds a constant."""
+    V = np.full((len(prof), int(n.max())), np.nan)
+    for p, pr in enumerate(prof):
+        if pr is not None:
+            V[p, :pr[0].size] = pr[0]
+    S = {}
+    for d in range(1, min(D, V.shape[1] - 2) + 1):
+        U = V[:, d:] - V[:, :-d]
+        for L in range(2, U.shape[1] + 1):
+            W = np.lib.stride_tricks.sliding_window_view(U, L, axis=1).reshape(-1, L)
+            W = W[np.all(np.isfinite(W), axis=1)]
+            if W.shape[0] >= 20:
+                m, b = _line(W)
+                S[(d, L)] = (max(float(np.mean(m * m)), VAR_FLOOR_M2), max(float(np.mean(b * b)), VAR_FLOOR_M2))
+    return S
+
+
+def _pairs(row, lo, n, prof, D):
+    """Paths 1..D rows apart overlapping by at least :data:`MIN_OVERLAP_PX`: (p, q, gap, diff, s_p, s_q)."""
+    idx = np.flatnonzero(np.isfinite(row))
+    if idx.size < 2:
+        return []
+    dr = np.abs(row[idx, None] - row[None, idx])
+    a0 = np.maximum(lo[idx, None], lo[None, idx])
+    a1 = np.minimum((lo + n)[idx, None], (lo + n)[None, idx])
+    cand = (dr >= 0.5) & (dr <= D + 0.5) & (a1 - a0 >= MIN_OVERLAP_PX)
+    out = []
+    for i, j in zip(*np.nonzero(np.triu(cand, 1))):
+        p, q = int(idx[i]), int(idx[j])
+        x0, x1 = int(a0[i, j]), int(a1[i, j])
+        vp, sp = (t[x0 - lo[p]:x1 - lo[p]] for t in prof[p])
+        vq, sq = (t[x0 - lo[q]:x1 - lo[q]] for t in prof[q])
+        out.append((p, q, int(round(dr[i, j])), vp - vq, sp, sq))
+    return out
+
+
+def _prior_var(d2, S):
+    """σ² with ``d² / (2 σ² + S)`` a χ²₁ variable (pair differences of two independent path errors over
+    the surface's share ``S``): its median matched (0.455), so that a minority of pairs across a step
+    of the surface does not inflate it."""
+    d2, S = np.asarray(d2, float), np.asarray(S, float)
+    med = 0.4549364231195724                      # median of χ²₁
+    if np.median(d2 / S) <= med:
+        return 0.0
+    lo, hi = 0.0, float(np.max(d2))
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if np.median(d2 / (2 * mid + S)) > med else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
+#: Huber threshold (standard deviations) of the pairwise fits' reweighting.
+HUBER = 2.5
+
+
+def _gls(P, eq, var, prior_var, n_irls=4):
+    """``argmin Σ ρ((c_p x_p - c_q x_q - d) / √var) + Σ x² / prior_var``, ρ Huber's (:data:`HUBER`), by
+    reweighted least squares (0 when the prior variance is 0)."""
+    from scipy import sparse
+    from scipy.sparse.linalg import spsolve
+
+    if not prior_var > 0 or not eq:
+        return np.zeros(P)
+    e = np.asarray(eq, float)
+    p, cp, q, cq, d = e[:, 0].astype(np.int64), e[:, 1], e[:, 2].astype(np.int64), e[:, 3], e[:, 4]
+    w0 = 1.0 / np.asarray(var, float)
+    w = w0.copy()
+    x = np.zeros(P)
+    for _ in range(n_irls):
+        diag = np.full(P, 1.0 / prior_var) + np.bincount(p, w * cp * cp, P) + np.bincount(q, w * cq * cq, P)
+        off = sparse.coo_matrix((np.concatenate([-w * cp * cq] * 2),
+                                 (np.concatenate([p, q]), np.concatenate([q, p]))), shape=(P, P))
+        rhs = np.bincount(p, w * cp * d, P) - np.bincount(q, w * cq * d, P)
+        x = np.asarray(spsolve((off + sparse.diags(diag)).tocsc(), rhs)).reshape(-1)
+        z = np.abs(cp * x[p] - cq * x[q] - d) * np.sqrt(w0)
+        w = w0 * np.minimum(1.0, HUBER / np.maximum(z, 1e-300))
+    return x
+
+
+def _gls_joint(N, idx, coef, d, var, prior_var, n_irls=4):
+    """``argmin Σ_i ρ((Σ_j coef_ij x_idx_ij - d_i) / √var_i) + Σ x² / prior_var`` (ρ Huber's,
+    :data:`HUBER`; unknowns with a zero prior variance stay 0), by reweighted least squares."""
+    from scipy import sparse
+    from scipy.sparse.linalg import spsolve
+
+    prior_var = np.asarray(prior_var, float)
+    free = prior_var > 0
+    x = np.zeros(N)
+    if not free.any() or len(d) == 0:
+        return x
+    m, k = idx.shape
+    G = sparse.csr_matrix((coef.ravel(), (np.repeat(np.arange(m), k), idx.ravel())), shape=(m, N))
+    G = G[:, np.flatnonzero(free)]
+    w0 = 1.0 / np.asarray(var, float)
+    w = w0.copy()
+    prec = sparse.diags(1.0 / prior_var[free])
+    for _ in range(n_irls):
+        H = (G.T @ sparse.diags(w) @ G + prec).tocsc()
+        xf = np.asarray(spsolve(H, G.T @ (w * d))).reshape(-1)
+        z = np.abs(G @ xf - d) * np.sqrt(w0)
+        w = w0 * np.minimum(1.0, HUBER / np.maximum(z, 1e-300))
+    x[free] = xf
+    return x
+
+
+def _pairwise(v, rows, cols, g, s, ok, slopes, D):
+    """Offsets and slopes from where paths pass close: generalised least squares on the differences of
+    overlapping paths, weighted by the surface's own variability (:func:`_surface_stats`), with a Gaussian
+    prior whose variance is fitted by moments (zero when the differences are all surface)."""
+    P = ok.size
+    row, lo, n, sgn, prof = _row_profiles(v, rows, cols, g, s, ok)
+    info = {"n_pairs": 0, "n_paired_paths": 0, "offset_prior_sd_m": 0.0, "slope_prior_sd_m_per_px": 0.0,
+            "max_gap_px": D}
+    a, b = np.zeros(P), np.zeros(P)
+    if np.isfinite(row).sum() < 2:
+        return a, b, info
+    S = _surface_stats(prof, n, D)
+    cap = {}
+    for (d, L) in S:
+        cap[d] = max(cap.get(d, 0), L)
+    pr = [x for x in _pairs(row, lo, n, prof, D) if cap.get(x[2], 0) >= 2]
+    info["n_pairs"] = len(pr)
+    info["n_paired_paths"] = int(np.unique([x[k] for x in pr for k in (0, 1)]).size) if pr else 0
+    if not pr:
+        return a, b, info
+    sb2 = 0.0
+    if slopes:
+        eq, var = [], []
+        for p, q, d, u, _, _ in pr:
+            Lc = min(u.size, cap[d])
+            sl = float(_line(u[None])[1][0])
+            eq.append((p, sgn[p], q, sgn[q], sl))
+            var.append(S[(d, Lc)][1] * (Lc / u.size) ** 3)
+        sb2 = _prior_var([e[4] ** 2 for e in eq], var)
+        b = _gls(P, eq, var, sb2)
+        info["slope_prior_sd_m_per_px"] = float(np.sqrt(sb2))
+    eq, var = [], []
+    for p, q, d, u, sp, sq in pr:
+        Lc = min(u.size, cap[d])
+        eq.append((p, 1.0, q, 1.0, float(np.mean(u - b[p] * sp + b[q] * sq))))
+        var.append(S[(d, Lc)][0] * (Lc / u.size))
+    sa2 = _prior_var([e[4] ** 2 for e in eq], var)
+    info["offset_prior_sd_m"] = float(np.sqrt(sa2))
+    if not slopes or not sb2 > 0:
+        return _gls(P, eq, var, sa2), b, info
+    # offsets and slopes together: the slopes' errors (a common slope within a group of linked paths
+    # is not seen by the slope equations) would otherwise leak into the offsets
+    idx, coef, dd, vv = [], [], [], []
+    for (p, q, d, u, sp, sq), vm, (_, _, _, _, dm) in zip(pr, var, eq):
+        Lc = min(u.size, cap[d])
+        idx.append((p, q, P + p, P + q))
+        coef.append((1.0, -1.0, float(np.mean(sp)), -float(np.mean(sq))))
+        dd.append(float(np.mean(u)))
+        vv.append(vm)
+        idx.append((P + p, P + q, P + p, P + q))
+        coef.append((sgn[p], -sgn[q], 0.0, 0.0))
+        dd.append(float(_line(u[None])[1][0]))
+        vv.append(S[(d, Lc)][1] * (Lc / u.size) ** 3)
+    x = _gls_joint(2 * P, np.asarray(idx), np.asarray(coef, float), np.asarray(dd), np.asarray(vv),
+                   np.concatenate([np.full(P, sa2), np.full(P, sb2)]))
+    return x[:P], x[P:], info
+
+def _detrended_rms(red, e, held):
+    """RMS of ``e`` on the held-out samples after each path's own offset and slope."""
+    w = held.astype(np.float64) * red.w
+    P = red.P
+    cnt = np.bincount(red.g, w, P)
+    ss = np.bincount(red.g, w * red.s ** 2, P)
+    a = np.bincount(red.g, w * e, P) / np.maximum(cnt, 1)
+    b = np.bincount(red.g, w * e * red.s, P) / np.where(ss > 0, ss, 1.0)
+    res = (e - a[red.g] - b[red.g] * red.s) * w
+    return float(np.sqrt(np.sum(res ** 2) / max(w.sum(), 1.0)))
+
+
+def _gate(red, values, corr, seed, method, params, refit=None):
+    """Held-out paths' detrended RMS predicted from the rest, with and without the correction.
+
+    ``refit(train)``, when given, re-estimates the corrections from the training paths alone (the
+    pairwise estimator: cross-fitted, so the held-out paths do not vote for their own correction);
+    otherwise the full-data corrections are used (biased towards keeping them)."""
+    from scipy.ndimage import map_coordinates
+
+    from .api import reconstruct
+
+    held, _ = holdout_split(red.rows, red.cols, 0.25, seed)
+    if refit is not None:
+        corr = refit(~held)
+    out = {}
+    for name, v in (("without", values), ("with", values - corr)):
+        img = reconstruct(v[~held], red.rows[~held], red.cols[~held], red.shape, method=method, **params)
+        e = values - map_coordinates(img, [red.rows, red.cols], order=1, mode="nearest")
+        out[name] = _detrended_rms(red, e, held)
+    out["cross_fitted"] = refit is not None
+    return out
+
+
+def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps", estimator=DEFAULT_ESTIMATOR,
+                         slopes=True, n_outer=N_OUTER, max_gap_px=MAX_GAP_PX, tol=1e-4, smoothing=SMOOTHING, offset_sd_m=None, gate=True, seed=0,
+                         min_path_samples=MIN_PATH_SAMPLES, operator="bilinear", **params):
+    """Estimate each path's height offset and slope jointly with the image, and reconstruct.
+
+    Parameters
+    ----------
+    values : array_like, shape (n,)
+        Measured heights, metres.
+    rows, cols : array_like, shape (n,)
+        Positions, pixels, in acquisition order.
+    shape : tuple of int
+        ``(rows, cols)`` of the image.
+    path_id : array_like of int, shape (n,), optional
+        The path of each sample. Default: the runs of consecutive samples along a row
+        (:func:`afmscan.recon.auto.sample_groups`); runs shorter than ``min_path_samples``
+        are then left uncorrected (they still constrain the surface).
+    method : str
+        The final reconstruction's method (:data:`afmscan.recon.api.METHODS`; default ``"tps"``).
+    estimator : {"pairs", "spline"}
+        ``"pairs"`` (default): from the differences of paths that pass within ``max_gap_px`` rows,
+        weighted by the surface's own variability and with a fitted prior (paths along rows only;
+        others are left uncorrected). ``"spline"``: jointly with a thin-plate image (any paths).
+    slopes : bool
+        Also fit a slope per path (default True); False fits offsets only.
+    n_outer : int
+        ``"spline"``: conjugate-gradient iterations at most, one thin-plate fit each (:data:`N_OUTER`).
+    max_gap_px : int
+        ``"pairs"``: the largest row gap compared (:data:`MAX_GAP_PX`).
+    tol : float
+        Stop when the preconditioned residual of the reduced system falls below ``tol`` of
+        its start.
+    smoothing : float
+        The estimator's thin-plate smoothing (:data:`SMOOTHING`).
+    offset_sd_m : float, optional
+        ``"spline"``: prior rms of the offsets (Gaussian; the slopes' prior rms is this over 20 px). Its
+        weight against the surface's uses the surface roughness fitted to the samples
+        (``vᵀ M v / n``). Default: none (early stopping regularises).
+    gate : bool
+        Keep the correction only if it improves the prediction of held-out paths (default True;
+        module docstring; :data:`GATE_RATIO`): two reconstructions more, and for ``"pairs"`` one
+        more (cheap) estimate from the training paths alone.
+    seed : int
+        Seed of the gate's hold-out (and of ``auto``'s, for ``method="auto"``).
+    min_path_samples : int
+        Fewest samples per path (:data:`MIN_PATH_SAMPLES`).
+    operator : {"bilinear", "nearest"}
+    **params
+        Passed to the final reconstruction (e.g. ``seed`` of ``auto``).
+
+    Returns
+    -------
+    PathOffsetResult
+
+    Raises
+    ------
+    InputError
+        For a ``path_id`` of the wrong length or with a path of fewer than
+        ``min_path_samples`` samples, fewer than 2 paths, or bad options.
+
+    Examples
+    --------
+    >>> yy, xx = np.mgrid[0:32, 0:32]
+    >>> z = 1e-9 * np.sin(xx / 6.0) * np.cos(yy / 7.0)
+    >>> rows = np.repeat(np.arange(0, 32, 2), 16)
+    >>> cols = np.tile(np.arange(8, 24), 16)
+    >>> off = np.repeat(np.tile([1e-9, -1e-9], 8), 16)
+    >>> res = correct_path_offsets(z[rows, cols] + off, rows, cols, (32, 32), slopes=False)
+    >>> bool(np.sqrt(np.mean((res.offsets_m - np.tile([1e-9, -1e-9], 8)) ** 2)) < 0.3e-9)
+    True
+    """
+    from .api import reconstruct
+
+    t0 = time.perf_counter()
+    v = np.asarray(values, np.float64).reshape(-1)
+    r = np.asarray(rows, np.float64).reshape(-1)
+    c = np.asarray(cols, np.float64).reshape(-1)
+    if not (r.size == c.size == v.size):
+        raise InputError(f"values, rows and cols must have the same length, got {v.size}, {r.size}, {c.size}")
+    if isinstance(n_outer, bool) or int(n_outer) != n_outer or n_outer < 1:
+        raise InputError(f"n_outer must be a positive integer, got {n_outer!r}")
+    if isinstance(min_path_samples, bool) or int(min_path_samples) != min_path_samples or min_path_samples < 2:
+        raise InputError(f"min_path_samples must be an integer >= 2, got {min_path_samples!r}")
+    if estimator not in ESTIMATORS:
+        raise InputError(f"estimator must be one of {', '.join(ESTIMATORS)}, got {estimator!r}")
+    if isinstance(max_gap_px, bool) or int(max_gap_px) != max_gap_px or max_gap_px < 1:
+        raise InputError(f"max_gap_px must be a positive integer, got {max_gap_px!r}")
+    if offset_sd_m is not None and not (offset_sd_m > 0):
+        raise InputError(f"offset_sd_m must be positive, got {offset_sd_m!r}")
+    kw = dict(params)
+    if method not in ("biharmonic", "linear"):
+        kw.setdefault("operator", operator)
+    if method == "auto":
+        kw.setdefault("seed", seed)           # auto's hold-out seed: the same as the gate's
+    g, ok = _labels(path_id, r, c, int(min_path_samples))
+    red = _Reduced(v, r, c, tuple(shape), g, ok, float(smoothing), operator)
+    P = red.P
+    ridge = np.zeros(2 * P)
+    active = np.concatenate([ok, ok & bool(slopes)])
+    if offset_sd_m is not None and estimator == "spline":
+        mu = float(v @ red.M(v)) / max(v.size - 3, 1)
+        ridge[:P] += mu / offset_sd_m ** 2
+        ridge[P:] += mu / (offset_sd_m / 20.0) ** 2
+    if estimator == "pairs":
+        a, b, pinfo = _pairwise(v, r, c, g, red.s, ok, bool(slopes), int(max_gap_px))
+        th, it, rel = np.concatenate([a, b]), 0, None
+    else:
+        th, it, rel = _pcg(red, v, int(n_outer), float(tol), ridge, active)
+        pinfo = {}
+    th = red.gauge(th)
+    if not slopes:                   # the gauge's col-plane part is an offset-only fit there
+        th[P:] = 0.0
+    corr = red.B(th)
+    diag = {"n_paths": int(P), "n_corrected": int(ok.sum()), "n_iter": int(it), "n_fits": red.n_fits,
+            "rel_residual": rel, "slopes": bool(slopes), "offset_sd_m": offset_sd_m,
+            "offset_rms_m": float(np.sqrt(np.mean(th[:P][ok] ** 2))),
+            "slope_rms_m_per_px": float(np.sqrt(np.mean(th[P:][ok] ** 2))),
+            "applied": True, "gate": None, "method": method, "estimator": estimator, **pinfo}
+    if gate:
+        def refit(train):
+            ok_t = ok & (np.bincount(g, train, P) == np.bincount(g, minlength=P))
+            a_t, b_t, _ = _pairwise(v, r, c, g, red.s, ok_t, bool(slopes), int(max_gap_px))
+            return red.B(np.concatenate([a_t, b_t])) * train
+        sc = _gate(red, v, corr, seed, method, kw, refit if estimator == "pairs" else None)
+        diag["gate"] = {**sc, "ratio": sc["with"] / sc["without"] if sc["without"] > 0 else 1.0,
+                        "threshold": GATE_RATIO}
+        if not diag["gate"]["ratio"] < GATE_RATIO:
+            diag["applied"] = False
+            th = np.zeros_like(th)
+            corr = np.zeros_like(v)
+    vc = v - corr
+    res = reconstruct(vc, r, c, tuple(shape), method=method, return_info=True, **kw)
+    diag["time_s"] = time.perf_counter() - t0
+    return PathOffsetResult(vc, res.image, th[:P], th[P:], g, res, diag)
