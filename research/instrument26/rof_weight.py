@@ -10,7 +10,6 @@ The optional third argument overrides profile values (as variants.py: e.g. z.pat
 """
 import json
 import sys
-from dataclasses import replace
 
 import numpy as np
 
@@ -20,15 +19,13 @@ from afmscan.imaging.twin_bench import _load, default_data_path
 from afmscan.sim.instrument import load_instrument
 from afmscan.sim.specimens import cs20ng_specimen
 
+from overrides import apply_overrides  # this folder's helper (run as python research/instrument26/...)
+
 seeds = [int(s) for s in sys.argv[1].split(",")]
 rates = [float(r) for r in sys.argv[2].split(",")] if len(sys.argv) > 2 and sys.argv[2] else [1.0, 2.0, 4.0, 5.0, 8.0]
 weights = [None, 1e-9, 2e-9, 3e-9, 4e-9, 5e-9, 6e-9]
 rows, _ = _load(default_data_path())
-inst = load_instrument("npxy100a-2019")
-for kv in filter(None, (sys.argv[3] if len(sys.argv) > 3 else "").split(",")):
-    k, v = kv.split(":")
-    part, key = k.split(".")
-    inst = replace(inst, **{part: replace(getattr(inst, part), **{key: float(v)})})
+inst = apply_overrides(load_instrument("npxy100a-2019"), sys.argv[3] if len(sys.argv) > 3 else "")
 spec = cs20ng_specimen((512, 512))
 res = {}
 for kind, frac, rate, psnr, ssim, _t in rows:

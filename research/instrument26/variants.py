@@ -7,7 +7,6 @@ KIND: cs or raster (which rows); VARIANT: name=key:value,key:value on the profil
 Prints per variant the mean error (simulated - published) of PSNR and SSIM over the rows and seeds.
 """
 import sys
-from dataclasses import replace
 
 import numpy as np
 
@@ -16,6 +15,8 @@ from afmscan.imaging.twin_bench import _load, default_data_path
 from afmscan.sim.instrument import load_instrument
 from afmscan.sim.specimens import cs20ng_specimen
 
+from overrides import apply_overrides  # this folder's helper (run as python research/instrument26/...)
+
 seeds = [int(s) for s in sys.argv[1].split(",")]
 kind_want = sys.argv[2]
 base = load_instrument("npxy100a-2019")
@@ -23,11 +24,7 @@ rows, _ = _load(default_data_path())
 spec = cs20ng_specimen((512, 512))
 for arg in sys.argv[3:]:
     name, _, spec_s = arg.partition("=")
-    inst = base
-    for kv in filter(None, spec_s.split(",")):
-        k, v = kv.split(":")
-        part, key = k.split(".")
-        inst = replace(inst, **{part: replace(getattr(inst, part), **{key: float(v)})})
+    inst = apply_overrides(base, spec_s)
     errs = []
     for kind, frac, rate, psnr, ssim, _t in rows:
         if kind != kind_want or psnr is None:

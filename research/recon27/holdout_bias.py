@@ -1,4 +1,5 @@
-"""Issue 27: how biased is auto's held-out score, per candidate family? Research (monkeypatches auto._rms).
+"""Issue 27: how biased is auto's held-out score, per candidate family? Research (monkeypatches
+auto._heldout_errors, the one place auto scores a candidate on the held-out samples).
 
 For each map x size x pattern x fraction (the recon bench's cases and seeds), runs auto and
 records, for every candidate fitted on the training samples, its held-out RMS and its true RMS
@@ -11,7 +12,6 @@ flatters a family against the spline. JSON to the path given.
 """
 import json
 import sys
-from pathlib import Path
 
 import numpy as np
 
@@ -22,25 +22,21 @@ out_path = sys.argv[1]
 sizes = [int(s) for s in (sys.argv[2] if len(sys.argv) > 2 else "256").split(",")]
 fracs = [float(s) for s in (sys.argv[3] if len(sys.argv) > 3 else "0.1,0.15,0.2").split(",")]
 pats = (sys.argv[4] if len(sys.argv) > 4 else "mupath").split(",")
-paths = rb.discover_images([p for p in (Path("/work/shared/data/afm"), Path("/work/shared/data/afm/braker")) if p.is_dir()])
+paths = rb.discover_images(rb.default_image_paths())
 images, _ = rb.prepare_images(paths, sizes)
 
 state = {}
-_orig = auto._rms
+_orig = auto._heldout_errors
 
 
-def _rms(test, x):
-    e = _orig(test, x)
-    t = state["truth"]
-    u = state["unsampled"]
-    res = test.forward(x) - test.values
-    g = auto.sample_groups(test.rows, test.cols)
-    per_group = (np.bincount(g, res ** 2) / np.bincount(g)).tolist()
-    state["log"].append((e, (float(np.sqrt(np.mean((x[u] - t[u]) ** 2))), per_group)))
-    return e
+def _heldout_errors(test, groups, x):
+    e, per_group = _orig(test, groups, x)
+    t, u = state["truth"], state["unsampled"]
+    state["log"].append((e, (float(np.sqrt(np.mean((x[u] - t[u]) ** 2))), per_group.tolist())))
+    return e, per_group
 
 
-auto._rms = _rms
+auto._heldout_errors = _heldout_errors
 rows = []
 for im in images:
     if im["name"] == "minicircle_small":

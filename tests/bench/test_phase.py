@@ -223,7 +223,10 @@ def test_real_maps_compressibility(shared_data):
 
 
 def test_cache_key_ignores_docstrings_but_not_code(tmp_path):
-    from afmscan.bench.phase_transition import code_digest
+    from afmscan._shared.cache import source_digest
+
+    def code_digest(*paths):            # how the phase bench's column key hashes its code
+        return source_digest(*paths, docstrings=False)
 
     a, b, c = tmp_path / "a.py", tmp_path / "b.py", tmp_path / "c.py"
     a.write_text('"""Module."""\n\n\ndef f(x):\n    """Doc."""\n    return x + 1  # note\n')

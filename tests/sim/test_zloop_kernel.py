@@ -56,7 +56,7 @@ def test_descent_limited_kernel_and_twin_agree(max_drop):
     h = np.cumsum(rng.normal(scale=1e-9, size=5000))
     k = _zloop_kernel.descent_limited_lag(h, 0.1, 0.0, max_drop)
     n = _zloop_numpy.descent_limited_lag(h, 0.1, 0.0, max_drop)
-    np.testing.assert_allclose(k, n, rtol=0, atol=1e-15 * 5000)
+    assert np.array_equal(k, n)          # the same operations in the same order, as for the plain lag
 
 
 def test_descent_bound_slows_only_the_fall():

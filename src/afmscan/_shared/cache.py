@@ -117,13 +117,42 @@ def cache_key(*parts):
     return h.hexdigest()
 
 
-def source_digest(*paths):
-    """SHA-256 of source files (a cache key part that changes when the code does)."""
+def source_digest(*paths, docstrings=True):
+    """SHA-256 (16 hex digits) of source files: a cache key part that changes when the code does.
+
+    ``docstrings=False``: of the Python files' syntax trees with every docstring removed, so that
+    comments, blank lines and documentation do not change it; any code does.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> d = tempfile.mkdtemp()
+    >>> a, b = os.path.join(d, "a.py"), os.path.join(d, "b.py")
+    >>> _ = open(a, "w").write("def f():\\n    'Doc.'\\n    return 1  # note\\n")
+    >>> _ = open(b, "w").write("def f():\\n    return 1\\n")
+    >>> source_digest(a) == source_digest(b), source_digest(a, docstrings=False) == source_digest(b, docstrings=False)
+    (False, True)
+    """
     h = hashlib.sha256()
     for path in paths:
         with open(path, "rb") as fh:
-            h.update(fh.read())
+            data = fh.read()
+        h.update(data if docstrings else _code_only(data))
     return h.hexdigest()[:16]
+
+
+def _code_only(source):
+    """The syntax tree of Python ``source`` without its docstrings, as bytes."""
+    import ast
+
+    tree = ast.parse(source)
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if (isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)) and body
+                and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant)
+                and isinstance(body[0].value.value, str)):
+            node.body = body[1:] or [ast.Pass()]
+    return ast.dump(tree).encode()
 
 
 def _digest(arrays):

@@ -153,11 +153,12 @@ def local_client(n_workers, threads_per_worker=1):
             scratch = tempfile.mkdtemp(prefix="afmscan-dask-")
             stack.callback(shutil.rmtree, scratch, ignore_errors=True)
             stack.enter_context(dask.config.set({"temporary-directory": scratch}))
+            # the dashboard given its loopback address and a free port, written out: without it (or
+            # with ":0") dask 2026.11 binds the dashboard to 0.0.0.0 even with host=127.0.0.1; the
+            # workers start none (worker_dashboard_address's default)
             cluster = stack.enter_context(LocalCluster(
-                n_workers=n_workers, threads_per_worker=int(threads_per_worker), processes=True, host=LOOPBACK,
-                # the dashboard given its loopback address and a free port, written out: without it (or
-                # with ":0") dask 2026.11 binds the dashboard to 0.0.0.0 even with host=127.0.0.1
-                dashboard_address="127.0.0.1:0", worker_dashboard_address=None, local_directory=scratch,
+                dashboard_address="127.0.0.1:0", host=LOOPBACK, n_workers=n_workers,
+                threads_per_worker=int(threads_per_worker), processes=True, local_directory=scratch,
                 silence_logs=logging.CRITICAL))   # a worker losing the scheduler at a stop is no error
             client = stack.enter_context(Client(cluster))
         yield client

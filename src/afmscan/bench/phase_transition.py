@@ -29,12 +29,13 @@ from functools import lru_cache
 
 import numpy as np
 
+from .._shared.cache import source_digest
 from .._shared.errors import InputError
 from .phase_families import FAMILIES, make_image, score
 
 __all__ = ["DEFAULT_PATTERNS", "DEFAULT_METHODS", "METHOD_FAMILY", "STOP_AFTER", "PhaseConfig", "solver_settings",
            "grid_values", "pattern_mask", "phase_cases", "run_column", "check_config", "column_key_extra",
-           "case_for_key", "code_digest", "KeyedColumn"]
+           "case_for_key", "KeyedColumn"]
 
 #: The default patterns: random pixels, μ-paths, whole lines, a spiral (continuous path).
 DEFAULT_PATTERNS = ("random", "mupath", "lines", "spiral")
@@ -311,8 +312,9 @@ def phase_cases(cfg):
 def column_key_extra():
     """The cache key's context: the kind, :data:`CASE_VERSION` and the digest of the code a column runs.
 
-    The digest is of each module's syntax tree without its docstrings (:func:`code_digest`): a
-    documentation change keeps the cached columns, a code change recomputes them.
+    The digest is of each module's syntax tree without its docstrings
+    (:func:`afmscan._shared.cache.source_digest` with ``docstrings=False``): a documentation
+    change keeps the cached columns, a code change recomputes them.
 
     Examples
     --------
@@ -328,39 +330,7 @@ def column_key_extra():
                                                             "_fista_kernel.py", "api.py", "baselines.py",
                                                             "operators.py", "offgrid.py", "noise.py")]
     files += [os.path.join(src, "plan", f) for f in ("patterns.py", "planner.py", "paths.py", "grid.py")]
-    return {"kind": "bench-phase", "version": CASE_VERSION, "code": code_digest(*files)}
-
-
-def code_digest(*paths):
-    """SHA-256 (16 hex digits) of Python sources' syntax trees with every docstring removed.
-
-    Comments, blank lines and docstrings do not change it; any code does.
-
-    Examples
-    --------
-    >>> import os, tempfile
-    >>> d = tempfile.mkdtemp()
-    >>> a, b = os.path.join(d, "a.py"), os.path.join(d, "b.py")
-    >>> _ = open(a, "w").write("def f():\\n    'Doc.'\\n    return 1  # note\\n")
-    >>> _ = open(b, "w").write("def f():\\n    return 1\\n")
-    >>> code_digest(a) == code_digest(b)
-    True
-    """
-    import ast
-    import hashlib
-
-    h = hashlib.sha256()
-    for path in paths:
-        with open(path, "rb") as fh:
-            tree = ast.parse(fh.read())
-        for node in ast.walk(tree):
-            body = getattr(node, "body", None)
-            if (isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)) and body
-                    and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant)
-                    and isinstance(body[0].value.value, str)):
-                node.body = body[1:] or [ast.Pass()]
-        h.update(ast.dump(tree).encode())
-    return h.hexdigest()[:16]
+    return {"kind": "bench-phase", "version": CASE_VERSION, "code": source_digest(*files, docstrings=False)}
 
 
 def case_for_key(case):

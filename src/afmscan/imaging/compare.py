@@ -24,7 +24,6 @@ is the imaging pipeline, which sits above the studies in the layer contract
 from __future__ import annotations
 
 import base64
-import hashlib
 import json
 import os
 import time
@@ -84,15 +83,13 @@ class CompareResult:
 
 def code_fingerprint():
     """Hash of the afmscan sources a case depends on: any change to them recomputes the cached cases."""
+    from .._shared.cache import source_digest
+
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    h = hashlib.sha256()
-    for pkg in ("_shared", "stage", "plan", "recon", "io", "control", "sim", "imaging"):
-        d = os.path.join(root, pkg)
-        for name in sorted(os.listdir(d)):
-            if name.endswith(".py"):
-                with open(os.path.join(d, name), "rb") as fh:
-                    h.update(name.encode() + b"\0" + fh.read())
-    return h.hexdigest()[:16]
+    files = [os.path.join(root, pkg, name) for pkg in ("_shared", "stage", "plan", "recon", "io", "control", "sim",
+                                                         "imaging")
+             for name in sorted(os.listdir(os.path.join(root, pkg))) if name.endswith(".py")]
+    return source_digest(*files)
 
 
 def case_key_extra(spec, model, truth, mpc, instrument=None):
@@ -474,11 +471,11 @@ def compare_json(res: CompareResult):
 
 
 def default_compare_dir(specimen_path):
-    """``afmscan-out/<specimen name>-compare``: where ``afmscan compare`` writes without ``--out``."""
-    from .._shared.fileio import default_output_dir
+    """``afmscan-out/<specimen name>-compare``: where ``afmscan compare`` writes without ``--out``
+    (``afmscan image``'s folder for the specimen, :func:`afmscan.imaging.job.default_out_dir`, plus ``-compare``)."""
+    from .job import default_out_dir
 
-    stem = os.path.splitext(os.path.basename(os.fspath(specimen_path)))[0] or "specimen"
-    return default_output_dir(f"{stem}-compare")
+    return default_out_dir(specimen_path) + "-compare"
 
 
 def check_compare_outputs(out_dir, force=False, specimen_path=None):

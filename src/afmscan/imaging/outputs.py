@@ -98,7 +98,7 @@ def _comparison_titles(report):
     """The comparison figure's panel titles: what each image is and how it scores against the specimen."""
     rc, et = report["reconstruction"], report.get("equal_time_raster")
     sp = report.get("specimen") or {}
-    titles = {"specimen": f"specimen ({os.path.basename(str(sp.get('source', '')))})",
+    titles = {"specimen": f"specimen ({os.path.basename(str(sp.get('source', '')))})\nscores are against it",
               "reconstruction": f"reconstruction ({rc['method']})\nPSNR {rc['psnr_db']:.2f} dB, SSIM {rc['ssim']:.3f}",
               "error": "reconstruction - specimen (means removed)"}
     if et:
@@ -149,10 +149,9 @@ def write_outputs(run: ImagingRun, out_dir, rrd=True, rrd_path=None, force=False
         write_samples_gxyzf(p(tmp, "samples.gxyzf"), run.scan.samples, (dy, dx), grid=z.shape)
         from ..viz.run_figure import plot_run_comparison
 
-        titles = _comparison_titles(run.report)
-        titles["specimen"] += "\nscores are against it"
-        plot_run_comparison(p(tmp, "comparison.png"), run.specimen_z_m, z, run.size_m,
-                            None if run.raster is None else run.raster.image_m, titles)
+        raster = None if run.raster is None else run.raster.image_m
+        plot_run_comparison(p(tmp, "comparison.png"), run.specimen_z_m, z, run.size_m, raster,
+                            _comparison_titles(run.report))
         md = report_markdown(run.report)
         with atomic_open(p(tmp, "report.md"), "w") as fh:
             fh.write(md)
@@ -160,7 +159,6 @@ def write_outputs(run: ImagingRun, out_dir, rrd=True, rrd_path=None, force=False
             from ..sim.scan import STATES
             from ..viz.rerun_recording import write_recording
 
-            raster = None if run.raster is None else run.raster.image_m
             write_recording(p(tmp, "run.rrd"), run.specimen_z_m, run.plan, run.scan, z, md, raster,
                             run.du_max_V, run.sensor_m_per_V, recording_id=f"afmscan-seed{run.report['seed']}",
                             state_names=STATES, titles=_panel_notes(run.report), uncertainty_m=sd)

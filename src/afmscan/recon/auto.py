@@ -261,14 +261,11 @@ def _hybrid(x_sparse, x_smooth, tau):
     return x_smooth + np.sign(dlt) * np.maximum(np.abs(dlt) - thr, 0.0)
 
 
-def _rms(test, x):
-    return float(np.sqrt(np.mean((test.forward(x) - test.values) ** 2)))
-
-
-def _group_mse(test, groups, x):
-    """Mean squared held-out error per held-out group (path or point)."""
+def _heldout_errors(test, groups, x):
+    """A candidate's held-out RMS and its mean squared error per held-out group (path or point),
+    from one application of the forward operator."""
     r2 = (test.forward(x) - test.values) ** 2
-    return np.bincount(groups, r2) / np.bincount(groups)
+    return float(np.sqrt(np.mean(r2))), np.bincount(groups, r2) / np.bincount(groups)
 
 
 def _evidence_z(ref_groups, cand_groups):
@@ -364,8 +361,8 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
 
     def add(name, params, x, raw=None):
         key = (name, tuple(sorted((k, str(v)) for k, v in params.items())))
-        cands[key] = (name, params, x, _rms(test, x), x if raw is None else raw)
-        per_group[key] = _group_mse(test, groups, x)
+        rms, per_group[key] = _heldout_errors(test, groups, x)
+        cands[key] = (name, params, x, rms, x if raw is None else raw)
 
     # the clipped Laplacian spline (scikit-image's biharmonic): the reference of every gate
     cache = {}
@@ -424,13 +421,11 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
     if sparse is not None:
         mix = {"sparse": sparse[0], "sparse_params": sparse[1], "smooth_params": smooth[1]}
         for a in BLEND_WEIGHTS:
-            xb = a * sparse[2] + (1 - a) * smooth[2]
-            cands[("blend", a)] = ("blend", {"alpha": a, **mix}, None, _rms(test, xb), None)
-            per_group[("blend", a)] = _group_mse(test, groups, xb)
+            rms, per_group[("blend", a)] = _heldout_errors(test, groups, a * sparse[2] + (1 - a) * smooth[2])
+            cands[("blend", a)] = ("blend", {"alpha": a, **mix}, None, rms, None)
         for tau in HYBRID_THRESHOLDS:
-            xh = _hybrid(sparse[2], smooth[2], tau)
-            cands[("hybrid", tau)] = ("hybrid", {"tau": tau, **mix}, None, _rms(test, xh), None)
-            per_group[("hybrid", tau)] = _group_mse(test, groups, xh)
+            rms, per_group[("hybrid", tau)] = _heldout_errors(test, groups, _hybrid(sparse[2], smooth[2], tau))
+            cands[("hybrid", tau)] = ("hybrid", {"tau": tau, **mix}, None, rms, None)
     # every candidate's score corrected by its family's measured bias (reported in both selections)
     bias = HOLDOUT_BIAS[kind]
     corrected = {k: c[3] * (1.0 if c[0] == "tps" else bias[c[0]]) for k, c in cands.items()}
