@@ -156,7 +156,7 @@ def main():
         for p in a.patterns.split(","):
             for seed in (int(s) for s in a.seeds.split(",")):
                 for f in a.feeds.split(","):
-                    run = image_specimen(spec, p, a.fraction, a.controller, line_rate_Hz=rate, seed=seed, model=model,
+                    run = image_specimen(spec, pattern=p, fraction=a.fraction, controller=a.controller, line_rate_Hz=rate, seed=seed, model=model,
                                          stage_controller=ctrl, equal_time_raster=False, feed=FEEDS[f])
                     traj = run.scan.trajectory        # a raster run's own trajectory for the raster
                     rms, lag, settle, nseg = measures(traj, run.scan.times_s, Ts, p == "raster", lag0)

@@ -41,7 +41,7 @@ for rate in (float(r) for r in a.rates.split(",")):
             cells = []
             for f in feeds:
                 try:
-                    run = image_specimen(spec, p, a.fraction, c, recon=a.recon or "auto", line_rate_Hz=rate, model=model, stage_controller=ctrl,
+                    run = image_specimen(spec, pattern=p, fraction=a.fraction, controller=c, recon=a.recon or "auto", line_rate_Hz=rate, model=model, stage_controller=ctrl,
                                          equal_time_raster=False, feed=FEEDS[f])
                 except Exception as exc:   # a speed the pipeline refuses
                     cells.append(f"refused: {str(exc)[:60]}")

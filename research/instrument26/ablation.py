@@ -35,7 +35,7 @@ for name in names:
     inst = variant(name)
     # the product's own run and scoring (path referencing on for every variant, so that they compare),
     # with the authors' reconstruction, basis pursuit in the DCT
-    run = image_specimen(spec, "mupath", 0.1, seed=seed, instrument=inst, recon="bp", path_reference="max")
+    run = image_specimen(spec, pattern="mupath", fraction=0.1, seed=seed, instrument=inst, recon="bp", path_reference="max")
     a = run.report["as_instrument"]
     z = run.specimen_z_m
     ref = simulate_reference_raster(z, run.size_m, 4e-5, timing=inst.timing, z_errors=inst.z, seed=seed + 100)

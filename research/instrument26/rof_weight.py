@@ -32,7 +32,7 @@ for kind, frac, rate, psnr, ssim, _t in rows:
     if kind != "cs" or rate not in rates:
         continue
     for s in seeds:
-        run = image_specimen(spec, "mupath", frac, recon="bp", line_rate_Hz=rate, seed=s, instrument=inst,
+        run = image_specimen(spec, pattern="mupath", fraction=frac, recon="bp", line_rate_Hz=rate, seed=s, instrument=inst,
                              equal_time_raster=False)
         for w in weights:
             r = score_as_instrument_run(run.reference_m, run.reconstruction_m,

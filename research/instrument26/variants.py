@@ -31,11 +31,11 @@ for arg in sys.argv[3:]:
             continue
         for s in seeds:
             if kind == "cs":
-                run = image_specimen(spec, "mupath", frac, recon="bp", line_rate_Hz=rate, seed=s, instrument=inst,
+                run = image_specimen(spec, pattern="mupath", fraction=frac, recon="bp", line_rate_Hz=rate, seed=s, instrument=inst,
                                      equal_time_raster=False)
                 r = run.report["as_instrument"]["reconstruction"]
             else:
-                run = image_specimen(spec, "raster", 1.0, line_rate_Hz=rate, seed=s, instrument=inst,
+                run = image_specimen(spec, pattern="raster", fraction=1.0, line_rate_Hz=rate, seed=s, instrument=inst,
                                      equal_time_raster=False)
                 r = run.report["as_instrument"]["equal_time_raster"]
             errs.append((frac, rate, s, r["psnr_db"] - psnr, r["ssim"] - ssim))

@@ -13,7 +13,7 @@ def spec():
 
 
 def test_the_report_scores_against_the_reference_and_the_specimen(spec):
-    run = image_specimen(spec, "mupath", 0.2, seed=1, recon="bp", scoring=None)
+    run = image_specimen(spec, pattern="mupath", fraction=0.2, seed=1, recon="bp", scoring=None)
     r = run.report
     a = r["as_instrument"]
     assert r["instrument"]["name"] == "npxy100a-2019"
@@ -30,15 +30,15 @@ def test_the_report_scores_against_the_reference_and_the_specimen(spec):
 
 
 def test_the_ideal_instrument_keeps_its_numbers_and_references_nothing(spec):
-    a = image_specimen(spec, "mupath", 0.2, seed=1, instrument="ideal", as_instrument=False)
-    b = image_specimen(spec, "mupath", 0.2, seed=1, instrument="ideal")
+    a = image_specimen(spec, pattern="mupath", fraction=0.2, seed=1, instrument="ideal", as_instrument=False)
+    b = image_specimen(spec, pattern="mupath", fraction=0.2, seed=1, instrument="ideal")
     assert a.report["reconstruction"]["path_reference"] == "none"
     np.testing.assert_array_equal(a.reconstruction_m, b.reconstruction_m)   # scoring does not touch the run
     assert a.report["as_instrument"] is None and b.report["as_instrument"] is not None
 
 
 def test_a_raster_run_is_scored_as_a_raster(spec):
-    run = image_specimen(spec, "raster", 1.0, line_rate_Hz=10.0, seed=0, equal_time_raster=False)
+    run = image_specimen(spec, pattern="raster", fraction=1.0, line_rate_Hz=10.0, seed=0, equal_time_raster=False)
     a = run.report["as_instrument"]
     assert a["reconstruction"] is None and a["equal_time_raster"] is not None and a["gain_db"] is None
 

@@ -166,7 +166,7 @@ def test_compare_instrument_option_runs_the_library_case(tmp_path):
     d = json.loads(r.output)
     assert d["specimen"]["instrument"]["name"] == "ideal"
     row = d["rows"][0]
-    run = image_specimen(read_specimen(spec, size_m=1e-6), "mupath", 0.3, line_rate_Hz=6.0, instrument="ideal")
+    run = image_specimen(read_specimen(spec, size_m=1e-6), pattern="mupath", fraction=0.3, line_rate_Hz=6.0, instrument="ideal")
     rep = run.report
     assert row["time_s"] == rep["times_s"]["total"] and row["psnr_db"] == rep["reconstruction"]["psnr_db"]
     ai = rep["as_instrument"]

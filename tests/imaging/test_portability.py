@@ -100,8 +100,8 @@ def test_the_seeded_image_report_is_unchanged_to_its_printed_digits(models):
 
     a, b = models
     spec = cs20ng_grating((96, 96), 1e-6, pitch_m=250e-9, feature_m=125e-9)
-    ra = image_specimen(spec, "mupath", 0.15, seed=3, model=a).report
-    rb = image_specimen(spec, "mupath", 0.15, seed=3, model=b).report
+    ra = image_specimen(spec, pattern="mupath", fraction=0.15, seed=3, model=a).report
+    rb = image_specimen(spec, pattern="mupath", fraction=0.15, seed=3, model=b).report
     for k, v in ra["times_s"].items():
         if isinstance(v, float):
             assert abs(v - rb["times_s"][k]) < 0.005, k

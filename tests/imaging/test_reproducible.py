@@ -9,8 +9,8 @@ def test_seeded_imaging_run_is_bit_for_bit(tmp_path):
 
     yy, xx = np.mgrid[0:32, 0:32]
     spec = specimen_from_array(-20e-9 * (((xx % 8) < 4) & ((yy % 8) < 4)), 0.6e-6)
-    a = image_specimen(spec, "mupath", 0.2, seed=5, equal_time_raster=True)
-    b = image_specimen(spec, "mupath", 0.2, seed=5, equal_time_raster=True)
+    a = image_specimen(spec, pattern="mupath", fraction=0.2, seed=5, equal_time_raster=True)
+    b = image_specimen(spec, pattern="mupath", fraction=0.2, seed=5, equal_time_raster=True)
     np.testing.assert_array_equal(a.reconstruction_m, b.reconstruction_m)
     np.testing.assert_array_equal(a.raster.image_m, b.raster.image_m)
     for k in a.scan.samples:

@@ -7,58 +7,62 @@ import os
 import click
 
 from ._app import main, print_json
-from .options import (PATTERN_CHOICES, adaptive_config, adaptive_options, feed_config, feed_options, frequency,
-                      input_path, instrument_option, length, load_stage, model_option, mpc_config, mpc_options,
-                      output_path, shape, time)
+from .._shared.errors import InputError
+from .options import (PATTERN_CHOICES, adaptive_config, adaptive_options, config_option, feed_config, feed_options,
+                      frequency, input_path, instrument_option, length, load_stage, model_option, mpc_config,
+                      mpc_options, output_path, shape, time)
 
 
 @main.command("image")
-@click.argument("specimen", type=input_path(dir_okay=False))
+@click.argument("specimens", nargs=-1, required=True, type=input_path(dir_okay=False), metavar="SPECIMEN...")
+@config_option
 @click.option("--size", default=None, callback=length,
               help="Image width where the file has no physical size (PNG/TIFF/NPY; default 5um).")
 @click.option("--z-range", default=None, callback=length,
               help="Height range of an 8/16-bit PNG/TIFF (default 100nm).")
 @click.option("--channel", default=None,
               help="Channel of the file to image (default: its height channel; 'afmscan info FILE' lists them).")
-@click.option("--pattern", type=click.Choice(PATTERN_CHOICES), default="mupath", show_default=True,
+@click.option("--pattern", type=click.Choice(PATTERN_CHOICES), default=None,
               help="Target pattern (random, mupath, lines, raster, adaptive: μ-paths chosen round by round from the "
                    "data, docs/adaptive.md) or continuous path (spiral, square-spiral, lissajous, rosette, cycloid, "
-                   "zigzag, rotated-lines); see docs/patterns.md.")
-@click.option("--fraction", type=float, default=0.1, show_default=True,
-              help="Share of the grid's pixels the pattern visits.")
+                   "zigzag, rotated-lines); see docs/patterns.md. Default mupath.")
+@click.option("--fraction", type=float, default=None,
+              help="Share of the grid's pixels the pattern visits (default 0.1).")
 @adaptive_options
-@click.option("--controller", type=click.Choice(["mpc", "linear"]), default="mpc", show_default=True)
+@click.option("--controller", type=click.Choice(["mpc", "linear"]), default=None, help="Stage controller (default mpc).")
 @mpc_options
 @feed_options
-@click.option("--recon", default=None, help="Reconstruction method (default: the library's; see "
-                                             "'afmscan reconstruct --help').")
-@click.option("--line-rate", default="1Hz", callback=frequency, show_default=True,
-              help="Raster line rate: sets the scan speed (tip speed 2 x width x rate) and the reference raster time.")
+@click.option("--recon", default=None, help="Reconstruction method (default auto: chosen per scan from held-out "
+                                             "samples; see 'afmscan reconstruct --help').")
+@click.option("--line-rate", default=None, callback=frequency,
+              help="Raster line rate: sets the scan speed (tip speed 2 x width x rate) and the reference raster time "
+                   "(default 1Hz).")
 @click.option("--frame-time", default=None, callback=time,
               help="Duration of a continuous path (or raster frame) instead of --line-rate.")
 @click.option("--shape", "grid", default=None, callback=shape,
               help="Simulate on this pixel grid (default: the file's).")
-@click.option("--level", "levelling", type=click.Choice(["plane", "plane+rows", "none"]), default="plane",
-              show_default=True, help="Levelling before the scan; plane+rows adds Gwyddion's median-of-rows "
-                                      "alignment for raw data with line offsets (it distorts 50 %-duty gratings).")
-@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
+@click.option("--level", "levelling", type=click.Choice(["plane", "plane+rows", "none"]), default=None,
+              help="Levelling before the scan (default plane); plane+rows adds Gwyddion's median-of-rows "
+                   "alignment for raw data with line offsets (it distorts 50 %-duty gratings).")
+@click.option("--seed", type=click.IntRange(min=0), default=None, help="Random seed (default 0).")
 @model_option
 @instrument_option
-@click.option("--path-reference", type=click.Choice(["auto", "max", "none"]), default="auto", show_default=True,
+@click.option("--path-reference", type=click.Choice(["auto", "max", "none"]), default=None,
               help="Reference each μ-path's samples to its own maximum after a creep detrend before the "
-                   "reconstruction (the seed authors' processing); auto: for path patterns on an instrument with "
-                   "drift or per-path errors.")
+                   "reconstruction (the seed authors' processing); auto (the default): for path patterns on an "
+                   "instrument with drift or per-path errors.")
 @click.option("--path-offsets", is_flag=True,
               help="Estimate a height offset and slope per μ-path from neighbouring paths and remove them before "
                    "the reconstruction (afmscan.recon.path_offsets; after --path-reference).")
 @click.option("--out", "out_dir", type=output_path(file_okay=False), default=None,
-              help="Output folder (default afmscan-out/<specimen name>/).")
+              help="Output folder (default afmscan-out/<specimen name>/); with several files DIR holds one folder "
+                   "per file and summary.csv/.md (default afmscan-out/).")
 @click.option("--rrd", "rrd_path", type=output_path(dir_okay=False), default=None,
-              help="Also copy the Rerun recording here (it is always written as OUT/run.rrd).")
+              help="Also copy the Rerun recording here (it is always written as OUT/run.rrd; one file only).")
 @click.option("--no-rrd", is_flag=True, help="Do not write a Rerun recording.")
-@click.option("--spawn", is_flag=True, help="Open the native Rerun viewer (needs a display).")
+@click.option("--spawn", is_flag=True, help="Open the native Rerun viewer (needs a display; one file only).")
 @click.option("--view", is_flag=True, help="After the run, serve the recording to the Rerun web viewer on 127.0.0.1 "
-                                           "(as 'afmscan view OUT'); Ctrl-C stops it.")
+                                           "(as 'afmscan view OUT'); Ctrl-C stops it (one file only).")
 @click.option("--view-port", type=click.IntRange(0, 65535), default=None,
               help="Port of the web viewer's page (with --view; default 9090, or a free one if it is taken; "
                    "0: any free one).")
@@ -66,12 +70,33 @@ from .options import (PATTERN_CHOICES, adaptive_config, adaptive_options, feed_c
 @click.option("--no-raster", is_flag=True, help="Skip the equal-time raster.")
 @click.option("--force", is_flag=True, help="Replace an existing output folder.")
 @click.option("--progress/--no-progress", default=True, show_default=True)
-@click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
-def image_cmd(specimen, size, z_range, channel, pattern, fraction, first_round, round_size, no_pipeline, controller,
-              tuning, horizon, weighting, gamma, j_max, preview, lead, recon, line_rate, frame_time, grid, levelling,
-              seed, model_path, instrument, path_reference, path_offsets, out_dir, rrd_path, no_rrd, spawn, view, view_port,
-              no_browser, no_raster, force, progress, as_json):
-    """Image SPECIMEN by sub-sampling on the simulated stage: plan, scan, reconstruct, compare."""
+@click.option("--json", "as_json", is_flag=True, help="Print the report as JSON (several files: the summary rows).")
+def image_cmd(specimens, config_file, size, z_range, channel, pattern, fraction, first_round, round_size, no_pipeline,
+              controller, tuning, horizon, weighting, gamma, j_max, preview, lead, recon, line_rate, frame_time, grid,
+              levelling, seed, model_path, instrument, path_reference, path_offsets, out_dir, rrd_path, no_rrd, spawn,
+              view, view_port, no_browser, no_raster, force, progress, as_json):
+    """Image SPECIMEN by sub-sampling on the simulated stage: plan, scan, reconstruct, compare.
+
+    Several files: one run folder per file in --out DIR and one summary table (DIR/summary.csv,
+    DIR/summary.md). Every file is read and checked before the first run; a bad one stops the
+    batch with a line naming it (exit 2). A run that fails later is a row marked failed and the
+    command exits 1 after the others.
+    """
+    settings = dict(pattern=pattern, fraction=fraction, controller=controller, recon=recon, line_rate_Hz=line_rate,
+                    frame_time_s=frame_time, seed=seed, shape=grid, levelling=levelling,
+                    equal_time_raster=False if no_raster else None, path_reference=path_reference,
+                    path_offsets=True if path_offsets else None, instrument=instrument,
+                    mpc=mpc_config(tuning, horizon, weighting, gamma, j_max),
+                    adaptive=adaptive_config(first_round, round_size, no_pipeline), feed=feed_config(preview, lead))
+    if len(specimens) > 1:
+        for flag, on in (("--rrd", rrd_path is not None), ("--spawn", spawn), ("--view", view),
+                         ("--view-port", view_port is not None)):
+            if on:
+                raise InputError(f"{flag} applies to one file; {len(specimens)} files are given")
+        _batch(specimens, out_dir, settings, config_file, size, z_range, channel, model_path, not no_rrd, force,
+               progress and not as_json, as_json)
+        return
+    specimen = specimens[0]
     # a first run: the closed-loop kernels start compiling in a child before the job's imports
     from ..imaging.warmup import start_early_scan_warmup, stop_warmup
 
@@ -80,13 +105,9 @@ def image_cmd(specimen, size, z_range, channel, pattern, fraction, first_round, 
 
     try:
         run, written, out_dir = image_file(
-            specimen, out_dir, size_m=size, z_range_m=z_range, channel=channel, pattern=pattern, fraction=fraction,
-            controller=controller, recon=recon, line_rate_Hz=line_rate, frame_time_s=frame_time, seed=seed, shape=grid,
-            model=load_stage(model_path), equal_time_raster=not no_raster, levelling=levelling, rrd=not no_rrd,
-            rrd_path=rrd_path, force=force, spawn=spawn, progress=progress and not as_json, view=view,
-            view_port=view_port, mpc=mpc_config(tuning, horizon, weighting, gamma, j_max),
-            adaptive=adaptive_config(first_round, round_size, no_pipeline), feed=feed_config(preview, lead),
-            instrument=instrument, path_reference=path_reference, early_warmup=early, path_offsets=path_offsets)
+            specimen, out_dir, size_m=size, z_range_m=z_range, channel=channel, model=load_stage(model_path),
+            rrd=not no_rrd, rrd_path=rrd_path, force=force, spawn=spawn, progress=progress and not as_json, view=view,
+            view_port=view_port, early_warmup=early, config_file=config_file, **settings)
     finally:
         stop_warmup(early)      # a run that failed early: the child's work is only a cache
     if as_json:
@@ -97,6 +118,40 @@ def image_cmd(specimen, size, z_range, channel, pattern, fraction, first_round, 
         from .view_cmd import serve
 
         serve(written["run.rrd"], view_port, no_browser, err=as_json)
+
+
+def _batch(specimens, out_dir, settings, config_file, size, z_range, channel, model_path, rrd, force, progress,
+           as_json):
+    """Several files: check all, run each, print each run's summary and the table."""
+    from ..imaging.batch import plan_batch, run_batch, summary_markdown
+
+    model = load_stage(model_path)
+    cfg, items, out_dir = plan_batch(specimens, out_dir, size_m=size, z_range_m=z_range, channel=channel, model=model,
+                                     rrd=rrd, force=force, **settings)
+    if not as_json:
+        click.echo(f"{len(items)} files checked; run folders in {out_dir}/")
+
+    def done(item, run, written, err):
+        if as_json:
+            return
+        if err is not None:
+            click.echo(f"{item.path}: FAILED: {err}")
+        else:
+            _summary(item.path, run, written, item.run_dir)
+
+    rows, files = run_batch(cfg, items, out_dir, model=model, rrd=rrd, force=force, progress=progress,
+                            config_file=config_file, on_done=done)
+    if as_json:
+        print_json({"out_dir": out_dir, "rows": rows, "files": files})
+    else:
+        click.echo("")
+        click.echo(summary_markdown(rows, out_dir), nl=False)
+        for v in files.values():
+            click.echo(f"  wrote {v}")
+    failed = [r["file"] for r in rows if r["status"] != "ok"]
+    if failed:
+        click.echo(f"{len(failed)} of {len(rows)} files failed: {', '.join(failed)}", err=True)
+        raise SystemExit(1)
 
 
 def _summary(specimen, run, written, out_dir):

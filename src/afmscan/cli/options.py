@@ -11,7 +11,7 @@ import click
 __all__ = ["PATTERN_CHOICES", "length", "time", "frequency", "shape", "model_option", "load_stage", "number_list",
            "input_path", "output_path", "protect_inputs",
            "mpc_options", "mpc_config", "feed_options", "feed_config", "plan_options", "adaptive_options",
-           "adaptive_config", "force_option", "json_option"]
+           "adaptive_config", "force_option", "json_option", "config_option"]
 
 
 def _unit_callback(parser_name):
@@ -221,3 +221,62 @@ instrument_option = click.option(
     "--instrument", default=None, metavar="NAME|FILE.toml", callback=_instrument,
     help="Instrument profile: timing, z loop and height errors (default npxy100a-2019, calibrated on the seed "
          "authors' instrument; 'ideal' is an ideal AFM; or a TOML file; docs/instrument.md).")
+
+
+def _config_keys(command):
+    """The keys a ``--config`` file of ``command`` may set: each option's long name (without
+    ``--``) -> its parameter name; ``--config`` itself and ``--help`` excluded."""
+    keys = {}
+    for p in command.params:
+        if not isinstance(p, click.Option) or p.name == "config_file":
+            continue
+        for o in p.opts:
+            if o.startswith("--"):
+                keys[o[2:]] = p.name
+    return keys
+
+
+def _config_value(value, param):
+    """A TOML value as the option takes it: lists joined with commas, numbers of options with
+    units as text (a bare number is in SI units)."""
+    if isinstance(value, list):
+        return ",".join(str(v) for v in value)
+    if param.callback is not None and isinstance(value, (int, float)) and not isinstance(value, bool):
+        return repr(value)
+    return value
+
+
+def _read_config(ctx, param, value):
+    """Read ``--config FILE.toml`` before the other options: its keys become their defaults
+    (an option given on the command line wins). Unknown keys are refused, naming the key."""
+    if value is None:
+        return None
+    import tomllib
+
+    try:
+        with open(value, "rb") as fh:
+            data = tomllib.load(fh)
+    except OSError as exc:
+        raise click.BadParameter(f"cannot read {value}: {exc.strerror or exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise click.BadParameter(f"{value} is not valid TOML: {exc}") from None
+    keys = _config_keys(ctx.command)
+    params = {p.name: p for p in ctx.command.params}
+    given = {}
+    for k, v in data.items():
+        name = keys.get(k.replace("_", "-"))
+        if name is None:
+            raise click.BadParameter(f"{value}: unknown key {k!r}; the keys are the options of 'afmscan "
+                                     f"{ctx.command.name}' without '--' (e.g. fraction, line-rate), docs/config.md")
+        if isinstance(v, dict):
+            raise click.BadParameter(f"{value}: key {k!r} is a table; give it a value (the file is flat)")
+        given[name] = _config_value(v, params[name])
+    ctx.default_map = {**(ctx.default_map or {}), **given}
+    return value
+
+
+config_option = click.option(
+    "--config", "config_file", type=input_path(dir_okay=False), default=None, is_eager=True, callback=_read_config,
+    metavar="FILE.toml",
+    help="Read the options from a TOML file (keys: the long option names without '--', e.g. fraction = 0.2, "
+         "line-rate = \"2Hz\"); options on the command line win. Copied into the run folder; docs/config.md.")

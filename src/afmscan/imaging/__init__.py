@@ -11,10 +11,11 @@ import importlib
 
 _WHERE = {"image_file": "job", "default_out_dir": "job", "image_specimen": "run", "ImagingRun": "run",
           "write_outputs": "outputs", "check_outputs": "outputs", "OUTPUT_FILES": "outputs",
-          "report_markdown": "report"}
+          "report_markdown": "report", "ImageConfig": "config", "check_run": "run", "plan_batch": "batch",
+          "run_batch": "batch"}
 
 __all__ = ["image_file", "default_out_dir", "image_specimen", "ImagingRun", "write_outputs", "check_outputs",
-           "report_markdown", "OUTPUT_FILES"]
+           "report_markdown", "OUTPUT_FILES", "ImageConfig", "check_run", "plan_batch", "run_batch"]
 
 
 def __getattr__(name):

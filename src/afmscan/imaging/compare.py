@@ -158,10 +158,10 @@ def _run_case(payload, case):
 
         adaptive = AdaptiveConfig(**case["adaptive"])
     t0 = time.perf_counter()
-    run = image_specimen(spec, case["pattern"], case["fraction"], case["controller"], case["recon"],
-                         case["line_rate_Hz"], case["seed"], None, model, mpc, equal_time_raster=True,
-                         levelling=case["levelling"], stage_controller=ctrl, adaptive=adaptive,
-                         feed=ReferenceFeed(case["preview"], case["lead"]), instrument=inst)
+    run = image_specimen(spec, pattern=case["pattern"], fraction=case["fraction"], controller=case["controller"],
+                         recon=case["recon"], line_rate_Hz=case["line_rate_Hz"], seed=case["seed"], model=model,
+                         mpc=mpc, equal_time_raster=True, levelling=case["levelling"], stage_controller=ctrl,
+                         adaptive=adaptive, feed=ReferenceFeed(case["preview"], case["lead"]), instrument=inst)
     r = run.report
     et = r["equal_time_raster"]
     rc = r["reconstruction"]

@@ -4,14 +4,18 @@ from __future__ import annotations
 
 import os
 import time
+from dataclasses import replace
 
 from .._shared.errors import InputError
-from .._shared.validate import check_fraction
+from .config import ImageConfig
 from .outputs import check_outputs, write_outputs
 from .warmup import compile_recon_kernels, start_warmup, stop_warmup
 from .run import image_specimen
 
-__all__ = ["image_file", "default_out_dir"]
+__all__ = ["image_file", "default_out_dir", "check_image_job", "config_file_record", "CONFIG_COPY"]
+
+#: The name a run's ``--config`` file is copied to in its folder.
+CONFIG_COPY = "config.toml"
 
 
 def default_out_dir(specimen_path):
@@ -22,11 +26,57 @@ def default_out_dir(specimen_path):
     return default_output_dir(stem)
 
 
-def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, pattern="mupath", fraction=0.1,
-               controller="mpc", recon=None, line_rate_Hz=1.0, frame_time_s=None, seed=0, shape=None, model=None,
-               equal_time_raster=True, levelling="plane", rrd=True, rrd_path=None, force=False, spawn=False,
-               progress=False, channel=None, view=False, view_port=None, mpc=None, adaptive=None, feed=None,
-               instrument=None, path_reference="auto", early_warmup=None, path_offsets=False):
+def check_image_job(config=None, *, out_dir, rrd=True, rrd_path=None, force=False, view=False, view_port=None,
+                    **changes):
+    """Check the settings and the run folder of one ``afmscan image`` job, before any file is read.
+
+    Returns
+    -------
+    config : ImageConfig
+        The checked settings (``changes`` applied, the instrument loaded).
+    out_dir : str
+        The absolute output folder.
+    """
+    from ..sim.instrument import load_instrument
+
+    if out_dir is not None and not str(out_dir).strip():
+        raise InputError("--out is empty; give a folder name (or leave --out out for afmscan-out/<name>/)")
+    cfg = ImageConfig.from_changes(config, **changes).check()
+    cfg = replace(cfg, instrument=load_instrument(cfg.instrument))
+    if view_port is not None and not view:
+        raise InputError("--view-port applies with --view (the web viewer after the run)")
+    if view:
+        from ..viz.rerun_server import check_port
+
+        if not rrd:
+            raise InputError("--view shows the Rerun recording: drop --no-rrd")
+        check_port(view_port, "--view-port")
+    return cfg, check_outputs(out_dir, rrd_path, force)
+
+
+def config_file_record(path):
+    """What a run records of its ``--config`` file: name, SHA-256, text and the settings read.
+
+    Returns
+    -------
+    record : dict
+        For ``report.json``'s ``config_file``.
+    data : bytes
+        The file's bytes, copied into the run folder as ``config.toml``.
+    """
+    import hashlib
+    import tomllib
+
+    with open(path, "rb") as fh:
+        data = fh.read()
+    return ({"path": os.path.abspath(os.fspath(path)), "copied_as": CONFIG_COPY,
+             "sha256": hashlib.sha256(data).hexdigest(), "text": data.decode("utf-8"),
+             "settings": tomllib.loads(data.decode("utf-8"))}, data)
+
+
+def image_file(specimen_path, out_dir=None, config=None, *, size_m=None, z_range_m=None, channel=None, model=None,
+               rrd=True, rrd_path=None, force=False, spawn=False, progress=False, view=False, view_port=None,
+               early_warmup=None, config_file=None, specimen=None, **changes):
     """Image the specimen in a file and write the run's folder.
 
     Every argument is checked, and every output path, before the specimen is read or
@@ -39,33 +89,32 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
         A height map in any format :func:`afmscan.io.specimen.read_specimen` reads.
     out_dir : str, optional
         Default :func:`default_out_dir`.
+    config : ImageConfig, optional
+        The run's settings (default: the library's; :class:`afmscan.imaging.config.ImageConfig`).
     size_m, z_range_m : float, optional
         For files without a physical size / height unit (PNG, TIFF, NPY).
     channel : str, optional
         Channel of the file (default: its height channel).
-    recon : str, optional
-        Reconstruction method (default: the library's).
-    adaptive : AdaptiveConfig, optional
-        Options of ``pattern="adaptive"`` (see :func:`afmscan.imaging.image_specimen`).
+    model : StageModel, optional
+        Default: the built-in NPXY100A.
+    rrd, rrd_path, force, spawn :
+        As :func:`afmscan.imaging.write_outputs`.
     view, view_port :
         The caller will show the recording in the web viewer afterwards
         (:func:`afmscan.viz.rerun_server.view_recording`): checked here, before the run, that
         a recording is written and that the port is free.
-    mpc : MPCConfig, optional
-        The controller's tuning (default: the library's default tuning).
-    feed : ReferenceFeed, optional
-        Preview and lead of the references known ahead (default: neither).
-    instrument : str or Instrument, optional
-        The instrument profile (default ``npxy100a-2019``; :mod:`afmscan.sim.instrument`).
-    path_reference : {"auto", "max", "none"}
-        Per-path referencing of the samples (:func:`afmscan.imaging.image_specimen`).
-    path_offsets : bool
-        Estimate and remove per-path offsets and slopes first (:func:`afmscan.imaging.image_specimen`).
     early_warmup : Warmup, optional
         A child already compiling the scan's kernels
         (:func:`afmscan.imaging.warmup.start_early_scan_warmup`, started by the command line before
         its imports): this process then compiles the reconstruction's kernels itself while it
         waits for the child, instead of starting a second child.
+    config_file : str, optional
+        The ``--config`` TOML file the settings came from: copied into the run folder as
+        ``config.toml`` and recorded in ``report.json`` (``config_file``).
+    specimen : Specimen, optional
+        ``specimen_path`` already read (a batch reads every file before the first run).
+    **changes
+        Fields of :class:`~afmscan.imaging.config.ImageConfig` replacing ``config``'s.
 
     Returns
     -------
@@ -76,32 +125,14 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
         The absolute output folder.
     """
     from ..io.specimen import read_specimen
-    from ..recon.api import DEFAULT_METHOD, get_method
 
-    if out_dir is not None and not str(out_dir).strip():
-        raise InputError("--out is empty; give a folder name (or leave --out out for afmscan-out/<name>/)")
-    from ..plan.planner import PATTERNS
-
-    from ..sim.instrument import load_instrument
-
-    recon = recon or DEFAULT_METHOD
-    get_method(recon)                                   # fail early on a bad name
-    instrument = load_instrument(instrument)
-    if pattern not in PATTERNS:
-        raise InputError(f"unknown pattern {pattern!r}; use one of {', '.join(PATTERNS)}")
-    if pattern != "raster":
-        check_fraction(fraction, "--fraction")
-    if adaptive is not None and pattern != "adaptive":
-        raise InputError(f"--first-round, --round-size and --no-pipeline apply to --pattern adaptive, not {pattern!r}")
-    if view_port is not None and not view:
-        raise InputError("--view-port applies with --view (the web viewer after the run)")
-    if view:
-        from ..viz.rerun_server import check_port
-
-        if not rrd:
-            raise InputError("--view shows the Rerun recording: drop --no-rrd")
-        check_port(view_port, "--view-port")
-    out_dir = check_outputs(out_dir or default_out_dir(specimen_path), rrd_path, force)
+    cfg, out_dir = check_image_job(config, out_dir=out_dir or default_out_dir(specimen_path), rrd=rrd,
+                                   rrd_path=rrd_path, force=force, view=view, view_port=view_port, **changes)
+    record = extra = None
+    if config_file is not None:
+        record, data = config_file_record(config_file)
+        extra = {CONFIG_COPY: data}
+    pattern, recon = cfg.pattern, cfg.method
     # A first run compiles the reconstruction's kernels in a second process while this one
     # compiles and runs the scan. Only those: the child starts after this process's imports and
     # needs as long for its own, so it reaches the ordering and closed-loop kernels no sooner
@@ -121,19 +152,18 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
 
     try:
         t0 = time.perf_counter()
-        spec = read_specimen(specimen_path, size_m=size_m, z_range_m=z_range_m, channel=channel)
+        spec = specimen if specimen is not None else read_specimen(specimen_path, size_m=size_m, z_range_m=z_range_m,
+                                                                   channel=channel)
         t_read = time.perf_counter() - t0
-        run = image_specimen(spec, pattern, fraction, controller, recon, line_rate_Hz, seed, shape, model,
-                             mpc=mpc, equal_time_raster=equal_time_raster, levelling=levelling,
-                             progress=progress, frame_time_s=frame_time_s, adaptive=adaptive, feed=feed,
-                             kernels_ready=ready, instrument=instrument, path_reference=path_reference,
-                             path_offsets=path_offsets)
+        run = image_specimen(spec, cfg, model=model, progress=progress, kernels_ready=ready)
     finally:
         stop_warmup(warm)          # done by now, or redundant
         stop_warmup(early_warmup)
     run.report["first_run_warmup"] = list((warm or early_warmup).stages) if (warm or early_warmup) else []
     run.report["wall_time_s"]["read"] = t_read
+    if record is not None:
+        run.report["config_file"] = record
     t0 = time.perf_counter()
-    written = write_outputs(run, out_dir, rrd=rrd, rrd_path=rrd_path, force=force, spawn=spawn)
+    written = write_outputs(run, out_dir, rrd=rrd, rrd_path=rrd_path, force=force, spawn=spawn, extra_files=extra)
     run.report["wall_time_s"]["write"] = time.perf_counter() - t0      # after report.json was written
     return run, written, out_dir

@@ -107,12 +107,15 @@ def _comparison_titles(report):
     return titles
 
 
-def write_outputs(run: ImagingRun, out_dir, rrd=True, rrd_path=None, force=False, spawn=False):
+def write_outputs(run: ImagingRun, out_dir, rrd=True, rrd_path=None, force=False, spawn=False, extra_files=None):
     """Write the run's files into ``out_dir``, whole or not at all.
 
     Everything is written into a temporary folder beside ``out_dir`` and renamed into
     place at the end (:func:`afmscan._shared.fileio.atomic_dir`); an existing ``out_dir``
     is replaced only with ``force``.
+
+    ``extra_files`` (name -> bytes) are written into the folder with the rest (a run's
+    ``--config`` file as ``config.toml``).
 
     Returns
     -------
@@ -162,7 +165,10 @@ def write_outputs(run: ImagingRun, out_dir, rrd=True, rrd_path=None, force=False
             write_recording(p(tmp, "run.rrd"), run.specimen_z_m, run.plan, run.scan, z, md, raster,
                             run.du_max_V, run.sensor_m_per_V, recording_id=f"afmscan-seed{run.report['seed']}",
                             state_names=STATES, titles=_panel_notes(run.report), uncertainty_m=sd)
-        files = OUTPUT_FILES + (UNCERTAINTY_FILES if sd is not None else ())
+        for name, data in (extra_files or {}).items():
+            with atomic_open(p(tmp, name), "wb") as fh:
+                fh.write(data)
+        files = OUTPUT_FILES + (UNCERTAINTY_FILES if sd is not None else ()) + tuple(extra_files or ())
         report = {**run.report, "outputs": [f for f in files if rrd or f != "run.rrd"]}
         with atomic_open(p(tmp, "report.json"), "w") as fh:
             json.dump(report, fh, indent=2, default=_json_default, allow_nan=False)

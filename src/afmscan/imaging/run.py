@@ -20,9 +20,8 @@ import numpy as np
 
 from .._shared.errors import InputError
 from ..control import MPCConfig, design_controller
-from ..io.level import align_rows_median, level_plane
-from ..plan.planner import PATTERNS, is_continuous, plan_pattern
-from ..recon.api import DEFAULT_METHOD, reconstruct
+from ..plan.planner import is_continuous, plan_pattern
+from ..recon.api import reconstruct
 from ..recon.metrics import image_metrics
 from ..sim.instrument import load_instrument
 from .as_instrument import path_referencing_on, reference_raster, reference_samples, score_as_instrument_run
@@ -32,18 +31,14 @@ from ..sim.path_scan import check_nominal_speed, check_path_speed, simulate_path
 from ..sim.scan import STATES, simulate_scan
 from ..stage.npxy100a import npxy100a
 from ..stage.truth import truth_plant
+from .config import LEVELLING, ImageConfig
 from .report import versions
 
-__all__ = ["ImagingRun", "image_specimen", "LEVELLING"]
+__all__ = ["ImagingRun", "image_specimen", "check_run", "LEVELLING", "ImageConfig"]
 
 #: Fewest pixels a sub-sampled scan must measure for a reconstruction.
 MIN_SAMPLES = 3
 
-LEVELLING = {
-    "plane+rows": lambda z: align_rows_median(level_plane(z)),
-    "plane": level_plane,
-    "none": lambda z: np.asarray(z, float) - np.mean(z),
-}
 
 def _tracking(scan, raster=None):
     """Tracking error of the recorded samples: setpoint minus measured position.
@@ -138,125 +133,108 @@ class _RasterThread:
         self._thread.join()
 
 
-def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", recon=DEFAULT_METHOD,
-                   line_rate_Hz=1.0, seed=0, shape=None, model=None, mpc=None, timing=None,
-                   equal_time_raster=True, levelling="plane", progress=False, frame_time_s=None,
-                   path_params=None, stage_controller=None, adaptive=None, kernels_ready=None, feed=None,
-                   instrument=None, path_reference="auto", as_instrument=True, scoring=None, path_offsets=False):
+def check_run(specimen, config, model=None):
+    """Check the settings that depend on the specimen (grid, samples, line rate, the
+    reconstruction's budget) before anything is simulated; raises InputError.
+
+    :func:`image_specimen` calls it first; a batch of files calls it for every file before
+    the first run (:func:`afmscan.imaging.batch.image_files`).
+    """
+    from .._shared.validate import check_shape
+    from ..recon.budget import check_recon_budget
+    from ..sim.sim_budget import check_line_rate
+
+    cfg = config.check()
+    model = model or npxy100a()
+    rows0, cols0 = check_shape(cfg.shape, "--shape") if cfg.shape is not None else specimen.z_m.shape
+    if cfg.pattern != "raster" and cfg.fraction * rows0 * cols0 < MIN_SAMPLES:
+        raise InputError(f"--fraction {cfg.fraction:g} of {rows0} x {cols0} px samples about "
+                         f"{cfg.fraction * rows0 * cols0:.1f} pixels; a reconstruction needs at least {MIN_SAMPLES}: "
+                         f"use a larger --shape or --fraction")
+    check_line_rate(cfg.line_rate_Hz, cols0, model.Ts_s)
+    check_recon_budget((rows0, cols0), cfg.method, f"--recon {cfg.method} on {rows0} x {cols0} px")
+    return cfg
+
+
+def image_specimen(specimen, config=None, *, model=None, stage_controller=None, kernels_ready=None, progress=False,
+                   **changes):
     """Run the imaging pipeline on a specimen.
 
     Parameters
     ----------
     specimen : Specimen
         From :func:`afmscan.io.specimen.read_specimen` (heights in metres, physical size).
-    pattern : str
-        A target pattern (``mupath``, ``random``, ``lines``, ``raster``) or a continuous
-        path (``spiral``, ``square-spiral``, ``lissajous``, ``rosette``, ``cycloid``,
-        ``zigzag``, ``rotated-lines``; see :mod:`afmscan.plan.paths`).
-    fraction : float
-        Share of the grid's pixels the pattern visits (ignored for ``raster``).
-    controller : {"mpc", "linear"}
-    recon : str
-        Reconstruction method (see ``afmscan.recon.api.METHODS``).
-    line_rate_Hz : float
-        Raster line rate that sets the scan speed (tip speed ``2 W f`` along μ-paths, lines
-        and continuous paths) and the reference raster time.
-    seed : int
-    shape : (int, int), optional
-        Pixel grid of the simulated scan (default: the specimen's own).
+    config : ImageConfig, optional
+        Every setting of the run (:class:`afmscan.imaging.config.ImageConfig`; default: the
+        library's defaults).
     model : StageModel, optional
         Default: the built-in NPXY100A.
-    mpc : MPCConfig, optional
-    timing : ScanTiming, optional
-        Default: the instrument's (its ``line_rate_Hz`` is replaced by ``line_rate_Hz``).
-    instrument : str or Instrument, optional
-        The instrument profile (:mod:`afmscan.sim.instrument`): a shipped name (default
-        ``"npxy100a-2019"``, calibrated on the seed authors' instrument; ``"ideal"`` is the
-        model before profiles), a TOML file, or an :class:`Instrument`.
-    path_reference : {"auto", "max", "none"}
-        Reference each path's samples to its own maximum after a global creep detrend before
-        the reconstruction (the seed authors' processing of μ-path data,
-        :func:`afmscan.recon.reference_level.reference_mupaths`); ``"auto"``: for path patterns
-        on an instrument with z drift or per-path errors
-        (:func:`afmscan.imaging.as_instrument.path_referencing_on`).
-    path_offsets : bool
-        Estimate a height offset and slope per μ-path from the surface's continuity between
-        paths and remove them before the reconstruction
-        (:func:`afmscan.recon.path_offsets.correct_path_offsets`; path patterns only). Distinct from
-        ``path_reference``, which sets each path's own maximum to zero without looking at its
-        neighbours; with both, the referencing comes first.
-    as_instrument : bool
-        Also simulate the instrument's 1 Hz reference raster and score the reconstruction and
-        the equal-time raster against it by the instrument's protocol (report
-        ``as_instrument``; :mod:`afmscan.imaging.as_instrument`).
-    scoring : InstrumentScoring, optional
-        That protocol's options.
-    equal_time_raster : bool
-        Also simulate the raster that takes as long as the sub-sampled scan.
-    levelling : {"plane", "plane+rows", "none"}
-        How the specimen is levelled before it is scanned: plane fit (default); plane fit
-        then median-of-rows alignment (what Gwyddion users apply to raw data with line
-        offsets; it shifts every row whose median falls on a feature, so it corrupts
-        gratings whose features fill about half of each row, such as the CS-20NG sample);
-        or mean removal only.
-    frame_time_s : float, optional
-        Duration of a continuous path's trace (or of a raster frame) instead of
-        ``line_rate_Hz``; the report's ``line_rate_Hz`` is then the equivalent line rate
-        (same tip speed).
-    path_params : dict, optional
-        Extra parameters of a continuous path (``bands`` of the cycloid, ``angle_rad`` of
-        the rotated lines).
     stage_controller : StageController, optional
-        A controller already designed for ``model`` and ``mpc`` (saves the design when
+        A controller already designed for ``model`` and ``config.mpc`` (saves the design when
         many runs share one).
-    adaptive : AdaptiveConfig, optional
-        Options of ``pattern="adaptive"`` (rounds, pipelining, the rule; default
-        :class:`afmscan.plan.adaptive.AdaptiveConfig`): the μ-paths are chosen round by round
-        from the samples so far (:func:`afmscan.sim.adaptive_scan.simulate_adaptive_scan`),
-        the final image by ``recon``.
     kernels_ready : callable, optional
         Called with ``"plan"``, ``"scan"`` and ``"recon"`` before each of those stages; the
         first-run warm-up of :mod:`afmscan.imaging.warmup` passes its ``wait`` here, so that a
         stage uses the kernels the second process has just compiled.
-    feed : ReferenceFeed, optional
-        How references known in advance (paths, the raster, μ-path and line ramps, the adaptive
-        rounds' ramps) are fed
-        to the controller: preview over the horizon and lead by the closed loop's lag
-        (default ``ReferenceFeed()``, neither; :mod:`afmscan.sim.reference_feed`). The
-        equal-time raster gets the same feed.
+    progress : bool
+        Progress bars of the scan.
+    **changes
+        Fields of :class:`ImageConfig` that replace ``config``'s (``pattern="raster"``,
+        ``seed=3``...); an unknown name is an InputError.
+
+    Notes
+    -----
+    The settings (fields of :class:`~afmscan.imaging.config.ImageConfig`): ``pattern`` a target
+    pattern (``mupath``, ``random``, ``lines``, ``raster``, ``adaptive``) or a continuous path
+    (:mod:`afmscan.plan.paths`); ``fraction`` the share of the grid's pixels visited (ignored for
+    ``raster``); ``line_rate_Hz`` the raster line rate that sets the scan speed (tip speed
+    ``2 W f`` along μ-paths, lines and paths) and the reference raster time; ``shape`` the
+    simulated grid (default the specimen's); ``timing`` default the instrument's (its
+    ``line_rate_Hz`` replaced); ``instrument`` a shipped profile name (default
+    ``"npxy100a-2019"``; ``"ideal"`` the model before profiles), a TOML file or an
+    :class:`Instrument`.
+
+    ``path_reference`` ("auto", "max", "none") references each path's samples to its own
+    maximum after a global creep detrend before the reconstruction (the seed authors'
+    processing, :func:`afmscan.recon.reference_level.reference_mupaths`); ``"auto"``: for path
+    patterns on an instrument with z drift or per-path errors
+    (:func:`afmscan.imaging.as_instrument.path_referencing_on`). ``path_offsets`` estimates a
+    height offset and slope per μ-path from the surface's continuity between paths and removes
+    them first (:func:`afmscan.recon.path_offsets.correct_path_offsets`; path patterns only;
+    after the referencing). ``as_instrument`` also simulates the instrument's 1 Hz reference
+    raster and scores the reconstruction and the equal-time raster against it by the
+    instrument's protocol (options ``scoring``; :mod:`afmscan.imaging.as_instrument`).
+
+    ``levelling``: plane fit (default); plane fit then median-of-rows alignment (what Gwyddion
+    users apply to raw data with line offsets; it shifts every row whose median falls on a
+    feature, so it corrupts gratings whose features fill about half of each row, such as the
+    CS-20NG sample); or mean removal only. ``frame_time_s``: duration of a continuous path's
+    trace (or of a raster frame) instead of ``line_rate_Hz`` (the report's ``line_rate_Hz`` is
+    then the equivalent line rate). ``path_params``: ``bands`` of the cycloid, ``angle_rad`` of
+    the rotated lines. ``adaptive``: options of ``pattern="adaptive"`` (default
+    :class:`afmscan.plan.adaptive.AdaptiveConfig`): the μ-paths are chosen round by round from
+    the samples so far (:func:`afmscan.sim.adaptive_scan.simulate_adaptive_scan`), the final
+    image by ``recon``. ``feed``: how references known in advance are fed to the controller
+    (preview over the horizon, lead by the closed loop's lag; default ``ReferenceFeed()``,
+    neither; :mod:`afmscan.sim.reference_feed`); the equal-time raster gets the same feed.
 
     Returns
     -------
     ImagingRun
     """
     ready = kernels_ready or (lambda stage: True)
-    from .._shared.validate import check_shape
-    from ..sim.sim_budget import check_line_rate
-
     t_wall = time.perf_counter()
-    if pattern not in PATTERNS:
-        raise InputError(f"unknown pattern {pattern!r}; use one of {', '.join(PATTERNS)}")
+    cfg = ImageConfig.from_changes(config, **changes).check()
+    (pattern, fraction, controller, line_rate_Hz, frame_time_s, seed, shape, levelling, mpc, adaptive, feed,
+     instrument, path_reference, path_offsets, as_instrument, scoring, timing, path_params) = (
+        cfg.pattern, cfg.fraction, cfg.controller, cfg.line_rate_Hz, cfg.frame_time_s, cfg.seed, cfg.shape,
+        cfg.levelling, cfg.mpc, cfg.adaptive, cfg.feed, cfg.instrument, cfg.path_reference, cfg.path_offsets,
+        cfg.as_instrument, cfg.scoring, cfg.timing, cfg.path_params)
+    recon, equal_time_raster = cfg.method, cfg.equal_time_raster
     continuous = is_continuous(pattern)
-    from .as_instrument import PATH_PATTERNS
-
-    if path_offsets and pattern not in PATH_PATTERNS:
-        raise InputError(f"--path-offsets applies to the path patterns ({', '.join(PATH_PATTERNS)}), not {pattern!r}")
-    if adaptive is not None and pattern != "adaptive":
-        raise InputError(f"--first-round, --round-size and --no-pipeline apply to --pattern adaptive, not {pattern!r}")
-    if frame_time_s is not None and not (continuous or pattern == "raster"):
-        raise InputError(f"--frame-time applies to continuous paths and the raster, not to {pattern!r}")
     model = model or npxy100a()
-    rows0, cols0 = check_shape(shape, "--shape") if shape is not None else specimen.z_m.shape
-    if pattern != "raster" and fraction * rows0 * cols0 < MIN_SAMPLES:
-        raise InputError(f"--fraction {fraction:g} of {rows0} x {cols0} px samples about {fraction * rows0 * cols0:.1f} "
-                         f"pixels; a reconstruction needs at least {MIN_SAMPLES}: use a larger --shape or --fraction")
-    check_line_rate(line_rate_Hz, cols0, model.Ts_s)
-    from ..recon.budget import check_recon_budget
-
-    check_recon_budget((rows0, cols0), recon, f"--recon {recon} on {rows0} x {cols0} px")
+    check_run(specimen, cfg, model)
     spec = specimen.resampled(shape) if shape is not None and tuple(shape) != specimen.z_m.shape else specimen
-    if levelling not in LEVELLING:
-        raise InputError(f"unknown levelling {levelling!r}; use one of {', '.join(LEVELLING)}")
     z = LEVELLING[levelling](np.asarray(spec.z_m, float))
     size = (float(spec.x_size_m), float(spec.y_size_m))
     rows, cols = z.shape
@@ -320,8 +298,6 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
     raster = None
     equal_rate = rows / total
     raster_job = ref_job = None
-    if path_reference not in ("auto", "max", "none"):
-        raise InputError(f"path_reference must be auto, max or none, got {path_reference!r}")
     referenced = scan is not None and (path_reference == "max" or (
         path_reference == "auto" and path_referencing_on(inst, pattern)))
     if equal_time_raster and pattern != "raster":

@@ -132,7 +132,7 @@ def bench_twin(data_path=None, instrument=None, seeds=(0, 1, 2), recon="bp", sha
             say(f"{name} seed {s}")
             if kind == "cs":
                 eq = (frac, rate) == (0.1002, 1.0)          # the row with the published equal-time raster
-                run = image_specimen(spec, "mupath", frac, recon=recon, line_rate_Hz=rate, seed=s, instrument=inst,
+                run = image_specimen(spec, pattern="mupath", fraction=frac, recon=recon, line_rate_Hz=rate, seed=s, instrument=inst,
                                      equal_time_raster=eq, scoring=sc)
                 a = run.report["as_instrument"]
                 sims.append(a["reconstruction"])
@@ -140,7 +140,7 @@ def bench_twin(data_path=None, instrument=None, seeds=(0, 1, 2), recon="bp", sha
                 if eq:
                     gains.append(a["gain_db"])
             else:
-                run = image_specimen(spec, "raster", 1.0, line_rate_Hz=rate, seed=s, instrument=inst,
+                run = image_specimen(spec, pattern="raster", fraction=1.0, line_rate_Hz=rate, seed=s, instrument=inst,
                                      equal_time_raster=False, scoring=sc)
                 sims.append(run.report["as_instrument"]["equal_time_raster"])
         ps, ss = _ms([r["psnr_db"] for r in sims]), _ms([r["ssim"] for r in sims])
