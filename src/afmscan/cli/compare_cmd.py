@@ -5,12 +5,13 @@ from __future__ import annotations
 import click
 
 from ._app import main, print_json
-from .options import (adaptive_config, adaptive_options, feed_config, feed_options, input_path, instrument_option,
+from .options import (adaptive_config, adaptive_options, config_option, feed_config, feed_options, input_path, instrument_option,
                       length, load_stage, model_option, mpc_config, mpc_options, output_path, shape)
 
 
 @main.command("compare", short_help="Every pattern x fraction x speed on one specimen: quality against time.")
 @click.argument("specimen", type=input_path(dir_okay=False))
+@config_option
 @click.option("--patterns", default=None,
               help="Comma-separated patterns (default: all 12: random, mupath, lines, raster, adaptive, spiral, "
                    "square-spiral, lissajous, rosette, cycloid, zigzag, rotated-lines).")
@@ -22,13 +23,13 @@ from .options import (adaptive_config, adaptive_options, feed_config, feed_optio
 @click.option("--size", default=None, callback=length,
               help="Image width where the file has no physical size (PNG/TIFF/NPY; default 5um).")
 @click.option("--z-range", default=None, callback=length, help="Height range of an 8/16-bit PNG/TIFF (default 100nm).")
-@click.option("--controller", type=click.Choice(["mpc", "linear"]), default="mpc", show_default=True)
+@click.option("--controller", type=click.Choice(["mpc", "linear"]), default=None, help="Stage controller (default mpc).")
 @mpc_options
 @feed_options
-@click.option("--recon", default=None, help="Reconstruction method (default: the library's).")
-@click.option("--level", "levelling", type=click.Choice(["plane", "plane+rows", "none"]), default="plane",
-              show_default=True)
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--recon", default=None, help="Reconstruction method (default auto).")
+@click.option("--level", "levelling", type=click.Choice(["plane", "plane+rows", "none"]), default=None,
+              help="Levelling before the scans (default plane).")
+@click.option("--seed", type=click.IntRange(min=0), default=None, help="Random seed (default 0).")
 @model_option
 @instrument_option
 @click.option("--out", "out_dir", default=None, type=output_path(file_okay=False),
@@ -44,21 +45,20 @@ from .options import (adaptive_config, adaptive_options, feed_config, feed_optio
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @click.option("--force", is_flag=True, help="Replace an existing output folder.")
 @click.option("--json", "as_json", is_flag=True, help="Print the table as JSON.")
-def compare_cmd(specimen, patterns, fractions, first_round, round_size, no_pipeline, line_rates, grid, size, z_range,
+def compare_cmd(specimen, config_file, patterns, fractions, first_round, round_size, no_pipeline, line_rates, grid, size, z_range,
                 controller, tuning, horizon, weighting, gamma, j_max, preview, lead, recon, levelling, seed, model_path,
                 instrument, out_dir, scheduler, workers, cache_dir, no_cache, quiet, force, as_json):
     """Plan, scan on the stage and reconstruct SPECIMEN with every pattern x fraction x line rate;
     tabulate quality against time beside the raster that takes the same time."""
     from .. import units
-    from ..imaging.compare import (DEFAULT_FRACTIONS, DEFAULT_LINE_RATES_HZ, check_compare_outputs,
-                                   compare_patterns, write_compare_outputs)
+    from ..imaging.compare import check_compare_outputs, compare_patterns, write_compare_outputs
     from ..io.specimen import read_specimen
     from ..studies.sweeps import SweepRunner
     from .options import number_list
 
     pats = number_list(patterns, str, "--patterns")
-    frs = number_list(fractions, float, "--fractions") or DEFAULT_FRACTIONS
-    lrs = number_list(line_rates, units.parse_frequency, "--line-rates") or DEFAULT_LINE_RATES_HZ
+    frs = number_list(fractions, float, "--fractions")
+    lrs = number_list(line_rates, units.parse_frequency, "--line-rates")
     adaptive = adaptive_config(first_round, round_size, no_pipeline)
     mpc = mpc_config(tuning, horizon, weighting, gamma, j_max)
     out_dir = check_compare_outputs(out_dir, force, specimen)
@@ -68,7 +68,11 @@ def compare_cmd(specimen, patterns, fractions, first_round, round_size, no_pipel
     res = compare_patterns(spec, pats, frs, lrs, grid, controller, recon, seed, load_stage(model_path),
                            mpc=mpc, levelling=levelling, runner=runner, progress=not (quiet or as_json),
                            adaptive=adaptive, feed=feed_config(preview, lead), instrument=instrument)
-    files = write_compare_outputs(res, out_dir, force)
+    if config_file is not None:
+        from ..imaging.job import config_file_record
+
+        res.summary["config_file"] = config_file_record(config_file)[0]
+    files = write_compare_outputs(res, out_dir, force, config_file=config_file)
     if as_json:
         print_json({"specimen": res.specimen, "rows": res.rows, "summary": res.summary, "files": files})
         return

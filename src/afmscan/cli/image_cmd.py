@@ -49,7 +49,7 @@ from .options import (PATTERN_CHOICES, adaptive_config, adaptive_options, config
 @instrument_option
 @click.option("--path-reference", type=click.Choice(["auto", "max", "none"]), default=None,
               help="Reference each μ-path's samples to its own maximum after a creep detrend before the "
-                   "reconstruction (the seed authors' processing); auto (the default): for path patterns on an "
+                   "reconstruction (the seed authors' processing); default auto: for path patterns on an "
                    "instrument with drift or per-path errors.")
 @click.option("--path-offsets", is_flag=True,
               help="Estimate a height offset and slope per μ-path from neighbouring paths and remove them before "

@@ -266,8 +266,12 @@ def _read_config(ctx, param, value):
     for k, v in data.items():
         name = keys.get(k.replace("_", "-"))
         if name is None:
-            raise click.BadParameter(f"{value}: unknown key {k!r}; the keys are the options of 'afmscan "
-                                     f"{ctx.command.name}' without '--' (e.g. fraction, line-rate), docs/config.md")
+            import difflib
+
+            near = difflib.get_close_matches(k.replace("_", "-"), list(keys), n=1)
+            hint = f" (did you mean {near[0]!r}?)" if near else ""
+            raise click.BadParameter(f"{value}: unknown key {k!r}{hint}; the keys are the long options of 'afmscan "
+                                     f"{ctx.command.name}' without '--', docs/config.md")
         if isinstance(v, dict):
             raise click.BadParameter(f"{value}: key {k!r} is a table; give it a value (the file is flat)")
         given[name] = _config_value(v, params[name])

@@ -227,8 +227,8 @@ def _est_cost(case, rows):
     return per * f * rows / lr * 2
 
 
-def compare_patterns(specimen, patterns=None, fractions=DEFAULT_FRACTIONS, line_rates_Hz=DEFAULT_LINE_RATES_HZ,
-                     shape=None, controller="mpc", recon=None, seed=0, model=None, mpc=None, levelling="plane",
+def compare_patterns(specimen, patterns=None, fractions=None, line_rates_Hz=None,
+                     shape=None, controller=None, recon=None, seed=None, model=None, mpc=None, levelling=None,
                      runner=None, progress=True, adaptive=None, feed=None, instrument=None):
     """Compare scan patterns on one specimen: quality against time, and the equal-time raster.
 
@@ -237,20 +237,24 @@ def compare_patterns(specimen, patterns=None, fractions=DEFAULT_FRACTIONS, line_
     specimen : Specimen
     patterns : sequence of str, optional
         Default: every pattern (:data:`afmscan.plan.planner.PATTERNS`).
-    fractions : sequence of float
-        Share of the grid's pixels each pattern visits (the raster always visits all).
-    line_rates_Hz : sequence of float
+    fractions : sequence of float, optional
+        Share of the grid's pixels each pattern visits (the raster always visits all; default
+        :data:`DEFAULT_FRACTIONS`).
+    line_rates_Hz : sequence of float, optional
         Scan speeds as raster line rates (tip speed ``2 W f``); each also gives a full
-        raster reference row.
+        raster reference row (default :data:`DEFAULT_LINE_RATES_HZ`).
     shape : (int, int), optional
         Grid of the comparison (default :func:`default_compare_shape` of the specimen's).
-    controller : {"mpc", "linear"}
+    controller : {"mpc", "linear"}, optional
+        Default :data:`afmscan.imaging.config.DEFAULT_CONTROLLER`.
     recon : str, optional
         Reconstruction method (default the library's).
-    seed : int
+    seed : int, optional
+        Default :data:`afmscan.imaging.config.DEFAULT_SEED`.
     model : StageModel, optional
     mpc : MPCConfig, optional
-    levelling : str
+    levelling : str, optional
+        Default :data:`afmscan.imaging.config.DEFAULT_LEVELLING`.
     runner : SweepRunner, optional
         Default: ``SweepRunner(progress=progress)`` (local dask cluster, default cache).
     progress : bool
@@ -278,9 +282,14 @@ def compare_patterns(specimen, patterns=None, fractions=DEFAULT_FRACTIONS, line_
     from ..stage.npxy100a import npxy100a
     from ..stage.truth import truth_plant
     from ..studies.sweeps import SweepRunner
-    from .run import LEVELLING
+    from .config import DEFAULT_CONTROLLER, DEFAULT_LEVELLING, DEFAULT_SEED, LEVELLING
 
     t_wall = time.perf_counter()
+    fractions = DEFAULT_FRACTIONS if fractions is None else fractions
+    line_rates_Hz = DEFAULT_LINE_RATES_HZ if line_rates_Hz is None else line_rates_Hz
+    controller = DEFAULT_CONTROLLER if controller is None else controller
+    seed = DEFAULT_SEED if seed is None else seed
+    levelling = DEFAULT_LEVELLING if levelling is None else levelling
     pats = list(PATTERNS if patterns is None else patterns)
     if not pats:
         raise InputError("--patterns is empty")
@@ -489,8 +498,9 @@ def check_compare_outputs(out_dir, force=False, specimen_path=None):
     return os.path.abspath(os.fspath(out_dir))
 
 
-def write_compare_outputs(res: CompareResult, out_dir, force=False):
-    """Write the table (CSV, JSON, Markdown) and the two figures into ``out_dir``, whole or not at all.
+def write_compare_outputs(res: CompareResult, out_dir, force=False, config_file=None):
+    """Write the table (CSV, JSON, Markdown) and the two figures into ``out_dir``, whole or not at all
+    (and the ``--config`` file, as ``config.toml``).
 
     Returns
     -------
@@ -508,4 +518,10 @@ def write_compare_outputs(res: CompareResult, out_dir, force=False):
         write_text(p(tmp, "compare.md"), compare_markdown(res))
         plot_compare(p(tmp, "compare.png"), res.rows, title=os.path.basename(str(res.specimen["source"])))
         plot_examples(p(tmp, "examples.png"), res.rows, res.images, res.specimen["size_m"])
-    return {f: os.path.join(out_dir, f) for f in COMPARE_FILES}
+        if config_file is not None:
+            from .job import CONFIG_COPY
+
+            with open(config_file, "rb") as src:
+                write_text(p(tmp, CONFIG_COPY), src.read().decode("utf-8"))
+    names = COMPARE_FILES + (() if config_file is None else ("config.toml",))
+    return {f: os.path.join(out_dir, f) for f in names}
