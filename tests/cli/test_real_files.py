@@ -3,11 +3,13 @@ defaults, plus ``--size`` only where the file has none (issue 28).
 
 The image runs keep the defaults that decide whether a file can be imaged (its own grid and
 size, the μ-path length relative to the width, the instrument) and cut only the work: a 2 %
-fraction, no equal-time raster, no recording. The full-default batch over the same files is
+fraction, no equal-time raster, no recording; and, unless ``AFMSCAN_SLOW_TESTS=1``, only the
+smallest file of each format. The full-default batch over the same files is
 ``afmscan image FILES... --out DIR`` (README, "Your own files").
 """
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -67,9 +69,20 @@ def test_every_real_map_has_info_and_converts(shared_data, tmp_path):
     assert not failed, failed
 
 
+def _one_per_format(maps):
+    """The smallest file of each format (every file with ``AFMSCAN_SLOW_TESTS=1``: ~3 min here)."""
+    if os.environ.get("AFMSCAN_SLOW_TESTS") == "1":
+        return maps
+    best = {}
+    for p, size in maps:
+        if p.suffix not in best or p.stat().st_size < best[p.suffix][0].stat().st_size:
+            best[p.suffix] = (p, size)
+    return sorted(best.values())
+
+
 def test_every_real_map_images_with_the_defaults(shared_data, tmp_path):
     failed = {}
-    for p, size in real_maps(shared_data):
+    for p, size in _one_per_format(real_maps(shared_data)):
         out_dir = tmp_path / f"{p.stem}-{p.suffix[1:]}"
         code, out = _run(["image", p, *size, "--out", out_dir, "--fraction", "0.02", "--no-raster", "--no-rrd",
                           "--no-progress"])
