@@ -164,3 +164,18 @@ def test_batch_refuses_existing_run_folders_before_any_run(tmp_path):
     res = CliRunner().invoke(main, ["image", str(a), str(b), "--size", "2um", "--out", "batch"] + _FAST)
     assert res.exit_code == 2 and str(b) in res.output
     assert not (tmp_path / "batch" / "a").exists()
+
+
+def test_compare_runs_from_a_config_and_records_it(tmp_path):
+    spec = _grating(tmp_path / "g.npy")
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('patterns = ["mupath"]\nfractions = [0.2]\nsize = "2um"\nscheduler = "synchronous"\n'
+                   'recon = "linear"\ninstrument = "ideal"\nquiet = true\n')
+    res = CliRunner().invoke(main, ["compare", str(spec), "--config", str(cfg), "--fractions", "0.3", "--out", "o",
+                                    "--cache", str(tmp_path / "cache")])
+    assert res.exit_code == 0, res.output
+    out = json.loads((tmp_path / "o" / "compare.json").read_text())
+    assert [r["fraction"] for r in out["rows"]] == [0.3]            # the command line over the file
+    assert out["specimen"]["recon"] == "linear" and out["specimen"]["instrument"]["name"] == "ideal"
+    assert out["summary"]["config_file"]["text"] == cfg.read_text()
+    assert (tmp_path / "o" / "config.toml").read_text() == cfg.read_text()
