@@ -46,6 +46,7 @@ def test_help_texts_quote_the_library_defaults():
     from afmscan.control import MPCConfig
     from afmscan.imaging import compare
     from afmscan.imaging.config import ImageConfig
+    from afmscan.io.specimen import DEFAULT_WIDTH_M, DEFAULT_Z_RANGE_M
     from afmscan.plan.adaptive import DEFAULT_FIRST_ROUND, DEFAULT_ROUND_SIZE
     from afmscan.recon.api import DEFAULT_METHOD
 
@@ -55,7 +56,8 @@ def test_help_texts_quote_the_library_defaults():
         expect = {"--controller": d.controller, "--level": d.levelling, "--seed": str(d.seed),
                   "--recon": DEFAULT_METHOD, "--horizon": str(mpc.horizon), "--gamma": f"{mpc.gamma:g}",
                   "--j-max": str(mpc.J_max), "--first-round": f"{DEFAULT_FIRST_ROUND:g}",
-                  "--round-size": f"{DEFAULT_ROUND_SIZE:g}"}
+                  "--round-size": f"{DEFAULT_ROUND_SIZE:g}", "--size": f"{DEFAULT_WIDTH_M * 1e6:g}um",
+                  "--z-range": f"{DEFAULT_Z_RANGE_M * 1e9:g}nm"}
         if command == "image":
             expect.update({"--pattern": d.pattern, "--fraction": f"{d.fraction:g}", "--line-rate": _hz(d.line_rate_Hz),
                            "--path-reference": d.path_reference})
