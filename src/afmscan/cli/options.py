@@ -251,7 +251,7 @@ def _read_config(ctx, param, value):
     (an option given on the command line wins). Unknown keys are refused, naming the key."""
     if value is None:
         return None
-    import tomllib
+    import tomllib          # only with --config: the options module stays light for --help
 
     try:
         with open(value, "rb") as fh:
@@ -266,7 +266,7 @@ def _read_config(ctx, param, value):
     for k, v in data.items():
         name = keys.get(k.replace("_", "-"))
         if name is None:
-            import difflib
+            import difflib          # only for the error message
 
             near = difflib.get_close_matches(k.replace("_", "-"), list(keys), n=1)
             hint = f" (did you mean {near[0]!r}?)" if near else ""

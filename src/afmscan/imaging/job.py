@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import hashlib
 import os
 import time
+import tomllib
 from dataclasses import replace
 
 from .._shared.errors import InputError
@@ -64,9 +66,6 @@ def config_file_record(path):
     data : bytes
         The file's bytes, copied into the run folder as ``config.toml``.
     """
-    import hashlib
-    import tomllib
-
     with open(path, "rb") as fh:
         data = fh.read()
     return ({"path": os.path.abspath(os.fspath(path)), "copied_as": CONFIG_COPY,

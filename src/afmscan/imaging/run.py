@@ -19,9 +19,11 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .._shared.errors import InputError
+from .._shared.validate import check_shape
 from ..control import MPCConfig, design_controller
 from ..plan.planner import is_continuous, plan_pattern
 from ..recon.api import reconstruct
+from ..recon.budget import check_recon_budget
 from ..recon.metrics import image_metrics
 from ..sim.instrument import load_instrument
 from .as_instrument import path_referencing_on, reference_raster, reference_samples, score_as_instrument_run
@@ -29,6 +31,7 @@ from ..sim.raster import raster_time_s, simulate_raster
 from ..sim.reference_feed import ReferenceFeed
 from ..sim.path_scan import check_nominal_speed, check_path_speed, simulate_path
 from ..sim.scan import STATES, simulate_scan
+from ..sim.sim_budget import check_line_rate
 from ..stage.npxy100a import npxy100a
 from ..stage.truth import truth_plant
 from .config import LEVELLING, ImageConfig
@@ -138,12 +141,8 @@ def check_run(specimen, config, model=None):
     reconstruction's budget) before anything is simulated; raises InputError.
 
     :func:`image_specimen` calls it first; a batch of files calls it for every file before
-    the first run (:func:`afmscan.imaging.batch.image_files`).
+    the first run (:func:`afmscan.imaging.batch.plan_batch`).
     """
-    from .._shared.validate import check_shape
-    from ..recon.budget import check_recon_budget
-    from ..sim.sim_budget import check_line_rate
-
     cfg = config.check()
     model = model or npxy100a()
     rows0, cols0 = check_shape(cfg.shape, "--shape") if cfg.shape is not None else specimen.z_m.shape
@@ -221,6 +220,15 @@ def image_specimen(specimen, config=None, *, model=None, stage_controller=None, 
     Returns
     -------
     ImagingRun
+
+    Examples
+    --------
+    >>> from afmscan.imaging import ImageConfig, image_specimen
+    >>> from afmscan.sim.specimens import cs20ng_grating
+    >>> run = image_specimen(cs20ng_grating((32, 32)), ImageConfig(fraction=0.25, recon="linear"),
+    ...                      instrument="ideal")                    # doctest: +SKIP
+    >>> run.report["sampling"]["pattern"]                           # doctest: +SKIP
+    'mupath'
     """
     ready = kernels_ready or (lambda stage: True)
     t_wall = time.perf_counter()
