@@ -8,9 +8,9 @@ import numpy as np
 from afmscan.control import MPCConfig, design_controller
 from afmscan.stage import npxy100a
 from afmscan.stage.truth import truth_plant
-from afmscan.studies.qp_accuracy import step_qp_accuracy, qp_accuracy
+from afmscan.sim.qp_accuracy import step_qp_accuracy, qp_accuracy
 from afmscan.studies.fgm_bounds import certified_iterations, certified_contraction
-from afmscan.studies.tuning import simulate_exact
+from afmscan.sim.qp_accuracy import simulate_exact
 from afmscan.sim.closed_loop import simulate
 from afmscan.sim.step import step_response, step_setpoints, step_report
 from afmscan.bench.control_bench import random_step_setpoints

@@ -12,7 +12,7 @@ from afmscan.bench.phase_families import PWC_K_SLACK, gradient_support, make_ima
 from afmscan.bench.phase_real import best_k_terms
 from afmscan.bench.phase_transition import PhaseConfig, check_config, pattern_mask
 from afmscan.cli import main
-from afmscan.studies.sweeps import SweepRunner
+from afmscan._shared.sweeps import SweepRunner
 
 TINY = dict(n_side=16, n_delta=3, delta_range=(0.2, 0.6), n_rho=4, rho_range=(0.05, 0.5), trials=2,
             patterns=("random", "mupath"), methods=("bp", "tv"), iterations=200, seed=3)

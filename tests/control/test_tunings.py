@@ -52,7 +52,7 @@ def test_converged_tunings_solve_the_8um_step_qps(stage_model, name):
     """Section V's rule: J_max iterations solve the QPs the closed loop poses, on the issue's
     target set (every QP of an 8 um step on both axes, 30 ms from the step on)."""
     from afmscan.stage.truth import truth_plant
-    from afmscan.studies.qp_accuracy import step_qp_accuracy
+    from afmscan.sim.qp_accuracy import step_qp_accuracy
 
     c = design_controller(stage_model, MPCConfig.named(name))
     s = step_qp_accuracy(c, truth_plant(stage_model), 8e-6, 0.03, seed=0)

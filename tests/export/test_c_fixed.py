@@ -5,7 +5,7 @@ import pytest
 
 from afmscan.export.job import render_export
 from afmscan.export.verify import run_replay
-from afmscan.studies.fixed_point import fgm_fixed
+from afmscan.control.fixed_point import fgm_fixed
 
 
 @pytest.mark.parametrize("qformat", ["Q3.28", "Q4.19", "Q2.13"])

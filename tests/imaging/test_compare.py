@@ -10,7 +10,7 @@ from afmscan.cli import main
 from afmscan.imaging.compare import (COMPARE_FILES, TABLE_COLUMNS, compare_patterns, default_compare_shape,
                                      pareto_front, write_compare_outputs)
 from afmscan.io.specimen import specimen_from_array
-from afmscan.studies.sweeps import SweepRunner
+from afmscan._shared.sweeps import SweepRunner
 
 
 def _z(n=32):

@@ -36,12 +36,11 @@ def test_the_keys_do_not_see_the_last_bits(models):
     from afmscan.imaging.compare import case_key_extra
     from afmscan.io.specimen import specimen_from_array
     from afmscan.stage.truth import truth_plant
-    from afmscan.studies.tuning import model_fingerprint
 
     a, b = models
     assert a.fingerprint() == b.fingerprint()
     assert [x.fingerprint() for x in a.axes] == [x.fingerprint() for x in b.axes]
-    assert model_fingerprint(a, truth_plant(a)) == model_fingerprint(b, truth_plant(b))
+    assert a.fingerprint_with(truth_plant(a)) == b.fingerprint_with(truth_plant(b))
     spec = specimen_from_array(np.random.default_rng(0).normal(size=(16, 16)) * 1e-9, 1e-6)
     assert case_key_extra(spec, a, truth_plant(a), MPCConfig()) == case_key_extra(spec, b, truth_plant(b), MPCConfig())
     # and they do see a real change of the model

@@ -81,11 +81,11 @@ def test_zero_offset_despite_model_mismatch(setup):
 @pytest.mark.parametrize("amp, duration", [(8e-6, 0.03), (30e-6, 0.06)])
 def test_fgm_20_closed_loop_solves_every_qp_from_the_step_on(setup, amp, duration):
     """J_max = 20 warm-started FGM against the exact QP on every sample from k = 0: each QP's
-    solution error ||U - U*|| / max(||U*||, du_max) and cost gap (studies.qp_accuracy), and the
+    solution error ||U - U*|| / max(||U*||, du_max) and cost gap (sim.qp_accuracy), and the
     trajectory against the closed loop that solves every QP exactly (DAQP). The 8 um step is
     the issue's target set (no bound active at this tuning); the 30 um step has active bounds."""
-    from afmscan.studies.qp_accuracy import qp_accuracy
-    from afmscan.studies.tuning import simulate_exact
+    from afmscan.sim.qp_accuracy import qp_accuracy
+    from afmscan.sim.qp_accuracy import simulate_exact
 
     ctrl, truth = setup
     r = _step(int(round(duration / ctrl.model.Ts_s)), amp)

@@ -137,7 +137,7 @@ def test_zero_increments_reproduce_the_loop_without_preview_exactly(setup, kind,
 def test_preview_qp_log_gives_the_qps_the_fgm_solved(setup):
     """The logged -Psi delta completes the linear term: against exact solutions of those QPs the
     FGM's are as accurate as without preview (a wrong term would show as a large error)."""
-    from afmscan.studies.qp_accuracy import qp_accuracy
+    from afmscan.sim.qp_accuracy import qp_accuracy
 
     ctrl, truth = setup
     r = _moving(400, ctrl.model.Ts_s)

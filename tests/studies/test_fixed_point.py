@@ -11,8 +11,8 @@ from afmscan.control import MPCConfig, design_controller
 from afmscan.studies.fgm_bounds import (certified_contraction, certified_iterations, fgm_rate, precondition,
                                         richter_error_bound)
 from afmscan.studies.fgm_accuracy import fgm_accuracy, fgm_float_history
-from afmscan.studies.fixed_point import (QFormat, fgm_fixed, qformat_for, round_shift)
-from afmscan.studies.hardware_budget import HardwareConfig, budget_for_controller, dsp_per_multiplier
+from afmscan.control.fixed_point import (QFormat, fgm_fixed, qformat_for, round_shift)
+from afmscan.export.hardware_budget import HardwareConfig, budget_for_controller, dsp_per_multiplier
 
 
 def test_round_shift_and_formats():
@@ -29,8 +29,8 @@ def test_round_shift_and_formats():
         qformat_for(1e6, 8)
 
 
-def test_fixed_point_converges_to_float_as_word_size_grows(setup, fixed_design):
-    ctrl, qps = setup
+def test_fixed_point_converges_to_float_as_word_size_grows(fgm_setup, fixed_design):
+    ctrl, qps = fgm_setup
     xi = qps["xi_e"][qps["index"]]
     q = xi @ qps["Phi"].T
     du = qps["du_max"]
@@ -45,8 +45,8 @@ def test_fixed_point_converges_to_float_as_word_size_grows(setup, fixed_design):
     assert errs[-1] < 1e-6 * du and errs[0] > 1e3 * errs[-1]
 
 
-def test_richter_bound_is_above_the_measured_error(setup):
-    _, qps = setup
+def test_richter_bound_is_above_the_measured_error(fgm_setup):
+    _, qps = fgm_setup
     H, du = qps["H"], qps["du_max"]
     xi = qps["xi_e"][qps["index"]]
     q = xi @ qps["Phi"].T
@@ -77,7 +77,7 @@ def test_certified_iterations_inverts_the_certificate():
     assert np.all(np.diff(fgm_rate(100.0, np.arange(50))) < 0)
 
 
-def test_preconditioner_lowers_kappa(stage_model, setup):
+def test_preconditioner_lowers_kappa(stage_model, fgm_setup):
     rng = np.random.default_rng(0)
     A = rng.standard_normal((10, 10))
     H0 = A @ A.T + 10 * np.eye(10)
@@ -90,7 +90,7 @@ def test_preconditioner_lowers_kappa(stage_model, setup):
     p = precondition(H, "sdp")
     assert p.kappa_after <= precondition(H, "jacobi").kappa_after * (1 + 1e-6)
     # on the stage's MIMO Hessian the optimal diagonal never raises kappa
-    ctrl, qps = setup
+    ctrl, qps = fgm_setup
     p = precondition(qps["H"], "sdp")
     assert p.kappa_after <= p.kappa_before * (1 + 1e-9)
     _, ub = p.transform(qps["Phi"], qps["du_max"])
@@ -100,8 +100,8 @@ def test_preconditioner_lowers_kappa(stage_model, setup):
     np.testing.assert_allclose(hist[0, -1] * p.D, qps["U_star"][3], atol=1e-8)
 
 
-def test_fgm_accuracy_reports_bits_and_bounds(setup):
-    ctrl, qps = setup
+def test_fgm_accuracy_reports_bits_and_bounds(fgm_setup):
+    ctrl, qps = fgm_setup
     r = fgm_accuracy(qps, (12, 24, 32), J=30, controller=ctrl, J_check=20)
     assert r["bits_needed"] in (24, 32)
     assert not r["at_J_check"]["ok"]["12"]

@@ -6,13 +6,14 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from afmscan.studies.sweeps import SweepRunner, case_key
+from afmscan._shared.sweeps import SweepRunner, case_key
 from afmscan.cli import main
 from afmscan.control import MPCConfig, design_controller
 from afmscan.control.mpc import axis_weights
 from afmscan.control.mpc import design_controller_with_weights
 from afmscan.studies.tables import table_csv, table_markdown
-from afmscan.studies.tuning import simulate_exact, tune_table
+from afmscan.studies.tuning import tune_table
+from afmscan.sim.qp_accuracy import simulate_exact
 from afmscan.sim.closed_loop import simulate
 from afmscan.sim.step import step_setpoints
 from afmscan.stage.truth import truth_plant

@@ -17,7 +17,7 @@ entry also holds the digest of its own arrays: a damaged or foreign file is igno
 recomputed, never trusted. Writing is best effort through the atomic writer (a read-only home
 folder just means no cache). ``AFMSCAN_NO_CACHE=1`` turns it off.
 
-Every cache entry (these and the sweep results of :mod:`afmscan.studies.sweeps`) is read
+Every cache entry (these and the sweep results of :mod:`afmscan._shared.sweeps`) is read
 through :func:`read_entry`: only a regular file, not a link (``O_NOFOLLOW``), opened without
 blocking (a FIFO cannot hang the run), of at most :func:`entry_limit_bytes`, read with that
 bound. Anything else is ignored with a one-line warning (logger ``afmscan.cache``) and the

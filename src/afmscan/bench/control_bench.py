@@ -19,7 +19,7 @@ absolute figures move with the machine and its load.
       slew bounds are active on the first moves of every step.
 
   On each set: the FGM's solution error and cost gap against DAQP
-  (:mod:`afmscan.studies.qp_accuracy`: p50 / p99 / max, and on the active QPs), and the
+  (:mod:`afmscan.sim.qp_accuracy`: p50 / p99 / max, and on the active QPs), and the
   time per QP of the FGM (both axes, as the closed loop runs them, in one compiled call)
   against DAQP: the wall time of one call from Python (what this figure always was), and
   DAQP's own C timer, without Python's overhead, on the MIMO QP and on the two axis QPs,
@@ -42,7 +42,7 @@ from ..sim.closed_loop import run_arrays, simulate
 from ..sim.packing import initial_state, pack_loop
 from ..sim.step import step_setpoints
 from ..stage.truth import truth_plant
-from ..studies.qp_accuracy import qp_accuracy
+from ..sim.qp_accuracy import qp_accuracy
 
 __all__ = ["random_step_setpoints", "bench_control", "TARGETS"]
 

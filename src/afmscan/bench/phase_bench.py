@@ -1,7 +1,7 @@
 """``afmscan bench phase``: the phase-transition grid run, fitted, checked and written.
 
 :func:`run_phase` runs the δ columns of :mod:`afmscan.bench.phase_transition` through a
-:class:`~afmscan.studies.sweeps.SweepRunner` and fits each column's 50 % point
+:class:`~afmscan._shared.sweeps.SweepRunner` and fits each column's 50 % point
 (:func:`fit_logistic`); :func:`bench_phase` adds the Donoho–Tanner reference
 (:mod:`afmscan.bench.donoho_tanner`), the real maps' DCT compressibility
 (:mod:`afmscan.bench.phase_real`) with the smallest δ each (pattern, method) serves them from,
@@ -110,7 +110,7 @@ def _fit_column(col):
 
 
 def run_phase(cfg, runner):
-    """Run the grid of ``cfg`` with a :class:`~afmscan.studies.sweeps.SweepRunner` and fit every column.
+    """Run the grid of ``cfg`` with a :class:`~afmscan._shared.sweeps.SweepRunner` and fit every column.
 
     Returns
     -------

@@ -10,7 +10,7 @@ fraction, ``n`` the grid's pixels, ``k`` the sparsity of the image.
 One sweep case is one δ column of one (pattern, method): its ρ cells are run from the lowest
 up, and once :data:`STOP_AFTER` consecutive cells have no success the cells above are not
 run (recorded with ``"ran": false`` and left out of the fit: recovery only gets harder with ρ).
-The columns run through :class:`afmscan.studies.sweeps.SweepRunner` (dask, result cache,
+The columns run through :class:`afmscan._shared.sweeps.SweepRunner` (dask, result cache,
 progress bar; :func:`afmscan.bench.phase_bench.run_phase`): this module is the code a cached column
 depends on (its source digest is part of the cache key), the fits and reports are not. Every trial's generator is seeded by ``(seed, pattern, δ index, ρ index,
 trial)``; the methods share the images and masks of a trial.

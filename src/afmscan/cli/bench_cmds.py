@@ -435,7 +435,7 @@ def bench_phase_cmd(n_side, deltas, delta_steps, rhos, rho_steps, trials, patter
     from ..bench.phase_bench import bench_phase, format_summary, write_phase_outputs
     from ..bench.phase_transition import PhaseConfig, check_config
     from ..bench.recon_bench import default_image_paths, discover_images
-    from ..studies.sweeps import SweepRunner
+    from .._shared.sweeps import SweepRunner
 
     cfg = check_config(PhaseConfig(
         n_side=n_side, delta_range=_range_pair(deltas, "--deltas"), n_delta=delta_steps,

@@ -53,7 +53,7 @@ def step_cmd(amplitude, controller, axis_sel, duration, tuning, horizon, weighti
     n_sweep = len(amplitudes or ())
     # per sample: the FGM's run(s) (a sweep and a plot run the linear law too, at less cost), and for
     # a single MPC step its exact-QP twin (fgm_vs_exact)
-    from ..studies.qp_accuracy import EXACT_SECONDS_PER_SAMPLE
+    from ..sim.qp_accuracy import EXACT_SECONDS_PER_SAMPLE
 
     runs = 2 * n_sweep if amplitudes else (2 if plot else 1)
     exact = EXACT_SECONDS_PER_SAMPLE if (controller == "mpc" and not amplitudes) else 0.0
@@ -82,7 +82,7 @@ def step_cmd(amplitude, controller, axis_sel, duration, tuning, horizon, weighti
     res = step_response(ctrl, truth, amplitude, axes, duration, controller, seed, log_qp=controller == "mpc")
     report = step_report(res, ctrl, amplitude, axes, noise_m_rms=truth.config.sensor_noise_m_rms)
     if controller == "mpc":
-        from ..studies.qp_accuracy import fgm_vs_exact
+        from ..sim.qp_accuracy import fgm_vs_exact
 
         report["fgm_vs_exact"] = fgm_vs_exact(ctrl, truth, res, amplitude, axes, seed)
     if save_qp:

@@ -112,7 +112,7 @@ json_option = click.option("--json", "as_json", is_flag=True, help="Print the re
 
 def load_stage(model_path):
     """The stage model of ``--model`` (or the built-in NPXY100A)."""
-    from ..stage.model import load_stage as _load
+    from ..stage.npxy100a import load_stage as _load
 
     return _load(model_path)
 

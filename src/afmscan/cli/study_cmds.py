@@ -70,7 +70,7 @@ def tune_cmd(horizons, weights, weighting, zeta, freq_scale, input_state_weight,
     """Table I: settling time and kappa(H) over horizons N and weights R = gamma I (Section V)."""
     from .._shared.errors import InputError
     from .._shared.fileio import check_output
-    from ..studies.sweeps import SweepRunner
+    from .._shared.sweeps import SweepRunner
     from ..studies.tables import check_table_outputs, table_markdown, write_table_files
     from ..studies.tuning import run_tune
 
@@ -153,7 +153,7 @@ def fgm_study_cmd(word_sizes, iterations, horizon, weights, weighting, zeta, fre
     """Fig. 4: FGM error against iterations, float and fixed point, Richter bound, FPGA budget."""
     from .._shared.fileio import check_output
     from ..studies.fgm_accuracy import fgm_study
-    from ..studies.hardware_budget import HardwareConfig
+    from ..export.hardware_budget import HardwareConfig
     from ..units import parse_frequency
 
     if plot:

@@ -17,7 +17,7 @@ FGM per iteration    ``N^2`` (line 3), ``2N`` (line  ``2N`` compares (line 4)
 ===================  ==============================  ==========================================
 
 In fixed point each FGM product is also rounded (an add and a shift) and each dot product
-saturated (two compares). The FPGA budget is :func:`afmscan.studies.hardware_budget.budget_for_controller`
+saturated (two compares). The FPGA budget is :func:`afmscan.export.hardware_budget.budget_for_controller`
 (the paper's Fig. 3: one sequential MAC per row of the MIMO QP).
 """
 
@@ -77,7 +77,7 @@ def fpga_budget(controller, word_bits=32, hw=None):
     """The Fig. 3 budget of ``controller`` at ``word_bits`` (sample period: the model's)."""
     from dataclasses import replace
 
-    from ..studies.hardware_budget import HardwareConfig, budget_for_controller
+    from ..export.hardware_budget import HardwareConfig, budget_for_controller
 
     hw = replace(hw or HardwareConfig(), sample_period_s=controller.model.Ts_s)
     return budget_for_controller(controller, int(word_bits), None, hw)

@@ -1,11 +1,11 @@
-"""``--fixed Qm.n``: afmscan's fixed-point FGM (:mod:`afmscan.studies.fixed_point`) for export.
+"""``--fixed Qm.n``: afmscan's fixed-point FGM (:mod:`afmscan.control.fixed_point`) for export.
 
 How ``Qm.n`` maps to afmscan's design
 -------------------------------------
 The user names the format of the *iterates* (``f``, ``t``, ``U``, ``v`` of Algorithm 1, in
 units of ``du_max``, so the box is ``[-1, 1]``): ``m`` integer bits, ``n`` fraction bits and
 a sign bit, a data word of ``W = m + n + 1`` bits. Every other quantity gets the format of
-:func:`~afmscan.studies.fixed_point.design_fixed_point` for the same ``W`` (``I - H/L`` and
+:func:`~afmscan.control.fixed_point.design_fixed_point` for the same ``W`` (``I - H/L`` and
 ``beta`` in ``Q1.(W-2)``, ``Phi T^-1 / (L du_max)`` and the scaled state ``z = T xi`` with
 as many fraction bits as their ranges allow), and the MAC accumulator keeps 4 guard bits.
 ``Q3.28`` is afmscan's own 32-bit design (the paper's word size).
@@ -60,7 +60,7 @@ class FixedTables:
     qformat : str
         The user's ``Qm.n`` (the iterates' format).
     fp : FixedPointFGM
-        afmscan's design on the MIMO QP (what :func:`afmscan.studies.fixed_point.fgm_fixed`
+        afmscan's design on the MIMO QP (what :func:`afmscan.control.fixed_point.fgm_fixed`
         runs); the per-axis integer blocks below are cut from it.
     z_max : float
     M_int, Phi_int : tuple of ndarray
@@ -114,7 +114,7 @@ def default_z_max(controller, truth=None, seed=0, headroom=Z_HEADROOM):
     from ..sim.closed_loop import simulate
     from ..sim.qp_log import qp_log_arrays
     from ..stage.truth import truth_plant
-    from ..studies.fixed_point import state_scaling
+    from ..control.fixed_point import state_scaling
 
     model = controller.model
     truth = truth or truth_plant(model)
@@ -127,7 +127,7 @@ def default_z_max(controller, truth=None, seed=0, headroom=Z_HEADROOM):
 
 
 def _design(H, Phi, du, W, T, z_max, L, mu, m):
-    from ..studies.fixed_point import design_fixed_point
+    from ..control.fixed_point import design_fixed_point
 
     return design_fixed_point(H, Phi, du, W, T, z_max, L, mu, iterate_int_bits=m, guard_bits=GUARD_BITS)
 
@@ -172,7 +172,7 @@ def fixed_tables(controller, qformat, z_max=None, name="--fixed"):
     InputError
         For a malformed or unusable format (one line naming the limit).
     """
-    from ..studies.fixed_point import state_scaling
+    from ..control.fixed_point import state_scaling
 
     m_bits, n_bits = parse_qformat(qformat, name)
     W = m_bits + n_bits + 1

@@ -67,7 +67,7 @@ def readme_text(t, ops, mem, budget, checks=None):
         fp = fx.fp
         fixed_api = (
             "- `void afmscan_fgm_int(const int32_t z[NX], const int32_t U0[NU], int32_t U[NU])`: the same in "
-            "integers, bit for bit afmscan's fixed-point kernel (`studies.fixed_point.fgm_fixed`); `z = T xi` in "
+            "integers, bit for bit afmscan's fixed-point kernel (`control.fixed_point.fgm_fixed`); `z = T xi` in "
             f"{fp.fmt_z.describe()}, `U0` and `U` in iterate units ({fp.fmt_v.describe()}, one unit = du_max), "
             "`U0` inside the box;\n"
             "- `afmscan_quantize_state`, `afmscan_quantize_iterate`, `afmscan_iterate_to_volts`: the conversions "

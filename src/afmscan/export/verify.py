@@ -10,7 +10,7 @@
 
   - ``afmscan_fgm`` on every logged QP (``xi``, ``U0``) with the logged solution ``U``:
     float, largest ``|dU| / du_max``; fixed point, the integers of ``afmscan_fgm_int`` with
-    afmscan's fixed-point kernel (:func:`afmscan.studies.fixed_point.fgm_fixed`) on the same
+    afmscan's fixed-point kernel (:func:`afmscan.control.fixed_point.fgm_fixed`) on the same
     quantised data, and ``afmscan_fgm`` with the kernel's result in volts, both bit for bit;
   - ``afmscan_step`` fed the loop's measured outputs ``y`` and references ``r``, sample by
     sample, with the loop's ``u``, ``xi``, ``U0`` and ``U`` (float: to ~1e-9 of ``du_max``;
@@ -139,7 +139,7 @@ def _cpu_time(fn, repeat):
 
 
 def _numba_fixed_timing(fixed, log, J, repeat):
-    from ..studies.fixed_point import fgm_fixed
+    from ..control.fixed_point import fgm_fixed
 
     fp = fixed.fp
     Z, W0 = fp.quantize_state(log["xi_e"]), fp.quantize_iterate(log["U0"])
@@ -207,7 +207,7 @@ def verify_export(controller, files, t, setpoints_m=None, repeat=20, timing=True
     dict
         JSON-ready figures.
     """
-    from ..studies.fixed_point import fgm_fixed
+    from ..control.fixed_point import fgm_fixed
 
     say = progress or (lambda msg: None)
     r_m = verification_setpoints(controller.model) if setpoints_m is None else np.asarray(setpoints_m, float)

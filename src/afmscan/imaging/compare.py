@@ -3,7 +3,7 @@
 Each case is one :func:`afmscan.imaging.image_specimen` run (plan, scan on the truth plant
 under the chosen controller, reconstruct, equal-time raster), so a case here is exactly
 what ``afmscan image`` would report for the same options. The cases run through
-:class:`afmscan.studies.sweeps.SweepRunner` (a dask local cluster by default, or an
+:class:`afmscan._shared.sweeps.SweepRunner` (a dask local cluster by default, or an
 existing scheduler; a progress bar; a result cache keyed by the case, the specimen, the
 stage model and the code version, so a rerun only runs new cases). The full raster at each
 line rate is a case of its own, the reference row.
@@ -277,7 +277,7 @@ def compare_patterns(specimen, patterns=None, fractions=DEFAULT_FRACTIONS, line_
     from ..sim.reference_feed import ReferenceFeed
     from ..stage.npxy100a import npxy100a
     from ..stage.truth import truth_plant
-    from ..studies.sweeps import SweepRunner
+    from .._shared.sweeps import SweepRunner
     from .run import LEVELLING
 
     t_wall = time.perf_counter()

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._shared.cache import cache_key, quantize
 from .._shared.errors import InputError
 from .._shared.fileio import atomic_open
 from .axis import AxisModel, dc_gain, delay_block, first_resonance_Hz
@@ -105,10 +106,42 @@ class StageModel:
         weights): equal on every machine for the same model, whatever the last bits of its
         computed arrays.
         """
-        from .._shared.cache import cache_key
-
         return cache_key("stage", tuple(a.fingerprint() for a in self.axes), repr(float(self.du_max_V)),
                          repr(float(self.u_max_V)), repr(float(self.sensor_m_per_V)))[:24]
+
+    def fingerprint_with(self, truth=None, extra=None):
+        """A portable key of everything a result on this stage depends on: model, truth plant, weights.
+
+        The model enters by :meth:`fingerprint`, the truth plant by its configuration as given, and
+        ``extra`` values (e.g. computed weights) by ``repr``, float arrays through
+        :func:`afmscan._shared.cache.quantize`: never the last bits of computed floats. Built by the
+        one key builder, :func:`afmscan._shared.cache.cache_key`.
+
+        Parameters
+        ----------
+        truth : TruthPlant, optional
+        extra : sequence, optional
+
+        Returns
+        -------
+        str
+            16 hex digits.
+
+        Examples
+        --------
+        >>> from afmscan.stage.npxy100a import npxy100a
+        >>> m = npxy100a()
+        >>> m.fingerprint_with(extra=["output"]) == m.fingerprint_with(extra=["output"])
+        True
+        >>> m.fingerprint_with(extra=["output"]) != m.fingerprint_with(extra=["inverse-optimal"])
+        True
+        """
+        parts = [self.fingerprint()]
+        if truth is not None:
+            parts.append(repr(truth.config))
+        if extra is not None:
+            parts.extend(quantize(v) if isinstance(v, np.ndarray) else repr(v) for v in extra)
+        return cache_key("model", *parts)[:16]
 
     # the MIMO matrices of eq. (1)
     @property
@@ -338,12 +371,3 @@ def load_model(path) -> StageModel:
         axes.append(AxisModel(name, A_i, B_i, C_i, nd, Ts))
         start += n_i + nd
     return check_usable(StageModel(tuple(axes), du_max, u_max, m_per_V), f"model file {path}")
-
-
-def load_stage(path=None) -> StageModel:
-    """The stage model in the file ``path`` (:func:`load_model`), or the built-in NPXY100A."""
-    if path:
-        return load_model(path)
-    from .npxy100a import npxy100a
-
-    return npxy100a()

@@ -37,9 +37,9 @@ from __future__ import annotations
 import numpy as np
 
 from .axis import axis_from_zpk
-from .model import StageModel, assemble_stage
+from .model import StageModel, assemble_stage, load_model
 
-__all__ = ["npxy100a", "npxy100a_x_zpk", "npxy100a_y_zpk", "TS_S", "DELAY_SAMPLES",
+__all__ = ["npxy100a", "load_stage", "npxy100a_x_zpk", "npxy100a_y_zpk", "TS_S", "DELAY_SAMPLES",
            "DU_MAX_V", "U_MAX_V", "SENSOR_M_PER_V"]
 
 TS_S = 40e-6
@@ -153,3 +153,16 @@ def npxy100a(du_max_V=DU_MAX_V) -> StageModel:
     y = axis_from_zpk("y", *npxy100a_y_zpk(), DELAY_SAMPLES, TS_S,
                       "designed y axis of the same family (see afmscan.stage.npxy100a)")
     return assemble_stage((x, y), du_max_V, U_MAX_V, SENSOR_M_PER_V)
+
+
+def load_stage(path=None) -> StageModel:
+    """The stage model in the file ``path`` (:func:`~afmscan.stage.model.load_model`), or the built-in NPXY100A.
+
+    Examples
+    --------
+    >>> load_stage().n_inputs
+    2
+    """
+    if path:
+        return load_model(path)
+    return npxy100a()

@@ -1,13 +1,13 @@
 """FGM accuracy against iterations and word size on closed-loop QPs (the paper's Fig. 4).
 
 For a controller (N, weights), :func:`trajectory_qps` runs the closed loop of a step with
-the exact QP (:func:`afmscan.studies.tuning.simulate_exact`) and keeps, at sample times
+the exact QP (:func:`afmscan.sim.qp_accuracy.simulate_exact`) and keeps, at sample times
 spread over the transient, the paper's MIMO QP data: error state ``xi_e``, the warm start
 the loop would use and the exact solution ``U*``. :func:`fgm_accuracy` then runs Algorithm 1
 from the same starts for ``J = 0..J_max`` iterations
 
 * in float64 (numpy, the arithmetic of :func:`afmscan.control.fgm.fgm_solve`),
-* in fixed point at each word size (:mod:`afmscan.studies.fixed_point`, numba, integer),
+* in fixed point at each word size (:mod:`afmscan.control.fixed_point`, numba, integer),
 
 and reports ``||U_J - U*||_2`` (volts; max and median over the sampled QPs) beside the
 a posteriori Richter bound (:func:`afmscan.studies.fgm_bounds.richter_error_bound`), and the
@@ -24,7 +24,7 @@ from .._shared.errors import InputError
 from ..control.fgm import fgm_constants, fgm_data
 from .fgm_bounds import (PRECONDITIONERS, certified_contraction, certified_iterations, fgm_rate, precondition,
                          richter_error_bound)
-from .fixed_point import design_fixed_point, fgm_fixed, state_scaling
+from ..control.fixed_point import design_fixed_point, fgm_fixed, state_scaling
 
 __all__ = ["trajectory_qps", "fgm_float_history", "fgm_accuracy", "conditioning_report", "fgm_study",
            "DEFAULT_STUDY_GAMMAS"]
@@ -43,7 +43,7 @@ def trajectory_qps(controller, truth, amplitude_m=5e-6, duration_s=0.03, seed=0,
     """
     from ..sim.qp_log import qp_log_arrays
     from ..sim.step import step_setpoints
-    from .tuning import simulate_exact
+    from ..sim.qp_accuracy import simulate_exact
 
     model = controller.model
     r = step_setpoints(model, amplitude_m, model.axis_names, duration_s)
@@ -207,7 +207,7 @@ def conditioning_report(controller, J_check=20, eps=1e-3):
 
 def _f_int(fp, Z):
     """Line 1 before saturation (for the count of saturated entries of f)."""
-    from .fixed_point import round_shift
+    from ..control.fixed_point import round_shift
 
     prod = fp.Phi_int[None, :, :] * np.asarray(Z, np.int64)[:, None, :]
     return round_shift(round_shift(prod, fp.sh_Phi).sum(axis=2), fp.guard)
@@ -247,7 +247,7 @@ def fgm_study(model, weighting="inverse-optimal", gammas=None, horizon=None, wor
     closed-loop step with the exact QP (:func:`trajectory_qps`), the error of float and
     fixed-point Algorithm 1 against iterations (:func:`fgm_accuracy`) and the conditioning
     (:func:`conditioning_report`); then the hardware budget of the last controller at each
-    word size (:func:`afmscan.studies.hardware_budget.budget_for_controller`).
+    word size (:func:`afmscan.export.hardware_budget.budget_for_controller`).
 
     Parameters
     ----------
@@ -269,7 +269,7 @@ def fgm_study(model, weighting="inverse-optimal", gammas=None, horizon=None, wor
     from ..control import MPCConfig, design_controller
     from ..control.mpc import design_controller_with_weights
     from ..stage.truth import truth_plant
-    from .hardware_budget import HardwareConfig, budget_for_controller
+    from ..export.hardware_budget import HardwareConfig, budget_for_controller
     from .tuning import axis_state_weights, inverse_design
 
     Ws = [int(w) for w in word_sizes]

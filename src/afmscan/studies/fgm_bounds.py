@@ -160,7 +160,7 @@ def certified_iterations(kappa, eps, j_max=10 ** 7):
 
 def certified_iterations_for_error(kappa, n_variables, error=1e-2):
     """Iterations that certify a relative solution error ``||U_J - U*|| / max(||U*||, du_max) <= error``
-    from any start in the box (the accuracy measure of :mod:`afmscan.studies.qp_accuracy`).
+    from any start in the box (the accuracy measure of :mod:`afmscan.sim.qp_accuracy`).
 
     Both ``U_0`` and ``U*`` lie in the box, so ``||U_0 - U*|| <= 2 du_max sqrt(n)``, and a
     contraction ``eps = error / (2 sqrt(n))`` suffices (:func:`certified_iterations`).

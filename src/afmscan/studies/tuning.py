@@ -9,7 +9,7 @@
 * :func:`tune_case` is one row of Table I: kappa(H) (with and without the diagonal
   preconditioner of :mod:`afmscan.studies.fgm_bounds`) and the 1 % settling times per axis
   of a step with the exact QP and with the FGM at the paper's J_max = 20;
-  :func:`tune_table` runs the sweep N x gamma through :mod:`afmscan.studies.sweeps`.
+  :func:`tune_table` runs the sweep N x gamma through :mod:`afmscan._shared.sweeps`.
 
 Weightings (``weighting``):
 
@@ -29,10 +29,11 @@ import numpy as np
 
 from .._shared.errors import InputError
 from ..control.mpc import WEIGHTINGS, MPCConfig, axis_weights, design_controller_with_weights
+from ..sim.qp_accuracy import qp_accuracy, simulate_exact
 
-__all__ = ["DEFAULT_GAMMAS", "DEFAULT_HORIZONS", "axis_state_weights", "simulate_exact", "tune_case", "tune_cases", "tune_table",
+__all__ = ["DEFAULT_GAMMAS", "DEFAULT_HORIZONS", "axis_state_weights", "tune_case", "tune_cases", "tune_table",
            "inverse_design", "run_tune",
-           "model_fingerprint", "summarize_table"]
+           "summarize_table"]
 
 #: The gamma grid of ``afmscan tune`` per weighting; the inverse-optimal grid holds the default
 #: tuning's 1500 and the 30 of the "paper-contrast" tuning (control.mpc.TUNINGS).
@@ -75,62 +76,7 @@ def axis_state_weights(model, weighting="output", gamma=1.0, inverse=None, input
 
 
 # --------------------------------------------------------------------------------------
-# exact closed loop
-
-def simulate_exact(controller, truth, setpoints_m, seed=0, disturb=True, log_qp=False):
-    """Closed loop with the QP solved exactly (DAQP) every sample.
-
-    Same plant, estimator, error state, warm-start bookkeeping and amplifier as
-    :func:`afmscan.sim.closed_loop.simulate` (this is :mod:`afmscan.sim._loop_numpy` with
-    the FGM replaced by DAQP), so its results differ from ``simulate(..., J_max large)``
-    only by the FGM's residual error. Plain Python per sample: about 50-100 us per sample.
-
-    With ``log_qp`` the result's ``qp`` holds per-axis error states ``xi``, the warm starts
-    ``U0`` (previous solution shifted, projected) and the exact solutions ``U``, as
-    :func:`~afmscan.sim.closed_loop.simulate` logs them.
-
-    Returns
-    -------
-    ClosedLoopResult
-        ``kind = "mpc-exact"``; ``iterations`` are zero.
-    """
-    from dataclasses import replace as _replace
-
-    from ..sim.closed_loop import simulate
-    from ..control.reference_solvers import solve_daqp
-
-    r_m = np.atleast_2d(np.asarray(setpoints_m, float))
-    m = controller.model.n_inputs
-    if r_m.shape[1] != m or not np.all(np.isfinite(r_m)):
-        raise InputError(f"setpoints_m must be finite with shape (n_samples, {m})")
-    axes = controller.axes
-
-    def exact(a, q, U0):
-        return solve_daqp(axes[a].H, q, axes[a].du_max_V)
-
-    res = simulate(controller, truth, r_m, "mpc", seed, disturb, log_qp=log_qp, qp_solver=exact)
-    return _replace(res, kind="mpc-exact")
-
-
-# --------------------------------------------------------------------------------------
 # Table I
-
-def model_fingerprint(model, truth=None, extra=None):
-    """Short portable key of everything a tuning result depends on (model, truth plant, weights).
-
-    The model enters by :meth:`afmscan.stage.model.StageModel.fingerprint`, the truth plant by its
-    configuration as given, and ``extra`` arrays (computed weights) through
-    :func:`afmscan._shared.cache.quantize`: never the last bits of computed floats.
-    """
-    from .._shared.cache import cache_key, quantize
-
-    parts = [model.fingerprint()]
-    if truth is not None:
-        parts.append(repr(truth.config))
-    if extra is not None:
-        parts.extend(quantize(v) if isinstance(v, np.ndarray) else repr(v) for v in extra)
-    return cache_key("model", *parts)[:16]
-
 
 def _report(result, controller, amplitude_m, axes):
     from ..sim.step import step_report
@@ -162,7 +108,7 @@ def tune_case(model, truth, params, Q_axes=None):
         ``N``, ``gamma``, ``weighting``, ``kappa`` (MIMO Hessian), ``kappa_axes``,
         ``kappa_preconditioned``, ``settle_time_s`` {axis: s or None} with the exact QP,
         ``settled``, ``stable``, ``overshoot``, ``fgm`` (the same at J_max, with the solution
-        error and cost gap of the FGM's QPs against DAQP, :mod:`afmscan.studies.qp_accuracy`,
+        error and cost gap of the FGM's QPs against DAQP, :mod:`afmscan.sim.qp_accuracy`,
         and ``converged``: p99 error <= 1e-2 and p99 cost gap <= 1e-3), ``status``.
     """
     from ..sim.step import step_response, step_setpoints
@@ -214,7 +160,6 @@ def tune_case(model, truth, params, Q_axes=None):
     fg = step_response(ctrl, truth, amp, axes, dur, seed=seed, log_qp=True)
     row["fgm"] = _report(fg, ctrl, amp, axes)
     # Section V's rule: do J_max iterations solve the QPs this loop poses?
-    from .qp_accuracy import qp_accuracy
 
     acc, _ = qp_accuracy(ctrl, fg)
     row["fgm"]["qp_error"] = acc["error"]
@@ -259,7 +204,7 @@ def tune_table(model, truth, horizons, gammas, weighting="output", inverse=None,
         Weight of the input state in eq. (8) (:func:`axis_state_weights`).
     runner : callable, optional
         ``runner(fn, cases, key_fn) -> list of results`` (e.g. a
-        :class:`afmscan.studies.sweeps.SweepRunner`); default: in-process, in order.
+        :class:`afmscan._shared.sweeps.SweepRunner`); default: in-process, in order.
     **kw
         Passed to :func:`tune_cases`.
 
@@ -278,11 +223,11 @@ def tune_table(model, truth, horizons, gammas, weighting="output", inverse=None,
     # by the solver's ~1e-6 from one machine to another): the gains they make optimal (rounded,
     # cache.quantize) and the code that poses the SDPs
     if Q_axes is None:
-        fp = model_fingerprint(model, truth, [weighting])
+        fp = model.fingerprint_with(truth, [weighting])
     else:
         from ..control.inverse_optimal import sdp_code_digest
 
-        fp = model_fingerprint(model, truth, [weighting, repr(input_state_weight), sdp_code_digest(),
+        fp = model.fingerprint_with(truth, [weighting, repr(input_state_weight), sdp_code_digest(),
                                               *(np.asarray(inverse[a.name].K, float) for a in model.axes)])
     fn = partial(_tune_worker, model=model, truth=truth, Q_axes=Q_axes)
     if runner is None:

@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 
-from afmscan.studies.fixed_point import fgm_fixed
+from afmscan.control.fixed_point import fgm_fixed
 
 
 @pytest.mark.parametrize("W", [8, 12, 16, 20, 24, 28, 32])
-def test_kernel_equals_numpy_twin_bit_for_bit(setup, W, fixed_design):
-    ctrl, qps = setup
+def test_kernel_equals_numpy_twin_bit_for_bit(fgm_setup, W, fixed_design):
+    ctrl, qps = fgm_setup
     xi = qps["xi_e"][qps["index"]]
     # a deliberately small state range forces saturation of z and f at short words
     for z_max in (None, 0.25):

@@ -19,17 +19,25 @@ A QP is *active* when some ``|U*_i| >= du_max (1 - 1e-9)``.
 
 :func:`qp_accuracy` measures a logged run; :func:`step_qp_accuracy` is the issue's target set:
 the QPs that an 8 um step on both axes logs over 30 ms of its own (FGM) closed loop;
+:func:`simulate_exact` runs the closed loop with every QP solved exactly;
 :func:`fgm_vs_exact` compares a step run with the same run solved exactly (``afmscan step
 --json``).
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from .._shared.errors import InputError
+from ..control.reference_solvers import solve_daqp
+from .closed_loop import simulate
+from .qp_log import qp_log_arrays
+from .settling import settle_time_relative
+from .step import step_response
 
-__all__ = ["solution_metrics", "summarize_metrics", "exact_solutions", "qp_accuracy", "step_qp_accuracy",
+__all__ = ["simulate_exact", "solution_metrics", "summarize_metrics", "exact_solutions", "qp_accuracy", "step_qp_accuracy",
            "fgm_vs_exact", "PERCENTILES", "EXACT_SECONDS_PER_SAMPLE"]
 
 #: The percentiles reported (``max`` is the 100th).
@@ -39,10 +47,41 @@ PERCENTILES = (50, 99, 100)
 EXACT_SECONDS_PER_SAMPLE = 3e-4
 
 
+# --------------------------------------------------------------------------------------
+# exact closed loop
+
+def simulate_exact(controller, truth, setpoints_m, seed=0, disturb=True, log_qp=False):
+    """Closed loop with the QP solved exactly (DAQP) every sample.
+
+    Same plant, estimator, error state, warm-start bookkeeping and amplifier as
+    :func:`afmscan.sim.closed_loop.simulate` (this is :mod:`afmscan.sim._loop_numpy` with
+    the FGM replaced by DAQP), so its results differ from ``simulate(..., J_max large)``
+    only by the FGM's residual error. Plain Python per sample: about 50-100 us per sample.
+
+    With ``log_qp`` the result's ``qp`` holds per-axis error states ``xi``, the warm starts
+    ``U0`` (previous solution shifted, projected) and the exact solutions ``U``, as
+    :func:`~afmscan.sim.closed_loop.simulate` logs them.
+
+    Returns
+    -------
+    ClosedLoopResult
+        ``kind = "mpc-exact"``; ``iterations`` are zero.
+    """
+    r_m = np.atleast_2d(np.asarray(setpoints_m, float))
+    m = controller.model.n_inputs
+    if r_m.shape[1] != m or not np.all(np.isfinite(r_m)):
+        raise InputError(f"setpoints_m must be finite with shape (n_samples, {m})")
+    axes = controller.axes
+
+    def exact(a, q, U0):
+        return solve_daqp(axes[a].H, q, axes[a].du_max_V)
+
+    res = simulate(controller, truth, r_m, "mpc", seed, disturb, log_qp=log_qp, qp_solver=exact)
+    return replace(res, kind="mpc-exact")
+
+
 def exact_solutions(H, Q, du_max):
     """DAQP's solution of every QP ``1/2 U'HU + q'U``, ``|U| <= du_max``, for the rows ``q`` of ``Q``."""
-    from ..control.reference_solvers import solve_daqp
-
     Hc = np.array(H, float, order="C")
     return np.array([solve_daqp(Hc, q, du_max) for q in np.atleast_2d(Q)])
 
@@ -131,8 +170,6 @@ def qp_accuracy(controller, result, samples=None):
         The MIMO QP log (:func:`~afmscan.sim.qp_log.qp_log_arrays`) of the measured samples,
         with ``q``, ``U_star`` and the per-QP ``metrics``.
     """
-    from ..sim.qp_log import qp_log_arrays
-
     arr = qp_log_arrays(controller, result)
     sel = slice(None) if samples is None else samples
     xi, U = arr["xi_e"][sel], arr["U"][sel]
@@ -161,8 +198,6 @@ def step_qp_accuracy(controller, truth, amplitude_m=8e-6, duration_s=0.03, seed=
     dict
         :func:`qp_accuracy`'s summary, with ``amplitude_m``, ``duration_s`` and ``seed``.
     """
-    from ..sim.step import step_response
-
     res = step_response(controller, truth, amplitude_m, controller.model.axis_names, duration_s, "mpc", seed,
                         log_qp=True)
     summary, _ = qp_accuracy(controller, res)
@@ -196,9 +231,6 @@ def fgm_vs_exact(controller, truth, result, amplitude_m, axes, seed=0, transient
         ``max_output_deviation_rel`` (largest ``|y_FGM - y_exact|`` of the true position,
         over the stepped axes, absolute and as a fraction of the step).
     """
-    from ..sim.settling import settle_time_relative
-    from .tuning import simulate_exact
-
     r_m = result.r_m
     exact = simulate_exact(controller, truth, r_m, seed=seed)
     names = result.axis_names

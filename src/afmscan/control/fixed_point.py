@@ -16,8 +16,8 @@ iterates           ``t, U, v, f`` in units of ``du_max`` (the box is ``[-1, 1]``
 ``beta, 1+beta``   ``F = W - 2``
 =================  =====================================================================
 
-Arithmetic (:func:`fgm_fixed`: the numba kernel :mod:`afmscan.studies._fixed_point_kernel` and
-its numpy twin :mod:`afmscan.studies._fixed_point_numpy`, bit for bit equal):
+Arithmetic (:func:`fgm_fixed`: the numba kernel :mod:`afmscan.control._fixed_point_kernel` and
+its numpy twin :mod:`afmscan.control._fixed_point_numpy`, bit for bit equal):
 
 * a product of two ``W``-bit words is exact in int64 (``W <= 32``); it is rounded (round
   half up: add ``2^(s-1)``, arithmetic shift right by ``s``) to the accumulator format,
@@ -44,7 +44,7 @@ import numpy as np
 
 from .._shared.errors import InputError
 from .._shared.kernels import kernel_module
-from ..control.fgm import fgm_constants
+from .fgm import fgm_constants
 from ._fixed_point_numpy import round_shift
 
 __all__ = ["QFormat", "qformat_for", "FixedPointFGM", "design_fixed_point", "state_scaling",
@@ -273,8 +273,8 @@ def fgm_fixed_numpy(fp: FixedPointFGM, Z, U0, J):
 
 def fgm_fixed(fp: FixedPointFGM, Z, U0, J, backend="numba"):
     """Integer Algorithm 1 for a batch of QPs by the numba kernel
-    (:mod:`afmscan.studies._fixed_point_kernel`) or its numpy twin
-    (:mod:`afmscan.studies._fixed_point_numpy`): same arguments, identical integers.
+    (:mod:`afmscan.control._fixed_point_kernel`) or its numpy twin
+    (:mod:`afmscan.control._fixed_point_numpy`): same arguments, identical integers.
 
     Returns
     -------

@@ -1,4 +1,4 @@
-"""Plain-numpy twin of :mod:`afmscan.studies._fixed_point_kernel` (same function, same integers).
+"""Plain-numpy twin of :mod:`afmscan.control._fixed_point_kernel` (same function, same integers).
 
 Only int64 arithmetic, vectorised over the batch of QPs; tests check it against the
 kernel bit for bit.
@@ -24,7 +24,7 @@ def round_shift(x, s):
 def fgm_fixed_batch(M, Phi, Z, U0, ub, b1, b2, sh_M, sh_Phi, sh_b, guard, lo, hi, J):
     """Integer Algorithm 1 for ``len(Z)`` QPs; every iterate, shape (K, J + 1, n).
 
-    Arguments as :func:`afmscan.studies._fixed_point_kernel.fgm_fixed_batch`.
+    Arguments as :func:`afmscan.control._fixed_point_kernel.fgm_fixed_batch`.
     """
     Z = np.asarray(Z, np.int64)
     U = np.array(U0, np.int64)

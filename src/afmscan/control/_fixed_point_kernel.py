@@ -1,5 +1,5 @@
 """Numba kernel of the integer Algorithm 1; the numpy twin is
-:mod:`afmscan.studies._fixed_point_numpy` (tests check they agree bit for bit).
+:mod:`afmscan.control._fixed_point_numpy` (tests check they agree bit for bit).
 
 Only int64 arithmetic: exact products, rounding right shifts (round half up), saturation
 to the word's range. No floating point anywhere in the loop, so no fastmath concerns.

@@ -3,7 +3,7 @@
 import pytest
 
 from afmscan._shared.errors import InputError
-from afmscan.studies.sweeps import SweepRunner
+from afmscan._shared.sweeps import SweepRunner
 
 
 def _double(case):

@@ -21,43 +21,54 @@ Progress goes to stderr (tqdm), one tick per finished case.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import sys
 
-from .._shared.cache import read_entry, replaceable_entry
-from .._shared.cluster import check_workers, open_client, parse_scheduler
-from .._shared.errors import InputError
-from .._shared.fileio import atomic_open
-from .._shared.jsonutil import json_default as _json_default
+from .cache import cache_dir, cache_key, read_entry, replaceable_entry
+from .cluster import check_workers, open_client, parse_scheduler
+from .errors import InputError
+from .fileio import atomic_open
+from .jsonutil import json_default as _json_default
 
 __all__ = ["SweepRunner", "default_cache_dir", "case_key"]
 
 
 def default_cache_dir():
-    """``$XDG_CACHE_HOME/afmscan`` or ``~/.cache/afmscan``."""
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return os.path.join(base, "afmscan")
+    """The one afmscan cache folder, :func:`afmscan._shared.cache.cache_dir` (``AFMSCAN_CACHE_DIR`` honoured).
 
-
+    Examples
+    --------
+    >>> import os
+    >>> os.environ["AFMSCAN_CACHE_DIR"] = "/tmp/afmscan-doc-cache"
+    >>> default_cache_dir()
+    '/tmp/afmscan-doc-cache'
+    >>> del os.environ["AFMSCAN_CACHE_DIR"]
+    """
+    return cache_dir()
 
 
 def _digest(result):
-    """SHA-256 of a result's canonical JSON: a cache entry whose result does not match is recomputed."""
-    import hashlib
-
+    """Key of a result's canonical JSON: a cache entry whose result does not match is recomputed."""
     try:
         text = json.dumps(result, sort_keys=True, default=_json_default, allow_nan=True)
     except (TypeError, ValueError, RecursionError):
         return None
-    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+    return cache_key("result", text)
 
 
 def case_key(case, key_extra=None):
-    """Stable hash of a case and its context (sorted JSON)."""
+    """Stable key of a case and its context (sorted JSON through :func:`afmscan._shared.cache.cache_key`).
+
+    Examples
+    --------
+    >>> case_key({"a": 1, "b": 2}) == case_key({"b": 2, "a": 1})
+    True
+    >>> len(case_key({"a": 1}))
+    24
+    """
     blob = json.dumps({"case": case, "extra": key_extra or {}}, sort_keys=True, default=_json_default)
-    return hashlib.sha256(blob.encode()).hexdigest()[:24]
+    return cache_key("case", blob)[:24]
 
 
 class SweepRunner:
