@@ -38,7 +38,7 @@ import numpy as np
 from afmscan.control import MPCConfig, design_controller
 from afmscan.control.preview import ramp_lag_samples
 from afmscan.imaging.run import image_specimen
-from afmscan.io.specimen import read_specimen
+from afmscan.io.read import read_specimen
 from afmscan.sim.raster import simulate_raster
 from afmscan.sim.reference_feed import ReferenceFeed
 from afmscan.sim.scan import STATES

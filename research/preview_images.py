@@ -10,7 +10,7 @@ import time
 
 from afmscan.control import MPCConfig, design_controller
 from afmscan.imaging.run import image_specimen
-from afmscan.io.specimen import read_specimen
+from afmscan.io.read import read_specimen
 from afmscan.plan.planner import PATTERNS
 from afmscan.sim.reference_feed import ReferenceFeed
 from afmscan.stage import npxy100a

@@ -12,7 +12,7 @@ import time
 import numpy as np
 
 from afmscan.control import MPCConfig, design_controller
-from afmscan.io.specimen import read_specimen
+from afmscan.io.read import read_specimen
 from afmscan.plan.paths import CONTINUOUS_PATTERNS as PATH_PATTERNS
 from afmscan.plan.planner import plan_pattern
 from afmscan.sim.path_scan import simulate_path

@@ -2,7 +2,7 @@
 on the CS-20NG case of docs/results.md.  PYTHONPATH=src python research/scan_position_error.py"""
 import numpy as np
 from afmscan.control import MPCConfig
-from afmscan.io.specimen import read_specimen
+from afmscan.io.read import read_specimen
 from afmscan.sim.jobs import scan_job
 from afmscan.stage import npxy100a
 

@@ -9,7 +9,7 @@ import re
 
 from ._shared.errors import InputError
 
-__all__ = ["parse_quantity", "parse_length", "parse_frequency", "parse_time", "parse_voltage",
+__all__ = ["parse_quantity", "parse_length", "parse_frequency", "parse_time",
            "parse_shape"]
 
 _UNITS = {
@@ -69,11 +69,6 @@ def parse_frequency(text):
 def parse_time(text):
     """Time in seconds from ``"3ms"``, ``"40us"`` ..."""
     return parse_quantity(text, "time")
-
-
-def parse_voltage(text):
-    """Voltage in volts from ``"0.2V"``, ``"198mV"`` ..."""
-    return parse_quantity(text, "voltage")
 
 
 def parse_shape(text):

@@ -200,7 +200,7 @@ def test_best_k_terms_is_exact_for_a_sparse_image():
 def test_real_maps_compressibility(shared_data):
     from afmscan.bench.phase_real import map_compressibility
     from afmscan.io.level import level
-    from afmscan.io.specimen import read_specimen
+    from afmscan.io.read import read_specimen
     from afmscan.recon.operators import dct2, idct2
 
     path = shared_data / "afm" / "grid_topo_fwd_m.npy"

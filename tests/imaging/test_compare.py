@@ -153,7 +153,7 @@ def test_compare_key_depends_on_the_instrument(tmp_path):
 def test_compare_instrument_option_runs_the_library_case(tmp_path):
     """``--instrument ideal``: each row is the imaging run on that profile, with its instrument score."""
     from afmscan.imaging import image_specimen
-    from afmscan.io.specimen import read_specimen
+    from afmscan.io.read import read_specimen
 
     spec = tmp_path / "z.npy"
     np.save(spec, _z(24))

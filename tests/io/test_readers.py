@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from afmscan.io.specimen import (MAX_PIXELS, Specimen, read_specimen, save_specimen,
-                                 specimen_from_array)
+from afmscan.io.specimen import MAX_PIXELS, Specimen, save_specimen, specimen_from_array
+from afmscan.io.read import read_specimen
 
 
 def _z(rows=24, cols=32, seed=0):

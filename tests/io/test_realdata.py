@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from afmscan.io.specimen import read_specimen
+from afmscan.io.read import read_specimen
 
 
 @pytest.mark.parametrize("stem", ["circles", "squares_holes"])

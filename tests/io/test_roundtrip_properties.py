@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 @given(st.integers(2, 40), st.integers(2, 40), st.floats(1e-8, 1e-4), st.floats(1e-8, 1e-4),
        st.integers(0, 1000), st.sampled_from([".npy", ".gwy", ".gsf"]))
 def test_file_round_trips_keep_data_and_size(tmp_path_factory, h, w, xs, ys, seed, ext):
-    from afmscan.io.specimen import read_specimen
+    from afmscan.io.read import read_specimen
     from afmscan.io.writers import write_gsf, write_gwy, write_npy
 
     z = np.random.default_rng(seed).standard_normal((h, w)) * 1e-9

@@ -165,7 +165,7 @@ def _scan_json(spec, *extra):
 def test_scan_instrument_ideal_is_the_earlier_scan(tmp_path, stage_model, loop):
     """``--instrument ideal``: the library's run on that profile, and the simulation as it was before
     profiles (default timing, no height errors), bit for bit."""
-    from afmscan.io.specimen import read_specimen
+    from afmscan.io.read import read_specimen
     from afmscan.sim.jobs import scan_job
 
     spec = tmp_path / "z.npy"

@@ -24,11 +24,21 @@ def check_backend(backend):
     return backend
 
 
-def kernel_module(package, topic, backend):
+def kernel_module(package, topic, backend, kernel=None):
     """``package._<topic>_kernel`` for ``backend="numba"``, ``package._<topic>_numpy`` for
-    ``"numpy"`` (imported on first use, so that the numpy twin never loads numba)."""
-    suffix = "kernel" if check_backend(backend) == "numba" else "numpy"
-    return importlib.import_module(f"{package}._{topic}_{suffix}")
+    ``"numpy"`` (imported on first use, so that the numpy twin never loads numba).
+
+    ``kernel`` names the numba module instead when it is not ``_<topic>_kernel`` (a generated
+    one, e.g. ``"_fgm_unrolled"``); the twin is always ``_<topic>_numpy``.
+
+    Examples
+    --------
+    >>> kernel_module("afmscan.control", "fgm", "numpy").__name__
+    'afmscan.control._fgm_numpy'
+    """
+    if check_backend(backend) == "numba":
+        return importlib.import_module(f"{package}.{kernel or f'_{topic}_kernel'}")
+    return importlib.import_module(f"{package}._{topic}_numpy")
 
 
 def _dispatchers(module_names):

@@ -392,7 +392,7 @@ def read_target(path):
     from .._shared.errors import InputError
     from ..io.info import describe_file
     from ..io.samples import read_samples
-    from ..io.specimen import read_specimen
+    from ..io.read import read_specimen
 
     p = str(path)
     if p.endswith(".npz"):

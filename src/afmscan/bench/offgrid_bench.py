@@ -35,7 +35,7 @@ def simulate_samples(specimen_path, pattern="mupath", fraction=0.1, seed=0, shap
     """Simulate one scan of a specimen; returns ``(z_levelled, samples dict)``."""
     from ..control import MPCConfig, design_controller
     from ..io.level import align_rows_median, level_plane
-    from ..io.specimen import read_specimen
+    from ..io.read import read_specimen
     from ..plan.planner import plan_scan
     from ..sim.scan import ScanTiming, simulate_scan
     from ..stage.npxy100a import npxy100a

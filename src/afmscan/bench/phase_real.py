@@ -63,7 +63,7 @@ def map_compressibility(path, psnr_db=DEFAULT_PSNR_DB):
         the map's hyperbola meets the Donoho–Tanner curve.
     """
     from ..io.level import level
-    from ..io.specimen import read_specimen
+    from ..io.read import read_specimen
     from .donoho_tanner import statistical_dimension
 
     spec = read_specimen(path)

@@ -153,7 +153,7 @@ def _index_entry(path):
 def _load(path):
     if path.suffix.lower() != ".npy":
         try:
-            from ..io.specimen import read_specimen
+            from ..io.read import read_specimen
         except ImportError:   # pragma: no cover - the readers ship with afmscan.io
             raise InputError(f"{path}: only .npy height maps can be read here") from None
         spec = read_specimen(path)

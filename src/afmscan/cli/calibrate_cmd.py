@@ -22,7 +22,7 @@ def _base(ctx, param, value):
 def _read_pair(raster_a, raster_b, size, channel):
     """Both rasters, refused unless they are the same grid over the same area."""
     from .._shared.errors import InputError
-    from ..io.specimen import read_specimen
+    from ..io.read import read_specimen
 
     a, b = (read_specimen(p, size_m=size, channel=channel) for p in (raster_a, raster_b))
     if a.z_m.shape != b.z_m.shape:

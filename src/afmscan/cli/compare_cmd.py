@@ -52,7 +52,7 @@ def compare_cmd(specimen, patterns, fractions, first_round, round_size, no_pipel
     from .. import units
     from ..imaging.compare import (DEFAULT_FRACTIONS, DEFAULT_LINE_RATES_HZ, check_compare_outputs,
                                    compare_patterns, write_compare_outputs)
-    from ..io.specimen import read_specimen
+    from ..io.read import read_specimen
     from .._shared.sweeps import SweepRunner
     from .options import number_list
 

@@ -78,7 +78,7 @@ def scan_cmd(specimen, shape, size, pattern, fraction, mupath_length, ordering, 
     """Simulate the sub-sampled scan of a specimen on the closed-loop stage."""
     from .._shared.fileio import check_output
     from ..io.samples import write_samples_csv
-    from ..io.specimen import read_specimen
+    from ..io.read import read_specimen
     from ..sim.jobs import scan_job
 
     adaptive = adaptive_config(first_round, round_size, no_pipeline)

@@ -12,29 +12,12 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-__all__ = ["fgm_inplace", "warm_start_inplace", "fgm_batch", "fgm_pair_generic", "FASTMATH_FLAGS"]
+__all__ = ["fgm_inplace", "fgm_batch", "fgm_pair_generic", "FASTMATH_FLAGS"]
 
 # Let LLVM reassociate sums (SIMD dot products) and fuse multiply-adds; no assumptions
 # about NaN or infinity, so comparisons and clipping keep their IEEE meaning.
 FASTMATH_FLAGS = {"reassoc", "contract"}
 _FAST = FASTMATH_FLAGS
-
-
-@nb.njit(cache=True, fastmath=_FAST, inline="always")
-def warm_start_inplace(U, du_max, warm, N):
-    """Initial iterate in place: previous solution shifted by one (last move repeated), or
-    zero; projected onto the box."""
-    if warm:
-        for i in range(N - 1):
-            U[i] = U[i + 1]
-    else:
-        for i in range(N):
-            U[i] = 0.0
-    for i in range(N):
-        if U[i] > du_max:
-            U[i] = du_max
-        elif U[i] < -du_max:
-            U[i] = -du_max
 
 
 @nb.njit(cache=True, fastmath=_FAST, inline="always")

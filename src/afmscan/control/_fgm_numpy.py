@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .fgm_data import FGMData
+
 __all__ = ["fgm_solve", "shift_warm_start", "fgm_batch", "fgm_pair_batch"]
 
 
@@ -63,8 +65,6 @@ def shift_warm_start(U, m):
 
 def fgm_batch(Mf, invL, beta, Q, du_max, U0, J_max, tol):
     """Twin of :func:`afmscan.control._fgm_kernel.fgm_batch` (same arguments and results)."""
-    from .fgm import FGMData
-
     data = FGMData(np.asarray(Mf), float(invL), float(beta), 1.0 / float(invL), np.nan)
     n_qp, N = np.shape(Q)
     U = np.empty((n_qp, N))
@@ -77,8 +77,6 @@ def fgm_batch(Mf, invL, beta, Q, du_max, U0, J_max, tol):
 def fgm_pair_batch(M, invL, beta, Q, du, U0, J):
     """Twin of :func:`afmscan.control._fgm_unrolled.fgm_pair_batch`: per axis ``a``, Algorithm 1
     with ``M[a]``, ``invL[a]``, ``beta[a]`` and bound ``du[a]`` on ``Q[:, a]`` from ``U0[:, a]``."""
-    from .fgm import FGMData
-
     Q = np.asarray(Q, float)
     n_qp, m, N = Q.shape
     U = np.empty((n_qp, m, N))

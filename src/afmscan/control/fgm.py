@@ -17,44 +17,15 @@ against its twin and both against the exact QP solution.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-
 import numpy as np
 
 from .._shared.errors import InputError
 from .._shared.kernels import BACKENDS, check_backend, kernel_module
 from ._fgm_numpy import fgm_solve, shift_warm_start
+from .fgm_data import FGMData
 
 __all__ = ["FGMData", "fgm_constants", "fgm_data", "fgm_solve", "fgm_solve_batch", "fgm_solve_axes_batch",
            "shift_warm_start", "BACKENDS"]
-
-
-
-@dataclass(frozen=True)
-class FGMData:
-    """What Algorithm 1 precomputes offline for a Hessian ``H``.
-
-    Attributes
-    ----------
-    M : ndarray
-        ``I - H / L``.
-    inv_L : float
-        ``1 / L``.
-    beta : float
-        Fixed momentum ``(sqrt(L) - sqrt(mu)) / (sqrt(L) + sqrt(mu))``.
-    L, mu : float
-        Largest and smallest eigenvalue of ``H`` (or bounds on them).
-    """
-
-    M: np.ndarray
-    inv_L: float
-    beta: float
-    L: float
-    mu: float
-
-    @property
-    def kappa(self):
-        return self.L / self.mu
 
 
 def fgm_constants(L, mu):
@@ -159,8 +130,6 @@ def fgm_solve_axes_batch(datas, Q, du_max, U0, J_max=20, backend="numba"):
     invL = np.array([d.inv_L for d in datas])
     beta = np.array([d.beta for d in datas])
     du = np.broadcast_to(np.asarray(du_max, float), (len(datas),)).copy()
-    if backend == "numba":
-        from ._fgm_unrolled import fgm_pair_batch
-    else:
-        from ._fgm_numpy import fgm_pair_batch
+    # the numba side is the generated two-axis kernel (_fgm_unrolled), its twin _fgm_numpy
+    fgm_pair_batch = kernel_module(__package__, "fgm", backend, kernel="_fgm_unrolled").fgm_pair_batch
     return fgm_pair_batch(M, invL, beta, Q, du, np.ascontiguousarray(U0, float), int(J_max))

@@ -48,7 +48,7 @@ from .fgm import fgm_constants
 from ._fixed_point_numpy import round_shift
 
 __all__ = ["QFormat", "qformat_for", "FixedPointFGM", "design_fixed_point", "state_scaling",
-           "round_shift", "saturate", "fgm_fixed_numpy", "fgm_fixed", "SCALINGS"]
+           "round_shift", "saturate", "fgm_fixed", "SCALINGS"]
 
 SCALINGS = ("steady-state", "none")
 
@@ -248,27 +248,6 @@ def design_fixed_point(H, Phi, du_max, word, T, z_max, L=None, mu=None, ub=None,
         fmt_M.to_int(M), fmt_Phi.to_int(Phi_s), fmt_v.to_int(ubv / c),
         int(fmt_beta.to_int(1.0 + beta)), int(fmt_beta.to_int(beta)), int(guard_bits),
         np.asarray(T, float).copy(), float(du_max), c)
-
-
-def fgm_fixed_numpy(fp: FixedPointFGM, Z, U0, J):
-    """Integer Algorithm 1 on a batch of QPs in plain numpy (the reference for the kernel).
-
-    Parameters
-    ----------
-    fp : FixedPointFGM
-    Z : int64 ndarray (K, n_states)
-        Quantised scaled states (:meth:`FixedPointFGM.quantize_state`).
-    U0 : int64 ndarray (K, n)
-        Initial iterates in iterate units, inside the box.
-    J : int
-        Iterations.
-
-    Returns
-    -------
-    int64 ndarray (K, J + 1, n)
-        ``U_j`` for ``j = 0..J`` in iterate units.
-    """
-    return fgm_fixed(fp, Z, U0, J, backend="numpy")
 
 
 def fgm_fixed(fp: FixedPointFGM, Z, U0, J, backend="numba"):

@@ -75,7 +75,7 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
     out_dir : str
         The absolute output folder.
     """
-    from ..io.specimen import read_specimen
+    from ..io.read import read_specimen
     from ..recon.api import DEFAULT_METHOD, get_method
 
     if out_dir is not None and not str(out_dir).strip():

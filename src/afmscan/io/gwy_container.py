@@ -27,6 +27,8 @@ import numpy as np
 
 from .._shared.budget import Deadline, check_budget
 from .._shared.errors import InputError
+from .._shared.budget import max_memory_bytes
+from .specimen import check_file_size
 
 __all__ = ["read_gwy_container", "parse_gwy_bytes", "MAX_DEPTH", "BYTES_PER_COMPONENT"]
 
@@ -174,8 +176,6 @@ def parse_gwy_bytes(data, name="data"):
     ResourceLimitError
         For more components than the memory budget allows.
     """
-    from .._shared.budget import max_memory_bytes
-
     if data[:4] != b"GWYP":
         raise InputError(f"{name}: not a Gwyddion .gwy file (no GWYP magic); expected a file saved by "
                          f"Gwyddion or gwyfile")
@@ -192,8 +192,6 @@ def read_gwy_container(path, name=None):
 
     ``name`` names the file in messages (default: its file name).
     """
-    from .specimen import check_file_size
-
     p = Path(path)
     check_file_size(p)
     return parse_gwy_bytes(p.read_bytes(), name or p.name)

@@ -5,6 +5,15 @@ from __future__ import annotations
 from pathlib import Path
 
 from .._shared.errors import InputError
+from .._shared.fileio import check_output
+from .gwy_container import read_gwy_container
+from .level import align_rows_median, level_plane
+from .read import read_specimen, READERS
+from .read_gwy import gwy_channel_info, gwy_channels
+from .read_gwyddion import gwyddion_available, gwyddion_container
+from .read_mi import mi_header
+from .read_nid import nid_header
+from .specimen import header_number, header_whole, is_length_unit, length_factor, save_specimen, Specimen
 
 __all__ = ["describe_file", "convert_file", "CONVERT_EXTENSIONS", "LEVELLING"]
 
@@ -15,8 +24,6 @@ LEVELLING = ("none", "plane", "plane+rows")
 
 
 def _size_m(size, unit, what):
-    from .specimen import length_factor
-
     if size is None:
         return None
     try:
@@ -39,16 +46,9 @@ def _check_file(p):
 
 def _native_channels(p, ext):
     """[{name, shape, size, xy_unit, z_unit, height}] from the headers of the native formats."""
-    from .specimen import header_number, header_whole, is_length_unit, read_specimen
-
     if ext == ".gwy":
-        from .gwy_container import read_gwy_container
-        from .read_gwy import gwy_channel_info, gwy_channels
-
         return gwy_channel_info(gwy_channels(read_gwy_container(p)))
     if ext == ".mi":
-        from .read_mi import mi_header
-
         glob, buffers, _, _ = mi_header(p)
 
         def num(k, parse=header_number):
@@ -62,8 +62,6 @@ def _native_channels(p, ext):
         return [{"name": b["name"], "shape": shape, "size": None if None in size else size, "xy_unit": "m",
                  "z_unit": b["unit"], "height": is_length_unit(b["unit"])} for b in buffers]
     if ext == ".nid":
-        from .read_nid import nid_header
-
         _, blocks, _ = nid_header(p)
         out = []
         for b in blocks:
@@ -106,18 +104,13 @@ def describe_file(path):
         and ``default_channel`` (what ``image``/``convert`` read without ``--channel``; None
         with ``default_error`` when the file has no readable height channel).
     """
-    from .specimen import _READERS, read_specimen
-
     p = Path(path)
     _check_file(p)
     ext = p.suffix.lower()
-    if ext in _READERS:
+    if ext in READERS:
         chans = _native_channels(p, ext)
         fmt, reader = ext.lstrip("."), "afmscan"
     else:
-        from .read_gwy import gwy_channel_info, gwy_channels
-        from .read_gwyddion import gwyddion_available, gwyddion_container
-
         if not gwyddion_available():
             read_specimen(p)            # raises the one-line "install the formats extra" message
         container, module = gwyddion_container(p)
@@ -157,9 +150,6 @@ def convert_file(path, out, *, channel=None, size_m=None, z_range_m=None, level=
     dict
         What was read and written.
     """
-    from .._shared.fileio import check_output
-    from .specimen import Specimen, read_specimen, save_specimen
-
     o = Path(out)
     if o.suffix.lower() not in CONVERT_EXTENSIONS:
         raise InputError(f"--out {o.name}: convert writes " + ", ".join(CONVERT_EXTENSIONS))
@@ -168,8 +158,6 @@ def convert_file(path, out, *, channel=None, size_m=None, z_range_m=None, level=
     check_output(o, overwrite=overwrite, name="--out")
     spec = read_specimen(path, size_m=size_m, z_range_m=z_range_m, channel=channel)
     if level != "none":
-        from .level import align_rows_median, level_plane
-
         z = level_plane(spec.z_m)
         if level == "plane+rows":
             z = align_rows_median(z)

@@ -26,6 +26,7 @@ from .._shared.errors import InputError
 from .._shared.validate import check_shape
 from .specimen import (check_pixels_budget, Specimen, check_file_size, check_heights, header_length, header_number,
                        header_whole, is_length_unit, length_factor, override_size, physical_size, scaled_heights)
+from .gwy_container import read_gwy_container
 
 __all__ = ["read_gwy", "read_gsf", "gwy_channels", "GSF_MAGIC"]
 
@@ -102,8 +103,6 @@ def read_gwy(path, size_m=None, channel=None, name=None):
 
     ``name`` names the file in messages (default: the file name).
     """
-    from .gwy_container import read_gwy_container
-
     p = Path(path)
     fname = name or p.name
     container = read_gwy_container(p, name=fname)          # bounded, linear; gwyfile's objects

@@ -25,6 +25,9 @@ from pathlib import Path
 
 from .._shared.budget import ResourceLimitError, max_memory_bytes, max_seconds
 from .._shared.errors import InputError
+from .gwy_container import read_gwy_container
+from .read_gwy import read_gwy
+from .specimen import SUPPORTED_EXTENSIONS
 
 __all__ = ["gwyddion_available", "convert_to_gwy", "read_gwyddion", "INSTALL_HINT", "CONVERTER_TIMEOUT_S"]
 
@@ -110,8 +113,6 @@ def convert_to_gwy(path, out_gwy):
                                      f"than the memory budget (afmscan --max-memory)")
         msg = msg.replace(f"'{p}'", p.name).replace(str(p), p.name)
         if "no module can load" in msg.lower():
-            from .specimen import SUPPORTED_EXTENSIONS
-
             raise InputError(f"{p.name}: neither afmscan's readers ({', '.join(SUPPORTED_EXTENSIONS)}) nor "
                              f"Gwyddion's ({msg.split(': ')[-1].rstrip('.')}) read this file; check its format")
         raise InputError(f"{p.name}: Gwyddion cannot read it ({msg})")
@@ -133,8 +134,6 @@ def read_gwyddion(path, size_m=None, channel=None):
     """
     from dataclasses import replace
 
-    from .read_gwy import read_gwy
-
     p = Path(path)
     with tempfile.TemporaryDirectory(prefix="afmscan-gwyconvert-") as tmp:
         out = os.path.join(tmp, "converted.gwy")
@@ -147,8 +146,6 @@ def read_gwyddion(path, size_m=None, channel=None):
 
 def gwyddion_container(path):
     """The converted file's ``GwyContainer`` and the Gwyddion module that read it (for ``afmscan info``)."""
-    from .gwy_container import read_gwy_container
-
     p = Path(path)
     with tempfile.TemporaryDirectory(prefix="afmscan-gwyconvert-") as tmp:
         out = os.path.join(tmp, "converted.gwy")

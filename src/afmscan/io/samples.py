@@ -16,6 +16,9 @@ import numpy as np
 
 from .._shared.errors import InputError
 from .._shared.fileio import atomic_open
+from .._shared.budget import check_budget
+from .._shared.npz import check_npz_budget
+from .._shared.validate import check_shape
 
 __all__ = ["SAMPLE_COLUMNS", "CSV_COLUMNS", "write_samples_csv", "write_samples_xyz", "write_samples_gxyzf",
            "gxyzf_bytes", "samples_xyz", "read_samples"]
@@ -138,8 +141,6 @@ def write_samples_gxyzf(path, samples, pixel_size_m, grid=None, force=False):
 def _read_csv(path, channel=None):
     import os as _os
 
-    from .._shared.budget import check_budget
-
     height_col = (channel or "height").strip().lower()
     size = _os.path.getsize(path)
     # a row is at least "r,c,h\n" (6 bytes)
@@ -193,9 +194,6 @@ def _read_csv(path, channel=None):
 
 
 def _read_npz(path, channel=None):
-    from .._shared.npz import check_npz_budget
-    from .._shared.validate import check_shape
-
     values_key = channel or "values"
     heads = check_npz_budget(path)          # sizes from the headers: a small zip can inflate to gigabytes
     if "mask" not in heads or values_key not in heads:

@@ -1,11 +1,11 @@
-"""The :class:`Specimen` (a height map in metres with its physical size) and ``read_specimen``.
+"""The :class:`Specimen` (a height map in metres with its physical size), its checks and ``save_specimen``.
 
 A specimen is what the simulated microscope images: a 2-D float64 height map ``z_m`` in
 metres, row 0 at the top of the image and column 0 at the left (the Gwyddion convention), over a
 physical area of ``x_size_m`` (width) by ``y_size_m`` (height). Pixels may be non-square:
 ``pixel_size_m`` is ``(dy, dx) = (y_size_m / rows, x_size_m / columns)``.
 
-``read_specimen`` dispatches on the file extension to one reader per format
+``read_specimen`` (:mod:`afmscan.io.read`) dispatches on the file extension to one reader per format
 (``read_image``: PNG/TIFF/NPY; ``read_gwy``: Gwyddion ``.gwy`` and ``.gsf``; ``read_mi``:
 Agilent/Keysight PicoView ``.mi``; ``read_nid``: Nanosurf ``.nid``); every other extension goes
 to ``read_gwyddion`` (gwyddionpy and Gwyddion's converter, the ``formats`` extra). Every reader refuses bad
@@ -21,11 +21,15 @@ from pathlib import Path
 
 import numpy as np
 
+from .._shared.budget import check_budget
 from .._shared.errors import InputError
 from .._shared.validate import MAX_PIXELS, MIN_SIDE, check_shape
+from ..units import parse_length
+from . import writers
+from .level import level
 
 __all__ = [
-    "Specimen", "read_specimen", "specimen_from_array", "save_specimen", "SUPPORTED_EXTENSIONS",
+    "Specimen", "specimen_from_array", "save_specimen", "SUPPORTED_EXTENSIONS",
     "MAX_PIXELS", "MIN_SIDE", "MAX_FILE_BYTES", "DEFAULT_WIDTH_M", "DEFAULT_Z_RANGE_M",
 ]
 
@@ -38,20 +42,10 @@ DEFAULT_WIDTH_M = 5e-6
 #: is given or the PNG carries Gwyddion's ``Gwy::ZMin``/``Gwy::ZMax`` keys.
 DEFAULT_Z_RANGE_M = 100e-9
 
-#: extension -> (module, function) of its reader
-_READERS = {
-    ".png": ("read_image", "read_png"),
-    ".tif": ("read_image", "read_tiff"),
-    ".tiff": ("read_image", "read_tiff"),
-    ".npy": ("read_image", "read_npy"),
-    ".gwy": ("read_gwy", "read_gwy"),
-    ".gsf": ("read_gwy", "read_gsf"),
-    ".mi": ("read_mi", "read_mi"),
-    ".nid": ("read_nid", "read_nid"),
-}
-SUPPORTED_EXTENSIONS = tuple(_READERS)
+#: the extensions afmscan reads natively (their readers: :mod:`afmscan.io.read`)
+SUPPORTED_EXTENSIONS = (".png", ".tif", ".tiff", ".npy", ".gwy", ".gsf", ".mi", ".nid")
 #: formats whose heights carry no unit, for which ``z_range_m`` applies
-_UNITLESS_Z = (".png", ".tif", ".tiff")
+UNITLESS_Z = (".png", ".tif", ".tiff")
 
 
 def _fmt_len(v):
@@ -78,8 +72,6 @@ BYTES_PER_PIXEL = 32
 
 def check_pixels_budget(rows, cols, what, per_pixel=BYTES_PER_PIXEL):
     """Refuse a ``rows x cols`` read (from a header, before any data) over the memory budget."""
-    from .._shared.budget import check_budget
-
     check_budget(float(rows) * float(cols) * per_pixel, 0, f"{what} ({rows} x {cols} px)")
 
 
@@ -302,8 +294,6 @@ class Specimen:
 
     def levelled(self):
         """A copy levelled by ``afmscan.io.level`` (plane fit, then median-of-rows alignment)."""
-        from .level import level
-
         meta = dict(self.metadata)
         meta["levelled"] = True
         return Specimen(level(self.z_m), self.x_size_m, self.y_size_m, self.source, self.channel, meta)
@@ -319,77 +309,6 @@ def specimen_from_array(z_m, x_size_m, y_size_m=None, source=None, channel="heig
         y_size_m = _positive(x_size_m, "x_size_m") * z.shape[0] / z.shape[1]
     return Specimen(z, x_size_m, y_size_m if y_size_m is not None else x_size_m, source, channel,
                     dict(metadata or {}))
-
-
-def read_specimen(path, size_m=None, z_range_m=None, channel=None):
-    """Read a height map from a file, dispatching on its extension.
-
-    Parameters
-    ----------
-    path : str or Path
-        ``.png``, ``.tif``/``.tiff``, ``.npy``, ``.gwy``, ``.gsf``, ``.mi`` or ``.nid`` (native
-        readers), or any other format Gwyddion reads (``.jpk``, ``.stp``, ``.spm``, ``.ibw``...)
-        through gwyddionpy when the ``formats`` extra is installed
-        (:mod:`afmscan.io.read_gwyddion`).
-    size_m : float or (float, float), optional
-        Physical width (height from the aspect ratio: square pixels) or ``(width, height)`` in
-        metres, for files that carry no physical size (PNG/TIFF/NPY; default
-        ``DEFAULT_WIDTH_M`` = 5 um wide). A file's own size (``.gwy``, ``.gsf``, ``.mi``,
-        ``.nid``, a PNG with ``Gwy::XReal``) always wins; ``size_m`` is then ignored and noted
-        in ``metadata["size_m_ignored"]``. Use :func:`specimen_from_array` to re-scale.
-    z_range_m : float, optional
-        PNG/TIFF only: the height that the full scale of the bit depth stands for
-        (default ``DEFAULT_Z_RANGE_M`` = 100 nm), unless a PNG carries ``Gwy::ZMin``/
-        ``Gwy::ZMax``. Refused (ValueError) for formats with height units.
-    channel : str, optional
-        Channel to read: ``.gwy`` data field title, ``.mi`` buffer label, ``.nid`` channel
-        (``"Topography"`` or ``"Scan backward/Topography"``), PNG/TIFF colour
-        (``"luminance"``, ``"red"``, ``"green"``, ``"blue"``), the channel title Gwyddion gives
-        for other formats (``afmscan info FILE`` lists them). Default: the height channel.
-
-    Returns
-    -------
-    Specimen
-
-    Raises
-    ------
-    ValueError
-        Missing file, unsupported extension, corrupt or truncated file, unknown channel,
-        non-finite or constant heights, or an image outside the size limits.
-    """
-    p = Path(path)
-    ext = p.suffix.lower()
-    if not p.exists():
-        raise InputError(f"{p}: no such file")
-    if p.is_dir():
-        raise InputError(f"{p} is a directory, not a specimen file")
-    if not p.is_file():
-        raise InputError(f"{p} is not a regular file (a device, pipe or socket); give a height-map file")
-    native = ext in _READERS
-    if not native:
-        from .read_gwyddion import gwyddion_available
-
-        if not gwyddion_available():
-            raise InputError(f"{p.name}: afmscan reads {', '.join(SUPPORTED_EXTENSIONS)} natively; for "
-                             f"{ext or 'a file without extension'} (and the other formats Gwyddion reads) install "
-                             f"the formats extra: pip install 'afmscan[formats]'")
-    if z_range_m is not None:
-        if ext not in _UNITLESS_Z:
-            raise InputError(f"{p.name}: z_range_m applies only to PNG/TIFF images (which carry no "
-                             f"height unit); {ext} files give heights in physical units")
-        z_range_m = _positive(z_range_m, "z_range_m")
-    if size_m is not None:
-        physical_size(size_m, (1, 1))  # validates the value early
-    if p.stat().st_size == 0:
-        raise InputError(f"{p.name}: file is empty")
-    import importlib
-
-    mod_name, fn_name = _READERS[ext] if native else ("read_gwyddion", "read_gwyddion")
-    reader = getattr(importlib.import_module(f"{__package__}.{mod_name}"), fn_name)
-    kwargs = {"size_m": size_m, "channel": channel}
-    if ext in _UNITLESS_Z:
-        kwargs["z_range_m"] = z_range_m
-    return reader(p, **kwargs)
 
 
 def override_size(p, size_m, x_size_m, y_size_m, shape, meta):
@@ -416,8 +335,6 @@ def is_length_unit(unit):
 
 def length_factor(unit, what):
     """Metres per ``unit`` (``"m"``, ``"nm"``, ``"um"``, ``"µm"``...); ValueError if not a length."""
-    from ..units import parse_length
-
     u = (unit or "").strip()
     if u in ("", "m"):
         return 1.0
@@ -472,8 +389,6 @@ def save_specimen(spec, path, overwrite=False, title=None):
     ValueError
         Unknown extension, or the file exists and ``overwrite`` is False.
     """
-    from . import writers
-
     p = Path(path)
     ext = p.suffix.lower()
     if ext not in SAVE_EXTENSIONS:

@@ -15,6 +15,7 @@ import numpy as np
 
 from .._shared.errors import InputError
 from .._shared.fileio import atomic_open
+from .png_render import render_height_map
 
 __all__ = ["write_npy", "write_png", "write_gwy", "write_gsf", "write_tiff", "write_image", "WRITERS"]
 
@@ -102,8 +103,6 @@ def write_png(path, z, pixel_size_m=None, title=None, *, cmap="afmhot", zlabel="
     -------
     pathlib.Path
     """
-    from .png_render import render_height_map
-
     z = np.asarray(_height_map(z), dtype=np.float64)
     if pixel_size_m is not None:
         dy, dx = (pixel_size_m, pixel_size_m) if np.ndim(pixel_size_m) == 0 else pixel_size_m

@@ -17,6 +17,8 @@ from __future__ import annotations
 import numpy as np
 
 from .._shared.kernels import check_backend
+from ._admm_numpy import admm as admm_numpy
+from ._admm_terms import MIN_ITER, _data_terms, _t_image
 from .operators import dct2, gradient, idct2, laplacian_eigenvalues
 
 #: Default ADMM penalties (ρ_u, ρ_d, ρ_c) as multiples of λ (so the shrinkage thresholds
@@ -24,10 +26,6 @@ from .operators import dct2, gradient, idct2, laplacian_eigenvalues
 #: converges (not for image quality) at λ from 1e-3 to 2e-2; the minimiser does not depend
 #: on them, only the iterations needed to reach it.
 RHO_SCALE = (3.0, 10.0, 10.0)
-
-#: Iterations before the stopping test applies (the zero-filled start is a fixed point of
-#: the first x-update, so early changes say nothing about convergence).
-MIN_ITER = 20
 
 
 def admm(y_idx, idx, shape, *, lam_tv, lam_dct, w, direction, rho, n_iter=200, tol=1e-4,
@@ -46,37 +44,14 @@ def admm(y_idx, idx, shape, *, lam_tv, lam_dct, w, direction, rho, n_iter=200, t
         return _admm_numba(y_idx, idx, shape, lam_tv=lam_tv, lam_dct=lam_dct, w=w,
                            direction=direction, rho=rho, n_iter=n_iter, tol=tol, dtype=dtype,
                            x0=x0)
-    from ._admm_numpy import admm as admm_numpy
-
     return admm_numpy(y_idx, idx, shape, lam_tv=lam_tv, lam_dct=lam_dct, w=w,
                       direction=direction, rho=rho, n_iter=n_iter, tol=tol, dtype=dtype, x0=x0)
-
-
-def _data_terms(y, idx, shape, dtype):
-    """(op or None, dsum, t0 image, start image) of the data step for on/off-grid samples."""
-    op = None if isinstance(idx, np.ndarray) else idx
-    if op is not None and op.index is not None:
-        idx, op = op.index, None
-    if op is None:
-        dsum = np.zeros(shape, dtype)
-        dsum.reshape(-1)[idx] = 1
-        t0 = np.zeros(shape, dtype)
-        t0.reshape(-1)[idx] = y
-        return None, dsum, t0, t0.copy()
-    dsum = op.column_sums().astype(dtype)
-    aty = op.adjoint(np.asarray(y, np.float64)).astype(dtype)
-    start = np.where(dsum > 0, aty / np.maximum(dsum, 1e-12), 0).astype(dtype)
-    return op, dsum, aty, start
-
-
-def _t_image(op, dsum, u, y, dtype):
-    """dsum ∘ u - A^T (A u - y): the linearised data step's right-hand side."""
-    return (dsum * u - op.adjoint(op.forward(u) - y)).astype(dtype)
 
 
 def _admm_numba(y_idx, idx, shape, *, lam_tv, lam_dct, w, direction, rho, n_iter=200, tol=1e-4,
                 dtype=np.float32, x0=None):
     """The iteration of :func:`afmscan.recon._admm_numpy.admm`, pixel-wise steps in numba kernels."""
+    # numba is loaded only when the numba backend runs (the numpy twin never loads it)
     from ._admm_kernel import dct_step_kernel, post_kernel, rhs_kernel
 
     f = np.dtype(dtype).type

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._admm import MIN_ITER, _data_terms, _t_image
+from ._admm_terms import MIN_ITER, _data_terms, _t_image
 from .operators import dct2, gradient, gradient_adjoint, idct2, laplacian_eigenvalues
 
 __all__ = ["admm"]

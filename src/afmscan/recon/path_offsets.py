@@ -72,6 +72,7 @@ import numpy as np
 
 from .._shared.errors import InputError
 from .auto import MIN_GROUP, holdout_split, sample_groups
+from .methods import reconstruct_method as reconstruct
 from .offgrid import sample_operator
 
 __all__ = ["PathOffsetResult", "correct_path_offsets", "path_design", "MIN_PATH_SAMPLES", "N_OUTER",
@@ -520,8 +521,6 @@ def _gate(red, values, corr, seed, method, params, refit=None):
     otherwise the full-data corrections are used (biased towards keeping them)."""
     from scipy.ndimage import map_coordinates
 
-    from .api import reconstruct
-
     held, _ = holdout_split(red.rows, red.cols, 0.25, seed)
     if refit is not None:
         corr = refit(~held)
@@ -605,8 +604,6 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
     >>> bool(np.sqrt(np.mean((res.offsets_m - np.tile([1e-9, -1e-9], 8)) ** 2)) < 0.3e-9)
     True
     """
-    from .api import reconstruct
-
     t0 = time.perf_counter()
     v = np.asarray(values, np.float64).reshape(-1)
     r = np.asarray(rows, np.float64).reshape(-1)

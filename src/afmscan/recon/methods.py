@@ -1,0 +1,107 @@
+"""The method table and the dispatch of one reconstruction method (no per-path corrections).
+
+:func:`afmscan.recon.api.reconstruct` is the public entry point; it adds the per-path offsets of
+:mod:`afmscan.recon.path_offsets`, which itself reconstructs through :func:`reconstruct_method`
+(so neither imports the other's caller).
+"""
+
+from __future__ import annotations
+
+import time
+from functools import partial
+
+from .._shared.errors import InputError
+from .auto import ReconResult, auto_reconstruct
+from .baselines import biharmonic, linear
+from .budget import check_recon_budget
+from .dct_bp import bp_dct
+from .gmrf import gmrf
+from .thin_plate import thin_plate
+from .tv import bp_tv, tv_reconstruct
+
+__all__ = ["METHODS", "DEFAULT_METHOD", "BASELINES", "describe_methods", "get_method", "reconstruct_method"]
+
+#: name -> (function, fixed keyword arguments, one-line description)
+METHODS = {
+    "auto": (auto_reconstruct, {},
+             "self-tuning: thin plate, weighted DCT, DCT+TV and blends scored on held-out "
+             "samples, the best refitted on all"),
+    "tps": (thin_plate, {}, "thin-plate (biharmonic) spline, DCT-preconditioned CG, coarse to fine"),
+    "bp": (bp_dct, {"weights": "uniform"},
+           "basis pursuit denoising, 2-D DCT, uniform weights (FISTA + continuation)"),
+    "wbp": (bp_dct, {"weights": "frequency"},
+            "basis pursuit denoising, 2-D DCT, frequency-weighted l1 (FISTA + continuation)"),
+    "tv": (tv_reconstruct, {"mode": "isotropic"}, "isotropic total variation (ADMM)"),
+    "vtv": (tv_reconstruct, {"mode": "vertical"}, "vertical-only total variation (ADMM)"),
+    "bp-tv": (bp_tv, {"mode": "isotropic"},
+              "weighted DCT l1 + isotropic total variation (ADMM)"),
+    "bp-vtv": (bp_tv, {"mode": "vertical"},
+               "weighted DCT l1 + vertical total variation (ADMM)"),
+    "gmrf": (gmrf, {}, "Matérn (SPDE) Gaussian Markov random field: posterior mean and per-pixel "
+                       "posterior std, range and noise by marginal likelihood"),
+    "biharmonic": (biharmonic, {}, "baseline: scikit-image biharmonic inpainting"),
+    "linear": (linear, {}, "baseline: linear interpolation on the Delaunay triangulation"),
+}
+
+#: Method used when none is named.
+DEFAULT_METHOD = "auto"
+
+#: The methods that are baselines rather than compressed sensing.
+BASELINES = ("biharmonic", "linear")
+
+
+def describe_methods():
+    """``{name: description}`` for every method, in table order."""
+    return {k: v[2] for k, v in METHODS.items()}
+
+
+def get_method(method):
+    """The reconstruction function for ``method`` with its fixed options bound.
+
+    Raises
+    ------
+    ValueError
+        For an unknown method name, listing the known ones.
+    """
+    try:
+        fn, fixed, _ = METHODS[method]
+    except (KeyError, TypeError):
+        raise InputError(f"unknown method {method!r}; use one of {', '.join(METHODS)}") from None
+    return partial(fn, **fixed) if fixed else fn
+
+
+def reconstruct_method(values, rows, cols, shape, method=DEFAULT_METHOD, *, return_info=False, **params):
+    """One method of :data:`METHODS` on the samples as given: :func:`afmscan.recon.api.reconstruct`
+    without ``path_offsets`` (its parameters and result).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rows, cols = np.nonzero(np.ones((8, 8)))
+    >>> img = reconstruct_method(np.full(rows.size, 2e-9), rows, cols, (8, 8), "linear")
+    >>> bool(np.allclose(img, 2e-9))
+    True
+    """
+    fn = get_method(method)
+    check_recon_budget(shape, method)
+    if method == "auto":
+        res = fn(values, rows, cols, shape, **params)
+        return res if return_info else res.image
+    t0 = time.perf_counter()
+    if method == "gmrf":
+        img, info = fn(values, rows, cols, shape, return_info=True, **params)
+        if not return_info:
+            return img
+        fitted = {k: v for k, v in info.items() if k != "uncertainty_m"}
+        return ReconResult(img, method, {**params, **fitted}, float("nan"), float("nan"), [],
+                           {"kind": "none", "n_groups": 0, "n_held": 0, "seed": None},
+                           params.get("operator", "bilinear"), time.perf_counter() - t0,
+                           info["uncertainty_m"])
+    img = fn(values, rows, cols, shape, **params)
+    if not return_info:
+        return img
+    return ReconResult(img, method, {k: v for k, v in params.items()}, float("nan"), float("nan"),
+                       [], {"kind": "none", "n_groups": 0, "n_held": 0, "seed": None},
+                       params.get("operator", "bilinear") if method not in BASELINES else
+                       ("nearest" if method == "biharmonic" else "positions"),
+                       time.perf_counter() - t0)
