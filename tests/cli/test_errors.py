@@ -46,7 +46,7 @@ def test_every_command_is_a_thin_module():
     import inspect
 
     import afmscan.cli as cli
-    for name, cmd in main.commands.items():
+    for name, cmd in main.load_all().items():
         mod = inspect.getmodule(cmd.callback)
         assert mod.__name__.startswith("afmscan.cli."), name
     for group in [c for c in main.commands.values() if isinstance(c, click.Group)]:

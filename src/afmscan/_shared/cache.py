@@ -36,6 +36,9 @@ import numpy as np
 
 from .budget import format_bytes, max_memory_bytes
 from .fileio import atomic_open
+from .errors import InputError
+from .npz import npz_headers
+import ast
 
 __all__ = ["cache_dir", "cache_key", "quantize", "load_arrays", "store_arrays", "source_digest", "read_entry",
            "entry_limit_bytes", "replaceable_entry"]
@@ -143,8 +146,6 @@ def source_digest(*paths, docstrings=True):
 
 def _code_only(source):
     """The syntax tree of Python ``source`` without its docstrings, as bytes."""
-    import ast
-
     tree = ast.parse(source)
     for node in ast.walk(tree):
         body = getattr(node, "body", None)
@@ -235,9 +236,6 @@ def replaceable_entry(path):
 
 def _npz_bytes_ok(data, limit):
     """Whether the arrays of an ``.npz`` held in ``data`` decompress to at most ``limit`` bytes."""
-    from .errors import InputError
-    from .npz import npz_headers
-
     try:
         heads = npz_headers(io.BytesIO(data))
     except InputError:

@@ -147,7 +147,7 @@ def local_client(n_workers, threads_per_worker=1):
     n_workers = check_workers(n_workers, threads_per_worker)
     with contextlib.ExitStack() as stack:
         with _signals_deferred():
-            import dask
+            import dask  # dask.distributed: ~1 s of import, only for a cluster run
             from distributed import Client, LocalCluster
 
             scratch = tempfile.mkdtemp(prefix="afmscan-dask-")
@@ -174,7 +174,7 @@ def remote_client(address, timeout_s=CONNECT_TIMEOUT_S, option="--scheduler"):
         The scheduler does not answer within ``timeout_s`` (or refuses the connection).
     """
     with _signals_deferred():               # see local_client
-        from distributed import Client
+        from distributed import Client  # dask.distributed: ~1 s of import, only for a cluster run
 
     address = parse_scheduler(address, option)
     try:

@@ -38,6 +38,7 @@ import threading
 from pathlib import Path
 
 from .errors import InputError
+from importlib import metadata
 
 __all__ = ["OutputExistsError", "OutputFolderError", "MANIFEST", "check_output", "atomic_open", "atomic_path",
            "atomic_dir", "write_bytes", "write_text", "run_scope", "protect_input", "kept_outputs", "OUT_ROOT",
@@ -441,8 +442,6 @@ def atomic_path(path, *, overwrite=False):
 
 
 def _version():
-    from importlib import metadata
-
     try:
         return metadata.version("afmscan")
     except metadata.PackageNotFoundError:

@@ -42,7 +42,7 @@ def kernel_module(package, topic, backend, kernel=None):
 
 
 def _dispatchers(module_names):
-    from numba.core.registry import CPUDispatcher
+    from numba.core.registry import CPUDispatcher  # numba: only when the kernels' cache is checked
 
     for name in module_names:
         mod = importlib.import_module(name)

@@ -30,6 +30,7 @@ from .cluster import check_workers, open_client, parse_scheduler
 from .errors import InputError
 from .fileio import atomic_open
 from .jsonutil import json_default as _json_default
+from tqdm import tqdm
 
 __all__ = ["SweepRunner", "default_cache_dir", "case_key"]
 
@@ -167,8 +168,6 @@ class SweepRunner:
         return results
 
     def _bar(self, total):
-        from tqdm import tqdm
-
         return tqdm(total=total, file=sys.stderr, disable=not self.progress, desc="sweep", unit="case",
                     leave=False)
 

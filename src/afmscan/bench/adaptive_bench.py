@@ -29,6 +29,21 @@ import numpy as np
 
 from .._shared.errors import InputError
 from .recon_bench import CALIBRATION, image_set, prepare_images
+from .._shared.fileio import atomic_dir, check_output, write_text
+from .._shared.jsonutil import json_default
+from ..control import design_controller
+from ..plan.adaptive import AdaptiveConfig
+from ..plan.planner import plan_scan
+from ..recon.api import DEFAULT_METHOD, reconstruct
+from ..recon.metrics import image_metrics
+from ..sim.adaptive_scan import simulate_adaptive_scan
+from ..sim.scan import ScanTiming, simulate_scan
+from ..stage.npxy100a import npxy100a
+from ..stage.truth import truth_plant
+from ..viz.adaptive_figure import plot_rounds
+from dataclasses import asdict, replace
+import json
+import os
 
 __all__ = ["bench_adaptive", "TARGETS", "CALIBRATION", "format_markdown", "write_adaptive_outputs",
            "ADAPTIVE_FILES", "DEFAULT_FRACTIONS"]
@@ -49,11 +64,6 @@ class _Stage:
     """The controller and truth plant every case shares (designed once)."""
 
     def __init__(self, model=None, line_rate_Hz=1.0):
-        from ..control import design_controller
-        from ..sim.scan import ScanTiming
-        from ..stage.npxy100a import npxy100a
-        from ..stage.truth import truth_plant
-
         self.model = model or npxy100a()
         self.ctrl = design_controller(self.model)
         self.truth = truth_plant(self.model)
@@ -71,12 +81,6 @@ def run_case(z, size_m, pattern, fraction, seed, stage, config=None, mupath_leng
         seconds of the simulation and of the reconstruction; with ``keep`` the arrays for the
         figure (``image``, ``samples``, ``plan``).
     """
-    from ..plan.planner import plan_scan
-    from ..recon.api import DEFAULT_METHOD, reconstruct
-    from ..recon.metrics import image_metrics
-    from ..sim.adaptive_scan import simulate_adaptive_scan
-    from ..sim.scan import simulate_scan
-
     t0 = time.perf_counter()
     if pattern == "mupath":
         plan = plan_scan(z.shape, size_m, "mupath", fraction, seed, mupath_length_m)
@@ -180,10 +184,6 @@ def bench_adaptive(paths, *, size=512, fractions=DEFAULT_FRACTIONS, size_m=5e-6,
         ``rows`` (one per map), ``targets``, ``summary``, ``figure`` (arrays of the figure map),
         ``config``, ``wall_s``.
     """
-    from dataclasses import asdict, replace
-
-    from ..plan.adaptive import AdaptiveConfig
-
     cfg = config or AdaptiveConfig()
     fr = sorted({round(float(f), 6) for f in fractions})
     for need in (TARGETS["fraction"], TARGETS["match_reference"]):
@@ -384,12 +384,6 @@ def format_markdown(result):
 def write_adaptive_outputs(result, out_dir, force=False, figure_dpi=110, figure_colours=None):
     """Write ``results.json``, ``results.md`` and the figure of the rounds into ``out_dir``, whole or not at all
     (``figure_dpi``, ``figure_colours``: :func:`afmscan.viz.adaptive_figure.plot_rounds`)."""
-    import json
-    import os
-
-    from .._shared.fileio import atomic_dir, check_output, write_text
-    from .._shared.jsonutil import json_default
-
     out_dir = os.path.abspath(os.fspath(out_dir))
     check_output(out_dir, overwrite=force, kind="folder", name="--out", parents=True)
     with atomic_dir(out_dir, overwrite=force, parents=True) as tmp:
@@ -404,8 +398,6 @@ def write_adaptive_outputs(result, out_dir, force=False, figure_dpi=110, figure_
 
 def figure_from_result(fig, path, overwrite=False, dpi=110, colours=None):
     """The figure of the rounds (:func:`afmscan.viz.adaptive_figure.plot_rounds`) from a kept 10 % case."""
-    from ..viz.adaptive_figure import plot_rounds
-
     a, f = fig["adaptive"], fig["fixed"]
     plan = a["plan"]
     return plot_rounds(path, fig["z"], plan.segments, plan.rounds["round_of_target"], plan.rounds["records"],

@@ -207,7 +207,7 @@ def bench_control(model, config=None, seed=0, block=1000, n_blocks=100, n_cvxpy=
     U_osqp = np.array([osqp.solve(q) for q in q_all])
     t_osqp = _timed(lambda: [osqp.solve(q) for q in q_all], 2).min() / n_qp
     say(f"CVXPY on {min(n_cvxpy, n_qp)} QPs")
-    import cvxpy as cp
+    import cvxpy as cp  # cvxpy: ~1 s of import, only for its solver's timing
 
     n_cv = min(n_cvxpy, n_qp)
     pick = np.linspace(0, n_qp - 1, n_cv).astype(int)

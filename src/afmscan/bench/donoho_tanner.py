@@ -28,6 +28,7 @@ import math
 import numpy as np
 
 from .._shared.errors import InputError
+from scipy.optimize import brentq, minimize_scalar
 
 __all__ = ["statistical_dimension", "dt_rho", "dt_curve"]
 
@@ -58,8 +59,6 @@ def statistical_dimension(eps):
     >>> round(statistical_dimension(0.1), 4), statistical_dimension(1.0)
     (0.3288, 1.0)
     """
-    from scipy.optimize import minimize_scalar
-
     eps = float(eps)
     if not (0.0 <= eps <= 1.0):
         raise InputError(f"eps must be in [0, 1], got {eps!r}")
@@ -88,8 +87,6 @@ def dt_rho(delta):
     >>> round(dt_rho(0.5), 3)        # Donoho & Tanner's weak threshold rho_W(0.5) = 0.385
     0.386
     """
-    from scipy.optimize import brentq
-
     delta = float(delta)
     if not (0.0 < delta < 1.0):
         raise InputError(f"delta must be in (0, 1), got {delta!r}")

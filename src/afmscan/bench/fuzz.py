@@ -29,6 +29,14 @@ import zlib
 from contextlib import contextmanager
 
 import numpy as np
+from .._shared.errors import InputError
+from ..io.info import describe_file
+from ..io.read import read_specimen
+from ..io.samples import read_samples
+from ..io.specimen import height_png_bytes, specimen_from_array
+from ..io.writers import write_gsf, write_tiff
+from PIL import Image
+import tifffile
 
 __all__ = ["READERS", "seed_files", "mutations", "read_target", "fuzz_reader", "SLOW_READ_S",
            "FUZZ_MAX_MEMORY", "HOSTILE_TEXT"]
@@ -136,12 +144,6 @@ def _npz_seed(compressed):
 
 def seed_files():
     """``{reader: [bytes of a small valid file, ...]}`` for every reader of :data:`READERS`."""
-    import tifffile
-    from PIL import Image
-
-    from ..io.specimen import height_png_bytes, specimen_from_array
-    from ..io.writers import write_gsf, write_tiff
-
     spec = specimen_from_array(_heights(), 1e-6)
     rgb = io.BytesIO()
     Image.fromarray((np.arange(8 * 8 * 3).reshape(8, 8, 3) * 5 % 256).astype(np.uint8)).save(rgb, format="PNG")
@@ -389,11 +391,6 @@ def mutations(reader, n, seed=0, seeds=None):
 def read_target(path):
     """Read ``path`` as ``afmscan`` does: the specimen (or the samples of an ``.npz``), and the
     channel listing of ``afmscan info`` for formats with several channels."""
-    from .._shared.errors import InputError
-    from ..io.info import describe_file
-    from ..io.samples import read_samples
-    from ..io.read import read_specimen
-
     p = str(path)
     if p.endswith(".npz"):
         return read_samples(p)
@@ -447,8 +444,6 @@ def fuzz_reader(reader, n, seed=0, tmpdir=None, keep=None, max_failures=20):
         ``reader``, ``files``, ``ok``, ``user_error``, ``internal_error``, ``warning``, ``slow``,
         ``seconds``, ``slowest_s`` and ``failures`` (``[{index, mutation, outcome, error}]``).
     """
-    from .._shared.errors import InputError
-
     counts = {"ok": 0, "user_error": 0, "internal_error": 0, "warning": 0, "slow": 0}
     failures, slowest = [], 0.0
     t_all = time.perf_counter()

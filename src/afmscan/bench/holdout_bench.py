@@ -22,6 +22,11 @@ import numpy as np
 
 from .._shared.errors import InputError
 from .._shared.shared_data import shared_data_path
+from .._shared.validate import check_int
+from ..io.samples import read_samples
+from ..recon.api import get_method, reconstruct
+from ..recon.auto import sample_groups
+from ..recon.offgrid import sample_operator
 
 __all__ = ["HARDWARE_SCAN", "VOLTS_TO_M", "DEFAULT_METHODS", "default_scan_path", "holdout_check"]
 
@@ -66,12 +71,6 @@ def holdout_check(path=None, methods=DEFAULT_METHODS, every=8, volts_to_m=VOLTS_
         ``auto`` also ``chose`` (the candidate it returned), and a second row ``auto (evidence)``
         with ``selection="evidence"``.
     """
-    from .._shared.validate import check_int
-    from ..io.samples import read_samples
-    from ..recon.api import get_method, reconstruct
-    from ..recon.auto import sample_groups
-    from ..recon.offgrid import sample_operator
-
     path = default_scan_path() if path is None else str(path)
     if path is None:
         raise InputError("bench holdout needs a real μ-path scan: give FILE.npz (the shipped one is "

@@ -19,6 +19,7 @@ import tempfile
 import time
 
 import numpy as np
+from .._shared.errors import InputError
 
 __all__ = ["bench_image", "default_specimen", "PHASES"]
 
@@ -69,8 +70,6 @@ def bench_image(specimen=None, runs=3, extra_args=(), timeout_s=900, progress=No
         duration), ``speed_vs_scan`` (simulated seconds per wall second, warm), the report's
         reconstruction method and PSNR.
     """
-    from .._shared.errors import InputError
-
     if specimen is None:
         specimen = default_specimen()
     if not os.path.isfile(specimen):

@@ -23,6 +23,13 @@ import numpy as np
 
 from ..recon.api import BASELINES, reconstruct
 from ..recon.metrics import image_metrics
+from ..control import design_controller, MPCConfig
+from ..io.level import align_rows_median, level_plane
+from ..io.read import read_specimen
+from ..plan.planner import plan_scan
+from ..sim.scan import ScanTiming, simulate_scan
+from ..stage.npxy100a import npxy100a
+from ..stage.truth import truth_plant
 
 __all__ = ["simulate_samples", "compare_operators", "main", "FIXED_METHODS"]
 
@@ -33,14 +40,6 @@ FIXED_METHODS = ("tps", "wbp", "bp-tv", "tv", "bp", "bp-vtv")
 def simulate_samples(specimen_path, pattern="mupath", fraction=0.1, seed=0, shape=None,
                      levelling="plane"):
     """Simulate one scan of a specimen; returns ``(z_levelled, samples dict)``."""
-    from ..control import MPCConfig, design_controller
-    from ..io.level import align_rows_median, level_plane
-    from ..io.read import read_specimen
-    from ..plan.planner import plan_scan
-    from ..sim.scan import ScanTiming, simulate_scan
-    from ..stage.npxy100a import npxy100a
-    from ..stage.truth import truth_plant
-
     spec = read_specimen(specimen_path)
     if shape is not None and tuple(shape) != spec.z_m.shape:
         spec = spec.resampled(shape)

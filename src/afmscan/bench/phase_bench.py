@@ -19,6 +19,16 @@ from dataclasses import asdict
 import numpy as np
 
 from .phase_transition import KeyedColumn, STOP_AFTER, case_for_key, column_key_extra, phase_cases, solver_settings
+from .._shared.errors import InputError
+from .._shared.fileio import atomic_dir, check_output, write_text
+from .._shared.jsonutil import json_default
+from ..viz.phase_figure import plot_phase_curves, plot_phase_maps, plot_phase_probability
+from .donoho_tanner import dt_curve, dt_rho
+from .phase_families import DCT_MAX_REL_ERR, PWC_MIN_PSNR_DB
+from .phase_real import maps_compressibility
+import json
+import os
+from scipy.optimize import minimize
 
 __all__ = ["fit_logistic", "run_phase", "dt_check", "serving_delta", "bench_phase", "write_phase_outputs",
            "format_summary", "PHASE_FILES", "DT_CHECK"]
@@ -60,8 +70,6 @@ def fit_logistic(rho, successes, trials):
     >>> fit_logistic([0.1, 0.2], [0, 0], [5, 5])["status"]
     'all-fail'
     """
-    from scipy.optimize import minimize
-
     rho = np.asarray(rho, float)
     s = np.asarray(successes, float)
     t = np.asarray(trials, float)
@@ -119,8 +127,6 @@ def run_phase(cfg, runner):
         ``{pattern: {method: [column, ...]}}`` with each column's cells and fit, ``cache``
         (the runner's stats) and ``wall_s``.
     """
-    from .phase_families import DCT_MAX_REL_ERR, PWC_MIN_PSNR_DB
-
     cases = phase_cases(cfg)
     t0 = time.perf_counter()
     results = runner(KeyedColumn(), [case_for_key(c) for c in cases], key_extra=column_key_extra())
@@ -164,8 +170,6 @@ def dt_check(result, pattern=DT_CHECK["pattern"], method=DT_CHECK["method"], del
         ``unfitted`` (columns in range without a 50 % point), ``n_side`` and ``pass``
         (every column in range fitted and within the limit, at least one column).
     """
-    from .donoho_tanner import dt_rho
-
     cols = result["cases"].get(pattern, {}).get(method)
     if cols is None:
         return None
@@ -243,10 +247,6 @@ def bench_phase(cfg, runner, map_paths=(), psnr_db=30.0):
         cores; cached columns keep the times of the run that computed them). Non-finite numbers
         (the PSNR of an exact recovery) are None: the result is strict JSON.
     """
-    from .._shared.errors import InputError
-    from .donoho_tanner import dt_curve
-    from .phase_real import maps_compressibility
-
     if not (0.0 < psnr_db <= 120.0):
         raise InputError(f"--psnr must be in (0, 120] dB, got {psnr_db:g}")
     res = run_phase(cfg, runner)
@@ -283,13 +283,6 @@ def write_phase_outputs(result, out_dir, force=False, dpi=120):
     Whole or not at all (:func:`afmscan._shared.fileio.atomic_dir`); ``force`` replaces a folder
     afmscan wrote before. Returns ``{file: path}``.
     """
-    import json
-    import os
-
-    from .._shared.fileio import atomic_dir, check_output, write_text
-    from .._shared.jsonutil import json_default
-    from ..viz.phase_figure import plot_phase_curves, plot_phase_maps, plot_phase_probability
-
     out_dir = os.path.abspath(os.fspath(out_dir))
     check_output(out_dir, overwrite=force, kind="folder", name="--out", parents=True)
     with atomic_dir(out_dir, overwrite=force, parents=True) as tmp:

@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._shared.errors import InputError
+from ..recon.operators import idct2
 
 __all__ = ["FAMILIES", "DCT_MAX_REL_ERR", "PWC_MIN_PSNR_DB", "PWC_K_SLACK", "dct_sparse", "piecewise_constant",
            "make_image", "score", "gradient_support"]
@@ -58,8 +59,6 @@ def dct_sparse(n_side, k, rng):
     >>> k, int(np.sum(np.abs(dct2(x)) > 1e-12))
     (5, 5)
     """
-    from ..recon.operators import idct2
-
     n = n_side * n_side
     c = np.zeros(n)
     c[rng.choice(n, size=int(k), replace=False)] = rng.standard_normal(int(k))

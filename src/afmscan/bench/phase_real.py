@@ -12,6 +12,11 @@ method recovers the map to about the target; against the Donoho–Tanner curve t
 from __future__ import annotations
 
 import numpy as np
+from ..io.level import level
+from ..io.read import read_specimen
+from ..recon.operators import dct2
+from .donoho_tanner import statistical_dimension
+import os
 
 __all__ = ["best_k_terms", "map_compressibility", "maps_compressibility"]
 
@@ -41,8 +46,6 @@ def best_k_terms(z, psnr_db=DEFAULT_PSNR_DB):
     >>> best_k_terms(idct2(c), psnr_db=60.0)
     2
     """
-    from ..recon.operators import dct2
-
     c2 = np.sort((dct2(np.asarray(z, np.float64)) ** 2).ravel())[::-1]
     total = float(c2.sum())
     tail = np.maximum(total - np.cumsum(c2), 0.0)      # error energy of the best k-term approximation
@@ -62,10 +65,6 @@ def map_compressibility(path, psnr_db=DEFAULT_PSNR_DB):
         ``name``, ``shape``, ``k``, ``eps`` (``k / n``), ``psnr_db`` and ``delta_dt``: the δ at which
         the map's hyperbola meets the Donoho–Tanner curve.
     """
-    from ..io.level import level
-    from ..io.read import read_specimen
-    from .donoho_tanner import statistical_dimension
-
     spec = read_specimen(path)
     z = level(np.asarray(spec.z_m, np.float64))
     k = best_k_terms(z, psnr_db)
@@ -80,8 +79,6 @@ def maps_compressibility(paths, psnr_db=DEFAULT_PSNR_DB):
 
 
 def _name(path):
-    import os
-
     stem = os.path.splitext(os.path.basename(os.fspath(path)))[0]
     for suffix in ("_topo_fwd_m", "_height_m", "_fwd_m", "_m"):
         if stem.endswith(suffix):

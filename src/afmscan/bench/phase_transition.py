@@ -32,6 +32,11 @@ import numpy as np
 from .._shared.cache import source_digest
 from .._shared.errors import InputError
 from .phase_families import FAMILIES, make_image, score
+from ..plan.paths import plan_path
+from ..plan.planner import is_continuous, PATTERNS, plan_scan
+from ..recon.api import METHODS, reconstruct
+import os
+import time
 
 __all__ = ["DEFAULT_PATTERNS", "DEFAULT_METHODS", "METHOD_FAMILY", "STOP_AFTER", "PhaseConfig", "solver_settings",
            "grid_values", "pattern_mask", "phase_cases", "run_column", "check_config", "column_key_extra",
@@ -112,9 +117,6 @@ def check_config(cfg):
     ...
     afmscan._shared.errors.InputError: --size must be between 8 and 256 pixels, got 4
     """
-    from ..plan.planner import PATTERNS
-    from ..recon.api import METHODS
-
     if not (8 <= cfg.n_side <= 256):
         raise InputError(f"--size must be between 8 and 256 pixels, got {cfg.n_side}")
     for name, (lo, hi), top in (("--deltas", cfg.delta_range, 1.0), ("--rhos", cfg.rho_range, 1.0)):
@@ -181,8 +183,6 @@ def _seed_words(seed, pattern, i_delta, i_rho, trial):
 
 @lru_cache(maxsize=256)
 def _path_mask(pattern, n_side, fraction):
-    from ..plan.paths import plan_path
-
     plan = plan_path((n_side, n_side), _FIELD_M, pattern, fraction, speed_m_per_s=1e-5)
     mask = plan.mask.copy()
     mask.setflags(write=False)
@@ -207,8 +207,6 @@ def pattern_mask(pattern, n_side, fraction, rng, mupath_px=3):
     >>> m.shape, int(m.sum())
     ((32, 32), 256)
     """
-    from ..plan.planner import is_continuous, plan_scan
-
     try:
         if is_continuous(pattern):
             return _path_mask(pattern, int(n_side), float(fraction))
@@ -225,8 +223,6 @@ def pattern_mask(pattern, n_side, fraction, rng, mupath_px=3):
 
 def _trial(case, rho, i_rho, trial):
     """One trial: ``(m, k reached, success, figure)`` or None when the pattern cannot reach δ."""
-    from ..recon.api import reconstruct
-
     n_side, family = case["n_side"], case["family"]
     ss = np.random.SeedSequence(_seed_words(case["seed"], case["pattern"], case["i_delta"], i_rho, trial))
     rng_mask, rng_img = (np.random.default_rng(s) for s in ss.spawn(2))
@@ -262,8 +258,6 @@ def run_column(case):
     >>> col["reachable"], col["delta"], [c["trials"] for c in col["cells"]]
     (True, 0.5, [2, 2])
     """
-    import time
-
     t0, c0 = time.perf_counter(), time.process_time()
     n = case["n_side"] ** 2
     rhos = grid_values(*case["rho_range"], case["n_rho"])
@@ -321,8 +315,6 @@ def column_key_extra():
     >>> sorted(column_key_extra())
     ['code', 'kind', 'version']
     """
-    import os
-
     here = os.path.dirname(os.path.abspath(__file__))
     src = os.path.dirname(here)
     files = [os.path.join(here, f) for f in ("phase_transition.py", "phase_families.py")]

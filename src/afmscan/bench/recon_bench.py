@@ -34,6 +34,8 @@ from ..io.level import level
 from ..plan.patterns import mupaths, random_pixels
 from ..recon.api import BASELINES, METHODS, reconstruct
 from ..recon.metrics import image_metrics
+from .._shared.fileio import atomic_dir, write_text
+from ..viz.save import save_figure
 
 __all__ = ["discover_images", "prepare_images", "make_cases", "run_case", "run_recon_bench",
            "paired_cases", "evaluate_issue14", "image_set", "CALIBRATION", "TARGETS_14",
@@ -891,9 +893,6 @@ def write_outputs(result, out_dir, *, overwrite=False):
     -------
     list of pathlib.Path
     """
-    from .._shared.fileio import atomic_dir, write_text
-    from ..viz.save import save_figure
-
     out = Path(out_dir)
     text = {"results.csv": _csv(result["rows"]),
             "results.json": json.dumps(result_to_json(result), indent=1, allow_nan=False) + "\n",

@@ -7,11 +7,10 @@ Modules: ``stage_cmds`` (model, identify), ``control_cmds`` (step), ``study_cmds
 fgm-study), ``plan_cmds`` (plan, scan), ``image_cmd`` (image), ``recon_cmds``
 (reconstruct), ``compare_cmd`` (compare), ``calibrate_cmd`` (calibrate), ``sample_cmd`` (sample),
 ``file_cmds`` (info, convert), ``export_cmd`` (export), ``view_cmd`` (view), ``bench_cmds``
-(bench ...); shared option types in ``options``.
+(bench ...); shared option types in ``options``. A command's module is imported when the command
+runs (:data:`afmscan.cli._app.COMMAND_MODULES`), so each imports the library at its top.
 """
 
-from . import (bench_cmds, calibrate_cmd, compare_cmd, control_cmds, export_cmd, file_cmds, image_cmd,  # noqa: F401
-               plan_cmds, recon_cmds, sample_cmd, stage_cmds, study_cmds, view_cmd)
 from ._app import main
 
 __all__ = ["main"]

@@ -10,6 +10,7 @@ kept (a multi-file command may have published some), and exit with 130 / 143.
 from __future__ import annotations
 
 import errno
+import importlib
 import json
 import os
 import re
@@ -19,6 +20,10 @@ import sys
 import click
 
 from .. import __version__
+from .._shared import budget, fileio
+from .._shared.errors import InputError
+from .._shared.fileio import kept_outputs
+from .._shared.jsonutil import json_default
 
 __all__ = ["main", "print_json", "fail"]
 
@@ -72,8 +77,6 @@ def _one_line(exc):
 
 def _stopped(how):
     """The line for Ctrl-C / SIGTERM: which finished outputs were kept (a rerun needs --force for them)."""
-    from .._shared.fileio import kept_outputs
-
     kept = kept_outputs()
     if not kept:
         return f"afmscan: {how}; no outputs were written (nothing partial was kept)"
@@ -99,8 +102,64 @@ def _signal_behind(exc):
     return None
 
 
-class _Main(click.Group):
+#: command -> the module of :mod:`afmscan.cli` that defines it (imported when the command is used)
+COMMAND_MODULES = {
+    "model": "stage_cmds", "identify": "stage_cmds", "step": "control_cmds", "tune": "study_cmds",
+    "fgm-study": "study_cmds", "plan": "plan_cmds", "scan": "plan_cmds", "image": "image_cmd",
+    "reconstruct": "recon_cmds", "compare": "compare_cmd", "calibrate": "calibrate_cmd",
+    "sample": "sample_cmd", "info": "file_cmds", "convert": "file_cmds", "export": "export_cmd",
+    "view": "view_cmd",
+}
+#: ``afmscan bench`` subcommands: all in ``bench_cmds``
+BENCH_MODULE = "bench_cmds"
+
+
+class _LazyCommands:
+    """A click group whose commands live in modules imported on first use (click's documented
+    lazy-loading pattern): a command's module imports the library at its top, and only the command
+    that runs pays for it (``afmscan info`` does not load numba)."""
+
+    def _module_of(self, name):
+        raise NotImplementedError
+
+    def _lazy_names(self):
+        raise NotImplementedError
+
+    def list_commands(self, ctx):
+        return sorted(set(super().list_commands(ctx)) | set(self._lazy_names()))
+
+    def get_command(self, ctx, name):
+        if name not in self.commands and self._module_of(name):
+            importlib.import_module(f"{__package__}.{self._module_of(name)}")   # registers it on this group
+        return super().get_command(ctx, name)
+
+    def load_all(self):
+        """Import every command's module (tests and docs list the whole tree)."""
+        for name in self._lazy_names():
+            cmd = self.get_command(None, name)
+            if isinstance(cmd, _LazyCommands):
+                cmd.load_all()
+        return self.commands
+
+
+class _Bench(_LazyCommands, click.Group):
+    def _module_of(self, name):
+        return BENCH_MODULE
+
+    def _lazy_names(self):
+        if not self.commands:
+            importlib.import_module(f"{__package__}.{BENCH_MODULE}")
+        return list(self.commands)
+
+
+class _Main(_LazyCommands, click.Group):
     """Click group that turns expected errors into one-line messages with exit code 2."""
+
+    def _module_of(self, name):
+        return COMMAND_MODULES.get(name)
+
+    def _lazy_names(self):
+        return [*COMMAND_MODULES, "bench"]
 
     def _invoke_stopping_cleanly(self, ctx):
         """``invoke``; an error raised by clean-up after Ctrl-C or SIGTERM (a module half imported when
@@ -115,8 +174,6 @@ class _Main(click.Group):
 
     def _run(self, ctx):
         """Run the command; every expected error becomes one line and its exit status."""
-        from .._shared.errors import InputError
-
         try:
             return self._invoke_stopping_cleanly(ctx)
         except (InputError, OSError) as exc:
@@ -140,8 +197,6 @@ class _Main(click.Group):
             sys.exit(1)
 
     def invoke(self, ctx):
-        from .._shared import budget, fileio
-
         saved_env = {k: os.environ.get(k) for k in (budget.MEMORY_ENV, budget.TIME_ENV)}
         old = (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT))
         try:
@@ -178,8 +233,6 @@ def _command_name(ctx):
 
 def print_json(obj):
     """Print ``obj`` as JSON (numpy values converted, no NaN)."""
-    from .._shared.jsonutil import json_default
-
     click.echo(json.dumps(obj, indent=2, default=json_default, allow_nan=False))
 
 
@@ -196,14 +249,12 @@ def main(max_memory, max_time):
     Simulates sub-sampled AFM imaging on an MPC-controlled piezo stage (Braker & Pao)
     and reconstructs the image by compressed sensing.
     """
-    from .._shared import budget
-
     if max_memory is not None:
         os.environ[budget.MEMORY_ENV] = str(budget.parse_bytes(max_memory, "--max-memory"))
     if max_time is not None:
         os.environ[budget.TIME_ENV] = str(budget.parse_seconds(max_time, "--max-time"))
 
 
-@main.group("bench")
+@main.group("bench", cls=_Bench)
 def bench():
     """Benchmarks that print figures (ratios against peers measured in the same run)."""

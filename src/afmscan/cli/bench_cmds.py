@@ -9,6 +9,30 @@ import click
 from ._app import bench, print_json
 from .options import (frequency, input_path, instrument_option, json_option, length, load_stage, model_option,
                       mpc_config, mpc_options, number_list, output_path, protect_inputs)
+from .._shared.errors import InputError
+from .._shared.fileio import check_output
+from .._shared.sweeps import SweepRunner
+from .._shared.validate import check_int
+from ..bench.adaptive_bench import bench_adaptive, format_markdown, write_adaptive_outputs
+from ..bench.control_bench import bench_control
+from ..bench.export_bench import bench_export
+from ..bench.fuzz import READERS
+from ..bench.fuzz_bench import bench_fuzz
+from ..bench.holdout_bench import DEFAULT_METHODS, holdout_check, VOLTS_TO_M
+from ..bench.image_bench import bench_image, PHASES
+from ..bench.offsets_bench import format_offsets_table, run_offsets_bench
+from ..bench import phase_bench
+from ..bench.phase_transition import check_config, PhaseConfig
+from ..bench.recon_bench import (default_image_paths, discover_images, format_summary, result_to_json,
+                                 run_recon_bench, write_outputs)
+from ..bench.scan_bench import bench_scan
+from ..control import design_controller
+from ..imaging.twin_bench import bench_twin
+from ..plan.adaptive import adaptive_config
+from ..recon.api import get_method
+from ..recon.path_offsets import N_OUTER
+from ..sim.instrument import load_instrument
+from ..studies.faults import fault_study
 
 
 @bench.command("control")
@@ -22,9 +46,6 @@ from .options import (frequency, input_path, instrument_option, json_option, len
 @json_option
 def bench_control_cmd(model_path, tuning, horizon, weighting, gamma, j_max, blocks, block, cvxpy_qps, seed, as_json):
     """Closed-loop sample cost; FGM accuracy and speed against DAQP (and OSQP, CVXPY) on the same QPs."""
-    from .._shared.errors import InputError
-    from ..bench.control_bench import bench_control
-
     if blocks < 1 or block < 1 or cvxpy_qps < 1:
         raise InputError("--blocks, --block and --cvxpy-qps must be positive")
     model = load_stage(model_path)
@@ -78,8 +99,6 @@ def bench_control_cmd(model_path, tuning, horizon, weighting, gamma, j_max, bloc
 def bench_scan_cmd(model_path, tuning, horizon, weighting, gamma, j_max, pattern, fraction, line_rate, seed, instrument,
                    as_json):
     """The hardware μ-path case (512 px, 5 um, 10 %, 1 Hz): breakdown, speed-up, wall time."""
-    from ..bench.scan_bench import bench_scan
-
     r = bench_scan(load_stage(model_path), fraction=fraction, line_rate_Hz=line_rate, seed=seed, pattern=pattern,
                    config=mpc_config(tuning, horizon, weighting, gamma, j_max), instrument=instrument)
     if as_json:
@@ -119,11 +138,6 @@ def bench_scan_cmd(model_path, tuning, horizon, weighting, gamma, j_max, pattern
 def bench_recon_cmd(images, fractions, patterns, methods, sizes, mupath_px, out_dir, scheduler, workers,
                     seed, force, as_json):
     """Reconstruction quality and time: CS methods against biharmonic and linear baselines."""
-    from .._shared.errors import InputError
-    from .._shared.fileio import check_output
-    from ..bench.recon_bench import (default_image_paths, discover_images, format_summary,
-                                    run_recon_bench, write_outputs, result_to_json)
-
     paths = protect_inputs([p for spec in images for p in number_list(spec, str, "--images")]) if images \
         else default_image_paths()
     if not paths:
@@ -161,9 +175,6 @@ def bench_recon_cmd(images, fractions, patterns, methods, sizes, mupath_px, out_
 @json_option
 def bench_faults_cmd(model_path, tuning, horizon, weighting, gamma, j_max, no_margins, seed, as_json):
     """Faults in the simulated hardware, and the model mismatch the MPC tolerates."""
-    from ..control import design_controller
-    from ..studies.faults import fault_study
-
     ctrl = design_controller(load_stage(model_path), mpc_config(tuning, horizon, weighting, gamma, j_max))
     r = fault_study(ctrl, seed=seed, margins=not no_margins)
     weighting = ctrl.config.weighting
@@ -195,10 +206,6 @@ def bench_faults_cmd(model_path, tuning, horizon, weighting, gamma, j_max, no_ma
 @json_option
 def bench_export_cmd(model_path, tuning, horizon, weighting, gamma, j_max, rounds, repeat, as_json):
     """The exported C controller (float, Q3.28) against afmscan's numba kernels: errors and time per call."""
-    from .._shared.validate import check_int
-    from ..bench.export_bench import bench_export
-    from ..control import design_controller
-
     check_int(rounds, "--rounds", minimum=1, maximum=100)
     check_int(repeat, "--repeat", minimum=1, maximum=10_000)
     ctrl = design_controller(load_stage(model_path), mpc_config(tuning, horizon, weighting, gamma, j_max))
@@ -231,9 +238,6 @@ def bench_export_cmd(model_path, tuning, horizon, weighting, gamma, j_max, round
 @json_option
 def bench_image_cmd(specimen, runs, recon, instrument, as_json):
     """Where afmscan image's time goes: phase table of a first run (empty caches) and warm runs."""
-    from .._shared.validate import check_int
-    from ..bench.image_bench import PHASES, bench_image
-
     check_int(runs, "--runs", minimum=1, maximum=20)
     extra = (["--recon", recon] if recon else []) + ["--instrument", instrument.path or instrument.name]
     r = bench_image(specimen, runs, extra,
@@ -280,12 +284,6 @@ def bench_image_cmd(specimen, runs, recon, instrument, as_json):
 def bench_adaptive_cmd(images, maps, size_px, field_m, fractions, first_round, round_size, ablation, figure_map,
                        figure_dpi, figure_colours, out_dir, seed, force, as_json):
     """Adaptive μ-paths against the fixed μ-path plan on the real maps: PSNR, SSIM, time, matching fraction."""
-    from .._shared.errors import InputError
-    from .._shared.fileio import check_output
-    from ..bench.adaptive_bench import bench_adaptive, format_markdown, write_adaptive_outputs
-    from ..bench.recon_bench import default_image_paths, discover_images
-    from ..plan.adaptive import adaptive_config
-
     paths = protect_inputs([p for spec in images for p in number_list(spec, str, "--images")]) if images \
         else default_image_paths()
     if not paths:
@@ -313,10 +311,6 @@ def bench_adaptive_cmd(images, maps, size_px, field_m, fractions, first_round, r
 @json_option
 def bench_fuzz_cmd(per_reader, seed, readers, as_json):
     """Seeded mutated files of every format through its reader: each must read or be refused (exit 2)."""
-    from .._shared.errors import InputError
-    from ..bench.fuzz import READERS
-    from ..bench.fuzz_bench import bench_fuzz
-
     unknown = [r for r in readers if r not in READERS]
     if unknown:
         raise InputError(f"--reader {unknown[0]!r}: unknown; use one of {', '.join(READERS)}")
@@ -348,10 +342,6 @@ def bench_fuzz_cmd(per_reader, seed, readers, as_json):
 @json_option
 def bench_twin_cmd(data_path, instrument, seeds, recon, cases, as_json):
     """The simulated instrument against the seed authors' published runs (issue 26's validation)."""
-    from ..imaging.twin_bench import bench_twin
-    from ..recon.api import get_method
-    from ..sim.instrument import load_instrument
-
     get_method(recon)
     inst = load_instrument(instrument)
     seed_list = number_list(seeds, int, "--seeds")
@@ -383,8 +373,6 @@ def bench_twin_cmd(data_path, instrument, seeds, recon, cases, as_json):
 def _range_pair(text, name):
     vals = number_list(text, float, name)
     if len(vals) != 2:
-        from .._shared.errors import InputError
-
         raise InputError(f"{name} must be LOW,HIGH (two numbers), got {text!r}")
     return tuple(vals)
 
@@ -430,13 +418,6 @@ def bench_phase_cmd(n_side, deltas, delta_steps, rhos, rho_steps, trials, patter
                     quiet, force, as_json):
     """Phase-transition maps: recovery probability over delta = m/n and rho = k/m per pattern and method,
     the fitted 50 % curves beside the Donoho-Tanner curve, and where the real maps sit."""
-    from .._shared.errors import InputError
-    from .._shared.fileio import check_output
-    from ..bench.phase_bench import bench_phase, format_summary, write_phase_outputs
-    from ..bench.phase_transition import PhaseConfig, check_config
-    from ..bench.recon_bench import default_image_paths, discover_images
-    from .._shared.sweeps import SweepRunner
-
     cfg = check_config(PhaseConfig(
         n_side=n_side, delta_range=_range_pair(deltas, "--deltas"), n_delta=delta_steps,
         rho_range=_range_pair(rhos, "--rhos"), n_rho=rho_steps, trials=trials,
@@ -454,12 +435,12 @@ def bench_phase_cmd(n_side, deltas, delta_steps, rhos, rho_steps, trials, patter
     check_output(os.path.abspath(out_dir), overwrite=force, kind="folder", name="--out", parents=True)
     runner = SweepRunner(cache_dir, scheduler, n_workers=workers, progress=not (quiet or as_json),
                          use_cache=not no_cache)
-    result = bench_phase(cfg, runner, files, psnr_db)
-    written = write_phase_outputs(result, out_dir, force, dpi)
+    result = phase_bench.bench_phase(cfg, runner, files, psnr_db)
+    written = phase_bench.write_phase_outputs(result, out_dir, force, dpi)
     if as_json:
         print_json({**result, "written": written})
         return
-    click.echo(format_summary(result), nl=False)
+    click.echo(phase_bench.format_summary(result), nl=False)
     click.echo(f"wrote {', '.join(written.values())}")
 
 
@@ -474,8 +455,6 @@ def bench_phase_cmd(n_side, deltas, delta_steps, rhos, rho_steps, trials, patter
 @json_option
 def bench_holdout_cmd(scan, methods, every, volts_to_m, channel, as_json):
     """A real μ-path scan with whole paths held out: each method's held-out RMS against biharmonic's."""
-    from ..bench.holdout_bench import DEFAULT_METHODS, VOLTS_TO_M, holdout_check
-
     r = holdout_check(scan, number_list(methods, str, "--methods") or DEFAULT_METHODS, every,
                       VOLTS_TO_M if volts_to_m is None else volts_to_m, channel,
                       progress=lambda m: click.echo(f"bench holdout: {m}", err=True))
@@ -511,9 +490,6 @@ def bench_holdout_cmd(scan, methods, every, volts_to_m, channel, as_json):
 def bench_offsets_cmd(images, maps, size_px, fraction, seeds, offset_m, slope_m, method, n_outer, gate, estimator,
                       as_json):
     """Per-path offset correction on real maps: PSNR lost to injected offsets and slopes, and recovered."""
-    from ..bench.offsets_bench import format_offsets_table, run_offsets_bench
-    from ..recon.path_offsets import N_OUTER
-
     paths = protect_inputs([p for spec in images for p in number_list(spec, str, "--images")]) if images else None
     result = run_offsets_bench(paths, maps=number_list(maps, str, "--maps"), size=size_px, fraction=fraction,
                                seeds=number_list(seeds, int, "--seeds"), offset_rms_m=offset_m,

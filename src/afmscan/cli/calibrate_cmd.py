@@ -6,13 +6,19 @@ import click
 
 from ._app import main, print_json
 from .options import force_option, frequency, input_path, json_option, length, output_path
+from .._shared.errors import InputError
+from .._shared.fileio import check_output, write_text
+from .._shared.validate import check_positive
+from ..io.read import read_specimen
+from ..recon.drift_fit import fit_drift_and_noise
+from ..sim.instrument import calibrated_profile, instrument_toml, load_instrument
+from dataclasses import asdict
+import datetime
+import os
 
 
 def _base(ctx, param, value):
     """Read ``--base`` (a shipped profile's name or a TOML file) before any other work."""
-    from .._shared.errors import InputError
-    from ..sim.instrument import load_instrument
-
     try:
         return load_instrument(value)
     except InputError as exc:        # its messages name --instrument, the option of the other commands
@@ -21,9 +27,6 @@ def _base(ctx, param, value):
 
 def _read_pair(raster_a, raster_b, size, channel):
     """Both rasters, refused unless they are the same grid over the same area."""
-    from .._shared.errors import InputError
-    from ..io.read import read_specimen
-
     a, b = (read_specimen(p, size_m=size, channel=channel) for p in (raster_a, raster_b))
     if a.z_m.shape != b.z_m.shape:
         raise InputError(f"{raster_b} is {b.z_m.shape[0]} x {b.z_m.shape[1]} px and {raster_a} "
@@ -51,15 +54,6 @@ def calibrate_cmd(raster_a, raster_b, line_rate, channel, size, base, out, force
     """Fit z drift (rate, random walk) and z noise (rms, lag-1 autocorrelation) from RASTER_A and
     RASTER_B, two trace rasters of the same area taken one after the other at --line-rate, as
     measured (not levelled); with --out, write --base with those values as a profile."""
-    import datetime
-    import os
-    from dataclasses import asdict
-
-    from .._shared.fileio import check_output, write_text
-    from .._shared.validate import check_positive
-    from ..recon.drift_fit import fit_drift_and_noise
-    from ..sim.instrument import calibrated_profile, instrument_toml
-
     check_positive(line_rate, "--line-rate", "Hz")
     if out:
         check_output(out, overwrite=force, name="--out")

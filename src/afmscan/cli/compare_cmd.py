@@ -7,6 +7,12 @@ import click
 from ._app import main, print_json
 from .options import (adaptive_config, adaptive_options, feed_config, feed_options, input_path, instrument_option,
                       length, load_stage, model_option, mpc_config, mpc_options, output_path, shape)
+from .._shared.sweeps import SweepRunner
+from ..imaging.compare import (check_compare_outputs, compare_markdown, compare_patterns, DEFAULT_FRACTIONS,
+                               DEFAULT_LINE_RATES_HZ, write_compare_outputs)
+from ..io.read import read_specimen
+from .options import number_list
+from .. import units
 
 
 @main.command("compare", short_help="Every pattern x fraction x speed on one specimen: quality against time.")
@@ -49,13 +55,6 @@ def compare_cmd(specimen, patterns, fractions, first_round, round_size, no_pipel
                 instrument, out_dir, scheduler, workers, cache_dir, no_cache, quiet, force, as_json):
     """Plan, scan on the stage and reconstruct SPECIMEN with every pattern x fraction x line rate;
     tabulate quality against time beside the raster that takes the same time."""
-    from .. import units
-    from ..imaging.compare import (DEFAULT_FRACTIONS, DEFAULT_LINE_RATES_HZ, check_compare_outputs,
-                                   compare_patterns, write_compare_outputs)
-    from ..io.read import read_specimen
-    from .._shared.sweeps import SweepRunner
-    from .options import number_list
-
     pats = number_list(patterns, str, "--patterns")
     frs = number_list(fractions, float, "--fractions") or DEFAULT_FRACTIONS
     lrs = number_list(line_rates, units.parse_frequency, "--line-rates") or DEFAULT_LINE_RATES_HZ
@@ -72,7 +71,6 @@ def compare_cmd(specimen, patterns, fractions, first_round, round_size, no_pipel
     if as_json:
         print_json({"specimen": res.specimen, "rows": res.rows, "summary": res.summary, "files": files})
         return
-    from ..imaging.compare import compare_markdown
 
     click.echo(compare_markdown(res), nl=False)
     for v in files.values():

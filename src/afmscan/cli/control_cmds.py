@@ -7,6 +7,16 @@ import click
 from ._app import main, print_json
 from .options import (force_option, json_option, length, load_stage, model_option, mpc_config, mpc_options, number_list,
                       output_path, time)
+from .._shared.fileio import check_output
+from ..control import design_controller
+from ..sim.qp_accuracy import EXACT_SECONDS_PER_SAMPLE, fgm_vs_exact
+from ..sim.qp_log import save_qp_log
+from ..sim.sim_budget import check_samples, seconds_per_sample
+from ..sim.step import step_report, step_response
+from ..stage.truth import truth_plant
+from ..studies.thresholds import step_sweep
+from ..units import parse_length
+from ..viz.step_figure import plot_step
 
 
 def _ms(t):
@@ -35,25 +45,17 @@ def _ms(t):
 def step_cmd(amplitude, controller, axis_sel, duration, tuning, horizon, weighting, gamma, j_max, seed, model_path,
              plot, save_qp, sweep, force, as_json):
     """Simulate a setpoint step on the truth plant under MPC or the saturated linear law."""
-    from .._shared.fileio import check_output
-    from ..control import design_controller
-    from ..sim.step import step_report, step_response
-    from ..stage.truth import truth_plant
-
     for path, opt in ((plot, "--plot"), (save_qp, "--save-qp")):
         if path:
             check_output(path, overwrite=force, name=opt)
-    from ..sim.sim_budget import check_samples, seconds_per_sample
 
     model = load_stage(model_path)
     cfg = mpc_config(tuning, horizon, weighting, gamma, j_max)
-    from ..units import parse_length
 
     amplitudes = number_list(sweep, parse_length, "--sweep")
     n_sweep = len(amplitudes or ())
     # per sample: the FGM's run(s) (a sweep and a plot run the linear law too, at less cost), and for
     # a single MPC step its exact-QP twin (fgm_vs_exact)
-    from ..sim.qp_accuracy import EXACT_SECONDS_PER_SAMPLE
 
     runs = 2 * n_sweep if amplitudes else (2 if plot else 1)
     exact = EXACT_SECONDS_PER_SAMPLE if (controller == "mpc" and not amplitudes) else 0.0
@@ -63,8 +65,6 @@ def step_cmd(amplitude, controller, axis_sel, duration, tuning, horizon, weighti
     truth = truth_plant(model)
     axes = model.axis_names if axis_sel == "both" else (axis_sel,)
     if amplitudes:
-        from ..studies.thresholds import step_sweep
-
         out = step_sweep(ctrl, truth, amplitudes, axes, duration, seed)
         if as_json:
             print_json(out)
@@ -82,17 +82,11 @@ def step_cmd(amplitude, controller, axis_sel, duration, tuning, horizon, weighti
     res = step_response(ctrl, truth, amplitude, axes, duration, controller, seed, log_qp=controller == "mpc")
     report = step_report(res, ctrl, amplitude, axes, noise_m_rms=truth.config.sensor_noise_m_rms)
     if controller == "mpc":
-        from ..sim.qp_accuracy import fgm_vs_exact
-
         report["fgm_vs_exact"] = fgm_vs_exact(ctrl, truth, res, amplitude, axes, seed)
     if save_qp:
-        from ..sim.qp_log import save_qp_log
-
         save_qp_log(save_qp, ctrl, res, overwrite=force)
         report["qp_log"] = save_qp
     if plot:
-        from ..viz.step_figure import plot_step
-
         other = "linear" if controller == "mpc" else "mpc"
         res_other = step_response(ctrl, truth, amplitude, axes, duration, other, seed)
         label = {"mpc": "MPC (FGM, J=%d)" % ctrl.config.J_max, "linear": "saturated linear law"}

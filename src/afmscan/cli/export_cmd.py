@@ -6,6 +6,9 @@ import click
 
 from ._app import main, print_json
 from .options import force_option, json_option, load_stage, model_option, mpc_config, mpc_options, output_path
+from ..control import design_controller
+from ..export import export_controller
+from ..export.job import check_target
 
 
 @main.command("export")
@@ -24,10 +27,6 @@ from .options import force_option, json_option, load_stage, model_option, mpc_co
 @json_option
 def export_cmd(target, out, model_path, fixed, verify, force, as_json, **tuning):
     """Export the MPC (estimator, error state, warm start, FGM) as C99 with its tables."""
-    from ..control import design_controller
-    from ..export import export_controller
-    from ..export.job import check_target
-
     check_target(target)
     model = load_stage(model_path)
     ctrl = design_controller(model, mpc_config(**tuning))

@@ -6,6 +6,7 @@ import click
 
 from ._app import main, print_json
 from .options import force_option, input_path, json_option, length, output_path
+from ..io.info import convert_file, describe_file
 
 
 def _um(v):
@@ -21,8 +22,6 @@ def info_cmd(file, as_json):
     FILE is any format afmscan reads: .png .tif .npy .gwy .gsf .mi .nid natively, every other
     format Gwyddion reads with the formats extra (pip install 'afmscan[formats]').
     """
-    from ..io.info import describe_file
-
     d = describe_file(file)
     if as_json:
         print_json(d)
@@ -54,8 +53,6 @@ def info_cmd(file, as_json):
 @json_option
 def convert_cmd(file, out, channel, size, z_range, level, force, as_json):
     """Write one channel of FILE to --out, heights as read (no levelling unless --level)."""
-    from ..io.info import convert_file
-
     r = convert_file(file, out, channel=channel, size_m=size, z_range_m=z_range, level=level, overwrite=force)
     if as_json:
         print_json(r)

@@ -10,6 +10,9 @@ from ._app import main, print_json
 from .options import (PATTERN_CHOICES, adaptive_config, adaptive_options, feed_config, feed_options, frequency,
                       input_path, instrument_option, length, load_stage, model_option, mpc_config, mpc_options,
                       output_path, shape, time)
+from ..imaging import image_file
+from ..imaging.warmup import start_early_scan_warmup, stop_warmup
+from .view_cmd import serve
 
 
 @main.command("image")
@@ -73,10 +76,8 @@ def image_cmd(specimen, size, z_range, channel, pattern, fraction, first_round, 
               no_browser, no_raster, force, progress, as_json):
     """Image SPECIMEN by sub-sampling on the simulated stage: plan, scan, reconstruct, compare."""
     # a first run: the closed-loop kernels start compiling in a child before the job's imports
-    from ..imaging.warmup import start_early_scan_warmup, stop_warmup
 
     early = start_early_scan_warmup()
-    from ..imaging import image_file
 
     try:
         run, written, out_dir = image_file(
@@ -94,8 +95,6 @@ def image_cmd(specimen, size, z_range, channel, pattern, fraction, first_round, 
     else:
         _summary(specimen, run, written, out_dir)
     if view:
-        from .view_cmd import serve
-
         serve(written["run.rrd"], view_port, no_browser, err=as_json)
 
 

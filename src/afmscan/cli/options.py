@@ -7,6 +7,14 @@ or pixel counts; the library checks ranges and raises :class:`~afmscan._shared.e
 from __future__ import annotations
 
 import click
+from .._shared.errors import InputError
+from .._shared.fileio import protect_input
+from ..control import MPCConfig
+from ..plan.adaptive import adaptive_config as _config
+from ..sim.instrument import load_instrument
+from ..sim.reference_feed import ReferenceFeed
+from ..stage.npxy100a import load_stage as _load
+from .. import units
 
 __all__ = ["PATTERN_CHOICES", "length", "time", "frequency", "shape", "model_option", "load_stage", "number_list",
            "input_path", "output_path", "protect_inputs",
@@ -17,8 +25,6 @@ __all__ = ["PATTERN_CHOICES", "length", "time", "frequency", "shape", "model_opt
 def _unit_callback(parser_name):
     """A click callback that parses a value with units (``afmscan.units.<parser_name>``)."""
     def callback(ctx, param, value):
-        from .. import units
-
         try:
             return None if value is None else getattr(units, parser_name)(value)
         except ValueError as exc:
@@ -42,8 +48,6 @@ def number_list(text, kind, name):
 
     An empty list (``''``) or an empty item (``1,,2``) is refused, never taken for the default.
     """
-    from .._shared.errors import InputError
-
     if text is None:
         return None
     items = [t.strip() for t in str(text).split(",")]
@@ -72,8 +76,6 @@ class _InputPath(click.Path):
     """A path the run reads: noted so that no output of the run replaces it (``_shared.fileio``)."""
 
     def convert(self, value, param, ctx):
-        from .._shared.fileio import protect_input
-
         if isinstance(value, (str, bytes)) and not value:
             self.fail("an empty path is not a file name", param, ctx)
         rv = super().convert(value, param, ctx)
@@ -93,8 +95,6 @@ def input_path(**kw):
 
 def protect_inputs(paths):
     """Note ``paths`` (inputs given other than by :func:`input_path`, e.g. split lists) as inputs."""
-    from .._shared.fileio import protect_input
-
     for p in paths or ():
         protect_input(p)
     return paths
@@ -112,8 +112,6 @@ json_option = click.option("--json", "as_json", is_flag=True, help="Print the re
 
 def load_stage(model_path):
     """The stage model of ``--model`` (or the built-in NPXY100A)."""
-    from ..stage.npxy100a import load_stage as _load
-
     return _load(model_path)
 
 
@@ -140,8 +138,6 @@ def mpc_options(f):
 
 def mpc_config(tuning, horizon, weighting, gamma, j_max):
     """The :class:`~afmscan.control.MPCConfig` of the MPC options (unset ones: the tuning's)."""
-    from ..control import MPCConfig
-
     return MPCConfig.named(tuning, weighting=weighting, gamma=gamma, horizon=horizon, J_max=j_max)
 
 
@@ -176,16 +172,12 @@ def adaptive_options(f):
 
 def feed_config(preview, lead):
     """The :class:`~afmscan.sim.reference_feed.ReferenceFeed` of the feed options (unset ones: the library's)."""
-    from ..sim.reference_feed import ReferenceFeed
-
     base = ReferenceFeed()
     return ReferenceFeed(base.preview if preview is None else bool(preview), base.lead if lead is None else bool(lead))
 
 
 def adaptive_config(first_round, round_size, no_pipeline):
     """The :class:`~afmscan.plan.adaptive.AdaptiveConfig` of the adaptive options (None if none is set)."""
-    from ..plan.adaptive import adaptive_config as _config
-
     return _config(first_round, round_size, False if no_pipeline else None)
 
 
@@ -212,8 +204,6 @@ def plan_options(f):
 
 def _instrument(ctx, param, value):
     """Read ``--instrument`` (a shipped profile's name or a TOML file) before any other work."""
-    from ..sim.instrument import load_instrument
-
     return load_instrument(value)
 
 

@@ -7,6 +7,11 @@ import click
 from ._app import main, print_json
 from .options import (adaptive_config, adaptive_options, feed_config, feed_options, input_path, instrument_option,
                       json_option, length, load_stage, model_option, mpc_config, mpc_options, output_path, plan_options)
+from .._shared.fileio import check_output
+from ..io.read import read_specimen
+from ..io.samples import write_samples_csv
+from ..plan.planner import save_plan_csv
+from ..sim.jobs import plan_job, scan_job
 
 
 @main.command("plan")
@@ -21,10 +26,6 @@ from .options import (adaptive_config, adaptive_options, feed_config, feed_optio
 def plan_cmd(shape, size, pattern, fraction, mupath_length, ordering, line_rate, seed, first_round, round_size,
              no_pipeline, tuning, horizon, weighting, gamma, j_max, model_path, instrument, save, force, as_json):
     """Plan a sub-sampled scan: targets, visit order, travel and predicted time per state."""
-    from .._shared.fileio import check_output
-    from ..plan.planner import save_plan_csv
-    from ..sim.jobs import plan_job
-
     if save:
         check_output(save, overwrite=force, name="--save")
     plan, out = plan_job(load_stage(model_path), shape, size, pattern, fraction, mupath_length, ordering,
@@ -76,11 +77,6 @@ def scan_cmd(specimen, shape, size, pattern, fraction, mupath_length, ordering, 
              round_size, no_pipeline, z_range, controller, tuning, horizon, weighting, gamma, j_max, preview, lead,
              model_path, instrument, samples, force, progress, as_json):
     """Simulate the sub-sampled scan of a specimen on the closed-loop stage."""
-    from .._shared.fileio import check_output
-    from ..io.samples import write_samples_csv
-    from ..io.read import read_specimen
-    from ..sim.jobs import scan_job
-
     adaptive = adaptive_config(first_round, round_size, no_pipeline)
     if samples:
         check_output(samples, overwrite=force, name="--samples")

@@ -6,6 +6,9 @@ import click
 
 from ._app import main, print_json
 from .options import input_path, length, output_path, shape
+from .._shared.errors import InputError
+from ..imaging.reconstruct_job import reconstruct_file
+from ..recon import describe_methods
 
 
 @main.command("reconstruct")
@@ -37,10 +40,6 @@ def reconstruct_cmd(samples, grid, method, out, pixel_size, lam, noise, channel,
     (metres); other columns are ignored. Or an .npz with 'mask' (bool HxW) and 'values'
     (HxW, or 1-D in row-major mask order).
     """
-    from .._shared.errors import InputError
-    from ..imaging.reconstruct_job import reconstruct_file
-    from ..recon import describe_methods
-
     if list_methods:
         for name, desc in describe_methods().items():
             click.echo(f"{name:<11} {desc}")

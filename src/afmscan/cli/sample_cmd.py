@@ -6,6 +6,7 @@ import click
 
 from ._app import main, print_json
 from .options import length, output_path, shape
+from ..sim.specimens import write_sample
 
 
 @main.command("sample")
@@ -28,8 +29,6 @@ from .options import length, output_path, shape
 @click.option("--json", "as_json", is_flag=True, help="Print what was written as JSON.")
 def sample_cmd(kind, grid, size, seed, artefacts, out, preview, force, as_json):
     """Generate a synthetic specimen and write it (atomically) to --out."""
-    from ..sim.specimens import write_sample
-
     spec, res = write_sample(kind, out, grid, size, seed, artefacts, preview, force)
     if as_json:
         print_json(res)

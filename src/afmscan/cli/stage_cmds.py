@@ -6,6 +6,13 @@ import click
 
 from ._app import main, print_json
 from .options import force_option, frequency, input_path, json_option, load_stage, model_option, output_path, time
+from .._shared.errors import InputError
+from .._shared.fileio import check_output
+from ..stage import save_model
+from ..stage.frf_io import fit_to_measured, load_frf, save_frf as write_frf
+from ..stage.identify_job import identify_job, singular_value_ratios
+from ..stage.truth import truth_plant
+from ..viz.stage_figure import plot_stage_frf
 
 
 @main.command("model")
@@ -20,11 +27,6 @@ from .options import force_option, frequency, input_path, json_option, load_stag
 @force_option
 def model_cmd(model_path, as_json, plot, save, measured, force):
     """Describe the stage model: states, delay, DC gains, resonances, limits."""
-    from .._shared.fileio import check_output
-    from ..stage import save_model
-    from ..stage.frf_io import fit_to_measured, load_frf
-    from ..stage.truth import truth_plant
-
     for path, opt in ((save, "--save"), (plot, "--plot")):
         if path:
             check_output(path, overwrite=force, name=opt)
@@ -38,8 +40,6 @@ def model_cmd(model_path, as_json, plot, save, measured, force):
         save_model(model, save, overwrite=force)
         facts["saved_to"] = save
     if plot:
-        from ..viz.stage_figure import plot_stage_frf
-
         plot_stage_frf(plot, model, truth_plant(model), meas, overwrite=force)
         facts["plot"] = plot
     if as_json:
@@ -104,12 +104,6 @@ def identify_cmd(frf_file, simulate, axis, seed, model_path, order, delay, chann
     FRF_FILE is a measured FRF (the JSON layout of the shared data or a freq_Hz,re,im CSV);
     or give --simulate to measure one by swept sines on the simulated truth plant first.
     """
-    from .._shared.errors import InputError
-    from .._shared.fileio import check_output
-    from ..stage import save_model
-    from ..stage.frf_io import save_frf as write_frf
-    from ..stage.identify_job import identify_job, singular_value_ratios
-
     if merge and not out:
         raise InputError("--merge needs --out (the file to write the merged model to)")
     for path, opt in ((out, "--out"), (plot, "--plot"), (save_frf, "--save-frf")):
@@ -127,8 +121,6 @@ def identify_cmd(frf_file, simulate, axis, seed, model_path, order, delay, chann
         res["saved_to"] = out
         res["saved_axes"] = list(job.merged.axis_names)
     if plot:
-        from ..viz.stage_figure import plot_stage_frf
-
         plot_stage_frf(plot, job.model, job.truth, {axis: job.frf}, error_band_Hz=(f_min, f_max),
                        model_label="identified model", overwrite=force)
         res["plot"] = plot

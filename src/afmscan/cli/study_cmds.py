@@ -6,6 +6,16 @@ import click
 
 from ._app import main, print_json
 from .options import force_option, json_option, length, load_stage, model_option, number_list, output_path, time
+from .._shared.errors import InputError
+from .._shared.fileio import check_output
+from .._shared.sweeps import SweepRunner
+from ..export.hardware_budget import HardwareConfig
+from ..studies.fgm_accuracy import fgm_study
+from ..studies.tables import check_table_outputs, table_markdown, write_table_files
+from ..studies.tuning import run_tune
+from ..units import parse_frequency
+from ..viz.fgm_study_figure import plot_fgm_study
+from ..viz.tune_figure import plot_tune_table
 
 _weighting_option = click.option(
     "--weighting", type=click.Choice(["inverse-optimal", "output"]), default="inverse-optimal", show_default=True,
@@ -20,8 +30,6 @@ _isw_option = click.option("--input-state-weight", default="0", show_default=Tru
 
 
 def _input_state_weight(text):
-    from .._shared.errors import InputError
-
     if text == "R":
         return "R"
     try:
@@ -68,12 +76,6 @@ def tune_cmd(horizons, weights, weighting, zeta, freq_scale, input_state_weight,
              reference, precond, seed, model_path, out, plot, scheduler, workers, cache_dir, no_cache, quiet, force,
              as_json):
     """Table I: settling time and kappa(H) over horizons N and weights R = gamma I (Section V)."""
-    from .._shared.errors import InputError
-    from .._shared.fileio import check_output
-    from .._shared.sweeps import SweepRunner
-    from ..studies.tables import check_table_outputs, table_markdown, write_table_files
-    from ..studies.tuning import run_tune
-
     hs = number_list(horizons, int, "--horizons")
     gs = number_list(weights, float, "--weights")
     if j_max < 1:
@@ -89,8 +91,6 @@ def tune_cmd(horizons, weights, weighting, zeta, freq_scale, input_state_weight,
                    duration_s=duration, seed=seed, J_max=j_max, reference=reference, precondition=precond)
     files = write_table_files(res, out, model.axis_names, overwrite=force) if out else {}
     if plot:
-        from ..viz.tune_figure import plot_tune_table
-
         plot_tune_table(plot, res["rows"], f"Table I ({weighting} weighting, {amplitude * 1e6:g} um step)",
                         overwrite=force)
         files["plot"] = plot
@@ -151,11 +151,6 @@ def fgm_study_cmd(word_sizes, iterations, horizon, weights, weighting, zeta, fre
                   amplitude, n_states, window, start, scaling, precond, j_check, tol, clock, dsp_slices,
                   pass_overhead, io_time, seed, model_path, plot, force, as_json):
     """Fig. 4: FGM error against iterations, float and fixed point, Richter bound, FPGA budget."""
-    from .._shared.fileio import check_output
-    from ..studies.fgm_accuracy import fgm_study
-    from ..export.hardware_budget import HardwareConfig
-    from ..units import parse_frequency
-
     if plot:
         check_output(plot, overwrite=force, name="--plot")
     hw = HardwareConfig(clock_Hz=parse_frequency(clock), dsp_slices=dsp_slices, pass_overhead_cycles=pass_overhead,
@@ -165,8 +160,6 @@ def fgm_study_cmd(word_sizes, iterations, horizon, weights, weighting, zeta, fre
                     _input_state_weight(input_state_weight), amplitude, n_states, window, start, scaling, precond,
                     j_check, tol, hw, seed)
     if plot:
-        from ..viz.fgm_study_figure import plot_fgm_study
-
         plot_fgm_study(plot, [(f"N = {out['horizon']}, γ = {p['gamma']:g} ({weighting})", p) for p in out["panels"]],
                        overwrite=force)
         out["plot"] = plot

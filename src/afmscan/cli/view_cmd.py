@@ -5,6 +5,7 @@ from __future__ import annotations
 import click
 
 from ._app import _Terminated, main
+from ..viz.rerun_server import view_recording
 
 
 def serve(path, port, no_browser, err=False):
@@ -12,8 +13,6 @@ def serve(path, port, no_browser, err=False):
 
     ``err`` prints the URL on stderr (when stdout carries JSON).
     """
-    from ..viz.rerun_server import view_recording
-
     try:
         view_recording(path, port=port, open_browser=not no_browser, announce=lambda m: click.echo(m, err=err))
     except (KeyboardInterrupt, _Terminated):

@@ -21,6 +21,9 @@ import json
 import os
 
 import numpy as np
+from .._shared.fileio import atomic_open
+from ..stage import npxy100a
+from .inverse_optimal import check_weights, design_axis, require_feasible, sdp_code_digest
 
 __all__ = ["seeded_weights", "load_seed", "sdp_source_digest", "SEED_PATH", "SEED_FORMAT"]
 
@@ -31,8 +34,6 @@ _SEED = None
 
 def sdp_source_digest():
     """Digest of the source of the code that poses the SDPs (:func:`~afmscan.control.inverse_optimal.sdp_code_digest`)."""
-    from .inverse_optimal import sdp_code_digest
-
     return sdp_code_digest()
 
 
@@ -70,8 +71,6 @@ def seeded_weights(axis, with_facts=False):
     -------
     (ndarray (n, n), ndarray (1, n)) or None, and a dict if ``with_facts``
     """
-    from .inverse_optimal import check_weights
-
     seed = load_seed()
     meta, arrays = seed["meta"], seed["arrays"]
     facts = {"entry": False, "same_code": meta.get("sdp_source") == sdp_source_digest()}
@@ -90,10 +89,6 @@ def seeded_weights(axis, with_facts=False):
 
 
 def _write_seed():
-    from .._shared.fileio import atomic_open
-    from ..stage import npxy100a
-    from .inverse_optimal import design_axis, require_feasible
-
     arrays, axes = {}, {}
     for axis in npxy100a().axes:
         res = design_axis(axis)

@@ -24,6 +24,10 @@ from .estimator import AxisEstimator, EstimatorConfig, design_estimator
 from .fgm import FGMData, fgm_data
 from .incremental import incremental_form, steady_state_map
 from .preview import preview_gain, preview_matrix
+from .._shared.cache import cache_key, load_arrays, store_arrays
+from ._inverse_optimal_seed import sdp_source_digest, seeded_weights
+from .inverse_optimal import check_weights, design_axis, require_feasible
+from importlib.metadata import version
 
 __all__ = ["MPCConfig", "AxisController", "StageController", "design_controller", "axis_weights",
            "design_axis_controller", "design_controller_with_weights", "WEIGHTINGS", "DEFAULT_GAMMA"]
@@ -288,12 +292,6 @@ def _inverse_optimal_Q(axis):
     :func:`afmscan.control.inverse_optimal.check_weights` for this model; otherwise the SDPs
     are solved.
     """
-    from importlib.metadata import version
-
-    from .._shared.cache import cache_key, load_arrays, store_arrays
-    from ._inverse_optimal_seed import sdp_source_digest, seeded_weights
-    from .inverse_optimal import check_weights
-
     key = cache_key("inverse-optimal-Q", axis.fingerprint(), sdp_source_digest(), version("cvxpy"),
                     version("scs"), version("clarabel"))
     found = None
@@ -306,8 +304,6 @@ def _inverse_optimal_Q(axis):
         if seeded is not None:
             found = {"Q": seeded[0], "K": seeded[1]}
     if found is None:
-        from .inverse_optimal import design_axis, require_feasible
-
         res = design_axis(axis)
         require_feasible({axis.name: res})
         found = {"Q": np.array(res.Q), "K": np.array(res.K)}

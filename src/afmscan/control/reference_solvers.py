@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._shared.errors import InputError
+from scipy import sparse
 
 __all__ = ["solve_daqp", "solve_cvxpy", "OSQPBoxSolver"]
 
@@ -21,7 +22,7 @@ def solve_daqp(H, q, du_max, return_info=False):
     ``H`` on every call) and ``iterations``.
     """
     try:
-        import daqp
+        import daqp  # the reference solvers load only when one is asked for
     except ImportError:  # pragma: no cover - only without the test extra
         raise InputError("the DAQP reference solver needs 'pip install daqp'") from None
     n = H.shape[0]
@@ -35,7 +36,7 @@ def solve_daqp(H, q, du_max, return_info=False):
 
 def solve_cvxpy(H, q, du_max):
     """Solution by CVXPY with the Clarabel interior-point solver at tight tolerances."""
-    import cvxpy as cp
+    import cvxpy as cp  # cvxpy: ~1 s of import, only for this reference solver
 
     n = H.shape[0]
     U = cp.Variable(n)
@@ -51,8 +52,7 @@ class OSQPBoxSolver:
     """OSQP set up once for a fixed ``H``; ``solve(q)`` updates the linear term and warm starts."""
 
     def __init__(self, H, du_max, eps=1e-9, check_termination=25):
-        import osqp
-        from scipy import sparse
+        import osqp  # the reference solvers load only when one is asked for
 
         n = H.shape[0]
         self.n = n

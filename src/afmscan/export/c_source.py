@@ -19,6 +19,7 @@ from string import Template
 import numpy as np
 
 from .._shared.errors import InputError
+from .. import __version__
 
 __all__ = ["c_double", "render_c_sources", "HEADER", "SOURCE", "REPLAY"]
 
@@ -71,7 +72,7 @@ def render_c_sources(t, version=None):
         File name -> text: ``afmscan_mpc.h``, ``afmscan_mpc.c``, ``replay.c``.
     """
     if version is None:
-        from .. import __version__ as version
+        version = __version__
     fx = t.fixed
     names = t.axis_names
     tables, sizes, inits = [], [], []

@@ -22,6 +22,8 @@ saturated (two compares). The FPGA budget is :func:`afmscan.export.hardware_budg
 """
 
 from __future__ import annotations
+from ..export.hardware_budget import budget_for_controller, HardwareConfig
+from dataclasses import replace
 
 __all__ = ["operation_count", "memory_bytes", "fpga_budget"]
 
@@ -75,9 +77,5 @@ def memory_bytes(t):
 
 def fpga_budget(controller, word_bits=32, hw=None):
     """The Fig. 3 budget of ``controller`` at ``word_bits`` (sample period: the model's)."""
-    from dataclasses import replace
-
-    from ..export.hardware_budget import HardwareConfig, budget_for_controller
-
     hw = replace(hw or HardwareConfig(), sample_period_s=controller.model.Ts_s)
     return budget_for_controller(controller, int(word_bits), None, hw)

@@ -33,6 +33,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._shared.errors import InputError
+from ..control.fixed_point import design_fixed_point, state_scaling
+from ..sim.closed_loop import simulate
+from ..sim.qp_log import qp_log_arrays
+from ..stage.truth import truth_plant
 
 __all__ = ["parse_qformat", "FixedTables", "fixed_tables", "default_z_max", "MAX_WORD", "GUARD_BITS"]
 
@@ -111,11 +115,6 @@ def default_z_max(controller, truth=None, seed=0, headroom=Z_HEADROOM):
     Both axes go from rest to minus the one-sided travel (20 ms), then to plus the travel
     (20 ms): a step of twice the travel, the largest change a centred scan field needs.
     """
-    from ..sim.closed_loop import simulate
-    from ..sim.qp_log import qp_log_arrays
-    from ..stage.truth import truth_plant
-    from ..control.fixed_point import state_scaling
-
     model = controller.model
     truth = truth or truth_plant(model)
     travel = model.u_max_V * min(model.dc_gains().values()) * model.sensor_m_per_V
@@ -127,8 +126,6 @@ def default_z_max(controller, truth=None, seed=0, headroom=Z_HEADROOM):
 
 
 def _design(H, Phi, du, W, T, z_max, L, mu, m):
-    from ..control.fixed_point import design_fixed_point
-
     return design_fixed_point(H, Phi, du, W, T, z_max, L, mu, iterate_int_bits=m, guard_bits=GUARD_BITS)
 
 
@@ -172,8 +169,6 @@ def fixed_tables(controller, qformat, z_max=None, name="--fixed"):
     InputError
         For a malformed or unusable format (one line naming the limit).
     """
-    from ..control.fixed_point import state_scaling
-
     m_bits, n_bits = parse_qformat(qformat, name)
     W = m_bits + n_bits + 1
     text = f"Q{m_bits}.{n_bits}"

@@ -9,6 +9,13 @@ from dataclasses import dataclass, field
 from .._shared.errors import InputError
 from .._shared.fileio import atomic_dir, check_output
 from .._shared.jsonutil import json_default
+from .._shared.fileio import default_output_dir
+from .c_source import render_c_sources
+from .cost import fpga_budget, memory_bytes, operation_count
+from .fixed import fixed_tables
+from .readme import readme_text
+from .tables import controller_tables, tables_document
+from .verify import find_cc, verify_export
 
 __all__ = ["TARGETS", "ExportResult", "export_controller", "render_export"]
 
@@ -65,10 +72,6 @@ def render_export(controller, fixed=None, z_max=None):
     files : dict
     tables : ControllerTables
     """
-    from .c_source import render_c_sources
-    from .fixed import fixed_tables
-    from .tables import controller_tables, tables_document
-
     fx = fixed_tables(controller, fixed, z_max) if fixed is not None else None
     t = controller_tables(controller, fx)
     files = render_c_sources(t)
@@ -109,27 +112,18 @@ def export_controller(controller, out=None, target="c", fixed=None, z_max=None, 
         For an unknown target, an existing folder without ``overwrite``, a bad or too small
         Q-format, or ``verify`` without a C compiler.
     """
-    from .cost import fpga_budget, memory_bytes, operation_count
-    from .readme import readme_text
-
     say = progress or (lambda msg: None)
     check_target(target)
     if out is None:
-        from .._shared.fileio import default_output_dir
-
         out = default_output_dir(f"export-{target}" + (f"-{str(fixed).lower()}" if fixed else ""))
     check_output(out, overwrite=overwrite, kind="folder", name="--out", parents=True)
     if verify:
-        from .verify import find_cc
-
         find_cc(required=True)
     files, t = render_export(controller, fixed, z_max)
     ops, mem = operation_count(t), memory_bytes(t)
     budget = fpga_budget(controller, t.fixed.word if t.fixed is not None else 32)
     checks = None
     if verify:
-        from .verify import verify_export
-
         checks = verify_export(controller, files, t, progress=say)
     files[README] = readme_text(t, ops, mem, budget, checks)
     with atomic_dir(out, overwrite=overwrite, parents=True) as tmp:

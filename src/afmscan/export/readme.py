@@ -1,6 +1,7 @@
 """``README.md`` of an export: what is inside, how to build and check it, what it costs."""
 
 from __future__ import annotations
+from .. import __version__
 
 __all__ = ["readme_text"]
 
@@ -54,8 +55,6 @@ def _verification(checks, fixed):
 
 def readme_text(t, ops, mem, budget, checks=None):
     """The README of an export of ``t`` (:class:`~afmscan.export.tables.ControllerTables`)."""
-    from .. import __version__
-
     fx = t.fixed
     cfg = t.config["mpc_config"]
     names = ", ".join(t.axis_names)

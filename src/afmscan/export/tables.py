@@ -30,6 +30,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from .._shared.errors import InputError
+from .. import __version__
 
 __all__ = ["AxisTables", "ControllerTables", "controller_tables", "tables_document", "FORMAT"]
 
@@ -190,7 +191,7 @@ def tables_document(t: ControllerTables, version=None):
     Floats are written by ``json`` as ``repr`` does, so they read back to the same doubles.
     """
     if version is None:
-        from .. import __version__ as version
+        version = __version__
     doc = {
         "format": FORMAT, "format_version": FORMAT_VERSION, "afmscan_version": version,
         "orderings": {

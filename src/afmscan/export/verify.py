@@ -37,6 +37,13 @@ import time
 import numpy as np
 
 from .._shared.errors import InputError
+from ..control.fgm import fgm_solve_axes_batch
+from ..control.fixed_point import fgm_fixed
+from ..sim.closed_loop import run_arrays, simulate
+from ..sim.packing import initial_state, pack_loop
+from ..sim.qp_log import qp_log_arrays
+from ..stage.disturbance_stream import DisturbanceStream
+from ..stage.truth import truth_plant
 
 __all__ = ["CFLAGS", "find_cc", "build_export", "run_replay", "verification_setpoints", "closed_loop_log",
            "verify_export"]
@@ -116,10 +123,6 @@ def closed_loop_log(controller, setpoints_m, seed=0):
         ``y``, ``r`` (sensor V), ``u``, ``du`` (control V), and ``xi_e``, ``U0``, ``U`` as
         :func:`afmscan.sim.qp_log.qp_log_arrays` gives them (what ``--save-qp`` writes).
     """
-    from ..sim.closed_loop import simulate
-    from ..sim.qp_log import qp_log_arrays
-    from ..stage.truth import truth_plant
-
     res = simulate(controller, truth_plant(controller.model), setpoints_m, seed=seed, log_qp=True)
     qp = qp_log_arrays(controller, res)
     return {"y": res.y_V, "r": res.r_V, "u": res.u_V, "du": res.du_V, "xi_e": qp["xi_e"], "U0": qp["U0"],
@@ -139,8 +142,6 @@ def _cpu_time(fn, repeat):
 
 
 def _numba_fixed_timing(fixed, log, J, repeat):
-    from ..control.fixed_point import fgm_fixed
-
     fp = fixed.fp
     Z, W0 = fp.quantize_state(log["xi_e"]), fp.quantize_iterate(log["U0"])
     fgm_fixed(fp, Z[:2], W0[:2], J)                           # compile
@@ -148,12 +149,7 @@ def _numba_fixed_timing(fixed, log, J, repeat):
 
 
 def _numba_timings(controller, log, repeat):
-    from ..control._fgm_kernel import fgm_batch
-    from ..control.fgm import fgm_solve_axes_batch
-    from ..sim.closed_loop import run_arrays
-    from ..sim.packing import initial_state, pack_loop
-    from ..stage.disturbance_stream import DisturbanceStream
-    from ..stage.truth import truth_plant
+    from ..control._fgm_kernel import fgm_batch  # numba: only to time the kernels
 
     m = len(controller.axes)
     n = len(log["xi_e"])
@@ -207,8 +203,6 @@ def verify_export(controller, files, t, setpoints_m=None, repeat=20, timing=True
     dict
         JSON-ready figures.
     """
-    from ..control.fixed_point import fgm_fixed
-
     say = progress or (lambda msg: None)
     r_m = verification_setpoints(controller.model) if setpoints_m is None else np.asarray(setpoints_m, float)
     say(f"afmscan closed loop, {len(r_m)} samples with their QPs")

@@ -34,6 +34,27 @@ import numpy as np
 from .._shared.cache import cache_key, quantize
 from .._shared.errors import InputError, ResourceLimitError
 from .._shared.validate import check_fraction
+from .._shared.cache import source_digest
+from .._shared.fileio import atomic_dir, check_output, write_text
+from .._shared.jsonutil import json_default
+from .._shared.sweeps import SweepRunner
+from .._shared.validate import check_positive
+from ..control import design_controller, MPCConfig
+from ..plan.adaptive import AdaptiveConfig
+from ..plan.planner import is_continuous, PATTERNS, plan_pattern
+from ..recon.api import DEFAULT_METHOD, get_method
+from ..sim.instrument import load_instrument
+from ..sim.path_scan import check_nominal_speed, check_path_speed
+from ..sim.reference_feed import ReferenceFeed
+from ..stage.npxy100a import npxy100a
+from ..stage.truth import truth_plant
+from ..viz.compare_figure import plot_compare, plot_examples
+from .job import default_out_dir
+from .run import image_specimen, LEVELLING
+import csv
+from dataclasses import asdict
+from functools import partial
+import io
 
 __all__ = ["compare_patterns", "CompareResult", "DEFAULT_FRACTIONS", "DEFAULT_LINE_RATES_HZ", "DEFAULT_MAX_SIDE",
            "MAX_CASES", "TABLE_COLUMNS", "pareto_front", "write_compare_outputs", "COMPARE_FILES",
@@ -83,8 +104,6 @@ class CompareResult:
 
 def code_fingerprint():
     """Hash of the afmscan sources a case depends on: any change to them recomputes the cached cases."""
-    from .._shared.cache import source_digest
-
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     files = [os.path.join(root, pkg, name) for pkg in ("_shared", "stage", "plan", "recon", "io", "control", "sim",
                                                          "imaging")
@@ -102,8 +121,6 @@ def case_key_extra(spec, model, truth, mpc, instrument=None):
     to 1e-6 of its largest height (:func:`afmscan._shared.cache.quantize`), so that another
     CPU's last bits give the same key.
     """
-    from ..sim.instrument import load_instrument
-
     inst = load_instrument(instrument)
     spec_key = cache_key("specimen", quantize(spec.z_m, rel=1e-6), repr((spec.x_size_m, spec.y_size_m)))
     return {"kind": "compare-case", "version": _VERSION, "code": code_fingerprint(),
@@ -135,8 +152,6 @@ _CTRL = {}
 
 def _controller(model, mpc):
     """The stage controller, designed once per worker process."""
-    from ..control import design_controller
-
     key = (model.fingerprint(), repr(mpc))
     if key not in _CTRL:
         if len(_CTRL) > 8:
@@ -147,15 +162,10 @@ def _controller(model, mpc):
 
 def _run_case(payload, case):
     """One case: an imaging run, reduced to its table row and its images (JSON-able)."""
-    from ..sim.reference_feed import ReferenceFeed
-    from .run import image_specimen
-
     spec, model, mpc, inst = payload["specimen"], payload["model"], payload["mpc"], payload["instrument"]
     ctrl = _controller(model, mpc)
     adaptive = None
     if case.get("adaptive") is not None:
-        from ..plan.adaptive import AdaptiveConfig
-
         adaptive = AdaptiveConfig(**case["adaptive"])
     t0 = time.perf_counter()
     run = image_specimen(spec, case["pattern"], case["fraction"], case["controller"], case["recon"],
@@ -268,18 +278,6 @@ def compare_patterns(specimen, patterns=None, fractions=DEFAULT_FRACTIONS, line_
     -------
     CompareResult
     """
-    from .._shared.validate import check_positive
-    from ..control import MPCConfig
-    from ..plan.planner import PATTERNS, is_continuous
-    from ..recon.api import DEFAULT_METHOD, get_method
-    from ..sim.path_scan import check_nominal_speed
-    from ..sim.instrument import load_instrument
-    from ..sim.reference_feed import ReferenceFeed
-    from ..stage.npxy100a import npxy100a
-    from ..stage.truth import truth_plant
-    from .._shared.sweeps import SweepRunner
-    from .run import LEVELLING
-
     t_wall = time.perf_counter()
     pats = list(PATTERNS if patterns is None else patterns)
     if not pats:
@@ -321,8 +319,6 @@ def compare_patterns(specimen, patterns=None, fractions=DEFAULT_FRACTIONS, line_
                         "recon": recon, "seed": int(seed), "levelling": levelling,
                         "preview": bool(feed.preview), "lead": bool(feed.lead)}
                 if p == "adaptive" and adaptive is not None:
-                    from dataclasses import asdict
-
                     case["adaptive"] = asdict(adaptive)
                 cases.append(case)
     if len(cases) > MAX_CASES:
@@ -332,7 +328,6 @@ def compare_patterns(specimen, patterns=None, fractions=DEFAULT_FRACTIONS, line_
     # continuous case here, in this process; target plans cannot fail once the fraction is valid
     _check_plans(spec, cases, model, truth, inst)
     key_extra = case_key_extra(spec, model, truth, mpc, inst)
-    from functools import partial
 
     payload = {"specimen": spec, "model": model, "mpc": mpc, "instrument": inst}
     fn = partial(_run_case, payload)
@@ -365,9 +360,6 @@ def compare_patterns(specimen, patterns=None, fractions=DEFAULT_FRACTIONS, line_
 
 
 def _check_plans(spec, cases, model, truth, inst):
-    from ..plan.planner import is_continuous, plan_pattern
-    from ..sim.path_scan import check_path_speed
-
     for c in cases:
         if not is_continuous(c["pattern"]):
             continue
@@ -451,9 +443,6 @@ def compare_markdown(res: CompareResult):
 
 
 def compare_csv(res: CompareResult):
-    import csv
-    import io
-
     buf = io.StringIO()
     w = csv.writer(buf)
     w.writerow(TABLE_COLUMNS + ("pareto",))
@@ -464,8 +453,6 @@ def compare_csv(res: CompareResult):
 
 
 def compare_json(res: CompareResult):
-    from .._shared.jsonutil import json_default
-
     return json.dumps({"specimen": res.specimen, "rows": res.rows, "summary": res.summary}, indent=2,
                       default=json_default, allow_nan=False)
 
@@ -473,16 +460,12 @@ def compare_json(res: CompareResult):
 def default_compare_dir(specimen_path):
     """``afmscan-out/<specimen name>-compare``: where ``afmscan compare`` writes without ``--out``
     (``afmscan image``'s folder for the specimen, :func:`afmscan.imaging.job.default_out_dir`, plus ``-compare``)."""
-    from .job import default_out_dir
-
     return default_out_dir(specimen_path) + "-compare"
 
 
 def check_compare_outputs(out_dir, force=False, specimen_path=None):
     """Refuse an output folder that cannot be written, before the comparison runs (``out_dir``
     None: :func:`default_compare_dir` of ``specimen_path``)."""
-    from .._shared.fileio import check_output
-
     if out_dir is None:
         out_dir = default_compare_dir(specimen_path)
     check_output(out_dir, overwrite=force, kind="folder", name="--out", parents=True)
@@ -497,9 +480,6 @@ def write_compare_outputs(res: CompareResult, out_dir, force=False):
     dict
         ``{file name: path}``.
     """
-    from .._shared.fileio import atomic_dir, write_text
-    from ..viz.compare_figure import plot_compare, plot_examples
-
     out_dir = check_compare_outputs(out_dir, force)
     with atomic_dir(out_dir, overwrite=force, parents=True) as tmp:
         p = os.path.join

@@ -10,14 +10,18 @@ from .._shared.validate import check_fraction
 from .outputs import check_outputs, write_outputs
 from .warmup import compile_recon_kernels, start_warmup, stop_warmup
 from .run import image_specimen
+from .._shared.fileio import default_output_dir
+from ..io.read import read_specimen
+from ..plan.planner import PATTERNS
+from ..recon.api import DEFAULT_METHOD, get_method
+from ..sim.instrument import load_instrument
+from ..viz.rerun_server import check_port
 
 __all__ = ["image_file", "default_out_dir"]
 
 
 def default_out_dir(specimen_path):
     """``afmscan-out/<specimen file name without extension>``."""
-    from .._shared.fileio import default_output_dir
-
     stem = os.path.splitext(os.path.basename(os.fspath(specimen_path)))[0] or "specimen"
     return default_output_dir(stem)
 
@@ -75,14 +79,8 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
     out_dir : str
         The absolute output folder.
     """
-    from ..io.read import read_specimen
-    from ..recon.api import DEFAULT_METHOD, get_method
-
     if out_dir is not None and not str(out_dir).strip():
         raise InputError("--out is empty; give a folder name (or leave --out out for afmscan-out/<name>/)")
-    from ..plan.planner import PATTERNS
-
-    from ..sim.instrument import load_instrument
 
     recon = recon or DEFAULT_METHOD
     get_method(recon)                                   # fail early on a bad name
@@ -96,8 +94,6 @@ def image_file(specimen_path, out_dir=None, *, size_m=None, z_range_m=None, patt
     if view_port is not None and not view:
         raise InputError("--view-port applies with --view (the web viewer after the run)")
     if view:
-        from ..viz.rerun_server import check_port
-
         if not rrd:
             raise InputError("--view shows the Rerun recording: drop --no-rrd")
         check_port(view_port, "--view-port")

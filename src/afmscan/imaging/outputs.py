@@ -10,6 +10,13 @@ from .._shared.jsonutil import json_default as _json_default
 from ..recon.uncertainty import UNCERTAINTY_CHANNEL
 from .report import report_markdown
 from .run import ImagingRun
+from .._shared.errors import InputError
+from ..io.samples import write_samples_csv, write_samples_gxyzf, write_samples_xyz
+from ..io.writers import write_gwy, write_npy, write_png
+from ..sim.scan import STATES
+from ..viz.rerun_recording import write_recording
+from ..viz.run_figure import plot_run_comparison
+import shutil
 
 __all__ = ["write_outputs", "check_outputs", "OUTPUT_FILES", "UNCERTAINTY_FILES", "UNCERTAINTY_CHANNEL"]
 
@@ -24,8 +31,6 @@ MIN_FREE_BYTES = 32 << 20
 
 
 def _free_bytes(folder):
-    import shutil
-
     while folder and not os.path.isdir(folder) and os.path.dirname(folder) != folder:
         folder = os.path.dirname(folder)      # the folders are made at write time: ask the nearest one there
     try:
@@ -35,8 +40,6 @@ def _free_bytes(folder):
 
 
 def _check_free(folder, need, what):
-    from .._shared.errors import InputError
-
     free = _free_bytes(folder)
     if free is not None and free < need:
         raise InputError(f"{what}: {free / 2**20:.1f} MiB free on its file system, the outputs need about "
@@ -119,9 +122,6 @@ def write_outputs(run: ImagingRun, out_dir, rrd=True, rrd_path=None, force=False
     dict
         Paths written, and a viewer message if ``spawn`` could not open one.
     """
-    from ..io.samples import write_samples_csv, write_samples_gxyzf, write_samples_xyz
-    from ..io.writers import write_gwy, write_npy, write_png
-
     out_dir = check_outputs(out_dir, rrd_path, force)
     need = estimate_output_bytes(run)
     # the whole folder before a byte is written: a full disk is one line, not a half-written recording
@@ -147,7 +147,6 @@ def write_outputs(run: ImagingRun, out_dir, rrd=True, rrd_path=None, force=False
         write_samples_csv(p(tmp, "samples.csv"), run.scan.samples)
         write_samples_xyz(p(tmp, "samples.xyz"), run.scan.samples, (dy, dx))
         write_samples_gxyzf(p(tmp, "samples.gxyzf"), run.scan.samples, (dy, dx), grid=z.shape)
-        from ..viz.run_figure import plot_run_comparison
 
         raster = None if run.raster is None else run.raster.image_m
         plot_run_comparison(p(tmp, "comparison.png"), run.specimen_z_m, z, run.size_m, raster,
@@ -156,9 +155,6 @@ def write_outputs(run: ImagingRun, out_dir, rrd=True, rrd_path=None, force=False
         with atomic_open(p(tmp, "report.md"), "w") as fh:
             fh.write(md)
         if rrd:
-            from ..sim.scan import STATES
-            from ..viz.rerun_recording import write_recording
-
             write_recording(p(tmp, "run.rrd"), run.specimen_z_m, run.plan, run.scan, z, md, raster,
                             run.du_max_V, run.sensor_m_per_V, recording_id=f"afmscan-seed{run.report['seed']}",
                             state_names=STATES, titles=_panel_notes(run.report), uncertainty_m=sd)
@@ -176,7 +172,7 @@ def write_outputs(run: ImagingRun, out_dir, rrd=True, rrd_path=None, force=False
         written["rrd"] = rrd_path
     if spawn and rrd:
         try:
-            import rerun as rr
+            import rerun as rr  # rerun-sdk's viewer: only for --spawn
 
             rr.spawn()
             rr.log_file_from_path(written["run.rrd"])

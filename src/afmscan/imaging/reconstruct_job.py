@@ -10,6 +10,13 @@ import numpy as np
 from .._shared.errors import InputError
 from .._shared.fileio import check_output
 from .._shared.validate import check_positive, check_shape
+from ..io.samples import read_samples
+from ..io.writers import write_gwy, write_image, write_png, WRITERS
+from ..recon import BASELINES, DEFAULT_METHOD, METHODS, reconstruct, sample_set
+from ..recon.budget import check_recon_budget
+from ..recon.uncertainty import (holdout_calibration, HOLDOUT_EVERY, no_uncertainty, UNCERTAINTY_CHANNEL,
+                                 UNCERTAINTY_METHODS)
+import json
 
 __all__ = ["reconstruct_file"]
 
@@ -38,8 +45,6 @@ def run_folder_grid(samples_path):
     alone does not), so ``afmscan reconstruct RUN/samples.csv`` needs neither ``--shape`` nor
     ``--pixel-size``.
     """
-    import json
-
     rep = os.path.join(os.path.dirname(os.path.abspath(os.fspath(samples_path))), "report.json")
     try:
         if not os.path.isfile(rep) or os.path.getsize(rep) > _MAX_REPORT_BYTES:
@@ -98,10 +103,6 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
     "Uncertainty (1 sigma)" of a ``.gwy`` output, else beside it as
     :func:`uncertainty_path` in the same format.
     """
-    from ..io.samples import read_samples
-    from ..io.writers import WRITERS, write_image
-    from ..recon import BASELINES, DEFAULT_METHOD, METHODS, reconstruct, sample_set
-
     method = method or DEFAULT_METHOD
     if method not in METHODS:
         raise InputError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
@@ -116,7 +117,6 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
     if ext in (".gwy", ".gsf", ".tif", ".tiff") and pixel_size_m is None:
         raise InputError(f"{ext} files store the physical size: give --pixel-size (e.g. 10nm)")
     check_output(out, overwrite=force, name="--out")
-    from ..recon.uncertainty import UNCERTAINTY_METHODS
 
     with_sd = method in UNCERTAINTY_METHODS
     sd_out = uncertainty_path(out) if with_sd and ext != ".gwy" else None
@@ -152,7 +152,6 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
         shape = run_shape
     else:
         raise InputError("give the output size with --shape ROWSxCOLS (e.g. 512x512)")
-    from ..recon.budget import check_recon_budget
 
     check_recon_budget(shape, method, f"--method {method} on --shape {shape[0]}x{shape[1]}",
                        repeats=2 if with_sd and calibrate else 1)
@@ -165,9 +164,6 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
     title = f"{os.path.basename(samples_path)} ({method})"
     sd = res.uncertainty_m
     if sd is not None and ext == ".gwy":
-        from ..io.writers import write_gwy
-        from ..recon.uncertainty import UNCERTAINTY_CHANNEL
-
         h, w = shape
         dy, dx = (pixel_size_m, pixel_size_m) if np.ndim(pixel_size_m) == 0 else pixel_size_m
         write_gwy(out, z, w * float(dx), h * float(dy), title, channels=[(UNCERTAINTY_CHANNEL, sd)],
@@ -177,8 +173,6 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
     unc = _uncertainty(res, method, values, rows, cols, shape, params, calibrate, out if sd_out is None else sd_out)
     if sd_out is not None:
         if ext == ".png":
-            from ..io.writers import write_png
-
             write_png(sd_out, sd, pixel_size_m, f"posterior std σ ({method})", cmap="viridis", zlabel="σ (nm)",
                       zero_based=True, overwrite=force)
         else:
@@ -194,8 +188,6 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
 def _uncertainty(res, method, values, rows, cols, shape, params, calibrate, where):
     """The facts' ``uncertainty``: the std's file and size and its held-out calibration, or why
     there is none."""
-    from ..recon.uncertainty import HOLDOUT_EVERY, holdout_calibration, no_uncertainty
-
     sd = res.uncertainty_m
     if sd is None:
         return no_uncertainty(method)

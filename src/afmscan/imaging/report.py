@@ -6,14 +6,13 @@ import os
 import platform
 
 from ..sim.scan import STATES
+from importlib import metadata
 
 __all__ = ["report_markdown", "versions", "uncertainty_lines"]
 
 
 def versions():
     """Versions of afmscan and the packages that decide its results (without importing them)."""
-    from importlib import metadata
-
     out = {"python": platform.python_version()}
     for name, dist in (("afmscan", "afmscan"), ("numpy", "numpy"), ("scipy", "scipy"),
                        ("rerun-sdk", "rerun-sdk")):

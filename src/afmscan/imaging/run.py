@@ -33,6 +33,14 @@ from ..sim.scan import STATES, simulate_scan
 from ..stage.npxy100a import npxy100a
 from ..stage.truth import truth_plant
 from .report import versions
+from .._shared.validate import check_shape
+from ..recon.budget import check_recon_budget
+from ..recon.uncertainty import no_uncertainty, truth_calibration
+from ..sim.adaptive_scan import simulate_adaptive_scan
+from ..sim.scan import ScanResult
+from ..sim.sim_budget import check_line_rate
+from .as_instrument import PATH_PATTERNS
+import threading
 
 __all__ = ["ImagingRun", "image_specimen", "LEVELLING"]
 
@@ -70,8 +78,6 @@ def _uncertainty_report(z, recon_m, recon_res, scan, method):
     """The report's ``uncertainty``: the std's size and its calibration against the specimen
     over the unsampled pixels (:func:`afmscan.recon.uncertainty.truth_calibration`), or why
     there is none."""
-    from ..recon.uncertainty import no_uncertainty, truth_calibration
-
     if method is None:
         return {"available": False, "method": "raster", "why": "no uncertainty: a raster measures every pixel"}
     if recon_res is None or recon_res.uncertainty_m is None:
@@ -109,8 +115,6 @@ class _RasterThread:
     """``fn(*args, cancel=event, **kw)`` in a thread, timed; :meth:`result` re-raises its error."""
 
     def __init__(self, fn, *args, **kw):
-        import threading
-
         self._cancel = threading.Event()
         self._out = None
         self._err = None
@@ -230,14 +234,11 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
     ImagingRun
     """
     ready = kernels_ready or (lambda stage: True)
-    from .._shared.validate import check_shape
-    from ..sim.sim_budget import check_line_rate
 
     t_wall = time.perf_counter()
     if pattern not in PATTERNS:
         raise InputError(f"unknown pattern {pattern!r}; use one of {', '.join(PATTERNS)}")
     continuous = is_continuous(pattern)
-    from .as_instrument import PATH_PATTERNS
 
     if path_offsets and pattern not in PATH_PATTERNS:
         raise InputError(f"--path-offsets applies to the path patterns ({', '.join(PATH_PATTERNS)}), not {pattern!r}")
@@ -251,7 +252,6 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
         raise InputError(f"--fraction {fraction:g} of {rows0} x {cols0} px samples about {fraction * rows0 * cols0:.1f} "
                          f"pixels; a reconstruction needs at least {MIN_SAMPLES}: use a larger --shape or --fraction")
     check_line_rate(line_rate_Hz, cols0, model.Ts_s)
-    from ..recon.budget import check_recon_budget
 
     check_recon_budget((rows0, cols0), recon, f"--recon {recon} on {rows0} x {cols0} px")
     spec = specimen.resampled(shape) if shape is not None and tuple(shape) != specimen.z_m.shape else specimen
@@ -277,7 +277,6 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
     if continuous and frame_time_s is None:
         check_nominal_speed(timing.scan_speed_m_per_s(size[0]), line_rate_Hz, model, truth, pattern)
     if pattern == "adaptive":                   # planned round by round inside the scan
-        from ..sim.adaptive_scan import simulate_adaptive_scan
 
         walls["plan"] = 0.0
         t0 = time.perf_counter()
@@ -419,7 +418,6 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
             "start_settled", "measured_fraction", "z_lag_px", "tracking_error_true_rms_m",
             "tracking_error_true_max_m")})
     if scan is None:   # a raster run: record its own trajectory as the "scan"
-        from ..sim.scan import ScanResult
 
         traj = raster_full.trajectory
         empty = {k: np.zeros(0) for k in ("row", "col", "true_row", "true_col", "planned_row",

@@ -26,6 +26,16 @@ import sys
 import time
 
 from .._shared.kernels import kernels_cached as _kernels_cached
+from ..control import design_controller, MPCConfig
+from ..plan.planner import plan_pattern
+from ..recon.api import reconstruct
+from ..sim.closed_loop import run_arrays
+from ..sim.packing import initial_state, pack_loop
+from ..sim.z_feedback import z_follow
+from ..stage import npxy100a
+from ..stage.truth import truth_plant
+import glob
+import numpy as np
 
 __all__ = ["STAGES", "Warmup", "kernels_cached", "start_warmup", "start_early_scan_warmup", "stop_warmup",
            "compile_recon_kernels"]
@@ -79,8 +89,6 @@ def _looks_cached(module_names):
     """A cheap guess, without importing numba or the kernels: does every kernel module have
     numba cache index files (``<module>.<function>-*.nbi``) where numba keeps them? (True may be
     stale: then the job compiles for itself, as without a warm-up.)"""
-    import glob
-
     base = os.environ.get("NUMBA_CACHE_DIR")
     for name in module_names:
         path = os.path.join(os.path.dirname(os.path.dirname(__file__)), *name.split(".")[1:]) + ".py"
@@ -170,21 +178,10 @@ def stop_warmup(warm, timeout_s=0.2):
 
 
 def _compile_plan():
-    from ..plan.planner import plan_pattern
-
     plan_pattern((64, 64), (1e-6, 1e-6), "mupath", 0.1, 0)
 
 
 def _compile_scan():
-    import numpy as np
-
-    from ..control import MPCConfig, design_controller
-    from ..sim.closed_loop import run_arrays
-    from ..sim.packing import initial_state, pack_loop
-    from ..sim.z_feedback import z_follow
-    from ..stage import npxy100a
-    from ..stage.truth import truth_plant
-
     model = npxy100a()
     # the output weighting: the same kernel arguments as the inverse-optimal design, no SDP
     ctrl = design_controller(model, MPCConfig.for_weighting("output"))
@@ -208,10 +205,6 @@ def _compile_recon(method):
     float64 arrays in acquisition order, as :func:`afmscan.imaging.run.image_specimen` passes);
     ``method=None``: with each method that has kernels of its own, so that every kernel of the
     stage is cached (``auto`` runs only the candidates its gates let through)."""
-    import numpy as np
-
-    from ..recon.api import reconstruct
-
     rng = np.random.default_rng(0)
     n = 64
     yy, xx = np.mgrid[0:n, 0:n]

@@ -29,6 +29,7 @@ from .._shared.budget import Deadline, check_budget
 from .._shared.errors import InputError
 from .._shared.budget import max_memory_bytes
 from .specimen import check_file_size
+from gwyfile.objects import _gwyddion_types, GwyObject
 
 __all__ = ["read_gwy_container", "parse_gwy_bytes", "MAX_DEPTH", "BYTES_PER_COMPONENT"]
 
@@ -76,8 +77,6 @@ class _Walk:
 
     def obj(self, pos, end, depth):
         """One serialised object starting at ``pos`` inside ``[pos, end)`` -> (object, next pos)."""
-        from gwyfile.objects import GwyObject, _gwyddion_types
-
         if depth > MAX_DEPTH:
             raise self.bad(f"objects nested deeper than {MAX_DEPTH}", pos)
         type_name, p = self.cstring(pos, end, "object type name")

@@ -12,6 +12,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from PIL import Image, ImageDraw, ImageFont
+import importlib.util
+import os
 
 __all__ = ["render_height_map", "colormap_rgb"]
 
@@ -30,7 +33,7 @@ def colormap_rgb(t, cmap="afmhot"):
     elif cmap == "gray":
         rgb = np.stack([x, x, x], axis=-1)
     else:
-        from matplotlib import colormaps
+        from matplotlib import colormaps  # matplotlib: only for a colour map Pillow's drawing lacks
 
         rgb = colormaps[cmap](x)[..., :3]
     out = np.round(rgb * 255).astype(np.uint8)
@@ -63,9 +66,6 @@ def _ticks(lo, hi, n=5):
 
 def _dejavu():
     """Matplotlib's DejaVu Sans (it has µ), found without importing matplotlib; or None."""
-    import importlib.util
-    import os
-
     spec = importlib.util.find_spec("matplotlib")
     for root in (spec.submodule_search_locations or []) if spec else []:
         path = os.path.join(root, "mpl-data", "fonts", "ttf", "DejaVuSans.ttf")
@@ -76,8 +76,6 @@ def _dejavu():
 
 def _font(size):
     """A font for the labels, and whether it draws µ (else the labels say ``um``)."""
-    from PIL import ImageFont
-
     path = _dejavu()
     if path:
         try:
@@ -110,8 +108,6 @@ def render_height_map(z_m, pixel_size_m=None, title=None, cmap="afmhot", zlabel=
     -------
     PIL.Image.Image
     """
-    from PIL import Image, ImageDraw
-
     z = np.asarray(z_m, float)
     h, w = z.shape
     zn = z * 1e9

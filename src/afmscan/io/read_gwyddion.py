@@ -28,6 +28,7 @@ from .._shared.errors import InputError
 from .gwy_container import read_gwy_container
 from .read_gwy import read_gwy
 from .specimen import SUPPORTED_EXTENSIONS
+from dataclasses import replace
 
 __all__ = ["gwyddion_available", "convert_to_gwy", "read_gwyddion", "INSTALL_HINT", "CONVERTER_TIMEOUT_S"]
 
@@ -43,7 +44,7 @@ def gwyddion_available():
     """Whether gwyddionpy and its converter are installed."""
     try:
         import gwyddionpy  # noqa: F401
-        from gwyddionpy._run import find_converter
+        from gwyddionpy._run import find_converter  # optional: the formats extra
     except ImportError:
         return False
     try:
@@ -54,7 +55,7 @@ def gwyddion_available():
 
 
 def _limit_memory():          # runs in the child, before exec (POSIX only)
-    import resource
+    import resource  # POSIX only
 
     limit = max_memory_bytes() + CONVERTER_BASE_BYTES
     try:
@@ -81,7 +82,7 @@ def convert_to_gwy(path, out_gwy):
     """
     p = Path(path)
     try:
-        import gwyddionpy
+        import gwyddionpy  # optional: the formats extra
     except ImportError:
         raise InputError(f"{p.name}: afmscan reads {p.suffix or 'this format'} through Gwyddion; install "
                          f"it with {INSTALL_HINT}") from None
@@ -132,8 +133,6 @@ def read_gwyddion(path, size_m=None, channel=None):
     The channel is chosen as for ``.gwy`` (:func:`afmscan.io.read_gwy.read_gwy`): by title, or the
     first height channel (a length unit, titled Topography/Height/Z first).
     """
-    from dataclasses import replace
-
     p = Path(path)
     with tempfile.TemporaryDirectory(prefix="afmscan-gwyconvert-") as tmp:
         out = os.path.join(tmp, "converted.gwy")

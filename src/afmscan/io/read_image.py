@@ -42,6 +42,12 @@ from .._shared.errors import InputError
 from .._shared.validate import MAX_PIXELS, check_shape
 from .specimen import (check_pixels_budget, DEFAULT_Z_RANGE_M, Specimen, check_file_size, check_heights,
                        header_length, header_number, length_factor, physical_size, scaled_heights)
+from PIL import Image
+import json
+import lzma
+import math
+import tifffile
+import warnings
 
 __all__ = ["read_png", "read_tiff", "read_npy", "REC601", "NPY_MAX_PTP_M"]
 
@@ -185,7 +191,7 @@ def _decode_png16_colour(p, w, h, ctype):
     """A 16-bit grey+alpha/RGB/RGBA PNG, which Pillow truncates to 8 bits, through imagecodecs
     (libpng; in the ``formats`` extra). The output size is the header's, checked before."""
     try:
-        import imagecodecs
+        import imagecodecs  # optional: the formats extra
     except ImportError:
         raise InputError(f"{p.name}: a 16-bit colour PNG (Pillow reads it only as 8 bits); install the "
                          f"formats extra (pip install 'afmscan[formats]') or save it as 16-bit greyscale") from None
@@ -202,8 +208,6 @@ def _decode_png16_colour(p, w, h, ctype):
 
 def read_png(path, size_m=None, z_range_m=None, channel=None):
     """Read a PNG height image (see the module docstring for the scaling rules)."""
-    from PIL import Image
-
     p = Path(path)
     check_file_size(p)
     w, h, depth, ctype, interlace = _png_header(p)
@@ -266,8 +270,6 @@ def _segments(page):
 
 def _inflate_bounded(fh, n_bytes, kind, bound, deadline):
     """Inflate at most ``n_bytes`` read from ``fh`` in pieces; the decoded size (up to ``bound + 1``)."""
-    import lzma
-
     d = zlib.decompressobj() if kind == "zlib" else lzma.LZMADecompressor()
     got, left = 0, n_bytes
     while left > 0 and got <= bound:
@@ -295,8 +297,6 @@ def _check_segments(p, page, deadline):
     or tiles: each deflate/LZMA segment inflates to at most one segment's bytes (so the page to at
     most its declared size, however many strips share one blob), and the bytes read for the
     segments stay within the file and the decoded page. Nothing larger is allocated."""
-    import lzma
-
     comp = int(getattr(page, "compression", 1))
     if comp not in _COMPRESSIONS:
         raise InputError(f"{p.name}: TIFF compression {comp} ({getattr(page.compression, 'name', comp)}) is not "
@@ -382,8 +382,6 @@ def _tiff_first_page(p, tf, deadline, bad):
 
 def read_tiff(path, size_m=None, z_range_m=None, channel=None):
     """Read the first page of a TIFF height image (integer: full scale; float: min-max)."""
-    import tifffile
-
     p = Path(path)
     check_file_size(p)
     deadline = Deadline(f"reading {p.name}")
@@ -441,8 +439,6 @@ TIFF_KEY = "afmscan_height_map"
 
 
 def _afmscan_tiff_keys(description):
-    import json
-
     if TIFF_KEY not in description:
         return None
     try:
@@ -474,9 +470,6 @@ def _own_tiff_specimen(p, arr, keys, size_m, z_range_m, channel):
 # ----------------------------------------------------------------------------------------- NPY
 def _npy_header(p):
     """(shape, dtype) from an .npy header, without reading or mapping the data."""
-    import math
-    import warnings
-
     fmt = np.lib.format
     try:
         with open(p, "rb") as fh, warnings.catch_warnings():

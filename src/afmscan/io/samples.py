@@ -19,6 +19,7 @@ from .._shared.fileio import atomic_open
 from .._shared.budget import check_budget
 from .._shared.npz import check_npz_budget
 from .._shared.validate import check_shape
+import os as _os
 
 __all__ = ["SAMPLE_COLUMNS", "CSV_COLUMNS", "write_samples_csv", "write_samples_xyz", "write_samples_gxyzf",
            "gxyzf_bytes", "samples_xyz", "read_samples"]
@@ -139,8 +140,6 @@ def write_samples_gxyzf(path, samples, pixel_size_m, grid=None, force=False):
 
 
 def _read_csv(path, channel=None):
-    import os as _os
-
     height_col = (channel or "height").strip().lower()
     size = _os.path.getsize(path)
     # a row is at least "r,c,h\n" (6 bytes)

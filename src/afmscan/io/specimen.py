@@ -27,6 +27,9 @@ from .._shared.validate import MAX_PIXELS, MIN_SIDE, check_shape
 from ..units import parse_length
 from . import writers
 from .level import level
+from PIL import Image
+from PIL.PngImagePlugin import PngInfo
+import io
 
 __all__ = [
     "Specimen", "specimen_from_array", "save_specimen", "SUPPORTED_EXTENSIONS",
@@ -278,7 +281,7 @@ class Specimen:
         ValueError
             For a target shape outside ``MIN_SIDE``..``MAX_PIXELS``.
         """
-        from skimage.transform import resize
+        from skimage.transform import resize  # scikit-image: ~0.5 s of import, only to resample
 
         if np.ndim(shape) != 1 or len(shape) != 2:
             raise InputError(f"shape must be (rows, cols), got {shape!r}")
@@ -358,11 +361,6 @@ def height_png_bytes(spec):
     carries its own scale for Gwyddion and afmscan; other tools see a plain 16-bit grey image.
     Height resolution: (max - min) / 65535.
     """
-    import io
-
-    from PIL import Image
-    from PIL.PngImagePlugin import PngInfo
-
     z = spec.z_m
     lo, hi = float(z.min()), float(z.max())
     v = np.rint((z - lo) / (hi - lo) * 65535.0).astype(np.uint16)

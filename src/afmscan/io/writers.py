@@ -16,6 +16,10 @@ import numpy as np
 from .._shared.errors import InputError
 from .._shared.fileio import atomic_open
 from .png_render import render_height_map
+from gwyfile.objects import GwyContainer, GwyDataField
+import io
+import json
+import tifffile
 
 __all__ = ["write_npy", "write_png", "write_gwy", "write_gsf", "write_tiff", "write_image", "WRITERS"]
 
@@ -143,8 +147,6 @@ def write_gwy(path, z, xreal_m, yreal_m, title="Height", *, channels=(), overwri
     >>> bool(np.allclose(read_gwy(p, channel="Uncertainty (1 sigma)").z_m, sd))
     True
     """
-    from gwyfile.objects import GwyContainer, GwyDataField
-
     z = np.ascontiguousarray(_height_map(z), dtype=np.float64)
     x, y = _lateral(xreal_m, yreal_m)
     c = GwyContainer()
@@ -222,10 +224,6 @@ def write_tiff(path, z, xreal_m, yreal_m, title=None, *, overwrite=False):
     title : str, optional
     overwrite : bool
     """
-    import json
-
-    import tifffile
-
     z = np.ascontiguousarray(_height_map(z), dtype="<f4")
     x, y = _lateral(xreal_m, yreal_m)
     h, w = z.shape
@@ -233,8 +231,6 @@ def write_tiff(path, z, xreal_m, yreal_m, title=None, *, overwrite=False):
                        "channel": str(title or "height")})
 
     def _write(f):
-        import io
-
         buf = io.BytesIO()      # tifffile wants a named file or a buffer, not a bare descriptor
         tifffile.imwrite(buf, z, description=desc, metadata=None, resolution=(w / (x * 100), h / (y * 100)),
                          resolutionunit="CENTIMETER")

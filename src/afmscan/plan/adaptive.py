@@ -55,6 +55,8 @@ from scipy import ndimage
 
 from .._shared.errors import InputError
 from .._shared.validate import check_fraction, check_int, check_shape
+from .ordering import order_targets, ORDERINGS, travel_m
+from dataclasses import asdict
 
 __all__ = ["AdaptiveConfig", "DEFAULT_FIRST_ROUND", "DEFAULT_ROUND_SIZE", "round_schedule", "activity_map",
            "information_map", "select_mupaths", "order_round", "plan_adaptive", "adaptive_budget", "round_seed",
@@ -349,8 +351,6 @@ def order_round(segments, shape, size_m, origin_m, ordering="best"):
     travel_m : float
         Straight-line travel of the round from ``origin_m``.
     """
-    from .ordering import ORDERINGS, order_targets, travel_m
-
     segs = np.asarray(segments, np.int64).reshape(-1, 3)
     h, w = shape
     dx, dy = size_m[0] / w, size_m[1] / h
@@ -380,11 +380,7 @@ def plan_adaptive(shape, size_m, fraction=0.1, seed=0, mupath_length_m=None, con
         Pattern ``"adaptive"``, segments in visit order (round after round) and ``rounds``:
         ``{"round_of_target": ndarray, "counts": list, "config": dict, "known_rounds": 1 or 2}``.
     """
-    from dataclasses import asdict
-
     from .planner import ScanPlan, check_plan_geometry
-
-    from .ordering import ORDERINGS
 
     cfg = config or AdaptiveConfig()
     if ordering not in ORDERINGS + ("best",):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .operators import sample_set
+from scipy.interpolate import LinearNDInterpolator, NearestNDInterpolator
 
 __all__ = ["biharmonic", "linear"]
 
@@ -31,7 +32,7 @@ def biharmonic(values, rows, cols, shape):
     .. [1] S. B. Damelin and N. S. Hoang, "On surface completion and image inpainting by
        biharmonic functions: numerical aspects", Int. J. Math. Math. Sci., 2018.
     """
-    from skimage.restoration import inpaint_biharmonic
+    from skimage.restoration import inpaint_biharmonic  # scikit-image: ~0.5 s of import, only for this baseline
 
     s = sample_set(values, rows, cols, shape)
     if s.is_complete:
@@ -62,8 +63,6 @@ def linear(values, rows, cols, shape):
     ----------
     .. [1] scipy.interpolate.LinearNDInterpolator (Qhull Delaunay triangulation).
     """
-    from scipy.interpolate import LinearNDInterpolator, NearestNDInterpolator
-
     s = sample_set(values, rows, cols, shape)
     if s.is_complete:
         return s.image()

@@ -27,6 +27,7 @@ import numpy as np
 from .._shared.errors import InputError
 from .instrument_score import align_integer, instrument_psnr_ssim
 from .reference_level import _check_image, level_reference_raster
+from scipy.optimize import brentq
 
 __all__ = ["DriftFit", "fit_drift_and_noise", "simulate_raster_pair"]
 
@@ -53,7 +54,7 @@ class DriftFit:
 
 
 def _ar1_noise(rng, shape, rms, rho):
-    from scipy.signal import lfilter
+    from scipy.signal import lfilter  # scipy.signal: ~0.5 s of import
 
     xi = rng.standard_normal(shape)
     zi = rho * rms * rng.standard_normal((shape[0], 1))
@@ -118,8 +119,6 @@ def _projected_lags(cov, n):
 
 def _fit_noise(resid, walk_var, tau_px_s):
     """(rms, rho) of AR(1) noise matching the residual's lag-0/lag-1 covariances."""
-    from scipy.optimize import brentq
-
     n = resid.shape[1]
     m0 = float(np.mean(resid ** 2))
     m1 = float(np.mean(resid[:, 1:] * resid[:, :-1]))

@@ -79,6 +79,8 @@ from .._shared.errors import InputError
 from .thin_plate import SMOOTHING, TOL, _MGSolver, matern_energy
 from .offgrid import sample_operator
 from .operators import dct2, gradient, gradient_adjoint, idct2, laplacian_eigenvalues
+from .thin_plate import _data_stencil, _laplacian2_matrix, _stencil_matrix
+from scipy.sparse.linalg import splu
 
 __all__ = ["gmrf", "sample_prior", "range_to_kappa", "kappa_to_range", "N_SAMPLES",
            "RANGE_STEPS", "SMOOTHINGS", "SAMPLE_TOL", "ML_PIXELS"]
@@ -390,10 +392,6 @@ def _neg_loglik(op_w, kappa, lam, sigma2=None):
     ``log det C = log det K - log det(λ Q̃)``, the second from the DCT eigenvalues of
     ``Δ_N``; ``y^T C^{-1} y = y^T (y - A μ)``. Returns ``(value, σ̂²)``.
     """
-    from scipy.sparse.linalg import splu
-
-    from .thin_plate import _data_stencil, _laplacian2_matrix, _stencil_matrix
-
     hc, wc = op_w.shape
     d, S = _data_stencil(op_w)
     perm = _dissection(hc, wc)

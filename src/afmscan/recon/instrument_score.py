@@ -18,6 +18,7 @@ import numpy as np
 
 from .._shared.errors import InputError
 from .reference_level import _check_image, level_reference_raster
+from scipy.ndimage import gaussian_filter
 
 __all__ = ["rof_filter", "align_integer", "instrument_psnr_ssim", "score_as_instrument"]
 
@@ -199,8 +200,6 @@ def _ssim_gaussian(a, b, data_range, sigma=1.5, truncate=3.5):
     the same operations in the same order; written here because importing ``skimage.metrics``
     for it pulls in ``scipy.stats`` (~0.5 s of every imaging run). Tested against scikit-image's.
     """
-    from scipy.ndimage import gaussian_filter
-
     def f(x):
         return gaussian_filter(x, sigma, mode="reflect", truncate=truncate)
 

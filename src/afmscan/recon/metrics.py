@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._shared.errors import InputError
+from scipy.ndimage import uniform_filter
 
 __all__ = ["image_metrics", "coverage"]
 
@@ -63,8 +64,6 @@ def image_metrics(ref, est):
 def _ssim(im1, im2, data_range, win_size=7, K1=0.01, K2=0.03):
     """Mean SSIM as ``skimage.metrics.structural_similarity`` computes it (uniform window,
     sample covariance, the filter radius cropped from the border)."""
-    from scipy.ndimage import uniform_filter
-
     NP = win_size ** im1.ndim
     cov_norm = NP / (NP - 1)
     ux = uniform_filter(im1, size=win_size)

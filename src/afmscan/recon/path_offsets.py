@@ -74,6 +74,9 @@ from .._shared.errors import InputError
 from .auto import MIN_GROUP, holdout_split, sample_groups
 from .methods import reconstruct_method as reconstruct
 from .offgrid import sample_operator
+from scipy import sparse
+from scipy.ndimage import map_coordinates
+from scipy.sparse.linalg import spsolve
 
 __all__ = ["PathOffsetResult", "correct_path_offsets", "path_design", "MIN_PATH_SAMPLES", "N_OUTER",
            "SMOOTHING", "GATE_RATIO", "ESTIMATORS", "DEFAULT_ESTIMATOR", "MAX_GAP_PX"]
@@ -233,7 +236,6 @@ class _Reduced:
         if self.merged:
             op = sample_operator(d, self.rows, self.cols, self.shape, self.operator)
             x = _tp._fit(op, smoothing=self.smoothing, energy="thin-plate", tol=1e-6)
-            from scipy.ndimage import map_coordinates
 
             return d - map_coordinates(x, [self.rows, self.cols], order=1, mode="nearest")
         x = _tp._fit(replace(self.op, values=d), smoothing=self.smoothing, energy="thin-plate",
@@ -397,9 +399,6 @@ HUBER = 2.5
 def _gls(P, eq, var, prior_var, n_irls=4):
     """``argmin Σ ρ((c_p x_p - c_q x_q - d) / √var) + Σ x² / prior_var``, ρ Huber's (:data:`HUBER`), by
     reweighted least squares (0 when the prior variance is 0)."""
-    from scipy import sparse
-    from scipy.sparse.linalg import spsolve
-
     if not prior_var > 0 or not eq:
         return np.zeros(P)
     e = np.asarray(eq, float)
@@ -421,9 +420,6 @@ def _gls(P, eq, var, prior_var, n_irls=4):
 def _gls_joint(N, idx, coef, d, var, prior_var, n_irls=4):
     """``argmin Σ_i ρ((Σ_j coef_ij x_idx_ij - d_i) / √var_i) + Σ x² / prior_var`` (ρ Huber's,
     :data:`HUBER`; unknowns with a zero prior variance stay 0), by reweighted least squares."""
-    from scipy import sparse
-    from scipy.sparse.linalg import spsolve
-
     prior_var = np.asarray(prior_var, float)
     free = prior_var > 0
     x = np.zeros(N)
@@ -519,8 +515,6 @@ def _gate(red, values, corr, seed, method, params, refit=None):
     ``refit(train)``, when given, re-estimates the corrections from the training paths alone (the
     pairwise estimator: cross-fitted, so the held-out paths do not vote for their own correction);
     otherwise the full-data corrections are used (biased towards keeping them)."""
-    from scipy.ndimage import map_coordinates
-
     held, _ = holdout_split(red.rows, red.cols, 0.25, seed)
     if refit is not None:
         corr = refit(~held)

@@ -31,6 +31,7 @@ import numpy as np
 from .._shared.errors import InputError
 from .._shared.kernels import kernel_module
 from .offgrid import sample_operator
+from scipy import linalg, sparse
 
 #: Bending energies of :func:`thin_plate`.
 ENERGIES = ("thin-plate", "laplacian")
@@ -167,8 +168,6 @@ SWEEPS = 2
 
 def _diff_matrices(n):
     """First (n-1 x n) and second (n-2 x n) difference matrices, sparse."""
-    from scipy import sparse
-
     d1 = sparse.diags([-np.ones(n - 1), np.ones(n - 1)], [0, 1], shape=(n - 1, n))
     d2 = sparse.diags([np.ones(n - 2), -2 * np.ones(n - 2), np.ones(n - 2)], [0, 1, 2],
                       shape=(max(n - 2, 0), n))
@@ -177,8 +176,6 @@ def _diff_matrices(n):
 
 def _thin_plate_matrix(h, w):
     """T = D_rr^T D_rr + 2 D_rc^T D_rc + D_cc^T D_cc (sparse, h w x h w, row-major pixels)."""
-    from scipy import sparse
-
     d1h, d2h = _diff_matrices(h)
     d1w, d2w = _diff_matrices(w)
     drr = sparse.kron(d2h, sparse.eye(w))
@@ -189,8 +186,6 @@ def _thin_plate_matrix(h, w):
 
 def _laplacian2_matrix(h, w, kappa2=0.0):
     """(κ² + Δ)² with the Neumann Laplacian Δ = ∇^T ∇ (sparse, h w x h w; Δ² for κ = 0)."""
-    from scipy import sparse
-
     def lap1(n):
         main = np.full(n, 2.0)
         main[0] = main[-1] = 1.0
@@ -312,8 +307,6 @@ def _data_stencil(op):
 
 def _stencil_matrix(d, S):
     """The sparse matrix of ``d ∘ x + S ⋆ x`` (row-major pixels)."""
-    from scipy import sparse
-
     h, w = d.shape
     n = h * w
     mat = sparse.diags(d.reshape(-1).astype(np.float64)).tocsr()
@@ -381,8 +374,6 @@ def _accumulate_stencil(r0, c0, fr, fc, shape, dtype):
 
 def _prolongation(n_f, n_c, dtype):
     """The 1-D bilinear prolongation as a sparse ``(n_f, n_c)`` matrix (see :func:`_prolong_taps`)."""
-    from scipy import sparse
-
     i0, i1, f = _prolong_taps(n_f, n_c)
     rows = np.concatenate([np.arange(n_f), np.arange(n_f)])
     return sparse.csr_matrix((np.concatenate([1.0 - f, f]).astype(dtype),
@@ -506,8 +497,6 @@ class _Level:
 
     def _factor(self, data):
         """Dense Cholesky factor of K on the coarsest grid."""
-        from scipy import linalg
-
         h, w = self.shape
         kd = data + self.lam * _dense_energy(h, w, self.energy)
         kd[np.diag_indices_from(kd)] += 1e-10 * max(1.0, float(np.abs(kd).max()))
@@ -524,7 +513,6 @@ class _Level:
         """
         dtype = self.dtype
         if self.coarse is None:         # coarsest grid: exact solve
-            from scipy import linalg
 
             x = linalg.cho_solve(self.chol, b.reshape(-1).astype(np.float64), check_finite=False)
             return x.reshape(self.shape).astype(dtype)

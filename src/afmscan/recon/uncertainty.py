@@ -26,6 +26,8 @@ import numpy as np
 from .._shared.errors import InputError
 from .auto import MIN_GROUP, sample_groups
 from .metrics import coverage
+from .api import reconstruct
+from .offgrid import sample_operator
 
 __all__ = ["truth_calibration", "holdout_calibration", "no_uncertainty", "sampled_mask", "TARGET_1SIGMA",
            "TARGET_2SIGMA", "HOLDOUT_EVERY", "UNCERTAINTY_METHODS", "UNCERTAINTY_CHANNEL"]
@@ -176,9 +178,6 @@ def holdout_calibration(values, rows, cols, shape, method="gmrf", every=HOLDOUT_
     >>> cal["kind"], 0.0 <= cal["within_1sigma"] <= cal["within_2sigma"] <= 1.0
     ('points', True)
     """
-    from .api import reconstruct
-    from .offgrid import sample_operator
-
     if method not in UNCERTAINTY_METHODS:
         raise InputError(f"method {method!r} gives no uncertainty; use one of {', '.join(UNCERTAINTY_METHODS)}")
     if isinstance(every, bool) or int(every) != every or every < 2:

@@ -43,6 +43,10 @@ from ..plan.adaptive import (AdaptiveConfig, activity_map, adaptive_budget, orde
                              select_mupaths, round_seed)
 from ..plan.planner import ScanPlan, check_plan_geometry
 from .scan import (STATES, ScanTiming, TargetScan, check_reach, check_specimen, default_decimation)
+from ..recon.api import reconstruct
+from .predict import move_time_table
+from .progress import scan_bar
+from .sim_budget import check_line_rate, check_scan_budget, scan_sample_counts, seconds_per_sample
 
 __all__ = ["simulate_adaptive_scan", "fast_estimate", "target_time_s"]
 
@@ -62,8 +66,6 @@ def fast_estimate(values, rows, cols, shape, method="tps", downsample=2, tol=1e-
     ndarray (rows, cols)
         Metres.
     """
-    from ..recon.api import reconstruct
-
     h, w = shape
     f = int(downsample)
     if f > 1 and min(h, w) // f < MIN_COARSE_SIDE:
@@ -93,8 +95,6 @@ _MOVES = {}
 
 def _move_table(controller, truth, timing):
     """:func:`afmscan.sim.predict.move_time_table` of this stage, computed once per controller, plant and timing."""
-    from .predict import move_time_table
-
     key = (id(controller), id(truth), repr(timing))
     hit = _MOVES.get(key)
     if hit is None or hit[0] is not controller or hit[1] is not truth:
@@ -191,7 +191,6 @@ def simulate_adaptive_scan(specimen_z_m, size_m, controller, truth, timing=None,
     model = controller.model
     Ts = model.Ts_s
     check_reach(model, size_m)
-    from .sim_budget import check_line_rate, check_scan_budget, scan_sample_counts, seconds_per_sample
 
     check_line_rate(tm.line_rate_Hz, w, Ts)
     n_total = adaptive_budget((h, w), fraction, L)
@@ -211,7 +210,6 @@ def simulate_adaptive_scan(specimen_z_m, size_m, controller, truth, timing=None,
     scanner = TargetScan((h, w), size_m, z, controller, truth, tm, kind, seed, dec, feed=feed, z_errors=z_errors)
     bar = None
     if progress:
-        from .progress import scan_bar
         bar = scan_bar(n_total, "adaptive scan", "target")
 
     _warm_up(cfg)

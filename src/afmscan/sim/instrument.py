@@ -28,6 +28,8 @@ from dataclasses import dataclass, field, fields, replace
 from .._shared.errors import InputError
 from .scan import ScanTiming
 from .z_errors import ZErrors
+import json
+import math
 
 __all__ = ["Instrument", "load_instrument", "instrument_names", "DEFAULT_INSTRUMENT", "PROFILE_DIR",
            "instrument_toml"]
@@ -92,7 +94,7 @@ def instrument_names():
 
 
 def _read_toml(path):
-    import tomllib
+    import tomllib  # Python >= 3.11 only (read only when a profile is loaded)
 
     try:
         st = os.stat(path)
@@ -166,8 +168,6 @@ def _toml_value(v):
 
 def instrument_toml(inst: Instrument):
     """The TOML text of a profile (what :func:`load_instrument` reads back to an equal profile)."""
-    import json
-
     lines = [f"name = {json.dumps(inst.name)}", f"description = {json.dumps(inst.description)}"]
     for group, obj, names in (("timing", inst.timing, _TIMING), ("z", inst.z, _Z)):
         for k in names:
@@ -221,8 +221,6 @@ def calibrated_profile(base, fit, line_time_s, cols, source, *, trace_fraction=0
     >>> p.z.z_noise_correlation_s, p.timing.height_noise_m_rms       # tau = dt = 0.5 s / 500
     (0.001, 0.0)
     """
-    import math
-
     inst = load_instrument(base)
     if not (line_time_s > 0 and int(cols) >= 1 and 0 < trace_fraction <= 1):
         raise InputError("line_time_s must be positive, cols at least 1 and trace_fraction in (0, 1]")

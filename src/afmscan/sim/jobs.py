@@ -13,6 +13,13 @@ from .path_scan import check_nominal_speed, check_path_speed, simulate_path
 from .predict import predict_times
 from .raster import raster_time_s
 from .scan import simulate_scan
+from ..control import design_controller
+from ..plan.adaptive import plan_adaptive
+from ..plan.planner import check_plan_geometry
+from ..stage.truth import truth_plant
+from .adaptive_scan import simulate_adaptive_scan, target_time_s
+from .predict import move_time_table
+from .sim_budget import check_line_rate
 
 __all__ = ["plan_job", "scan_job"]
 
@@ -21,16 +28,9 @@ def _plan(model, shape, size_m, pattern, fraction, seed, mupath_length_m, orderi
           controller=None):
     """Any pattern's plan; a continuous path at the line rate's tip speed, checked against the stage;
     an adaptive plan as known before the scan, with the travel cost of the stage's moves."""
-    from ..stage.truth import truth_plant
-
     if adaptive is not None and pattern != "adaptive":
         raise InputError(f"--first-round, --round-size and --no-pipeline apply to --pattern adaptive, not {pattern!r}")
     if pattern == "adaptive":
-        from ..plan.adaptive import plan_adaptive
-        from ..plan.planner import check_plan_geometry
-        from .adaptive_scan import target_time_s
-        from .predict import move_time_table
-
         (h, w), size2, L = check_plan_geometry(shape, size_m, "adaptive", mupath_length_m)
         t_target = target_time_s(timing, L, size2[0] / w, size2[0], model.Ts_s)
         table = move_time_table(controller, truth_plant(model), timing)
@@ -67,11 +67,6 @@ def plan_job(model, shape, size_m, pattern="mupath", fraction=0.1, mupath_length
         (:func:`afmscan.plan.adaptive.plan_adaptive`); its prediction leaves out computing
         (pipelined, it overlaps the motion).
     """
-    from ..control import design_controller
-    from ..stage.truth import truth_plant
-
-    from .sim_budget import check_line_rate
-
     shape = DEFAULT_SHAPE if shape is None else shape
     check_line_rate(line_rate_Hz, shape[1], model.Ts_s)
     inst = load_instrument(instrument)
@@ -117,9 +112,6 @@ def scan_job(model, specimen, shape, pattern="mupath", fraction=0.1, mupath_leng
         Times per state and their shares, raster time, speed-up, lost targets, stats and
         the wall time of the simulation.
     """
-    from ..control import design_controller
-    from ..stage.truth import truth_plant
-
     if adaptive is not None and pattern != "adaptive":
         raise InputError(f"--first-round, --round-size and --no-pipeline apply to --pattern adaptive, not {pattern!r}")
     shape = tuple(specimen.z_m.shape) if shape is None else shape
@@ -128,9 +120,6 @@ def scan_job(model, specimen, shape, pattern="mupath", fraction=0.1, mupath_leng
     timing = inst.with_line_rate(line_rate_Hz)
     ctrl = design_controller(model, config)
     if pattern == "adaptive":
-        from .adaptive_scan import simulate_adaptive_scan
-        from .sim_budget import check_line_rate
-
         check_line_rate(line_rate_Hz, shape[1], model.Ts_s)
         t0 = time.perf_counter()
         plan, res = simulate_adaptive_scan(spec.z_m, (spec.x_size_m, spec.y_size_m), ctrl, truth_plant(model), timing,

@@ -46,6 +46,7 @@ from .scan import STATES, ScanResult, ScanTiming, check_reach
 from .specimens import tip_dilate
 from .z_errors import IDEAL, ZErrorStreams
 from .z_feedback import z_follow
+from .progress import scan_bar
 
 __all__ = ["simulate_path", "stage_speed_limits", "check_path_speed", "check_nominal_speed", "reference_window",
            "BLOCK_SAMPLES"]
@@ -269,7 +270,6 @@ def simulate_path(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
     outside = 0
     bar = None
     if progress:
-        from .progress import scan_bar
         bar = scan_bar(n_path, "scan", "sample", unit_scale=True)
     for k0 in range(0, n_path, int(block_samples)):
         k1 = min(n_path, k0 + int(block_samples))

@@ -9,6 +9,7 @@ update, then restarts its clock and shows the usual bar.
 from __future__ import annotations
 
 from .._shared.kernels import kernels_cached
+from tqdm import tqdm
 
 __all__ = ["scan_bar", "SCAN_KERNELS", "SCAN_COMPILE_S"]
 
@@ -50,8 +51,6 @@ def scan_bar(total, desc, unit, unit_scale=False):
     If the closed-loop kernels are not in numba's cache yet, the bar first reads
     ``"<desc>: compiling kernels, once, ~5 s"`` with the elapsed time and no ETA.
     """
-    from tqdm import tqdm
-
     if kernels_cached(SCAN_KERNELS):
         return tqdm(total=total, desc=desc, unit=unit, unit_scale=unit_scale, leave=False)
     bar = tqdm(total=total, desc=f"{desc}: compiling kernels, once, ~{SCAN_COMPILE_S} s", unit=unit,

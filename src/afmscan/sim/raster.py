@@ -27,6 +27,8 @@ from .scan import STATES
 from .specimens import tip_dilate
 from .z_errors import IDEAL, ZErrorStreams
 from .z_feedback import z_follow
+from .progress import scan_bar
+from .sim_budget import check_line_rate, check_scan_budget, seconds_per_sample
 
 __all__ = ["RasterResult", "simulate_raster", "raster_time_s"]
 
@@ -131,7 +133,6 @@ def simulate_raster(specimen_z_m, size_m, controller, truth, line_rate_Hz=1.0, k
     model = controller.model
     Ts, m_per_V = model.Ts_s, model.sensor_m_per_V
     dx, dy = size_m[0] / w, size_m[1] / h
-    from .sim_budget import check_line_rate, check_scan_budget, seconds_per_sample
 
     check_line_rate(line_rate_Hz, w, Ts, "the raster line rate")
     check_scan_budget(h / line_rate_Hz / Ts, 1.0 / line_rate_Hz / Ts,
@@ -171,7 +172,6 @@ def simulate_raster(specimen_z_m, size_m, controller, truth, line_rate_Hz=1.0, k
     steps = np.arange(n_re)
     bar = None
     if progress:
-        from .progress import scan_bar
         bar = scan_bar(h, "raster", "line")
 
     def setpoints(rows):

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._shared.errors import InputError
+from ..control.preview import ramp_lag_samples
 
 __all__ = ["ReferenceFeed", "feed_window", "NO_FEED", "PREVIEW_AND_LEAD"]
 
@@ -75,7 +76,6 @@ class ReferenceFeed:
         """Per axis, how many samples early the reference is fed (0 without ``lead``)."""
         if not self.lead:
             return np.zeros(len(controller.axes))
-        from ..control.preview import ramp_lag_samples
 
         return np.array([ramp_lag_samples(a, self.preview) for a in controller.axes])
 

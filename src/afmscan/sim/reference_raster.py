@@ -28,6 +28,7 @@ from .._shared.errors import InputError
 from .specimens import tip_dilate
 from .z_errors import IDEAL, ZErrorStreams
 from .z_feedback import z_follow
+from .scan import ScanTiming
 
 __all__ = ["simulate_reference_raster", "REFERENCE_LINE_RATE_HZ"]
 
@@ -72,8 +73,6 @@ def simulate_reference_raster(specimen_z_m, size_m, Ts_s, line_rate_Hz=REFERENCE
         Heights in metres, every pixel the mean of the trace samples the sensor put in it (a
         pixel no sample reached takes its row's interpolation).
     """
-    from .scan import ScanTiming
-
     tm = timing or ScanTiming()
     ze = IDEAL if z_errors is None else z_errors
     z = np.asarray(specimen_z_m, float)

@@ -49,6 +49,8 @@ from .reference_feed import ReferenceFeed, feed_window
 from .specimens import tip_dilate
 from .z_errors import IDEAL, ZErrorStreams
 from .z_feedback import z_follow
+from .progress import scan_bar
+from .sim_budget import check_line_rate, check_scan_budget, scan_sample_counts, seconds_per_sample
 
 __all__ = ["ScanTiming", "ScanResult", "TargetScan", "simulate_scan", "check_reach", "check_specimen",
            "default_decimation", "STATES"]
@@ -472,7 +474,6 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
     Ts = model.Ts_s
     dx = plan.pixel_size_m[1]
     check_reach(model, plan.size_m)
-    from .sim_budget import check_line_rate, check_scan_budget, scan_sample_counts, seconds_per_sample
 
     check_line_rate(tm.line_rate_Hz, plan.shape[1], Ts)
     n_all, n_long = scan_sample_counts(plan, tm, Ts)
@@ -489,7 +490,6 @@ def simulate_scan(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
                          z_errors)
     bar = None
     if progress:
-        from .progress import scan_bar
         bar = scan_bar(plan.n_targets, "scan", "target")
     scanner.scan(plan.segments, bar)
     if bar is not None:

@@ -12,6 +12,7 @@ import math
 
 from .._shared.budget import check_budget
 from .._shared.errors import InputError
+import numpy as np
 
 __all__ = ["check_samples", "check_scan_budget", "check_line_rate", "max_line_rate_Hz", "BYTES_PER_SAMPLE", "BYTES_PER_SAMPLE_QP_LOG",
            "SECONDS_PER_SAMPLE", "FGM_SECONDS_PER_MAC", "seconds_per_sample"]
@@ -98,8 +99,6 @@ def check_line_rate(line_rate_Hz, cols, Ts_s, name="--line-rate"):
 def scan_sample_counts(plan, timing, Ts_s):
     """``(total, longest)`` simulated samples of a scan: every target's move (at most its timeout),
     engage, pre-scan, scan and tip-up, and the longest single μ-path."""
-    import numpy as np
-
     dx = plan.pixel_size_m[1]
     speed = timing.scan_speed_m_per_s(plan.size_m[0])
     per_target = (timing.move_timeout_s + timing.engage_s + timing.tipup_s) / Ts_s + timing.prescan_samples \

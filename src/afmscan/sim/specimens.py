@@ -46,6 +46,12 @@ import numpy as np
 from .._shared.errors import InputError
 from .._shared.validate import check_shape
 from ..io.specimen import Specimen, physical_size
+from .._shared.fileio import check_output
+from ..io.specimen import SAVE_EXTENSIONS, save_specimen
+from ..io.writers import write_png
+import os
+from scipy.ndimage import grey_dilation
+from scipy.spatial import cKDTree
 
 __all__ = ["Artefacts", "KINDS", "DEFAULT_SIZE_M", "make_specimen", "cs20ng_grating", "cs20ng_specimen",
            "line_grating",
@@ -289,8 +295,6 @@ def dna_strands(shape=(512, 512), size_m=1e-6, *, n_strands=None, length_m=400e-
     the Gaussian cross-section; contour lengths are log-normal (median ``length_m``, log sigma
     ``length_sigma``), clipped to 0.25 .. 4 times the median.
     """
-    from scipy.spatial import cKDTree
-
     rows, cols, xs, ys = _grid(shape, size_m)
     rng = np.random.default_rng(seed)
     if n_strands is None:
@@ -368,8 +372,6 @@ def tip_dilate(z, pixel_size_m, tip_radius_m, max_half_width_px=50):
     resting on the surface. The footprint extends to where the tip is deeper than the surface's
     whole height range, ``|q| <= sqrt(2 R (max - min))``, capped at ``max_half_width_px``.
     """
-    from scipy.ndimage import grey_dilation
-
     dy, dx = (pixel_size_m, pixel_size_m) if np.ndim(pixel_size_m) == 0 else pixel_size_m
     ptp = float(np.ptp(z))
     reach = math.sqrt(2 * tip_radius_m * max(ptp, 1e-15))
@@ -440,12 +442,6 @@ def write_sample(kind, out, shape=(512, 512), size_m=None, seed=0, artefacts=Fal
     spec : Specimen
     facts : dict
     """
-    import os
-
-    from .._shared.fileio import check_output
-    from ..io.specimen import SAVE_EXTENSIONS, save_specimen
-    from ..io.writers import write_png
-
     if os.path.splitext(out)[1].lower() not in SAVE_EXTENSIONS:
         raise InputError(f"--out {out}: use a file name ending in " + ", ".join(SAVE_EXTENSIONS))
     for path, opt in ((out, "--out"), (preview, "--preview")):

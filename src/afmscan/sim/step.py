@@ -7,6 +7,7 @@ import numpy as np
 from .._shared.errors import InputError
 from .closed_loop import simulate
 from .settling import is_stable, overshoot, settle_time_absolute, settle_time_relative
+from .sim_budget import BYTES_PER_SAMPLE, BYTES_PER_SAMPLE_QP_LOG, check_samples, seconds_per_sample
 
 __all__ = ["step_setpoints", "step_response", "step_report"]
 
@@ -40,8 +41,6 @@ def step_response(controller, truth, amplitude_m, axes=("x", "y"), duration_s=0.
     -------
     ClosedLoopResult
     """
-    from .sim_budget import BYTES_PER_SAMPLE, BYTES_PER_SAMPLE_QP_LOG, check_samples, seconds_per_sample
-
     check_samples(duration_s, controller.model.Ts_s, "--duration",
                   bytes_per_sample=BYTES_PER_SAMPLE_QP_LOG if log_qp else BYTES_PER_SAMPLE,
                   sample_seconds=seconds_per_sample(controller.config if kind == "mpc" else None))

@@ -8,6 +8,7 @@ import numpy as np
 
 from .._shared.errors import InputError
 from .realization import zpk_to_balanced_ss
+from .._shared.cache import cache_key, quantize
 
 __all__ = ["AxisModel", "delay_block", "axis_from_zpk", "axis_modes", "first_resonance_Hz", "dc_gain",
            "markov_parameters", "FINGERPRINT_SAMPLES"]
@@ -116,8 +117,6 @@ class AxisModel:
         >>> x.fingerprint() == AxisModel("x", x.A * (1 + 1e-13), x.B, x.C, 10, 4e-5).fingerprint()
         True
         """
-        from .._shared.cache import cache_key, quantize
-
         h = markov_parameters(self.A, self.B, self.C, FINGERPRINT_SAMPLES)
         g = dc_gain(self.A, self.B, self.C).ravel()
         return cache_key("axis", self.name, self.order, self.delay_samples, repr(self.Ts_s),
@@ -125,7 +124,7 @@ class AxisModel:
 
     def to_control(self, with_delay=True):
         """The axis as a python-control discrete state-space system (delay included by default)."""
-        import control
+        import control  # python-control: ~0.5 s of import (scipy.signal), only for a zpk model
         if with_delay:
             A, B = delay_block(self.A, self.B, self.delay_samples)
             C = np.hstack([self.C, np.zeros((1, self.delay_samples))])
@@ -135,7 +134,7 @@ class AxisModel:
 
     def frequency_response(self, freqs_Hz, with_delay=True):
         """Complex frequency response at ``freqs_Hz`` (sensor V per control V), via python-control."""
-        import control
+        import control  # python-control: ~0.5 s of import (scipy.signal), only for a zpk model
         f = np.atleast_1d(np.asarray(freqs_Hz, dtype=float))
         resp = control.frequency_response(self.to_control(with_delay), 2 * np.pi * f)
         return np.asarray(resp.complex).reshape(f.shape)

@@ -18,6 +18,8 @@ import numpy as np
 
 from .._shared.errors import InputError
 from .._shared.fileio import atomic_open
+from .._shared.budget import check_budget
+import io
 
 __all__ = ["MeasuredFRF", "load_frf", "save_frf_csv", "save_frf_json", "save_frf", "relative_error_stats",
            "fit_to_measured"]
@@ -51,8 +53,6 @@ def load_frf(path, channel="G_uz2stage") -> MeasuredFRF:
     ValueError
         If the file is missing, malformed, or lacks ``channel``.
     """
-    from .._shared.budget import check_budget
-
     path = os.fspath(path)
     if not os.path.exists(path):
         raise InputError(f"FRF file not found: {path}")
@@ -130,8 +130,6 @@ def _frf_from_json(text, path, channel):
 
 
 def _frf_from_csv(text, path):
-    import io
-
     old = csv.field_size_limit(1 << 16)
     try:
         reader = csv.DictReader(io.StringIO(text, newline=""))

@@ -49,6 +49,8 @@ from .frf_io import MeasuredFRF, relative_error_stats
 from .model import StageModel, assemble_stage
 from .realization import balanced_realization
 from .swept_sine import SweptSineResult, swept_sine_frf, sweep_frequencies
+from .npxy100a import npxy100a
+from .truth import truth_plant
 
 __all__ = [
     "EraResult", "Identification", "remove_delay", "impulse_from_frf", "era", "suggest_order",
@@ -714,9 +716,6 @@ def identify_simulated(model=None, axis="x", order=None, delay_samples=None, see
     sweep : SweptSineResult
     truth : TruthPlant
     """
-    from .npxy100a import npxy100a
-    from .truth import truth_plant
-
     model = model if model is not None else npxy100a()
     ref = model.axis(axis)
     truth = truth_plant(model, truth_config)

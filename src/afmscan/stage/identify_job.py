@@ -17,6 +17,10 @@ from .frf_io import MeasuredFRF, load_frf
 from .ident import DEFAULT_BAND_HZ, compare_resonances, identify_axis, with_axis
 from .model import StageModel, load_model
 from .npxy100a import DELAY_SAMPLES, TS_S
+from .._shared.budget import check_budget
+from .._shared.validate import check_positive
+from .swept_sine import swept_sine_frf
+from .truth import truth_plant
 
 __all__ = ["IdentifyJob", "identify_job", "DEFAULT_ORDER"]
 
@@ -64,8 +68,6 @@ def _order(order):
 def _check_size(order, delay_samples):
     """The identified axis has order + delay states; its matrices (A, B, C, the MPC built on it later)
     grow with their square: refuse sizes over the memory budget before the fit."""
-    from .._shared.budget import check_budget
-
     try:
         d = int(delay_samples)
     except (TypeError, ValueError, OverflowError):
@@ -110,14 +112,9 @@ def identify_job(base, frf_path=None, *, simulate=False, axis="x", seed=0, order
     -------
     IdentifyJob
     """
-    from .swept_sine import swept_sine_frf
-    from .truth import truth_plant
-
     if simulate == bool(frf_path):
         raise InputError("give either an FRF file or --simulate (not both)")
     if Ts_s is not None:
-        from .._shared.validate import check_positive
-
         Ts_s = check_positive(Ts_s, "--ts", "s")
         if simulate:
             raise InputError("--ts is the sample period of an FRF file; with --simulate the stage model's is used")

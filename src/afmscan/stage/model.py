@@ -37,6 +37,7 @@ from .._shared.cache import cache_key, quantize
 from .._shared.errors import InputError
 from .._shared.fileio import atomic_open
 from .axis import AxisModel, dc_gain, delay_block, first_resonance_Hz
+from .._shared.npz import check_npz_budget
 
 __all__ = ["StageModel", "assemble_stage", "save_model", "load_model", "delay_block", "check_usable"]
 
@@ -311,8 +312,6 @@ def load_model(path) -> StageModel:
         If the file is missing keys, has inconsistent dimensions, or is not of the form
         of eq. (1).
     """
-    from .._shared.npz import check_npz_budget
-
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise InputError(f"model file not found: {path}")

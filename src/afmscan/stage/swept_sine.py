@@ -37,6 +37,7 @@ from .frf_io import MeasuredFRF
 from .model import StageModel
 from .npxy100a import DU_MAX_V, U_MAX_V
 from .truth import TruthPlant
+from scipy import signal
 
 __all__ = ["SweptSineResult", "sweep_frequencies", "first_fourier_coefficient", "swept_sine_frf"]
 
@@ -289,6 +290,4 @@ def swept_sine_frf(plant, freqs_Hz=None, *, axis=None, amplitude_V=1.0, settle_s
 
 
 def _lfilter(b, a, x, axis=-1):
-    from scipy import signal          # imported only for swept sines (~0.5 s of import)
-
     return signal.lfilter(b, a, x, axis=axis)

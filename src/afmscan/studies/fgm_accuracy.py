@@ -25,6 +25,19 @@ from ..control.fgm import fgm_constants, fgm_data
 from .fgm_bounds import (PRECONDITIONERS, certified_contraction, certified_iterations, fgm_rate, precondition,
                          richter_error_bound)
 from ..control.fixed_point import design_fixed_point, fgm_fixed, state_scaling
+from .._shared.budget import check_budget
+from ..control import design_controller, MPCConfig
+from ..control.controller_budget import check_controller_budget
+from ..control.fixed_point import round_shift
+from ..control.mpc import design_controller_with_weights
+from ..export.hardware_budget import budget_for_controller, HardwareConfig
+from ..sim.qp_accuracy import simulate_exact
+from ..sim.qp_log import qp_log_arrays
+from ..sim.sim_budget import check_samples
+from ..sim.step import step_setpoints
+from ..stage.truth import truth_plant
+from .tuning import axis_state_weights, inverse_design
+from dataclasses import replace
 
 __all__ = ["trajectory_qps", "fgm_float_history", "fgm_accuracy", "conditioning_report", "fgm_study",
            "DEFAULT_STUDY_GAMMAS"]
@@ -41,10 +54,6 @@ def trajectory_qps(controller, truth, amplitude_m=5e-6, duration_s=0.03, seed=0,
         ``index`` (the sampled times), ``t_s``, ``U0`` (warm starts) and ``U_star`` at the
         sampled times.
     """
-    from ..sim.qp_log import qp_log_arrays
-    from ..sim.step import step_setpoints
-    from ..sim.qp_accuracy import simulate_exact
-
     model = controller.model
     r = step_setpoints(model, amplitude_m, model.axis_names, duration_s)
     res = simulate_exact(controller, truth, r, seed=seed, log_qp=True)
@@ -207,8 +216,6 @@ def conditioning_report(controller, J_check=20, eps=1e-3):
 
 def _f_int(fp, Z):
     """Line 1 before saturation (for the count of saturated entries of f)."""
-    from ..control.fixed_point import round_shift
-
     prod = fp.Phi_int[None, :, :] * np.asarray(Z, np.int64)[:, None, :]
     return round_shift(round_shift(prod, fp.sh_Phi).sum(axis=2), fp.guard)
 
@@ -221,10 +228,6 @@ _STUDY_SECONDS = 8e-5
 
 def _check_study_budget(model, horizon, iterations, n_states, window_s, n_gammas, n_words):
     """Refuse --iterations/--states/--horizon/--window whose study would not fit the budget."""
-    from .._shared.budget import check_budget
-    from ..control.controller_budget import check_controller_budget
-    from ..sim.sim_budget import check_samples
-
     check_controller_budget(model, horizon)
     check_samples(max(0.03, float(window_s)), model.Ts_s, "--window")
     work = float(iterations) * float(n_states) * n_gammas * max(1, n_words) / 5
@@ -264,14 +267,6 @@ def fgm_study(model, weighting="inverse-optimal", gammas=None, horizon=None, wor
         ``weighting``, ``horizon``, ``word_sizes``, ``panels`` (one per gamma), ``hardware``
         (per word size) and ``bits_needed`` (per gamma).
     """
-    from dataclasses import replace
-
-    from ..control import MPCConfig, design_controller
-    from ..control.mpc import design_controller_with_weights
-    from ..stage.truth import truth_plant
-    from ..export.hardware_budget import HardwareConfig, budget_for_controller
-    from .tuning import axis_state_weights, inverse_design
-
     Ws = [int(w) for w in word_sizes]
     if not Ws or any(not 2 <= w <= 32 for w in Ws):
         raise InputError("word sizes must be between 2 and 32 bits")

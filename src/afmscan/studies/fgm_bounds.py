@@ -39,6 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._shared.errors import InputError
+from decimal import Decimal, ROUND_CEILING
 
 __all__ = ["fgm_rate", "richter_error_bound", "certified_contraction", "certified_iterations",
            "certified_iterations_for_error", "certified_kappa", "KAPPA_DIGITS",
@@ -125,8 +126,6 @@ def certified_kappa(kappa, digits=KAPPA_DIGITS):
     >>> certified_kappa(5892.2188), certified_kappa(30.0)
     (5900.0, 30.0)
     """
-    from decimal import ROUND_CEILING, Decimal
-
     d = Decimal(float(kappa))
     if not d.is_finite() or d <= 0:
         raise InputError(f"kappa must be a positive finite number, got {kappa!r}")
@@ -223,7 +222,7 @@ def _ruiz(H, iters=50):
 
 
 def _sdp_diagonal(H, solver="CLARABEL"):
-    import cvxpy as cp
+    import cvxpy as cp  # cvxpy: ~1 s of import, only for the SDP bound
 
     n = H.shape[0]
     s = 1.0 / np.sqrt(np.diag(H))          # Jacobi first, for the solver's numerics

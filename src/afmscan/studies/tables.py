@@ -1,6 +1,11 @@
 """Table I rendered for people and spreadsheets: Markdown and CSV of :func:`afmscan.studies.tuning.tune_table` rows."""
 
 from __future__ import annotations
+from .._shared.errors import InputError
+from .._shared.fileio import check_output, write_text
+from .._shared.jsonutil import json_default
+import json
+import os
 
 __all__ = ["table_markdown", "table_csv", "write_table_files"]
 
@@ -66,11 +71,6 @@ def check_table_outputs(out_dir, weighting, overwrite=False):
     The folder may exist (then it must be a writable folder, and its ``tune-<weighting>.*``
     files are replaced only with ``overwrite``) or not (then its parent must be a writable folder).
     """
-    import os
-
-    from .._shared.errors import InputError
-    from .._shared.fileio import check_output
-
     out_dir = os.fspath(out_dir)
     if os.path.islink(out_dir) and not os.path.exists(out_dir):
         raise InputError(f"--out {out_dir} is a dangling symbolic link; remove it or choose another folder")
@@ -93,12 +93,6 @@ def write_table_files(res, out_dir, axes=("x", "y"), overwrite=False):
     dict
         ``{"md": path, "csv": path, "json": path}``.
     """
-    import json
-    import os
-
-    from .._shared.fileio import check_output, write_text
-    from .._shared.jsonutil import json_default
-
     os.makedirs(out_dir, exist_ok=True)
     base = os.path.join(out_dir, f"tune-{res['weighting']}")
     texts = {"md": table_markdown(res["rows"], axes), "csv": table_csv(res["rows"], axes),

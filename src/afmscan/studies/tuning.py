@@ -30,6 +30,15 @@ import numpy as np
 from .._shared.errors import InputError
 from ..control.mpc import WEIGHTINGS, MPCConfig, axis_weights, design_controller_with_weights
 from ..sim.qp_accuracy import qp_accuracy, simulate_exact
+from ..control.controller_budget import check_controller_budget
+from ..control.inverse_optimal import (inverse_optimal_design, mpc_state_weight, PoleTargets, require_feasible,
+                                       sdp_code_digest)
+from ..control.mpc import design_controller
+from ..sim.sim_budget import check_samples, seconds_per_sample
+from ..sim.step import step_report, step_response, step_setpoints
+from ..stage.truth import truth_plant
+from .fgm_bounds import precondition
+from functools import partial
 
 __all__ = ["DEFAULT_GAMMAS", "DEFAULT_HORIZONS", "axis_state_weights", "tune_case", "tune_cases", "tune_table",
            "inverse_design", "run_tune",
@@ -62,8 +71,6 @@ def axis_state_weights(model, weighting="output", gamma=1.0, inverse=None, input
         if weighting == "output":
             Q, _ = axis_weights(a, MPCConfig(weighting="output", gamma=gamma))
         else:
-            from ..control.inverse_optimal import mpc_state_weight, require_feasible
-
             if inverse is None:
                 raise InputError("the inverse-optimal weighting needs the inverse optimal design")
             require_feasible({a.name: inverse[a.name]})
@@ -79,8 +86,6 @@ def axis_state_weights(model, weighting="output", gamma=1.0, inverse=None, input
 # Table I
 
 def _report(result, controller, amplitude_m, axes):
-    from ..sim.step import step_report
-
     rep = step_report(result, controller, amplitude_m, axes)
     ok = {a: rep["settle_time_s"][a] is not None and rep["stable_per_axis"][a] for a in axes}
     return {"settle_time_s": rep["settle_time_s"], "stable": rep["stable_per_axis"],
@@ -111,9 +116,6 @@ def tune_case(model, truth, params, Q_axes=None):
         error and cost gap of the FGM's QPs against DAQP, :mod:`afmscan.sim.qp_accuracy`,
         and ``converged``: p99 error <= 1e-2 and p99 cost gap <= 1e-3), ``status``.
     """
-    from ..sim.step import step_response, step_setpoints
-    from .fgm_bounds import precondition
-
     N = int(params["N"])
     gamma = float(params["gamma"])
     weighting = params.get("weighting", "output")
@@ -126,7 +128,6 @@ def tune_case(model, truth, params, Q_axes=None):
     cfg = MPCConfig(horizon=N, weighting="output", gamma=gamma, J_max=J_max)
     try:
         if weighting == "output":
-            from ..control.mpc import design_controller
             ctrl = design_controller(model, cfg)
         else:
             if Q_axes is None:
@@ -213,8 +214,6 @@ def tune_table(model, truth, horizons, gammas, weighting="output", inverse=None,
     dict
         ``rows`` (Table I), ``weighting``, ``summary`` (:func:`summarize_table`).
     """
-    from functools import partial
-
     cases = tune_cases(horizons, gammas, weighting, **kw)
     Q_axes = None
     if weighting == "inverse-optimal":
@@ -225,8 +224,6 @@ def tune_table(model, truth, horizons, gammas, weighting="output", inverse=None,
     if Q_axes is None:
         fp = model.fingerprint_with(truth, [weighting])
     else:
-        from ..control.inverse_optimal import sdp_code_digest
-
         fp = model.fingerprint_with(truth, [weighting, repr(input_state_weight), sdp_code_digest(),
                                               *(np.asarray(inverse[a.name].K, float) for a in model.axes)])
     fn = partial(_tune_worker, model=model, truth=truth, Q_axes=Q_axes)
@@ -273,7 +270,6 @@ def inverse_design(model, weighting, zeta=0.7, freq_scale=1.5):
     """
     if weighting != "inverse-optimal":
         return None
-    from ..control.inverse_optimal import PoleTargets, inverse_optimal_design, require_feasible
 
     return require_feasible(inverse_optimal_design(model, PoleTargets(zeta=zeta, freq_scale=freq_scale)))
 
@@ -299,12 +295,8 @@ def run_tune(model, horizons=None, gammas=None, weighting="inverse-optimal", zet
     dict
         :func:`tune_table`'s result, plus ``inverse_optimal`` and (with a runner) ``cache``.
     """
-    from ..stage.truth import truth_plant
-
     if weighting not in WEIGHTINGS:
         raise InputError(f"unknown weighting {weighting!r}; use one of {', '.join(WEIGHTINGS)}")
-    from ..control.controller_budget import check_controller_budget
-    from ..sim.sim_budget import check_samples, seconds_per_sample
 
     horizons = list(DEFAULT_HORIZONS) if horizons is None else list(horizons)
     gammas = list(DEFAULT_GAMMAS[weighting]) if gammas is None else list(gammas)

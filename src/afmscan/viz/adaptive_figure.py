@@ -13,6 +13,8 @@ import numpy as np
 
 from .rerun_blueprint import ROUND_COLOURS
 from .save import save_figure
+from .._shared.errors import InputError
+from .._shared.fileio import write_bytes
 
 __all__ = ["plot_rounds"]
 
@@ -147,9 +149,6 @@ def _save_quantised(fig, path, dpi, colours, overwrite):
     import matplotlib.pyplot as plt
     from matplotlib import colormaps
     from PIL import Image
-
-    from .._shared.errors import InputError
-    from .._shared.fileio import write_bytes
 
     n_fixed = len(ROUND_COLOURS) + 16
     if not n_fixed + 16 <= colours <= 256:
