@@ -107,10 +107,59 @@ def long_modules(limit: int = 500) -> list[tuple[str, int]]:
     return sorted(rows, key=lambda r: -r[1])
 
 
+#: the packages with a layers contract of their own in pyproject.toml (plan: its cycle is broken on
+#: another branch of issue 29; viz: figures only, no imports between its modules to speak of)
+CONTRACT_PACKAGES = ("_shared", "stage", "control", "sim", "recon", "io", "export", "imaging", "bench",
+                     "studies", "cli")
+
+
+def package_layers(package: str) -> list[list[str]]:
+    """The modules of ``afmscan.<package>`` by level, top first: a module's level is one above the
+    highest module of the package it imports (0 for none), so every import points down."""
+    graph = grimp.build_graph("afmscan", include_external_packages=False)
+    full = f"afmscan.{package}"
+    mods = sorted(m for m in graph.modules if m.startswith(full + ".") and m.count(".") == 2)
+    deps = {m: {d for d in graph.find_modules_directly_imported_by(m) if d in mods and d != m} for m in mods}
+    level: dict[str, int] = {}
+
+    def lvl(m: str, seen: tuple = ()) -> int:
+        if m not in level:
+            if m in seen:
+                raise ValueError(f"import cycle through {m}")
+            level[m] = 1 + max((lvl(d, seen + (m,)) for d in deps[m]), default=-1)
+        return level[m]
+
+    by: dict[int, list[str]] = {}
+    for m in mods:
+        by.setdefault(lvl(m), []).append(m.rsplit(".", 1)[1])
+    return [sorted(by[k]) for k in sorted(by, reverse=True)]
+
+
+def contracts_toml() -> str:
+    """The per-package ``layers`` contracts (``containers``; siblings ``:``, so only upward imports
+    are refused) for pyproject.toml."""
+    out = []
+    for p in CONTRACT_PACKAGES:
+        layers = package_layers(p)
+        out.append("[[tool.importlinter.contracts]]")
+        out.append(f'name = "afmscan.{p}: its modules import only those below them (no cycle)"')
+        out.append('type = "layers"')
+        out.append(f'containers = ["afmscan.{p}"]')
+        out.append("layers = [")
+        out.extend(f'    "{" : ".join(layer)}",' for layer in layers)
+        out.append("]")
+        out.append("")
+    return "\n".join(out)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--list", action="store_true", help="list each import and cycle")
+    p.add_argument("--contracts", action="store_true", help="print the per-package contracts (TOML)")
     a = p.parse_args(argv)
+    if a.contracts:
+        print(contracts_toml())
+        return 0
     cyc = cycles_by_package()
     n_cyc = sum(len(v) for v in cyc.values())
     print(f"import cycles inside packages: {n_cyc}")

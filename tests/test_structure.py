@@ -1,0 +1,30 @@
+"""Issue 29's structure: no import cycle inside a package (research/structure_counts.py counts them)."""
+
+import importlib.util
+import pathlib
+
+import pytest
+
+pytest.importorskip("grimp")
+
+_PATH = pathlib.Path(__file__).resolve().parents[1] / "research" / "structure_counts.py"
+_spec = importlib.util.spec_from_file_location("structure_counts", _PATH)
+counts = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(counts)
+
+#: plan's planner <-> adaptive cycle is broken on its own branch of issue 29 (ScanPlan into
+#: plan/grid.py); drop it from here when that branch is merged
+_ELSEWHERE = {"plan"}
+
+
+def test_no_import_cycle_inside_a_package():
+    cycles = counts.cycles_by_package()
+    assert {p: c for p, c in cycles.items() if p not in _ELSEWHERE} == {}
+
+
+def test_the_per_package_contracts_are_the_current_layering():
+    """pyproject.toml holds one layers contract per package; regenerate them with
+    ``python research/structure_counts.py --contracts`` when modules are added or moved."""
+    text = (_PATH.parents[1] / "pyproject.toml").read_text(encoding="utf-8")
+    for p in counts.CONTRACT_PACKAGES:
+        assert f'containers = ["afmscan.{p}"]' in text, p
