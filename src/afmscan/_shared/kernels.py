@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import importlib
 
-from .errors import InputError
+from .validate import check_choice
 
 __all__ = ["BACKENDS", "check_backend", "kernel_module", "kernels_cached"]
 
@@ -19,8 +19,7 @@ BACKENDS = ("numba", "numpy")
 
 def check_backend(backend):
     """Refuse a backend other than :data:`BACKENDS` (one line naming them)."""
-    if backend not in BACKENDS:
-        raise InputError(f"unknown backend {backend!r}; use one of {', '.join(BACKENDS)}")
+    check_choice("backend", backend, BACKENDS)
     return backend
 
 

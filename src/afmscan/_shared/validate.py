@@ -11,7 +11,7 @@ import numbers
 
 from .errors import InputError
 
-__all__ = ["MAX_PIXELS", "MIN_SIDE", "check_shape", "check_fraction", "check_positive", "check_int"]
+__all__ = ["MAX_PIXELS", "MIN_SIDE", "check_shape", "check_fraction", "check_positive", "check_int", "check_choice"]
 
 #: Largest image grid, in pixels (4096 x 4096 = 16.8 Mpx, 128 MiB as float64): readers check the
 #: size a file's header gives before they allocate the data, planners before they plan.
@@ -58,6 +58,28 @@ def check_shape(shape, name="shape", *, min_side=MIN_SIDE, max_pixels=MAX_PIXELS
         raise InputError(f"{name} is {r} x {c} pixels ({mpx:.1f} Mpx), above the limit of "
                          f"{max_pixels / 1e6:.1f} Mpx ({side} x {side}); crop or downsample it first")
     return r, c
+
+
+def check_choice(name, value, choices):
+    """``value`` if it is one of ``choices`` (any iterable of names, e.g. a table's keys), else one line
+    "unknown <name> <value>; use one of <choices>".
+
+    Examples
+    --------
+    >>> check_choice("backend", "numpy", ("numba", "numpy"))
+    'numpy'
+    >>> check_choice("backend", "cuda", ("numba", "numpy"))
+    Traceback (most recent call last):
+    ...
+    afmscan._shared.errors.InputError: unknown backend 'cuda'; use one of numba, numpy
+    """
+    choices = tuple(choices)
+    try:
+        if value in choices:
+            return value
+    except TypeError:                     # an unhashable or incomparable value is not a choice
+        pass
+    raise InputError(f"unknown {name} {value!r}; use one of {', '.join(map(str, choices))}")
 
 
 def check_fraction(fraction, name="fraction"):

@@ -21,8 +21,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._shared.errors import InputError
 from ..recon.operators import idct2
+from .._shared.validate import check_choice
 
 __all__ = ["FAMILIES", "DCT_MAX_REL_ERR", "PWC_MIN_PSNR_DB", "PWC_K_SLACK", "dct_sparse", "piecewise_constant",
            "make_image", "score", "gradient_support"]
@@ -124,11 +124,9 @@ def make_image(family, n_side, k, rng):
     >>> make_image("dct", 8, 3, np.random.default_rng(0))[1]
     3
     """
-    if family == "dct":
+    if check_choice("family", family, FAMILIES) == "dct":
         return dct_sparse(n_side, k, rng)
-    if family == "pwc":
-        return piecewise_constant(n_side, k, rng)
-    raise InputError(f"unknown family {family!r}; use one of {', '.join(FAMILIES)}")
+    return piecewise_constant(n_side, k, rng)
 
 
 def score(family, truth, estimate):

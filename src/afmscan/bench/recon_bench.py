@@ -36,6 +36,7 @@ from ..recon.api import BASELINES, METHODS, reconstruct
 from ..recon.metrics import image_metrics
 from .._shared.fileio import atomic_dir, write_text
 from ..viz.save import save_figure
+from .._shared.validate import check_choice
 
 __all__ = ["discover_images", "prepare_images", "make_cases", "run_case", "run_recon_bench",
            "paired_cases", "evaluate_issue14", "image_set", "CALIBRATION", "TARGETS_14",
@@ -376,8 +377,7 @@ def run_recon_bench(image_paths, *, fractions=(0.1, 0.15, 0.2, 0.3), patterns=PA
             raise InputError(f"unknown pattern {p!r}; use {', '.join(PATTERNS)}")
     methods = list(METHODS) if methods is None else list(methods)
     for m in methods:
-        if m not in METHODS:
-            raise InputError(f"unknown method {m!r}; use one of {', '.join(METHODS)}")
+        check_choice("method", m, METHODS)
     if _REFERENCE not in methods:
         methods.append(_REFERENCE)
     sizes = [int(s) for s in sizes]

@@ -33,6 +33,7 @@ from ..recon.api import get_method
 from ..recon.path_offsets import N_OUTER
 from ..sim.instrument import load_instrument
 from ..studies.faults import fault_study
+from .._shared.validate import check_choice
 
 
 @bench.command("control")
@@ -311,9 +312,8 @@ def bench_adaptive_cmd(images, maps, size_px, field_m, fractions, first_round, r
 @json_option
 def bench_fuzz_cmd(per_reader, seed, readers, as_json):
     """Seeded mutated files of every format through its reader: each must read or be refused (exit 2)."""
-    unknown = [r for r in readers if r not in READERS]
-    if unknown:
-        raise InputError(f"--reader {unknown[0]!r}: unknown; use one of {', '.join(READERS)}")
+    for r in readers:
+        check_choice("--reader", r, READERS)
     r = bench_fuzz(per_reader, seed, readers or None,
                    progress=None if as_json else (lambda msg: click.echo(f"bench fuzz: {msg}", err=True)))
     if as_json:

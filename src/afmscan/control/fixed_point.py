@@ -46,6 +46,7 @@ from .._shared.errors import InputError
 from .._shared.kernels import kernel_module
 from .fgm import fgm_constants
 from ._fixed_point_numpy import round_shift
+from .._shared.validate import check_choice
 
 __all__ = ["QFormat", "qformat_for", "FixedPointFGM", "design_fixed_point", "state_scaling",
            "round_shift", "saturate", "fgm_fixed", "SCALINGS"]
@@ -124,8 +125,7 @@ def state_scaling(controller, floor=0.05, method="steady-state"):
     zero would get an unbounded scale, so ``|xi_ss,j|`` is floored at ``floor`` times the
     largest ``|xi_ss|`` of the same axis. ``method="none"`` gives ``T = I``.
     """
-    if method not in SCALINGS:
-        raise InputError(f"unknown state scaling {method!r}; use one of {', '.join(SCALINGS)}")
+    check_choice("state scaling", method, SCALINGS)
     _, Phi, index = controller.mimo_qp()
     T = np.ones(Phi.shape[1])
     if method == "none":

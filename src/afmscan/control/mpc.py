@@ -28,6 +28,7 @@ from .._shared.cache import cache_key, load_arrays, store_arrays
 from ._inverse_optimal_seed import sdp_source_digest, seeded_weights
 from .inverse_optimal import check_weights, design_axis, require_feasible
 from importlib.metadata import version
+from .._shared.validate import check_choice
 
 __all__ = ["MPCConfig", "AxisController", "StageController", "design_controller", "axis_weights",
            "design_axis_controller", "design_controller_with_weights", "WEIGHTINGS", "DEFAULT_GAMMA"]
@@ -92,8 +93,7 @@ class MPCConfig:
     def __post_init__(self):
         if int(self.horizon) < 1:
             raise InputError("horizon must be at least 1")
-        if self.weighting not in WEIGHTINGS:
-            raise InputError(f"unknown weighting {self.weighting!r}; use one of {', '.join(WEIGHTINGS)}")
+        check_choice("weighting", self.weighting, WEIGHTINGS)
         if not self.gamma > 0:
             raise InputError("gamma (R = gamma I) must be positive")
         if self.q_output < 0 or self.q_state < 0 or (self.q_output == 0 and self.q_state == 0):
@@ -107,8 +107,7 @@ class MPCConfig:
     def for_weighting(cls, weighting="inverse-optimal", gamma=None, **fields):
         """The default tuning of a weighting; ``gamma=None`` takes that weighting's
         :data:`DEFAULT_GAMMA`. Other fields (``horizon``, ``J_max``, ...) pass through."""
-        if weighting not in WEIGHTINGS:
-            raise InputError(f"unknown weighting {weighting!r}; use one of {', '.join(WEIGHTINGS)}")
+        check_choice("weighting", weighting, WEIGHTINGS)
         return cls(weighting=weighting, gamma=DEFAULT_GAMMA[weighting] if gamma is None else gamma, **fields)
 
     @classmethod
@@ -132,13 +131,11 @@ class MPCConfig:
             For an unknown name.
         """
         name = "default" if name is None else name
-        if name not in TUNINGS:
-            raise InputError(f"unknown tuning {name!r}; use one of {', '.join(TUNINGS)}")
+        check_choice("tuning", name, TUNINGS)
         base = TUNINGS[name]
         changes = {k: v for k, v in fields.items() if v is not None}
         if weighting is not None and weighting != base.weighting:
-            if weighting not in WEIGHTINGS:
-                raise InputError(f"unknown weighting {weighting!r}; use one of {', '.join(WEIGHTINGS)}")
+            check_choice("weighting", weighting, WEIGHTINGS)
             changes.update(weighting=weighting, gamma=DEFAULT_GAMMA[weighting])
         if gamma is not None:
             changes["gamma"] = gamma

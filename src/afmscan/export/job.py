@@ -6,7 +6,6 @@ import json
 import os
 from dataclasses import dataclass, field
 
-from .._shared.errors import InputError
 from .._shared.fileio import atomic_dir, check_output
 from .._shared.jsonutil import json_default
 from .._shared.fileio import default_output_dir
@@ -16,6 +15,7 @@ from .fixed import fixed_tables
 from .readme import readme_text
 from .tables import controller_tables, tables_document
 from .verify import find_cc, verify_export
+from .._shared.validate import check_choice
 
 __all__ = ["TARGETS", "ExportResult", "export_controller", "render_export"]
 
@@ -59,9 +59,7 @@ class ExportResult:
 
 
 def check_target(target):
-    if target not in TARGETS:
-        raise InputError(f"--target {target!r} is not a target afmscan exports to; use one of {', '.join(TARGETS)}")
-    return target
+    return check_choice("--target", target, TARGETS)
 
 
 def render_export(controller, fixed=None, z_max=None):

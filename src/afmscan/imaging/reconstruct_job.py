@@ -9,7 +9,7 @@ import numpy as np
 
 from .._shared.errors import InputError
 from .._shared.fileio import check_output
-from .._shared.validate import check_positive, check_shape
+from .._shared.validate import check_choice, check_positive, check_shape
 from ..io.samples import read_samples
 from ..io.writers import write_gwy, write_image, write_png, WRITERS
 from ..recon import BASELINES, DEFAULT_METHOD, METHODS, reconstruct, sample_set
@@ -104,8 +104,7 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
     :func:`uncertainty_path` in the same format.
     """
     method = method or DEFAULT_METHOD
-    if method not in METHODS:
-        raise InputError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
+    check_choice("method", method, METHODS)
     if not out:
         raise InputError("give the output file with --out FILE.npy|.png|.gwy|.gsf|.tif")
     ext = os.path.splitext(out)[1].lower()

@@ -20,7 +20,7 @@ import numpy as np
 
 from .._shared.errors import InputError
 from ..control import MPCConfig, design_controller
-from ..io.level import align_rows_median, level_plane
+from ..io.level import LEVELLING, apply_levelling
 from ..plan.planner import PATTERNS, is_continuous, plan_pattern
 from ..recon.api import DEFAULT_METHOD, reconstruct
 from ..recon.metrics import image_metrics
@@ -33,7 +33,7 @@ from ..sim.scan import STATES, simulate_scan
 from ..stage.npxy100a import npxy100a
 from ..stage.truth import truth_plant
 from .report import versions
-from .._shared.validate import check_shape
+from .._shared.validate import check_choice, check_shape
 from ..recon.budget import check_recon_budget
 from ..recon.uncertainty import no_uncertainty, truth_calibration
 from ..sim.adaptive_scan import simulate_adaptive_scan
@@ -47,11 +47,6 @@ __all__ = ["ImagingRun", "image_specimen", "LEVELLING"]
 #: Fewest pixels a sub-sampled scan must measure for a reconstruction.
 MIN_SAMPLES = 3
 
-LEVELLING = {
-    "plane+rows": lambda z: align_rows_median(level_plane(z)),
-    "plane": level_plane,
-    "none": lambda z: np.asarray(z, float) - np.mean(z),
-}
 
 def _tracking(scan, raster=None):
     """Tracking error of the recorded samples: setpoint minus measured position.
@@ -197,12 +192,12 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
         That protocol's options.
     equal_time_raster : bool
         Also simulate the raster that takes as long as the sub-sampled scan.
-    levelling : {"plane", "plane+rows", "none"}
-        How the specimen is levelled before it is scanned: plane fit (default); plane fit
+    levelling : {"plane", "plane+rows", "mean", "none"}
+        How the specimen is levelled before it is scanned (:data:`afmscan.io.level.LEVELLING`): plane fit (default); plane fit
         then median-of-rows alignment (what Gwyddion users apply to raw data with line
         offsets; it shifts every row whose median falls on a feature, so it corrupts
         gratings whose features fill about half of each row, such as the CS-20NG sample);
-        or mean removal only.
+        mean removal only; or the heights as read.
     frame_time_s : float, optional
         Duration of a continuous path's trace (or of a raster frame) instead of
         ``line_rate_Hz``; the report's ``line_rate_Hz`` is then the equivalent line rate
@@ -236,8 +231,7 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
     ready = kernels_ready or (lambda stage: True)
 
     t_wall = time.perf_counter()
-    if pattern not in PATTERNS:
-        raise InputError(f"unknown pattern {pattern!r}; use one of {', '.join(PATTERNS)}")
+    check_choice("pattern", pattern, PATTERNS)
     continuous = is_continuous(pattern)
 
     if path_offsets and pattern not in PATH_PATTERNS:
@@ -255,9 +249,7 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
 
     check_recon_budget((rows0, cols0), recon, f"--recon {recon} on {rows0} x {cols0} px")
     spec = specimen.resampled(shape) if shape is not None and tuple(shape) != specimen.z_m.shape else specimen
-    if levelling not in LEVELLING:
-        raise InputError(f"unknown levelling {levelling!r}; use one of {', '.join(LEVELLING)}")
-    z = LEVELLING[levelling](np.asarray(spec.z_m, float))
+    z = apply_levelling(np.asarray(spec.z_m, float), levelling)
     size = (float(spec.x_size_m), float(spec.y_size_m))
     rows, cols = z.shape
     if frame_time_s is not None and pattern == "raster":

@@ -7,20 +7,20 @@ from pathlib import Path
 from .._shared.errors import InputError
 from .._shared.fileio import check_output
 from .gwy_container import read_gwy_container
-from .level import align_rows_median, level_plane
+from .level import LEVELLING, apply_levelling
 from .read import read_specimen, READERS
 from .read_gwy import gwy_channel_info, gwy_channels
 from .read_gwyddion import gwyddion_available, gwyddion_container
 from .read_mi import mi_header
 from .read_nid import nid_header
 from .specimen import header_number, header_whole, is_length_unit, length_factor, save_specimen, Specimen
+from .._shared.validate import check_choice
 
 __all__ = ["describe_file", "convert_file", "CONVERT_EXTENSIONS", "LEVELLING"]
 
 #: what ``convert`` writes
 CONVERT_EXTENSIONS = (".npy", ".gwy", ".gsf", ".png", ".tif", ".tiff")
 #: levelling ``convert`` may apply (none by default: heights as read)
-LEVELLING = ("none", "plane", "plane+rows")
 
 
 def _size_m(size, unit, what):
@@ -140,8 +140,8 @@ def convert_file(path, out, *, channel=None, size_m=None, z_range_m=None, level=
         Default: the file's height channel (see :func:`describe_file`).
     size_m, z_range_m : optional
         For files without a physical size / height unit (PNG/TIFF/NPY).
-    level : {"none", "plane", "plane+rows"}
-        Levelling before writing (default none).
+    level : str
+        A levelling of :data:`afmscan.io.level.LEVELLING` before writing (default ``"none"``: as read).
     overwrite : bool
         Replace an existing ``out`` (``--force``).
 
@@ -153,15 +153,11 @@ def convert_file(path, out, *, channel=None, size_m=None, z_range_m=None, level=
     o = Path(out)
     if o.suffix.lower() not in CONVERT_EXTENSIONS:
         raise InputError(f"--out {o.name}: convert writes " + ", ".join(CONVERT_EXTENSIONS))
-    if level not in LEVELLING:
-        raise InputError(f"--level {level!r}: use one of {', '.join(LEVELLING)}")
+    check_choice("--level", level, LEVELLING)
     check_output(o, overwrite=overwrite, name="--out")
     spec = read_specimen(path, size_m=size_m, z_range_m=z_range_m, channel=channel)
     if level != "none":
-        z = level_plane(spec.z_m)
-        if level == "plane+rows":
-            z = align_rows_median(z)
-        spec = Specimen(z, spec.x_size_m, spec.y_size_m, spec.source, spec.channel,
+        spec = Specimen(apply_levelling(spec.z_m, level), spec.x_size_m, spec.y_size_m, spec.source, spec.channel,
                         {**spec.metadata, "levelled": level})
     save_specimen(spec, o, overwrite=overwrite)
     return {"source": str(path), "channel": spec.channel, "out": str(o), "shape": list(spec.shape),

@@ -12,8 +12,9 @@ import warnings
 import numpy as np
 
 from .._shared.errors import InputError
+from .._shared.validate import check_choice
 
-__all__ = ["level_plane", "align_rows_median", "level"]
+__all__ = ["level_plane", "align_rows_median", "level", "LEVELLING", "apply_levelling"]
 
 
 def _check(z):
@@ -95,3 +96,40 @@ def level(z):
         Levelled heights in metres (each row has zero median).
     """
     return align_rows_median(level_plane(z))
+
+
+def _mean_removed(z):
+    z = _check(z)
+    return z - np.mean(z)
+
+
+def _untouched(z):
+    return _check(z).copy()
+
+
+#: The one levelling table, one meaning per name, for every command and library call that levels
+#: (``afmscan image``/``compare --level``, ``afmscan convert --level``, ``Specimen.levelled``):
+#: ``"none"`` leaves the heights as read, ``"mean"`` removes only their mean, ``"plane"`` the
+#: least-squares plane, ``"plane+rows"`` the plane then each row's median (Gwyddion's "Align rows").
+LEVELLING = {
+    "plane": level_plane,
+    "plane+rows": level,
+    "mean": _mean_removed,
+    "none": _untouched,
+}
+
+
+def apply_levelling(z, how):
+    """``z`` (float64 copy) levelled by the entry ``how`` of :data:`LEVELLING`.
+
+    Examples
+    --------
+    >>> z = np.add.outer(np.arange(3.0), np.arange(4.0))
+    >>> bool(np.allclose(apply_levelling(z, "plane"), 0))
+    True
+    >>> bool(np.array_equal(apply_levelling(z, "none"), z))
+    True
+    >>> float(apply_levelling(z, "mean").mean())
+    0.0
+    """
+    return LEVELLING[check_choice("levelling", how, LEVELLING)](z)

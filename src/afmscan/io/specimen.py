@@ -26,7 +26,7 @@ from .._shared.errors import InputError
 from .._shared.validate import MAX_PIXELS, MIN_SIDE, check_shape
 from ..units import parse_length
 from . import writers
-from .level import level
+from .level import apply_levelling
 from PIL import Image
 from PIL.PngImagePlugin import PngInfo
 import io
@@ -295,11 +295,13 @@ class Specimen:
         meta["resampled_from"] = list(self.shape)
         return Specimen(z, self.x_size_m, self.y_size_m, self.source, self.channel, meta)
 
-    def levelled(self):
-        """A copy levelled by ``afmscan.io.level`` (plane fit, then median-of-rows alignment)."""
+    def levelled(self, how="plane+rows"):
+        """A copy levelled by the entry ``how`` of :data:`afmscan.io.level.LEVELLING` (default: plane
+        fit, then median-of-rows alignment); ``metadata["levelled"]`` is True."""
+        z = apply_levelling(self.z_m, how)
         meta = dict(self.metadata)
         meta["levelled"] = True
-        return Specimen(level(self.z_m), self.x_size_m, self.y_size_m, self.source, self.channel, meta)
+        return Specimen(z, self.x_size_m, self.y_size_m, self.source, self.channel, meta)
 
 
 def specimen_from_array(z_m, x_size_m, y_size_m=None, source=None, channel="height", metadata=None):

@@ -7,6 +7,7 @@ from scipy.spatial import cKDTree
 
 from .._shared.errors import InputError
 from ._ordering_kernel import greedy_order, two_opt
+from .._shared.validate import check_choice
 
 __all__ = ["ORDERINGS", "travel_m", "order_targets"]
 
@@ -61,8 +62,7 @@ def order_targets(starts_m, ends_m, method="greedy+2opt", origin_m=(0.0, 0.0), b
     n = len(starts)
     if n == 0:
         return np.zeros(0, np.int64)
-    if method not in ORDERINGS:
-        raise InputError(f"unknown ordering {method!r}; use one of {', '.join(ORDERINGS)}")
+    check_choice("ordering", method, ORDERINGS)
     origin = np.asarray(origin_m, float)
     if method == "serpentine":
         if band_m is None:

@@ -49,6 +49,7 @@ import numpy as np
 from .grid import GridGeometry
 from .._shared.errors import InputError, ResourceLimitError
 from .._shared.validate import check_fraction, check_int, check_positive, check_shape
+from .._shared.validate import check_choice
 
 __all__ = ["CONTINUOUS_PATTERNS", "PathPlan", "plan_path", "path_positions", "visited_mask",
            "DEFAULT_TS_S", "MAX_LENGTH_RASTERS", "MAX_PATH_SAMPLES", "FRACTION_RTOL"]
@@ -475,11 +476,8 @@ def _density_to_param(pattern, density):
 
 
 def _make(pattern, f, params):
-    try:
-        maker = _PATTERNS[pattern]
-    except (KeyError, TypeError):
-        raise InputError(f"unknown path pattern {pattern!r}; use one of {', '.join(CONTINUOUS_PATTERNS)}") from None
-    return maker(f, params)
+    check_choice("path pattern", pattern, CONTINUOUS_PATTERNS)
+    return _PATTERNS[pattern](f, params)
 
 
 def _speed(pieces, speed_m_per_s, frame_time_s):

@@ -10,7 +10,6 @@ from __future__ import annotations
 import time
 from functools import partial
 
-from .._shared.errors import InputError
 from .auto import ReconResult, auto_reconstruct
 from .baselines import biharmonic, linear
 from .budget import check_recon_budget
@@ -18,6 +17,7 @@ from .dct_bp import bp_dct
 from .gmrf import gmrf
 from .thin_plate import thin_plate
 from .tv import bp_tv, tv_reconstruct
+from .._shared.validate import check_choice
 
 __all__ = ["METHODS", "DEFAULT_METHOD", "BASELINES", "describe_methods", "get_method", "reconstruct_method"]
 
@@ -63,10 +63,7 @@ def get_method(method):
     ValueError
         For an unknown method name, listing the known ones.
     """
-    try:
-        fn, fixed, _ = METHODS[method]
-    except (KeyError, TypeError):
-        raise InputError(f"unknown method {method!r}; use one of {', '.join(METHODS)}") from None
+    fn, fixed, _ = METHODS[check_choice("method", method, METHODS)]
     return partial(fn, **fixed) if fixed else fn
 
 

@@ -44,7 +44,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from .._shared.errors import InputError
-from .._shared.validate import check_shape
+from .._shared.validate import check_choice, check_shape
 from ..io.specimen import Specimen, physical_size
 from .._shared.fileio import check_output
 from ..io.specimen import SAVE_EXTENSIONS, save_specimen
@@ -418,8 +418,7 @@ def make_specimen(kind, shape=(512, 512), size_m=None, seed=0, artefacts=False, 
     ``size_m`` defaults to :data:`DEFAULT_SIZE_M` of the kind (width; height from the shape,
     square pixels); ``params`` go to the generator.
     """
-    if kind not in KINDS:
-        raise InputError(f"unknown specimen kind {kind!r}; use one of {', '.join(KINDS)}")
+    check_choice("specimen kind", kind, KINDS)
     return KINDS[kind](shape, DEFAULT_SIZE_M[kind] if size_m is None else size_m, seed=seed,
                        artefacts=artefacts, **params)
 

@@ -38,6 +38,7 @@ from ..sim.step import step_setpoints
 from ..stage.truth import truth_plant
 from .tuning import axis_state_weights, inverse_design
 from dataclasses import replace
+from .._shared.validate import check_choice
 
 __all__ = ["trajectory_qps", "fgm_float_history", "fgm_accuracy", "conditioning_report", "fgm_study",
            "DEFAULT_STUDY_GAMMAS"]
@@ -272,8 +273,7 @@ def fgm_study(model, weighting="inverse-optimal", gammas=None, horizon=None, wor
         raise InputError("word sizes must be between 2 and 32 bits")
     if iterations < 1 or not 1 <= J_check <= iterations:
         raise InputError("need --iterations >= --j-check >= 1")
-    if weighting not in DEFAULT_STUDY_GAMMAS:
-        raise InputError(f"unknown weighting {weighting!r}; use one of {', '.join(DEFAULT_STUDY_GAMMAS)}")
+    check_choice("weighting", weighting, DEFAULT_STUDY_GAMMAS)
     horizon = MPCConfig().horizon if horizon is None else int(horizon)
     if n_states < 1 or horizon < 1:
         raise InputError("--states and --horizon must be positive")

@@ -40,6 +40,7 @@ import numpy as np
 
 from .._shared.errors import InputError
 from decimal import Decimal, ROUND_CEILING
+from .._shared.validate import check_choice
 
 __all__ = ["fgm_rate", "richter_error_bound", "certified_contraction", "certified_iterations",
            "certified_iterations_for_error", "certified_kappa", "KAPPA_DIGITS",
@@ -266,8 +267,7 @@ def precondition(H, method="sdp", groups=None):
     H = 0.5 * (np.asarray(H, float) + np.asarray(H, float).T)
     n = H.shape[0]
     k0 = condition_number(H)
-    if method not in PRECONDITIONERS:
-        raise InputError(f"unknown preconditioner {method!r}; use one of {', '.join(PRECONDITIONERS)}")
+    check_choice("preconditioner", method, PRECONDITIONERS)
     if method == "none":
         D = np.ones(n)
     elif method == "jacobi":

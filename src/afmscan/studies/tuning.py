@@ -39,6 +39,7 @@ from ..sim.step import step_report, step_response, step_setpoints
 from ..stage.truth import truth_plant
 from .fgm_bounds import precondition
 from functools import partial
+from .._shared.validate import check_choice
 
 __all__ = ["DEFAULT_GAMMAS", "DEFAULT_HORIZONS", "axis_state_weights", "tune_case", "tune_cases", "tune_table",
            "inverse_design", "run_tune",
@@ -62,8 +63,7 @@ def axis_state_weights(model, weighting="output", gamma=1.0, inverse=None, input
     or ``"R"`` for the inverse problem's ``R_i`` (see
     :func:`~afmscan.control.inverse_optimal.mpc_state_weight`).
     """
-    if weighting not in WEIGHTINGS:
-        raise InputError(f"unknown weighting {weighting!r}; use one of {', '.join(WEIGHTINGS)}")
+    check_choice("weighting", weighting, WEIGHTINGS)
     if not gamma > 0:
         raise InputError("gamma (R = gamma I) must be positive")
     Qs, Rs = [], []
@@ -182,8 +182,7 @@ def tune_cases(horizons, gammas, weighting="output", amplitude_m=5e-6, duration_
         raise InputError("horizons must be positive integers")
     if any(not g > 0 for g in gs):
         raise InputError("weights gamma must be positive")
-    if weighting not in WEIGHTINGS:
-        raise InputError(f"unknown weighting {weighting!r}; use one of {', '.join(WEIGHTINGS)}")
+    check_choice("weighting", weighting, WEIGHTINGS)
     return [{"N": n, "gamma": g, "weighting": weighting, "amplitude_m": float(amplitude_m), "duration_s": float(duration_s),
              "seed": int(seed), "J_max": int(J_max), "reference": reference, "precondition": precondition}
             for n in hs for g in gs]
@@ -295,8 +294,7 @@ def run_tune(model, horizons=None, gammas=None, weighting="inverse-optimal", zet
     dict
         :func:`tune_table`'s result, plus ``inverse_optimal`` and (with a runner) ``cache``.
     """
-    if weighting not in WEIGHTINGS:
-        raise InputError(f"unknown weighting {weighting!r}; use one of {', '.join(WEIGHTINGS)}")
+    check_choice("weighting", weighting, WEIGHTINGS)
 
     horizons = list(DEFAULT_HORIZONS) if horizons is None else list(horizons)
     gammas = list(DEFAULT_GAMMAS[weighting]) if gammas is None else list(gammas)
