@@ -44,9 +44,9 @@ for im in images:
     z = im["z"]
     for pat in pats:
         for frac in fracs:
-            case = {"pattern": pat, "fraction": frac, "seed": rb._seed(im["name"], im["size"], pat, f"{frac:.6f}", 0),
-                    "mupath_px": rb._mupath_px(im["size"], None) if pat == "mupath" else None}
-            mask = rb._pattern(z.shape, case)
+            case = {"pattern": pat, "fraction": frac, "seed": rb.case_seed(im["name"], im["size"], pat, f"{frac:.6f}", 0),
+                    "mupath_px": rb.mupath_length_px(im["size"], None) if pat == "mupath" else None}
+            mask = rb.case_mask(z.shape, case)
             r, c = np.nonzero(mask)
             state.update(truth=z, unsampled=~mask, log=[])
             res = auto.auto_reconstruct(z[r, c], r.astype(float), c.astype(float), z.shape)

@@ -8,7 +8,7 @@ rounded to the nearest pixel, and scored against the specimen (AFM convention,
 :func:`afmscan.recon.image_metrics`). The table also answers issue 14's imaging target:
 on these runs, how far ``auto`` is from the best fixed method.
 
-Run: ``python -m afmscan.bench.offgrid_bench --specimen samples/cs20ng_grating_5um.png``
+Run: ``python research/offgrid_bench.py --specimen samples/cs20ng_grating_5um.png``
 (``--help`` for the options).
 """
 
@@ -21,15 +21,16 @@ import time
 
 import numpy as np
 
-from ..recon.api import BASELINES, reconstruct
-from ..recon.metrics import image_metrics
-from ..control import design_controller, MPCConfig
-from ..io.level import align_rows_median, level_plane
-from ..io.read import read_specimen
-from ..plan.planner import plan_scan
-from ..sim.scan import ScanTiming, simulate_scan
-from ..stage.npxy100a import npxy100a
-from ..stage.truth import truth_plant
+from afmscan._shared.fileio import write_text
+from afmscan.control import MPCConfig, design_controller
+from afmscan.io.level import apply_levelling
+from afmscan.io.read import read_specimen
+from afmscan.plan.planner import plan_scan
+from afmscan.recon.api import BASELINES, reconstruct
+from afmscan.recon.metrics import image_metrics
+from afmscan.sim.scan import ScanTiming, simulate_scan
+from afmscan.stage.npxy100a import npxy100a
+from afmscan.stage.truth import truth_plant
 
 __all__ = ["simulate_samples", "compare_operators", "main", "FIXED_METHODS"]
 
@@ -43,9 +44,7 @@ def simulate_samples(specimen_path, pattern="mupath", fraction=0.1, seed=0, shap
     spec = read_specimen(specimen_path)
     if shape is not None and tuple(shape) != spec.z_m.shape:
         spec = spec.resampled(shape)
-    levels = {"plane": level_plane, "plane+rows": lambda a: align_rows_median(level_plane(a)),
-              "none": lambda a: a - np.mean(a)}       # as afmscan image levels (imaging.LEVELLING)
-    z = levels[levelling](np.asarray(spec.z_m, float))
+    z = apply_levelling(np.asarray(spec.z_m, float), levelling)       # as afmscan image levels
     model = npxy100a()
     ctrl = design_controller(model, MPCConfig())
     plan = plan_scan(z.shape, (float(spec.x_size_m), float(spec.y_size_m)), pattern, fraction, seed)
@@ -76,7 +75,7 @@ def compare_operators(z, samples, methods=("auto",) + FIXED_METHODS + BASELINES)
 
 def main(argv=None):
     """Command line: simulate scans and print the operator comparison (and JSON with --json)."""
-    p = argparse.ArgumentParser(prog="python -m afmscan.bench.offgrid_bench",
+    p = argparse.ArgumentParser(prog="python research/offgrid_bench.py",
                                 description=__doc__.splitlines()[0])
     p.add_argument("--specimen", action="append", required=True, help="height map file (repeat)")
     p.add_argument("--patterns", default="mupath,random")
@@ -117,8 +116,7 @@ def main(argv=None):
                           f"{bil[best]['psnr_db']:.2f} dB: {bil['auto']['psnr_db'] - bil[best]['psnr_db']:+.2f} dB")
                 sys.stdout.flush()
     if a.json_out:
-        with open(a.json_out, "w") as fh:
-            json.dump(allrows, fh, indent=1)
+        write_text(a.json_out, json.dumps(allrows, indent=1), overwrite=True)
     return allrows
 
 

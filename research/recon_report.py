@@ -1,13 +1,13 @@
 """Markdown tables of issue 14 from a benchmark's results.json (per set, and ``auto`` per case).
 
-Run: ``python -m afmscan.bench.recon_report RESULTS.json``.
+Run: ``python research/recon_report.py RESULTS.json``.
 """
 import json
 import sys
 
 import numpy as np
 
-from .recon_bench import paired_cases
+from afmscan.bench.recon_bench import paired_cases
 
 
 def main(argv=None):

@@ -6,7 +6,7 @@ biharmonic again. The merged result is written like the benchmark's (``write_out
 ``environment["rerun"]`` records what was re-run and when. Timing ratios then pair times
 from two runs: compare CPU-time ratios (``cpu_s``), which depend less on the machine's load.
 
-Run: ``python -m afmscan.bench.recon_rerun RESULTS.json --methods auto --out DIR``.
+Run: ``python research/recon_rerun.py RESULTS.json --methods auto --out DIR``.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import json
 import time
 from pathlib import Path
 
-from .recon_bench import (_warmup, discover_images, evaluate_targets,
+from afmscan.bench.recon_bench import (warm_up, discover_images, evaluate_targets,
                           format_summary, prepare_images, run_case, write_outputs)
 
 __all__ = ["rerun_methods", "main"]
@@ -31,7 +31,7 @@ def rerun_methods(result, methods, image_paths=None, progress=None):
     paths = discover_images(image_paths or cfg["images"])
     images, _ = prepare_images(paths, cfg["sizes"])
     by_key = {(im["name"], im["size"]): im for im in images}
-    _warmup()
+    warm_up()
     redo = lambda r: r["method"] in methods and (r["image"], r["size"]) in by_key
     keep = [r for r in result["rows"] if not redo(r)]
     cases = {}
@@ -60,7 +60,7 @@ def rerun_methods(result, methods, image_paths=None, progress=None):
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="python -m afmscan.bench.recon_rerun",
+    p = argparse.ArgumentParser(prog="python research/recon_rerun.py",
                                 description=__doc__.splitlines()[0])
     p.add_argument("results", help="results.json of a finished benchmark")
     p.add_argument("--methods", required=True, help="comma-separated methods to re-run")
