@@ -23,12 +23,11 @@ from __future__ import annotations
 
 import math
 import time
-import zlib
 
 import numpy as np
 
 from .._shared.errors import InputError
-from .recon_bench import CALIBRATION, image_set, prepare_images
+from .recon_bench import CALIBRATION, case_seed, image_set, prepare_images
 from .._shared.fileio import atomic_dir, check_output, write_text
 from .._shared.jsonutil import json_default
 from ..control import design_controller
@@ -54,10 +53,6 @@ TARGETS = {"fraction": 0.10, "psnr_gain_db": 1.0, "time_ratio": 1.05, "match_ref
 DEFAULT_FRACTIONS = (0.05, 0.10, 0.15)
 #: Files written into ``--out``.
 ADAPTIVE_FILES = ("results.json", "results.md", "rounds.png")
-
-
-def _seed(*parts):
-    return zlib.crc32("|".join(str(p) for p in parts).encode()) & 0x7FFFFFFF
 
 
 class _Stage:
@@ -206,7 +201,7 @@ def bench_adaptive(paths, *, size=512, fractions=DEFAULT_FRACTIONS, size_m=5e-6,
         say(f"{name} ({n_im + 1}/{len(images)})")
         fixed, adapt = {}, {}
         for f in fr:
-            s = _seed(name, size, f"{f:.6f}", seed)
+            s = case_seed(name, size, f"{f:.6f}", seed)
             keep = name == figure_map and math.isclose(f, TARGETS["fraction"])
             fixed[f] = run_case(z, size_m, "mupath", f, s, stage, keep=keep)
             adapt[f] = run_case(z, size_m, "adaptive", f, s, stage, cfg, keep=keep)
@@ -220,7 +215,7 @@ def bench_adaptive(paths, *, size=512, fractions=DEFAULT_FRACTIONS, size_m=5e-6,
 
         def evaluate(f, name=name, z=z, extra=extra):
             if f not in extra:
-                extra[f] = run_case(z, size_m, "adaptive", f, _seed(name, size, f"{f:.6f}", seed), stage, cfg)
+                extra[f] = run_case(z, size_m, "adaptive", f, case_seed(name, size, f"{f:.6f}", seed), stage, cfg)
                 say(f"  match: adaptive {f:.1%} -> {extra[f]['psnr_db']:.2f} dB, SSIM {extra[f]['ssim']:.3f} "
                     f"(fixed {ref_f:.0%}: {ref['psnr_db']:.2f} dB, {ref['ssim']:.3f})")
             return extra[f]["psnr_db"], extra[f]["ssim"]
@@ -249,7 +244,7 @@ def bench_adaptive(paths, *, size=512, fractions=DEFAULT_FRACTIONS, size_m=5e-6,
                                        sorted({**adapt, **extra}.items())}}}
         if ablation:
             f10 = min(fr, key=lambda f: abs(f - TARGETS["fraction"]))
-            s = _seed(name, size, f"{f10:.6f}", seed)
+            s = case_seed(name, size, f"{f10:.6f}", seed)
             row["ablation"] = {
                 "spread_only": _strip(run_case(z, size_m, "adaptive", f10, s, stage, replace(cfg, first_round=1.0))),
                 "not_pipelined": _strip(run_case(z, size_m, "adaptive", f10, s, stage, replace(cfg, pipelined=False)))}

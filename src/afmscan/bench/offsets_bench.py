@@ -11,7 +11,6 @@ without offsets).
 
 from __future__ import annotations
 
-import zlib
 
 import numpy as np
 
@@ -20,7 +19,7 @@ from ..recon.api import reconstruct
 from ..recon.auto import sample_groups
 from ..recon.metrics import image_metrics
 from ..recon.path_offsets import DEFAULT_ESTIMATOR, N_OUTER, correct_path_offsets, path_design
-from .recon_bench import default_image_paths, discover_images, prepare_images
+from .recon_bench import case_seed, default_image_paths, discover_images, prepare_images
 
 __all__ = ["run_offsets_bench", "offsets_case", "format_offsets_table", "MIN_LOST_DB"]
 
@@ -115,10 +114,10 @@ def run_offsets_bench(image_paths=None, *, maps=None, size=256, fraction=0.1, se
     rows = []
     for im in images:
         for sd in seeds:
-            case_seed = zlib.crc32(f"{im['name']}|{sd}".encode()) & 0x7FFFFFFF
+            seed_of_case = case_seed(im["name"], sd)
             r = {"name": im["name"], "seed": int(sd),
                  **offsets_case(im["z"], fraction=fraction, offset_rms_m=offset_rms_m,
-                                slope_rms_m_per_px=slope_rms_m_per_px, seed=case_seed, method=method,
+                                slope_rms_m_per_px=slope_rms_m_per_px, seed=seed_of_case, method=method,
                                 n_outer=n_outer, gate=gate, estimator=estimator)}
             rows.append(r)
             if progress:

@@ -56,7 +56,7 @@ def best_k_terms(z, psnr_db=DEFAULT_PSNR_DB):
 
 
 def map_compressibility(path, psnr_db=DEFAULT_PSNR_DB):
-    """The compressibility of one map (read with :func:`afmscan.io.specimen.read_specimen`, levelled
+    """The compressibility of one map (read with :func:`afmscan.io.read.read_specimen`, levelled
     with :func:`afmscan.io.level.level`).
 
     Returns

@@ -18,7 +18,7 @@ from ..io.read import read_specimen
 _REPO = Path(__file__).resolve().parents[3]
 
 #: File types the benchmark reads: ``.npy`` (heights in metres; physical size from a sibling
-#: ``index.json``) natively, the others through :func:`afmscan.io.specimen.read_specimen`.
+#: ``index.json``) natively, the others through :func:`afmscan.io.read.read_specimen`.
 IMAGE_EXTENSIONS = (".npy", ".gwy", ".gsf", ".png", ".tif", ".tiff", ".mi", ".nid")
 
 

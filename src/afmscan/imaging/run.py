@@ -147,7 +147,7 @@ def image_specimen(specimen, pattern="mupath", fraction=0.1, controller="mpc", r
     Parameters
     ----------
     specimen : Specimen
-        From :func:`afmscan.io.specimen.read_specimen` (heights in metres, physical size).
+        From :func:`afmscan.io.read.read_specimen` (heights in metres, physical size).
     pattern : str
         A target pattern (``mupath``, ``random``, ``lines``, ``raster``) or a continuous
         path (``spiral``, ``square-spiral``, ``lissajous``, ``rosette``, ``cycloid``,
