@@ -25,8 +25,8 @@ from .fgm import FGMData, fgm_data
 from .incremental import incremental_form, steady_state_map
 from .preview import preview_gain, preview_matrix
 from .._shared.cache import cache_key, load_arrays, store_arrays
-from ._inverse_optimal_seed import sdp_source_digest, seeded_weights
-from .inverse_optimal import check_weights, design_axis, require_feasible
+# the seed and the SDP design by module: a test that replaces them (no solving) is seen here
+from . import _inverse_optimal_seed, inverse_optimal
 from importlib.metadata import version
 from .._shared.validate import check_choice
 
@@ -289,20 +289,20 @@ def _inverse_optimal_Q(axis):
     :func:`afmscan.control.inverse_optimal.check_weights` for this model; otherwise the SDPs
     are solved.
     """
-    key = cache_key("inverse-optimal-Q", axis.fingerprint(), sdp_source_digest(), version("cvxpy"),
+    key = cache_key("inverse-optimal-Q", axis.fingerprint(), _inverse_optimal_seed.sdp_source_digest(), version("cvxpy"),
                     version("scs"), version("clarabel"))
     found = None
     for hit in (_INVERSE_Q_CACHE.get(key), load_arrays("inverse-optimal", key)):
-        if hit is not None and "Q" in hit and "K" in hit and check_weights(axis, hit["Q"], hit["K"])[0]:
+        if hit is not None and "Q" in hit and "K" in hit and inverse_optimal.check_weights(axis, hit["Q"], hit["K"])[0]:
             found = hit
             break
     if found is None:
-        seeded = seeded_weights(axis)     # the built-in stage's, solved ahead of time and checked
+        seeded = _inverse_optimal_seed.seeded_weights(axis)     # the built-in stage's, solved ahead of time and checked
         if seeded is not None:
             found = {"Q": seeded[0], "K": seeded[1]}
     if found is None:
-        res = design_axis(axis)
-        require_feasible({axis.name: res})
+        res = inverse_optimal.design_axis(axis)
+        inverse_optimal.require_feasible({axis.name: res})
         found = {"Q": np.array(res.Q), "K": np.array(res.K)}
         store_arrays("inverse-optimal", key, found)
     if len(_INVERSE_Q_CACHE) > 32:

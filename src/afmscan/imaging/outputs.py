@@ -11,8 +11,8 @@ from ..recon.uncertainty import UNCERTAINTY_CHANNEL
 from .report import report_markdown
 from .run import ImagingRun
 from .._shared.errors import InputError
-from ..io.samples import write_samples_csv, write_samples_gxyzf, write_samples_xyz
-from ..io.writers import write_gwy, write_npy, write_png
+# the writers by module: a test (or a caller) that replaces one of them is seen here
+from ..io import samples, writers
 from ..sim.scan import STATES
 from ..viz.rerun_recording import write_recording
 from ..viz.run_figure import plot_run_comparison
@@ -133,20 +133,20 @@ def write_outputs(run: ImagingRun, out_dir, rrd=True, rrd_path=None, force=False
         dy = run.size_m[1] / z.shape[0]
         dx = run.size_m[0] / z.shape[1]
         p = os.path.join
-        write_png(p(tmp, "reconstruction.png"), z, pixel_size_m=(dy, dx),
+        writers.write_png(p(tmp, "reconstruction.png"), z, pixel_size_m=(dy, dx),
                   title=f"reconstruction ({run.report['reconstruction']['method']})")
-        write_npy(p(tmp, "reconstruction.npy"), z)
+        writers.write_npy(p(tmp, "reconstruction.npy"), z)
         sd = run.uncertainty_m
         extra = [] if sd is None else [(UNCERTAINTY_CHANNEL, sd)]
-        write_gwy(p(tmp, "reconstruction.gwy"), z, run.size_m[0], run.size_m[1], title="Height (reconstruction)",
+        writers.write_gwy(p(tmp, "reconstruction.gwy"), z, run.size_m[0], run.size_m[1], title="Height (reconstruction)",
                   channels=extra)
         if sd is not None:
-            write_npy(p(tmp, "uncertainty.npy"), sd)
-            write_png(p(tmp, "uncertainty.png"), sd, pixel_size_m=(dy, dx), cmap="viridis", zero_based=True,
+            writers.write_npy(p(tmp, "uncertainty.npy"), sd)
+            writers.write_png(p(tmp, "uncertainty.png"), sd, pixel_size_m=(dy, dx), cmap="viridis", zero_based=True,
                       title=f"posterior std σ ({run.report['reconstruction']['method']})", zlabel="σ (nm)")
-        write_samples_csv(p(tmp, "samples.csv"), run.scan.samples)
-        write_samples_xyz(p(tmp, "samples.xyz"), run.scan.samples, (dy, dx))
-        write_samples_gxyzf(p(tmp, "samples.gxyzf"), run.scan.samples, (dy, dx), grid=z.shape)
+        samples.write_samples_csv(p(tmp, "samples.csv"), run.scan.samples)
+        samples.write_samples_xyz(p(tmp, "samples.xyz"), run.scan.samples, (dy, dx))
+        samples.write_samples_gxyzf(p(tmp, "samples.gxyzf"), run.scan.samples, (dy, dx), grid=z.shape)
 
         raster = None if run.raster is None else run.raster.image_m
         plot_run_comparison(p(tmp, "comparison.png"), run.specimen_z_m, z, run.size_m, raster,
