@@ -45,10 +45,9 @@ import numpy as np
 
 from .._shared.errors import InputError
 from .._shared.validate import check_choice, check_shape
-from ..io.specimen import Specimen, physical_size
+from ..io.specimen import SAVE_EXTENSIONS, Specimen, physical_size, save_specimen
 from .._shared.fileio import check_output
-from ..io.specimen import SAVE_EXTENSIONS, save_specimen
-from ..io.writers import write_png
+from ..io import writers   # by module: a replaced writer is seen here
 import os
 from scipy.ndimage import grey_dilation
 from scipy.spatial import cKDTree
@@ -454,6 +453,6 @@ def write_sample(kind, out, shape=(512, 512), size_m=None, seed=0, artefacts=Fal
              "y_size_m": spec.y_size_m, "pixel_size_m": list(spec.pixel_size_m), "z_min_m": float(spec.z_m.min()),
              "z_max_m": float(spec.z_m.max()), "seed": seed, "artefacts": artefacts}
     if preview:
-        write_png(preview, spec.z_m, spec.pixel_size_m, f"{kind} (seed {seed})", overwrite=force)
+        writers.write_png(preview, spec.z_m, spec.pixel_size_m, f"{kind} (seed {seed})", overwrite=force)
         facts["preview"] = preview
     return spec, facts
