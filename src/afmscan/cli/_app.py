@@ -9,8 +9,10 @@ kept (a multi-file command may have published some), and exit with 130 / 143.
 
 from __future__ import annotations
 
+import ast
 import errno
 import importlib
+import inspect
 import json
 import os
 import re
@@ -133,6 +135,19 @@ class _LazyCommands:
             importlib.import_module(f"{__package__}.{self._module_of(name)}")   # registers it on this group
         return super().get_command(ctx, name)
 
+    def format_commands(self, ctx, formatter):
+        """The command list of ``--help`` without importing the commands' modules: each short help is
+        read from its module's source (what click would show: ``short_help``, else the docstring's
+        first sentence)."""
+        names = [n for n in self.list_commands(ctx) if n in self.commands or self._module_of(n)]
+        if not names:
+            return
+        limit = formatter.width - 6 - max(len(n) for n in names)
+        rows = [(n, self.commands[n].get_short_help_str(limit) if n in self.commands
+                 else _short_help_in_source(self._module_of(n), n, limit)) for n in names]
+        with formatter.section("Commands"):
+            formatter.write_dl(rows)
+
     def load_all(self):
         """Import every command's module (tests and docs list the whole tree)."""
         for name in self._lazy_names():
@@ -142,14 +157,37 @@ class _LazyCommands:
         return self.commands
 
 
+def _short_help_in_source(module, name, limit):
+    """The short help of command ``name`` as click makes it, from the source of ``afmscan.cli.<module>``."""
+    path = os.path.join(os.path.dirname(__file__), module + ".py")
+    with open(path, encoding="utf-8") as fh:
+        tree = ast.parse(fh.read())
+    for node in ast.walk(tree):
+        for dec in getattr(node, "decorator_list", ()):
+            if (isinstance(dec, ast.Call) and dec.args and isinstance(dec.args[0], ast.Constant)
+                    and dec.args[0].value == name):
+                short = next((k.value.value for k in dec.keywords if k.arg == "short_help"
+                              and isinstance(k.value, ast.Constant)), None)
+                if short:
+                    return inspect.cleandoc(short).strip()
+                doc = (ast.get_docstring(node) or "").split("\f", 1)[0]
+                return click.utils.make_default_short_help(doc, limit).strip()
+    return ""
+
+
 class _Bench(_LazyCommands, click.Group):
     def _module_of(self, name):
-        return BENCH_MODULE
+        return BENCH_MODULE if name in self._lazy_names() else None
 
     def _lazy_names(self):
-        if not self.commands:
-            importlib.import_module(f"{__package__}.{BENCH_MODULE}")
-        return list(self.commands)
+        """The ``@bench.command("name")`` decorators of ``bench_cmds``, read from its source."""
+        path = os.path.join(os.path.dirname(__file__), BENCH_MODULE + ".py")
+        with open(path, encoding="utf-8") as fh:
+            tree = ast.parse(fh.read())
+        return [dec.args[0].value for node in ast.walk(tree) for dec in getattr(node, "decorator_list", ())
+                if isinstance(dec, ast.Call) and isinstance(dec.func, ast.Attribute) and dec.func.attr == "command"
+                and isinstance(dec.func.value, ast.Name) and dec.func.value.id == "bench" and dec.args
+                and isinstance(dec.args[0], ast.Constant)]
 
 
 class _Main(_LazyCommands, click.Group):
