@@ -1,32 +1,17 @@
-"""Fixed-point FGM (formats, accuracy against float), bounds, preconditioner, hardware budget."""
+"""The fixed-point FGM against the float FGM, the bounds, the preconditioner, the fgm-study (the formats:
+tests/control/test_fixed_point.py; the hardware budget: tests/export/test_hardware_budget.py)."""
 
 import json
 
 import numpy as np
-import pytest
 from click.testing import CliRunner
 
 from afmscan.cli import main
-from afmscan.control import MPCConfig, design_controller
+from afmscan.control import design_controller
 from afmscan.studies.fgm_bounds import (certified_contraction, certified_iterations, fgm_rate, precondition,
                                         richter_error_bound)
 from afmscan.studies.fgm_accuracy import fgm_accuracy, fgm_float_history
-from afmscan.control.fixed_point import (QFormat, fgm_fixed, qformat_for, round_shift)
-from afmscan.export.hardware_budget import HardwareConfig, budget_for_controller, dsp_per_multiplier
-
-
-def test_round_shift_and_formats():
-    x = np.array([5, 6, 7, -5, -6, -7, 8, -8], np.int64)
-    assert round_shift(x, 2).tolist() == [1, 2, 2, -1, -1, -2, 2, -2]   # round half up
-    assert round_shift(x, 0).tolist() == x.tolist()
-    assert round_shift(x, -1).tolist() == (2 * x).tolist()
-    f = qformat_for(1.0, 16)
-    assert (f.int_bits, f.frac) == (1, 14)
-    assert qformat_for(0.49, 16).int_bits == 0
-    q = QFormat(8, 4)
-    assert q.to_int([100.0, -100.0, 0.03]).tolist() == [127, -128, 0]
-    with pytest.raises(ValueError):
-        qformat_for(1e6, 8)
+from afmscan.control.fixed_point import fgm_fixed
 
 
 def test_fixed_point_converges_to_float_as_word_size_grows(fgm_setup, fixed_design):
@@ -107,22 +92,6 @@ def test_fgm_accuracy_reports_bits_and_bounds(fgm_setup):
     assert not r["at_J_check"]["ok"]["12"]
     assert all(b >= f for b, f in zip(r["richter_bound"]["max"], r["float"]["max"]))
     assert len(r["fixed"]["24"]["max"]) == 31
-
-
-def test_hardware_budget():
-    assert [dsp_per_multiplier(w) for w in (16, 18, 19, 25, 32, 35, 36)] == [1, 1, 4, 4, 4, 4, 9]
-    from afmscan.stage import npxy100a
-
-    ctrl = design_controller(npxy100a(), MPCConfig(horizon=12))
-    b = budget_for_controller(ctrl, 32, 20)
-    assert b["macs"] == 24 and b["dsp_slices"] == 96 and b["dsp_fit"]      # the paper's 96 slices
-    assert b["cycles_per_iteration"] == (24 + 1 + 4) + 1 + (2 + 4)
-    assert b["fits_period"] and b["max_J_in_period"] >= 20
-    assert budget_for_controller(ctrl, 18, 20)["dsp_slices"] == 24
-    slow = budget_for_controller(ctrl, 32, 20, HardwareConfig(clock_Hz=10e6))
-    assert not slow["fits_period"] and slow["max_J_in_period"] < 20
-    with pytest.raises(ValueError):
-        HardwareConfig(clock_Hz=0)
 
 
 def test_cli_fgm_study_json(tmp_path):
