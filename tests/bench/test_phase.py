@@ -12,7 +12,7 @@ from afmscan.bench.phase_families import PWC_K_SLACK, gradient_support, make_ima
 from afmscan.bench.phase_real import best_k_terms
 from afmscan.bench.phase_transition import PhaseConfig, check_config, pattern_mask
 from afmscan.cli import main
-from afmscan.studies.sweeps import SweepRunner
+from afmscan._shared.sweeps import SweepRunner
 
 TINY = dict(n_side=16, n_delta=3, delta_range=(0.2, 0.6), n_rho=4, rho_range=(0.05, 0.5), trials=2,
             patterns=("random", "mupath"), methods=("bp", "tv"), iterations=200, seed=3)
@@ -200,7 +200,7 @@ def test_best_k_terms_is_exact_for_a_sparse_image():
 def test_real_maps_compressibility(shared_data):
     from afmscan.bench.phase_real import map_compressibility
     from afmscan.io.level import level
-    from afmscan.io.specimen import read_specimen
+    from afmscan.io.read import read_specimen
     from afmscan.recon.operators import dct2, idct2
 
     path = shared_data / "afm" / "grid_topo_fwd_m.npy"

@@ -60,7 +60,7 @@ def test_every_real_map_has_info_and_converts(shared_data, tmp_path):
         if code != 0:
             failed[f"convert {p.name}"] = out.strip()
             continue
-        from afmscan.io.specimen import read_specimen
+        from afmscan.io import read_specimen
 
         back = read_specimen(dst)
         if size:

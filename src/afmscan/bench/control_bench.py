@@ -19,7 +19,7 @@ absolute figures move with the machine and its load.
       slew bounds are active on the first moves of every step.
 
   On each set: the FGM's solution error and cost gap against DAQP
-  (:mod:`afmscan.studies.qp_accuracy`: p50 / p99 / max, and on the active QPs), and the
+  (:mod:`afmscan.sim.qp_accuracy`: p50 / p99 / max, and on the active QPs), and the
   time per QP of the FGM (both axes, as the closed loop runs them, in one compiled call)
   against DAQP: the wall time of one call from Python (what this figure always was), and
   DAQP's own C timer, without Python's overhead, on the MIMO QP and on the two axis QPs,
@@ -42,7 +42,7 @@ from ..sim.closed_loop import run_arrays, simulate
 from ..sim.packing import initial_state, pack_loop
 from ..sim.step import step_setpoints
 from ..stage.truth import truth_plant
-from ..studies.qp_accuracy import qp_accuracy
+from ..sim.qp_accuracy import qp_accuracy
 
 __all__ = ["random_step_setpoints", "bench_control", "TARGETS"]
 
@@ -207,7 +207,7 @@ def bench_control(model, config=None, seed=0, block=1000, n_blocks=100, n_cvxpy=
     U_osqp = np.array([osqp.solve(q) for q in q_all])
     t_osqp = _timed(lambda: [osqp.solve(q) for q in q_all], 2).min() / n_qp
     say(f"CVXPY on {min(n_cvxpy, n_qp)} QPs")
-    import cvxpy as cp
+    import cvxpy as cp  # cvxpy: ~1 s of import, only for its solver's timing
 
     n_cv = min(n_cvxpy, n_qp)
     pick = np.linspace(0, n_qp - 1, n_cv).astype(int)

@@ -5,8 +5,14 @@ from __future__ import annotations
 import click
 
 from ._app import main, print_json
+from ..io.level import LEVELLING
 from .options import (adaptive_config, adaptive_options, config_option, feed_config, feed_options, input_path, instrument_option,
-                      length, load_stage, model_option, mpc_config, mpc_options, output_path, shape)
+                      length, load_stage, model_option, mpc_config, mpc_options, number_list, output_path, shape)
+from .. import units
+from .._shared.sweeps import SweepRunner
+from ..imaging.compare import check_compare_outputs, compare_markdown, compare_patterns, write_compare_outputs
+from ..imaging.job import config_file_record
+from ..io.read import read_specimen
 
 
 @main.command("compare", short_help="Every pattern x fraction x speed on one specimen: quality against time.")
@@ -27,7 +33,7 @@ from .options import (adaptive_config, adaptive_options, config_option, feed_con
 @mpc_options
 @feed_options
 @click.option("--recon", default=None, help="Reconstruction method (default auto).")
-@click.option("--level", "levelling", type=click.Choice(["plane", "plane+rows", "none"]), default=None,
+@click.option("--level", "levelling", type=click.Choice(list(LEVELLING)), default=None,
               help="Levelling before the scans (default plane).")
 @click.option("--seed", type=click.IntRange(min=0), default=None, help="Random seed (default 0).")
 @model_option
@@ -50,11 +56,6 @@ def compare_cmd(specimen, config_file, patterns, fractions, first_round, round_s
                 instrument, out_dir, scheduler, workers, cache_dir, no_cache, quiet, force, as_json):
     """Plan, scan on the stage and reconstruct SPECIMEN with every pattern x fraction x line rate;
     tabulate quality against time beside the raster that takes the same time."""
-    from .. import units
-    from ..imaging.compare import check_compare_outputs, compare_patterns, write_compare_outputs
-    from ..io.specimen import read_specimen
-    from ..studies.sweeps import SweepRunner
-    from .options import number_list
 
     pats = number_list(patterns, str, "--patterns")
     frs = number_list(fractions, float, "--fractions")
@@ -69,14 +70,11 @@ def compare_cmd(specimen, config_file, patterns, fractions, first_round, round_s
                            mpc=mpc, levelling=levelling, runner=runner, progress=not (quiet or as_json),
                            adaptive=adaptive, feed=feed_config(preview, lead), instrument=instrument)
     if config_file is not None:
-        from ..imaging.job import config_file_record
-
         res.summary["config_file"] = config_file_record(config_file)[0]
     files = write_compare_outputs(res, out_dir, force, config_file=config_file)
     if as_json:
         print_json({"specimen": res.specimen, "rows": res.rows, "summary": res.summary, "files": files})
         return
-    from ..imaging.compare import compare_markdown
 
     click.echo(compare_markdown(res), nl=False)
     for v in files.values():

@@ -5,7 +5,9 @@ from __future__ import annotations
 import click
 
 from ._app import main, print_json
+from ..io.level import LEVELLING
 from .options import force_option, input_path, json_option, length, output_path
+from ..io.info import convert_file, describe_file
 
 
 def _um(v):
@@ -21,8 +23,6 @@ def info_cmd(file, as_json):
     FILE is any format afmscan reads: .png .tif .npy .gwy .gsf .mi .nid natively, every other
     format Gwyddion reads with the formats extra (pip install 'afmscan[formats]').
     """
-    from ..io.info import describe_file
-
     d = describe_file(file)
     if as_json:
         print_json(d)
@@ -48,14 +48,12 @@ def info_cmd(file, as_json):
 @click.option("--channel", default=None, help="Channel to convert (default: the height channel; see 'afmscan info').")
 @click.option("--size", default=None, callback=length, help="Width for files without a physical size (PNG/TIFF/NPY).")
 @click.option("--z-range", default=None, callback=length, help="Height range of an 8/16-bit PNG/TIFF.")
-@click.option("--level", type=click.Choice(["none", "plane", "plane+rows"]), default="none", show_default=True,
+@click.option("--level", type=click.Choice(list(LEVELLING)), default="none", show_default=True,
               help="Levelling before writing (default: heights as read).")
 @force_option
 @json_option
 def convert_cmd(file, out, channel, size, z_range, level, force, as_json):
     """Write one channel of FILE to --out, heights as read (no levelling unless --level)."""
-    from ..io.info import convert_file
-
     r = convert_file(file, out, channel=channel, size_m=size, z_range_m=z_range, level=level, overwrite=force)
     if as_json:
         print_json(r)

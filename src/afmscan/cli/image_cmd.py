@@ -7,6 +7,7 @@ import os
 import click
 
 from ._app import main, print_json
+from ..io.level import LEVELLING
 from .._shared.errors import InputError
 from .options import (PATTERN_CHOICES, adaptive_config, adaptive_options, config_option, feed_config, feed_options,
                       frequency, input_path, instrument_option, length, load_stage, model_option, mpc_config,
@@ -41,9 +42,10 @@ from .options import (PATTERN_CHOICES, adaptive_config, adaptive_options, config
               help="Duration of a continuous path (or raster frame) instead of --line-rate.")
 @click.option("--shape", "grid", default=None, callback=shape,
               help="Simulate on this pixel grid (default: the file's).")
-@click.option("--level", "levelling", type=click.Choice(["plane", "plane+rows", "none"]), default=None,
+@click.option("--level", "levelling", type=click.Choice(list(LEVELLING)), default=None,
               help="Levelling before the scan (default plane); plane+rows adds Gwyddion's median-of-rows "
-                   "alignment for raw data with line offsets (it distorts 50 %-duty gratings).")
+                   "alignment for raw data with line offsets (it distorts 50 %-duty gratings); "
+                   "mean removes the mean only; none keeps the heights as read.")
 @click.option("--seed", type=click.IntRange(min=0), default=None, help="Random seed (default 0).")
 @model_option
 @instrument_option
@@ -98,6 +100,7 @@ def image_cmd(specimens, config_file, size, z_range, channel, pattern, fraction,
         return
     specimen = specimens[0]
     # a first run: the closed-loop kernels start compiling in a child before the job's imports
+    # (function-level on purpose: the imaging imports cost about a second the child overlaps)
     from ..imaging.warmup import start_early_scan_warmup, stop_warmup
 
     early = start_early_scan_warmup()

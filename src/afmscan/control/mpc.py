@@ -24,6 +24,11 @@ from .estimator import AxisEstimator, EstimatorConfig, design_estimator
 from .fgm import FGMData, fgm_data
 from .incremental import incremental_form, steady_state_map
 from .preview import preview_gain, preview_matrix
+from .._shared.cache import cache_key, load_arrays, store_arrays
+# the seed and the SDP design by module: a test that replaces them (no solving) is seen here
+from . import _inverse_optimal_seed, inverse_optimal
+from importlib.metadata import version
+from .._shared.validate import check_choice
 
 __all__ = ["MPCConfig", "AxisController", "StageController", "design_controller", "axis_weights",
            "design_axis_controller", "design_controller_with_weights", "WEIGHTINGS", "DEFAULT_GAMMA"]
@@ -88,8 +93,7 @@ class MPCConfig:
     def __post_init__(self):
         if int(self.horizon) < 1:
             raise InputError("horizon must be at least 1")
-        if self.weighting not in WEIGHTINGS:
-            raise InputError(f"unknown weighting {self.weighting!r}; use one of {', '.join(WEIGHTINGS)}")
+        check_choice("weighting", self.weighting, WEIGHTINGS)
         if not self.gamma > 0:
             raise InputError("gamma (R = gamma I) must be positive")
         if self.q_output < 0 or self.q_state < 0 or (self.q_output == 0 and self.q_state == 0):
@@ -103,8 +107,7 @@ class MPCConfig:
     def for_weighting(cls, weighting="inverse-optimal", gamma=None, **fields):
         """The default tuning of a weighting; ``gamma=None`` takes that weighting's
         :data:`DEFAULT_GAMMA`. Other fields (``horizon``, ``J_max``, ...) pass through."""
-        if weighting not in WEIGHTINGS:
-            raise InputError(f"unknown weighting {weighting!r}; use one of {', '.join(WEIGHTINGS)}")
+        check_choice("weighting", weighting, WEIGHTINGS)
         return cls(weighting=weighting, gamma=DEFAULT_GAMMA[weighting] if gamma is None else gamma, **fields)
 
     @classmethod
@@ -128,13 +131,11 @@ class MPCConfig:
             For an unknown name.
         """
         name = "default" if name is None else name
-        if name not in TUNINGS:
-            raise InputError(f"unknown tuning {name!r}; use one of {', '.join(TUNINGS)}")
+        check_choice("tuning", name, TUNINGS)
         base = TUNINGS[name]
         changes = {k: v for k, v in fields.items() if v is not None}
         if weighting is not None and weighting != base.weighting:
-            if weighting not in WEIGHTINGS:
-                raise InputError(f"unknown weighting {weighting!r}; use one of {', '.join(WEIGHTINGS)}")
+            check_choice("weighting", weighting, WEIGHTINGS)
             changes.update(weighting=weighting, gamma=DEFAULT_GAMMA[weighting])
         if gamma is not None:
             changes["gamma"] = gamma
@@ -288,28 +289,20 @@ def _inverse_optimal_Q(axis):
     :func:`afmscan.control.inverse_optimal.check_weights` for this model; otherwise the SDPs
     are solved.
     """
-    from importlib.metadata import version
-
-    from .._shared.cache import cache_key, load_arrays, store_arrays
-    from ._inverse_optimal_seed import sdp_source_digest, seeded_weights
-    from .inverse_optimal import check_weights
-
-    key = cache_key("inverse-optimal-Q", axis.fingerprint(), sdp_source_digest(), version("cvxpy"),
+    key = cache_key("inverse-optimal-Q", axis.fingerprint(), _inverse_optimal_seed.sdp_source_digest(), version("cvxpy"),
                     version("scs"), version("clarabel"))
     found = None
     for hit in (_INVERSE_Q_CACHE.get(key), load_arrays("inverse-optimal", key)):
-        if hit is not None and "Q" in hit and "K" in hit and check_weights(axis, hit["Q"], hit["K"])[0]:
+        if hit is not None and "Q" in hit and "K" in hit and inverse_optimal.check_weights(axis, hit["Q"], hit["K"])[0]:
             found = hit
             break
     if found is None:
-        seeded = seeded_weights(axis)     # the built-in stage's, solved ahead of time and checked
+        seeded = _inverse_optimal_seed.seeded_weights(axis)     # the built-in stage's, solved ahead of time and checked
         if seeded is not None:
             found = {"Q": seeded[0], "K": seeded[1]}
     if found is None:
-        from .inverse_optimal import design_axis, require_feasible
-
-        res = design_axis(axis)
-        require_feasible({axis.name: res})
+        res = inverse_optimal.design_axis(axis)
+        inverse_optimal.require_feasible({axis.name: res})
         found = {"Q": np.array(res.Q), "K": np.array(res.K)}
         store_arrays("inverse-optimal", key, found)
     if len(_INVERSE_Q_CACHE) > 32:

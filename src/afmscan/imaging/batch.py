@@ -18,6 +18,7 @@ from .._shared.errors import InputError
 from .._shared.fileio import atomic_open, check_output
 from .job import check_image_job, config_file_record, default_out_dir, image_file
 from .run import check_run
+from ..io.read import read_specimen
 
 __all__ = ["BatchItem", "plan_batch", "run_batch", "batch_row", "summary_markdown", "summary_csv",
            "SUMMARY_FILES", "SUMMARY_COLUMNS"]
@@ -67,7 +68,7 @@ def plan_batch(paths, out_dir=None, config=None, *, size_m=None, z_range_m=None,
     Parameters
     ----------
     paths : sequence of str
-        The height maps (any format :func:`afmscan.io.specimen.read_specimen` reads).
+        The height maps (any format :func:`afmscan.io.read.read_specimen` reads).
     out_dir : str, optional
         DIR: the run folders are ``DIR/<file name>/``, the table ``DIR/summary.csv`` and
         ``DIR/summary.md`` (default ``afmscan-out/``, so each run folder is where a single
@@ -88,8 +89,6 @@ def plan_batch(paths, out_dir=None, config=None, *, size_m=None, z_range_m=None,
     InputError
         The first problem, one line starting with the file it concerns.
     """
-    from ..io.specimen import read_specimen
-
     paths = [os.fspath(p) for p in paths]
     if not paths:
         raise InputError("no specimen file given")

@@ -12,11 +12,9 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields, is_dataclass, replace
 
-import numpy as np
-
 from .._shared.errors import InputError
-from .._shared.validate import check_fraction
-from ..io.level import align_rows_median, level_plane
+from .._shared.validate import check_choice, check_fraction
+from ..io.level import LEVELLING  # the one levelling table (one meaning per name)
 from ..plan.planner import PATTERNS, is_continuous
 from ..recon.api import DEFAULT_METHOD, get_method
 from .as_instrument import PATH_PATTERNS
@@ -34,12 +32,6 @@ CONTROLLERS = ("mpc", "linear")
 #: Raster line rate that sets the scan speed (tip speed 2 x width x rate) and the reference raster time.
 DEFAULT_LINE_RATE_HZ = 1.0
 DEFAULT_SEED = 0
-#: The levellings of a specimen before it is scanned, by name.
-LEVELLING = {
-    "plane+rows": lambda z: align_rows_median(level_plane(z)),
-    "plane": level_plane,
-    "none": lambda z: np.asarray(z, float) - np.mean(z),
-}
 #: Levelling of the specimen before it is scanned (one of :data:`LEVELLING`).
 DEFAULT_LEVELLING = "plane"
 #: Per-path referencing of the samples (``afmscan.imaging.run.image_specimen``).
@@ -161,8 +153,7 @@ class ImageConfig:
         if self.controller not in CONTROLLERS:
             raise InputError(f"--controller must be {' or '.join(CONTROLLERS)}, got {self.controller!r}")
         get_method(self.method)                         # a bad name fails here
-        if self.levelling not in LEVELLING:
-            raise InputError(f"unknown levelling {self.levelling!r}; use one of {', '.join(LEVELLING)}")
+        check_choice("levelling", self.levelling, LEVELLING)
         if self.path_reference not in PATH_REFERENCES:
             raise InputError(f"path_reference must be {', '.join(PATH_REFERENCES[:-1])} or {PATH_REFERENCES[-1]}, "
                              f"got {self.path_reference!r}")

@@ -13,6 +13,10 @@ from .config import ImageConfig
 from .outputs import check_outputs, write_outputs
 from .warmup import compile_recon_kernels, start_warmup, stop_warmup
 from .run import image_specimen
+from .._shared.fileio import default_output_dir
+from ..io.read import read_specimen
+from ..sim.instrument import load_instrument
+from ..viz.rerun_server import check_port
 
 __all__ = ["image_file", "default_out_dir", "check_image_job", "config_file_record", "CONFIG_COPY"]
 
@@ -22,8 +26,6 @@ CONFIG_COPY = "config.toml"
 
 def default_out_dir(specimen_path):
     """``afmscan-out/<specimen file name without extension>``."""
-    from .._shared.fileio import default_output_dir
-
     stem = os.path.splitext(os.path.basename(os.fspath(specimen_path)))[0] or "specimen"
     return default_output_dir(stem)
 
@@ -39,8 +41,6 @@ def check_image_job(config=None, *, out_dir, rrd=True, rrd_path=None, force=Fals
     out_dir : str
         The absolute output folder.
     """
-    from ..sim.instrument import load_instrument
-
     if out_dir is not None and not str(out_dir).strip():
         raise InputError("--out is empty; give a folder name (or leave --out out for afmscan-out/<name>/)")
     cfg = ImageConfig.from_changes(config, **changes).check()
@@ -48,8 +48,6 @@ def check_image_job(config=None, *, out_dir, rrd=True, rrd_path=None, force=Fals
     if view_port is not None and not view:
         raise InputError("--view-port applies with --view (the web viewer after the run)")
     if view:
-        from ..viz.rerun_server import check_port
-
         if not rrd:
             raise InputError("--view shows the Rerun recording: drop --no-rrd")
         check_port(view_port, "--view-port")
@@ -85,7 +83,7 @@ def image_file(specimen_path, out_dir=None, config=None, *, size_m=None, z_range
     Parameters
     ----------
     specimen_path : str
-        A height map in any format :func:`afmscan.io.specimen.read_specimen` reads.
+        A height map in any format :func:`afmscan.io.read.read_specimen` reads.
     out_dir : str, optional
         Default :func:`default_out_dir`.
     config : ImageConfig, optional
@@ -123,8 +121,6 @@ def image_file(specimen_path, out_dir=None, config=None, *, size_m=None, z_range
     out_dir : str
         The absolute output folder.
     """
-    from ..io.specimen import read_specimen
-
     cfg, out_dir = check_image_job(config, out_dir=out_dir or default_out_dir(specimen_path), rrd=rrd,
                                    rrd_path=rrd_path, force=force, view=view, view_port=view_port, **changes)
     record = extra = None

@@ -21,6 +21,7 @@ import numpy as np
 from .._shared.errors import InputError
 from .._shared.validate import check_shape
 from ..control import MPCConfig, design_controller
+from ..io.level import LEVELLING, apply_levelling
 from ..plan.planner import is_continuous, plan_pattern
 from ..recon.api import reconstruct
 from ..recon.budget import check_recon_budget
@@ -34,8 +35,12 @@ from ..sim.scan import STATES, simulate_scan
 from ..sim.sim_budget import check_line_rate
 from ..stage.npxy100a import npxy100a
 from ..stage.truth import truth_plant
-from .config import LEVELLING, ImageConfig
+from .config import ImageConfig
 from .report import versions
+from ..recon.uncertainty import no_uncertainty, truth_calibration
+from ..sim.adaptive_scan import simulate_adaptive_scan
+from ..sim.scan import ScanResult
+import threading
 
 __all__ = ["ImagingRun", "image_specimen", "check_run", "LEVELLING", "ImageConfig"]
 
@@ -68,8 +73,6 @@ def _uncertainty_report(z, recon_m, recon_res, scan, method):
     """The report's ``uncertainty``: the std's size and its calibration against the specimen
     over the unsampled pixels (:func:`afmscan.recon.uncertainty.truth_calibration`), or why
     there is none."""
-    from ..recon.uncertainty import no_uncertainty, truth_calibration
-
     if method is None:
         return {"available": False, "method": "raster", "why": "no uncertainty: a raster measures every pixel"}
     if recon_res is None or recon_res.uncertainty_m is None:
@@ -107,8 +110,6 @@ class _RasterThread:
     """``fn(*args, cancel=event, **kw)`` in a thread, timed; :meth:`result` re-raises its error."""
 
     def __init__(self, fn, *args, **kw):
-        import threading
-
         self._cancel = threading.Event()
         self._out = None
         self._err = None
@@ -162,7 +163,7 @@ def image_specimen(specimen, config=None, *, model=None, stage_controller=None, 
     Parameters
     ----------
     specimen : Specimen
-        From :func:`afmscan.io.specimen.read_specimen` (heights in metres, physical size).
+        From :func:`afmscan.io.read.read_specimen` (heights in metres, physical size).
     config : ImageConfig, optional
         Every setting of the run (:class:`afmscan.imaging.config.ImageConfig`; default: the
         library's defaults).
@@ -243,7 +244,7 @@ def image_specimen(specimen, config=None, *, model=None, stage_controller=None, 
     model = model or npxy100a()
     check_run(specimen, cfg, model)
     spec = specimen.resampled(shape) if shape is not None and tuple(shape) != specimen.z_m.shape else specimen
-    z = LEVELLING[levelling](np.asarray(spec.z_m, float))
+    z = apply_levelling(np.asarray(spec.z_m, float), levelling)
     size = (float(spec.x_size_m), float(spec.y_size_m))
     rows, cols = z.shape
     if frame_time_s is not None and pattern == "raster":
@@ -263,7 +264,6 @@ def image_specimen(specimen, config=None, *, model=None, stage_controller=None, 
     if continuous and frame_time_s is None:
         check_nominal_speed(timing.scan_speed_m_per_s(size[0]), line_rate_Hz, model, truth, pattern)
     if pattern == "adaptive":                   # planned round by round inside the scan
-        from ..sim.adaptive_scan import simulate_adaptive_scan
 
         walls["plan"] = 0.0
         t0 = time.perf_counter()
@@ -403,7 +403,6 @@ def image_specimen(specimen, config=None, *, model=None, stage_controller=None, 
             "start_settled", "measured_fraction", "z_lag_px", "tracking_error_true_rms_m",
             "tracking_error_true_max_m")})
     if scan is None:   # a raster run: record its own trajectory as the "scan"
-        from ..sim.scan import ScanResult
 
         traj = raster_full.trajectory
         empty = {k: np.zeros(0) for k in ("row", "col", "true_row", "true_col", "planned_row",

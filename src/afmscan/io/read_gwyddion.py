@@ -25,6 +25,10 @@ from pathlib import Path
 
 from .._shared.budget import ResourceLimitError, max_memory_bytes, max_seconds
 from .._shared.errors import InputError
+from .gwy_container import read_gwy_container
+from .read_gwy import read_gwy
+from .specimen import SUPPORTED_EXTENSIONS
+from dataclasses import replace
 
 __all__ = ["gwyddion_available", "convert_to_gwy", "read_gwyddion", "INSTALL_HINT", "CONVERTER_TIMEOUT_S"]
 
@@ -39,8 +43,8 @@ CONVERTER_BASE_BYTES = 2 << 30
 def gwyddion_available():
     """Whether gwyddionpy and its converter are installed."""
     try:
-        import gwyddionpy  # noqa: F401
-        from gwyddionpy._run import find_converter
+        import gwyddionpy  # noqa: F401 -- optional: the formats extra
+        from gwyddionpy._run import find_converter  # optional: the formats extra
     except ImportError:
         return False
     try:
@@ -51,7 +55,7 @@ def gwyddion_available():
 
 
 def _limit_memory():          # runs in the child, before exec (POSIX only)
-    import resource
+    import resource  # POSIX only
 
     limit = max_memory_bytes() + CONVERTER_BASE_BYTES
     try:
@@ -78,7 +82,7 @@ def convert_to_gwy(path, out_gwy):
     """
     p = Path(path)
     try:
-        import gwyddionpy
+        import gwyddionpy  # optional: the formats extra
     except ImportError:
         raise InputError(f"{p.name}: afmscan reads {p.suffix or 'this format'} through Gwyddion; install "
                          f"it with {INSTALL_HINT}") from None
@@ -110,8 +114,6 @@ def convert_to_gwy(path, out_gwy):
                                      f"than the memory budget (afmscan --max-memory)")
         msg = msg.replace(f"'{p}'", p.name).replace(str(p), p.name)
         if "no module can load" in msg.lower():
-            from .specimen import SUPPORTED_EXTENSIONS
-
             raise InputError(f"{p.name}: neither afmscan's readers ({', '.join(SUPPORTED_EXTENSIONS)}) nor "
                              f"Gwyddion's ({msg.split(': ')[-1].rstrip('.')}) read this file; check its format")
         raise InputError(f"{p.name}: Gwyddion cannot read it ({msg})")
@@ -131,10 +133,6 @@ def read_gwyddion(path, size_m=None, channel=None):
     The channel is chosen as for ``.gwy`` (:func:`afmscan.io.read_gwy.read_gwy`): by title, or the
     first height channel (a length unit, titled Topography/Height/Z first).
     """
-    from dataclasses import replace
-
-    from .read_gwy import read_gwy
-
     p = Path(path)
     with tempfile.TemporaryDirectory(prefix="afmscan-gwyconvert-") as tmp:
         out = os.path.join(tmp, "converted.gwy")
@@ -147,8 +145,6 @@ def read_gwyddion(path, size_m=None, channel=None):
 
 def gwyddion_container(path):
     """The converted file's ``GwyContainer`` and the Gwyddion module that read it (for ``afmscan info``)."""
-    from .gwy_container import read_gwy_container
-
     p = Path(path)
     with tempfile.TemporaryDirectory(prefix="afmscan-gwyconvert-") as tmp:
         out = os.path.join(tmp, "converted.gwy")

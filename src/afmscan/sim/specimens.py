@@ -44,8 +44,13 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from .._shared.errors import InputError
-from .._shared.validate import check_shape
-from ..io.specimen import Specimen, physical_size
+from .._shared.validate import check_choice, check_shape
+from ..io.specimen import SAVE_EXTENSIONS, Specimen, physical_size, save_specimen
+from .._shared.fileio import check_output
+from ..io import writers   # by module: a replaced writer is seen here
+import os
+from scipy.ndimage import grey_dilation
+from scipy.spatial import cKDTree
 
 __all__ = ["Artefacts", "KINDS", "DEFAULT_SIZE_M", "make_specimen", "cs20ng_grating", "cs20ng_specimen",
            "line_grating",
@@ -289,8 +294,6 @@ def dna_strands(shape=(512, 512), size_m=1e-6, *, n_strands=None, length_m=400e-
     the Gaussian cross-section; contour lengths are log-normal (median ``length_m``, log sigma
     ``length_sigma``), clipped to 0.25 .. 4 times the median.
     """
-    from scipy.spatial import cKDTree
-
     rows, cols, xs, ys = _grid(shape, size_m)
     rng = np.random.default_rng(seed)
     if n_strands is None:
@@ -368,8 +371,6 @@ def tip_dilate(z, pixel_size_m, tip_radius_m, max_half_width_px=50):
     resting on the surface. The footprint extends to where the tip is deeper than the surface's
     whole height range, ``|q| <= sqrt(2 R (max - min))``, capped at ``max_half_width_px``.
     """
-    from scipy.ndimage import grey_dilation
-
     dy, dx = (pixel_size_m, pixel_size_m) if np.ndim(pixel_size_m) == 0 else pixel_size_m
     ptp = float(np.ptp(z))
     reach = math.sqrt(2 * tip_radius_m * max(ptp, 1e-15))
@@ -416,8 +417,7 @@ def make_specimen(kind, shape=(512, 512), size_m=None, seed=0, artefacts=False, 
     ``size_m`` defaults to :data:`DEFAULT_SIZE_M` of the kind (width; height from the shape,
     square pixels); ``params`` go to the generator.
     """
-    if kind not in KINDS:
-        raise InputError(f"unknown specimen kind {kind!r}; use one of {', '.join(KINDS)}")
+    check_choice("specimen kind", kind, KINDS)
     return KINDS[kind](shape, DEFAULT_SIZE_M[kind] if size_m is None else size_m, seed=seed,
                        artefacts=artefacts, **params)
 
@@ -440,12 +440,6 @@ def write_sample(kind, out, shape=(512, 512), size_m=None, seed=0, artefacts=Fal
     spec : Specimen
     facts : dict
     """
-    import os
-
-    from .._shared.fileio import check_output
-    from ..io.specimen import SAVE_EXTENSIONS, save_specimen
-    from ..io.writers import write_png
-
     if os.path.splitext(out)[1].lower() not in SAVE_EXTENSIONS:
         raise InputError(f"--out {out}: use a file name ending in " + ", ".join(SAVE_EXTENSIONS))
     for path, opt in ((out, "--out"), (preview, "--preview")):
@@ -459,6 +453,6 @@ def write_sample(kind, out, shape=(512, 512), size_m=None, seed=0, artefacts=Fal
              "y_size_m": spec.y_size_m, "pixel_size_m": list(spec.pixel_size_m), "z_min_m": float(spec.z_m.min()),
              "z_max_m": float(spec.z_m.max()), "seed": seed, "artefacts": artefacts}
     if preview:
-        write_png(preview, spec.z_m, spec.pixel_size_m, f"{kind} (seed {seed})", overwrite=force)
+        writers.write_png(preview, spec.z_m, spec.pixel_size_m, f"{kind} (seed {seed})", overwrite=force)
         facts["preview"] = preview
     return spec, facts

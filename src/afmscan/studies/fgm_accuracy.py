@@ -1,13 +1,13 @@
 """FGM accuracy against iterations and word size on closed-loop QPs (the paper's Fig. 4).
 
 For a controller (N, weights), :func:`trajectory_qps` runs the closed loop of a step with
-the exact QP (:func:`afmscan.studies.tuning.simulate_exact`) and keeps, at sample times
+the exact QP (:func:`afmscan.sim.qp_accuracy.simulate_exact`) and keeps, at sample times
 spread over the transient, the paper's MIMO QP data: error state ``xi_e``, the warm start
 the loop would use and the exact solution ``U*``. :func:`fgm_accuracy` then runs Algorithm 1
 from the same starts for ``J = 0..J_max`` iterations
 
 * in float64 (numpy, the arithmetic of :func:`afmscan.control.fgm.fgm_solve`),
-* in fixed point at each word size (:mod:`afmscan.studies.fixed_point`, numba, integer),
+* in fixed point at each word size (:mod:`afmscan.control.fixed_point`, numba, integer),
 
 and reports ``||U_J - U*||_2`` (volts; max and median over the sampled QPs) beside the
 a posteriori Richter bound (:func:`afmscan.studies.fgm_bounds.richter_error_bound`), and the
@@ -24,7 +24,21 @@ from .._shared.errors import InputError
 from ..control.fgm import fgm_constants, fgm_data
 from .fgm_bounds import (PRECONDITIONERS, certified_contraction, certified_iterations, fgm_rate, precondition,
                          richter_error_bound)
-from .fixed_point import design_fixed_point, fgm_fixed, state_scaling
+from ..control.fixed_point import design_fixed_point, fgm_fixed, state_scaling
+from .._shared.budget import check_budget
+from ..control import design_controller, MPCConfig
+from ..control.controller_budget import check_controller_budget
+from ..control.fixed_point import round_shift
+from ..control.mpc import design_controller_with_weights
+from ..export.hardware_budget import budget_for_controller, HardwareConfig
+from ..sim.qp_accuracy import simulate_exact
+from ..sim.qp_log import qp_log_arrays
+from ..sim.sim_budget import check_samples
+from ..sim.step import step_setpoints
+from ..stage.truth import truth_plant
+from .tuning import axis_state_weights, inverse_design
+from dataclasses import replace
+from .._shared.validate import check_choice
 
 __all__ = ["trajectory_qps", "fgm_float_history", "fgm_accuracy", "conditioning_report", "fgm_study",
            "DEFAULT_STUDY_GAMMAS"]
@@ -41,10 +55,6 @@ def trajectory_qps(controller, truth, amplitude_m=5e-6, duration_s=0.03, seed=0,
         ``index`` (the sampled times), ``t_s``, ``U0`` (warm starts) and ``U_star`` at the
         sampled times.
     """
-    from ..sim.qp_log import qp_log_arrays
-    from ..sim.step import step_setpoints
-    from .tuning import simulate_exact
-
     model = controller.model
     r = step_setpoints(model, amplitude_m, model.axis_names, duration_s)
     res = simulate_exact(controller, truth, r, seed=seed, log_qp=True)
@@ -207,8 +217,6 @@ def conditioning_report(controller, J_check=20, eps=1e-3):
 
 def _f_int(fp, Z):
     """Line 1 before saturation (for the count of saturated entries of f)."""
-    from .fixed_point import round_shift
-
     prod = fp.Phi_int[None, :, :] * np.asarray(Z, np.int64)[:, None, :]
     return round_shift(round_shift(prod, fp.sh_Phi).sum(axis=2), fp.guard)
 
@@ -221,10 +229,6 @@ _STUDY_SECONDS = 8e-5
 
 def _check_study_budget(model, horizon, iterations, n_states, window_s, n_gammas, n_words):
     """Refuse --iterations/--states/--horizon/--window whose study would not fit the budget."""
-    from .._shared.budget import check_budget
-    from ..control.controller_budget import check_controller_budget
-    from ..sim.sim_budget import check_samples
-
     check_controller_budget(model, horizon)
     check_samples(max(0.03, float(window_s)), model.Ts_s, "--window")
     work = float(iterations) * float(n_states) * n_gammas * max(1, n_words) / 5
@@ -247,7 +251,7 @@ def fgm_study(model, weighting="inverse-optimal", gammas=None, horizon=None, wor
     closed-loop step with the exact QP (:func:`trajectory_qps`), the error of float and
     fixed-point Algorithm 1 against iterations (:func:`fgm_accuracy`) and the conditioning
     (:func:`conditioning_report`); then the hardware budget of the last controller at each
-    word size (:func:`afmscan.studies.hardware_budget.budget_for_controller`).
+    word size (:func:`afmscan.export.hardware_budget.budget_for_controller`).
 
     Parameters
     ----------
@@ -264,21 +268,12 @@ def fgm_study(model, weighting="inverse-optimal", gammas=None, horizon=None, wor
         ``weighting``, ``horizon``, ``word_sizes``, ``panels`` (one per gamma), ``hardware``
         (per word size) and ``bits_needed`` (per gamma).
     """
-    from dataclasses import replace
-
-    from ..control import MPCConfig, design_controller
-    from ..control.mpc import design_controller_with_weights
-    from ..stage.truth import truth_plant
-    from .hardware_budget import HardwareConfig, budget_for_controller
-    from .tuning import axis_state_weights, inverse_design
-
     Ws = [int(w) for w in word_sizes]
     if not Ws or any(not 2 <= w <= 32 for w in Ws):
         raise InputError("word sizes must be between 2 and 32 bits")
     if iterations < 1 or not 1 <= J_check <= iterations:
         raise InputError("need --iterations >= --j-check >= 1")
-    if weighting not in DEFAULT_STUDY_GAMMAS:
-        raise InputError(f"unknown weighting {weighting!r}; use one of {', '.join(DEFAULT_STUDY_GAMMAS)}")
+    check_choice("weighting", weighting, DEFAULT_STUDY_GAMMAS)
     horizon = MPCConfig().horizon if horizon is None else int(horizon)
     if n_states < 1 or horizon < 1:
         raise InputError("--states and --horizon must be positive")

@@ -39,6 +39,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._shared.errors import InputError
+from decimal import Decimal, ROUND_CEILING
+from .._shared.validate import check_choice
 
 __all__ = ["fgm_rate", "richter_error_bound", "certified_contraction", "certified_iterations",
            "certified_iterations_for_error", "certified_kappa", "KAPPA_DIGITS",
@@ -125,8 +127,6 @@ def certified_kappa(kappa, digits=KAPPA_DIGITS):
     >>> certified_kappa(5892.2188), certified_kappa(30.0)
     (5900.0, 30.0)
     """
-    from decimal import ROUND_CEILING, Decimal
-
     d = Decimal(float(kappa))
     if not d.is_finite() or d <= 0:
         raise InputError(f"kappa must be a positive finite number, got {kappa!r}")
@@ -160,7 +160,7 @@ def certified_iterations(kappa, eps, j_max=10 ** 7):
 
 def certified_iterations_for_error(kappa, n_variables, error=1e-2):
     """Iterations that certify a relative solution error ``||U_J - U*|| / max(||U*||, du_max) <= error``
-    from any start in the box (the accuracy measure of :mod:`afmscan.studies.qp_accuracy`).
+    from any start in the box (the accuracy measure of :mod:`afmscan.sim.qp_accuracy`).
 
     Both ``U_0`` and ``U*`` lie in the box, so ``||U_0 - U*|| <= 2 du_max sqrt(n)``, and a
     contraction ``eps = error / (2 sqrt(n))`` suffices (:func:`certified_iterations`).
@@ -223,7 +223,7 @@ def _ruiz(H, iters=50):
 
 
 def _sdp_diagonal(H, solver="CLARABEL"):
-    import cvxpy as cp
+    import cvxpy as cp  # cvxpy: ~1 s of import, only for the SDP bound
 
     n = H.shape[0]
     s = 1.0 / np.sqrt(np.diag(H))          # Jacobi first, for the solver's numerics
@@ -267,8 +267,7 @@ def precondition(H, method="sdp", groups=None):
     H = 0.5 * (np.asarray(H, float) + np.asarray(H, float).T)
     n = H.shape[0]
     k0 = condition_number(H)
-    if method not in PRECONDITIONERS:
-        raise InputError(f"unknown preconditioner {method!r}; use one of {', '.join(PRECONDITIONERS)}")
+    check_choice("preconditioner", method, PRECONDITIONERS)
     if method == "none":
         D = np.ones(n)
     elif method == "jacobi":

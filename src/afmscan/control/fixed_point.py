@@ -16,8 +16,8 @@ iterates           ``t, U, v, f`` in units of ``du_max`` (the box is ``[-1, 1]``
 ``beta, 1+beta``   ``F = W - 2``
 =================  =====================================================================
 
-Arithmetic (:func:`fgm_fixed`: the numba kernel :mod:`afmscan.studies._fixed_point_kernel` and
-its numpy twin :mod:`afmscan.studies._fixed_point_numpy`, bit for bit equal):
+Arithmetic (:func:`fgm_fixed`: the numba kernel :mod:`afmscan.control._fixed_point_kernel` and
+its numpy twin :mod:`afmscan.control._fixed_point_numpy`, bit for bit equal):
 
 * a product of two ``W``-bit words is exact in int64 (``W <= 32``); it is rounded (round
   half up: add ``2^(s-1)``, arithmetic shift right by ``s``) to the accumulator format,
@@ -44,11 +44,12 @@ import numpy as np
 
 from .._shared.errors import InputError
 from .._shared.kernels import kernel_module
-from ..control.fgm import fgm_constants
+from .fgm import fgm_constants
 from ._fixed_point_numpy import round_shift
+from .._shared.validate import check_choice
 
 __all__ = ["QFormat", "qformat_for", "FixedPointFGM", "design_fixed_point", "state_scaling",
-           "round_shift", "saturate", "fgm_fixed_numpy", "fgm_fixed", "SCALINGS"]
+           "round_shift", "saturate", "fgm_fixed", "SCALINGS"]
 
 SCALINGS = ("steady-state", "none")
 
@@ -124,8 +125,7 @@ def state_scaling(controller, floor=0.05, method="steady-state"):
     zero would get an unbounded scale, so ``|xi_ss,j|`` is floored at ``floor`` times the
     largest ``|xi_ss|`` of the same axis. ``method="none"`` gives ``T = I``.
     """
-    if method not in SCALINGS:
-        raise InputError(f"unknown state scaling {method!r}; use one of {', '.join(SCALINGS)}")
+    check_choice("state scaling", method, SCALINGS)
     _, Phi, index = controller.mimo_qp()
     T = np.ones(Phi.shape[1])
     if method == "none":
@@ -250,31 +250,10 @@ def design_fixed_point(H, Phi, du_max, word, T, z_max, L=None, mu=None, ub=None,
         np.asarray(T, float).copy(), float(du_max), c)
 
 
-def fgm_fixed_numpy(fp: FixedPointFGM, Z, U0, J):
-    """Integer Algorithm 1 on a batch of QPs in plain numpy (the reference for the kernel).
-
-    Parameters
-    ----------
-    fp : FixedPointFGM
-    Z : int64 ndarray (K, n_states)
-        Quantised scaled states (:meth:`FixedPointFGM.quantize_state`).
-    U0 : int64 ndarray (K, n)
-        Initial iterates in iterate units, inside the box.
-    J : int
-        Iterations.
-
-    Returns
-    -------
-    int64 ndarray (K, J + 1, n)
-        ``U_j`` for ``j = 0..J`` in iterate units.
-    """
-    return fgm_fixed(fp, Z, U0, J, backend="numpy")
-
-
 def fgm_fixed(fp: FixedPointFGM, Z, U0, J, backend="numba"):
     """Integer Algorithm 1 for a batch of QPs by the numba kernel
-    (:mod:`afmscan.studies._fixed_point_kernel`) or its numpy twin
-    (:mod:`afmscan.studies._fixed_point_numpy`): same arguments, identical integers.
+    (:mod:`afmscan.control._fixed_point_kernel`) or its numpy twin
+    (:mod:`afmscan.control._fixed_point_numpy`): same arguments, identical integers.
 
     Returns
     -------
