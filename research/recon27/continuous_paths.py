@@ -1,0 +1,95 @@
+"""Issue 27, "more samples, worse image" on continuous paths: PSNR against the specimen at 10 %
+and 20 % per pattern, with the factors separated.
+
+    (a) ideal   the planned path sampled exactly (no stage, no z loop, no noise): heights read
+                bilinearly at the planned positions, binned per nearest pixel like the scan bins
+                its samples, each recon method fixed;
+    (b) tracked the path scanned on the simulated stage (image_specimen) on the instrument, the
+                same fixed methods;
+    (c) auto    what auto chose on the tracked data, and its PSNR.
+
+The path pitch (m) and the specimen's dominant period (m) are printed with the aliasing flag of
+afmscan.imaging.compare (``path_aliasing``).
+
+    python research/recon27/continuous_paths.py [--shape 256] [--patterns spiral,rosette]
+        [--methods bp,wbp,tps,biharmonic] [--instrument npxy100a-2019] [--factors a,b,c]
+        [--specimen samples/cs20ng_grating_5um.png] [--fractions 0.1,0.2]
+"""
+import argparse
+import time
+
+import numpy as np
+from scipy import ndimage
+
+from afmscan.imaging.run import LEVELLING, image_specimen
+from afmscan.io.specimen import read_specimen
+from afmscan.plan.paths import CONTINUOUS_PATTERNS, plan_path
+from afmscan.recon.api import reconstruct
+from afmscan.recon.metrics import image_metrics
+
+ap = argparse.ArgumentParser()
+ap.add_argument("--specimen", default="samples/cs20ng_grating_5um.png")
+ap.add_argument("--shape", type=int, default=256)
+ap.add_argument("--patterns", default=",".join(CONTINUOUS_PATTERNS))
+ap.add_argument("--fractions", default="0.1,0.2")
+ap.add_argument("--methods", default="bp,wbp,tps,biharmonic")
+ap.add_argument("--instrument", default=None)
+ap.add_argument("--factors", default="a,b,c")
+ap.add_argument("--line-rate", type=float, default=1.0)
+args = ap.parse_args()
+
+spec = read_specimen(args.specimen)
+shape = (args.shape, args.shape)
+spec = spec.resampled(shape) if spec.shape != shape else spec
+z = LEVELLING["plane"](np.asarray(spec.z_m, float))
+size = (spec.x_size_m, spec.y_size_m)
+speed = 2 * size[0] * args.line_rate
+fractions = [float(f) for f in args.fractions.split(",")]
+methods = args.methods.split(",")
+factors = set(args.factors.split(","))
+
+try:
+    from afmscan.imaging.compare import dominant_period, path_aliasing, path_pitch
+    period = dominant_period(z, size)
+except ImportError:                      # before the aliasing flag existed
+    dominant_period = path_aliasing = path_pitch = None
+    period = None
+if period is not None:
+    print(f"specimen dominant period {period['period_m'] * 1e9:.1f} nm ({period['direction']})")
+
+
+def ideal_samples(plan):
+    dy, dx = plan.pixel_size_m
+    r, c = plan.positions_m[:, 1] / dy, plan.positions_m[:, 0] / dx
+    h = ndimage.map_coordinates(z, [r, c], order=1, mode="nearest")
+    key = np.rint(r).astype(np.int64) * shape[1] + np.rint(c).astype(np.int64)
+    n = np.bincount(key, minlength=z.size)
+    hit = np.flatnonzero(n)
+    mean = lambda v: np.bincount(key, weights=v, minlength=z.size)[hit] / n[hit]
+    return mean(h), mean(r), mean(c)
+
+
+print("pattern fraction factor method psnr_db ssim extra")
+for p in args.patterns.split(","):
+    for f in fractions:
+        plan = plan_path(shape, size, p, f, speed_m_per_s=speed)
+        extra = f"param {plan.parameters}"
+        if path_pitch is not None:
+            al = path_aliasing(plan, period)
+            extra += f" pitch {al['pitch_m'] * 1e9:.1f} nm aliased {al['aliased']}"
+        if "a" in factors:
+            h, r, c = ideal_samples(plan)
+            for m in methods:
+                t0 = time.perf_counter()
+                q = image_metrics(z, reconstruct(h, r, c, shape, method=m))
+                print(f"{p} {f:g} ideal {m} {q['psnr_db']:.2f} {q['ssim']:.3f} {time.perf_counter() - t0:.1f}s {extra}",
+                      flush=True)
+        runs = (methods if "b" in factors else []) + (["auto"] if "c" in factors else [])
+        for m in runs:
+            run = image_specimen(spec, p, f, "mpc", m, args.line_rate, 0, None, equal_time_raster=False,
+                                 as_instrument=False, instrument=args.instrument)
+            rep = run.report
+            ch = rep["reconstruction"].get("choice", {}).get("method", "") if m == "auto" else ""
+            print(f"{p} {f:g} tracked {m}{'->' + ch if ch else ''} {rep['reconstruction']['psnr_db']:.2f} "
+                  f"{rep['reconstruction']['ssim']:.3f} track {rep['tracking']['rms_m'] * 1e9:.1f} nm "
+                  f"T {rep['times_s']['total']:.1f} s {extra}", flush=True)
