@@ -26,6 +26,8 @@ import numpy as np
 from scipy import ndimage
 
 from .._shared.errors import InputError
+from ..plan.paths import visited_mask
+from ..recon.auto import span_extent
 
 __all__ = ["dominant_period", "path_pitch", "path_aliasing", "HARMONIC_POWER", "PITCH_QUANTILE",
            "MIN_CYCLES", "MAX_HARMONIC"]
@@ -125,8 +127,8 @@ def dominant_period(z_m, size_m, min_cycles=MIN_CYCLES):
 def path_pitch(positions_m, shape, size_m, quantile=PITCH_QUANTILE):
     """A continuous path's pitch, metres: the spacing of its passes, measured the same way for every pattern.
 
-    The distance from each pixel centre inside the path's extent (the convex hull of the pixels
-    it visits) to the nearest point of the path (its positions, at most a quarter pixel apart)
+    The distance from each pixel centre inside the path's extent (:func:`afmscan.recon.auto.span_extent` of the
+    pixels it visits) to the nearest point of the path (its positions, at most a quarter pixel apart)
     is taken; passes ``p`` apart leave distances spread evenly over ``[0, p / 2]``, so
     ``2 Q(q) / q`` with ``Q(q)`` their ``q``-quantile is ``p`` for parallel passes. The
     quantile, not the maximum, keeps a few corners of the hull from setting it; on a path whose
@@ -153,10 +155,7 @@ def path_pitch(positions_m, shape, size_m, quantile=PITCH_QUANTILE):
     >>> round(path_pitch(np.column_stack([x, y]) * 10e-9, (256, 256), (2.56e-6, 2.56e-6)) * 1e9)
     105
     """
-    from scipy.spatial import cKDTree
-    from skimage.morphology import convex_hull_image
-
-    from ..plan.paths import visited_mask
+    from scipy.spatial import cKDTree               # only here: compare's rows, not every import
 
     p = np.asarray(positions_m, float)
     if p.ndim != 2 or p.shape[1] != 2 or len(p) < 2:
@@ -168,7 +167,7 @@ def path_pitch(positions_m, shape, size_m, quantile=PITCH_QUANTILE):
     step = np.hypot(*np.diff(p, axis=0).T)
     keep = max(1, int(0.25 * min(dx, dy) / max(float(np.median(step)), 1e-30)))
     pts = p[::keep]
-    hull = convex_hull_image(visited_mask(p, shape, size_m))
+    hull = span_extent(visited_mask(p, shape, size_m))
     r, c = np.nonzero(hull)
     dist, _ = cKDTree(pts).query(np.column_stack([c * dx, r * dy]))
     return float(2.0 * np.quantile(dist, quantile) / quantile)

@@ -14,7 +14,10 @@ tracking_error_rms_m`` and the equal-time raster (``raster_psnr_db``, ``raster_s
 time, the Pareto front of quality against time, and the score as the instrument would give
 it (``instrument_psnr_db``, ``instrument_ssim``, ``instrument_gain_db``: against the
 simulated reference raster, :mod:`afmscan.imaging.as_instrument`). Every case runs on one
-instrument profile (:mod:`afmscan.sim.instrument`), part of the cache key.
+instrument profile (:mod:`afmscan.sim.instrument`), part of the cache key. A continuous path's
+row also gives its pitch, the specimen's dominant period and whether the one aliases the other
+(``path_pitch_m``, ``specimen_period_m``, ``aliased`` with its ``aliasing`` reason:
+:mod:`afmscan.imaging.aliasing`).
 
 This lives in :mod:`afmscan.imaging` rather than :mod:`afmscan.studies` because each case
 is the imaging pipeline, which sits above the studies in the layer contract
@@ -34,6 +37,7 @@ import numpy as np
 from .._shared.cache import cache_key, quantize
 from .._shared.errors import InputError, ResourceLimitError
 from .._shared.validate import check_fraction
+from .aliasing import dominant_period, path_aliasing, path_pitch
 
 __all__ = ["compare_patterns", "CompareResult", "DEFAULT_FRACTIONS", "DEFAULT_LINE_RATES_HZ", "DEFAULT_MAX_SIDE",
            "MAX_CASES", "TABLE_COLUMNS", "pareto_front", "write_compare_outputs", "COMPARE_FILES",
@@ -51,7 +55,8 @@ MAX_CASES = 400
 #: The table's columns, in order (CSV, Markdown).
 TABLE_COLUMNS = ("pattern", "fraction", "line_rate_Hz", "time_s", "psnr_db", "ssim", "tracking_error_rms_m",
                  "tracking_error_max_m", "fraction_visited", "time_share", "raster_psnr_db", "raster_ssim",
-                 "gain_db", "instrument_psnr_db", "instrument_ssim", "instrument_gain_db", "kind")
+                 "gain_db", "instrument_psnr_db", "instrument_ssim", "instrument_gain_db", "kind", "path_pitch_m",
+                 "specimen_period_m", "aliased")
 #: Files written into the output folder.
 COMPARE_FILES = ("compare.csv", "compare.json", "compare.md", "compare.png", "examples.png")
 _VERSION = 1
@@ -183,11 +188,27 @@ def _run_case(payload, case):
         "path": r.get("path"), "lost_targets": len(r["lost_targets"]),
         "adaptive": None if r.get("adaptive") is None else {
             k: r["adaptive"][k] for k in ("n_rounds", "counts", "pipelined", "compute_cpu_s", "wait_s")},
+        "path_pitch_m": _pitch(run.plan) if getattr(run.plan, "continuous", False) else None,
         "wall_s": time.perf_counter() - t0,
         "image": _b64(run.reconstruction_m),
         "raster_image": None if run.raster is None else _b64(run.raster.image_m),
     }
     return row
+
+
+def _pitch(plan):
+    return path_pitch(plan.positions_m, plan.shape, plan.size_m)
+
+
+def _flag_aliasing(rows, period):
+    """Each continuous row's specimen period and aliasing flag (:func:`afmscan.imaging.aliasing.path_aliasing`);
+    None on the other rows."""
+    for r in rows:
+        if r.get("path_pitch_m") is None:
+            r.update(path_pitch_m=None, specimen_period_m=None, aliased=None, aliasing=None)
+            continue
+        a = path_aliasing(r["path_pitch_m"], period)
+        r.update(specimen_period_m=a["period_m"], aliased=a["aliased"], aliasing=a["reason"])
 
 
 def _instrument_scores(scored, raster_row):
@@ -348,6 +369,8 @@ def compare_patterns(specimen, patterns=None, fractions=DEFAULT_FRACTIONS, line_
         ri = r.pop("raster_image")
         if ri is not None:
             images["raster@" + _label(r)] = _unb64(ri)
+    period = dominant_period(images["specimen"], (spec.x_size_m, spec.y_size_m))
+    _flag_aliasing(rows, period)
     rank = {p: i for i, p in enumerate(PATTERNS)}
     rows.sort(key=lambda r: (r["line_rate_Hz"], rank[r["pattern"]], r["fraction"]))
     front = pareto_front([r["time_s"] for r in rows], [r["psnr_db"] for r in rows])
@@ -360,7 +383,8 @@ def compare_patterns(specimen, patterns=None, fractions=DEFAULT_FRACTIONS, line_
     info = {"source": spec.source, "shape": list(spec.shape), "size_m": [spec.x_size_m, spec.y_size_m],
             "z_range_m": float(np.ptp(images["specimen"])), "levelled": levelling, "controller": controller,
             "recon": recon, "seed": seed, "preview": bool(feed.preview), "lead": bool(feed.lead),
-            "instrument": {"name": inst.name, "file": inst.path}}
+            "instrument": {"name": inst.name, "file": inst.path},
+            "dominant_period": {k: period[k] for k in ("period_m", "angle_deg", "peak_share")}}
     return CompareResult(rows, info, images, summary)
 
 
@@ -408,6 +432,14 @@ def _fmt(v, k):
     return str(v)
 
 
+def _cell(r, k):
+    if k == "pareto":
+        return "yes" if r[k] else ""
+    if k == "aliasing":
+        return "" if r.get("aliased") is None else (f"yes ({r['aliasing']})" if r["aliased"] else "no")
+    return _fmt(r.get(k), k)
+
+
 def _feed_text(sp):
     parts = [n for n in ("preview", "lead") if sp.get(n)]
     return "reference " + (" + ".join(parts) if parts else "fed as it comes")
@@ -419,10 +451,12 @@ def compare_markdown(res: CompareResult):
     s = res.summary
     head = ["pattern", "fraction", "line rate [Hz]", "time [s]", "PSNR [dB]", "SSIM", "tracking RMS [nm]",
             "tracking max [nm]", "visited", "time / raster", "raster same time [dB]", "gain [dB]",
-            "instrument PSNR [dB]", "instrument SSIM", "instrument gain [dB]", "Pareto"]
+            "instrument PSNR [dB]", "instrument SSIM", "instrument gain [dB]", "pitch [nm]", "period [nm]",
+            "aliased", "Pareto"]
     keys = ["pattern", "fraction", "line_rate_Hz", "time_s", "psnr_db", "ssim", "tracking_error_rms_m",
             "tracking_error_max_m", "fraction_visited", "time_share", "raster_psnr_db", "gain_db",
-            "instrument_psnr_db", "instrument_ssim", "instrument_gain_db", "pareto"]
+            "instrument_psnr_db", "instrument_ssim", "instrument_gain_db", "path_pitch_m", "specimen_period_m",
+            "aliasing", "pareto"]
     lines = [f"# afmscan compare: {os.path.basename(str(sp['source']))}", "",
              f"{sp['shape'][0]}×{sp['shape'][1]} px over {sp['size_m'][0] * 1e6:.3g} × {sp['size_m'][1] * 1e6:.3g} µm, "
              f"height range {sp['z_range_m'] * 1e9:.1f} nm; controller {sp['controller']} "
@@ -430,13 +464,19 @@ def compare_markdown(res: CompareResult):
              + (f", instrument {sp['instrument']['name']}" if sp.get("instrument") else "") + ".", "",
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in res.rows:
-        lines.append("| " + " | ".join("yes" if (k == "pareto" and r[k]) else ("" if k == "pareto" else _fmt(r[k], k))
-                                       for k in keys) + " |")
+        lines.append("| " + " | ".join(_cell(r, k) for k in keys) + " |")
     b = s["best_within_fifth"]
     lines += ["", "Tracking error: setpoint minus measured position over the recorded samples (both axes; the "
               "raster rows: fast axis over the traces). Gain: PSNR over the raster that takes the same time. "
               "Instrument: scored as the instrument would score it, against its simulated reference raster "
               "(afmscan.imaging.as_instrument).", ""]
+    dp = sp.get("dominant_period")
+    if dp and any(r.get("path_pitch_m") is not None for r in res.rows):
+        lines += [f"Continuous paths: pitch (spacing of the passes) against the specimen's dominant period, "
+                  f"{dp['period_m'] * 1e9:.1f} nm at {dp['angle_deg']:.0f}° (the highest peak of its 2-D spectrum); "
+                  "aliased: the pitch is over half the period (nyquist) or a harmonic of the period lies within "
+                  "one cycle per field of a multiple of the pass frequency (harmonic k), so the samples cannot "
+                  "tell it from a slow trend (afmscan.imaging.aliasing).", ""]
     if b:
         lines.append(f"Best gain at no more than 1/5 of the full raster's time: **{b['label']}**, {b['time_s']:.2f} s "
                      f"({b['time_share']:.3f} of the raster), {b['psnr_db']:.2f} dB against {b['raster_psnr_db']:.2f} dB "

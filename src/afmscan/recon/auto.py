@@ -34,12 +34,14 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import ndimage
 
 from .._shared.errors import InputError
 from . import dct_bp, thin_plate, tv
 from .offgrid import sample_operator
 
-__all__ = ["ReconResult", "auto_reconstruct", "holdout_split", "sample_groups",
+__all__ = ["ReconResult", "auto_reconstruct", "holdout_split", "sample_groups", "trace_chunks", "span_extent", "is_trace",
+           "TRACE_CONNECTED", "TRACE_ROW_CHANGES", "TRACE_STEP_PX",
            "HOLDOUT_FRACTION", "BLEND_WEIGHTS", "HYBRID_THRESHOLDS", "CANDIDATES",
            "DEFAULT_CANDIDATES", "TPS_SMOOTHING", "MIN_GROUP", "SMOOTH_PREFERENCE", "SELECTIONS",
            "ENERGY_PREFERENCE", "SPARSE_GATE", "HOLDOUT_BIAS", "EVIDENCE_Z"]
@@ -68,10 +70,22 @@ HYBRID_THRESHOLDS = (0.5, 1.0, 2.0)
 #: fitted in this order (each warm-starts the next), per hold-out kind. Held-out whole paths
 #: favour over-smoothed fits, so path data get the interpolating spline only; on point data
 #: 0.01 was never chosen on the calibration maps (0.1 was, on PTO), so it is not fitted.
-TPS_SMOOTHING = {"points": (0.1,), "paths": (0.01,)}
+TPS_SMOOTHING = {"points": (0.1,), "paths": (0.01,), "trace": (0.1,)}
 
 #: Runs of at least this many samples along a row make the data "path" data.
 MIN_GROUP = 4
+
+#: The samples are one continuous trace (a spiral, a rosette, ...: :mod:`afmscan.plan.paths`)
+#: when, in acquisition order, at least this share of the steps between consecutive samples are
+#: at most :data:`TRACE_STEP_PX` on both axes (the rest: where the trace crosses itself and
+#: skips pixels it visited before) ...
+TRACE_CONNECTED = 0.9
+#: ... and at least this share of those steps change row (μ-paths and lines keep to their row;
+#: a zigzag's nearly horizontal passes are held out as row runs). Held-out single points or row
+#: runs of a trace keep their neighbours along it, so they flatter the smooth fits (issue 27:
+#: auto chose blends 4-13 dB below plain DCT on the grating's paths): a trace is held out in
+#: chunks as long as its gaps are wide (:func:`trace_chunks`).
+TRACE_ROW_CHANGES = 0.1
 
 #: ``selection="preference"`` (the default): a sparse candidate, blend or hybrid must beat the
 #: best smooth candidate's held-out RMS by this factor to be chosen, per hold-out kind: near-ties
@@ -79,7 +93,7 @@ MIN_GROUP = 4
 #: judge: on the gold STM calibration map DCT + TV scored 35 % below the spline on held-out paths
 #: and was 2 dB worse on the image, while the grating's real wins score 70-75 % below. Set on
 #: the calibration maps.
-SMOOTH_PREFERENCE = {"points": 0.95, "paths": 0.60}
+SMOOTH_PREFERENCE = {"points": 0.95, "paths": 0.60, "trace": 0.95}
 
 #: The selection rules of :func:`auto_reconstruct`; the first is the default. ``"preference"``:
 #: the fixed factors of :data:`SMOOTH_PREFERENCE` (every reported case at or above biharmonic,
@@ -101,6 +115,10 @@ HOLDOUT_BIAS = {
     "points": {"wbp": 1.08, "bp": 1.00, "bp-tv": 1.05, "blend": 1.07, "hybrid": 1.06},
     "paths": {"wbp": 1.20, "bp": 1.08, "bp-tv": 1.26, "blend": 1.11, "hybrid": 1.17},
 }
+# a trace held out in gap-long chunks is judged like points (its held-out samples lie as far from
+# the training ones as the unsampled pixels do): the points' preference, smoothing and bias; not
+# calibrated on the calibration maps (no continuous paths there)
+HOLDOUT_BIAS["trace"] = HOLDOUT_BIAS["points"]
 
 #: The chosen non-smooth candidate must also beat the best smooth one by this many standard
 #: errors of the paired per-group difference of held-out squared errors (a held-out path, or
@@ -151,7 +169,7 @@ class ReconResult:
         compares), ``evidence_z`` (standard errors by which it beats the best smooth candidate
         on the held-out groups; None for the smooth ones) and ``chosen``.
     holdout : dict
-        ``kind`` ("paths" or "points"), ``n_groups``, ``n_held`` samples, ``seed``.
+        ``kind`` ("trace", "paths" or "points"), ``n_groups``, ``n_held`` samples, ``seed``.
     operator : str
         The forward operator (``"bilinear"`` or ``"nearest"``).
     time_s : float
@@ -202,13 +220,115 @@ def sample_groups(rows, cols):
     return np.concatenate([[0], np.cumsum(~cont)]).astype(np.int64)
 
 
+#: Consecutive samples of a trace lie at most this far apart on both axes (pixels): neighbours,
+#: or one pixel skipped where the trace crosses itself (a pixel visited before keeps its place).
+TRACE_STEP_PX = 2.5
+
+
+def is_trace(rows, cols):
+    """Whether samples in acquisition order are one continuous trace (:data:`TRACE_CONNECTED`,
+    :data:`TRACE_ROW_CHANGES`).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> th = np.linspace(0, 20 * np.pi, 4000)                      # a spiral, pixel by pixel
+    >>> r, c = 64 + th * np.sin(th), 64 + th * np.cos(th)
+    >>> is_trace(r, c), is_trace(np.repeat(np.arange(0, 64, 8.0), 51), np.tile(np.arange(51.0), 8))
+    (True, False)
+    """
+    r = np.asarray(rows, np.float64)
+    c = np.asarray(cols, np.float64)
+    if r.size < 3:
+        return False
+    dr, dc = np.abs(np.diff(r)), np.abs(np.diff(c))
+    near = np.maximum(dr, dc) <= TRACE_STEP_PX
+    return bool(near.mean() >= TRACE_CONNECTED and (dr[near] >= 0.5).mean() >= TRACE_ROW_CHANGES)
+
+
+def span_extent(mask):
+    """The pixels between a mask's first and last True pixel along their row, or along their column.
+
+    The extent of a path's samples, in one pass of numpy: the convex hull of a disc, a spiral,
+    a rosette or parallel passes within a pixel or so.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> m = np.zeros((5, 5), bool)
+    >>> m[0, 1:4] = m[4, 1:4] = True                   # two passes 4 rows apart
+    >>> span_extent(m).astype(int)
+    array([[0, 1, 1, 1, 0],
+           [0, 1, 1, 1, 0],
+           [0, 1, 1, 1, 0],
+           [0, 1, 1, 1, 0],
+           [0, 1, 1, 1, 0]])
+    """
+    m = np.asarray(mask, bool)
+
+    def spans(a):
+        idx = np.arange(a.shape[1])
+        lo = np.where(a.any(axis=1), np.argmax(a, axis=1), a.shape[1])
+        hi = np.where(a.any(axis=1), a.shape[1] - 1 - np.argmax(a[:, ::-1], axis=1), -1)
+        return (idx[None, :] >= lo[:, None]) & (idx[None, :] <= hi[:, None])
+    return spans(m) | spans(m.T).T
+
+
+def trace_chunks(rows, cols):
+    """Cut a continuous trace into held-out groups about as long as its gaps are wide.
+
+    The unsampled pixels inside the trace's extent (:func:`span_extent` of the sampled pixels) lie at
+    a median distance ``d`` from the nearest sample; a chunk of ``L = 4 d`` pixels of trace
+    length, held out, leaves its samples at distances spread over ``[0, L / 2]`` from the
+    training ones along the trace (median ``d``), and no farther than the neighbouring pass
+    across it: the held-out samples are as far from the data as the pixels to be filled (for
+    passes ``p`` apart, ``L = p``). ``L`` is at least :data:`MIN_GROUP` and at most an eighth of
+    the trace; a jump of more than :data:`TRACE_STEP_PX` starts a new chunk.
+
+    Parameters
+    ----------
+    rows, cols : array_like, shape (n,)
+        Sample positions (pixel units), in acquisition order.
+
+    Returns
+    -------
+    labels : ndarray of int64
+        Chunk per sample, 0, 1, ... in order.
+    length_px : float
+        ``L``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.arange(0, 12 * 64)                      # a serpentine: 12 rows 5 px apart
+    >>> r = 5.0 * (t // 64); c = np.where((t // 64) % 2 == 0, t % 64, 63 - t % 64).astype(float)
+    >>> labels, L = trace_chunks(r, c)
+    >>> bool(4 <= L <= 6), bool(labels.max() + 1 > 12 * 64 / 7)
+    (True, True)
+    """
+    r = np.asarray(rows, np.float64)
+    c = np.asarray(cols, np.float64)
+    ir, ic = np.rint(r - r.min()).astype(np.int64), np.rint(c - c.min()).astype(np.int64)
+    mask = np.zeros((ir.max() + 1, ic.max() + 1), bool)
+    mask[ir, ic] = True
+    gaps = span_extent(mask) & ~mask
+    d = float(np.median(ndimage.distance_transform_edt(~mask)[gaps])) if gaps.any() else 1.0
+    step = np.hypot(np.diff(r), np.diff(c))
+    length = float(np.clip(4.0 * d, MIN_GROUP, max(MIN_GROUP, step.sum() / 8)))
+    jump = np.maximum(np.abs(np.diff(r)), np.abs(np.diff(c))) > TRACE_STEP_PX
+    s = np.concatenate([[0.0], np.cumsum(np.where(jump, 0.0, step))])
+    cut = (np.floor(s[1:] / length) != np.floor(s[:-1] / length)) | jump
+    return np.concatenate([[0], np.cumsum(cut)]).astype(np.int64), length
+
+
 def holdout_split(rows, cols, fraction=HOLDOUT_FRACTION, seed=0):
     """Choose the held-out samples: whole paths for path data, points otherwise.
 
-    Data are path data when at least half the samples lie in runs of ``MIN_GROUP`` or
-    more (:func:`sample_groups`); then whole runs are held out (short runs of path data,
-    e.g. single points among paths, are held out like runs). The choice depends only on
-    the positions, ``fraction`` and ``seed``.
+    A continuous trace (:func:`is_trace`) is held out in chunks as long as its gaps are
+    wide (:func:`trace_chunks`; kind ``"trace"``). Otherwise data are path data when at least
+    half the samples lie in runs of ``MIN_GROUP`` or more (:func:`sample_groups`); then whole
+    runs are held out (short runs of path data, e.g. single points among paths, are held out
+    like runs). The choice depends only on the positions, ``fraction`` and ``seed``.
 
     Parameters
     ----------
@@ -222,7 +342,8 @@ def holdout_split(rows, cols, fraction=HOLDOUT_FRACTION, seed=0):
     -------
     held : ndarray of bool, shape (n,)
     info : dict
-        ``kind``, ``n_groups``, ``n_held``, ``seed``.
+        ``kind`` (``"trace"``, ``"paths"`` or ``"points"``), ``n_groups``, ``n_held``,
+        ``seed``; a trace adds ``chunk_px``.
 
     Raises
     ------
@@ -235,6 +356,15 @@ def holdout_split(rows, cols, fraction=HOLDOUT_FRACTION, seed=0):
     n = g.size
     if n < 8:
         raise InputError(f"auto needs at least 8 samples to hold some out, got {n}")
+    if is_trace(rows, cols):
+        chunks, length = trace_chunks(rows, cols)
+        m = int(chunks.max()) + 1
+        if m >= 8:
+            pick = np.zeros(m, bool)
+            pick[np.random.default_rng(seed).choice(m, max(1, int(round(fraction * m))), replace=False)] = True
+            held = pick[chunks]
+            return held, {"kind": "trace", "n_groups": m, "n_held": int(held.sum()), "seed": int(seed),
+                          "chunk_px": length}
     sizes = np.bincount(g)
     in_runs = float(np.sum(sizes[sizes >= MIN_GROUP])) / n
     rng = np.random.default_rng(seed)
@@ -303,7 +433,8 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
         Measured heights, metres.
     rows, cols : array_like, shape (n,)
         Where they were measured, pixel units (fractional allowed), in acquisition order
-        (paths are recognised as runs of consecutive samples along a row).
+        (paths are recognised as runs of consecutive samples along a row, a continuous trace as
+        one long run of neighbouring samples: :func:`holdout_split`).
     shape : tuple of int
         ``(rows, cols)`` of the output image.
     operator : {"bilinear", "nearest"}
@@ -356,7 +487,10 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
     its = FAST_ITERS if fast else {"dct": 150, "bp-tv": 200, "dct_refit": 150}
     cands = {}
 
-    groups = sample_groups(test.rows, test.cols)
+    if kind == "trace":
+        groups = np.unique(trace_chunks(op.rows, op.cols)[0][held], return_inverse=True)[1].reshape(-1)
+    else:
+        groups = sample_groups(test.rows, test.cols)
     per_group = {}
 
     def add(name, params, x, raw=None):

@@ -20,7 +20,9 @@ interpolated bilinearly from the specimen, followed by the z loop's first-order 
 the whole trace (:func:`afmscan.sim.z_feedback.z_follow`, carried from block to block),
 plus ``height_noise_m_rms``. The samples are binned into the pixel of their *measured*
 position, one value per pixel (the mean of its samples) at the mean measured position,
-so samples off the grid reach the reconstructor with fractional positions. A path too
+so samples off the grid reach the reconstructor with fractional positions; the pixels come in
+the order the path first reached them (acquisition order, which the reconstruction's hold-out
+reads: :func:`afmscan.recon.auto.holdout_split`). A path too
 fast for the stage shows up as tracking error; one faster than the slew limit allows is
 refused (:func:`check_path_speed`).
 
@@ -264,6 +266,7 @@ def simulate_path(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
     keys = ("row", "col", "true_row", "true_col", "planned_row", "planned_col", "height_m", "t_s")
     acc = {k: np.zeros(h * w) for k in keys}
     cnt = np.zeros(h * w)
+    first = np.full(h * w, np.inf)              # when the path first reached each pixel
     err = {"m2": 0.0, "mmax": 0.0, "t2": 0.0, "tmax": 0.0}
     z_prev = None
     outside = 0
@@ -306,6 +309,9 @@ def simulate_path(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
                           ("height_m", hgt), ("t_s", t)):
             acc[name] += np.bincount(key, weights=val[inside], minlength=h * w)
         cnt += np.bincount(key, minlength=h * w)
+        new, at = np.unique(key, return_index=True)
+        at = at[np.isinf(first[new])]
+        first[key[at]] = t[inside][at]
         if bar is not None:
             bar.update(k1 - k0)
     if bar is not None:
@@ -315,6 +321,7 @@ def simulate_path(plan, specimen_z_m, controller, truth, timing=None, kind="mpc"
     counts["tipup"] = n_tipup
 
     hit = np.flatnonzero(cnt)
+    hit = hit[np.argsort(first[hit], kind="stable")]       # acquisition order
     samples = {k: acc[k][hit] / cnt[hit] for k in keys}
     samples["target"] = np.zeros(len(hit), np.int64)
     times = {k: counts[k] * Ts for k in STATES}
