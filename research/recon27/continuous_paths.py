@@ -8,8 +8,9 @@ and 20 % per pattern, with the factors separated.
                 same fixed methods;
     (c) auto    what auto chose on the tracked data, and its PSNR.
 
-The path pitch (m) and the specimen's dominant period (m) are printed with the aliasing flag of
-afmscan.imaging.compare (``path_aliasing``).
+The path pitch and the specimen's dominant period are printed with the aliasing flag of
+afmscan.imaging.aliasing (what ``afmscan compare`` prints); the code before the flag existed runs
+too (no pitch column). A Markdown table 10 % against 20 % ends the output.
 
     python research/recon27/continuous_paths.py [--shape 256] [--patterns spiral,rosette]
         [--methods bp,wbp,tps,biharmonic] [--instrument npxy100a-2019] [--factors a,b,c]
@@ -49,13 +50,13 @@ methods = args.methods.split(",")
 factors = set(args.factors.split(","))
 
 try:
-    from afmscan.imaging.compare import dominant_period, path_aliasing, path_pitch
+    from afmscan.imaging.aliasing import dominant_period, path_aliasing, path_pitch
     period = dominant_period(z, size)
 except ImportError:                      # before the aliasing flag existed
     dominant_period = path_aliasing = path_pitch = None
     period = None
 if period is not None:
-    print(f"specimen dominant period {period['period_m'] * 1e9:.1f} nm ({period['direction']})")
+    print(f"specimen dominant period {period['period_m'] * 1e9:.1f} nm at {period['angle_deg']:.0f} deg")
 
 
 def ideal_samples(plan):
@@ -69,19 +70,23 @@ def ideal_samples(plan):
     return mean(h), mean(r), mean(c)
 
 
+table = {}                 # (pattern, factor, method) -> {fraction: (psnr, aliasing)}
 print("pattern fraction factor method psnr_db ssim extra")
 for p in args.patterns.split(","):
     for f in fractions:
         plan = plan_path(shape, size, p, f, speed_m_per_s=speed)
         extra = f"param {plan.parameters}"
+        flag = ""
         if path_pitch is not None:
-            al = path_aliasing(plan, period)
-            extra += f" pitch {al['pitch_m'] * 1e9:.1f} nm aliased {al['aliased']}"
+            al = path_aliasing(path_pitch(plan.positions_m, plan.shape, plan.size_m), period)
+            flag = f"{al['pitch_m'] * 1e9:.0f} nm" + (f" aliased ({al['reason']})" if al["aliased"] else "")
+            extra += f" pitch {flag}"
         if "a" in factors:
             h, r, c = ideal_samples(plan)
             for m in methods:
                 t0 = time.perf_counter()
                 q = image_metrics(z, reconstruct(h, r, c, shape, method=m))
+                table.setdefault((p, "ideal", m), {})[f] = (q["psnr_db"], flag)
                 print(f"{p} {f:g} ideal {m} {q['psnr_db']:.2f} {q['ssim']:.3f} {time.perf_counter() - t0:.1f}s {extra}",
                       flush=True)
         runs = (methods if "b" in factors else []) + (["auto"] if "c" in factors else [])
@@ -90,6 +95,14 @@ for p in args.patterns.split(","):
                                  as_instrument=False, instrument=args.instrument)
             rep = run.report
             ch = rep["reconstruction"].get("choice", {}).get("method", "") if m == "auto" else ""
+            table.setdefault((p, "tracked", m), {})[f] = (rep["reconstruction"]["psnr_db"], flag + (f" [{ch}]" if ch else ""))
             print(f"{p} {f:g} tracked {m}{'->' + ch if ch else ''} {rep['reconstruction']['psnr_db']:.2f} "
                   f"{rep['reconstruction']['ssim']:.3f} track {rep['tracking']['rms_m'] * 1e9:.1f} nm "
                   f"T {rep['times_s']['total']:.1f} s {extra}", flush=True)
+
+lo, hi = fractions[0], fractions[-1]
+print(f"\n| pattern | factor | method | PSNR {lo:g} [dB] | PSNR {hi:g} [dB] | change [dB] | pitch {lo:g} / {hi:g} (auto's choice) |")
+print("|---|---|---|---|---|---|---|")
+for (p, fac, m), d in table.items():
+    if lo in d and hi in d:
+        print(f"| {p} | {fac} | {m} | {d[lo][0]:.2f} | {d[hi][0]:.2f} | {d[hi][0] - d[lo][0]:+.2f} | {d[lo][1]} / {d[hi][1]} |")

@@ -7,8 +7,8 @@ import pytest
 from click.testing import CliRunner
 
 from afmscan.cli import main
-from afmscan.imaging.compare import (COMPARE_FILES, TABLE_COLUMNS, compare_patterns, default_compare_shape,
-                                     pareto_front, write_compare_outputs)
+from afmscan.imaging.compare import (COMPARE_FILES, TABLE_COLUMNS, compare_markdown, compare_patterns,
+                                     default_compare_shape, pareto_front, write_compare_outputs)
 from afmscan.io.specimen import specimen_from_array
 from afmscan.studies.sweeps import SweepRunner
 
@@ -61,6 +61,25 @@ def test_compare_rows(compared):
     assert [i for i, r in enumerate(res.rows) if r["pareto"]] == sorted(front)
     assert set(res.images) >= {"specimen", "spiral 0.3 @4Hz", "raster @4Hz", "raster@spiral 0.3 @4Hz"}
     assert res.summary["cache"]["computed"] == 3
+
+
+def test_compare_flags_aliasing_of_continuous_paths(compared, tmp_path):
+    """A continuous row gives its pitch, the specimen's dominant period (the 8 px holes: 250 nm) and
+    the flag of afmscan.imaging.aliasing; the target rows give none; the table prints them."""
+    from afmscan.imaging.aliasing import dominant_period, path_aliasing
+
+    _, _, res = compared
+    sp = next(r for r in res.rows if r["pattern"] == "spiral")
+    assert sp["specimen_period_m"] == pytest.approx(8 * 1e-6 / 32, rel=0.01)
+    assert 0 < sp["path_pitch_m"] < 1e-6
+    flag = path_aliasing(sp["path_pitch_m"], dominant_period(res.images["specimen"], (1e-6, 1e-6)))
+    assert (sp["aliased"], sp["aliasing"]) == (flag["aliased"], flag["reason"])
+    mp = next(r for r in res.rows if r["pattern"] == "mupath")
+    assert mp["path_pitch_m"] is None and mp["aliased"] is None
+    md = compare_markdown(res)
+    assert "| pitch [nm] | period [nm] | aliased |" in md
+    assert f"dominant period, {res.specimen['dominant_period']['period_m'] * 1e9:.1f} nm" in md
+    assert f"| {sp['path_pitch_m'] * 1e9:.2f} | {sp['specimen_period_m'] * 1e9:.2f} | " in md
 
 
 def test_compare_rerun_comes_from_the_cache(compared):

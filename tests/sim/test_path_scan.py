@@ -104,6 +104,20 @@ def test_path_scan_times_and_samples(spiral_scan, setup):
     assert st["start_settled"] and st["n_lost"] == 0
 
 
+def test_path_scan_hands_its_pixels_over_in_acquisition_order(spiral_scan):
+    """The pixels come in the order the path first reached them (what auto's hold-out reads as a
+    trace), not in row-major order."""
+    from afmscan.recon.auto import is_trace
+
+    _, _, res = spiral_scan
+    s = res.samples
+    assert is_trace(s["row"], s["col"])
+    # a pixel's mean time runs with the order, except where a later pass crossed it
+    assert np.mean(np.diff(s["t_s"]) > 0) > 0.9
+    key = np.rint(s["row"]) * 1000 + np.rint(s["col"])
+    assert not np.all(np.diff(key) > 0)
+
+
 def test_path_scan_is_seeded(spiral_scan, setup):
     ctrl, truth = setup
     plan, z, res = spiral_scan

@@ -23,7 +23,6 @@ periodogram: :func:`dominant_period`.
 from __future__ import annotations
 
 import numpy as np
-from scipy import ndimage
 
 from .._shared.errors import InputError
 from ..plan.paths import visited_mask
