@@ -14,7 +14,7 @@ too (no pitch column). A Markdown table 10 % against 20 % ends the output.
 
     python research/recon27/continuous_paths.py [--shape 256] [--patterns spiral,rosette]
         [--methods bp,wbp,tps,biharmonic] [--instrument npxy100a-2019] [--factors a,b,c]
-        [--specimen samples/cs20ng_grating_5um.png] [--fractions 0.1,0.2]
+        [--specimen samples/cs20ng_grating_5um.png] [--fractions 0.1,0.2] [--no-z-drift]
 """
 import argparse
 import time
@@ -37,8 +37,17 @@ ap.add_argument("--methods", default="bp,wbp,tps,biharmonic")
 ap.add_argument("--instrument", default=None)
 ap.add_argument("--factors", default="a,b,c")
 ap.add_argument("--line-rate", type=float, default=1.0)
+ap.add_argument("--no-z-drift", action="store_true", help="the instrument without its z drift (ablation)")
 args = ap.parse_args()
 
+instrument = args.instrument
+if args.no_z_drift:
+    from dataclasses import replace
+
+    from afmscan.sim.instrument import load_instrument
+
+    instrument = load_instrument(args.instrument)
+    instrument = replace(instrument, z=replace(instrument.z, z_drift_m_per_s=0.0, z_drift_random_walk_m_per_sqrt_s=0.0))
 spec = read_specimen(args.specimen)
 shape = (args.shape, args.shape)
 spec = spec.resampled(shape) if spec.shape != shape else spec
@@ -92,7 +101,7 @@ for p in args.patterns.split(","):
         runs = (methods if "b" in factors else []) + (["auto"] if "c" in factors else [])
         for m in runs:
             run = image_specimen(spec, p, f, "mpc", m, args.line_rate, 0, None, equal_time_raster=False,
-                                 as_instrument=False, instrument=args.instrument)
+                                 as_instrument=False, instrument=instrument)
             rep = run.report
             ch = rep["reconstruction"].get("choice", {}).get("method", "") if m == "auto" else ""
             table.setdefault((p, "tracked", m), {})[f] = (rep["reconstruction"]["psnr_db"], flag + (f" [{ch}]" if ch else ""))
