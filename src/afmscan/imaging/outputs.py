@@ -79,15 +79,14 @@ def check_outputs(out_dir, rrd_path=None, force=False):
 def _panel_notes(report):
     """What the recording's image panels say beside their names: the method and the quality."""
     rc = report["reconstruction"]
-    notes = {"reconstruction": f"{rc['method']}, PSNR {rc['psnr_db']:.1f} dB"}
+    notes = {"reconstruction": f"{rc['method'].split(' (')[0]} · PSNR {rc['psnr_db']:.1f} dB"}
     et = report.get("equal_time_raster")
     if et:
         notes["raster"] = f"PSNR {et['psnr_db']:.1f} dB"
     un = report.get("uncertainty") or {}
     if un.get("available"):
         cal = un["calibration"]
-        notes["uncertainty"] = (f"{cal['within_1sigma']:.2f} / {cal['within_2sigma']:.2f} of the true errors "
-                                f"within ±1σ / ±2σ")
+        notes["uncertainty"] = f"{cal['within_1sigma']:.0%} in ±1σ"
     ad = report.get("adaptive")
     if ad:
         notes["estimate"] = ad["estimate"].split(",")[0]

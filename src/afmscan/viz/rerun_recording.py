@@ -1,7 +1,9 @@
 """One Rerun recording per imaging run, replayable on the ``sim_time`` timeline.
 
 What is logged (paths in :data:`afmscan.viz.rerun_blueprint.ENTITY`; 2-D spaces in pixel
-coordinates, pixel ``(row, col)`` covering ``[col, col + 1] x [row, row + 1]``):
+coordinates, pixel ``(row, col)`` covering ``[col, col + 1] x [row, row + 1]``, under a static
+``Transform3D`` scale on each image and on the replay's subtrees that draws non-square pixels
+with their true aspect, see :func:`afmscan.viz.rerun_blueprint.pixel_scale`):
 
 * static: the specimen, the reconstruction, the equal-time raster and
   ``|reconstruction - specimen|`` as depth images in nm, all with one colormap and one
@@ -29,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._shared.fileio import atomic_path
-from .rerun_blueprint import ENTITY, ROUND_COLOURS, STATE_COLOURS, run_blueprint
+from .rerun_blueprint import ENTITY, ROUND_COLOURS, STATE_COLOURS, TITLE_CHARS, pixel_scale, run_blueprint
 
 __all__ = ["write_recording", "ENTITY", "keep_indices", "uncertainty_range_nm"]
 
@@ -182,18 +184,34 @@ def write_recording(path, specimen_z_m, plan, scan, reconstruction_m, report_md,
     return path
 
 
+def _fit(*candidates, n=TITLE_CHARS["image"]):
+    """The first candidate title of at most ``n`` characters (the last one cut with … if none fits)."""
+    for c in candidates:
+        if len(c) <= n:
+            return c
+    return candidates[-1][: n - 1] + "…"
+
+
 def _titles(extra, lo, hi, sd_range=None):
-    scale = f"viridis {lo:+.1f} … {hi:+.1f} nm"
-    out = {} if sd_range is None else {"uncertainty": f"posterior std σ · inferno 0 … {sd_range[1]:.2g} nm" + (
-        f" · {extra['uncertainty']}" if "uncertainty" in extra else "")}
+    """The image panels' titles: short enough to show whole at 1600 px wide, each with its unit.
+
+    ``extra`` adds a few words by key (e.g. the method and PSNR, the calibration of σ); where
+    title and words are too long, "PSNR " and then the panel's own name are left out.
+    """
+    def more(key, name, sep=" · "):
+        if key not in extra:
+            return name
+        e = str(extra[key])
+        return _fit(f"{name}{sep}{e}", f"{name}{sep}{e.replace('PSNR ', '')}", e, e.replace("PSNR ", ""))
+
+    out = {} if sd_range is None else {"uncertainty": more("uncertainty", f"σ 0…{sd_range[1]:.2g} nm")}
     return out | {
-        "replay": "replay: tip, measured pixels, plan",
-        "specimen": f"specimen · {scale}",
-        "reconstruction": "reconstruction" + (f" · {extra['reconstruction']}" if "reconstruction" in extra else ""),
-        "raster": "equal-time raster" + (f" · {extra['raster']}" if "raster" in extra else ""),
-        "error": f"|recon − specimen| · 0 … {hi - lo:.1f} nm",
-        "estimate": "adaptive: the estimate that chose the current round" + (
-            f" · {extra['estimate']}" if "estimate" in extra else ""),
+        "replay": "replay: tip, samples",
+        "specimen": f"specimen {lo:.3g}…{hi:.3g} nm",
+        "reconstruction": more("reconstruction", "recon", " ") if "reconstruction" in extra else "recon (nm)",
+        "raster": more("raster", "raster") if "raster" in extra else "raster (nm)",
+        "error": f"|error| 0…{hi - lo:.3g} nm",
+        "estimate": more("estimate", "round's estimate"),
     }
 
 
@@ -211,9 +229,18 @@ def _record(tmp, specimen_z_m, plan, scan, reconstruction_m, report_md, raster_m
     rounds = getattr(plan, "rounds", None)
     adaptive = rounds is not None and "records" in rounds
     sd_range = None if uncertainty_m is None else uncertainty_range_nm(uncertainty_m)
+    scale = pixel_scale(plan.pixel_size_m)
+    t_traj = np.asarray(scan.trajectory.get("t_s", ()), float)
+    duration_s = max(float(t_traj[-1]) if len(t_traj) else 0.0, float(np.max(s["t_s"])) if n_samples else 0.0)
     rec.save(tmp, default_blueprint=run_blueprint(_titles(extra, lo, hi, sd_range), z.shape, raster_m is not None,
                                                   n_samples > 0, window_s, trail_s, has_rounds=adaptive,
-                                                  has_uncertainty=uncertainty_m is not None))
+                                                  has_uncertainty=uncertainty_m is not None, scale=scale,
+                                                  duration_s=duration_s))
+    # true aspect: everything 2-D is logged in pixels, under one static scale per subtree
+    xform = rr.Transform3D(scale=[scale[0], scale[1], 1.0])
+    for key in ("specimen", "reconstruction", "uncertainty", "raster", "error", "estimate", "plan", "tip", "trail",
+                "samples"):
+        rec.log(ENTITY[key], xform, static=True)
 
     # -- the images: one colormap, one value range
     rec.log(ENTITY["specimen"], _depth_nm(z, lo, hi), static=True)
