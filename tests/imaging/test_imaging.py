@@ -153,13 +153,18 @@ def test_rrd_blueprint_names_quantities_and_units(image_run):
     series = [n for k, n in views if k == "TimeSeries"]
     for a in "xy":
         mine = [n for n in series if n.startswith(a)]
-        assert any("position and setpoint (µm)" in n for n in mine)
+        assert any("position, setpoint (µm)" in n for n in mine)
         assert any("tracking error" in n and "(nm)" in n for n in mine)
         assert any("control u (V)" in n for n in mine)
         assert any("±Δu_max (V)" in n for n in mine)
     assert any(k == "StateTimeline" for k, _ in views)
     images = [n for k, n in views if k == "2D"]
     assert len(images) == 5 and any("PSNR" in n for n in images) and any(" nm" in n for n in images)
+    # short enough to show whole at 1600 px wide (the limits measured on a screenshot of the layout)
+    from afmscan.viz.rerun_blueprint import TITLE_CHARS
+
+    assert all(len(n) <= TITLE_CHARS["image"] for n in images), images
+    assert all(len(n) <= TITLE_CHARS["series"] for n in series), series
 
 
 def test_image_refuses_to_overwrite(image_run, tmp_path):

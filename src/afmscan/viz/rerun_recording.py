@@ -2,7 +2,8 @@
 
 What is logged (paths in :data:`afmscan.viz.rerun_blueprint.ENTITY`; 2-D spaces in pixel
 coordinates, pixel ``(row, col)`` covering ``[col, col + 1] x [row, row + 1]``, under a static
-``Transform3D`` scale on each image and on the replay's subtrees that draws non-square pixels
+``Transform3D`` scale on each image and on the replay's subtrees (:data:`ASPECT_ENTITIES`;
+logged only for non-square pixels) that draws them
 with their true aspect, see :func:`afmscan.viz.rerun_blueprint.pixel_scale`):
 
 * static: the specimen, the reconstruction, the equal-time raster and
@@ -33,7 +34,11 @@ import numpy as np
 from .._shared.fileio import atomic_path
 from .rerun_blueprint import ENTITY, ROUND_COLOURS, STATE_COLOURS, TITLE_CHARS, pixel_scale, run_blueprint
 
-__all__ = ["write_recording", "ENTITY", "keep_indices", "uncertainty_range_nm"]
+__all__ = ["write_recording", "ENTITY", "ASPECT_ENTITIES", "keep_indices", "uncertainty_range_nm"]
+
+#: the entities under the pixel-aspect scale (images, and the replay's subtrees)
+ASPECT_ENTITIES = ("specimen", "reconstruction", "uncertainty", "raster", "error", "estimate", "plan", "tip", "trail",
+                   "samples")
 
 _COLOURS = {"position": (80, 160, 255), "setpoint": (235, 235, 235), "error_nm": (255, 150, 60),
             "disturbance": (200, 120, 255), "u": (90, 210, 120), "du": (190, 130, 255), "du_max": (255, 80, 80),
@@ -236,11 +241,14 @@ def _record(tmp, specimen_z_m, plan, scan, reconstruction_m, report_md, raster_m
                                                   n_samples > 0, window_s, trail_s, has_rounds=adaptive,
                                                   has_uncertainty=uncertainty_m is not None, scale=scale,
                                                   duration_s=duration_s))
-    # true aspect: everything 2-D is logged in pixels, under one static scale per subtree
-    xform = rr.Transform3D(scale=[scale[0], scale[1], 1.0])
-    for key in ("specimen", "reconstruction", "uncertainty", "raster", "error", "estimate", "plan", "tip", "trail",
-                "samples"):
-        rec.log(ENTITY[key], xform, static=True)
+    # true aspect: everything 2-D is logged in pixels, under one static scale per subtree (non-square pixels)
+    if scale != (1.0, 1.0):
+        xform = rr.Transform3D(scale=[scale[0], scale[1], 1.0])
+        absent = {"uncertainty": uncertainty_m is None, "raster": raster_m is None, "estimate": not adaptive,
+                  "samples": not n_samples}
+        for key in ASPECT_ENTITIES:
+            if not absent.get(key, False):
+                rec.log(ENTITY[key], xform, static=True)
 
     # -- the images: one colormap, one value range
     rec.log(ENTITY["specimen"], _depth_nm(z, lo, hi), static=True)
