@@ -66,7 +66,8 @@ def test_gmrf_gwy_has_the_uncertainty_channel(gmrf_run):
     spec = read_gwy(out / "reconstruction.gwy", channel=UNCERTAINTY_CHANNEL)
     np.testing.assert_allclose(spec.z_m, np.load(out / "uncertainty.npy"), rtol=1e-12, atol=0)
     assert spec.x_size_m == pytest.approx(1e-6) and spec.y_size_m == pytest.approx(1e-6)
-    assert spec.metadata["channels"] == ["Height (reconstruction)", UNCERTAINTY_CHANNEL]
+    channels = spec.metadata["channels"]                  # after the raster, specimen and sample mask channels
+    assert channels[0] == "Height (reconstruction)" and channels[-1] == UNCERTAINTY_CHANNEL
     height = read_gwy(out / "reconstruction.gwy")          # the default channel stays the height
     np.testing.assert_allclose(height.z_m, np.load(out / "reconstruction.npy"), rtol=1e-12, atol=0)
 
@@ -118,7 +119,7 @@ def test_gmrf_rrd_logs_the_uncertainty_beside_the_reconstruction(gmrf_run):
         rb = c.to_record_batch()
         if "ViewBlueprint:display_name" in rb.schema.names:
             views += [n[0] for n in rb.column("ViewBlueprint:display_name").to_pylist()]
-    assert any(n.startswith("posterior std σ") and " nm" in n for n in views)
+    assert any(n.startswith("σ 0…") and " nm" in n for n in views)
 
 
 def test_tps_run_has_no_uncertainty(tps_run):
@@ -133,7 +134,8 @@ def test_tps_run_has_no_uncertainty(tps_run):
     assert rep["uncertainty"] == {"available": False, "method": "tps",
                                   "why": "no uncertainty: method tps gives none (gmrf gives one)"}
     assert "no uncertainty: method tps gives none (gmrf gives one)" in (out / "report.md").read_text()
-    assert read_gwy(out / "reconstruction.gwy").metadata["channels"] == ["Height (reconstruction)"]
+    channels = read_gwy(out / "reconstruction.gwy").metadata["channels"]
+    assert channels[0] == "Height (reconstruction)" and UNCERTAINTY_CHANNEL not in channels
     reader = RrdReader(str(out / "run.rrd"))
     assert ENTITY["uncertainty"] not in set(reader.stream().collect().schema().entity_paths())
 

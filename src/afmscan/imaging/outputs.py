@@ -5,13 +5,16 @@ from __future__ import annotations
 import json
 import os
 
+import numpy as np
+
 from .._shared.fileio import MANIFEST, atomic_dir, atomic_open, check_output
 from .._shared.jsonutil import json_default as _json_default
 from ..recon.uncertainty import UNCERTAINTY_CHANNEL
 from .report import report_markdown
 from .run import ImagingRun
 
-__all__ = ["write_outputs", "check_outputs", "OUTPUT_FILES", "UNCERTAINTY_FILES", "UNCERTAINTY_CHANNEL"]
+__all__ = ["write_outputs", "check_outputs", "gwy_channels", "OUTPUT_FILES", "UNCERTAINTY_FILES", "UNCERTAINTY_CHANNEL",
+           "GWY_CHANNELS"]
 
 OUTPUT_FILES = ("reconstruction.png", "comparison.png", "reconstruction.npy", "reconstruction.gwy", "samples.csv",
                 "samples.xyz", "samples.gxyzf", "report.json", "report.md", "run.rrd")
@@ -51,7 +54,7 @@ def estimate_output_bytes(run):
     rounds = getattr(run.plan, "rounds", None) or {}
     n_est = sum(e is not None for e in rounds.get("estimates") or ())
     unc = 0 if getattr(run, "uncertainty_m", None) is None else 4 * 8 * px     # its .npy, .gwy channel, panel
-    return (4 * 8 * px + unc    # .npy, .gwy, the recording's images (float32 x 3)
+    return (7 * 8 * px + unc    # .npy, .gwy (4 channels), the recording's images (float32 x 3)
             + 4 * px * n_est    # an adaptive run's intermediate estimates in the recording
             + (1 << 20)         # the PNG figure, report.md/.json
             + n * (160 + 60 + 24)   # samples.csv and samples.xyz as text, samples.gxyzf (3 float64)
@@ -74,6 +77,34 @@ def check_outputs(out_dir, rrd_path=None, force=False):
     if rrd_path is not None:
         check_output(rrd_path, overwrite=force, name="--rrd")
     return out_dir
+
+
+#: The channels of ``reconstruction.gwy``, in this order (the ones a run has): heights in metres,
+#: the mask 1 where a sample was measured, 0 elsewhere (unitless).
+GWY_CHANNELS = {"reconstruction": "Height (reconstruction)", "raster": "Height (equal-time raster)",
+                "specimen": "Height (specimen, levelled)", "mask": "Sample mask (1 = measured pixel)",
+                "uncertainty": UNCERTAINTY_CHANNEL}
+
+
+def gwy_channels(run):
+    """The channels of ``reconstruction.gwy`` after the reconstruction: ``[(title, values[, unit]), ...]``.
+
+    The equal-time raster (when the run has one), the specimen on the scan grid (when known),
+    the sample mask (which pixels hold a measured sample), and the posterior std (``gmrf``).
+    """
+    from ..recon.uncertainty import sampled_mask
+
+    z = run.reconstruction_m
+    out = []
+    if run.raster is not None:
+        out.append((GWY_CHANNELS["raster"], run.raster.image_m))
+    if run.specimen_z_m is not None:
+        out.append((GWY_CHANNELS["specimen"], run.specimen_z_m))
+    s = run.scan.samples
+    out.append((GWY_CHANNELS["mask"], sampled_mask(s["row"], s["col"], z.shape).astype(np.float64), ""))
+    if run.uncertainty_m is not None:
+        out.append((GWY_CHANNELS["uncertainty"], run.uncertainty_m))
+    return out
 
 
 def _panel_notes(report):
@@ -136,9 +167,8 @@ def write_outputs(run: ImagingRun, out_dir, rrd=True, rrd_path=None, force=False
                   title=f"reconstruction ({run.report['reconstruction']['method']})")
         write_npy(p(tmp, "reconstruction.npy"), z)
         sd = run.uncertainty_m
-        extra = [] if sd is None else [(UNCERTAINTY_CHANNEL, sd)]
-        write_gwy(p(tmp, "reconstruction.gwy"), z, run.size_m[0], run.size_m[1], title="Height (reconstruction)",
-                  channels=extra)
+        write_gwy(p(tmp, "reconstruction.gwy"), z, run.size_m[0], run.size_m[1], title=GWY_CHANNELS["reconstruction"],
+                  channels=gwy_channels(run))
         if sd is not None:
             write_npy(p(tmp, "uncertainty.npy"), sd)
             write_png(p(tmp, "uncertainty.png"), sd, pixel_size_m=(dy, dx), cmap="viridis", zero_based=True,

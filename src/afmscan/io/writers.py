@@ -124,9 +124,10 @@ def write_gwy(path, z, xreal_m, yreal_m, title="Height", *, channels=(), overwri
         Physical width and height of the whole image in metres (lateral unit ``m``).
     title : str
         Channel title (default ``"Height"``).
-    channels : sequence of (str, array_like)
+    channels : sequence of (str, array_like) or (str, array_like, str)
         Further channels ``(title, values in metres)`` of the same shape and size, stored as
-        channels 1, 2, ... (e.g. ``("Uncertainty (1 sigma)", std_m)``).
+        channels 1, 2, ... (e.g. ``("Uncertainty (1 sigma)", std_m)``); a third item is the
+        channel's value unit instead of ``m`` (``""``: unitless, e.g. a 0/1 mask).
     overwrite : bool
         Replace an existing file (default False: raise ``FileExistsError``).
 
@@ -151,11 +152,11 @@ def write_gwy(path, z, xreal_m, yreal_m, title="Height", *, channels=(), overwri
     c = GwyContainer()
     c["/0/data"] = GwyDataField(z, xreal=x, yreal=y, si_unit_xy="m", si_unit_z="m")
     c["/0/data/title"] = str(title or "Height")
-    for k, (name, extra) in enumerate(channels, start=1):
+    for k, (name, extra, *unit) in enumerate(channels, start=1):
         extra = np.ascontiguousarray(_height_map(extra), dtype=np.float64)
         if extra.shape != z.shape:
             raise InputError(f"channel {name!r} has shape {extra.shape}, the height map {z.shape}")
-        c[f"/{k}/data"] = GwyDataField(extra, xreal=x, yreal=y, si_unit_xy="m", si_unit_z="m")
+        c[f"/{k}/data"] = GwyDataField(extra, xreal=x, yreal=y, si_unit_xy="m", si_unit_z=unit[0] if unit else "m")
         c[f"/{k}/data/title"] = str(name)
     return _atomic(path, c.tofile, overwrite)
 

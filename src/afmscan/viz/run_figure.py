@@ -6,7 +6,7 @@ import numpy as np
 
 from .save import save_figure
 
-__all__ = ["plot_run_comparison"]
+__all__ = ["plot_run_comparison", "run_comparison_figure"]
 
 
 def plot_run_comparison(path, specimen_m, reconstruction_m, size_m, raster_m=None, titles=None, overwrite=False,
@@ -45,6 +45,26 @@ def plot_run_comparison(path, specimen_m, reconstruction_m, size_m, raster_m=Non
     >>> os.path.getsize(p) > 0
     True
     """
+    fig = run_comparison_figure(specimen_m, reconstruction_m, size_m, raster_m, titles)
+    return save_figure(fig, path, dpi=dpi, overwrite=overwrite)
+
+
+def run_comparison_figure(specimen_m, reconstruction_m, size_m, raster_m=None, titles=None):
+    """The figure :func:`plot_run_comparison` saves (a matplotlib ``Figure``, Agg).
+
+    Each image is drawn over its physical extent, x and y in µm with equal scales, so a panel's
+    width over height is ``size_m[0] / size_m[1]`` whatever the pixel shape.
+
+    Examples
+    --------
+    >>> z = np.zeros((32, 64))
+    >>> fig = run_comparison_figure(z, z, (1e-6, 1e-6))
+    >>> fig.canvas.draw()
+    >>> b = fig.axes[0].get_window_extent()
+    >>> round(float(b.width / b.height), 2)      # 32 x 64 px over 1 x 1 µm: square
+    1.0
+    >>> import matplotlib.pyplot as plt; plt.close(fig)
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -81,4 +101,4 @@ def plot_run_comparison(path, specimen_m, reconstruction_m, size_m, raster_m=Non
     for ax in axes[0]:
         ax.tick_params(labelsize=6)
     fig.tight_layout()
-    return save_figure(fig, path, dpi=dpi, overwrite=overwrite)
+    return fig
