@@ -5,8 +5,9 @@
 Starts ``afmscan view RUN --no-browser`` on a free port, loads the page in the Debian
 ``chromium`` through playwright (SwiftShader for WebGL), waits until two screenshots 10 s
 apart are identical (the viewer has loaded everything and stopped changing; about 60 s on
-a 2-core machine), saves the last one and stops the server. Without ``--seek`` the figure
-is the state the viewer opens in: the time cursor at the end of the run. ``--seek F`` clicks
+a 2-core machine; with the replay playing, until the time limit), saves the last one and stops
+the server. Without ``--seek`` the figure is the state the viewer opens in: playing the run
+from its start. ``--seek F`` clicks
 the time bar at fraction F of the run and pauses there (the bar's place on the page is that
 of the 1920x1080 layout; the viewer ignores a time in the URL).
 """
@@ -42,6 +43,8 @@ def main():
                              "--no-browser", "--port", str(port)], stdout=subprocess.PIPE, text=True)
     try:
         line = proc.stdout.readline()
+        while "http://" not in line:                 # the note on slow loading comes first
+            line = proc.stdout.readline()
         url = line.split(": ", 1)[1].split()[0]
         with sync_playwright() as pw:
             browser = pw.chromium.launch(executable_path="/usr/bin/chromium", args=ARGS)

@@ -76,11 +76,14 @@ def _lines_until_url(proc, timeout_s=120):
     raise AssertionError(f"no URL from afmscan within {timeout_s} s: {lines} {proc.stderr.read()}")
 
 
-def _start_view(target, port):
+def _start_view(target, port, lines=None):
     cmd = [sys.executable, "-c", "from afmscan.cli import main; main()", "view", str(target), "--no-browser",
            "--port", str(port)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    return proc, _lines_until_url(proc, 60)[1]
+    printed, url = _lines_until_url(proc, 60)
+    if lines is not None:
+        lines += printed
+    return proc, url
 
 
 def _stop(proc):
@@ -92,10 +95,13 @@ def _stop(proc):
         raise
 
 
+_PRINTED = []          # what the module's server printed up to its URL
+
+
 @pytest.fixture(scope="module")
 def server(run_dir):
     port = _free_port()
-    proc, url = _start_view(run_dir, port)
+    proc, url = _start_view(run_dir, port, _PRINTED)
     yield proc, url, port
     if proc.poll() is None:
         _stop(proc)
@@ -118,6 +124,13 @@ def test_view_listens_on_loopback_only(server):
     assert port in ports and len(ports) == 2, socks          # the page and the gRPC server, nothing else
     assert all(ip in ("127.0.0.1", "::1") for ip, _ in socks), socks
     assert url.startswith(f"http://127.0.0.1:{port}/") and "127.0.0.1%3A" in url
+
+
+def test_view_says_the_viewer_may_be_slow_to_load(server):
+    from afmscan.viz.rerun_server import SLOW_LOAD_NOTE
+
+    notes = [ln for ln in _PRINTED if "minute" in ln]
+    assert [ln.strip() for ln in notes] == [SLOW_LOAD_NOTE] and "software rendering" in SLOW_LOAD_NOTE
 
 
 def test_view_stops_cleanly_on_sigterm_and_ctrl_c(run_dir):
@@ -236,7 +249,89 @@ def _skip_or_fail(reason):
     pytest.skip(reason)
 
 
-def test_view_draws_the_panels_in_a_browser(server, tmp_path):
+def _fields(buf):
+    """A protobuf message's fields: number -> list of values (ints for varints, bytes for the rest)."""
+    out, i = {}, 0
+
+    def varint(i):
+        v = shift = 0
+        while True:
+            c = buf[i]
+            i += 1
+            v |= (c & 0x7F) << shift
+            shift += 7
+            if c < 0x80:
+                return v, i
+
+    while i < len(buf):
+        key, i = varint(i)
+        kind = key & 7
+        if kind == 0:
+            v, i = varint(i)
+        elif kind == 2:
+            n, i = varint(i)
+            v, i = bytes(buf[i:i + n]), i + n
+        elif kind in (1, 5):
+            n = 8 if kind == 1 else 4
+            v, i = int.from_bytes(buf[i:i + n], "little"), i + n
+        else:
+            raise ValueError(f"protobuf wire type {kind}")
+        out.setdefault(key >> 3, []).append(v)
+    return out
+
+
+def _time_cursor(state_bytes):
+    """(timeline, cursor s, end s) of the first recording in the viewer's ``GetStateResponse``, or None.
+
+    The fields as rerun.experimental.ViewerClient reads them (recordings = 3; a recording's
+    timelines = 2 with its range = 3, start = 1, end = 2; its current_time = 3 with timeline = 1,
+    time = 3; times in ns, a field left out is 0).
+    """
+    recs = _fields(state_bytes).get(3, [])
+    if not recs:
+        return None
+    rec = _fields(recs[0])
+    if 3 not in rec or 2 not in rec:
+        return None
+    cur = _fields(rec[3][0])
+    name = _fields(cur[1][0])[1][0].decode()
+    t = _fields(cur[3][0]).get(1, [0])[0] if 3 in cur else None
+    for tl in rec[2]:
+        tl = _fields(tl)
+        if _fields(tl[1][0])[1][0].decode() == name and 3 in tl:
+            rng = _fields(tl[3][0])
+            end = rng.get(2, [0])[0]
+            return (name, None if t is None else t / 1e9, end / 1e9) if end > 0 else None
+    return None
+
+
+def test_time_cursor_decodes_the_viewer_state():
+    def field(n, payload):
+        return bytes([n << 3 | 2, len(payload)]) + payload
+
+    def num(n, v):
+        out = bytes([n << 3])
+        while True:
+            out += bytes([(v & 0x7F) | (0x80 if v > 0x7F else 0)])
+            v >>= 7
+            if not v:
+                return out
+
+    tl = field(1, field(1, b"sim_time"))
+    rec = field(1, b"rec") + field(2, tl + num(2, 2) + field(3, num(2, 7_451_160_000))) + field(
+        3, tl + num(2, 2) + field(3, num(1, 700_000_007)))
+    assert _time_cursor(field(3, rec)) == ("sim_time", 0.700000007, 7.45116)
+    assert _time_cursor(field(1, b"catalog")) is None                       # nothing loaded yet
+
+
+def test_view_draws_the_panels_in_a_browser_and_plays_from_the_start(server, tmp_path):
+    """The panels are drawn (colours), the titles fit a 1600 px window, and the run plays from t = 0.
+
+    The time cursor is read from the viewer itself (its state, as the Viewer Control API gives
+    it) about every second from the moment the page loads: the first cursor is near the
+    start of the run (a viewer "following" the data opens at its end), and a later one is
+    further on (it plays). Then the replay is paused and the colours are counted.
+    """
     chromium = _chromium()
     if chromium is None:
         _skip_or_fail("chromium is not installed (apt-get install -y chromium; .ci/run does it)")
@@ -246,23 +341,39 @@ def test_view_draws_the_panels_in_a_browser(server, tmp_path):
         _skip_or_fail("playwright is not installed (pip install -e '.[test]')")
     from PIL import Image
 
-    _, url, _ = server
+    proc, url, _ = server
     need = {"viridis top (images)": 5000, "viridis bottom (images)": 5000, "position (series)": 300,
             "error (series)": 300, "scan state (timeline)": 500}
-    shot = tmp_path / "viewer.png"
+    state_js = "() => { try { return window._handle ? Array.from(window._handle.viewer_state()) : null } " \
+               "catch (e) { return null } }"
+    shot, cursors = tmp_path / "viewer.png", []
     with sync_api.sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=chromium, args=CHROMIUM_ARGS)
         try:
-            page = browser.new_page(viewport={"width": 1280, "height": 800})
+            page = browser.new_page(viewport={"width": 1600, "height": 900})
             page.goto(url)
             blank = np.asarray(Image.open(io.BytesIO(page.screenshot(timeout=60_000))).convert("RGB"))
-            t0, counts = time.monotonic(), {}
-            # poll: done as soon as everything is drawn (about 30-50 s; the long deadline is for a loaded machine)
-            while time.monotonic() - t0 < 150:
+            # 1. the time cursor, about every second, until it has moved (the viewer loads in about
+            # 60-100 s on a busy 2-core machine; the long deadline is for a loaded one)
+            t0 = time.monotonic()
+            while time.monotonic() - t0 < 240:
+                page.wait_for_timeout(1000)
+                state = page.evaluate(state_js)
+                c = _time_cursor(state) if state else None
+                if c and c[1] is not None:
+                    cursors.append((time.monotonic() - t0, *c))
+                    if cursors[-1][0] - cursors[0][0] > 5 and cursors[-1][2] != cursors[0][2]:
+                        break
+            print(f"time cursor (wall s, timeline, cursor s, end s): first {cursors[:1]}, last {cursors[-1:]}")
+            # 2. pause (the play button, lower left) and let the panels settle: at the software
+            # renderer's frame or two a second the time series' bounds lag behind a playing cursor
+            page.mouse.click(26, 900 - 15)
+            t1, counts = time.monotonic(), {}
+            while time.monotonic() - t1 < 150:
                 page.wait_for_timeout(5000)
                 page.screenshot(path=str(shot), timeout=60_000)
                 counts = _panels_drawn(np.asarray(Image.open(shot).convert("RGB")))
-                print(f"viewer after {time.monotonic() - t0:.0f} s: {counts}")
+                print(f"viewer {time.monotonic() - t1:.0f} s after the pause: {counts}")
                 if all(counts[k] >= v for k, v in need.items()):
                     break
         finally:
@@ -270,3 +381,8 @@ def test_view_draws_the_panels_in_a_browser(server, tmp_path):
     assert all(counts[k] >= v for k, v in need.items()), (counts, need, str(shot))
     before = _panels_drawn(blank)                                # the page before the viewer drew anything
     assert not all(before[k] >= v for k, v in need.items()), before
+    assert cursors, "the viewer never reported a time cursor"
+    (_, timeline, first, end), last = cursors[0], cursors[-1]
+    assert timeline == "sim_time" and end > 1.0, cursors[0]
+    assert first < 0.4 * end, cursors[:3]                        # opened at the start, not at the end
+    assert last[2] != first and (last[2] > first or last[2] < 0.4 * end), cursors   # it plays (and loops)

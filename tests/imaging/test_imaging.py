@@ -154,7 +154,7 @@ def test_rrd_blueprint_names_quantities_and_units(image_run):
     for a in "xy":
         mine = [n for n in series if n.startswith(a)]
         assert any("position, setpoint (µm)" in n for n in mine)
-        assert any("tracking error" in n and "(nm)" in n for n in mine)
+        assert any(n == f"{a}: error (nm)" for n in mine) and any("disturbance (nm)" in n for n in mine)
         assert any("control u (V)" in n for n in mine)
         assert any("±Δu_max (V)" in n for n in mine)
     assert any(k == "StateTimeline" for k, _ in views)

@@ -30,6 +30,8 @@ def view_cmd(run, port, no_browser):
     """Show RUN (an 'afmscan image' output folder, or an .rrd file) in the Rerun web viewer.
 
     The viewer and the recording are served on 127.0.0.1 only; the URL is printed and
-    opened in the browser. Ctrl-C (or SIGTERM) stops the server.
+    opened in the browser. The viewer opens at the start of the run and plays it; in a
+    browser without a GPU (software rendering) it may take a minute or two to load.
+    Ctrl-C (or SIGTERM) stops the server.
     """
     serve(run, port, no_browser)

@@ -61,8 +61,8 @@ ENTITY = {
 REPLAY_S = 60.0
 
 #: longest title of an image panel / a time-series panel that shows whole at 1600 px wide
-#: (measured on a 1600x900 screenshot of the layout: about 25 and 40 characters)
-TITLE_CHARS = {"image": 24, "series": 36}
+#: (from 1600x900 screenshots of the layout: about 28 and 40 characters of room)
+TITLE_CHARS = {"image": 26, "series": 36}
 
 
 def pixel_scale(pixel_size_m):
@@ -111,11 +111,12 @@ STATE_COLOURS = {
 }
 
 
-#: the time series' panel titles (``{a}`` the axis, ``{role}`` fast or slow): short, with the unit
+#: the time series' panel titles (``{a}`` the axis, ``{role}`` fast or slow): short, with the unit; the
+#: error is the tracking error, setpoint - position; the error and the disturbance share a panel as tabs
 SERIES_TITLES = {
     "position": "{a} ({role}): position, setpoint (µm)",
-    "error_nm": "{a}: tracking error (nm)",
-    "disturbance": "{a}: disturbance estimate (nm)",
+    "error_nm": "{a}: error (nm)",
+    "disturbance": "{a}: disturbance (nm)",
     "u": "{a}: control u (V)",
     "du": "{a}: slew Δu, bound ±Δu_max (V)",
 }

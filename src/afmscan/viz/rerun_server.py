@@ -28,13 +28,16 @@ from urllib.parse import quote
 from .._shared.errors import InputError
 
 __all__ = ["RerunWebServer", "view_recording", "find_recording", "check_port", "DEFAULT_WEB_PORT", "MAX_PORT",
-           "HOST"]
+           "HOST", "SLOW_LOAD_NOTE"]
 
 HOST = "127.0.0.1"
 #: the web viewer's port unless one is given (Rerun's own default); a free one if it is taken
 DEFAULT_WEB_PORT = 9090
 #: The largest TCP port number.
 MAX_PORT = 65535
+#: Printed before the URL: the page is slow to appear where the browser renders without a GPU.
+SLOW_LOAD_NOTE = ("afmscan: the viewer may take a minute or two to load in a browser that renders without a GPU "
+                  "(software rendering); it then plays the run from its start")
 
 
 def find_recording(path):
@@ -234,7 +237,7 @@ def view_recording(path, port=None, open_browser=True, announce=print):
     open_browser : bool
         Open the page in the default browser.
     announce : callable
-        Called with the line that gives the URL.
+        Called with :data:`SLOW_LOAD_NOTE`, then with the line that gives the URL.
 
     Raises
     ------
@@ -247,6 +250,7 @@ def view_recording(path, port=None, open_browser=True, announce=print):
     server = RerunWebServer(path, web_port=port)
     try:
         url = server.start()
+        announce(SLOW_LOAD_NOTE)
         announce(f"Rerun viewer for {server.rrd_path}: {url}  (on {HOST} only; Ctrl-C stops it)")
         if open_browser:
             import webbrowser
