@@ -130,7 +130,12 @@ def _comparison_titles(report):
     sp = report.get("specimen") or {}
     titles = {"specimen": f"specimen ({os.path.basename(str(sp.get('source', '')))})\nscores are against it",
               "reconstruction": f"reconstruction ({rc['method']})\nPSNR {rc['psnr_db']:.2f} dB, SSIM {rc['ssim']:.3f}",
-              "error": "reconstruction - specimen (means removed)"}
+              "error": "|reconstruction - specimen|\n(means removed, same nm per colour)"}
+    un = report.get("uncertainty") or {}
+    if un.get("available"):
+        cal = un["calibration"]
+        titles["uncertainty"] = (f"posterior std σ ({un['method']})\n{cal['within_1sigma']:.0%} of the true errors "
+                                 f"within ±1σ")
     if et:
         titles["raster"] = (f"raster of the same time ({et['line_rate_Hz']:.2f} Hz)\nPSNR {et['psnr_db']:.2f} dB, "
                             f"SSIM {et['ssim']:.3f}")
@@ -180,7 +185,7 @@ def write_outputs(run: ImagingRun, out_dir, rrd=True, rrd_path=None, force=False
 
         raster = None if run.raster is None else run.raster.image_m
         plot_run_comparison(p(tmp, "comparison.png"), run.specimen_z_m, z, run.size_m, raster,
-                            _comparison_titles(run.report))
+                            _comparison_titles(run.report), uncertainty_m=sd)
         md = report_markdown(run.report)
         with atomic_open(p(tmp, "report.md"), "w") as fh:
             fh.write(md)
