@@ -9,7 +9,8 @@ a 2-core machine; with the replay playing, until the time limit), saves the last
 the server. Without ``--seek`` the figure is the state the viewer opens in: playing the run
 from its start. ``--seek F`` clicks
 the time bar at fraction F of the run and pauses there (the bar's place on the page is that
-of the 1920x1080 layout; the viewer ignores a time in the URL).
+of the 1920x1080 layout; the viewer ignores a time in the URL). ``--pause-after S`` lets it play
+S seconds from the start once the recording has loaded, then pauses there.
 """
 
 import argparse
@@ -34,6 +35,8 @@ def main():
     ap.add_argument("--size", default="1920x1080")
     ap.add_argument("--max-wait", type=float, default=240.0)
     ap.add_argument("--seek", type=float, default=None, help="fraction of the run to move the time cursor to")
+    ap.add_argument("--pause-after", type=float, default=None,
+                    help="seconds of playing (from the start) after the recording has loaded, then pause")
     a = ap.parse_args()
     w, h = (int(v) for v in a.size.split("x"))
     with socket.socket() as s:
@@ -50,6 +53,14 @@ def main():
             browser = pw.chromium.launch(executable_path="/usr/bin/chromium", args=ARGS)
             page = browser.new_page(viewport={"width": w, "height": h})
             page.goto(url)
+            if a.pause_after is not None:            # the recording is in (the viewer's state names it), play, pause
+                t_load = time.monotonic()
+                while time.monotonic() - t_load < a.max_wait and page.evaluate(
+                        "() => { try { return window._handle.viewer_state().length } catch (e) { return 0 } }") < 200:
+                    page.wait_for_timeout(1000)
+                print(f"recording loaded after {time.monotonic() - t_load:.0f} s")
+                page.wait_for_timeout(a.pause_after * 1000)
+                page.mouse.click(26, h - 15)
             if a.seek is not None:                   # wait for the viewer, click the time bar, pause
                 page.wait_for_timeout(60_000)
                 page.mouse.click(w * (0.153 + 0.740 * a.seek), h - 15)
