@@ -54,7 +54,7 @@ def plot_run_comparison(path, specimen_m, reconstruction_m, size_m, raster_m=Non
 
 
 def _scale_bar(ax, width_m):
-    """A white bar of a round length (about a fifth of the width) with its label, lower right."""
+    """A black bar of a round length (about a fifth of the width) and its label on a white box, lower right."""
     import math
 
     from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
@@ -63,8 +63,9 @@ def _scale_bar(ax, width_m):
     p = 10.0 ** math.floor(math.log10(target))
     length_m = max(m * p for m in (1, 2, 5) if m * p <= target)
     text = f"{length_m * 1e6:g} µm" if length_m >= 1e-6 else f"{length_m * 1e9:g} nm"
-    bar = AnchoredSizeBar(ax.transData, length_m * 1e6, text, "lower right", pad=0.3, color="white", frameon=False,
+    bar = AnchoredSizeBar(ax.transData, length_m * 1e6, text, "lower right", pad=0.3, color="black", frameon=True,
                           size_vertical=width_m * 1e6 / 80, fontproperties={"size": 7})
+    bar.patch.set(facecolor="white", alpha=0.85, edgecolor="black", linewidth=0.5)   # legible on any data
     ax.add_artist(bar)
 
 
