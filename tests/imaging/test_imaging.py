@@ -167,6 +167,26 @@ def test_rrd_blueprint_names_quantities_and_units(image_run):
     assert all(len(n) <= TITLE_CHARS["series"] for n in series), series
 
 
+def test_rrd_blueprint_plays_the_run_from_its_start(image_run):
+    import rerun.blueprint.components as rbc
+    from rerun.chunk import RrdReader
+
+    from afmscan.viz.rerun_blueprint import REPLAY_S
+
+    out, rep, _ = image_run
+    reader = RrdReader(str(out / "run.rrd"))
+    panel = {}
+    for c in reader.stream(store=reader.blueprints()[0]).to_chunks():
+        rb = c.to_record_batch()
+        for n in rb.schema.names:
+            if n.startswith("TimePanelBlueprint:"):
+                panel[n.split(":", 1)[1]] = rb.column(n).to_pylist()[0][0]
+    assert panel["play_state"] == rbc.PlayState.Playing.value          # not "following" (that opens at the end)
+    assert panel["loop_mode"] == rbc.LoopMode.All.value and panel["timeline"] == "sim_time"
+    total = rep["times_s"]["total"]
+    assert panel["playback_speed"] == pytest.approx(max(1.0, total / REPLAY_S), rel=1e-3)
+
+
 def test_image_refuses_to_overwrite(image_run, tmp_path):
     out, _, _ = image_run
     spec, _ = _specimen_file(tmp_path)
