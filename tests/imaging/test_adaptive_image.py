@@ -80,7 +80,7 @@ def test_recording_shows_the_rounds_on_the_timeline(adaptive_image):
         rb = c.to_record_batch()
         if "ViewBlueprint:display_name" in rb.schema.names:
             views += [n[0] for n in rb.column("ViewBlueprint:display_name").to_pylist()]
-    assert any("adaptive round" in v for v in views) and any(v.startswith("round's estimate") for v in views)
+    assert any("adaptive round" in v for v in views) and any(v.startswith("round's estimate · ") for v in views)
 
 
 def test_plan_and_scan_take_the_adaptive_pattern(tmp_path):

@@ -120,7 +120,7 @@ def _panel_notes(report):
         notes["uncertainty"] = f"{cal['within_1sigma']:.0%} in ±1σ"
     ad = report.get("adaptive")
     if ad:
-        notes["estimate"] = ad["estimate"].split(",")[0]
+        notes["estimate"] = ad["estimate"].split()[0]            # its method (the report has the rest)
     return notes
 
 

@@ -203,11 +203,12 @@ def _titles(extra, lo, hi, sd_range=None):
     ``extra`` adds a few words by key (e.g. the method and PSNR, the calibration of σ); where
     title and words are too long, "PSNR " and then the panel's own name are left out.
     """
-    def more(key, name, sep=" · "):
+    def more(key, name, sep=" · ", short=None):
         if key not in extra:
             return name
         e = str(extra[key])
-        return _fit(f"{name}{sep}{e}", f"{name}{sep}{e.replace('PSNR ', '')}", e, e.replace("PSNR ", ""))
+        names = (name,) if short is None else (name, short)
+        return _fit(*[f"{n}{sep}{x}" for n in names for x in (e, e.replace("PSNR ", ""))], e, e.replace("PSNR ", ""))
 
     out = {} if sd_range is None else {"uncertainty": more("uncertainty", f"σ 0…{sd_range[1]:.2g} nm")}
     return out | {
@@ -216,7 +217,7 @@ def _titles(extra, lo, hi, sd_range=None):
         "reconstruction": more("reconstruction", "recon", " ") if "reconstruction" in extra else "recon (nm)",
         "raster": more("raster", "raster") if "raster" in extra else "raster (nm)",
         "error": f"|error| 0…{hi - lo:.3g} nm",
-        "estimate": more("estimate", "round's estimate"),
+        "estimate": more("estimate", "round's estimate", short="estimate"),
     }
 
 
