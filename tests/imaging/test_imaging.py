@@ -153,13 +153,38 @@ def test_rrd_blueprint_names_quantities_and_units(image_run):
     series = [n for k, n in views if k == "TimeSeries"]
     for a in "xy":
         mine = [n for n in series if n.startswith(a)]
-        assert any("position and setpoint (µm)" in n for n in mine)
-        assert any("tracking error" in n and "(nm)" in n for n in mine)
+        assert any("position, setpoint (µm)" in n for n in mine)
+        assert any(n == f"{a}: error (nm)" for n in mine) and any("disturbance (nm)" in n for n in mine)
         assert any("control u (V)" in n for n in mine)
         assert any("±Δu_max (V)" in n for n in mine)
     assert any(k == "StateTimeline" for k, _ in views)
     images = [n for k, n in views if k == "2D"]
     assert len(images) == 5 and any("PSNR" in n for n in images) and any(" nm" in n for n in images)
+    # short enough to show whole at 1600 px wide (the limits measured on a screenshot of the layout)
+    from afmscan.viz.rerun_blueprint import TITLE_CHARS
+
+    assert all(len(n) <= TITLE_CHARS["image"] for n in images), images
+    assert all(len(n) <= TITLE_CHARS["series"] for n in series), series
+
+
+def test_rrd_blueprint_plays_the_run_from_its_start(image_run):
+    import rerun.blueprint.components as rbc
+    from rerun.chunk import RrdReader
+
+    from afmscan.viz.rerun_blueprint import REPLAY_S
+
+    out, rep, _ = image_run
+    reader = RrdReader(str(out / "run.rrd"))
+    panel = {}
+    for c in reader.stream(store=reader.blueprints()[0]).to_chunks():
+        rb = c.to_record_batch()
+        for n in rb.schema.names:
+            if n.startswith("TimePanelBlueprint:"):
+                panel[n.split(":", 1)[1]] = rb.column(n).to_pylist()[0][0]
+    assert panel["play_state"] == rbc.PlayState.Playing.value          # not "following" (that opens at the end)
+    assert panel["loop_mode"] == rbc.LoopMode.All.value and panel["timeline"] == "sim_time"
+    total = rep["times_s"]["total"]
+    assert panel["playback_speed"] == pytest.approx(max(1.0, total / REPLAY_S), rel=1e-3)
 
 
 def test_image_refuses_to_overwrite(image_run, tmp_path):
