@@ -48,12 +48,14 @@ References
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 from scipy import ndimage
 
 from .._shared.errors import InputError
+from .grid import ScanPlan, check_plan_geometry
+from .ordering import ORDERINGS, order_targets, travel_m
 from .._shared.validate import check_fraction, check_int, check_shape
 
 __all__ = ["AdaptiveConfig", "DEFAULT_FIRST_ROUND", "DEFAULT_ROUND_SIZE", "round_schedule", "activity_map",
@@ -349,8 +351,6 @@ def order_round(segments, shape, size_m, origin_m, ordering="best"):
     travel_m : float
         Straight-line travel of the round from ``origin_m``.
     """
-    from .ordering import ORDERINGS, order_targets, travel_m
-
     segs = np.asarray(segments, np.int64).reshape(-1, 3)
     h, w = shape
     dx, dy = size_m[0] / w, size_m[1] / h
@@ -380,12 +380,6 @@ def plan_adaptive(shape, size_m, fraction=0.1, seed=0, mupath_length_m=None, con
         Pattern ``"adaptive"``, segments in visit order (round after round) and ``rounds``:
         ``{"round_of_target": ndarray, "counts": list, "config": dict, "known_rounds": 1 or 2}``.
     """
-    from dataclasses import asdict
-
-    from .planner import ScanPlan, check_plan_geometry
-
-    from .ordering import ORDERINGS
-
     cfg = config or AdaptiveConfig()
     if ordering not in ORDERINGS + ("best",):
         raise InputError(f"unknown ordering {ordering!r}; use best or one of {', '.join(ORDERINGS)}")

@@ -41,7 +41,7 @@ from scipy import ndimage
 from .._shared.errors import InputError
 from ..plan.adaptive import (AdaptiveConfig, activity_map, adaptive_budget, order_round, round_schedule,
                              select_mupaths, round_seed)
-from ..plan.planner import ScanPlan, check_plan_geometry
+from ..plan.grid import ScanPlan, check_plan_geometry
 from .scan import (STATES, ScanTiming, TargetScan, check_reach, check_specimen, default_decimation)
 
 __all__ = ["simulate_adaptive_scan", "fast_estimate", "target_time_s"]
