@@ -29,6 +29,24 @@ marks it planned (which lowers ``d`` around it, so the next pick goes elsewhere:
 spreads out by itself), and repeats until the round's count is reached. With a flat activity
 (nothing measured yet) the same rule gives a spread-out, space-filling first round.
 
+The default rule: posterior std x local slope per second (issue 27)
+-------------------------------------------------------------------
+Once data exist (``rule="std_slope"``, the default), the distance term is replaced by the
+reconstruction's own uncertainty: the intermediate estimate is the GMRF posterior
+(:func:`afmscan.recon.gmrf.gmrf`), which gives a per-pixel posterior standard deviation
+``σ(p)``, and a pixel's information is ::
+
+    I(p) = a(p) · σ(p)^β · d(p)^γ     (β = 2, γ = 1: variance x the area a new sample takes over)
+
+``a`` the same activity (the local slope, normalised, plus the floor). Within a round the
+chosen μ-paths are not measured yet, so ``σ`` is carried through the greedy batch by a
+calibrated proxy: ``g(d)``, the median of the GMRF std over the pixels at distance ``d`` from
+the data it was computed from (:func:`std_profile`, made non-decreasing), and
+``σ_eff(p) = σ(p) · g(d_now(p)) / g(d_data(p))`` where ``d_now`` counts the μ-paths already
+planned (in the previous round when pipelined, and in this round so far). The cost per second
+is the same travel-aware one. Before any data (the a-priori rounds) both rules are the same
+space-filling ``d^α``.
+
 Defaults (``α = 2``, ``a₀ = 0.5``, ``σ = 2`` px, first round 40 % of the budget, rounds of
 15 %) were set on the calibration maps of :mod:`afmscan.bench.adaptive_bench`; see
 docs/adaptive.md.
@@ -59,7 +77,7 @@ from .ordering import ORDERINGS, order_targets, travel_m
 from .._shared.validate import check_fraction, check_int, check_shape
 
 __all__ = ["AdaptiveConfig", "DEFAULT_FIRST_ROUND", "DEFAULT_ROUND_SIZE", "round_schedule", "activity_map",
-           "information_map", "select_mupaths", "order_round", "plan_adaptive", "adaptive_budget", "round_seed",
+           "information_map", "select_mupaths", "std_profile", "RULES", "DEFAULT_RULE", "order_round", "plan_adaptive", "adaptive_budget", "round_seed",
            "ESTIMATE_METHODS", "adaptive_config"]
 
 #: Share of the μ-path budget spent on the spread-out first round (before anything is measured).
@@ -67,7 +85,14 @@ DEFAULT_FIRST_ROUND = 0.4
 #: Share of the μ-path budget chosen per adaptive round.
 DEFAULT_ROUND_SIZE = 0.15
 #: Fast reconstructions the intermediate estimates may use (names of afmscan.recon methods).
-ESTIMATE_METHODS = ("tps", "wbp", "linear")
+ESTIMATE_METHODS = ("gmrf", "tps", "wbp", "linear")
+#: Selection rules once data exist: ``std_slope`` (posterior std x slope, needs ``gmrf``) or
+#: ``erd`` (slope x distance^alpha, any estimate).
+RULES = ("std_slope", "erd")
+#: The rule when none is given.
+DEFAULT_RULE = "std_slope"
+#: The estimate of each rule when none is given.
+DEFAULT_ESTIMATE = {"std_slope": "gmrf", "erd": "tps"}
 
 
 @dataclass(frozen=True)
@@ -90,8 +115,17 @@ class AdaptiveConfig:
     activity_sigma_px: float = 2.0
     #: Weight of the move time in a candidate's cost (0: travel ignored).
     travel_weight: float = 1.0
-    #: Fast method for the intermediate estimates (the final image uses the library's default).
-    estimate_method: str = "tps"
+    #: Selection rule once data exist (:data:`RULES`; module docstring).
+    rule: str = DEFAULT_RULE
+    #: Exponent ``β`` of the posterior std in ``a σ^β d^γ`` (rule ``std_slope``).
+    std_power: float = 2.0
+    #: Exponent ``γ`` of the distance (the area a new sample takes over) in ``a σ^β d^γ``.
+    std_area_power: float = 1.0
+    #: Fast method for the intermediate estimates (the final image uses the library's default);
+    #: None: the rule's (:data:`DEFAULT_ESTIMATE`).
+    estimate_method: str = None
+    #: Perturbation-optimisation draws of the intermediate GMRF std (relative MC error 1/√(2n)).
+    estimate_std_samples: int = 8
     #: The intermediate estimates are computed on a grid this many times coarser.
     estimate_downsample: int = 2
     #: Relative tolerance of the intermediate thin-plate fit (the final image converges to 1e-7).
@@ -102,18 +136,30 @@ class AdaptiveConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and 0 < v <= 1):
                 raise InputError(f"{opt} must be a share of the μ-path budget in (0, 1], got {v!r}")
-        for name in ("alpha", "activity_floor", "activity_sigma_px", "travel_weight"):
+        if self.rule not in RULES:
+            raise InputError(f"adaptive rule must be one of {', '.join(RULES)}, got {self.rule!r}")
+        for name in ("alpha", "activity_floor", "activity_sigma_px", "travel_weight", "std_power",
+                     "std_area_power"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
                 raise InputError(f"adaptive {name} must be a finite number >= 0, got {v!r}")
         if self.activity_sigma_px <= 0:
             raise InputError(f"adaptive activity_sigma_px must be positive, got {self.activity_sigma_px!r}")
-        if self.estimate_method not in ESTIMATE_METHODS:
+        if self.estimate_method is not None and self.estimate_method not in ESTIMATE_METHODS:
             raise InputError(f"adaptive estimate_method must be one of {', '.join(ESTIMATE_METHODS)}, "
                              f"got {self.estimate_method!r}")
+        if self.rule == "std_slope" and self.estimator != "gmrf":
+            raise InputError(f"adaptive rule std_slope needs the gmrf estimate (the one with a posterior std), "
+                             f"got estimate_method {self.estimate_method!r}")
+        check_int(self.estimate_std_samples, "adaptive estimate_std_samples", minimum=2)
         check_int(self.estimate_downsample, "adaptive estimate_downsample", minimum=1)
         if not (self.estimate_tol > 0):
             raise InputError(f"adaptive estimate_tol must be positive, got {self.estimate_tol!r}")
+
+    @property
+    def estimator(self):
+        """The intermediate estimate's method: ``estimate_method`` or the rule's default."""
+        return self.estimate_method or DEFAULT_ESTIMATE[self.rule]
 
     @property
     def lag(self):
@@ -214,6 +260,50 @@ def information_map(measured, activity, alpha=2.0):
     return np.asarray(activity, float) * _distance(m) ** float(alpha)
 
 
+def std_profile(std, distance_px, bin_px=0.5, max_bins=256):
+    """The calibrated proxy ``g(d)`` of a posterior std: its median at each distance to the data.
+
+    Parameters
+    ----------
+    std : ndarray (rows, cols)
+        Posterior standard deviation (any unit), computed from some samples.
+    distance_px : ndarray (rows, cols)
+        Every pixel's distance (pixels) to the nearest of those samples.
+    bin_px : float
+        Width of the distance bins (widened so that there are at most ``max_bins``).
+
+    Returns
+    -------
+    d_tab, g_tab : ndarray
+        Bin centres (pixels, from 0) and the median std per bin, non-decreasing in ``d`` (empty
+        bins take the previous one's value); :func:`numpy.interp` of them is ``g``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> d = np.add.outer(np.arange(4.0), np.zeros(3))
+    >>> d_tab, g_tab = std_profile(2.0 * d + 1.0, d, bin_px=1.0)
+    >>> d_tab.tolist(), g_tab.tolist()
+    ([0.5, 1.5, 2.5, 3.5], [1.0, 3.0, 5.0, 7.0])
+    """
+    sd = np.asarray(std, float)
+    d = np.asarray(distance_px, float)
+    if sd.shape != d.shape or sd.ndim != 2 or not (np.all(np.isfinite(sd)) and np.all(np.isfinite(d))):
+        raise InputError("std and distance_px must be finite 2-D arrays of one shape")
+    step = max(float(bin_px), float(d.max()) / int(max_bins), 1e-9)
+    idx = np.minimum((d.ravel() / step).astype(np.int64), int(max_bins) - 1)
+    n = int(idx.max()) + 1
+    order = np.argsort(idx, kind="stable")
+    bounds = np.searchsorted(idx[order], np.arange(n + 1))
+    vals = sd.ravel()[order]
+    g = np.full(n, -np.inf)
+    for k in range(n):
+        if bounds[k + 1] > bounds[k]:
+            g[k] = np.median(vals[bounds[k]:bounds[k + 1]])
+    g = np.maximum(np.maximum.accumulate(g), 0.0)
+    return (np.arange(n) + 0.5) * step, g
+
+
 class _MoveCost:
     """Seconds of a target: fixed part + weight x move time at the distance from the nearest anchor.
 
@@ -248,8 +338,13 @@ class _MoveCost:
 
 
 def select_mupaths(measured, activity, n, length_px, *, alpha=2.0, origin_px=None, pixel_size_m=None,
-                   target_time_s=None, move_table=None, travel_weight=1.0, seed=0):
+                   target_time_s=None, move_table=None, travel_weight=1.0, seed=0, std=None, std_distance_px=None,
+                   std_power=1.0, area_power=1.0):
     """Choose ``n`` μ-paths by the largest information per second, greedily (module docstring).
+
+    Without ``std`` a pixel's information is ``a d^alpha`` (rule ``erd``); with it
+    ``a σ_eff^std_power d^area_power``, the std carried through the batch by :func:`std_profile`
+    (rule ``std_slope``).
 
     Parameters
     ----------
@@ -276,11 +371,32 @@ def select_mupaths(measured, activity, n, length_px, *, alpha=2.0, origin_px=Non
         Weight of the move time in the cost (0: information alone).
     seed : int
         Breaks ties (a relative jitter of 1e-9 on the information).
+    std : ndarray (rows, cols), optional
+        Posterior std of the current estimate (any unit: only its shape matters).
+    std_distance_px : ndarray (rows, cols), optional
+        Distance (px) of every pixel to the samples ``std`` was computed from (default: to
+        ``measured``); where ``measured`` holds more (planned μ-paths), the std is lowered by
+        the proxy ``g(d) / g(std_distance_px)``.
+    std_power : float
+        Exponent of the std in the information.
+    area_power : float
+        With ``std``: exponent of the distance in the information (the area a new sample
+        takes over; 0: the std and the activity alone).
 
     Returns
     -------
     ndarray of int (k, 3)
         ``(row, col_start, length_px)`` in the order chosen, ``k <= n``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> m = np.zeros((8, 16), bool); m[0, :] = True
+    >>> int(select_mupaths(m, np.ones((8, 16)), 1, 4)[0, 0])     # the row farthest from the data
+    7
+    >>> sd = np.ones((8, 16)); sd[3, 8:12] = 5.0                # most uncertain: row 3, cols 8-11
+    >>> select_mupaths(m, np.ones((8, 16)), 1, 4, std=sd, area_power=0).tolist()
+    [[3, 8, 4]]
     """
     m = np.array(measured, bool)
     if m.ndim != 2:
@@ -297,7 +413,25 @@ def select_mupaths(measured, activity, n, length_px, *, alpha=2.0, origin_px=Non
     rng = np.random.default_rng(seed)
     act = act * (1.0 + 1e-9 * rng.random(act.shape))
     d = _distance(m)
-    I = act * d ** alpha
+    if std is None:
+        def info(sl):
+            return act[sl] * d[sl] ** alpha
+    else:
+        sd = np.asarray(std, float)
+        if sd.shape != m.shape or not np.all(np.isfinite(sd)) or np.any(sd < 0):
+            raise InputError(f"std must be finite, >= 0 and of the mask's shape {m.shape}")
+        d_ref = d.copy() if std_distance_px is None else np.asarray(std_distance_px, float)
+        if d_ref.shape != m.shape:
+            raise InputError(f"std_distance_px must have the mask's shape {m.shape}")
+        d_tab, g_tab = std_profile(sd, d_ref)
+        floor = max(float(g_tab.max()) * 1e-6, np.finfo(float).tiny)
+        g_ref = np.maximum(np.interp(d_ref, d_tab, g_tab), floor)
+        base = act * (sd / g_ref) ** float(std_power)
+
+        def info(sl):
+            return base[sl] * np.maximum(np.interp(d[sl], d_tab, g_tab), 0.0) ** float(std_power) \
+                * d[sl] ** float(area_power)
+    I = info(np.s_[:, :])
     nc = w - L + 1
     cost = None
     if pixel_size_m is not None and target_time_s is not None and move_table is not None and travel_weight > 0:
@@ -331,7 +465,7 @@ def select_mupaths(measured, activity, n, length_px, *, alpha=2.0, origin_px=Non
         dr = (np.arange(r0, r1) - r)[:, None]
         dc = np.maximum(0, np.maximum(c0 - cc[q0:q1], cc[q0:q1] - (c0 + L - 1)))[None, :]
         np.minimum(d[r0:r1, q0:q1], np.sqrt(dr * dr + dc * dc), out=d[r0:r1, q0:q1])
-        I[r0:r1, q0:q1] = act[r0:r1, q0:q1] * d[r0:r1, q0:q1] ** alpha
+        I[r0:r1, q0:q1] = info(np.s_[r0:r1, q0:q1])
         S[r0:r1] = scores(r0, r1)
         if cost is not None:
             cost.add_anchor(r, c0)

@@ -50,34 +50,64 @@ __all__ = ["simulate_adaptive_scan", "fast_estimate", "target_time_s"]
 MIN_COARSE_SIDE = 16
 
 
-def fast_estimate(values, rows, cols, shape, method="tps", downsample=2, tol=1e-4):
+def fast_estimate(values, rows, cols, shape, method="tps", downsample=2, tol=1e-4, *, return_std=False,
+                  n_samples=8, hyper=None, seed=0):
     """A fast estimate of the image from the samples so far (intermediate rounds only).
 
     The samples are placed on a grid ``downsample`` times coarser (fine pixel ``i`` at coarse
-    ``(i - (f - 1)/2) / f``), reconstructed there by ``method`` (``tps`` to relative tolerance
-    ``tol``), and the result is interpolated back (bilinear) to ``shape``.
+    ``(i - (f - 1)/2) / f``), reconstructed there by ``method`` (``tps`` and ``gmrf`` to relative
+    tolerance ``tol``), and the result is interpolated back (bilinear) to ``shape``.
+
+    With ``return_std`` (``method="gmrf"`` only) also the GMRF posterior std (``n_samples``
+    perturbation draws, seeded by ``seed``), interpolated the same way, and the hyper-parameters
+    used: ``hyper`` (``range_px`` and ``smoothing`` on the coarse grid) when given, else the
+    marginal-likelihood fit's, to be passed back for the next round.
 
     Returns
     -------
     ndarray (rows, cols)
-        Metres.
+        Metres; with ``return_std`` a tuple ``(estimate, std, hyper)``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> z = np.add.outer(np.linspace(0, 1, 40), np.zeros(40))
+    >>> r, c = np.nonzero(np.random.default_rng(0).random(z.shape) < 0.2)
+    >>> est, sd, hyper = fast_estimate(z[r, c], r, c, z.shape, "gmrf", 1, return_std=True)
+    >>> est.shape == sd.shape == z.shape, sorted(hyper)
+    (True, ['range_px', 'smoothing'])
     """
     from ..recon.api import reconstruct
 
+    if return_std and method != "gmrf":
+        raise InputError(f"the estimate's std needs method gmrf, got {method!r}")
     h, w = shape
     f = int(downsample)
     if f > 1 and min(h, w) // f < MIN_COARSE_SIDE:
         f = 1
     hc, wc = -(-h // f), -(-w // f)
     off = (f - 1) / 2.0
-    params = {"tol": float(tol)} if method == "tps" else {}
+    params = {"tol": float(tol)} if method in ("tps", "gmrf") else {}
+    if method == "gmrf":
+        params.update({"n_samples": int(n_samples), "seed": int(seed), **(hyper or {})})
     rows_c = (np.asarray(rows, float) - off) / f
     cols_c = (np.asarray(cols, float) - off) / f
-    est = reconstruct(np.asarray(values, float), rows_c, cols_c, (hc, wc), method=method, **params)
+    res = reconstruct(np.asarray(values, float), rows_c, cols_c, (hc, wc), method=method, return_info=return_std,
+                      **params)
+    if not return_std:
+        return _upsample(res, (h, w), f)
+    fitted = {"range_px": float(res.params["range_px"]), "smoothing": float(res.params["smoothing"])}
+    return _upsample(res.image, (h, w), f), _upsample(res.uncertainty_m, (h, w), f), fitted
+
+
+def _upsample(coarse, shape, f):
+    """Bilinear interpolation of a ``f`` times coarser grid back to ``shape``."""
     if f == 1:
-        return est
+        return coarse
+    h, w = shape
+    off = (f - 1) / 2.0
     gr, gc = np.meshgrid((np.arange(h) - off) / f, (np.arange(w) - off) / f, indexing="ij")
-    return ndimage.map_coordinates(est, [gr, gc], order=1, mode="nearest")
+    return ndimage.map_coordinates(coarse, [gr, gc], order=1, mode="nearest")
 
 
 def target_time_s(timing, length_px, pixel_m, width_m, Ts_s):
@@ -110,13 +140,14 @@ _WARM = set()
 def _warm_up(cfg):
     """Load the estimator's compiled kernels once per process, before the scan (untimed: start-up of
     the instrument's software, not a cost of each round)."""
-    key = (cfg.estimate_method, cfg.estimate_downsample)
+    key = (cfg.estimator, cfg.estimate_downsample)
     if key in _WARM:
         return
     g = np.linspace(0.0, 1.0, 64)
     zz = np.add.outer(g, g ** 2)
     r, c = np.nonzero(np.random.default_rng(0).random((64, 64)) < 0.2)
-    fast_estimate(zz[r, c], r, c, (64, 64), cfg.estimate_method, cfg.estimate_downsample, cfg.estimate_tol)
+    fast_estimate(zz[r, c], r, c, (64, 64), cfg.estimator, cfg.estimate_downsample, cfg.estimate_tol,
+                  return_std=cfg.rule == "std_slope", n_samples=cfg.estimate_std_samples)
     _WARM.add(key)
 
 
@@ -221,6 +252,7 @@ def simulate_adaptive_scan(specimen_z_m, size_m, controller, truth, timing=None,
     records, estimates, segs_all, round_of = [], [], [], []
     n_samples_after = []          # samples measured by the end of each round
     wait_total = cpu_total = 0.0
+    hyper = None                  # the GMRF's range and smoothing, fitted on the first data round
     for k, cnt in enumerate(counts):
         n_data = k - cfg.lag      # rounds [0, n_data) feed this round's choice
         c0 = clock()
@@ -228,16 +260,28 @@ def simulate_adaptive_scan(specimen_z_m, size_m, controller, truth, timing=None,
         used_samples = 0
         if n_data > 0:
             used_samples = n_samples_after[n_data - 1]
+        std = d_data = None
         if used_samples >= 3:
             s = scanner.samples_so_far()
-            est = fast_estimate(s["height_m"][:used_samples], s["row"][:used_samples], s["col"][:used_samples],
-                                (h, w), cfg.estimate_method, cfg.estimate_downsample, cfg.estimate_tol)
+            v, r_s, c_s = (s[key][:used_samples] for key in ("height_m", "row", "col"))
+            if cfg.rule == "std_slope":
+                est, std, hyper = fast_estimate(v, r_s, c_s, (h, w), cfg.estimator, cfg.estimate_downsample,
+                                                cfg.estimate_tol, return_std=True, n_samples=cfg.estimate_std_samples,
+                                                hyper=hyper, seed=round_seed(seed, k)[0])
+                data = np.zeros((h, w), bool)
+                for r, c, n in np.concatenate(segs_all[:n_data]):
+                    data[r, c:c + n] = True
+                d_data = ndimage.distance_transform_edt(~data)
+            else:
+                est = fast_estimate(v, r_s, c_s, (h, w), cfg.estimator, cfg.estimate_downsample, cfg.estimate_tol)
             act = activity_map(est, cfg.activity_sigma_px, cfg.activity_floor)
         else:
             act = flat
         segs = select_mupaths(measured, act, cnt, L, alpha=cfg.alpha, origin_px=(origin_m[1] / dy, origin_m[0] / dx),
                               pixel_size_m=(dy, dx), target_time_s=t_target, move_table=move_table,
-                              travel_weight=cfg.travel_weight, seed=round_seed(seed, k))
+                              travel_weight=cfg.travel_weight, seed=round_seed(seed, k), std=std,
+                              std_distance_px=d_data, std_power=cfg.std_power,
+                              area_power=cfg.std_area_power)
         segs, used, travel = order_round(segs, (h, w), size_m, origin_m, ordering)
         compute = float(clock() - c0)
         a_priori = used_samples < 3
@@ -287,7 +331,9 @@ def simulate_adaptive_scan(specimen_z_m, size_m, controller, truth, timing=None,
         "compute_cpu_s": cpu_total, "wait_s": wait_total,
         "compute_per_round_s": [r["compute_s"] for r in records if not r["a_priori"]],
         "overlap_margin_min_s": float(min(margins)) if margins else None,
-        "estimate": f"{cfg.estimate_method} on a {cfg.estimate_downsample}x coarser grid, tol {cfg.estimate_tol:g}",
+        "rule": cfg.rule,
+        "estimate": f"{cfg.estimator} on a {cfg.estimate_downsample}x coarser grid, tol {cfg.estimate_tol:g}",
+        "estimate_hyper": hyper,
         "config": asdict(cfg),
     }
     travel_total = float(sum(r["travel_m"] for r in records))
