@@ -3,8 +3,9 @@ import pytest
 from scipy import ndimage
 
 from afmscan._shared.errors import InputError
-from afmscan.plan.adaptive import (AdaptiveConfig, activity_map, adaptive_budget, adaptive_config, information_map,
-                                   order_round, plan_adaptive, round_schedule, select_mupaths)
+from afmscan.plan.adaptive import (DEFAULT_RULE, AdaptiveConfig, activity_map, adaptive_budget, adaptive_config,
+                                   information_map, order_round, plan_adaptive, round_schedule, select_mupaths,
+                                   std_profile)
 from afmscan.plan.patterns import mupaths
 from afmscan.plan.planner import plan_pattern, plan_scan
 
@@ -32,7 +33,9 @@ def test_round_schedule_spends_the_budget(n, first, size, pipelined):
 
 @pytest.mark.parametrize("kw", [{"first_round": 0}, {"first_round": 1.2}, {"round_size": 0}, {"round_size": float("nan")},
                                 {"alpha": -1}, {"activity_sigma_px": 0}, {"estimate_method": "bp-tv"},
-                                {"estimate_downsample": 0}])
+                                {"estimate_downsample": 0}, {"rule": "slads"}, {"std_power": -1},
+                                {"std_area_power": float("inf")}, {"rule": "std_slope", "estimate_method": "tps"},
+                                {"estimate_std_samples": 1}])
 def test_config_refuses_bad_values(kw):
     with pytest.raises(InputError):
         AdaptiveConfig(**kw)
@@ -153,3 +156,52 @@ def test_plan_adaptive_is_a_scan_plan_of_the_fixed_budget():
     np.testing.assert_array_equal(plan_pattern((128, 128), 2.5e-6, "adaptive", 0.1, seed=4).segments, p.segments)
     with pytest.raises(InputError, match="ordering"):
         plan_adaptive((64, 64), 1e-6, ordering="nearest")
+
+
+def test_default_rule_is_std_slope_on_the_gmrf_estimate():
+    cfg = AdaptiveConfig()
+    assert cfg.rule == DEFAULT_RULE == "std_slope" and cfg.estimator == "gmrf"
+    assert AdaptiveConfig(rule="erd").estimator == "tps"
+
+
+def test_std_profile_recovers_a_std_that_depends_on_the_distance():
+    m = np.zeros((60, 60), bool)
+    m[::12, ::12] = True
+    d = ndimage.distance_transform_edt(~m)
+    rng = np.random.default_rng(0)
+    sd = np.sqrt(d) * (1.0 + 0.1 * rng.standard_normal(d.shape))      # scattered about sqrt(d)
+    d_tab, g_tab = std_profile(sd, d)
+    assert np.all(np.diff(g_tab) >= 0) and d_tab[0] == pytest.approx(0.25)
+    inner = d_tab < 0.8 * d.max()                                        # bins with many pixels
+    np.testing.assert_allclose(g_tab[inner][4:], np.sqrt(d_tab[inner][4:]), rtol=0.1)
+
+
+def test_std_draws_the_paths_and_the_proxy_lowers_it_near_planned_paths():
+    shape = (96, 96)
+    m0 = _mask(select_mupaths(np.zeros(shape, bool), np.ones(shape), 20, 8, seed=0), shape)
+    d0 = ndimage.distance_transform_edt(~m0)
+    sd = np.sqrt(d0)
+    sd[:, 48:] *= 2.0                                  # twice as uncertain on the right
+    segs = select_mupaths(m0, np.ones(shape), 60, 8, seed=0, std=sd, std_power=1.0, area_power=0.0)
+    mid = segs[:, 1] + 4
+    assert np.sum(mid >= 48) > 1.8 * np.sum(mid < 48) and np.sum(mid < 48) > 0
+    # a block of planned μ-paths on the right, not yet in the std: the proxy lowers the std there
+    planned = m0.copy()
+    planned[50:90:4, 52:92] = True
+    seen = select_mupaths(planned, np.ones(shape), 30, 8, seed=0, std=sd, std_distance_px=d0, std_power=1.0,
+                          area_power=0.0)
+    # the same std taken as if computed with the planned μ-paths: nothing lowered
+    blind = select_mupaths(planned, np.ones(shape), 30, 8, seed=0, std=sd,
+                           std_distance_px=ndimage.distance_transform_edt(~planned), std_power=1.0, area_power=0.0)
+
+    def inside(s):
+        return np.sum((s[:, 0] >= 50) & (s[:, 0] < 90) & (s[:, 1] + 4 >= 52) & (s[:, 1] + 4 < 92))
+    assert inside(seen) < inside(blind)
+
+
+def test_std_must_be_a_finite_map_of_the_mask():
+    m = np.zeros((10, 10), bool)
+    with pytest.raises(InputError, match="std"):
+        select_mupaths(m, np.ones((10, 10)), 1, 3, std=np.full((10, 10), np.nan))
+    with pytest.raises(InputError, match="std"):
+        select_mupaths(m, np.ones((10, 10)), 1, 3, std=np.ones((9, 10)))

@@ -137,6 +137,39 @@ def test_fast_estimate_follows_a_smooth_surface():
     assert np.sqrt(np.mean((full - z) ** 2)) < 0.02 * np.ptp(z)
 
 
+def test_fast_estimate_gives_a_gmrf_std_that_is_smaller_at_the_samples():
+    n = 96
+    yy, xx = np.mgrid[0:n, 0:n] / n
+    z = 5e-9 * (np.sin(3 * xx) + np.cos(2 * yy))
+    m = np.zeros((n, n), bool)
+    m[::8, :] = True                                   # lines 8 px apart
+    r, c = np.nonzero(m)
+    est, sd, hyper = fast_estimate(z[m], r, c, (n, n), "gmrf", return_std=True, n_samples=8)
+    assert est.shape == sd.shape == (n, n) and np.all(sd >= 0)
+    assert np.sqrt(np.mean((est - z) ** 2)) < 0.05 * np.ptp(z)
+    assert sd[m].mean() < 0.7 * sd[4::8, :].mean()     # between the lines the posterior is less sure
+    est2, sd2, hyper2 = fast_estimate(z[m], r, c, (n, n), "gmrf", return_std=True, n_samples=8, hyper=hyper)
+    assert hyper2 == hyper                             # given hyper-parameters are used, not refitted
+    np.testing.assert_allclose(est2, est, rtol=1e-6, atol=1e-6 * np.ptp(z))
+    with pytest.raises(InputError, match="gmrf"):
+        fast_estimate(z[m], r, c, (n, n), "tps", return_std=True)
+
+
+def test_the_default_rule_chooses_from_the_gmrf_std_and_differs_from_erd(adaptive_run, setup):
+    z, (plan, res) = adaptive_run
+    ad = res.stats["adaptive"]
+    assert ad["rule"] == "std_slope" and ad["estimate"].startswith("gmrf")
+    assert ad["estimate_hyper"]["range_px"] > 0
+    ctrl, truth = setup
+    plan_e, res_e = simulate_adaptive_scan(z, 2e-6, ctrl, truth, TIMING, seed=5, fraction=0.1, mupath_length_m=250e-9,
+                                           config=AdaptiveConfig(round_size=0.2, rule="erd"), decimate=1,
+                                           clock=_ticks(1e-3))
+    assert res_e.stats["adaptive"]["rule"] == "erd" and res_e.stats["adaptive"]["estimate_hyper"] is None
+    k = sum(plan.rounds["counts"][:2])                 # the a-priori rounds are the same, the rest is not
+    np.testing.assert_array_equal(plan_e.segments[:k], plan.segments[:k])
+    assert not np.array_equal(plan_e.segments[k:], plan.segments[k:])
+
+
 def test_target_time_matches_the_simulated_states(setup):
     ctrl, _ = setup
     t = target_time_s(TIMING, 13, 2e-6 / 64, 2e-6, ctrl.model.Ts_s)
