@@ -68,8 +68,14 @@ def test_bench_runs_both_plans_on_the_same_seeds_and_tabulates(tmp_path):
         assert b["fraction"] is None or m["fraction"] is None or b["fraction"] >= m["fraction"] - 0.005
         per = res["summary"]["per_map"][r["image"]]
         assert per["pass"] == (per["psnr_gain_db"] >= 1 and per["ssim_gain"] >= 0 and per["time_ratio"] <= 1.05)
+        gains = [r["adaptive"][k]["psnr_db"] - r["fixed"][k]["psnr_db"] for k in ("0.05", "0.1", "0.15")]
+        ratios = [r["adaptive"][k]["time_s"] / r["fixed"][k]["time_s"] for k in ("0.05", "0.1", "0.15")]
+        assert per["min_gain_all_fractions_db"] == min(gains)
+        assert per["no_loss"] == (min(gains) >= -0.1 and max(ratios) <= 1.05)
+    assert res["summary"]["no_loss_reported"] == res["summary"]["per_map"]["blobs"]["no_loss"]
     md = format_markdown(res)
     assert "## Target at 10%" in md and "## Matching fraction" in md and "| blobs | reported |" in md
+    assert "never below fixed by more than 0.1 dB" in md
     assert res["figure"]["name"] == "blobs"
 
 

@@ -14,7 +14,8 @@ computing charged to it (:mod:`afmscan.sim.adaptive_scan`).
   the first-round share, the round size) were set on :data:`CALIBRATION` only, the maps the
   reconstruction defaults were tuned on; every other map is reported.
 * **Targets** (:data:`TARGETS`): at 10 %, on every map, adaptive PSNR ≥ fixed + 1 dB, SSIM ≥
-  fixed, time ≤ 1.05 × fixed. Also the gains at 5, 10 and 15 % and the **matching fraction**:
+  fixed, time ≤ 1.05 × fixed (issue 18); at every fraction, on every reported map, adaptive PSNR
+  never below fixed by more than 0.1 dB at ≤ 1.05 × its time (issue 27: ``no_loss``). Also the gains at 5, 10 and 15 % and the **matching fraction**:
   the smallest adaptive fraction (bisection to ``match_tol``) whose PSNR reaches the fixed plan's
   at 15 %.
 """
@@ -34,7 +35,7 @@ __all__ = ["bench_adaptive", "TARGETS", "CALIBRATION", "format_markdown", "write
            "ADAPTIVE_FILES", "DEFAULT_FRACTIONS"]
 
 #: The issue's targets.
-TARGETS = {"fraction": 0.10, "psnr_gain_db": 1.0, "time_ratio": 1.05, "match_reference": 0.15}
+TARGETS = {"fraction": 0.10, "psnr_gain_db": 1.0, "time_ratio": 1.05, "match_reference": 0.15, "max_loss_db": 0.1}
 #: Fractions compared when none are given.
 DEFAULT_FRACTIONS = (0.05, 0.10, 0.15)
 #: Files written into ``--out``.
@@ -284,7 +285,8 @@ def evaluate_targets(result):
         per_map[r["image"]] = {"set": r["set"], "psnr_gain_db": gain, "ssim_gain": a["ssim"] - f["ssim"],
                                "time_ratio": ratio,
                                "pass": bool(gain >= t["psnr_gain_db"] and a["ssim"] >= f["ssim"]
-                                            and ratio <= t["time_ratio"])}
+                                            and ratio <= t["time_ratio"]),
+                               **_no_loss(r, result["fractions"], t)}
     out = {"per_map": per_map}
     for st in ("calibration", "reported"):
         ms = [m for m in per_map.values() if m["set"] == st]
@@ -297,7 +299,17 @@ def evaluate_targets(result):
                        "max_match_fraction": None if None in fm else max(fm),
                        "max_match_fraction_psnr_and_ssim": None if None in fb else max(fb)}
     out["all_pass"] = all(m["pass"] for m in per_map.values())
+    rep = [m for m in per_map.values() if m["set"] == "reported"]
+    out["no_loss_reported"] = bool(rep) and all(m["no_loss"] for m in rep)
     return out
+
+
+def _no_loss(row, fractions, t):
+    """Issue 27: at every fraction, adaptive PSNR >= fixed - max_loss_db at <= time_ratio x its time."""
+    gains = [row["adaptive"][_key(f)]["psnr_db"] - row["fixed"][_key(f)]["psnr_db"] for f in fractions]
+    ratios = [row["adaptive"][_key(f)]["time_s"] / row["fixed"][_key(f)]["time_s"] for f in fractions]
+    return {"min_gain_all_fractions_db": min(gains), "max_time_ratio_all_fractions": max(ratios),
+            "no_loss": bool(min(gains) >= -t["max_loss_db"] and max(ratios) <= t["time_ratio"])}
 
 
 def _f(v, fmt):
@@ -377,6 +389,10 @@ def format_markdown(result):
                          f"{x['min_gain_db']:+.2f} dB, largest time ratio {x['max_time_ratio']:.3f}; "
                          f"largest matching fraction {_f(x['max_match_fraction'], '.1%')} (PSNR only), "
                          f"{_f(x['max_match_fraction_psnr_and_ssim'], '.1%')} (PSNR and SSIM)")
+    lines.append(f"- never below fixed by more than {t['max_loss_db']:g} dB at ≤ {t['time_ratio']:g} × its time, "
+                 f"every fraction, every reported map: {'PASS' if s['no_loss_reported'] else 'MISS'} (smallest gain "
+                 + ", ".join(f"{k} {m['min_gain_all_fractions_db']:+.2f} dB" for k, m in s["per_map"].items()
+                             if m["set"] == "reported") + ")")
     lines.append(f"- wall time {result['wall_s']:.0f} s")
     return "\n".join(lines) + "\n"
 

@@ -266,6 +266,9 @@ def bench_image_cmd(specimen, runs, recon, instrument, as_json):
 @click.option("--fractions", default="0.05,0.1,0.15", show_default=True)
 @click.option("--first-round", type=float, default=None, help="Share of the budget in the first round (default 0.4).")
 @click.option("--round-size", type=float, default=None, help="Share of the budget per later round (default 0.15).")
+@click.option("--rule", default=None,
+              help="Selection rule once data exist: std_slope (GMRF std x slope) or erd (slope x distance^2); "
+                   "default the library's.")
 @click.option("--ablation", is_flag=True, help="Also at 10 %: spread-out only (no data used) and not pipelined.")
 @click.option("--figure-map", default="SBS-PMMA", show_default=True, help="Map of the figure of the rounds.")
 @click.option("--figure-dpi", type=click.FloatRange(min=30, max=300), default=110, show_default=True,
@@ -277,7 +280,7 @@ def bench_image_cmd(specimen, runs, recon, instrument, as_json):
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
 @click.option("--force", is_flag=True, help="Replace an existing --out folder.")
 @json_option
-def bench_adaptive_cmd(images, maps, size_px, field_m, fractions, first_round, round_size, ablation, figure_map,
+def bench_adaptive_cmd(images, maps, size_px, field_m, fractions, first_round, round_size, rule, ablation, figure_map,
                        figure_dpi, figure_colours, out_dir, seed, force, as_json):
     """Adaptive μ-paths against the fixed μ-path plan on the real maps: PSNR, SSIM, time, matching fraction."""
     from .._shared.errors import InputError
@@ -293,7 +296,7 @@ def bench_adaptive_cmd(images, maps, size_px, field_m, fractions, first_round, r
     check_output(os.path.abspath(out_dir), overwrite=force, kind="folder", name="--out", parents=True)
     result = bench_adaptive(discover_images(paths), size=size_px, size_m=field_m,
                             fractions=number_list(fractions, float, "--fractions"), seed=seed,
-                            config=adaptive_config(first_round, round_size), ablation=ablation,
+                            config=adaptive_config(first_round, round_size, rule=rule), ablation=ablation,
                             figure_map=figure_map, maps=number_list(maps, str, "--maps"),
                             progress=lambda msg: click.echo(f"bench adaptive: {msg}", err=True))
     written = write_adaptive_outputs(result, out_dir, force, figure_dpi, figure_colours)

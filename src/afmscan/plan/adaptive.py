@@ -167,14 +167,21 @@ class AdaptiveConfig:
         return 1 if self.pipelined else 0
 
 
-def adaptive_config(first_round=None, round_size=None, pipelined=None):
+def adaptive_config(first_round=None, round_size=None, pipelined=None, rule=None):
     """The :class:`AdaptiveConfig` of the command-line options, ``None`` if none is set.
 
-    Unset options (``None``) keep the library defaults; the shares are checked here, so a bad
-    ``--first-round`` or ``--round-size`` fails before anything runs.
+    Unset options (``None``) keep the library defaults; the shares and the rule are checked
+    here, so a bad ``--first-round``, ``--round-size`` or ``--rule`` fails before anything runs.
+
+    Examples
+    --------
+    >>> adaptive_config() is None
+    True
+    >>> adaptive_config(rule="erd").estimator
+    'tps'
     """
     given = {k: v for k, v in (("first_round", first_round), ("round_size", round_size),
-                               ("pipelined", pipelined)) if v is not None}
+                               ("pipelined", pipelined), ("rule", rule)) if v is not None}
     return AdaptiveConfig(**given) if given else None
 
 
