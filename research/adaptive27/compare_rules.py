@@ -11,13 +11,13 @@ import sys
 import time
 
 from afmscan.bench import adaptive_bench as ab
-from afmscan.bench.recon_bench import discover_images, image_set, prepare_images
+from afmscan.bench.recon_bench import default_image_paths, discover_images, image_set, prepare_images
 from afmscan.plan.adaptive import AdaptiveConfig
 
 size, frac = int(sys.argv[1]), float(sys.argv[2])
 rules = sys.argv[3].split(",")
 maps = sys.argv[4:]
-images, _ = prepare_images(discover_images(["/work/shared/data/afm"]), [size])
+images, _ = prepare_images(discover_images(default_image_paths()), [size])
 images = [im for im in images if not maps or im["name"] in maps]
 stage = ab._Stage()
 rows = []

@@ -36,7 +36,7 @@ reconstruction's own uncertainty: the intermediate estimate is the GMRF posterio
 (:func:`afmscan.recon.gmrf.gmrf`), which gives a per-pixel posterior standard deviation
 ``σ(p)``, and a pixel's information is ::
 
-    I(p) = a(p) · σ(p)^β · d(p)^γ     (β = 2, γ = 1: variance x the area a new sample takes over)
+    I(p) = a(p) · σ(p)^β · d(p)^γ     (β = 1, γ = 1: std x slope x the size of the area a new sample takes over)
 
 ``a`` the same activity (the local slope, normalised, plus the floor). Within a round the
 chosen μ-paths are not measured yet, so ``σ`` is carried through the greedy batch by a
@@ -118,7 +118,7 @@ class AdaptiveConfig:
     #: Selection rule once data exist (:data:`RULES`; module docstring).
     rule: str = DEFAULT_RULE
     #: Exponent ``β`` of the posterior std in ``a σ^β d^γ`` (rule ``std_slope``).
-    std_power: float = 2.0
+    std_power: float = 1.0
     #: Exponent ``γ`` of the distance (the area a new sample takes over) in ``a σ^β d^γ``.
     std_area_power: float = 1.0
     #: Fast method for the intermediate estimates (the final image uses the library's default);

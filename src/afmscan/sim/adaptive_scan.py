@@ -3,8 +3,10 @@
 One closed-loop stage runs through every round (:class:`afmscan.sim.scan.TargetScan`: the
 same move / engage / prescan / scan / tip-up state machine as any target plan, the stage's
 state, disturbances, clock and samples carried from one round to the next). Between rounds a
-fast reconstruction of the samples so far (thin plate on a grid twice as coarse, loose
-tolerance: :func:`fast_estimate`) gives the activity map, and
+fast reconstruction of the samples so far on a grid twice as coarse (:func:`fast_estimate`: by
+default the GMRF posterior with its std, 8 perturbation draws, its range and smoothing fitted on
+the first round with data and kept; rule ``erd``: the thin plate, loose tolerance) gives the
+activity map (and the std), and
 :func:`afmscan.plan.adaptive.select_mupaths` chooses and :func:`~afmscan.plan.adaptive.order_round`
 orders the next round's μ-paths from where the stage will be.
 
