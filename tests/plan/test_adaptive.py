@@ -158,10 +158,11 @@ def test_plan_adaptive_is_a_scan_plan_of_the_fixed_budget():
         plan_adaptive((64, 64), 1e-6, ordering="nearest")
 
 
-def test_default_rule_is_std_slope_on_the_gmrf_estimate():
+def test_each_rule_has_its_estimate():
     cfg = AdaptiveConfig()
-    assert cfg.rule == DEFAULT_RULE == "std_slope" and cfg.estimator == "gmrf"
-    assert AdaptiveConfig(rule="erd").estimator == "tps"
+    assert cfg.rule == DEFAULT_RULE and cfg.estimator == {"erd": "tps", "std_slope": "gmrf"}[DEFAULT_RULE]
+    assert AdaptiveConfig(rule="std_slope").estimator == "gmrf" and AdaptiveConfig(rule="erd").estimator == "tps"
+    assert AdaptiveConfig(rule="erd", estimate_method="gmrf").estimator == "gmrf"
 
 
 def test_std_profile_recovers_a_std_that_depends_on_the_distance():

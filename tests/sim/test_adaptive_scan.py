@@ -155,19 +155,20 @@ def test_fast_estimate_gives_a_gmrf_std_that_is_smaller_at_the_samples():
         fast_estimate(z[m], r, c, (n, n), "tps", return_std=True)
 
 
-def test_the_default_rule_chooses_from_the_gmrf_std_and_differs_from_erd(adaptive_run, setup):
+def test_std_slope_chooses_from_the_gmrf_std_and_differs_from_erd(adaptive_run, setup):
     z, (plan, res) = adaptive_run
-    ad = res.stats["adaptive"]
+    assert res.stats["adaptive"]["rule"] == "erd" and res.stats["adaptive"]["estimate_hyper"] is None
+    ctrl, truth = setup
+    plan_s, res_s = simulate_adaptive_scan(z, 2e-6, ctrl, truth, TIMING, seed=5, fraction=0.1, mupath_length_m=250e-9,
+                                           config=AdaptiveConfig(round_size=0.2, rule="std_slope"), decimate=1,
+                                           clock=_ticks(1e-3))
+    ad = res_s.stats["adaptive"]
     assert ad["rule"] == "std_slope" and ad["estimate"].startswith("gmrf")
     assert ad["estimate_hyper"]["range_px"] > 0
-    ctrl, truth = setup
-    plan_e, res_e = simulate_adaptive_scan(z, 2e-6, ctrl, truth, TIMING, seed=5, fraction=0.1, mupath_length_m=250e-9,
-                                           config=AdaptiveConfig(round_size=0.2, rule="erd"), decimate=1,
-                                           clock=_ticks(1e-3))
-    assert res_e.stats["adaptive"]["rule"] == "erd" and res_e.stats["adaptive"]["estimate_hyper"] is None
+    assert plan_s.n_targets == plan.n_targets and ad["n_unplaced"] == 0
     k = sum(plan.rounds["counts"][:2])                 # the a-priori rounds are the same, the rest is not
-    np.testing.assert_array_equal(plan_e.segments[:k], plan.segments[:k])
-    assert not np.array_equal(plan_e.segments[k:], plan.segments[k:])
+    np.testing.assert_array_equal(plan_s.segments[:k], plan.segments[:k])
+    assert not np.array_equal(plan_s.segments[k:], plan.segments[k:])
 
 
 def test_target_time_matches_the_simulated_states(setup):

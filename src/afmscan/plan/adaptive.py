@@ -29,10 +29,10 @@ marks it planned (which lowers ``d`` around it, so the next pick goes elsewhere:
 spreads out by itself), and repeats until the round's count is reached. With a flat activity
 (nothing measured yet) the same rule gives a spread-out, space-filling first round.
 
-The default rule: posterior std x local slope per second (issue 27)
--------------------------------------------------------------------
-Once data exist (``rule="std_slope"``, the default), the distance term is replaced by the
-reconstruction's own uncertainty: the intermediate estimate is the GMRF posterior
+The rule ``std_slope``: posterior std x local slope per second (issue 27)
+------------------------------------------------------------------------
+Once data exist (``rule="std_slope"``; the default stays ``erd``, :data:`DEFAULT_RULE`), the
+distance's amplitude is replaced by the reconstruction's own uncertainty: the intermediate estimate is the GMRF posterior
 (:func:`afmscan.recon.gmrf.gmrf`), which gives a per-pixel posterior standard deviation
 ``σ(p)``, and a pixel's information is ::
 
@@ -89,8 +89,10 @@ ESTIMATE_METHODS = ("gmrf", "tps", "wbp", "linear")
 #: Selection rules once data exist: ``std_slope`` (posterior std x slope, needs ``gmrf``) or
 #: ``erd`` (slope x distance^alpha, any estimate).
 RULES = ("std_slope", "erd")
-#: The rule when none is given.
-DEFAULT_RULE = "std_slope"
+#: The rule when none is given: ``erd``. ``std_slope`` meets issue 27's target (never below the
+#: fixed plan) but ties ``erd`` on the calibration maps and on squares_holes (reported) falls
+#: 5.4 dB and 0.18 SSIM below it, under the fixed plan's SSIM (docs/adaptive.md).
+DEFAULT_RULE = "erd"
 #: The estimate of each rule when none is given.
 DEFAULT_ESTIMATE = {"std_slope": "gmrf", "erd": "tps"}
 
@@ -177,8 +179,8 @@ def adaptive_config(first_round=None, round_size=None, pipelined=None, rule=None
     --------
     >>> adaptive_config() is None
     True
-    >>> adaptive_config(rule="erd").estimator
-    'tps'
+    >>> adaptive_config(rule="std_slope").estimator
+    'gmrf'
     """
     given = {k: v for k, v in (("first_round", first_round), ("round_size", round_size),
                                ("pipelined", pipelined), ("rule", rule)) if v is not None}
