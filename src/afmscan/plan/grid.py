@@ -19,7 +19,7 @@ __all__ = ["GridGeometry", "ScanPlan", "check_plan_geometry", "MIN_PIXEL_M", "DE
 
 class GridGeometry:
     """Pixel size and centre of a plan with ``shape`` ``(rows, cols)`` over ``size_m``
-    ``(width, height)`` in metres (mixed into :class:`~afmscan.plan.planner.ScanPlan` and
+    ``(width, height)`` in metres (mixed into :class:`ScanPlan` and
     :class:`~afmscan.plan.paths.PathPlan`)."""
 
     __slots__ = ()
