@@ -137,6 +137,13 @@ def check_plan_geometry(shape, size_m, pattern="mupath", mupath_length_m=None):
         ``(width, height)``; a single width is square pixels.
     mupath_px : int
         The μ-path length in pixels (1 for patterns without μ-paths).
+
+    Examples
+    --------
+    >>> check_plan_geometry((512, 512), 5e-6)                  # 500 nm μ-paths: 51 px
+    ((512, 512), (5e-06, 5e-06), 51)
+    >>> check_plan_geometry((256, 512), 5e-6, "random")[1:]
+    ((5e-06, 2.5e-06), 1)
     """
     h, w = check_shape(shape)
     if np.isscalar(size_m):
