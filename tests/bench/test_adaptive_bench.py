@@ -93,6 +93,8 @@ def test_bench_cli_writes_its_files_and_refuses_bad_input(tmp_path):
     assert r.exit_code == 2 and "--force" in r.output
     r = CliRunner().invoke(main, args[:-2] + ["--out", str(tmp_path / "p"), "--fractions", "0.05,0.1"])
     assert r.exit_code == 2 and "--fractions must include 0.15" in r.output
+    r = CliRunner().invoke(main, args[:-2] + ["--out", str(tmp_path / "q"), "--rule", "slads"])
+    assert r.exit_code == 2 and "rule must be one of std_slope, erd" in r.output
     with pytest.raises(InputError, match="--maps"):
         from afmscan.bench.recon_bench import discover_images
 
