@@ -4,7 +4,8 @@
 
 RULES: comma-separated adaptive rules (``erd``: a d^alpha; ``std_slope``: posterior std x slope),
 each optionally with ``:key=value`` AdaptiveConfig overrides (e.g. ``std_slope:std_power=2``).
-Same cases as ``afmscan bench adaptive`` (its run_case, seeds and map preparation).
+Same cases as ``afmscan bench adaptive`` (its run_case, seeds and map preparation). Prints one line
+per map, then every case's figures as one JSON line.
 """
 import json
 import sys
@@ -36,6 +37,4 @@ for im in images:
                        f"x{row[r]['time_s'] / f['time_s']:.3f} cpu {row[r]['compute_cpu_s']:.2f} wait {row[r]['wait_s']:.2f}"
                        for r in rules) + f"  [{time.perf_counter() - t0:.0f} s]", flush=True)
     rows.append(row)
-if "--json" in sys.argv:
-    pass
-json.dump(rows, open(f"/tmp/h27a_rules_{size}_{frac:g}.json", "w"), indent=1, default=str)
+print(json.dumps(rows, default=str))
