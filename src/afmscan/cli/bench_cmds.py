@@ -505,8 +505,9 @@ def bench_holdout_cmd(scan, methods, every, volts_to_m, channel, as_json):
 @click.option("--n-outer", type=click.IntRange(min=1), default=None, help="Conjugate-gradient iterations (default 20).")
 @click.option("--gate/--no-gate", default=True, show_default=True,
               help="Keep a correction only if held-out paths support it (the library's default).")
-@click.option("--estimator", type=click.Choice(["pairs", "spline"]), default="pairs", show_default=True,
-              help="Offsets from overlapping path pairs, or jointly with a thin-plate image.")
+@click.option("--estimator", type=click.Choice(["joint", "pairs", "spline"]), default="joint", show_default=True,
+              help="Offsets jointly with a thin-plate image by one sparse solve (joint), from overlapping "
+                   "path pairs, or by conjugate gradients on a thin-plate fit (spline).")
 @json_option
 def bench_offsets_cmd(images, maps, size_px, fraction, seeds, offset_m, slope_m, method, n_outer, gate, estimator,
                       as_json):

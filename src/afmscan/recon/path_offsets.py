@@ -78,10 +78,10 @@ __all__ = ["PathOffsetResult", "correct_path_offsets", "path_design", "MIN_PATH_
            "SMOOTHING", "GATE_RATIO", "ESTIMATORS", "DEFAULT_ESTIMATOR", "MAX_GAP_PX"]
 
 #: The estimators of :func:`correct_path_offsets` (module docstring).
-ESTIMATORS = ("pairs", "spline")
+ESTIMATORS = ("joint", "pairs", "spline")
 
 #: The estimator used when none is named.
-DEFAULT_ESTIMATOR = "pairs"
+DEFAULT_ESTIMATOR = "joint"
 
 #: Fewest samples a path must have to get an offset and a slope of its own.
 MIN_PATH_SAMPLES = MIN_GROUP
@@ -500,6 +500,127 @@ def _pairwise(v, rows, cols, g, s, ok, slopes, D):
                    np.concatenate([np.full(P, sa2), np.full(P, sb2)]))
     return x[:P], x[P:], info
 
+
+# ------------------------------------------------------------------ joint estimator (image and offsets)
+
+#: Thin-plate weight of the joint estimator, relative to the mean sample weight per pixel (as
+#: :data:`afmscan.recon.thin_plate.SMOOTHING`): on PTO and gold at 256² (2 nm offsets) 0.1 recovered
+#: 63-65 % against 44-49 % at 0.01 and 1; a spline that need not pass through every sample lets the
+#: paths' own shape misfit take some of the offsets' place.
+JOINT_SMOOTHING = 0.1
+
+#: Largest grid side of the joint solve: larger images are solved on a grid coarsened by an integer
+#: factor to at most this side (a direct sparse factorisation; at 256² PTO and gold lost 8-9 points
+#: of recovery at a factor 2, so it is used only where the full grid would be slow).
+JOINT_MAX_SIDE = 256
+
+#: Solves of the joint estimator: the first with a data-misfit variance from the measured samples,
+#: each further one with the variance re-estimated from the corrected samples (it settled after
+#: one update on the real maps).
+JOINT_SOLVES = 2
+
+#: The first solve's offset ridge ``σ²/σ_a²`` (dimensionless: the data term has unit weight), a
+#: first guess replaced by the fitted ratio in the later solves (on the real maps the fitted ones were
+#: 3e-6 to 8e-3, and one update from 1e-3 came within 10 % of the fixed point in 5 of 6 cases).
+JOINT_RIDGE0 = 1e-3
+
+
+def _bilinear_matrix(r, c, h, w):
+    """Sparse ``(n, h w)`` bilinear interpolation at fractional pixel positions (clipped to the grid)."""
+    from scipy import sparse
+
+    r = np.clip(np.asarray(r, float), 0, h - 1)
+    c = np.clip(np.asarray(c, float), 0, w - 1)
+    r0 = np.minimum(np.floor(r).astype(np.int64), max(h - 2, 0))
+    c0 = np.minimum(np.floor(c).astype(np.int64), max(w - 2, 0))
+    fr, fc = r - r0, c - c0
+    n = r.size
+    r1, c1 = np.minimum(r0 + 1, h - 1), np.minimum(c0 + 1, w - 1)
+    J = np.stack([r0 * w + c0, r0 * w + c1, r1 * w + c0, r1 * w + c1], 1).ravel()
+    V = np.stack([(1 - fr) * (1 - fc), (1 - fr) * fc, fr * (1 - fc), fr * fc], 1).ravel()
+    return sparse.csr_matrix((V, (np.repeat(np.arange(n), 4), J)), shape=(n, h * w))
+
+
+def _joint(v, rows, cols, shape, g, s, ok, slopes, D, smoothing=JOINT_SMOOTHING, n_solves=JOINT_SOLVES,
+           max_side=JOINT_MAX_SIDE):
+    """Offsets and slopes as the posterior mean of a Gaussian model, jointly with a thin-plate image.
+
+    ``v = A x + a_g + b_g s + e``: ``x`` with the thin-plate prior ``λ E(x)`` (``λ = smoothing · n / N``,
+    the plane-free energy of :func:`afmscan.recon.thin_plate._thin_plate_matrix`), offsets and slopes
+    with Gaussian priors whose variances come from the pairwise estimator's median match
+    (:func:`_pairwise`: zero for offset-free data, then no correction), and the misfit ``e``'s
+    variance ``σ²`` re-estimated from the corrected samples (``σ̂² = (v - Bθ)ᵀ r / n``, ``r`` the
+    residual, which for the interpolating limit is the spline energy's estimate of ``σ²``). One
+    sparse system in ``(x, θ)``: ``(KᵀK + diag(λT, σ²/σ_a², σ²/σ_b²)) (x, θ) = Kᵀ v``, ``K = [A B]``,
+    factorised directly (SuperLU, nested-dissection order, the θ unknowns last)."""
+    from scipy import sparse
+    from scipy.sparse.linalg import splu
+
+    from .gmrf import _dissection
+    from .thin_plate import _thin_plate_matrix
+
+    P = ok.size
+    _, _, pinfo = _pairwise(v, rows, cols, g, s, ok, slopes, D)
+    sa2 = pinfo["offset_prior_sd_m"] ** 2
+    cnt = np.bincount(g, ok[g].astype(float), P)
+    Lmed = float(np.median(cnt[ok])) if ok.any() else 1.0
+    # slopes: the pairwise fit's prior, at least what makes a slope's end-to-end change as large as an offset
+    sb2 = max(pinfo["slope_prior_sd_m_per_px"] ** 2, sa2 / max(Lmed, 1.0) ** 2)
+    info = {**pinfo, "joint_smoothing": smoothing, "coarsen": 1, "n_solves": 0, "sigma_m": None,
+            "slope_prior_sd_m_per_px": float(np.sqrt(sb2)) if slopes else 0.0}
+    a, b = np.zeros(P), np.zeros(P)
+    if not sa2 > 0 or not ok.any():
+        return a, b, info
+    f = max(1, int(np.ceil(max(shape) / max_side)))
+    h, w = -(-shape[0] // f), -(-shape[1] // f)
+    n = v.size
+    A = _bilinear_matrix(rows / f, cols / f, h, w)
+    sel = ok[g]
+    pmap = np.full(P, -1)
+    pmap[ok] = np.arange(int(ok.sum()))
+    k = int(ok.sum())
+    ii = np.flatnonzero(sel)
+    colsB = [pmap[g[ii]]] + ([k + pmap[g[ii]]] if slopes else [])
+    valsB = [np.ones(ii.size)] + ([s[ii]] if slopes else [])
+    nt = k * (2 if slopes else 1)
+    Bm = sparse.csr_matrix((np.concatenate(valsB), (np.tile(ii, len(colsB)), np.concatenate(colsB))),
+                           shape=(n, nt))
+    K = sparse.hstack([A, Bm]).tocsr()
+    lam = smoothing * n / (shape[0] * shape[1]) / f ** 2        # the energy on a grid of spacing f
+    KtK = (K.T @ K).tocsr()
+    perm = np.concatenate([_dissection(h, w), h * w + np.arange(nt)])
+    T = sparse.block_diag([lam * _thin_plate_matrix(h, w), sparse.csr_matrix((nt, nt))]).tocsr()
+    rhs = np.asarray(K.T @ v).reshape(-1)
+    ridge0 = JOINT_RIDGE0
+    th = np.zeros(nt)
+    for it in range(max(1, int(n_solves))):
+        r_a = ridge0 if it == 0 else sig2 / sa2
+        ridge = np.concatenate([np.full(k, r_a)] + ([np.full(k, r_a * sa2 / sb2)] if slopes else []))
+        sol, res = _solve_joint(KtK, T, rhs, v, K, perm, h * w, ridge)
+        th = sol[h * w:]
+        sig2 = max(float((v - Bm @ th) @ res) / n, 1e-300)
+        info["n_solves"] = it + 1
+    a[ok] = th[:k]
+    if slopes:
+        b[ok] = th[k:]
+    info.update(coarsen=f, sigma_m=float(np.sqrt(sig2)), offset_ridge=float(r_a))
+    return a, b, info
+
+
+def _solve_joint(KtK, T, rhs, v, K, perm, N, ridge):
+    """Solve ``(KᵀK + T + diag(0, ridge)) u = rhs`` (``N`` image unknowns, then θ); returns
+    ``(u, v - K u)``."""
+    from scipy import sparse
+    from scipy.sparse.linalg import splu
+
+    H = (KtK + T + sparse.diags(np.concatenate([np.zeros(N), ridge]))).tocsr()
+    lu = splu(H[perm][:, perm].tocsc(), permc_spec="NATURAL", diag_pivot_thresh=0.0,
+              options={"SymmetricMode": True})
+    u = np.empty(H.shape[0])
+    u[perm] = lu.solve(rhs[perm])
+    return u, v - K @ u
+
+
 def _detrended_rms(red, e, held):
     """RMS of ``e`` on the held-out samples after each path's own offset and slope."""
     w = held.astype(np.float64) * red.w
@@ -640,6 +761,9 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
     if estimator == "pairs":
         a, b, pinfo = _pairwise(v, r, c, g, red.s, ok, bool(slopes), int(max_gap_px))
         th, it, rel = np.concatenate([a, b]), 0, None
+    elif estimator == "joint":
+        a, b, pinfo = _joint(v, r, c, tuple(shape), g, red.s, ok, bool(slopes), int(max_gap_px))
+        th, it, rel = np.concatenate([a, b]), pinfo["n_solves"], None
     else:
         th, it, rel = _pcg(red, v, int(n_outer), float(tol), ridge, active)
         pinfo = {}
@@ -655,9 +779,13 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
     if gate:
         def refit(train):
             ok_t = ok & (np.bincount(g, train, P) == np.bincount(g, minlength=P))
-            a_t, b_t, _ = _pairwise(v, r, c, g, red.s, ok_t, bool(slopes), int(max_gap_px))
+            if estimator == "joint":           # the held-out samples left out of the surface too
+                a_t, b_t, _ = _joint(v[train], r[train], c[train], tuple(shape), g[train], red.s[train],
+                                     ok_t, bool(slopes), int(max_gap_px))
+            else:
+                a_t, b_t, _ = _pairwise(v, r, c, g, red.s, ok_t, bool(slopes), int(max_gap_px))
             return red.B(np.concatenate([a_t, b_t])) * train
-        sc = _gate(red, v, corr, seed, method, kw, refit if estimator == "pairs" else None)
+        sc = _gate(red, v, corr, seed, method, kw, refit if estimator in ("pairs", "joint") else None)
         diag["gate"] = {**sc, "ratio": sc["with"] / sc["without"] if sc["without"] > 0 else 1.0,
                         "threshold": GATE_RATIO}
         if not diag["gate"]["ratio"] < GATE_RATIO:
