@@ -35,7 +35,7 @@ def _gauged(rows, cols, d):
     return d - X @ np.linalg.lstsq(X, d, rcond=None)[0]
 
 
-@pytest.fixture(scope="module", params=("pairs", "spline"))
+@pytest.fixture(scope="module", params=("joint", "pairs", "spline"))
 def case(request):
     z = _surface()
     rows, cols = _paths(3)
@@ -85,7 +85,7 @@ def test_correction_improves_image(case):
     assert err(case["res"].image) < 0.7 * err(bad)
 
 
-@pytest.mark.parametrize("estimator", ["pairs", "spline"])
+@pytest.mark.parametrize("estimator", ["joint", "pairs", "spline"])
 def test_no_offsets_nearly_unchanged(estimator):
     z = _surface()
     rows, cols = _paths(4)
@@ -193,3 +193,63 @@ def test_cli_bench_and_reconstruct(tmp_path):
                                   "--out", str(tmp_path / "o.npy"), "--json"])
     assert r.exit_code == 0, r.output
     assert '"path_offsets"' in r.output and (tmp_path / "o.npy").is_file()
+
+
+def test_joint_solver_matches_dense():
+    """The joint estimator's solver (a sparse LU, then conjugate gradients preconditioned by it for another
+    ridge) against a dense solve."""
+    from scipy import sparse
+
+    from afmscan.recon.path_offsets import _solve_joint
+
+    rng = np.random.default_rng(0)
+    N, nt = 30, 6
+    G = sparse.random(50, N + nt, density=0.2, random_state=1) + sparse.eye(50, N + nt)
+    H0 = (G.T @ G + 1e-3 * sparse.eye(N + nt)).tocsr()
+    rhs = rng.normal(size=N + nt)
+    perm = rng.permutation(N + nt)
+    r1, r2 = np.full(nt, 1e-3), np.full(nt, 3e-2)
+    u1, lu, it1 = _solve_joint(H0, rhs, perm, N, r1)
+    u2, _, it2 = _solve_joint(H0, rhs, perm, N, r2, lu, tol=1e-12)
+    for u, r in ((u1, r1), (u2, r2)):
+        dense = H0.toarray() + np.diag(np.concatenate([np.zeros(N), r]))
+        np.testing.assert_allclose(u, np.linalg.solve(dense, rhs), rtol=1e-8, atol=1e-10 * np.abs(u).max())
+    assert it1 == 0 and 1 <= it2 < 50
+
+
+def test_joint_coarsened_grid(monkeypatch):
+    """Above :data:`JOINT_MAX_SIDE` the joint solve runs on a coarser grid and still removes most offsets."""
+    from afmscan.recon import path_offsets as po
+
+    monkeypatch.setattr(po, "JOINT_MAX_SIDE", 24)
+    z = _surface()
+    rows, cols = _paths(3)
+    g = sample_groups(rows, cols)
+    rng = np.random.default_rng(11)
+    a = rng.normal(0, 1e-9, int(g.max()) + 1)
+    res = correct_path_offsets(z[rows.astype(int), cols.astype(int)] + a[g], rows, cols, SHAPE, slopes=False,
+                               max_gap_px=4)
+    assert res.diagnostics["coarsen"] == 2 and res.diagnostics["applied"]
+    a_true = np.bincount(g, _gauged(rows, cols, a[g])) / np.bincount(g)
+    assert np.sqrt(np.mean((res.offsets_m - a_true) ** 2)) < 0.4 * np.std(a)
+
+
+def test_joint_links_paths_no_pair_sees():
+    """μ-paths whose overlapping neighbours are farther than ``max_gap_px``: the pairwise estimator cannot
+    tie their levels together, the joint one does it through the surface."""
+    from afmscan.plan.patterns import mupaths
+
+    yy, xx = np.mgrid[0:64, 0:64]
+    z = 2e-9 * np.sin(xx / 11.0) * np.cos(yy / 13.0)
+    m = mupaths(z.shape, 0.12, 8, 3)[0]
+    rows, cols = (x.astype(float) for x in np.nonzero(m))
+    g = sample_groups(rows, cols)
+    a = np.random.default_rng(4).normal(0, 1e-9, int(g.max()) + 1)
+    v = z[m] + a[g]
+    a_true = np.bincount(g, _gauged(rows, cols, a[g])) / np.bincount(g)
+    err = {}
+    for est in ("joint", "pairs"):
+        res = correct_path_offsets(v, rows, cols, z.shape, estimator=est, slopes=False, max_gap_px=3, gate=False)
+        err[est] = np.sqrt(np.mean((res.offsets_m - a_true) ** 2))
+    assert err["joint"] < 0.5 * err["pairs"]
+    assert err["joint"] < 0.3 * np.std(a)

@@ -542,7 +542,7 @@ def _bilinear_matrix(r, c, h, w):
 
 
 def _joint(v, rows, cols, shape, g, s, ok, slopes, D, smoothing=JOINT_SMOOTHING, n_solves=JOINT_SOLVES,
-           max_side=JOINT_MAX_SIDE):
+           max_side=None, offset_ridge=None):
     """Offsets and slopes as the posterior mean of a Gaussian model, jointly with a thin-plate image.
 
     ``v = A x + a_g + b_g s + e``: ``x`` with the thin-plate prior ``λ E(x)`` (``λ = smoothing · n / N``,
@@ -552,9 +552,10 @@ def _joint(v, rows, cols, shape, g, s, ok, slopes, D, smoothing=JOINT_SMOOTHING,
     variance ``σ²`` re-estimated from the corrected samples (``σ̂² = (v - Bθ)ᵀ r / n``, ``r`` the
     residual, which for the interpolating limit is the spline energy's estimate of ``σ²``). One
     sparse system in ``(x, θ)``: ``(KᵀK + diag(λT, σ²/σ_a², σ²/σ_b²)) (x, θ) = Kᵀ v``, ``K = [A B]``,
-    factorised directly (SuperLU, nested-dissection order, the θ unknowns last)."""
+    factorised directly once (SuperLU, nested-dissection order, the θ unknowns last), the later solves
+    by conjugate gradients preconditioned by that factor. ``offset_ridge`` given: one solve with that
+    ``σ²/σ_a²`` (the gate's refit reuses the full data's)."""
     from scipy import sparse
-    from scipy.sparse.linalg import splu
 
     from .gmrf import _dissection
     from .thin_plate import _thin_plate_matrix
@@ -571,7 +572,7 @@ def _joint(v, rows, cols, shape, g, s, ok, slopes, D, smoothing=JOINT_SMOOTHING,
     a, b = np.zeros(P), np.zeros(P)
     if not sa2 > 0 or not ok.any():
         return a, b, info
-    f = max(1, int(np.ceil(max(shape) / max_side)))
+    f = max(1, int(np.ceil(max(shape) / (JOINT_MAX_SIDE if max_side is None else max_side))))
     h, w = -(-shape[0] // f), -(-shape[1] // f)
     n = v.size
     A = _bilinear_matrix(rows / f, cols / f, h, w)
@@ -591,15 +592,19 @@ def _joint(v, rows, cols, shape, g, s, ok, slopes, D, smoothing=JOINT_SMOOTHING,
     perm = np.concatenate([_dissection(h, w), h * w + np.arange(nt)])
     T = sparse.block_diag([lam * _thin_plate_matrix(h, w), sparse.csr_matrix((nt, nt))]).tocsr()
     rhs = np.asarray(K.T @ v).reshape(-1)
-    ridge0 = JOINT_RIDGE0
-    th = np.zeros(nt)
-    for it in range(max(1, int(n_solves))):
-        r_a = ridge0 if it == 0 else sig2 / sa2
+    th, sig2 = np.zeros(nt), 1.0
+    H0 = (KtK + T).tocsr()
+    lu, r_a = None, JOINT_RIDGE0 if offset_ridge is None else float(offset_ridge)
+    for it in range(1 if offset_ridge is not None else max(1, int(n_solves))):
+        if it:
+            r_a = sig2 / sa2
         ridge = np.concatenate([np.full(k, r_a)] + ([np.full(k, r_a * sa2 / sb2)] if slopes else []))
-        sol, res = _solve_joint(KtK, T, rhs, v, K, perm, h * w, ridge)
+        sol, lu, n_cg = _solve_joint(H0, rhs, perm, h * w, ridge, lu)
+        res = v - K @ sol
         th = sol[h * w:]
         sig2 = max(float((v - Bm @ th) @ res) / n, 1e-300)
         info["n_solves"] = it + 1
+        info["n_cg"] = info.get("n_cg", 0) + n_cg
     a[ok] = th[:k]
     if slopes:
         b[ok] = th[k:]
@@ -607,18 +612,46 @@ def _joint(v, rows, cols, shape, g, s, ok, slopes, D, smoothing=JOINT_SMOOTHING,
     return a, b, info
 
 
-def _solve_joint(KtK, T, rhs, v, K, perm, N, ridge):
-    """Solve ``(KᵀK + T + diag(0, ridge)) u = rhs`` (``N`` image unknowns, then θ); returns
-    ``(u, v - K u)``."""
+def _solve_joint(H0, rhs, perm, N, ridge, lu=None, tol=1e-5, max_iter=50):
+    """Solve ``(H0 + diag(0, ridge)) u = rhs`` (``N`` image unknowns, then θ); returns ``(u, lu, n_cg)``.
+
+    Without ``lu``: a sparse LU (SuperLU, diagonal pivots, in the order ``perm``). With the LU of an
+    earlier ridge: conjugate gradients preconditioned by it (the ridges are small against the
+    paths' own ``BᵀB``, so a handful of iterations)."""
     from scipy import sparse
     from scipy.sparse.linalg import splu
 
-    H = (KtK + T + sparse.diags(np.concatenate([np.zeros(N), ridge]))).tocsr()
-    lu = splu(H[perm][:, perm].tocsc(), permc_spec="NATURAL", diag_pivot_thresh=0.0,
-              options={"SymmetricMode": True})
-    u = np.empty(H.shape[0])
-    u[perm] = lu.solve(rhs[perm])
-    return u, v - K @ u
+    H = (H0 + sparse.diags(np.concatenate([np.zeros(N), ridge]))).tocsr()
+    if lu is None:
+        lu = splu(H[perm][:, perm].tocsc(), permc_spec="NATURAL", diag_pivot_thresh=0.0,
+                  options={"SymmetricMode": True})
+        u = np.empty(H.shape[0])
+        u[perm] = lu.solve(rhs[perm])
+        return u, lu, 0
+
+    def pre(r):
+        z = np.empty_like(r)
+        z[perm] = lu.solve(r[perm])
+        return z
+
+    u = pre(rhs)
+    r = rhs - H @ u
+    z = pre(r)
+    p = z.copy()
+    rz = float(r @ z)
+    r0 = np.sqrt(abs(float(rhs @ pre(rhs)))) or 1.0
+    it = 0
+    while it < max_iter and np.sqrt(abs(rz)) > tol * r0:
+        Hp = H @ p
+        al = rz / float(p @ Hp)
+        u += al * p
+        r -= al * Hp
+        z = pre(r)
+        rzn = float(r @ z)
+        p = z + (rzn / rz) * p
+        rz = rzn
+        it += 1
+    return u, lu, it
 
 
 def _detrended_rms(red, e, held):
@@ -781,7 +814,8 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
             ok_t = ok & (np.bincount(g, train, P) == np.bincount(g, minlength=P))
             if estimator == "joint":           # the held-out samples left out of the surface too
                 a_t, b_t, _ = _joint(v[train], r[train], c[train], tuple(shape), g[train], red.s[train],
-                                     ok_t, bool(slopes), int(max_gap_px))
+                                     ok_t, bool(slopes), int(max_gap_px),
+                                     offset_ridge=pinfo.get("offset_ridge"))
             else:
                 a_t, b_t, _ = _pairwise(v, r, c, g, red.s, ok_t, bool(slopes), int(max_gap_px))
             return red.B(np.concatenate([a_t, b_t])) * train
