@@ -11,9 +11,20 @@ where they pass close. Model, for sample ``k`` of path ``p``::
 
 ``s_k`` the arc length along the path (pixels, in acquisition order) about the path's mean
 position, so that ``a_p`` is the path's mean-level error (metres) and ``b_p`` its slope (metres
-per pixel). Two estimators (:func:`correct_path_offsets`'s ``estimator``):
+per pixel). Three estimators (:func:`correct_path_offsets`'s ``estimator``):
 
-``"pairs"`` (default; paths along rows)
+``"joint"`` (default; any paths)
+    The posterior mean of a Gaussian model of image and errors together: the image with the
+    thin-plate prior (:data:`JOINT_SMOOTHING`), offsets and slopes with Gaussian priors whose
+    variances the pairwise estimator's median match fits (below: zero for offset-free data, and
+    then nothing is corrected), the samples' misfit variance re-estimated from the corrected
+    samples (:data:`JOINT_SOLVES`). One sparse linear system in image and ``θ`` together, factorised
+    directly (nested dissection, ``θ`` last); images wider than :data:`JOINT_MAX_SIDE` are solved on a
+    grid coarsened by an integer factor. Unlike the pairs, every path is tied to every other through
+    the surface, not only to those within ``max_gap_px`` rows (at 10 % the paths fall into 7-8 groups
+    that no pair links). About 3 s at 256² and at 512² (on the coarsened grid) per solve on a busy
+    machine, plus the gate's refit.
+``"pairs"`` (paths along rows)
     Every two paths at most ``max_gap_px`` rows apart whose columns overlap give one equation per
     unknown: the mean (and the slope) of their height difference over the overlap is
     ``a_p - a_q`` (``± b_p ∓ b_q``) plus what the surface changes over the gap. That surface share
@@ -36,7 +47,8 @@ per pixel). Two estimators (:func:`correct_path_offsets`'s ``estimator``):
 The image is then reconstructed from the corrected samples by any method
 (:func:`afmscan.recon.api.reconstruct`).
 
-Why not the plain alternation (reconstruct, fit each path's residual, repeat)? It is block
+Why not the plain alternation (reconstruct, fit each path's residual, repeat)? ``"joint"`` solves
+the same objective in one step (with the priors that make it well posed). The alternation is block
 coordinate descent on the spline objective and stalls: an interpolating reconstruction reproduces
 the samples, so the residual at the samples is zero. Residuals against reconstructions without the
 path (fold hold-out) diverged in a prototype (thin-plate predictions weight neighbours' offsets
@@ -50,7 +62,8 @@ equal-length μ-paths the offsets then have mean zero and no trend with the row,
 mean zero.
 
 **Evidence gate** (``gate=True``, the default): a quarter of the paths are held out, the
-corrections re-estimated from the rest (``"pairs"``: cross-fitted; ``"spline"``: the full-data
+corrections re-estimated from the rest (``"pairs"`` and ``"joint"``: cross-fitted, the joint one
+without the held-out samples and with the full data's ridge; ``"spline"``: the full-data
 estimate, biased towards keeping it), and the correction is kept only if the held-out paths'
 shape (each one's own offset and slope removed) is predicted better from the corrected training
 paths (:data:`GATE_RATIO`); otherwise the samples are returned as measured.
@@ -75,7 +88,8 @@ from .auto import MIN_GROUP, holdout_split, sample_groups
 from .offgrid import sample_operator
 
 __all__ = ["PathOffsetResult", "correct_path_offsets", "path_design", "MIN_PATH_SAMPLES", "N_OUTER",
-           "SMOOTHING", "GATE_RATIO", "ESTIMATORS", "DEFAULT_ESTIMATOR", "MAX_GAP_PX"]
+           "SMOOTHING", "GATE_RATIO", "ESTIMATORS", "DEFAULT_ESTIMATOR", "MAX_GAP_PX", "JOINT_SMOOTHING",
+           "JOINT_MAX_SIDE", "JOINT_SOLVES", "JOINT_RIDGE0"]
 
 #: The estimators of :func:`correct_path_offsets` (module docstring).
 ESTIMATORS = ("joint", "pairs", "spline")
@@ -122,7 +136,9 @@ class PathOffsetResult:
         The final reconstruction's result (method, parameters, ...).
     diagnostics : dict
         ``n_paths``, ``n_corrected``, ``n_iter``, ``rel_residual`` (of the reduced system; None for
-        ``"pairs"``, which also reports ``n_pairs``, ``n_paired_paths`` and the fitted prior sds),
+        ``"pairs"``, which also reports ``n_pairs``, ``n_paired_paths`` and the fitted prior sds; ``"joint"``
+        reports those and ``coarsen``, ``n_solves`` (= ``n_iter``), ``n_cg``, ``sigma_m`` (the fitted misfit
+        sd) and ``offset_ridge``),
         ``offset_rms_m``, ``slope_rms_m_per_px``, ``applied`` (False when the gate rejected the
         correction), ``gate`` (held-out scores with and without), ``time_s``.
     """
@@ -707,8 +723,10 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
         are then left uncorrected (they still constrain the surface).
     method : str
         The final reconstruction's method (:data:`afmscan.recon.api.METHODS`; default ``"tps"``).
-    estimator : {"pairs", "spline"}
-        ``"pairs"`` (default): from the differences of paths that pass within ``max_gap_px`` rows,
+    estimator : {"joint", "pairs", "spline"}
+        ``"joint"`` (default): jointly with a thin-plate image as one Gaussian posterior mean, the
+        priors' variances from the pairwise differences (module docstring). ``"pairs"``: from the
+        differences of paths that pass within ``max_gap_px`` rows,
         weighted by the surface's own variability and with a fitted prior (paths along rows only;
         others are left uncorrected). ``"spline"``: jointly with a thin-plate image (any paths).
     slopes : bool
@@ -716,7 +734,7 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
     n_outer : int
         ``"spline"``: conjugate-gradient iterations at most, one thin-plate fit each (:data:`N_OUTER`).
     max_gap_px : int
-        ``"pairs"``: the largest row gap compared (:data:`MAX_GAP_PX`).
+        ``"pairs"`` (and the priors of ``"joint"``): the largest row gap compared (:data:`MAX_GAP_PX`).
     tol : float
         Stop when the preconditioned residual of the reduced system falls below ``tol`` of
         its start.
