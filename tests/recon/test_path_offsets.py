@@ -253,3 +253,21 @@ def test_joint_links_paths_no_pair_sees():
         err[est] = np.sqrt(np.mean((res.offsets_m - a_true) ** 2))
     assert err["joint"] < 0.5 * err["pairs"]
     assert err["joint"] < 0.3 * np.std(a)
+
+
+def test_auto_uses_offsets_only_on_evidence():
+    """``reconstruct(method="auto", path_offsets=True)``: ``auto`` on the corrected samples when the held-out
+    paths support the correction (injected offsets), on the measured ones when they do not (none)."""
+    z = _surface()
+    rows, cols = _paths(3)
+    g = sample_groups(rows, cols)
+    a = np.random.default_rng(11).normal(0, 1e-9, int(g.max()) + 1)
+    clean = z[rows.astype(int), cols.astype(int)]
+    err = lambda im: np.sqrt(np.mean((im - im.mean() - z + z.mean()) ** 2))   # noqa: E731
+    res = reconstruct(clean + a[g], rows, cols, SHAPE, method="auto", return_info=True, path_offsets=True,
+                      max_gap_px=4)
+    po = res.params["path_offsets"]
+    assert po["applied"] and po["method"] == "auto" and po["gate"]["ratio"] < po["gate"]["threshold"]
+    assert err(res.image) < 0.7 * err(reconstruct(clean + a[g], rows, cols, SHAPE, method="auto"))
+    res0 = reconstruct(clean, rows, cols, SHAPE, method="auto", return_info=True, path_offsets=True, max_gap_px=4)
+    assert not res0.params["path_offsets"]["applied"] or res0.params["path_offsets"]["offset_rms_m"] == 0.0
