@@ -558,7 +558,7 @@ def _bilinear_matrix(r, c, h, w):
 
 
 def _joint(v, rows, cols, shape, g, s, ok, slopes, D, smoothing=JOINT_SMOOTHING, n_solves=JOINT_SOLVES,
-           max_side=None, offset_ridge=None):
+           max_side=None, offset_ridge=None, priors=None):
     """Offsets and slopes as the posterior mean of a Gaussian model, jointly with a thin-plate image.
 
     ``v = A x + a_g + b_g s + e``: ``x`` with the thin-plate prior ``λ E(x)`` (``λ = smoothing · n / N``,
@@ -570,21 +570,27 @@ def _joint(v, rows, cols, shape, g, s, ok, slopes, D, smoothing=JOINT_SMOOTHING,
     sparse system in ``(x, θ)``: ``(KᵀK + diag(λT, σ²/σ_a², σ²/σ_b²)) (x, θ) = Kᵀ v``, ``K = [A B]``,
     factorised directly once (SuperLU, nested-dissection order, the θ unknowns last), the later solves
     by conjugate gradients preconditioned by that factor. ``offset_ridge`` given: one solve with that
-    ``σ²/σ_a²`` (the gate's refit reuses the full data's)."""
+    ``σ²/σ_a²`` (the gate's refit reuses the full data's, and with ``priors``, a :func:`_pairwise` info dict
+    of the full data, its prior variances)."""
     from scipy import sparse
 
     from .gmrf import _dissection
     from .thin_plate import _thin_plate_matrix
 
     P = ok.size
-    _, _, pinfo = _pairwise(v, rows, cols, g, s, ok, slopes, D)
+    if priors is None:
+        _, _, pinfo = _pairwise(v, rows, cols, g, s, ok, slopes, D)
+    else:
+        pinfo = {k: priors[k] for k in ("n_pairs", "n_paired_paths", "offset_prior_sd_m", "slope_prior_sd_m_per_px",
+                                        "max_gap_px")}
     sa2 = pinfo["offset_prior_sd_m"] ** 2
     cnt = np.bincount(g, ok[g].astype(float), P)
     Lmed = float(np.median(cnt[ok])) if ok.any() else 1.0
     # slopes: the pairwise fit's prior, at least what makes a slope's end-to-end change as large as an offset
     sb2 = max(pinfo["slope_prior_sd_m_per_px"] ** 2, sa2 / max(Lmed, 1.0) ** 2)
     info = {**pinfo, "joint_smoothing": smoothing, "coarsen": 1, "n_solves": 0, "sigma_m": None,
-            "slope_prior_sd_m_per_px": float(np.sqrt(sb2)) if slopes else 0.0}
+            "slope_prior_sd_m_per_px": float(np.sqrt(sb2)) if slopes else 0.0,
+            "slope_prior_sd_m_per_px_pairs": pinfo["slope_prior_sd_m_per_px"]}
     a, b = np.zeros(P), np.zeros(P)
     if not sa2 > 0 or not ok.any():
         return a, b, info
@@ -809,11 +815,13 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
         mu = float(v @ red.M(v)) / max(v.size - 3, 1)
         ridge[:P] += mu / offset_sd_m ** 2
         ridge[P:] += mu / (offset_sd_m / 20.0) ** 2
+    pinfo_pairs = None
     if estimator == "pairs":
         a, b, pinfo = _pairwise(v, r, c, g, red.s, ok, bool(slopes), int(max_gap_px))
         th, it, rel = np.concatenate([a, b]), 0, None
     elif estimator == "joint":
         a, b, pinfo = _joint(v, r, c, tuple(shape), g, red.s, ok, bool(slopes), int(max_gap_px))
+        pinfo_pairs = dict(pinfo, slope_prior_sd_m_per_px=pinfo["slope_prior_sd_m_per_px_pairs"])
         th, it, rel = np.concatenate([a, b]), pinfo["n_solves"], None
     else:
         th, it, rel = _pcg(red, v, int(n_outer), float(tol), ridge, active)
@@ -833,7 +841,7 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
             if estimator == "joint":           # the held-out samples left out of the surface too
                 a_t, b_t, _ = _joint(v[train], r[train], c[train], tuple(shape), g[train], red.s[train],
                                      ok_t, bool(slopes), int(max_gap_px),
-                                     offset_ridge=pinfo.get("offset_ridge"))
+                                     offset_ridge=pinfo.get("offset_ridge"), priors=pinfo_pairs)
             else:
                 a_t, b_t, _ = _pairwise(v, r, c, g, red.s, ok_t, bool(slopes), int(max_gap_px))
             return red.B(np.concatenate([a_t, b_t])) * train
