@@ -271,3 +271,21 @@ def test_auto_uses_offsets_only_on_evidence():
     assert err(res.image) < 0.7 * err(reconstruct(clean + a[g], rows, cols, SHAPE, method="auto"))
     res0 = reconstruct(clean, rows, cols, SHAPE, method="auto", return_info=True, path_offsets=True, max_gap_px=4)
     assert not res0.params["path_offsets"]["applied"] or res0.params["path_offsets"]["offset_rms_m"] == 0.0
+
+
+def test_surface_stats_cumulative_matches_loop():
+    """The pairwise priors' surface statistics from cumulative sums equal the window-by-window form."""
+    from afmscan.plan.patterns import mupaths
+    from afmscan.recon import path_offsets as po
+
+    yy, xx = np.mgrid[0:64, 0:64]
+    z = 2e-9 * np.sin(xx / 5.0) * np.cos(yy / 7.0) + 1e-10 * np.random.default_rng(0).normal(size=(64, 64))
+    m = mupaths(z.shape, 0.15, 9, 1)[0]
+    rows, cols = (x.astype(float) for x in np.nonzero(m))
+    g = sample_groups(rows, cols)
+    ok = np.ones(int(g.max()) + 1, bool)
+    _, _, n, _, prof = po._row_profiles(z[m], rows, cols, g, path_design(rows, cols, g), ok)
+    fast, slow = po._surface_stats(prof, n, 6), po._surface_stats_loop(prof, n, 6)
+    assert fast.keys() == slow.keys() and len(fast) > 10
+    for k in slow:
+        np.testing.assert_allclose(fast[k], slow[k], rtol=1e-9)

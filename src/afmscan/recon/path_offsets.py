@@ -355,7 +355,41 @@ def _line(u):
 def _surface_stats(prof, n, D):
     """``{(gap, L): (var of the mean, var of the slope)}`` of lag-``gap`` differences along the paths over
     windows of ``L`` px: what the surface (and the noise) add to a pair's difference, assuming the surface
-    varies alike along and across rows. Offsets cancel within a path; its slope adds a constant."""
+    varies alike along and across rows. Offsets cancel within a path; its slope adds a constant.
+
+    The windows' means and slopes from cumulative sums (:func:`_surface_stats_loop` is the direct form)."""
+    V = np.full((len(prof), int(n.max())), np.nan)
+    for p, pr in enumerate(prof):
+        if pr is not None:
+            V[p, :pr[0].size] = pr[0]
+    S = {}
+    for d in range(1, min(D, V.shape[1] - 2) + 1):
+        U = V[:, d:] - V[:, :-d]
+        fin = np.isfinite(U)
+        m_p = fin.sum(1)                           # each profile's differences: a finite prefix
+        U0 = np.where(fin, U, 0.0)
+        M = U.shape[1]
+        i = np.arange(M, dtype=np.float64)
+        C = np.concatenate([np.zeros((U.shape[0], 1)), np.cumsum(U0, 1)], 1)
+        Ci = np.concatenate([np.zeros((U.shape[0], 1)), np.cumsum(U0 * i, 1)], 1)
+        for L in range(2, M + 1):
+            j = np.arange(M - L + 1)
+            valid = (j[None, :] + L) <= m_p[:, None]
+            cnt = int(valid.sum())
+            if cnt < 20:
+                continue
+            sums = C[:, j + L] - C[:, j]
+            first = Ci[:, j + L] - Ci[:, j] - j[None, :] * sums          # sum of (i - j) u_i
+            jj = L * (L * L - 1) / 12.0
+            m = sums / L
+            b = (first - 0.5 * (L - 1) * sums) / jj
+            S[(d, L)] = (max(float(np.sum(np.where(valid, m * m, 0.0)) / cnt), VAR_FLOOR_M2),
+                         max(float(np.sum(np.where(valid, b * b, 0.0)) / cnt), VAR_FLOOR_M2))
+    return S
+
+
+def _surface_stats_loop(prof, n, D):
+    """:func:`_surface_stats` window by window (its reference, for the tests)."""
     V = np.full((len(prof), int(n.max())), np.nan)
     for p, pr in enumerate(prof):
         if pr is not None:
