@@ -22,8 +22,8 @@ per pixel). Three estimators (:func:`correct_path_offsets`'s ``estimator``):
     directly (nested dissection, ``θ`` last); images wider than :data:`JOINT_MAX_SIDE` are solved on a
     grid coarsened by an integer factor. Unlike the pairs, every path is tied to every other through
     the surface, not only to those within ``max_gap_px`` rows (at 10 % the paths fall into 7-8 groups
-    that no pair links). One estimate took 3.5 s at 256² (2.6 s of it the factorisation) and 9.4 s
-    at 512² (on the coarsened grid: 4.2 s factorisation, 3.0 s the pairwise priors) on a busy 2-core
+    that no pair links). One estimate took 3.5 s at 256² (2.6 s of it the factorisation) and 8.7 s
+    at 512² (on the coarsened grid: 5.5 s factorisation, 1.2 s the pairwise priors) on a busy 2-core
     machine; the gate adds a refit (one more factorisation) and two reconstructions.
 ``"pairs"`` (paths along rows)
     Every two paths at most ``max_gap_px`` rows apart whose columns overlap give one equation per
