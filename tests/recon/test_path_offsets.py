@@ -186,7 +186,7 @@ def test_cli_bench_and_reconstruct(tmp_path):
     r = CliRunner().invoke(main, ["bench", "offsets", "--images", str(tmp_path / "sine_m.npy"), "--size", "64",
                                   "--seeds", "0", "--fraction", "0.2"])
     assert r.exit_code == 0, r.output
-    assert "sine" in r.output and "recovered" in r.output
+    assert "sine" in r.output and "estimator joint: recovered (cases" in r.output
     m = mupaths(z.shape, 0.2, 6, 0)[0]
     np.savez(tmp_path / "s.npz", mask=m, values=np.where(m, z, 0.0))
     r = CliRunner().invoke(main, ["reconstruct", str(tmp_path / "s.npz"), "--method", "tps", "--path-offsets",

@@ -149,7 +149,9 @@ def format_offsets_table(result):
     s = result["summary"]
     if s["recovered_median"] is None:
         return "\n".join(lines + ["no case lost enough PSNR to the offsets to score the recovery"])
-    lines.append(f"recovered (cases losing >= {MIN_LOST_DB:g} dB, n={s['n_affected']}): median {100 * s['recovered_median']:.0f} %, "
-                 f"mean {100 * s['recovered_mean']:.0f} % (target 80 %); no-offset PSNR change: mean "
+    est = result.get("config", {}).get("estimator")
+    lines.append((f"estimator {est}: " if est else "")
+                 + f"recovered (cases losing >= {MIN_LOST_DB:g} dB, n={s['n_affected']}): "
+                 f"median {100 * s['recovered_median']:.0f} %, mean {100 * s['recovered_mean']:.0f} % (target 80 %); no-offset PSNR change: mean "
                  f"{s['no_offset_change_db_mean']:+.2f} dB, worst {s['no_offset_change_db_min']:+.2f} dB")
     return "\n".join(lines)
