@@ -11,9 +11,21 @@ where they pass close. Model, for sample ``k`` of path ``p``::
 
 ``s_k`` the arc length along the path (pixels, in acquisition order) about the path's mean
 position, so that ``a_p`` is the path's mean-level error (metres) and ``b_p`` its slope (metres
-per pixel). Two estimators (:func:`correct_path_offsets`'s ``estimator``):
+per pixel). Three estimators (:func:`correct_path_offsets`'s ``estimator``):
 
-``"pairs"`` (default; paths along rows)
+``"joint"`` (default; any paths)
+    The posterior mean of a Gaussian model of image and errors together: the image with the
+    thin-plate prior (:data:`JOINT_SMOOTHING`), offsets and slopes with Gaussian priors whose
+    variances the pairwise estimator's median match fits (below: zero for offset-free data, and
+    then nothing is corrected), the samples' misfit variance re-estimated from the corrected
+    samples (:data:`JOINT_SOLVES`). One sparse linear system in image and ``θ`` together, factorised
+    directly (nested dissection, ``θ`` last); images wider than :data:`JOINT_MAX_SIDE` are solved on a
+    grid coarsened by an integer factor. Unlike the pairs, every path is tied to every other through
+    the surface, not only to those within ``max_gap_px`` rows (at 10 % the paths fall into 7-8 groups
+    that no pair links). One estimate took 3.5 s at 256² (2.6 s of it the factorisation) and 8.7 s
+    at 512² (on the coarsened grid: 5.5 s factorisation, 1.2 s the pairwise priors) on a busy 2-core
+    machine; the gate adds a refit (one more factorisation) and two reconstructions.
+``"pairs"`` (paths along rows)
     Every two paths at most ``max_gap_px`` rows apart whose columns overlap give one equation per
     unknown: the mean (and the slope) of their height difference over the overlap is
     ``a_p - a_q`` (``± b_p ∓ b_q``) plus what the surface changes over the gap. That surface share
@@ -36,7 +48,8 @@ per pixel). Two estimators (:func:`correct_path_offsets`'s ``estimator``):
 The image is then reconstructed from the corrected samples by any method
 (:func:`afmscan.recon.api.reconstruct`).
 
-Why not the plain alternation (reconstruct, fit each path's residual, repeat)? It is block
+Why not the plain alternation (reconstruct, fit each path's residual, repeat)? ``"joint"`` solves
+the same objective in one step (with the priors that make it well posed). The alternation is block
 coordinate descent on the spline objective and stalls: an interpolating reconstruction reproduces
 the samples, so the residual at the samples is zero. Residuals against reconstructions without the
 path (fold hold-out) diverged in a prototype (thin-plate predictions weight neighbours' offsets
@@ -50,7 +63,8 @@ equal-length μ-paths the offsets then have mean zero and no trend with the row,
 mean zero.
 
 **Evidence gate** (``gate=True``, the default): a quarter of the paths are held out, the
-corrections re-estimated from the rest (``"pairs"``: cross-fitted; ``"spline"``: the full-data
+corrections re-estimated from the rest (``"pairs"`` and ``"joint"``: cross-fitted, the joint one
+without the held-out samples and with the full data's ridge; ``"spline"``: the full-data
 estimate, biased towards keeping it), and the correction is kept only if the held-out paths'
 shape (each one's own offset and slope removed) is predicted better from the corrected training
 paths (:data:`GATE_RATIO`); otherwise the samples are returned as measured.
@@ -79,13 +93,14 @@ from scipy.ndimage import map_coordinates
 from scipy.sparse.linalg import spsolve
 
 __all__ = ["PathOffsetResult", "correct_path_offsets", "path_design", "MIN_PATH_SAMPLES", "N_OUTER",
-           "SMOOTHING", "GATE_RATIO", "ESTIMATORS", "DEFAULT_ESTIMATOR", "MAX_GAP_PX"]
+           "SMOOTHING", "GATE_RATIO", "ESTIMATORS", "DEFAULT_ESTIMATOR", "MAX_GAP_PX", "JOINT_SMOOTHING",
+           "JOINT_MAX_SIDE", "JOINT_SOLVES", "JOINT_RIDGE0"]
 
 #: The estimators of :func:`correct_path_offsets` (module docstring).
-ESTIMATORS = ("pairs", "spline")
+ESTIMATORS = ("joint", "pairs", "spline")
 
 #: The estimator used when none is named.
-DEFAULT_ESTIMATOR = "pairs"
+DEFAULT_ESTIMATOR = "joint"
 
 #: Fewest samples a path must have to get an offset and a slope of its own.
 MIN_PATH_SAMPLES = MIN_GROUP
@@ -126,7 +141,9 @@ class PathOffsetResult:
         The final reconstruction's result (method, parameters, ...).
     diagnostics : dict
         ``n_paths``, ``n_corrected``, ``n_iter``, ``rel_residual`` (of the reduced system; None for
-        ``"pairs"``, which also reports ``n_pairs``, ``n_paired_paths`` and the fitted prior sds),
+        ``"pairs"``, which also reports ``n_pairs``, ``n_paired_paths`` and the fitted prior sds; ``"joint"``
+        reports those and ``coarsen``, ``n_solves`` (= ``n_iter``), ``n_cg``, ``sigma_m`` (the fitted misfit
+        sd) and ``offset_ridge``),
         ``offset_rms_m``, ``slope_rms_m_per_px``, ``applied`` (False when the gate rejected the
         correction), ``gate`` (held-out scores with and without), ``time_s``.
     """
@@ -341,7 +358,41 @@ def _line(u):
 def _surface_stats(prof, n, D):
     """``{(gap, L): (var of the mean, var of the slope)}`` of lag-``gap`` differences along the paths over
     windows of ``L`` px: what the surface (and the noise) add to a pair's difference, assuming the surface
-    varies alike along and across rows. Offsets cancel within a path; its slope adds a constant."""
+    varies alike along and across rows. Offsets cancel within a path; its slope adds a constant.
+
+    The windows' means and slopes from cumulative sums (:func:`_surface_stats_loop` is the direct form)."""
+    V = np.full((len(prof), int(n.max())), np.nan)
+    for p, pr in enumerate(prof):
+        if pr is not None:
+            V[p, :pr[0].size] = pr[0]
+    S = {}
+    for d in range(1, min(D, V.shape[1] - 2) + 1):
+        U = V[:, d:] - V[:, :-d]
+        fin = np.isfinite(U)
+        m_p = fin.sum(1)                           # each profile's differences: a finite prefix
+        U0 = np.where(fin, U, 0.0)
+        M = U.shape[1]
+        i = np.arange(M, dtype=np.float64)
+        C = np.concatenate([np.zeros((U.shape[0], 1)), np.cumsum(U0, 1)], 1)
+        Ci = np.concatenate([np.zeros((U.shape[0], 1)), np.cumsum(U0 * i, 1)], 1)
+        for L in range(2, M + 1):
+            j = np.arange(M - L + 1)
+            valid = (j[None, :] + L) <= m_p[:, None]
+            cnt = int(valid.sum())
+            if cnt < 20:
+                continue
+            sums = C[:, j + L] - C[:, j]
+            first = Ci[:, j + L] - Ci[:, j] - j[None, :] * sums          # sum of (i - j) u_i
+            jj = L * (L * L - 1) / 12.0
+            m = sums / L
+            b = (first - 0.5 * (L - 1) * sums) / jj
+            S[(d, L)] = (max(float(np.sum(np.where(valid, m * m, 0.0)) / cnt), VAR_FLOOR_M2),
+                         max(float(np.sum(np.where(valid, b * b, 0.0)) / cnt), VAR_FLOOR_M2))
+    return S
+
+
+def _surface_stats_loop(prof, n, D):
+    """:func:`_surface_stats` window by window (its reference, for the tests)."""
     V = np.full((len(prof), int(n.max())), np.nan)
     for p, pr in enumerate(prof):
         if pr is not None:
@@ -497,6 +548,166 @@ def _pairwise(v, rows, cols, g, s, ok, slopes, D):
                    np.concatenate([np.full(P, sa2), np.full(P, sb2)]))
     return x[:P], x[P:], info
 
+
+# ------------------------------------------------------------------ joint estimator (image and offsets)
+
+#: Thin-plate weight of the joint estimator, relative to the mean sample weight per pixel (as
+#: :data:`afmscan.recon.thin_plate.SMOOTHING`): on PTO and gold at 256² (2 nm offsets) 0.1 recovered
+#: 63-65 % against 44-49 % at 0.01 and 1; a spline that need not pass through every sample lets the
+#: paths' own shape misfit take some of the offsets' place.
+JOINT_SMOOTHING = 0.1
+
+#: Largest grid side of the joint solve: larger images are solved on a grid coarsened by an integer
+#: factor to at most this side (a direct sparse factorisation; at 256² PTO and gold lost 8-9 points
+#: of recovery at a factor 2, so it is used only where the full grid would be slow).
+JOINT_MAX_SIDE = 256
+
+#: Solves of the joint estimator: the first with a data-misfit variance from the measured samples,
+#: each further one with the variance re-estimated from the corrected samples (it settled after
+#: one update on the real maps).
+JOINT_SOLVES = 2
+
+#: The first solve's offset ridge ``σ²/σ_a²`` (dimensionless: the data term has unit weight), a
+#: first guess replaced by the fitted ratio in the later solves (on the real maps the fitted ones were
+#: 3e-6 to 8e-3, and one update from 1e-3 came within 10 % of the fixed point in 5 of 6 cases).
+JOINT_RIDGE0 = 1e-3
+
+
+def _bilinear_matrix(r, c, h, w):
+    """Sparse ``(n, h w)`` bilinear interpolation at fractional pixel positions (clipped to the grid)."""
+    from scipy import sparse
+
+    r = np.clip(np.asarray(r, float), 0, h - 1)
+    c = np.clip(np.asarray(c, float), 0, w - 1)
+    r0 = np.minimum(np.floor(r).astype(np.int64), max(h - 2, 0))
+    c0 = np.minimum(np.floor(c).astype(np.int64), max(w - 2, 0))
+    fr, fc = r - r0, c - c0
+    n = r.size
+    r1, c1 = np.minimum(r0 + 1, h - 1), np.minimum(c0 + 1, w - 1)
+    J = np.stack([r0 * w + c0, r0 * w + c1, r1 * w + c0, r1 * w + c1], 1).ravel()
+    V = np.stack([(1 - fr) * (1 - fc), (1 - fr) * fc, fr * (1 - fc), fr * fc], 1).ravel()
+    return sparse.csr_matrix((V, (np.repeat(np.arange(n), 4), J)), shape=(n, h * w))
+
+
+def _joint(v, rows, cols, shape, g, s, ok, slopes, D, smoothing=JOINT_SMOOTHING, n_solves=JOINT_SOLVES,
+           max_side=None, offset_ridge=None, priors=None):
+    """Offsets and slopes as the posterior mean of a Gaussian model, jointly with a thin-plate image.
+
+    ``v = A x + a_g + b_g s + e``: ``x`` with the thin-plate prior ``λ E(x)`` (``λ = smoothing · n / N``,
+    the plane-free energy of :func:`afmscan.recon.thin_plate._thin_plate_matrix`), offsets and slopes
+    with Gaussian priors whose variances come from the pairwise estimator's median match
+    (:func:`_pairwise`: zero for offset-free data, then no correction), and the misfit ``e``'s
+    variance ``σ²`` re-estimated from the corrected samples (``σ̂² = (v - Bθ)ᵀ r / n``, ``r`` the
+    residual, which for the interpolating limit is the spline energy's estimate of ``σ²``). One
+    sparse system in ``(x, θ)``: ``(KᵀK + diag(λT, σ²/σ_a², σ²/σ_b²)) (x, θ) = Kᵀ v``, ``K = [A B]``,
+    factorised directly once (SuperLU, nested-dissection order, the θ unknowns last), the later solves
+    by conjugate gradients preconditioned by that factor. ``offset_ridge`` given: one solve with that
+    ``σ²/σ_a²`` (the gate's refit reuses the full data's, and with ``priors``, a :func:`_pairwise` info dict
+    of the full data, its prior variances)."""
+    from scipy import sparse
+
+    from .gmrf import _dissection
+    from .thin_plate import _thin_plate_matrix
+
+    P = ok.size
+    if priors is None:
+        _, _, pinfo = _pairwise(v, rows, cols, g, s, ok, slopes, D)
+    else:
+        pinfo = {k: priors[k] for k in ("n_pairs", "n_paired_paths", "offset_prior_sd_m", "slope_prior_sd_m_per_px",
+                                        "max_gap_px")}
+    sa2 = pinfo["offset_prior_sd_m"] ** 2
+    cnt = np.bincount(g, ok[g].astype(float), P)
+    Lmed = float(np.median(cnt[ok])) if ok.any() else 1.0
+    # slopes: the pairwise fit's prior, at least what makes a slope's end-to-end change as large as an offset
+    sb2 = max(pinfo["slope_prior_sd_m_per_px"] ** 2, sa2 / max(Lmed, 1.0) ** 2)
+    info = {**pinfo, "joint_smoothing": smoothing, "coarsen": 1, "n_solves": 0, "sigma_m": None,
+            "slope_prior_sd_m_per_px": float(np.sqrt(sb2)) if slopes else 0.0,
+            "slope_prior_sd_m_per_px_pairs": pinfo["slope_prior_sd_m_per_px"]}
+    a, b = np.zeros(P), np.zeros(P)
+    if not sa2 > 0 or not ok.any():
+        return a, b, info
+    f = max(1, int(np.ceil(max(shape) / (JOINT_MAX_SIDE if max_side is None else max_side))))
+    h, w = -(-shape[0] // f), -(-shape[1] // f)
+    n = v.size
+    A = _bilinear_matrix(rows / f, cols / f, h, w)
+    sel = ok[g]
+    pmap = np.full(P, -1)
+    pmap[ok] = np.arange(int(ok.sum()))
+    k = int(ok.sum())
+    ii = np.flatnonzero(sel)
+    colsB = [pmap[g[ii]]] + ([k + pmap[g[ii]]] if slopes else [])
+    valsB = [np.ones(ii.size)] + ([s[ii]] if slopes else [])
+    nt = k * (2 if slopes else 1)
+    Bm = sparse.csr_matrix((np.concatenate(valsB), (np.tile(ii, len(colsB)), np.concatenate(colsB))),
+                           shape=(n, nt))
+    K = sparse.hstack([A, Bm]).tocsr()
+    lam = smoothing * n / (shape[0] * shape[1]) / f ** 2        # the energy on a grid of spacing f
+    KtK = (K.T @ K).tocsr()
+    perm = np.concatenate([_dissection(h, w), h * w + np.arange(nt)])
+    T = sparse.block_diag([lam * _thin_plate_matrix(h, w), sparse.csr_matrix((nt, nt))]).tocsr()
+    rhs = np.asarray(K.T @ v).reshape(-1)
+    th, sig2 = np.zeros(nt), 1.0
+    H0 = (KtK + T).tocsr()
+    lu, r_a = None, JOINT_RIDGE0 if offset_ridge is None else float(offset_ridge)
+    for it in range(1 if offset_ridge is not None else max(1, int(n_solves))):
+        if it:
+            r_a = sig2 / sa2
+        ridge = np.concatenate([np.full(k, r_a)] + ([np.full(k, r_a * sa2 / sb2)] if slopes else []))
+        sol, lu, n_cg = _solve_joint(H0, rhs, perm, h * w, ridge, lu)
+        res = v - K @ sol
+        th = sol[h * w:]
+        sig2 = max(float((v - Bm @ th) @ res) / n, 1e-300)
+        info["n_solves"] = it + 1
+        info["n_cg"] = info.get("n_cg", 0) + n_cg
+    a[ok] = th[:k]
+    if slopes:
+        b[ok] = th[k:]
+    info.update(coarsen=f, sigma_m=float(np.sqrt(sig2)), offset_ridge=float(r_a))
+    return a, b, info
+
+
+def _solve_joint(H0, rhs, perm, N, ridge, lu=None, tol=1e-5, max_iter=50):
+    """Solve ``(H0 + diag(0, ridge)) u = rhs`` (``N`` image unknowns, then θ); returns ``(u, lu, n_cg)``.
+
+    Without ``lu``: a sparse LU (SuperLU, diagonal pivots, in the order ``perm``). With the LU of an
+    earlier ridge: conjugate gradients preconditioned by it (the ridges are small against the
+    paths' own ``BᵀB``, so a handful of iterations)."""
+    from scipy import sparse
+    from scipy.sparse.linalg import splu
+
+    H = (H0 + sparse.diags(np.concatenate([np.zeros(N), ridge]))).tocsr()
+    if lu is None:
+        lu = splu(H[perm][:, perm].tocsc(), permc_spec="NATURAL", diag_pivot_thresh=0.0,
+                  options={"SymmetricMode": True})
+        u = np.empty(H.shape[0])
+        u[perm] = lu.solve(rhs[perm])
+        return u, lu, 0
+
+    def pre(r):
+        z = np.empty_like(r)
+        z[perm] = lu.solve(r[perm])
+        return z
+
+    u = pre(rhs)
+    r = rhs - H @ u
+    z = pre(r)
+    p = z.copy()
+    rz = float(r @ z)
+    r0 = np.sqrt(abs(float(rhs @ pre(rhs)))) or 1.0
+    it = 0
+    while it < max_iter and np.sqrt(abs(rz)) > tol * r0:
+        Hp = H @ p
+        al = rz / float(p @ Hp)
+        u += al * p
+        r -= al * Hp
+        z = pre(r)
+        rzn = float(r @ z)
+        p = z + (rzn / rz) * p
+        rz = rzn
+        it += 1
+    return u, lu, it
+
+
 def _detrended_rms(red, e, held):
     """RMS of ``e`` on the held-out samples after each path's own offset and slope."""
     w = held.astype(np.float64) * red.w
@@ -546,8 +757,10 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
         are then left uncorrected (they still constrain the surface).
     method : str
         The final reconstruction's method (:data:`afmscan.recon.api.METHODS`; default ``"tps"``).
-    estimator : {"pairs", "spline"}
-        ``"pairs"`` (default): from the differences of paths that pass within ``max_gap_px`` rows,
+    estimator : {"joint", "pairs", "spline"}
+        ``"joint"`` (default): jointly with a thin-plate image as one Gaussian posterior mean, the
+        priors' variances from the pairwise differences (module docstring). ``"pairs"``: from the
+        differences of paths that pass within ``max_gap_px`` rows,
         weighted by the surface's own variability and with a fitted prior (paths along rows only;
         others are left uncorrected). ``"spline"``: jointly with a thin-plate image (any paths).
     slopes : bool
@@ -555,7 +768,7 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
     n_outer : int
         ``"spline"``: conjugate-gradient iterations at most, one thin-plate fit each (:data:`N_OUTER`).
     max_gap_px : int
-        ``"pairs"``: the largest row gap compared (:data:`MAX_GAP_PX`).
+        ``"pairs"`` (and the priors of ``"joint"``): the largest row gap compared (:data:`MAX_GAP_PX`).
     tol : float
         Stop when the preconditioned residual of the reduced system falls below ``tol`` of
         its start.
@@ -628,9 +841,14 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
         mu = float(v @ red.M(v)) / max(v.size - 3, 1)
         ridge[:P] += mu / offset_sd_m ** 2
         ridge[P:] += mu / (offset_sd_m / 20.0) ** 2
+    pinfo_pairs = None
     if estimator == "pairs":
         a, b, pinfo = _pairwise(v, r, c, g, red.s, ok, bool(slopes), int(max_gap_px))
         th, it, rel = np.concatenate([a, b]), 0, None
+    elif estimator == "joint":
+        a, b, pinfo = _joint(v, r, c, tuple(shape), g, red.s, ok, bool(slopes), int(max_gap_px))
+        pinfo_pairs = dict(pinfo, slope_prior_sd_m_per_px=pinfo["slope_prior_sd_m_per_px_pairs"])
+        th, it, rel = np.concatenate([a, b]), pinfo["n_solves"], None
     else:
         th, it, rel = _pcg(red, v, int(n_outer), float(tol), ridge, active)
         pinfo = {}
@@ -646,9 +864,14 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
     if gate:
         def refit(train):
             ok_t = ok & (np.bincount(g, train, P) == np.bincount(g, minlength=P))
-            a_t, b_t, _ = _pairwise(v, r, c, g, red.s, ok_t, bool(slopes), int(max_gap_px))
+            if estimator == "joint":           # the held-out samples left out of the surface too
+                a_t, b_t, _ = _joint(v[train], r[train], c[train], tuple(shape), g[train], red.s[train],
+                                     ok_t, bool(slopes), int(max_gap_px),
+                                     offset_ridge=pinfo.get("offset_ridge"), priors=pinfo_pairs)
+            else:
+                a_t, b_t, _ = _pairwise(v, r, c, g, red.s, ok_t, bool(slopes), int(max_gap_px))
             return red.B(np.concatenate([a_t, b_t])) * train
-        sc = _gate(red, v, corr, seed, method, kw, refit if estimator == "pairs" else None)
+        sc = _gate(red, v, corr, seed, method, kw, refit if estimator in ("pairs", "joint") else None)
         diag["gate"] = {**sc, "ratio": sc["with"] / sc["without"] if sc["without"] > 0 else 1.0,
                         "threshold": GATE_RATIO}
         if not diag["gate"]["ratio"] < GATE_RATIO:
