@@ -109,7 +109,7 @@ def long_modules(limit: int = 500) -> list[tuple[str, int]]:
 
 #: the packages with a layers contract of their own in pyproject.toml (plan: its cycle is broken on
 #: another branch of issue 29; viz: figures only, no imports between its modules to speak of)
-CONTRACT_PACKAGES = ("_shared", "stage", "control", "sim", "recon", "io", "export", "imaging", "bench",
+CONTRACT_PACKAGES = ("_shared", "stage", "plan", "viz", "control", "sim", "recon", "io", "export", "imaging", "bench",
                      "studies", "cli")
 
 

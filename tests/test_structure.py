@@ -12,14 +12,9 @@ _spec = importlib.util.spec_from_file_location("structure_counts", _PATH)
 counts = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(counts)
 
-#: plan's planner <-> adaptive cycle is broken on its own branch of issue 29 (ScanPlan into
-#: plan/grid.py); drop it from here when that branch is merged
-_ELSEWHERE = {"plan"}
-
-
 def test_no_import_cycle_inside_a_package():
     cycles = counts.cycles_by_package()
-    assert {p: c for p, c in cycles.items() if p not in _ELSEWHERE} == {}
+    assert cycles == {}
 
 
 def test_the_per_package_contracts_are_the_current_layering():
@@ -28,3 +23,5 @@ def test_the_per_package_contracts_are_the_current_layering():
     text = (_PATH.parents[1] / "pyproject.toml").read_text(encoding="utf-8")
     for p in counts.CONTRACT_PACKAGES:
         assert f'containers = ["afmscan.{p}"]' in text, p
+    # every module of every package is in its contract: a new module cannot slip past it
+    assert counts.contracts_toml().strip() in text
