@@ -23,7 +23,7 @@ import numpy as np
 from scipy import ndimage
 
 from afmscan.imaging.run import LEVELLING, image_specimen
-from afmscan.io.specimen import read_specimen
+from afmscan.io import read_specimen
 from afmscan.plan.paths import CONTINUOUS_PATTERNS, plan_path
 from afmscan.recon.api import reconstruct
 from afmscan.recon.metrics import image_metrics

@@ -17,7 +17,7 @@ from scipy.sparse.linalg import lsqr
 from scipy.spatial import cKDTree
 
 from afmscan.imaging.run import image_specimen
-from afmscan.io.specimen import read_specimen
+from afmscan.io import read_specimen
 from afmscan.recon.api import reconstruct
 from afmscan.recon.auto import trace_chunks
 from afmscan.recon.metrics import image_metrics

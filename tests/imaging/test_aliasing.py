@@ -75,7 +75,7 @@ def test_shipped_grating_square_spiral_locks_its_fifth_harmonic():
     the 20 % spiral (97 nm, 5.2 passes per period) is not (the finding of issue 27)."""
     from pathlib import Path
 
-    from afmscan.io.specimen import read_specimen
+    from afmscan.io import read_specimen
 
     spec = read_specimen(Path(__file__).parents[2] / "samples" / "cs20ng_grating_5um_256.gwy")
     d = dominant_period(spec.levelled().z_m, (spec.x_size_m, spec.y_size_m))

@@ -65,7 +65,7 @@ def test_auto_on_a_drifting_rosette_chooses_the_sparse_fit():
     profile's) and 0.2 nm noise: held out as single points (the pixels in row-major order, as path scans
     handed them over), auto chose a blend 10 dB below plain DCT; held out as chunks of the trace, a
     sparse fit within 2 dB of it."""
-    from afmscan.io.specimen import read_specimen
+    from afmscan.io import read_specimen
 
     spec = read_specimen(Path(__file__).parents[2] / "samples" / "cs20ng_grating_5um_256.gwy").levelled()
     z = spec.z_m
