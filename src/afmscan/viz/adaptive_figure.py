@@ -9,9 +9,13 @@ SSIM and scan time.
 
 from __future__ import annotations
 
+import io
+
 import numpy as np
+from PIL import Image
 
 from .rerun_blueprint import ROUND_COLOURS
+from ._lazy import pyplot
 from .save import save_figure
 from .._shared.errors import InputError
 from .._shared.fileio import write_bytes
@@ -68,11 +72,7 @@ def plot_rounds(path, specimen_z_m, segments, round_of_target, records, estimate
     str
         ``path``.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.lines import Line2D
+    plt = pyplot()
 
     z = np.asarray(specimen_z_m, float) * 1e9
     lo, hi = (float(v) for v in np.percentile(z, [0.5, 99.5]))     # a few spikes do not squeeze the scale
@@ -106,7 +106,7 @@ def plot_rounds(path, specimen_z_m, segments, round_of_target, records, estimate
     for k, rd in enumerate(records):
         _paths(ax, segs[rk == k], _colour(k), lw=0.7)
         src = "a priori, spread out" if rd["a_priori"] else f"chosen from {rounds_text(rd)}"
-        handles.append(Line2D([], [], color=_colour(k), lw=3, label=f"round {k + 1}: {rd['n_targets']} μ-paths, {src}"))
+        handles.append(plt.Line2D([], [], color=_colour(k), lw=3, label=f"round {k + 1}: {rd['n_targets']} μ-paths, {src}"))
     for k in chosen:
         ax = axes.pop(0)
         rd = records[k]
@@ -144,17 +144,12 @@ def _save_quantised(fig, path, dpi, colours, overwrite):
     """Save ``fig`` as a palette PNG of ``colours`` colours, atomically. The palette is fixed, not
     fitted: the round colours, 16 greys (text, anti-aliasing) and the rest spread along viridis
     (a fitted median-cut palette merges the thin round lines into the image's colours)."""
-    import io
-
-    import matplotlib.pyplot as plt
-    from matplotlib import colormaps
-    from PIL import Image
-
+    plt = pyplot()
     n_fixed = len(ROUND_COLOURS) + 16
     if not n_fixed + 16 <= colours <= 256:
         raise InputError(f"colours must be between {n_fixed + 16} and 256, got {colours}")
     greys = np.repeat(np.linspace(0, 255, 16)[:, None], 3, 1)
-    ramp = colormaps["viridis"](np.linspace(0, 1, colours - n_fixed))[:, :3] * 255
+    ramp = plt.get_cmap("viridis")(np.linspace(0, 1, colours - n_fixed))[:, :3] * 255
     pal = np.vstack([np.asarray(ROUND_COLOURS, float)[:, :3], greys, ramp]).round().astype(np.uint8)
     pal_img = Image.new("P", (1, 1))
     pal_img.putpalette(pal.ravel().tolist() + [0] * (3 * (256 - len(pal))))

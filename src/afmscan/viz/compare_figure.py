@@ -4,20 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._lazy import pyplot
 from .save import save_figure
 
 __all__ = ["plot_compare", "plot_examples"]
 
 _MARKERS = "os^vD<>PXh*p"
-
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def plot_compare(path, rows, title="", overwrite=False):
@@ -31,7 +23,7 @@ def plot_compare(path, rows, title="", overwrite=False):
     rows : list of dict
         :attr:`afmscan.imaging.compare.CompareResult.rows`.
     """
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(13, 5.2))
     pats = []
     for r in rows:
@@ -75,7 +67,7 @@ def plot_compare(path, rows, title="", overwrite=False):
 def plot_examples(path, rows, images, size_m, overwrite=False, max_panels=24):
     """A grid of reconstructions: the specimen, then one image per case (the raster too),
     each titled with its pattern, fraction, time and PSNR, on the specimen's colour scale."""
-    plt = _pyplot()
+    plt = pyplot()
     z = images["specimen"]
     panels = [("specimen", z, "")]
     for r in rows:

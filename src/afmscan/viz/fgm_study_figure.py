@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._lazy import pyplot
 from .save import save_figure
 
 __all__ = ["plot_fgm_study"]
@@ -14,10 +15,7 @@ def plot_fgm_study(path, panels, overwrite=False):
 
     ``panels`` is a list of ``(title, fgm_accuracy result)``; written atomically.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     k = len(panels)
     fig, axs = plt.subplots(1, k, figsize=(5.2 * k, 4.2), squeeze=False, sharey=True)

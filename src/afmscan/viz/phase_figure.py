@@ -4,21 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._lazy import pyplot
 from .save import save_figure
 
 __all__ = ["plot_phase_curves", "plot_phase_probability", "plot_phase_maps"]
 
 _METHOD_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink",
                    "tab:olive", "tab:cyan", "tab:gray")
-
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def _grid(n):
@@ -51,7 +43,7 @@ def plot_phase_curves(result, path, dpi=120, overwrite=False):
     labelled with its name, and its hyperbola is drawn thin. A method serves the map from the
     δ where its curve rises above the hyperbola.
     """
-    plt = _pyplot()
+    plt = pyplot()
     patterns = list(result["cases"])
     methods = list(result["config"]["methods"])
     rows, cols = _grid(len(patterns))
@@ -107,7 +99,7 @@ def plot_phase_probability(result, path, dpi=120, overwrite=False):
     Cells not run (above a column's stop) show as failures; the fitted 50 % points and the
     Donoho–Tanner curve are drawn over each map. Returns ``path``.
     """
-    plt = _pyplot()
+    plt = pyplot()
     patterns = list(result["cases"])
     methods = list(result["config"]["methods"])
     cfg = result["config"]
@@ -157,7 +149,7 @@ def plot_phase_maps(result, path, dpi=120, overwrite=False):
 
     One row per map (sorted by ``ε``), δ on the x axis. Returns ``path``.
     """
-    plt = _pyplot()
+    plt = pyplot()
     maps = sorted(result.get("maps") or [], key=lambda m: m["eps"])
     pairs = sorted({(p, m) for mp in maps for p, ms in mp["serves_from"].items() for m in ms})
     fig, ax = plt.subplots(figsize=(9.5, 1.2 + 0.32 * max(len(maps), 1)))

@@ -29,6 +29,8 @@ The entity paths (``ENTITY``) are the recording's contract with this layout.
 
 from __future__ import annotations
 
+from ._lazy import rerun_blueprint
+
 __all__ = ["ENTITY", "STATE_COLOURS", "ROUND_COLOURS", "REPLAY_S", "TITLE_CHARS", "run_blueprint", "pixel_scale",
            "playback_speed"]
 
@@ -124,22 +126,19 @@ SERIES_TITLES = {
 
 def _window(seconds):
     """The last ``seconds`` of ``sim_time`` up to the time cursor."""
-    import rerun.blueprint as rrb
-
+    rrb = rerun_blueprint()
     return rrb.VisibleTimeRange("sim_time", start=rrb.TimeRangeBoundary.cursor_relative(seconds=-seconds),
                                 end=rrb.TimeRangeBoundary.cursor_relative())
 
 
 def _up_to_cursor():
-    import rerun.blueprint as rrb
-
+    rrb = rerun_blueprint()
     return rrb.VisibleTimeRange("sim_time", start=rrb.TimeRangeBoundary.infinite(),
                                 end=rrb.TimeRangeBoundary.cursor_relative())
 
 
 def _image_view(key, title):
-    import rerun.blueprint as rrb
-
+    rrb = rerun_blueprint()
     path = ENTITY[key]                 # seen from its parent, so the image's pixel scale applies
     return rrb.Spatial2DView(origin=path.rsplit("/", 1)[0], contents=[path], name=title, background=(0, 0, 0))
 
@@ -178,8 +177,7 @@ def run_blueprint(titles, shape, has_raster=True, has_samples=True, window_s=0.1
     -------
     rerun.blueprint.Blueprint
     """
-    import rerun.blueprint as rrb
-
+    rrb = rerun_blueprint()
     overrides = {ENTITY["trail"]: rrb.VisibleTimeRanges(_window(trail_s))}
     if has_samples:
         overrides[ENTITY["samples"]] = rrb.VisibleTimeRanges(_up_to_cursor())

@@ -32,6 +32,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._shared.fileio import atomic_path
+from ._lazy import rerun
 from .rerun_blueprint import ENTITY, ROUND_COLOURS, STATE_COLOURS, TITLE_CHARS, pixel_scale, run_blueprint
 
 __all__ = ["write_recording", "ENTITY", "ASPECT_ENTITIES", "keep_indices", "uncertainty_range_nm"]
@@ -98,8 +99,7 @@ def _corners(t, values, every_s):
 
 
 def _depth_nm(z_m, lo_nm, hi_nm, colormap="viridis"):
-    import rerun as rr
-
+    rr = rerun()
     z = np.nan_to_num(np.asarray(z_m, np.float64) * 1e9, nan=lo_nm).astype(np.float32)
     return rr.DepthImage(z, meter=1e9, colormap=colormap, depth_range=[lo_nm, hi_nm])
 
@@ -223,8 +223,7 @@ def _titles(extra, lo, hi, sd_range=None):
 
 def _record(tmp, specimen_z_m, plan, scan, reconstruction_m, report_md, raster_m, du_max_V, sensor_m_per_V,
             recording_id, max_points, state_names, extra, window_s, trail_s, uncertainty_m=None):
-    import rerun as rr
-
+    rr = rerun()
     z = np.asarray(specimen_z_m, float)
     lo, hi = float(np.min(z)) * 1e9, float(np.max(z)) * 1e9
     if hi <= lo:
@@ -387,8 +386,7 @@ def _record(tmp, specimen_z_m, plan, scan, reconstruction_m, report_md, raster_m
 
 
 def _series(rec, entity, key, t, values, name=None, width=1.0):
-    import rerun as rr
-
+    rr = rerun()
     rec.log(entity, rr.SeriesLines(names=name or key.replace("_nm", ""), colors=[_COLOURS[key]], widths=width),
             static=True)
     rec.send_columns(entity, indexes=[rr.TimeColumn("sim_time", duration=np.asarray(t, float))],

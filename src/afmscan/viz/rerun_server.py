@@ -16,6 +16,7 @@ until Ctrl-C or SIGTERM, stop.
 
 from __future__ import annotations
 
+import ctypes
 import os
 import signal
 import socket
@@ -24,6 +25,8 @@ import sys
 import tempfile
 import time
 from urllib.parse import quote
+
+import rerun_cli
 
 from .._shared.errors import InputError
 
@@ -101,8 +104,6 @@ def check_port(port, name="--port"):
 
 
 def _rerun_binary():
-    import rerun_cli
-
     exe = os.path.join(os.path.dirname(rerun_cli.__file__), "rerun" + (".exe" if sys.platform == "win32" else ""))
     if os.environ.get("RERUN_CLI_PATH"):
         exe = os.environ["RERUN_CLI_PATH"]
@@ -114,8 +115,6 @@ def _rerun_binary():
 def _die_with_parent():
     """In the child: exit when the parent dies (Linux), so no server outlives afmscan."""
     try:
-        import ctypes
-
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)   # PR_SET_PDEATHSIG
     except Exception:                       # not Linux or no libc: Ctrl-C still stops it
         pass
@@ -253,7 +252,7 @@ def view_recording(path, port=None, open_browser=True, announce=print):
         announce(SLOW_LOAD_NOTE)
         announce(f"Rerun viewer for {server.rrd_path}: {url}  (on {HOST} only; Ctrl-C stops it)")
         if open_browser:
-            import webbrowser
+            import webbrowser  # ~20 ms, and only --view without --no-browser opens one
 
             webbrowser.open(url)
         server.wait()

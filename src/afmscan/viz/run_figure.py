@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from ._lazy import anchored_size_bar, pyplot
 from .save import save_figure
 
 __all__ = ["plot_run_comparison", "run_comparison_figure"]
@@ -55,10 +58,7 @@ def plot_run_comparison(path, specimen_m, reconstruction_m, size_m, raster_m=Non
 
 def _scale_bar(ax, width_m):
     """A black bar of a round length (about a fifth of the width) and its label on a white box, lower right."""
-    import math
-
-    from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
-
+    AnchoredSizeBar = anchored_size_bar()
     target = width_m / 5
     p = 10.0 ** math.floor(math.log10(target))
     length_m = max(m * p for m in (1, 2, 5) if m * p <= target)
@@ -85,10 +85,7 @@ def run_comparison_figure(specimen_m, reconstruction_m, size_m, raster_m=None, t
     1.0
     >>> import matplotlib.pyplot as plt; plt.close(fig)
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     titles = titles or {}
     z0 = np.asarray(specimen_m, float)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 
 from .._shared.fileio import atomic_open
+from ._lazy import pyplot
 
 __all__ = ["save_figure"]
 
@@ -15,8 +16,7 @@ def save_figure(fig, path, dpi=120, overwrite=False):
     The format follows the extension (PNG when there is none); ``overwrite=False`` refuses
     an existing file.
     """
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     path = os.fspath(path)
     fmt = os.path.splitext(path)[1].lstrip(".").lower() or "png"
     try:

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
-
 import numpy as np
+from scipy import linalg
+
+from ._lazy import pyplot
 from .save import save_figure
 
 __all__ = ["plot_stage_frf"]
@@ -11,8 +13,6 @@ __all__ = ["plot_stage_frf"]
 
 def _zeros_poles_s(axis):
     """Zeros and poles of an axis' delay-free part, mapped to (frequency Hz, zeta)."""
-    from scipy import linalg
-
     n = axis.order
     # invariant zeros: finite generalised eigenvalues of the Rosenbrock pencil (avoids
     # forming polynomial coefficients, which are badly conditioned for these models)
@@ -63,10 +63,7 @@ def plot_stage_frf(path, model, truth=None, measured=None, f_range_Hz=(1.0, 1250
     ----------
     Braker & Pao, Fig. 1.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     measured = measured or {}
     f = np.logspace(np.log10(f_range_Hz[0]), np.log10(f_range_Hz[1]), 800)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 
 import numpy as np
+from ._lazy import pyplot
 from .save import save_figure
 
 __all__ = ["plot_step"]
@@ -23,10 +24,7 @@ def plot_step(path, results, amplitude_m, axes, du_max_V, rel_fraction=0.01, ove
     du_max_V : float
         Drawn as the constraint bound on the Delta-u panel.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     axes = list(axes)
     fig, ax = plt.subplots(3, len(axes), figsize=(6.2 * len(axes), 8), sharex=True, squeeze=False)

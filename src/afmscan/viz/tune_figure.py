@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._lazy import pyplot
 from .save import save_figure
 
 __all__ = ["plot_tune_table"]
@@ -12,10 +13,7 @@ __all__ = ["plot_tune_table"]
 def plot_tune_table(path, rows, title="", overwrite=False):
     """Table I as a figure: settling time (exact QP and FGM J_max) and kappa against gamma."""
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     Ns = sorted({r["N"] for r in rows})
     axes = sorted({a for r in rows for a in r.get("settle_time_s", {})})
