@@ -1,5 +1,5 @@
 """Structural counts of ``src/afmscan`` (issue 29): import cycles inside packages,
-function-level imports, modules over 500 lines.
+function-level imports (and those without a one-line reason comment), modules over 500 lines.
 
 Run from the repository root::
 
@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import ast
 import pathlib
+import re
 import sys
 
 import grimp
@@ -98,6 +99,44 @@ def function_level_imports() -> list[tuple[str, int, str, bool]]:
     return found
 
 
+def _reason(line: str) -> bool:
+    """Whether ``line`` carries a comment that says something (not only ``noqa``/``type: ignore``)."""
+    if "#" not in line:
+        return False
+    text = line.split("#", 1)[1]
+    text = re.sub(r"noqa(: ?[A-Z]+[0-9]+(, ?[A-Z]+[0-9]+)*)?|type: ?ignore(\[[^]]*\])?|--", "", text)
+    return bool(re.search(r"[A-Za-z]{3}", text))
+
+
+def _has_reason(lines: list[str], lineno: int) -> bool:
+    """A reason comment on the import's line, or just above it (over a run of imports directly
+    above, which share that comment)."""
+    if _reason(lines[lineno - 1]):
+        return True
+    i = lineno - 2
+    while i >= 0:
+        text = lines[i].strip()
+        if text.startswith("#"):
+            return _reason(text)
+        if not text.startswith(("import ", "from ")):
+            return False
+        if _reason(text):
+            return True
+        i -= 1
+    return False
+
+
+def imports_without_reason() -> list[tuple[str, int, str]]:
+    """(file, line, module) of each function-level import with no reason comment on or above it."""
+    out = []
+    cache: dict[str, list[str]] = {}
+    for rel, line, mod, _ in function_level_imports():
+        lines = cache.setdefault(rel, (SRC.parent / rel).read_text(encoding="utf-8").splitlines())
+        if not _has_reason(lines, line):
+            out.append((rel, line, mod))
+    return out
+
+
 def long_modules(limit: int = 500) -> list[tuple[str, int]]:
     rows = []
     for path in sorted(SRC.rglob("*.py")):
@@ -173,6 +212,10 @@ def main(argv: list[str] | None = None) -> int:
     if a.list:
         for f, line, mod, inter in fl:
             print(f"  {f}:{line} {mod}{'' if inter else '  [external]'}")
+    bare = imports_without_reason()
+    print(f"function-level imports without a reason comment: {len(bare)}")
+    for f, line, mod in bare:
+        print(f"  {f}:{line} {mod}")
     lm = long_modules()
     print(f"modules over 500 lines: {len(lm)}")
     for f, n in lm:

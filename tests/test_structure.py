@@ -25,3 +25,24 @@ def test_the_per_package_contracts_are_the_current_layering():
         assert f'containers = ["afmscan.{p}"]' in text, p
     # every module of every package is in its contract: a new module cannot slip past it
     assert counts.contracts_toml().strip() in text
+
+
+#: recon/path_offsets.py is being reworked on another branch of issue 29 (its function-level imports
+#: get their reasons, or go, there); every other module's must carry one now
+_REASON_PENDING = ("afmscan/recon/path_offsets.py",)
+
+
+def test_function_level_imports_are_few_and_each_says_why():
+    """Fewer than 60 imports inside functions in src/, each with a one-line reason comment (an
+    optional or heavy dependency, a numba kernel, the early warm-up's order) on or above it."""
+    found = counts.function_level_imports()
+    assert len(found) < 60, len(found)
+    bare = [f"{f}:{line} {mod}" for f, line, mod in counts.imports_without_reason() if f not in _REASON_PENDING]
+    assert bare == []
+
+
+def test_the_reason_check_tells_a_reason_from_a_bare_import():
+    lines = ["def f():", "    import a", "    # heavy: only for f", "    import b", "    import c",
+             "    x = 1", "    import d  # noqa: F401", "    import e  # optional: the formats extra"]
+    # b has the comment above; c shares it (a run of imports); d's noqa is no reason
+    assert [counts._has_reason(lines, n) for n in (2, 4, 5, 7, 8)] == [False, True, True, False, True]

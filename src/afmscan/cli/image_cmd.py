@@ -9,6 +9,7 @@ import click
 from ._app import main, print_json
 from ..io.level import LEVELLING
 from .._shared.errors import InputError
+from .view_cmd import serve
 from .options import (PATTERN_CHOICES, adaptive_config, adaptive_options, config_option, feed_config, feed_options,
                       frequency, input_path, instrument_option, length, load_stage, model_option, mpc_config,
                       mpc_options, output_path, shape, time)
@@ -104,7 +105,7 @@ def image_cmd(specimens, config_file, size, z_range, channel, pattern, fraction,
     from ..imaging.warmup import start_early_scan_warmup, stop_warmup
 
     early = start_early_scan_warmup()
-    from ..imaging import image_file
+    from ..imaging import image_file  # after the child started (above)
 
     try:
         run, written, out_dir = image_file(
@@ -118,15 +119,13 @@ def image_cmd(specimens, config_file, size, z_range, channel, pattern, fraction,
     else:
         _summary(specimen, run, written, out_dir)
     if view:
-        from .view_cmd import serve
-
         serve(written["run.rrd"], view_port, no_browser, err=as_json)
 
 
 def _batch(specimens, out_dir, settings, config_file, size, z_range, channel, model_path, rrd, force, progress,
            as_json):
     """Several files: check all, run each, print each run's summary and the table."""
-    from ..imaging.batch import plan_batch, run_batch, summary_markdown
+    from ..imaging.batch import plan_batch, run_batch, summary_markdown  # as image_file: the early warm-up's order
 
     model = load_stage(model_path)
     cfg, items, out_dir = plan_batch(specimens, out_dir, size_m=size, z_range_m=z_range, channel=channel, model=model,

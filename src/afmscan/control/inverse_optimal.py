@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import linalg
 
+from .._shared.cache import source_digest
 from .._shared.errors import InputError
 
 __all__ = ["PoleTargets", "InverseOptimalResult", "invariant_zeros", "target_poles", "place_gain",
@@ -226,8 +227,6 @@ GAIN_TOL = 1e-4
 def sdp_code_digest():
     """Digest of this module's source: a portable key part of every weight it computes (text,
     the same on every machine; any change of the SDPs or the pole targets changes it)."""
-    from .._shared.cache import source_digest
-
     return source_digest(__file__)
 
 
@@ -306,7 +305,7 @@ def inverse_optimal_weights(A, B, K, R=1.0, name="", solver="CLARABEL", eps=1e-6
     InverseOptimalResult
         ``feasible`` False (with the reason in ``status``) when no weight exists.
     """
-    import cvxpy as cp
+    import cvxpy as cp  # cvxpy: ~1 s of import, only for the inverse-optimal SDP
 
     A = np.asarray(A, float)
     B = np.asarray(B, float)

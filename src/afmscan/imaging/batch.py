@@ -12,6 +12,7 @@ from __future__ import annotations
 import csv
 import io
 import os
+import time
 from dataclasses import dataclass
 
 from .._shared.errors import InputError
@@ -189,8 +190,6 @@ def run_batch(cfg, items, out_dir, *, model=None, rrd=True, force=False, progres
     ``on_done(item, run, written, error)`` is called after each file (the command prints its
     summary there). Returns the summary rows and the paths of the two summary files.
     """
-    import time
-
     if config_file is not None:
         config_file_record(config_file)                # readable before the first run
     rows = []

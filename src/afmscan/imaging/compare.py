@@ -52,7 +52,7 @@ from ..sim.reference_feed import ReferenceFeed
 from ..stage.npxy100a import npxy100a
 from ..stage.truth import truth_plant
 from ..viz.compare_figure import plot_compare, plot_examples
-from .job import default_out_dir
+from .job import CONFIG_COPY, default_out_dir
 from .run import image_specimen
 from .config import DEFAULT_CONTROLLER, DEFAULT_LEVELLING, DEFAULT_SEED, LEVELLING
 import csv
@@ -540,8 +540,6 @@ def write_compare_outputs(res: CompareResult, out_dir, force=False, config_file=
         plot_compare(p(tmp, "compare.png"), res.rows, title=os.path.basename(str(res.specimen["source"])))
         plot_examples(p(tmp, "examples.png"), res.rows, res.images, res.specimen["size_m"])
         if config_file is not None:
-            from .job import CONFIG_COPY
-
             with open(config_file, "rb") as src:
                 write_text(p(tmp, CONFIG_COPY), src.read().decode("utf-8"))
     names = COMPARE_FILES + (() if config_file is None else ("config.toml",))

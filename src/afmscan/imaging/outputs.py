@@ -9,7 +9,7 @@ import numpy as np
 
 from .._shared.fileio import MANIFEST, atomic_dir, atomic_open, check_output
 from .._shared.jsonutil import json_default as _json_default
-from ..recon.uncertainty import UNCERTAINTY_CHANNEL
+from ..recon.uncertainty import UNCERTAINTY_CHANNEL, sampled_mask
 from .report import report_markdown
 from .run import ImagingRun
 from .._shared.errors import InputError
@@ -95,8 +95,6 @@ def gwy_channels(run):
     The equal-time raster (when the run has one), the specimen on the scan grid (when known),
     the sample mask (which pixels hold a measured sample), and the posterior std (``gmrf``).
     """
-    from ..recon.uncertainty import sampled_mask
-
     z = run.reconstruction_m
     out = []
     if run.raster is not None:

@@ -88,7 +88,7 @@ def convert_to_gwy(path, out_gwy):
                          f"it with {INSTALL_HINT}") from None
     timeout = min(CONVERTER_TIMEOUT_S, max_seconds())
     try:
-        from gwyddionpy._run import converter_environment, find_converter
+        from gwyddionpy._run import converter_environment, find_converter  # optional: the formats extra
     except ImportError:       # a gwyddionpy whose internals moved: its public API, no memory limit
         try:
             data = gwyddionpy.load(p, timeout=timeout)

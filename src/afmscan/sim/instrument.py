@@ -23,6 +23,7 @@ A file of the same form (``--instrument FILE.toml``) describes a user's own inst
 from __future__ import annotations
 
 import os
+import tomllib
 from dataclasses import dataclass, field, fields, replace
 
 from .._shared.errors import InputError
@@ -94,8 +95,6 @@ def instrument_names():
 
 
 def _read_toml(path):
-    import tomllib  # Python >= 3.11 only (read only when a profile is loaded)
-
     try:
         st = os.stat(path)
     except OSError:
