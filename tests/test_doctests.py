@@ -6,7 +6,8 @@ import importlib
 import pytest
 
 MODULES = ["afmscan._shared.validate", "afmscan._shared.sweeps", "afmscan._shared.kernels", "afmscan.io.level",
-           "afmscan.stage.model", "afmscan.stage.npxy100a", "afmscan.control.fgm_data", "afmscan.recon.methods"]
+           "afmscan.stage.model", "afmscan.stage.npxy100a", "afmscan.control.fgm_data", "afmscan.recon.methods",
+           "afmscan.viz._lazy"]
 
 
 @pytest.mark.parametrize("name", MODULES)
