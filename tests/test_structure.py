@@ -29,7 +29,7 @@ def test_the_per_package_contracts_are_the_current_layering():
 
 #: recon/path_offsets.py is being reworked on another branch of issue 29 (its function-level imports
 #: get their reasons, or go, there); every other module's must carry one now
-_REASON_PENDING = ("afmscan/recon/path_offsets.py",)
+_REASON_PENDING = ()
 
 
 def test_function_level_imports_are_few_and_each_says_why():

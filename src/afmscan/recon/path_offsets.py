@@ -83,11 +83,14 @@ import time
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from scipy.sparse.linalg import splu
 
 from .._shared.errors import InputError
 from .auto import MIN_GROUP, holdout_split, sample_groups
 from .methods import reconstruct_method as reconstruct
 from .offgrid import sample_operator
+from .gmrf import _dissection
+from .thin_plate import _thin_plate_matrix
 from scipy import sparse
 from scipy.ndimage import map_coordinates
 from scipy.sparse.linalg import spsolve
@@ -575,7 +578,6 @@ JOINT_RIDGE0 = 1e-3
 
 def _bilinear_matrix(r, c, h, w):
     """Sparse ``(n, h w)`` bilinear interpolation at fractional pixel positions (clipped to the grid)."""
-    from scipy import sparse
 
     r = np.clip(np.asarray(r, float), 0, h - 1)
     c = np.clip(np.asarray(c, float), 0, w - 1)
@@ -604,10 +606,7 @@ def _joint(v, rows, cols, shape, g, s, ok, slopes, D, smoothing=JOINT_SMOOTHING,
     by conjugate gradients preconditioned by that factor. ``offset_ridge`` given: one solve with that
     ``σ²/σ_a²`` (the gate's refit reuses the full data's, and with ``priors``, a :func:`_pairwise` info dict
     of the full data, its prior variances)."""
-    from scipy import sparse
 
-    from .gmrf import _dissection
-    from .thin_plate import _thin_plate_matrix
 
     P = ok.size
     if priors is None:
@@ -672,8 +671,6 @@ def _solve_joint(H0, rhs, perm, N, ridge, lu=None, tol=1e-5, max_iter=50):
     Without ``lu``: a sparse LU (SuperLU, diagonal pivots, in the order ``perm``). With the LU of an
     earlier ridge: conjugate gradients preconditioned by it (the ridges are small against the
     paths' own ``BᵀB``, so a handful of iterations)."""
-    from scipy import sparse
-    from scipy.sparse.linalg import splu
 
     H = (H0 + sparse.diags(np.concatenate([np.zeros(N), ridge]))).tocsr()
     if lu is None:
