@@ -46,3 +46,14 @@ def test_the_reason_check_tells_a_reason_from_a_bare_import():
              "    x = 1", "    import d  # noqa: F401", "    import e  # optional: the formats extra"]
     # b has the comment above; c shares it (a run of imports); d's noqa is no reason
     assert [counts._has_reason(lines, n) for n in (2, 4, 5, 7, 8)] == [False, True, True, False, True]
+
+
+@pytest.mark.parametrize("package", ["_shared", "stage", "plan", "control", "sim", "recon", "io", "export", "imaging"])
+def test_each_package_face_exports_its_names(package):
+    """A package's ``__all__`` is what it exports (issue 29: the names its docstring promises)."""
+    import importlib
+
+    mod = importlib.import_module(f"afmscan.{package}")
+    names = getattr(mod, "__all__", ())
+    assert names, f"afmscan.{package} exports nothing"
+    assert [n for n in names if getattr(mod, n, None) is None] == []

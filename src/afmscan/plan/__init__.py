@@ -6,7 +6,10 @@ rosette, cycloid, zigzag, rotated lines: :mod:`.paths`) are one time-parametrise
 reference traced with the tip engaged. :func:`.planner.plan_pattern` plans either.
 """
 
+from .grid import GridGeometry, ScanPlan
 from .paths import CONTINUOUS_PATTERNS, PathPlan, plan_path
 from .patterns import mask_to_indices, mupaths, random_pixels
+from .planner import PATTERNS, is_continuous, plan_pattern
 
-__all__ = ["random_pixels", "mupaths", "mask_to_indices", "plan_path", "PathPlan", "CONTINUOUS_PATTERNS"]
+__all__ = ["plan_pattern", "PATTERNS", "is_continuous", "ScanPlan", "GridGeometry", "random_pixels", "mupaths",
+           "mask_to_indices", "plan_path", "PathPlan", "CONTINUOUS_PATTERNS"]
