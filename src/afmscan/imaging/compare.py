@@ -36,7 +36,7 @@ import numpy as np
 
 from .._shared.cache import cache_key, quantize
 from .._shared.errors import InputError, ResourceLimitError
-from .._shared.validate import check_fraction
+from .._shared.validate import check_choice, check_fraction
 from .._shared.cache import source_digest
 from .._shared.fileio import atomic_dir, check_output, write_text
 from .._shared.jsonutil import json_default
@@ -326,8 +326,7 @@ def compare_patterns(specimen, patterns=None, fractions=None, line_rates_Hz=None
         raise InputError("--line-rates is empty")
     if controller not in ("mpc", "linear"):
         raise InputError(f"--controller must be mpc or linear, got {controller!r}")
-    if levelling not in LEVELLING:
-        raise InputError(f"unknown levelling {levelling!r}; use one of {', '.join(LEVELLING)}")
+    check_choice("levelling", levelling, LEVELLING)
     if adaptive is not None and "adaptive" not in pats:
         raise InputError("--first-round, --round-size and --no-pipeline apply to the adaptive pattern: "
                          "add adaptive to --patterns")

@@ -146,8 +146,7 @@ class ImageConfig:
         """
 
         p = self.pattern
-        if p not in PATTERNS:
-            raise InputError(f"unknown pattern {p!r}; use one of {', '.join(PATTERNS)}")
+        check_choice("pattern", p, PATTERNS)
         if p != "raster":
             check_fraction(self.fraction, "--fraction")
         if self.controller not in CONTROLLERS:

@@ -11,7 +11,7 @@ from .grid import DEFAULT_SHAPE, MUPATH_LENGTH_OF_WIDTH, ScanPlan, check_plan_ge
 from .._shared.errors import InputError
 from .._shared.fileio import atomic_open
 from .ordering import ORDERINGS, order_targets, travel_m
-from .._shared.validate import check_fraction, check_int, check_shape
+from .._shared.validate import check_choice, check_fraction, check_int, check_shape
 from .paths import CONTINUOUS_PATTERNS, DEFAULT_TS_S, plan_path
 from .patterns import mupaths, random_pixels
 
@@ -27,11 +27,7 @@ PATTERNS = TARGET_PATTERNS + CONTINUOUS_PATTERNS
 
 def is_continuous(pattern):
     """True for a continuous path (tip engaged throughout), False for a target pattern."""
-    if pattern in CONTINUOUS_PATTERNS:
-        return True
-    if pattern in TARGET_PATTERNS:
-        return False
-    raise InputError(f"unknown pattern {pattern!r}; use one of {', '.join(PATTERNS)}")
+    return check_choice("pattern", pattern, PATTERNS) in CONTINUOUS_PATTERNS
 
 
 def _segments_from_pattern(shape, pattern, fraction, seed, mupath_px):
@@ -53,7 +49,8 @@ def _segments_from_pattern(shape, pattern, fraction, seed, mupath_px):
         raise InputError(f"pattern {pattern!r} is a continuous path, not a set of targets: plan it with "
                          f"plan_pattern or afmscan.plan.paths.plan_path")
     else:
-        raise InputError(f"unknown pattern {pattern!r}; use one of {', '.join(PATTERNS)}")
+        check_choice("pattern", pattern, PATTERNS)
+    raise AssertionError(pattern)                       # PATTERNS is the two tuples
     return np.asarray(segs, np.int64).reshape(-1, 3), mask
 
 
