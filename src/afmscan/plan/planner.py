@@ -48,9 +48,9 @@ def _segments_from_pattern(shape, pattern, fraction, seed, mupath_px):
     elif pattern in CONTINUOUS_PATTERNS:
         raise InputError(f"pattern {pattern!r} is a continuous path, not a set of targets: plan it with "
                          f"plan_pattern or afmscan.plan.paths.plan_path")
-    else:
-        check_choice("pattern", pattern, PATTERNS)
-    raise AssertionError(pattern)                       # PATTERNS is the two tuples
+    else:                                               # adaptive or unknown: not planned here
+        raise InputError(f"pattern {pattern!r} is not a target pattern planned here; use one of "
+                         f"random, mupath, lines, raster (or plan_pattern for the others)")
     return np.asarray(segs, np.int64).reshape(-1, 3), mask
 
 
