@@ -8,7 +8,7 @@ from .._shared.errors import InputError
 from .._shared.fileio import check_output
 from .gwy_container import read_gwy_container
 from .level import LEVELLING, apply_levelling
-from .read import read_specimen, READERS
+from .read import check_regular_file, read_specimen, READERS
 from .read_gwy import gwy_channel_info, gwy_channels
 from .read_gwyddion import gwyddion_available, gwyddion_container
 from .read_mi import mi_header
@@ -34,12 +34,7 @@ def _size_m(size, unit, what):
 
 
 def _check_file(p):
-    if not p.exists():
-        raise InputError(f"{p}: no such file")
-    if p.is_dir():
-        raise InputError(f"{p} is a directory, not a height-map file")
-    if not p.is_file():
-        raise InputError(f"{p} is not a regular file (a device, pipe or socket); give a height-map file")
+    check_regular_file(p, "height-map file")
     if p.stat().st_size == 0:
         raise InputError(f"{p.name}: file is empty")
 

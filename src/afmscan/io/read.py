@@ -18,7 +18,7 @@ from .read_mi import read_mi
 from .read_nid import read_nid
 from .specimen import SUPPORTED_EXTENSIONS, UNITLESS_Z, _positive, physical_size
 
-__all__ = ["READERS", "read_specimen"]
+__all__ = ["READERS", "read_specimen", "check_regular_file"]
 
 #: extension -> its reader
 READERS = {
@@ -31,6 +31,24 @@ READERS = {
     ".mi": read_mi,
     ".nid": read_nid,
 }
+
+
+def check_regular_file(p, what="specimen file"):
+    """One line if ``p`` (a :class:`~pathlib.Path`) is missing, a folder, or not a regular file.
+
+    Examples
+    --------
+    >>> check_regular_file(Path("/"))
+    Traceback (most recent call last):
+    ...
+    afmscan._shared.errors.InputError: / is a directory, not a specimen file
+    """
+    if not p.exists():
+        raise InputError(f"{p}: no such file")
+    if p.is_dir():
+        raise InputError(f"{p} is a directory, not a {what}")
+    if not p.is_file():
+        raise InputError(f"{p} is not a regular file (a device, pipe or socket); give a height-map file")
 
 
 def read_specimen(path, size_m=None, z_range_m=None, channel=None):
@@ -71,12 +89,7 @@ def read_specimen(path, size_m=None, z_range_m=None, channel=None):
     """
     p = Path(path)
     ext = p.suffix.lower()
-    if not p.exists():
-        raise InputError(f"{p}: no such file")
-    if p.is_dir():
-        raise InputError(f"{p} is a directory, not a specimen file")
-    if not p.is_file():
-        raise InputError(f"{p} is not a regular file (a device, pipe or socket); give a height-map file")
+    check_regular_file(p)
     native = ext in READERS
     if not native:
         if not _gwyddion.gwyddion_available():

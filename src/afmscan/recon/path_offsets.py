@@ -358,16 +358,22 @@ def _line(u):
     return u.mean(-1), (u * j).sum(-1) / max(float(j @ j), 1e-300)
 
 
+def _padded_profiles(prof, n):
+    """The paths' height profiles as rows of one array, NaN after each path's end."""
+    V = np.full((len(prof), int(n.max())), np.nan)
+    for p, pr in enumerate(prof):
+        if pr is not None:
+            V[p, :pr[0].size] = pr[0]
+    return V
+
+
 def _surface_stats(prof, n, D):
     """``{(gap, L): (var of the mean, var of the slope)}`` of lag-``gap`` differences along the paths over
     windows of ``L`` px: what the surface (and the noise) add to a pair's difference, assuming the surface
     varies alike along and across rows. Offsets cancel within a path; its slope adds a constant.
 
     The windows' means and slopes from cumulative sums (:func:`_surface_stats_loop` is the direct form)."""
-    V = np.full((len(prof), int(n.max())), np.nan)
-    for p, pr in enumerate(prof):
-        if pr is not None:
-            V[p, :pr[0].size] = pr[0]
+    V = _padded_profiles(prof, n)
     S = {}
     for d in range(1, min(D, V.shape[1] - 2) + 1):
         U = V[:, d:] - V[:, :-d]
@@ -396,10 +402,7 @@ def _surface_stats(prof, n, D):
 
 def _surface_stats_loop(prof, n, D):
     """:func:`_surface_stats` window by window (its reference, for the tests)."""
-    V = np.full((len(prof), int(n.max())), np.nan)
-    for p, pr in enumerate(prof):
-        if pr is not None:
-            V[p, :pr[0].size] = pr[0]
+    V = _padded_profiles(prof, n)
     S = {}
     for d in range(1, min(D, V.shape[1] - 2) + 1):
         U = V[:, d:] - V[:, :-d]
