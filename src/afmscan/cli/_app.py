@@ -22,10 +22,7 @@ import sys
 import click
 
 from .. import __version__
-from .._shared import budget, fileio
 from .._shared.errors import InputError
-from .._shared.fileio import kept_outputs
-from .._shared.jsonutil import json_default
 
 __all__ = ["main", "print_json", "fail"]
 
@@ -79,6 +76,8 @@ def _one_line(exc):
 
 def _stopped(how):
     """The line for Ctrl-C / SIGTERM: which finished outputs were kept (a rerun needs --force for them)."""
+    from .._shared.fileio import kept_outputs  # lazily: `afmscan --help` lists the commands without numpy (<= 0.2 s)
+
     kept = kept_outputs()
     if not kept:
         return f"afmscan: {how}; no outputs were written (nothing partial was kept)"
@@ -235,6 +234,8 @@ class _Main(_LazyCommands, click.Group):
             sys.exit(1)
 
     def invoke(self, ctx):
+        from .._shared import budget, fileio  # lazily: `afmscan --help` lists the commands without numpy (<= 0.2 s)
+
         saved_env = {k: os.environ.get(k) for k in (budget.MEMORY_ENV, budget.TIME_ENV)}
         old = (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT))
         try:
@@ -271,6 +272,8 @@ def _command_name(ctx):
 
 def print_json(obj):
     """Print ``obj`` as JSON (numpy values converted, no NaN)."""
+    from .._shared.jsonutil import json_default  # lazily: `afmscan --help` lists the commands without numpy (<= 0.2 s)
+
     click.echo(json.dumps(obj, indent=2, default=json_default, allow_nan=False))
 
 
@@ -287,6 +290,8 @@ def main(max_memory, max_time):
     Simulates sub-sampled AFM imaging on an MPC-controlled piezo stage (Braker & Pao)
     and reconstructs the image by compressed sensing.
     """
+    from .._shared import budget  # lazily: `afmscan --help` lists the commands without numpy (<= 0.2 s)
+
     if max_memory is not None:
         os.environ[budget.MEMORY_ENV] = str(budget.parse_bytes(max_memory, "--max-memory"))
     if max_time is not None:
