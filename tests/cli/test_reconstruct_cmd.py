@@ -64,8 +64,12 @@ def test_reconstruct_npz_and_formats(tmp_path):
         assert (tmp_path / f"c.{ext}").stat().st_size > 1000
     import gwyfile
 
-    f = next(iter(gwyfile.util.get_datafields(gwyfile.load(str(tmp_path / "c.gwy"))).values()))
+    fields = gwyfile.util.get_datafields(gwyfile.load(str(tmp_path / "c.gwy")))
+    f = next(iter(fields.values()))
     assert f.xreal == pytest.approx(32 * 10e-9)
+    # the second channel is the sample mask: 1 exactly where a sample was measured
+    mask = [v for k, v in fields.items() if k.startswith("Sample mask")]
+    assert len(mask) == 1 and np.array_equal(mask[0].data.astype(bool), m)
     assert not list(tmp_path.glob("*.tmp"))
 
 

@@ -14,7 +14,8 @@ from ..io.samples import read_samples
 from ..io.writers import write_gwy, write_image, write_png, WRITERS
 from ..recon import BASELINES, DEFAULT_METHOD, METHODS, reconstruct, sample_set
 from ..recon.budget import check_recon_budget
-from ..recon.uncertainty import (holdout_calibration, HOLDOUT_EVERY, no_uncertainty, UNCERTAINTY_CHANNEL,
+from .outputs import GWY_CHANNELS
+from ..recon.uncertainty import (sampled_mask, holdout_calibration, HOLDOUT_EVERY, no_uncertainty, UNCERTAINTY_CHANNEL,
                                  UNCERTAINTY_METHODS)
 import json
 
@@ -162,11 +163,14 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
     dt = time.perf_counter() - t0
     title = f"{os.path.basename(samples_path)} ({method})"
     sd = res.uncertainty_m
-    if sd is not None and ext == ".gwy":
+    if ext == ".gwy":
+        # the run folder's channel names: the sample mask, and the posterior std where there is one
         h, w = shape
         dy, dx = (pixel_size_m, pixel_size_m) if np.ndim(pixel_size_m) == 0 else pixel_size_m
-        write_gwy(out, z, w * float(dx), h * float(dy), title, channels=[(UNCERTAINTY_CHANNEL, sd)],
-                  overwrite=force)
+        extra = [(GWY_CHANNELS["mask"], sampled_mask(rows, cols, shape).astype(np.float64), "")]
+        if sd is not None:
+            extra.append((UNCERTAINTY_CHANNEL, sd))
+        write_gwy(out, z, w * float(dx), h * float(dy), title, channels=extra, overwrite=force)
     else:
         write_image(out, z, pixel_size_m=pixel_size_m, title=title, overwrite=force)
     unc = _uncertainty(res, method, values, rows, cols, shape, params, calibrate, out if sd_out is None else sd_out)
