@@ -30,7 +30,11 @@ and ``τ̂ = λ / σ̂_n²``. What remains, ``-2 log L = n log σ̂_n² + log de
 full resolution (of the windows half a window apart, the one with the most samples), ``log det K`` from a sparse LU
 (``scipy.sparse.linalg.splu``): ranges a factor 2 apart (:data:`RANGE_STEPS` times the mean
 sample spacing), then the smoothings :data:`SMOOTHINGS` at the best range, then the ranges
-a factor √2 and the smoothings a factor √10 either side. Why not held-out samples: the posterior *mean* hardly depends on
+a factor √2 and the smoothings a factor √10 either side. Each grid is searched by a walk
+downhill (:func:`_descend`) from 4 spacings and from the spline's smoothing, which finds
+the grid's minimum where the profile is unimodal along it (it was on the tests' draws and
+on ``research/recon27/gmrf_fit_check.py``'s cases: the same range and smoothing as the
+full grids, in 9 evaluations instead of 14). Why not held-out samples: the posterior *mean* hardly depends on
 the range beyond a few sample spacings (on a prior draw, 256², range 16 px, the held-out
 RMS of every range from 12 to 200 px agreed to 0.3 %, and the hold-out picked 25 px), while
 the *standard deviation* does, so held-out RMS cannot fit what the uncertainty needs; the
@@ -428,9 +432,11 @@ def _fit_hyper(op, y, spacing, range_px, smoothing, sigma2=None):
     s = smoothing if fixed_s else SMOOTHING
     rho = range_px
     if not fixed_rho:
-        rho = min([spacing * g for g in RANGE_STEPS], key=lambda r: nll(r, s))
+        grid = [spacing * g for g in RANGE_STEPS]
+        rho = _descend(grid, lambda r: nll(r, s), RANGE_STEPS.index(4.0))
     if not fixed_s:
-        s = min(SMOOTHINGS, key=lambda v: nll(rho, v))
+        s = _descend(SMOOTHINGS, lambda v: nll(rho, v),
+                     int(np.argmin(np.abs(np.log(np.asarray(SMOOTHINGS) / s)))))
     if not fixed_rho:
         rho = min([rho / np.sqrt(2.0), rho, rho * np.sqrt(2.0)], key=lambda r: nll(r, s))
     if not fixed_s:
@@ -438,3 +444,32 @@ def _fit_hyper(op, y, spacing, range_px, smoothing, sigma2=None):
     rows = [{"range_px": k[0], "smoothing": k[1], "neg2_loglik": v} for k, v in table.items()]
     return float(rho), float(s), {"window": list(op_w.shape), "n_window": int(op_w.n),
                                   "table": rows}
+
+
+def _descend(grid, f, start):
+    """The grid point where a walk downhill from ``grid[start]`` stops: to the right while
+    the next point is strictly lower, else to the left while it is. On a profile unimodal
+    along the grid this is the grid's minimum, in 3-4 evaluations of ``f`` instead of
+    ``len(grid)``; with a second dip beyond a rise the walk stops in the nearer one.
+
+    Examples
+    --------
+    >>> calls = []
+    >>> f = lambda x: calls.append(x) or (x - 3.2) ** 2
+    >>> _descend([1, 2, 3, 4, 5, 6], f, 1), sorted(calls)
+    (3, [2, 3, 4])
+    """
+    seen = {}
+
+    def val(j):
+        if j not in seen:
+            seen[j] = f(grid[j])
+        return seen[j]
+
+    i = start
+    for step in (1, -1):
+        while 0 <= i + step < len(grid) and val(i + step) < val(i):
+            i += step
+        if i != start:
+            break
+    return grid[i]
