@@ -386,7 +386,7 @@ def _dissection(h, w, leaf=64):
     return _DISSECTIONS[key]
 
 
-def _neg_loglik(op_w, kappa, lam, sigma2=None):
+def _neg_loglik(op_w, kappa, lam, sigma2=None, cache=None):
     """Profile ``-2 log L + const`` of the samples of ``op_w`` (σ_n² maximised out, or the
     given ``sigma2``), exact.
 
@@ -395,16 +395,25 @@ def _neg_loglik(op_w, kappa, lam, sigma2=None):
     0.17 s; SuperLU's symmetric minimum degree took minutes on a bilinear 128² problem):
     ``log det C = log det K - log det(λ Q̃)``, the second from the DCT eigenvalues of
     ``Δ_N``; ``y^T C^{-1} y = y^T (y - A μ)``. Returns ``(value, σ̂²)``.
+
+    ``cache``, a dict kept by the caller for one ``op_w``, holds the permuted ``A^T A`` and,
+    per ``κ``, the permuted ``Q̃`` and ``log det Q̃`` (a search evaluates each ``κ`` at
+    several ``λ``): each evaluation is then one sparse sum and the factorisation.
     """
     hc, wc = op_w.shape
-    d, S = _data_stencil(op_w)
+    cache = {} if cache is None else cache
     perm = _dissection(hc, wc)
-    k = (_stencil_matrix(d, S) + lam * _laplacian2_matrix(hc, wc, kappa ** 2))[perm][:, perm]
-    lu = splu(k.tocsc(), permc_spec="NATURAL", diag_pivot_thresh=0.0,
+    if "data" not in cache:
+        cache["data"] = _stencil_matrix(*_data_stencil(op_w))[perm][:, perm].tocsc()
+    if ("q", kappa) not in cache:
+        cache[("q", kappa)] = (
+            _laplacian2_matrix(hc, wc, kappa ** 2)[perm][:, perm].tocsc(),
+            2.0 * float(np.sum(np.log(kappa ** 2 + laplacian_eigenvalues((hc, wc))))))
+    q, logdet_q1 = cache[("q", kappa)]
+    lu = splu((cache["data"] + lam * q).tocsc(), permc_spec="NATURAL", diag_pivot_thresh=0.0,
               options={"SymmetricMode": True})
     logdet_k = float(np.sum(np.log(np.abs(lu.U.diagonal()))))
-    logdet_q = hc * wc * np.log(lam) + 2.0 * float(
-        np.sum(np.log(kappa ** 2 + laplacian_eigenvalues((hc, wc)))))
+    logdet_q = hc * wc * np.log(lam) + logdet_q1
     y = op_w.values
     mu = np.empty(hc * wc)
     mu[perm] = lu.solve(np.asarray(op_w.adjoint(y), np.float64).reshape(-1)[perm])
@@ -420,12 +429,13 @@ def _fit_hyper(op, y, spacing, range_px, smoothing, sigma2=None):
     """``(range_px, smoothing, info)`` maximising the window's marginal likelihood."""
     op_w = _window(op, y, ML_PIXELS, ML_MARGIN_PX)
     d_w = op.n / (op.shape[0] * op.shape[1])
-    table = {}
+    table, cache = {}, {}
 
     def nll(rho, s):
         key = (round(float(rho), 9), float(s))
         if key not in table:
-            table[key] = float(_neg_loglik(op_w, range_to_kappa(rho), s * d_w, sigma2)[0])
+            table[key] = float(_neg_loglik(op_w, range_to_kappa(rho), s * d_w, sigma2,
+                                                  cache)[0])
         return table[key]
 
     fixed_rho, fixed_s = range_px is not None, smoothing is not None
