@@ -108,9 +108,14 @@ ML_PIXELS = 96 * 96
 #: Margin (px a side) of the likelihood's grid around the window, without samples.
 ML_MARGIN_PX = 0
 
-#: Relative tolerance of the perturbed solves: at 512² (10 % random, range 18 px) the mean
-#: std was within 0.05 % of 1e-4's (1e-2: 1.7 % low), in 7 iterations instead of 10.
-SAMPLE_TOL = 1e-3
+#: Relative tolerance of the perturbed solves. A truncated CG draw falls short of the exact
+#: one, so the std is biased low: on ``research/recon27/gmrf_fit_check.py``'s 512² cases
+#: (range 18 px fitted) the mean std was 0.12 % (random, 4 iterations a draw instead of 5
+#: at 1e-3) and 0.20 % (μ-paths, 5 iterations, as at 1e-3) below 1e-5's, against the std's
+#: Monte-Carlo error of ``1/√(2·20)`` = 16 % a pixel and a seed-to-seed spread of the mean
+#: std of 0.1-0.2 %; the fraction within ±1σ moved by 0.0002 at most (seed spread
+#: 0.0004-0.0006). 3e-3 moved the μ-path one by 0.002 (5 seed spreads), 1e-2 by 0.008.
+SAMPLE_TOL = 2e-3
 
 
 def range_to_kappa(range_px):
