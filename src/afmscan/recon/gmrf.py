@@ -84,6 +84,7 @@ from .thin_plate import SMOOTHING, TOL, _MGSolver, matern_energy
 from .offgrid import sample_operator
 from .operators import dct2, gradient, gradient_adjoint, idct2, laplacian_eigenvalues
 from .thin_plate import _data_stencil, _laplacian2_matrix, _stencil_matrix
+from scipy import linalg, sparse
 from scipy.sparse.linalg import splu
 
 __all__ = ["gmrf", "sample_prior", "range_to_kappa", "kappa_to_range", "N_SAMPLES",
@@ -391,37 +392,80 @@ def _dissection(h, w, leaf=64):
     return _DISSECTIONS[key]
 
 
+def _band_order(h, w):
+    """Row-major pixel indices of an ``h x w`` grid taken row by row along its shorter side
+    (column by column when ``w > h``): the order that keeps ``(κ² + Δ)²`` within
+    ``2 min(h, w)`` of the diagonal."""
+    idx = np.arange(h * w).reshape(h, w)
+    return (idx.T if w > h else idx).reshape(-1)
+
+
+def _upper_band(mat, h, w):
+    """The upper triangle of the symmetric ``mat`` (``h w x h w``, row-major pixels) in the
+    order of :func:`_band_order`, in LAPACK's upper band storage (``2 min(h, w) + 1`` rows).
+
+    Examples
+    --------
+    >>> m = _laplacian2_matrix(3, 4, 0.5)
+    >>> ab = _upper_band(m, 3, 4)
+    >>> ab.shape, bool(np.allclose(ab[-1], m.diagonal()[_band_order(3, 4)]))
+    ((7, 12), True)
+    """
+    kd = 2 * min(h, w)
+    order = _band_order(h, w)
+    u = sparse.triu(mat.tocsr()[order][:, order]).tocoo()
+    if u.nnz and int(np.max(u.col - u.row)) > kd:       # pragma: no cover
+        raise AssertionError("the stencil reaches beyond two rows")
+    ab = np.zeros((kd + 1, h * w))
+    ab[kd + u.row - u.col, u.col] = u.data
+    return ab
+
+
 def _neg_loglik(op_w, kappa, lam, sigma2=None, cache=None):
     """Profile ``-2 log L + const`` of the samples of ``op_w`` (σ_n² maximised out, or the
     given ``sigma2``), exact.
 
-    ``K = A^T A + λ Q̃`` (``Q̃ = (κ² + Δ_N)²``) by a sparse LU (SuperLU, diagonal pivots,
-    in the nested-dissection order of :func:`_dissection`: 0.09 s at 96² against COLAMD's
-    0.17 s; SuperLU's symmetric minimum degree took minutes on a bilinear 128² problem):
+    ``K = A^T A + λ Q̃`` (``Q̃ = (κ² + Δ_N)²``) by a banded Cholesky factor (LAPACK
+    ``pbtrf``; pixels row by row along the window's shorter side, so the 13-point stencil of
+    ``Q̃`` lies within ``2 min(h, w)`` of the diagonal: 0.024 s at 96² against SuperLU's
+    0.062 s, the same log-determinant to 14 digits), or, if that factorisation fails
+    (``K`` not numerically positive definite), a sparse LU (SuperLU, diagonal pivots, in the
+    nested-dissection order of :func:`_dissection`: 0.09 s at 96² against COLAMD's 0.17 s;
+    SuperLU's symmetric minimum degree took minutes on a bilinear 128² problem):
     ``log det C = log det K - log det(λ Q̃)``, the second from the DCT eigenvalues of
     ``Δ_N``; ``y^T C^{-1} y = y^T (y - A μ)``. Returns ``(value, σ̂²)``.
 
-    ``cache``, a dict kept by the caller for one ``op_w``, holds the permuted ``A^T A`` and,
-    per ``κ``, the permuted ``Q̃`` and ``log det Q̃`` (a search evaluates each ``κ`` at
-    several ``λ``): each evaluation is then one sparse sum and the factorisation.
+    ``cache``, a dict kept by the caller for one ``op_w``, holds ``A^T A`` and, per ``κ``,
+    ``Q̃`` and ``log det Q̃`` (a search evaluates each ``κ`` at several ``λ``), sparse and
+    in LAPACK's band storage: each evaluation is then one sum and the factorisation.
     """
     hc, wc = op_w.shape
     cache = {} if cache is None else cache
-    perm = _dissection(hc, wc)
     if "data" not in cache:
-        cache["data"] = _stencil_matrix(*_data_stencil(op_w))[perm][:, perm].tocsc()
+        cache["data"] = _stencil_matrix(*_data_stencil(op_w)).tocsr()
+        cache["data_band"] = _upper_band(cache["data"], hc, wc)
     if ("q", kappa) not in cache:
-        cache[("q", kappa)] = (
-            _laplacian2_matrix(hc, wc, kappa ** 2)[perm][:, perm].tocsc(),
-            2.0 * float(np.sum(np.log(kappa ** 2 + laplacian_eigenvalues((hc, wc))))))
-    q, logdet_q1 = cache[("q", kappa)]
-    lu = splu((cache["data"] + lam * q).tocsc(), permc_spec="NATURAL", diag_pivot_thresh=0.0,
-              options={"SymmetricMode": True})
-    logdet_k = float(np.sum(np.log(np.abs(lu.U.diagonal()))))
+        q = _laplacian2_matrix(hc, wc, kappa ** 2)
+        cache[("q", kappa)] = (q, _upper_band(q, hc, wc), 2.0 * float(
+            np.sum(np.log(kappa ** 2 + laplacian_eigenvalues((hc, wc))))))
+    q, q_band, logdet_q1 = cache[("q", kappa)]
     logdet_q = hc * wc * np.log(lam) + logdet_q1
     y = op_w.values
+    b = np.asarray(op_w.adjoint(y), np.float64).reshape(-1)
     mu = np.empty(hc * wc)
-    mu[perm] = lu.solve(np.asarray(op_w.adjoint(y), np.float64).reshape(-1)[perm])
+    order = _band_order(hc, wc)
+    try:
+        cb = linalg.cholesky_banded(cache["data_band"] + lam * q_band, overwrite_ab=True,
+                                    lower=False, check_finite=False)
+        logdet_k = 2.0 * float(np.sum(np.log(cb[-1])))
+        mu[order] = linalg.cho_solve_banded((cb, False), b[order], check_finite=False)
+    except linalg.LinAlgError:
+        perm = _dissection(hc, wc)
+        k = (cache["data"] + lam * q)[perm][:, perm]
+        lu = splu(k.tocsc(), permc_spec="NATURAL", diag_pivot_thresh=0.0,
+                  options={"SymmetricMode": True})
+        logdet_k = float(np.sum(np.log(np.abs(lu.U.diagonal()))))
+        mu[perm] = lu.solve(b[perm])
     n = op_w.n
     quad = float(np.dot(y, y - op_w.forward(mu)))
     if sigma2 is not None:
