@@ -60,3 +60,15 @@ def test_the_walk_picks_the_full_grids_minimum(kind):
     assert info["range_px"] == pytest.approx(rho, rel=1e-12)
     assert info["smoothing"] == pytest.approx(s, rel=1e-12)
     assert len(info["fit"]["table"]) < len(RANGE_STEPS) + len(SMOOTHINGS) + 3
+
+
+def test_without_openblas_the_lu_is_used(monkeypatch):
+    """No single-threaded BLAS to be had: the likelihood falls back to the LU, same value."""
+    rng = np.random.default_rng(1)
+    shape = (30, 30)
+    op = sample_operator(rng.standard_normal(90), rng.uniform(-0.5, 29.5, 90),
+                         rng.uniform(-0.5, 29.5, 90), shape)
+    value = G._neg_loglik(op, 0.2, 1e-2)
+    monkeypatch.setattr(G, "_BLAS_THREADS", [None])
+    monkeypatch.setattr(G.linalg, "cholesky_banded", None)      # would fail if called
+    assert G._neg_loglik(op, 0.2, 1e-2) == pytest.approx(value, rel=1e-10)

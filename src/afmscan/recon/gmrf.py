@@ -75,6 +75,10 @@ References
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import glob
+import os
 import time
 
 import numpy as np
@@ -84,6 +88,7 @@ from .thin_plate import SMOOTHING, TOL, _MGSolver, matern_energy
 from .offgrid import sample_operator
 from .operators import dct2, gradient, gradient_adjoint, idct2, laplacian_eigenvalues
 from .thin_plate import _data_stencil, _laplacian2_matrix, _stencil_matrix
+import scipy
 from scipy import linalg, sparse
 from scipy.sparse.linalg import splu
 
@@ -267,6 +272,14 @@ def gmrf(values, rows, cols, shape, *, operator="bilinear", range_px=None, smoot
     spacing = float(np.sqrt(h * w / op.n))
     known = None if noise_m is None else (float(noise_m) / scale) ** 2
 
+    with _one_blas_thread():
+        return _gmrf(op, y, offset, scale, spacing, known, range_px, smoothing, n_samples,
+                     n_iter, tol, dtype, backend, seed, return_info, t0)
+
+
+def _gmrf(op, y, offset, scale, spacing, known, range_px, smoothing, n_samples, n_iter, tol,
+          dtype, backend, seed, return_info, t0):
+    """:func:`gmrf` on the scaled samples ``y`` of ``op``."""
     hold = {}
     if range_px is None or smoothing is None:
         range_px, smoothing, hold = _fit_hyper(op, y, spacing, range_px, smoothing, known)
@@ -392,6 +405,44 @@ def _dissection(h, w, leaf=64):
     return _DISSECTIONS[key]
 
 
+_BLAS_THREADS = []
+
+
+@contextlib.contextmanager
+def _one_blas_thread():
+    """Run the block with scipy's LAPACK on one thread; yields whether it could.
+
+    The banded Cholesky is a stream of small BLAS-3 calls (and the multigrid's coarsest
+    grid one dense Cholesky); threaded on a shared two-core machine each waited for the
+    other thread (the 512² fit took 20-80 s instead of 0.3 s, the 20² Cholesky 0.35 s
+    instead of 1 ms). Without the library the likelihood uses the sparse LU instead.
+    """
+    fn = _blas_set_threads()
+    previous = fn(1) if fn is not None else None
+    try:
+        yield fn is not None
+    finally:
+        if fn is not None:
+            fn(previous)
+
+
+def _blas_set_threads():
+    """``set(n) -> previous``: OpenBLAS's ``openblas_set_num_threads_local`` of the library
+    scipy's LAPACK runs on (the wheels' ``scipy.libs/libscipy_openblas*``), or None."""
+    if not _BLAS_THREADS:
+        fn = None
+        try:
+            libs = sorted(glob.glob(os.path.join(os.path.dirname(os.path.dirname(
+                scipy.__file__)), "scipy.libs", "libscipy_openblas*.so*")))
+            if libs:
+                fn = ctypes.CDLL(libs[0]).openblas_set_num_threads_local
+                fn.argtypes, fn.restype = [ctypes.c_int], ctypes.c_int
+        except (OSError, AttributeError):
+            fn = None
+        _BLAS_THREADS.append(fn)
+    return _BLAS_THREADS[0]
+
+
 def _band_order(h, w):
     """Row-major pixel indices of an ``h x w`` grid taken row by row along its shorter side
     (column by column when ``w > h``): the order that keeps ``(κ² + Δ)²`` within
@@ -455,10 +506,13 @@ def _neg_loglik(op_w, kappa, lam, sigma2=None, cache=None):
     mu = np.empty(hc * wc)
     order = _band_order(hc, wc)
     try:
-        cb = linalg.cholesky_banded(cache["data_band"] + lam * q_band, overwrite_ab=True,
-                                    lower=False, check_finite=False)
-        logdet_k = 2.0 * float(np.sum(np.log(cb[-1])))
-        mu[order] = linalg.cho_solve_banded((cb, False), b[order], check_finite=False)
+        with _one_blas_thread() as one:
+            if not one:
+                raise linalg.LinAlgError("no single-threaded BLAS")
+            cb = linalg.cholesky_banded(cache["data_band"] + lam * q_band, overwrite_ab=True,
+                                        lower=False, check_finite=False)
+            logdet_k = 2.0 * float(np.sum(np.log(cb[-1])))
+            mu[order] = linalg.cho_solve_banded((cb, False), b[order], check_finite=False)
     except linalg.LinAlgError:
         perm = _dissection(hc, wc)
         k = (cache["data"] + lam * q)[perm][:, perm]
