@@ -27,8 +27,8 @@ Fitting the hyper-parameters: the **marginal likelihood**, exact, on a window. W
 and ``τ̂ = λ / σ̂_n²``. What remains, ``-2 log L = n log σ̂_n² + log det K - log det(λ Q̃)``
 (Sylvester: ``det C = det K / det(λ Q̃)``; ``log det Q̃`` exact from the DCT eigenvalues of
 ``Δ_N``), is minimised over ``(κ, λ)`` on the samples inside a window of :data:`ML_PIXELS` pixels at
-full resolution (of the windows half a window apart, the one with the most samples), ``log det K`` from a sparse LU
-(``scipy.sparse.linalg.splu``): ranges a factor 2 apart (:data:`RANGE_STEPS` times the mean
+full resolution (of the windows half a window apart, the one with the most samples), ``log det K`` from a banded Cholesky
+factor (:func:`_neg_loglik`; a sparse LU where that cannot run): ranges a factor 2 apart (:data:`RANGE_STEPS` times the mean
 sample spacing), then the smoothings :data:`SMOOTHINGS` at the best range, then the ranges
 a factor √2 and the smoothings a factor √10 either side. Each grid is searched by a walk
 downhill (:func:`_descend`) from 4 spacings and from the spline's smoothing, which finds
@@ -42,7 +42,7 @@ likelihood has a clear minimum (at 12.6 px there). Why exact on a window and not
 stochastic log-determinant on the whole grid: a Hutchinson / Lanczos estimate needs tens
 of Krylov runs per ``(κ, λ)`` with a noise of the size of the differences between
 neighbouring ranges; the window keeps the pixel scale (a coarsened grid did not: the range
-came out 1.3-1.8x off, the unresolved detail read as noise) and costs 0.1-0.2 s per
+came out 1.3-1.8x off, the unresolved detail read as noise) and costs 0.03-0.04 s per
 evaluation. Its price: only the window's samples inform ``κ`` and ``λ`` (about 900 at 10 %),
 ranges comparable to the window (96 px) are not resolved, and a map whose character changes
 across the field is fitted to that window. A noise well below the prior's own pixel-to-pixel
@@ -107,7 +107,7 @@ RANGE_STEPS = (1.0, 2.0, 4.0, 8.0, 16.0, 32.0)
 #: range; the first search runs at the spline's default :data:`.thin_plate.SMOOTHING`.
 SMOOTHINGS = (1e-4, 1e-3, 1e-2, 1e-1, 1.0)
 
-#: The marginal likelihood is evaluated exactly (sparse LU) on the samples in a window of at
+#: The marginal likelihood is evaluated exactly (banded Cholesky) on the samples in a window of at
 #: most this many pixels, at full resolution.
 ML_PIXELS = 96 * 96
 
