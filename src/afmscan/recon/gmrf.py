@@ -27,10 +27,14 @@ Fitting the hyper-parameters: the **marginal likelihood**, exact, on a window. W
 and ``τ̂ = λ / σ̂_n²``. What remains, ``-2 log L = n log σ̂_n² + log det K - log det(λ Q̃)``
 (Sylvester: ``det C = det K / det(λ Q̃)``; ``log det Q̃`` exact from the DCT eigenvalues of
 ``Δ_N``), is minimised over ``(κ, λ)`` on the samples inside a window of :data:`ML_PIXELS` pixels at
-full resolution (of the windows half a window apart, the one with the most samples), ``log det K`` from a sparse LU
-(``scipy.sparse.linalg.splu``): ranges a factor 2 apart (:data:`RANGE_STEPS` times the mean
+full resolution (of the windows half a window apart, the one with the most samples), ``log det K`` from a banded Cholesky
+factor (:func:`_neg_loglik`; a sparse LU where that cannot run): ranges a factor 2 apart (:data:`RANGE_STEPS` times the mean
 sample spacing), then the smoothings :data:`SMOOTHINGS` at the best range, then the ranges
-a factor √2 and the smoothings a factor √10 either side. Why not held-out samples: the posterior *mean* hardly depends on
+a factor √2 and the smoothings a factor √10 either side. Each grid is searched by a walk
+downhill (:func:`_descend`) from 4 spacings and from the spline's smoothing, which finds
+the grid's minimum where the profile is unimodal along it (it was on the tests' draws and
+on ``research/recon27/gmrf_fit_check.py``'s cases: the same range and smoothing as the
+full grids, in 9 evaluations instead of 14). Why not held-out samples: the posterior *mean* hardly depends on
 the range beyond a few sample spacings (on a prior draw, 256², range 16 px, the held-out
 RMS of every range from 12 to 200 px agreed to 0.3 %, and the hold-out picked 25 px), while
 the *standard deviation* does, so held-out RMS cannot fit what the uncertainty needs; the
@@ -38,7 +42,7 @@ likelihood has a clear minimum (at 12.6 px there). Why exact on a window and not
 stochastic log-determinant on the whole grid: a Hutchinson / Lanczos estimate needs tens
 of Krylov runs per ``(κ, λ)`` with a noise of the size of the differences between
 neighbouring ranges; the window keeps the pixel scale (a coarsened grid did not: the range
-came out 1.3-1.8x off, the unresolved detail read as noise) and costs 0.1-0.2 s per
+came out 1.3-1.8x off, the unresolved detail read as noise) and costs 0.03-0.04 s per
 evaluation. Its price: only the window's samples inform ``κ`` and ``λ`` (about 900 at 10 %),
 ranges comparable to the window (96 px) are not resolved, and a map whose character changes
 across the field is fitted to that window. A noise well below the prior's own pixel-to-pixel
@@ -71,6 +75,10 @@ References
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import glob
+import os
 import time
 
 import numpy as np
@@ -80,6 +88,8 @@ from .thin_plate import SMOOTHING, TOL, _MGSolver, matern_energy
 from .offgrid import sample_operator
 from .operators import dct2, gradient, gradient_adjoint, idct2, laplacian_eigenvalues
 from .thin_plate import _data_stencil, _laplacian2_matrix, _stencil_matrix
+import scipy
+from scipy import linalg, sparse
 from scipy.sparse.linalg import splu
 
 __all__ = ["gmrf", "sample_prior", "range_to_kappa", "kappa_to_range", "N_SAMPLES",
@@ -97,16 +107,21 @@ RANGE_STEPS = (1.0, 2.0, 4.0, 8.0, 16.0, 32.0)
 #: range; the first search runs at the spline's default :data:`.thin_plate.SMOOTHING`.
 SMOOTHINGS = (1e-4, 1e-3, 1e-2, 1e-1, 1.0)
 
-#: The marginal likelihood is evaluated exactly (sparse LU) on the samples in a window of at
+#: The marginal likelihood is evaluated exactly (banded Cholesky) on the samples in a window of at
 #: most this many pixels, at full resolution.
 ML_PIXELS = 96 * 96
 
 #: Margin (px a side) of the likelihood's grid around the window, without samples.
 ML_MARGIN_PX = 0
 
-#: Relative tolerance of the perturbed solves: at 512² (10 % random, range 18 px) the mean
-#: std was within 0.05 % of 1e-4's (1e-2: 1.7 % low), in 7 iterations instead of 10.
-SAMPLE_TOL = 1e-3
+#: Relative tolerance of the perturbed solves. A truncated CG draw falls short of the exact
+#: one, so the std is biased low: on ``research/recon27/gmrf_fit_check.py``'s 512² cases
+#: (range 18 px fitted) the mean std was 0.12 % (random, 4 iterations a draw instead of 5
+#: at 1e-3) and 0.20 % (μ-paths, 5 iterations, as at 1e-3) below 1e-5's, against the std's
+#: Monte-Carlo error of ``1/√(2·20)`` = 16 % a pixel and a seed-to-seed spread of the mean
+#: std of 0.1-0.2 %; the fraction within ±1σ moved by 0.0002 at most (seed spread
+#: 0.0004-0.0006). 3e-3 moved the μ-path one by 0.002 (5 seed spreads), 1e-2 by 0.008.
+SAMPLE_TOL = 2e-3
 
 
 def range_to_kappa(range_px):
@@ -257,6 +272,14 @@ def gmrf(values, rows, cols, shape, *, operator="bilinear", range_px=None, smoot
     spacing = float(np.sqrt(h * w / op.n))
     known = None if noise_m is None else (float(noise_m) / scale) ** 2
 
+    with _one_blas_thread():
+        return _gmrf(op, y, offset, scale, spacing, known, range_px, smoothing, n_samples,
+                     n_iter, tol, dtype, backend, seed, return_info, t0)
+
+
+def _gmrf(op, y, offset, scale, spacing, known, range_px, smoothing, n_samples, n_iter, tol,
+          dtype, backend, seed, return_info, t0):
+    """:func:`gmrf` on the scaled samples ``y`` of ``op``."""
     hold = {}
     if range_px is None or smoothing is None:
         range_px, smoothing, hold = _fit_hyper(op, y, spacing, range_px, smoothing, known)
@@ -382,28 +405,121 @@ def _dissection(h, w, leaf=64):
     return _DISSECTIONS[key]
 
 
-def _neg_loglik(op_w, kappa, lam, sigma2=None):
+_BLAS_THREADS = []
+
+
+@contextlib.contextmanager
+def _one_blas_thread():
+    """Run the block with scipy's LAPACK on one thread; yields whether it could.
+
+    The banded Cholesky is a stream of small BLAS-3 calls (and the multigrid's coarsest
+    grid one dense Cholesky); threaded on a shared two-core machine each waited for the
+    other thread (the 512² fit took 20-80 s instead of 0.3 s, the 20² Cholesky 0.35 s
+    instead of 1 ms). Without the library the likelihood uses the sparse LU instead.
+    """
+    fn = _blas_set_threads()
+    previous = fn(1) if fn is not None else None
+    try:
+        yield fn is not None
+    finally:
+        if fn is not None:
+            fn(previous)
+
+
+def _blas_set_threads():
+    """``set(n) -> previous``: OpenBLAS's ``openblas_set_num_threads_local`` of the library
+    scipy's LAPACK runs on (the wheels' ``scipy.libs/libscipy_openblas*``), or None."""
+    if not _BLAS_THREADS:
+        fn = None
+        try:
+            libs = sorted(glob.glob(os.path.join(os.path.dirname(os.path.dirname(
+                scipy.__file__)), "scipy.libs", "libscipy_openblas*.so*")))
+            if libs:
+                fn = ctypes.CDLL(libs[0]).openblas_set_num_threads_local
+                fn.argtypes, fn.restype = [ctypes.c_int], ctypes.c_int
+        except (OSError, AttributeError):
+            fn = None
+        _BLAS_THREADS.append(fn)
+    return _BLAS_THREADS[0]
+
+
+def _band_order(h, w):
+    """Row-major pixel indices of an ``h x w`` grid taken row by row along its shorter side
+    (column by column when ``w > h``): the order that keeps ``(κ² + Δ)²`` within
+    ``2 min(h, w)`` of the diagonal."""
+    idx = np.arange(h * w).reshape(h, w)
+    return (idx.T if w > h else idx).reshape(-1)
+
+
+def _upper_band(mat, h, w):
+    """The upper triangle of the symmetric ``mat`` (``h w x h w``, row-major pixels) in the
+    order of :func:`_band_order`, in LAPACK's upper band storage (``2 min(h, w) + 1`` rows).
+
+    Examples
+    --------
+    >>> m = _laplacian2_matrix(3, 4, 0.5)
+    >>> ab = _upper_band(m, 3, 4)
+    >>> ab.shape, bool(np.allclose(ab[-1], m.diagonal()[_band_order(3, 4)]))
+    ((7, 12), True)
+    """
+    kd = 2 * min(h, w)
+    order = _band_order(h, w)
+    u = sparse.triu(mat.tocsr()[order][:, order]).tocoo()
+    if u.nnz and int(np.max(u.col - u.row)) > kd:       # pragma: no cover
+        raise AssertionError("the stencil reaches beyond two rows")
+    ab = np.zeros((kd + 1, h * w))
+    ab[kd + u.row - u.col, u.col] = u.data
+    return ab
+
+
+def _neg_loglik(op_w, kappa, lam, sigma2=None, cache=None):
     """Profile ``-2 log L + const`` of the samples of ``op_w`` (σ_n² maximised out, or the
     given ``sigma2``), exact.
 
-    ``K = A^T A + λ Q̃`` (``Q̃ = (κ² + Δ_N)²``) by a sparse LU (SuperLU, diagonal pivots,
-    in the nested-dissection order of :func:`_dissection`: 0.09 s at 96² against COLAMD's
-    0.17 s; SuperLU's symmetric minimum degree took minutes on a bilinear 128² problem):
+    ``K = A^T A + λ Q̃`` (``Q̃ = (κ² + Δ_N)²``) by a banded Cholesky factor (LAPACK
+    ``pbtrf``; pixels row by row along the window's shorter side, so the 13-point stencil of
+    ``Q̃`` lies within ``2 min(h, w)`` of the diagonal: 0.024 s at 96² against SuperLU's
+    0.062 s, the same log-determinant to 14 digits), or, if that factorisation fails
+    (``K`` not numerically positive definite), a sparse LU (SuperLU, diagonal pivots, in the
+    nested-dissection order of :func:`_dissection`: 0.09 s at 96² against COLAMD's 0.17 s;
+    SuperLU's symmetric minimum degree took minutes on a bilinear 128² problem):
     ``log det C = log det K - log det(λ Q̃)``, the second from the DCT eigenvalues of
     ``Δ_N``; ``y^T C^{-1} y = y^T (y - A μ)``. Returns ``(value, σ̂²)``.
+
+    ``cache``, a dict kept by the caller for one ``op_w``, holds ``A^T A`` and, per ``κ``,
+    ``Q̃`` and ``log det Q̃`` (a search evaluates each ``κ`` at several ``λ``), sparse and
+    in LAPACK's band storage: each evaluation is then one sum and the factorisation.
     """
     hc, wc = op_w.shape
-    d, S = _data_stencil(op_w)
-    perm = _dissection(hc, wc)
-    k = (_stencil_matrix(d, S) + lam * _laplacian2_matrix(hc, wc, kappa ** 2))[perm][:, perm]
-    lu = splu(k.tocsc(), permc_spec="NATURAL", diag_pivot_thresh=0.0,
-              options={"SymmetricMode": True})
-    logdet_k = float(np.sum(np.log(np.abs(lu.U.diagonal()))))
-    logdet_q = hc * wc * np.log(lam) + 2.0 * float(
-        np.sum(np.log(kappa ** 2 + laplacian_eigenvalues((hc, wc)))))
+    cache = {} if cache is None else cache
+    if "data" not in cache:
+        cache["data"] = _stencil_matrix(*_data_stencil(op_w)).tocsr()
+        cache["data_band"] = _upper_band(cache["data"], hc, wc)
+    if ("q", kappa) not in cache:
+        q = _laplacian2_matrix(hc, wc, kappa ** 2)
+        cache[("q", kappa)] = (q, _upper_band(q, hc, wc), 2.0 * float(
+            np.sum(np.log(kappa ** 2 + laplacian_eigenvalues((hc, wc))))))
+    q, q_band, logdet_q1 = cache[("q", kappa)]
+    logdet_q = hc * wc * np.log(lam) + logdet_q1
     y = op_w.values
+    b = np.asarray(op_w.adjoint(y), np.float64).reshape(-1)
     mu = np.empty(hc * wc)
-    mu[perm] = lu.solve(np.asarray(op_w.adjoint(y), np.float64).reshape(-1)[perm])
+    order = _band_order(hc, wc)
+    try:
+        with _one_blas_thread() as one:
+            if not one:
+                raise linalg.LinAlgError("no single-threaded BLAS")
+            cb = linalg.cholesky_banded(cache["data_band"] + lam * q_band, overwrite_ab=True,
+                                        lower=False, check_finite=False)
+            logdet_k = 2.0 * float(np.sum(np.log(cb[-1])))
+            mu[order] = linalg.cho_solve_banded((cb, False), b[order], check_finite=False)
+    except linalg.LinAlgError:
+        perm = _dissection(hc, wc)
+        k = (cache["data"] + lam * q)[perm][:, perm]
+        lu = splu(k.tocsc(), permc_spec="NATURAL", diag_pivot_thresh=0.0,
+                  options={"SymmetricMode": True})
+        logdet_k = float(np.sum(np.log(np.abs(lu.U.diagonal()))))
+        mu[perm] = lu.solve(b[perm])
     n = op_w.n
     quad = float(np.dot(y, y - op_w.forward(mu)))
     if sigma2 is not None:
@@ -416,21 +532,24 @@ def _fit_hyper(op, y, spacing, range_px, smoothing, sigma2=None):
     """``(range_px, smoothing, info)`` maximising the window's marginal likelihood."""
     op_w = _window(op, y, ML_PIXELS, ML_MARGIN_PX)
     d_w = op.n / (op.shape[0] * op.shape[1])
-    table = {}
+    table, cache = {}, {}
 
     def nll(rho, s):
         key = (round(float(rho), 9), float(s))
         if key not in table:
-            table[key] = float(_neg_loglik(op_w, range_to_kappa(rho), s * d_w, sigma2)[0])
+            table[key] = float(_neg_loglik(op_w, range_to_kappa(rho), s * d_w, sigma2,
+                                                  cache)[0])
         return table[key]
 
     fixed_rho, fixed_s = range_px is not None, smoothing is not None
     s = smoothing if fixed_s else SMOOTHING
     rho = range_px
     if not fixed_rho:
-        rho = min([spacing * g for g in RANGE_STEPS], key=lambda r: nll(r, s))
+        grid = [spacing * g for g in RANGE_STEPS]
+        rho = _descend(grid, lambda r: nll(r, s), RANGE_STEPS.index(4.0))
     if not fixed_s:
-        s = min(SMOOTHINGS, key=lambda v: nll(rho, v))
+        s = _descend(SMOOTHINGS, lambda v: nll(rho, v),
+                     int(np.argmin(np.abs(np.log(np.asarray(SMOOTHINGS) / s)))))
     if not fixed_rho:
         rho = min([rho / np.sqrt(2.0), rho, rho * np.sqrt(2.0)], key=lambda r: nll(r, s))
     if not fixed_s:
@@ -438,3 +557,32 @@ def _fit_hyper(op, y, spacing, range_px, smoothing, sigma2=None):
     rows = [{"range_px": k[0], "smoothing": k[1], "neg2_loglik": v} for k, v in table.items()]
     return float(rho), float(s), {"window": list(op_w.shape), "n_window": int(op_w.n),
                                   "table": rows}
+
+
+def _descend(grid, f, start):
+    """The grid point where a walk downhill from ``grid[start]`` stops: to the right while
+    the next point is strictly lower, else to the left while it is. On a profile unimodal
+    along the grid this is the grid's minimum, in 3-4 evaluations of ``f`` instead of
+    ``len(grid)``; with a second dip beyond a rise the walk stops in the nearer one.
+
+    Examples
+    --------
+    >>> calls = []
+    >>> f = lambda x: calls.append(x) or (x - 3.2) ** 2
+    >>> _descend([1, 2, 3, 4, 5, 6], f, 1), sorted(calls)
+    (3, [2, 3, 4])
+    """
+    seen = {}
+
+    def val(j):
+        if j not in seen:
+            seen[j] = f(grid[j])
+        return seen[j]
+
+    i = start
+    for step in (1, -1):
+        while 0 <= i + step < len(grid) and val(i + step) < val(i):
+            i += step
+        if i != start:
+            break
+    return grid[i]
