@@ -3,6 +3,8 @@ against the full grids."""
 
 import importlib
 
+import types
+
 import numpy as np
 import pytest
 from scipy import linalg
@@ -69,6 +71,6 @@ def test_without_openblas_the_lu_is_used(monkeypatch):
     op = sample_operator(rng.standard_normal(90), rng.uniform(-0.5, 29.5, 90),
                          rng.uniform(-0.5, 29.5, 90), shape)
     value = G._neg_loglik(op, 0.2, 1e-2)
-    monkeypatch.setattr(G, "_BLAS_THREADS", [None])
+    monkeypatch.setattr(G, "_BLAS", [types.SimpleNamespace(lib_controllers=[])])
     monkeypatch.setattr(G.linalg, "cholesky_banded", None)      # would fail if called
     assert G._neg_loglik(op, 0.2, 1e-2) == pytest.approx(value, rel=1e-10)

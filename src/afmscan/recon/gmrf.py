@@ -76,9 +76,6 @@ References
 from __future__ import annotations
 
 import contextlib
-import ctypes
-import glob
-import os
 import time
 
 import numpy as np
@@ -88,9 +85,9 @@ from .thin_plate import SMOOTHING, TOL, _MGSolver, matern_energy
 from .offgrid import sample_operator
 from .operators import dct2, gradient, gradient_adjoint, idct2, laplacian_eigenvalues
 from .thin_plate import _data_stencil, _laplacian2_matrix, _stencil_matrix
-import scipy
 from scipy import linalg, sparse
 from scipy.sparse.linalg import splu
+from threadpoolctl import ThreadpoolController
 
 __all__ = ["gmrf", "sample_prior", "range_to_kappa", "kappa_to_range", "N_SAMPLES",
            "RANGE_STEPS", "SMOOTHINGS", "SAMPLE_TOL", "ML_PIXELS"]
@@ -405,42 +402,28 @@ def _dissection(h, w, leaf=64):
     return _DISSECTIONS[key]
 
 
-_BLAS_THREADS = []
+_BLAS = []
 
 
 @contextlib.contextmanager
 def _one_blas_thread():
-    """Run the block with scipy's LAPACK on one thread; yields whether it could.
+    """Run the block with the BLAS libraries loaded (scipy's and numpy's) on one thread; yields
+    whether there was one to limit.
 
     The banded Cholesky is a stream of small BLAS-3 calls (and the multigrid's coarsest
     grid one dense Cholesky); threaded on a shared two-core machine each waited for the
     other thread (the 512² fit took 20-80 s instead of 0.3 s, the 20² Cholesky 0.35 s
-    instead of 1 ms). Without the library the likelihood uses the sparse LU instead.
+    instead of 1 ms). threadpoolctl finds and limits whichever BLAS is loaded (OpenBLAS, MKL,
+    BLIS). Without one the likelihood uses the sparse LU instead.
     """
-    fn = _blas_set_threads()
-    previous = fn(1) if fn is not None else None
-    try:
-        yield fn is not None
-    finally:
-        if fn is not None:
-            fn(previous)
-
-
-def _blas_set_threads():
-    """``set(n) -> previous``: OpenBLAS's ``openblas_set_num_threads_local`` of the library
-    scipy's LAPACK runs on (the wheels' ``scipy.libs/libscipy_openblas*``), or None."""
-    if not _BLAS_THREADS:
-        fn = None
-        try:
-            libs = sorted(glob.glob(os.path.join(os.path.dirname(os.path.dirname(
-                scipy.__file__)), "scipy.libs", "libscipy_openblas*.so*")))
-            if libs:
-                fn = ctypes.CDLL(libs[0]).openblas_set_num_threads_local
-                fn.argtypes, fn.restype = [ctypes.c_int], ctypes.c_int
-        except (OSError, AttributeError):
-            fn = None
-        _BLAS_THREADS.append(fn)
-    return _BLAS_THREADS[0]
+    if not _BLAS:
+        _BLAS.append(ThreadpoolController().select(user_api="blas"))
+    blas = _BLAS[0]
+    if not blas.lib_controllers:
+        yield False
+        return
+    with blas.limit(limits=1):
+        yield True
 
 
 def _band_order(h, w):
