@@ -38,6 +38,8 @@ ap.add_argument("--instrument", default=None)
 ap.add_argument("--factors", default="a,b,c")
 ap.add_argument("--line-rate", type=float, default=1.0)
 ap.add_argument("--no-z-drift", action="store_true", help="the instrument without its z drift (ablation)")
+ap.add_argument("--path-drift", choices=("default", "on", "off"), default="default",
+                help="the trace's z-drift correction (afmscan.recon.path_drift; gated): the library's default, on or off")
 args = ap.parse_args()
 
 instrument = args.instrument
@@ -79,6 +81,7 @@ def ideal_samples(plan):
     return mean(h), mean(r), mean(c)
 
 
+drift_opt = {} if args.path_drift == "default" else {"path_drift": args.path_drift == "on"}
 table = {}                 # (pattern, factor, method) -> {fraction: (psnr, aliasing)}
 print("pattern fraction factor method psnr_db ssim extra")
 for p in args.patterns.split(","):
@@ -100,8 +103,9 @@ for p in args.patterns.split(","):
                       flush=True)
         runs = (methods if "b" in factors else []) + (["auto"] if "c" in factors else [])
         for m in runs:
-            run = image_specimen(spec, p, f, "mpc", m, args.line_rate, 0, None, equal_time_raster=False,
-                                 as_instrument=False, instrument=instrument)
+            run = image_specimen(spec, pattern=p, fraction=f, controller="mpc", recon=m, line_rate_Hz=args.line_rate,
+                                 seed=0, shape=None, equal_time_raster=False, as_instrument=False,
+                                 instrument=instrument, **drift_opt)
             rep = run.report
             ch = rep["reconstruction"].get("choice", {}).get("method", "") if m == "auto" else ""
             table.setdefault((p, "tracked", m), {})[f] = (rep["reconstruction"]["psnr_db"], flag + (f" [{ch}]" if ch else ""))
