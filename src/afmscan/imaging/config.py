@@ -74,6 +74,10 @@ class ImageConfig:
         Instrument profile (None: :data:`afmscan.sim.instrument.DEFAULT_INSTRUMENT`).
     path_reference : {"auto", "max", "none"}
     path_offsets : bool
+    path_drift : bool
+        Continuous paths: estimate the trace's z drift from where it passes close to itself and
+        remove it when held-out chunks of the trace say it helps
+        (:func:`afmscan.recon.path_drift.correct_trace_drift`); other patterns ignore it.
     as_instrument : bool
         Also score against the instrument's simulated reference raster.
     scoring : InstrumentScoring or None
@@ -111,6 +115,7 @@ class ImageConfig:
     instrument: object = None
     path_reference: str = DEFAULT_PATH_REFERENCE
     path_offsets: bool = False
+    path_drift: bool = True
     as_instrument: bool = True
     scoring: object = None
     timing: object = None

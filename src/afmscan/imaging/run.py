@@ -26,6 +26,7 @@ from ..plan.planner import is_continuous, plan_pattern
 from ..recon.api import reconstruct
 from ..recon.budget import check_recon_budget
 from ..recon.metrics import image_metrics
+from ..recon.path_drift import correct_trace_drift
 from ..sim.instrument import load_instrument
 from .as_instrument import path_referencing_on, reference_raster, reference_samples, score_as_instrument_run
 from ..sim.raster import raster_time_s, simulate_raster
@@ -323,13 +324,16 @@ def image_specimen(specimen, config=None, *, model=None, stage_controller=None, 
     reference_m = None
     try:
         t0 = time.perf_counter()
-        recon_res = None
+        recon_res = drift_res = None
         if scan is not None:
             ready("recon")
             s = scan.samples
             if len(s["row"]) < 3:
                 raise InputError("the scan measured fewer than 3 samples: every target was lost")
             heights = reference_samples(s) if referenced else s["height_m"]
+            if continuous and cfg.path_drift:        # the trace's z drift, removed when held-out data agree
+                drift_res = correct_trace_drift(heights, s["row"], s["col"], s["t_s"], z.shape, seed=seed)
+                heights = drift_res.heights_m
             recon_res = reconstruct(heights, s["row"], s["col"], z.shape, method=recon, return_info=True,
                                     path_offsets=path_offsets)
             recon_m = recon_res.image
@@ -375,6 +379,7 @@ def image_specimen(specimen, config=None, *, model=None, stage_controller=None, 
         "reconstruction": {"method": recon if pattern != "raster" else "raster (binned)", **q,
                            "path_reference": "max" if referenced else "none",
                            "path_offsets": recon_res.params.get("path_offsets") if recon_res is not None else None,
+                           "path_drift": drift_res.summary() if drift_res is not None else None,
                            **({"choice": recon_res.summary()} if recon_res is not None and recon == "auto"
                               else {})},
         "uncertainty": _uncertainty_report(z, recon_m, recon_res, scan, recon if pattern != "raster" else None),

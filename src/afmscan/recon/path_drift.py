@@ -1,0 +1,266 @@
+"""A continuous trace's z drift, estimated from where the trace passes close to itself and removed.
+
+A continuous path (a spiral, a rosette, ...: :mod:`afmscan.plan.paths`) is one trace of samples in
+time; the instrument's z drift adds a slowly varying height ``d(t)`` to every sample (on
+``npxy100a-2019`` a random walk of 0.7 nm/sqrt(s): a 20 % path takes twice as long as a 10 % one
+and carries about 1.4 times the drift). As in non-raster AFM drift correction (Meyer et al.,
+Ultramicroscopy 137, 2014) the evidence is pairs of samples close in space but far apart in time
+(where the trace crosses itself, or its neighbouring pass): for such a pair
+``h_i - h_j = d(t_i) - d(t_j) + (surface change over the gap) + noise``. ``d`` is piecewise
+linear in time (knots every ``knot_s``), of mean zero, with a random-walk smoothness term (first
+differences of the knots), fitted by Tukey-reweighted least squares (pairs across a step of the
+surface are down-weighted) to the pair differences (:func:`estimate_trace_drift`).
+
+Where the pass-to-pass pairs straddle the specimen's edges the surface share dominates and the
+estimate is wrong (the grating at 10 %: the square spiral lost 8 dB to it), so
+:func:`correct_trace_drift` gates it by held-out evidence: the trace is held out in chunks as
+``auto`` holds it out (:func:`afmscan.recon.auto.holdout_split`, kind ``"trace"``), the drift is
+estimated from the training samples only, and the correction is kept only when the held-out
+samples are predicted better (lower RMS error, in every fold) from the corrected training samples
+than from the raw ones.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage, sparse
+from scipy.sparse.linalg import lsqr
+from scipy.spatial import cKDTree
+
+from .._shared.errors import InputError
+from .auto import holdout_split, is_trace, trace_chunks
+
+__all__ = ["TraceDrift", "TraceDriftResult", "estimate_trace_drift", "correct_trace_drift"]
+
+#: Knot spacing of the drift along time (s).
+KNOT_S = 0.25
+#: Weight of the random-walk smoothness term (scaled by the pairs' weight per knot).
+SMOOTHING = 1.0
+#: Tukey-reweighting passes.
+N_IRLS = 6
+#: At most this many pairs per sample (a random subset beyond; reproducible).
+MAX_PAIRS_PER_SAMPLE = 8
+#: Held-out folds of the gate; the correction is kept when every fold's held-out RMS falls.
+GATE_FOLDS = 2
+#: Share of the trace's chunks each gate fold holds out.
+GATE_FRACTION = 0.2
+#: The gate's reconstruction method (plain DCT: the cheapest, and what auto picks on most traces).
+GATE_METHOD = "bp"
+
+
+@dataclass(frozen=True)
+class TraceDrift:
+    """A drift estimated along a trace's time (:func:`estimate_trace_drift`).
+
+    ``knot_t_s`` and ``knot_m``: the piecewise-linear drift's knots (s, m; mean of the knots zero);
+    ``n_pairs``: the pairs of samples it was fitted to.
+    """
+
+    knot_t_s: np.ndarray
+    knot_m: np.ndarray
+    n_pairs: int
+
+    def at(self, t_s):
+        """The drift at times ``t_s`` (m; held constant beyond the knots)."""
+        return np.interp(np.asarray(t_s, np.float64), self.knot_t_s, self.knot_m)
+
+
+@dataclass(frozen=True)
+class TraceDriftResult:
+    """What :func:`correct_trace_drift` did: ``heights_m`` (corrected if ``applied``, else the input),
+    the full-trace ``drift`` (None when refused before fitting), the held-out RMS errors per fold
+    without and with the correction, and ``reason``."""
+
+    heights_m: np.ndarray
+    applied: bool
+    drift: TraceDrift | None
+    heldout_rms_raw_m: tuple
+    heldout_rms_corrected_m: tuple
+    reason: str
+
+    def summary(self):
+        """JSON-ready diagnostics."""
+        d = None if self.drift is None else self.drift.knot_m
+        return {"applied": self.applied, "reason": self.reason,
+                "heldout_rms_raw_m": [float(v) for v in self.heldout_rms_raw_m],
+                "heldout_rms_corrected_m": [float(v) for v in self.heldout_rms_corrected_m],
+                "drift_rms_m": None if d is None else float(np.sqrt(np.mean(d * d))),
+                "drift_ptp_m": None if d is None else float(np.ptp(d)),
+                "n_pairs": None if self.drift is None else self.drift.n_pairs}
+
+
+def _check(heights_m, rows, cols, t_s):
+    h, r, c, t = (np.asarray(a, np.float64).ravel() for a in (heights_m, rows, cols, t_s))
+    if not (len(h) == len(r) == len(c) == len(t)):
+        raise InputError(f"heights, rows, cols and t_s must have one length, got {len(h)}, {len(r)}, {len(c)}, "
+                         f"{len(t)}")
+    if len(h) < 8:
+        raise InputError(f"the trace drift needs at least 8 samples, got {len(h)}")
+    if not (np.all(np.isfinite(h)) and np.all(np.isfinite(r)) and np.all(np.isfinite(c)) and np.all(np.isfinite(t))):
+        raise InputError("heights, rows, cols and t_s must be finite")
+    return h, r, c, t
+
+
+def estimate_trace_drift(heights_m, rows, cols, t_s, *, radius_px=None, knot_s=KNOT_S, smoothing=SMOOTHING,
+                         n_irls=N_IRLS, seed=0):
+    """Estimate a trace's z drift from pairs of samples close in space and far apart in time.
+
+    Parameters
+    ----------
+    heights_m, rows, cols, t_s : array_like, shape (n,)
+        The samples' heights (m), positions (pixels) and times (s).
+    radius_px : float, optional
+        Pairs at most this far apart (pixels; default: the trace's chunk length
+        :func:`afmscan.recon.auto.trace_chunks`, about a pass-to-pass pitch, at least 1.5).
+        Pairs closer in time than the trace takes to run 4 radii are left out (same pass).
+    knot_s : float
+        Knot spacing of the piecewise-linear drift (s).
+    smoothing : float
+        Weight of the first-difference (random-walk) term.
+    n_irls : int
+        Tukey-reweighting passes.
+    seed : int
+        Seeds the subset of pairs when there are more than :data:`MAX_PAIRS_PER_SAMPLE` per sample.
+
+    Returns
+    -------
+    TraceDrift
+
+    Raises
+    ------
+    InputError
+        For mismatched lengths, non-finite values, fewer than 8 samples or a non-positive ``knot_s``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> k = np.arange(4000); t = k * 2e-3                      # a serpentine, 40 rows 2 px apart
+    >>> r = 2.0 * (k // 100); c = np.where((k // 100) % 2 == 0, k % 100, 99 - k % 100).astype(float)
+    >>> drift = 1e-9 * np.sin(t / 2)
+    >>> est = estimate_trace_drift(np.sin(c / 9) * 1e-9 + drift, r, c, t)
+    >>> e = est.at(t) - (drift - drift.mean())
+    >>> bool(np.sqrt(np.mean(e ** 2)) < 0.1 * drift.std())
+    True
+    """
+    h, r, c, t = _check(heights_m, rows, cols, t_s)
+    if not knot_s > 0:
+        raise InputError(f"knot_s must be > 0 s, got {knot_s!r}")
+    n = len(h)
+    if radius_px is None:
+        radius_px = trace_chunks(r, c)[1]
+    radius_px = max(1.5, float(radius_px))
+    t0 = float(t.min())
+    K = int(np.ceil((t.max() - t0) / knot_s)) + 1
+    K = max(K, 2)
+    u = (t - t0) / knot_s
+    k0 = np.clip(np.floor(u).astype(np.int64), 0, K - 2)
+    w1 = u - k0
+    idx = np.arange(n)
+    B = sparse.csr_matrix((np.r_[1 - w1, w1], (np.r_[idx, idx], np.r_[k0, k0 + 1])), shape=(n, K))
+    pairs = cKDTree(np.column_stack([r, c])).query_pairs(radius_px, output_type="ndarray")
+    dt = np.abs(np.diff(t))
+    speed = float(np.median(np.hypot(np.diff(r), np.diff(c))[dt > 0] / dt[dt > 0])) if np.any(dt > 0) else 0.0
+    if len(pairs) and speed > 0:
+        pairs = pairs[np.abs(t[pairs[:, 0]] - t[pairs[:, 1]]) > 4 * radius_px / speed]
+    if len(pairs) > MAX_PAIRS_PER_SAMPLE * n:
+        pick = np.random.default_rng(seed).choice(len(pairs), MAX_PAIRS_PER_SAMPLE * n, replace=False)
+        pairs = pairs[np.sort(pick)]
+    knots_t = t0 + knot_s * np.arange(K)
+    if len(pairs) < 2:
+        return TraceDrift(knots_t, np.zeros(K), int(len(pairs)))
+    i, j = pairs.T
+    A, y = (B[i] - B[j]).tocsr(), h[i] - h[j]
+    D = sparse.diags([np.ones(K - 1), -np.ones(K - 1)], [0, 1], shape=(K - 1, K))
+    G = sparse.csr_matrix(np.ones((1, K)) / K)
+    wts, d = np.ones(len(y)), np.zeros(K)
+    for it in range(max(1, int(n_irls))):
+        res = y - A @ d
+        s = 1.4826 * np.median(np.abs(res - np.median(res))) + 1e-15
+        if it:
+            q = res / (4.685 * s)
+            wts = np.where(np.abs(q) < 1, (1 - q * q) ** 2, 0.0)
+        lam = smoothing * np.sqrt(max(wts.sum(), 1.0) / K)
+        M = sparse.vstack([sparse.diags(np.sqrt(wts)) @ A, lam * D, 10 * G]).tocsr()
+        scale = float(np.std(y)) or 1.0               # lsqr on heights of order 1, not 1e-9
+        d = scale * lsqr(M, np.r_[np.sqrt(wts) * y / scale, np.zeros(K)], atol=1e-10, btol=1e-10,
+                         iter_lim=2000)[0]
+    return TraceDrift(knots_t, d - d.mean(), int(len(pairs)))
+
+
+def _heldout_rms(values, rows, cols, held, shape, method):
+    from .api import reconstruct
+
+    img = reconstruct(values[~held], rows[~held], cols[~held], shape, method=method)
+    pred = ndimage.map_coordinates(img, [rows[held], cols[held]], order=1, mode="nearest")
+    e = pred - values[held]
+    return float(np.sqrt(np.mean((e - e.mean()) ** 2)))
+
+
+def correct_trace_drift(heights_m, rows, cols, t_s, shape, *, folds=GATE_FOLDS, method=GATE_METHOD, seed=0, **options):
+    """Remove a continuous trace's z drift when held-out chunks of the trace say it helps.
+
+    For each of ``folds`` splits (:func:`afmscan.recon.auto.holdout_split`, the trace held out in
+    chunks) the drift is estimated from the training samples (:func:`estimate_trace_drift`), and
+    the held-out samples are predicted (``method``, read bilinearly) from the raw and from the
+    corrected training samples, each against its own held-out heights (raw; corrected by the same
+    drift at their times), errors about their mean. The drift fitted to the whole trace is
+    subtracted only when the corrected error is the lower in every fold.
+
+    Parameters
+    ----------
+    heights_m, rows, cols, t_s : array_like, shape (n,)
+        The trace's samples in acquisition order: heights (m), positions (pixels), times (s).
+    shape : (int, int)
+        The image grid.
+    folds : int
+        Held-out splits (at least 1).
+    method : str
+        Reconstruction method of the gate's predictions.
+    seed : int
+        Seeds the splits (fold ``k`` uses ``seed + k``).
+    **options
+        Passed to :func:`estimate_trace_drift` (``knot_s``, ``smoothing``, ...).
+
+    Returns
+    -------
+    TraceDriftResult
+        Not applied (reason given) for data that are not one trace, or too few chunks to hold out.
+
+    Raises
+    ------
+    InputError
+        As :func:`estimate_trace_drift`, or for ``folds < 1``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> k = np.arange(6400); t = k * 2e-3                      # a serpentine, 32 rows 2 px apart
+    >>> r = 2.0 * (k // 200) + 1; c = np.where((k // 200) % 2 == 0, k % 200, 199 - k % 200) / 3.0
+    >>> surface = 1e-9 * np.sin(c / 7)
+    >>> res = correct_trace_drift(surface + 2e-9 * np.sin(t / 3), r, c, t, (66, 67))
+    >>> res.applied
+    True
+    >>> correct_trace_drift(surface, r, c, t, (66, 67)).applied
+    False
+    """
+    h, r, c, t = _check(heights_m, rows, cols, t_s)
+    if int(folds) < 1:
+        raise InputError(f"folds must be >= 1, got {folds!r}")
+    if not is_trace(r, c):
+        return TraceDriftResult(h, False, None, (), (), "not one continuous trace")
+    radius = trace_chunks(r, c)[1]
+    raw, cor = [], []
+    for k in range(int(folds)):
+        held, info = holdout_split(r, c, GATE_FRACTION, seed + k)
+        if info["kind"] != "trace":
+            return TraceDriftResult(h, False, None, (), (), "too few chunks to hold out")
+        est = estimate_trace_drift(h[~held], r[~held], c[~held], t[~held], radius_px=radius, seed=seed + k,
+                                   **options)
+        raw.append(_heldout_rms(h, r, c, held, shape, method))
+        cor.append(_heldout_rms(h - est.at(t), r, c, held, shape, method))
+    drift = estimate_trace_drift(h, r, c, t, radius_px=radius, seed=seed, **options)
+    ok = all(b < a for a, b in zip(raw, cor))
+    reason = "held-out error falls in every fold" if ok else "held-out error does not fall in every fold"
+    return TraceDriftResult(h - drift.at(t) if ok else h, ok, drift, tuple(raw), tuple(cor), reason)
