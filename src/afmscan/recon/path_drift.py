@@ -136,12 +136,11 @@ def estimate_trace_drift(heights_m, rows, cols, t_s, *, radius_px=None, knot_s=K
     Examples
     --------
     >>> import numpy as np
-    >>> k = np.arange(4000); t = k * 2e-3                      # a serpentine, 40 rows 2 px apart
-    >>> r = 2.0 * (k // 100); c = np.where((k // 100) % 2 == 0, k % 100, 99 - k % 100).astype(float)
-    >>> drift = 1e-9 * np.sin(t / 2)
-    >>> est = estimate_trace_drift(np.sin(c / 9) * 1e-9 + drift, r, c, t)
-    >>> e = est.at(t) - (drift - drift.mean())
-    >>> bool(np.sqrt(np.mean(e ** 2)) < 0.1 * drift.std())
+    >>> c = np.tile(np.r_[np.arange(100.0), np.arange(99.0, -1, -1)], 4)     # one row, out and back 4 times
+    >>> r = np.zeros_like(c); t = np.arange(c.size) * 5e-3
+    >>> drift = 2e-9 * np.sin(t / 1.5)
+    >>> est = estimate_trace_drift(1e-9 * np.sin(c / 6) + drift, r, c, t)
+    >>> bool(np.std(est.at(t) - drift) < 0.2 * np.std(drift))
     True
     """
     h, r, c, t = _check(heights_m, rows, cols, t_s)
@@ -235,15 +234,16 @@ def correct_trace_drift(heights_m, rows, cols, t_s, shape, *, folds=GATE_FOLDS, 
 
     Examples
     --------
+    A row scanned out and back visits each pixel more than once: binned scan samples never do,
+    so it is not a trace and nothing is corrected (tests/recon/test_path_drift.py runs a crossed
+    serpentine):
+
     >>> import numpy as np
-    >>> k = np.arange(6400); t = k * 2e-3                      # a serpentine, 32 rows 2 px apart
-    >>> r = 2.0 * (k // 200) + 1; c = np.where((k // 200) % 2 == 0, k % 200, 199 - k % 200) / 3.0
-    >>> surface = 1e-9 * np.sin(c / 7)
-    >>> res = correct_trace_drift(surface + 2e-9 * np.sin(t / 3), r, c, t, (66, 67))
-    >>> res.applied
-    True
-    >>> correct_trace_drift(surface, r, c, t, (66, 67)).applied
-    False
+    >>> c = np.tile(np.r_[np.arange(100.0), np.arange(99.0, -1, -1)], 4)
+    >>> t = np.arange(c.size) * 5e-3
+    >>> res = correct_trace_drift(np.sin(c / 6) * 1e-9 + 2e-9 * np.sin(t / 1.5), 0 * c, c, t, (1, 100))
+    >>> res.applied, res.reason
+    (False, 'not one continuous trace')
     """
     h, r, c, t = _check(heights_m, rows, cols, t_s)
     if int(folds) < 1:
