@@ -14,7 +14,8 @@ surface are down-weighted) to the pair differences (:func:`estimate_trace_drift`
 Where the pass-to-pass pairs straddle the specimen's edges the surface share dominates and the
 estimate is wrong (the grating at 10 %: the square spiral lost 8 dB to it), so
 :func:`correct_trace_drift` gates it by held-out evidence: the trace is held out in chunks as
-``auto`` holds it out (:func:`afmscan.recon.auto.holdout_split`, kind ``"trace"``), the drift is
+``auto`` holds it out (:func:`afmscan.recon.auto.trace_chunks`; a jump, e.g. between the lines of
+``rotated-lines``, starts a new chunk), the drift is
 estimated from the training samples only, and the correction is kept only when the held-out
 samples are predicted better (lower RMS error, in every fold) from the corrected training samples
 than from the raw ones.
@@ -30,7 +31,7 @@ from scipy.sparse.linalg import lsqr
 from scipy.spatial import cKDTree
 
 from .._shared.errors import InputError
-from .auto import holdout_split, is_trace, trace_chunks
+from .auto import trace_chunks
 
 __all__ = ["TraceDrift", "TraceDriftResult", "estimate_trace_drift", "correct_trace_drift"]
 
@@ -200,8 +201,8 @@ def _heldout_rms(values, rows, cols, held, shape, method):
 def correct_trace_drift(heights_m, rows, cols, t_s, shape, *, folds=GATE_FOLDS, method=GATE_METHOD, seed=0, **options):
     """Remove a continuous trace's z drift when held-out chunks of the trace say it helps.
 
-    For each of ``folds`` splits (:func:`afmscan.recon.auto.holdout_split`, the trace held out in
-    chunks) the drift is estimated from the training samples (:func:`estimate_trace_drift`), and
+    For each of ``folds`` splits (a share :data:`GATE_FRACTION` of the trace's chunks,
+    :func:`afmscan.recon.auto.trace_chunks`, held out at random) the drift is estimated from the training samples (:func:`estimate_trace_drift`), and
     the held-out samples are predicted (``method``, read bilinearly) from the raw and from the
     corrected training samples, each against its own held-out heights (raw; corrected by the same
     drift at their times), errors about their mean. The drift fitted to the whole trace is
@@ -225,7 +226,7 @@ def correct_trace_drift(heights_m, rows, cols, t_s, shape, *, folds=GATE_FOLDS, 
     Returns
     -------
     TraceDriftResult
-        Not applied (reason given) for data that are not one trace, or too few chunks to hold out.
+        Not applied (reason given) when the trace has fewer than 8 chunks to hold out.
 
     Raises
     ------
@@ -234,28 +235,27 @@ def correct_trace_drift(heights_m, rows, cols, t_s, shape, *, folds=GATE_FOLDS, 
 
     Examples
     --------
-    A row scanned out and back visits each pixel more than once: binned scan samples never do,
-    so it is not a trace and nothing is corrected (tests/recon/test_path_drift.py runs a crossed
-    serpentine):
+    A short trace has too few chunks to judge by, and nothing is corrected
+    (tests/recon/test_path_drift.py runs a crossed serpentine):
 
     >>> import numpy as np
-    >>> c = np.tile(np.r_[np.arange(100.0), np.arange(99.0, -1, -1)], 4)
-    >>> t = np.arange(c.size) * 5e-3
-    >>> res = correct_trace_drift(np.sin(c / 6) * 1e-9 + 2e-9 * np.sin(t / 1.5), 0 * c, c, t, (1, 100))
+    >>> c = np.arange(20.0); t = c * 5e-3
+    >>> res = correct_trace_drift(np.sin(c / 6) * 1e-9 + 2e-9 * t, 0 * c, c, t, (1, 20))
     >>> res.applied, res.reason
-    (False, 'not one continuous trace')
+    (False, 'too few chunks to hold out')
     """
     h, r, c, t = _check(heights_m, rows, cols, t_s)
     if int(folds) < 1:
         raise InputError(f"folds must be >= 1, got {folds!r}")
-    if not is_trace(r, c):
-        return TraceDriftResult(h, False, None, (), (), "not one continuous trace")
-    radius = trace_chunks(r, c)[1]
+    chunks, radius = trace_chunks(r, c)
+    m = int(chunks.max()) + 1
+    if m < 8:
+        return TraceDriftResult(h, False, None, (), (), "too few chunks to hold out")
     raw, cor = [], []
     for k in range(int(folds)):
-        held, info = holdout_split(r, c, GATE_FRACTION, seed + k)
-        if info["kind"] != "trace":
-            return TraceDriftResult(h, False, None, (), (), "too few chunks to hold out")
+        pick = np.zeros(m, bool)
+        pick[np.random.default_rng(seed + k).choice(m, max(1, int(round(GATE_FRACTION * m))), replace=False)] = True
+        held = pick[chunks]
         est = estimate_trace_drift(h[~held], r[~held], c[~held], t[~held], radius_px=radius, seed=seed + k,
                                    **options)
         raw.append(_heldout_rms(h, r, c, held, shape, method))
