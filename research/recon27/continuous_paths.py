@@ -110,7 +110,7 @@ for p in args.patterns.split(","):
             ch = rep["reconstruction"].get("choice", {}).get("method", "") if m == "auto" else ""
             pd = rep["reconstruction"].get("path_drift")
             if pd is not None:
-                ch += ", drift " + ("removed" if pd["applied"] else "kept")
+                ch += ", drift " + ("removed" if pd["applied"] else "not removed")
             table.setdefault((p, "tracked", m), {})[f] = (rep["reconstruction"]["psnr_db"], flag + (f" [{ch}]" if ch else ""))
             print(f"{p} {f:g} tracked {m}{'->' + ch if ch else ''} {rep['reconstruction']['psnr_db']:.2f} "
                   f"{rep['reconstruction']['ssim']:.3f} track {rep['tracking']['rms_m'] * 1e9:.1f} nm "
