@@ -27,7 +27,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import ndimage, sparse
-from scipy.sparse.linalg import lsqr
 from scipy.spatial import cKDTree
 
 from .._shared.errors import InputError
@@ -173,7 +172,8 @@ def estimate_trace_drift(heights_m, rows, cols, t_s, *, radius_px=None, knot_s=K
     i, j = pairs.T
     A, y = (B[i] - B[j]).tocsr(), h[i] - h[j]
     D = sparse.diags([np.ones(K - 1), -np.ones(K - 1)], [0, 1], shape=(K - 1, K))
-    G = sparse.csr_matrix(np.ones((1, K)) / K)
+    DtD = (D.T @ D).toarray()
+    GtG = np.full((K, K), 1.0 / (K * K))
     wts, d = np.ones(len(y)), np.zeros(K)
     for it in range(max(1, int(n_irls))):
         res = y - A @ d
@@ -182,10 +182,9 @@ def estimate_trace_drift(heights_m, rows, cols, t_s, *, radius_px=None, knot_s=K
             q = res / (4.685 * s)
             wts = np.where(np.abs(q) < 1, (1 - q * q) ** 2, 0.0)
         lam = smoothing * np.sqrt(max(wts.sum(), 1.0) / K)
-        M = sparse.vstack([sparse.diags(np.sqrt(wts)) @ A, lam * D, 10 * G]).tocsr()
-        scale = float(np.std(y)) or 1.0               # lsqr on heights of order 1, not 1e-9
-        d = scale * lsqr(M, np.r_[np.sqrt(wts) * y / scale, np.zeros(K)], atol=1e-10, btol=1e-10,
-                         iter_lim=2000)[0]
+        Aw = A.multiply(wts[:, None]).tocsr()
+        N = (A.T @ Aw).toarray() + lam * lam * DtD + 100.0 * GtG      # K x K normal equations
+        d = np.linalg.solve(N, Aw.T @ y)
     return TraceDrift(knots_t, d - d.mean(), int(len(pairs)))
 
 
