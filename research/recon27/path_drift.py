@@ -5,7 +5,8 @@ function of time (knots every 0.25 s) fitted to the height differences of sample
 passes less than a chunk length (about a pitch) apart (Tukey-weighted IRLS, a random-walk
 smoothness term, mean zero), subtracted before plain DCT (bp). It helps where the pitch is well
 below the features (20 %: +2.5-2.9 dB) and hurts where pairs across passes straddle the grating's
-edges (10 %: the square spiral -8 dB), so it would need a gate before it could be a default.
+edges (10 %: the square spiral -8 dB), so it would need a gate before it could be a default. The gated
+version is now in the library: afmscan.recon.path_drift (applied by imaging.run to continuous paths).
 
     python research/recon27/path_drift.py [--shape 256] [--patterns rosette,cycloid,spiral,square-spiral]
 """
