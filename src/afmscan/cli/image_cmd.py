@@ -57,6 +57,10 @@ from .options import (PATTERN_CHOICES, adaptive_config, adaptive_options, config
 @click.option("--path-offsets", is_flag=True,
               help="Estimate a height offset and slope per μ-path from neighbouring paths and remove them before "
                    "the reconstruction (afmscan.recon.path_offsets; after --path-reference).")
+@click.option("--no-path-drift", is_flag=True,
+              help="Keep a continuous path's z drift in its samples (by default it is estimated from where the "
+                   "path passes close to itself and removed when held-out chunks of the path confirm it; "
+                   "afmscan.recon.path_drift).")
 @click.option("--out", "out_dir", type=output_path(file_okay=False), default=None,
               help="Output folder (default afmscan-out/<specimen name>/); with several files DIR holds one folder "
                    "per file and summary.csv/.md (default afmscan-out/).")
@@ -76,7 +80,8 @@ from .options import (PATTERN_CHOICES, adaptive_config, adaptive_options, config
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON (several files: the summary rows).")
 def image_cmd(specimens, config_file, size, z_range, channel, pattern, fraction, first_round, round_size, no_pipeline,
               controller, tuning, horizon, weighting, gamma, j_max, preview, lead, recon, line_rate, frame_time, grid,
-              levelling, seed, model_path, instrument, path_reference, path_offsets, out_dir, rrd_path, no_rrd, spawn,
+              levelling, seed, model_path, instrument, path_reference, path_offsets, no_path_drift, out_dir,
+              rrd_path, no_rrd, spawn,
               view, view_port, no_browser, no_raster, force, progress, as_json):
     """Image SPECIMEN by sub-sampling on the simulated stage: plan, scan, reconstruct, compare.
 
@@ -88,7 +93,8 @@ def image_cmd(specimens, config_file, size, z_range, channel, pattern, fraction,
     settings = dict(pattern=pattern, fraction=fraction, controller=controller, recon=recon, line_rate_Hz=line_rate,
                     frame_time_s=frame_time, seed=seed, shape=grid, levelling=levelling,
                     equal_time_raster=False if no_raster else None, path_reference=path_reference,
-                    path_offsets=True if path_offsets else None, instrument=instrument,
+                    path_offsets=True if path_offsets else None, path_drift=False if no_path_drift else None,
+                    instrument=instrument,
                     mpc=mpc_config(tuning, horizon, weighting, gamma, j_max),
                     adaptive=adaptive_config(first_round, round_size, no_pipeline), feed=feed_config(preview, lead))
     if len(specimens) > 1:

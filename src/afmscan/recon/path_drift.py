@@ -31,6 +31,7 @@ from scipy.spatial import cKDTree
 
 from .._shared.errors import InputError
 from .auto import trace_chunks
+from .methods import reconstruct_method as reconstruct
 
 __all__ = ["TraceDrift", "TraceDriftResult", "estimate_trace_drift", "correct_trace_drift"]
 
@@ -189,8 +190,6 @@ def estimate_trace_drift(heights_m, rows, cols, t_s, *, radius_px=None, knot_s=K
 
 
 def _heldout_rms(values, rows, cols, held, shape, method):
-    from .api import reconstruct
-
     img = reconstruct(values[~held], rows[~held], cols[~held], shape, method=method)
     pred = ndimage.map_coordinates(img, [rows[held], cols[held]], order=1, mode="nearest")
     e = pred - values[held]
