@@ -54,7 +54,7 @@ from ..stage.truth import truth_plant
 from ..viz.compare_figure import plot_compare, plot_examples
 from .job import CONFIG_COPY, default_out_dir
 from .run import image_specimen
-from .config import DEFAULT_CONTROLLER, DEFAULT_LEVELLING, DEFAULT_SEED, LEVELLING
+from .config import CONTROLLERS, DEFAULT_CONTROLLER, DEFAULT_LEVELLING, DEFAULT_SEED, LEVELLING
 import csv
 from dataclasses import asdict
 from functools import partial
@@ -324,8 +324,8 @@ def compare_patterns(specimen, patterns=None, fractions=None, line_rates_Hz=None
     lrs = [check_positive(v, "--line-rates", "Hz") for v in line_rates_Hz]
     if not lrs:
         raise InputError("--line-rates is empty")
-    if controller not in ("mpc", "linear"):
-        raise InputError(f"--controller must be mpc or linear, got {controller!r}")
+    if controller not in CONTROLLERS:
+        raise InputError(f"--controller must be {' or '.join(CONTROLLERS)}, got {controller!r}")
     check_choice("levelling", levelling, LEVELLING)
     if adaptive is not None and "adaptive" not in pats:
         raise InputError("--first-round, --round-size and --no-pipeline apply to the adaptive pattern: "
