@@ -110,6 +110,18 @@ def test_config_bad_toml_is_one_line(tmp_path):
     assert res.exit_code == 2 and "not valid TOML" in res.output and len(res.output.strip().splitlines()) == 1
 
 
+def test_config_read_is_bounded(tmp_path):
+    """A --config file is read up to a limit: a huge one is refused in one line, naming the limit."""
+    from afmscan.imaging.job import MAX_CONFIG_BYTES
+
+    spec = _grating(tmp_path / "g.npy")
+    cfg = tmp_path / "big.toml"
+    cfg.write_text("# " + "x" * MAX_CONFIG_BYTES + "\nseed = 1\n")
+    res = CliRunner().invoke(main, ["image", str(spec), "--config", str(cfg)])
+    assert res.exit_code == 2 and str(MAX_CONFIG_BYTES) in res.output, res.output
+    assert len(res.output.strip().splitlines()) == 1
+
+
 def test_compare_takes_its_options_from_a_config(tmp_path):
     """compare's options from the file: a bad value there is refused as the option's (no work done)."""
     spec = _grating(tmp_path / "g.npy")

@@ -241,15 +241,12 @@ def _read_config(ctx, param, value):
     (an option given on the command line wins). Unknown keys are refused, naming the key."""
     if value is None:
         return None
-    import tomllib          # only with --config: the options module stays light for --help
+    from ..imaging.job import config_file_record  # only with --config: the options module stays light for --help
 
     try:
-        with open(value, "rb") as fh:
-            data = tomllib.load(fh)
-    except OSError as exc:
-        raise click.BadParameter(f"cannot read {value}: {exc.strerror or exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise click.BadParameter(f"{value} is not valid TOML: {exc}") from None
+        data = config_file_record(value)[0]["settings"]
+    except InputError as exc:
+        raise click.BadParameter(str(exc)) from None
     keys = _config_keys(ctx.command)
     params = {p.name: p for p in ctx.command.params}
     given = {}

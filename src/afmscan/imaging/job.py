@@ -18,7 +18,7 @@ from ..io.read import read_specimen
 from ..sim.instrument import load_instrument
 from ..viz.rerun_server import check_port
 
-__all__ = ["image_file", "default_out_dir", "check_image_job", "config_file_record", "CONFIG_COPY"]
+__all__ = ["image_file", "default_out_dir", "check_image_job", "config_file_record", "CONFIG_COPY", "MAX_CONFIG_BYTES"]
 
 #: The name a run's ``--config`` file is copied to in its folder.
 CONFIG_COPY = "config.toml"
@@ -54,8 +54,15 @@ def check_image_job(config=None, *, out_dir, rrd=True, rrd_path=None, force=Fals
     return cfg, check_outputs(out_dir, rrd_path, force)
 
 
+#: The largest ``--config`` file read (a settings file is a few hundred bytes).
+MAX_CONFIG_BYTES = 1 << 20
+
+
 def config_file_record(path):
     """What a run records of its ``--config`` file: name, SHA-256, text and the settings read.
+
+    The one reader of a ``--config`` file (the CLI's option takes its settings from here): at most
+    :data:`MAX_CONFIG_BYTES`, UTF-8 TOML.
 
     Returns
     -------
@@ -63,12 +70,26 @@ def config_file_record(path):
         For ``report.json``'s ``config_file``.
     data : bytes
         The file's bytes, copied into the run folder as ``config.toml``.
+
+    Raises
+    ------
+    InputError
+        The file cannot be read, is larger than :data:`MAX_CONFIG_BYTES`, or is not UTF-8 TOML.
     """
-    with open(path, "rb") as fh:
-        data = fh.read()
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read(MAX_CONFIG_BYTES + 1)
+    except OSError as exc:
+        raise InputError(f"cannot read {path}: {exc.strerror or exc}") from None
+    if len(data) > MAX_CONFIG_BYTES:
+        raise InputError(f"{path} is larger than {MAX_CONFIG_BYTES} bytes; a --config file is a short TOML file")
+    try:
+        text = data.decode("utf-8")
+        settings = tomllib.loads(text)
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise InputError(f"{path} is not valid TOML: {exc}") from None
     return ({"path": os.path.abspath(os.fspath(path)), "copied_as": CONFIG_COPY,
-             "sha256": hashlib.sha256(data).hexdigest(), "text": data.decode("utf-8"),
-             "settings": tomllib.loads(data.decode("utf-8"))}, data)
+             "sha256": hashlib.sha256(data).hexdigest(), "text": text, "settings": settings}, data)
 
 
 def image_file(specimen_path, out_dir=None, config=None, *, size_m=None, z_range_m=None, channel=None, model=None,
