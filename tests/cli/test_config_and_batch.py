@@ -193,3 +193,16 @@ def test_compare_runs_from_a_config_and_records_it(tmp_path):
     assert out["specimen"]["recon"] == "linear" and out["specimen"]["instrument"]["name"] == "ideal"
     assert out["summary"]["config_file"]["text"] == cfg.read_text()
     assert (tmp_path / "o" / "config.toml").read_text() == cfg.read_text()
+
+
+def test_batch_bounds_the_specimens_it_holds_by_the_memory_budget(tmp_path, monkeypatch):
+    # 64² float64 maps: 32 KiB each; one run needs about 750 KiB (its scan), 40 maps 1.25 MiB
+    files = [str(_grating(tmp_path / f"m{i:02d}.npy", n=64)) for i in range(40)]
+    monkeypatch.setenv("AFMSCAN_MAX_MEMORY", "1MiB")
+    res = CliRunner().invoke(main, ["image", *files[:2], "--size", "2um", "--out", "few"] + _FAST)
+    assert res.exit_code == 0, res.output
+    res = CliRunner().invoke(main, ["image", *files, "--size", "2um", "--out", "batch"] + _FAST)
+    assert res.exit_code == 2, res.output
+    line = res.output.strip()
+    assert len(line.splitlines()) == 1 and "specimens held" in line and "AFMSCAN_MAX_MEMORY" in line, line
+    assert not (tmp_path / "batch").exists()

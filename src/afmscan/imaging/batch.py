@@ -15,6 +15,7 @@ import os
 import time
 from dataclasses import dataclass
 
+from .._shared.budget import check_budget
 from .._shared.errors import InputError
 from .._shared.fileio import atomic_open, check_output
 from .job import check_image_job, config_file_record, default_out_dir, image_file
@@ -112,6 +113,7 @@ def plan_batch(paths, out_dir=None, config=None, *, size_m=None, z_range_m=None,
     for f in SUMMARY_FILES:
         check_output(os.path.join(out_dir, f), overwrite=force, name="--out", parents=True)
     items = []
+    held = 0
     for p, d in zip(paths, dirs):
         try:
             spec = read_specimen(p, size_m=size_m, z_range_m=z_range_m, channel=channel)
@@ -119,6 +121,10 @@ def plan_batch(paths, out_dir=None, config=None, *, size_m=None, z_range_m=None,
         except (InputError, OSError, ValueError) as exc:
             msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             raise InputError(f"{p}: {msg}") from None
+        # every file is held from here to its run: together they are bounded by the budget
+        # (each read alone already is), checked before the next file is read
+        held += int(spec.z_m.nbytes)
+        check_budget(held, 0, f"{p}: the batch's {len(items) + 1} specimens held before the first run")
         items.append(BatchItem(p, spec, d))
     return cfg, items, out_dir
 

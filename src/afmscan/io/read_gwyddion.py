@@ -43,7 +43,6 @@ CONVERTER_BASE_BYTES = 2 << 30
 def gwyddion_available():
     """Whether gwyddionpy and its converter are installed."""
     try:
-        import gwyddionpy  # noqa: F401 -- optional: the formats extra
         from gwyddionpy._run import find_converter  # optional: the formats extra
     except ImportError:
         return False
