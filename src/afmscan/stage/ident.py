@@ -19,20 +19,15 @@ The pipeline of the paper's Section II (Braker & Pao):
    eq. (1) (:class:`~afmscan.stage.axis.AxisModel`).
 
 :func:`identify_axis` runs steps 2-6; :func:`identify_simulated` runs the whole chain
-on the truth plant of a model.
+on the truth plant of a model. Steps 2-4 live in :mod:`afmscan.stage.era`, step 5 in
+:mod:`afmscan.stage.modal_fit`; their names are re-exported here.
 
 References
 ----------
 R. A. Braker and L. Y. Pao, "An application of the fast gradient method to model
-predictive control of an AFM x-y stage", Section II and eq. (1).
-
-J.-N. Juang and R. S. Pappa, "An eigensystem realization algorithm for modal parameter
-identification and model reduction", J. Guidance, Control, and Dynamics 8(5):620-627,
-1985.
-
-G. H. Golub and V. Pereyra, "The differentiation of pseudo-inverses and nonlinear least
-squares problems whose variables separate", SIAM J. Numer. Anal. 10(2):413-432, 1973
-(variable projection).
+predictive control of an AFM x-y stage", Section II and eq. (1). The ERA's and the
+variable projection's references are in :mod:`afmscan.stage.era` and
+:mod:`afmscan.stage.modal_fit`.
 """
 
 from __future__ import annotations
@@ -40,55 +35,28 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import linalg, optimize
 
 from .._shared.errors import InputError
 from .axis import AxisModel, axis_modes, dc_gain
-from .axis import _readonly as _ro
+from .era import EraResult, _check_frf, era, impulse_from_frf, remove_delay, suggest_order
 from .frf_io import MeasuredFRF, relative_error_stats
+from .modal_fit import DEFAULT_BAND_HZ, _residue_refit, refine_modal_fit, stabilize
 from .model import StageModel, assemble_stage
 from .realization import balanced_realization
 from .swept_sine import SweptSineResult, swept_sine_frf, sweep_frequencies
 from .npxy100a import npxy100a
 from .truth import truth_plant
 
+# the steps' names are re-exported: ``afmscan.stage.ident`` is the pipeline's one entry
 __all__ = [
     "EraResult", "Identification", "remove_delay", "impulse_from_frf", "era", "suggest_order",
     "stabilize", "refine_modal_fit", "identify_axis", "identify_simulated", "compare_resonances",
-    "with_axis",
+    "with_axis", "DEFAULT_BAND_HZ",
     "SweptSineResult", "swept_sine_frf", "sweep_frequencies",
 ]
 
-DEFAULT_BAND_HZ = (10.0, 5000.0)
-
 
 # --------------------------------------------------------------------------- results
-
-@dataclass(frozen=True)
-class EraResult:
-    """A realisation by the eigensystem realisation algorithm.
-
-    Attributes
-    ----------
-    A, B, C : ndarray
-        Realisation of order ``n``: shapes (n, n), (n, 1), (1, n); ``D`` is zero.
-    singular_values : ndarray
-        All singular values of the Hankel matrix ``H(0)``, largest first.
-    n_rows, n_cols : int
-        Size of the Hankel matrix (block rows and columns).
-    """
-
-    A: np.ndarray
-    B: np.ndarray
-    C: np.ndarray
-    singular_values: np.ndarray
-    n_rows: int
-    n_cols: int
-
-    @property
-    def order(self):
-        return self.A.shape[0]
-
 
 @dataclass(frozen=True)
 class Identification:
@@ -172,371 +140,6 @@ class Identification:
             "n_impulse": self.n_impulse,
         }
 
-
-# --------------------------------------------------------------------------- steps
-
-def _check_frf(freqs_Hz, response, Ts_s):
-    f = np.asarray(freqs_Hz, float)
-    G = np.asarray(response, complex)
-    if f.ndim != 1 or f.shape != G.shape or f.size < 4:
-        raise InputError("the FRF needs matching 1-D frequency and response arrays of at least 4 points")
-    if not (np.all(np.isfinite(f)) and np.all(np.isfinite(G))):
-        raise InputError("the FRF contains NaN or infinite values")
-    if not (Ts_s is not None and np.isfinite(Ts_s) and Ts_s > 0):
-        raise InputError("a positive sample period Ts_s is needed (the FRF file does not give one)")
-    if np.any(np.diff(f) <= 0) or f[0] <= 0:
-        raise InputError("FRF frequencies must be positive and strictly increasing")
-    if f[-1] > 0.5 / Ts_s * (1 + 1e-9):
-        raise InputError(f"FRF frequencies go above Nyquist ({0.5 / Ts_s:g} Hz for Ts = {Ts_s:g} s)")
-    if np.any(G == 0):
-        raise InputError("the FRF has exact zeros; relative errors are undefined there")
-    return f, G
-
-
-def remove_delay(freqs_Hz, response, delay_samples, Ts_s):
-    """Remove a known input delay from an FRF: ``G(f) exp(+j 2 pi f n_d Ts)``.
-
-    Parameters
-    ----------
-    freqs_Hz : array_like
-    response : array_like of complex
-    delay_samples : int
-        The known delay ``n_d`` (the paper's n_d = 10 at 25 kHz).
-    Ts_s : float
-        Sample period, seconds.
-
-    Returns
-    -------
-    ndarray of complex
-        The FRF of the delay-free part.
-
-    References
-    ----------
-    Braker & Pao, Section II ("this amount of delay is first removed").
-    """
-    if int(delay_samples) != delay_samples or delay_samples < 0:
-        raise InputError(f"delay_samples must be a non-negative integer, got {delay_samples!r}")
-    f = np.asarray(freqs_Hz, float)
-    return np.asarray(response, complex) * np.exp(2j * np.pi * f * Ts_s * int(delay_samples))
-
-
-def impulse_from_frf(freqs_Hz, response, Ts_s, n_samples=8192):
-    """Impulse response (Markov parameters) of a discrete system from its FRF.
-
-    The FRF is interpolated onto the uniform grid ``k / (N Ts)``, ``k = 0 .. N/2``
-    (DC to Nyquist), in log-magnitude and unwrapped phase; below the lowest measured
-    frequency the magnitude is held and the phase goes linearly to the nearest
-    multiple of pi at DC (0 for a positive DC gain), above the highest both are held. The inverse real FFT then gives ``h[0..N-1]`` with
-    ``H(e^{j w Ts}) = sum_k h[k] e^{-j w k Ts}`` (``h[0]`` is the feed-through, ``h[k]``
-    the ``k``-th Markov parameter ``C A^{k-1} B``).
-
-    Parameters
-    ----------
-    freqs_Hz : array_like
-        Increasing frequencies, Hz, up to Nyquist.
-    response : array_like of complex
-        FRF at ``freqs_Hz`` (delay removed first, see :func:`remove_delay`).
-    Ts_s : float
-        Sample period, seconds.
-    n_samples : int, optional
-        ``N``, even. It must exceed the time the slowest mode takes to decay, or the
-        impulse response aliases in time (8192 samples = 0.33 s at 25 kHz).
-
-    Returns
-    -------
-    ndarray, shape (n_samples,)
-
-    References
-    ----------
-    Braker & Pao, Section II ("the impulse responses required by the ERA are obtained
-    via an inverse Fourier transform on the FRF data").
-    """
-    f, G = _check_frf(freqs_Hz, response, Ts_s)
-    N = int(n_samples)
-    if N < 16 or N % 2:
-        raise InputError(f"n_samples must be an even integer >= 16, got {n_samples!r}")
-    fg = np.arange(N // 2 + 1) / (N * Ts_s)
-    logmag = np.interp(fg, f, np.log(np.abs(G)))
-    phase = np.unwrap(np.angle(G))
-    # a real system's phase at DC is a multiple of pi (0 for a positive DC gain): go
-    # linearly to the multiple nearest to the phase at the lowest frequency
-    phase_dc = np.pi * np.round(phase[0] / np.pi)
-    ph = np.interp(fg, np.r_[0.0, f], np.r_[phase_dc, phase])
-    Hg = np.exp(logmag + 1j * ph)
-    Hg[0] = Hg[0].real
-    Hg[-1] = Hg[-1].real
-    return np.fft.irfft(Hg, n=N)
-
-
-def era(markov, order, n_rows=None, n_cols=None):
-    """Eigensystem realisation algorithm (Juang & Pappa 1985), SISO.
-
-    With the Hankel matrices ``H(0)[i, j] = h[1 + i + j]`` and
-    ``H(1)[i, j] = h[2 + i + j]`` and the truncated singular value decomposition
-    ``H(0) ~ U_n S_n V_n^T``, the realisation is ``A = S_n^{-1/2} U_n^T H(1) V_n S_n^{-1/2}``,
-    ``B`` the first column of ``S_n^{1/2} V_n^T`` and ``C`` the first row of
-    ``U_n S_n^{1/2}``.
-
-    Parameters
-    ----------
-    markov : array_like
-        ``h[0], h[1], ...``: the impulse response; ``h[0]`` (feed-through) is ignored,
-        so the realisation is strictly proper.
-    order : int
-        Model order ``n`` (the number of singular values kept).
-    n_rows, n_cols : int, optional
-        Hankel size; default ``min(500, (len(markov) - 2) // 2)`` each.
-
-    Returns
-    -------
-    EraResult
-
-    References
-    ----------
-    J.-N. Juang and R. S. Pappa, J. Guidance, Control, and Dynamics 8(5):620-627, 1985.
-    """
-    h = np.asarray(markov, float).ravel()
-    if not np.all(np.isfinite(h)):
-        raise InputError("the impulse response contains NaN or infinite values")
-    avail = h.size - 2
-    r = int(n_rows) if n_rows is not None else min(500, avail // 2)
-    c = int(n_cols) if n_cols is not None else min(500, avail // 2)
-    if r < 1 or c < 1 or r + c - 1 > avail:
-        raise InputError(f"a {r}x{c} Hankel matrix needs at least {r + c + 1} impulse samples, "
-                         f"got {h.size}")
-    n = int(order)
-    if n < 1 or n > min(r, c):
-        raise InputError(f"order must be between 1 and {min(r, c)} (the Hankel size), got {order!r}")
-    idx = np.arange(r)[:, None] + np.arange(c)[None, :]
-    H0 = h[1 + idx]
-    H1 = h[2 + idx]
-    U, s, Vt = linalg.svd(H0, full_matrices=False)
-    if s[n - 1] <= s[0] * 1e-14:
-        raise InputError(f"the Hankel matrix has rank below {n}: choose a lower order")
-    sq = np.sqrt(s[:n])
-    Un, Vn = U[:, :n], Vt[:n].T
-    A = (Un.T @ H1 @ Vn) / sq[:, None] / sq[None, :]
-    B = (sq[:, None] * Vn.T)[:, :1]
-    C = (Un * sq[None, :])[:1, :]
-    return EraResult(_ro(A), _ro(B), _ro(C), _ro(s), r, c)
-
-
-def suggest_order(singular_values, rel_tol=0.02, max_order=40):
-    """A model order from the Hankel singular values.
-
-    The smallest ``n`` for which ``sigma_{n+1} / sigma_1 < rel_tol``, capped at
-    ``max_order``. Noise-free data show a sharp drop at the true order; measured data
-    decay gradually, and this keeps the states whose singular values stand above the
-    ``rel_tol`` level (12 for the real NPXY100A x axis with the default). Look at the
-    singular values before trusting it.
-
-    Parameters
-    ----------
-    singular_values : array_like
-        Largest first (``EraResult.singular_values``).
-    rel_tol : float, optional
-    max_order : int, optional
-
-    Returns
-    -------
-    int
-    """
-    s = np.asarray(singular_values, float)
-    if s.ndim != 1 or s.size < 2 or not s[0] > 0:
-        raise InputError("need at least two singular values, the first positive")
-    if not 0 < rel_tol < 1:
-        raise InputError("rel_tol must be in (0, 1)")
-    below = np.nonzero(s[1:] / s[0] < rel_tol)[0]
-    n = int(below[0]) + 1 if below.size else s.size
-    return int(min(n, max_order, s.size))
-
-
-# ----------------------------------------------------------------- modal parameters
-
-def _split_poles(lam, tol=1e-9):
-    lam = np.asarray(lam, complex)
-    real = np.array([p.real for p in lam if abs(p.imag) <= tol])
-    cplx = np.array([p for p in lam if p.imag > tol])
-    return real, cplx
-
-
-def stabilize(poles, r_max=0.9999):
-    """Reflect poles outside the unit circle inside it (``p -> p / |p|^2``), cap at ``r_max``.
-
-    Parameters
-    ----------
-    poles : array_like of complex
-    r_max : float, optional
-        Largest allowed pole magnitude.
-
-    Returns
-    -------
-    ndarray of complex
-        Same order as the input.
-    """
-    p = np.asarray(poles, complex).copy()
-    r = np.abs(p)
-    out = r > 1
-    p[out] = p[out] / r[out] ** 2
-    r = np.abs(p)
-    big = r > r_max
-    p[big] = p[big] / r[big] * r_max
-    return p
-
-
-def _logit(x):
-    return np.log(x) - np.log1p(-x)
-
-
-def _sigmoid(a):
-    return 1.0 / (1.0 + np.exp(-a))
-
-
-def _pack(real, cplx):
-    """Unconstrained parameters for poles: real p = tanh(c); pair r = sig(a), angle = pi sig(b)."""
-    eps = 1e-7
-    c = np.arctanh(np.clip(real, -1 + eps, 1 - eps))
-    r = np.clip(np.abs(cplx), eps, 1 - eps)
-    th = np.clip(np.angle(cplx), eps, np.pi - eps)
-    return np.concatenate([c, _logit(r), _logit(th / np.pi)])
-
-
-def _unpack(x, n_real, n_cplx):
-    real = np.tanh(x[:n_real])
-    r = _sigmoid(x[n_real:n_real + n_cplx])
-    th = np.pi * _sigmoid(x[n_real + n_cplx:])
-    return real, r * np.exp(1j * th)
-
-
-def _basis(real, cplx, z, delay):
-    """Columns: 1/(z-p) per real pole; (1/(z-p) + 1/(z-p*)), j(1/(z-p) - 1/(z-p*)) per pair."""
-    cols = [1.0 / (z - p) for p in real]
-    for p in cplx:
-        a, b = 1.0 / (z - p), 1.0 / (z - np.conj(p))
-        cols += [a + b, 1j * (a - b)]
-    P = np.array(cols).T.reshape(z.size, -1)
-    return P * (z ** (-delay))[:, None]
-
-
-def _residues(real, cplx, z, delay, G, w):
-    P = _basis(real, cplx, z, delay) * w[:, None]
-    y = G * w
-    M = np.vstack([P.real, P.imag])
-    yy = np.concatenate([y.real, y.imag])
-    theta = linalg.lstsq(M, yy, lapack_driver="gelsd")[0]
-    return theta, yy - M @ theta
-
-
-def _modal_ss(real, cplx, theta):
-    """Real modal (A, B, C) of sum theta_k basis_k (see :func:`_basis`)."""
-    n = len(real) + 2 * len(cplx)
-    A = np.zeros((n, n))
-    B = np.zeros((n, 1))
-    C = np.zeros((1, n))
-    i = 0
-    for p in real:
-        A[i, i] = p
-        B[i, 0] = 1.0
-        C[0, i] = theta[i]
-        i += 1
-    j = len(real)
-    for p in cplx:
-        rho = theta[j] + 1j * theta[j + 1]     # rho/(z-p) + conj(rho)/(z-conj(p))
-        a, b = p.real, p.imag
-        A[i:i + 2, i:i + 2] = [[a, b], [-b, a]]
-        B[i:i + 2, 0] = [0.0, 1.0]
-        c1 = 2.0 * rho.real
-        c0 = (-2.0 * (rho * np.conj(p)).real + c1 * a) / b
-        C[0, i:i + 2] = [c0, c1]
-        i += 2
-        j += 2
-    return A, B, C
-
-
-def _fit_weights(f, G, band_Hz, out_of_band_weight):
-    inband = (f >= band_Hz[0]) & (f <= band_Hz[1])
-    return np.where(inband, 1.0, float(out_of_band_weight)) / np.abs(G)
-
-
-def refine_modal_fit(A, B, C, freqs_Hz, response, Ts_s, delay_samples, band_Hz=DEFAULT_BAND_HZ,
-                     out_of_band_weight=0.1, loss="cauchy", f_scale=0.05, max_nfev=2000):
-    """Least-squares refinement of a realised model against a measured FRF.
-
-    Minimises ``sum_i w_i^2 |G_i - z_i^{-n_d} C (z_i I - A)^{-1} B|^2`` with
-    ``w_i = 1 / |G_i|`` inside ``band_Hz`` and ``out_of_band_weight / |G_i|`` outside
-    (relative error on the measured, log-spaced, frequencies). The model is written
-    in modal form, ``sum_k r_k / (z - p_k)``: the poles are parametrised so that they
-    always lie inside the unit circle (real ``p = tanh c``; pairs by radius
-    ``sigmoid(a)`` and angle ``pi sigmoid(b)``) and moved by
-    :func:`scipy.optimize.least_squares`; for each set of poles the residues (B and C
-    with A fixed) are the linear least-squares solution (variable projection), so the
-    two stages "B/C with A fixed, then all" are solved together. A first pass uses
-    plain least squares; a second pass, started from it, uses the robust ``loss``
-    so that a few points of large relative error (anti-resonance notches, noisy
-    high-frequency points) do not dominate the fit.
-
-    Parameters
-    ----------
-    A, B, C : array_like
-        Starting realisation (e.g. from :func:`era`), delay-free, diagonalisable with
-        no repeated poles.
-    freqs_Hz, response : array_like
-        The FRF, delay included.
-    Ts_s : float
-        Sample period, seconds.
-    delay_samples : int
-        Known input delay ``n_d``.
-    band_Hz : (float, float), optional
-        Band of full weight.
-    out_of_band_weight : float, optional
-        Relative weight of points outside the band (keeps the model sensible there).
-    loss : {"cauchy", "soft_l1", "huber", "arctan", "linear"}, optional
-        Loss of the second pass (:func:`scipy.optimize.least_squares`); "linear"
-        skips it.
-    f_scale : float, optional
-        Relative error at which the robust loss starts to discount a point.
-    max_nfev : int, optional
-        Limit on model evaluations per pass.
-
-    Returns
-    -------
-    A, B, C : ndarray
-        Real modal realisation of the refined model (strictly proper, stable). Balance
-        it with :func:`~afmscan.stage.realization.balanced_realization`.
-
-    References
-    ----------
-    Golub & Pereyra 1973 (variable projection).
-    """
-    f, G = _check_frf(freqs_Hz, response, Ts_s)
-    nd = int(delay_samples)
-    lam = stabilize(np.linalg.eigvals(np.asarray(A, float)))
-    real, cplx = _split_poles(lam)
-    if len(real) + 2 * len(cplx) != np.asarray(A).shape[0]:
-        raise InputError("could not pair the poles of A into real poles and conjugate pairs")
-    z = np.exp(2j * np.pi * f * Ts_s)
-    w = _fit_weights(f, G, band_Hz, out_of_band_weight)
-    nr, nc = len(real), len(cplx)
-
-    def resid(x):
-        return _residues(*_unpack(x, nr, nc), z, nd, G, w)[1]
-
-    if loss not in ("cauchy", "soft_l1", "huber", "arctan", "linear"):
-        raise InputError(f"unknown loss {loss!r}")
-    if not f_scale > 0:
-        raise InputError("f_scale must be positive")
-    x0 = _pack(real, cplx)
-    sol = optimize.least_squares(resid, x0, method="trf", x_scale="jac", max_nfev=int(max_nfev))
-    x = sol.x if np.sum(sol.fun ** 2) <= np.sum(resid(x0) ** 2) else x0
-    if loss != "linear":
-        sol = optimize.least_squares(resid, x, method="trf", x_scale="jac", loss=loss,
-                                     f_scale=float(f_scale), max_nfev=int(max_nfev))
-        x = sol.x
-    real, cplx = _unpack(x, nr, nc)
-    theta, _ = _residues(real, cplx, z, nd, G, w)
-    return _modal_ss(real, cplx, theta)
-
-
 def _balanced_axis(name, A, B, C, delay, Ts, description):
     """Balance (A, B, C), dropping modes too weak to be balanced (non-minimal)."""
     Ab, Bb, Cb, hsv = balanced_realization(A, B, C)
@@ -545,16 +148,6 @@ def _balanced_axis(name, A, B, C, delay, Ts, description):
         n = int(keep.sum())
         Ab, Bb, Cb = Ab[:n, :n], Bb[:n], Cb[:, :n]
     return AxisModel(name, Ab, Bb, Cb, delay, Ts, description)
-
-
-def _residue_refit(A, f, G, Ts, nd, band_Hz, out_of_band_weight):
-    """Stabilised poles of A with residues refitted by linear least squares (A fixed)."""
-    real, cplx = _split_poles(stabilize(np.linalg.eigvals(A)))
-    z = np.exp(2j * np.pi * f * Ts)
-    w = _fit_weights(f, G, band_Hz, out_of_band_weight)
-    theta, _ = _residues(real, cplx, z, nd, G, w)
-    return _modal_ss(real, cplx, theta)
-
 
 # ----------------------------------------------------------------- the whole thing
 
