@@ -24,7 +24,7 @@ stage = ab._Stage()
 rows = []
 for im in images:
     name, z = im["name"], im["z"]
-    s = ab._seed(name, size, f"{frac:.6f}", 0)
+    s = ab.case_seed(name, size, f"{frac:.6f}", 0)
     t0 = time.perf_counter()
     row = {"map": name, "set": image_set(name), "fixed": ab._strip(ab.run_case(z, 5e-6, "mupath", frac, s, stage))}
     for rule in rules:

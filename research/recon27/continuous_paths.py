@@ -14,7 +14,7 @@ too (no pitch column). A Markdown table 10 % against 20 % ends the output.
 
     python research/recon27/continuous_paths.py [--shape 256] [--patterns spiral,rosette]
         [--methods bp,wbp,tps,biharmonic] [--instrument npxy100a-2019] [--factors a,b,c]
-        [--specimen samples/cs20ng_grating_5um.png] [--fractions 0.1,0.2] [--no-z-drift]
+        [--specimen samples/cs20ng_grating_5um.png] [--fractions 0.1,0.2] [--no-z-drift] [--seed 0]
 """
 import argparse
 import time
@@ -37,6 +37,7 @@ ap.add_argument("--methods", default="bp,wbp,tps,biharmonic")
 ap.add_argument("--instrument", default=None)
 ap.add_argument("--factors", default="a,b,c")
 ap.add_argument("--line-rate", type=float, default=1.0)
+ap.add_argument("--seed", type=int, default=0, help="seed of the tracked scans (disturbances, noise, z drift)")
 ap.add_argument("--no-z-drift", action="store_true", help="the instrument without its z drift (ablation)")
 ap.add_argument("--path-drift", choices=("default", "on", "off"), default="default",
                 help="the trace's z-drift correction (afmscan.recon.path_drift; gated): the library's default, on or off")
@@ -104,7 +105,7 @@ for p in args.patterns.split(","):
         runs = (methods if "b" in factors else []) + (["auto"] if "c" in factors else [])
         for m in runs:
             run = image_specimen(spec, pattern=p, fraction=f, controller="mpc", recon=m, line_rate_Hz=args.line_rate,
-                                 seed=0, shape=None, equal_time_raster=False, as_instrument=False,
+                                 seed=args.seed, shape=None, equal_time_raster=False, as_instrument=False,
                                  instrument=instrument, **drift_opt)
             rep = run.report
             ch = rep["reconstruction"].get("choice", {}).get("method", "") if m == "auto" else ""
