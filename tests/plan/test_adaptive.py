@@ -3,9 +3,9 @@ import pytest
 from scipy import ndimage
 
 from afmscan._shared.errors import InputError
-from afmscan.plan.adaptive import (DEFAULT_RULE, AdaptiveConfig, activity_map, adaptive_budget, adaptive_config,
-                                   information_map, order_round, plan_adaptive, round_schedule, select_mupaths,
-                                   std_profile)
+from afmscan.plan.adaptive import (DEFAULT_RULE, AdaptiveConfig, activity_map, activity_test, adaptive_budget,
+                                   adaptive_config, information_map, order_round, path_slope, plan_adaptive,
+                                   round_schedule, select_mupaths, split_halves, std_profile)
 from afmscan.plan.patterns import mupaths
 from afmscan.plan.planner import plan_pattern, plan_scan
 
@@ -35,7 +35,7 @@ def test_round_schedule_spends_the_budget(n, first, size, pipelined):
                                 {"alpha": -1}, {"activity_sigma_px": 0}, {"estimate_method": "bp-tv"},
                                 {"estimate_downsample": 0}, {"rule": "slads"}, {"std_power": -1},
                                 {"std_area_power": float("inf")}, {"rule": "std_slope", "estimate_method": "tps"},
-                                {"estimate_std_samples": 1}])
+                                {"estimate_std_samples": 1}, {"activity_test_z": -1.0}])
 def test_config_refuses_bad_values(kw):
     with pytest.raises(InputError):
         AdaptiveConfig(**kw)
@@ -206,3 +206,44 @@ def test_std_must_be_a_finite_map_of_the_mask():
         select_mupaths(m, np.ones((10, 10)), 1, 3, std=np.full((10, 10), np.nan))
     with pytest.raises(InputError, match="std"):
         select_mupaths(m, np.ones((10, 10)), 1, 3, std=np.ones((9, 10)))
+
+
+def test_path_slope_is_measured_along_each_path_whatever_the_order():
+    rng = np.random.default_rng(3)
+    cols = np.tile(np.arange(40.0), 3)
+    target = np.repeat([4, 7, 9], 40)
+    slopes = np.array([0.5, 2.0, 3.0])
+    values = slopes[np.searchsorted([4, 7, 9], target)] * cols + 5.0 * target
+    perm = rng.permutation(len(cols))                     # the samples need not come in path order
+    slope, n_eff = path_slope(values[perm], cols[perm], target[perm], sigma_px=2.0)
+    inner = (cols[perm] > 8) & (cols[perm] < 31)          # away from the ends of each path
+    expect = slopes[np.searchsorted([4, 7, 9], target[perm])]
+    np.testing.assert_allclose(slope[inner], expect[inner], rtol=1e-2)
+    assert n_eff == pytest.approx(3 * 40 / (2 * np.sqrt(np.pi) * 2.0))
+    with pytest.raises(InputError):
+        path_slope(values, cols[:-1], target)
+
+
+def _rows_of_paths(n=64, step=4):
+    rows = np.repeat(np.arange(0, n, step), n).astype(float)
+    return rows, np.tile(np.arange(n, dtype=float), n // step), np.repeat(np.arange(n // step), n)
+
+
+def test_activity_test_accepts_a_featured_map_and_refuses_noise():
+    """Estimates of the two halves that see the same features predict the other half's slopes;
+    estimates of noise do not, and the one-sided 2-sigma test passes noise rarely."""
+    rows, cols, target = _rows_of_paths()
+    yy, xx = np.mgrid[0:64, 0:64]
+    z = np.exp(-((xx - 20) ** 2 + (yy - 30) ** 2) / 40.0) + (xx > 44)      # a bump and a step
+    v = z[rows.astype(int), cols.astype(int)]
+    t = activity_test(np.array([z, z]), v, rows, cols, target, sigma_px=2.0)
+    assert t["predictive"] and t["r"] > 3 * t["threshold"]
+    passed = []
+    for seed in range(40):
+        rng = np.random.default_rng(seed)
+        noise = rng.standard_normal(len(v))
+        ests = rng.standard_normal((2, 64, 64))
+        passed.append(activity_test(ests, noise, rows, cols, target)["predictive"])
+    assert np.mean(passed) <= 0.1                         # the test's size is about 2 %
+    first = split_halves(target)
+    assert first.sum() == (~first).sum()                  # even and odd μ-paths

@@ -229,3 +229,34 @@ def test_adaptive_rounds_get_the_reference_feed(adaptive_run, setup):
     assert np.all(np.abs(lag_off - nominal) < 0.1 * nominal)
     assert abs(lag_on.mean()) < 1.0 and np.all(np.abs(lag_on) < 3.0)
     assert on.stats["tracking_error_rms_m"] < 0.1 * res.stats["tracking_error_rms_m"]     # 31.8 -> 1.9 nm
+
+
+def test_activity_test_runs_before_every_choice_from_data(adaptive_run):
+    z, (plan, res) = adaptive_run
+    recs = [r for r in plan.rounds["records"] if not r["a_priori"]]
+    assert recs and all(r["activity_test"] is not None and np.isfinite(r["activity_test"]["r"]) for r in recs)
+    ad = res.stats["adaptive"]
+    assert len(ad["activity_test"]) == len(recs)
+    assert ad["n_rounds_spread_fallback"] == sum(not r["activity_test"]["predictive"] for r in recs)
+
+
+def test_a_featureless_noisy_specimen_is_allocated_as_before_any_data(setup):
+    """Nothing to find (a flat specimen, height noise only): every round chosen from data falls back
+    to the spread-out allocation, for each rule; without the test the noise's activity moves the paths."""
+    ctrl, truth = setup
+    z = np.zeros((64, 64))
+    tm = ScanTiming(line_rate_Hz=4.0, height_noise_m_rms=1e-9)
+    runs = {}
+    for rule in ("erd", "std_slope"):
+        for test in (True, False):
+            cfg = AdaptiveConfig(round_size=0.2, rule=rule, activity_test=test)
+            runs[rule, test] = simulate_adaptive_scan(z, 2e-6, ctrl, truth, tm, seed=2, fraction=0.1,
+                                                      mupath_length_m=250e-9, config=cfg, decimate=1,
+                                                      clock=_ticks(1e-3))
+    for rule in ("erd", "std_slope"):
+        plan, res = runs[rule, True]
+        ad = res.stats["adaptive"]
+        assert ad["n_rounds_spread_fallback"] == len(ad["activity_test"]) > 0
+    # with the fallback both rules allocate alike; without it they follow the noise, differently
+    np.testing.assert_array_equal(runs["erd", True][0].segments, runs["std_slope", True][0].segments)
+    assert not np.array_equal(runs["erd", True][0].segments, runs["erd", False][0].segments)

@@ -99,6 +99,8 @@ def run_case(z, size_m, pattern, fraction, seed, stage, config=None, mupath_leng
         ad = res.stats["adaptive"]
         out.update({k: ad[k] for k in ("compute_cpu_s", "wait_s", "overlap_margin_min_s", "n_rounds")})
         out["compute_per_round_s"] = list(ad["compute_per_round_s"])
+        out["activity_tests"] = "".join("-" if t is None else "P" if t["predictive"] else "f"
+                                        for t in ad.get("activity_test", []))
     if keep:
         out["image"] = img
         out["samples"] = {k: np.asarray(s[k]) for k in ("row", "col", "height_m") + (("round",) if "round" in s else ())}

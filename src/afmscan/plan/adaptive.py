@@ -47,6 +47,20 @@ planned (in the previous round when pipelined, and in this round so far). The co
 is the same travel-aware one. Before any data (the a-priori rounds) both rules are the same
 space-filling ``d^α``.
 
+Is the activity evidence? A held-out test (issue 27)
+---------------------------------------------------
+On a nearly featureless, noisy specimen the estimate's slope is where the samples happen to be
+(an interpolant is rough at its data and smooth between them), not where the specimen's features
+are, and the rule then clumps the next μ-paths near the old ones. So before a round is chosen
+from data, :func:`activity_test` asks whether the activity predicts data it has not seen: the
+samples are split into two halves by μ-path (even and odd visit index), each half is estimated
+alone, and the activity of each half's estimate at the other half's samples is correlated with
+the slope measured along those μ-paths (:func:`path_slope`, at the activity's scale). If the
+mean correlation is not above ``z`` standard errors (one-sided, ``z = 2``; the error from the
+number of independent stretches of the held-out μ-paths), the activity is not distinguishable
+from noise and the round falls back to the a-priori, spread-out allocation (``d^α``, every rule)
+as if no data existed yet. ``AdaptiveConfig(activity_test=False)`` turns the test off.
+
 Defaults (``α = 2``, ``a₀ = 0.5``, ``σ = 2`` px, first round 40 % of the budget, rounds of
 15 %) were set on the calibration maps of :mod:`afmscan.bench.adaptive_bench`; see
 docs/adaptive.md.
@@ -78,7 +92,8 @@ from .._shared.validate import check_fraction, check_int, check_shape
 
 __all__ = ["AdaptiveConfig", "DEFAULT_FIRST_ROUND", "DEFAULT_ROUND_SIZE", "round_schedule", "activity_map",
            "information_map", "select_mupaths", "std_profile", "RULES", "DEFAULT_RULE", "order_round", "plan_adaptive", "adaptive_budget", "round_seed",
-           "ESTIMATE_METHODS", "adaptive_config"]
+           "ESTIMATE_METHODS", "adaptive_config",
+           "path_slope", "activity_test", "split_halves"]
 
 #: Share of the μ-path budget spent on the spread-out first round (before anything is measured).
 DEFAULT_FIRST_ROUND = 0.4
@@ -133,6 +148,11 @@ class AdaptiveConfig:
     estimate_downsample: int = 2
     #: Relative tolerance of the intermediate thin-plate fit (the final image converges to 1e-7).
     estimate_tol: float = 1e-4
+    #: Test, before each round chosen from data, whether the activity predicts held-out μ-paths
+    #: (:func:`activity_test`); if not, the round is allocated as before any data (spread out).
+    activity_test: bool = True
+    #: One-sided threshold of that test, in standard errors of the held-out correlation.
+    activity_test_z: float = 2.0
 
     def __post_init__(self):
         for name, opt in (("first_round", "--first-round"), ("round_size", "--round-size")):
@@ -142,7 +162,7 @@ class AdaptiveConfig:
         if self.rule not in RULES:
             raise InputError(f"adaptive rule must be one of {', '.join(RULES)}, got {self.rule!r}")
         for name in ("alpha", "activity_floor", "activity_sigma_px", "travel_weight", "std_power",
-                     "std_area_power"):
+                     "std_area_power", "activity_test_z"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
                 raise InputError(f"adaptive {name} must be a finite number >= 0, got {v!r}")
@@ -254,6 +274,116 @@ def activity_map(estimate, sigma_px=2.0, floor=0.5):
     m = float(g.mean())
     a = g / m if m > 0 else np.ones_like(g)
     return a + float(floor)
+
+
+def split_halves(target):
+    """Boolean mask of the first half of a split of samples by μ-path: even visit index.
+
+    Examples
+    --------
+    >>> split_halves([0, 0, 1, 1, 2]).tolist()
+    [True, True, False, False, True]
+    """
+    return np.asarray(target, np.int64) % 2 == 0
+
+
+def path_slope(values, cols, target, sigma_px=2.0):
+    """The slope magnitude measured along each μ-path, at every sample (units of ``values`` per pixel).
+
+    Within a μ-path (samples of one ``target``, sorted by column), the Gaussian derivative at
+    scale ``sigma_px`` of the height profile: the along-path part of the activity, from the data
+    alone.
+
+    Returns
+    -------
+    slope : ndarray
+        ``|dz/dcol|`` per sample, in the input's order.
+    n_eff : float
+        Number of independent stretches (of the smoothed white-noise length ``2 √π σ``) over all
+        μ-paths, at least one per μ-path: the sample size of a correlation with ``slope``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> c = np.tile(np.arange(20.0), 2); t = np.repeat([0, 1], 20)
+    >>> slope, n_eff = path_slope(np.where(t == 0, 2.0, 0.5) * c, c, t, 2.0)
+    >>> np.round(slope[[10, 30]], 2).tolist(), round(float(n_eff), 2)
+    ([2.0, 0.5], 5.64)
+    """
+    v = np.asarray(values, float)
+    c = np.asarray(cols, float)
+    t = np.asarray(target, np.int64)
+    if not (v.shape == c.shape == t.shape) or v.ndim != 1:
+        raise InputError("values, cols and target must be 1-D arrays of one length")
+    out = np.zeros_like(v)
+    n_eff = 0.0
+    order = np.lexsort((c, t))
+    bounds = np.flatnonzero(np.diff(t[order])) + 1
+    for i in np.split(order, bounds):
+        if len(i) < 2:
+            n_eff += 1.0
+            continue
+        step = max(float(np.median(np.diff(c[i]))), 1e-6)
+        out[i] = np.abs(ndimage.gaussian_filter1d(v[i], float(sigma_px) / step, order=1, mode="nearest")) / step
+        n_eff += max(1.0, len(i) * step / (2.0 * np.sqrt(np.pi) * float(sigma_px)))
+    return out, n_eff
+
+
+def activity_test(estimates, values, rows, cols, target, sigma_px=2.0, z=2.0):
+    """Does the estimate's activity predict held-out μ-paths? (module docstring)
+
+    Parameters
+    ----------
+    estimates : (ndarray, ndarray)
+        The estimates of the two halves of :func:`split_halves` (first: even visit index).
+    values, rows, cols, target : ndarray
+        All the samples the two halves were made from (rows, cols in pixels).
+    sigma_px : float
+        The activity's scale (:func:`activity_map`).
+    z : float
+        One-sided threshold, in standard errors.
+
+    Returns
+    -------
+    dict
+        ``r`` (mean over both directions of the correlation between one half's activity and the
+        slope measured along the other half's μ-paths), ``threshold`` (``z`` standard errors),
+        ``n_eff`` (per direction), ``predictive`` (``r > threshold``).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rows, cols = np.repeat(np.arange(0, 64, 4.0), 64), np.tile(np.arange(64.0), 16)
+    >>> target = np.repeat(np.arange(16), 64)
+    >>> z = np.where(np.add.outer(np.arange(64), np.arange(64)) % 32 < 16, 0.0, 1.0)   # stripes
+    >>> est = np.array([z, z]); v = z[rows.astype(int), cols.astype(int)]
+    >>> activity_test(est, v, rows, cols, target)["predictive"]
+    True
+    >>> noise = np.random.default_rng(0).standard_normal(v.size)
+    >>> activity_test(np.random.default_rng(1).standard_normal((2, 64, 64)), noise, rows, cols, target)["predictive"]
+    False
+    """
+    v, r, c = (np.asarray(a, float) for a in (values, rows, cols))
+    t = np.asarray(target, np.int64)
+    if not (v.shape == r.shape == c.shape == t.shape):
+        raise InputError("values, rows, cols and target must have one length")
+    first = split_halves(t)
+    cors, n_effs = [], []
+    for k, held in enumerate((~first, first)):           # half k's estimate, the other half's data
+        est = np.asarray(estimates[k], float)
+        if held.sum() < 3:
+            return {"r": 0.0, "threshold": float("inf"), "n_eff": 0.0, "predictive": False}
+        g = ndimage.gaussian_gradient_magnitude(est, float(sigma_px), mode="nearest")
+        h, w = g.shape
+        ga = g[np.clip(np.rint(r[held]).astype(np.int64), 0, h - 1), np.clip(np.rint(c[held]).astype(np.int64), 0, w - 1)]
+        slope, n_eff = path_slope(v[held], c[held], t[held], sigma_px)
+        ok = ga.std() > 0 and slope.std() > 0
+        cors.append(float(np.corrcoef(ga, slope)[0, 1]) if ok else 0.0)
+        n_effs.append(n_eff)
+    r_mean = float(np.mean(cors))
+    threshold = float(z) / np.sqrt(2.0 * min(n_effs)) if min(n_effs) > 0 else float("inf")
+    return {"r": r_mean, "r_halves": cors, "threshold": threshold, "n_eff": float(min(n_effs)),
+            "predictive": bool(r_mean > threshold)}
 
 
 def _distance(measured):

@@ -8,7 +8,11 @@ default the GMRF posterior with its std, 8 perturbation draws, its range and smo
 the first round with data and kept; rule ``erd``: the thin plate, loose tolerance) gives the
 activity map (and the std), and
 :func:`afmscan.plan.adaptive.select_mupaths` chooses and :func:`~afmscan.plan.adaptive.order_round`
-orders the next round's μ-paths from where the stage will be.
+orders the next round's μ-paths from where the stage will be. Before that, unless
+``AdaptiveConfig(activity_test=False)``, the two halves of the samples (by μ-path) are estimated
+alone and :func:`afmscan.plan.adaptive.activity_test` checks that the activity predicts the
+other half's measured slopes; if it does not, the round is allocated as the a-priori rounds
+are (spread out), whatever the rule.
 
 Time accounting
 ---------------
@@ -41,8 +45,8 @@ import numpy as np
 from scipy import ndimage
 
 from .._shared.errors import InputError
-from ..plan.adaptive import (AdaptiveConfig, activity_map, adaptive_budget, order_round, round_schedule,
-                             select_mupaths, round_seed)
+from ..plan.adaptive import (AdaptiveConfig, activity_map, activity_test, adaptive_budget, order_round,
+                             round_schedule, select_mupaths, round_seed, split_halves)
 from ..plan.grid import ScanPlan, check_plan_geometry
 from .scan import (STATES, ScanTiming, TargetScan, check_reach, check_specimen, default_decimation)
 from ..recon.api import reconstruct
@@ -153,6 +157,20 @@ def _warm_up(cfg):
     _WARM.add(key)
 
 
+def _activity_evidence(cfg, values, rows, cols, target, shape, hyper, seed):
+    """:func:`afmscan.plan.adaptive.activity_test` of the samples so far: each half (by μ-path)
+    estimated alone by the rule's estimator (the GMRF with the hyper-parameters already fitted,
+    mean only)."""
+    first = split_halves(target)
+    ests = []
+    for half in (first, ~first):
+        if half.sum() < 3:
+            return {"r": 0.0, "threshold": float("inf"), "n_eff": 0.0, "predictive": False}
+        ests.append(fast_estimate(values[half], rows[half], cols[half], shape, cfg.estimator, cfg.estimate_downsample,
+                                  cfg.estimate_tol, n_samples=cfg.estimate_std_samples, hyper=hyper, seed=seed))
+    return activity_test(ests, values, rows, cols, target, cfg.activity_sigma_px, cfg.activity_test_z)
+
+
 class _Budget:
     """The nominal plan's facts :func:`afmscan.sim.sim_budget.scan_sample_counts` needs."""
 
@@ -260,7 +278,7 @@ def simulate_adaptive_scan(specimen_z_m, size_m, controller, truth, timing=None,
         used_samples = 0
         if n_data > 0:
             used_samples = n_samples_after[n_data - 1]
-        std = d_data = None
+        std = d_data = test = None
         if used_samples >= 3:
             s = scanner.samples_so_far()
             v, r_s, c_s = (s[key][:used_samples] for key in ("height_m", "row", "col"))
@@ -275,6 +293,11 @@ def simulate_adaptive_scan(specimen_z_m, size_m, controller, truth, timing=None,
             else:
                 est = fast_estimate(v, r_s, c_s, (h, w), cfg.estimator, cfg.estimate_downsample, cfg.estimate_tol)
             act = activity_map(est, cfg.activity_sigma_px, cfg.activity_floor)
+            if cfg.activity_test:
+                test = _activity_evidence(cfg, v, r_s, c_s, s["target"][:used_samples], (h, w), hyper,
+                                          round_seed(seed, k)[0])
+                if not test["predictive"]:
+                    act, std, d_data = flat, None, None          # not evidence: allocate as before any data
         else:
             act = flat
         segs = select_mupaths(measured, act, cnt, L, alpha=cfg.alpha, origin_px=(origin_m[1] / dy, origin_m[0] / dx),
@@ -305,7 +328,8 @@ def simulate_adaptive_scan(specimen_z_m, size_m, controller, truth, timing=None,
         records.append({"round": k, "n_targets": int(len(segs)), "targets": [rng.start, rng.stop],
                         "a_priori": bool(a_priori), "data_rounds": max(0, n_data), "n_samples_used": int(used_samples),
                         "t_start_s": float(t_start), "t_end_s": float(scanner.t_s), "compute_s": compute,
-                        "wait_s": float(wait), "ordering": used, "travel_m": float(travel)})
+                        "wait_s": float(wait), "ordering": used, "travel_m": float(travel),
+                        "activity_test": test})
         estimates.append(est if keep_estimates else None)
         segs_all.append(segs)
         round_of.append(np.full(len(segs), k, np.int64))
@@ -332,6 +356,11 @@ def simulate_adaptive_scan(specimen_z_m, size_m, controller, truth, timing=None,
         "compute_per_round_s": [r["compute_s"] for r in records if not r["a_priori"]],
         "overlap_margin_min_s": float(min(margins)) if margins else None,
         "rule": cfg.rule,
+        "activity_test": [None if r["activity_test"] is None else
+                          {"r": r["activity_test"]["r"], "threshold": r["activity_test"]["threshold"],
+                           "predictive": r["activity_test"]["predictive"]} for r in records if not r["a_priori"]],
+        "n_rounds_spread_fallback": sum(1 for r in records if r["activity_test"] is not None
+                                        and not r["activity_test"]["predictive"]),
         "estimate": f"{cfg.estimator} on a {cfg.estimate_downsample}x coarser grid, tol {cfg.estimate_tol:g}",
         "estimate_hyper": hyper,
         "config": asdict(cfg),
