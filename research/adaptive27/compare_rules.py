@@ -29,7 +29,7 @@ for im in images:
     row = {"map": name, "set": image_set(name), "fixed": ab._strip(ab.run_case(z, 5e-6, "mupath", frac, s, stage))}
     for rule in rules:
         name_, *kv = rule.split(":")
-        over = {k: (v if k == "estimate_method" else v == "1" if k in ("activity_test", "pipelined") else float(v))
+        over = {k: (v if k in ("estimate_method", "slope_method") else v == "1" if k in ("activity_test", "pipelined") else float(v))
                 for k, v in (x.split("=") for x in kv)}
         row[rule] = ab._strip(ab.run_case(z, 5e-6, "adaptive", frac, s, stage, AdaptiveConfig(rule=name_, **over)))
     f = row["fixed"]

@@ -142,6 +142,10 @@ class AdaptiveConfig:
     #: Fast method for the intermediate estimates (the final image uses the library's default);
     #: None: the rule's (:data:`DEFAULT_ESTIMATE`).
     estimate_method: str = None
+    #: Method of the estimate whose slope is the activity (one of :data:`ESTIMATE_METHODS`); None:
+    #: the intermediate estimate's. With ``std_slope``, ``tps`` takes the slope from the thin plate and
+    #: only the std from the GMRF (one more estimate per round).
+    slope_method: str = None
     #: Perturbation-optimisation draws of the intermediate GMRF std (relative MC error 1/√(2n)).
     estimate_std_samples: int = 8
     #: The intermediate estimates are computed on a grid this many times coarser.
@@ -171,6 +175,9 @@ class AdaptiveConfig:
         if self.estimate_method is not None and self.estimate_method not in ESTIMATE_METHODS:
             raise InputError(f"adaptive estimate_method must be one of {', '.join(ESTIMATE_METHODS)}, "
                              f"got {self.estimate_method!r}")
+        if self.slope_method is not None and self.slope_method not in ESTIMATE_METHODS:
+            raise InputError(f"adaptive slope_method must be one of {', '.join(ESTIMATE_METHODS)}, "
+                             f"got {self.slope_method!r}")
         if self.rule == "std_slope" and self.estimator != "gmrf":
             raise InputError(f"adaptive rule std_slope needs the gmrf estimate (the one with a posterior std), "
                              f"got estimate_method {self.estimate_method!r}")
@@ -183,6 +190,11 @@ class AdaptiveConfig:
     def estimator(self):
         """The intermediate estimate's method: ``estimate_method`` or the rule's default."""
         return self.estimate_method or DEFAULT_ESTIMATE[self.rule]
+
+    @property
+    def slope_estimator(self):
+        """The method of the estimate whose slope is the activity: ``slope_method`` or :attr:`estimator`."""
+        return self.slope_method or self.estimator
 
     @property
     def lag(self):

@@ -146,7 +146,7 @@ _WARM = set()
 def _warm_up(cfg):
     """Load the estimator's compiled kernels once per process, before the scan (untimed: start-up of
     the instrument's software, not a cost of each round)."""
-    key = (cfg.estimator, cfg.estimate_downsample)
+    key = (cfg.estimator, cfg.slope_estimator, cfg.estimate_downsample)
     if key in _WARM:
         return
     g = np.linspace(0.0, 1.0, 64)
@@ -154,19 +154,21 @@ def _warm_up(cfg):
     r, c = np.nonzero(np.random.default_rng(0).random((64, 64)) < 0.2)
     fast_estimate(zz[r, c], r, c, (64, 64), cfg.estimator, cfg.estimate_downsample, cfg.estimate_tol,
                   return_std=cfg.rule == "std_slope", n_samples=cfg.estimate_std_samples)
+    if cfg.slope_estimator != cfg.estimator:
+        fast_estimate(zz[r, c], r, c, (64, 64), cfg.slope_estimator, cfg.estimate_downsample, cfg.estimate_tol)
     _WARM.add(key)
 
 
 def _activity_evidence(cfg, values, rows, cols, target, shape, hyper, seed):
     """:func:`afmscan.plan.adaptive.activity_test` of the samples so far: each half (by μ-path)
-    estimated alone by the rule's estimator (the GMRF with the hyper-parameters already fitted,
-    mean only)."""
+    estimated alone by the estimator of the activity (the GMRF with the hyper-parameters already
+    fitted, mean only)."""
     first = split_halves(target)
     ests = []
     for half in (first, ~first):
         if half.sum() < 3:
             return {"r": 0.0, "threshold": float("inf"), "n_eff": 0.0, "predictive": False}
-        ests.append(fast_estimate(values[half], rows[half], cols[half], shape, cfg.estimator, cfg.estimate_downsample,
+        ests.append(fast_estimate(values[half], rows[half], cols[half], shape, cfg.slope_estimator, cfg.estimate_downsample,
                                   cfg.estimate_tol, n_samples=cfg.estimate_std_samples, hyper=hyper, seed=seed))
     return activity_test(ests, values, rows, cols, target, cfg.activity_sigma_px, cfg.activity_test_z)
 
@@ -290,8 +292,11 @@ def simulate_adaptive_scan(specimen_z_m, size_m, controller, truth, timing=None,
                 for r, c, n in np.concatenate(segs_all[:n_data]):
                     data[r, c:c + n] = True
                 d_data = ndimage.distance_transform_edt(~data)
+                if cfg.slope_estimator != cfg.estimator:       # the slope from another estimate
+                    est = fast_estimate(v, r_s, c_s, (h, w), cfg.slope_estimator, cfg.estimate_downsample,
+                                        cfg.estimate_tol)
             else:
-                est = fast_estimate(v, r_s, c_s, (h, w), cfg.estimator, cfg.estimate_downsample, cfg.estimate_tol)
+                est = fast_estimate(v, r_s, c_s, (h, w), cfg.slope_estimator, cfg.estimate_downsample, cfg.estimate_tol)
             act = activity_map(est, cfg.activity_sigma_px, cfg.activity_floor)
             if cfg.activity_test:
                 test = _activity_evidence(cfg, v, r_s, c_s, s["target"][:used_samples], (h, w), hyper,
@@ -361,7 +366,8 @@ def simulate_adaptive_scan(specimen_z_m, size_m, controller, truth, timing=None,
                            "predictive": r["activity_test"]["predictive"]} for r in records if not r["a_priori"]],
         "n_rounds_spread_fallback": sum(1 for r in records if r["activity_test"] is not None
                                         and not r["activity_test"]["predictive"]),
-        "estimate": f"{cfg.estimator} on a {cfg.estimate_downsample}x coarser grid, tol {cfg.estimate_tol:g}",
+        "estimate": f"{cfg.estimator} on a {cfg.estimate_downsample}x coarser grid, tol {cfg.estimate_tol:g}"
+                    + (f"; slope from {cfg.slope_estimator}" if cfg.slope_estimator != cfg.estimator else ""),
         "estimate_hyper": hyper,
         "config": asdict(cfg),
     }
