@@ -35,7 +35,8 @@ def test_round_schedule_spends_the_budget(n, first, size, pipelined):
                                 {"alpha": -1}, {"activity_sigma_px": 0}, {"estimate_method": "bp-tv"},
                                 {"estimate_downsample": 0}, {"rule": "slads"}, {"std_power": -1},
                                 {"std_area_power": float("inf")}, {"rule": "std_slope", "estimate_method": "tps"},
-                                {"estimate_std_samples": 1}, {"activity_test_z": -1.0}])
+                                {"estimate_std_samples": 1}, {"activity_test_z": -1.0},
+                                {"slope_method": "bp-tv"}])
 def test_config_refuses_bad_values(kw):
     with pytest.raises(InputError):
         AdaptiveConfig(**kw)
@@ -156,6 +157,12 @@ def test_plan_adaptive_is_a_scan_plan_of_the_fixed_budget():
     np.testing.assert_array_equal(plan_pattern((128, 128), 2.5e-6, "adaptive", 0.1, seed=4).segments, p.segments)
     with pytest.raises(InputError, match="ordering"):
         plan_adaptive((64, 64), 1e-6, ordering="nearest")
+
+
+def test_the_slope_estimate_defaults_to_the_rules_estimate():
+    assert AdaptiveConfig(rule="std_slope").slope_estimator == "gmrf"
+    assert AdaptiveConfig(rule="std_slope", slope_method="tps").slope_estimator == "tps"
+    assert AdaptiveConfig(rule="erd").slope_estimator == "tps"
 
 
 def test_each_rule_has_its_estimate():

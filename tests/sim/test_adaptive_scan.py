@@ -169,6 +169,12 @@ def test_std_slope_chooses_from_the_gmrf_std_and_differs_from_erd(adaptive_run, 
     k = sum(plan.rounds["counts"][:2])                 # the a-priori rounds are the same, the rest is not
     np.testing.assert_array_equal(plan_s.segments[:k], plan.segments[:k])
     assert not np.array_equal(plan_s.segments[k:], plan.segments[k:])
+    plan_t, res_t = simulate_adaptive_scan(z, 2e-6, ctrl, truth, TIMING, seed=5, fraction=0.1, mupath_length_m=250e-9,
+                                           config=AdaptiveConfig(round_size=0.2, rule="std_slope", slope_method="tps"),
+                                           decimate=1, clock=_ticks(1e-3))
+    ad_t = res_t.stats["adaptive"]                     # the std from the GMRF, the slope from the thin plate
+    assert ad_t["estimate"].startswith("gmrf") and ad_t["estimate"].endswith("slope from tps")
+    assert ad_t["estimate_hyper"] == ad["estimate_hyper"] and plan_t.n_targets == plan.n_targets
 
 
 def test_target_time_matches_the_simulated_states(setup):
