@@ -359,8 +359,9 @@ def activity_test(estimates, values, rows, cols, target, sigma_px=2.0, z=2.0):
     -------
     dict
         ``r`` (mean over both directions of the correlation between one half's activity and the
-        slope measured along the other half's μ-paths), ``threshold`` (``z`` standard errors),
-        ``n_eff`` (per direction), ``predictive`` (``r > threshold``).
+        slope measured along the other half's μ-paths), ``r_halves`` (the two), ``threshold`` (``z``
+        standard errors; None if a half has fewer than 3 samples: not predictive), ``n_eff`` (the
+        smaller of the two directions'), ``predictive`` (``r > threshold``).
 
     Examples
     --------
@@ -384,7 +385,7 @@ def activity_test(estimates, values, rows, cols, target, sigma_px=2.0, z=2.0):
     for k, held in enumerate((~first, first)):           # half k's estimate, the other half's data
         est = np.asarray(estimates[k], float)
         if held.sum() < 3:
-            return {"r": 0.0, "threshold": float("inf"), "n_eff": 0.0, "predictive": False}
+            return {"r": 0.0, "threshold": None, "n_eff": 0.0, "predictive": False}     # too few to test
         g = ndimage.gaussian_gradient_magnitude(est, float(sigma_px), mode="nearest")
         h, w = g.shape
         ga = g[np.clip(np.rint(r[held]).astype(np.int64), 0, h - 1), np.clip(np.rint(c[held]).astype(np.int64), 0, w - 1)]
@@ -393,7 +394,7 @@ def activity_test(estimates, values, rows, cols, target, sigma_px=2.0, z=2.0):
         cors.append(float(np.corrcoef(ga, slope)[0, 1]) if ok else 0.0)
         n_effs.append(n_eff)
     r_mean = float(np.mean(cors))
-    threshold = float(z) / np.sqrt(2.0 * min(n_effs)) if min(n_effs) > 0 else float("inf")
+    threshold = float(z) / np.sqrt(2.0 * min(n_effs))          # every μ-path counts at least once
     return {"r": r_mean, "r_halves": cors, "threshold": threshold, "n_eff": float(min(n_effs)),
             "predictive": bool(r_mean > threshold)}
 

@@ -167,7 +167,7 @@ def _activity_evidence(cfg, values, rows, cols, target, shape, hyper, seed):
     ests = []
     for half in (first, ~first):
         if half.sum() < 3:
-            return {"r": 0.0, "threshold": float("inf"), "n_eff": 0.0, "predictive": False}
+            return {"r": 0.0, "threshold": None, "n_eff": 0.0, "predictive": False}     # too few to test
         ests.append(fast_estimate(values[half], rows[half], cols[half], shape, cfg.slope_estimator, cfg.estimate_downsample,
                                   cfg.estimate_tol, n_samples=cfg.estimate_std_samples, hyper=hyper, seed=seed))
     return activity_test(ests, values, rows, cols, target, cfg.activity_sigma_px, cfg.activity_test_z)
