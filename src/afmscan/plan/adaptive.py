@@ -104,10 +104,9 @@ ESTIMATE_METHODS = ("gmrf", "tps", "wbp", "linear")
 #: Selection rules once data exist: ``std_slope`` (posterior std x slope, needs ``gmrf``) or
 #: ``erd`` (slope x distance^alpha, any estimate).
 RULES = ("std_slope", "erd")
-#: The rule when none is given: ``erd``. ``std_slope`` ties it on the calibration maps, meets issue
-#: 27's target (never below the fixed plan) at 10 and 15 % but not at 5 % on sapphire (-4.5 dB),
-#: and on squares_holes at 10 % falls 5.4 dB and 0.18 SSIM below ``erd``, under the fixed plan's
-#: SSIM (docs/adaptive.md).
+#: The rule when none is given: ``erd``. ``std_slope`` ties it on the calibration maps (512², mean
+#: gain over the fixed plan at 5 / 10 %: +8.54 / +7.38 dB against +8.61 / +7.39, SSIM lower at 5 %),
+#: costs about twice the CPU per round, and is not better on the reported maps (docs/adaptive.md).
 DEFAULT_RULE = "erd"
 #: The estimate of each rule when none is given.
 DEFAULT_ESTIMATE = {"std_slope": "gmrf", "erd": "tps"}
