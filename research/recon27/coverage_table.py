@@ -9,9 +9,10 @@ rest: :func:`afmscan.recon.uncertainty.holdout_calibration`).
 
     python research/recon27/coverage_table.py [--set calibration|reported|all] [--size 256]
         [--fractions 0.1,0.15,0.2] [--patterns random,mupath] [--maps A,B] [--no-hardware]
-        [--method gmrf] [--json out.json]
+        [--method gmrf] [--raw] [--json out.json]
 
-``--method`` other than gmrf scores that method's σ (when it gives one).
+``--raw``: gmrf's posterior std as it comes (``calibrate_sigma=False``), else the calibrated σ
+(:mod:`afmscan.recon.sigma_calibration`). ``--method`` other than gmrf scores that method's σ (when it gives one).
 """
 import argparse
 import json
@@ -43,6 +44,7 @@ def main(argv=None):
     ap.add_argument("--maps", default="")
     ap.add_argument("--method", default="gmrf")
     ap.add_argument("--no-hardware", action="store_true")
+    ap.add_argument("--raw", action="store_true", help="gmrf's σ without its held-out calibration")
     ap.add_argument("--json", default="")
     a = ap.parse_args(argv)
     images, _ = prepare_images(discover_images(default_image_paths()), [a.size])
@@ -52,6 +54,7 @@ def main(argv=None):
     cases = [c for c in make_cases(images, fr, a.patterns.split(","), [a.method])
              if a.set == "all" or c["set"] == a.set]
     by = {im["name"]: im for im in images}
+    kw = {"calibrate_sigma": False} if a.raw else {}
     rows = []
     print(f"{'map':18s} {'set':11s} {'pattern':7s} {'frac':>5s} {'±1σ':>6s} {'±2σ':>6s} {'σ/RMS':>6s} "
           f"{'PSNR':>6s} {'time':>5s}", flush=True)
@@ -60,7 +63,7 @@ def main(argv=None):
         mask = case_mask(z.shape, case)
         r, c = np.nonzero(mask)
         t0 = time.perf_counter()
-        res = reconstruct(z[mask], r, c, z.shape, method=a.method, return_info=True)
+        res = reconstruct(z[mask], r, c, z.shape, method=a.method, return_info=True, **kw)
         dt = time.perf_counter() - t0
         if res.uncertainty_m is None:
             print(f"{case['image']}: {a.method} gives no σ", flush=True)
@@ -87,7 +90,7 @@ def main(argv=None):
     path = default_scan_path()
     if not a.no_hardware and path is not None:
         vals, hr, hc, shape = read_samples(path, channel="values_V")
-        hw = holdout_calibration(vals * VOLTS_TO_M, hr, hc, shape, method=a.method)
+        hw = holdout_calibration(vals * VOLTS_TO_M, hr, hc, shape, method=a.method, **kw)
         print(f"hardware scan ({hw['over']}, {hw['n']} samples): ±1σ {hw['within_1sigma']:.3f} "
               f"±2σ {hw['within_2sigma']:.3f} σ/RMS {hw['mean_std_m'] / hw['rms_error_m']:.2f} "
               f"{_ok(hw['within_1sigma'], hw['within_2sigma'])}", flush=True)

@@ -176,8 +176,9 @@ def _check(range_px, smoothing, n_samples, noise_m):
         raise InputError(f"smoothing must be a positive number, got {smoothing!r}")
     if noise_m is not None and not (noise_m > 0 and np.isfinite(noise_m)):
         raise InputError(f"noise_m must be a positive number of metres, got {noise_m!r}")
-    if isinstance(n_samples, bool) or int(n_samples) != n_samples or not 2 <= n_samples <= 1000:
-        raise InputError(f"n_samples must be an integer in [2, 1000], got {n_samples!r}")
+    if isinstance(n_samples, bool) or int(n_samples) != n_samples or not (
+            n_samples == 0 or 2 <= n_samples <= 1000):
+        raise InputError(f"n_samples must be 0 or an integer in [2, 1000], got {n_samples!r}")
 
 
 def gmrf(values, rows, cols, shape, *, operator="bilinear", range_px=None, smoothing=None,
@@ -208,7 +209,8 @@ def gmrf(values, rows, cols, shape, *, operator="bilinear", range_px=None, smoot
         is maximised over ``κ`` and ``λ = σ_n² τ`` with it fixed).
     n_samples : int
         Perturbation-optimisation draws of the standard deviation (default
-        :data:`N_SAMPLES`).
+        :data:`N_SAMPLES`); 0 gives the mean alone (the std all zeros: a refit whose std
+        is not needed, as :mod:`.sigma_calibration`'s).
     n_iter, tol : int, float
         PCG iterations at most and relative tolerance of the posterior-mean solve.
     dtype, backend
@@ -310,7 +312,7 @@ def _gmrf(op, y, offset, scale, spacing, known, range_px, smoothing, n_samples, 
         d, it = solver.solve(rhs, n_iter, SAMPLE_TOL)
         its += it
         acc += d * d
-    std = np.sqrt(sigma2 * acc / n_samples) * scale
+    std = np.sqrt(sigma2 * acc / n_samples) * scale if n_samples else acc
     image = mu * scale + offset
     if not return_info:
         return image
@@ -324,7 +326,8 @@ def _info(std, n_samples, kappa, range_px, smoothing, lam, sigma_n, mean, hold, 
           tau=float("nan")):
     prior = (float(1.0 / np.sqrt(4.0 * np.pi * kappa * kappa * tau))
              if kappa > 0 and np.isfinite(tau) and tau > 0 else float("nan"))
-    return {"uncertainty_m": std, "uncertainty_rel_mc_error": float(1.0 / np.sqrt(2.0 * n_samples)),
+    return {"uncertainty_m": std,
+            "uncertainty_rel_mc_error": float(1.0 / np.sqrt(2.0 * n_samples)) if n_samples else float("nan"),
             "kappa_per_px": float(kappa),
             "range_px": float("nan") if range_px is None else float(range_px),
             "smoothing": float("nan") if smoothing is None else float(smoothing),

@@ -10,11 +10,14 @@ from __future__ import annotations
 import time
 from functools import partial
 
+import numpy as np
+
 from .auto import ReconResult, auto_reconstruct
 from .baselines import biharmonic, linear
 from .budget import check_recon_budget
 from .dct_bp import bp_dct
 from .gmrf import gmrf
+from .sigma_calibration import calibrate_sigma
 from .thin_plate import thin_plate
 from .tv import bp_tv, tv_reconstruct
 from .._shared.validate import check_choice
@@ -86,14 +89,23 @@ def reconstruct_method(values, rows, cols, shape, method=DEFAULT_METHOD, *, retu
         return res if return_info else res.image
     t0 = time.perf_counter()
     if method == "gmrf":
+        calibrate = params.pop("calibrate_sigma", True)
         img, info = fn(values, rows, cols, shape, return_info=True, **params)
         if not return_info:
             return img
         fitted = {k: v for k, v in info.items() if k != "uncertainty_m"}
+        sd = info["uncertainty_m"]
+        if calibrate and info.get("n_samples", 0) > 0 and info.get("fit", {}).get("kind") != "none":
+            # σ rescaled by held-out paths (recon.sigma_calibration): the GMRF's mean refitted
+            # on the rest with the fitted range and smoothing, no draws
+            fixed = {**params, "range_px": info["range_px"], "smoothing": info["smoothing"], "n_samples": 0}
+            sd, fitted["uncertainty_calibration"] = calibrate_sigma(
+                values, rows, cols, shape, img, sd, lambda v, r, c: fn(v, r, c, shape, **fixed),
+                sigma_n_m=info["sigma_n_m"], operator=params.get("operator", "bilinear"))
+            fitted["uncertainty_raw_mean_m"] = float(np.mean(info["uncertainty_m"]))
         return ReconResult(img, method, {**params, **fitted}, float("nan"), float("nan"), [],
                            {"kind": "none", "n_groups": 0, "n_held": 0, "seed": None},
-                           params.get("operator", "bilinear"), time.perf_counter() - t0,
-                           info["uncertainty_m"])
+                           params.get("operator", "bilinear"), time.perf_counter() - t0, sd)
     img = fn(values, rows, cols, shape, **params)
     if not return_info:
         return img

@@ -24,10 +24,10 @@ import time
 import numpy as np
 
 from .._shared.errors import InputError
-from .auto import MIN_GROUP, sample_groups
 from .metrics import coverage
 from .api import reconstruct
 from .offgrid import sample_operator
+from .sigma_calibration import HOLDOUT_EVERY, holdout_split
 
 __all__ = ["truth_calibration", "holdout_calibration", "no_uncertainty", "sampled_mask", "TARGET_1SIGMA",
            "TARGET_2SIGMA", "HOLDOUT_EVERY", "UNCERTAINTY_METHODS", "UNCERTAINTY_CHANNEL"]
@@ -36,8 +36,6 @@ __all__ = ["truth_calibration", "holdout_calibration", "no_uncertainty", "sample
 TARGET_1SIGMA = (0.60, 0.76)
 #: Band of the fraction within ±2σ that counts as calibrated (issue 27).
 TARGET_2SIGMA = (0.90, 0.98)
-#: Every this-many-th whole path (or sample) is held out by :func:`holdout_calibration`.
-HOLDOUT_EVERY = 8
 #: The reconstruction methods that give a per-pixel uncertainty.
 UNCERTAINTY_METHODS = ("gmrf",)
 #: Title of the uncertainty channel in the ``.gwy`` files written (metres).
@@ -124,15 +122,6 @@ def truth_calibration(truth_m, estimate_m, std_m, rows, cols):
             "rms_error_m": float(np.sqrt(np.mean(err * err))), "level_removed_m": level, **_bands(cov)}
 
 
-def _held(rows, cols, every):
-    g = sample_groups(rows, cols)
-    sizes = np.bincount(g)
-    n = g.size
-    if float(np.sum(sizes[sizes >= MIN_GROUP])) >= 0.5 * n and sizes.size >= 2 * every:
-        return g % every == every - 1, "paths", int(sizes.size)
-    return np.arange(n) % every == every - 1, "points", int(n)
-
-
 def holdout_calibration(values, rows, cols, shape, method="gmrf", every=HOLDOUT_EVERY, **params):
     """Calibration of the std where there is no truth: held-out whole paths, refitted.
 
@@ -186,7 +175,7 @@ def holdout_calibration(values, rows, cols, shape, method="gmrf", every=HOLDOUT_
     v = np.asarray(values, np.float64)
     r = np.asarray(rows, np.float64)
     c = np.asarray(cols, np.float64)
-    held, kind, n_groups = _held(r, c, every)
+    held, kind, n_groups = holdout_split(r, c, every)
     if held.sum() < 4 or (~held).sum() < 8:
         raise InputError(f"{v.size} samples are too few to hold every {every}th {kind[:-1]} out "
                          f"({int(held.sum())} held out)")

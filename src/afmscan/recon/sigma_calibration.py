@@ -1,0 +1,254 @@
+"""Calibrating a per-pixel uncertainty map on the samples themselves (issue 27).
+
+The GMRF's posterior std (:mod:`.gmrf`) is exact for its own prior, but real maps are not
+draws of a stationary Gaussian field: on the benchmark's maps it covered 0.50-0.90 of the true
+errors within ±1σ and 0.76-0.99 within ±2σ (too wide on smooth maps, too narrow on maps with
+steps, whose errors are heavy-tailed and gather where the image is steep). At run time there
+is no truth, so the calibration comes from held-out samples:
+
+1. Every :data:`HOLDOUT_EVERY`-th whole path (:func:`holdout_split`: runs of samples along a
+   row, :func:`.auto.sample_groups`; every 8th sample for point data) is held out and the
+   method refitted on the rest (``refit``: for the GMRF its mean alone with the fitted range
+   and smoothing, one solve), giving residuals ``r_i`` at the held-out samples.
+2. Their std under the model: ``s_i`` is the full fit's σ at the held-out sample's distance
+   ``d_i`` to the nearest remaining sample (σ² averaged over the pixels at that distance from
+   a sample in the full fit, interpolated: the refit's own std would take as many draws
+   again), and a slope term ``q_i = |∇x̂| d_i`` (the refit's gradient there times the gap:
+   where the image is steep, an edge may lie anywhere in the gap), so the variance is
+   ``v_i = k² (s_i² + t q_i²) + σ_n²``.
+3. The held-out samples are weighted so that their distances ``d_i`` have the distribution of
+   the unsampled pixels' distances to the nearest sample (a held-out path leaves a wider gap
+   than the unsampled pixels have; weights capped at :data:`WEIGHT_CAP`), ``t`` (on the grid
+   :data:`SLOPE_WEIGHTS`) and ``k`` maximise their weighted Gaussian likelihood.
+4. Heavy tails: a last factor ``c`` (:func:`coverage_scale`) puts the weighted fractions of
+   ``|r_i| / √v_i`` within ±c and ±2c as near the middles of issue 27's bands (0.68 of
+   0.60-0.76, 0.94 of 0.90-0.98, distances in half-widths) as one factor can.
+
+The calibrated map is ``σ'(x) = c k √(σ(x)² + t (|∇x̂(x)| d(x))²)``, ``d`` the distance to the
+nearest sample (0 at a sample, where σ' is ``c k σ``). The grid's upper end
+(:data:`SLOPE_WEIGHT_MAX`) was chosen on the calibration maps (bench_images.CALIBRATION):
+without it the likelihood put nearly all the variance on the slope term on two of the 24
+cases, which covered the held-out samples but not the unsampled pixels.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy import ndimage
+
+from .auto import MIN_GROUP, sample_groups
+from .offgrid import sample_operator
+
+__all__ = ["calibrate_sigma", "holdout_split", "coverage_scale", "HOLDOUT_EVERY", "SLOPE_WEIGHTS",
+           "SLOPE_WEIGHT_MAX", "WEIGHT_CAP", "MIN_HELD", "DISTANCE_EDGES_PX", "TARGET_CENTRES"]
+
+#: Every this-many-th whole path (or sample, for point data) is held out.
+HOLDOUT_EVERY = 8
+
+#: Largest slope weight ``t`` tried (chosen on the calibration maps, see the module docstring).
+SLOPE_WEIGHT_MAX = 4.0
+
+#: The slope weights ``t`` tried: 0 and a factor 10^0.2 apart from 1e-4 up to :data:`SLOPE_WEIGHT_MAX`.
+SLOPE_WEIGHTS = (0.0,) + tuple(float(v) for v in 10.0 ** np.arange(-4.0, np.log10(SLOPE_WEIGHT_MAX) + 1e-9, 0.2))
+
+#: Cap of the distance weights of the held-out samples (relative to the mean weight 1 before
+#: normalising).
+WEIGHT_CAP = 10.0
+
+#: Fewer held-out samples than this leave σ uncalibrated.
+MIN_HELD = 32
+
+#: Bin edges (px) of the distance to the nearest sample, for σ's shape and the weights.
+DISTANCE_EDGES_PX = (0.0, 0.5, 1.2, 1.7, 2.2, 2.7, 3.5, 4.5, 5.5, 7.0, 9.0, 12.0, 16.0, 22.0, 30.0, 45.0,
+                     64.0, np.inf)
+
+#: Fractions within ±1σ and ±2σ aimed at, and the half-widths of issue 27's bands about them.
+TARGET_CENTRES = ((0.68, 0.08), (0.94, 0.04))
+
+
+def holdout_split(rows, cols, every=HOLDOUT_EVERY):
+    """Which samples to hold out: every ``every``-th whole path, or every ``every``-th sample.
+
+    Paths are runs along a row (:func:`.auto.sample_groups`); the data count as paths when
+    runs of at least :data:`.auto.MIN_GROUP` samples hold half of them and there are at least
+    ``2 every`` runs.
+
+    Returns
+    -------
+    held : ndarray of bool
+    kind : {"paths", "points"}
+    n_groups : int
+        Paths (or samples) there were to choose from.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rows = np.repeat(np.arange(32) * 3.0, 10); cols = np.tile(np.arange(10.0), 32)
+    >>> held, kind, n = holdout_split(rows, cols)
+    >>> kind, n, int(held.sum())
+    ('paths', 32, 40)
+    """
+    g = sample_groups(rows, cols)
+    sizes = np.bincount(g)
+    n = g.size
+    if float(np.sum(sizes[sizes >= MIN_GROUP])) >= 0.5 * n and sizes.size >= 2 * every:
+        return g % every == every - 1, "paths", int(sizes.size)
+    return np.arange(n) % every == every - 1, "points", int(n)
+
+
+def coverage_scale(ratio, weights=None):
+    """The factor ``c`` that puts the (weighted) fractions of ``ratio <= c`` and ``ratio <= 2c``
+    nearest the middles of issue 27's bands, :data:`TARGET_CENTRES`, in half-widths (the
+    larger of the two distances minimised).
+
+    Parameters
+    ----------
+    ratio : array_like
+        ``|error| / σ`` per sample, >= 0.
+    weights : array_like, optional
+        Per-sample weights (default equal).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> r = np.abs(np.random.default_rng(0).normal(scale=2.0, size=20000))
+    >>> c = coverage_scale(r)                 # Gaussian: 0.683 / 0.954 at c = 2
+    >>> round(c, 2), round(float(np.mean(r <= c)), 2), round(float(np.mean(r <= 2 * c)), 2)
+    (1.92, 0.66, 0.95)
+    """
+    a = np.asarray(ratio, np.float64)
+    w = np.ones_like(a) if weights is None else np.asarray(weights, np.float64)
+    order = np.argsort(a)
+    a, w = a[order], w[order]
+    cdf = np.cumsum(w) / np.sum(w)
+    cs = np.exp(np.linspace(np.log(1e-2), np.log(1e2), 1201))
+
+    def frac(x):
+        i = np.searchsorted(a, x, side="right")
+        return np.where(i > 0, cdf[np.maximum(i - 1, 0)], 0.0)
+
+    (m1, h1), (m2, h2) = TARGET_CENTRES
+    miss = np.maximum(np.abs(frac(cs) - m1) / h1, np.abs(frac(2 * cs) - m2) / h2)
+    return float(cs[int(np.argmin(miss))])
+
+
+def _nearest_mask(rows, cols, shape):
+    h, w = shape
+    m = np.zeros(shape, bool)
+    m[np.clip(np.rint(rows), 0, h - 1).astype(np.int64), np.clip(np.rint(cols), 0, w - 1).astype(np.int64)] = True
+    return m
+
+
+def _fit_variance(r, s2, q2, sn2, w):
+    """``(t, k²)`` of the weighted Gaussian likelihood of ``r ~ N(0, k² (s² + t q²) + σ_n²)``,
+    ``t`` on :data:`SLOPE_WEIGHTS`, ``k²`` by a fixed-point iteration per ``t``."""
+    ts = np.asarray(SLOPE_WEIGHTS)[:, None]
+    v = np.maximum(s2[None, :] + ts * q2[None, :], 1e-300)
+    k2 = np.maximum(np.sum(w * r * r / v, axis=1, keepdims=True) / np.sum(w), 1e-300)
+    for _ in range(30):
+        tot = k2 * v + sn2
+        k2 = np.maximum(k2 * np.sum(w * r * r * v / tot ** 2, axis=1, keepdims=True)
+                        / np.sum(w * v / tot, axis=1, keepdims=True), 1e-300)
+    tot = k2 * v + sn2
+    nll = np.sum(w * (np.log(tot) + r * r / tot), axis=1)
+    i = int(np.argmin(nll))
+    return float(ts[i, 0]), float(k2[i, 0])
+
+
+def _weighted_cov(ratio, w):
+    w = w / np.sum(w)
+    return {"within_1sigma": float(np.sum(w * (ratio <= 1.0))), "within_2sigma": float(np.sum(w * (ratio <= 2.0)))}
+
+
+def calibrate_sigma(values, rows, cols, shape, image, std, refit, *, sigma_n_m=0.0, every=HOLDOUT_EVERY,
+                    operator="bilinear"):
+    """Rescale a per-pixel std by held-out samples, with a slope term (see the module docstring).
+
+    Parameters
+    ----------
+    values, rows, cols, shape
+        The samples, as :func:`afmscan.recon.api.reconstruct`.
+    image, std : ndarray, shape ``shape``
+        The reconstruction from all the samples and the std to calibrate (its shape in space:
+        the GMRF posterior std), metres.
+    refit : callable
+        ``refit(values, rows, cols)`` -> the same method's image from a subset of the samples.
+    sigma_n_m : float
+        The measurement noise's std (the held-out samples carry it on top of the image's error).
+    every : int
+        Hold out every ``every``-th path or sample.
+    operator : {"bilinear", "nearest"}
+        How the images are read at the held-out positions.
+
+    Returns
+    -------
+    sigma : ndarray of float64, shape ``shape``
+        The calibrated std, metres (``std`` unchanged when too few samples can be held out).
+    info : dict
+        ``applied``; then ``kind``, ``every``, ``n_held``, ``k``, ``slope_weight`` (``t``), ``c``,
+        ``scale`` (``c k``), ``heldout_before`` and ``heldout_after`` (weighted fractions of the
+        held-out residuals within ±1σ, ±2σ of the predictive std, before and after), ``time_s``;
+        or ``why``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from afmscan.recon.gmrf import gmrf, range_to_kappa, sample_prior
+    >>> z = sample_prior((64, 64), range_to_kappa(12.0), 1.0, seed=0)
+    >>> m = np.random.default_rng(0).random(z.shape) < 0.2
+    >>> r, c = np.nonzero(m)
+    >>> x, info = gmrf(z[m], r, c, z.shape, return_info=True)
+    >>> fit = dict(range_px=info["range_px"], smoothing=info["smoothing"], n_samples=0)
+    >>> sd, cal = calibrate_sigma(z[m], r, c, z.shape, x, info["uncertainty_m"],
+    ...                           lambda v, rr, cc: gmrf(v, rr, cc, z.shape, **fit))
+    >>> cal["applied"], cal["kind"], sd.shape
+    (True, 'points', (64, 64))
+    """
+    t0 = time.perf_counter()
+    v = np.asarray(values, np.float64)
+    r = np.asarray(rows, np.float64)
+    c = np.asarray(cols, np.float64)
+    shape = tuple(int(n) for n in shape)
+    std = np.asarray(std, np.float64)
+    held, kind, n_groups = holdout_split(r, c, every)
+    if held.sum() < MIN_HELD or (~held).sum() < 8:
+        return std, {"applied": False, "why": f"too few samples to hold every {every}th {kind[:-1]} out "
+                                              f"({int(held.sum())} held out, at least {MIN_HELD} needed)"}
+    img_t = np.asarray(refit(v[~held], r[~held], c[~held]), np.float64)
+    test = sample_operator(v[held], r[held], c[held], shape, operator)
+    res = test.values - test.forward(img_t)
+    # distances to the nearest sample: all of them (the map) and the remaining ones (held out)
+    full = _nearest_mask(r, c, shape)
+    d_full = ndimage.distance_transform_edt(~full)
+    d_held = sample_operator(np.zeros(test.n), test.rows, test.cols, shape, "nearest").forward(
+        ndimage.distance_transform_edt(~_nearest_mask(r[~held], c[~held], shape)))
+    edges = np.asarray(DISTANCE_EDGES_PX)
+    nb = edges.size - 1
+    b_full = np.clip(np.digitize(d_full.ravel(), edges) - 1, 0, nb - 1)
+    cnt = np.bincount(b_full, minlength=nb)
+    ok = cnt > 0
+    d_mean = np.bincount(b_full, d_full.ravel(), minlength=nb)[ok] / cnt[ok]
+    s2_mean = np.bincount(b_full, std.ravel() ** 2, minlength=nb)[ok] / cnt[ok]
+    s2 = np.interp(d_held, d_mean, s2_mean)
+    q2 = (test.forward(np.hypot(*np.gradient(img_t))) * d_held) ** 2
+    # weights: the held-out distances distributed as the unsampled pixels' are
+    b_held = np.clip(np.digitize(d_held, edges) - 1, 0, nb - 1)
+    p_free = np.bincount(b_full[~full.ravel()], minlength=nb) / max(int((~full).sum()), 1)
+    p_held = np.bincount(b_held, minlength=nb) / b_held.size
+    w = np.minimum(p_free[b_held] / np.maximum(p_held[b_held], 1e-300), WEIGHT_CAP)
+    if not np.any(w > 0):
+        w = np.ones_like(w)
+    sn2 = float(sigma_n_m) ** 2
+    t, k2 = _fit_variance(res, s2, q2, sn2, w)
+    pred = np.sqrt(k2 * (s2 + t * q2) + sn2)
+    cscale = coverage_scale(np.abs(res) / np.maximum(pred, 1e-300), w)
+    q_map2 = (np.hypot(*np.gradient(np.asarray(image, np.float64))) * d_full) ** 2
+    sigma = cscale * np.sqrt(k2 * (std ** 2 + t * q_map2))
+    before = _weighted_cov(np.abs(res) / np.maximum(np.sqrt(s2 + sn2), 1e-300), w)
+    after = _weighted_cov(np.abs(res) / np.maximum(cscale * pred, 1e-300), w)
+    return sigma, {"applied": True, "kind": kind, "every": int(every), "n_groups": n_groups,
+                   "n_held": int(held.sum()), "k": float(np.sqrt(k2)), "slope_weight": t, "c": cscale,
+                   "scale": float(cscale * np.sqrt(k2)), "heldout_before": before, "heldout_after": after,
+                   "time_s": time.perf_counter() - t0}
