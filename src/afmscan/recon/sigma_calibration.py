@@ -15,7 +15,9 @@ is no truth, so the calibration comes from held-out samples:
    a sample in the full fit, interpolated: the refit's own std would take as many draws
    again), and a slope term ``q_i = |∇x̂| d_i`` (the refit's gradient there times the gap:
    where the image is steep, an edge may lie anywhere in the gap), so the variance is
-   ``v_i = k² (s_i² + t q_i²) + σ_n²``.
+   ``v_i = k² (s_i² + t q_i² + σ_n²)`` (the fitted noise ``σ_n`` scaled with the rest: in the
+   GMRF the whole posterior scales with it, and on a real map it is mostly the texture the
+   prior does not resolve, which an unsampled pixel has as much as a held-out sample).
 3. The held-out samples are weighted so that their distances ``d_i`` have the distribution of
    the unsampled pixels' distances to the nearest sample (a held-out path leaves a wider gap
    than the unsampled pixels have; weights capped at :data:`WEIGHT_CAP`), ``t`` (on the grid
@@ -24,8 +26,13 @@ is no truth, so the calibration comes from held-out samples:
    ``|r_i| / √v_i`` within ±c and ±2c as near the middles of issue 27's bands (0.68 of
    0.60-0.76, 0.94 of 0.90-0.98, distances in half-widths) as one factor can.
 
-The calibrated map is ``σ'(x) = c k √(σ(x)² + t (|∇x̂(x)| d(x))²)``, ``d`` the distance to the
-nearest sample (0 at a sample, where σ' is ``c k σ``). The grid's upper end
+The calibrated map is the *predictive* std ``σ'(x) = c k √(σ(x)² + t (|∇x̂(x)| d(x))² + σ_n²)``,
+``d`` the distance to the nearest sample (0 at a sample, where σ' is ``c k √(σ² + σ_n²)``): the
+spread of a new measurement at ``x`` about the reconstruction. Against a noise-free truth it
+is too wide by the noise; on the benchmark's maps (exact samples of a measured map) the
+fitted ``σ_n`` is the map's own unresolved texture, which the truth has too (without it,
+PMN-PT's 20 % random case had its σ shrunk to 0.1x by a noise larger than the held-out
+errors). The grid's upper end
 (:data:`SLOPE_WEIGHT_MAX`) was chosen on the calibration maps (bench_images.CALIBRATION):
 without it the likelihood put nearly all the variance on the slope term on two of the 24
 cases, which covered the held-out samples but not the unsampled pixels.
@@ -142,17 +149,12 @@ def _nearest_mask(rows, cols, shape):
 
 
 def _fit_variance(r, s2, q2, sn2, w):
-    """``(t, k²)`` of the weighted Gaussian likelihood of ``r ~ N(0, k² (s² + t q²) + σ_n²)``,
-    ``t`` on :data:`SLOPE_WEIGHTS`, ``k²`` by a fixed-point iteration per ``t``."""
+    """``(t, k²)`` of the weighted Gaussian likelihood of ``r ~ N(0, k² (s² + t q² + σ_n²))``,
+    ``t`` on :data:`SLOPE_WEIGHTS`, ``k²`` in closed form per ``t``."""
     ts = np.asarray(SLOPE_WEIGHTS)[:, None]
-    v = np.maximum(s2[None, :] + ts * q2[None, :], 1e-300)
+    v = np.maximum(s2[None, :] + ts * q2[None, :] + sn2, 1e-300)
     k2 = np.maximum(np.sum(w * r * r / v, axis=1, keepdims=True) / np.sum(w), 1e-300)
-    for _ in range(30):
-        tot = k2 * v + sn2
-        k2 = np.maximum(k2 * np.sum(w * r * r * v / tot ** 2, axis=1, keepdims=True)
-                        / np.sum(w * v / tot, axis=1, keepdims=True), 1e-300)
-    tot = k2 * v + sn2
-    nll = np.sum(w * (np.log(tot) + r * r / tot), axis=1)
+    nll = np.sum(w * np.log(k2 * v), axis=1)
     i = int(np.argmin(nll))
     return float(ts[i, 0]), float(k2[i, 0])
 
@@ -185,7 +187,8 @@ def calibrate_sigma(values, rows, cols, shape, image, std, refit, *, sigma_n_m=0
     Returns
     -------
     sigma : ndarray of float64, shape ``shape``
-        The calibrated std, metres (``std`` unchanged when too few samples can be held out).
+        The calibrated predictive std, metres (``std`` unchanged when too few samples can be
+        held out).
     info : dict
         ``applied``; then ``kind``, ``every``, ``n_held``, ``k``, ``slope_weight`` (``t``), ``c``,
         ``scale`` (``c k``), ``heldout_before`` and ``heldout_after`` (weighted fractions of the
@@ -242,10 +245,10 @@ def calibrate_sigma(values, rows, cols, shape, image, std, refit, *, sigma_n_m=0
         w = np.ones_like(w)
     sn2 = float(sigma_n_m) ** 2
     t, k2 = _fit_variance(res, s2, q2, sn2, w)
-    pred = np.sqrt(k2 * (s2 + t * q2) + sn2)
+    pred = np.sqrt(k2 * (s2 + t * q2 + sn2))
     cscale = coverage_scale(np.abs(res) / np.maximum(pred, 1e-300), w)
     q_map2 = (np.hypot(*np.gradient(np.asarray(image, np.float64))) * d_full) ** 2
-    sigma = cscale * np.sqrt(k2 * (std ** 2 + t * q_map2))
+    sigma = cscale * np.sqrt(k2 * (std ** 2 + t * q_map2 + sn2))
     before = _weighted_cov(np.abs(res) / np.maximum(np.sqrt(s2 + sn2), 1e-300), w)
     after = _weighted_cov(np.abs(res) / np.maximum(cscale * pred, 1e-300), w)
     return sigma, {"applied": True, "kind": kind, "every": int(every), "n_groups": n_groups,

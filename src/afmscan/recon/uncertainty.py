@@ -184,7 +184,9 @@ def holdout_calibration(values, rows, cols, shape, method="gmrf", every=HOLDOUT_
     test = sample_operator(v[held], r[held], c[held], shape, params.get("operator", "bilinear"))
     pred = test.forward(res.image)
     sigma_n = float(res.params.get("sigma_n_m", 0.0))
-    sd = np.sqrt(test.forward(res.uncertainty_m) ** 2 + sigma_n ** 2)
+    # a calibrated σ (recon.sigma_calibration) is already the predictive std: the noise is in it
+    predictive = bool((res.params.get("uncertainty_calibration") or {}).get("applied"))
+    sd = np.sqrt(test.forward(res.uncertainty_m) ** 2 + (0.0 if predictive else sigma_n ** 2))
     cov = coverage(test.values, pred, sd)
     err = pred - test.values
     what = f"every {every}th whole path" if kind == "paths" else f"every {every}th sample"
