@@ -17,7 +17,7 @@ from .baselines import biharmonic, linear
 from .budget import check_recon_budget
 from .dct_bp import bp_dct
 from .gmrf import gmrf
-from .sigma_calibration import calibrate_sigma
+from .sigma_calibration import REFIT_TOL, calibrate_sigma
 from .thin_plate import thin_plate
 from .tv import bp_tv, tv_reconstruct
 from .._shared.validate import check_choice
@@ -98,7 +98,8 @@ def reconstruct_method(values, rows, cols, shape, method=DEFAULT_METHOD, *, retu
         if calibrate and info.get("n_samples", 0) > 0 and info.get("fit", {}).get("kind") != "none":
             # σ rescaled by held-out paths (recon.sigma_calibration): the GMRF's mean refitted
             # on the rest with the fitted range and smoothing, no draws
-            fixed = {**params, "range_px": info["range_px"], "smoothing": info["smoothing"], "n_samples": 0}
+            fixed = {**params, "range_px": info["range_px"], "smoothing": info["smoothing"], "n_samples": 0,
+                     "tol": REFIT_TOL}
             sd, fitted["uncertainty_calibration"] = calibrate_sigma(
                 values, rows, cols, shape, img, sd, lambda v, r, c: fn(v, r, c, shape, **fixed),
                 sigma_n_m=info["sigma_n_m"], operator=params.get("operator", "bilinear"))

@@ -44,12 +44,13 @@ import time
 
 import numpy as np
 from scipy import ndimage
+from scipy.spatial import cKDTree
 
 from .auto import MIN_GROUP, sample_groups
 from .offgrid import sample_operator
 
 __all__ = ["calibrate_sigma", "holdout_split", "coverage_scale", "HOLDOUT_EVERY", "SLOPE_WEIGHTS",
-           "SLOPE_WEIGHT_MAX", "WEIGHT_CAP", "MIN_HELD", "DISTANCE_EDGES_PX", "TARGET_CENTRES"]
+           "SLOPE_WEIGHT_MAX", "WEIGHT_CAP", "REFIT_TOL", "MIN_HELD", "DISTANCE_EDGES_PX", "TARGET_CENTRES"]
 
 #: Every this-many-th whole path (or sample, for point data) is held out.
 HOLDOUT_EVERY = 8
@@ -63,6 +64,10 @@ SLOPE_WEIGHTS = (0.0,) + tuple(float(v) for v in 10.0 ** np.arange(-4.0, np.log1
 #: Cap of the distance weights of the held-out samples (relative to the mean weight 1 before
 #: normalising).
 WEIGHT_CAP = 10.0
+
+#: Relative tolerance of a refit's solve (the held-out residuals are 1-10 % of the heights; the
+#: mean's own 1e-7 took 2-3x the iterations for no change in the fractions).
+REFIT_TOL = 1e-4
 
 #: Fewer held-out samples than this leave σ uncalibrated.
 MIN_HELD = 32
@@ -141,10 +146,16 @@ def coverage_scale(ratio, weights=None):
     return float(cs[int(np.argmin(miss))])
 
 
+def _pixels(rows, cols, shape):
+    """Each position's nearest pixel, ``(n, 2)`` integers."""
+    return np.column_stack([np.clip(np.rint(rows), 0, shape[0] - 1),
+                            np.clip(np.rint(cols), 0, shape[1] - 1)]).astype(np.int64)
+
+
 def _nearest_mask(rows, cols, shape):
-    h, w = shape
     m = np.zeros(shape, bool)
-    m[np.clip(np.rint(rows), 0, h - 1).astype(np.int64), np.clip(np.rint(cols), 0, w - 1).astype(np.int64)] = True
+    p = _pixels(rows, cols, shape)
+    m[p[:, 0], p[:, 1]] = True
     return m
 
 
@@ -225,8 +236,7 @@ def calibrate_sigma(values, rows, cols, shape, image, std, refit, *, sigma_n_m=0
     # distances to the nearest sample: all of them (the map) and the remaining ones (held out)
     full = _nearest_mask(r, c, shape)
     d_full = ndimage.distance_transform_edt(~full)
-    d_held = sample_operator(np.zeros(test.n), test.rows, test.cols, shape, "nearest").forward(
-        ndimage.distance_transform_edt(~_nearest_mask(r[~held], c[~held], shape)))
+    d_held = cKDTree(_pixels(r[~held], c[~held], shape)).query(_pixels(test.rows, test.cols, shape))[0]
     edges = np.asarray(DISTANCE_EDGES_PX)
     nb = edges.size - 1
     b_full = np.clip(np.digitize(d_full.ravel(), edges) - 1, 0, nb - 1)
