@@ -6,7 +6,8 @@ from dataclasses import replace
 
 from .auto import ReconResult
 from .budget import check_recon_budget
-from .methods import BASELINES, DEFAULT_METHOD, METHODS, describe_methods, get_method, reconstruct_method
+from .methods import (BASELINES, DEFAULT_METHOD, METHODS, borrowed_uncertainty, describe_methods, get_method,
+                      reconstruct_method)
 from .path_offsets import correct_path_offsets
 
 __all__ = ["METHODS", "DEFAULT_METHOD", "BASELINES", "reconstruct", "describe_methods", "get_method",
@@ -14,7 +15,7 @@ __all__ = ["METHODS", "DEFAULT_METHOD", "BASELINES", "reconstruct", "describe_me
 
 
 def reconstruct(values, rows, cols, shape, method=DEFAULT_METHOD, *, return_info=False, path_offsets=False,
-                **params):
+                uncertainty=False, **params):
     """Rebuild a full image from sub-sampled heights.
 
     Parameters
@@ -42,6 +43,12 @@ def reconstruct(values, rows, cols, shape, method=DEFAULT_METHOD, *, return_info
         First estimate and remove a height offset and a slope per path (runs of samples along a
         row), jointly with the image (:func:`afmscan.recon.path_offsets.correct_path_offsets`,
         default options); the result's ``params["path_offsets"]`` holds its diagnostics.
+    uncertainty : bool
+        With ``return_info``, give a method without a σ of its own one
+        (:func:`afmscan.recon.methods.borrowed_uncertainty`: the GMRF posterior std's shape,
+        calibrated on the method's held-out residuals; about a GMRF fit and one more run of the
+        method). ``gmrf``'s own σ is always there (calibrated the same way,
+        ``calibrate_sigma=False`` for the raw posterior std). Not with ``path_offsets``.
     **params
         Passed to the method's function (e.g. ``lam``, ``noise_m``, ``n_iter``,
         ``operator``, ``seed`` for ``auto``).
@@ -62,5 +69,11 @@ def reconstruct(values, rows, cols, shape, method=DEFAULT_METHOD, *, return_info
         check_recon_budget(shape, method)
         po = correct_path_offsets(values, rows, cols, shape, method=method, **params)
         res = replace(po.recon, params={**po.recon.params, "path_offsets": po.summary()})
+        if uncertainty and res.uncertainty_m is None:
+            res = replace(res, params={**res.params, "uncertainty_calibration": {
+                "applied": False, "why": "no borrowed uncertainty with path_offsets"}})
         return res if return_info else res.image
-    return reconstruct_method(values, rows, cols, shape, method, return_info=return_info, **params)
+    res = reconstruct_method(values, rows, cols, shape, method, return_info=return_info, **params)
+    if uncertainty and return_info:
+        res = borrowed_uncertainty(values, rows, cols, shape, res, method, params)
+    return res

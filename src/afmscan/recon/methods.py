@@ -8,6 +8,7 @@
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from functools import partial
 
 import numpy as np
@@ -22,7 +23,8 @@ from .thin_plate import thin_plate
 from .tv import bp_tv, tv_reconstruct
 from .._shared.validate import check_choice
 
-__all__ = ["METHODS", "DEFAULT_METHOD", "BASELINES", "describe_methods", "get_method", "reconstruct_method"]
+__all__ = ["METHODS", "DEFAULT_METHOD", "BASELINES", "describe_methods", "get_method", "reconstruct_method",
+           "borrowed_uncertainty"]
 
 #: name -> (function, fixed keyword arguments, one-line description)
 METHODS = {
@@ -115,3 +117,39 @@ def reconstruct_method(values, rows, cols, shape, method=DEFAULT_METHOD, *, retu
                        params.get("operator", "bilinear") if method not in BASELINES else
                        ("nearest" if method == "biharmonic" else "positions"),
                        time.perf_counter() - t0)
+
+
+def borrowed_uncertainty(values, rows, cols, shape, res, method, params=None):
+    """``res`` (a :class:`ReconResult` of ``method`` without a σ of its own) with a σ map: the GMRF
+    posterior std of the same samples as its shape, calibrated on ``method``'s own held-out
+    residuals (:func:`afmscan.recon.sigma_calibration.calibrate_sigma`, ``method`` refitted on
+    the rest with ``params``).
+
+    It costs a GMRF fit with its draws and one more run of ``method``. ``params`` gets
+    ``uncertainty_calibration`` (with ``shape_from="gmrf"``); a result that has a σ already
+    comes back unchanged.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from afmscan.recon.gmrf import range_to_kappa, sample_prior
+    >>> z = sample_prior((48, 48), range_to_kappa(12.0), 1.0, seed=0)
+    >>> r, c = np.nonzero(np.random.default_rng(0).random(z.shape) < 0.25)
+    >>> res = reconstruct_method(z[r, c], r, c, z.shape, "tps", return_info=True)
+    >>> out = borrowed_uncertainty(z[r, c], r, c, z.shape, res, "tps")
+    >>> out.uncertainty_m.shape, out.params["uncertainty_calibration"]["shape_from"]
+    ((48, 48), 'gmrf')
+    """
+    if res.uncertainty_m is not None:
+        return res
+    params = dict(params or {})
+    t0 = time.perf_counter()
+    op = res.operator if res.operator in ("bilinear", "nearest") else "bilinear"
+    _, g = gmrf(values, rows, cols, shape, return_info=True, operator=op)
+    sd, cal = calibrate_sigma(values, rows, cols, shape, res.image, g["uncertainty_m"],
+                              lambda v, r, c: reconstruct_method(v, r, c, shape, method, **params),
+                              sigma_n_m=g["sigma_n_m"], operator=op)
+    cal = {**cal, "shape_from": "gmrf", "gmrf_range_px": g["range_px"], "gmrf_sigma_n_m": g["sigma_n_m"],
+           "total_time_s": time.perf_counter() - t0}
+    return replace(res, params={**res.params, "uncertainty_calibration": cal},
+                   uncertainty_m=sd if cal["applied"] else None)
