@@ -61,6 +61,10 @@ from .options import (PATTERN_CHOICES, adaptive_config, adaptive_options, config
               help="Keep a continuous path's z drift in its samples (by default it is estimated from where the "
                    "path passes close to itself and removed when held-out chunks of the path confirm it; "
                    "afmscan.recon.path_drift).")
+@click.option("--uncertainty", is_flag=True,
+              help="A σ map for reconstructions without their own (all but --recon gmrf): gmrf's posterior std as "
+                   "the shape, calibrated on the method's held-out μ-paths (about a GMRF fit and a second "
+                   "reconstruction).")
 @click.option("--out", "out_dir", type=output_path(file_okay=False), default=None,
               help="Output folder (default afmscan-out/<specimen name>/); with several files DIR holds one folder "
                    "per file and summary.csv/.md (default afmscan-out/).")
@@ -80,8 +84,8 @@ from .options import (PATTERN_CHOICES, adaptive_config, adaptive_options, config
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON (several files: the summary rows).")
 def image_cmd(specimens, config_file, size, z_range, channel, pattern, fraction, first_round, round_size, no_pipeline,
               controller, tuning, horizon, weighting, gamma, j_max, preview, lead, recon, line_rate, frame_time, grid,
-              levelling, seed, model_path, instrument, path_reference, path_offsets, no_path_drift, out_dir,
-              rrd_path, no_rrd, spawn,
+              levelling, seed, model_path, instrument, path_reference, path_offsets, no_path_drift, uncertainty,
+              out_dir, rrd_path, no_rrd, spawn,
               view, view_port, no_browser, no_raster, force, progress, as_json):
     """Image SPECIMEN by sub-sampling on the simulated stage: plan, scan, reconstruct, compare.
 
@@ -94,7 +98,7 @@ def image_cmd(specimens, config_file, size, z_range, channel, pattern, fraction,
                     frame_time_s=frame_time, seed=seed, shape=grid, levelling=levelling,
                     equal_time_raster=False if no_raster else None, path_reference=path_reference,
                     path_offsets=True if path_offsets else None, path_drift=False if no_path_drift else None,
-                    instrument=instrument,
+                    uncertainty=True if uncertainty else None, instrument=instrument,
                     mpc=mpc_config(tuning, horizon, weighting, gamma, j_max),
                     adaptive=adaptive_config(first_round, round_size, no_pipeline), feed=feed_config(preview, lead))
     if len(specimens) > 1:
@@ -214,6 +218,8 @@ def _summary(specimen, run, written, out_dir):
     un = r.get("uncertainty") or {}
     if un.get("available"):
         cal = un["calibration"]
+        if un.get("sigma"):
+            click.echo(f"  σ: {un['sigma']}")
         click.echo(f"  uncertainty ({un['method']}): mean σ {un['mean_std_m'] * 1e9:.3g} nm; {cal['within_1sigma']:.3f} / "
                    f"{cal['within_2sigma']:.3f} of the true errors at unsampled pixels within ±1σ / ±2σ (target "
                    f"{cal['target_1sigma'][0]:.2f}-{cal['target_1sigma'][1]:.2f} / {cal['target_2sigma'][0]:.2f}-"

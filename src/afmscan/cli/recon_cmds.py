@@ -30,10 +30,13 @@ from ..recon import describe_methods
               help="gmrf: skip the calibration of its uncertainty on held-out μ-paths (a second fit).")
 @click.option("--path-offsets", is_flag=True,
               help="Estimate and remove a height offset and slope per path (μ-path runs along rows) first.")
+@click.option("--uncertainty", is_flag=True,
+              help="Methods other than gmrf: also a σ map (gmrf's posterior std as the shape, calibrated on the "
+                   "method's own held-out paths; costs a GMRF fit and a second run of the method).")
 @click.option("--list-methods", is_flag=True, help="List the methods and exit.")
 @click.option("--json", "as_json", is_flag=True, help="Print the facts as JSON.")
 def reconstruct_cmd(samples, grid, method, out, pixel_size, lam, noise, channel, force, no_calibration, path_offsets,
-                    list_methods, as_json):
+                    uncertainty, list_methods, as_json):
     """Rebuild a full image from sub-sampled heights.
 
     SAMPLES is a CSV with columns row, col (pixel units, fractional allowed) and height
@@ -47,7 +50,7 @@ def reconstruct_cmd(samples, grid, method, out, pixel_size, lam, noise, channel,
     if not samples:
         raise InputError("give the SAMPLES file (CSV row,col,height or NPZ mask,values)")
     facts = reconstruct_file(samples, out, grid, method, pixel_size, lam, noise, force, channel=channel,
-                             calibrate=not no_calibration, path_offsets=path_offsets)
+                             calibrate=not no_calibration, path_offsets=path_offsets, uncertainty=uncertainty)
     if as_json:
         print_json(facts)
         return
@@ -63,7 +66,7 @@ def reconstruct_cmd(samples, grid, method, out, pixel_size, lam, noise, channel,
         click.echo(f"  {un['why']}")
         return
     where = "as its channel 'Uncertainty (1 sigma)'" if un["file"] == out else f"to {un['file']}"
-    click.echo(f"  posterior std σ (mean {un['mean_std_m'] * 1e9:.3g} nm) written {where}")
+    click.echo(f"  σ (mean {un['mean_std_m'] * 1e9:.3g} nm: {un['sigma']}) written {where}")
     cal = un["calibration"]
     if cal.get("available", True):
         click.echo(f"  calibration on {cal['over']} held out ({cal['n_held']} samples): {cal['within_1sigma']:.3f} "

@@ -78,6 +78,11 @@ class ImageConfig:
         Continuous paths: estimate the trace's z drift from where it passes close to itself and
         remove it when held-out chunks of the trace say it helps
         (:func:`afmscan.recon.path_drift.correct_trace_drift`); other patterns ignore it.
+    uncertainty : bool
+        Give a reconstruction without a σ of its own (every method but ``gmrf``) one: the GMRF
+        posterior std's shape calibrated on the method's held-out residuals
+        (:func:`afmscan.recon.methods.borrowed_uncertainty`; about a GMRF fit and a second run
+        of the method, so off by default). Not with ``path_offsets``.
     as_instrument : bool
         Also score against the instrument's simulated reference raster.
     scoring : InstrumentScoring or None
@@ -116,6 +121,7 @@ class ImageConfig:
     path_reference: str = DEFAULT_PATH_REFERENCE
     path_offsets: bool = False
     path_drift: bool = True
+    uncertainty: bool = False
     as_instrument: bool = True
     scoring: object = None
     timing: object = None

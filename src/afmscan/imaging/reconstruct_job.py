@@ -15,7 +15,7 @@ from ..io.writers import write_gwy, write_image, write_png, WRITERS
 from ..recon import BASELINES, DEFAULT_METHOD, METHODS, reconstruct, sample_set
 from ..recon.budget import check_recon_budget
 from .outputs import GWY_CHANNELS
-from ..recon.uncertainty import (sampled_mask, holdout_calibration, HOLDOUT_EVERY, no_uncertainty, UNCERTAINTY_CHANNEL,
+from ..recon.uncertainty import (sampled_mask, sigma_source, holdout_calibration, HOLDOUT_EVERY, no_uncertainty, UNCERTAINTY_CHANNEL,
                                  UNCERTAINTY_METHODS)
 import json
 
@@ -61,7 +61,7 @@ def run_folder_grid(samples_path):
 
 
 def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=None, lam=None, noise_m=None,
-                     force=False, channel=None, calibrate=True, path_offsets=False):
+                     force=False, channel=None, calibrate=True, path_offsets=False, uncertainty=False):
     """Rebuild a full image from the heights in ``samples_path`` and write it to ``out``.
 
     Parameters
@@ -91,6 +91,10 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
     path_offsets : bool
         Estimate and remove a height offset and slope per path first
         (:mod:`afmscan.recon.path_offsets`); the facts then hold its diagnostics.
+    uncertainty : bool
+        Give a method without a σ of its own one (:func:`afmscan.recon.methods.borrowed_uncertainty`:
+        gmrf's posterior std as the shape, calibrated on the method's held-out residuals; a GMRF
+        fit and a second run of the method), written and calibrated as gmrf's.
 
     Returns
     -------
@@ -118,7 +122,7 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
         raise InputError(f"{ext} files store the physical size: give --pixel-size (e.g. 10nm)")
     check_output(out, overwrite=force, name="--out")
 
-    with_sd = method in UNCERTAINTY_METHODS
+    with_sd = method in UNCERTAINTY_METHODS or (uncertainty and not path_offsets)
     sd_out = uncertainty_path(out) if with_sd and ext != ".gwy" else None
     if sd_out is not None:
         check_output(sd_out, overwrite=force, name="--out (its uncertainty file)")
@@ -158,6 +162,7 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
     s = sample_set(values, rows, cols, shape)       # checks NaN and bounds
     t0 = time.perf_counter()
     res = reconstruct(values, rows, cols, shape, method=method, return_info=True, path_offsets=path_offsets,
+                      uncertainty=uncertainty,
                       **params)
     z = res.image
     dt = time.perf_counter() - t0
@@ -194,7 +199,8 @@ def _uncertainty(res, method, values, rows, cols, shape, params, calibrate, wher
     sd = res.uncertainty_m
     if sd is None:
         return no_uncertainty(method)
-    out = {"available": True, "method": method, "file": where, "units": "m", "mean_std_m": float(np.mean(sd)),
+    out = {"available": True, "method": method, "file": where, "units": "m", **sigma_source(res),
+           "mean_std_m": float(np.mean(sd)),
            "median_std_m": float(np.median(sd)), "max_std_m": float(np.max(sd)),
            "mc_rel_error": res.params.get("uncertainty_rel_mc_error")}
     if not calibrate:

@@ -49,7 +49,8 @@ def uncertainty_lines(un):
                f"(metres; also `uncertainty.png` and the `.gwy` channel \"Uncertainty (1 sigma)\"): mean "
                f"{un['mean_std_m'] * 1e9:.3g} nm, median {un['median_std_m'] * 1e9:.3g} nm, max "
                f"{un['max_std_m'] * 1e9:.3g} nm"
-               + (f", Monte-Carlo error {un['mc_rel_error']:.0%} of σ" if un.get("mc_rel_error") else "") + ".")
+               + (f", Monte-Carlo error {un['mc_rel_error']:.0%} of σ" if un.get("mc_rel_error") else "") + "."
+               + (f" σ is {un['sigma']}." if un.get("sigma") else ""))
     cal = un.get("calibration")
     if cal and cal.get("available", True):
         lvl = (f"; mean difference {cal['level_removed_m'] * 1e9:.3g} nm removed" if "level_removed_m" in cal

@@ -38,7 +38,7 @@ from ..stage.npxy100a import npxy100a
 from ..stage.truth import truth_plant
 from .config import ImageConfig
 from .report import versions
-from ..recon.uncertainty import no_uncertainty, truth_calibration
+from ..recon.uncertainty import no_uncertainty, sigma_source, truth_calibration
 from ..sim.adaptive_scan import simulate_adaptive_scan
 from ..sim.scan import ScanResult
 import threading
@@ -82,6 +82,7 @@ def _uncertainty_report(z, recon_m, recon_res, scan, method):
     s = scan.samples
     pr = recon_res.params
     return {"available": True, "method": recon_res.method, "file": "uncertainty.npy", "units": "m",
+            **sigma_source(recon_res),
             "mean_std_m": float(np.mean(sd)), "median_std_m": float(np.median(sd)), "max_std_m": float(np.max(sd)),
             "mc_rel_error": pr.get("uncertainty_rel_mc_error"),
             "fit": {k: pr[k] for k in ("range_px", "smoothing", "sigma_n_m", "prior_std_m") if k in pr}
@@ -335,7 +336,7 @@ def image_specimen(specimen, config=None, *, model=None, stage_controller=None, 
                 drift_res = correct_trace_drift(heights, s["row"], s["col"], s["t_s"], z.shape, seed=seed)
                 heights = drift_res.heights_m
             recon_res = reconstruct(heights, s["row"], s["col"], z.shape, method=recon, return_info=True,
-                                    path_offsets=path_offsets)
+                                    path_offsets=path_offsets, uncertainty=cfg.uncertainty)
             recon_m = recon_res.image
         walls["reconstruct"] = time.perf_counter() - t0
         if raster_job is not None:

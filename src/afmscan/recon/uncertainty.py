@@ -29,14 +29,15 @@ from .api import reconstruct
 from .offgrid import sample_operator
 from .sigma_calibration import HOLDOUT_EVERY, holdout_split
 
-__all__ = ["truth_calibration", "holdout_calibration", "no_uncertainty", "sampled_mask", "TARGET_1SIGMA",
+__all__ = ["truth_calibration", "holdout_calibration", "no_uncertainty", "sigma_source", "sampled_mask", "TARGET_1SIGMA",
            "TARGET_2SIGMA", "HOLDOUT_EVERY", "UNCERTAINTY_METHODS", "UNCERTAINTY_CHANNEL"]
 
 #: Band of the fraction within ±1σ that counts as calibrated (issue 27).
 TARGET_1SIGMA = (0.60, 0.76)
 #: Band of the fraction within ±2σ that counts as calibrated (issue 27).
 TARGET_2SIGMA = (0.90, 0.98)
-#: The reconstruction methods that give a per-pixel uncertainty.
+#: The reconstruction methods that give a per-pixel uncertainty of their own (the others borrow
+#: one when asked: ``reconstruct(..., uncertainty=True)``).
 UNCERTAINTY_METHODS = ("gmrf",)
 #: Title of the uncertainty channel in the ``.gwy`` files written (metres).
 UNCERTAINTY_CHANNEL = "Uncertainty (1 sigma)"
@@ -52,6 +53,29 @@ def no_uncertainty(method):
     """
     return {"available": False, "method": method,
             "why": f"no uncertainty: method {method} gives none (gmrf gives one)"}
+
+
+def sigma_source(res):
+    """What a result's σ map is, for the reports: ``sigma`` (one line) and ``sigma_calibration``
+    (:func:`afmscan.recon.sigma_calibration.calibrate_sigma`'s info, or None for a raw posterior std).
+
+    Examples
+    --------
+    >>> class R: method = "tps"; params = {"uncertainty_calibration": {"applied": True, "shape_from": "gmrf",
+    ...                                                                 "scale": 0.8, "slope_weight": 0.1}}
+    >>> sigma_source(R())["sigma"]
+    "gmrf's posterior std as the shape, calibrated on tps's held-out residuals (x0.8, slope weight 0.1)"
+    """
+    cal = (res.params or {}).get("uncertainty_calibration")
+    if not cal or not cal.get("applied"):
+        why = f" ({cal['why']})" if cal and cal.get("why") else ""
+        return {"sigma": f"{res.method}'s posterior std, uncalibrated{why}", "sigma_calibration": cal}
+    how = f"x{cal['scale']:.3g}, slope weight {cal['slope_weight']:.3g}"
+    if cal.get("shape_from"):
+        text = f"{cal['shape_from']}'s posterior std as the shape, calibrated on {res.method}'s held-out residuals ({how})"
+    else:
+        text = f"{res.method}'s posterior std, calibrated on its held-out residuals ({how})"
+    return {"sigma": text, "sigma_calibration": cal}
 
 
 def sampled_mask(rows, cols, shape):
@@ -136,7 +160,8 @@ def holdout_calibration(values, rows, cols, shape, method="gmrf", every=HOLDOUT_
     values, rows, cols, shape
         As :func:`afmscan.recon.api.reconstruct`.
     method : str
-        A method of :data:`UNCERTAINTY_METHODS`.
+        Any method: one of :data:`UNCERTAINTY_METHODS` with its own σ, the others with a
+        borrowed one (``reconstruct(..., uncertainty=True)``).
     every : int
         Hold out every ``every``-th path, >= 2.
     **params
@@ -154,7 +179,7 @@ def holdout_calibration(values, rows, cols, shape, method="gmrf", every=HOLDOUT_
     Raises
     ------
     InputError
-        For a method without uncertainty, ``every < 2`` or too few samples to hold some out.
+        For ``every < 2``, too few samples to hold some out, or a method whose σ could not be made.
 
     Examples
     --------
@@ -167,8 +192,6 @@ def holdout_calibration(values, rows, cols, shape, method="gmrf", every=HOLDOUT_
     >>> cal["kind"], 0.0 <= cal["within_1sigma"] <= cal["within_2sigma"] <= 1.0
     ('points', True)
     """
-    if method not in UNCERTAINTY_METHODS:
-        raise InputError(f"method {method!r} gives no uncertainty; use one of {', '.join(UNCERTAINTY_METHODS)}")
     if isinstance(every, bool) or int(every) != every or every < 2:
         raise InputError(f"every must be an integer >= 2, got {every!r}")
     every = int(every)
@@ -180,7 +203,11 @@ def holdout_calibration(values, rows, cols, shape, method="gmrf", every=HOLDOUT_
         raise InputError(f"{v.size} samples are too few to hold every {every}th {kind[:-1]} out "
                          f"({int(held.sum())} held out)")
     t0 = time.perf_counter()
-    res = reconstruct(v[~held], r[~held], c[~held], shape, method=method, return_info=True, **params)
+    res = reconstruct(v[~held], r[~held], c[~held], shape, method=method, return_info=True,
+                      uncertainty=method not in UNCERTAINTY_METHODS, **params)
+    if res.uncertainty_m is None:
+        raise InputError(f"method {method!r} gave no uncertainty on the held-in samples: "
+                         f"{(res.params.get('uncertainty_calibration') or {}).get('why', 'none')}")
     test = sample_operator(v[held], r[held], c[held], shape, params.get("operator", "bilinear"))
     pred = test.forward(res.image)
     sigma_n = float(res.params.get("sigma_n_m", 0.0))
