@@ -157,9 +157,13 @@ def test_seeded_and_reported_through_reconstruct():
     spread = float(np.std(np.log(ia["uncertainty_m"] / ic["uncertainty_m"])))
     assert spread == pytest.approx(np.sqrt(2) * ia["uncertainty_rel_mc_error"], rel=0.25)
     assert "gmrf" in METHODS and DEFAULT_METHOD == "auto"
+    raw = reconstruct(z[m], r, c, z.shape, method="gmrf", return_info=True, seed=1, calibrate_sigma=False)
+    assert np.array_equal(raw.uncertainty_m, ia["uncertainty_m"]) and "uncertainty_calibration" not in raw.params
+    # reconstruct's σ is the held-out calibrated one (recon.sigma_calibration), the mean unchanged
     res = reconstruct(z[m], r, c, z.shape, method="gmrf", return_info=True, seed=1)
     assert res.method == "gmrf" and np.array_equal(res.image, a)
-    assert np.array_equal(res.uncertainty_m, ia["uncertainty_m"])
+    assert res.params["uncertainty_calibration"]["applied"]
+    assert not np.array_equal(res.uncertainty_m, ia["uncertainty_m"])
     assert res.params["range_px"] == ia["range_px"] and res.params["sigma_n_m"] > 0
     assert "uncertainty_m" not in res.summary()["params"]
     assert np.array_equal(reconstruct(z[m], r, c, z.shape, method="gmrf", seed=1), a)
