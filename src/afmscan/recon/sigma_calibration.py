@@ -49,11 +49,14 @@ from scipy.spatial import cKDTree
 from .auto import MIN_GROUP, sample_groups
 from .offgrid import sample_operator
 
-__all__ = ["calibrate_sigma", "holdout_split", "coverage_scale", "HOLDOUT_EVERY", "SLOPE_WEIGHTS",
+__all__ = ["calibrate_sigma", "holdout_split", "coverage_scale", "HOLDOUT_EVERY", "HOLDOUT_FOLDS", "SLOPE_WEIGHTS",
            "SLOPE_WEIGHT_MAX", "WEIGHT_CAP", "REFIT_TOL", "MIN_HELD", "DISTANCE_EDGES_PX", "TARGET_CENTRES"]
 
 #: Every this-many-th whole path (or sample, for point data) is held out.
 HOLDOUT_EVERY = 8
+
+#: Disjoint hold-outs pooled (each a refit).
+HOLDOUT_FOLDS = 1
 
 #: Largest slope weight ``t`` tried (chosen on the calibration maps, see the module docstring).
 SLOPE_WEIGHT_MAX = 4.0
@@ -80,12 +83,13 @@ DISTANCE_EDGES_PX = (0.0, 0.5, 1.2, 1.7, 2.2, 2.7, 3.5, 4.5, 5.5, 7.0, 9.0, 12.0
 TARGET_CENTRES = ((0.68, 0.08), (0.94, 0.04))
 
 
-def holdout_split(rows, cols, every=HOLDOUT_EVERY):
+def holdout_split(rows, cols, every=HOLDOUT_EVERY, offset=None):
     """Which samples to hold out: every ``every``-th whole path, or every ``every``-th sample.
 
     Paths are runs along a row (:func:`.auto.sample_groups`); the data count as paths when
     runs of at least :data:`.auto.MIN_GROUP` samples hold half of them and there are at least
-    ``2 every`` runs.
+    ``2 every`` runs. The paths (samples) ``offset, offset + every, ...`` are held out (default
+    ``offset = every - 1``).
 
     Returns
     -------
@@ -102,12 +106,13 @@ def holdout_split(rows, cols, every=HOLDOUT_EVERY):
     >>> kind, n, int(held.sum())
     ('paths', 32, 40)
     """
+    offset = every - 1 if offset is None else int(offset)
     g = sample_groups(rows, cols)
     sizes = np.bincount(g)
     n = g.size
     if float(np.sum(sizes[sizes >= MIN_GROUP])) >= 0.5 * n and sizes.size >= 2 * every:
-        return g % every == every - 1, "paths", int(sizes.size)
-    return np.arange(n) % every == every - 1, "points", int(n)
+        return g % every == offset, "paths", int(sizes.size)
+    return np.arange(n) % every == offset, "points", int(n)
 
 
 def coverage_scale(ratio, weights=None):
@@ -176,7 +181,7 @@ def _weighted_cov(ratio, w):
 
 
 def calibrate_sigma(values, rows, cols, shape, image, std, refit, *, sigma_n_m=0.0, every=HOLDOUT_EVERY,
-                    operator="bilinear"):
+                    folds=None, operator="bilinear"):
     """Rescale a per-pixel std by held-out samples, with a slope term (see the module docstring).
 
     Parameters
@@ -192,6 +197,9 @@ def calibrate_sigma(values, rows, cols, shape, image, std, refit, *, sigma_n_m=0
         The measurement noise's std (the held-out samples carry it on top of the image's error).
     every : int
         Hold out every ``every``-th path or sample.
+    folds : int, optional
+        How many such hold-outs (disjoint, ``every / folds`` paths apart; each one refit);
+        default :data:`HOLDOUT_FOLDS`.
     operator : {"bilinear", "nearest"}
         How the images are read at the held-out positions.
 
@@ -221,22 +229,15 @@ def calibrate_sigma(values, rows, cols, shape, image, std, refit, *, sigma_n_m=0
     (True, 'points', (64, 64))
     """
     t0 = time.perf_counter()
+    folds = HOLDOUT_FOLDS if folds is None else folds
     v = np.asarray(values, np.float64)
     r = np.asarray(rows, np.float64)
     c = np.asarray(cols, np.float64)
     shape = tuple(int(n) for n in shape)
     std = np.asarray(std, np.float64)
-    held, kind, n_groups = holdout_split(r, c, every)
-    if held.sum() < MIN_HELD or (~held).sum() < 8:
-        return std, {"applied": False, "why": f"too few samples to hold every {every}th {kind[:-1]} out "
-                                              f"({int(held.sum())} held out, at least {MIN_HELD} needed)"}
-    img_t = np.asarray(refit(v[~held], r[~held], c[~held]), np.float64)
-    test = sample_operator(v[held], r[held], c[held], shape, operator)
-    res = test.values - test.forward(img_t)
-    # distances to the nearest sample: all of them (the map) and the remaining ones (held out)
+    # distances to the nearest sample of all of them (the map's pixels)
     full = _nearest_mask(r, c, shape)
     d_full = ndimage.distance_transform_edt(~full)
-    d_held = cKDTree(_pixels(r[~held], c[~held], shape)).query(_pixels(test.rows, test.cols, shape))[0]
     edges = np.asarray(DISTANCE_EDGES_PX)
     nb = edges.size - 1
     b_full = np.clip(np.digitize(d_full.ravel(), edges) - 1, 0, nb - 1)
@@ -244,15 +245,27 @@ def calibrate_sigma(values, rows, cols, shape, image, std, refit, *, sigma_n_m=0
     ok = cnt > 0
     d_mean = np.bincount(b_full, d_full.ravel(), minlength=nb)[ok] / cnt[ok]
     s2_mean = np.bincount(b_full, std.ravel() ** 2, minlength=nb)[ok] / cnt[ok]
-    s2 = np.interp(d_held, d_mean, s2_mean)
-    q2 = (test.forward(np.hypot(*np.gradient(img_t))) * d_held) ** 2
-    # weights: the held-out distances distributed as the unsampled pixels' are
-    b_held = np.clip(np.digitize(d_held, edges) - 1, 0, nb - 1)
     p_free = np.bincount(b_full[~full.ravel()], minlength=nb) / max(int((~full).sum()), 1)
-    p_held = np.bincount(b_held, minlength=nb) / b_held.size
-    w = np.minimum(p_free[b_held] / np.maximum(p_held[b_held], 1e-300), WEIGHT_CAP)
-    if not np.any(w > 0):
-        w = np.ones_like(w)
+    parts, n_held = [], 0
+    for j in range(int(folds)):
+        held, kind, n_groups = holdout_split(r, c, every, every - 1 - j * (every // max(int(folds), 1)))
+        if held.sum() < MIN_HELD or (~held).sum() < 8:
+            return std, {"applied": False, "why": f"too few samples to hold every {every}th {kind[:-1]} out "
+                                                  f"({int(held.sum())} held out, at least {MIN_HELD} needed)"}
+        n_held += int(held.sum())
+        img_t = np.asarray(refit(v[~held], r[~held], c[~held]), np.float64)
+        test = sample_operator(v[held], r[held], c[held], shape, operator)
+        res_j = test.values - test.forward(img_t)
+        # the held-out samples' distances to the nearest remaining sample
+        d_held = cKDTree(_pixels(r[~held], c[~held], shape)).query(_pixels(test.rows, test.cols, shape))[0]
+        s2_j = np.interp(d_held, d_mean, s2_mean)
+        q2_j = (test.forward(np.hypot(*np.gradient(img_t))) * d_held) ** 2
+        # weights: the held-out distances distributed as the unsampled pixels' are
+        b_held = np.clip(np.digitize(d_held, edges) - 1, 0, nb - 1)
+        p_held = np.bincount(b_held, minlength=nb) / b_held.size
+        w_j = np.minimum(p_free[b_held] / np.maximum(p_held[b_held], 1e-300), WEIGHT_CAP)
+        parts.append((res_j, s2_j, q2_j, w_j if np.any(w_j > 0) else np.ones_like(w_j)))
+    res, s2, q2, w = (np.concatenate(a) for a in zip(*parts))
     sn2 = float(sigma_n_m) ** 2
     t, k2 = _fit_variance(res, s2, q2, sn2, w)
     pred = np.sqrt(k2 * (s2 + t * q2 + sn2))
@@ -262,6 +275,6 @@ def calibrate_sigma(values, rows, cols, shape, image, std, refit, *, sigma_n_m=0
     before = _weighted_cov(np.abs(res) / np.maximum(np.sqrt(s2 + sn2), 1e-300), w)
     after = _weighted_cov(np.abs(res) / np.maximum(cscale * pred, 1e-300), w)
     return sigma, {"applied": True, "kind": kind, "every": int(every), "n_groups": n_groups,
-                   "n_held": int(held.sum()), "k": float(np.sqrt(k2)), "slope_weight": t, "c": cscale,
+                   "folds": int(folds), "n_held": n_held, "k": float(np.sqrt(k2)), "slope_weight": t, "c": cscale,
                    "scale": float(cscale * np.sqrt(k2)), "heldout_before": before, "heldout_after": after,
                    "time_s": time.perf_counter() - t0}
