@@ -68,9 +68,11 @@ SLOPE_WEIGHTS = (0.0,) + tuple(float(v) for v in 10.0 ** np.arange(-4.0, np.log1
 #: normalising).
 WEIGHT_CAP = 10.0
 
-#: Relative tolerance of a refit's solve (the held-out residuals are 1-10 % of the heights; the
-#: mean's own 1e-7 took 2-3x the iterations for no change in the fractions).
-REFIT_TOL = 1e-4
+#: Relative tolerance of a refit's solve. The held-out residuals of a smooth map are small (PTO,
+#: 10 % random pixels, 47.7 dB): at 1e-4 the refit's error was part of them (the calibrated
+#: ±1σ fraction 0.803 against 0.717 at the mean's 1e-7); 1e-6 gave 0.718 in 17 iterations
+#: instead of 22.
+REFIT_TOL = 1e-6
 
 #: Fewer held-out samples than this leave σ uncalibrated.
 MIN_HELD = 32
