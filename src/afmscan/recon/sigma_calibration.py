@@ -32,10 +32,17 @@ spread of a new measurement at ``x`` about the reconstruction. Against a noise-f
 is too wide by the noise; on the benchmark's maps (exact samples of a measured map) the
 fitted ``σ_n`` is the map's own unresolved texture, which the truth has too (without it,
 PMN-PT's 20 % random case had its σ shrunk to 0.1x by a noise larger than the held-out
-errors). The grid's upper end
-(:data:`SLOPE_WEIGHT_MAX`) was chosen on the calibration maps (bench_images.CALIBRATION):
-without it the likelihood put nearly all the variance on the slope term on two of the 24
-cases, which covered the held-out samples but not the unsampled pixels.
+errors).
+
+Chosen on the calibration maps only (``bench.recon_images.CALIBRATION``, 24 cases: 256², μ-paths
+and random, 10/15/20 %; ``research/recon27/sigma_rule_check.py``): 22 of 24 cases in both bands
+(the two misses PTO's μ-paths at 10 and 20 %, too narrow), against 19-21 for the variants tried:
+two disjoint hold-outs pooled (:data:`HOLDOUT_FOLDS` = 2: 21, and a second refit), centres
+0.70 / 0.95 (19-21), the slope weight's cap :data:`SLOPE_WEIGHT_MAX` at 1000 instead of 4 (22;
+the cap was set first, when the noise was not yet scaled with the rest and the uncapped grid
+put nearly all the variance on the slope term in two cases, covering the held-out samples but
+not the unsampled pixels). Without the distance weights (step 3) the same cases moved by
+0.01 at most.
 """
 
 from __future__ import annotations
