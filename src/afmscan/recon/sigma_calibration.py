@@ -41,8 +41,8 @@ two disjoint hold-outs pooled (:data:`HOLDOUT_FOLDS` = 2: 21, and a second refit
 0.70 / 0.95 (19-21), the slope weight's cap :data:`SLOPE_WEIGHT_MAX` at 1000 instead of 4 (22;
 the cap was set first, when the noise was not yet scaled with the rest and the uncapped grid
 put nearly all the variance on the slope term in two cases, covering the held-out samples but
-not the unsampled pixels). Without the distance weights (step 3) the same cases moved by
-0.01 at most.
+not the unsampled pixels). Without the distance weights (step 3) the fractions moved by up
+to 0.03 either way (checked in that earlier form), the count of cases in the bands by one.
 """
 
 from __future__ import annotations
