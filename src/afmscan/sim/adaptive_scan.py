@@ -93,7 +93,9 @@ def fast_estimate(values, rows, cols, shape, method="tps", downsample=2, tol=1e-
     off = (f - 1) / 2.0
     params = {"tol": float(tol)} if method in ("tps", "gmrf") else {}
     if method == "gmrf":
-        params.update({"n_samples": int(n_samples), "seed": int(seed), **(hyper or {})})
+        # the raw posterior std: std_slope's weights were chosen on it (and the held-out calibration
+        # would cost a refit per round)
+        params.update({"n_samples": int(n_samples), "seed": int(seed), "calibrate_sigma": False, **(hyper or {})})
     rows_c = (np.asarray(rows, float) - off) / f
     cols_c = (np.asarray(cols, float) - off) / f
     res = reconstruct(np.asarray(values, float), rows_c, cols_c, (hc, wc), method=method, return_info=return_std,
