@@ -170,3 +170,21 @@ def test_reconstruct_writes_the_uncertainty_and_its_held_out_calibration(gmrf_ru
     assert r.exit_code == 0, r.output
     assert "no uncertainty: method tps gives none (gmrf gives one)" in r.output
     assert not (tmp_path / "tps_uncertainty.npy").exists()
+
+
+def test_uncertainty_option_gives_another_method_a_calibrated_sigma(gmrf_run, tmp_path):
+    """--uncertainty: tps gets a σ (gmrf's shape, calibrated on tps's held-out paths), written and
+    checked on held-out paths like gmrf's; gmrf's own report says its σ is the calibrated one."""
+    out, rep = gmrf_run
+    assert "calibrated on its held-out residuals" in rep["uncertainty"]["sigma"]
+    assert rep["uncertainty"]["sigma_calibration"]["applied"]
+    r = CliRunner().invoke(main, ["reconstruct", str(out / "samples.csv"), "--shape", "64x64", "--method", "tps",
+                                  "--uncertainty", "--out", str(tmp_path / "tps.npy"), "--json"])
+    assert r.exit_code == 0, r.output
+    un = json.loads(r.output)["uncertainty"]
+    sd = np.load(tmp_path / "tps_uncertainty.npy")
+    assert un["available"] and un["method"] == "tps" and "gmrf's posterior std as the shape" in un["sigma"]
+    assert sd.shape == (64, 64) and np.all(sd > 0) and un["mean_std_m"] == pytest.approx(float(sd.mean()))
+    assert un["sigma_calibration"]["shape_from"] == "gmrf"
+    cal = un["calibration"]
+    assert cal["against"] == "held-out samples" and 0.0 <= cal["within_1sigma"] <= cal["within_2sigma"] <= 1.0
