@@ -12,7 +12,8 @@ rest: :func:`afmscan.recon.uncertainty.holdout_calibration`).
         [--method gmrf] [--raw] [--json out.json]
 
 ``--raw``: gmrf's posterior std as it comes (``calibrate_sigma=False``), else the calibrated σ
-(:mod:`afmscan.recon.sigma_calibration`). ``--method`` other than gmrf scores that method's σ (when it gives one).
+(:mod:`afmscan.recon.sigma_calibration`). ``--method`` other than gmrf scores that method's borrowed σ (``reconstruct(..., uncertainty=True)``:
+gmrf's shape, calibrated on the method's own held-out residuals).
 """
 import argparse
 import json
@@ -63,7 +64,8 @@ def main(argv=None):
         mask = case_mask(z.shape, case)
         r, c = np.nonzero(mask)
         t0 = time.perf_counter()
-        res = reconstruct(z[mask], r, c, z.shape, method=a.method, return_info=True, **kw)
+        res = reconstruct(z[mask], r, c, z.shape, method=a.method, return_info=True,
+                          uncertainty=a.method != "gmrf", **kw)
         dt = time.perf_counter() - t0
         if res.uncertainty_m is None:
             print(f"{case['image']}: {a.method} gives no σ", flush=True)

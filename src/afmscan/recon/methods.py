@@ -13,7 +13,7 @@ from functools import partial
 
 import numpy as np
 
-from .auto import ReconResult, auto_reconstruct
+from .auto import CANDIDATES, ReconResult, auto_reconstruct
 from .baselines import biharmonic, linear
 from .budget import check_recon_budget
 from .dct_bp import bp_dct
@@ -126,8 +126,9 @@ def borrowed_uncertainty(values, rows, cols, shape, res, method, params=None):
     the rest with ``params``).
 
     It costs a GMRF fit with its draws and one more run of ``method``. ``params`` gets
-    ``uncertainty_calibration`` (with ``shape_from="gmrf"``); a result that has a σ already
-    comes back unchanged.
+    ``uncertainty_calibration`` (with ``shape_from="gmrf"`` and ``refit``, what was refitted: for
+    ``auto`` its chosen family alone when that is one of :data:`.auto.CANDIDATES`); a result
+    that has a σ already comes back unchanged.
 
     Examples
     --------
@@ -143,13 +144,20 @@ def borrowed_uncertainty(values, rows, cols, shape, res, method, params=None):
     if res.uncertainty_m is not None:
         return res
     params = dict(params or {})
+    if method == "auto" and res.method in CANDIDATES:
+        # the refits keep auto's choice of family: a free choice on each subset (a blend here, the
+        # spline there) calibrated the σ on another candidate's residuals (CS-20NG, 512² μ-paths:
+        # 0.51 / 0.80 on held-out paths instead of the spline's own 0.64 / 0.90)
+        params["candidates"] = (res.method,)
     t0 = time.perf_counter()
     op = res.operator if res.operator in ("bilinear", "nearest") else "bilinear"
     _, g = gmrf(values, rows, cols, shape, return_info=True, operator=op)
     sd, cal = calibrate_sigma(values, rows, cols, shape, res.image, g["uncertainty_m"],
                               lambda v, r, c: reconstruct_method(v, r, c, shape, method, **params),
                               sigma_n_m=g["sigma_n_m"], operator=op)
-    cal = {**cal, "shape_from": "gmrf", "gmrf_range_px": g["range_px"], "gmrf_sigma_n_m": g["sigma_n_m"],
+    cal = {**cal, "shape_from": "gmrf", "refit": method + (f" (candidates {res.method})" if "candidates" in params
+                                                             and method == "auto" else ""),
+           "gmrf_range_px": g["range_px"], "gmrf_sigma_n_m": g["sigma_n_m"],
            "total_time_s": time.perf_counter() - t0}
     return replace(res, params={**res.params, "uncertainty_calibration": cal},
                    uncertainty_m=sd if cal["applied"] else None)

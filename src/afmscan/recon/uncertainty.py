@@ -72,7 +72,8 @@ def sigma_source(res):
         return {"sigma": f"{res.method}'s posterior std, uncalibrated{why}", "sigma_calibration": cal}
     how = f"x{cal['scale']:.3g}, slope weight {cal['slope_weight']:.3g}"
     if cal.get("shape_from"):
-        text = f"{cal['shape_from']}'s posterior std as the shape, calibrated on {res.method}'s held-out residuals ({how})"
+        text = (f"{cal['shape_from']}'s posterior std as the shape, calibrated on {cal.get('refit', res.method)}'s "
+                f"held-out residuals ({how})")
     else:
         text = f"{res.method}'s posterior std, calibrated on its held-out residuals ({how})"
     return {"sigma": text, "sigma_calibration": cal}
