@@ -1,6 +1,6 @@
 """How well a per-pixel uncertainty map is calibrated: against a truth, or on held-out paths.
 
-A reconstruction that gives a posterior standard deviation ``σ`` (``gmrf``) says that about
+A reconstruction that gives a standard deviation ``σ`` (``gmrf``, or any method asked for one) says that about
 0.683 of its errors lie within ±1σ and 0.954 within ±2σ. Two checks of that claim:
 
 * :func:`truth_calibration`, when the true image is known (a simulated scan of a specimen):
@@ -8,11 +8,16 @@ A reconstruction that gives a posterior standard deviation ``σ`` (``gmrf``) say
   sampled pixels the std is the noise's, and the truth is noise-free);
 * :func:`holdout_calibration`, when it is not (a user's samples file): every ``every``-th
   whole path (μ-path, line: :func:`.auto.sample_groups`) is held out, the method refitted
-  on the rest, and its predictions at the held-out samples scored against their measured
-  heights with the *predictive* std ``√(σ(x)² + σ_n²)`` (a measurement carries the fitted
-  noise ``σ_n`` on top of the image's uncertainty; ``σ(x)`` is the bilinear interpolation
-  of the std at the sample's position, which bounds the std of the interpolated height
-  from above).
+  on the rest (its σ too: for ``gmrf`` calibrated again on every 8th path of the rest, for
+  the other methods borrowed, :func:`.methods.borrowed_uncertainty`), and its predictions at
+  the held-out samples scored against their measured heights with the *predictive* std: the
+  calibrated σ (:mod:`.sigma_calibration`) already is one, a raw posterior std gets
+  ``√(σ(x)² + σ_n²)`` (a measurement carries the fitted noise ``σ_n`` on top of the image's
+  uncertainty); ``σ(x)`` is the bilinear interpolation of the std at the sample's position,
+  which bounds the std of the interpolated height from above.
+
+Issue 27's bands are on the unsampled pixels of every reported map and on the hardware scan's
+held-out μ-paths; ``research/recon27/coverage_table.py`` measures both (docs/recon.md).
 
 :data:`TARGET_1SIGMA` and :data:`TARGET_2SIGMA` are the bands issue 27 asks for.
 """
