@@ -69,7 +69,7 @@ def sigma_source(res):
     >>> class R: method = "tps"; params = {"uncertainty_calibration": {"applied": True, "shape_from": "gmrf",
     ...                                                                 "scale": 0.8, "slope_weight": 0.1}}
     >>> sigma_source(R())["sigma"]
-    "gmrf's posterior std as the shape, calibrated on tps's held-out residuals (x0.8, slope weight 0.1)"
+    "gmrf's posterior std as the shape, calibrated on the held-out residuals of tps (x0.8, slope weight 0.1)"
     """
     cal = (res.params or {}).get("uncertainty_calibration")
     if not cal or not cal.get("applied"):
@@ -77,8 +77,8 @@ def sigma_source(res):
         return {"sigma": f"{res.method}'s posterior std, uncalibrated{why}", "sigma_calibration": cal}
     how = f"x{cal['scale']:.3g}, slope weight {cal['slope_weight']:.3g}"
     if cal.get("shape_from"):
-        text = (f"{cal['shape_from']}'s posterior std as the shape, calibrated on {cal.get('refit', res.method)}'s "
-                f"held-out residuals ({how})")
+        text = (f"{cal['shape_from']}'s posterior std as the shape, calibrated on the held-out residuals of "
+                f"{cal.get('refit', res.method)} ({how})")
     else:
         text = f"{res.method}'s posterior std, calibrated on its held-out residuals ({how})"
     return {"sigma": text, "sigma_calibration": cal}
