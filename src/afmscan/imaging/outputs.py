@@ -135,7 +135,7 @@ def _comparison_titles(report):
     un = report.get("uncertainty") or {}
     if un.get("available"):
         cal = un["calibration"]
-        titles["uncertainty"] = (f"posterior std σ ({un['method']})\n{cal['within_1sigma']:.0%} of the true errors "
+        titles["uncertainty"] = (f"uncertainty σ ({un['method']})\n{cal['within_1sigma']:.0%} of the true errors "
                                  f"within ±1σ")
     if et:
         titles["raster"] = (f"raster of the same time ({et['line_rate_Hz']:.2f} Hz)\nPSNR {et['psnr_db']:.2f} dB, "
@@ -178,7 +178,7 @@ def write_outputs(run: ImagingRun, out_dir, rrd=True, rrd_path=None, force=False
         if sd is not None:
             writers.write_npy(p(tmp, "uncertainty.npy"), sd)
             writers.write_png(p(tmp, "uncertainty.png"), sd, pixel_size_m=(dy, dx), cmap="viridis", zero_based=True,
-                      title=f"posterior std σ ({run.report['reconstruction']['method']})", zlabel="σ (nm)")
+                      title=f"uncertainty σ ({run.report['reconstruction']['method']})", zlabel="σ (nm)")
         samples.write_samples_csv(p(tmp, "samples.csv"), run.scan.samples)
         samples.write_samples_xyz(p(tmp, "samples.xyz"), run.scan.samples, (dy, dx))
         samples.write_samples_gxyzf(p(tmp, "samples.gxyzf"), run.scan.samples, (dy, dx), grid=z.shape)

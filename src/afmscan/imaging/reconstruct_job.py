@@ -181,7 +181,7 @@ def reconstruct_file(samples_path, out, shape=None, method=None, pixel_size_m=No
     unc = _uncertainty(res, method, values, rows, cols, shape, params, calibrate, out if sd_out is None else sd_out)
     if sd_out is not None:
         if ext == ".png":
-            write_png(sd_out, sd, pixel_size_m, f"posterior std σ ({method})", cmap="viridis", zlabel="σ (nm)",
+            write_png(sd_out, sd, pixel_size_m, f"uncertainty σ ({method})", cmap="viridis", zlabel="σ (nm)",
                       zero_based=True, overwrite=force)
         else:
             write_image(sd_out, sd, pixel_size_m=pixel_size_m, title=f"Uncertainty (1 sigma) ({method})",
