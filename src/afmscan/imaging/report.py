@@ -45,7 +45,7 @@ def uncertainty_lines(un):
     out = ["## Uncertainty"]
     if not un.get("available"):
         return out + [un["why"], ""]
-    out.append(f"Per-pixel posterior standard deviation σ of the {un['method']} reconstruction in `{un['file']}` "
+    out.append(f"Per-pixel standard deviation σ of the {un['method']} reconstruction in `{un['file']}` "
                f"(metres; also `uncertainty.png` and the `.gwy` channel \"Uncertainty (1 sigma)\"): mean "
                f"{un['mean_std_m'] * 1e9:.3g} nm, median {un['median_std_m'] * 1e9:.3g} nm, max "
                f"{un['max_std_m'] * 1e9:.3g} nm"
