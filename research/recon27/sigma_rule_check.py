@@ -3,7 +3,8 @@ only): one gmrf fit per bench case (256², μ-paths and random, 10/15/20 %), the
 :func:`afmscan.recon.sigma_calibration.calibrate_sigma` with each variant (hold-out folds, the
 band centres aimed at, the slope weight's cap), scored against the map over the unsampled pixels.
 
-    python research/recon27/sigma_rule_check.py [--set calibration] [--fractions 0.1,0.15,0.2]
+    python research/recon27/sigma_rule_check.py [--set calibration] [--fractions 0.1,0.15,0.2] [--size 256]
+        [--folds 1,2] [--tmax 4,1000] [--centres all|default]
 """
 import argparse
 import itertools
@@ -27,8 +28,16 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--set", default="calibration")
     ap.add_argument("--fractions", default="0.1,0.15,0.2")
+    ap.add_argument("--size", type=int, default=256)
+    ap.add_argument("--folds", default="1,2")
+    ap.add_argument("--tmax", default="4,1000")
+    ap.add_argument("--centres", default="all", choices=("all", "default"))
     a = ap.parse_args()
-    images, _ = prepare_images(discover_images(default_image_paths()), [256])
+    VARIANTS["folds"] = tuple(int(v) for v in a.folds.split(","))
+    VARIANTS["tmax"] = tuple(float(v) for v in a.tmax.split(","))
+    if a.centres == "default":
+        VARIANTS["centres"] = VARIANTS["centres"][:1]
+    images, _ = prepare_images(discover_images(default_image_paths()), [a.size])
     by = {im["name"]: im for im in images}
     cases = [c for c in make_cases(images, [float(f) for f in a.fractions.split(",")], ["mupath", "random"], ["gmrf"])
              if a.set == "all" or c["set"] == a.set]
