@@ -93,8 +93,10 @@ __all__ = ["gmrf", "sample_prior", "range_to_kappa", "kappa_to_range", "N_SAMPLE
            "RANGE_STEPS", "SMOOTHINGS", "SAMPLE_TOL", "ML_PIXELS"]
 
 #: Perturbation-optimisation draws for the standard deviation (relative Monte-Carlo error
-#: of the std ``1/√(2·20)`` = 16 %).
-N_SAMPLES = 20
+#: of the std ``1/√(2·16)`` = 18 %). 20 until the held-out calibration of σ
+#: (:mod:`.sigma_calibration`) was added: 16 pay for its refit (512² μ-paths, loaded machine:
+#: 2.15 s CPU with 20 draws and the calibration, 1.91 s with 16, 1.88-1.99 s for 20 without it).
+N_SAMPLES = 16
 
 #: Ranges of the likelihood's first grid, as multiples of the mean sample spacing ``√(H W / n)`` px
 #: (a factor 2 apart; refined to √2 about the best).
