@@ -1,6 +1,6 @@
 """How well a per-pixel uncertainty map is calibrated: against a truth, or on held-out paths.
 
-A reconstruction that gives a posterior standard deviation ``σ`` (``gmrf``) says that about
+A reconstruction that gives a standard deviation ``σ`` (``gmrf``, or any method asked for one) says that about
 0.683 of its errors lie within ±1σ and 0.954 within ±2σ. Two checks of that claim:
 
 * :func:`truth_calibration`, when the true image is known (a simulated scan of a specimen):
@@ -8,11 +8,16 @@ A reconstruction that gives a posterior standard deviation ``σ`` (``gmrf``) say
   sampled pixels the std is the noise's, and the truth is noise-free);
 * :func:`holdout_calibration`, when it is not (a user's samples file): every ``every``-th
   whole path (μ-path, line: :func:`.auto.sample_groups`) is held out, the method refitted
-  on the rest, and its predictions at the held-out samples scored against their measured
-  heights with the *predictive* std ``√(σ(x)² + σ_n²)`` (a measurement carries the fitted
-  noise ``σ_n`` on top of the image's uncertainty; ``σ(x)`` is the bilinear interpolation
-  of the std at the sample's position, which bounds the std of the interpolated height
-  from above).
+  on the rest (its σ too: for ``gmrf`` calibrated again on every 8th path of the rest, for
+  the other methods borrowed, :func:`.methods.borrowed_uncertainty`), and its predictions at
+  the held-out samples scored against their measured heights with the *predictive* std: the
+  calibrated σ (:mod:`.sigma_calibration`) already is one, a raw posterior std gets
+  ``√(σ(x)² + σ_n²)`` (a measurement carries the fitted noise ``σ_n`` on top of the image's
+  uncertainty); ``σ(x)`` is the bilinear interpolation of the std at the sample's position,
+  which bounds the std of the interpolated height from above.
+
+Issue 27's bands are on the unsampled pixels of every reported map and on the hardware scan's
+held-out μ-paths; ``research/recon27/coverage_table.py`` measures both (docs/recon.md).
 
 :data:`TARGET_1SIGMA` and :data:`TARGET_2SIGMA` are the bands issue 27 asks for.
 """
@@ -24,21 +29,20 @@ import time
 import numpy as np
 
 from .._shared.errors import InputError
-from .auto import MIN_GROUP, sample_groups
 from .metrics import coverage
 from .api import reconstruct
 from .offgrid import sample_operator
+from .sigma_calibration import HOLDOUT_EVERY, holdout_split
 
-__all__ = ["truth_calibration", "holdout_calibration", "no_uncertainty", "sampled_mask", "TARGET_1SIGMA",
+__all__ = ["truth_calibration", "holdout_calibration", "no_uncertainty", "sigma_source", "sampled_mask", "TARGET_1SIGMA",
            "TARGET_2SIGMA", "HOLDOUT_EVERY", "UNCERTAINTY_METHODS", "UNCERTAINTY_CHANNEL"]
 
 #: Band of the fraction within ±1σ that counts as calibrated (issue 27).
 TARGET_1SIGMA = (0.60, 0.76)
 #: Band of the fraction within ±2σ that counts as calibrated (issue 27).
 TARGET_2SIGMA = (0.90, 0.98)
-#: Every this-many-th whole path (or sample) is held out by :func:`holdout_calibration`.
-HOLDOUT_EVERY = 8
-#: The reconstruction methods that give a per-pixel uncertainty.
+#: The reconstruction methods that give a per-pixel uncertainty of their own (the others borrow
+#: one when asked: ``reconstruct(..., uncertainty=True)``).
 UNCERTAINTY_METHODS = ("gmrf",)
 #: Title of the uncertainty channel in the ``.gwy`` files written (metres).
 UNCERTAINTY_CHANNEL = "Uncertainty (1 sigma)"
@@ -54,6 +58,30 @@ def no_uncertainty(method):
     """
     return {"available": False, "method": method,
             "why": f"no uncertainty: method {method} gives none (gmrf gives one)"}
+
+
+def sigma_source(res):
+    """What a result's σ map is, for the reports: ``sigma`` (one line) and ``sigma_calibration``
+    (:func:`afmscan.recon.sigma_calibration.calibrate_sigma`'s info, or None for a raw posterior std).
+
+    Examples
+    --------
+    >>> class R: method = "tps"; params = {"uncertainty_calibration": {"applied": True, "shape_from": "gmrf",
+    ...                                                                 "scale": 0.8, "slope_weight": 0.1}}
+    >>> sigma_source(R())["sigma"]
+    "gmrf's posterior std as the shape, calibrated on the held-out residuals of tps (x0.8, slope weight 0.1)"
+    """
+    cal = (res.params or {}).get("uncertainty_calibration")
+    if not cal or not cal.get("applied"):
+        why = f" ({cal['why']})" if cal and cal.get("why") else ""
+        return {"sigma": f"{res.method}'s posterior std, uncalibrated{why}", "sigma_calibration": cal}
+    how = f"x{cal['scale']:.3g}, slope weight {cal['slope_weight']:.3g}"
+    if cal.get("shape_from"):
+        text = (f"{cal['shape_from']}'s posterior std as the shape, calibrated on the held-out residuals of "
+                f"{cal.get('refit', res.method)} ({how})")
+    else:
+        text = f"{res.method}'s posterior std, calibrated on its held-out residuals ({how})"
+    return {"sigma": text, "sigma_calibration": cal}
 
 
 def sampled_mask(rows, cols, shape):
@@ -124,15 +152,6 @@ def truth_calibration(truth_m, estimate_m, std_m, rows, cols):
             "rms_error_m": float(np.sqrt(np.mean(err * err))), "level_removed_m": level, **_bands(cov)}
 
 
-def _held(rows, cols, every):
-    g = sample_groups(rows, cols)
-    sizes = np.bincount(g)
-    n = g.size
-    if float(np.sum(sizes[sizes >= MIN_GROUP])) >= 0.5 * n and sizes.size >= 2 * every:
-        return g % every == every - 1, "paths", int(sizes.size)
-    return np.arange(n) % every == every - 1, "points", int(n)
-
-
 def holdout_calibration(values, rows, cols, shape, method="gmrf", every=HOLDOUT_EVERY, **params):
     """Calibration of the std where there is no truth: held-out whole paths, refitted.
 
@@ -147,7 +166,8 @@ def holdout_calibration(values, rows, cols, shape, method="gmrf", every=HOLDOUT_
     values, rows, cols, shape
         As :func:`afmscan.recon.api.reconstruct`.
     method : str
-        A method of :data:`UNCERTAINTY_METHODS`.
+        Any method: one of :data:`UNCERTAINTY_METHODS` with its own σ, the others with a
+        borrowed one (``reconstruct(..., uncertainty=True)``).
     every : int
         Hold out every ``every``-th path, >= 2.
     **params
@@ -165,7 +185,7 @@ def holdout_calibration(values, rows, cols, shape, method="gmrf", every=HOLDOUT_
     Raises
     ------
     InputError
-        For a method without uncertainty, ``every < 2`` or too few samples to hold some out.
+        For ``every < 2``, too few samples to hold some out, or a method whose σ could not be made.
 
     Examples
     --------
@@ -178,24 +198,28 @@ def holdout_calibration(values, rows, cols, shape, method="gmrf", every=HOLDOUT_
     >>> cal["kind"], 0.0 <= cal["within_1sigma"] <= cal["within_2sigma"] <= 1.0
     ('points', True)
     """
-    if method not in UNCERTAINTY_METHODS:
-        raise InputError(f"method {method!r} gives no uncertainty; use one of {', '.join(UNCERTAINTY_METHODS)}")
     if isinstance(every, bool) or int(every) != every or every < 2:
         raise InputError(f"every must be an integer >= 2, got {every!r}")
     every = int(every)
     v = np.asarray(values, np.float64)
     r = np.asarray(rows, np.float64)
     c = np.asarray(cols, np.float64)
-    held, kind, n_groups = _held(r, c, every)
+    held, kind, n_groups = holdout_split(r, c, every)
     if held.sum() < 4 or (~held).sum() < 8:
         raise InputError(f"{v.size} samples are too few to hold every {every}th {kind[:-1]} out "
                          f"({int(held.sum())} held out)")
     t0 = time.perf_counter()
-    res = reconstruct(v[~held], r[~held], c[~held], shape, method=method, return_info=True, **params)
+    res = reconstruct(v[~held], r[~held], c[~held], shape, method=method, return_info=True,
+                      uncertainty=method not in UNCERTAINTY_METHODS, **params)
+    if res.uncertainty_m is None:
+        raise InputError(f"method {method!r} gave no uncertainty on the held-in samples: "
+                         f"{(res.params.get('uncertainty_calibration') or {}).get('why', 'none')}")
     test = sample_operator(v[held], r[held], c[held], shape, params.get("operator", "bilinear"))
     pred = test.forward(res.image)
     sigma_n = float(res.params.get("sigma_n_m", 0.0))
-    sd = np.sqrt(test.forward(res.uncertainty_m) ** 2 + sigma_n ** 2)
+    # a calibrated σ (recon.sigma_calibration) is already the predictive std: the noise is in it
+    predictive = bool((res.params.get("uncertainty_calibration") or {}).get("applied"))
+    sd = np.sqrt(test.forward(res.uncertainty_m) ** 2 + (0.0 if predictive else sigma_n ** 2))
     cov = coverage(test.values, pred, sd)
     err = pred - test.values
     what = f"every {every}th whole path" if kind == "paths" else f"every {every}th sample"
