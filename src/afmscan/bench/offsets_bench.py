@@ -29,7 +29,7 @@ MIN_LOST_DB = 1.0
 
 
 def offsets_case(z, *, fraction=0.1, offset_rms_m=2e-9, slope_rms_m_per_px=1e-10, seed=0, method="tps",
-                 n_outer=N_OUTER, gate=True, estimator=DEFAULT_ESTIMATOR):
+                 n_outer=N_OUTER, gate=True, estimator=DEFAULT_ESTIMATOR, joint_smoothing="cv"):
     """One case of the benchmark on the levelled map ``z`` (see the module docstring).
 
     Returns
@@ -65,10 +65,10 @@ def offsets_case(z, *, fraction=0.1, offset_rms_m=2e-9, slope_rms_m_per_px=1e-10
     clean = psnr(reconstruct(v, rows, cols, shape, method=method))
     bad = psnr(reconstruct(vo, rows, cols, shape, method=method))
     res = correct_path_offsets(vo, rows, cols, shape, method=method, n_outer=n_outer, gate=gate, seed=seed,
-                               estimator=estimator)
+                               estimator=estimator, joint_smoothing=joint_smoothing)
     fixed = psnr(res.image)
     res0 = correct_path_offsets(v, rows, cols, shape, method=method, n_outer=n_outer, gate=gate, seed=seed,
-                               estimator=estimator)
+                                estimator=estimator, joint_smoothing=joint_smoothing)
     # the injected errors in the same (no-plane) gauge as the fit
     X = np.column_stack([np.ones(v.size), rows, cols])
     inj = a[g] + b[g] * s
@@ -81,12 +81,13 @@ def offsets_case(z, *, fraction=0.1, offset_rms_m=2e-9, slope_rms_m_per_px=1e-10
             "no_offset_change_db": psnr(res0.image) - clean, "offset_error_rms_m": err,
             "injected_rms_m": float(np.sqrt(np.mean(inj_g ** 2))), "applied": res.diagnostics["applied"],
             "applied_no_offset": res0.diagnostics["applied"], "n_paths": P,
+            "joint_smoothing": res.diagnostics.get("joint_smoothing"),
             "time_s": res.diagnostics["time_s"]}
 
 
 def run_offsets_bench(image_paths=None, *, maps=None, size=256, fraction=0.1, seeds=(0, 1), offset_rms_m=2e-9,
                       slope_rms_m_per_px=1e-10, method="tps", n_outer=N_OUTER, gate=True, estimator=DEFAULT_ESTIMATOR,
-                      progress=None):
+                      joint_smoothing="cv", progress=None):
     """Run :func:`offsets_case` on every map and seed.
 
     Parameters
@@ -95,7 +96,7 @@ def run_offsets_bench(image_paths=None, *, maps=None, size=256, fraction=0.1, se
         Maps or folders (default: :func:`afmscan.bench.recon_bench.default_image_paths`).
     maps : sequence of str, optional
         Only these map names.
-    size, fraction, seeds, offset_rms_m, slope_rms_m_per_px, method, n_outer, gate, estimator
+    size, fraction, seeds, offset_rms_m, slope_rms_m_per_px, method, n_outer, gate, estimator, joint_smoothing
         See :func:`offsets_case` and :func:`afmscan.recon.path_offsets.correct_path_offsets`.
     progress : callable, optional
         Called with each finished row.
@@ -118,7 +119,8 @@ def run_offsets_bench(image_paths=None, *, maps=None, size=256, fraction=0.1, se
             r = {"name": im["name"], "seed": int(sd),
                  **offsets_case(im["z"], fraction=fraction, offset_rms_m=offset_rms_m,
                                 slope_rms_m_per_px=slope_rms_m_per_px, seed=seed_of_case, method=method,
-                                n_outer=n_outer, gate=gate, estimator=estimator)}
+                                n_outer=n_outer, gate=gate, estimator=estimator,
+                                joint_smoothing=joint_smoothing)}
             rows.append(r)
             if progress:
                 progress(r)
@@ -132,7 +134,7 @@ def run_offsets_bench(image_paths=None, *, maps=None, size=256, fraction=0.1, se
                "target_recovered": 0.8}
     config = {"size": size, "fraction": fraction, "seeds": list(seeds), "offset_rms_m": offset_rms_m,
               "slope_rms_m_per_px": slope_rms_m_per_px, "method": method, "n_outer": n_outer, "gate": gate,
-              "estimator": estimator}
+              "estimator": estimator, "joint_smoothing": joint_smoothing}
     return {"rows": rows, "summary": summary, "config": config}
 
 

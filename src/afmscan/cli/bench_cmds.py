@@ -472,6 +472,16 @@ def bench_holdout_cmd(scan, methods, every, volts_to_m, channel, as_json):
         click.echo(f"{row['method']:16s} {row['holdout_rms_m'] * 1e9:18.3f} {row['ratio']:13.3f} {row['wall_s']:9.2f}{chose}")
 
 
+def _joint_smoothing(text):
+    """``--joint-smoothing``: "cv" or a positive number."""
+    if text.strip().lower() == "cv":
+        return "cv"
+    try:
+        return float(text)
+    except ValueError:
+        raise InputError(f"--joint-smoothing must be cv or a positive number, got {text!r}") from None
+
+
 @bench.command("offsets")
 @click.option("--images", multiple=True,
               help="Height maps: directories or files (repeat or comma-separate); default ../shared/data/afm.")
@@ -490,15 +500,17 @@ def bench_holdout_cmd(scan, methods, every, volts_to_m, channel, as_json):
 @click.option("--estimator", type=click.Choice(["joint", "pairs", "spline"]), default="joint", show_default=True,
               help="Offsets jointly with a thin-plate image by one sparse solve (joint), from overlapping "
                    "path pairs, or by conjugate gradients on a thin-plate fit (spline).")
+@click.option("--joint-smoothing", default="cv", show_default=True,
+              help="The joint estimator's thin-plate weight: cv (chosen by held-out paths) or a number (0.1 before).")
 @json_option
 def bench_offsets_cmd(images, maps, size_px, fraction, seeds, offset_m, slope_m, method, n_outer, gate, estimator,
-                      as_json):
+                      joint_smoothing, as_json):
     """Per-path offset correction on real maps: PSNR lost to injected offsets and slopes, and recovered."""
     paths = protect_inputs([p for spec in images for p in number_list(spec, str, "--images")]) if images else None
     result = run_offsets_bench(paths, maps=number_list(maps, str, "--maps"), size=size_px, fraction=fraction,
                                seeds=number_list(seeds, int, "--seeds"), offset_rms_m=offset_m,
                                slope_rms_m_per_px=slope_m, method=method, n_outer=n_outer or N_OUTER, gate=gate,
-                               estimator=estimator,
+                               estimator=estimator, joint_smoothing=_joint_smoothing(joint_smoothing),
                                progress=lambda r: click.echo(f"bench offsets: {r['name']} seed {r['seed']}", err=True))
     if as_json:
         print_json(result)

@@ -97,7 +97,8 @@ from scipy.sparse.linalg import spsolve
 
 __all__ = ["PathOffsetResult", "correct_path_offsets", "path_design", "MIN_PATH_SAMPLES", "N_OUTER",
            "SMOOTHING", "GATE_RATIO", "ESTIMATORS", "DEFAULT_ESTIMATOR", "MAX_GAP_PX", "JOINT_SMOOTHING",
-           "JOINT_MAX_SIDE", "JOINT_SOLVES", "JOINT_RIDGE0"]
+           "JOINT_MAX_SIDE", "JOINT_SOLVES", "JOINT_RIDGE0",
+           "JOINT_SMOOTHING_BOUNDS", "JOINT_SMOOTHING_STEP"]
 
 #: The estimators of :func:`correct_path_offsets` (module docstring).
 ESTIMATORS = ("joint", "pairs", "spline")
@@ -578,6 +579,17 @@ JOINT_SOLVES = 2
 #: 3e-6 to 8e-3, and one update from 1e-3 came within 10 % of the fixed point in 5 of 6 cases).
 JOINT_RIDGE0 = 1e-3
 
+#: The joint estimator's thin-plate weights the held-out selection (``joint_smoothing="cv"``) walks over:
+#: from :data:`JOINT_SMOOTHING` by factors of :data:`JOINT_SMOOTHING_STEP` up or down while the held-out
+#: paths' detrended error falls, within these bounds. The weight that estimates the offsets best differs
+#: by three decades between maps (at 256², 10 %: PTO 0.01-0.1, gold 10, a near-flat map 100 or more), and
+#: neither the thin-plate model's marginal likelihood (it chose 0.1, 0.01 and 1 there) nor the same
+#: hold-out on a grid coarsened by 2 (it chose 10 on PTO) ranked the weights as the offsets' errors do.
+JOINT_SMOOTHING_BOUNDS = (1e-3, 1e3)
+
+#: Ratio between the weights the selection tries.
+JOINT_SMOOTHING_STEP = 10.0
+
 
 def _bilinear_matrix(r, c, h, w):
     """Sparse ``(n, h w)`` bilinear interpolation at fractional pixel positions (clipped to the grid)."""
@@ -708,6 +720,51 @@ def _solve_joint(H0, rhs, perm, N, ridge, lu=None, tol=1e-5, max_iter=50):
     return u, lu, it
 
 
+def _select_smoothing(red, v, ok, slopes, D, pinfo, seed, method, kw, start=JOINT_SMOOTHING):
+    """The joint estimator's thin-plate weight chosen by held-out paths (``joint_smoothing="cv"``).
+
+    The gate's hold-out (a quarter of the paths, ``seed``): for each weight the offsets and slopes are
+    estimated from the training paths alone (:func:`_joint` with the full data's prior variances
+    ``pinfo``, its own misfit variance), the training samples corrected and reconstructed (``method``),
+    and the held-out paths' detrended RMS error scored (:func:`_detrended_rms`). The weights walk from
+    ``start`` by :data:`JOINT_SMOOTHING_STEP` upwards while the score falls, else downwards, within
+    :data:`JOINT_SMOOTHING_BOUNDS` (3-4 weights typically). Returns ``(weight, {weight: score}, score
+    without correction)``; the gate reuses the scores (the chosen weight's is the minimum over the
+    weights tried, so slightly optimistic)."""
+    g, r, c, shape = red.g, red.rows, red.cols, red.shape
+    held, _ = holdout_split(r, c, 0.25, seed)
+    train = ~held
+    P = ok.size
+    ok_t = ok & (np.bincount(g, train, P) == np.bincount(g, minlength=P))
+
+    def score(corr):
+        img = reconstruct((v - corr)[train], r[train], c[train], shape, method=method, **kw)
+        return _detrended_rms(red, v - map_coordinates(img, [r, c], order=1, mode="nearest"), held)
+
+    scores = {}
+
+    def at(sm):
+        if sm not in scores:
+            a_t, b_t, _ = _joint(v[train], r[train], c[train], shape, g[train], red.s[train], ok_t, slopes, D,
+                                 smoothing=sm, priors=pinfo)
+            scores[sm] = score(red.B(np.concatenate([a_t, b_t])) * train)
+        return scores[sm]
+
+    lo, hi = JOINT_SMOOTHING_BOUNDS
+    best = float(start)
+    at(best)
+    for step in (JOINT_SMOOTHING_STEP, 1.0 / JOINT_SMOOTHING_STEP):
+        moved = False
+        while True:
+            nxt = float(f"{best * step:.12g}")
+            if not lo * (1 - 1e-9) <= nxt <= hi * (1 + 1e-9) or not at(nxt) < scores[best]:
+                break
+            best, moved = nxt, True
+        if moved:
+            break
+    return best, scores, score(np.zeros_like(v))
+
+
 def _detrended_rms(red, e, held):
     """RMS of ``e`` on the held-out samples after each path's own offset and slope."""
     w = held.astype(np.float64) * red.w
@@ -740,7 +797,7 @@ def _gate(red, values, corr, seed, method, params, refit=None):
 
 def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps", estimator=DEFAULT_ESTIMATOR,
                          slopes=True, n_outer=N_OUTER, max_gap_px=MAX_GAP_PX, tol=1e-4, smoothing=SMOOTHING, offset_sd_m=None, gate=True, seed=0,
-                         min_path_samples=MIN_PATH_SAMPLES, operator="bilinear", **params):
+                         min_path_samples=MIN_PATH_SAMPLES, operator="bilinear", joint_smoothing="cv", **params):
     """Estimate each path's height offset and slope jointly with the image, and reconstruct.
 
     Parameters
@@ -773,7 +830,12 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
         Stop when the preconditioned residual of the reduced system falls below ``tol`` of
         its start.
     smoothing : float
-        The estimator's thin-plate smoothing (:data:`SMOOTHING`).
+        ``"spline"``: the estimator's thin-plate smoothing (:data:`SMOOTHING`).
+    joint_smoothing : "cv" or float
+        ``"joint"``: the image prior's thin-plate weight. ``"cv"`` (default): chosen by the held-out
+        paths (:func:`_select_smoothing`, from :data:`JOINT_SMOOTHING` by factors of
+        :data:`JOINT_SMOOTHING_STEP`: three to four more estimates and reconstructions); a number: that
+        weight (:data:`JOINT_SMOOTHING` is the earlier fixed default).
     offset_sd_m : float, optional
         ``"spline"``: prior rms of the offsets (Gaussian; the slopes' prior rms is this over 20 px). Its
         weight against the surface's uses the surface roughness fitted to the samples
@@ -827,6 +889,10 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
         raise InputError(f"max_gap_px must be a positive integer, got {max_gap_px!r}")
     if offset_sd_m is not None and not (offset_sd_m > 0):
         raise InputError(f"offset_sd_m must be positive, got {offset_sd_m!r}")
+    if not (isinstance(joint_smoothing, str) and joint_smoothing == "cv") and not (
+            isinstance(joint_smoothing, (int, float)) and not isinstance(joint_smoothing, bool)
+            and np.isfinite(joint_smoothing) and joint_smoothing > 0):
+        raise InputError(f"joint_smoothing must be 'cv' or a positive number, got {joint_smoothing!r}")
     kw = dict(params)
     if method not in ("biharmonic", "linear"):
         kw.setdefault("operator", operator)
@@ -841,13 +907,21 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
         mu = float(v @ red.M(v)) / max(v.size - 3, 1)
         ridge[:P] += mu / offset_sd_m ** 2
         ridge[P:] += mu / (offset_sd_m / 20.0) ** 2
-    pinfo_pairs = None
+    pinfo_pairs = sel = None
+    sm = JOINT_SMOOTHING if isinstance(joint_smoothing, str) else float(joint_smoothing)
     if estimator == "pairs":
         a, b, pinfo = _pairwise(v, r, c, g, red.s, ok, bool(slopes), int(max_gap_px))
         th, it, rel = np.concatenate([a, b]), 0, None
     elif estimator == "joint":
-        a, b, pinfo = _joint(v, r, c, tuple(shape), g, red.s, ok, bool(slopes), int(max_gap_px))
-        pinfo_pairs = dict(pinfo, slope_prior_sd_m_per_px=pinfo["slope_prior_sd_m_per_px_pairs"])
+        _, _, pinfo_pairs = _pairwise(v, r, c, g, red.s, ok, bool(slopes), int(max_gap_px))
+        if isinstance(joint_smoothing, str) and pinfo_pairs["offset_prior_sd_m"] > 0 and ok.any():
+            sm, sel_scores, sel_without = _select_smoothing(red, v, ok, bool(slopes), int(max_gap_px), pinfo_pairs,
+                                                            seed, method, kw)
+            sel = {"with": sel_scores[sm], "without": sel_without, "cross_fitted": True,
+                   "smoothing_scores": {f"{k:g}": float(x) for k, x in sorted(sel_scores.items())}}
+        a, b, pinfo = _joint(v, r, c, tuple(shape), g, red.s, ok, bool(slopes), int(max_gap_px), smoothing=sm,
+                             priors=pinfo_pairs)
+        pinfo["joint_smoothing_selected"] = sel is not None
         th, it, rel = np.concatenate([a, b]), pinfo["n_solves"], None
     else:
         th, it, rel = _pcg(red, v, int(n_outer), float(tol), ridge, active)
@@ -866,12 +940,13 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
             ok_t = ok & (np.bincount(g, train, P) == np.bincount(g, minlength=P))
             if estimator == "joint":           # the held-out samples left out of the surface too
                 a_t, b_t, _ = _joint(v[train], r[train], c[train], tuple(shape), g[train], red.s[train],
-                                     ok_t, bool(slopes), int(max_gap_px),
+                                     ok_t, bool(slopes), int(max_gap_px), smoothing=sm,
                                      offset_ridge=pinfo.get("offset_ridge"), priors=pinfo_pairs)
             else:
                 a_t, b_t, _ = _pairwise(v, r, c, g, red.s, ok_t, bool(slopes), int(max_gap_px))
             return red.B(np.concatenate([a_t, b_t])) * train
-        sc = _gate(red, v, corr, seed, method, kw, refit if estimator in ("pairs", "joint") else None)
+        sc = sel if sel is not None else _gate(red, v, corr, seed, method, kw,
+                                               refit if estimator in ("pairs", "joint") else None)
         diag["gate"] = {**sc, "ratio": sc["with"] / sc["without"] if sc["without"] > 0 else 1.0,
                         "threshold": GATE_RATIO}
         if not diag["gate"]["ratio"] < GATE_RATIO:
