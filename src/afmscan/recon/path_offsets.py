@@ -590,6 +590,10 @@ JOINT_SMOOTHING_BOUNDS = (1e-3, 1e3)
 #: Ratio between the weights the selection tries.
 JOINT_SMOOTHING_STEP = 10.0
 
+#: The selection's first guess of a weight's ``σ²/σ_a²`` is its neighbour's fitted one times the weights'
+#: ratio to this power (the misfit variance grew 2-9-fold per decade of weight on PTO and gold at 256²).
+JOINT_RIDGE_POWER = 0.7
+
 
 def _bilinear_matrix(r, c, h, w):
     """Sparse ``(n, h w)`` bilinear interpolation at fractional pixel positions (clipped to the grid)."""
@@ -607,7 +611,7 @@ def _bilinear_matrix(r, c, h, w):
 
 
 def _joint(v, rows, cols, shape, g, s, ok, slopes, D, smoothing=JOINT_SMOOTHING, n_solves=JOINT_SOLVES,
-           max_side=None, offset_ridge=None, priors=None):
+           max_side=None, offset_ridge=None, priors=None, ridge0=None):
     """Offsets and slopes as the posterior mean of a Gaussian model, jointly with a thin-plate image.
 
     ``v = A x + a_g + b_g s + e``: ``x`` with the thin-plate prior ``λ E(x)`` (``λ = smoothing · n / N``,
@@ -620,7 +624,8 @@ def _joint(v, rows, cols, shape, g, s, ok, slopes, D, smoothing=JOINT_SMOOTHING,
     factorised directly once (SuperLU, nested-dissection order, the θ unknowns last), the later solves
     by conjugate gradients preconditioned by that factor. ``offset_ridge`` given: one solve with that
     ``σ²/σ_a²`` (the gate's refit reuses the full data's, and with ``priors``, a :func:`_pairwise` info dict
-    of the full data, its prior variances)."""
+    of the full data, its prior variances). ``ridge0``: the first solve's ``σ²/σ_a²`` (default
+    :data:`JOINT_RIDGE0`); a guess near the fitted one makes the second solve's conjugate gradients short."""
 
 
     P = ok.size
@@ -662,7 +667,8 @@ def _joint(v, rows, cols, shape, g, s, ok, slopes, D, smoothing=JOINT_SMOOTHING,
     rhs = np.asarray(K.T @ v).reshape(-1)
     th, sig2 = np.zeros(nt), 1.0
     H0 = (KtK + T).tocsr()
-    lu, r_a = None, JOINT_RIDGE0 if offset_ridge is None else float(offset_ridge)
+    lu = None
+    r_a = float(offset_ridge) if offset_ridge is not None else JOINT_RIDGE0 if ridge0 is None else float(ridge0)
     for it in range(1 if offset_ridge is not None else max(1, int(n_solves))):
         if it:
             r_a = sig2 / sa2
@@ -729,7 +735,7 @@ def _select_smoothing(red, v, ok, slopes, D, pinfo, seed, method, kw, start=JOIN
     and the held-out paths' detrended RMS error scored (:func:`_detrended_rms`). The weights walk from
     ``start`` by :data:`JOINT_SMOOTHING_STEP` upwards while the score falls, else downwards, within
     :data:`JOINT_SMOOTHING_BOUNDS` (3-4 weights typically). Returns ``(weight, {weight: score}, score
-    without correction)``; the gate reuses the scores (the chosen weight's is the minimum over the
+    without correction, the chosen weight's fitted ``σ²/σ_a²``)``; the gate reuses the scores (the chosen weight's is the minimum over the
     weights tried, so slightly optimistic)."""
     g, r, c, shape = red.g, red.rows, red.cols, red.shape
     held, _ = holdout_split(r, c, 0.25, seed)
@@ -741,12 +747,15 @@ def _select_smoothing(red, v, ok, slopes, D, pinfo, seed, method, kw, start=JOIN
         img = reconstruct((v - corr)[train], r[train], c[train], shape, method=method, **kw)
         return _detrended_rms(red, v - map_coordinates(img, [r, c], order=1, mode="nearest"), held)
 
-    scores = {}
+    scores, ridges = {}, {}
 
     def at(sm):
         if sm not in scores:
-            a_t, b_t, _ = _joint(v[train], r[train], c[train], shape, g[train], red.s[train], ok_t, slopes, D,
-                                 smoothing=sm, priors=pinfo)
+            near = min(ridges, key=lambda k: abs(np.log(k / sm)), default=None)
+            guess = None if near is None else ridges[near] * (sm / near) ** JOINT_RIDGE_POWER
+            a_t, b_t, inf = _joint(v[train], r[train], c[train], shape, g[train], red.s[train], ok_t, slopes, D,
+                                   smoothing=sm, priors=pinfo, ridge0=guess)
+            ridges[sm] = inf.get("offset_ridge", JOINT_RIDGE0)
             scores[sm] = score(red.B(np.concatenate([a_t, b_t])) * train)
         return scores[sm]
 
@@ -762,7 +771,7 @@ def _select_smoothing(red, v, ok, slopes, D, pinfo, seed, method, kw, start=JOIN
             best, moved = nxt, True
         if moved:
             break
-    return best, scores, score(np.zeros_like(v))
+    return best, scores, score(np.zeros_like(v)), ridges[best]
 
 
 def _detrended_rms(red, e, held):
@@ -907,7 +916,7 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
         mu = float(v @ red.M(v)) / max(v.size - 3, 1)
         ridge[:P] += mu / offset_sd_m ** 2
         ridge[P:] += mu / (offset_sd_m / 20.0) ** 2
-    pinfo_pairs = sel = None
+    pinfo_pairs = sel = ridge_sel = None
     sm = JOINT_SMOOTHING if isinstance(joint_smoothing, str) else float(joint_smoothing)
     if estimator == "pairs":
         a, b, pinfo = _pairwise(v, r, c, g, red.s, ok, bool(slopes), int(max_gap_px))
@@ -915,12 +924,12 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
     elif estimator == "joint":
         _, _, pinfo_pairs = _pairwise(v, r, c, g, red.s, ok, bool(slopes), int(max_gap_px))
         if isinstance(joint_smoothing, str) and pinfo_pairs["offset_prior_sd_m"] > 0 and ok.any():
-            sm, sel_scores, sel_without = _select_smoothing(red, v, ok, bool(slopes), int(max_gap_px), pinfo_pairs,
+            sm, sel_scores, sel_without, ridge_sel = _select_smoothing(red, v, ok, bool(slopes), int(max_gap_px), pinfo_pairs,
                                                             seed, method, kw)
             sel = {"with": sel_scores[sm], "without": sel_without, "cross_fitted": True,
                    "smoothing_scores": {f"{k:g}": float(x) for k, x in sorted(sel_scores.items())}}
         a, b, pinfo = _joint(v, r, c, tuple(shape), g, red.s, ok, bool(slopes), int(max_gap_px), smoothing=sm,
-                             priors=pinfo_pairs)
+                             priors=pinfo_pairs, ridge0=ridge_sel)
         pinfo["joint_smoothing_selected"] = sel is not None
         th, it, rel = np.concatenate([a, b]), pinfo["n_solves"], None
     else:
