@@ -735,7 +735,9 @@ def _select_smoothing(red, v, ok, slopes, D, pinfo, seed, method, kw, start=JOIN
     and the held-out paths' detrended RMS error scored (:func:`_detrended_rms`). The weights walk from
     ``start`` by :data:`JOINT_SMOOTHING_STEP` upwards while the score falls, else downwards, within
     :data:`JOINT_SMOOTHING_BOUNDS` (3-4 weights typically). Returns ``(weight, {weight: score}, score
-    without correction, the chosen weight's fitted ``σ²/σ_a²``)``; the gate reuses the scores (the chosen weight's is the minimum over the
+    without correction, the first ``σ²/σ_a²`` of the chosen weight's solves)``: the full data's estimate then
+    starts from the same, so that it is the procedure that was scored (the two solves' result depends on
+    the start: on smooth synthetic maps starting from the fitted ratio lost a sixth of the recovery). The gate reuses the scores (the chosen weight's is the minimum over the
     weights tried, so slightly optimistic)."""
     g, r, c, shape = red.g, red.rows, red.cols, red.shape
     held, _ = holdout_split(r, c, 0.25, seed)
@@ -747,14 +749,14 @@ def _select_smoothing(red, v, ok, slopes, D, pinfo, seed, method, kw, start=JOIN
         img = reconstruct((v - corr)[train], r[train], c[train], shape, method=method, **kw)
         return _detrended_rms(red, v - map_coordinates(img, [r, c], order=1, mode="nearest"), held)
 
-    scores, ridges = {}, {}
+    scores, ridges, starts = {}, {}, {}
 
     def at(sm):
         if sm not in scores:
             near = min(ridges, key=lambda k: abs(np.log(k / sm)), default=None)
-            guess = None if near is None else ridges[near] * (sm / near) ** JOINT_RIDGE_POWER
+            starts[sm] = None if near is None else ridges[near] * (sm / near) ** JOINT_RIDGE_POWER
             a_t, b_t, inf = _joint(v[train], r[train], c[train], shape, g[train], red.s[train], ok_t, slopes, D,
-                                   smoothing=sm, priors=pinfo, ridge0=guess)
+                                   smoothing=sm, priors=pinfo, ridge0=starts[sm])
             ridges[sm] = inf.get("offset_ridge", JOINT_RIDGE0)
             scores[sm] = score(red.B(np.concatenate([a_t, b_t])) * train)
         return scores[sm]
@@ -771,7 +773,7 @@ def _select_smoothing(red, v, ok, slopes, D, pinfo, seed, method, kw, start=JOIN
             best, moved = nxt, True
         if moved:
             break
-    return best, scores, score(np.zeros_like(v)), ridges[best]
+    return best, scores, score(np.zeros_like(v)), starts[best]
 
 
 def _detrended_rms(red, e, held):
