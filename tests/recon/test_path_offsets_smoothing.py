@@ -100,3 +100,15 @@ def test_bad_joint_smoothing(bad):
     with pytest.raises(InputError, match="joint_smoothing") as e:
         correct_path_offsets(v, rows, cols, z.shape, joint_smoothing=bad)
     assert "\n" not in str(e.value)
+
+
+def test_fixed_weight_on_a_coarsened_grid(monkeypatch):
+    """Above ``JOINT_MAX_SIDE`` (a coarsened joint solve) the weight is not selected: there the hold-out
+    ranked the weights unlike the offsets' errors."""
+    from afmscan.recon import path_offsets as po
+
+    monkeypatch.setattr(po, "JOINT_MAX_SIDE", 32)
+    z, rows, cols, _, vo, _ = _flat_case(0)
+    d = correct_path_offsets(vo, rows, cols, z.shape).diagnostics
+    assert d["coarsen"] == 2 and d["joint_smoothing_coarse"]
+    assert not d["joint_smoothing_selected"] and d["joint_smoothing"] == JOINT_SMOOTHING

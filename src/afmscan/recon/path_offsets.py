@@ -846,7 +846,10 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
         ``"joint"``: the image prior's thin-plate weight. ``"cv"`` (default): chosen by the held-out
         paths (:func:`_select_smoothing`, from :data:`JOINT_SMOOTHING` by factors of
         :data:`JOINT_SMOOTHING_STEP`: three to four more estimates and reconstructions); a number: that
-        weight (:data:`JOINT_SMOOTHING` is the earlier fixed default).
+        weight (:data:`JOINT_SMOOTHING` is the earlier fixed default). Images wider than
+        :data:`JOINT_MAX_SIDE` (the joint solve on a coarsened grid) keep :data:`JOINT_SMOOTHING`: there the
+        hold-out ranked the weights unlike the offsets' errors (PTO at 512²: it chose 10, 53 % recovered
+        against 60 % at 0.1; gold: 100, 71 % against 65 %; PTO at 256² coarsened by 2: 10, -10 points).
     offset_sd_m : float, optional
         ``"spline"``: prior rms of the offsets (Gaussian; the slopes' prior rms is this over 20 px). Its
         weight against the surface's uses the surface roughness fitted to the samples
@@ -925,7 +928,8 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
         th, it, rel = np.concatenate([a, b]), 0, None
     elif estimator == "joint":
         _, _, pinfo_pairs = _pairwise(v, r, c, g, red.s, ok, bool(slopes), int(max_gap_px))
-        if isinstance(joint_smoothing, str) and pinfo_pairs["offset_prior_sd_m"] > 0 and ok.any():
+        coarse = max(shape) > JOINT_MAX_SIDE          # the joint solve runs on a coarsened grid
+        if isinstance(joint_smoothing, str) and pinfo_pairs["offset_prior_sd_m"] > 0 and ok.any() and not coarse:
             sm, sel_scores, sel_without, ridge_sel = _select_smoothing(red, v, ok, bool(slopes), int(max_gap_px), pinfo_pairs,
                                                             seed, method, kw)
             sel = {"with": sel_scores[sm], "without": sel_without, "cross_fitted": True,
@@ -933,6 +937,7 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
         a, b, pinfo = _joint(v, r, c, tuple(shape), g, red.s, ok, bool(slopes), int(max_gap_px), smoothing=sm,
                              priors=pinfo_pairs, ridge0=ridge_sel)
         pinfo["joint_smoothing_selected"] = sel is not None
+        pinfo["joint_smoothing_coarse"] = bool(coarse)
         th, it, rel = np.concatenate([a, b]), pinfo["n_solves"], None
     else:
         th, it, rel = _pcg(red, v, int(n_outer), float(tol), ridge, active)
