@@ -15,7 +15,8 @@ per pixel). Three estimators (:func:`correct_path_offsets`'s ``estimator``):
 
 ``"joint"`` (default; any paths)
     The posterior mean of a Gaussian model of image and errors together: the image with the
-    thin-plate prior (:data:`JOINT_SMOOTHING`), offsets and slopes with Gaussian priors whose
+    thin-plate prior (its weight chosen by held-out paths, :func:`_select_smoothing`, from
+    :data:`JOINT_SMOOTHING`; fixed at that above :data:`JOINT_MAX_SIDE`), offsets and slopes with Gaussian priors whose
     variances the pairwise estimator's median match fits (below: zero for offset-free data, and
     then nothing is corrected), the samples' misfit variance re-estimated from the corrected
     samples (:data:`JOINT_SOLVES`). One sparse linear system in image and ``θ`` together, factorised
@@ -24,7 +25,8 @@ per pixel). Three estimators (:func:`correct_path_offsets`'s ``estimator``):
     the surface, not only to those within ``max_gap_px`` rows (at 10 % the paths fall into 7-8 groups
     that no pair links). One estimate took 3.5 s at 256² (2.6 s of it the factorisation) and 8.7 s
     at 512² (on the coarsened grid: 5.5 s factorisation, 1.2 s the pairwise priors) on a busy 2-core
-    machine; the gate adds a refit (one more factorisation) and two reconstructions.
+    machine; the gate adds a refit (one more factorisation) and two reconstructions, the weight's
+    selection (which the gate then reuses) 3-4 refits and reconstructions: 16 s on gold at 256² (loaded).
 ``"pairs"`` (paths along rows)
     Every two paths at most ``max_gap_px`` rows apart whose columns overlap give one equation per
     unknown: the mean (and the slope) of their height difference over the overlap is
@@ -98,7 +100,7 @@ from scipy.sparse.linalg import spsolve
 __all__ = ["PathOffsetResult", "correct_path_offsets", "path_design", "MIN_PATH_SAMPLES", "N_OUTER",
            "SMOOTHING", "GATE_RATIO", "ESTIMATORS", "DEFAULT_ESTIMATOR", "MAX_GAP_PX", "JOINT_SMOOTHING",
            "JOINT_MAX_SIDE", "JOINT_SOLVES", "JOINT_RIDGE0",
-           "JOINT_SMOOTHING_BOUNDS", "JOINT_SMOOTHING_STEP"]
+           "JOINT_SMOOTHING_BOUNDS", "JOINT_SMOOTHING_STEP", "JOINT_RIDGE_POWER"]
 
 #: The estimators of :func:`correct_path_offsets` (module docstring).
 ESTIMATORS = ("joint", "pairs", "spline")
