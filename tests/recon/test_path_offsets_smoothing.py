@@ -2,8 +2,11 @@
 
 import numpy as np
 import pytest
+from click.testing import CliRunner
 
 from afmscan._shared.errors import InputError
+from afmscan.cli import main
+from afmscan.recon import path_offsets as po
 from afmscan.plan.patterns import mupaths
 from afmscan.recon.api import reconstruct
 from afmscan.recon.auto import sample_groups
@@ -105,10 +108,14 @@ def test_bad_joint_smoothing(bad):
 def test_fixed_weight_on_a_coarsened_grid(monkeypatch):
     """Above ``JOINT_MAX_SIDE`` (a coarsened joint solve) the weight is not selected: there the hold-out
     ranked the weights unlike the offsets' errors."""
-    from afmscan.recon import path_offsets as po
-
     monkeypatch.setattr(po, "JOINT_MAX_SIDE", 32)
     z, rows, cols, _, vo, _ = _flat_case(0)
     d = correct_path_offsets(vo, rows, cols, z.shape).diagnostics
     assert d["coarsen"] == 2 and d["joint_smoothing_coarse"]
     assert not d["joint_smoothing_selected"] and d["joint_smoothing"] == JOINT_SMOOTHING
+
+
+def test_cli_bad_joint_smoothing():
+    """``afmscan bench offsets --joint-smoothing`` takes cv or a number: anything else is exit 2."""
+    r = CliRunner().invoke(main, ["bench", "offsets", "--joint-smoothing", "often"])
+    assert r.exit_code == 2 and "--joint-smoothing" in r.output
