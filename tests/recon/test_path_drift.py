@@ -77,3 +77,30 @@ def test_bad_input():
         estimate_trace_drift(np.zeros(10), np.arange(10.0), np.zeros(10), np.arange(10.0), knot_s=0)
     with pytest.raises(InputError, match="folds"):
         correct_trace_drift(np.zeros(10), np.arange(10.0), np.zeros(10), np.arange(10.0), (10, 1), folds=0)
+
+
+def _serpentine(n=N, gap=3):
+    """Rows every ``gap`` px joined at alternate ends: passes that never cross."""
+    pts = []
+    for i, row in enumerate(range(1, n - 1, gap)):
+        cs = np.arange(1, n - 1) if i % 2 == 0 else np.arange(n - 2, 0, -1)
+        pts.append(np.column_stack([np.full(cs.size, row), cs]))
+    a = np.vstack(pts).astype(float)
+    return a[:, 0], a[:, 1], np.arange(len(a)) / SPEED_PX_S
+
+
+def test_the_pair_radius_widens_to_the_neighbouring_pass(monkeypatch):
+    # passes 3 px apart, radius 1.5 px: no pair at 1.5 or 2.25 px, the neighbouring pass at 3.375
+    from afmscan.recon import path_drift
+
+    r, c, t = _serpentine()
+    drift = 2e-9 * np.sin(t / 2.0)          # slow against a pass (0.3 s): seen through pass-to-pass pairs
+    h = 1e-9 * np.sin(c / 9) + drift
+    est = estimate_trace_drift(h, r, c, t, radius_px=1.5)
+    assert est.radius_px == pytest.approx(1.5 * path_drift.WIDEN_FACTOR ** 2) and est.n_pairs > 0
+    # pass-to-pass pairs only see the drift's change over a pass or two (no crossings tie distant
+    # times), so part of it is lost; without the widening all of it is (est0 below)
+    assert np.std(est.at(t) - (drift - drift.mean())) < 0.5 * np.std(drift)
+    monkeypatch.setattr(path_drift, "MAX_WIDEN", 0)        # without widening: no pair, no drift
+    est0 = estimate_trace_drift(h, r, c, t, radius_px=1.5)
+    assert est0.n_pairs == 0 and not np.any(est0.knot_m) and est0.radius_px == 1.5

@@ -43,6 +43,13 @@ SMOOTHING = 1.0
 N_IRLS = 6
 #: At most this many pairs per sample (a random subset beyond; reproducible).
 MAX_PAIRS_PER_SAMPLE = 8
+#: Fewer pairs than this per knot (far apart in time, within the radius) widen the radius ...
+MIN_PAIRS_PER_KNOT = 4
+#: ... by this factor, at most :data:`MAX_WIDEN` times: a trace whose passes never cross and lie
+#: farther apart than its chunk length (the square spiral at 512², 20 %: passes 5.1 px apart,
+#: chunks 4 px) has no pairs at the chunk length, and its drift could not be fitted at all.
+WIDEN_FACTOR = 1.5
+MAX_WIDEN = 2
 #: Held-out folds of the gate; the correction is kept when every fold's held-out RMS falls.
 GATE_FOLDS = 2
 #: Share of the trace's chunks each gate fold holds out.
@@ -56,12 +63,13 @@ class TraceDrift:
     """A drift estimated along a trace's time (:func:`estimate_trace_drift`).
 
     ``knot_t_s`` and ``knot_m``: the piecewise-linear drift's knots (s, m; mean of the knots zero);
-    ``n_pairs``: the pairs of samples it was fitted to.
+    ``n_pairs``: the pairs of samples it was fitted to; ``radius_px``: the pair radius used (pixels).
     """
 
     knot_t_s: np.ndarray
     knot_m: np.ndarray
     n_pairs: int
+    radius_px: float = float("nan")
 
     def at(self, t_s):
         """The drift at times ``t_s`` (m; held constant beyond the knots)."""
@@ -89,7 +97,8 @@ class TraceDriftResult:
                 "heldout_rms_corrected_m": [float(v) for v in self.heldout_rms_corrected_m],
                 "drift_rms_m": None if d is None else float(np.sqrt(np.mean(d * d))),
                 "drift_ptp_m": None if d is None else float(np.ptp(d)),
-                "n_pairs": None if self.drift is None else self.drift.n_pairs}
+                "n_pairs": None if self.drift is None else self.drift.n_pairs,
+                "radius_px": None if self.drift is None else float(self.drift.radius_px)}
 
 
 def _check(heights_m, rows, cols, t_s):
@@ -115,7 +124,9 @@ def estimate_trace_drift(heights_m, rows, cols, t_s, *, radius_px=None, knot_s=K
     radius_px : float, optional
         Pairs at most this far apart (pixels; default: the trace's chunk length
         :func:`afmscan.recon.auto.trace_chunks`, about a pass-to-pass pitch, at least 1.5).
-        Pairs closer in time than the trace takes to run 4 radii are left out (same pass).
+        Pairs closer in time than the trace takes to run 4 radii are left out (same pass). With
+        fewer than :data:`MIN_PAIRS_PER_KNOT` pairs per knot the radius grows by
+        :data:`WIDEN_FACTOR`, at most :data:`MAX_WIDEN` times (the one used is returned).
     knot_s : float
         Knot spacing of the piecewise-linear drift (s).
     smoothing : float
@@ -159,17 +170,23 @@ def estimate_trace_drift(heights_m, rows, cols, t_s, *, radius_px=None, knot_s=K
     w1 = u - k0
     idx = np.arange(n)
     B = sparse.csr_matrix((np.r_[1 - w1, w1], (np.r_[idx, idx], np.r_[k0, k0 + 1])), shape=(n, K))
-    pairs = cKDTree(np.column_stack([r, c])).query_pairs(radius_px, output_type="ndarray")
+    tree = cKDTree(np.column_stack([r, c]))
     dt = np.abs(np.diff(t))
     speed = float(np.median(np.hypot(np.diff(r), np.diff(c))[dt > 0] / dt[dt > 0])) if np.any(dt > 0) else 0.0
-    if len(pairs) and speed > 0:
-        pairs = pairs[np.abs(t[pairs[:, 0]] - t[pairs[:, 1]]) > 4 * radius_px / speed]
+    for widen in range(MAX_WIDEN + 1):
+        if widen:
+            radius_px *= WIDEN_FACTOR
+        pairs = tree.query_pairs(radius_px, output_type="ndarray")
+        if len(pairs) and speed > 0:
+            pairs = pairs[np.abs(t[pairs[:, 0]] - t[pairs[:, 1]]) > 4 * radius_px / speed]
+        if len(pairs) >= MIN_PAIRS_PER_KNOT * K:
+            break
     if len(pairs) > MAX_PAIRS_PER_SAMPLE * n:
         pick = np.random.default_rng(seed).choice(len(pairs), MAX_PAIRS_PER_SAMPLE * n, replace=False)
         pairs = pairs[np.sort(pick)]
     knots_t = t0 + knot_s * np.arange(K)
     if len(pairs) < 2:
-        return TraceDrift(knots_t, np.zeros(K), int(len(pairs)))
+        return TraceDrift(knots_t, np.zeros(K), int(len(pairs)), radius_px)
     i, j = pairs.T
     A, y = (B[i] - B[j]).tocsr(), h[i] - h[j]
     D = sparse.diags([np.ones(K - 1), -np.ones(K - 1)], [0, 1], shape=(K - 1, K))
@@ -186,7 +203,7 @@ def estimate_trace_drift(heights_m, rows, cols, t_s, *, radius_px=None, knot_s=K
         Aw = A.multiply(wts[:, None]).tocsr()
         N = (A.T @ Aw).toarray() + lam * lam * DtD + 100.0 * GtG      # K x K normal equations
         d = np.linalg.solve(N, Aw.T @ y)
-    return TraceDrift(knots_t, d - d.mean(), int(len(pairs)))
+    return TraceDrift(knots_t, d - d.mean(), int(len(pairs)), radius_px)
 
 
 def _heldout_rms(values, rows, cols, held, shape, method):
