@@ -44,13 +44,14 @@ __all__ = ["ReconResult", "auto_reconstruct", "holdout_split", "sample_groups", 
            "TRACE_CONNECTED", "TRACE_ROW_CHANGES", "TRACE_STEP_PX",
            "HOLDOUT_FRACTION", "BLEND_WEIGHTS", "HYBRID_THRESHOLDS", "CANDIDATES",
            "DEFAULT_CANDIDATES", "TPS_SMOOTHING", "MIN_GROUP", "SMOOTH_PREFERENCE", "SELECTIONS",
-           "ENERGY_PREFERENCE", "SPARSE_GATE", "HOLDOUT_BIAS", "EVIDENCE_Z"]
+           "ENERGY_PREFERENCE", "SPARSE_GATE", "HOLDOUT_BIAS", "EVIDENCE_Z", "SSIM_MARGIN",
+           "SSIM_WINDOW", "candidate_bias", "heldout_ssim"]
 
 #: Share of the samples (or of the paths) held out for scoring.
 HOLDOUT_FRACTION = 0.15
 
 #: Blend weights of the sparse fit scored against the pure fits (0 and 1 are the pure fits).
-BLEND_WEIGHTS = (0.25, 0.5, 0.75)
+BLEND_WEIGHTS = (0.1, 0.25, 0.5, 0.75, 0.9)
 
 #: A thin-plate-energy fit must beat the Laplacian-energy spline's held-out RMS by this
 #: factor to be the smooth candidate (the Laplacian spline is the biharmonic match; the
@@ -87,21 +88,28 @@ TRACE_CONNECTED = 0.9
 #: chunks as long as its gaps are wide (:func:`trace_chunks`).
 TRACE_ROW_CHANGES = 0.1
 
-#: ``selection="preference"`` (the default): a sparse candidate, blend or hybrid must beat the
-#: best smooth candidate's held-out RMS by this factor to be chosen, per hold-out kind: near-ties
-#: go to the smooth prior, which never mottles the background (SSIM). Held-out paths are a biased
-#: judge: on the gold STM calibration map DCT + TV scored 35 % below the spline on held-out paths
-#: and was 2 dB worse on the image, while the grating's real wins score 70-75 % below. Set on
-#: the calibration maps.
+#: ``selection="preference"``: a sparse candidate, blend or hybrid must beat the best smooth
+#: candidate's held-out RMS by this factor to be chosen, per hold-out kind: near-ties go to the
+#: smooth prior, which never mottles the background (SSIM). Held-out paths are a biased judge: on
+#: the gold STM calibration map DCT + TV scored 35 % below the spline on held-out paths and was
+#: 2 dB worse on the image, while the grating's real wins score 70-75 % below. Set on the
+#: calibration maps. A continuous trace is always judged this way (see :data:`SELECTIONS`).
 SMOOTH_PREFERENCE = {"points": 0.95, "paths": 0.60, "trace": 0.95}
 
-#: The selection rules of :func:`auto_reconstruct`; the first is the default. ``"preference"``:
-#: the fixed factors of :data:`SMOOTH_PREFERENCE` (every reported case at or above biharmonic,
-#: mean μ-path gain +0.0 dB on the reported maps); ``"evidence"``: calibrated evidence,
-#: :data:`HOLDOUT_BIAS` and :data:`EVIDENCE_Z` (mean μ-path gain +1.2 dB on the reported maps but
-#: 7 of their 48 μ-path cases below biharmonic by more than 0.1 dB or 0.005 SSIM, mostly blends
-#: that gain 2-2.7 dB of PSNR and lose 0.03-0.06 of SSIM; issue 27, docs/recon.md).
-SELECTIONS = ("preference", "evidence")
+#: The selection rules of :func:`auto_reconstruct`; the first is the default.
+#:
+#: ``"evidence"``: calibrated evidence. Every candidate's held-out RMS is multiplied by its
+#: measured bias (:func:`candidate_bias`); a non-smooth candidate has the evidence when that
+#: corrected score is below the best smooth candidate's, it beats it by :data:`EVIDENCE_Z`
+#: standard errors over the held-out groups, and its held-out structural similarity
+#: (:func:`heldout_ssim`) is at least the smooth one's plus :data:`SSIM_MARGIN`; the lowest
+#: corrected score among those wins, else the smooth candidate. A continuous trace (hold-out kind
+#: ``"trace"``) keeps the preference rule: the calibration maps have no continuous paths to
+#: calibrate its bias on.
+#:
+#: ``"preference"``: the fixed factors of :data:`SMOOTH_PREFERENCE` (the default before issue
+#: 27: every reported case at or above biharmonic, mean μ-path gain +0.1 dB on the reported maps).
+SELECTIONS = ("evidence", "preference")
 
 #: How much the held-out score flatters each family against the thin-plate spline, per hold-out
 #: kind: the factor ``b`` in ``corrected = held-out RMS x b``. Measured on the calibration maps
@@ -110,15 +118,43 @@ SELECTIONS = ("preference", "evidence")
 #: held_spline)``, the true errors over the unsampled pixels of the fits on the training
 #: samples, and taken at its 90th percentile there (a one-sided 90 % bound: the median is
 #: 0.96-1.03 for every family, i.e. the held-out score is not biased on the median, but it
-#: scatters by ±10-40 % from case to case, most on paths). Smooth candidates: 1.
+#: scatters by ±10-40 % from case to case, most on paths). Smooth candidates: 1; blends: see
+#: :func:`candidate_bias`.
 HOLDOUT_BIAS = {
-    "points": {"wbp": 1.08, "bp": 1.00, "bp-tv": 1.05, "blend": 1.07, "hybrid": 1.06},
-    "paths": {"wbp": 1.20, "bp": 1.08, "bp-tv": 1.26, "blend": 1.11, "hybrid": 1.17},
+    "points": {"wbp": 1.08, "bp": 1.00, "bp-tv": 1.05, "hybrid": 1.06},
+    "paths": {"wbp": 1.20, "bp": 1.08, "bp-tv": 1.26, "hybrid": 1.17},
 }
 # a trace held out in gap-long chunks is judged like points (its held-out samples lie as far from
 # the training ones as the unsampled pixels do): the points' preference, smoothing and bias; not
 # calibrated on the calibration maps (no continuous paths there)
 HOLDOUT_BIAS["trace"] = HOLDOUT_BIAS["points"]
+
+
+def candidate_bias(kind, name, params):
+    """The factor a candidate's held-out RMS is multiplied by before it is compared (``corrected``).
+
+    1 for the smooth candidates (``"tps"``: the reference); the family's :data:`HOLDOUT_BIAS`
+    for the sparse ones and the hybrids; for a blend ``α x_sparse + (1 - α) x_smooth``,
+    ``1 + α (b_sparse - 1)``: the bias grows with the sparse fit's share (on the calibration maps'
+    μ-paths the 90th percentile of the measured bias was 1.02, 1.05, 1.09, 1.15 and 1.21 at α =
+    0.1, 0.25, 0.5, 0.75 and 0.9, against this model's 1.02, 1.05, 1.10, 1.15 and 1.18;
+    ``research/recon27/select_study.py``), so that a blend close to the spline is judged nearly
+    as the spline is, not as harshly as the sparse fit.
+
+    Examples
+    --------
+    >>> candidate_bias("paths", "tps", {}), candidate_bias("paths", "wbp", {"lam": 0.01})
+    (1.0, 1.2)
+    >>> round(candidate_bias("paths", "blend", {"alpha": 0.5, "sparse": "wbp"}), 3)
+    1.1
+    """
+    if name == "tps":
+        return 1.0
+    bias = HOLDOUT_BIAS[kind]
+    if name == "blend":
+        return 1.0 + float(params["alpha"]) * (bias[params["sparse"]] - 1.0)
+    return bias[name]
+
 
 #: The chosen non-smooth candidate must also beat the best smooth one by this many standard
 #: errors of the paired per-group difference of held-out squared errors (a held-out path, or
@@ -126,6 +162,15 @@ HOLDOUT_BIAS["trace"] = HOLDOUT_BIAS["points"]
 #: were held out. On the calibration maps 1 and 0 chose alike at the 90 % bias bound; 2 lost
 #: 0.4 dB of μ-path gain there.
 EVIDENCE_Z = 1.0
+
+#: A non-smooth candidate chosen by evidence must have a held-out structural similarity
+#: (:func:`heldout_ssim`) at least the best smooth candidate's plus this, per hold-out kind (None:
+#: not checked; held-out single points have no windows). The held-out RMS does not see the
+#: background mottle or the lost texture by which blends that gain 2-2.7 dB of PSNR lost 0.03-0.06
+#: of SSIM on reported μ-path maps (issue 27); the held-out SSIM does. Set on the calibration maps
+#: (``research/recon27/select_study.py``): 0 let one μ-path case lose 0.009 of SSIM (its held-out
+#: SSIM had risen by 0.002), 0.003 none.
+SSIM_MARGIN = {"paths": 0.003, "points": None, "trace": None}
 
 #: The weighted-DCT fit's held-out RMS below this fraction of the Laplacian spline's marks a
 #: strongly sparse spectrum (gratings): then plain DCT ℓ1 is fitted and DCT + TV and the
@@ -391,11 +436,73 @@ def _hybrid(x_sparse, x_smooth, tau):
     return x_smooth + np.sign(dlt) * np.maximum(np.abs(dlt) - thr, 0.0)
 
 
+#: Window (consecutive held-out samples of one held-out group) of the held-out structural
+#: similarity (:func:`heldout_ssim`): the bench's SSIM window (7 px).
+SSIM_WINDOW = 7
+
+
+def heldout_ssim(predicted, measured, groups, win=SSIM_WINDOW):
+    """Mean 1-D structural similarity of a prediction along held-out paths.
+
+    SSIM (the bench's constants ``K1 = 0.01``, ``K2 = 0.03``, uniform windows, the measured
+    heights' range as the data range) over every window of ``win`` consecutive held-out samples
+    that lie in one group (a held-out μ-path or chunk): the held-out view of the image's SSIM,
+    which sees the background mottle and the lost texture a held-out RMS does not (issue 27: on
+    the calibration maps' μ-paths its difference between two candidates correlates at 0.97 with
+    the difference of their true SSIM).
+
+    Parameters
+    ----------
+    predicted, measured : array_like, shape (n,)
+        The candidate's prediction at the held-out samples and their measured heights, in order
+        along the paths.
+    groups : array_like of int, shape (n,)
+        Held-out group per sample (consecutive samples of a group are neighbours).
+    win : int
+
+    Returns
+    -------
+    float
+        The mean over the windows, or NaN when there are none (single held-out points).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> v = np.sin(np.arange(40) / 3.0)
+    >>> g = np.repeat([0, 1], 20)
+    >>> heldout_ssim(v, v, g), round(heldout_ssim(np.zeros(40), v, g), 3) < 0.1
+    (1.0, True)
+    >>> bool(np.isnan(heldout_ssim(v, v, np.arange(40))))
+    True
+    """
+    p = np.asarray(predicted, np.float64)
+    v = np.asarray(measured, np.float64)
+    g = np.asarray(groups)
+    if v.size < win:
+        return float("nan")
+    ok = g[win - 1:] == g[:1 - win]
+    if not ok.any():
+        return float("nan")
+    k = np.ones(win) / win
+
+    def mean(a):
+        return np.convolve(a, k, "valid")
+    mp, mv = mean(p), mean(v)
+    vp, vv, cpv = mean(p * p) - mp * mp, mean(v * v) - mv * mv, mean(p * v) - mp * mv
+    rng = float(v.max() - v.min())
+    c1, c2 = (0.01 * rng) ** 2, (0.03 * rng) ** 2
+    ssim = ((2 * mp * mv + c1) * (2 * cpv + c2)) / ((mp * mp + mv * mv + c1) * (vp + vv + c2))
+    return float(np.mean(ssim[ok]))
+
+
 def _heldout_errors(test, groups, x):
-    """A candidate's held-out RMS and its mean squared error per held-out group (path or point),
-    from one application of the forward operator."""
-    r2 = (test.forward(x) - test.values) ** 2
-    return float(np.sqrt(np.mean(r2))), np.bincount(groups, r2) / np.bincount(groups)
+    """A candidate's held-out RMS, its mean squared error per held-out group (path or point) and
+    its held-out structural similarity (:func:`heldout_ssim`), from one application of the
+    forward operator."""
+    p = test.forward(x)
+    r2 = (p - test.values) ** 2
+    return (float(np.sqrt(np.mean(r2))), np.bincount(groups, r2) / np.bincount(groups),
+            heldout_ssim(p, test.values, groups))
 
 
 def _evidence_z(ref_groups, cand_groups):
@@ -491,11 +598,11 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
         groups = np.unique(trace_chunks(op.rows, op.cols)[0][held], return_inverse=True)[1].reshape(-1)
     else:
         groups = sample_groups(test.rows, test.cols)
-    per_group = {}
+    per_group, ssim_ho = {}, {}
 
     def add(name, params, x, raw=None):
         key = (name, tuple(sorted((k, str(v)) for k, v in params.items())))
-        rms, per_group[key] = _heldout_errors(test, groups, x)
+        rms, per_group[key], ssim_ho[key] = _heldout_errors(test, groups, x)
         cands[key] = (name, params, x, rms, x if raw is None else raw)
 
     # the clipped Laplacian spline (scikit-image's biharmonic): the reference of every gate
@@ -555,23 +662,32 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
     if sparse is not None:
         mix = {"sparse": sparse[0], "sparse_params": sparse[1], "smooth_params": smooth[1]}
         for a in BLEND_WEIGHTS:
-            rms, per_group[("blend", a)] = _heldout_errors(test, groups, a * sparse[2] + (1 - a) * smooth[2])
+            rms, per_group[("blend", a)], ssim_ho[("blend", a)] = _heldout_errors(
+                test, groups, a * sparse[2] + (1 - a) * smooth[2])
             cands[("blend", a)] = ("blend", {"alpha": a, **mix}, None, rms, None)
         for tau in HYBRID_THRESHOLDS:
-            rms, per_group[("hybrid", tau)] = _heldout_errors(test, groups, _hybrid(sparse[2], smooth[2], tau))
+            rms, per_group[("hybrid", tau)], ssim_ho[("hybrid", tau)] = _heldout_errors(
+                test, groups, _hybrid(sparse[2], smooth[2], tau))
             cands[("hybrid", tau)] = ("hybrid", {"tau": tau, **mix}, None, rms, None)
-    # every candidate's score corrected by its family's measured bias (reported in both selections)
-    bias = HOLDOUT_BIAS[kind]
-    corrected = {k: c[3] * (1.0 if c[0] == "tps" else bias[c[0]]) for k, c in cands.items()}
+    # every candidate's score corrected by its measured bias (reported in both selections)
+    corrected = {k: c[3] * candidate_bias(kind, c[0], c[1]) for k, c in cands.items()}
     smooth_key = next(k for k, c in cands.items() if c is smooth)
-    if selection == "evidence":
-        # the lowest corrected score, then the one-standard-error rule against the best smooth one
-        best_key = min(cands, key=corrected.get)
-        z_best = (_evidence_z(per_group[smooth_key], per_group[best_key])
-                  if cands[best_key][0] != "tps" else 0.0)
-        if (cands[best_key][0] == "tps" or corrected[best_key] >= smooth[3]
-                or not z_best > EVIDENCE_Z):
-            best_key = smooth_key
+    z_of = {k: (_evidence_z(per_group[smooth_key], per_group[k]) if c[0] != "tps" else None)
+            for k, c in cands.items()}
+    margin = SSIM_MARGIN.get(kind)
+
+    def has_evidence(k):
+        """Beats the best smooth candidate on the corrected score, by EVIDENCE_Z standard errors,
+        and does not lose held-out structural similarity to it."""
+        if cands[k][0] == "tps" or not corrected[k] < smooth[3] or not z_of[k] > EVIDENCE_Z:
+            return False
+        s0, s1 = ssim_ho[smooth_key], ssim_ho[k]
+        return margin is None or np.isnan(s0) or np.isnan(s1) or s1 >= s0 + margin
+
+    rule = selection if not (selection == "evidence" and kind == "trace") else "preference"
+    if rule == "evidence":
+        # the lowest corrected score among the candidates with the evidence, else the smooth one
+        best_key = min((k for k in cands if has_evidence(k)), key=corrected.get, default=smooth_key)
     else:
         # the lowest raw score, a non-smooth one only if it beats the smooth one by the fixed factor
         best_key = min(cands, key=lambda k: cands[k][3])
@@ -601,7 +717,7 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
     spread = float(np.sqrt(np.mean((test.values - test.values.mean()) ** 2)))
     table = [{"name": c[0], "params": c[1], "holdout_rms_m": c[3], "corrected_rms_m": corrected[k],
               "bias": corrected[k] / c[3] if c[3] > 0 else 1.0,
-              "evidence_z": (_evidence_z(per_group[smooth_key], per_group[k]) if c[0] != "tps" else None),
-              "chosen": k == best_key} for k, c in cands.items()]
+              "evidence_z": z_of[k], "holdout_ssim": ssim_ho[k],
+              "evidence": has_evidence(k) if c[0] != "tps" else None, "chosen": k == best_key} for k, c in cands.items()]
     return ReconResult(image, name, params, err, err / spread if spread > 0 else float("nan"),
-                       table, hinfo, operator, time.perf_counter() - t0)
+                       table, {**hinfo, "selection": rule}, operator, time.perf_counter() - t0)
