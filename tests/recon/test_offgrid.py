@@ -172,16 +172,17 @@ def test_auto_is_deterministic_under_a_seed_and_reports_its_choice():
     assert a.method in ("tps", "wbp", "bp-tv", "blend") and len(a.candidates) >= 5
     best = min(x["holdout_rms_m"] for x in a.candidates)
     assert a.holdout_rms_m >= best and np.isfinite(a.holdout_rel)
-    # the default selection: the smooth preference on raw scores
-    from afmscan.recon.auto import EVIDENCE_Z, HOLDOUT_BIAS, SMOOTH_PREFERENCE
+    from afmscan.recon.auto import EVIDENCE_Z, SMOOTH_PREFERENCE, candidate_bias
 
     chosen = [x for x in a.candidates if x["chosen"]]
     assert len(chosen) == 1 and chosen[0]["name"] == a.method
-    smooth_raw = min(x["holdout_rms_m"] for x in a.candidates if x["name"] == "tps")
-    assert a.method == "tps" or a.holdout_rms_m <= SMOOTH_PREFERENCE["paths"] * smooth_raw
-    # selection by calibrated evidence: exactly one chosen; the best corrected score wins when it
-    # has the evidence; the smooth ones are never corrected
-    e = auto_reconstruct(z[m], r, c, z.shape, seed=3, selection="evidence")
+    # the fixed smooth preference on raw scores (the default before issue 27)
+    p = auto_reconstruct(z[m], r, c, z.shape, seed=3, selection="preference")
+    smooth_raw = min(x["holdout_rms_m"] for x in p.candidates if x["name"] == "tps")
+    assert p.method == "tps" or p.holdout_rms_m <= SMOOTH_PREFERENCE["paths"] * smooth_raw
+    # selection by calibrated evidence (the default): exactly one chosen; the best corrected
+    # score with the evidence wins; the smooth ones are never corrected (tests/recon/test_auto_selection.py)
+    e = a
     chosen = [x for x in e.candidates if x["chosen"]]
     assert len(chosen) == 1 and chosen[0]["name"] == e.method
     for x in e.candidates:
@@ -189,13 +190,12 @@ def test_auto_is_deterministic_under_a_seed_and_reports_its_choice():
         if x["name"] == "tps":
             assert x["bias"] == 1.0 and x["evidence_z"] is None
         else:
-            assert x["bias"] == HOLDOUT_BIAS["paths"][x["name"]]
-    smooth = min(x["corrected_rms_m"] for x in e.candidates if x["name"] == "tps")
-    top = min(e.candidates, key=lambda x: x["corrected_rms_m"])
-    if chosen[0]["name"] == "tps":          # the best corrected score is a spline's, or lacks evidence
-        assert top["name"] == "tps" or top["evidence_z"] <= EVIDENCE_Z
+            assert x["bias"] == candidate_bias("paths", x["name"], x["params"])
+    top = min((x for x in e.candidates if x["evidence"]), key=lambda x: x["corrected_rms_m"], default=None)
+    if chosen[0]["name"] == "tps":          # no candidate has the evidence
+        assert top is None
     else:
-        assert chosen[0] is top and top["corrected_rms_m"] < smooth and top["evidence_z"] > EVIDENCE_Z
+        assert chosen[0] is top and top["evidence_z"] > EVIDENCE_Z
     with pytest.raises(ValueError, match="selection"):
         auto_reconstruct(z[m], r, c, z.shape, selection="magic")
     js = json.loads(json.dumps(a.summary()))

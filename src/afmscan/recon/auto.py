@@ -212,9 +212,13 @@ class ReconResult:
         Every candidate scored: ``name``, ``params``, ``holdout_rms_m`` (raw), ``bias`` (the
         family's :data:`HOLDOUT_BIAS`), ``corrected_rms_m`` (raw x bias: what the choice
         compares), ``evidence_z`` (standard errors by which it beats the best smooth candidate
-        on the held-out groups; None for the smooth ones) and ``chosen``.
+        on the held-out groups; None for the smooth ones), ``holdout_ssim``
+        (:func:`heldout_ssim`; NaN for held-out points), ``evidence`` (whether it passes the
+        evidence rule; None for the smooth ones), ``reference`` (the best smooth candidate, the
+        one the others are compared with) and ``chosen``.
     holdout : dict
-        ``kind`` ("trace", "paths" or "points"), ``n_groups``, ``n_held`` samples, ``seed``.
+        ``kind`` ("trace", "paths" or "points"), ``n_groups``, ``n_held`` samples, ``seed``,
+        ``selection`` (the rule applied: a trace is always judged by ``"preference"``).
     operator : str
         The forward operator (``"bilinear"`` or ``"nearest"``).
     time_s : float
@@ -718,6 +722,7 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
     table = [{"name": c[0], "params": c[1], "holdout_rms_m": c[3], "corrected_rms_m": corrected[k],
               "bias": corrected[k] / c[3] if c[3] > 0 else 1.0,
               "evidence_z": z_of[k], "holdout_ssim": ssim_ho[k],
-              "evidence": has_evidence(k) if c[0] != "tps" else None, "chosen": k == best_key} for k, c in cands.items()]
+              "evidence": has_evidence(k) if c[0] != "tps" else None,
+              "reference": k == smooth_key, "chosen": k == best_key} for k, c in cands.items()]
     return ReconResult(image, name, params, err, err / spread if spread > 0 else float("nan"),
                        table, {**hinfo, "selection": rule}, operator, time.perf_counter() - t0)
