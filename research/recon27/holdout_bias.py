@@ -30,10 +30,11 @@ _orig = auto._heldout_errors
 
 
 def _heldout_errors(test, groups, x):
-    e, per_group = _orig(test, groups, x)
+    out = _orig(test, groups, x)
+    e, per_group = out[0], out[1]
     t, u = state["truth"], state["unsampled"]
     state["log"].append((e, (float(np.sqrt(np.mean((x[u] - t[u]) ** 2))), per_group.tolist())))
-    return e, per_group
+    return out
 
 
 auto._heldout_errors = _heldout_errors

@@ -65,12 +65,13 @@ def hf(x, gaps):
 
 
 def _heldout_errors(test, groups, x):
-    e, per_group = _orig(test, groups, x)
+    out = _orig(test, groups, x)
+    e, per_group = out[0], out[1]
     t, gaps = state["truth"], state["gaps"]
     m = image_metrics(t, x)
     state["log"].append({"held": e, "groups": per_group.copy(), "diff": diff_err(test, groups, x),
                          "hf": hf(x, gaps), "s1": ssim1d(test, groups, x), "psnr": m["psnr_db"], "ssim": m["ssim"]})
-    return e, per_group
+    return out
 
 
 auto._heldout_errors = _heldout_errors

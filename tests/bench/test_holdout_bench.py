@@ -45,11 +45,12 @@ def test_bad_input_is_a_user_error(tmp_path):
 
 def test_the_hardware_scan(shared_data):
     """The seed authors' 7 % scan: the weighted DCT predicts held-out paths far better than
-    biharmonic (0.67x); auto's default keeps the spline, choosing by calibrated evidence it does not."""
+    biharmonic (0.67x); auto's default (calibrated evidence) follows it, the fixed preference keeps
+    the spline."""
     path = shared_data / HARDWARE_SCAN
     r = CliRunner().invoke(main, ["bench", "holdout", str(path), "--methods", "wbp,auto", "--json"])
     assert r.exit_code == 0, r.output
     rows = {row["method"]: row for row in json.loads(r.output[r.output.index("{"):])["rows"]}
     assert rows["wbp"]["ratio"] < 0.75
-    assert rows["auto"]["chose"] == "tps" and rows["auto"]["ratio"] > 0.95
-    assert rows["auto (evidence)"]["chose"] != "tps" and rows["auto (evidence)"]["ratio"] < 0.8
+    assert rows["auto"]["chose"] != "tps" and rows["auto"]["ratio"] <= rows["wbp"]["ratio"]
+    assert rows["auto (preference)"]["chose"] == "tps" and rows["auto (preference)"]["ratio"] > 0.95

@@ -68,8 +68,8 @@ def holdout_check(path=None, methods=DEFAULT_METHODS, every=8, volts_to_m=VOLTS_
     dict
         ``file``, ``n_samples``, ``n_paths``, ``n_held_paths``, ``n_held_samples``, and per method
         ``rows``: ``method``, ``holdout_rms_m``, ``ratio`` (to biharmonic), ``wall_s``; for
-        ``auto`` also ``chose`` (the candidate it returned), and a second row ``auto (evidence)``
-        with ``selection="evidence"``.
+        ``auto`` also ``chose`` (the candidate it returned), and a second row ``auto (preference)``
+        with ``selection="preference"`` (the fixed smooth preference, the default before issue 27).
     """
     path = default_scan_path() if path is None else str(path)
     if path is None:
@@ -91,8 +91,8 @@ def holdout_check(path=None, methods=DEFAULT_METHODS, every=8, volts_to_m=VOLTS_
     out = {"file": os.path.abspath(path), "shape": list(shape), "n_samples": int(vals.size),
            "n_paths": int(g.max() + 1), "n_held_paths": int(np.unique(g[held]).size),
            "n_held_samples": int(held.sum()), "every": every, "volts_to_m": float(volts_to_m), "rows": []}
-    # auto twice: its default selection and the calibrated-evidence one (issue 27)
-    runs = [(m, {}) for m in methods] + ([("auto", {"selection": "evidence"})] if "auto" in methods else [])
+    # auto twice: its default selection (calibrated evidence) and the fixed preference (issue 27)
+    runs = [(m, {}) for m in methods] + ([("auto", {"selection": "preference"})] if "auto" in methods else [])
     for m, kw in runs:
         label = m if not kw else f"{m} ({kw['selection']})"
         if progress:

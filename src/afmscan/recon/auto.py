@@ -19,13 +19,16 @@ same forward operator), and refits the winner on all the samples. The candidates
   soft-thresholded difference) of the best sparse and the best smooth fit: both fits already
   exist, so scoring them costs nothing.
 
-By default a sparse candidate must beat the best smooth one by a fixed factor
-(:data:`SMOOTH_PREFERENCE`): near-ties go to the smooth prior. ``selection="evidence"``
-chooses by calibrated evidence instead: each family's held-out RMS times its measured bias
-(:data:`HOLDOUT_BIAS`), the lowest wins, and a non-smooth winner must also beat the best smooth
-candidate by :data:`EVIDENCE_Z` standard errors over the held-out groups. The choice, its
-parameters and every candidate's raw and corrected held-out error come back in a
-:class:`ReconResult`.
+By default (``selection="evidence"``) the choice follows calibrated evidence: each candidate's
+held-out RMS times its measured bias (:func:`candidate_bias`, :data:`HOLDOUT_BIAS`); a non-smooth
+candidate qualifies when that corrected score is below the best smooth candidate's, beats it by
+:data:`EVIDENCE_Z` standard errors over the held-out groups, and keeps the held-out structural
+similarity along the held-out paths (:func:`heldout_ssim`, :data:`SSIM_MARGIN`: what a held-out RMS
+does not see, background mottle and lost texture); the lowest corrected score among those wins,
+else the smooth candidate. ``selection="preference"`` keeps the rule of before: a sparse candidate
+must beat the best smooth one by a fixed factor (:data:`SMOOTH_PREFERENCE`); a continuous trace is
+always judged that way (its bias is not calibrated). The choice, its parameters and every
+candidate's raw and corrected held-out error come back in a :class:`ReconResult`.
 """
 
 from __future__ import annotations
@@ -50,7 +53,9 @@ __all__ = ["ReconResult", "auto_reconstruct", "holdout_split", "sample_groups", 
 #: Share of the samples (or of the paths) held out for scoring.
 HOLDOUT_FRACTION = 0.15
 
-#: Blend weights of the sparse fit scored against the pure fits (0 and 1 are the pure fits).
+#: Blend weights of the sparse fit scored against the pure fits (0 and 1 are the pure fits). Each
+#: costs one application of the forward operator; 0.1 and 0.9 were added in issue 27 (a blend close
+#: to the spline, whose bias is close to 1, and one close to the sparse fit).
 BLEND_WEIGHTS = (0.1, 0.25, 0.5, 0.75, 0.9)
 
 #: A thin-plate-energy fit must beat the Laplacian-energy spline's held-out RMS by this
@@ -563,10 +568,11 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
         Families to try besides the smooth priors (always tried): ``"wbp"``, ``"bp"``,
         ``"bp-tv"`` (default :data:`DEFAULT_CANDIDATES`: all; ``"tps"`` is accepted and
         means the smooth priors).
-    selection : {"preference", "evidence"}
-        How the winner is chosen (:data:`SELECTIONS`): the fixed smooth preference (default), or
-        calibrated evidence (held-out RMS x the family's measured bias, then the one-standard-error
-        rule). Both report every candidate's raw and corrected score.
+    selection : {"evidence", "preference"}
+        How the winner is chosen (:data:`SELECTIONS`): calibrated evidence (default: the held-out
+        RMS x the candidate's measured bias, the one-standard-error rule and the held-out
+        structural similarity; a continuous trace falls back to the preference), or the fixed
+        smooth preference. Both report every candidate's raw and corrected score.
 
     Returns
     -------
