@@ -173,8 +173,10 @@ EVIDENCE_Z = 1.0
 #: not checked; held-out single points have no windows). The held-out RMS does not see the
 #: background mottle or the lost texture by which blends that gain 2-2.7 dB of PSNR lost 0.03-0.06
 #: of SSIM on reported μ-path maps (issue 27); the held-out SSIM does. Set on the calibration maps
-#: (``research/recon27/select_study.py``): 0 let one μ-path case lose 0.009 of SSIM (its held-out
-#: SSIM had risen by 0.002), 0.003 none.
+#: (``research/recon27/select_study.py``, 256² and 512², two hold-out seeds): without the guard a
+#: blend lost 0.026-0.029 of SSIM on one μ-path case; with it at 0 and one bias for all blends one
+#: lost 0.009 (its held-out SSIM had risen by 0.002); with :func:`candidate_bias`, 0 and 0.003 left
+#: none, and the larger is kept.
 SSIM_MARGIN = {"paths": 0.003, "points": None, "trace": None}
 
 #: The weighted-DCT fit's held-out RMS below this fraction of the Laplacian spline's marks a
