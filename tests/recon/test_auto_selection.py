@@ -141,3 +141,14 @@ def test_preference_is_still_available_and_a_trace_keeps_it():
     vals = zz[np.clip(np.rint(rr[first]).astype(int), 0, 63), np.clip(np.rint(cc[first]).astype(int), 0, 63)]
     t = auto_reconstruct(vals, rr[first], cc[first], (64, 64), seed=0)
     assert t.holdout["kind"] == "trace" and t.holdout["selection"] == "preference"
+
+
+def test_point_data_have_no_structural_guard_and_stay_json():
+    z = _grating(48)
+    m = np.random.default_rng(0).random(z.shape) < 0.25
+    r, c = np.nonzero(m)
+    res = auto_reconstruct(z[m], r, c, z.shape, seed=0)
+    assert res.holdout["kind"] == "points" and res.holdout["selection"] == "evidence"
+    assert all(x["holdout_ssim"] is None for x in res.candidates)       # no windows: None, not NaN
+    json.dumps(res.summary(), allow_nan=False)
+    _check_evidence_rule(res)

@@ -220,7 +220,7 @@ class ReconResult:
         family's :data:`HOLDOUT_BIAS`), ``corrected_rms_m`` (raw x bias: what the choice
         compares), ``evidence_z`` (standard errors by which it beats the best smooth candidate
         on the held-out groups; None for the smooth ones), ``holdout_ssim``
-        (:func:`heldout_ssim`; NaN for held-out points), ``evidence`` (whether it passes the
+        (:func:`heldout_ssim`; None for held-out points: no windows), ``evidence`` (whether it passes the
         evidence rule; None for the smooth ones), ``reference`` (the best smooth candidate, the
         one the others are compared with) and ``chosen``.
     holdout : dict
@@ -729,7 +729,8 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
     spread = float(np.sqrt(np.mean((test.values - test.values.mean()) ** 2)))
     table = [{"name": c[0], "params": c[1], "holdout_rms_m": c[3], "corrected_rms_m": corrected[k],
               "bias": corrected[k] / c[3] if c[3] > 0 else 1.0,
-              "evidence_z": z_of[k], "holdout_ssim": ssim_ho[k],
+              "evidence_z": z_of[k],
+              "holdout_ssim": None if np.isnan(ssim_ho[k]) else ssim_ho[k],
               "evidence": has_evidence(k) if c[0] != "tps" else None,
               "reference": k == smooth_key, "chosen": k == best_key} for k, c in cands.items()]
     return ReconResult(image, name, params, err, err / spread if spread > 0 else float("nan"),
