@@ -1,5 +1,6 @@
 """Issue 27: which candidate auto chose how often, by set and pattern, from `afmscan bench recon ...
---methods biharmonic,auto` results.json files (blends and hybrids with their α / τ and sparse part).
+--methods biharmonic,auto` results.json files (blends and hybrids with their α / τ and sparse part;
+several files are read as one run).
 
     python research/recon27/choice_counts.py OUT/results.json [OUT2/results.json ...]
 """
@@ -19,11 +20,18 @@ def label(row):
     return name
 
 
-counts = {}
+rows = {}                                   # a case in two files counts once (the last)
 for path in sys.argv[1:]:
     for r in json.load(open(path))["rows"]:
         if r["method"] == "auto" and "choice" in r:
-            counts.setdefault((r["set"], r["pattern"]), Counter())[label(r)] += 1
-print("| set | pattern | cases | chosen (count) |\n|---|---|---|---|")
+            rows[(r["image"], r["size"], r["pattern"], r["fraction"])] = r
+counts, families = {}, {}
+for r in rows.values():
+    counts.setdefault((r["set"], r["pattern"]), Counter())[label(r)] += 1
+    fam = {"tps": "spline", "blend": "blend", "hybrid": "hybrid"}.get(r["choice"], "sparse")
+    families.setdefault((r["set"], r["pattern"]), Counter())[fam] += 1
+print("| set | pattern | cases | by family | chosen (count) |\n|---|---|---|---|---|")
 for (st, pat), cnt in sorted(counts.items()):
-    print(f"| {st} | {pat} | {sum(cnt.values())} | " + ", ".join(f"{k} {v}" for k, v in cnt.most_common()) + " |")
+    fam = families[(st, pat)]
+    print(f"| {st} | {pat} | {sum(cnt.values())} | " + ", ".join(f"{k} {v}" for k, v in fam.most_common()) + " | "
+          + ", ".join(f"{k} {v}" for k, v in cnt.most_common()) + " |")
