@@ -195,19 +195,6 @@ SPARSE_GATE = 0.75
 #: defaults, 150 and 200).
 FAST_ITERS = {"dct": 80, "bp-tv": 60, "dct_refit": 120}
 
-#: A blend ``α x_sparse + (1 - α) x_smooth`` with ``α`` at most this refits its sparse part with
-#: half the winner's refit iterations (its error enters the image times ``α``), and every blend
-#: refits its smooth part to the thin-plate tolerance over the smooth part's weight ``1 - α`` (at
-#: most :data:`BLEND_SMOOTH_TOL`). On the calibration maps (512², μ-paths and random points at
-#: 10/15/20 %) the one case this touched (gold STM μ-paths 10 %, α = 0.25) moved by -0.035 dB and
-#: -0.0017 SSIM; a third of the iterations moved it by -0.07 dB, 0.9 of them at α = 0.9 the grid
-#: by -0.07 dB (``research/recon27/auto_timing_cases.py``; issue 27: 512² ``auto`` <= 1 s).
-BLEND_HALF_ALPHA = 0.25
-
-#: The loosest tolerance of a blend's smooth-part refit (see :data:`BLEND_HALF_ALPHA`; the whole
-#: spline refit at 1e-6 moved PTO's μ-path 10 % case by -0.07 dB).
-BLEND_SMOOTH_TOL = 1e-6
-
 
 @dataclass(frozen=True)
 class ReconResult:
@@ -720,23 +707,20 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
             best_key = smooth_key
     name, params, _, err, _ = cands[best_key]
 
-    def refit(nm, pr, cand, scale=1.0, tol=thin_plate.TOL):
+    def refit(nm, pr, cand):
         if nm == "tps":
-            return _smooth_fit(op, pr, cand[4], tol)[1]
+            return _smooth_fit(op, pr, cand[4], thin_plate.TOL)[1]
         if nm in ("wbp", "bp"):
             # a cold start with the full continuation: warm starts from the held-out fit lost
             # up to 4 dB on a grating (its sparse coefficients need the continuation)
             return dct_bp._fit(op, lam=pr["lam"], weights="frequency" if nm == "wbp" else "uniform",
-                               n_iter=max(8, int(round(its["dct_refit"] * scale))), n_stages=8)
+                               n_iter=its["dct_refit"], n_stages=8)
         return tv._fit(op, mode="isotropic", noise_m=noise_m, lam_dct_on=True,
-                       n_iter=max(1, int(round(its["bp-tv"] * scale))), x0=cand[2])
+                       n_iter=its["bp-tv"], x0=cand[2])
 
     if name in ("blend", "hybrid"):
-        blend = name == "blend"
-        xs = refit(sparse[0], sparse[1], sparse,
-                   0.5 if blend and params["alpha"] <= BLEND_HALF_ALPHA else 1.0)
-        xt = refit("tps", smooth[1], smooth, tol=min(BLEND_SMOOTH_TOL, thin_plate.TOL / (1.0 - params["alpha"]))
-                   if blend else thin_plate.TOL)
+        xs = refit(sparse[0], sparse[1], sparse)
+        xt = refit("tps", smooth[1], smooth)
         image = (params["alpha"] * xs + (1 - params["alpha"]) * xt if name == "blend"
                  else _hybrid(xs, xt, params["tau"]))
     else:
