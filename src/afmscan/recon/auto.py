@@ -195,6 +195,17 @@ SPARSE_GATE = 0.75
 #: defaults, 150 and 200).
 FAST_ITERS = {"dct": 80, "bp-tv": 60, "dct_refit": 120}
 
+#: The refit of a DCT winner (or of a blend's or hybrid's DCT part) on all the samples, per hold-out
+#: kind: ``(iterations, stages, λ0 factor)`` of a FISTA run warm-started from the held-out path's
+#: earliest kept stage (:func:`.dct_bp._fit`'s ``x0``; its λ times the factor is the first stage's),
+#: or None for the cold full continuation (``FAST_ITERS["dct_refit"]`` over 8 stages). Issue 27
+#: (512² ``auto`` <= 1 s): the cold refit cost 0.29-0.31 s of 1.0-1.3 s. On the calibration maps
+#: (512², 10/15/20 %, every case with a DCT refit) random points warm at (45, 3, 1) moved by -0.001
+#: to +0.026 dB (fewer iterations cold lost up to 0.07 dB); μ-paths need the longer continuation (a
+#: held-out fit lacks whole paths): (45, 3, 1) lost up to 1.9 dB on the grid, (60, 4, 16) 0.27 dB,
+#: (75, 5, 30) -0.033 to +0.092 dB and -0.0002 SSIM. A trace keeps the cold refit (not calibrated).
+DCT_REFIT_WARM = {"points": (45, 3, 1.0), "paths": (75, 5, 30.0), "trace": None}
+
 
 @dataclass(frozen=True)
 class ReconResult:
@@ -711,10 +722,20 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
         if nm == "tps":
             return _smooth_fit(op, pr, cand[4], thin_plate.TOL)[1]
         if nm in ("wbp", "bp"):
-            # a cold start with the full continuation: warm starts from the held-out fit lost
-            # up to 4 dB on a grating (its sparse coefficients need the continuation)
-            return dct_bp._fit(op, lam=pr["lam"], weights="frequency" if nm == "wbp" else "uniform",
-                               n_iter=its["dct_refit"], n_stages=8)
+            # a warm start from the held-out fit's final stage lost up to 4 dB on a grating (its
+            # sparse coefficients need the continuation): from its earliest kept stage with a
+            # continuation from above it, or cold with the full continuation
+            wts = "frequency" if nm == "wbp" else "uniform"
+            warm = DCT_REFIT_WARM.get(kind) if fast else None
+            if warm is not None:
+                # warm from the held-out path's earliest kept stage, a short continuation from
+                # above its λ (see DCT_REFIT_WARM)
+                n_it, n_st, up = warm
+                first = max((c for c in cands.values() if c[0] == nm and c[2] is not None),
+                            key=lambda c: c[1]["lam"])
+                return dct_bp._fit(op, lam=pr["lam"], weights=wts, n_iter=n_it, n_stages=n_st,
+                                   x0=first[2], lam0=first[1]["lam"] * up)
+            return dct_bp._fit(op, lam=pr["lam"], weights=wts, n_iter=its["dct_refit"], n_stages=8)
         return tv._fit(op, mode="isotropic", noise_m=noise_m, lam_dct_on=True,
                        n_iter=its["bp-tv"], x0=cand[2])
 
