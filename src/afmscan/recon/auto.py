@@ -200,11 +200,12 @@ FAST_ITERS = {"dct": 80, "bp-tv": 60, "dct_refit": 120}
 #: earliest kept stage (:func:`.dct_bp._fit`'s ``x0``; its λ times the factor is the first stage's),
 #: or None for the cold full continuation (``FAST_ITERS["dct_refit"]`` over 8 stages). Issue 27
 #: (512² ``auto`` <= 1 s): the cold refit cost 0.29-0.31 s of 1.0-1.3 s. On the calibration maps
-#: (512², 10/15/20 %, every case with a DCT refit) random points warm at (45, 3, 1) moved by -0.001
-#: to +0.026 dB (fewer iterations cold lost up to 0.07 dB); μ-paths need the longer continuation (a
-#: held-out fit lacks whole paths): (45, 3, 1) lost up to 1.9 dB on the grid, (60, 4, 16) 0.27 dB,
-#: (75, 5, 30) -0.033 to +0.092 dB and -0.0002 SSIM. A trace keeps the cold refit (not calibrated).
-DCT_REFIT_WARM = {"points": (45, 3, 1.0), "paths": (75, 5, 30.0), "trace": None}
+#: (256² and 512², 10/15/20 %, every case with a DCT refit) random points warm at (45, 3, 1) moved
+#: by -0.001 to +0.026 dB and <= 0.0001 SSIM (the cold refit with 0.9 of its iterations lost
+#: 0.07 dB). μ-paths stay cold: a held-out fit lacks whole paths, and warm starts lost on the grid
+#: up to 1.9 dB at (45, 3, 1), 0.27 dB at (60, 4, 16) and, at (75, 5, 30), 0.03 dB at 512² but
+#: 0.13 dB at 256². A trace stays cold too (not calibrated).
+DCT_REFIT_WARM = {"points": (45, 3, 1.0), "paths": None, "trace": None}
 
 
 @dataclass(frozen=True)
