@@ -39,30 +39,23 @@ def _heldout_errors(test, groups, x):
 
 auto._heldout_errors = _heldout_errors
 rows = []
-for im in images:
-    if im["name"] == "minicircle_small":
-        continue
-    z = im["z"]
-    for pat in pats:
-        for frac in fracs:
-            case = {"pattern": pat, "fraction": frac, "seed": rb.case_seed(im["name"], im["size"], pat, f"{frac:.6f}", 0),
-                    "mupath_px": rb.mupath_length_px(im["size"], None) if pat == "mupath" else None}
-            mask = rb.case_mask(z.shape, case)
-            r, c = np.nonzero(mask)
-            state.update(truth=z, unsampled=~mask, log=[])
-            res = auto.auto_reconstruct(z[r, c], r.astype(float), c.astype(float), z.shape)
-            held2true = dict(state["log"])
-            cands = []
-            for cd in res.candidates:
-                tr = held2true.get(cd["holdout_rms_m"])
-                if tr is not None:
-                    cands.append({"name": cd["name"], "params": {k: str(v) for k, v in cd["params"].items()},
-                                  "held": cd["holdout_rms_m"], "true": tr[0], "groups": tr[1]})
-            rows.append({"image": im["name"], "set": rb.image_set(im["name"]), "size": im["size"], "pattern": pat,
-                         "fraction": frac, "chose": res.method, "kind": res.holdout["kind"], "cands": cands})
-            ref = cands[0]
-            best_true = min(cands, key=lambda q: q["true"])
-            print(f"{im['name']:16s} {im['size']} {pat} {frac:.2f}: chose {res.method:6s} best-true {best_true['name']:6s} "
-                  + " ".join(f"{q['name']}:{(q['true'] / ref['true']) / (q['held'] / ref['held']):.2f}"
-                             for q in cands[1:] if q["name"] in ("wbp", "bp", "bp-tv")), flush=True)
+for im, case, mask in rb.sampled_cases([im for im in images if im["name"] != "minicircle_small"], fracs, pats):
+    z, pat, frac = im["z"], case["pattern"], case["fraction"]
+    r, c = np.nonzero(mask)
+    state.update(truth=z, unsampled=~mask, log=[])
+    res = auto.auto_reconstruct(z[r, c], r.astype(float), c.astype(float), z.shape)
+    held2true = dict(state["log"])
+    cands = []
+    for cd in res.candidates:
+        tr = held2true.get(cd["holdout_rms_m"])
+        if tr is not None:
+            cands.append({"name": cd["name"], "params": {k: str(v) for k, v in cd["params"].items()},
+                          "held": cd["holdout_rms_m"], "true": tr[0], "groups": tr[1]})
+    rows.append({"image": im["name"], "set": rb.image_set(im["name"]), "size": im["size"], "pattern": pat,
+                 "fraction": frac, "chose": res.method, "kind": res.holdout["kind"], "cands": cands})
+    ref = cands[0]
+    best_true = min(cands, key=lambda q: q["true"])
+    print(f"{im['name']:16s} {im['size']} {pat} {frac:.2f}: chose {res.method:6s} best-true {best_true['name']:6s} "
+          + " ".join(f"{q['name']}:{(q['true'] / ref['true']) / (q['held'] / ref['held']):.2f}"
+                     for q in cands[1:] if q["name"] in ("wbp", "bp", "bp-tv")), flush=True)
 json.dump(rows, open(out_path, "w"))

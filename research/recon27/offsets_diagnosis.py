@@ -21,27 +21,16 @@ import numpy as np
 from scipy.linalg import cho_factor, cho_solve
 from threadpoolctl import threadpool_limits
 
+from afmscan.bench.offsets_bench import case_samples
 from afmscan.bench.recon_bench import case_seed, default_image_paths, discover_images, prepare_images
-from afmscan.plan.patterns import mupaths
 from afmscan.recon import path_offsets as po
 from afmscan.recon.api import reconstruct
-from afmscan.recon.auto import sample_groups
 from afmscan.recon.metrics import image_metrics
 
 
 def setup(z, fraction, seed, offset_rms_m=2e-9, slope_rms_m_per_px=1e-10):
-    """The bench's case (afmscan.bench.offsets_bench.offsets_case), returned piecewise."""
-    shape = z.shape
-    L = max(1, round(51 * shape[1] / 512))
-    mask = mupaths(shape, fraction, L, seed)[0]
-    rows, cols = np.nonzero(mask)
-    v = z[mask]
-    g = sample_groups(rows, cols)
-    s = po.path_design(rows, cols, g)
-    rng = np.random.default_rng([seed, 27])
-    P = int(g.max()) + 1
-    a = rng.normal(0.0, offset_rms_m, P)
-    b = rng.normal(0.0, slope_rms_m_per_px, P)
+    """The bench's case (afmscan.bench.offsets_bench.case_samples), positions as floats."""
+    rows, cols, v, g, s, a, b = case_samples(z, fraction, seed, offset_rms_m, slope_rms_m_per_px)
     return rows.astype(float), cols.astype(float), v, g, s, a, b
 
 

@@ -41,22 +41,8 @@ def diff_err(test, groups, x):
 
 
 def ssim1d(test, groups, x, win=7):
-    """Mean 1-D SSIM (the bench's constants, the held-out heights' range) over windows of ``win``
-    consecutive held-out samples within one group: the held-out view of the image's SSIM."""
-    p, v = test.forward(x), test.values
-    if v.size < win:
-        return float("nan")
-    ok = groups[win - 1:] == groups[:1 - win]
-    if not ok.any():
-        return float("nan")
-    k = np.ones(win) / win
-    mean = lambda a: np.convolve(a, k, "valid")
-    mp, mv = mean(p), mean(v)
-    vp, vv, cpv = mean(p * p) - mp * mp, mean(v * v) - mv * mv, mean(p * v) - mp * mv
-    rng = float(v.max() - v.min())
-    c1, c2 = (0.01 * rng) ** 2, (0.03 * rng) ** 2
-    s = ((2 * mp * mv + c1) * (2 * cpv + c2)) / ((mp * mp + mv * mv + c1) * (vp + vv + c2))
-    return float(np.mean(s[ok]))
+    """The held-out view of the image's SSIM (auto.heldout_ssim on ``x`` read at the held-out samples)."""
+    return auto.heldout_ssim(test.forward(x), test.values, groups, win)
 
 
 def hf(x, gaps):
@@ -76,31 +62,24 @@ def _heldout_errors(test, groups, x):
 
 auto._heldout_errors = _heldout_errors
 rows = []
-for im in images:
-    if im["name"] == "minicircle_small" or (want_set != "all" and rb.image_set(im["name"]) != want_set):
-        continue
-    z = im["z"]
-    for pat in pats:
-        for frac in fracs:
-            case = {"pattern": pat, "fraction": frac, "seed": rb.case_seed(im["name"], im["size"], pat, f"{frac:.6f}", 0),
-                    "mupath_px": rb.mupath_length_px(im["size"], None) if pat == "mupath" else None}
-            mask = rb.case_mask(z.shape, case)
-            r, c = np.nonzero(mask)
-            state.update(truth=z, gaps=~mask, log=[])
-            res = auto.auto_reconstruct(z[r, c], r.astype(float), c.astype(float), z.shape, seed=hseed)
-            by_held = {q["held"]: q for q in state["log"]}
-            cands = []
-            for cd in res.candidates:
-                q = by_held.get(cd["holdout_rms_m"])
-                if q is not None:
-                    cands.append({"name": cd["name"], "params": {k: str(v) for k, v in cd["params"].items()
-                                                                 if k in ("lam", "alpha", "tau", "smoothing", "energy", "sparse")},
-                                  **q})
-            rows.append({"image": im["name"], "set": rb.image_set(im["name"]), "size": im["size"], "pattern": pat,
-                         "fraction": frac, "chose": res.method, "kind": res.holdout["kind"], "cands": cands})
-            ref = cands[0]
-            best = max(cands, key=lambda q: q["psnr"])
-            print(f"{im['name']:16s} {im['size']} {pat} {frac:.2f}: chose {res.method:6s} best {best['name']} "
-                  f"{best['params'].get('alpha', '')} {best['psnr'] - ref['psnr']:+.2f}/{best['ssim'] - ref['ssim']:+.3f}",
-                  flush=True)
+for im, case, mask in rb.sampled_cases([im for im in images if im["name"] != "minicircle_small" and (want_set == "all" or rb.image_set(im["name"]) == want_set)], fracs, pats):
+    z, pat, frac = im["z"], case["pattern"], case["fraction"]
+    r, c = np.nonzero(mask)
+    state.update(truth=z, gaps=~mask, log=[])
+    res = auto.auto_reconstruct(z[r, c], r.astype(float), c.astype(float), z.shape, seed=hseed)
+    by_held = {q["held"]: q for q in state["log"]}
+    cands = []
+    for cd in res.candidates:
+        q = by_held.get(cd["holdout_rms_m"])
+        if q is not None:
+            cands.append({"name": cd["name"], "params": {k: str(v) for k, v in cd["params"].items()
+                                                         if k in ("lam", "alpha", "tau", "smoothing", "energy", "sparse")},
+                          **q})
+    rows.append({"image": im["name"], "set": rb.image_set(im["name"]), "size": im["size"], "pattern": pat,
+                 "fraction": frac, "chose": res.method, "kind": res.holdout["kind"], "cands": cands})
+    ref = cands[0]
+    best = max(cands, key=lambda q: q["psnr"])
+    print(f"{im['name']:16s} {im['size']} {pat} {frac:.2f}: chose {res.method:6s} best {best['name']} "
+          f"{best['params'].get('alpha', '')} {best['psnr'] - ref['psnr']:+.2f}/{best['ssim'] - ref['ssim']:+.3f}",
+          flush=True)
 pickle.dump(rows, open(out_path, "wb"))

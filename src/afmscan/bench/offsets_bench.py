@@ -21,11 +21,29 @@ from ..recon.metrics import image_metrics
 from ..recon.path_offsets import DEFAULT_ESTIMATOR, N_OUTER, correct_path_offsets, path_design
 from .recon_bench import case_seed, default_image_paths, discover_images, prepare_images
 
-__all__ = ["run_offsets_bench", "offsets_case", "format_offsets_table", "MIN_LOST_DB"]
+__all__ = ["run_offsets_bench", "offsets_case", "case_samples", "format_offsets_table", "MIN_LOST_DB"]
 
 #: A case counts towards the recovered share when the offsets cost at least this much PSNR (below
 #: it the map's own reconstruction error hides them, and the share is a ratio of small numbers).
 MIN_LOST_DB = 1.0
+
+
+def case_samples(z, fraction, seed, offset_rms_m=2e-9, slope_rms_m_per_px=1e-10):
+    """The samples of one case and its injected errors, before they are added.
+
+    Returns ``rows, cols`` (pixels), ``v`` (the clean heights), ``g`` (path per sample), ``s``
+    (position along its path, :func:`~afmscan.recon.path_offsets.path_design`) and the injected
+    offset ``a`` (m) and slope ``b`` (m/px) per path: the corrupted heights are ``v + a[g] + b[g] s``.
+    """
+    L = max(1, round(51 * z.shape[1] / 512))
+    mask = mupaths(z.shape, fraction, L, seed)[0]
+    rows, cols = np.nonzero(mask)
+    g = sample_groups(rows, cols)
+    rng = np.random.default_rng([seed, 27])
+    P = int(g.max()) + 1
+    a = rng.normal(0.0, offset_rms_m, P)
+    b = rng.normal(0.0, slope_rms_m_per_px, P)
+    return rows, cols, z[mask], g, path_design(rows, cols, g), a, b
 
 
 def offsets_case(z, *, fraction=0.1, offset_rms_m=2e-9, slope_rms_m_per_px=1e-10, seed=0, method="tps",
@@ -47,16 +65,7 @@ def offsets_case(z, *, fraction=0.1, offset_rms_m=2e-9, slope_rms_m_per_px=1e-10
     True
     """
     shape = z.shape
-    L = max(1, round(51 * shape[1] / 512))
-    mask = mupaths(shape, fraction, L, seed)[0]
-    rows, cols = np.nonzero(mask)
-    v = z[mask]
-    g = sample_groups(rows, cols)
-    s = path_design(rows, cols, g)
-    rng = np.random.default_rng([seed, 27])
-    P = int(g.max()) + 1
-    a = rng.normal(0.0, offset_rms_m, P)
-    b = rng.normal(0.0, slope_rms_m_per_px, P)
+    rows, cols, v, g, s, a, b = case_samples(z, fraction, seed, offset_rms_m, slope_rms_m_per_px)
     vo = v + a[g] + b[g] * s
 
     def psnr(im):
@@ -80,7 +89,7 @@ def offsets_case(z, *, fraction=0.1, offset_rms_m=2e-9, slope_rms_m_per_px=1e-10
             "recovered": (fixed - bad) / lost if lost >= MIN_LOST_DB else None,
             "no_offset_change_db": psnr(res0.image) - clean, "offset_error_rms_m": err,
             "injected_rms_m": float(np.sqrt(np.mean(inj_g ** 2))), "applied": res.diagnostics["applied"],
-            "applied_no_offset": res0.diagnostics["applied"], "n_paths": P,
+            "applied_no_offset": res0.diagnostics["applied"], "n_paths": int(a.size),
             "joint_smoothing": res.diagnostics.get("joint_smoothing"),
             "time_s": res.diagnostics["time_s"]}
 

@@ -22,7 +22,7 @@ their face: the public names of all of them.
 
 from __future__ import annotations
 
-from .recon_cases import PATTERNS, case_mask, case_seed, make_cases, mupath_length_px, run_case
+from .recon_cases import PATTERNS, case_mask, case_seed, make_cases, mupath_length_px, run_case, sampled_cases
 from .recon_figures import examples_figure, quality_figure
 from .recon_images import (CALIBRATION, IMAGE_EXTENSIONS, default_image_paths, discover_images, image_set,
                            prepare_images)
@@ -31,7 +31,7 @@ from .recon_runner import run_recon_bench, warm_up
 from .recon_targets import (REFERENCE, TARGETS, TARGETS_14, evaluate_issue14, evaluate_targets, format_summary,
                             paired_cases)
 
-__all__ = ["discover_images", "prepare_images", "make_cases", "run_case", "run_recon_bench",
+__all__ = ["discover_images", "prepare_images", "make_cases", "sampled_cases", "run_case", "run_recon_bench",
            "paired_cases", "evaluate_issue14", "image_set", "CALIBRATION", "TARGETS_14",
            "evaluate_targets", "format_summary", "write_outputs", "default_image_paths", "result_to_json",
            "PATTERNS", "TARGETS", "IMAGE_EXTENSIONS", "REFERENCE", "case_seed", "case_mask", "mupath_length_px",

@@ -47,6 +47,25 @@ def make_cases(images, fractions, patterns, methods, *, mupath_px=None, seed=0):
     return cases
 
 
+def sampled_cases(images, fractions, patterns, *, seed=0):
+    """Each image x pattern x fraction of the benchmark once (no method), with its sampling mask.
+
+    Yields ``(image, case, mask)``: the image's dict, the case as :func:`make_cases` makes it
+    (``method`` None) and :func:`case_mask` of it: the bench's samples, for studies of one method.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> ims = [{"name": "a", "size": 64, "upsampled": False, "z": np.zeros((64, 64))}]
+    >>> [(c["pattern"], round(float(m.mean()), 2)) for _, c, m in sampled_cases(ims, [0.1], ["random", "mupath"])]
+    [('random', 0.1), ('mupath', 0.1)]
+    """
+    by_key = {(im["name"], im["size"]): im for im in images}
+    for case in make_cases(images, fractions, patterns, [None], seed=seed):
+        im = by_key[(case["image"], case["size"])]
+        yield im, case, case_mask(im["z"].shape, case)
+
+
 def case_mask(shape, case):
     if case["pattern"] == "random":
         return random_pixels(shape, case["fraction"], case["seed"])
