@@ -80,12 +80,8 @@ def _check_evidence_rule(res):
     ok = [c for c in cands if c["evidence"]]
     for c in ok:
         assert c["corrected_rms_m"] < best_smooth_raw * (1 + 1e-12) and c["evidence_z"] > EVIDENCE_Z
-    margin = SSIM_MARGIN[res.holdout["kind"]]
-    if margin is not None and ok:                # near the best held-out SSIM of those
-        top = max(c["holdout_ssim"] for c in ok)
-        ok = [c for c in ok if c["holdout_ssim"] >= top - margin]
-    if ok:
-        assert chosen[0] is min(ok, key=lambda c: c["corrected_rms_m"])
+    if ok:                                       # ranked by their raw scores
+        assert chosen[0] is min(ok, key=lambda c: c["holdout_rms_m"])
     else:
         assert chosen[0]["name"] == "tps"
     return chosen[0]
@@ -128,31 +124,21 @@ def test_the_structural_guard_can_veto_a_better_corrected_score(monkeypatch):
         [x["chosen"] for x in free.candidates].index(True)]["corrected_rms_m"]
 
 
-def test_a_candidate_with_the_evidence_but_clearly_less_structure_is_passed_over(monkeypatch):
-    # give the chosen candidate's held-out SSIM a deficit of 2 margins against the others with the
-    # evidence: the choice moves to the lowest corrected score among those near the best SSIM
+def test_candidates_with_the_evidence_are_ranked_by_their_raw_scores(monkeypatch):
+    # plain DCT's bias bound set to 0.5 gives it the lowest corrected score (as the families' bounds
+    # did on the adaptive CS-20NG case); the choice among the candidates with the evidence still goes
+    # by the raw held-out RMS: the weighted DCT
     z = _grating()
     m, _ = mupaths(z.shape, 0.2, 9, seed=1)
     r, c = np.nonzero(m)
-    free = auto_reconstruct(z[m], r, c, z.shape, seed=0)
-    ok = [x for x in free.candidates if x["evidence"]]
-    assert len(ok) >= 2
-    victim = next(x for x in free.candidates if x["chosen"])
-    real = auto._heldout_errors
-
-    def handicapped(test, groups, x):
-        rms, per_group, ssim = real(test, groups, x)
-        if rms == victim["holdout_rms_m"]:
-            ssim -= 2 * SSIM_MARGIN["paths"] + (max(o["holdout_ssim"] for o in ok) - ssim)
-        return rms, per_group, ssim
-
-    monkeypatch.setattr(auto, "_heldout_errors", handicapped)
-    moved = auto_reconstruct(z[m], r, c, z.shape, seed=0)
-    now = next(x for x in moved.candidates if x["chosen"])
-    still = next(x for x in moved.candidates if x["holdout_rms_m"] == victim["holdout_rms_m"])
-    assert still["evidence"]                     # it keeps the evidence against the spline ...
-    assert now["holdout_rms_m"] != victim["holdout_rms_m"]   # ... and is passed over all the same
-    _check_evidence_rule(moved)
+    monkeypatch.setitem(auto.HOLDOUT_BIAS["paths"], "bp", 0.5)
+    res = auto_reconstruct(z[m], r, c, z.shape, seed=0)
+    _check_evidence_rule(res)
+    ok = [x for x in res.candidates if x["evidence"]]
+    by_raw = min(ok, key=lambda x: x["holdout_rms_m"])
+    by_corr = min(ok, key=lambda x: x["corrected_rms_m"])
+    assert by_corr["name"] == "bp" and by_raw["name"] == "wbp"     # the two rankings differ here
+    assert by_raw["chosen"] and not by_corr["chosen"]
 
 
 def test_preference_is_still_available_and_a_trace_keeps_it():

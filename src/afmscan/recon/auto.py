@@ -107,11 +107,12 @@ SMOOTH_PREFERENCE = {"points": 0.95, "paths": 0.60, "trace": 0.95}
 #: measured bias (:func:`candidate_bias`); a non-smooth candidate has the evidence when that
 #: corrected score is below the best smooth candidate's, it beats it by :data:`EVIDENCE_Z`
 #: standard errors over the held-out groups, and its held-out structural similarity
-#: (:func:`heldout_ssim`) is at least the smooth one's plus :data:`SSIM_MARGIN`; the lowest
-#: corrected score among those whose held-out similarity is within :data:`SSIM_MARGIN` of the best
-#: of theirs wins, else the smooth candidate (the families' 90 % bias bounds are for the test
-#: against the spline, and alone they ranked plain DCT, held-out SSIM 0.13, above the weighted
-#: DCT, 0.20 and a lower raw score, on the adaptive 5 % μ-paths of the CS-20NG raster: −4.2 dB). A continuous trace (hold-out kind
+#: (:func:`heldout_ssim`) is at least the smooth one's plus :data:`SSIM_MARGIN`; among those the
+#: lowest raw held-out RMS wins, else the smooth candidate. The corrected scores are one-sided 90 %
+#: bounds, for the test against the spline; the bias's median is 0.96-1.03 for every family, so
+#: candidates are ranked among themselves by their raw scores (ranked by the bounds, plain DCT beat
+#: the weighted DCT, whose raw score and held-out SSIM were both better, on the adaptive 5 %
+#: μ-paths of the CS-20NG raster: 19.13 against 23.28 dB). A continuous trace (hold-out kind
 #: ``"trace"``) keeps the preference rule: the calibration maps have no continuous paths to
 #: calibrate its bias on.
 #:
@@ -713,13 +714,10 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
 
     rule = selection if not (selection == "evidence" and kind == "trace") else "preference"
     if rule == "evidence":
-        # the lowest corrected score among the candidates with the evidence whose held-out structural
-        # similarity is within the margin of the best of theirs, else the smooth one
+        # the lowest raw score among the candidates with the evidence (the corrected scores are
+        # bounds for the test against the spline, not estimates to rank by), else the smooth one
         ok = [k for k in cands if has_evidence(k)]
-        if margin is not None and ok:
-            top = max((ssim_ho[k] for k in ok if not np.isnan(ssim_ho[k])), default=np.nan)
-            ok = [k for k in ok if np.isnan(top) or np.isnan(ssim_ho[k]) or ssim_ho[k] >= top - margin]
-        best_key = min(ok, key=corrected.get, default=smooth_key)
+        best_key = min(ok, key=lambda k: cands[k][3], default=smooth_key)
     else:
         # the lowest raw score, a non-smooth one only if it beats the smooth one by the fixed factor
         best_key = min(cands, key=lambda k: cands[k][3])
