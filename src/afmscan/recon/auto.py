@@ -24,7 +24,8 @@ held-out RMS times its measured bias (:func:`candidate_bias`, :data:`HOLDOUT_BIA
 candidate qualifies when that corrected score is below the best smooth candidate's, beats it by
 :data:`EVIDENCE_Z` standard errors over the held-out groups, and keeps the held-out structural
 similarity along the held-out paths (:func:`heldout_ssim`, :data:`SSIM_MARGIN`: what a held-out RMS
-does not see, background mottle and lost texture); the lowest corrected score among those wins,
+does not see, background mottle and lost texture); the lowest raw held-out RMS among those wins
+(the corrected scores are bounds for that test, not estimates to rank by: :data:`SELECTIONS`),
 else the smooth candidate. ``selection="preference"`` keeps the rule of before: a sparse candidate
 must beat the best smooth one by a fixed factor (:data:`SMOOTH_PREFERENCE`); a continuous trace is
 always judged that way (its bias is not calibrated). The choice, its parameters and every
@@ -712,12 +713,12 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
         s0, s1 = ssim_ho[smooth_key], ssim_ho[k]
         return margin is None or np.isnan(s0) or np.isnan(s1) or s1 >= s0 + margin
 
+    evidence = {k: (has_evidence(k) if c[0] != "tps" else None) for k, c in cands.items()}
     rule = selection if not (selection == "evidence" and kind == "trace") else "preference"
     if rule == "evidence":
         # the lowest raw score among the candidates with the evidence (the corrected scores are
         # bounds for the test against the spline, not estimates to rank by), else the smooth one
-        ok = [k for k in cands if has_evidence(k)]
-        best_key = min(ok, key=lambda k: cands[k][3], default=smooth_key)
+        best_key = min((k for k in cands if evidence[k]), key=lambda k: cands[k][3], default=smooth_key)
     else:
         # the lowest raw score, a non-smooth one only if it beats the smooth one by the fixed factor
         best_key = min(cands, key=lambda k: cands[k][3])
@@ -759,7 +760,7 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
               "bias": corrected[k] / c[3] if c[3] > 0 else 1.0,
               "evidence_z": z_of[k],
               "holdout_ssim": None if np.isnan(ssim_ho[k]) else ssim_ho[k],
-              "evidence": has_evidence(k) if c[0] != "tps" else None,
+              "evidence": evidence[k],
               "reference": k == smooth_key, "chosen": k == best_key} for k, c in cands.items()]
     return ReconResult(image, name, params, err, err / spread if spread > 0 else float("nan"),
                        table, {**hinfo, "selection": rule}, operator, time.perf_counter() - t0)
