@@ -34,6 +34,12 @@ def case_samples(z, fraction, seed, offset_rms_m=2e-9, slope_rms_m_per_px=1e-10)
     Returns ``rows, cols`` (pixels), ``v`` (the clean heights), ``g`` (path per sample), ``s``
     (position along its path, :func:`~afmscan.recon.path_offsets.path_design`) and the injected
     offset ``a`` (m) and slope ``b`` (m/px) per path: the corrupted heights are ``v + a[g] + b[g] s``.
+
+    Examples
+    --------
+    >>> rows, cols, v, g, s, a, b = case_samples(np.zeros((64, 64)), 0.1, seed=0)
+    >>> bool(v.size == rows.size == g.size == s.size), bool(a.size == b.size == g.max() + 1)
+    (True, True)
     """
     L = max(1, round(51 * z.shape[1] / 512))
     mask = mupaths(z.shape, fraction, L, seed)[0]
