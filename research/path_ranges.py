@@ -10,13 +10,13 @@ import afmscan.plan.paths as P
 n = int(sys.argv[1]) if len(sys.argv) > 1 else 256
 size = float(sys.argv[2]) * 1e-6 if len(sys.argv) > 2 else 5e-6
 shape = (n, n)
-f = P._Field(shape, (size, size))
+f = P.Field(shape, (size, size))
 for pat in P.CONTINUOUS_PATTERNS:
     build, (lo, hi), name, to_param, note = P._make(pat, f, {})
     out = []
     for d in (lo, hi):
         pieces = build(to_param(d))
         m = P.visited_mask(P._sample(pieces, 100e-6, 40e-6), shape, (size, size))
-        out.append((m.mean(), to_param(d), P._timing_length(pieces) / (n * f.W)))
+        out.append((m.mean(), to_param(d), P.timing_length(pieces) / (n * f.W)))
     print(f"{pat:14s} {out[0][0]:.4f} ({name} {out[0][1]:.3g}) .. {out[1][0]:.4f} ({name} {out[1][1]:.3g}, "
           f"{out[1][2]:.2f} raster lengths)")
