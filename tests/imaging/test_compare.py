@@ -7,8 +7,8 @@ import pytest
 from click.testing import CliRunner
 
 from afmscan.cli import main
-from afmscan.imaging.compare import (COMPARE_FILES, TABLE_COLUMNS, compare_markdown, compare_patterns,
-                                     default_compare_shape, pareto_front, write_compare_outputs)
+from afmscan.imaging.compare import TABLE_COLUMNS, compare_patterns, default_compare_shape, pareto_front
+from afmscan.imaging.compare_outputs import COMPARE_FILES, compare_markdown, write_compare_outputs
 from afmscan.io.specimen import specimen_from_array
 from afmscan._shared.sweeps import SweepRunner
 

@@ -10,7 +10,8 @@ from .options import (adaptive_config, adaptive_options, config_option, feed_con
                       length, load_stage, model_option, mpc_config, mpc_options, number_list, output_path, shape)
 from .. import units
 from .._shared.sweeps import SweepRunner
-from ..imaging.compare import check_compare_outputs, compare_markdown, compare_patterns, write_compare_outputs
+from ..imaging.compare import compare_patterns
+from ..imaging.compare_outputs import check_compare_outputs, compare_markdown, write_compare_outputs
 from ..imaging.job import config_file_record
 from ..io.read import read_specimen
 
