@@ -10,6 +10,9 @@ import pytest
 from click.testing import CliRunner
 
 from afmscan.cli import main
+from afmscan.imaging import ImageConfig
+from afmscan.imaging.run_budget import run_seconds
+from afmscan.io.read import read_specimen
 
 _FAST = ["--no-progress", "--no-raster", "--no-rrd", "--recon", "linear", "--instrument", "ideal"]
 
@@ -206,3 +209,20 @@ def test_batch_bounds_the_specimens_it_holds_by_the_memory_budget(tmp_path, monk
     line = res.output.strip()
     assert len(line.splitlines()) == 1 and "specimens held" in line and "AFMSCAN_MAX_MEMORY" in line, line
     assert not (tmp_path / "batch").exists()
+
+
+def test_batch_bounds_its_runs_time_by_the_time_budget(tmp_path, monkeypatch):
+    # the runs of a batch follow one another: the sum of their estimates (each as its stages
+    # check it, afmscan.imaging.run_budget) is checked before the first run
+    files = [str(_grating(tmp_path / f"m{i:02d}.npy", n=64)) for i in range(6)]
+    spec = read_specimen(files[0], size_m=2e-6)
+    one = run_seconds(spec, ImageConfig(recon="linear", instrument="ideal", equal_time_raster=False))
+    monkeypatch.setenv("AFMSCAN_MAX_TIME", f"{3.5 * one:.6f}")
+    opts = ["--size", "2um"] + _FAST
+    res = CliRunner().invoke(main, ["image", *files[:3], "--out", "three"] + opts)
+    assert res.exit_code == 0, res.output
+    res = CliRunner().invoke(main, ["image", *files, "--out", "six"] + opts)
+    assert res.exit_code == 2, res.output
+    line = res.output.strip()
+    assert len(line.splitlines()) == 1 and "m03.npy" in line and "4 runs" in line and "AFMSCAN_MAX_TIME" in line, line
+    assert not (tmp_path / "six").exists()

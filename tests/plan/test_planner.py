@@ -7,7 +7,7 @@ from click.testing import CliRunner
 
 from afmscan.cli import main
 from afmscan.plan.ordering import order_targets, travel_m
-from afmscan.plan.planner import plan_scan, save_plan_csv
+from afmscan.plan.planner import plan_scan, save_plan_csv, target_lengths_px
 
 
 @pytest.mark.parametrize("pattern", ["random", "mupath", "lines", "raster"])
@@ -93,3 +93,10 @@ def test_plan_cli_json():
 def test_plan_cli_bad_input(args, msg):
     r = CliRunner().invoke(main, ["plan", *args])
     assert r.exit_code == 2 and msg in r.output and "Traceback" not in r.output
+
+
+@pytest.mark.parametrize("pattern", ["random", "mupath", "lines", "raster"])
+def test_target_lengths_are_the_plans_targets_before_ordering(pattern):
+    plan = plan_scan((48, 64), 4e-6, pattern, 0.15, seed=3)
+    got = target_lengths_px((48, 64), 4e-6, pattern, 0.15, seed=3)
+    assert sorted(got.tolist()) == sorted(plan.segments[:, 2].tolist())

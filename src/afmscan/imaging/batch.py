@@ -20,6 +20,7 @@ from .._shared.errors import InputError
 from .._shared.fileio import atomic_open, check_output
 from .job import check_image_job, config_file_record, default_out_dir, image_file
 from .run import check_run
+from .run_budget import run_seconds
 from ..io.read import read_specimen
 
 __all__ = ["BatchItem", "plan_batch", "run_batch", "batch_row", "summary_markdown", "summary_csv",
@@ -114,6 +115,7 @@ def plan_batch(paths, out_dir=None, config=None, *, size_m=None, z_range_m=None,
         check_output(os.path.join(out_dir, f), overwrite=force, name="--out", parents=True)
     items = []
     held = 0
+    seconds = 0.0
     for p, d in zip(paths, dirs):
         try:
             spec = read_specimen(p, size_m=size_m, z_range_m=z_range_m, channel=channel)
@@ -122,9 +124,16 @@ def plan_batch(paths, out_dir=None, config=None, *, size_m=None, z_range_m=None,
             msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             raise InputError(f"{p}: {msg}") from None
         # every file is held from here to its run: together they are bounded by the budget
-        # (each read alone already is), checked before the next file is read
+        # (each read alone already is), checked before the next file is read; the runs follow
+        # one another, so their times add up, each estimated as its stages will check it
         held += int(spec.z_m.nbytes)
+        try:
+            seconds += run_seconds(spec, cfg, model)
+        except (InputError, ValueError) as exc:
+            msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise InputError(f"{p}: {msg}") from None
         check_budget(held, 0, f"{p}: the batch's {len(items) + 1} specimens held before the first run")
+        check_budget(0, seconds, f"{p}: the batch's {len(items) + 1} runs so far, one after another,")
         items.append(BatchItem(p, spec, d))
     return cfg, items, out_dir
 

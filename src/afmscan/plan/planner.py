@@ -6,7 +6,7 @@ import csv
 
 import numpy as np
 
-from .adaptive import plan_adaptive
+from .adaptive import adaptive_budget, plan_adaptive
 from .grid import DEFAULT_SHAPE, MUPATH_LENGTH_OF_WIDTH, ScanPlan, check_plan_geometry
 from .._shared.errors import InputError
 from .._shared.fileio import atomic_open
@@ -16,7 +16,7 @@ from .paths import CONTINUOUS_PATTERNS, DEFAULT_TS_S, plan_path
 from .patterns import mupaths, random_pixels
 
 __all__ = ["DEFAULT_SHAPE", "MUPATH_LENGTH_OF_WIDTH", "PATTERNS", "TARGET_PATTERNS", "CONTINUOUS_PATTERNS", "ScanPlan", "plan_scan", "plan_pattern",
-           "is_continuous", "save_plan_csv", "check_plan_geometry"]
+           "target_lengths_px", "is_continuous", "save_plan_csv", "check_plan_geometry"]
 
 #: Patterns made of targets, visited by the scan state machine (move, engage, scan, tip up);
 #: ``adaptive`` chooses its μ-paths round by round from the data (:mod:`afmscan.plan.adaptive`).
@@ -52,6 +52,32 @@ def _segments_from_pattern(shape, pattern, fraction, seed, mupath_px):
         raise InputError(f"pattern {pattern!r} is not a target pattern planned here; use one of "
                          f"random, mupath, lines, raster (or plan_pattern for the others)")
     return np.asarray(segs, np.int64).reshape(-1, 3), mask
+
+
+def target_lengths_px(shape, size_m, pattern="mupath", fraction=0.1, seed=0, mupath_length_m=None):
+    """The lengths in pixels of a target plan's targets, known before they are ordered.
+
+    The same targets as :func:`plan_scan` (same seed), without its ordering, the costly part:
+    what a scan of them will cost can be checked before anything is planned. ``adaptive``:
+    its μ-paths' budget (:func:`afmscan.plan.adaptive.adaptive_budget`).
+
+    Returns
+    -------
+    ndarray of int
+
+    Examples
+    --------
+    >>> L = target_lengths_px((64, 64), 5e-6, "mupath", 0.1)   # 500 nm of 5 um: 6 px μ-paths
+    >>> len(L), set(L.tolist())
+    (68, {6})
+    """
+    (h, w), size_m, mupath_px = check_plan_geometry(shape, size_m, pattern, mupath_length_m)
+    if pattern == "adaptive":
+        return np.full(adaptive_budget((h, w), fraction, mupath_px), mupath_px, np.int64)
+    if pattern != "raster":
+        fraction = check_fraction(fraction)
+    segs, _ = _segments_from_pattern((h, w), pattern, fraction, check_int(seed, "seed", minimum=0), mupath_px)
+    return segs[:, 2].copy()
 
 
 def plan_scan(shape, size_m, pattern="mupath", fraction=0.1, seed=0, mupath_length_m=None,

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 from .._shared.budget import check_budget
 
-__all__ = ["check_recon_budget"]
+__all__ = ["check_recon_budget", "recon_seconds"]
 
 _REF_PX = 256 * 256
 #: method -> (seconds per pixel at 256^2, growth exponent over 256^2, bytes per pixel)
@@ -33,13 +33,27 @@ _COST = {"linear": (3e-6, 0.3, 150), "biharmonic": (6e-5, 0.5, 1000), "auto": (3
 _CS = (1.2e-5, 0.3, 200)
 
 
+def recon_seconds(shape, method, repeats=1):
+    """Budgeted CPU seconds of ``repeats`` reconstructions of ``shape`` by ``method`` (the
+    estimate :func:`check_recon_budget` checks).
+
+    Examples
+    --------
+    >>> round(recon_seconds((256, 256), "tps"), 2)
+    0.79
+    """
+    rows, cols = (int(v) for v in shape)
+    px = float(rows) * cols
+    c, e, _ = _COST.get(method, _CS)
+    return px * c * max(1.0, px / _REF_PX) ** e * max(1, int(repeats))
+
+
 def check_recon_budget(shape, method, what=None, repeats=1):
     """Refuse a reconstruction of ``shape`` by ``method`` over the memory or time budget.
 
     ``repeats``: how many such reconstructions run one after the other (time only; e.g. 2 for
     a fit and its held-out refit)."""
     rows, cols = (int(v) for v in shape)
-    px = float(rows) * cols
-    c, e, b = _COST.get(method, _CS)
-    seconds = px * c * max(1.0, px / _REF_PX) ** e * max(1, int(repeats))
-    check_budget(px * b, seconds, what or f"a {method} reconstruction of {rows} x {cols} px")
+    b = _COST.get(method, _CS)[2]
+    check_budget(float(rows) * cols * b, recon_seconds((rows, cols), method, repeats),
+                 what or f"a {method} reconstruction of {rows} x {cols} px")

@@ -14,8 +14,8 @@ from .._shared.budget import check_budget
 from .._shared.errors import InputError
 import numpy as np
 
-__all__ = ["check_samples", "check_scan_budget", "check_line_rate", "max_line_rate_Hz", "BYTES_PER_SAMPLE", "BYTES_PER_SAMPLE_QP_LOG",
-           "SECONDS_PER_SAMPLE", "FGM_SECONDS_PER_MAC", "seconds_per_sample"]
+__all__ = ["check_samples", "check_scan_budget", "scan_sample_counts", "target_sample_counts", "check_line_rate",
+           "max_line_rate_Hz", "BYTES_PER_SAMPLE", "BYTES_PER_SAMPLE_QP_LOG", "SECONDS_PER_SAMPLE", "FGM_SECONDS_PER_MAC", "seconds_per_sample"]
 
 #: bytes of logs per simulated sample (measured 430)
 BYTES_PER_SAMPLE = 600
@@ -99,12 +99,19 @@ def check_line_rate(line_rate_Hz, cols, Ts_s, name="--line-rate"):
 def scan_sample_counts(plan, timing, Ts_s):
     """``(total, longest)`` simulated samples of a scan: every target's move (at most its timeout),
     engage, pre-scan, scan and tip-up, and the longest single μ-path."""
-    dx = plan.pixel_size_m[1]
-    speed = timing.scan_speed_m_per_s(plan.size_m[0])
+    seg = plan.segments[:, 2] if plan.n_targets else np.zeros(0)
+    return target_sample_counts(seg, plan.pixel_size_m[1], plan.size_m[0], timing, Ts_s)
+
+
+def target_sample_counts(lengths_px, dx_m, width_m, timing, Ts_s):
+    """``(total, longest)`` simulated samples of a scan of targets ``lengths_px`` pixels long
+    (pixel width ``dx_m``, image width ``width_m``, which sets the scan speed): the count of
+    :func:`scan_sample_counts`, known before the targets are ordered."""
     per_target = (timing.move_timeout_s + timing.engage_s + timing.tipup_s) / Ts_s + timing.prescan_samples \
         + timing.point_dwell_samples
-    seg = plan.segments[:, 2] if plan.n_targets else np.zeros(1)
-    scan_samples = (seg - 1).clip(min=0) * dx / speed / Ts_s
-    total = plan.n_targets * per_target + float(np.sum(scan_samples))
+    seg = np.asarray(lengths_px, float).reshape(-1)
+    speed = timing.scan_speed_m_per_s(width_m)
+    scan_samples = (seg - 1).clip(min=0) * dx_m / speed / Ts_s
+    total = seg.size * per_target + float(np.sum(scan_samples))
     longest = max(timing.move_timeout_s / Ts_s, float(np.max(scan_samples)) if scan_samples.size else 0.0)
     return total, longest
