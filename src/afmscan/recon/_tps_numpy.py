@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 
 def residual(x, d, S, lam, Ev, Eh, pad, b, beta, out):
     """out = β b - K x (see :func:`._tps_kernel.residual`)."""
@@ -36,3 +38,30 @@ def band_update(r, dinv, l1, l2, x, omega, out):
     for i in range(h - 1, -1, -1):
         r[i] = dinv[i] * r[i] - (l1[i + 1] * r[i + 1] + l2[i + 2] * r[i + 2])
     out[...] = x + omega * r[:h]
+
+
+def band_factor(d, s_down, lam, Ev, Eh, dinv, l1, l2):
+    """``L D L^T`` of the pentadiagonal column blocks, vectorised over the columns (see
+    :func:`._tps_kernel.band_factor`); writes ``dinv = 1 / D``, ``l1``, ``l2``."""
+    h, w = d.shape
+    diag = d + lam * (Ev[:, 2, None] + 2.0 * Ev[:, 6, None] * Eh[None, 6] + Eh[None, 2])
+    off1 = lam * (Ev[:-1, 3, None] + 2.0 * Ev[:-1, 7, None] * Eh[None, 6])
+    if s_down.shape[0] == h:
+        off1 = off1 + s_down[:-1]
+    off2 = lam * Ev[:-2, 4]
+    dd = np.empty((h, w))
+    f1 = np.zeros((h + 2, w))
+    f2 = np.zeros((h + 2, w))
+    dd[0] = diag[0]
+    if h > 1:
+        f1[1] = off1[0] / dd[0]
+        dd[1] = diag[1] - f1[1] * f1[1] * dd[0]
+    for i in range(2, h):
+        u2 = off2[i - 2] / dd[i - 2]
+        u1 = (off1[i - 1] - u2 * f1[i - 1] * dd[i - 2]) / dd[i - 1]
+        dd[i] = diag[i] - u1 * u1 * dd[i - 1] - u2 * u2 * dd[i - 2]
+        f1[i] = u1
+        f2[i] = u2
+    dinv[...] = 1.0 / dd
+    l1[...] = f1
+    l2[...] = f2

@@ -30,6 +30,7 @@ import numpy as np
 
 from .._shared.errors import InputError
 from .._shared.kernels import kernel_module
+from . import _tps_numpy
 from .offgrid import sample_operator
 from scipy import linalg, sparse
 
@@ -396,7 +397,7 @@ def _energy_rows(n, energy, dtype, along_row=False):
     return np.ascontiguousarray(e.T if along_row else e, dtype)
 
 
-def _band_setup(d, s_down, lam, ev, eh, dtype):
+def _band_setup(d, s_down, lam, ev, eh, dtype, k=None):
     """Factor (``L D L^T``) the pentadiagonal column blocks of ``K``, all columns at once.
 
     Column ``j``'s block holds the vertical couplings of ``d ∘ x + S ⋆ x + λ E x``: diagonal
@@ -405,30 +406,21 @@ def _band_setup(d, s_down, lam, ev, eh, dtype):
     ``λ A_v[i, i + 2]`` (``s_down = S[2, 1]``, or None on the grid). Returns
     ``(1 / D, l1, l2)`` in ``dtype``, ``l1[i] = L[i, i - 1]``, ``l2[i] = L[i, i - 2]`` (zero
     where undefined; two extra zero rows at the end, shape ``(H + 2, W)``), for
-    :func:`._tps_kernel.band_update`. The recurrence runs down the
-    rows in float64, vectorised over the columns (once per fit and grid: numpy is fast
-    enough, and one compiled kernel fewer).
+    :func:`._tps_kernel.band_update`. The recurrence runs down the rows in float64 (``k``: the
+    kernel module whose ``band_factor`` runs it, :mod:`._tps_kernel` or its numpy twin, the
+    default; both give the same bits). Issue 27: the numpy loop over the rows cost 5-8 ms per
+    fit at 512², the kernel 0.3 ms.
     """
+    k = _tps_numpy if k is None else k
     h, w = d.shape
-    diag = d + lam * (ev[:, 2, None] + 2.0 * ev[:, 6, None] * eh[None, 6] + eh[None, 2])
-    off1 = lam * (ev[:-1, 3, None] + 2.0 * ev[:-1, 7, None] * eh[None, 6])
-    if s_down is not None:
-        off1 = off1 + s_down[:-1]
-    off2 = lam * ev[:-2, 4]
-    dd = np.empty((h, w))
-    l1 = np.zeros((h + 2, w))
-    l2 = np.zeros((h + 2, w))
-    dd[0] = diag[0]
-    if h > 1:
-        l1[1] = off1[0] / dd[0]
-        dd[1] = diag[1] - l1[1] * l1[1] * dd[0]
-    for i in range(2, h):
-        u2 = off2[i - 2] / dd[i - 2]
-        u1 = (off1[i - 1] - u2 * l1[i - 1] * dd[i - 2]) / dd[i - 1]
-        dd[i] = diag[i] - u1 * u1 * dd[i - 1] - u2 * u2 * dd[i - 2]
-        l1[i] = u1
-        l2[i] = u2
-    return (1.0 / dd).astype(dtype), l1.astype(dtype), l2.astype(dtype)
+    dinv = np.empty((h, w), dtype)
+    l1 = np.zeros((h + 2, w), dtype)
+    l2 = np.zeros((h + 2, w), dtype)
+    # float64 copies (exact): the kernel compiled for float32 data ran 2.5x slower
+    sd = np.zeros((0, 0)) if s_down is None else np.ascontiguousarray(s_down, np.float64)
+    k.band_factor(np.ascontiguousarray(d, np.float64), sd, float(lam), np.ascontiguousarray(ev, np.float64),
+                  np.ascontiguousarray(eh, np.float64), dinv, l1, l2)
+    return dinv, l1, l2
 
 
 def _hierarchy(op, cache, dtype):
@@ -486,7 +478,7 @@ class _Level:
             return
         self.ev, self.eh = _energy_rows(h, energy, dtype), _energy_rows(w, energy, dtype, True)
         s_down = self.S[2, 1] if self.S.shape[2] == h else None
-        self.band = _band_setup(self.d, s_down, float(lam), self.ev, self.eh, dtype)
+        self.band = _band_setup(self.d, s_down, float(lam), self.ev, self.eh, dtype, k)
         self.zero = np.zeros(self.shape, dtype)
         self.pad = np.zeros((h + 4, w + 4), dtype)
         self.xa = np.empty(self.shape, dtype)
