@@ -83,7 +83,7 @@ def test_band_factor_solves_the_column_blocks(energy, off_grid):
     # the factor itself: the kernel and its twin give the same bits, in any working precision
     for dtype in (np.float64, np.float32):
         args = (d.astype(dtype), (S[2, 1] if S.shape[2] == h else None), lam,
-                _energy_rows(h, energy, np.float64), _energy_rows(w, energy, np.float64, True), dtype)
+                _energy_rows(h, energy, dtype), _energy_rows(w, energy, dtype, True), dtype)
         for a, b in zip(_band_setup(*args, k=kn), _band_setup(*args, k=kp)):
             assert a.dtype == dtype and np.array_equal(a, b)
 

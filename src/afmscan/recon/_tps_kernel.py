@@ -90,48 +90,34 @@ def band_update(r, dinv, l1, l2, x, omega, out):
 
 
 @njit(cache=True, nogil=True)
-def band_factor(d, s_down, lam, Ev, Eh, dinv, l1, l2):
+def band_factor(diag, off1, off2, dinv, l1, l2):
     """``L D L^T`` of the pentadiagonal column blocks of :func:`.thin_plate._band_setup`, every
     column at once, in float64 (no fastmath: the twin's operations in its order, the same bits).
 
-    ``d`` (H, W) is the data term's diagonal, ``s_down`` its coupling to the pixel below
-    (``S[2, 1]``, or an empty array on the grid), ``Ev``/``Eh`` the energy's bands (float64);
-    writes ``dinv = 1 / D`` (H, W) and ``l1[i] = L[i, i - 1]``, ``l2[i] = L[i, i - 2]`` into the
-    zeroed ``(H + 2, W)`` arrays (any float dtype: rounded once at the end).
+    ``diag`` (H, W) and ``off1`` (H - 1, W) are the blocks' diagonal and first off-diagonal,
+    ``off2`` (H - 2,) the second (the same in every column); writes ``dinv = 1 / D`` (H, W) and
+    ``l1[i] = L[i, i - 1]``, ``l2[i] = L[i, i - 2]`` into the zeroed ``(H + 2, W)`` arrays (any
+    float dtype: rounded once, at the end).
     """
-    h, w = d.shape
-    has_s = s_down.shape[0] == h
+    h, w = diag.shape
     dd = np.empty((h, w))
     f1 = np.zeros((h + 2, w))
-    off = np.empty(w)
+    for j in range(w):
+        dd[0, j] = diag[0, j]
+    if h > 1:
+        for j in range(w):
+            u1 = off1[0, j] / dd[0, j]
+            f1[1, j] = u1
+            dd[1, j] = diag[1, j] - u1 * u1 * dd[0, j]
+    for i in range(2, h):
+        o2 = off2[i - 2]
+        for j in range(w):
+            u2 = o2 / dd[i - 2, j]
+            u1 = (off1[i - 1, j] - u2 * f1[i - 1, j] * dd[i - 2, j]) / dd[i - 1, j]
+            dd[i, j] = diag[i, j] - u1 * u1 * dd[i - 1, j] - u2 * u2 * dd[i - 2, j]
+            f1[i, j] = u1
+            l2[i, j] = u2
     for i in range(h):
-        a2 = Ev[i, 2]
-        c6 = 2.0 * Ev[i, 6]
-        if i >= 1:                      # the first off-diagonal between rows i - 1 and i
-            e3 = Ev[i - 1, 3]
-            c7 = 2.0 * Ev[i - 1, 7]
-            for j in range(w):
-                off[j] = lam * (e3 + c7 * Eh[6, j])
-            if has_s:
-                for j in range(w):
-                    off[j] = off[j] + s_down[i - 1, j]
-        if i == 0:
-            for j in range(w):
-                dd[0, j] = d[0, j] + lam * (a2 + c6 * Eh[6, j] + Eh[2, j])
-        elif i == 1:
-            for j in range(w):
-                u1 = off[j] / dd[0, j]
-                f1[1, j] = u1
-                dd[1, j] = d[1, j] + lam * (a2 + c6 * Eh[6, j] + Eh[2, j]) - u1 * u1 * dd[0, j]
-        else:
-            e4 = lam * Ev[i - 2, 4]
-            for j in range(w):
-                u2 = e4 / dd[i - 2, j]
-                u1 = (off[j] - u2 * f1[i - 1, j] * dd[i - 2, j]) / dd[i - 1, j]
-                dd[i, j] = (d[i, j] + lam * (a2 + c6 * Eh[6, j] + Eh[2, j])
-                            - u1 * u1 * dd[i - 1, j] - u2 * u2 * dd[i - 2, j])
-                f1[i, j] = u1
-                l2[i, j] = u2
         for j in range(w):
             dinv[i, j] = 1.0 / dd[i, j]
     for i in range(h + 2):

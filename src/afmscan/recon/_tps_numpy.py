@@ -40,15 +40,10 @@ def band_update(r, dinv, l1, l2, x, omega, out):
     out[...] = x + omega * r[:h]
 
 
-def band_factor(d, s_down, lam, Ev, Eh, dinv, l1, l2):
+def band_factor(diag, off1, off2, dinv, l1, l2):
     """``L D L^T`` of the pentadiagonal column blocks, vectorised over the columns (see
     :func:`._tps_kernel.band_factor`); writes ``dinv = 1 / D``, ``l1``, ``l2``."""
-    h, w = d.shape
-    diag = d + lam * (Ev[:, 2, None] + 2.0 * Ev[:, 6, None] * Eh[None, 6] + Eh[None, 2])
-    off1 = lam * (Ev[:-1, 3, None] + 2.0 * Ev[:-1, 7, None] * Eh[None, 6])
-    if s_down.shape[0] == h:
-        off1 = off1 + s_down[:-1]
-    off2 = lam * Ev[:-2, 4]
+    h, w = diag.shape
     dd = np.empty((h, w))
     f1 = np.zeros((h + 2, w))
     f2 = np.zeros((h + 2, w))

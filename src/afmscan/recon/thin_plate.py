@@ -408,18 +408,21 @@ def _band_setup(d, s_down, lam, ev, eh, dtype, k=None):
     where undefined; two extra zero rows at the end, shape ``(H + 2, W)``), for
     :func:`._tps_kernel.band_update`. The recurrence runs down the rows in float64 (``k``: the
     kernel module whose ``band_factor`` runs it, :mod:`._tps_kernel` or its numpy twin, the
-    default; both give the same bits). Issue 27: the numpy loop over the rows cost 5-8 ms per
-    fit at 512², the kernel 0.3 ms.
+    default; both give the same bits). Issue 27: the numpy loop over the rows cost 13 ms per
+    fit at 512², the kernel 2 ms.
     """
     k = _tps_numpy if k is None else k
     h, w = d.shape
+    # the diagonals in the bands' precision (float32 bands: float32 sums, as before the kernel)
+    diag = d + lam * (ev[:, 2, None] + 2.0 * ev[:, 6, None] * eh[None, 6] + eh[None, 2])
+    off1 = lam * (ev[:-1, 3, None] + 2.0 * ev[:-1, 7, None] * eh[None, 6])
+    if s_down is not None:
+        off1 = off1 + s_down[:-1]
+    off2 = np.ascontiguousarray(lam * ev[:-2, 4])
     dinv = np.empty((h, w), dtype)
     l1 = np.zeros((h + 2, w), dtype)
     l2 = np.zeros((h + 2, w), dtype)
-    # float64 copies (exact): the kernel compiled for float32 data ran 2.5x slower
-    sd = np.zeros((0, 0)) if s_down is None else np.ascontiguousarray(s_down, np.float64)
-    k.band_factor(np.ascontiguousarray(d, np.float64), sd, float(lam), np.ascontiguousarray(ev, np.float64),
-                  np.ascontiguousarray(eh, np.float64), dinv, l1, l2)
+    k.band_factor(np.ascontiguousarray(diag), np.ascontiguousarray(off1), off2, dinv, l1, l2)
     return dinv, l1, l2
 
 
