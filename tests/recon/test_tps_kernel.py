@@ -111,3 +111,26 @@ def test_prolongation_interpolates_the_coarse_grid():
         i0, i1, f = _prolong_taps(n_f, n_c)
         assert np.allclose(p @ xc, (1 - f) * xc[i0] + f * xc[i1])
         assert np.allclose(p @ np.ones(n_c), 1.0)                    # constants are kept
+
+
+@pytest.mark.parametrize("shape", [(9, 6), (16, 8), (3, 2)])
+def test_restriction_and_prolongation_kernels_match_the_sparse_products(shape):
+    """The V-cycle's grid transfers: the kernels give scipy's products' bits (twin: those products)."""
+    rng = np.random.default_rng(5)
+    h, w = shape
+    hc, wc = (h + 1) // 2, (w + 1) // 2
+    pr, pc = _prolongation(h, hc, np.float32), _prolongation(w, wc, np.float32)
+    csr = lambda m: (m.indptr, m.indices, m.data)           # noqa: E731
+    r = rng.standard_normal(shape).astype(np.float32)
+    ec = rng.standard_normal((hc, wc)).astype(np.float32)
+    x0 = rng.standard_normal(shape).astype(np.float32)
+    want_rc = (pc.T.tocsr() @ (pr.T.tocsr() @ r).T).T
+    want_x = x0 + pr @ (pc @ ec.T).T
+    for k in (kn, kp):
+        out = np.empty((hc, wc), np.float32)
+        k.restrict(*csr(pr.T.tocsr()), *csr(pc.T.tocsr()), r, np.empty((hc, w), np.float32), out)
+        assert np.array_equal(out, want_rc), k.__name__
+        x = x0.copy()
+        k.prolong_add(*csr(pr), *csr(pc), ec, np.empty((hc, w), np.float32), np.empty(w, np.float32), x)
+        assert np.array_equal(x, want_x), k.__name__
+    assert np.allclose(want_rc, pr.T.toarray() @ r @ pc.toarray(), atol=1e-5)

@@ -123,3 +123,56 @@ def band_factor(diag, off1, off2, dinv, l1, l2):
     for i in range(h + 2):
         for j in range(w):
             l1[i, j] = f1[i, j]
+
+
+@njit(cache=True, nogil=True)
+def restrict(ra, rj, rv, ca, cj, cv, r, tmp, out):
+    """``out = P_r^T r P_c`` (the residual on the coarse grid), ``P_r^T`` and ``P_c^T`` as CSR
+    arrays ``(indptr, indices, data)``; ``tmp`` (coarse rows x fine columns) is work space.
+
+    The products of scipy's CSR kernel (``P_c^T @ (P_r^T @ r).T``) in its order and in the
+    arrays' precision (no fastmath): the same bits, without the transposed copies and the
+    per-call overhead (issue 27: 0.15 ms per product, four per V-cycle level).
+    """
+    hc = ra.size - 1
+    wc = ca.size - 1
+    w = r.shape[1]
+    for i in range(hc):
+        for j in range(w):
+            tmp[i, j] = 0
+        for k in range(ra[i], ra[i + 1]):
+            a = rv[k]
+            q = rj[k]
+            for j in range(w):
+                tmp[i, j] += a * r[q, j]
+        for jc in range(wc):
+            out[i, jc] = 0
+            for k in range(ca[jc], ca[jc + 1]):
+                out[i, jc] += cv[k] * tmp[i, cj[k]]
+
+
+@njit(cache=True, nogil=True)
+def prolong_add(ra, rj, rv, ca, cj, cv, ec, tmp, row, x):
+    """``x += P_r ec P_c^T`` (the coarse correction, bilinear), ``P_r`` and ``P_c`` as CSR
+    arrays; ``tmp`` (coarse rows x fine columns) and ``row`` (fine columns) are work space.
+
+    scipy's ``P_r @ (P_c @ ec.T).T`` in its order and precision: the same bits.
+    """
+    hc = ec.shape[0]
+    h = ra.size - 1
+    w = ca.size - 1
+    for i in range(hc):
+        for j in range(w):
+            tmp[i, j] = 0
+            for k in range(ca[j], ca[j + 1]):
+                tmp[i, j] += cv[k] * ec[i, cj[k]]
+    for i in range(h):
+        for j in range(w):
+            row[j] = 0
+        for k in range(ra[i], ra[i + 1]):
+            a = rv[k]
+            q = rj[k]
+            for j in range(w):
+                row[j] += a * tmp[q, j]
+        for j in range(w):
+            x[i, j] += row[j]

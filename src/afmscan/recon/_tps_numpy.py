@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from scipy import sparse
 
 
 def residual(x, d, S, lam, Ev, Eh, pad, b, beta, out):
@@ -60,3 +61,17 @@ def band_factor(diag, off1, off2, dinv, l1, l2):
     dinv[...] = 1.0 / dd
     l1[...] = f1
     l2[...] = f2
+
+
+def _csr(a, j, v, n_cols):
+    return sparse.csr_matrix((v, j, a), shape=(a.size - 1, n_cols))
+
+
+def restrict(ra, rj, rv, ca, cj, cv, r, tmp, out):
+    """``out = P_r^T r P_c`` (see :func:`._tps_kernel.restrict`)."""
+    out[...] = (_csr(ca, cj, cv, r.shape[1]) @ (_csr(ra, rj, rv, r.shape[0]) @ r).T).T
+
+
+def prolong_add(ra, rj, rv, ca, cj, cv, ec, tmp, row, x):
+    """``x += P_r ec P_c^T`` (see :func:`._tps_kernel.prolong_add`)."""
+    x += _csr(ra, rj, rv, ec.shape[0]) @ (_csr(ca, cj, cv, ec.shape[1]) @ ec.T).T

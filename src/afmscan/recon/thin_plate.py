@@ -464,6 +464,12 @@ def _hierarchy(op, cache, dtype):
     return levels
 
 
+def _csr_arrays(m):
+    """``(indptr, indices, data)`` of a CSR matrix, contiguous (for the kernels)."""
+    return (np.ascontiguousarray(m.indptr), np.ascontiguousarray(m.indices),
+            np.ascontiguousarray(m.data))
+
+
 class _Level:
     """One grid of the multigrid hierarchy: ``K = A^T A + λ E``, its smoother and coarse grid."""
 
@@ -489,6 +495,13 @@ class _Level:
         self.r_pad = np.zeros((h + 2, w), dtype)    # band_update's two zero rows
         self.r = self.r_pad[:h]
         self.coarse = _Level(levels, lam / 4.0, dtype, k, _coarsen(energy), depth + 1)
+        hc, wc = self.coarse.shape
+        # the 1-D prolongations as CSR arrays for the kernels (restriction: their transposes)
+        self.restrict_csr = (*_csr_arrays(lev["P_rT"]), *_csr_arrays(lev["P_cT"]))
+        self.prolong_csr = (*_csr_arrays(lev["P_r"]), *_csr_arrays(lev["P_c"]))
+        self.rtmp = np.empty((hc, w), dtype)
+        self.rc = np.empty((hc, wc), dtype)
+        self.row = np.empty(w, dtype)
 
     def _factor(self, data):
         """Dense Cholesky factor of K on the coarsest grid."""
@@ -511,7 +524,7 @@ class _Level:
 
             x = linalg.cho_solve(self.chol, b.reshape(-1).astype(np.float64), check_finite=False)
             return x.reshape(self.shape).astype(dtype)
-        k, lev = self.k, self.lev
+        k = self.k
         lam = dtype(self.lam)
         om = dtype(LINE_OMEGA)
         one = dtype(1.0)
@@ -527,9 +540,9 @@ class _Level:
             k.band_update(self.r_pad, *self.band, x, om, y)
             x, y = y, x
         residual(x)
-        rc = lev["P_cT"] @ (lev["P_rT"] @ self.r).T           # (P_r^T r P_c)^T
-        ec = self.coarse.vcycle(np.ascontiguousarray(rc.T))
-        x += lev["P_r"] @ (lev["P_c"] @ ec.T).T               # P_r ec P_c^T
+        k.restrict(*self.restrict_csr, self.r, self.rtmp, self.rc)            # P_r^T r P_c
+        ec = self.coarse.vcycle(self.rc)
+        k.prolong_add(*self.prolong_csr, ec, self.rtmp, self.row, x)          # x += P_r ec P_c^T
         for _ in range(SWEEPS):
             residual(x)
             k.band_update(self.r_pad, *self.band, x, om, y)
