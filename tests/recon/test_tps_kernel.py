@@ -101,6 +101,8 @@ def test_accumulate_stencil_matches_the_bilinear_operator():
     c0 = np.clip(np.floor(c).astype(np.int64), 0, w - 2)
     d, S = _accumulate_stencil(r0, c0, r - r0, c - c0, (h, w), np.float64)
     assert np.allclose(d, d_ref) and np.allclose(S, s_ref)
+    dk, Sk = _accumulate_stencil(r0, c0, r - r0, c - c0, (h, w), np.float64, k=kn)
+    assert np.array_equal(dk, d) and np.array_equal(Sk, S)          # the kernel: the twin's bits
 
 
 def test_prolongation_interpolates_the_coarse_grid():

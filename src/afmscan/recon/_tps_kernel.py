@@ -176,3 +176,28 @@ def prolong_add(ra, rj, rv, ca, cj, cv, ec, tmp, row, x):
                 row[j] += a * tmp[q, j]
         for j in range(w):
             x[i, j] += row[j]
+
+
+@njit(cache=True, nogil=True)
+def accumulate_stencil(r0, c0, fr, fc, S):
+    """``S += A^T A`` of bilinear samples as a ``(3, 3, H, W)`` float64 stencil, the diagonal in
+    ``S[1, 1]``: sample ``k`` couples the 2 x 2 pixels from ``(r0[k], c0[k])`` with the weights
+    ``(1 - fr, fr) x (1 - fc, fc)``. The twin's ``np.bincount`` order (the 16 weight products one
+    after the other, each over the samples; no fastmath): the same bits, without its index and
+    weight arrays (issue 27: 4 ms per coarse grid at 512²).
+    """
+    _, _, h, w = S.shape
+    n = r0.size
+    for a in range(2):
+        for b in range(2):
+            for a2 in range(2):
+                for b2 in range(2):
+                    sa, sb = a2 - a + 1, b2 - b + 1
+                    for q in range(n):
+                        f_r, f_c = fr[q], fc[q]
+                        wra = f_r if a == 1 else 1.0 - f_r
+                        wcb = f_c if b == 1 else 1.0 - f_c
+                        wra2 = f_r if a2 == 1 else 1.0 - f_r
+                        wcb2 = f_c if b2 == 1 else 1.0 - f_c
+                        i, j = r0[q] + a, c0[q] + b
+                        S[sa, sb, i, j] += wra * wcb * wra2 * wcb2

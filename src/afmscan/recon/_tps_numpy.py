@@ -75,3 +75,22 @@ def restrict(ra, rj, rv, ca, cj, cv, r, tmp, out):
 def prolong_add(ra, rj, rv, ca, cj, cv, ec, tmp, row, x):
     """``x += P_r ec P_c^T`` (see :func:`._tps_kernel.prolong_add`)."""
     x += _csr(ra, rj, rv, ec.shape[0]) @ (_csr(ca, cj, cv, ec.shape[1]) @ ec.T).T
+
+
+def accumulate_stencil(r0, c0, fr, fc, S):
+    """``S += A^T A`` of bilinear samples as a ``(3, 3, H, W)`` stencil, diagonal included (see
+    :func:`._tps_kernel.accumulate_stencil`): one ``np.bincount`` over the 16 weight products."""
+    _, _, h, w = S.shape
+    wr = (1.0 - fr, fr)
+    wc = (1.0 - fc, fc)
+    idx, val = [], []
+    for a in (0, 1):
+        for b in (0, 1):
+            pix = (r0 + a) * w + (c0 + b)
+            wab = wr[a] * wc[b]
+            for a2 in (0, 1):
+                for b2 in (0, 1):
+                    idx.append(((a2 - a + 1) * 3 + (b2 - b + 1)) * (h * w) + pix)
+                    val.append(wab * wr[a2] * wc[b2])
+    S += np.bincount(np.concatenate(idx), weights=np.concatenate(val),
+                     minlength=9 * h * w).reshape(3, 3, h, w)

@@ -347,27 +347,21 @@ def _dense_stencil(d, S):
     return mat.reshape(n, n)
 
 
-def _accumulate_stencil(r0, c0, fr, fc, shape, dtype):
+def _accumulate_stencil(r0, c0, fr, fc, shape, dtype, k=None):
     """``(d, S)`` of ``A^T A`` for bilinear samples with corner ``(r0, c0)`` and fractions ``fr, fc``.
 
     Sample ``k`` has weights ``(1 - fr) (1 - fc)``, ``(1 - fr) fc``, ``fr (1 - fc)``,
     ``fr fc`` on pixels ``(r0, c0)``, ``(r0, c0 + 1)``, ``(r0 + 1, c0)``, ``(r0 + 1, c0 + 1)``;
-    ``d`` gets the squares, ``S`` the couplings (one ``np.bincount``).
+    ``d`` gets the squares, ``S`` the couplings, summed in float64 by ``k.accumulate_stencil``
+    (``k``: :mod:`._tps_kernel` or its numpy twin, the default: one ``np.bincount``; the same
+    bits).
     """
+    k = _tps_numpy if k is None else k
     h, w = shape
-    wr = (1.0 - fr, fr)
-    wc = (1.0 - fc, fc)
-    idx, val = [], []
-    for a in (0, 1):
-        for b in (0, 1):
-            pix = (r0 + a) * w + (c0 + b)
-            wab = wr[a] * wc[b]
-            for a2 in (0, 1):
-                for b2 in (0, 1):
-                    idx.append(((a2 - a + 1) * 3 + (b2 - b + 1)) * (h * w) + pix)
-                    val.append(wab * wr[a2] * wc[b2])
-    S = np.bincount(np.concatenate(idx), weights=np.concatenate(val),
-                    minlength=9 * h * w).reshape(3, 3, h, w)
+    S = np.zeros((3, 3, h, w))
+    k.accumulate_stencil(np.ascontiguousarray(r0, np.int64), np.ascontiguousarray(c0, np.int64),
+                         np.ascontiguousarray(fr, np.float64), np.ascontiguousarray(fc, np.float64),
+                         S)
     d = S[1, 1].copy()
     S[1, 1] = 0.0
     return d.astype(dtype), S.astype(dtype)
@@ -426,7 +420,7 @@ def _band_setup(d, s_down, lam, ev, eh, dtype, k=None):
     return dinv, l1, l2
 
 
-def _hierarchy(op, cache, dtype):
+def _hierarchy(op, cache, dtype, k=None):
     """The λ-independent part of every grid, fine to coarse, as a list of dicts.
 
     Each coarse grid has ``ceil(n / 2)`` pixels per axis; fine centre ``i`` lies at coarse
@@ -437,7 +431,8 @@ def _hierarchy(op, cache, dtype):
     holds ``shape``, the data term ``d``, ``S`` (float64 on the finest grid, ``dtype`` on the
     others), ``d_w``, ``S_w`` in the working ``dtype`` and the prolongations ``P_r``, ``P_c``
     to it from the next grid; the coarsest also ``data``, the dense data matrix. Kept in
-    ``cache`` for the next fit on the same samples.
+    ``cache`` for the next fit on the same samples. ``k``: the kernel module of the stencils
+    (:func:`_accumulate_stencil`; default the numpy twin).
     """
     key = ("levels", np.dtype(dtype).str)
     if key in cache:
@@ -454,7 +449,7 @@ def _hierarchy(op, cache, dtype):
         c0 = np.clip(np.floor(np.clip(cols, 0, w - 1)).astype(np.int64), 0, w - 2)
         fr = np.clip(rows, 0, h - 1) - r0
         fc = np.clip(cols, 0, w - 1) - c0
-        dc, Sc = _accumulate_stencil(r0, c0, fr, fc, (h, w), dtype)
+        dc, Sc = _accumulate_stencil(r0, c0, fr, fc, (h, w), dtype, k)
         pr, pc = _prolongation(hf, h, dtype), _prolongation(wf, w, dtype)
         levels[-1].update(P_r=pr, P_rT=pr.T.tocsr(), P_c=pc, P_cT=pc.T.tocsr())
         levels.append({"shape": (h, w), "d": dc, "S": Sc, "d_w": dc, "S_w": Sc})
@@ -579,7 +574,7 @@ class _MGSolver:
         k = _kernels(backend)
         self.shape = op.shape
         self.lam = lam = smoothing * op.n / (op.shape[0] * op.shape[1])
-        levels = _hierarchy(op, {} if cache is None else cache, dtype)
+        levels = _hierarchy(op, {} if cache is None else cache, dtype, k)
         self.lev = _Level(levels, lam, dtype, k, energy)
         self.dtype = dtype
         h, w = op.shape
