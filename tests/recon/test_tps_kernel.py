@@ -136,3 +136,19 @@ def test_restriction_and_prolongation_kernels_match_the_sparse_products(shape):
         k.prolong_add(*csr(pr), *csr(pc), ec, np.empty((hc, w), np.float32), np.empty(w, np.float32), x)
         assert np.array_equal(x, want_x), k.__name__
     assert np.allclose(want_rc, pr.T.toarray() @ r @ pc.toarray(), atol=1e-5)
+
+
+def test_cg_vector_kernels_match_the_twin_bit_for_bit():
+    rng = np.random.default_rng(6)
+    shape = (13, 17)
+    x, r, p, kpv, z = (rng.standard_normal(shape) for _ in range(5))
+    outs = []
+    for k in (kn, kp):
+        xs, rs, ps = x.copy(), r.copy(), p.copy()
+        r_old, r32 = np.empty(shape), np.empty(shape, np.float32)
+        k.cg_update(xs, rs, r_old, ps, kpv, 0.37, r32)
+        k.cg_direction(ps, z, 0.81)
+        outs.append((xs, rs, r_old, ps, r32))
+    assert all(np.array_equal(a, b) for a, b in zip(*outs))
+    assert np.array_equal(outs[0][2], r) and np.allclose(outs[0][1], r - 0.37 * kpv)
+    assert np.allclose(outs[0][0], x + 0.37 * p) and np.allclose(outs[0][3], 0.81 * p + z)

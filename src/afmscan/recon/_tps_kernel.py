@@ -201,3 +201,28 @@ def accumulate_stencil(r0, c0, fr, fc, S):
                         wcb2 = f_c if b2 == 1 else 1.0 - f_c
                         i, j = r0[q] + a, c0[q] + b
                         S[sa, sb, i, j] += wra * wcb * wra2 * wcb2
+
+
+@njit(cache=True, nogil=True)
+def cg_update(x, r, r_old, p, kp, alpha, r32):
+    """One conjugate-gradient step's vector updates in one pass: ``r_old = r``, ``x += α p``,
+    ``r -= α kp`` and ``r32 = r`` in the V-cycle's precision (float64, no fastmath: the twin's
+    numpy operations, the same bits; issue 27: six passes and three temporaries before)."""
+    h, w = x.shape
+    for i in range(h):
+        for j in range(w):
+            rv = r[i, j]
+            r_old[i, j] = rv
+            x[i, j] = x[i, j] + alpha * p[i, j]
+            rv = rv - alpha * kp[i, j]
+            r[i, j] = rv
+            r32[i, j] = rv
+
+
+@njit(cache=True, nogil=True)
+def cg_direction(p, z, beta):
+    """``p = β p + z`` in one pass (the twin's ``p *= β; p += z``, the same bits)."""
+    h, w = p.shape
+    for i in range(h):
+        for j in range(w):
+            p[i, j] = p[i, j] * beta + z[i, j]

@@ -94,3 +94,17 @@ def accumulate_stencil(r0, c0, fr, fc, S):
                     val.append(wab * wr[a2] * wc[b2])
     S += np.bincount(np.concatenate(idx), weights=np.concatenate(val),
                      minlength=9 * h * w).reshape(3, 3, h, w)
+
+
+def cg_update(x, r, r_old, p, kp, alpha, r32):
+    """One conjugate-gradient step's vector updates (see :func:`._tps_kernel.cg_update`)."""
+    r_old[...] = r
+    x += alpha * p
+    r -= alpha * kp
+    r32[...] = r
+
+
+def cg_direction(p, z, beta):
+    """``p = β p + z`` (see :func:`._tps_kernel.cg_direction`)."""
+    p *= beta
+    p += z

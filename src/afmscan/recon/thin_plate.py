@@ -576,6 +576,7 @@ class _MGSolver:
         self.lam = lam = smoothing * op.n / (op.shape[0] * op.shape[1])
         levels = _hierarchy(op, {} if cache is None else cache, dtype, k)
         self.lev = _Level(levels, lam, dtype, k, energy)
+        self.k = k
         self.dtype = dtype
         h, w = op.shape
         # the operator itself is applied in ``dtype`` too, on the float64 iterates (x, r, p
@@ -618,7 +619,10 @@ class _MGSolver:
         r = atb - kmul(x, kp)
         if dot(r, r) <= tol * tol * bn2:
             return x, 0
-        z = lev.vcycle(r.astype(dtype)).astype(np.float64)
+        k = self.k
+        r32 = r.astype(dtype)
+        z = np.empty(self.shape)
+        z[...] = lev.vcycle(r32)
         p = z.copy()
         rz = dot(r, z)
         r_old = np.empty_like(r)
@@ -628,18 +632,16 @@ class _MGSolver:
             pkp = dot(p, kp)
             if not pkp > 0:
                 break
-            r_old[...] = r
             alpha = rz / pkp
-            x += alpha * p
-            r -= alpha * kp
+            # r_old = r; x += α p; r -= α kp; r32 = r in dtype: one pass (numpy's operations)
+            k.cg_update(x, r, r_old, p, kp, alpha, r32)
             if callback is not None:
                 callback(it, x)
             if dot(r, r) <= tol * tol * bn2:
                 break
-            z = lev.vcycle(r.astype(dtype)).astype(np.float64)
+            z[...] = lev.vcycle(r32)
             rz_new = dot(r, z)
             beta = (rz_new - dot(r_old, z)) / rz          # flexible (Polak-Ribiere) CG
-            p *= max(beta, 0.0)
-            p += z
+            k.cg_direction(p, z, max(beta, 0.0))           # p = β p + z
             rz = rz_new
         return x, it
