@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 
@@ -58,6 +59,18 @@ def dct_step_kernel(R, c, r, inv_denom, thr_c, rho_c, use_dct):
                 R[i, j] = R[i, j] * inv_denom[i, j]
 
 
+@njit(cache=True, fastmath=True, inline="always")
+def _iso_shrink(gy, gx, q0, q1, thr_d):
+    """Isotropic TV shrinkage of one pixel: ``(d0, q0, d1, q1)`` updated."""
+    ty = gy - q0
+    tx = gx - q1
+    nrm = math.sqrt(ty * ty + tx * tx)
+    s = max(1.0 - thr_d / max(nrm, 1e-30), 0.0)
+    dy = s * ty
+    dxv = s * tx
+    return dy, q0 + dy - gy, dxv, q1 + dxv - gx
+
+
 @njit(cache=True, fastmath=True)
 def post_kernel(x, x_old, u, p, dsum, t_img, d0, q0, d1, q1, rho_u, thr_d, use_tv, direction):
     """u, p (data split) and d, q (TV split) updates; returns (||x - x_old||², ||x||²).
@@ -85,20 +98,18 @@ def post_kernel(x, x_old, u, p, dsum, t_img, d0, q0, d1, q1, rho_u, thr_d, use_t
     for i in range(h):
         last_row = i == h - 1
         if direction == 2:
-            for j in range(w):
-                xv = x[i, j]
-                gy = 0.0 if last_row else x[i + 1, j] - xv
-                gx = 0.0 if j == w - 1 else x[i, j + 1] - xv
-                ty = gy - q0[i, j]
-                tx = gx - q1[i, j]
-                nrm = math.sqrt(ty * ty + tx * tx)
-                s = max(1.0 - thr_d / max(nrm, 1e-30), 0.0)
-                dy = s * ty
-                dxv = s * tx
-                d0[i, j] = dy
-                q0[i, j] = q0[i, j] + dy - gy
-                d1[i, j] = dxv
-                q1[i, j] = q1[i, j] + dxv - gx
+            # the last column peeled off (no branch in the loop: 15 % faster at 512², issue 27);
+            # the differences in float64 as before (``0.0 if ... else`` made them float64)
+            xi = x[i]
+            xn = x[i] if last_row else x[i + 1]
+            for j in range(w - 1):
+                xv = xi[j]
+                gy = 0.0 if last_row else xn[j] - xv
+                gx = np.float64(xi[j + 1] - xv)
+                d0[i, j], q0[i, j], d1[i, j], q1[i, j] = _iso_shrink(gy, gx, q0[i, j], q1[i, j], thr_d)
+            j = w - 1
+            gy = 0.0 if last_row else xn[j] - xi[j]
+            d0[i, j], q0[i, j], d1[i, j], q1[i, j] = _iso_shrink(gy, 0.0, q0[i, j], q1[i, j], thr_d)
         else:
             for j in range(w):
                 xv = x[i, j]
