@@ -27,21 +27,15 @@ REPORTED = ("circles", "squares_holes", "PMN-PT", "sapphire", "may12_WORKS")
 WORKER = r"""
 import pickle, sys, time
 import numpy as np
-from afmscan.bench.recon_cases import case_mask, make_cases
+from afmscan.bench.recon_cases import sampled_cases
 from afmscan.bench.recon_images import default_image_paths, discover_images, prepare_images
 from afmscan.recon.auto import auto_reconstruct
 from afmscan.recon.metrics import image_metrics
 cfg = pickle.loads(bytes.fromhex(sys.argv[1]))
 images, _ = prepare_images(discover_images(default_image_paths()), [cfg["size"]])
 images = [im for im in images if im["name"] in cfg["maps"]]
-cases = make_cases(images, cfg["fractions"], cfg["patterns"], ["auto"])
-zs = {im["name"]: im["z"] for im in images}
-data = []
-for case in cases:
-    z = zs[case["image"]]
-    mask = case_mask(z.shape, case)
-    r, c = np.nonzero(mask)
-    data.append((case, z, z[mask], r, c))
+data = [(case, im["z"], im["z"][mask], *np.nonzero(mask))
+        for im, case, mask in sampled_cases(images, cfg["fractions"], cfg["patterns"])]
 auto_reconstruct(data[0][2], data[0][3], data[0][4], data[0][1].shape)   # warm (compile, caches)
 out = sys.stdout.buffer
 pickle.dump([(d[0]["image"], d[0]["pattern"], d[0]["fraction"]) for d in data], out)
@@ -83,13 +77,11 @@ def main():
     ap.add_argument("--a", required=True, help="PYTHONPATH of the first tree (before)")
     ap.add_argument("--b", required=True, help="PYTHONPATH of the second tree (after)")
     ap.add_argument("--set", choices=("reported", "calibration"), default="reported")
-    ap.add_argument("--maps", default=None)
-    ap.add_argument("--size", type=int, default=512)
-    ap.add_argument("--fractions", default="0.1,0.15,0.2")
-    ap.add_argument("--patterns", default="mupath,random")
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--out", default=None)
+    for name, default in (("maps", None), ("size", "512"), ("fractions", "0.1,0.15,0.2"),
+                          ("patterns", "mupath,random"), ("repeats", "3"), ("out", None)):
+        ap.add_argument("--" + name, default=default)
     a = ap.parse_args()
+    a.size, a.repeats = int(a.size), int(a.repeats)
     calibration = ("SBS-PMMA", "grid", "gold111_stm_Z", "PTO")
     maps = a.maps.split(",") if a.maps else (REPORTED if a.set == "reported" else calibration)
     cfg = {"size": a.size, "maps": maps, "fractions": [float(f) for f in a.fractions.split(",")],

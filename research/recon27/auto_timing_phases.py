@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from afmscan.bench.recon_cases import case_mask, make_cases
+from afmscan.bench.recon_cases import sampled_cases
 from afmscan.bench.recon_images import CALIBRATION, default_image_paths, discover_images, prepare_images
 
 # the modules (the package re-exports functions of the same names)
@@ -53,20 +53,17 @@ wrap(auto, "_heldout_errors", lambda a_, k, o: "score")
 
 images, _ = prepare_images(discover_images(default_image_paths()), [a.size])
 images = [im for im in images if im["name"] in a.maps.split(",")]
-cases = make_cases(images, [float(f) for f in a.fractions.split(",")], a.patterns.split(","), ["auto"])
-zs = {im["name"]: im["z"] for im in images}
 warm = False
-for case in cases:
-    z = zs[case["image"]]
-    mask = case_mask(z.shape, case)
+for im, case, mask in sampled_cases(images, [float(f) for f in a.fractions.split(",")],
+                                    a.patterns.split(",")):
+    z = im["z"]
     r, c = np.nonzero(mask)
-    v = z[mask]
     if not warm:
-        auto.auto_reconstruct(v, r, c, z.shape)
+        auto.auto_reconstruct(z[mask], r, c, z.shape)
         warm = True
     calls.clear()
     c0 = time.process_time()
-    res = auto.auto_reconstruct(v, r, c, z.shape)
+    res = auto.auto_reconstruct(z[mask], r, c, z.shape)
     total = time.process_time() - c0
     print(f"== {case['image']} {case['pattern']} {case['fraction']:.2f}: {total:.3f} s CPU, chose "
           f"{res.method} {res.params.get('sparse', '')} ({res.holdout['kind']} held out)")
