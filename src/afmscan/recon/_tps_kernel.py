@@ -17,6 +17,13 @@ a column: ``Ev[i, 2 + k] = A[i, i + k]`` for ``k = -2..2`` and ``Ev[i, 6 + k] = 
 for ``k = -1..1`` (zero where ``i + k`` is off the grid); ``Eh`` (shape ``(8, W)``, the
 transposed layout) the same along a row. The image is read from a zero-padded copy (two ghost cells a side), so the
 loop has no branches.
+
+The other kernels (issue 27, ``auto`` at 512² <= 1 s) do steps that were numpy/scipy before,
+without fastmath, in those steps' order and precision, so that they give the same bits as their
+twins (``tests/recon/test_auto_speed_kernels.py``): the column blocks' factor (``band_factor``),
+the grid transfers (``restrict``, ``prolong_add``), the coarse data stencils
+(``accumulate_stencil``) and the conjugate-gradient vector updates (``cg_update``,
+``cg_direction``).
 """
 
 from __future__ import annotations
