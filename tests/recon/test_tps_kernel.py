@@ -80,6 +80,12 @@ def test_band_factor_solves_the_column_blocks(energy, off_grid):
         k.band_update(r_pad, *band, x, 0.6, out)
         assert np.allclose(out, expect, atol=1e-10)
         assert not r_pad[h:].any()                      # the padding rows stay zero
+    # the factor itself: the kernel and its twin give the same bits, in any working precision
+    for dtype in (np.float64, np.float32):
+        args = (d.astype(dtype), (S[2, 1] if S.shape[2] == h else None), lam,
+                _energy_rows(h, energy, dtype), _energy_rows(w, energy, dtype, True), dtype)
+        for a, b in zip(_band_setup(*args, k=kn), _band_setup(*args, k=kp)):
+            assert a.dtype == dtype and np.array_equal(a, b)
 
 
 def test_accumulate_stencil_matches_the_bilinear_operator():
@@ -95,6 +101,8 @@ def test_accumulate_stencil_matches_the_bilinear_operator():
     c0 = np.clip(np.floor(c).astype(np.int64), 0, w - 2)
     d, S = _accumulate_stencil(r0, c0, r - r0, c - c0, (h, w), np.float64)
     assert np.allclose(d, d_ref) and np.allclose(S, s_ref)
+    dk, Sk = _accumulate_stencil(r0, c0, r - r0, c - c0, (h, w), np.float64, k=kn)
+    assert np.array_equal(dk, d) and np.array_equal(Sk, S)          # the kernel: the twin's bits
 
 
 def test_prolongation_interpolates_the_coarse_grid():
@@ -105,3 +113,42 @@ def test_prolongation_interpolates_the_coarse_grid():
         i0, i1, f = _prolong_taps(n_f, n_c)
         assert np.allclose(p @ xc, (1 - f) * xc[i0] + f * xc[i1])
         assert np.allclose(p @ np.ones(n_c), 1.0)                    # constants are kept
+
+
+@pytest.mark.parametrize("shape", [(9, 6), (16, 8), (3, 2)])
+def test_restriction_and_prolongation_kernels_match_the_sparse_products(shape):
+    """The V-cycle's grid transfers: the kernels give scipy's products' bits (twin: those products)."""
+    rng = np.random.default_rng(5)
+    h, w = shape
+    hc, wc = (h + 1) // 2, (w + 1) // 2
+    pr, pc = _prolongation(h, hc, np.float32), _prolongation(w, wc, np.float32)
+    csr = lambda m: (m.indptr, m.indices, m.data)           # noqa: E731
+    r = rng.standard_normal(shape).astype(np.float32)
+    ec = rng.standard_normal((hc, wc)).astype(np.float32)
+    x0 = rng.standard_normal(shape).astype(np.float32)
+    want_rc = (pc.T.tocsr() @ (pr.T.tocsr() @ r).T).T
+    want_x = x0 + pr @ (pc @ ec.T).T
+    for k in (kn, kp):
+        out = np.empty((hc, wc), np.float32)
+        k.restrict(*csr(pr.T.tocsr()), *csr(pc.T.tocsr()), r, np.empty((hc, w), np.float32), out)
+        assert np.array_equal(out, want_rc), k.__name__
+        x = x0.copy()
+        k.prolong_add(*csr(pr), *csr(pc), ec, np.empty((hc, w), np.float32), np.empty(w, np.float32), x)
+        assert np.array_equal(x, want_x), k.__name__
+    assert np.allclose(want_rc, pr.T.toarray() @ r @ pc.toarray(), atol=1e-5)
+
+
+def test_cg_vector_kernels_match_the_twin_bit_for_bit():
+    rng = np.random.default_rng(6)
+    shape = (13, 17)
+    x, r, p, kpv, z = (rng.standard_normal(shape) for _ in range(5))
+    outs = []
+    for k in (kn, kp):
+        xs, rs, ps = x.copy(), r.copy(), p.copy()
+        r_old, r32 = np.empty(shape), np.empty(shape, np.float32)
+        k.cg_update(xs, rs, r_old, ps, kpv, 0.37, r32)
+        k.cg_direction(ps, z, 0.81)
+        outs.append((xs, rs, r_old, ps, r32))
+    assert all(np.array_equal(a, b) for a, b in zip(*outs))
+    assert np.array_equal(outs[0][2], r) and np.allclose(outs[0][1], r - 0.37 * kpv)
+    assert np.allclose(outs[0][0], x + 0.37 * p) and np.allclose(outs[0][3], 0.81 * p + z)

@@ -30,6 +30,7 @@ import numpy as np
 
 from .._shared.errors import InputError
 from .._shared.kernels import kernel_module
+from . import _tps_numpy
 from .offgrid import sample_operator
 from scipy import linalg, sparse
 
@@ -346,27 +347,21 @@ def _dense_stencil(d, S):
     return mat.reshape(n, n)
 
 
-def _accumulate_stencil(r0, c0, fr, fc, shape, dtype):
+def _accumulate_stencil(r0, c0, fr, fc, shape, dtype, k=None):
     """``(d, S)`` of ``A^T A`` for bilinear samples with corner ``(r0, c0)`` and fractions ``fr, fc``.
 
     Sample ``k`` has weights ``(1 - fr) (1 - fc)``, ``(1 - fr) fc``, ``fr (1 - fc)``,
     ``fr fc`` on pixels ``(r0, c0)``, ``(r0, c0 + 1)``, ``(r0 + 1, c0)``, ``(r0 + 1, c0 + 1)``;
-    ``d`` gets the squares, ``S`` the couplings (one ``np.bincount``).
+    ``d`` gets the squares, ``S`` the couplings, summed in float64 by ``k.accumulate_stencil``
+    (``k``: :mod:`._tps_kernel` or its numpy twin, the default: one ``np.bincount``; the same
+    bits).
     """
+    k = _tps_numpy if k is None else k
     h, w = shape
-    wr = (1.0 - fr, fr)
-    wc = (1.0 - fc, fc)
-    idx, val = [], []
-    for a in (0, 1):
-        for b in (0, 1):
-            pix = (r0 + a) * w + (c0 + b)
-            wab = wr[a] * wc[b]
-            for a2 in (0, 1):
-                for b2 in (0, 1):
-                    idx.append(((a2 - a + 1) * 3 + (b2 - b + 1)) * (h * w) + pix)
-                    val.append(wab * wr[a2] * wc[b2])
-    S = np.bincount(np.concatenate(idx), weights=np.concatenate(val),
-                    minlength=9 * h * w).reshape(3, 3, h, w)
+    S = np.zeros((3, 3, h, w))
+    k.accumulate_stencil(np.ascontiguousarray(r0, np.int64), np.ascontiguousarray(c0, np.int64),
+                         np.ascontiguousarray(fr, np.float64), np.ascontiguousarray(fc, np.float64),
+                         S)
     d = S[1, 1].copy()
     S[1, 1] = 0.0
     return d.astype(dtype), S.astype(dtype)
@@ -396,7 +391,7 @@ def _energy_rows(n, energy, dtype, along_row=False):
     return np.ascontiguousarray(e.T if along_row else e, dtype)
 
 
-def _band_setup(d, s_down, lam, ev, eh, dtype):
+def _band_setup(d, s_down, lam, ev, eh, dtype, k=None):
     """Factor (``L D L^T``) the pentadiagonal column blocks of ``K``, all columns at once.
 
     Column ``j``'s block holds the vertical couplings of ``d ∘ x + S ⋆ x + λ E x``: diagonal
@@ -405,33 +400,27 @@ def _band_setup(d, s_down, lam, ev, eh, dtype):
     ``λ A_v[i, i + 2]`` (``s_down = S[2, 1]``, or None on the grid). Returns
     ``(1 / D, l1, l2)`` in ``dtype``, ``l1[i] = L[i, i - 1]``, ``l2[i] = L[i, i - 2]`` (zero
     where undefined; two extra zero rows at the end, shape ``(H + 2, W)``), for
-    :func:`._tps_kernel.band_update`. The recurrence runs down the
-    rows in float64, vectorised over the columns (once per fit and grid: numpy is fast
-    enough, and one compiled kernel fewer).
+    :func:`._tps_kernel.band_update`. The recurrence runs down the rows in float64 (``k``: the
+    kernel module whose ``band_factor`` runs it, :mod:`._tps_kernel` or its numpy twin, the
+    default; both give the same bits). Issue 27: the numpy loop over the rows cost 13 ms per
+    fit at 512², the kernel 2 ms.
     """
+    k = _tps_numpy if k is None else k
     h, w = d.shape
+    # the diagonals in the bands' precision (float32 bands: float32 sums, as before the kernel)
     diag = d + lam * (ev[:, 2, None] + 2.0 * ev[:, 6, None] * eh[None, 6] + eh[None, 2])
     off1 = lam * (ev[:-1, 3, None] + 2.0 * ev[:-1, 7, None] * eh[None, 6])
     if s_down is not None:
         off1 = off1 + s_down[:-1]
-    off2 = lam * ev[:-2, 4]
-    dd = np.empty((h, w))
-    l1 = np.zeros((h + 2, w))
-    l2 = np.zeros((h + 2, w))
-    dd[0] = diag[0]
-    if h > 1:
-        l1[1] = off1[0] / dd[0]
-        dd[1] = diag[1] - l1[1] * l1[1] * dd[0]
-    for i in range(2, h):
-        u2 = off2[i - 2] / dd[i - 2]
-        u1 = (off1[i - 1] - u2 * l1[i - 1] * dd[i - 2]) / dd[i - 1]
-        dd[i] = diag[i] - u1 * u1 * dd[i - 1] - u2 * u2 * dd[i - 2]
-        l1[i] = u1
-        l2[i] = u2
-    return (1.0 / dd).astype(dtype), l1.astype(dtype), l2.astype(dtype)
+    off2 = np.ascontiguousarray(lam * ev[:-2, 4])
+    dinv = np.empty((h, w), dtype)
+    l1 = np.zeros((h + 2, w), dtype)
+    l2 = np.zeros((h + 2, w), dtype)
+    k.band_factor(np.ascontiguousarray(diag), np.ascontiguousarray(off1), off2, dinv, l1, l2)
+    return dinv, l1, l2
 
 
-def _hierarchy(op, cache, dtype):
+def _hierarchy(op, cache, dtype, k=None):
     """The λ-independent part of every grid, fine to coarse, as a list of dicts.
 
     Each coarse grid has ``ceil(n / 2)`` pixels per axis; fine centre ``i`` lies at coarse
@@ -442,7 +431,8 @@ def _hierarchy(op, cache, dtype):
     holds ``shape``, the data term ``d``, ``S`` (float64 on the finest grid, ``dtype`` on the
     others), ``d_w``, ``S_w`` in the working ``dtype`` and the prolongations ``P_r``, ``P_c``
     to it from the next grid; the coarsest also ``data``, the dense data matrix. Kept in
-    ``cache`` for the next fit on the same samples.
+    ``cache`` for the next fit on the same samples. ``k``: the kernel module of the stencils
+    (:func:`_accumulate_stencil`; default the numpy twin).
     """
     key = ("levels", np.dtype(dtype).str)
     if key in cache:
@@ -459,7 +449,7 @@ def _hierarchy(op, cache, dtype):
         c0 = np.clip(np.floor(np.clip(cols, 0, w - 1)).astype(np.int64), 0, w - 2)
         fr = np.clip(rows, 0, h - 1) - r0
         fc = np.clip(cols, 0, w - 1) - c0
-        dc, Sc = _accumulate_stencil(r0, c0, fr, fc, (h, w), dtype)
+        dc, Sc = _accumulate_stencil(r0, c0, fr, fc, (h, w), dtype, k)
         pr, pc = _prolongation(hf, h, dtype), _prolongation(wf, w, dtype)
         levels[-1].update(P_r=pr, P_rT=pr.T.tocsr(), P_c=pc, P_cT=pc.T.tocsr())
         levels.append({"shape": (h, w), "d": dc, "S": Sc, "d_w": dc, "S_w": Sc})
@@ -467,6 +457,12 @@ def _hierarchy(op, cache, dtype):
     last["data"] = _dense_stencil(last["d"], last["S"])
     cache[key] = levels
     return levels
+
+
+def _csr_arrays(m):
+    """``(indptr, indices, data)`` of a CSR matrix, contiguous (for the kernels)."""
+    return (np.ascontiguousarray(m.indptr), np.ascontiguousarray(m.indices),
+            np.ascontiguousarray(m.data))
 
 
 class _Level:
@@ -486,7 +482,7 @@ class _Level:
             return
         self.ev, self.eh = _energy_rows(h, energy, dtype), _energy_rows(w, energy, dtype, True)
         s_down = self.S[2, 1] if self.S.shape[2] == h else None
-        self.band = _band_setup(self.d, s_down, float(lam), self.ev, self.eh, dtype)
+        self.band = _band_setup(self.d, s_down, float(lam), self.ev, self.eh, dtype, k)
         self.zero = np.zeros(self.shape, dtype)
         self.pad = np.zeros((h + 4, w + 4), dtype)
         self.xa = np.empty(self.shape, dtype)
@@ -494,6 +490,13 @@ class _Level:
         self.r_pad = np.zeros((h + 2, w), dtype)    # band_update's two zero rows
         self.r = self.r_pad[:h]
         self.coarse = _Level(levels, lam / 4.0, dtype, k, _coarsen(energy), depth + 1)
+        hc, wc = self.coarse.shape
+        # the 1-D prolongations as CSR arrays for the kernels (restriction: their transposes)
+        self.restrict_csr = (*_csr_arrays(lev["P_rT"]), *_csr_arrays(lev["P_cT"]))
+        self.prolong_csr = (*_csr_arrays(lev["P_r"]), *_csr_arrays(lev["P_c"]))
+        self.rtmp = np.empty((hc, w), dtype)
+        self.rc = np.empty((hc, wc), dtype)
+        self.row = np.empty(w, dtype)
 
     def _factor(self, data):
         """Dense Cholesky factor of K on the coarsest grid."""
@@ -516,7 +519,7 @@ class _Level:
 
             x = linalg.cho_solve(self.chol, b.reshape(-1).astype(np.float64), check_finite=False)
             return x.reshape(self.shape).astype(dtype)
-        k, lev = self.k, self.lev
+        k = self.k
         lam = dtype(self.lam)
         om = dtype(LINE_OMEGA)
         one = dtype(1.0)
@@ -532,9 +535,9 @@ class _Level:
             k.band_update(self.r_pad, *self.band, x, om, y)
             x, y = y, x
         residual(x)
-        rc = lev["P_cT"] @ (lev["P_rT"] @ self.r).T           # (P_r^T r P_c)^T
-        ec = self.coarse.vcycle(np.ascontiguousarray(rc.T))
-        x += lev["P_r"] @ (lev["P_c"] @ ec.T).T               # P_r ec P_c^T
+        k.restrict(*self.restrict_csr, self.r, self.rtmp, self.rc)            # P_r^T r P_c
+        ec = self.coarse.vcycle(self.rc)
+        k.prolong_add(*self.prolong_csr, ec, self.rtmp, self.row, x)          # x += P_r ec P_c^T
         for _ in range(SWEEPS):
             residual(x)
             k.band_update(self.r_pad, *self.band, x, om, y)
@@ -571,8 +574,9 @@ class _MGSolver:
         k = _kernels(backend)
         self.shape = op.shape
         self.lam = lam = smoothing * op.n / (op.shape[0] * op.shape[1])
-        levels = _hierarchy(op, {} if cache is None else cache, dtype)
+        levels = _hierarchy(op, {} if cache is None else cache, dtype, k)
         self.lev = _Level(levels, lam, dtype, k, energy)
+        self.k = k
         self.dtype = dtype
         h, w = op.shape
         # the operator itself is applied in ``dtype`` too, on the float64 iterates (x, r, p
@@ -615,7 +619,10 @@ class _MGSolver:
         r = atb - kmul(x, kp)
         if dot(r, r) <= tol * tol * bn2:
             return x, 0
-        z = lev.vcycle(r.astype(dtype)).astype(np.float64)
+        k = self.k
+        r32 = r.astype(dtype)
+        z = np.empty(self.shape)
+        z[...] = lev.vcycle(r32)
         p = z.copy()
         rz = dot(r, z)
         r_old = np.empty_like(r)
@@ -625,18 +632,16 @@ class _MGSolver:
             pkp = dot(p, kp)
             if not pkp > 0:
                 break
-            r_old[...] = r
             alpha = rz / pkp
-            x += alpha * p
-            r -= alpha * kp
+            # r_old = r; x += α p; r -= α kp; r32 = r in dtype: one pass (numpy's operations)
+            k.cg_update(x, r, r_old, p, kp, alpha, r32)
             if callback is not None:
                 callback(it, x)
             if dot(r, r) <= tol * tol * bn2:
                 break
-            z = lev.vcycle(r.astype(dtype)).astype(np.float64)
+            z[...] = lev.vcycle(r32)
             rz_new = dot(r, z)
             beta = (rz_new - dot(r_old, z)) / rz          # flexible (Polak-Ribiere) CG
-            p *= max(beta, 0.0)
-            p += z
+            k.cg_direction(p, z, max(beta, 0.0))           # p = β p + z
             rz = rz_new
         return x, it
