@@ -15,9 +15,16 @@ too (no pitch column). A Markdown table 10 % against 20 % ends the output.
     python research/recon27/continuous_paths.py [--shape 256] [--patterns spiral,rosette]
         [--methods bp,wbp,tps,biharmonic] [--instrument npxy100a-2019] [--factors a,b,c]
         [--specimen samples/cs20ng_grating_5um.png] [--fractions 0.1,0.2] [--no-z-drift] [--seed 0]
+        [--z-off tip_radius_m,z_noise_m_rms,...] [--z-loop ideal] [--truth specimen|dilated]
+
+``--z-off`` zeroes the named height-error sources of the instrument (fields of
+afmscan.sim.z_errors.ZErrors; ``--no-z-drift`` is ``--z-off z_drift_m_per_s,z_drift_random_walk_m_per_sqrt_s``),
+one ablation per run; ``--z-loop ideal`` an exact z loop; ``--truth dilated`` also scores the tracked images against the specimen as the
+tip sees it (dilated by the instrument's tip radius), printed as ``vs dilated``.
 """
 import argparse
 import time
+from dataclasses import replace
 
 import numpy as np
 from scipy import ndimage
@@ -27,6 +34,8 @@ from afmscan.io import read_specimen
 from afmscan.plan.paths import CONTINUOUS_PATTERNS, plan_path
 from afmscan.recon.api import reconstruct
 from afmscan.recon.metrics import image_metrics
+from afmscan.sim.instrument import load_instrument
+from afmscan.sim.specimens import tip_dilate
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--specimen", default="samples/cs20ng_grating_5um.png")
@@ -39,18 +48,25 @@ ap.add_argument("--factors", default="a,b,c")
 ap.add_argument("--line-rate", type=float, default=1.0)
 ap.add_argument("--seed", type=int, default=0, help="seed of the tracked scans (disturbances, noise, z drift)")
 ap.add_argument("--no-z-drift", action="store_true", help="the instrument without its z drift (ablation)")
+ap.add_argument("--z-off", default="", help="comma-separated ZErrors fields set to 0 (ablation)")
+ap.add_argument("--z-loop", choices=("instrument", "ideal"), default="instrument",
+                help="ideal: the z loop follows the surface exactly (no bandwidth, no descent bound)")
+ap.add_argument("--truth", choices=("specimen", "dilated"), default="specimen")
 ap.add_argument("--path-drift", choices=("default", "on", "off"), default="default",
                 help="the trace's z-drift correction (afmscan.recon.path_drift; gated): the library's default, on or off")
 args = ap.parse_args()
 
 instrument = args.instrument
+z_off = [k for k in args.z_off.split(",") if k]
 if args.no_z_drift:
-    from dataclasses import replace
-
-    from afmscan.sim.instrument import load_instrument
-
+    z_off += ["z_drift_m_per_s", "z_drift_random_walk_m_per_sqrt_s"]
+if z_off or args.z_loop == "ideal":
     instrument = load_instrument(args.instrument)
-    instrument = replace(instrument, z=replace(instrument.z, z_drift_m_per_s=0.0, z_drift_random_walk_m_per_sqrt_s=0.0))
+    instrument = replace(instrument, z=replace(instrument.z, **{k: 0.0 for k in z_off}))
+    if args.z_loop == "ideal":
+        instrument = replace(instrument, timing=replace(instrument.timing, z_bandwidth_Hz=float("inf"),
+                                                        z_descent_max_m_per_s=None))
+    print(f"instrument {instrument.name} without {', '.join(z_off + (['z loop lag'] if args.z_loop == 'ideal' else []))}")
 spec = read_specimen(args.specimen)
 shape = (args.shape, args.shape)
 spec = spec.resampled(shape) if spec.shape != shape else spec
@@ -108,13 +124,20 @@ for p in args.patterns.split(","):
                                  seed=args.seed, shape=None, equal_time_raster=False, as_instrument=False,
                                  instrument=instrument, **drift_opt)
             rep = run.report
+            vs_dil = ""
+            if args.truth == "dilated":
+                zi = instrument if instrument is not None else load_instrument(None)
+                zi = load_instrument(zi) if isinstance(zi, str) else zi
+                zd = tip_dilate(z, (size[1] / shape[0], size[0] / shape[1]), zi.z.tip_radius_m) \
+                    if zi.z.tip_radius_m > 0 else z
+                vs_dil = f" vs dilated {image_metrics(zd, run.reconstruction_m)['psnr_db']:.2f}"
             ch = rep["reconstruction"].get("choice", {}).get("method", "") if m == "auto" else ""
             pd = rep["reconstruction"].get("path_drift")
             if pd is not None:
                 ch += ", drift " + ("removed" if pd["applied"] else "not removed")
             table.setdefault((p, "tracked", m), {})[f] = (rep["reconstruction"]["psnr_db"], flag + (f" [{ch}]" if ch else ""))
             print(f"{p} {f:g} tracked {m}{'->' + ch if ch else ''} {rep['reconstruction']['psnr_db']:.2f} "
-                  f"{rep['reconstruction']['ssim']:.3f} track {rep['tracking']['rms_m'] * 1e9:.1f} nm "
+                  f"{rep['reconstruction']['ssim']:.3f}{vs_dil} track {rep['tracking']['rms_m'] * 1e9:.1f} nm "
                   f"T {rep['times_s']['total']:.1f} s {extra}", flush=True)
 
 lo, hi = fractions[0], fractions[-1]
