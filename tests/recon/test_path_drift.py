@@ -104,3 +104,33 @@ def test_the_pair_radius_widens_to_the_neighbouring_pass(monkeypatch):
     monkeypatch.setattr(path_drift, "MAX_WIDEN", 0)        # without widening: no pair, no drift
     est0 = estimate_trace_drift(h, r, c, t, radius_px=1.5)
     assert est0.n_pairs == 0 and not np.any(est0.knot_m) and est0.radius_px == 1.5
+
+
+def single_sweep(n=N, gap=4):
+    """A serpentine that sweeps the field once, rows every ``gap`` px (a zigzag's shape): passes meet
+    only their neighbours, never an earlier part of the trace."""
+    pts = []
+    for i, row in enumerate(range(1, n - 1, gap)):
+        cs = np.arange(1, n - 1) if i % 2 == 0 else np.arange(n - 2, 0, -1)
+        pts.append(np.column_stack([np.full(cs.size, row), cs]))
+    a = np.vstack(pts).astype(float)
+    return a[:, 0], a[:, 1], np.arange(len(a)) / SPEED_PX_S
+
+
+def test_steady_rate_is_not_shrunk_on_a_single_sweep():
+    # npxy100a-2019's drift, a rate (here 10x its 70 pm/s) plus the random walk, on a 20 s sweep over
+    # a surface that varies along the rows only (a function of the row is a function of time on a
+    # single sweep). The rate shows as a tilt along the slow axis, which a random-walk penalty on the
+    # raw differences shrinks and one about their mean leaves alone: about half the error (0.13 ->
+    # 0.05 of the drift's rms at seeds 2-4; asserted with margin)
+    r, c, t = single_sweep(128)
+    rng = np.random.default_rng(3)
+    walk = np.cumsum(rng.standard_normal(len(t))) * WALK_M_PER_SQRT_S * np.sqrt(1 / SPEED_PX_S)
+    drift = 0.7e-9 * (t - t.mean()) + walk - walk.mean()
+    h = 1e-9 * np.sin(c / 5) + drift + NOISE_M * rng.standard_normal(len(t))
+    errs = {}
+    for free in (False, True):
+        est = estimate_trace_drift(h, r, c, t, radius_px=5, free_rate=free).at(t)
+        errs[free] = np.std(est - est.mean() - (drift - drift.mean()))
+    assert errs[True] < 0.7 * errs[False]
+    assert errs[True] < 0.1 * np.std(drift)

@@ -39,6 +39,12 @@ __all__ = ["TraceDrift", "TraceDriftResult", "estimate_trace_drift", "correct_tr
 KNOT_S = 0.25
 #: Weight of the random-walk smoothness term (scaled by the pairs' weight per knot).
 SMOOTHING = 1.0
+#: The drift's steady rate is left out of the smoothness term (it penalises the first differences
+#: about their mean): the instrument's z drift is a linear rate plus a random walk, and a penalty on
+#: the raw differences shrinks the rate. On a trace that sweeps the field once (zigzag, rotated
+#: lines) the rate's share of the drift shows as a tilt along the slow axis, and it was most of the
+#: estimate's error (512², 20 %: 1.21 of 1.31 nm rms on the zigzag, issue 27).
+FREE_RATE = True
 #: Tukey-reweighting passes.
 N_IRLS = 6
 #: At most this many pairs per sample (a random subset beyond; reproducible).
@@ -114,7 +120,7 @@ def _check(heights_m, rows, cols, t_s):
 
 
 def estimate_trace_drift(heights_m, rows, cols, t_s, *, radius_px=None, knot_s=KNOT_S, smoothing=SMOOTHING,
-                         n_irls=N_IRLS, seed=0):
+                         n_irls=N_IRLS, seed=0, free_rate=FREE_RATE):
     """Estimate a trace's z drift from pairs of samples close in space and far apart in time.
 
     Parameters
@@ -131,6 +137,9 @@ def estimate_trace_drift(heights_m, rows, cols, t_s, *, radius_px=None, knot_s=K
         Knot spacing of the piecewise-linear drift (s).
     smoothing : float
         Weight of the first-difference (random-walk) term.
+    free_rate : bool
+        Penalise the first differences about their mean, so that a steady drift rate costs
+        nothing (:data:`FREE_RATE`); False: the raw first differences.
     n_irls : int
         Tukey-reweighting passes.
     seed : int
@@ -190,7 +199,10 @@ def estimate_trace_drift(heights_m, rows, cols, t_s, *, radius_px=None, knot_s=K
     i, j = pairs.T
     A, y = (B[i] - B[j]).tocsr(), h[i] - h[j]
     D = sparse.diags([np.ones(K - 1), -np.ones(K - 1)], [0, 1], shape=(K - 1, K))
-    DtD = (D.T @ D).toarray()
+    Dd = D.toarray()
+    if free_rate and K > 2:
+        Dd = Dd - Dd.mean(axis=0, keepdims=True)           # differences about their mean: the rate is free
+    DtD = Dd.T @ Dd
     GtG = np.full((K, K), 1.0 / (K * K))
     wts, d = np.ones(len(y)), np.zeros(K)
     for it in range(max(1, int(n_irls))):
