@@ -8,7 +8,8 @@ Ultramicroscopy 137, 2014) the evidence is pairs of samples close in space but f
 (where the trace crosses itself, or its neighbouring pass): for such a pair
 ``h_i - h_j = d(t_i) - d(t_j) + (surface change over the gap) + noise``. ``d`` is piecewise
 linear in time (knots every ``knot_s``), of mean zero, with a random-walk smoothness term (first
-differences of the knots), fitted by Tukey-reweighted least squares (pairs across a step of the
+differences of the knots about their mean, so that a steady rate is free: the instrument's drift is a
+rate plus a random walk), fitted by Tukey-reweighted least squares (pairs across a step of the
 surface are down-weighted) to the pair differences (:func:`estimate_trace_drift`).
 
 Where the pass-to-pass pairs straddle the specimen's edges the surface share dominates and the
