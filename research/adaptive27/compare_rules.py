@@ -33,10 +33,11 @@ for im in images:
                 for k, v in (x.split("=") for x in kv)}
         row[rule] = ab._strip(ab.run_case(z, 5e-6, "adaptive", frac, s, stage, AdaptiveConfig(rule=name_, **over)))
     f = row["fixed"]
-    print(f"{name:14s} {row['set']:11s} fixed {f['psnr_db']:6.2f} dB {f['ssim']:.3f} {f['time_s']:6.2f} s | "
+    print(f"{name:14s} {row['set']:11s} fixed {f['psnr_db']:6.2f} dB {f['ssim']:.3f} {f['time_s']:6.2f} s "
+          f"[{f.get('recon_method', '')}] | "
           + " | ".join(f"{r} {row[r]['psnr_db']:6.2f} dB ({row[r]['psnr_db'] - f['psnr_db']:+.2f}) {row[r]['ssim']:.3f} "
                        f"x{row[r]['time_s'] / f['time_s']:.3f} cpu {row[r]['compute_cpu_s']:.2f} wait {row[r]['wait_s']:.2f}"
-                       f" tests {row[r].get('activity_tests', '')}"
+                       f" tests {row[r].get('activity_tests', '')} [{row[r].get('recon_method', '')}]"
                        for r in rules) + f"  [{time.perf_counter() - t0:.0f} s]", flush=True)
     rows.append(row)
 print(json.dumps(rows, default=str))

@@ -61,6 +61,9 @@ def test_bench_runs_both_plans_on_the_same_seeds_and_tabulates(tmp_path):
             # (on these 32 px maps a round scans in ~0.1 s), so it is checked against its own CPU time
             assert a["time_s"] - a["wait_s"] == pytest.approx(f["time_s"], rel=0.15)
             assert 0 <= a["wait_s"] <= a["compute_cpu_s"] + 1e-9 and np.isfinite(a["psnr_db"]) and np.isfinite(f["psnr_db"])
+            # which candidate the default reconstruction chose, for both plans (a noise-level map's
+            # plans can differ by that alone)
+            assert {a["recon_method"], f["recon_method"]} <= {"tps", "wbp", "bp", "bp-tv", "blend", "hybrid"}
         m = r["match"]
         assert m["reference_fraction"] == 0.15 and (m["fraction"] is None or m["psnr_db"] >= m["reference_psnr_db"])
         b = m["psnr_and_ssim"]

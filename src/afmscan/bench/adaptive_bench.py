@@ -73,6 +73,8 @@ def run_case(z, size_m, pattern, fraction, seed, stage, config=None, mupath_leng
     -------
     dict
         ``psnr_db, ssim, rel_error, time_s, times_s, fraction_measured, n_targets, travel_m``,
+        ``recon_method`` (the candidate the default reconstruction chose: on a map at the noise
+        level the two plans can differ by that choice alone, docs/adaptive.md),
         for adaptive also ``compute_cpu_s, wait_s, overlap_margin_min_s, n_rounds``; the wall
         seconds of the simulation and of the reconstruction; with ``keep`` the arrays for the
         figure (``image``, ``samples``, ``plan``).
@@ -89,12 +91,13 @@ def run_case(z, size_m, pattern, fraction, seed, stage, config=None, mupath_leng
     sim_wall = time.perf_counter() - t0
     s = res.samples
     t0 = time.perf_counter()
-    img = reconstruct(s["height_m"], s["row"], s["col"], z.shape, method=DEFAULT_METHOD)
+    rec = reconstruct(s["height_m"], s["row"], s["col"], z.shape, method=DEFAULT_METHOD, return_info=True)
+    img = rec.image
     out = {"pattern": pattern, "fraction": float(fraction), "seed": int(seed), **image_metrics(z, img),
            "time_s": float(res.times_s["total"]), "times_s": dict(res.times_s),
            "fraction_measured": float(plan.mask.mean()), "n_targets": int(plan.n_targets),
            "travel_m": float(plan.travel_m), "n_lost": int(res.stats["n_lost"]),
-           "sim_wall_s": sim_wall, "recon_wall_s": time.perf_counter() - t0}
+           "sim_wall_s": sim_wall, "recon_wall_s": time.perf_counter() - t0, "recon_method": rec.method}
     if pattern == "adaptive":
         ad = res.stats["adaptive"]
         out.update({k: ad[k] for k in ("compute_cpu_s", "wait_s", "overlap_margin_min_s", "n_rounds")})
