@@ -10,11 +10,13 @@ round's activity test, and auto's choice with its held-out scores.
 import sys
 
 import numpy as np
+from scipy import ndimage
 
 from afmscan.bench import adaptive_bench as ab
 from afmscan.bench.recon_bench import default_image_paths, discover_images, prepare_images
 from afmscan.plan.adaptive import AdaptiveConfig
 from afmscan.recon import auto as auto_mod
+from afmscan.recon.auto import auto_reconstruct
 from afmscan.recon.api import reconstruct
 from afmscan.recon.metrics import image_metrics
 
@@ -54,14 +56,12 @@ for label, c in cases.items():
         print(f"   {m:10s} {q['psnr_db']:6.2f} dB {q['ssim']:.3f}{ch}", flush=True)
     mask = np.zeros(z.shape, bool)
     mask[smp["row"].astype(int), smp["col"].astype(int)] = True
-    from scipy import ndimage
     d = ndimage.distance_transform_edt(~mask)
     print(f"   distance to data: mean {d.mean():.2f} px, p90 {np.percentile(d, 90):.2f}, max {d.max():.1f}; "
           f"rows hit {mask.any(1).mean():.3f}")
 
 if "candidates" in opts:
-    # auto's candidate table on both sample sets, with each candidate's true PSNR (its refit on all samples)
-    from afmscan.recon.auto import auto_reconstruct
+    # auto's candidate table on both sample sets: raw and corrected held-out RMS, evidence, held-out SSIM
     for label, c in cases.items():
         smp = c["samples"]
         res = auto_reconstruct(smp["height_m"], smp["row"], smp["col"], z.shape)
