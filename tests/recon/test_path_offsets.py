@@ -209,12 +209,13 @@ def test_joint_solver_matches_dense():
     rhs = rng.normal(size=N + nt)
     perm = rng.permutation(N + nt)
     r1, r2 = np.full(nt, 1e-3), np.full(nt, 3e-2)
-    u1, lu, it1 = _solve_joint(H0, rhs, perm, N, r1)
+    u1, lu, it1 = _solve_joint(H0, rhs, perm, N, r1, tol=1e-12)
     u2, _, it2 = _solve_joint(H0, rhs, perm, N, r2, lu, tol=1e-12)
     for u, r in ((u1, r1), (u2, r2)):
         dense = H0.toarray() + np.diag(np.concatenate([np.zeros(N), r]))
         np.testing.assert_allclose(u, np.linalg.solve(dense, rhs), rtol=1e-8, atol=1e-10 * np.abs(u).max())
-    assert it1 == 0 and 1 <= it2 < 50
+    # the single-precision factor's own solve errs by ~1e-7 (its rounding), so a few iterations reach 1e-12
+    assert 1 <= it1 < 10 and 1 <= it2 < 50
 
 
 def test_joint_coarsened_grid(monkeypatch):

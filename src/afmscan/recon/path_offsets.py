@@ -92,9 +92,9 @@ from .auto import MIN_GROUP, holdout_split, sample_groups
 from .methods import reconstruct_method as reconstruct
 from .offgrid import sample_operator
 from .gmrf import _dissection
-from .thin_plate import _thin_plate_matrix
+from .thin_plate import _diff_matrices, _thin_plate_matrix
 from scipy import sparse
-from scipy.ndimage import map_coordinates
+from scipy.ndimage import map_coordinates, maximum_filter
 from scipy.sparse.linalg import spsolve
 
 __all__ = ["PathOffsetResult", "correct_path_offsets", "path_design", "MIN_PATH_SAMPLES", "N_OUTER",
@@ -597,6 +597,20 @@ JOINT_SMOOTHING_STEP = 10.0
 JOINT_RIDGE_POWER = 0.7
 
 
+#: Precision of the joint solve's sparse factor: single precision factorises in about two thirds of the
+#: time of double (1.2 s at 256² on one core), and the conjugate gradients it preconditions reach the same
+#: tolerance (:func:`_solve_joint`).
+JOINT_FACTOR_DTYPE = np.float32
+
+#: The joint estimator's edge-aware reweighting (:func:`_joint`'s ``n_irls``, ``edge_k``, ``edge_floor``,
+#: ``edge_mode``); empty: the plain thin-plate prior.
+JOINT_EDGE = {}
+
+#: Most conjugate-gradient iterations of an edge-aware reweighting's solve (preconditioned by the unweighted
+#: system's factor).
+JOINT_MAX_CG = 200
+
+
 def _bilinear_matrix(r, c, h, w):
     """Sparse ``(n, h w)`` bilinear interpolation at fractional pixel positions (clipped to the grid)."""
 
@@ -613,7 +627,8 @@ def _bilinear_matrix(r, c, h, w):
 
 
 def _joint(v, rows, cols, shape, g, s, ok, slopes, D, smoothing=JOINT_SMOOTHING, n_solves=JOINT_SOLVES,
-           max_side=None, offset_ridge=None, priors=None, ridge0=None):
+           max_side=None, offset_ridge=None, priors=None, ridge0=None, n_irls=0, edge_k=3.0, edge_floor=0.0,
+           edge_scale="mad", edge_mode="all"):
     """Offsets and slopes as the posterior mean of a Gaussian model, jointly with a thin-plate image.
 
     ``v = A x + a_g + b_g s + e``: ``x`` with the thin-plate prior ``λ E(x)`` (``λ = smoothing · n / N``,
@@ -681,6 +696,37 @@ def _joint(v, rows, cols, shape, g, s, ok, slopes, D, smoothing=JOINT_SMOOTHING,
         sig2 = max(float((v - Bm @ th) @ res) / n, 1e-300)
         info["n_solves"] = it + 1
         info["n_cg"] = info.get("n_cg", 0) + n_cg
+    if n_irls:
+        ops = _curvature_ops(h, w)
+        for _ in range(int(n_irls)):
+            x = sol[:h * w]
+            cur = [D @ x for _, D in ops]
+            if edge_mode == "along":
+                # the along-row curvature (which a path's offset does not make) at every pixel, then each
+                # term's weight at its stencil's centre
+                X = x.reshape(h, w)
+                m = np.zeros((h, w))
+                m[:, 1:-1] = np.abs(X[:, 2:] - 2 * X[:, 1:-1] + X[:, :-2])
+                rc = np.abs(X[1:, 1:] - X[1:, :-1] - X[:-1, 1:] + X[:-1, :-1])
+                m[:-1, :-1] = np.maximum(m[:-1, :-1], rc)
+                m = maximum_filter(m, size=3)
+                sc = 1.4826 * float(np.median(m)) if edge_scale == "mad" else float(np.sqrt(np.mean(m ** 2)))
+                W = np.maximum(edge_floor, np.minimum(1.0, max(edge_k * sc, 1e-300) / np.maximum(m, 1e-300)))
+                wts = [W[1:-1, :].ravel(), np.minimum(np.minimum(W[:-1, :-1], W[1:, 1:]), np.minimum(W[:-1, 1:], W[1:, :-1])).ravel(),
+                       W[:, 1:-1].ravel()]
+            else:
+                mag = np.abs(np.concatenate(cur))
+                sc = (1.4826 * float(np.median(mag)) if edge_scale == "mad" else float(np.sqrt(np.mean(mag ** 2))))
+                delta = max(edge_k * sc, 1e-300)
+                wts = [np.maximum(edge_floor, np.minimum(1.0, delta / np.maximum(np.abs(u), 1e-300))) for u in cur]
+            Tw = sum(cw * (D.T @ sparse.diags(wt) @ D) for (cw, D), wt in zip(ops, wts))
+            Hw = (KtK + sparse.block_diag([lam * Tw, sparse.csr_matrix((nt, nt))])).tocsr()
+            sol, _, n_cg = _solve_joint(Hw, rhs, perm, h * w, ridge, lu if edge_floor > 0 else None, max_iter=JOINT_MAX_CG)
+            info["n_irls"] = info.get("n_irls", 0) + 1
+            info["n_cg_irls"] = info.get("n_cg_irls", 0) + n_cg
+        th = sol[h * w:]
+        res = v - K @ sol
+        sig2 = max(float((v - Bm @ th) @ res) / n, 1e-300)
     a[ok] = th[:k]
     if slopes:
         b[ok] = th[k:]
@@ -688,32 +734,40 @@ def _joint(v, rows, cols, shape, g, s, ok, slopes, D, smoothing=JOINT_SMOOTHING,
     return a, b, info
 
 
+def _curvature_ops(h, w):
+    """The thin-plate energy's terms ``(weight, D)``: ``T = Σ weight DᵀD`` (:func:`_thin_plate_matrix`)."""
+    d1h, d2h = _diff_matrices(h)
+    d1w, d2w = _diff_matrices(w)
+    return [(1.0, sparse.kron(d2h, sparse.eye(w)).tocsr()), (2.0, sparse.kron(d1h, d1w).tocsr()),
+            (1.0, sparse.kron(sparse.eye(h), d2w).tocsr())]
+
+
 def _solve_joint(H0, rhs, perm, N, ridge, lu=None, tol=1e-5, max_iter=50):
     """Solve ``(H0 + diag(0, ridge)) u = rhs`` (``N`` image unknowns, then θ); returns ``(u, lu, n_cg)``.
 
-    Without ``lu``: a sparse LU (SuperLU, diagonal pivots, in the order ``perm``). With the LU of an
-    earlier ridge: conjugate gradients preconditioned by it (the ridges are small against the
-    paths' own ``BᵀB``, so a handful of iterations)."""
+    Without ``lu``: a sparse LU (SuperLU, diagonal pivots, in the order ``perm``; in
+    :data:`JOINT_FACTOR_DTYPE`; ``lu`` is returned as ``(factor, dtype)``), then conjugate gradients preconditioned by it to ``tol`` (in single
+    precision the factor's own solve errs by about 1 %, and 2-4 iterations mend it). With the LU of an
+    earlier ridge (or weight, or reweighting): conjugate gradients preconditioned by it (the ridges are
+    small against the paths' own ``BᵀB``, so a handful of iterations)."""
 
     H = (H0 + sparse.diags(np.concatenate([np.zeros(N), ridge]))).tocsr()
     if lu is None:
-        lu = splu(H[perm][:, perm].tocsc(), permc_spec="NATURAL", diag_pivot_thresh=0.0,
-                  options={"SymmetricMode": True})
-        u = np.empty(H.shape[0])
-        u[perm] = lu.solve(rhs[perm])
-        return u, lu, 0
+        dt = np.dtype(JOINT_FACTOR_DTYPE)
+        lu = (splu(H[perm][:, perm].tocsc().astype(dt), permc_spec="NATURAL", diag_pivot_thresh=0.0,
+                   options={"SymmetricMode": True}), dt)
 
     def pre(r):
         z = np.empty_like(r)
-        z[perm] = lu.solve(r[perm])
+        z[perm] = lu[0].solve(r[perm].astype(lu[1]))
         return z
 
     u = pre(rhs)
+    r0 = np.sqrt(abs(float(rhs @ u))) or 1.0
     r = rhs - H @ u
     z = pre(r)
     p = z.copy()
     rz = float(r @ z)
-    r0 = np.sqrt(abs(float(rhs @ pre(rhs)))) or 1.0
     it = 0
     while it < max_iter and np.sqrt(abs(rz)) > tol * r0:
         Hp = H @ p
@@ -728,7 +782,7 @@ def _solve_joint(H0, rhs, perm, N, ridge, lu=None, tol=1e-5, max_iter=50):
     return u, lu, it
 
 
-def _select_smoothing(red, v, ok, slopes, D, pinfo, seed, method, kw, start=JOINT_SMOOTHING):
+def _select_smoothing(red, v, ok, slopes, D, pinfo, seed, method, kw, start=JOINT_SMOOTHING, joint_kw=None):
     """The joint estimator's thin-plate weight chosen by held-out paths (``joint_smoothing="cv"``).
 
     The gate's hold-out (a quarter of the paths, ``seed``): for each weight the offsets and slopes are
@@ -758,7 +812,7 @@ def _select_smoothing(red, v, ok, slopes, D, pinfo, seed, method, kw, start=JOIN
             near = min(ridges, key=lambda k: abs(np.log(k / sm)), default=None)
             starts[sm] = None if near is None else ridges[near] * (sm / near) ** JOINT_RIDGE_POWER
             a_t, b_t, inf = _joint(v[train], r[train], c[train], shape, g[train], red.s[train], ok_t, slopes, D,
-                                   smoothing=sm, priors=pinfo, ridge0=starts[sm])
+                                   smoothing=sm, priors=pinfo, ridge0=starts[sm], **(joint_kw or {}))
             ridges[sm] = inf.get("offset_ridge", JOINT_RIDGE0)
             scores[sm] = score(red.B(np.concatenate([a_t, b_t])) * train)
         return scores[sm]
@@ -931,13 +985,14 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
     elif estimator == "joint":
         _, _, pinfo_pairs = _pairwise(v, r, c, g, red.s, ok, bool(slopes), int(max_gap_px))
         coarse = max(shape) > JOINT_MAX_SIDE          # the joint solve runs on a coarsened grid
+        joint_kw = dict(JOINT_EDGE)
         if isinstance(joint_smoothing, str) and pinfo_pairs["offset_prior_sd_m"] > 0 and ok.any() and not coarse:
             sm, sel_scores, sel_without, ridge_sel = _select_smoothing(red, v, ok, bool(slopes), int(max_gap_px), pinfo_pairs,
-                                                            seed, method, kw)
+                                                            seed, method, kw, joint_kw=joint_kw)
             sel = {"with": sel_scores[sm], "without": sel_without, "cross_fitted": True,
                    "smoothing_scores": {f"{k:g}": float(x) for k, x in sorted(sel_scores.items())}}
         a, b, pinfo = _joint(v, r, c, tuple(shape), g, red.s, ok, bool(slopes), int(max_gap_px), smoothing=sm,
-                             priors=pinfo_pairs, ridge0=ridge_sel)
+                             priors=pinfo_pairs, ridge0=ridge_sel, **joint_kw)
         pinfo["joint_smoothing_selected"] = sel is not None
         pinfo["joint_smoothing_coarse"] = bool(coarse)
         th, it, rel = np.concatenate([a, b]), pinfo["n_solves"], None
