@@ -61,7 +61,8 @@ def offsets_case(z, *, fraction=0.1, offset_rms_m=2e-9, slope_rms_m_per_px=1e-10
     dict
         ``psnr_clean_db``, ``psnr_corrupted_db``, ``psnr_corrected_db``, ``recovered`` (share of
         the lost dB regained; None when less than :data:`MIN_LOST_DB` was lost), ``no_offset_change_db``,
-        ``offset_error_rms_m`` (fitted minus injected, both in the plane gauge), ``time_s``.
+        ``offset_error_rms_m`` (fitted minus injected, both in the plane gauge), ``time_s`` and ``cpu_s`` (wall
+        and CPU time of the estimate on the corrupted samples).
 
     Examples
     --------
@@ -97,7 +98,7 @@ def offsets_case(z, *, fraction=0.1, offset_rms_m=2e-9, slope_rms_m_per_px=1e-10
             "injected_rms_m": float(np.sqrt(np.mean(inj_g ** 2))), "applied": res.diagnostics["applied"],
             "applied_no_offset": res0.diagnostics["applied"], "n_paths": int(a.size),
             "joint_smoothing": res.diagnostics.get("joint_smoothing"),
-            "time_s": res.diagnostics["time_s"]}
+            "time_s": res.diagnostics["time_s"], "cpu_s": res.diagnostics["cpu_s"]}
 
 
 def run_offsets_bench(image_paths=None, *, maps=None, size=256, fraction=0.1, seeds=(0, 1), offset_rms_m=2e-9,
@@ -146,7 +147,9 @@ def run_offsets_bench(image_paths=None, *, maps=None, size=256, fraction=0.1, se
                "recovered_mean": float(np.mean(rec)) if rec else None,
                "no_offset_change_db_mean": float(np.mean(harm)) if harm else None,
                "no_offset_change_db_min": float(np.min(harm)) if harm else None,
-               "target_recovered": 0.8}
+               "target_recovered": 0.8,
+               "cpu_s_median": float(np.median([r["cpu_s"] for r in rows])) if rows else None,
+               "cpu_s_max": float(np.max([r["cpu_s"] for r in rows])) if rows else None}
     config = {"size": size, "fraction": fraction, "seeds": list(seeds), "offset_rms_m": offset_rms_m,
               "slope_rms_m_per_px": slope_rms_m_per_px, "method": method, "n_outer": n_outer, "gate": gate,
               "estimator": estimator, "joint_smoothing": joint_smoothing}
@@ -156,12 +159,13 @@ def run_offsets_bench(image_paths=None, *, maps=None, size=256, fraction=0.1, se
 def format_offsets_table(result):
     """The benchmark as a text table."""
     lines = [f"{'map':<16} {'seed':>4} {'clean':>7} {'corrupt':>8} {'fixed':>7} {'recov':>6} "
-             f"{'no-off':>7} {'err nm':>7} {'inj nm':>7} {'s':>5}"]
+             f"{'no-off':>7} {'err nm':>7} {'inj nm':>7} {'s':>5} {'cpu s':>5}"]
     for r in result["rows"]:
         rec = "-" if r["recovered"] is None else f"{100 * r['recovered']:.0f}%"
         lines.append(f"{r['name']:<16} {r['seed']:>4} {r['psnr_clean_db']:7.2f} {r['psnr_corrupted_db']:8.2f} "
                      f"{r['psnr_corrected_db']:7.2f} {rec:>6} {r['no_offset_change_db']:+7.2f} "
-                     f"{1e9 * r['offset_error_rms_m']:7.2f} {1e9 * r['injected_rms_m']:7.2f} {r['time_s']:5.1f}")
+                     f"{1e9 * r['offset_error_rms_m']:7.2f} {1e9 * r['injected_rms_m']:7.2f} {r['time_s']:5.1f} "
+                     f"{r.get('cpu_s', float('nan')):5.1f}")
     s = result["summary"]
     if s["recovered_median"] is None:
         return "\n".join(lines + ["no case lost enough PSNR to the offsets to score the recovery"])
@@ -169,5 +173,7 @@ def format_offsets_table(result):
     lines.append((f"estimator {est}: " if est else "")
                  + f"recovered (cases losing >= {MIN_LOST_DB:g} dB, n={s['n_affected']}): "
                  f"median {100 * s['recovered_median']:.0f} %, mean {100 * s['recovered_mean']:.0f} % (target 80 %); no-offset PSNR change: mean "
-                 f"{s['no_offset_change_db_mean']:+.2f} dB, worst {s['no_offset_change_db_min']:+.2f} dB")
+                 f"{s['no_offset_change_db_mean']:+.2f} dB, worst {s['no_offset_change_db_min']:+.2f} dB"
+                 + (f"; CPU per estimate median {s['cpu_s_median']:.1f} s, max {s['cpu_s_max']:.1f} s"
+                    if s.get("cpu_s_median") is not None else ""))
     return "\n".join(lines)

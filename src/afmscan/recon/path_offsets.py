@@ -151,7 +151,8 @@ class PathOffsetResult:
         reports those and ``coarsen``, ``n_solves`` (= ``n_iter``), ``n_cg``, ``sigma_m`` (the fitted misfit
         sd) and ``offset_ridge``),
         ``offset_rms_m``, ``slope_rms_m_per_px``, ``applied`` (False when the gate rejected the
-        correction), ``gate`` (held-out scores with and without), ``time_s``.
+        correction), ``gate`` (held-out scores with and without), ``time_s`` (wall) and ``cpu_s`` (the
+        process's CPU time: one core's work with one thread).
     """
 
     values_m: np.ndarray = field(repr=False)
@@ -721,7 +722,8 @@ def _joint(v, rows, cols, shape, g, s, ok, slopes, D, smoothing=JOINT_SMOOTHING,
                 wts = [np.maximum(edge_floor, np.minimum(1.0, delta / np.maximum(np.abs(u), 1e-300))) for u in cur]
             Tw = sum(cw * (D.T @ sparse.diags(wt) @ D) for (cw, D), wt in zip(ops, wts))
             Hw = (KtK + sparse.block_diag([lam * Tw, sparse.csr_matrix((nt, nt))])).tocsr()
-            sol, _, n_cg = _solve_joint(Hw, rhs, perm, h * w, ridge, lu if edge_floor > 0 else None, max_iter=JOINT_MAX_CG)
+            sol, _, n_cg = _solve_joint(Hw, rhs, perm, h * w, ridge, lu if edge_floor > 0 else None, max_iter=JOINT_MAX_CG,
+                                        x0=sol)
             info["n_irls"] = info.get("n_irls", 0) + 1
             info["n_cg_irls"] = info.get("n_cg_irls", 0) + n_cg
         th = sol[h * w:]
@@ -742,14 +744,15 @@ def _curvature_ops(h, w):
             (1.0, sparse.kron(sparse.eye(h), d2w).tocsr())]
 
 
-def _solve_joint(H0, rhs, perm, N, ridge, lu=None, tol=1e-5, max_iter=50):
+def _solve_joint(H0, rhs, perm, N, ridge, lu=None, tol=1e-5, max_iter=50, x0=None):
     """Solve ``(H0 + diag(0, ridge)) u = rhs`` (``N`` image unknowns, then θ); returns ``(u, lu, n_cg)``.
 
     Without ``lu``: a sparse LU (SuperLU, diagonal pivots, in the order ``perm``; in
     :data:`JOINT_FACTOR_DTYPE`; ``lu`` is returned as ``(factor, dtype)``), then conjugate gradients preconditioned by it to ``tol`` (in single
     precision the factor's own solve errs by about 1 %, and 2-4 iterations mend it). With the LU of an
     earlier ridge (or weight, or reweighting): conjugate gradients preconditioned by it (the ridges are
-    small against the paths' own ``BᵀB``, so a handful of iterations)."""
+    small against the paths' own ``BᵀB``, so a handful of iterations). ``x0``: the conjugate gradients'
+    start (default: the factor's solve)."""
 
     H = (H0 + sparse.diags(np.concatenate([np.zeros(N), ridge]))).tocsr()
     if lu is None:
@@ -764,6 +767,8 @@ def _solve_joint(H0, rhs, perm, N, ridge, lu=None, tol=1e-5, max_iter=50):
 
     u = pre(rhs)
     r0 = np.sqrt(abs(float(rhs @ u))) or 1.0
+    if x0 is not None:                  # a warm start (the tolerance stays relative to the right-hand side)
+        u = np.array(x0, np.float64)
     r = rhs - H @ u
     z = pre(r)
     p = z.copy()
@@ -943,7 +948,7 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
     >>> bool(np.sqrt(np.mean((res.offsets_m - np.tile([1e-9, -1e-9], 8)) ** 2)) < 0.3e-9)
     True
     """
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     v = np.asarray(values, np.float64).reshape(-1)
     r = np.asarray(rows, np.float64).reshape(-1)
     c = np.asarray(cols, np.float64).reshape(-1)
@@ -1029,4 +1034,5 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
     vc = v - corr
     res = reconstruct(vc, r, c, tuple(shape), method=method, return_info=True, **kw)
     diag["time_s"] = time.perf_counter() - t0
+    diag["cpu_s"] = time.process_time() - c0
     return PathOffsetResult(vc, res.image, th[:P], th[P:], g, res, diag)
