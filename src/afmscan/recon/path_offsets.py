@@ -603,6 +603,13 @@ JOINT_RIDGE_POWER = 0.7
 #: tolerance (:func:`_solve_joint`).
 JOINT_FACTOR_DTYPE = np.float32
 
+#: Tolerance of the joint solve's conjugate gradients (preconditioned residual against the right-hand
+#: side's). With the single-precision factor the selection's held-out scores move by up to 1e-3 of
+#: themselves (PTO at 256², weight 0.01, an ill-conditioned system), which flips near-ties of the walk
+#: (PTO seed 0: 0.1 instead of 0.001, scores within 0.3 %); 1e-7 restores the double-precision choice
+#: but its extra iterations cost more than single precision saves (9.4 s CPU against 8.5 s in double).
+JOINT_CG_TOL = 1e-5
+
 #: The joint estimator's edge-aware reweighting (:func:`_joint`'s ``n_irls``, ``edge_k``, ``edge_floor``,
 #: ``edge_mode``); empty: the plain thin-plate prior.
 JOINT_EDGE = {}
@@ -643,7 +650,16 @@ def _joint(v, rows, cols, shape, g, s, ok, slopes, D, smoothing=JOINT_SMOOTHING,
     by conjugate gradients preconditioned by that factor. ``offset_ridge`` given: one solve with that
     ``σ²/σ_a²`` (the gate's refit reuses the full data's, and with ``priors``, a :func:`_pairwise` info dict
     of the full data, its prior variances). ``ridge0``: the first solve's ``σ²/σ_a²`` (default
-    :data:`JOINT_RIDGE0`); a guess near the fitted one makes the second solve's conjugate gradients short."""
+    :data:`JOINT_RIDGE0`); a guess near the fitted one makes the second solve's conjugate gradients short.
+
+    ``n_irls`` > 0 (research; :data:`JOINT_EDGE` sets it for :func:`correct_path_offsets`, off by default):
+    that many reweightings of the thin-plate energy, each term ``D_kᵀ diag(w) D_k`` weighted by Huber's
+    ``w = max(edge_floor, min(1, edge_k s / |m|))``, ``s`` the curvatures' robust sd (``edge_scale="mad"``)
+    or rms. ``edge_mode="all"``: ``m`` each term's own curvature; ``"along"``: at every pixel the
+    largest along-row or mixed curvature in its 3 × 3 neighbourhood (an offset between paths makes
+    across-row curvature only, so it is not taken for an edge), applied to all three terms. Each
+    reweighted system is solved by conjugate gradients preconditioned by the unweighted factor
+    (``edge_floor`` > 0; else factorised anew), warm-started from the previous solution."""
 
 
     P = ok.size
@@ -744,7 +760,7 @@ def _curvature_ops(h, w):
             (1.0, sparse.kron(sparse.eye(h), d2w).tocsr())]
 
 
-def _solve_joint(H0, rhs, perm, N, ridge, lu=None, tol=1e-5, max_iter=50, x0=None):
+def _solve_joint(H0, rhs, perm, N, ridge, lu=None, tol=None, max_iter=50, x0=None):
     """Solve ``(H0 + diag(0, ridge)) u = rhs`` (``N`` image unknowns, then θ); returns ``(u, lu, n_cg)``.
 
     Without ``lu``: a sparse LU (SuperLU, diagonal pivots, in the order ``perm``; in
@@ -754,6 +770,7 @@ def _solve_joint(H0, rhs, perm, N, ridge, lu=None, tol=1e-5, max_iter=50, x0=Non
     small against the paths' own ``BᵀB``, so a handful of iterations). ``x0``: the conjugate gradients'
     start (default: the factor's solve)."""
 
+    tol = JOINT_CG_TOL if tol is None else tol
     H = (H0 + sparse.diags(np.concatenate([np.zeros(N), ridge]))).tocsr()
     if lu is None:
         dt = np.dtype(JOINT_FACTOR_DTYPE)
