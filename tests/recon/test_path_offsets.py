@@ -277,7 +277,7 @@ def test_auto_uses_offsets_only_on_evidence():
 def test_surface_stats_cumulative_matches_loop():
     """The pairwise priors' surface statistics from cumulative sums equal the window-by-window form."""
     from afmscan.plan.patterns import mupaths
-    from afmscan.recon import path_offsets as po
+    from afmscan.recon import path_pairs as pp
 
     yy, xx = np.mgrid[0:64, 0:64]
     z = 2e-9 * np.sin(xx / 5.0) * np.cos(yy / 7.0) + 1e-10 * np.random.default_rng(0).normal(size=(64, 64))
@@ -285,8 +285,8 @@ def test_surface_stats_cumulative_matches_loop():
     rows, cols = (x.astype(float) for x in np.nonzero(m))
     g = sample_groups(rows, cols)
     ok = np.ones(int(g.max()) + 1, bool)
-    _, _, n, _, prof = po._row_profiles(z[m], rows, cols, g, path_design(rows, cols, g), ok)
-    fast, slow = po._surface_stats(prof, n, 6), po._surface_stats_loop(prof, n, 6)
+    _, _, n, _, prof = pp._row_profiles(z[m], rows, cols, g, path_design(rows, cols, g), ok)
+    fast, slow = pp._surface_stats(prof, n, 6), pp._surface_stats_loop(prof, n, 6)
     assert fast.keys() == slow.keys() and len(fast) > 10
     for k in slow:
         np.testing.assert_allclose(fast[k], slow[k], rtol=1e-9)
