@@ -23,11 +23,13 @@ per pixel). Three estimators (:func:`correct_path_offsets`'s ``estimator``):
     directly (nested dissection, ``θ`` last); images wider than :data:`JOINT_MAX_SIDE` are solved on a
     grid coarsened by an integer factor. Unlike the pairs, every path is tied to every other through
     the surface, not only to those within ``max_gap_px`` rows (at 10 % the paths fall into 7-8 groups
-    that no pair links). One estimate took 3.5 s at 256² (2.6 s of it the factorisation) and 8.7 s
-    at 512² (on the coarsened grid: 5.5 s factorisation, 1.2 s the pairwise priors) on a busy 2-core
-    machine; the gate adds a refit (one more factorisation) and two reconstructions, the weight's
-    selection (which the gate then reuses) 3-4 refits and reconstructions: 16 s on gold at 256² (loaded).
-``"pairs"`` (paths along rows)
+    that no pair links). The factor is single precision (:data:`JOINT_FACTOR_DTYPE`: 0.8 s at 256² on
+    one core against 1.2 s in double) and conjugate gradients preconditioned by it reach the solve's
+    tolerance. The weight's selection (which the gate then reuses) costs 3-5 refits, one factorisation
+    and one reconstruction each: a whole estimate took 6.0-6.8 s CPU at 256² on PTO and gold (8.5-10.0 s
+    in double precision) and 4.9 s at 512² (coarsened, no selection; 5.1 s before), on a loaded 2-core
+    machine.
+``"pairs"`` (paths along rows; :mod:`afmscan.recon.path_pairs`)
     Every two paths at most ``max_gap_px`` rows apart whose columns overlap give one equation per
     unknown: the mean (and the slope) of their height difference over the overlap is
     ``a_p - a_q`` (``± b_p ∓ b_q``) plus what the surface changes over the gap. That surface share
