@@ -393,7 +393,7 @@ def _bilinear_matrix(r, c, h, w):
 
 def _joint(v, rows, cols, shape, g, s, ok, slopes, D, smoothing=JOINT_SMOOTHING, n_solves=JOINT_SOLVES,
            max_side=None, offset_ridge=None, priors=None, ridge0=None, n_irls=0, edge_k=3.0, edge_floor=0.0,
-           edge_scale="mad", edge_mode="all"):
+           edge_scale="mad", edge_mode="all", edge_refactor=False):
     """Offsets and slopes as the posterior mean of a Gaussian model, jointly with a thin-plate image.
 
     ``v = A x + a_g + b_g s + e``: ``x`` with the thin-plate prior ``λ E(x)`` (``λ = smoothing · n / N``,
@@ -416,7 +416,8 @@ def _joint(v, rows, cols, shape, g, s, ok, slopes, D, smoothing=JOINT_SMOOTHING,
     largest along-row or mixed curvature in its 3 × 3 neighbourhood (an offset between paths makes
     across-row curvature only, so it is not taken for an edge), applied to all three terms. Each
     reweighted system is solved by conjugate gradients preconditioned by the unweighted factor
-    (``edge_floor`` > 0; else factorised anew), warm-started from the previous solution."""
+    (``edge_floor`` > 0 and not ``edge_refactor``; else factorised anew), warm-started from the previous
+    solution."""
 
 
     P = ok.size
@@ -495,8 +496,8 @@ def _joint(v, rows, cols, shape, g, s, ok, slopes, D, smoothing=JOINT_SMOOTHING,
                 wts = [np.maximum(edge_floor, np.minimum(1.0, delta / np.maximum(np.abs(u), 1e-300))) for u in cur]
             Tw = sum(cw * (D.T @ sparse.diags(wt) @ D) for (cw, D), wt in zip(ops, wts))
             Hw = (KtK + sparse.block_diag([lam * Tw, sparse.csr_matrix((nt, nt))])).tocsr()
-            sol, _, n_cg = _solve_joint(Hw, rhs, perm, h * w, ridge, lu if edge_floor > 0 else None, max_iter=JOINT_MAX_CG,
-                                        x0=sol)
+            pre = lu if edge_floor > 0 and not edge_refactor else None
+            sol, _, n_cg = _solve_joint(Hw, rhs, perm, h * w, ridge, pre, max_iter=JOINT_MAX_CG, x0=sol)
             info["n_irls"] = info.get("n_irls", 0) + 1
             info["n_cg_irls"] = info.get("n_cg_irls", 0) + n_cg
         th = sol[h * w:]
