@@ -27,7 +27,7 @@ per pixel). Three estimators (:func:`correct_path_offsets`'s ``estimator``):
     one core against 1.2 s in double) and conjugate gradients preconditioned by it reach the solve's
     tolerance. The weight's selection (which the gate then reuses) costs 3-5 refits, one factorisation
     and one reconstruction each: a whole estimate took 6.0-6.8 s CPU at 256² on PTO and gold (8.5-10.0 s
-    in double precision) and 4.9 s at 512² (coarsened, no selection; 5.1 s before), on a loaded 2-core
+    in double precision) and 4.6-4.9 s at 512² (coarsened, no selection; 5.1-6.0 s before), on a loaded 2-core
     machine.
 ``"pairs"`` (paths along rows; :mod:`afmscan.recon.path_pairs`)
     Every two paths at most ``max_gap_px`` rows apart whose columns overlap give one equation per
@@ -574,7 +574,8 @@ def _select_smoothing(red, v, ok, slopes, D, pinfo, seed, method, kw, start=JOIN
     without correction, the first ``σ²/σ_a²`` of the chosen weight's solves)``: the full data's estimate then
     starts from the same, so that it is the procedure that was scored (the two solves' result depends on
     the start: on smooth synthetic maps starting from the fitted ratio lost a sixth of the recovery). The gate reuses the scores (the chosen weight's is the minimum over the
-    weights tried, so slightly optimistic)."""
+    weights tried, so slightly optimistic). ``joint_kw``: more options of :func:`_joint` (the edge-aware
+    reweighting, :data:`JOINT_EDGE`)."""
     g, r, c, shape = red.g, red.rows, red.cols, red.shape
     held, _ = holdout_split(r, c, 0.25, seed)
     train = ~held
@@ -794,7 +795,7 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
             if estimator == "joint":           # the held-out samples left out of the surface too
                 a_t, b_t, _ = _joint(v[train], r[train], c[train], tuple(shape), g[train], red.s[train],
                                      ok_t, bool(slopes), int(max_gap_px), smoothing=sm,
-                                     offset_ridge=pinfo.get("offset_ridge"), priors=pinfo_pairs)
+                                     offset_ridge=pinfo.get("offset_ridge"), priors=pinfo_pairs, **joint_kw)
             else:
                 a_t, b_t, _ = _pairwise(v, r, c, g, red.s, ok_t, bool(slopes), int(max_gap_px))
             return red.B(np.concatenate([a_t, b_t])) * train
