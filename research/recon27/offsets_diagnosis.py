@@ -10,12 +10,18 @@ within ``MAX_GAP_PX`` rows) and its distance to the border.
 
     python research/recon27/offsets_diagnosis.py [--maps PTO,gold111_stm_Z] [--seeds 0,1,2] [--size 256]
         [--fraction 0.1] [--oracle] [--smoothings 0.03,0.1,0.3]
+        [--edge 1:1,2:0.3 --edge-mode along --edge-floor 0.1 [--edge-refactor]]
+
+``--edge n:k,...``: the joint estimate with an edge-aware thin-plate term (``path_offsets._joint``'s
+``n_irls = n`` reweightings, Huber threshold ``edge_k = k`` robust sds of the curvatures), at each weight of
+``--smoothings`` (default the fixed 0.1), as ``edge<n>:<k>@<weight>``; the CPU time of each in ``t_...``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import time
 
 import numpy as np
 from scipy.linalg import cho_factor, cho_solve
@@ -88,6 +94,11 @@ def main():
     ap.add_argument("--oracle", action="store_true")
     ap.add_argument("--smoothings", default="")
     ap.add_argument("--json", default=None)
+    ap.add_argument("--edge", default="")
+    ap.add_argument("--edge-mode", default="along")
+    ap.add_argument("--edge-floor", type=float, default=0.1)
+    ap.add_argument("--edge-scale", default="mad")
+    ap.add_argument("--edge-refactor", action="store_true")
     args = ap.parse_args()
     names = args.maps.split(",")
     paths = [p for p in discover_images(default_image_paths()) if any(p.stem.startswith(nm) for nm in names)]
@@ -135,6 +146,17 @@ def main():
             for sm in [float(x) for x in args.smoothings.split(",") if x]:
                 a4, b4, _ = po._joint(vo, rows, cols, shape, g, s, ok, True, po.MAX_GAP_PX, smoothing=sm)
                 cases[f"joint_sm{sm:g}"] = red.gauge(np.concatenate([a4, b4]))
+            for var in [x for x in args.edge.split(",") if x]:
+                n_irls, k = var.split(":")
+                for sm in [float(x) for x in args.smoothings.split(",") if x] or [po.JOINT_SMOOTHING]:
+                    t0 = time.process_time()
+                    a5, b5, i5 = po._joint(vo, rows, cols, shape, g, s, ok, True, po.MAX_GAP_PX, smoothing=sm,
+                                           n_irls=int(n_irls), edge_k=float(k), edge_mode=args.edge_mode,
+                                           edge_floor=args.edge_floor, edge_scale=args.edge_scale,
+                                           edge_refactor=args.edge_refactor)
+                    cases[f"edge{var}@{sm:g}"] = red.gauge(np.concatenate([a5, b5]))
+                    row[f"t_edge{var}@{sm:g}"] = time.process_time() - t0
+                    row[f"cg_edge{var}@{sm:g}"] = i5.get("n_cg_irls")
             if args.oracle:
                 with threadpool_limits(1):
                     cases["oracle_gp"] = red.gauge(oracle_theta(z, rows, cols, vo, g, s, 2e-9, 1e-10))
