@@ -455,7 +455,7 @@ def _joint(v, rows, cols, shape, g, s, ok, slopes, D, smoothing=JOINT_SMOOTHING,
     lam = smoothing * n / (shape[0] * shape[1]) / f ** 2        # the energy on a grid of spacing f
     KtK = (K.T @ K).tocsr()
     perm = np.concatenate([_dissection(h, w), h * w + np.arange(nt)])
-    T = sparse.block_diag([lam * _thin_plate_matrix(h, w), sparse.csr_matrix((nt, nt))]).tocsr()
+    T = sparse.block_diag([lam * _thin_plate_energy(h, w), sparse.csr_matrix((nt, nt))]).tocsr()
     rhs = np.asarray(K.T @ v).reshape(-1)
     th, sig2 = np.zeros(nt), 1.0
     H0 = (KtK + T).tocsr()
@@ -508,6 +508,18 @@ def _joint(v, rows, cols, shape, g, s, ok, slopes, D, smoothing=JOINT_SMOOTHING,
         b[ok] = th[k:]
     info.update(coarsen=f, sigma_m=float(np.sqrt(sig2)), offset_ridge=float(r_a))
     return a, b, info
+
+
+_THIN_PLATE = {}
+
+
+def _thin_plate_energy(h, w):
+    """:func:`afmscan.recon.thin_plate._thin_plate_matrix` of the grid, cached (an estimate's selection
+    builds it 4-6 times: 0.08 s each at 256²)."""
+    if (h, w) not in _THIN_PLATE:
+        _THIN_PLATE.clear()
+        _THIN_PLATE[(h, w)] = _thin_plate_matrix(h, w)
+    return _THIN_PLATE[(h, w)]
 
 
 def _curvature_ops(h, w):
