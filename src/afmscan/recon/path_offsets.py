@@ -26,9 +26,9 @@ per pixel). Three estimators (:func:`correct_path_offsets`'s ``estimator``):
     that no pair links). The factor is single precision (:data:`JOINT_FACTOR_DTYPE`: 0.8 s at 256² on
     one core against 1.2 s in double) and conjugate gradients preconditioned by it reach the solve's
     tolerance. The weight's selection (which the gate then reuses) costs 3-5 refits, one factorisation
-    and one reconstruction each: a whole estimate took 6.0-6.8 s CPU at 256² on PTO and gold (8.5-10.0 s
-    in double precision) and 4.6-4.9 s at 512² (coarsened, no selection; 5.1-6.0 s before), on a loaded 2-core
-    machine.
+    and one reconstruction each: a whole estimate took 5-8 s CPU at 256² on PTO and gold (8.0-8.9 s in
+    double precision) and 3.9-4.7 s at 512² (coarsened, no selection; 5.2-5.7 s before), one thread on a
+    shared 2-core machine.
 ``"pairs"`` (paths along rows; :mod:`afmscan.recon.path_pairs`)
     Every two paths at most ``max_gap_px`` rows apart whose columns overlap give one equation per
     unknown: the mean (and the slope) of their height difference over the overlap is
