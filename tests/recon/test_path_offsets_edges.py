@@ -11,6 +11,7 @@ from afmscan.plan.patterns import mupaths
 from afmscan.recon.api import reconstruct
 from afmscan.recon.auto import sample_groups
 from afmscan.recon.metrics import image_metrics
+from afmscan.recon import path_offsets as po
 from afmscan.recon.path_offsets import correct_path_offsets, path_design
 
 N = 64
@@ -55,3 +56,23 @@ def test_terraces_offsets_within_a_step(seed):
     # and the image is better for it
     base = image_metrics(z, reconstruct(vo, rows, cols, z.shape, method="tps"))["psnr_db"]
     assert image_metrics(z, res.image)["psnr_db"] > base
+
+
+@pytest.mark.parametrize("mode", ("all", "along"))
+def test_reweighting_with_unit_weights_is_the_plain_estimate(mode):
+    """The edge-aware reweighting (research; off by default) with a threshold no curvature reaches gives every
+    term weight 1, so it re-solves the plain system: the same offsets to the solver's tolerance. With a low
+    threshold it moves them."""
+    z, rows, cols, _, vo, _ = _terraces(0)
+    g = sample_groups(rows, cols)
+    s = path_design(rows, cols, g)
+    ok = np.ones(int(g.max()) + 1, bool)
+    plain = po._joint(vo, rows, cols, z.shape, g, s, ok, True, po.MAX_GAP_PX)
+    same = po._joint(vo, rows, cols, z.shape, g, s, ok, True, po.MAX_GAP_PX, n_irls=1, edge_k=1e12,
+                     edge_floor=0.1, edge_mode=mode)
+    moved = po._joint(vo, rows, cols, z.shape, g, s, ok, True, po.MAX_GAP_PX, n_irls=1, edge_k=0.3,
+                      edge_floor=0.1, edge_mode=mode)
+    assert same[2]["n_irls"] == 1
+    scale = np.sqrt(np.mean(plain[0] ** 2))
+    np.testing.assert_allclose(same[0], plain[0], atol=1e-4 * scale)
+    assert np.sqrt(np.mean((moved[0] - plain[0]) ** 2)) > 1e-3 * scale
