@@ -209,12 +209,13 @@ def test_joint_solver_matches_dense():
     rhs = rng.normal(size=N + nt)
     perm = rng.permutation(N + nt)
     r1, r2 = np.full(nt, 1e-3), np.full(nt, 3e-2)
-    u1, lu, it1 = _solve_joint(H0, rhs, perm, N, r1)
+    u1, lu, it1 = _solve_joint(H0, rhs, perm, N, r1, tol=1e-12)
     u2, _, it2 = _solve_joint(H0, rhs, perm, N, r2, lu, tol=1e-12)
     for u, r in ((u1, r1), (u2, r2)):
         dense = H0.toarray() + np.diag(np.concatenate([np.zeros(N), r]))
         np.testing.assert_allclose(u, np.linalg.solve(dense, rhs), rtol=1e-8, atol=1e-10 * np.abs(u).max())
-    assert it1 == 0 and 1 <= it2 < 50
+    # the single-precision factor's own solve errs by ~1e-7 (its rounding), so a few iterations reach 1e-12
+    assert 1 <= it1 < 10 and 1 <= it2 < 50
 
 
 def test_joint_coarsened_grid(monkeypatch):
@@ -276,7 +277,7 @@ def test_auto_uses_offsets_only_on_evidence():
 def test_surface_stats_cumulative_matches_loop():
     """The pairwise priors' surface statistics from cumulative sums equal the window-by-window form."""
     from afmscan.plan.patterns import mupaths
-    from afmscan.recon import path_offsets as po
+    from afmscan.recon import path_pairs as pp
 
     yy, xx = np.mgrid[0:64, 0:64]
     z = 2e-9 * np.sin(xx / 5.0) * np.cos(yy / 7.0) + 1e-10 * np.random.default_rng(0).normal(size=(64, 64))
@@ -284,8 +285,8 @@ def test_surface_stats_cumulative_matches_loop():
     rows, cols = (x.astype(float) for x in np.nonzero(m))
     g = sample_groups(rows, cols)
     ok = np.ones(int(g.max()) + 1, bool)
-    _, _, n, _, prof = po._row_profiles(z[m], rows, cols, g, path_design(rows, cols, g), ok)
-    fast, slow = po._surface_stats(prof, n, 6), po._surface_stats_loop(prof, n, 6)
+    _, _, n, _, prof = pp._row_profiles(z[m], rows, cols, g, path_design(rows, cols, g), ok)
+    fast, slow = pp._surface_stats(prof, n, 6), pp._surface_stats_loop(prof, n, 6)
     assert fast.keys() == slow.keys() and len(fast) > 10
     for k in slow:
         np.testing.assert_allclose(fast[k], slow[k], rtol=1e-9)

@@ -23,11 +23,13 @@ per pixel). Three estimators (:func:`correct_path_offsets`'s ``estimator``):
     directly (nested dissection, ``θ`` last); images wider than :data:`JOINT_MAX_SIDE` are solved on a
     grid coarsened by an integer factor. Unlike the pairs, every path is tied to every other through
     the surface, not only to those within ``max_gap_px`` rows (at 10 % the paths fall into 7-8 groups
-    that no pair links). One estimate took 3.5 s at 256² (2.6 s of it the factorisation) and 8.7 s
-    at 512² (on the coarsened grid: 5.5 s factorisation, 1.2 s the pairwise priors) on a busy 2-core
-    machine; the gate adds a refit (one more factorisation) and two reconstructions, the weight's
-    selection (which the gate then reuses) 3-4 refits and reconstructions: 16 s on gold at 256² (loaded).
-``"pairs"`` (paths along rows)
+    that no pair links). The factor is single precision (:data:`JOINT_FACTOR_DTYPE`: 0.8 s at 256² on
+    one core against 1.2 s in double) and conjugate gradients preconditioned by it reach the solve's
+    tolerance. The weight's selection (which the gate then reuses) costs 3-5 refits, one factorisation
+    and one reconstruction each: a whole estimate took 5-8 s CPU at 256² on PTO and gold (8.0-8.9 s in
+    double precision) and 3.9-4.7 s at 512² (coarsened, no selection; 5.2-5.7 s before), one thread on a
+    shared 2-core machine.
+``"pairs"`` (paths along rows; :mod:`afmscan.recon.path_pairs`)
     Every two paths at most ``max_gap_px`` rows apart whose columns overlap give one equation per
     unknown: the mean (and the slope) of their height difference over the overlap is
     ``a_p - a_q`` (``± b_p ∓ b_q``) plus what the surface changes over the gap. That surface share
@@ -92,10 +94,10 @@ from .auto import MIN_GROUP, holdout_split, sample_groups
 from .methods import reconstruct_method as reconstruct
 from .offgrid import sample_operator
 from .gmrf import _dissection
-from .thin_plate import _thin_plate_matrix
+from .path_pairs import MAX_GAP_PX, _pairwise
+from .thin_plate import _diff_matrices, _thin_plate_matrix
 from scipy import sparse
-from scipy.ndimage import map_coordinates
-from scipy.sparse.linalg import spsolve
+from scipy.ndimage import map_coordinates, maximum_filter
 
 __all__ = ["PathOffsetResult", "correct_path_offsets", "path_design", "MIN_PATH_SAMPLES", "N_OUTER",
            "SMOOTHING", "GATE_RATIO", "ESTIMATORS", "DEFAULT_ESTIMATOR", "MAX_GAP_PX", "JOINT_SMOOTHING",
@@ -151,7 +153,8 @@ class PathOffsetResult:
         reports those and ``coarsen``, ``n_solves`` (= ``n_iter``), ``n_cg``, ``sigma_m`` (the fitted misfit
         sd) and ``offset_ridge``),
         ``offset_rms_m``, ``slope_rms_m_per_px``, ``applied`` (False when the gate rejected the
-        correction), ``gate`` (held-out scores with and without), ``time_s``.
+        correction), ``gate`` (held-out scores with and without), ``time_s`` (wall) and ``cpu_s`` (the
+        process's CPU time: one core's work with one thread).
     """
 
     values_m: np.ndarray = field(repr=False)
@@ -313,251 +316,6 @@ def _pcg(red, v, n_outer, tol, ridge, active):
 
 
 
-# ------------------------------------------------------------------ pairwise estimator (Meyer-style)
-
-#: Largest row gap (pixels) between two paths whose overlap is compared by the pairwise estimator:
-#: on PTO at 256² (10 %, 26 px μ-paths) gaps up to 6, 12 and 20 px gave offset errors of 1.23,
-#: 1.09 and 1.36 nm for 2 nm injected.
-MAX_GAP_PX = 12
-
-#: Floor of the surface's variance terms (1 pm squared: no height is measured finer; keeps the
-#: weights finite on noise-free flat terraces).
-VAR_FLOOR_M2 = 1e-24
-
-#: Fewest overlapping pixels of a compared pair.
-MIN_OVERLAP_PX = 3
-
-
-def _row_profiles(v, rows, cols, g, s, ok):
-    """Per path along one row (its positions within 1 px of one row: measured positions jitter): row,
-    first integer column, length, direction and the heights and arc lengths at its integer columns
-    (None for another path)."""
-    P = ok.size
-    row = np.full(P, np.nan)
-    lo = np.zeros(P, np.int64)
-    n = np.zeros(P, np.int64)
-    sgn = np.ones(P)
-    prof = [None] * P
-    order = np.argsort(g, kind="stable")
-    for p, idx in enumerate(np.split(order, np.cumsum(np.bincount(g, minlength=P))[:-1])):
-        if not ok[p] or idx.size < 2 or np.ptp(rows[idx]) >= 1.0:
-            continue
-        o = np.argsort(cols[idx], kind="stable")
-        cc, vv, ss = cols[idx][o], v[idx][o], s[idx][o]
-        c0, c1 = int(np.ceil(cc[0] - 1e-9)), int(np.floor(cc[-1] + 1e-9))
-        if c1 - c0 < 1:
-            continue
-        grid = np.arange(c0, c1 + 1)
-        prof[p] = (np.interp(grid, cc, vv), np.interp(grid, cc, ss))
-        row[p], lo[p], n[p] = rows[idx].mean(), c0, grid.size
-        sgn[p] = 1.0 if ss[-1] >= ss[0] else -1.0
-    return row, lo, n, sgn, prof
-
-
-def _line(u):
-    """Mean and least-squares slope along the last axis."""
-    L = u.shape[-1]
-    j = np.arange(L) - (L - 1) / 2.0
-    return u.mean(-1), (u * j).sum(-1) / max(float(j @ j), 1e-300)
-
-
-def _padded_profiles(prof, n):
-    """The paths' height profiles as rows of one array, NaN after each path's end."""
-    V = np.full((len(prof), int(n.max())), np.nan)
-    for p, pr in enumerate(prof):
-        if pr is not None:
-            V[p, :pr[0].size] = pr[0]
-    return V
-
-
-def _surface_stats(prof, n, D):
-    """``{(gap, L): (var of the mean, var of the slope)}`` of lag-``gap`` differences along the paths over
-    windows of ``L`` px: what the surface (and the noise) add to a pair's difference, assuming the surface
-    varies alike along and across rows. Offsets cancel within a path; its slope adds a constant.
-
-    The windows' means and slopes from cumulative sums (:func:`_surface_stats_loop` is the direct form)."""
-    V = _padded_profiles(prof, n)
-    S = {}
-    for d in range(1, min(D, V.shape[1] - 2) + 1):
-        U = V[:, d:] - V[:, :-d]
-        fin = np.isfinite(U)
-        m_p = fin.sum(1)                           # each profile's differences: a finite prefix
-        U0 = np.where(fin, U, 0.0)
-        M = U.shape[1]
-        i = np.arange(M, dtype=np.float64)
-        C = np.concatenate([np.zeros((U.shape[0], 1)), np.cumsum(U0, 1)], 1)
-        Ci = np.concatenate([np.zeros((U.shape[0], 1)), np.cumsum(U0 * i, 1)], 1)
-        for L in range(2, M + 1):
-            j = np.arange(M - L + 1)
-            valid = (j[None, :] + L) <= m_p[:, None]
-            cnt = int(valid.sum())
-            if cnt < 20:
-                continue
-            sums = C[:, j + L] - C[:, j]
-            first = Ci[:, j + L] - Ci[:, j] - j[None, :] * sums          # sum of (i - j) u_i
-            jj = L * (L * L - 1) / 12.0
-            m = sums / L
-            b = (first - 0.5 * (L - 1) * sums) / jj
-            S[(d, L)] = (max(float(np.sum(np.where(valid, m * m, 0.0)) / cnt), VAR_FLOOR_M2),
-                         max(float(np.sum(np.where(valid, b * b, 0.0)) / cnt), VAR_FLOOR_M2))
-    return S
-
-
-def _surface_stats_loop(prof, n, D):
-    """:func:`_surface_stats` window by window (its reference, for the tests)."""
-    V = _padded_profiles(prof, n)
-    S = {}
-    for d in range(1, min(D, V.shape[1] - 2) + 1):
-        U = V[:, d:] - V[:, :-d]
-        for L in range(2, U.shape[1] + 1):
-            W = np.lib.stride_tricks.sliding_window_view(U, L, axis=1).reshape(-1, L)
-            W = W[np.all(np.isfinite(W), axis=1)]
-            if W.shape[0] >= 20:
-                m, b = _line(W)
-                S[(d, L)] = (max(float(np.mean(m * m)), VAR_FLOOR_M2), max(float(np.mean(b * b)), VAR_FLOOR_M2))
-    return S
-
-
-def _pairs(row, lo, n, prof, D):
-    """Paths 1..D rows apart overlapping by at least :data:`MIN_OVERLAP_PX`: (p, q, gap, diff, s_p, s_q)."""
-    idx = np.flatnonzero(np.isfinite(row))
-    if idx.size < 2:
-        return []
-    dr = np.abs(row[idx, None] - row[None, idx])
-    a0 = np.maximum(lo[idx, None], lo[None, idx])
-    a1 = np.minimum((lo + n)[idx, None], (lo + n)[None, idx])
-    cand = (dr >= 0.5) & (dr <= D + 0.5) & (a1 - a0 >= MIN_OVERLAP_PX)
-    out = []
-    for i, j in zip(*np.nonzero(np.triu(cand, 1))):
-        p, q = int(idx[i]), int(idx[j])
-        x0, x1 = int(a0[i, j]), int(a1[i, j])
-        vp, sp = (t[x0 - lo[p]:x1 - lo[p]] for t in prof[p])
-        vq, sq = (t[x0 - lo[q]:x1 - lo[q]] for t in prof[q])
-        out.append((p, q, int(round(dr[i, j])), vp - vq, sp, sq))
-    return out
-
-
-def _prior_var(d2, S):
-    """σ² with ``d² / (2 σ² + S)`` a χ²₁ variable (pair differences of two independent path errors over
-    the surface's share ``S``): its median matched (0.455), so that a minority of pairs across a step
-    of the surface does not inflate it."""
-    d2, S = np.asarray(d2, float), np.asarray(S, float)
-    med = 0.4549364231195724                      # median of χ²₁
-    if np.median(d2 / S) <= med:
-        return 0.0
-    lo, hi = 0.0, float(np.max(d2))
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if np.median(d2 / (2 * mid + S)) > med else (lo, mid)
-    return 0.5 * (lo + hi)
-
-
-#: Huber threshold (standard deviations) of the pairwise fits' reweighting.
-HUBER = 2.5
-
-
-def _gls(P, eq, var, prior_var, n_irls=4):
-    """``argmin Σ ρ((c_p x_p - c_q x_q - d) / √var) + Σ x² / prior_var``, ρ Huber's (:data:`HUBER`), by
-    reweighted least squares (0 when the prior variance is 0)."""
-    if not prior_var > 0 or not eq:
-        return np.zeros(P)
-    e = np.asarray(eq, float)
-    p, cp, q, cq, d = e[:, 0].astype(np.int64), e[:, 1], e[:, 2].astype(np.int64), e[:, 3], e[:, 4]
-    w0 = 1.0 / np.asarray(var, float)
-    w = w0.copy()
-    x = np.zeros(P)
-    for _ in range(n_irls):
-        diag = np.full(P, 1.0 / prior_var) + np.bincount(p, w * cp * cp, P) + np.bincount(q, w * cq * cq, P)
-        off = sparse.coo_matrix((np.concatenate([-w * cp * cq] * 2),
-                                 (np.concatenate([p, q]), np.concatenate([q, p]))), shape=(P, P))
-        rhs = np.bincount(p, w * cp * d, P) - np.bincount(q, w * cq * d, P)
-        x = np.asarray(spsolve((off + sparse.diags(diag)).tocsc(), rhs)).reshape(-1)
-        z = np.abs(cp * x[p] - cq * x[q] - d) * np.sqrt(w0)
-        w = w0 * np.minimum(1.0, HUBER / np.maximum(z, 1e-300))
-    return x
-
-
-def _gls_joint(N, idx, coef, d, var, prior_var, n_irls=4):
-    """``argmin Σ_i ρ((Σ_j coef_ij x_idx_ij - d_i) / √var_i) + Σ x² / prior_var`` (ρ Huber's,
-    :data:`HUBER`; unknowns with a zero prior variance stay 0), by reweighted least squares."""
-    prior_var = np.asarray(prior_var, float)
-    free = prior_var > 0
-    x = np.zeros(N)
-    if not free.any() or len(d) == 0:
-        return x
-    m, k = idx.shape
-    G = sparse.csr_matrix((coef.ravel(), (np.repeat(np.arange(m), k), idx.ravel())), shape=(m, N))
-    G = G[:, np.flatnonzero(free)]
-    w0 = 1.0 / np.asarray(var, float)
-    w = w0.copy()
-    prec = sparse.diags(1.0 / prior_var[free])
-    for _ in range(n_irls):
-        H = (G.T @ sparse.diags(w) @ G + prec).tocsc()
-        xf = np.asarray(spsolve(H, G.T @ (w * d))).reshape(-1)
-        z = np.abs(G @ xf - d) * np.sqrt(w0)
-        w = w0 * np.minimum(1.0, HUBER / np.maximum(z, 1e-300))
-    x[free] = xf
-    return x
-
-
-def _pairwise(v, rows, cols, g, s, ok, slopes, D):
-    """Offsets and slopes from where paths pass close: generalised least squares on the differences of
-    overlapping paths, weighted by the surface's own variability (:func:`_surface_stats`), with a Gaussian
-    prior whose variance is fitted by moments (zero when the differences are all surface)."""
-    P = ok.size
-    row, lo, n, sgn, prof = _row_profiles(v, rows, cols, g, s, ok)
-    info = {"n_pairs": 0, "n_paired_paths": 0, "offset_prior_sd_m": 0.0, "slope_prior_sd_m_per_px": 0.0,
-            "max_gap_px": D}
-    a, b = np.zeros(P), np.zeros(P)
-    if np.isfinite(row).sum() < 2:
-        return a, b, info
-    S = _surface_stats(prof, n, D)
-    cap = {}
-    for (d, L) in S:
-        cap[d] = max(cap.get(d, 0), L)
-    pr = [x for x in _pairs(row, lo, n, prof, D) if cap.get(x[2], 0) >= 2]
-    info["n_pairs"] = len(pr)
-    info["n_paired_paths"] = int(np.unique([x[k] for x in pr for k in (0, 1)]).size) if pr else 0
-    if not pr:
-        return a, b, info
-    sb2 = 0.0
-    if slopes:
-        eq, var = [], []
-        for p, q, d, u, _, _ in pr:
-            Lc = min(u.size, cap[d])
-            sl = float(_line(u[None])[1][0])
-            eq.append((p, sgn[p], q, sgn[q], sl))
-            var.append(S[(d, Lc)][1] * (Lc / u.size) ** 3)
-        sb2 = _prior_var([e[4] ** 2 for e in eq], var)
-        b = _gls(P, eq, var, sb2)
-        info["slope_prior_sd_m_per_px"] = float(np.sqrt(sb2))
-    eq, var = [], []
-    for p, q, d, u, sp, sq in pr:
-        Lc = min(u.size, cap[d])
-        eq.append((p, 1.0, q, 1.0, float(np.mean(u - b[p] * sp + b[q] * sq))))
-        var.append(S[(d, Lc)][0] * (Lc / u.size))
-    sa2 = _prior_var([e[4] ** 2 for e in eq], var)
-    info["offset_prior_sd_m"] = float(np.sqrt(sa2))
-    if not slopes or not sb2 > 0:
-        return _gls(P, eq, var, sa2), b, info
-    # offsets and slopes together: the slopes' errors (a common slope within a group of linked paths
-    # is not seen by the slope equations) would otherwise leak into the offsets
-    idx, coef, dd, vv = [], [], [], []
-    for (p, q, d, u, sp, sq), vm, (_, _, _, _, dm) in zip(pr, var, eq):
-        Lc = min(u.size, cap[d])
-        idx.append((p, q, P + p, P + q))
-        coef.append((1.0, -1.0, float(np.mean(sp)), -float(np.mean(sq))))
-        dd.append(float(np.mean(u)))
-        vv.append(vm)
-        idx.append((P + p, P + q, P + p, P + q))
-        coef.append((sgn[p], -sgn[q], 0.0, 0.0))
-        dd.append(float(_line(u[None])[1][0]))
-        vv.append(S[(d, Lc)][1] * (Lc / u.size) ** 3)
-    x = _gls_joint(2 * P, np.asarray(idx), np.asarray(coef, float), np.asarray(dd), np.asarray(vv),
-                   np.concatenate([np.full(P, sa2), np.full(P, sb2)]))
-    return x[:P], x[P:], info
-
-
 # ------------------------------------------------------------------ joint estimator (image and offsets)
 
 #: Thin-plate weight of the joint estimator, relative to the mean sample weight per pixel (as
@@ -597,6 +355,27 @@ JOINT_SMOOTHING_STEP = 10.0
 JOINT_RIDGE_POWER = 0.7
 
 
+#: Precision of the joint solve's sparse factor: single precision factorises in about two thirds of the
+#: time of double (1.2 s at 256² on one core), and the conjugate gradients it preconditions reach the same
+#: tolerance (:func:`_solve_joint`).
+JOINT_FACTOR_DTYPE = np.float32
+
+#: Tolerance of the joint solve's conjugate gradients (preconditioned residual against the right-hand
+#: side's). With the single-precision factor the selection's held-out scores move by up to 1e-3 of
+#: themselves (PTO at 256², weight 0.01, an ill-conditioned system), which flips near-ties of the walk
+#: (PTO seed 0: 0.1 instead of 0.001, scores within 0.3 %); 1e-7 restores the double-precision choice
+#: but its extra iterations cost more than single precision saves (9.4 s CPU against 8.5 s in double).
+JOINT_CG_TOL = 1e-5
+
+#: The joint estimator's edge-aware reweighting (:func:`_joint`'s ``n_irls``, ``edge_k``, ``edge_floor``,
+#: ``edge_mode``); empty: the plain thin-plate prior.
+JOINT_EDGE = {}
+
+#: Most conjugate-gradient iterations of an edge-aware reweighting's solve (preconditioned by the unweighted
+#: system's factor).
+JOINT_MAX_CG = 200
+
+
 def _bilinear_matrix(r, c, h, w):
     """Sparse ``(n, h w)`` bilinear interpolation at fractional pixel positions (clipped to the grid)."""
 
@@ -613,7 +392,8 @@ def _bilinear_matrix(r, c, h, w):
 
 
 def _joint(v, rows, cols, shape, g, s, ok, slopes, D, smoothing=JOINT_SMOOTHING, n_solves=JOINT_SOLVES,
-           max_side=None, offset_ridge=None, priors=None, ridge0=None):
+           max_side=None, offset_ridge=None, priors=None, ridge0=None, n_irls=0, edge_k=3.0, edge_floor=0.0,
+           edge_scale="mad", edge_mode="all", edge_refactor=False):
     """Offsets and slopes as the posterior mean of a Gaussian model, jointly with a thin-plate image.
 
     ``v = A x + a_g + b_g s + e``: ``x`` with the thin-plate prior ``λ E(x)`` (``λ = smoothing · n / N``,
@@ -627,7 +407,17 @@ def _joint(v, rows, cols, shape, g, s, ok, slopes, D, smoothing=JOINT_SMOOTHING,
     by conjugate gradients preconditioned by that factor. ``offset_ridge`` given: one solve with that
     ``σ²/σ_a²`` (the gate's refit reuses the full data's, and with ``priors``, a :func:`_pairwise` info dict
     of the full data, its prior variances). ``ridge0``: the first solve's ``σ²/σ_a²`` (default
-    :data:`JOINT_RIDGE0`); a guess near the fitted one makes the second solve's conjugate gradients short."""
+    :data:`JOINT_RIDGE0`); a guess near the fitted one makes the second solve's conjugate gradients short.
+
+    ``n_irls`` > 0 (research; :data:`JOINT_EDGE` sets it for :func:`correct_path_offsets`, off by default):
+    that many reweightings of the thin-plate energy, each term ``D_kᵀ diag(w) D_k`` weighted by Huber's
+    ``w = max(edge_floor, min(1, edge_k s / |m|))``, ``s`` the curvatures' robust sd (``edge_scale="mad"``)
+    or rms. ``edge_mode="all"``: ``m`` each term's own curvature; ``"along"``: at every pixel the
+    largest along-row or mixed curvature in its 3 × 3 neighbourhood (an offset between paths makes
+    across-row curvature only, so it is not taken for an edge), applied to all three terms. Each
+    reweighted system is solved by conjugate gradients preconditioned by the unweighted factor
+    (``edge_floor`` > 0 and not ``edge_refactor``; else factorised anew), warm-started from the previous
+    solution."""
 
 
     P = ok.size
@@ -665,7 +455,7 @@ def _joint(v, rows, cols, shape, g, s, ok, slopes, D, smoothing=JOINT_SMOOTHING,
     lam = smoothing * n / (shape[0] * shape[1]) / f ** 2        # the energy on a grid of spacing f
     KtK = (K.T @ K).tocsr()
     perm = np.concatenate([_dissection(h, w), h * w + np.arange(nt)])
-    T = sparse.block_diag([lam * _thin_plate_matrix(h, w), sparse.csr_matrix((nt, nt))]).tocsr()
+    T = sparse.block_diag([lam * _thin_plate_energy(h, w), sparse.csr_matrix((nt, nt))]).tocsr()
     rhs = np.asarray(K.T @ v).reshape(-1)
     th, sig2 = np.zeros(nt), 1.0
     H0 = (KtK + T).tocsr()
@@ -681,6 +471,38 @@ def _joint(v, rows, cols, shape, g, s, ok, slopes, D, smoothing=JOINT_SMOOTHING,
         sig2 = max(float((v - Bm @ th) @ res) / n, 1e-300)
         info["n_solves"] = it + 1
         info["n_cg"] = info.get("n_cg", 0) + n_cg
+    if n_irls:
+        ops = _curvature_ops(h, w)
+        for _ in range(int(n_irls)):
+            x = sol[:h * w]
+            cur = [D @ x for _, D in ops]
+            if edge_mode == "along":
+                # the along-row curvature (which a path's offset does not make) at every pixel, then each
+                # term's weight at its stencil's centre
+                X = x.reshape(h, w)
+                m = np.zeros((h, w))
+                m[:, 1:-1] = np.abs(X[:, 2:] - 2 * X[:, 1:-1] + X[:, :-2])
+                rc = np.abs(X[1:, 1:] - X[1:, :-1] - X[:-1, 1:] + X[:-1, :-1])
+                m[:-1, :-1] = np.maximum(m[:-1, :-1], rc)
+                m = maximum_filter(m, size=3)
+                sc = 1.4826 * float(np.median(m)) if edge_scale == "mad" else float(np.sqrt(np.mean(m ** 2)))
+                W = np.maximum(edge_floor, np.minimum(1.0, max(edge_k * sc, 1e-300) / np.maximum(m, 1e-300)))
+                wts = [W[1:-1, :].ravel(), np.minimum(np.minimum(W[:-1, :-1], W[1:, 1:]), np.minimum(W[:-1, 1:], W[1:, :-1])).ravel(),
+                       W[:, 1:-1].ravel()]
+            else:
+                mag = np.abs(np.concatenate(cur))
+                sc = (1.4826 * float(np.median(mag)) if edge_scale == "mad" else float(np.sqrt(np.mean(mag ** 2))))
+                delta = max(edge_k * sc, 1e-300)
+                wts = [np.maximum(edge_floor, np.minimum(1.0, delta / np.maximum(np.abs(u), 1e-300))) for u in cur]
+            Tw = sum(cw * (D.T @ sparse.diags(wt) @ D) for (cw, D), wt in zip(ops, wts))
+            Hw = (KtK + sparse.block_diag([lam * Tw, sparse.csr_matrix((nt, nt))])).tocsr()
+            pre = lu if edge_floor > 0 and not edge_refactor else None
+            sol, _, n_cg = _solve_joint(Hw, rhs, perm, h * w, ridge, pre, max_iter=JOINT_MAX_CG, x0=sol)
+            info["n_irls"] = info.get("n_irls", 0) + 1
+            info["n_cg_irls"] = info.get("n_cg_irls", 0) + n_cg
+        th = sol[h * w:]
+        res = v - K @ sol
+        sig2 = max(float((v - Bm @ th) @ res) / n, 1e-300)
     a[ok] = th[:k]
     if slopes:
         b[ok] = th[k:]
@@ -688,32 +510,56 @@ def _joint(v, rows, cols, shape, g, s, ok, slopes, D, smoothing=JOINT_SMOOTHING,
     return a, b, info
 
 
-def _solve_joint(H0, rhs, perm, N, ridge, lu=None, tol=1e-5, max_iter=50):
+_THIN_PLATE = {}
+
+
+def _thin_plate_energy(h, w):
+    """:func:`afmscan.recon.thin_plate._thin_plate_matrix` of the grid, cached (an estimate's selection
+    builds it 4-6 times: 0.08 s each at 256²)."""
+    if (h, w) not in _THIN_PLATE:
+        _THIN_PLATE.clear()
+        _THIN_PLATE[(h, w)] = _thin_plate_matrix(h, w)
+    return _THIN_PLATE[(h, w)]
+
+
+def _curvature_ops(h, w):
+    """The thin-plate energy's terms ``(weight, D)``: ``T = Σ weight DᵀD`` (:func:`_thin_plate_matrix`)."""
+    d1h, d2h = _diff_matrices(h)
+    d1w, d2w = _diff_matrices(w)
+    return [(1.0, sparse.kron(d2h, sparse.eye(w)).tocsr()), (2.0, sparse.kron(d1h, d1w).tocsr()),
+            (1.0, sparse.kron(sparse.eye(h), d2w).tocsr())]
+
+
+def _solve_joint(H0, rhs, perm, N, ridge, lu=None, tol=None, max_iter=50, x0=None):
     """Solve ``(H0 + diag(0, ridge)) u = rhs`` (``N`` image unknowns, then θ); returns ``(u, lu, n_cg)``.
 
-    Without ``lu``: a sparse LU (SuperLU, diagonal pivots, in the order ``perm``). With the LU of an
-    earlier ridge: conjugate gradients preconditioned by it (the ridges are small against the
-    paths' own ``BᵀB``, so a handful of iterations)."""
+    Without ``lu``: a sparse LU (SuperLU, diagonal pivots, in the order ``perm``; in
+    :data:`JOINT_FACTOR_DTYPE`; ``lu`` is returned as ``(factor, dtype)``), then conjugate gradients preconditioned by it to ``tol`` (in single
+    precision the factor's own solve errs by about 1 %, and 2-4 iterations mend it). With the LU of an
+    earlier ridge (or weight, or reweighting): conjugate gradients preconditioned by it (the ridges are
+    small against the paths' own ``BᵀB``, so a handful of iterations). ``x0``: the conjugate gradients'
+    start (default: the factor's solve)."""
 
+    tol = JOINT_CG_TOL if tol is None else tol
     H = (H0 + sparse.diags(np.concatenate([np.zeros(N), ridge]))).tocsr()
     if lu is None:
-        lu = splu(H[perm][:, perm].tocsc(), permc_spec="NATURAL", diag_pivot_thresh=0.0,
-                  options={"SymmetricMode": True})
-        u = np.empty(H.shape[0])
-        u[perm] = lu.solve(rhs[perm])
-        return u, lu, 0
+        dt = np.dtype(JOINT_FACTOR_DTYPE)
+        lu = (splu(H[perm][:, perm].tocsc().astype(dt), permc_spec="NATURAL", diag_pivot_thresh=0.0,
+                   options={"SymmetricMode": True}), dt)
 
     def pre(r):
         z = np.empty_like(r)
-        z[perm] = lu.solve(r[perm])
+        z[perm] = lu[0].solve(r[perm].astype(lu[1]))
         return z
 
     u = pre(rhs)
+    r0 = np.sqrt(abs(float(rhs @ u))) or 1.0
+    if x0 is not None:                  # a warm start (the tolerance stays relative to the right-hand side)
+        u = np.array(x0, np.float64)
     r = rhs - H @ u
     z = pre(r)
     p = z.copy()
     rz = float(r @ z)
-    r0 = np.sqrt(abs(float(rhs @ pre(rhs)))) or 1.0
     it = 0
     while it < max_iter and np.sqrt(abs(rz)) > tol * r0:
         Hp = H @ p
@@ -728,7 +574,7 @@ def _solve_joint(H0, rhs, perm, N, ridge, lu=None, tol=1e-5, max_iter=50):
     return u, lu, it
 
 
-def _select_smoothing(red, v, ok, slopes, D, pinfo, seed, method, kw, start=JOINT_SMOOTHING):
+def _select_smoothing(red, v, ok, slopes, D, pinfo, seed, method, kw, start=JOINT_SMOOTHING, joint_kw=None):
     """The joint estimator's thin-plate weight chosen by held-out paths (``joint_smoothing="cv"``).
 
     The gate's hold-out (a quarter of the paths, ``seed``): for each weight the offsets and slopes are
@@ -740,7 +586,8 @@ def _select_smoothing(red, v, ok, slopes, D, pinfo, seed, method, kw, start=JOIN
     without correction, the first ``σ²/σ_a²`` of the chosen weight's solves)``: the full data's estimate then
     starts from the same, so that it is the procedure that was scored (the two solves' result depends on
     the start: on smooth synthetic maps starting from the fitted ratio lost a sixth of the recovery). The gate reuses the scores (the chosen weight's is the minimum over the
-    weights tried, so slightly optimistic)."""
+    weights tried, so slightly optimistic). ``joint_kw``: more options of :func:`_joint` (the edge-aware
+    reweighting, :data:`JOINT_EDGE`)."""
     g, r, c, shape = red.g, red.rows, red.cols, red.shape
     held, _ = holdout_split(r, c, 0.25, seed)
     train = ~held
@@ -758,7 +605,7 @@ def _select_smoothing(red, v, ok, slopes, D, pinfo, seed, method, kw, start=JOIN
             near = min(ridges, key=lambda k: abs(np.log(k / sm)), default=None)
             starts[sm] = None if near is None else ridges[near] * (sm / near) ** JOINT_RIDGE_POWER
             a_t, b_t, inf = _joint(v[train], r[train], c[train], shape, g[train], red.s[train], ok_t, slopes, D,
-                                   smoothing=sm, priors=pinfo, ridge0=starts[sm])
+                                   smoothing=sm, priors=pinfo, ridge0=starts[sm], **(joint_kw or {}))
             ridges[sm] = inf.get("offset_ridge", JOINT_RIDGE0)
             scores[sm] = score(red.B(np.concatenate([a_t, b_t])) * train)
         return scores[sm]
@@ -889,7 +736,7 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
     >>> bool(np.sqrt(np.mean((res.offsets_m - np.tile([1e-9, -1e-9], 8)) ** 2)) < 0.3e-9)
     True
     """
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     v = np.asarray(values, np.float64).reshape(-1)
     r = np.asarray(rows, np.float64).reshape(-1)
     c = np.asarray(cols, np.float64).reshape(-1)
@@ -931,13 +778,14 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
     elif estimator == "joint":
         _, _, pinfo_pairs = _pairwise(v, r, c, g, red.s, ok, bool(slopes), int(max_gap_px))
         coarse = max(shape) > JOINT_MAX_SIDE          # the joint solve runs on a coarsened grid
+        joint_kw = dict(JOINT_EDGE)
         if isinstance(joint_smoothing, str) and pinfo_pairs["offset_prior_sd_m"] > 0 and ok.any() and not coarse:
             sm, sel_scores, sel_without, ridge_sel = _select_smoothing(red, v, ok, bool(slopes), int(max_gap_px), pinfo_pairs,
-                                                            seed, method, kw)
+                                                            seed, method, kw, joint_kw=joint_kw)
             sel = {"with": sel_scores[sm], "without": sel_without, "cross_fitted": True,
                    "smoothing_scores": {f"{k:g}": float(x) for k, x in sorted(sel_scores.items())}}
         a, b, pinfo = _joint(v, r, c, tuple(shape), g, red.s, ok, bool(slopes), int(max_gap_px), smoothing=sm,
-                             priors=pinfo_pairs, ridge0=ridge_sel)
+                             priors=pinfo_pairs, ridge0=ridge_sel, **joint_kw)
         pinfo["joint_smoothing_selected"] = sel is not None
         pinfo["joint_smoothing_coarse"] = bool(coarse)
         th, it, rel = np.concatenate([a, b]), pinfo["n_solves"], None
@@ -959,7 +807,7 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
             if estimator == "joint":           # the held-out samples left out of the surface too
                 a_t, b_t, _ = _joint(v[train], r[train], c[train], tuple(shape), g[train], red.s[train],
                                      ok_t, bool(slopes), int(max_gap_px), smoothing=sm,
-                                     offset_ridge=pinfo.get("offset_ridge"), priors=pinfo_pairs)
+                                     offset_ridge=pinfo.get("offset_ridge"), priors=pinfo_pairs, **joint_kw)
             else:
                 a_t, b_t, _ = _pairwise(v, r, c, g, red.s, ok_t, bool(slopes), int(max_gap_px))
             return red.B(np.concatenate([a_t, b_t])) * train
@@ -974,4 +822,5 @@ def correct_path_offsets(values, rows, cols, shape, *, path_id=None, method="tps
     vc = v - corr
     res = reconstruct(vc, r, c, tuple(shape), method=method, return_info=True, **kw)
     diag["time_s"] = time.perf_counter() - t0
+    diag["cpu_s"] = time.process_time() - c0
     return PathOffsetResult(vc, res.image, th[:P], th[P:], g, res, diag)
