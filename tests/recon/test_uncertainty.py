@@ -8,7 +8,7 @@ from afmscan.plan import mupaths
 from afmscan.recon.auto import sample_groups
 from afmscan.recon.api import reconstruct
 from afmscan.recon.gmrf import gmrf, range_to_kappa, sample_prior
-from afmscan.recon.sigma_calibration import calibrate_sigma, coverage_scale, holdout_split
+from afmscan.recon.sigma_calibration import CALIBRATION_EVERY, calibrate_sigma, coverage_scale, holdout_split
 from afmscan.recon.uncertainty import (HOLDOUT_EVERY, TARGET_1SIGMA, TARGET_2SIGMA, holdout_calibration,
                                        no_uncertainty, sampled_mask, sigma_source, truth_calibration)
 
@@ -120,7 +120,7 @@ def test_sigma_calibration_keeps_a_right_model_and_mends_a_wrong_scale(kind):
         return gmrf(v, rr, cc, z.shape, **fit)
 
     gauss = coverage_scale(np.abs(np.random.default_rng(0).standard_normal(200000)))
-    held, hk, n_groups = holdout_split(r, c)
+    held, hk, n_groups = holdout_split(r, c, CALIBRATION_EVERY)
     n_eff = held.sum() if hk == "points" else held.sum() / info["range_px"]
     tol = 3.0 / np.sqrt(2.0 * n_eff) + 0.02          # + the grids of t and c
     for wrong in (1.0, 1 / 3, 3.0):

@@ -6,8 +6,8 @@ errors within ±1σ and 0.76-0.99 within ±2σ (too wide on smooth maps, too nar
 steps, whose errors are heavy-tailed and gather where the image is steep). At run time there
 is no truth, so the calibration comes from held-out samples:
 
-1. Every :data:`HOLDOUT_EVERY`-th whole path (:func:`holdout_split`: runs of samples along a
-   row, :func:`.auto.sample_groups`; every 8th sample for point data) is held out and the
+1. Every :data:`CALIBRATION_EVERY`-th whole path (:func:`holdout_split`: runs of samples along
+   a row, :func:`.auto.sample_groups`; every 5th sample for point data) is held out and the
    method refitted on the rest (``refit``: for the GMRF its mean alone with the fitted range
    and smoothing, one solve), giving residuals ``r_i`` at the held-out samples.
 2. Their std under the model: ``s_i`` is the full fit's σ at the held-out sample's distance
@@ -34,15 +34,32 @@ fitted ``σ_n`` is the map's own unresolved texture, which the truth has too (wi
 PMN-PT's 20 % random case had its σ shrunk to 0.1x by a noise larger than the held-out
 errors).
 
-Chosen on the calibration maps only (``bench.recon_images.CALIBRATION``, 24 cases: 256², μ-paths
-and random, 10/15/20 %; ``research/recon27/sigma_rule_check.py``): 22 of 24 cases in both bands
-(the two misses PTO's μ-paths at 10 and 20 %, too narrow), against 19-21 for the variants tried:
-two disjoint hold-outs pooled (:data:`HOLDOUT_FOLDS` = 2: 21, and a second refit), centres
-0.70 / 0.95 (19-21), the slope weight's cap :data:`SLOPE_WEIGHT_MAX` at 1000 instead of 4 (22;
-the cap was set first, when the noise was not yet scaled with the rest and the uncapped grid
-put nearly all the variance on the slope term in two cases, covering the held-out samples but
-not the unsampled pixels). Without the distance weights (step 3) the fractions moved by up
-to 0.03 either way (checked in that earlier form), the count of cases in the bands by one.
+Chosen on the calibration maps only (``bench.recon_images.CALIBRATION``; 256², μ-paths and
+random, 10/15/20 %, the bench's seeds 0-4: 120 cases; ``research/recon27/sigma_rule_check.py``),
+counting the cases whose unsampled pixels lie in both of issue 27's bands and the mean miss
+``max(|f₁ - 0.68| / 0.08, |f₂ - 0.94| / 0.04)``:
+
+* the hold-out, :data:`CALIBRATION_EVERY`: every 8th path (the check's :data:`HOLDOUT_EVERY`,
+  stop 34's rule) 102 of 120, mean miss 0.74, worst 2.88; every 6th 100, 0.73; every 5th
+  **108, 0.65, worst 1.69**; every 4th 105, 0.69; every 3rd (seeds 0-2 only) 63 of 72
+  against 64. At 10 % μ-paths on 256² every 8th path holds out about 33 paths, whose
+  correlated residuals left the scale uncertain by 10-15 % (the factor the truth needed was
+  0.8-1.4 on PTO); every 5th holds out 1.6x as many for the same one refit, while its wider
+  gaps are still mended by the distance weights (step 3). Two or four disjoint every-8th
+  hold-outs pooled (:data:`HOLDOUT_FOLDS`) did as well (seeds 0-2: 62 and 65 of 72) but cost
+  a refit each (0.2 s at 512²).
+* the slope weight's cap :data:`SLOPE_WEIGHT_MAX`: 40 and 1000 gave the same (108 of 120),
+  4 gave 105 with every 5th path; 40 is kept. (The cap of 4 was set when the noise was not yet
+  scaled with the rest, and the uncapped grid then put nearly all the variance on the slope
+  term in two cases.)
+* tried and not kept, no better on these maps, every 8th path held out. At seed 0 (24 cases,
+  22 for the rule): the slope term from the gradient smoothed over 2, 4, 8 px (21, 19, 16) or
+  its maximum over 5, 9 px (21, 19), the curvature instead of the slope (18), σ's growth with
+  the distance to the data fitted as a power (22). At seeds 0-2 (72 cases, 64 and mean miss
+  0.72 for the rule): a separate weight of the noise (64, 0.72), a power of σ fitted to match
+  both held-out fractions (61), per-distance-bin factors (63), a local scale interpolated from
+  the held-out residuals (63-64), σ smoothed against its Monte-Carlo noise (63), a constant
+  factor x1.03 on μ-paths (61), and other centres than 0.68 / 0.94 (58-64).
 """
 
 from __future__ import annotations
@@ -56,17 +73,24 @@ from scipy.spatial import cKDTree
 from .auto import MIN_GROUP, sample_groups
 from .offgrid import sample_operator
 
-__all__ = ["calibrate_sigma", "holdout_split", "coverage_scale", "HOLDOUT_EVERY", "HOLDOUT_FOLDS", "SLOPE_WEIGHTS",
+__all__ = ["calibrate_sigma", "holdout_split", "coverage_scale", "HOLDOUT_EVERY", "CALIBRATION_EVERY", "HOLDOUT_FOLDS",
+           "SLOPE_WEIGHTS",
            "SLOPE_WEIGHT_MAX", "WEIGHT_CAP", "REFIT_TOL", "MIN_HELD", "DISTANCE_EDGES_PX", "TARGET_CENTRES"]
 
-#: Every this-many-th whole path (or sample, for point data) is held out.
+#: Every this-many-th whole path (or sample, for point data) is held out to *check* a σ
+#: (:func:`.uncertainty.holdout_calibration`, issue 27's hardware protocol).
 HOLDOUT_EVERY = 8
+
+#: Every this-many-th whole path (or sample) is held out to *calibrate* σ (:func:`calibrate_sigma`):
+#: more held-out paths than :data:`HOLDOUT_EVERY` gives, for the same one refit (see the module
+#: docstring).
+CALIBRATION_EVERY = 5
 
 #: Disjoint hold-outs pooled (each a refit).
 HOLDOUT_FOLDS = 1
 
 #: Largest slope weight ``t`` tried (chosen on the calibration maps, see the module docstring).
-SLOPE_WEIGHT_MAX = 4.0
+SLOPE_WEIGHT_MAX = 40.0
 
 #: The slope weights ``t`` tried: 0 and a factor 10^0.2 apart from 1e-4 up to :data:`SLOPE_WEIGHT_MAX`.
 SLOPE_WEIGHTS = (0.0,) + tuple(float(v) for v in 10.0 ** np.arange(-4.0, np.log10(SLOPE_WEIGHT_MAX) + 1e-9, 0.2))
@@ -189,7 +213,7 @@ def _weighted_cov(ratio, w):
     return {"within_1sigma": float(np.sum(w * (ratio <= 1.0))), "within_2sigma": float(np.sum(w * (ratio <= 2.0)))}
 
 
-def calibrate_sigma(values, rows, cols, shape, image, std, refit, *, sigma_n_m=0.0, every=HOLDOUT_EVERY,
+def calibrate_sigma(values, rows, cols, shape, image, std, refit, *, sigma_n_m=0.0, every=CALIBRATION_EVERY,
                     folds=None, operator="bilinear"):
     """Rescale a per-pixel std by held-out samples, with a slope term (see the module docstring).
 
