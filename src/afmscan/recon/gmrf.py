@@ -93,10 +93,13 @@ __all__ = ["gmrf", "sample_prior", "range_to_kappa", "kappa_to_range", "N_SAMPLE
            "RANGE_STEPS", "SMOOTHINGS", "SAMPLE_TOL", "ML_PIXELS"]
 
 #: Perturbation-optimisation draws for the standard deviation (relative Monte-Carlo error
-#: of the std ``1/√(2·16)`` = 18 %). 20 until the held-out calibration of σ
-#: (:mod:`.sigma_calibration`) was added: 16 pay for its refit (512² μ-paths, loaded machine:
-#: 2.15 s CPU with 20 draws and the calibration, 1.91 s with 16, 1.88-1.99 s for 20 without it).
-N_SAMPLES = 16
+#: of the std ``1/√(2·15)`` = 18 %). 20 until the held-out calibration of σ
+#: (:mod:`.sigma_calibration`) was added: 16 paid for its refit (512² μ-paths, loaded machine:
+#: 2.15 s CPU with 20 draws and the calibration, 1.91 s with 16, 1.88-1.99 s for 20 without it);
+#: 15 since the calibration holds out every 5th path instead of every 8th (stop 35; best of 3,
+#: interleaved, load 6-10: every 8th with 16 draws 2.34 / 1.74 s, every 5th with 16 draws
+#: 2.14 / 1.91 s against 2.06 / 1.85 in a second run, with 15 draws 2.29 / 1.76 s; μ-paths / random).
+N_SAMPLES = 15
 
 #: Ranges of the likelihood's first grid, as multiples of the mean sample spacing ``√(H W / n)`` px
 #: (a factor 2 apart; refined to √2 about the best).
