@@ -46,7 +46,10 @@ def _dispatchers(module_names):
     for name in module_names:
         mod = importlib.import_module(name)
         for obj in vars(mod).values():
-            if isinstance(obj, CPUDispatcher) and obj.__module__ == name:
+            # a helper inlined into its callers (inline="always") is compiled only inside them:
+            # it never has a cache entry of its own, and the kernels that use it carry it
+            if isinstance(obj, CPUDispatcher) and obj.__module__ == name \
+                    and obj.targetoptions.get("inline") != "always":
                 yield obj
 
 
