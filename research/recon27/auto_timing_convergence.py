@@ -1,0 +1,92 @@
+"""Issue 27: how far `auto`'s FISTA (DCT) and ADMM (DCT + TV) runs are from convergence at 512².
+
+For each bench case, one ``auto_reconstruct`` is run with the solvers' per-iteration relative
+change recorded (FISTA: ``||c_k - c_{k-1}|| / ||c_k||`` of the DCT coefficients, per continuation
+stage; ADMM: ``||x_k - x_{k-1}|| / ||x_k||`` of the image). Each solver call prints its label
+(held-out path, held-out DCT + TV, refit), the relative change at a few iterations, and for FISTA
+the change at the end of every stage.
+
+    OMP_NUM_THREADS=1 python research/recon27/auto_timing_convergence.py --maps PTO --fractions 0.1
+"""
+import argparse
+import math
+
+import numpy as np
+
+from afmscan.bench.recon_cases import case_mask, make_cases
+from afmscan.bench.recon_images import CALIBRATION, default_image_paths, discover_images, prepare_images
+from afmscan.recon import _admm_kernel, dct_bp, tv
+from afmscan.recon import auto as auto_mod
+
+ap = argparse.ArgumentParser()
+ap.add_argument("--maps", default=",".join(CALIBRATION))
+ap.add_argument("--size", type=int, default=512)
+ap.add_argument("--fractions", default="0.1,0.15,0.2")
+ap.add_argument("--patterns", default="mupath,random")
+a = ap.parse_args()
+
+traces = []
+_fista, _tvfit, _post = dct_bp._fista, tv._fit, _admm_kernel.post_kernel
+_kern = dct_bp._kernels
+
+
+def fista(op, y, lam, w, n_iter, n_stages, *args, **kw):
+    traces.append({"solver": "fista", "n_iter": n_iter, "n_stages": n_stages,
+                   "warm": kw.get("x0") is not None, "it": []})
+    return _fista(op, y, lam, w, n_iter, n_stages, *args, **kw)
+
+
+class Rec:
+    def __init__(self, k):
+        self.k = k
+
+    def fista_step(self, g, c, z, thr, beta):
+        d2, c2 = self.k.fista_step(g, c, z, thr, beta)
+        traces[-1]["it"].append((float(thr.max()), math.sqrt(d2 / c2) if c2 > 0 else np.inf))
+        return d2, c2
+
+
+def tvfit(op, **kw):
+    traces.append({"solver": "admm", "n_iter": kw.get("n_iter"), "warm": kw.get("x0") is not None,
+                   "it": []})
+    return _tvfit(op, **kw)
+
+
+def post(*args):
+    dx2, nx2 = _post(*args)
+    traces[-1]["it"].append((0.0, math.sqrt(dx2 / nx2) if nx2 > 0 else np.inf))
+    return dx2, nx2
+
+
+dct_bp._fista = fista
+dct_bp._kernels = lambda backend: Rec(_kern(backend))
+tv._fit = tvfit
+_admm_kernel.post_kernel = post
+
+images, _ = prepare_images(discover_images(default_image_paths()), [a.size])
+images = [im for im in images if im["name"] in a.maps.split(",")]
+cases = make_cases(images, [float(f) for f in a.fractions.split(",")], a.patterns.split(","), ["auto"])
+zs = {im["name"]: im["z"] for im in images}
+for case in cases:
+    z = zs[case["image"]]
+    mask = case_mask(z.shape, case)
+    r, c = np.nonzero(mask)
+    traces.clear()
+    res = auto_mod.auto_reconstruct(z[mask], r, c, z.shape)
+    print(f"== {case['image']} {case['pattern']} {case['fraction']:.2f}: chose {res.method}")
+    for t in traces:
+        rel = [e[1] for e in t["it"]]
+        n = len(rel)
+        if t["solver"] == "admm":
+            pick = [i for i in (9, 19, 29, 39, 49, 59, n - 1) if i < n]
+            print(f"  admm warm={t['warm']} ran {n}/{t['n_iter']}: " +
+                  " ".join(f"{i + 1}:{rel[i]:.1e}" for i in sorted(set(pick))))
+        else:
+            per = n_it = t["n_iter"] // t["n_stages"]
+            ends = []
+            for s in range(t["n_stages"]):
+                i = min(n, (s + 1) * per + (0 if s < t["n_stages"] - 1 else t["n_iter"] - n_it * t["n_stages"])) - 1
+                if i >= 0 and i < n and (not ends or ends[-1][0] != i):
+                    ends.append((i, rel[i]))
+            print(f"  fista warm={t['warm']} ran {n}/{t['n_iter']} ({t['n_stages']} stages), "
+                  "stage ends: " + " ".join(f"{i + 1}:{r_:.1e}" for i, r_ in ends))
