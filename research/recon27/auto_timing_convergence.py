@@ -23,7 +23,9 @@ ap.add_argument("--maps", default=",".join(CALIBRATION))
 ap.add_argument("--size", type=int, default=512)
 ap.add_argument("--fractions", default="0.1,0.15,0.2")
 ap.add_argument("--patterns", default="mupath,random")
+ap.add_argument("--tols", default="1e-4,1e-3", help="print the iterations a per-stage stop at each would save")
 a = ap.parse_args()
+tols = [float(t) for t in a.tols.split(",")]
 
 traces = []
 _fista, _tvfit, _post = dct_bp._fista, tv._fit, _admm_kernel.post_kernel
@@ -79,8 +81,10 @@ for case in cases:
         n = len(rel)
         if t["solver"] == "admm":
             pick = [i for i in (9, 19, 29, 39, 49, 59, n - 1) if i < n]
+            save = {tol: next((n - 1 - i for i in range(20, n) if rel[i] <= tol), 0) for tol in tols}
             print(f"  admm warm={t['warm']} ran {n}/{t['n_iter']}: " +
-                  " ".join(f"{i + 1}:{rel[i]:.1e}" for i in sorted(set(pick))))
+                  " ".join(f"{i + 1}:{rel[i]:.1e}" for i in sorted(set(pick))) +
+                  "  saved at tol " + " ".join(f"{k:g}:{v}" for k, v in save.items()))
         else:
             per = n_it = t["n_iter"] // t["n_stages"]
             ends = []
@@ -88,5 +92,11 @@ for case in cases:
                 i = min(n, (s + 1) * per + (0 if s < t["n_stages"] - 1 else t["n_iter"] - n_it * t["n_stages"])) - 1
                 if i >= 0 and i < n and (not ends or ends[-1][0] != i):
                     ends.append((i, rel[i]))
+            thr = [e[0] for e in t["it"]]
+            stage_end = [i for i in range(n) if i == n - 1 or thr[i + 1] != thr[i]]
+            stage_start = [0] + [i + 1 for i in stage_end[:-1]]
+            save = {tol: sum(next((s1 - i for i in range(s0, s1 + 1) if rel[i] <= tol), 0)
+                             for s0, s1 in zip(stage_start, stage_end)) for tol in tols}
             print(f"  fista warm={t['warm']} ran {n}/{t['n_iter']} ({t['n_stages']} stages), "
-                  "stage ends: " + " ".join(f"{i + 1}:{r_:.1e}" for i, r_ in ends))
+                  "stage ends: " + " ".join(f"{i + 1}:{r_:.1e}" for i, r_ in ends) +
+                  "  saved by a per-stage stop at tol " + " ".join(f"{k:g}:{v}" for k, v in save.items()))
