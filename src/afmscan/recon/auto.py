@@ -196,9 +196,9 @@ SSIM_MARGIN = {"paths": 0.003, "points": None, "trace": None}
 SPARSE_GATE = 0.75
 
 #: FISTA iterations (over 8 continuation stages) of the held-out DCT paths, and ADMM
-#: iterations of the held-out DCT + TV fit, for ``budget="fast"`` (``"full"``: the solvers'
-#: defaults, 150 and 200).
-FAST_ITERS = {"dct": 80, "bp-tv": 60, "dct_refit": 120}
+#: iterations of the DCT + TV fits (held out and refit, with :data:`ADMM_RHO_SCALE`), for
+#: ``budget="fast"`` (``"full"``: the solvers' defaults, 150 and 200).
+FAST_ITERS = {"dct": 80, "bp-tv": 30, "dct_refit": 120}
 
 #: The refit of a DCT winner (or of a blend's or hybrid's DCT part) on all the samples, per hold-out
 #: kind: ``(iterations, stages, λ0 factor)`` of a FISTA run warm-started from the held-out path's
@@ -211,6 +211,18 @@ FAST_ITERS = {"dct": 80, "bp-tv": 60, "dct_refit": 120}
 #: up to 1.9 dB at (45, 3, 1), 0.27 dB at (60, 4, 16) and, at (75, 5, 30), 0.03 dB at 512² but
 #: 0.13 dB at 256². A trace stays cold too (not calibrated).
 DCT_REFIT_WARM = {"points": (45, 3, 1.0), "paths": None, "trace": None}
+
+#: ADMM penalties (ρ_u, ρ_d, ρ_c) of the DCT + TV fits for ``budget="fast"``, as multiples of λ
+#: (:data:`._admm.RHO_SCALE`, doubled; the minimiser does not depend on them). Issue 27 (512²
+#: ``auto`` <= 1 s): no fit is converged when its fixed count ends (the ADMM's image changes by
+#: 2e-3 to 1e-2 per iteration at its 60th, and its held-out score by up to 13 % from the 50th to
+#: the 60th), so a stopping rule saves nothing (``research/recon27/results/
+#: auto_timing_convergence.md``). With the doubled penalties, 30 iterations leave the held-out
+#: score 0.5-140 % (median 10 %) above that of 400 iterations, the defaults' 60 iterations 0.5-170 %
+#: (median 5 %; 12 calibration cases at 512², ``research/recon27/auto_timing_rho_probe.py``). On the
+#: calibration maps (256² and 512², μ-paths and random points at 10/15/20 %) no choice changed,
+#: and the four cases whose image changed (DCT + TV blends) moved by -0.13 to +0.02 dB.
+ADMM_RHO_SCALE = (6.0, 20.0, 20.0)
 
 
 @dataclass(frozen=True)
@@ -621,6 +633,7 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
     kind = hinfo["kind"]
     fast = budget == "fast"
     its = FAST_ITERS if fast else {"dct": 150, "bp-tv": 200, "dct_refit": 150}
+    rho_scale = ADMM_RHO_SCALE if fast else tv.RHO_SCALE
     cands = {}
 
     if kind == "trace":
@@ -680,7 +693,7 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
     if "bp-tv" in candidates and not strongly_sparse:
         add("bp-tv", {"lam": None, "tv_ratio": tv.TV_RATIO},
             tv._fit(train, mode="isotropic", noise_m=noise_m, lam_dct_on=True,
-                    n_iter=its["bp-tv"], x0=w_best[2]))
+                    n_iter=its["bp-tv"], x0=w_best[2], rho_scale=rho_scale))
     if "bp" in candidates and (strongly_sparse or w_best is None):
         dct_path("bp")
     if "wbp" not in candidates:
@@ -745,7 +758,7 @@ def auto_reconstruct(values, rows, cols, shape, *, operator="bilinear", seed=0,
                                    x0=first[2], lam0=first[1]["lam"] * up)
             return dct_bp._fit(op, lam=pr["lam"], weights=wts, n_iter=its["dct_refit"], n_stages=8)
         return tv._fit(op, mode="isotropic", noise_m=noise_m, lam_dct_on=True,
-                       n_iter=its["bp-tv"], x0=cand[2])
+                       n_iter=its["bp-tv"], x0=cand[2], rho_scale=rho_scale)
 
     if name in ("blend", "hybrid"):
         xs = refit(sparse[0], sparse[1], sparse)

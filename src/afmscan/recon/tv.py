@@ -55,8 +55,9 @@ def _solve(values, rows, cols, shape, *, mode, lam, noise_m, tv_ratio, lam_dct_o
 
 def _fit(op, *, mode="isotropic", lam=None, noise_m=None, tv_ratio=TV_RATIO, lam_dct_on=True,
          weights="frequency", n_iter=200, tol=1e-4, rho=None, dtype=np.float32, backend="numba",
-         x0=None):
-    """The TV / DCT + TV ADMM on a built operator (metres in and out; ``x0`` in metres)."""
+         x0=None, rho_scale=RHO_SCALE):
+    """The TV / DCT + TV ADMM on a built operator (metres in and out; ``x0`` in metres;
+    ``rho_scale`` replaces :data:`._admm.RHO_SCALE` when ``rho`` is None)."""
     direction = _direction(mode)
     if not (tv_ratio > 0):
         raise InputError(f"tv_ratio must be > 0, got {tv_ratio!r}")
@@ -70,7 +71,7 @@ def _fit(op, *, mode="isotropic", lam=None, noise_m=None, tv_ratio=TV_RATIO, lam
     w = frequency_weights(op.shape, weights, dtype=dtype) if lam_dct_on else None
     y = ((op.values - offset) / scale).astype(dtype)
     if rho is None:
-        rho = tuple(k * lam_n for k in RHO_SCALE)
+        rho = tuple(k * lam_n for k in rho_scale)
     x0n = None if x0 is None else ((np.asarray(x0, np.float64) - offset) / scale)
     x = admm(y, op, op.shape, lam_tv=tv_ratio * lam_n,
              lam_dct=lam_n if lam_dct_on else 0.0, w=w, direction=direction, rho=rho,
