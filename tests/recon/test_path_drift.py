@@ -109,12 +109,7 @@ def test_the_pair_radius_widens_to_the_neighbouring_pass(monkeypatch):
 def single_sweep(n=N, gap=4):
     """A serpentine that sweeps the field once, rows every ``gap`` px (a zigzag's shape): passes meet
     only their neighbours, never an earlier part of the trace."""
-    pts = []
-    for i, row in enumerate(range(1, n - 1, gap)):
-        cs = np.arange(1, n - 1) if i % 2 == 0 else np.arange(n - 2, 0, -1)
-        pts.append(np.column_stack([np.full(cs.size, row), cs]))
-    a = np.vstack(pts).astype(float)
-    return a[:, 0], a[:, 1], np.arange(len(a)) / SPEED_PX_S
+    return _serpentine(n, gap)
 
 
 def test_steady_rate_is_not_shrunk_on_a_single_sweep():
