@@ -13,7 +13,7 @@ import argparse
 
 import numpy as np
 
-from afmscan.bench.recon_cases import case_mask, make_cases
+from afmscan.bench.recon_cases import sampled_cases
 from afmscan.bench.recon_images import CALIBRATION, default_image_paths, discover_images, prepare_images
 from afmscan.recon import _admm_kernel, dct_bp, tv
 from afmscan.recon import auto as auto_mod
@@ -72,11 +72,8 @@ _admm_kernel.post_kernel = post
 
 images, _ = prepare_images(discover_images(default_image_paths()), [a.size])
 images = [im for im in images if im["name"] in a.maps.split(",")]
-cases = make_cases(images, [float(f) for f in a.fractions.split(",")], a.patterns.split(","), ["auto"])
-zs = {im["name"]: im["z"] for im in images}
-for case in cases:
-    z = zs[case["image"]]
-    mask = case_mask(z.shape, case)
+for im, case, mask in sampled_cases(images, [float(f) for f in a.fractions.split(",")], a.patterns.split(",")):
+    z = im["z"]
     r, c = np.nonzero(mask)
     traces.clear()
     state["n_full"] = int(mask.sum())

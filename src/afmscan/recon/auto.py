@@ -222,7 +222,7 @@ DCT_REFIT_WARM = {"points": (45, 3, 1.0), "paths": None, "trace": None}
 #: (median 5 %; 12 calibration cases at 512², ``research/recon27/auto_timing_rho_probe.py``). On the
 #: calibration maps (256² and 512², μ-paths and random points at 10/15/20 %) no choice changed,
 #: and the four cases whose image changed (DCT + TV blends) moved by -0.13 to +0.02 dB.
-ADMM_RHO_SCALE = (6.0, 20.0, 20.0)
+ADMM_RHO_SCALE = tuple(2.0 * k for k in tv.RHO_SCALE)
 
 
 @dataclass(frozen=True)
